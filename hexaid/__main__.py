@@ -1,0 +1,3 @@
+from hexaid.cli import console_main
+
+console_main()

@@ -1,0 +1,1 @@
+"""hexaid.ident"""
