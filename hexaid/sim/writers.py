@@ -1,0 +1,47 @@
+"""One entry point for the three log writers: :func:`write_log` (ULog, tlog, MCAP)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hexaid.errors import InputError
+from hexaid.sim.px4_topics import TopicLog
+from hexaid.sim.write_mcap import write_mcap
+from hexaid.sim.write_tlog import write_tlog
+from hexaid.sim.write_ulog import write_ulog
+
+__all__ = ["LOG_EXTENSIONS", "write_log"]
+
+#: log format -> conventional file extension
+LOG_EXTENSIONS: dict[str, str] = {"ulog": ".ulg", "tlog": ".tlog", "mcap": ".mcap"}
+
+_WRITERS = {"ulog": write_ulog, "tlog": write_tlog, "mcap": write_mcap}
+
+
+def write_log(topic_log: TopicLog, path: str | Path, fmt: str) -> Path:
+    """Write a simulated log in one of the three flight-log formats, atomically.
+
+    Parameters
+    ----------
+    topic_log : TopicLog
+        The log (topics with ``timestamp`` [µs since boot], schemas, params, info).
+    path : str or Path
+        Output file, used as given (see :data:`LOG_EXTENSIONS` for the usual suffix).
+    fmt : {"ulog", "tlog", "mcap"}
+        PX4 ULog (:func:`~hexaid.sim.write_ulog.write_ulog`), MAVLink 2 telemetry log
+        (:func:`~hexaid.sim.write_tlog.write_tlog`) or ROS 2 MCAP
+        (:func:`~hexaid.sim.write_mcap.write_mcap`).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    InputError
+        An unknown ``fmt``, or what the chosen writer raises.
+    """
+    if fmt not in _WRITERS:
+        raise InputError(f"log format fmt={fmt!r} is not one of {sorted(_WRITERS)}")
+    return _WRITERS[fmt](topic_log, path)
