@@ -1,0 +1,75 @@
+"""Is a log sampled fast enough for delay identification?  One small pure check.
+
+The delays hexaid identifies (T_p, T_n, T_d of section V.B) are of the order of 10 ms;
+a signal logged below :data:`MIN_RATE_HZ` cannot resolve them.  :func:`rate_warnings`
+names the slow channels and says how to log faster for the log's format (for PX4 the
+``SDLOG_PROFILE`` bits *System identification* (bit 3, +8) and *High rate* (bit 4, +16)).
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+from hexaid.io.flight import Flight
+
+__all__ = ["MIN_RATE_HZ", "RATE_CHANNELS", "SDLOG_SYSID_BIT", "SDLOG_HIGH_RATE_BIT",
+           "rate_warnings", "faster_logging_hint"]
+
+#: slowest rate [Hz] that resolves ~10 ms delays
+MIN_RATE_HZ = 100.0
+#: the channels whose rate limits the delay identification
+RATE_CHANNELS = ("attitude", "attitude_sp", "thrust_sp", "accel")
+#: PX4 SDLOG_PROFILE bit: "System identification" (high rate actuator control and IMU data)
+SDLOG_SYSID_BIT = 3
+#: PX4 SDLOG_PROFILE bit: "High rate" (full rates of attitude, rates and actuators)
+SDLOG_HIGH_RATE_BIT = 4
+
+
+def faster_logging_hint(fmt: str, params: dict | None = None) -> str:
+    """How to log faster, for a log of format ``fmt`` (``ulog``, ``tlog``, ``bin``, ``mcap``)."""
+    if fmt == "ulog":
+        want = (1 << SDLOG_SYSID_BIT) | (1 << SDLOG_HIGH_RATE_BIT)
+        hint = (f"log with PX4 SDLOG_PROFILE bit {SDLOG_SYSID_BIT} (system identification, "
+                f"+{1 << SDLOG_SYSID_BIT}) and bit {SDLOG_HIGH_RATE_BIT} (high rate, "
+                f"+{1 << SDLOG_HIGH_RATE_BIT}) set")
+        profile = (params or {}).get("SDLOG_PROFILE")
+        if profile is not None:
+            profile = int(profile)
+            hint += f"; this log has SDLOG_PROFILE={profile}, use {profile | want}"
+        return hint
+    if fmt == "tlog":
+        return ("telemetry streams are too slow: use the on-board log (PX4 .ulg with "
+                "SDLOG_PROFILE bits 3 and 4, ArduPilot .bin) or raise the stream rates")
+    if fmt == "bin":
+        return "raise the ArduPilot logging rate (e.g. LOG_BITMASK with fast attitude / IMU)"
+    if fmt == "mcap":
+        return "raise the publication rate of the bridged topics (uXRCE-DDS topic rates)"
+    return "log these signals at 100 Hz or more"
+
+
+def rate_warnings(flight: Flight, min_rate_hz: float = MIN_RATE_HZ,
+                  channels: Iterable[str] = RATE_CHANNELS) -> list[str]:
+    """Warnings for channels logged too slowly to resolve ~10 ms delays.
+
+    Parameters
+    ----------
+    flight : Flight
+    min_rate_hz : float [Hz]
+        Slowest acceptable median sample rate.
+    channels : iterable of str
+        Channels to check (those absent from the flight are skipped).
+
+    Returns
+    -------
+    list of str
+        Empty when every present channel is fast enough, else one line naming the slow
+        channels with their rates [Hz] and the way to log faster.
+    """
+    slow = [(n, flight.channels[n].rate_hz) for n in channels
+            if n in flight.channels and len(flight.channels[n]) >= 2
+            and flight.channels[n].rate_hz < min_rate_hz]
+    if not slow:
+        return []
+    names = ", ".join(f"{n} {r:.1f} Hz" for n, r in slow)
+    return [f"logged below {min_rate_hz:g} Hz: {names}; too slow to resolve the ~10 ms delays "
+            f"hexaid identifies: {faster_logging_hint(flight.format, flight.params)}"]

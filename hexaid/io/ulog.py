@@ -1,0 +1,666 @@
+"""PX4 ULog importer: :func:`read_ulog` turns a ``.ulg`` file into a :class:`Flight`.
+
+Parsing is pyulog's (``message_name_filter_list`` keeps only the topics the canonical
+channels need).  So that :attr:`Flight.topics` still lists *every* topic of the log with
+its message count per multi-instance, a cheap second pass (:func:`scan_topics`) walks the
+data section's message headers: ``A`` (add-logged) messages map ``msg_id`` to the topic
+and instance, ``D`` messages are counted and their ``timestamp`` read at the offset the
+topic's format gives.  The scan accepts only what pyulog would accept for a clean file
+(known message types, payload size equal to the format's size); on anything else
+(corruption, appended data sections, a reused ``msg_id``) the importer falls back to a
+full pyulog parse and takes the counts from it, so the counts are always pyulog's.
+
+Channel sources (first one present wins; each :class:`Channel` records its
+``topic.field``):
+
+============  ===========================================================================
+channel       source
+============  ===========================================================================
+accel         ``sensor_combined.accelerometer_m_s2`` at ``timestamp +
+              accelerometer_timestamp_relative``; else ``sensor_accel`` (``x_in[0..4]``
+              sub-samples when logged, see below) or ``vehicle_acceleration.xyz``,
+              whichever holds more samples
+gyro          ``sensor_combined.gyro_rad``; else ``sensor_gyro`` / ``vehicle_angular_velocity``
+attitude      ``vehicle_attitude.q``
+attitude_sp   ``vehicle_attitude_setpoint.q_d`` (rows with ``q_d_valid`` false or a
+              non-unit ``q_d``: ZYX Euler ``roll_body, pitch_body, yaw_body``)
+thrust_sp     ``-vehicle_attitude_setpoint.thrust_body[2]``, or the old scalar ``thrust``
+thrust_cmd    ``-vehicle_thrust_setpoint.xyz[2]``, else ``actuator_controls_0.control[3]``,
+              else the rate setpoint's thrust (``vehicle_rates_setpoint``)
+accel_sp      ``vehicle_local_position_setpoint.acceleration`` (or ``acc_x, acc_y, acc_z``)
+position      ``vehicle_local_position.x, y, z``;  velocity: ``vx, vy, vz``
+position_sp   ``trajectory_setpoint.position`` (or ``x, y, z``), else
+              ``vehicle_local_position_setpoint.x, y, z``; velocity_sp likewise
+hover_thrust  ``hover_thrust_estimate.hover_thrust``
+dob_d_hat     ``dob_status.d_hat``;  accel_sp_dob: ``dob_status.accel_sp_dob``
+============  ===========================================================================
+
+Time is seconds since the ULog header's ``start_timestamp``.  Measurements and
+estimates use ``timestamp_sample`` where the topic has it (rows where it is 0 keep
+``timestamp``); setpoints and commands use ``timestamp``, the time they were published.
+Rows with non-finite values are dropped (with a warning).
+
+Sub-sampled IMU messages (``sensor_accel``/``sensor_gyro`` of some high-rate PX4 builds,
+``x_in[k], y_in[k], z_in[k]`` with ``int_count`` valid samples over ``integral_dt`` µs
+ending at ``timestamp``): sample ``k`` of ``n`` is placed at
+``timestamp - (n - 1 - k) * integral_dt / n``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import mmap
+import struct
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from hexaid.errors import LogFormatError
+from hexaid.io.flight import CHANNELS, Channel, Flight, TopicInfo, clean_time_base, find_gaps
+
+__all__ = ["NEEDED_TOPICS", "read_ulog", "scan_topics", "TopicScan"]
+
+#: the topics the canonical channels (and the start time) are read from
+NEEDED_TOPICS: tuple[str, ...] = (
+    "sensor_combined",
+    "sensor_accel",
+    "sensor_gyro",
+    "vehicle_acceleration",
+    "vehicle_angular_velocity",
+    "vehicle_attitude",
+    "vehicle_attitude_setpoint",
+    "vehicle_thrust_setpoint",
+    "actuator_controls_0",
+    "vehicle_rates_setpoint",
+    "vehicle_local_position",
+    "vehicle_local_position_setpoint",
+    "trajectory_setpoint",
+    "hover_thrust_estimate",
+    "dob_status",
+    "vehicle_gps_position",
+    "sensor_gps",
+)
+
+_HEADER = b"ULog\x01\x12\x35"
+_TYPE_SIZES = {
+    "int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4, "uint32_t": 4,
+    "int64_t": 8, "uint64_t": 8, "float": 4, "double": 8, "bool": 1, "char": 1,
+}
+_DEF_TYPES = frozenset(b"BFIMPQ")                 # definitions section
+_DATA_SECTION_START = frozenset(b"ALC")           # first message of the data section
+_DATA_TYPES_SKIP = frozenset(b"IMPQLCSOR")        # data-section messages the scan skips
+_INVALID_REL_TS = 2147483647                      # sensor_combined: no accelerometer sample
+_US = 1e-6
+
+
+# --------------------------------------------------------------------------- topic scan
+
+
+@dataclass(frozen=True)
+class TopicScan:
+    """Message statistics of one topic instance from the data section.
+
+    Attributes
+    ----------
+    count : int
+        ``D`` messages.
+    first_us, last_us : int [µs since boot]
+        Smallest and largest ``timestamp``.
+    """
+
+    count: int
+    first_us: int
+    last_us: int
+
+
+@dataclass
+class _ScanResult:
+    stats: dict[tuple[str, int], TopicScan] = field(default_factory=dict)
+    truncated_at: int | None = None   # byte offset of a message that runs past the end
+    file_size: int = 0
+
+
+def _format_layout(name: str, formats: dict, depth: int = 0) -> tuple[int, int]:
+    """(payload size, offset of top-level ``timestamp``) of a flattened ULog format."""
+    if depth > 16:
+        raise KeyError(name)
+    fields = list(formats[name].fields)
+    if depth == 0:  # pyulog drops trailing top-level padding fields
+        while fields and fields[-1][2].startswith("_padding") and fields[-1][0] in _TYPE_SIZES:
+            fields.pop()
+    size, ts_off = 0, -1
+    for type_name, array_size, field_name in fields:
+        if field_name == "timestamp" and ts_off < 0:
+            ts_off = size
+        n = max(int(array_size), 1)
+        if type_name in _TYPE_SIZES:
+            size += _TYPE_SIZES[type_name] * n
+        else:
+            size += _format_layout(type_name, formats, depth + 1)[0] * n
+    return size, ts_off
+
+
+def scan_topics(path: str | Path, formats: dict) -> _ScanResult | None:
+    """Count the data messages of every topic instance by walking the message headers.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ULog file.
+    formats : dict
+        ``pyulog.ULog.message_formats`` of the same file.
+
+    Returns
+    -------
+    _ScanResult or None
+        Per ``(topic, multi_id)`` :class:`TopicScan`, plus where the file is cut; None when
+        the file holds anything a clean-file walk cannot interpret like pyulog does
+        (unknown message types, unknown ids, size mismatches, reused ids): the caller then
+        takes the counts from a full pyulog parse.
+    """
+    try:
+        with open(path, "rb") as fh:
+            size = fh.seek(0, 2)
+            if size < 16:
+                return None
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                return _scan_buffer(buf, size, formats)
+    except (OSError, ValueError, KeyError, struct.error, OverflowError):
+        return None
+
+
+def _scan_buffer(buf, n: int, formats: dict) -> _ScanResult | None:
+    unpack_hdr = struct.Struct("<HB").unpack_from
+    unpack_h = struct.Struct("<H").unpack_from
+    unpack_q = struct.Struct("<Q").unpack_from
+    res = _ScanResult(file_size=n)
+    pos = 16
+    while pos + 3 <= n:  # definitions
+        size, typ = unpack_hdr(buf, pos)
+        if typ in _DATA_SECTION_START:
+            break
+        if typ not in _DEF_TYPES:
+            return None
+        if typ == 0x42 and pos + 3 + 24 <= n:  # flag bits: appended data -> full parse
+            appended = struct.unpack_from("<3Q", buf, pos + 3 + 16)
+            if any(appended):
+                return None
+        if pos + 3 + size > n:
+            res.truncated_at = pos
+            return res
+        pos += 3 + size
+    subs: dict[int, list] = {}          # msg_id -> [name, multi_id, size, ts_off, count, lo, hi]
+    seen_ids: set[int] = set()
+    while pos + 3 <= n:
+        size, typ = unpack_hdr(buf, pos)
+        end = pos + 3 + size
+        if end > n:
+            res.truncated_at = pos
+            break
+        if typ == 0x44:  # 'D'
+            if size < 2:
+                return None
+            sub = subs.get(unpack_h(buf, pos + 3)[0])
+            if sub is None or size - 2 != sub[2] or sub[3] < 0:
+                return None
+            ts = unpack_q(buf, pos + 5 + sub[3])[0]
+            sub[4] += 1
+            if ts < sub[5]:
+                sub[5] = ts
+            if ts > sub[6]:
+                sub[6] = ts
+        elif typ == 0x41:  # 'A'
+            if size < 4:
+                return None
+            multi_id = buf[pos + 3]
+            msg_id = unpack_h(buf, pos + 4)[0]
+            if msg_id in seen_ids:
+                return None
+            seen_ids.add(msg_id)
+            name = bytes(buf[pos + 6:end]).decode("utf-8", errors="strict")
+            psize, ts_off = _format_layout(name, formats)
+            subs[msg_id] = [name, multi_id, psize, ts_off, 0, 1 << 64, -1]
+        elif typ not in _DATA_TYPES_SKIP:
+            return None
+        pos = end
+    for name, multi_id, _s, _o, count, lo, hi in subs.values():
+        if count:
+            res.stats[(name, int(multi_id))] = TopicScan(count, int(lo), int(hi))
+    return res
+
+
+def _stats_from_ulog(ulog) -> dict[tuple[str, int], TopicScan]:
+    out = {}
+    for d in ulog.data_list:
+        ts = d.data["timestamp"]
+        if ts.size:
+            out[(d.name, int(d.multi_id))] = TopicScan(int(ts.size), int(ts.min()), int(ts.max()))
+    return out
+
+
+def _topic_infos(stats: dict[tuple[str, int], TopicScan]) -> dict[str, TopicInfo]:
+    by_name: dict[str, dict[int, TopicScan]] = {}
+    for (name, mid), s in stats.items():
+        by_name.setdefault(name, {})[mid] = s
+    out = {}
+    for name in sorted(by_name):
+        inst = by_name[name]
+        count = sum(s.count for s in inst.values())
+        span_us = max(s.last_us for s in inst.values()) - min(s.first_us for s in inst.values())
+        rate = (count - 1) / (span_us * _US) if count > 1 and span_us > 0 else 0.0
+        out[name] = TopicInfo(count=count, rate_hz=float(rate),
+                              instances={str(k): inst[k].count for k in sorted(inst)})
+    return out
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+def _parse(path: Path, names: list[str] | None, warnings: list[str]):
+    """pyulog parse with its console output captured into ``warnings``."""
+    from pyulog import ULog
+    from pyulog.core import ULogException
+
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            ulog = ULog(str(path), message_name_filter_list=names, disable_str_exceptions=True)
+    except ULogException as exc:
+        raise LogFormatError(f"not a readable ULog file ({exc})", path=path) from None
+    except MemoryError:
+        raise LogFormatError("corrupt ULog file (implausible message sizes)", path=path) from None
+    except Exception as exc:  # pyulog has no error type for a corrupt body
+        msg = " ".join(f"{type(exc).__name__}: {exc}".split())
+        raise LogFormatError(f"corrupt ULog file ({msg})", path=path) from None
+    for line in dict.fromkeys(out.getvalue().splitlines()):
+        if line.strip():
+            warnings.append(f"pyulog: {line.strip()}")
+    return ulog
+
+
+def _pick(ulog, name: str, instance: int, warnings: list[str], used: dict) -> dict | None:
+    """The field dict of topic ``name``, instance ``instance`` (see module docstring)."""
+    sets = {int(d.multi_id): d for d in ulog.data_list if d.name == name}
+    if not sets:
+        return None
+    if len(sets) == 1:
+        mid = next(iter(sets))
+    elif instance in sets:
+        mid = instance
+    else:
+        mid = min(sets)
+        warnings.append(f"{name}: no instance {instance}; used instance {mid}")
+    if len(sets) > 1 and name not in used:
+        others = ", ".join(str(k) for k in sorted(sets) if k != mid)
+        warnings.append(f"{name}: used instance {mid}; the log also has instance(s) {others} "
+                        f"(instance=N / --instance N selects another)")
+    used[name] = mid
+    return sets[mid].data
+
+
+def _has(d: dict, *names: str) -> bool:
+    return all(n in d for n in names)
+
+
+def _vec(d: dict, base: str, k: int) -> np.ndarray:
+    return np.stack([d[f"{base}[{i}]"].astype(np.float64) for i in range(k)], axis=1)
+
+
+def _cols(d: dict, names: tuple[str, ...]) -> np.ndarray:
+    return np.stack([d[n].astype(np.float64) for n in names], axis=1)
+
+
+def _times(d: dict, start_us: int, sample: bool) -> np.ndarray:
+    ts = d["timestamp"].astype(np.int64)
+    if sample and "timestamp_sample" in d:
+        s = d["timestamp_sample"].astype(np.int64)
+        ts = np.where(s > 0, s, ts)
+    return (ts - np.int64(start_us)).astype(np.float64) * _US
+
+
+@dataclass
+class _Ctx:
+    ulog: Any
+    start_us: int
+    instance: int
+    warnings: list[str]
+    channels: dict[str, Channel] = field(default_factory=dict)
+    used: dict[str, int] = field(default_factory=dict)
+
+    def topic(self, name: str) -> dict | None:
+        return _pick(self.ulog, name, self.instance, self.warnings, self.used)
+
+    def add(self, name: str, t_s: np.ndarray, values: np.ndarray, source: str) -> bool:
+        t_s, values = clean_time_base(name, t_s, values, self.warnings)
+        if t_s.size == 0:
+            self.warnings.append(f"{name}: {source} holds no valid samples; channel omitted")
+            return False
+        find_gaps(name, t_s, self.warnings)
+        self.channels[name] = Channel(name, t_s, values, source, CHANNELS[name][1])
+        return True
+
+
+# --------------------------------------------------------------------------- channels
+
+
+def _imu_subsamples(d: dict, start_us: int, names: tuple[str, str, str]
+                    ) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """Unpack ``x_in[k], y_in[k], z_in[k]`` sub-samples (see module docstring)."""
+    k_max = 0
+    while f"{names[0]}[{k_max}]" in d:
+        k_max += 1
+    if k_max == 0 or not _has(d, "int_count", "integral_dt"):
+        return None
+    n = np.clip(d["int_count"].astype(np.int64), 0, k_max)
+    ts = d["timestamp"].astype(np.int64) - np.int64(start_us)
+    dt = d["integral_dt"].astype(np.float64)
+    k = np.arange(k_max)
+    valid = k[None, :] < n[:, None]
+    nn = np.maximum(n, 1)[:, None].astype(np.float64)
+    t_us = ts[:, None] - (nn - 1 - k[None, :]) * dt[:, None] / nn
+    vals = np.stack([np.stack([d[f"{c}[{i}]"].astype(np.float64) for i in k], axis=1)
+                     for c in names], axis=2)            # (rows, k, 3)
+    return t_us[valid] * _US, vals[valid], k_max
+
+
+def _imu(ctx: _Ctx, channel: str) -> None:
+    """accel or gyro (see module docstring for the order of sources)."""
+    sc = ctx.topic("sensor_combined")
+    if channel == "accel":
+        fld, raw_topic, vtopic = "accelerometer_m_s2", "sensor_accel", "vehicle_acceleration"
+    else:
+        fld, raw_topic, vtopic = "gyro_rad", "sensor_gyro", "vehicle_angular_velocity"
+    if sc is not None and f"{fld}[0]" in sc:
+        t = _times(sc, ctx.start_us, False)
+        v = _vec(sc, fld, 3)
+        if channel == "accel" and "accelerometer_timestamp_relative" in sc:
+            rel = sc["accelerometer_timestamp_relative"].astype(np.int64)
+            ok = rel != _INVALID_REL_TS
+            if not ok.all():
+                ctx.warnings.append(f"accel: {int((~ok).sum())} sensor_combined rows without "
+                                    "an accelerometer sample dropped")
+            t, v = t[ok] + rel[ok] * _US, v[ok]
+            src = f"sensor_combined.{fld}[0..2] @ timestamp+accelerometer_timestamp_relative"
+        else:
+            src = f"sensor_combined.{fld}[0..2]"
+        if ctx.add(channel, t, v, src):
+            return
+    candidates: list[tuple[int, Callable[[], bool]]] = []
+    raw = ctx.topic(raw_topic)
+    if raw is not None:
+        sub = _imu_subsamples(raw, ctx.start_us, ("x_in", "y_in", "z_in"))
+        if sub is not None:
+            candidates.append((sub[0].size, lambda: ctx.add(
+                channel, sub[0], sub[1],
+                f"{raw_topic}.x_in/y_in/z_in[0..{sub[2] - 1}] sub-samples")))
+        elif _has(raw, "x", "y", "z"):
+            candidates.append((raw["x"].size, lambda: ctx.add(
+                channel, _times(raw, ctx.start_us, True), _cols(raw, ("x", "y", "z")),
+                f"{raw_topic}.x/y/z")))
+    vt = ctx.topic(vtopic)
+    if vt is not None and "xyz[0]" in vt:
+        candidates.append((vt["xyz[0]"].size, lambda: ctx.add(
+            channel, _times(vt, ctx.start_us, True), _vec(vt, "xyz", 3), f"{vtopic}.xyz[0..2]")))
+    for _n, make in sorted(candidates, key=lambda c: -c[0]):
+        if make():
+            return
+
+
+def _attitude_sp(ctx: _Ctx) -> None:
+    d = ctx.topic("vehicle_attitude_setpoint")
+    if d is None:
+        return
+    from hexaid.dob.geometry import euler_to_quat
+
+    t = _times(d, ctx.start_us, False)
+    has_q = "q_d[0]" in d
+    has_e = _has(d, "roll_body", "pitch_body", "yaw_body")
+    q = _vec(d, "q_d", 4) if has_q else np.full((t.size, 4), np.nan)
+    ok = np.zeros(t.size, bool)
+    if has_q:
+        ok = np.abs(np.linalg.norm(q, axis=1) - 1.0) < 0.1
+        if "q_d_valid" in d:
+            ok &= d["q_d_valid"].astype(bool)
+    if has_e and not ok.all():
+        e = _cols(d, ("roll_body", "pitch_body", "yaw_body"))
+        q = np.where(ok[:, None], q, euler_to_quat(e))
+        src = ("vehicle_attitude_setpoint.roll_body/pitch_body/yaw_body (ZYX Euler -> q)"
+               if not ok.any() else "vehicle_attitude_setpoint.q_d[0..3] (roll_body/"
+               "pitch_body/yaw_body where q_d is invalid)")
+    elif has_q:
+        src = "vehicle_attitude_setpoint.q_d[0..3]"
+    else:
+        return
+    ctx.add("attitude_sp", t, q, src)
+
+
+def _thrust_sp(ctx: _Ctx) -> None:
+    d = ctx.topic("vehicle_attitude_setpoint")
+    if d is None:
+        return
+    t = _times(d, ctx.start_us, False)
+    if "thrust_body[2]" in d:
+        ctx.add("thrust_sp", t, -d["thrust_body[2]"].astype(np.float64),
+                "-vehicle_attitude_setpoint.thrust_body[2]")
+    elif "thrust" in d:
+        ctx.add("thrust_sp", t, d["thrust"].astype(np.float64), "vehicle_attitude_setpoint.thrust")
+
+
+def _thrust_cmd(ctx: _Ctx) -> None:
+    d = ctx.topic("vehicle_thrust_setpoint")
+    if d is not None and "xyz[2]" in d and ctx.add(
+            "thrust_cmd", _times(d, ctx.start_us, False), -d["xyz[2]"].astype(np.float64),
+            "-vehicle_thrust_setpoint.xyz[2]"):
+        return
+    d = ctx.topic("actuator_controls_0")
+    if d is not None and "control[3]" in d and ctx.add(
+            "thrust_cmd", _times(d, ctx.start_us, False), d["control[3]"].astype(np.float64),
+            "actuator_controls_0.control[3]"):
+        return
+    d = ctx.topic("vehicle_rates_setpoint")
+    if d is not None:
+        t = _times(d, ctx.start_us, False)
+        if "thrust_body[2]" in d:
+            ctx.add("thrust_cmd", t, -d["thrust_body[2]"].astype(np.float64),
+                    "-vehicle_rates_setpoint.thrust_body[2]")
+        elif "thrust" in d:
+            ctx.add("thrust_cmd", t, d["thrust"].astype(np.float64),
+                    "vehicle_rates_setpoint.thrust")
+
+
+def _vector3(ctx: _Ctx, channel: str, options: list[tuple[str, tuple[str, ...], bool]]) -> None:
+    """First (topic, fields, use timestamp_sample) option with valid samples."""
+    for topic, fields, sample in options:
+        d = ctx.topic(topic)
+        if d is None:
+            continue
+        if len(fields) == 1:
+            if f"{fields[0]}[0]" not in d:
+                continue
+            v, src = _vec(d, fields[0], 3), f"{topic}.{fields[0]}[0..2]"
+        else:
+            if not _has(d, *fields):
+                continue
+            v, src = _cols(d, fields), f"{topic}.{'/'.join(fields)}"
+        if ctx.add(channel, _times(d, ctx.start_us, sample), v, src):
+            return
+
+
+def _scalar(ctx: _Ctx, channel: str, topic: str, fld: str, sample: bool) -> None:
+    d = ctx.topic(topic)
+    if d is not None and fld in d:
+        ctx.add(channel, _times(d, ctx.start_us, sample), d[fld].astype(np.float64),
+                f"{topic}.{fld}")
+
+
+def _extract(ctx: _Ctx) -> None:
+    _imu(ctx, "accel")
+    _imu(ctx, "gyro")
+    d = ctx.topic("vehicle_attitude")
+    if d is not None and "q[0]" in d:
+        q = _vec(d, "q", 4)
+        ok = np.abs(np.linalg.norm(q, axis=1) - 1.0) < 0.1
+        if not ok.all():
+            ctx.warnings.append(f"attitude: dropped {int((~ok).sum())} non-unit quaternions")
+        ctx.add("attitude", _times(d, ctx.start_us, True)[ok], q[ok], "vehicle_attitude.q[0..3]")
+    _attitude_sp(ctx)
+    _thrust_sp(ctx)
+    _thrust_cmd(ctx)
+    _vector3(ctx, "accel_sp", [
+        ("vehicle_local_position_setpoint", ("acceleration",), False),
+        ("vehicle_local_position_setpoint", ("acc_x", "acc_y", "acc_z"), False)])
+    _vector3(ctx, "position", [("vehicle_local_position", ("x", "y", "z"), True)])
+    _vector3(ctx, "velocity", [("vehicle_local_position", ("vx", "vy", "vz"), True)])
+    _vector3(ctx, "position_sp", [
+        ("trajectory_setpoint", ("position",), False),
+        ("trajectory_setpoint", ("x", "y", "z"), False),
+        ("vehicle_local_position_setpoint", ("x", "y", "z"), False)])
+    _vector3(ctx, "velocity_sp", [
+        ("trajectory_setpoint", ("velocity",), False),
+        ("trajectory_setpoint", ("vx", "vy", "vz"), False),
+        ("vehicle_local_position_setpoint", ("vx", "vy", "vz"), False)])
+    _scalar(ctx, "hover_thrust", "hover_thrust_estimate", "hover_thrust", True)
+    _vector3(ctx, "dob_d_hat", [("dob_status", ("d_hat",), False)])
+    _vector3(ctx, "accel_sp_dob", [("dob_status", ("accel_sp_dob",), False)])
+
+
+def _start_time_utc(ulog, start_us: int) -> datetime | None:
+    """Wall-clock time of the log start from the GPS ``time_utc_usec`` (median over fixes)."""
+    for name in ("vehicle_gps_position", "sensor_gps"):
+        for d in (x.data for x in ulog.data_list if x.name == name):
+            if "time_utc_usec" not in d:
+                continue
+            utc = d["time_utc_usec"].astype(np.int64)
+            ok = utc > 978_307_200_000_000  # after 2001-01-01
+            if not ok.any():
+                continue
+            rel_us = _times(d, start_us, True)[ok] / _US
+            start = np.median(utc[ok] - rel_us)
+            return datetime.fromtimestamp(float(start) * _US, tz=timezone.utc)
+    return None
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value).hex()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> Flight:
+    """Read a PX4 ULog file into a :class:`Flight`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.ulg`` file.
+    instance : int
+        Multi-instance index used for topics logged in several instances (e.g.
+        ``vehicle_thrust_setpoint`` of a VTOL); a warning names the other instances.
+    all_topics : bool
+        Parse every topic with pyulog (counts then come straight from it) and keep the raw
+        field arrays in ``flight.info["raw_topics"][topic][multi_id][field]``.
+
+    Returns
+    -------
+    Flight
+        ``format="ulog"``, canonical channels (t_s [s since the ULog start], SI, NED/FRD),
+        ``topics`` for every topic of the log, initial ``params``, ``info`` (pyulog's
+        ``msg_info_dict`` plus ``start_timestamp_us``, ``dropouts``, ``changed_parameters``,
+        ``logged_messages``, ``instances_used``), ``start_time_utc`` from GPS time when
+        logged, ``duration_s`` = last data timestamp - start [s], import ``warnings``.
+
+    Raises
+    ------
+    LogFormatError
+        Not a ULog file, or no data can be read from it.
+
+    Examples
+    --------
+    >>> fl = read_ulog("flight.ulg")                         # doctest: +SKIP
+    >>> fl.channel("accel").values.shape                     # doctest: +SKIP
+    (17070, 3)
+    """
+    path = Path(path)
+    warnings: list[str] = []
+    ulog = _parse(path, None if all_topics else list(NEEDED_TOPICS), warnings)
+    start_us = int(ulog.start_timestamp)
+    scan = None
+    if not ulog.file_corruption:
+        scan = scan_topics(path, ulog.message_formats)
+    if all_topics:
+        stats = _stats_from_ulog(ulog)
+    elif scan is not None:
+        stats = scan.stats
+    else:
+        stats = _stats_from_ulog(_parse(path, None, []))
+    if not stats:
+        raise LogFormatError("ULog file holds no data messages (cut after the header?)",
+                             path=path)
+    if ulog.file_corruption:
+        warnings.insert(0, "file is corrupt: pyulog skipped unreadable bytes; samples and "
+                        "counts may be incomplete")
+    if scan is not None and scan.truncated_at is not None:
+        warnings.insert(0, f"file is truncated: the message at byte {scan.truncated_at} runs "
+                        f"past the end ({scan.file_size} bytes); data before it imported")
+
+    ctx = _Ctx(ulog=ulog, start_us=start_us, instance=int(instance), warnings=warnings)
+    _extract(ctx)
+
+    last_us = max(max(s.last_us for s in stats.values()), start_us)
+    duration_s = (last_us - start_us) * _US
+    if ctx.channels:
+        ch_end = max(float(c.t_s[-1]) for c in ctx.channels.values())
+        if duration_s > 10.0 and ch_end < 0.5 * duration_s:
+            late = sorted({n for (n, _m), s in stats.items()
+                           if (s.last_us - start_us) * _US > ch_end + 1.0})
+            warnings.append(f"the channels end at t={ch_end:.1f} s but the log's last timestamp "
+                            f"is t={duration_s:.1f} s (outlying timestamps in: "
+                            f"{', '.join(late)})")
+    else:
+        warnings.append("no canonical channel found in this log (topics: "
+                        f"{', '.join(sorted({n for n, _ in stats}))})")
+
+    drops = [((int(d.timestamp) - start_us) * _US, d.duration * 1e-3) for d in ulog.dropouts]
+    if drops:
+        total = sum(d for _t, d in drops)
+        worst = max(drops, key=lambda x: x[1])
+        warnings.append(f"logger dropouts: {len(drops)} totalling {total * 1e3:.0f} ms "
+                        f"(longest {worst[1] * 1e3:.0f} ms at t={worst[0]:.2f} s)")
+
+    info: dict[str, Any] = {k: _plain(v) for k, v in ulog.msg_info_dict.items()}
+    info.setdefault("sys_name", None)
+    info.setdefault("ver_sw", None)
+    info["start_timestamp_us"] = start_us
+    info["dropouts"] = drops
+    info["changed_parameters"] = [((int(t) - start_us) * _US, k, _plain(v))
+                                  for t, k, v in ulog.changed_parameters]
+    info["logged_messages"] = [((int(m.timestamp) - start_us) * _US, m.log_level_str(),
+                                m.message) for m in ulog.logged_messages]
+    info["instances_used"] = dict(ctx.used)
+    info["topic_counts_from"] = ("pyulog" if (all_topics or scan is None) else "header scan")
+    if all_topics:
+        raw: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+        for d in ulog.data_list:
+            raw.setdefault(d.name, {})[int(d.multi_id)] = dict(d.data)
+        info["raw_topics"] = raw
+
+    return Flight(
+        path=path,
+        format="ulog",
+        channels=ctx.channels,
+        topics=_topic_infos(stats),
+        params={k: _plain(v) for k, v in ulog.initial_parameters.items()},
+        info=info,
+        start_time_utc=_start_time_utc(ulog, start_us),
+        duration_s=float(duration_s),
+        warnings=warnings,
+    )
