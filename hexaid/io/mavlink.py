@@ -1,0 +1,734 @@
+"""MAVLink telemetry logs (``.tlog``) and ArduPilot DataFlash logs (``.bin``) -> :class:`Flight`.
+
+Both are read through pymavlink (``mavutil.mavlink_connection``, ``ardupilotmega`` dialect,
+``robust_parsing=True``); this module only maps messages onto the canonical channels of
+:mod:`hexaid.io.flight` (SI units, NED/FRD, quaternions ``[w, x, y, z]`` body to NED).
+
+tlog channel sources, first match wins:
+
+=================  ========================================================================
+channel            messages [units on the wire -> SI]
+=================  ========================================================================
+``accel``/``gyro`` ``HIGHRES_IMU`` (m/s², rad/s; lowest ``id``), else ``SCALED_IMU``,
+                   ``SCALED_IMU2``, ``SCALED_IMU3`` (mG -> ×9.80665e-3 m/s², mrad/s -> ×1e-3
+                   rad/s), else ``RAW_IMU`` **only from an ArduPilot autopilot**, whose
+                   firmware sends RAW_IMU already scaled to mG / mrad/s (a warning says so);
+                   a RAW_IMU of any other autopilot is in sensor counts and is skipped.
+``attitude``       ``ATTITUDE_QUATERNION`` (q1..q4 = w, x, y, z), else ``ATTITUDE``
+                   (roll, pitch, yaw [rad], ZYX -> quaternion).
+``attitude_sp``    ``ATTITUDE_TARGET.q`` unless ``type_mask`` bit 7 (attitude ignored).
+``thrust_sp``      ``ATTITUDE_TARGET.thrust`` [0..1, up] unless ``type_mask`` bit 6.
+``position`` ...   ``LOCAL_POSITION_NED`` x, y, z [m], vx, vy, vz [m/s].
+``*_sp``           ``POSITION_TARGET_LOCAL_NED`` in ``MAV_FRAME_LOCAL_NED``: position,
+                   velocity and acceleration setpoints, each only from messages whose
+                   ``type_mask`` marks all three axes as used (ignored fields are not data;
+                   ``afx..afz`` with the FORCE bit set are forces and are skipped).
+``dob_d_hat``      ``DEBUG_VECT`` named ``DOB_DHAT``; ``accel_sp_dob``: ``DOB_ACMD``.
+=================  ========================================================================
+
+Time. Every channel sample is stamped with the message's own ``time_boot_ms`` /
+``time_usec`` (vehicle clock), in seconds since the earliest boot time of the chosen
+system in the log.  The ground station's receive stamp (the tlog's 8-byte big-endian µs
+prefix) is only metadata: ``Flight.start_time_utc`` is the first receive stamp, and
+``info["link_latency_s"]`` is ``median(d - envelope(d))`` with ``d = receive - boot`` and
+``envelope`` a straight line through the per-window minima of ``d`` (clock offset plus
+drift).  It is the delay *above the fastest delivered message*: an absolute path delay is
+not observable without synchronised clocks.  A ``time_boot_ms`` that goes backwards by
+more than 1 s on two consecutive messages (reboot, or the 49.7-day uint32 wrap) starts a
+new boot segment; segments are joined on the receive clock and a warning says so.
+
+Systems. ``system=None`` picks the autopilot: the sysid whose ``HEARTBEAT`` has
+``autopilot != MAV_AUTOPILOT_INVALID (8)`` and ``type != MAV_TYPE_GCS (6)`` (the one with
+most messages if several, with a warning).  ``Flight.topics`` counts every message type over
+all systems, with ``instances`` per ``"sysid:compid"``.  Bad CRCs, garbage bytes and a
+trailing partial packet are skipped by pymavlink and counted in one warning.
+
+DataFlash ``.bin``: ``IMU`` (instance 0; AccX..Z [m/s²], GyrX..Z [rad/s]), ``ATT``
+(Roll/Pitch/Yaw and DesRoll/DesPitch/DesYaw [deg]), ``CTUN`` (``ThI`` -> ``thrust_sp``,
+``ThO`` -> ``thrust_cmd``, ``ThH`` -> ``hover_thrust``, all 0..1), ``XKF1``/``NKF1`` core 0
+(PN..PD [m], VN..VD [m/s]); time from ``TimeUS``; parameters from ``PARM``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexaid.dob.geometry import G_MPS2, euler_to_quat
+from hexaid.errors import InputError, LogFormatError
+from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
+
+__all__ = [
+    "read_mavlink",
+    "MAV_AUTOPILOT_INVALID",
+    "MAV_AUTOPILOT_ARDUPILOTMEGA",
+    "MAV_TYPE_GCS",
+    "MAV_FRAME_LOCAL_NED",
+]
+
+MAV_AUTOPILOT_INVALID = 8
+MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_TYPE_GCS = 6
+MAV_FRAME_LOCAL_NED = 1
+
+#: ATTITUDE_TARGET type_mask bits
+_AT_THRUST_IGNORE = 64
+_AT_ATTITUDE_IGNORE = 128
+#: POSITION_TARGET_LOCAL_NED type_mask bits (x, y, z ignore for position, velocity, accel)
+_PT_POS_IGNORE = 1 | 2 | 4
+_PT_VEL_IGNORE = 8 | 16 | 32
+_PT_ACC_IGNORE = 64 | 128 | 256
+_PT_FORCE_SET = 512
+
+_MG_TO_MPS2 = G_MPS2 * 1e-3
+_REBOOT_JUMP_S = 1.0
+_JOIN_N = 20  # messages either side of a boot-segment break used to join the clocks
+_UNIX_EPOCH_US = 1e15          # time_usec above this is Unix time, not time since boot
+_RX_VALID_SPAN_S = 3 * 24 * 3600.0  # receive stamps further than this from the median are bad
+
+#: message type -> fields kept for the channel mapping (time field first)
+_WANTED: dict[str, tuple[str, ...]] = {
+    "HIGHRES_IMU": ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro",
+                    "fields_updated", "id"),
+    "SCALED_IMU": ("time_boot_ms", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"),
+    "SCALED_IMU2": ("time_boot_ms", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"),
+    "SCALED_IMU3": ("time_boot_ms", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"),
+    "RAW_IMU": ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "id"),
+    "ATTITUDE_QUATERNION": ("time_boot_ms", "q1", "q2", "q3", "q4"),
+    "ATTITUDE": ("time_boot_ms", "roll", "pitch", "yaw"),
+    "ATTITUDE_TARGET": ("time_boot_ms", "type_mask", "q", "thrust"),
+    "LOCAL_POSITION_NED": ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz"),
+    "POSITION_TARGET_LOCAL_NED": ("time_boot_ms", "coordinate_frame", "type_mask",
+                                  "x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz"),
+    "DEBUG_VECT": ("time_usec", "name", "x", "y", "z"),
+    "PARAM_VALUE": ("param_id", "param_value"),
+}
+_DEBUG_VECT_CHANNELS = {"DOB_DHAT": "dob_d_hat", "DOB_ACMD": "accel_sp_dob"}
+
+
+def read_mavlink(path: str | Path, system: int | None = None,
+                 component: int | None = None) -> Flight:
+    """Read a MAVLink ``.tlog`` or an ArduPilot DataFlash ``.bin`` into a :class:`Flight`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log file; ``.bin`` is read as DataFlash, anything else as a tlog.
+    system : int, optional
+        MAVLink system id whose messages make the channels (tlog only).  Default: the
+        autopilot (module docstring).
+    component : int, optional
+        MAVLink component id within ``system`` (tlog only).  Default: the autopilot's
+        component; a message type it does not send is taken from the system's other
+        component that sends it most.
+
+    Returns
+    -------
+    Flight
+        ``format`` ``"tlog"`` or ``"bin"``; channels in SI units, NED/FRD, ``t_s`` [s]
+        since the earliest boot time; ``topics`` counts every message type.
+
+    Raises
+    ------
+    LogFormatError
+        Not a readable log: no valid message at all, or pymavlink cannot open it.
+    InputError
+        ``system`` / ``component`` not present in the log.
+    """
+    path = Path(path)
+    if path.suffix.lower() == ".bin":
+        if system is not None or component is not None:
+            raise InputError("system=/component= apply to tlogs only, not DataFlash .bin",
+                             path=path)
+        return _read_dataflash(path)
+    return _read_tlog(path, system, component)
+
+
+# --------------------------------------------------------------------------- tlog
+
+
+@dataclass
+class _Scan:
+    """Everything one pass over a tlog collects (plain Python containers)."""
+
+    counts: dict[str, Counter] = field(default_factory=lambda: defaultdict(Counter))
+    rx: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    heartbeats: dict[tuple[int, int], tuple[int, int]] = field(default_factory=dict)
+    per_src: Counter = field(default_factory=Counter)
+    #: (sys, comp) -> type -> list of (rx, field tuple)
+    data: dict[tuple[int, int], dict[str, list]] = field(
+        default_factory=lambda: defaultdict(lambda: defaultdict(list)))
+    #: sys -> list of (rx, time_boot_ms) in file order
+    boot: dict[int, list[tuple[float, int]]] = field(default_factory=lambda: defaultdict(list))
+    #: sys -> list of (time_unix_usec, time_boot_ms) from SYSTEM_TIME
+    system_time: dict[int, list[tuple[int, int]]] = field(
+        default_factory=lambda: defaultdict(list))
+    bad: int = 0
+    bad_reasons: Counter = field(default_factory=Counter)
+    first_rx: float | None = None
+    error: str | None = None
+    n_messages: int = 0
+
+
+def _open(path: Path):
+    from pymavlink import mavutil
+
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            return mavutil.mavlink_connection(str(path), dialect="ardupilotmega",
+                                              robust_parsing=True)
+    except FileNotFoundError:
+        raise InputError("no such file", path=path) from None
+    except Exception as exc:  # pymavlink raises anything from struct.error to IndexError
+        raise LogFormatError(f"pymavlink cannot open it ({type(exc).__name__}: {exc})",
+                             path=path) from None
+
+
+def _scan_tlog(path: Path) -> _Scan:
+    conn = _open(path)
+    sc = _Scan()
+    try:
+        while True:
+            try:
+                msg = conn.recv_msg()
+            except Exception as exc:  # a defect pymavlink does not recover from
+                sc.error = f"{type(exc).__name__}: {exc}"
+                break
+            if msg is None:
+                break
+            mtype = msg.get_type()
+            rx = float(getattr(msg, "_timestamp", math.nan))
+            if mtype == "BAD_DATA":
+                sc.bad += 1
+                reason = str(getattr(msg, "reason", "bad data"))
+                sc.bad_reasons[" ".join(reason.split()[:3])] += 1
+                continue
+            sc.n_messages += 1
+            src = (int(msg.get_srcSystem()), int(msg.get_srcComponent()))
+            sc.counts[mtype][f"{src[0]}:{src[1]}"] += 1
+            sc.rx[mtype].append(rx)
+            sc.per_src[src] += 1
+            if sc.first_rx is None:
+                sc.first_rx = rx
+            if mtype == "HEARTBEAT":
+                sc.heartbeats[src] = (int(msg.type), int(msg.autopilot))
+            elif mtype == "SYSTEM_TIME":
+                sc.system_time[src[0]].append((int(msg.time_unix_usec), int(msg.time_boot_ms)))
+            tb = getattr(msg, "time_boot_ms", None)
+            if tb is not None:
+                sc.boot[src[0]].append((rx, int(tb)))
+            fields = _WANTED.get(mtype)
+            if fields is not None:
+                sc.data[src][mtype].append((rx, tuple(getattr(msg, f, 0) for f in fields)))
+    finally:
+        with contextlib.suppress(Exception):
+            conn.close()
+    return sc
+
+
+def _choose_source(sc: _Scan, path: Path, system: int | None, component: int | None,
+                   warnings: list[str]) -> tuple[int, int]:
+    systems = sorted({s for s, _ in sc.per_src})
+    autopilots = [src for src, (typ, ap) in sc.heartbeats.items()
+                  if ap != MAV_AUTOPILOT_INVALID and typ != MAV_TYPE_GCS]
+    if system is not None:
+        if system not in systems:
+            raise InputError(f"no messages from MAVLink system {system} "
+                             f"(systems in the log: {', '.join(map(str, systems))})", path=path)
+        cands = [src for src in autopilots if src[0] == system]
+        comps = Counter({c: n for (s, c), n in sc.per_src.items() if s == system})
+    else:
+        ap_systems = sorted({s for s, _ in autopilots},
+                            key=lambda s: -sum(n for (q, _), n in sc.per_src.items() if q == s))
+        if ap_systems:
+            system = ap_systems[0]
+            if len(ap_systems) > 1:
+                warnings.append(
+                    f"several autopilot systems ({', '.join(map(str, ap_systems))}): using "
+                    f"system {system}, the one with most messages (choose with system=)")
+            cands = [src for src in autopilots if src[0] == system]
+        else:
+            gcs = {s for (s, _), (typ, ap) in sc.heartbeats.items()
+                   if typ == MAV_TYPE_GCS or ap == MAV_AUTOPILOT_INVALID}
+            pool = Counter({src: n for src, n in sc.per_src.items() if src[0] not in gcs})
+            if not pool:
+                pool = Counter(sc.per_src)
+            system = pool.most_common(1)[0][0][0]
+            cands = []
+            warnings.append(f"no autopilot HEARTBEAT in the log: using system {system}, "
+                            "the one with most messages")
+        comps = Counter({c: n for (s, c), n in sc.per_src.items() if s == system})
+    if component is not None:
+        if component not in comps:
+            raise InputError(f"no messages from MAVLink component {system}:{component} "
+                             f"(components: {', '.join(map(str, sorted(comps)))})", path=path)
+        return system, component
+    if cands:
+        return max(cands, key=lambda src: sc.per_src[src])
+    return system, comps.most_common(1)[0][0]
+
+
+def _pick(sc: _Scan, src: tuple[int, int], mtype: str, strict: bool) -> tuple[list, str]:
+    """Rows of ``mtype`` from ``src`` (or the system's other busiest component)."""
+    rows = sc.data.get(src, {}).get(mtype, [])
+    if rows or strict:
+        return rows, f"{src[0]}:{src[1]}"
+    best: tuple[list, str] = ([], "")
+    for (s, c), per in sc.data.items():
+        if s == src[0] and len(per.get(mtype, [])) > len(best[0]):
+            best = (per[mtype], f"{s}:{c}")
+    return best
+
+
+class _BootClock:
+    """Maps one system's ``time_boot_ms`` / ``time_usec`` onto one continuous clock [s].
+
+    Boot segments (reboots, wraps) are found in the (receive, boot) sequence; segment ``k``
+    is shifted by the step of ``median(receive - boot)`` over the 20 messages either side of
+    the break, so that all segments share the first segment's boot clock.
+    """
+
+    def __init__(self, seq: list[tuple[float, int]], warnings: list[str]) -> None:
+        rx = np.array([r for r, _ in seq], dtype=np.float64)
+        boot = np.array([b for _, b in seq], dtype=np.float64) * 1e-3
+        self.starts_rx: list[float] = []
+        self.shift_s: list[float] = [0.0]
+        self.rx, self.boot = rx, boot
+        if boot.size == 0:
+            return
+        breaks = [0]
+        top = boot[0]
+        for i in range(1, boot.size):
+            if (boot[i] < top - _REBOOT_JUMP_S and
+                    (i + 1 >= boot.size or boot[i + 1] < top - _REBOOT_JUMP_S)):
+                breaks.append(i)
+                top = boot[i]
+            else:
+                top = max(top, boot[i])
+        breaks.append(boot.size)
+        d_all = rx - boot
+        shift = 0.0
+        for k in range(1, len(breaks) - 1):
+            before = d_all[max(breaks[k - 1], breaks[k] - _JOIN_N):breaks[k]]
+            after = d_all[breaks[k]:min(breaks[k + 1], breaks[k] + _JOIN_N)]
+            before, after = before[np.isfinite(before)], after[np.isfinite(after)]
+            if before.size and after.size:
+                shift += float(np.median(after) - np.median(before))
+            self.shift_s.append(shift)
+        self.starts_rx = [float(rx[a]) for a in breaks[1:-1]]
+        self.aligned = boot.copy()
+        for k, (a, b) in enumerate(zip(breaks[:-1], breaks[1:], strict=True)):
+            self.aligned[a:b] += self.shift_s[k]
+        for k in range(1, len(self.starts_rx) + 1):
+            prev_top = float(np.max(boot[breaks[k - 1]:breaks[k]]))
+            kind = ("time_boot_ms wrapped (uint32 ms)" if prev_top > 4294967.296 - 60.0
+                    else "vehicle clock went backwards (reboot?)")
+            warnings.append(
+                f"{kind} at boot time {prev_top:.3f} s -> {boot[breaks[k]]:.3f} s; the boot "
+                f"segments are joined on the receive clock (shift {self.shift_s[k]:.3f} s)")
+
+    def align(self, rx: np.ndarray, boot_s: np.ndarray) -> np.ndarray:
+        """Boot times [s] of samples received at ``rx`` [s] onto the continuous clock."""
+        if not self.starts_rx:
+            return boot_s + self.shift_s[0]
+        seg = np.searchsorted(np.asarray(self.starts_rx), rx, side="right")
+        return boot_s + np.asarray(self.shift_s)[seg]
+
+    def latency(self) -> dict[str, float]:
+        """Receive-minus-boot statistics: link latency above the fastest message [s]."""
+        if self.boot.size < 2:
+            return {}
+        d = self.rx - self.aligned
+        ok = np.isfinite(d)
+        if ok.sum() < 2:
+            return {}
+        rx, d = self.rx[ok], d[ok]
+        nbin = int(min(20, max(1, rx.size // 10)))
+        edges = np.linspace(rx.min(), rx.max(), nbin + 1)
+        idx = np.clip(np.searchsorted(edges, rx, side="right") - 1, 0, nbin - 1)
+        px, py = [], []
+        for k in range(nbin):
+            m = np.flatnonzero(idx == k)
+            if m.size:
+                j = m[np.argmin(d[m])]
+                px.append(rx[j])
+                py.append(d[j])
+        if len(px) >= 2 and np.ptp(px) > 0:
+            slope, icpt = np.polyfit(np.asarray(px) - px[0], py, 1)
+        else:
+            slope, icpt = 0.0, float(np.min(d))
+        env = icpt + slope * (rx - (px[0] if px else 0.0))
+        lat = np.maximum(d - env, 0.0)
+        return {"link_latency_s": float(np.median(lat)),
+                "link_latency_p95_s": float(np.percentile(lat, 95)),
+                "receive_minus_boot_s": float(np.median(d)),
+                "receive_clock_drift_ppm": float(slope * 1e6)}
+
+
+def _valid_rx(rx: np.ndarray) -> np.ndarray:
+    """Mask of plausible receive stamps (within 3 days of the median)."""
+    ok = np.isfinite(rx)
+    if ok.any():
+        ok &= np.abs(rx - np.median(rx[ok])) <= _RX_VALID_SPAN_S
+    return ok
+
+
+def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
+    sc = _scan_tlog(path)
+    warnings: list[str] = []
+    if sc.n_messages == 0:
+        what = f"{sc.bad} bad chunks, " if sc.bad else ""
+        extra = f"; reader stopped: {sc.error}" if sc.error else ""
+        raise LogFormatError(f"no valid MAVLink message found ({what}file size "
+                             f"{path.stat().st_size} B){extra}", path=path)
+    if sc.bad:
+        top = ", ".join(f"{r} ×{n}" for r, n in sc.bad_reasons.most_common(2))
+        warnings.append(f"{sc.bad} bad chunks skipped (bad CRC, garbage bytes or a partial "
+                        f"packet: {top})")
+    if sc.error:
+        warnings.append(f"reading stopped early ({sc.error}); data up to there imported")
+
+    src = _choose_source(sc, path, system, component, warnings)
+    strict = component is not None
+    clock = _BootClock(sc.boot.get(src[0], []), warnings)
+
+    ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
+    autopilot = ap_rows[0][1] if ap_rows else None
+    boot_epoch_s = None
+    st = sc.system_time.get(src[0], [])
+    st = [(u, b) for u, b in st if u > _UNIX_EPOCH_US]
+    if st:
+        boot_epoch_s = float(np.median([u * 1e-6 - b * 1e-3 for u, b in st]))
+
+    raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = {}
+
+    def times(rows: list, mtype: str, field_name: str) -> np.ndarray:
+        rx = np.array([r for r, _ in rows], dtype=np.float64)
+        v = np.array([f[0] for _, f in rows], dtype=np.float64)
+        if field_name == "time_boot_ms":
+            return clock.align(rx, v * 1e-3)
+        t = v * 1e-6
+        if np.nanmedian(v) > _UNIX_EPOCH_US:
+            if boot_epoch_s is not None:
+                warnings.append(f"{mtype}.time_usec is Unix time: converted to boot time "
+                                "with SYSTEM_TIME")
+                t = t - boot_epoch_s
+            else:
+                warnings.append(f"{mtype}.time_usec is Unix time and there is no SYSTEM_TIME: "
+                                "its samples are placed on the boot clock by the receive "
+                                "offset")
+                ok = _valid_rx(rx)
+                t = t - float(np.median(t[ok] - rx[ok])) - float(np.median(clock.rx - clock.boot)
+                                                                 if clock.boot.size else 0.0)
+        return clock.align(rx, t)
+
+    def put(name: str, t: np.ndarray, v: np.ndarray, source: str, units: str) -> None:
+        raw[name] = (t, v, source, units)
+
+    # --- IMU
+    imu_done = False
+    rows, who = _pick(sc, src, "HIGHRES_IMU", strict)
+    if rows:
+        ids = np.array([f[8] or 0 for _, f in rows])
+        keep = ids == ids.min()
+        rows = [r for r, k in zip(rows, keep, strict=True) if k]
+        fu = np.array([int(f[7] or 0) for _, f in rows])
+        f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+        t = times(rows, "HIGHRES_IMU", "time_usec")
+        if np.all(fu == 0):
+            acc_ok = gyr_ok = np.ones(len(rows), dtype=bool)
+        else:
+            acc_ok, gyr_ok = (fu & 0b111) == 0b111, (fu & 0b111000) == 0b111000
+        put("accel", t[acc_ok], f[acc_ok, :3], f"HIGHRES_IMU[{ids.min()}].xacc..zacc", "m/s^2")
+        put("gyro", t[gyr_ok], f[gyr_ok, 3:], f"HIGHRES_IMU[{ids.min()}].xgyro..zgyro", "rad/s")
+        imu_done = True
+    for mtype in ("SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3"):
+        if imu_done:
+            break
+        rows, who = _pick(sc, src, mtype, strict)
+        if rows:
+            f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+            t = times(rows, mtype, "time_boot_ms")
+            put("accel", t, f[:, :3] * _MG_TO_MPS2, f"{mtype}.xacc..zacc (mG)", "m/s^2")
+            put("gyro", t, f[:, 3:] * 1e-3, f"{mtype}.xgyro..zgyro (mrad/s)", "rad/s")
+            imu_done = True
+    if not imu_done:
+        rows, who = _pick(sc, src, "RAW_IMU", strict)
+        if rows and autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+            ids = np.array([f[7] or 0 for _, f in rows])
+            rows = [r for r, k in zip(rows, ids == ids.min(), strict=True) if k]
+            f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+            t = times(rows, "RAW_IMU", "time_usec")
+            put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
+            put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
+            warnings.append("accel/gyro from RAW_IMU, assuming ArduPilot's scaling (mG, mrad/s); "
+                            "no HIGHRES_IMU or SCALED_IMU in the log")
+        elif rows:
+            warnings.append("RAW_IMU skipped: raw sensor counts of a non-ArduPilot autopilot "
+                            "have no known scale; no accel/gyro channel")
+
+    # --- attitude
+    rows, who = _pick(sc, src, "ATTITUDE_QUATERNION", strict)
+    if rows:
+        q = np.array([f[1:5] for _, f in rows], dtype=np.float64)
+        put("attitude", times(rows, "ATTITUDE_QUATERNION", "time_boot_ms"), q,
+            "ATTITUDE_QUATERNION.q1..q4", "1")
+    else:
+        rows, who = _pick(sc, src, "ATTITUDE", strict)
+        if rows:
+            e = np.array([f[1:4] for _, f in rows], dtype=np.float64)
+            put("attitude", times(rows, "ATTITUDE", "time_boot_ms"), euler_to_quat(e),
+                "ATTITUDE.roll,pitch,yaw (ZYX Euler -> quaternion)", "1")
+
+    rows, who = _pick(sc, src, "ATTITUDE_TARGET", strict)
+    if rows:
+        t = times(rows, "ATTITUDE_TARGET", "time_boot_ms")
+        mask = np.array([int(f[1]) for _, f in rows])
+        q = np.array([list(f[2]) for _, f in rows], dtype=np.float64)
+        thr = np.array([f[3] for _, f in rows], dtype=np.float64)
+        a_ok = (mask & _AT_ATTITUDE_IGNORE) == 0
+        t_ok = (mask & _AT_THRUST_IGNORE) == 0
+        if a_ok.any():
+            put("attitude_sp", t[a_ok], q[a_ok], "ATTITUDE_TARGET.q", "1")
+        if t_ok.any():
+            put("thrust_sp", t[t_ok], thr[t_ok], "ATTITUDE_TARGET.thrust", "normalized")
+
+    rows, who = _pick(sc, src, "LOCAL_POSITION_NED", strict)
+    if rows:
+        t = times(rows, "LOCAL_POSITION_NED", "time_boot_ms")
+        f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+        put("position", t, f[:, :3], "LOCAL_POSITION_NED.x,y,z", "m")
+        put("velocity", t, f[:, 3:], "LOCAL_POSITION_NED.vx,vy,vz", "m/s")
+
+    rows, who = _pick(sc, src, "POSITION_TARGET_LOCAL_NED", strict)
+    if rows:
+        t = times(rows, "POSITION_TARGET_LOCAL_NED", "time_boot_ms")
+        frame = np.array([int(f[1]) for _, f in rows])
+        mask = np.array([int(f[2]) for _, f in rows])
+        f = np.array([f[3:12] for _, f in rows], dtype=np.float64)
+        ned = frame == MAV_FRAME_LOCAL_NED
+        if (~ned).any():
+            warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
+                            f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped")
+        for name, bits, cols, unit, extra in (
+                ("position_sp", _PT_POS_IGNORE, slice(0, 3), "m", 0),
+                ("velocity_sp", _PT_VEL_IGNORE, slice(3, 6), "m/s", 0),
+                ("accel_sp", _PT_ACC_IGNORE, slice(6, 9), "m/s^2", _PT_FORCE_SET)):
+            ok = ned & ((mask & (bits | extra)) == 0)
+            partial = ned & ((mask & bits) != 0) & ((mask & bits) != bits)
+            if partial.any():
+                warnings.append(f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
+                                "samples with only some axes set were skipped")
+            if ok.any():
+                lab = {"position_sp": "x,y,z", "velocity_sp": "vx,vy,vz",
+                       "accel_sp": "afx,afy,afz"}[name]
+                put(name, t[ok], f[ok, cols], f"POSITION_TARGET_LOCAL_NED.{lab}", unit)
+
+    rows, who = _pick(sc, src, "DEBUG_VECT", strict)
+    for vec_name, ch in _DEBUG_VECT_CHANNELS.items():
+        sel = [r for r in rows if str(r[1][1]).rstrip("\x00") == vec_name]
+        if sel:
+            put(ch, times(sel, "DEBUG_VECT", "time_usec"),
+                np.array([f[2:5] for _, f in sel], dtype=np.float64),
+                f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
+
+    # --- time origin: earliest boot time of the system
+    t_all = [v[0] for v in raw.values() if v[0].size]
+    if clock.boot.size:
+        t_all.append(clock.aligned)
+    t0 = float(min(np.nanmin(t) for t in t_all)) if t_all else 0.0
+
+    channels: dict[str, Channel] = {}
+    for name, (t, v, source, units) in raw.items():
+        if v.ndim == 2 and v.shape[1] == 4:
+            v, dropped = _normalise_quaternions(v)
+            if dropped:
+                warnings.append(f"{name}: {dropped} zero quaternions dropped")
+            t = t[np.isfinite(v[:, 0])] if dropped else t
+            v = v[np.isfinite(v[:, 0])] if dropped else v
+        ts, vs = clean_time_base(name, t - t0, v, warnings)
+        find_gaps(name, ts, warnings)
+        channels[name] = Channel(name, ts, vs, source=source, units=units)
+
+    # --- topics, params, info
+    topics = {}
+    all_rx = []
+    for mtype, per in sc.counts.items():
+        rx = np.asarray(sc.rx[mtype], dtype=np.float64)
+        all_rx.append(rx)
+        topics[mtype] = TopicInfo(count=int(sum(per.values())), rate_hz=0.0,
+                                  instances=dict(sorted(per.items())))
+    rx_all = np.concatenate(all_rx) if all_rx else np.zeros(0)
+    ok_all = _valid_rx(rx_all)
+    lo, hi = (float(rx_all[ok_all].min()), float(rx_all[ok_all].max())) if ok_all.any() \
+        else (0.0, 0.0)
+    n_bad_rx = int((~ok_all).sum())
+    if n_bad_rx:
+        warnings.append(f"{n_bad_rx} receive timestamps implausible (over 3 days from the "
+                        "median) and ignored for rates and duration")
+    for mtype in topics:
+        rx = np.asarray(sc.rx[mtype], dtype=np.float64)
+        rx = rx[(rx >= lo) & (rx <= hi)]
+        topics[mtype] = TopicInfo(topics[mtype].count, topic_rate_hz(rx), topics[mtype].instances)
+
+    params: dict[str, float] = {}
+    prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
+    for _, (pid, val) in prow:
+        params[str(pid).rstrip("\x00")] = float(val)
+
+    start = None
+    info: dict[str, Any] = {
+        "system": src[0], "component": src[1],
+        "systems": {f"{s}:{c}": {"type": typ, "autopilot": ap}
+                    for (s, c), (typ, ap) in sorted(sc.heartbeats.items())},
+        "bad_chunks": sc.bad,
+        "time_origin": "earliest boot time of the chosen system (vehicle clock)",
+    }
+    if ap_rows:
+        info["mav_type"], info["autopilot"] = ap_rows[0]
+    if sc.first_rx is not None and math.isfinite(sc.first_rx) and ok_all.any():
+        first = float(rx_all[ok_all][0])
+        info["receive_time_start_s"] = first
+        if first > 1e9:  # after 2001-09: a wall-clock stamp
+            start = datetime.fromtimestamp(first, tz=timezone.utc)
+            info["start_time_utc"] = start.isoformat()
+        else:
+            warnings.append(f"receive stamps are not wall-clock times (first {first:.3f} s "
+                            "since the epoch): no start_time_utc")
+    info.update(clock.latency())
+    if boot_epoch_s is not None:
+        info["vehicle_boot_time_utc"] = datetime.fromtimestamp(
+            boot_epoch_s, tz=timezone.utc).isoformat()
+
+    return Flight(path=path, format="tlog", channels=channels, topics=topics, params=params,
+                  info=info, start_time_utc=start, duration_s=hi - lo, warnings=warnings)
+
+
+def _normalise_quaternions(q: np.ndarray) -> tuple[np.ndarray, int]:
+    n = np.linalg.norm(q, axis=1)
+    bad = ~(n > 1e-6)
+    out = q / np.where(bad, 1.0, n)[:, None]
+    out[bad] = np.nan
+    return out, int(bad.sum())
+
+
+# ---------------------------------------------------------------------- DataFlash
+
+
+def _read_dataflash(path: Path) -> Flight:
+    conn = _open(path)
+    warnings: list[str] = []
+    counts: dict[str, Counter] = defaultdict(Counter)
+    tus: dict[str, list[float]] = defaultdict(list)
+    rows: dict[str, list] = defaultdict(list)
+    params: dict[str, float] = {}
+    info: dict[str, Any] = {}
+    first_wall: tuple[float, float] | None = None
+    error = None
+    keep = {
+        "IMU": ("I", "AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ"),
+        "ATT": ("Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"),
+        "CTUN": ("ThI", "ThO", "ThH"),
+        "XKF1": ("C", "PN", "PE", "PD", "VN", "VE", "VD"),
+        "NKF1": ("C", "PN", "PE", "PD", "VN", "VE", "VD"),
+    }
+    n = 0
+    try:
+        while True:
+            try:
+                msg = conn.recv_msg()
+            except Exception as exc:
+                error = f"{type(exc).__name__}: {exc}"
+                break
+            if msg is None:
+                break
+            mtype = msg.get_type()
+            n += 1
+            fmt = getattr(msg, "fmt", None)
+            inst_field = getattr(fmt, "instance_field", None)
+            inst = str(getattr(msg, inst_field, 0)) if inst_field else "0"
+            counts[mtype][inst] += 1
+            t_us = getattr(msg, "TimeUS", None)
+            if t_us is not None:
+                tus[mtype].append(float(t_us))
+                wall = float(getattr(msg, "_timestamp", math.nan))
+                if first_wall is None and math.isfinite(wall):
+                    first_wall = (wall, float(t_us))
+            if mtype == "PARM":
+                params[str(msg.Name)] = float(msg.Value)
+            elif mtype == "MSG" and "ver_sw" not in info and "Ardu" in str(msg.Message):
+                info["ver_sw"] = str(msg.Message)
+            elif mtype in keep and t_us is not None:
+                rows[mtype].append((float(t_us),
+                                    tuple(getattr(msg, f, 0) for f in keep[mtype])))
+    finally:
+        with contextlib.suppress(Exception):
+            conn.close()
+    if n == 0:
+        extra = f" ({error})" if error else ""
+        raise LogFormatError(f"no DataFlash message found{extra}", path=path)
+    if error:
+        warnings.append(f"reading stopped early ({error}); data up to there imported")
+
+    all_t = np.concatenate([np.asarray(v) for v in tus.values()]) if tus else np.zeros(0)
+    t0_us = float(all_t.min()) if all_t.size else 0.0
+    raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = {}
+
+    def arr(mtype: str) -> tuple[np.ndarray, np.ndarray]:
+        r = rows.get(mtype, [])
+        t = (np.array([a for a, _ in r], dtype=np.float64) - t0_us) * 1e-6
+        v = np.array([b for _, b in r], dtype=np.float64).reshape(len(r), -1)
+        return t, v
+
+    if rows.get("IMU"):
+        t, v = arr("IMU")
+        sel = v[:, 0] == v[:, 0].min()
+        raw["accel"] = (t[sel], v[sel, 1:4], f"IMU[{int(v[:, 0].min())}].AccX..AccZ", "m/s^2")
+        raw["gyro"] = (t[sel], v[sel, 4:7], f"IMU[{int(v[:, 0].min())}].GyrX..GyrZ", "rad/s")
+    if rows.get("ATT"):
+        t, v = arr("ATT")
+        raw["attitude"] = (t, euler_to_quat(np.radians(v[:, 0:3])),
+                           "ATT.Roll,Pitch,Yaw (deg, ZYX -> quaternion)", "1")
+        raw["attitude_sp"] = (t, euler_to_quat(np.radians(v[:, 3:6])),
+                              "ATT.DesRoll,DesPitch,DesYaw (deg, ZYX -> quaternion)", "1")
+    if rows.get("CTUN"):
+        t, v = arr("CTUN")
+        raw["thrust_sp"] = (t, v[:, 0], "CTUN.ThI", "normalized")
+        raw["thrust_cmd"] = (t, v[:, 1], "CTUN.ThO", "normalized")
+        raw["hover_thrust"] = (t, v[:, 2], "CTUN.ThH", "normalized")
+    for ek in ("XKF1", "NKF1"):
+        if rows.get(ek):
+            t, v = arr(ek)
+            sel = v[:, 0] == 0
+            raw["position"] = (t[sel], v[sel, 1:4], f"{ek}[0].PN,PE,PD", "m")
+            raw["velocity"] = (t[sel], v[sel, 4:7], f"{ek}[0].VN,VE,VD", "m/s")
+            break
+
+    channels: dict[str, Channel] = {}
+    for name, (t, v, source, units) in raw.items():
+        ts, vs = clean_time_base(name, t, v, warnings)
+        find_gaps(name, ts, warnings)
+        channels[name] = Channel(name, ts, vs, source=source, units=units)
+
+    topics = {}
+    for mtype, per in counts.items():
+        t = np.asarray(tus.get(mtype, []), dtype=np.float64) * 1e-6
+        topics[mtype] = TopicInfo(int(sum(per.values())), topic_rate_hz(t),
+                                  dict(sorted(per.items())))
+    start = None
+    if first_wall is not None and first_wall[0] > 1e9:
+        start = datetime.fromtimestamp(first_wall[0] - (first_wall[1] - t0_us) * 1e-6,
+                                       tz=timezone.utc)
+        info["start_time_utc"] = start.isoformat()
+    info["time_origin"] = "earliest TimeUS in the log (vehicle clock)"
+    duration = float((all_t.max() - all_t.min()) * 1e-6) if all_t.size else 0.0
+    return Flight(path=path, format="bin", channels=channels, topics=topics, params=params,
+                  info=info, start_time_utc=start, duration_s=duration, warnings=warnings)
