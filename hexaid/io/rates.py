@@ -55,7 +55,7 @@ def rate_warnings(flight: Flight, min_rate_hz: float = MIN_RATE_HZ,
     ----------
     flight : Flight
     min_rate_hz : float [Hz]
-        Slowest acceptable median sample rate.
+        Slowest acceptable median sample rate (0.1 % below it still passes).
     channels : iterable of str
         Channels to check (those absent from the flight are skipped).
 
@@ -67,7 +67,7 @@ def rate_warnings(flight: Flight, min_rate_hz: float = MIN_RATE_HZ,
     """
     slow = [(n, flight.channels[n].rate_hz) for n in channels
             if n in flight.channels and len(flight.channels[n]) >= 2
-            and flight.channels[n].rate_hz < min_rate_hz]
+            and flight.channels[n].rate_hz < min_rate_hz * (1 - 1e-3)]  # 100 Hz +- jitter ok
     if not slow:
         return []
     names = ", ".join(f"{n} {r:.1f} Hz" for n, r in slow)

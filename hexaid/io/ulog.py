@@ -539,8 +539,10 @@ def _start_time_utc(ulog, start_us: int) -> datetime | None:
             if not ok.any():
                 continue
             rel_us = _times(d, start_us, True)[ok] / _US
-            start = np.median(utc[ok] - rel_us)
-            return datetime.fromtimestamp(float(start) * _US, tz=timezone.utc)
+            start_s = float(np.median(utc[ok] - rel_us)) * _US
+            if not 978_307_200.0 < start_s < 4_102_444_800.0:  # 2001 .. 2100
+                continue
+            return datetime.fromtimestamp(start_s, tz=timezone.utc)
     return None
 
 
