@@ -383,6 +383,15 @@ def test_ros2_msgdef_types():
 # ----------------------------------------------------------------------------- dispatcher
 
 
+@pytest.mark.parametrize("fmt", list(LOG_EXTENSIONS))
+def test_writers_reject_decreasing_timestamps(tmp_path, fmt):
+    fields = empty_topic("dob_status", 3)
+    fields["timestamp"][:] = [1000, 3000, 2000]
+    with pytest.raises(InputError, match="'dob_status': timestamp decreases at message 2"):
+        write_log(TopicLog({"dob_status": fields}), tmp_path / f"x{LOG_EXTENSIONS[fmt]}", fmt)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_write_log_dispatches(tmp_path, log):
     small = TopicLog({t: log.topics[t] for t in ("sensor_combined", "dob_status")},
                      params=PARAMS, info=INFO)

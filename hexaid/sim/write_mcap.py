@@ -24,6 +24,7 @@ from mcap_ros2.writer import Writer as Ros2Writer
 from hexaid.errors import InputError
 from hexaid.io.atomic import atomic_write_bytes
 from hexaid.sim.px4_topics import ROS2_TYPES, TOPICS, TopicLog
+from hexaid.sim.write_ulog import _check_timestamps
 
 __all__ = ["ROS2_FIELD_TYPES", "MCAP_TOPIC_PREFIX", "ros2_msgdef", "mcap_bytes", "write_mcap"]
 
@@ -86,6 +87,7 @@ def _rows(topic: str, schema: list[tuple[str, str, int]],
             raise InputError(f"topic {topic!r}: field {name!r} has shape {value.shape}, "
                              f"expected {want}")
         columns[name] = value.astype(_NP_TYPES[typ]).tolist()
+    _check_timestamps(topic, fields["timestamp"])
     names = list(columns)
     return [dict(zip(names, values, strict=True)) for values in zip(*columns.values(),
                                                                     strict=True)]

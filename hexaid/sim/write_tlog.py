@@ -46,6 +46,7 @@ from hexaid.dob.geometry import euler_to_quat
 from hexaid.errors import InputError
 from hexaid.io.atomic import atomic_write_bytes
 from hexaid.sim.px4_topics import TopicLog
+from hexaid.sim.write_ulog import _check_timestamps
 
 __all__ = ["TLOG_MAP", "PX4_MAIN_MODE_POSCTL", "tlog_bytes", "write_tlog"]
 
@@ -246,6 +247,11 @@ def tlog_bytes(topic_log: TopicLog, *, armed: bool = True) -> bytes:
     topics = topic_log.topics
     builders: list[_Builder] = []
     stamps: list[np.ndarray] = []
+
+    for topic, fields in topics.items():
+        if "timestamp" not in fields:
+            raise InputError(f"topic {topic!r}: field 'timestamp' is missing")
+        _check_timestamps(topic, fields["timestamp"])
 
     def add(build: _Builder, stamp_us: np.ndarray) -> None:
         builders.append(build)

@@ -91,6 +91,17 @@ def _format_payload(topic: str, schema: list[tuple[str, str, int]]) -> bytes:
     return f"{topic}:{''.join(parts)}".encode("ascii")
 
 
+def _check_timestamps(topic: str, timestamp: np.ndarray) -> None:
+    """Raise unless a topic's ``timestamp`` [µs] never decreases (records are time-sorted)."""
+    stamp = np.asarray(timestamp)
+    if stamp.ndim != 1:
+        raise InputError(f"topic {topic!r}: timestamp must be one-dimensional")
+    if len(stamp) > 1 and np.any(stamp[1:] < stamp[:-1]):
+        k = int(np.argmax(stamp[1:] < stamp[:-1])) + 1
+        raise InputError(f"topic {topic!r}: timestamp decreases at message {k} "
+                         f"({int(stamp[k - 1])} -> {int(stamp[k])} us)")
+
+
 def _records(topic: str, msg_id: int, schema: list[tuple[str, str, int]],
              fields: dict[str, np.ndarray]) -> np.ndarray:
     """All 'D' records of one topic as a structured array (header + fields, packed)."""
@@ -118,6 +129,7 @@ def _records(topic: str, msg_id: int, schema: list[tuple[str, str, int]],
             raise InputError(f"topic {topic!r}: field {name!r} has shape {value.shape}, "
                              f"expected {want}")
         rec[name] = value
+    _check_timestamps(topic, rec["timestamp"])
     return rec
 
 
