@@ -7,27 +7,31 @@ canonical channels of :mod:`hexaid.io.flight`.
 PX4 topics ``[<ns>]/fmu/out/<topic>[_v<N>]`` are NED/FRD already (field names of
 :mod:`hexaid.sim.px4_topics`):
 
-==============================================  =========================================
-topic.field                                     channel
-==============================================  =========================================
-``sensor_combined.accelerometer_m_s2``          ``accel`` (at ``timestamp +
-                                                accelerometer_timestamp_relative``)
-``sensor_combined.gyro_rad``                    ``gyro``
-``vehicle_attitude.q``                          ``attitude``
-``vehicle_attitude_setpoint.q_d``               ``attitude_sp``
-``vehicle_attitude_setpoint.thrust_body[2]``    ``thrust_sp = -thrust_body[2]`` (old
-                                                generation: ``thrust``)
-``vehicle_thrust_setpoint.xyz[2]``              ``thrust_cmd = -xyz[2]``
-``vehicle_local_position.x..vz``                ``position``, ``velocity``
-``vehicle_local_position_setpoint``             ``position_sp``, ``velocity_sp``, ``accel_sp``
-                                                (``acceleration``); else
-                                                ``trajectory_setpoint``
-``hover_thrust_estimate.hover_thrust``          ``hover_thrust``
-``dob_status.d_hat`` / ``.accel_sp_dob``        ``dob_d_hat`` / ``accel_sp_dob``
-==============================================  =========================================
+=====================================================  ===================================
+topic.field                                            channel
+=====================================================  ===================================
+``sensor_combined.accelerometer_m_s2``                 ``accel`` (at ``timestamp +
+                                                       accelerometer_timestamp_relative``)
+``sensor_combined.gyro_rad``                           ``gyro``
+``vehicle_attitude.q``                                 ``attitude``
+``vehicle_attitude_setpoint.q_d``                      ``attitude_sp``
+``vehicle_attitude_setpoint.thrust_body[2]``           ``thrust_sp = -thrust_body[2]``
+                                                       (old generation: ``thrust``)
+``vehicle_thrust_setpoint.xyz[2]``                     ``thrust_cmd = -xyz[2]``
+``vehicle_local_position.x..vz``                       ``position``, ``velocity``
+``vehicle_local_position_setpoint.acceleration``       ``accel_sp`` (else
+                                                       ``trajectory_setpoint.acceleration``,
+                                                       else ``dob_status.accel_sp``)
+``trajectory_setpoint.position`` / ``.velocity``       ``position_sp`` / ``velocity_sp`` (else
+                                                       ``vehicle_local_position_setpoint``)
+``hover_thrust_estimate.hover_thrust``                 ``hover_thrust``
+``dob_status.d_hat`` / ``.accel_sp_dob``               ``dob_d_hat`` / ``accel_sp_dob``
+=====================================================  ===================================
 
-Their times are the messages' ``timestamp_sample`` (when present and non-zero) or
-``timestamp`` [µs since boot], not the MCAP log time.
+Their times are the messages' own clocks [µs since boot], not the MCAP log time, as in
+:mod:`hexaid.io.ulog`: measurements and estimates use ``timestamp_sample`` where the topic
+has it (rows where it is 0 keep ``timestamp``); setpoints and commands use ``timestamp``.
+A channel's first source with finite samples wins.
 
 Standard and MAVROS messages are ROS ENU / FLU and converted on the way in (a warning
 states each conversion): ``sensor_msgs/msg/Imu`` (``accel``, ``gyro``: FLU -> FRD
@@ -427,7 +431,8 @@ def _h_attitude_setpoint(topic, msgs, log_s, cands, conv) -> None:
 
 
 def _h_thrust_setpoint(topic, msgs, log_s, cands, conv) -> None:
-    _add(cands, "thrust_cmd", (0,), _px4_time(msgs), "px4", -_vec(msgs, "xyz", 3)[:, 2],
+    _add(cands, "thrust_cmd", (0,), _px4_time(msgs, with_sample=False), "px4",
+         -_vec(msgs, "xyz", 3)[:, 2],
          f"{topic}.xyz[2] (negated: positive up)", "normalized", log_s)
 
 
@@ -443,17 +448,17 @@ def _h_local_position_setpoint(topic, msgs, log_s, cands, conv) -> None:
     t = _px4_time(msgs)
     pos = np.stack([_scalar(msgs, a) for a in ("x", "y", "z")], axis=1)
     vel = np.stack([_scalar(msgs, a) for a in ("vx", "vy", "vz")], axis=1)
-    _add(cands, "position_sp", (0,), t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
-    _add(cands, "velocity_sp", (0,), t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
+    _add(cands, "position_sp", (1,), t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
+    _add(cands, "velocity_sp", (1,), t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
     _add(cands, "accel_sp", (0,), t, "px4", _vec(msgs, "acceleration", 3),
          f"{topic}.acceleration", "m/s^2", log_s)
 
 
 def _h_trajectory_setpoint(topic, msgs, log_s, cands, conv) -> None:
     t = _px4_time(msgs)
-    _add(cands, "position_sp", (1,), t, "px4", _vec(msgs, "position", 3), f"{topic}.position",
+    _add(cands, "position_sp", (0,), t, "px4", _vec(msgs, "position", 3), f"{topic}.position",
          "m", log_s)
-    _add(cands, "velocity_sp", (1,), t, "px4", _vec(msgs, "velocity", 3), f"{topic}.velocity",
+    _add(cands, "velocity_sp", (0,), t, "px4", _vec(msgs, "velocity", 3), f"{topic}.velocity",
          "m/s", log_s)
     _add(cands, "accel_sp", (1,), t, "px4", _vec(msgs, "acceleration", 3),
          f"{topic}.acceleration", "m/s^2", log_s)
