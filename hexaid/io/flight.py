@@ -358,7 +358,8 @@ def find_gaps(name: str, t_s: np.ndarray, warnings: list[str], factor: float = 5
     gaps = dt > factor * med
     if gaps.any():
         worst = float(dt[gaps].max())
+        at = float(t_s[:-1][gaps][np.argmax(dt[gaps])])
         warnings.append(
             f"{name}: {int(gaps.sum())} dropouts (gaps over {factor:g}x the median "
-            f"{med * 1e3:.1f} ms; longest {worst:.3f} s at t={float(t_s[:-1][gaps][np.argmax(dt[gaps])]):.2f} s)"
+            f"{med * 1e3:.1f} ms; longest {worst:.3f} s at t={at:.2f} s)"
         )

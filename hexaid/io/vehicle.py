@@ -203,7 +203,8 @@ class Vehicle:
             if self.tether_anchor_ned_m is not None:
                 out.append(f"anchor_ned_m = [{', '.join(repr(float(x)) for x in self.tether_anchor_ned_m)}]")
             if self.tether_direction_ned is not None:
-                out.append(f"direction_ned = [{', '.join(repr(float(x)) for x in self.tether_direction_ned)}]")
+                d = ", ".join(repr(float(x)) for x in self.tether_direction_ned)
+                out.append(f"direction_ned = [{d}]")
             out.append("")
         return "\n".join(out)
 

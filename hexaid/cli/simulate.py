@@ -1,0 +1,49 @@
+"""``hexaid simulate SCENARIO --format ulog|tlog|mcap --out DIR``: a closed-loop flight with
+known truth (``truth.json``) beside the log, its vehicle file and its load-cell CSV."""
+
+from __future__ import annotations
+
+__all__ = ["register"]
+
+SCENARIO_NAMES = ("ident", "tether", "circle")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate the paper's closed loop and write a flight folder",
+                       description=__doc__)
+    p.add_argument("scenario", choices=SCENARIO_NAMES)
+    p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap"), default="ulog")
+    p.add_argument("--out", required=True, metavar="DIR", help="flight folder to write")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help="flight duration [s] (default: the scenario's)")
+    p.add_argument("--dob", choices=("on", "off"), default=None,
+                   help="online DOB fed back or not (default: the scenario's)")
+    p.add_argument("--clock-offset", type=float, default=None, metavar="S",
+                   help="tether: load-cell clock offset [s]")
+    p.add_argument("--drift-ppm", type=float, default=None, help="tether: load-cell clock drift")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from hexaid.errors import InputError
+    from hexaid.sim.folder import simulate_folder
+
+    if args.duration is not None and not args.duration > 1.0:
+        raise InputError(f"--duration {args.duration} must be more than 1 s")
+    kwargs = {}
+    if args.dob is not None:
+        if args.scenario == "ident":
+            raise InputError("--dob applies to the tether and circle scenarios")
+        kwargs["dob_enabled"] = args.dob == "on"
+    if args.scenario == "tether":
+        if args.clock_offset is not None:
+            kwargs["clock_offset_s"] = args.clock_offset
+        if args.drift_ppm is not None:
+            kwargs["drift_ppm"] = args.drift_ppm
+    elif args.clock_offset is not None or args.drift_ppm is not None:
+        raise InputError("--clock-offset/--drift-ppm apply to the tether scenario")
+    out = simulate_folder(args.scenario, args.fmt, args.out, seed=args.seed,
+                          duration_s=args.duration, **kwargs)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,129 @@
+"""Causal discrete-time filters of the DOB, as the vehicle runs them online.
+
+``Q Λ_n⁻¹`` (proper) is discretised with Tustin's method, ``Q`` on the command path with
+an exact zero-order hold (strictly proper, so the online loop has no algebraic loop:
+the command of step k enters the ``Q r_d`` filter after d̂_k is computed).  Filters start
+in the steady state of their first input (no start-up transient from zero state).
+
+The offline replay (:mod:`hexaid.dob.replay`) offers this causal form as
+``discretisation="online"`` to reproduce a logged online d̂ sample for sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import control
+import numpy as np
+from scipy import signal
+
+from hexaid.dob.models import check_q_lambda_proper, nominal_attitude, nominal_thrust, qfilter
+
+__all__ = ["DiscreteFilter", "discretise", "OnlineDob", "nominal_models"]
+
+
+@dataclass
+class DiscreteFilter:
+    """A SISO discrete state-space filter ``x+ = A x + B u``, ``y = C x + D u``."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: float
+    x: np.ndarray
+
+    def reset_steady(self, u0: float) -> None:
+        """Set the state to the steady state for a constant input ``u0``."""
+        n = self.A.shape[0]
+        if n == 0:
+            return
+        self.x = np.linalg.solve(np.eye(n) - self.A, self.B * u0)
+
+    def output(self, u: float = 0.0) -> float:
+        """``C x + D u`` without advancing the state."""
+        return float(self.C @ self.x) + self.D * u
+
+    def step(self, u: float) -> float:
+        """Output for input ``u``, then advance the state."""
+        y = float(self.C @ self.x) + self.D * u
+        self.x = self.A @ self.x + self.B * u
+        return y
+
+
+def discretise(sys: control.TransferFunction, fs_hz: float, method: str) -> DiscreteFilter:
+    """Discretise a proper SISO transfer function at ``fs_hz`` [Hz].
+
+    ``method`` is ``"bilinear"`` (Tustin) or ``"zoh"``; returns a :class:`DiscreteFilter`.
+    """
+    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+    A, B, C, D = signal.tf2ss(num, den)
+    Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), 1.0 / fs_hz, method=method)
+    return DiscreteFilter(Ad, Bd[:, 0].copy(), Cd[0].copy(), float(Dd[0, 0]),
+                          np.zeros(Ad.shape[0]))
+
+
+def nominal_models(roll_pid, pitch_pid, inertia, T_th_s, zeta, thrust_pid):
+    """``(Λ_n,roll, Λ_n,pitch, Λ_n,t)`` as transfer functions (eq. 14, 15)."""
+    return (nominal_attitude(roll_pid, inertia[0]), nominal_attitude(pitch_pid, inertia[1]),
+            nominal_thrust(T_th_s, zeta, thrust_pid))
+
+
+class OnlineDob:
+    """The online acceleration DOB of Fig. 4 in DESIGN.md's ``dob`` form.
+
+    ``r̂ = G⁻¹(q̂, Q u4_d)(R(q̂) f̂)``, ``d̂ = G(q̂, Q u4_d)(Q Λ_n⁻¹ r̂ - Q r_d)`` with the
+    sign-corrected small-angle G of :mod:`hexaid.dob.geometry`.
+    """
+
+    def __init__(self, f_inv: list[DiscreteFilter], f_cmd: list[DiscreteFilter], mass_kg: float):
+        self.f_inv = f_inv      # Q Λ_n⁻¹ per channel (roll, pitch, thrust)
+        self.f_cmd = f_cmd      # Q per channel
+        self.m = mass_kg
+
+    @classmethod
+    def create(cls, vehicle, tau_s: float, q_a, fs_hz: float, u4_hover_n: float) -> "OnlineDob":
+        """Build the filters for a :class:`hexaid.sim.core.SimVehicle` at trim."""
+        Q = qfilter(tau_s, q_a)
+        models = nominal_models(vehicle.roll, vehicle.pitch, vehicle.inertia_kg_m2,
+                                vehicle.T_th_s, vehicle.zeta, vehicle.thrust_pid)
+        f_inv, f_cmd = [], []
+        for name, lam, r0 in zip(("roll", "pitch", "thrust"), models, (0.0, 0.0, u4_hover_n)):
+            check_q_lambda_proper(Q, lam, name)
+            fi = discretise(control.minreal(Q / lam, verbose=False), fs_hz, "bilinear")
+            fc = discretise(Q, fs_hz, "zoh")
+            fi.reset_steady(r0)
+            fc.reset_steady(r0)
+            f_inv.append(fi)
+            f_cmd.append(fc)
+        return cls(f_inv, f_cmd, vehicle.mass_kg)
+
+    def estimate(self, q_meas, f_meas) -> tuple[float, float, float]:
+        """d̂ [m/s², NED] from the attitude estimate and IMU specific force of this step."""
+        w, x, y, z = q_meas
+        # R(q) f  (= a - g Z_e)
+        f0, f1, f2 = f_meas
+        a0 = (1 - 2 * (y * y + z * z)) * f0 + 2 * (x * y - w * z) * f1 + 2 * (x * z + w * y) * f2
+        a1 = 2 * (x * y + w * z) * f0 + (1 - 2 * (x * x + z * z)) * f1 + 2 * (y * z - w * x) * f2
+        a2 = 2 * (x * z - w * y) * f0 + 2 * (y * z + w * x) * f1 + (1 - 2 * (x * x + y * y)) * f2
+        phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        s = 2 * (w * y - z * x)
+        theta = math.asin(1.0 if s > 1 else (-1.0 if s < -1 else s))
+        psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        cmd = [f.output() for f in self.f_cmd]          # Q r_d (strictly proper: past r_d)
+        u = cmd[2]                                       # Q u4_d, G's thrust gain [N]
+        m = self.m
+        sp, cp = math.sin(psi), math.cos(psi)
+        k = m / u
+        cc = math.cos(phi) * math.cos(theta)
+        r_hat = (k * (-sp * a0 + cp * a1), k * (-cp * a0 - sp * a1), -m * a2 / cc)
+        y1 = [f.step(r) for f, r in zip(self.f_inv, r_hat)]
+        e0, e1, e2 = y1[0] - cmd[0], y1[1] - cmd[1], y1[2] - cmd[2]
+        g = u / m
+        return (g * (-sp * e0 - cp * e1), g * (cp * e0 - sp * e1), -cc * e2 / m)
+
+    def update_command(self, phi_d: float, theta_d: float, u4_d_n: float) -> None:
+        """Feed this step's command r_d into the ``Q r_d`` filters."""
+        for f, r in zip(self.f_cmd, (phi_d, theta_d, u4_d_n)):
+            f.step(r)

@@ -1,0 +1,521 @@
+"""The paper's closed loop (Fig. 4) with known truth.
+
+Structure, per control period (``control_rate_hz``, default 250 Hz, also the log rate of
+the fast topics):
+
+1. sensors: IMU specific force (body FRD, with bias and noise), gyro, attitude estimate
+   (true attitude rotated by a small noise), position and velocity (NED, noisy);
+2. outer position PID -> earth-frame acceleration command ``ẍ_d``;
+3. online DOB (eq. 10-11, DESIGN.md's ``dob`` form):
+   ``r̂ = G⁻¹(q̂, Q u4_d)(â - g Z_e)``, ``d̂ = G (Q Λ_n⁻¹ r̂ - Q r_d)``, discretised with
+   :mod:`hexaid.dob.discrete` (``Q Λ_n⁻¹`` by Tustin, ``Q r_d`` by ZOH so that the loop
+   has no algebraic loop); when enabled the command becomes ``ẍ_d - d̂``;
+4. exact nonlinear inversion of eq. 2 (:func:`hexaid.dob.geometry.attitude_thrust_from_accel`)
+   -> ``r_d = [φ_d, θ_d, u4_d]`` (+ optional excitation for identification);
+5. a transport delay ``T_d`` (own value for attitude and for thrust) between ``r_d`` and the
+   inner loops, which see ``r_d`` as a zero-order hold of the logged samples.
+
+Inner loops and physics run at ``physics_rate_hz`` (default 1 kHz, RK4): angle PID ->
+torque with inertia J (eq. 14 structure, derivative on the error), thrust PID through the
+second-order rotor lag ``T_th``, ``ζ`` (eq. 15 structure), the nonlinear rigid body of
+eq. 2 (full rotation, NED/FRD) with an external force on the translational dynamics.
+So the true gray box is exactly ``exp(-s T_d) Λ_n`` (eq. 17) for a ZOH input.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from hexaid.dob.geometry import G_MPS2, quat_to_euler
+from hexaid.io.vehicle import PID
+
+__all__ = ["SimVehicle", "SensorNoise", "SimConfig", "SimResult", "simulate", "Reference", "hover_reference"]
+
+
+@dataclass(frozen=True)
+class SimVehicle:
+    """True parameters of the simulated vehicle (the sample hexarotor by default).
+
+    Attributes
+    ----------
+    mass_kg : float [kg]
+    inertia_kg_m2 : tuple [kg m²]  (Jxx, Jyy, Jzz)
+    roll, pitch, yaw : PID
+        Angle PID -> torque gains [N m / rad, N m / (rad s), N m s / rad].
+    thrust_pid : PID
+        Thrust PID of eq. 15 (dimensionless: newtons of rotor command per newton of error).
+    T_th_s : float [s]
+        Rotor lag time constant of eq. 15.
+    zeta : float
+        Rotor lag damping of eq. 15.
+    thrust_scale_n : float [N]
+        Newtons per unit of normalised thrust setpoint (the gain K).
+    T_d_attitude_s, T_d_thrust_s : float [s]
+        Transport delays between the setpoint and the inner loops (multiples of the
+        physics step).
+    """
+
+    name: str = "sim-hexa"
+    mass_kg: float = 2.1
+    inertia_kg_m2: tuple[float, float, float] = (0.03, 0.03, 0.05)
+    roll: PID = PID(0.6, 0.2, 0.15)
+    pitch: PID = PID(0.6, 0.2, 0.15)
+    yaw: PID = PID(0.4, 0.05, 0.12)
+    thrust_pid: PID = PID(1.0, 20.0, 0.0)
+    T_th_s: float = 0.05
+    zeta: float = 0.7
+    thrust_scale_n: float = 45.0
+    T_d_attitude_s: float = 0.100
+    T_d_thrust_s: float = 0.060
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Sensor noise (1-sigma, white, per sample) and biases.
+
+    Attributes
+    ----------
+    accel_mps2, gyro_radps, attitude_rad, position_m, velocity_mps : float
+    accel_bias_mps2 : tuple [m/s², body FRD]
+    gyro_bias_radps : tuple [rad/s]
+    """
+
+    accel_mps2: float = 0.05
+    gyro_radps: float = 0.003
+    attitude_rad: float = 0.001
+    position_m: float = 0.01
+    velocity_mps: float = 0.01
+    accel_bias_mps2: tuple[float, float, float] = (0.03, -0.02, 0.05)
+    gyro_bias_radps: tuple[float, float, float] = (0.001, -0.001, 0.0005)
+
+    @staticmethod
+    def none() -> "SensorNoise":
+        return SensorNoise(0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+#: reference: t_s -> (position NED [m], velocity [m/s], acceleration feed-forward [m/s²], yaw [rad])
+Reference = Callable[[float], tuple[tuple[float, float, float], tuple[float, float, float],
+                                     tuple[float, float, float], float]]
+
+
+def hover_reference(position_ned_m=(0.0, 0.0, -2.0), yaw_rad: float = 0.0) -> Reference:
+    """A fixed hover point."""
+    p = tuple(float(x) for x in position_ned_m)
+
+    def ref(t_s: float):
+        return p, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), yaw_rad
+
+    return ref
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """One simulated flight.
+
+    Attributes
+    ----------
+    duration_s : float [s]
+    vehicle : SimVehicle
+    reference : callable
+        ``t_s -> (p, v, a_ff, yaw)`` (NED).
+    disturbance : callable or None
+        ``(t_s, p, v) -> force [N, NED]`` on the translational dynamics.
+    excitation : callable or None
+        ``t_s -> (dphi [rad], dtheta [rad], du4 [N])`` added to ``r_d`` after the inversion.
+    dob_enabled : bool
+        Feed the online d̂ back (DOB on) or only log it (PID only).
+    tau_s : float [s]
+        Q-filter τ of the online DOB.
+    q_a : tuple
+        Q-filter denominator coefficients (eq. 11).
+    position_gains : dict
+        ``kp``, ``kd``, ``ki`` per axis group ``xy`` / ``z``.
+    noise : SensorNoise
+    physics_rate_hz, control_rate_hz : float [Hz]
+        Physics / inner loops, and controller + DOB + fast logging.
+    start_position_ned_m : tuple [m]
+        Initial position (the vehicle starts in trimmed hover there).
+    seed : int
+    max_tilt_rad : float [rad]
+        Tilt limit of the inversion.
+    """
+
+    duration_s: float = 30.0
+    vehicle: SimVehicle = SimVehicle()
+    reference: Reference = field(default_factory=hover_reference)
+    disturbance: Callable | None = None
+    excitation: Callable | None = None
+    dob_enabled: bool = True
+    tau_s: float = 0.25
+    q_a: tuple[float, ...] = (1.0, 2.0)
+    position_gains: dict = field(default_factory=lambda: {
+        "xy": (1.2, 1.8, 0.15), "z": (3.0, 3.0, 0.5)})
+    noise: SensorNoise = SensorNoise()
+    physics_rate_hz: float = 1000.0
+    control_rate_hz: float = 250.0
+    start_position_ned_m: tuple[float, float, float] = (0.0, 0.0, -2.0)
+    seed: int = 0
+    max_tilt_rad: float = 0.7
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Everything a simulated flight produced, at the control rate (time first).
+
+    Attributes
+    ----------
+    t_s : (N,) [s]  control instants since the start
+    position_ned_m, velocity_ned_mps, accel_ned_mps2 : (N, 3) true states [NED]
+    quat : (N, 4) true attitude [w, x, y, z]
+    euler_rad : (N, 3) true ZYX Euler angles
+    thrust_n : (N,) true rotor thrust u4 [N]
+    disturbance_ned_mps2 : (N, 3) true external acceleration d = F_ext / m [m/s², NED]
+    specific_force_meas : (N, 3) IMU reading [m/s², FRD] (bias and noise included)
+    gyro_meas : (N, 3) [rad/s]
+    quat_meas : (N, 4) attitude estimate
+    position_meas, velocity_meas : (N, 3)
+    position_sp, velocity_sp : (N, 3) reference
+    accel_cmd : (N, 3) position controller output ẍ_d [m/s², NED]
+    accel_cmd_dob : (N, 3) compensated command ẍ_d - d̂ (= accel_cmd when the DOB is off)
+    d_hat : (N, 3) online DOB estimate [m/s², NED]
+    r_d : (N, 3) setpoint [φ_d, θ_d, u4_d] [rad, rad, N] (excitation included)
+    yaw_sp : (N,) [rad]
+    quat_sp : (N, 4) attitude setpoint quaternion
+    config : SimConfig
+    """
+
+    t_s: np.ndarray
+    position_ned_m: np.ndarray
+    velocity_ned_mps: np.ndarray
+    accel_ned_mps2: np.ndarray
+    quat: np.ndarray
+    euler_rad: np.ndarray
+    thrust_n: np.ndarray
+    disturbance_ned_mps2: np.ndarray
+    specific_force_meas: np.ndarray
+    gyro_meas: np.ndarray
+    quat_meas: np.ndarray
+    position_meas: np.ndarray
+    velocity_meas: np.ndarray
+    position_sp: np.ndarray
+    velocity_sp: np.ndarray
+    accel_cmd: np.ndarray
+    accel_cmd_dob: np.ndarray
+    d_hat: np.ndarray
+    r_d: np.ndarray
+    yaw_sp: np.ndarray
+    quat_sp: np.ndarray
+    config: SimConfig
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _euler_of(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
+    phi = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    s = 2 * (qw * qy - qz * qx)
+    theta = math.asin(1.0 if s > 1 else (-1.0 if s < -1 else s))
+    psi = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return phi, theta, psi
+
+
+def _quat_of(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+class _Plant:
+    """Rigid body + inner loops, integrated with RK4 (scalar code: fast in CPython)."""
+
+    def __init__(self, v: SimVehicle, p0, u4_hover: float):
+        self.v = v
+        self.m = v.mass_kg
+        self.J = v.inertia_kg_m2
+        # state: p(3) v(3) q(4) w(3) uc ucd int_t int_r int_p int_y
+        self.x = [p0[0], p0[1], p0[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                  u4_hover, 0.0, 0.0, 0.0, 0.0, 0.0]
+        # integral states chosen for trim: thrust PID output must equal u4_hover
+        if v.thrust_pid.I != 0:
+            self.x[15] = u4_hover / v.thrust_pid.I
+        self.F = (0.0, 0.0, 0.0)
+
+    def deriv(self, x, sp):
+        v = self.v
+        phi_d, theta_d, psi_d, u4d = sp
+        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+        wx, wy, wz = x[10], x[11], x[12]
+        uc, ucd = x[13], x[14]
+        # rotation matrix third column (body z in earth axes)
+        r02 = 2 * (qx * qz + qw * qy)
+        r12 = 2 * (qy * qz - qw * qx)
+        r22 = 1 - 2 * (qx * qx + qy * qy)
+        m = self.m
+        Fx, Fy, Fz = self.F
+        ax = (-r02 * uc + Fx) / m
+        ay = (-r12 * uc + Fy) / m
+        az = (-r22 * uc + Fz) / m + G_MPS2
+        phi, theta, psi = _euler_of(qw, qx, qy, qz)
+        sphi, cphi = math.sin(phi), math.cos(phi)
+        cth = math.cos(theta)
+        tth = math.tan(theta)
+        phid = wx + (wy * sphi + wz * cphi) * tth
+        thed = wy * cphi - wz * sphi
+        psid = (wy * sphi + wz * cphi) / cth
+        er, ep, ey = phi_d - phi, theta_d - theta, _wrap(psi_d - psi)
+        tr = v.roll.P * er + v.roll.I * x[16] - v.roll.D * phid
+        tp = v.pitch.P * ep + v.pitch.I * x[17] - v.pitch.D * thed
+        ty = v.yaw.P * ey + v.yaw.I * x[18] - v.yaw.D * psid
+        Jx, Jy, Jz = self.J
+        dwx = (tr - (wy * Jz * wz - wz * Jy * wy)) / Jx
+        dwy = (tp - (wz * Jx * wx - wx * Jz * wz)) / Jy
+        dwz = (ty - (wx * Jy * wy - wy * Jx * wx)) / Jz
+        dqw = 0.5 * (-qx * wx - qy * wy - qz * wz)
+        dqx = 0.5 * (qw * wx + qy * wz - qz * wy)
+        dqy = 0.5 * (qw * wy - qx * wz + qz * wx)
+        dqz = 0.5 * (qw * wz + qx * wy - qy * wx)
+        et = u4d - uc
+        tp_ = v.thrust_pid
+        cmd = tp_.P * et + tp_.I * x[15] - tp_.D * ucd
+        T = v.T_th_s
+        ucdd = (cmd - 2 * v.zeta * T * ucd - uc) / (T * T)
+        return [x[3], x[4], x[5], ax, ay, az, dqw, dqx, dqy, dqz, dwx, dwy, dwz,
+                ucd, ucdd, et, er, ep, ey]
+
+    def step(self, dt: float, sp) -> None:
+        x = self.x
+        k1 = self.deriv(x, sp)
+        x2 = [a + 0.5 * dt * b for a, b in zip(x, k1)]
+        k2 = self.deriv(x2, sp)
+        x3 = [a + 0.5 * dt * b for a, b in zip(x, k2)]
+        k3 = self.deriv(x3, sp)
+        x4 = [a + dt * b for a, b in zip(x, k3)]
+        k4 = self.deriv(x4, sp)
+        x = [a + dt / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+        n = math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
+        x[6] /= n
+        x[7] /= n
+        x[8] /= n
+        x[9] /= n
+        self.x = x
+
+    def setpoint_jump(self, d_phi: float, d_theta: float, d_psi: float, d_u4: float) -> None:
+        """Impulse of the derivative-on-error terms when the held setpoint steps."""
+        v, x = self.v, self.x
+        x[10] += v.roll.D * d_phi / self.J[0]
+        x[11] += v.pitch.D * d_theta / self.J[1]
+        x[12] += v.yaw.D * d_psi / self.J[2]
+        x[14] += v.thrust_pid.D * d_u4 / (v.T_th_s ** 2)
+
+    def accel(self) -> tuple[float, float, float]:
+        d = self.deriv(self.x, (0.0, 0.0, 0.0, 0.0))
+        return d[3], d[4], d[5]
+
+
+def simulate(cfg: SimConfig) -> SimResult:
+    """Run one closed-loop flight; deterministic for a given ``cfg.seed``.
+
+    Returns
+    -------
+    SimResult
+        Truth, measurements and controller signals at the control rate.
+    """
+    from hexaid.dob.discrete import OnlineDob
+
+    v = cfg.vehicle
+    rng = np.random.default_rng(cfg.seed)
+    fs_p, fs_c = float(cfg.physics_rate_hz), float(cfg.control_rate_hz)
+    sub = int(round(fs_p / fs_c))
+    if abs(sub * fs_c - fs_p) > 1e-9 or sub < 1:
+        raise ValueError(f"physics_rate_hz={fs_p} must be a multiple of control_rate_hz={fs_c}")
+    dt = 1.0 / fs_p
+    n = int(round(cfg.duration_s * fs_c))
+    m = v.mass_kg
+    u4_hover = m * G_MPS2
+    plant = _Plant(v, cfg.start_position_ned_m, u4_hover)
+    delay_a = int(round(v.T_d_attitude_s * fs_p))
+    delay_t = int(round(v.T_d_thrust_s * fs_p))
+    if abs(delay_a / fs_p - v.T_d_attitude_s) > 1e-9 or abs(delay_t / fs_p - v.T_d_thrust_s) > 1e-9:
+        raise ValueError("T_d values must be multiples of the physics step")
+    dob = OnlineDob.create(v, cfg.tau_s, cfg.q_a, fs_c, u4_hover)
+
+    noise = cfg.noise
+    acc_noise = rng.normal(0.0, noise.accel_mps2, (n, 3)) if noise.accel_mps2 else np.zeros((n, 3))
+    gyr_noise = rng.normal(0.0, noise.gyro_radps, (n, 3)) if noise.gyro_radps else np.zeros((n, 3))
+    att_noise = rng.normal(0.0, noise.attitude_rad, (n, 3)) if noise.attitude_rad else np.zeros((n, 3))
+    pos_noise = rng.normal(0.0, noise.position_m, (n, 3)) if noise.position_m else np.zeros((n, 3))
+    vel_noise = rng.normal(0.0, noise.velocity_mps, (n, 3)) if noise.velocity_mps else np.zeros((n, 3))
+    ab, gb = noise.accel_bias_mps2, noise.gyro_bias_radps
+
+    out = {k: np.zeros((n, 3)) for k in (
+        "pos", "vel", "acc", "eul", "dist", "f_meas", "g_meas", "p_meas", "v_meas", "p_sp",
+        "v_sp", "a_cmd", "a_dob", "d_hat", "r_d")}
+    quat = np.zeros((n, 4))
+    quat_meas = np.zeros((n, 4))
+    quat_sp = np.zeros((n, 4))
+    thrust = np.zeros(n)
+    yaw_sp = np.zeros(n)
+
+    kp_xy, kd_xy, ki_xy = cfg.position_gains["xy"]
+    kp_z, kd_z, ki_z = cfg.position_gains["z"]
+    integ = [0.0, 0.0, 0.0]
+    # held setpoints as seen by the inner loops, with their delay lines (per physics step)
+    sp_att_hist: list[tuple[float, float, float]] = []
+    sp_thr_hist: list[float] = []
+    held = [0.0, 0.0, 0.0, u4_hover]
+    step_index = 0
+
+    def delayed_setpoint(i: int) -> tuple[float, float, float, float]:
+        ja = (i - delay_a) // sub
+        jt = (i - delay_t) // sub
+        a = sp_att_hist[ja] if ja >= 0 else (0.0, 0.0, sp_att_hist[0][2] if sp_att_hist else 0.0)
+        t = sp_thr_hist[jt] if jt >= 0 else u4_hover
+        return a[0], a[1], a[2], t
+
+    for k in range(n):
+        t = k / fs_c
+        x = plant.x
+        px, py, pz, vx, vy, vz = x[0], x[1], x[2], x[3], x[4], x[5]
+        qt = (x[6], x[7], x[8], x[9])
+        F = cfg.disturbance(t, (px, py, pz), (vx, vy, vz)) if cfg.disturbance else (0.0, 0.0, 0.0)
+        plant.F = (float(F[0]), float(F[1]), float(F[2]))
+        a_true = plant.accel()
+        # --- sensors ------------------------------------------------------------------
+        R = _rotmat(qt)
+        sf = [a_true[0], a_true[1], a_true[2] - G_MPS2]                 # R f = a - g Z
+        f_body = [R[0][i] * sf[0] + R[1][i] * sf[1] + R[2][i] * sf[2] for i in range(3)]
+        f_meas = [f_body[i] + ab[i] + acc_noise[k, i] for i in range(3)]
+        g_meas = [x[10 + i] + gb[i] + gyr_noise[k, i] for i in range(3)]
+        dq = _small_rotation(att_noise[k])
+        q_meas = _qmul(qt, dq)
+        p_meas = [x[i] + pos_noise[k, i] for i in range(3)]
+        v_meas = [x[3 + i] + vel_noise[k, i] for i in range(3)]
+        # --- position controller -------------------------------------------------------
+        p_ref, v_ref, a_ff, psi_ref = cfg.reference(t)
+        a_cmd = [0.0, 0.0, 0.0]
+        for i in range(3):
+            kp, kd, ki = (kp_z, kd_z, ki_z) if i == 2 else (kp_xy, kd_xy, ki_xy)
+            e = p_ref[i] - p_meas[i]
+            integ[i] += e / fs_c
+            a_cmd[i] = a_ff[i] + kp * e + kd * (v_ref[i] - v_meas[i]) + ki * integ[i]
+        # --- online DOB ----------------------------------------------------------------
+        d_hat = dob.estimate(q_meas, f_meas)
+        if cfg.dob_enabled:
+            a_c = [a_cmd[i] - d_hat[i] for i in range(3)]
+        else:
+            a_c = list(a_cmd)
+        # --- inversion of eq. 2 -> r_d -----------------------------------------------------
+        phi_d, theta_d, u4_d = _invert(a_c, psi_ref, m, cfg.max_tilt_rad)
+        if cfg.excitation is not None:
+            e_phi, e_theta, e_u4 = cfg.excitation(t)
+            phi_d += e_phi
+            theta_d += e_theta
+            u4_d += e_u4
+        u4_d = min(max(u4_d, 0.1 * v.thrust_scale_n), 0.95 * v.thrust_scale_n)
+        dob.update_command(phi_d, theta_d, u4_d)
+        sp_att_hist.append((phi_d, theta_d, psi_ref))
+        sp_thr_hist.append(u4_d)
+        # --- record --------------------------------------------------------------------
+        eul = _euler_of(*qt)
+        out["pos"][k] = (px, py, pz)
+        out["vel"][k] = (vx, vy, vz)
+        out["acc"][k] = a_true
+        out["eul"][k] = eul
+        out["dist"][k] = (plant.F[0] / m, plant.F[1] / m, plant.F[2] / m)
+        out["f_meas"][k] = f_meas
+        out["g_meas"][k] = g_meas
+        out["p_meas"][k] = p_meas
+        out["v_meas"][k] = v_meas
+        out["p_sp"][k] = p_ref
+        out["v_sp"][k] = v_ref
+        out["a_cmd"][k] = a_cmd
+        out["a_dob"][k] = a_c
+        out["d_hat"][k] = d_hat
+        out["r_d"][k] = (phi_d, theta_d, u4_d)
+        quat[k] = qt
+        quat_meas[k] = q_meas
+        quat_sp[k] = _quat_of(phi_d, theta_d, psi_ref)
+        thrust[k] = x[13]
+        yaw_sp[k] = psi_ref
+        # --- physics until the next control instant ---------------------------------------
+        for _ in range(sub):
+            sp = delayed_setpoint(step_index)
+            if sp != tuple(held):
+                plant.setpoint_jump(sp[0] - held[0], sp[1] - held[1], _wrap(sp[2] - held[2]),
+                                    sp[3] - held[3])
+                held = list(sp)
+            plant.step(dt, sp)
+            step_index += 1
+
+    return SimResult(
+        t_s=np.arange(n) / fs_c,
+        position_ned_m=out["pos"], velocity_ned_mps=out["vel"], accel_ned_mps2=out["acc"],
+        quat=quat, euler_rad=out["eul"], thrust_n=thrust,
+        disturbance_ned_mps2=out["dist"], specific_force_meas=out["f_meas"],
+        gyro_meas=out["g_meas"], quat_meas=quat_meas, position_meas=out["p_meas"],
+        velocity_meas=out["v_meas"], position_sp=out["p_sp"], velocity_sp=out["v_sp"],
+        accel_cmd=out["a_cmd"], accel_cmd_dob=out["a_dob"], d_hat=out["d_hat"],
+        r_d=out["r_d"], yaw_sp=yaw_sp, quat_sp=quat_sp, config=cfg,
+    )
+
+
+def _rotmat(q):
+    w, x, y, z = q
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+
+
+def _qmul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _small_rotation(rv):
+    a = math.sqrt(rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2)
+    if a == 0:
+        return (1.0, 0.0, 0.0, 0.0)
+    s = math.sin(a / 2) / a
+    return (math.cos(a / 2), rv[0] * s, rv[1] * s, rv[2] * s)
+
+
+def _invert(a_c, psi: float, m: float, max_tilt: float) -> tuple[float, float, float]:
+    """Exact inversion of eq. 2 for a commanded earth acceleration (scalar form of
+    :func:`hexaid.dob.geometry.attitude_thrust_from_accel`), with a tilt limit."""
+    fx, fy, fz = a_c[0], a_c[1], a_c[2] - G_MPS2
+    if fz > -0.5:               # never command thrust downwards / to zero
+        fz = -0.5
+    # tilt limit: scale the horizontal part
+    h = math.hypot(fx, fy)
+    tmax = math.tan(max_tilt) * (-fz)
+    if h > tmax:
+        fx *= tmax / h
+        fy *= tmax / h
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    u4 = m * norm
+    zb = (-fx / norm, -fy / norm, -fz / norm)
+    # rotate into the yaw frame: body z components in the heading frame
+    c, s = math.cos(psi), math.sin(psi)
+    zx = c * zb[0] + s * zb[1]
+    zy = -s * zb[0] + c * zb[1]
+    zz = zb[2]
+    # R = Rz(psi) Ry(theta) Rx(phi): body z = [cφ sθ, -sφ, cφ cθ] in the heading frame
+    phi = math.asin(max(-1.0, min(1.0, -zy)))
+    theta = math.atan2(zx, zz)
+    return phi, theta, u4
+
+
+def euler_of_quats(q: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles of an array of quaternions (alias of geometry.quat_to_euler)."""
+    return quat_to_euler(q)

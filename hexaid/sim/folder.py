@@ -1,0 +1,256 @@
+"""Turn a simulated flight into a flight folder: log, ``loadcell.csv``, ``vehicle.toml``,
+``truth.json`` (DESIGN.md "Flight folder")."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hexaid.dob.geometry import G_MPS2
+from hexaid.io.atomic import atomic_dir
+from hexaid.io.vehicle import Vehicle
+from hexaid.sim.core import SimResult, simulate
+from hexaid.sim.px4_topics import TopicLog, empty_topic
+from hexaid.sim.scenarios import SCENARIOS, Scenario
+
+__all__ = ["to_topic_log", "loadcell_samples", "truth_dict", "sample_vehicle",
+           "write_flight_folder", "simulate_folder"]
+
+SLOW_DIVIDER = 5          # vehicle_local_position / trajectory_setpoint at 50 Hz
+HOVER_DIVIDER = 25        # hover_thrust_estimate at 10 Hz
+
+
+def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
+    """PX4 topics of a simulated flight (µs timestamps since boot = since the start)."""
+    cfg, v = res.config, res.config.vehicle
+    n = res.t_s.size
+    ts = np.round(res.t_s * 1e6).astype(np.uint64)
+    K = v.thrust_scale_n
+    topics: dict[str, dict[str, np.ndarray]] = {}
+
+    sc = empty_topic("sensor_combined", n)
+    sc["timestamp"][:] = ts
+    sc["gyro_rad"][:] = res.gyro_meas
+    sc["accelerometer_m_s2"][:] = res.specific_force_meas
+    dt_us = int(round(1e6 / cfg.control_rate_hz))
+    sc["gyro_integral_dt"][:] = dt_us
+    sc["accelerometer_integral_dt"][:] = dt_us
+    topics["sensor_combined"] = sc
+
+    va = empty_topic("vehicle_attitude", n)
+    va["timestamp"][:] = ts
+    va["timestamp_sample"][:] = ts
+    va["q"][:] = res.quat_meas
+    topics["vehicle_attitude"] = va
+
+    sp = empty_topic("vehicle_attitude_setpoint", n)
+    sp["timestamp"][:] = ts
+    sp["q_d"][:] = res.quat_sp
+    sp["thrust_body"][:, 2] = -res.r_d[:, 2] / K
+    topics["vehicle_attitude_setpoint"] = sp
+
+    lsp = empty_topic("vehicle_local_position_setpoint", n)
+    lsp["timestamp"][:] = ts
+    lsp["x"][:], lsp["y"][:], lsp["z"][:] = res.position_sp.T
+    lsp["vx"][:], lsp["vy"][:], lsp["vz"][:] = res.velocity_sp.T
+    lsp["acceleration"][:] = res.accel_cmd
+    lsp["thrust"][:, 2] = -res.r_d[:, 2] / K
+    lsp["yaw"][:] = res.yaw_sp
+    topics["vehicle_local_position_setpoint"] = lsp
+
+    dob = empty_topic("dob_status", n)
+    dob["timestamp"][:] = ts
+    dob["d_hat"][:] = res.d_hat
+    dob["accel_sp"][:] = res.accel_cmd
+    dob["accel_sp_dob"][:] = res.accel_cmd_dob
+    dob["tau"][:] = cfg.tau_s
+    dob["enabled"][:] = cfg.dob_enabled
+    topics["dob_status"] = dob
+
+    sl = slice(None, None, SLOW_DIVIDER)
+    m = ts[sl].size
+    lp = empty_topic("vehicle_local_position", m)
+    lp["timestamp"][:] = ts[sl]
+    lp["timestamp_sample"][:] = ts[sl]
+    lp["x"][:], lp["y"][:], lp["z"][:] = res.position_meas[sl].T
+    lp["vx"][:], lp["vy"][:], lp["vz"][:] = res.velocity_meas[sl].T
+    lp["ax"][:], lp["ay"][:], lp["az"][:] = res.accel_ned_mps2[sl].T
+    lp["heading"][:] = res.euler_rad[sl, 2]
+    for f in ("xy_valid", "z_valid", "v_xy_valid", "v_z_valid"):
+        lp[f][:] = True
+    topics["vehicle_local_position"] = lp
+
+    tr = empty_topic("trajectory_setpoint", m)
+    tr["timestamp"][:] = ts[sl]
+    tr["position"][:] = res.position_sp[sl]
+    tr["velocity"][:] = res.velocity_sp[sl]
+    tr["acceleration"][:] = np.nan     # PX4: NaN = no feed-forward given
+    tr["jerk"][:] = np.nan
+    tr["yaw"][:] = res.yaw_sp[sl]
+    tr["yawspeed"][:] = np.nan
+    topics["trajectory_setpoint"] = tr
+
+    hs = slice(None, None, HOVER_DIVIDER)
+    h = ts[hs].size
+    rng = np.random.default_rng(30_000 + seed)
+    ht = empty_topic("hover_thrust_estimate", h)
+    ht["timestamp"][:] = ts[hs]
+    ht["timestamp_sample"][:] = ts[hs]
+    ht["hover_thrust"][:] = v.mass_kg * G_MPS2 / K + rng.normal(0, 0.001, h)
+    ht["hover_thrust_var"][:] = 1e-6
+    ht["valid"][:] = True
+    topics["hover_thrust_estimate"] = ht
+
+    params = {
+        "MPC_THR_HOVER": float(v.mass_kg * G_MPS2 / K),
+        "SDLOG_PROFILE": 1 + 8 + 16,     # default + system identification + high rate
+        "IMU_GYRO_RATEMAX": 1000,
+        "MC_ROLL_P": float(v.roll.P),
+        "MC_PITCH_P": float(v.pitch.P),
+    }
+    info = {"sys_name": "hexaid-sim", "ver_sw": "hexaid-sim-0.1", "ver_hw": "SITL",
+            "sys_mav_type": "13"}
+    return TopicLog(topics=topics, params=params, info=info)
+
+
+def loadcell_samples(scenario: Scenario, res: SimResult, seed: int = 0
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Tension samples on the load cell's own clock: ``(t_cell_s, tension_n)``.
+
+    The cell samples uniformly on its clock from its time 0 to 2 s after the flight; its
+    time relates to log time by ``t_cell = offset + (1 + drift) t_log``; outside the
+    flight the tether is slack (0 N).
+    """
+    lc = scenario.loadcell
+    assert lc is not None and scenario.tension_n is not None
+    true_t = np.array([scenario.tension_n(t, p, v) for t, p, v in
+                       zip(res.t_s, res.position_ned_m, res.velocity_ned_mps)])
+    scale = 1.0 + lc.drift_ppm * 1e-6
+    t_end_cell = lc.offset_s + scale * (res.t_s[-1] + 2.0)
+    t_cell = np.arange(0.0, t_end_cell, 1.0 / lc.rate_hz)
+    t_log = (t_cell - lc.offset_s) / scale
+    tension = np.interp(t_log, res.t_s, true_t, left=0.0, right=0.0)
+    rng = np.random.default_rng(40_000 + seed)
+    tension = tension + rng.normal(0.0, lc.noise_n, tension.size)
+    return t_cell, tension
+
+
+def sample_vehicle(res: SimResult, scenario: Scenario) -> Vehicle:
+    """The vehicle file a user would have before identification: mass, inertia, gains."""
+    v, cfg = res.config.vehicle, res.config
+    return Vehicle(
+        name=v.name, mass_kg=v.mass_kg, inertia_kg_m2=v.inertia_kg_m2, roll=v.roll,
+        pitch=v.pitch, thrust_pid=v.thrust_pid, tau_s=cfg.tau_s, q_a=tuple(cfg.q_a),
+        tether_anchor_ned_m=scenario.anchor_ned_m,
+    )
+
+
+def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
+    """Every true parameter of the flight (``truth.json``)."""
+    from hexaid.dob.discrete import nominal_models
+    from hexaid.ident.lag import xcorr_lag_s
+
+    cfg, v = res.config, res.config.vehicle
+    fs = cfg.control_rate_hz
+    lam = nominal_models(v.roll, v.pitch, v.inertia_kg_m2, v.T_th_s, v.zeta, v.thrust_pid)
+    channels = {}
+    T_d = {"roll": v.T_d_attitude_s, "pitch": v.T_d_attitude_s, "thrust": v.T_d_thrust_s}
+    true_out = {"roll": res.euler_rad[:, 0], "pitch": res.euler_rad[:, 1], "thrust": res.thrust_n}
+    for i, (name, sys) in enumerate(zip(("roll", "pitch", "thrust"), lam)):
+        cmd = res.r_d[:, i]
+        nom = _zoh_response(sys, cmd, fs)
+        T_n = xcorr_lag_s(cmd, nom, fs)
+        T_p = xcorr_lag_s(cmd, true_out[name], fs)
+        channels[name] = {"T_d": T_d[name], "T_n": T_n, "T_p": T_p}
+    out = {
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "format": fmt,
+        "seed": seed,
+        "duration_s": float(cfg.duration_s),
+        "vehicle": {
+            "mass_kg": v.mass_kg, "inertia_kg_m2": list(v.inertia_kg_m2),
+            "roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
+            "thrust_pid": vars(v.thrust_pid), "T_th_s": v.T_th_s, "zeta": v.zeta,
+            "thrust_scale_n": v.thrust_scale_n, "K": v.thrust_scale_n,
+            "hover_thrust": v.mass_kg * G_MPS2 / v.thrust_scale_n,
+        },
+        "delays_s": T_d,
+        "channels": channels,
+        "lag_definition": "T_n, T_p: lag of maximum cross-correlation of the mean-removed "
+                          "command and response over the whole flight (hexaid.ident.lag), "
+                          "nominal response simulated with a zero-order hold of the logged "
+                          "command; T_d = T_p - T_n is the simulator's transport delay",
+        "dob": {"enabled": cfg.dob_enabled, "tau_s": cfg.tau_s, "a": list(cfg.q_a),
+                "discretisation": "Q Lambda_n^-1 Tustin, Q on r_d zero-order hold, at the "
+                                  "control rate"},
+        "rates_hz": {"control": cfg.control_rate_hz, "physics": cfg.physics_rate_hz,
+                     "local_position": cfg.control_rate_hz / SLOW_DIVIDER},
+        "noise": {"accel_mps2": cfg.noise.accel_mps2, "gyro_radps": cfg.noise.gyro_radps,
+                  "attitude_rad": cfg.noise.attitude_rad,
+                  "accel_bias_mps2": list(cfg.noise.accel_bias_mps2)},
+        "disturbance": {
+            "rms_mps2": np.sqrt(np.mean(res.disturbance_ned_mps2 ** 2, axis=0)).tolist(),
+            "peak_mps2": np.abs(res.disturbance_ned_mps2).max(axis=0).tolist(),
+        },
+        "tracking_rms_m": float(np.sqrt(np.mean(np.sum(
+            (res.position_ned_m[:, :2] - res.position_sp[:, :2]) ** 2, axis=1)))),
+    }
+    if scenario.loadcell is not None:
+        lc = scenario.loadcell
+        out["loadcell"] = {"clock_offset_s": lc.offset_s, "drift_ppm": lc.drift_ppm,
+                           "rate_hz": lc.rate_hz, "noise_n": lc.noise_n,
+                           "definition": "t_cell = clock_offset_s + (1 + drift) * t_log"}
+        out["tether"] = {"anchor_ned_m": list(scenario.anchor_ned_m), **scenario.extra}
+    return out
+
+
+def _zoh_response(sys, u: np.ndarray, fs_hz: float) -> np.ndarray:
+    """Response of a continuous system to the zero-order hold of samples ``u`` (from rest
+    at the first sample's steady state)."""
+    from scipy import signal
+
+    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+    bd, ad, _ = signal.cont2discrete((num, den), 1.0 / fs_hz, method="zoh")
+    bd = np.atleast_1d(np.squeeze(bd))
+    zi = signal.lfilter_zi(bd, ad) * u[0]
+    y, _ = signal.lfilter(bd, ad, u, zi=zi)
+    return y
+
+
+def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: str | Path,
+                        seed: int = 0, vehicle: Vehicle | None = None) -> Path:
+    """Write the flight folder atomically: ``flight<ext>``, ``loadcell.csv`` (when the
+    scenario has a load cell), ``vehicle.toml``, ``truth.json``."""
+    from hexaid.sim.writers import LOG_EXTENSIONS, write_log
+
+    out_dir = Path(out_dir)
+    log = to_topic_log(res, seed)
+    truth = truth_dict(scenario, res, fmt, seed)
+    veh = vehicle or sample_vehicle(res, scenario)
+    with atomic_dir(out_dir) as tmp:
+        write_log(log, tmp / f"flight{LOG_EXTENSIONS[fmt]}", fmt)
+        if scenario.loadcell is not None:
+            t_cell, tension = loadcell_samples(scenario, res, seed)
+            lines = ["time_s,tension_N"] + [f"{a:.4f},{b:.4f}" for a, b in zip(t_cell, tension)]
+            (tmp / "loadcell.csv").write_text("\n".join(lines) + "\n")
+        (tmp / "vehicle.toml").write_text(veh.to_toml())
+        (tmp / "truth.json").write_text(json.dumps(truth, indent=2) + "\n")
+    return out_dir
+
+
+def simulate_folder(name: str, fmt: str, out_dir: str | Path, seed: int = 0,
+                    duration_s: float | None = None, **kwargs) -> Path:
+    """Run scenario ``name`` and write its flight folder; returns the folder."""
+    if name not in SCENARIOS:
+        from hexaid.errors import InputError
+
+        raise InputError(f"unknown scenario '{name}' (choose from {', '.join(SCENARIOS)})")
+    if duration_s is not None:
+        kwargs["duration_s"] = duration_s
+    scen = SCENARIOS[name](seed=seed, **kwargs)
+    res = simulate(scen.config)
+    return write_flight_folder(scen, res, fmt, out_dir, seed)

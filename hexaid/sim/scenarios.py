@@ -1,0 +1,183 @@
+"""The simulator's scenarios: ``ident``, ``tether`` and ``circle`` (issue 3).
+
+Each scenario is a function returning a :class:`Scenario` (the :class:`SimConfig` plus
+what the flight folder needs: the load cell, the tether geometry).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from hexaid.sim.core import SimConfig, SimVehicle, hover_reference
+
+__all__ = ["Scenario", "LoadCellSpec", "ident", "tether", "circle", "SCENARIOS"]
+
+
+@dataclass(frozen=True)
+class LoadCellSpec:
+    """A tension load cell on its own clock: ``t_cell = offset_s + (1 + drift) t_log``.
+
+    Attributes
+    ----------
+    offset_s : float [s]   load-cell time at log time 0
+    drift_ppm : float [ppm]
+    rate_hz : float [Hz]
+    noise_n : float [N] (1-sigma)
+    """
+
+    offset_s: float = 12.345
+    drift_ppm: float = 20.0
+    rate_hz: float = 100.0
+    noise_n: float = 0.05
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A simulated flight: configuration, and its tether/load cell when it has one."""
+
+    name: str
+    config: SimConfig
+    tension_n: Callable | None = None        # (t_s, p, v) -> tension [N]
+    anchor_ned_m: tuple[float, float, float] | None = None
+    loadcell: LoadCellSpec | None = None
+    description: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def _raised_cosine_pulse(t: float, start: float, rise: float, hold: float) -> float:
+    """0 -> 1 over ``rise`` s from ``start``, held ``hold`` s, back to 0 over ``rise`` s."""
+    x = t - start
+    if x <= 0 or x >= 2 * rise + hold:
+        return 0.0
+    if x < rise:
+        return 0.5 - 0.5 * math.cos(math.pi * x / rise)
+    if x < rise + hold:
+        return 1.0
+    return 0.5 + 0.5 * math.cos(math.pi * (x - rise - hold) / rise)
+
+
+def _multisine(t: float, freqs_hz, amp: float, phases) -> float:
+    total = sum(math.sin(2 * math.pi * f * t + p) for f, p in zip(freqs_hz, phases))
+    return amp * total / math.sqrt(len(freqs_hz))
+
+
+def ident(seed: int = 0, duration_s: float = 45.0, vehicle: SimVehicle | None = None,
+          **overrides) -> Scenario:
+    """Hover at 2 m with doublets and multisines on roll, pitch and thrust.
+
+    Roll, pitch and thrust are excited in turn (each a doublet followed by a multisine
+    0.2-3 Hz), then all three together; the DOB is off (PID only), as for a system-id flight.
+    """
+    v = vehicle or SimVehicle()
+    rng = np.random.default_rng(10_000 + seed)
+    freqs = [0.2, 0.35, 0.6, 0.9, 1.3, 1.9, 2.6, 3.3]
+    phases = rng.uniform(0, 2 * np.pi, (3, len(freqs)))
+    seg = max((duration_s - 3.0) / 4.0, 1.0)
+    amp = (0.06, 0.06, 2.0)   # rad, rad, N
+    doublet_amp = (0.08, 0.08, 3.0)
+
+    def excitation(t: float):
+        out = [0.0, 0.0, 0.0]
+        if t < 3.0:
+            return (0.0, 0.0, 0.0)
+        k = int((t - 3.0) // seg)
+        tl = (t - 3.0) - k * seg
+        chans = [k] if k < 3 else [0, 1, 2]
+        for c in chans:
+            if tl < 2.0:        # doublet: +A for 0.5 s, -A for 0.5 s, rest
+                if 0.5 <= tl < 1.0:
+                    out[c] += doublet_amp[c]
+                elif 1.0 <= tl < 1.5:
+                    out[c] -= doublet_amp[c]
+            else:
+                out[c] += _multisine(t, freqs, amp[c], phases[c])
+        return tuple(out)
+
+    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=hover_reference((0.0, 0.0, -2.0)),
+                    excitation=excitation, dob_enabled=False, seed=seed,
+                    start_position_ned_m=(0.0, 0.0, -2.0), **overrides)
+    return Scenario("ident", cfg, description="hover at 2 m, doublets + multisine on roll, "
+                    "pitch and thrust in turn then together; DOB off")
+
+
+def tether(seed: int = 0, duration_s: float = 45.0, vehicle: SimVehicle | None = None,
+           clock_offset_s: float = 12.345, drift_ppm: float = 20.0, dob_enabled: bool = True,
+           **overrides) -> Scenario:
+    """The paper's experiment (Fig. 10-12): hover while an elastic tether is pulled.
+
+    The tether runs from the vehicle to an anchor on the ground 6 m north; an operator
+    shortens its rest length in three pulls (raised-cosine ramps of 1 s, held 4-6 s),
+    so the tension is ``k (|p - anchor| - L0(t))`` with ``k = 30 N/m`` while taut.  A load
+    cell at the anchor samples the tension on its own clock (offset, drift, noise).
+    """
+    v = vehicle or SimVehicle()
+    anchor = (6.0, 0.0, 0.0)
+    hover = (0.0, 0.0, -2.0)
+    k_n_per_m = 30.0
+    d0 = math.dist(hover, anchor)
+    rng = np.random.default_rng(20_000 + seed)
+    n_pulls = 3
+    span = duration_s - 6.0
+    starts = [4.0 + i * span / n_pulls + rng.uniform(0.0, 1.5) for i in range(n_pulls)]
+    peaks = rng.uniform(6.0, 10.0, n_pulls)            # N
+    holds = rng.uniform(4.0, 6.0, n_pulls)
+    slack = 0.2                                         # m of slack when not pulled
+
+    def rest_length(t: float) -> float:
+        pull = sum(p * _raised_cosine_pulse(t, s, 1.0, h) for s, p, h in zip(starts, peaks, holds))
+        return d0 - pull / k_n_per_m if pull > 0 else d0 + slack
+
+    def tension(t: float, p, vel) -> float:
+        stretch = math.dist(p, anchor) - rest_length(t)
+        return k_n_per_m * stretch if stretch > 0 else 0.0
+
+    def disturbance(t: float, p, vel):
+        T = tension(t, p, vel)
+        if T == 0.0:
+            return (0.0, 0.0, 0.0)
+        d = [anchor[i] - p[i] for i in range(3)]
+        n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+        return (T * d[0] / n, T * d[1] / n, T * d[2] / n)
+
+    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=hover_reference(hover),
+                    disturbance=disturbance, dob_enabled=dob_enabled, seed=seed,
+                    start_position_ned_m=hover, **overrides)
+    lc = LoadCellSpec(offset_s=clock_offset_s, drift_ppm=drift_ppm)
+    return Scenario("tether", cfg, tension_n=tension, anchor_ned_m=anchor, loadcell=lc,
+                    description="hover at 2 m; elastic tether to an anchor 6 m north pulled "
+                    f"{n_pulls} times (6-10 N); DOB {'on' if dob_enabled else 'off'}, tau 0.25 s",
+                    extra={"pull_starts_s": starts, "pull_peaks_n": list(map(float, peaks)),
+                           "pull_holds_s": list(map(float, holds)), "tether_k_n_per_m": k_n_per_m})
+
+
+def circle(seed: int = 0, duration_s: float = 30.0, vehicle: SimVehicle | None = None,
+           dob_enabled: bool = True, **overrides) -> Scenario:
+    """The paper's simulation (Fig. 8-9): a 3 m circle at 5 m altitude under a periodic
+    lateral disturbance of up to 5.5 m/s² (north 5.5 sin(2π 0.05 t), east 1.5 sin(2π 0.08 t + 1))."""
+    v = vehicle or SimVehicle()
+    w = 0.5
+    radius = 3.0
+    m = v.mass_kg
+
+    def ref(t: float):
+        c, s = math.cos(w * t), math.sin(w * t)
+        return ((radius * c, radius * s, -5.0), (-radius * w * s, radius * w * c, 0.0),
+                (-radius * w * w * c, -radius * w * w * s, 0.0), 0.0)
+
+    def disturbance(t: float, p, vel):
+        return (m * 5.5 * math.sin(2 * math.pi * 0.05 * t),
+                m * 1.5 * math.sin(2 * math.pi * 0.08 * t + 1.0), 0.0)
+
+    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=ref, disturbance=disturbance,
+                    dob_enabled=dob_enabled, seed=seed, start_position_ned_m=(radius, 0.0, -5.0),
+                    **overrides)
+    return Scenario("circle", cfg, description="3 m circle at 5 m altitude, 0.5 rad/s, periodic "
+                    "disturbance up to 5.5 m/s^2; DOB " + ("on" if dob_enabled else "off (PID only)"))
+
+
+#: scenario name -> function(seed=..., duration_s=..., ...)
+SCENARIOS: dict[str, Callable[..., Scenario]] = {"ident": ident, "tether": tether, "circle": circle}
