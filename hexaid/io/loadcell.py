@@ -1,0 +1,408 @@
+"""Load-cell CSV importer: :func:`read_loadcell` -> :class:`LoadCell` (newtons, seconds).
+
+A load-cell file (DESIGN.md) is a CSV with a time column and either one force column
+(tether tension) or three (``Fx, Fy, Fz`` in NED).  Columns and units are found from the
+header names:
+
+* time: ``time``, ``timestamp``, ``t``, ``stamp``, ``elapsed`` ... with the unit as a
+  suffix (``time_ms``, ``time_us``), in brackets or parentheses (``time [ms]``,
+  ``t (s)``); units ``s``, ``ms``, ``us``/``µs``, ``ns``;
+* force: ``force``, ``tension``, ``load``, ``thrust``, ``weight``, ``reading`` (one
+  column), or ``fx, fy, fz`` / ``force_x ...`` / ``fn, fe, fd`` (three), with units
+  ``N``, ``kN``, ``mN``, ``kgf`` (``kg``: a scale's reading in kilograms is kilogram-force),
+  ``gf``/``g``, ``lbf``/``lb``.
+
+A named column without a unit is taken as SI (seconds, newtons) with a warning.  A file
+without a header row needs explicit units (``time_unit`` and ``force_unit``): it is refused
+rather than guessed.  Non-numeric rows are dropped with a warning (an error when most rows
+are bad), repeated timestamps are dropped, a few backward time steps are sorted out with a
+warning and many are an error.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from hexaid.errors import InputError, LogFormatError
+
+__all__ = ["LoadCell", "read_loadcell", "TIME_UNITS_S", "FORCE_UNITS_N"]
+
+#: time unit -> seconds per unit
+TIME_UNITS_S: dict[str, float] = {
+    "s": 1.0, "sec": 1.0, "secs": 1.0, "second": 1.0, "seconds": 1.0,
+    "ms": 1e-3, "msec": 1e-3, "millis": 1e-3,
+    "us": 1e-6, "µs": 1e-6, "μs": 1e-6, "usec": 1e-6, "micros": 1e-6,
+    "ns": 1e-9, "nsec": 1e-9,
+}
+#: force unit -> newtons per unit (kg and g read as kilogram-/gram-force)
+FORCE_UNITS_N: dict[str, float] = {
+    "n": 1.0, "newton": 1.0, "newtons": 1.0, "kn": 1e3, "mn": 1e-3,
+    "kgf": 9.80665, "kg": 9.80665, "kp": 9.80665,
+    "gf": 9.80665e-3, "g": 9.80665e-3, "grams": 9.80665e-3,
+    "lbf": 4.4482216152605, "lb": 4.4482216152605, "lbs": 4.4482216152605,
+}
+_TIME_NAMES = ("time", "timestamp", "t", "stamp", "elapsed", "timestamps")
+_TENSION_NAMES = ("tension", "force", "load", "thrust", "weight", "reading", "mass", "f")
+# ("force_n", "f_n" would read as newtons: NED axes are spelt fn, fe, fd)
+_AXES = (("fx", "fy", "fz"), ("force_x", "force_y", "force_z"), ("f_x", "f_y", "f_z"),
+         ("fn", "fe", "fd"))
+_MAX_BAD_FRACTION = 0.5
+_MAX_BACKWARD_FRACTION = 0.01
+
+
+@dataclass(frozen=True)
+class LoadCell:
+    """A load-cell record in SI units.
+
+    Attributes
+    ----------
+    t_s : ndarray (N,) [s, on the load cell's own clock]
+        Strictly increasing sample times.
+    tension_n : ndarray (N,) [N] or None
+        Tether tension (a one-axis cell).
+    force_ned_n : ndarray (N, 3) [N, NED] or None
+        Force vector (a three-axis cell).
+    source : Path
+        The CSV file.
+    columns : dict[str, str]
+        Role (``time``, ``tension`` or ``fx``, ``fy``, ``fz``) -> column it was read from.
+    units : dict[str, str]
+        ``{"time": unit, "force": unit}`` as detected or given.
+    warnings : list[str]
+        What the import dropped or assumed.
+    """
+
+    t_s: np.ndarray
+    tension_n: np.ndarray | None
+    force_ned_n: np.ndarray | None
+    source: Path
+    columns: dict[str, str] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return int(self.t_s.shape[0])
+
+    @property
+    def rate_hz(self) -> float:
+        """Median sample rate [Hz]."""
+        dt = np.diff(self.t_s)
+        return float(1.0 / np.median(dt)) if dt.size else 0.0
+
+    @property
+    def is_3axis(self) -> bool:
+        """True for a three-axis cell (``force_ned_n`` set)."""
+        return self.force_ned_n is not None
+
+    def summary(self) -> dict:
+        """Plain-data description (``hexaid info`` on a CSV): counts, rate, columns, ranges."""
+        out = {
+            "format": "loadcell",
+            "path": str(self.source),
+            "duration_s": float(self.t_s[-1] - self.t_s[0]) if len(self) else 0.0,
+            "count": len(self),
+            "rate_hz": self.rate_hz,
+            "columns": dict(self.columns),
+            "units": dict(self.units),
+        }
+        for key, v in (("tension_n", self.tension_n), ("force_ned_n", self.force_ned_n)):
+            if v is not None:
+                out[key] = {"min": np.min(v, axis=0).tolist(), "max": np.max(v, axis=0).tolist(),
+                            "mean": np.mean(v, axis=0).tolist()}
+        out["warnings"] = list(self.warnings)
+        return out
+
+    def to_pandas(self):
+        """The record as a DataFrame indexed by ``t_s`` [s]: ``tension_n`` or ``f_n, f_e, f_d``."""
+        import pandas as pd
+
+        if self.force_ned_n is not None:
+            cols = {f"f{a}_n": self.force_ned_n[:, i] for i, a in enumerate("ned")}
+        else:
+            cols = {"tension_n": self.tension_n}
+        return pd.DataFrame(cols, index=pd.Index(self.t_s, name="t_s"))
+
+
+# --------------------------------------------------------------------------- header names
+
+_UNIT_RE = re.compile(r"^(?P<base>.*?)\s*[\[(](?P<unit>[^\])]*)[\])]\s*$")
+
+
+def _norm_unit(u: str) -> str:
+    return u.strip().replace("μ", "µ").lower()
+
+
+def _split_header(name: str) -> tuple[str, str | None]:
+    """``"time [ms]"`` -> ``("time", "ms")``; ``"force_N"`` -> ``("force", "n")``."""
+    raw = name.strip()
+    m = _UNIT_RE.match(raw)
+    if m:
+        return m.group("base").strip().lower().replace(" ", "_"), _norm_unit(m.group("unit"))
+    low = raw.lower().replace(" ", "_")
+    for sep in ("_", "-", " "):
+        if sep in low:
+            base, unit = low.rsplit(sep, 1)
+            unit = _norm_unit(unit)
+            if base and (unit in TIME_UNITS_S or unit in FORCE_UNITS_N):
+                return base, unit
+    return low, None
+
+
+def _scale(unit: str, table: dict[str, float], what: str, path: Path) -> float:
+    u = _norm_unit(unit)
+    if u not in table:
+        raise InputError(f"unknown {what} unit '{unit}' (known: "
+                         f"{', '.join(sorted(set(table)))})", path=path)
+    return table[u]
+
+
+def _seen(columns: Sequence[str]) -> str:
+    names = [str(c)[:30] for c in columns[:12]]
+    more = f", ... ({len(columns)} columns)" if len(columns) > 12 else ""
+    return ", ".join(repr(" ".join(n.split())) for n in names) + more
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def _read_text(path: Path) -> str:
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError("load-cell file not found", path=path) from None
+    except IsADirectoryError:
+        raise InputError("is a folder, not a load-cell CSV", path=path) from None
+    if b"\x00" in raw[:4096]:
+        raise LogFormatError("not a text CSV (binary data)", path=path)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("latin-1")
+
+
+def _delimiter(line: str) -> str | None:
+    for sep in (",", ";", "\t"):
+        if sep in line:
+            return sep
+    return None  # whitespace
+
+
+def _is_number(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def read_loadcell(
+    path: str | Path,
+    time_col: str | int | None = None,
+    force_cols: str | int | Sequence[str | int] | None = None,
+    time_unit: str | None = None,
+    force_unit: str | None = None,
+) -> LoadCell:
+    """Read a load-cell CSV into newtons and seconds.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file (header row recommended; ``#`` starts a comment).
+    time_col : str or int, optional
+        Time column name (or 0-based index); default detected from the header.
+    force_cols : str, int or sequence of 1 or 3 of them, optional
+        The tension column, or the ``Fx, Fy, Fz`` (NED) columns; default detected.
+    time_unit : str, optional
+        ``s``, ``ms``, ``us``/``µs``, ``ns``; overrides the header's unit.
+    force_unit : str, optional
+        ``N``, ``kN``, ``mN``, ``kgf``/``kg``, ``gf``/``g``, ``lbf``/``lb``; overrides the header.
+
+    Returns
+    -------
+    LoadCell
+        ``t_s`` [s, load-cell clock], ``tension_n`` [N] or ``force_ned_n`` [N, NED].
+
+    Raises
+    ------
+    LogFormatError
+        The file cannot be interpreted (no time/force column found, too few numeric rows,
+        time running backwards); the message lists the columns seen.
+    InputError
+        A given column or unit does not exist, or a headerless file lacks explicit units.
+
+    Examples
+    --------
+    >>> lc = read_loadcell("tether.csv")            # "time [ms]", "tension [kgf]"   doctest: +SKIP
+    >>> lc.tension_n[:2]                                                         # doctest: +SKIP
+    array([9.80665, 19.6133])
+    """
+    import pandas as pd
+
+    path = Path(path)
+    text = _read_text(path)
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    if not lines:
+        raise LogFormatError("empty load-cell file", path=path)
+    sep = _delimiter(lines[0])
+    first = [f.strip().strip('"') for f in (lines[0].split(sep) if sep else lines[0].split())]
+    headerless = all(_is_number(f) for f in first if f != "")
+    warnings: list[str] = []
+    try:
+        df = pd.read_csv(
+            io.StringIO(text), sep=sep if sep else r"\s+", header=None if headerless else 0,
+            comment="#", dtype=str, skipinitialspace=True, engine="python" if not sep else "c",
+            skip_blank_lines=True, keep_default_na=False,
+        )
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
+        msg = " ".join(str(exc).split())
+        raise LogFormatError(f"not a readable CSV ({msg}; first line: {_seen(first)})",
+                             path=path) from None
+    if headerless:
+        df.columns = [str(i) for i in range(df.shape[1])]
+    columns = [str(c).strip() for c in df.columns]
+    df.columns = columns
+    if df.shape[0] == 0:
+        raise LogFormatError(f"no data rows (columns: {_seen(columns)})", path=path)
+
+    def resolve(col: str | int, role: str) -> str:
+        if isinstance(col, (int, np.integer)) and not isinstance(col, bool):
+            if not 0 <= int(col) < len(columns):
+                raise InputError(f"{role} column index {col} out of range; columns: "
+                                 f"{_seen(columns)}", path=path)
+            return columns[int(col)]
+        if col in columns:
+            return str(col)
+        low = {c.lower(): c for c in columns}
+        if str(col).lower() in low:
+            return low[str(col).lower()]
+        raise InputError(f"no {role} column '{col}'; columns: {_seen(columns)}", path=path)
+
+    parsed = {c: _split_header(c) for c in columns}
+
+    # ---- which columns
+    if time_col is not None:
+        tcol = resolve(time_col, "time")
+    elif headerless:
+        tcol = columns[0]
+    else:
+        cands = [c for c in columns if parsed[c][0] in _TIME_NAMES
+                 or parsed[c][0].startswith("time")]
+        if not cands:
+            raise LogFormatError(f"cannot find a time column (columns: {_seen(columns)}); "
+                                 "pass time_col / --time-col", path=path)
+        tcol = cands[0]
+    rest = [c for c in columns if c != tcol]
+    if force_cols is not None:
+        fl = [force_cols] if isinstance(force_cols, (str, int, np.integer)) else list(force_cols)
+        if len(fl) not in (1, 3):
+            raise InputError(f"force_cols needs 1 (tension) or 3 (Fx, Fy, Fz) columns, got "
+                             f"{len(fl)}", path=path)
+        fcols = [resolve(c, "force") for c in fl]
+    elif headerless:
+        if len(rest) in (1, 3):
+            fcols = rest
+        else:
+            raise LogFormatError(f"headerless CSV with {len(columns)} columns: pass time_col and "
+                                 "force_cols", path=path)
+    else:
+        fcols = []
+        bases = {parsed[c][0]: c for c in rest}
+        for axes in _AXES:
+            if all(a in bases for a in axes):
+                fcols = [bases[a] for a in axes]
+                break
+        if not fcols:
+            one = [c for c in rest if parsed[c][0] in _TENSION_NAMES
+                   or parsed[c][0].startswith(("force", "tension"))]
+            if len(one) == 1:
+                fcols = one
+            elif len(one) > 1:
+                raise LogFormatError(f"several force columns ({_seen(one)}); pass force_cols "
+                                     f"(columns: {_seen(columns)})", path=path)
+        if not fcols:
+            raise LogFormatError(f"cannot find a force column: expected tension/force or "
+                                 f"Fx, Fy, Fz (columns: {_seen(columns)}); pass force_cols / "
+                                 "--force-col", path=path)
+
+    # ---- which units
+    if headerless and (time_unit is None or force_unit is None):
+        missing = " and ".join(n for n, v in (("time_unit", time_unit),
+                                              ("force_unit", force_unit)) if v is None)
+        raise InputError(f"CSV has no header row ({len(columns)} unnamed columns), so its units "
+                         f"are unknown: pass {missing} (e.g. time_unit='s', force_unit='kgf')",
+                         path=path)
+    t_unit = time_unit or parsed[tcol][1]
+    t_assumed = t_unit is None
+    if t_assumed:
+        t_unit = "s"
+        warnings.append(f"time column '{tcol}' has no unit: assumed seconds")
+    f_units = {parsed[c][1] for c in fcols}
+    if force_unit is not None:
+        f_unit = force_unit
+    elif len(f_units - {None}) > 1:
+        raise LogFormatError(f"force columns have different units ({_seen(fcols)})", path=path)
+    elif f_units == {None}:
+        f_unit = "N"
+        warnings.append(f"force column(s) {_seen(fcols)} have no unit: assumed newtons")
+    else:
+        f_unit = next(u for u in f_units if u is not None)
+    t_scale = _scale(t_unit, TIME_UNITS_S, "time", path)
+    f_scale = _scale(f_unit, FORCE_UNITS_N, "force", path)
+
+    # ---- numbers
+    num = {c: pd.to_numeric(df[c].str.strip(), errors="coerce").to_numpy(np.float64)
+           for c in [tcol] + fcols}
+    ok = np.isfinite(num[tcol])
+    for c in fcols:
+        ok &= np.isfinite(num[c])
+    n_bad = int((~ok).sum())
+    if n_bad:
+        if n_bad > _MAX_BAD_FRACTION * ok.size or ok.sum() < 2:
+            raise LogFormatError(f"{n_bad} of {ok.size} rows are not numeric in columns "
+                                 f"{_seen([tcol] + fcols)}", path=path)
+        first_bad = int(np.flatnonzero(~ok)[0])
+        warnings.append(f"dropped {n_bad} rows with non-numeric or missing values (first at "
+                        f"data row {first_bad + 1})")
+    t = num[tcol][ok] * t_scale
+    f = np.stack([num[c][ok] for c in fcols], axis=1) * f_scale
+    if t.size < 2:
+        raise LogFormatError("fewer than two numeric rows", path=path)
+    dt = np.diff(t)
+    if t_assumed and np.median(np.abs(dt)) > 1.0:
+        raise InputError(f"time column '{tcol}' has no unit and its steps (median "
+                         f"{np.median(np.abs(dt)):.4g}) do not look like seconds: pass time_unit "
+                         "(s, ms, us, ns)", path=path)
+    back = int((dt < 0).sum())
+    if back:
+        if back > max(_MAX_BACKWARD_FRACTION * t.size, 1):
+            raise LogFormatError(f"time column '{tcol}' runs backwards {back} times (a clock "
+                                 "reset or concatenated records?)", path=path)
+        order = np.argsort(t, kind="stable")
+        t, f = t[order], f[order]
+        warnings.append(f"time column '{tcol}' ran backwards {back} times: samples sorted")
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    if not keep.all():
+        warnings.append(f"dropped {int((~keep).sum())} rows with repeated timestamps")
+        t, f = t[keep], f[keep]
+
+    roles = {"time": tcol}
+    if len(fcols) == 3:
+        roles.update(fx=fcols[0], fy=fcols[1], fz=fcols[2])
+    else:
+        roles["tension"] = fcols[0]
+    return LoadCell(
+        t_s=t,
+        tension_n=f[:, 0].copy() if len(fcols) == 1 else None,
+        force_ned_n=f if len(fcols) == 3 else None,
+        source=path,
+        columns=roles,
+        units={"time": t_unit, "force": f_unit},
+        warnings=warnings,
+    )
+
