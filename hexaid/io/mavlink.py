@@ -591,6 +591,8 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
                     for (s, c), (typ, ap) in sorted(sc.heartbeats.items())},
         "bad_chunks": sc.bad,
         "time_origin": "earliest boot time of the chosen system (vehicle clock)",
+        "boot_time_origin_s": t0,
+        "boot_segments": len(clock.shift_s),
     }
     if ap_rows:
         info["mav_type"], info["autopilot"] = ap_rows[0]
@@ -729,6 +731,7 @@ def _read_dataflash(path: Path) -> Flight:
                                        tz=timezone.utc)
         info["start_time_utc"] = start.isoformat()
     info["time_origin"] = "earliest TimeUS in the log (vehicle clock)"
+    info["boot_time_origin_s"] = t0_us * 1e-6
     duration = float((all_t.max() - all_t.min()) * 1e-6) if all_t.size else 0.0
     return Flight(path=path, format="bin", channels=channels, topics=topics, params=params,
                   info=info, start_time_utc=start, duration_s=duration, warnings=warnings)
