@@ -187,7 +187,12 @@ def _decoder(topic: _Topic, schema, warnings: list[str]) -> Callable[[bytes], An
             if dec is not None and topic.data:
                 dec(topic.data[0])
     except Exception as exc:
-        msg = " ".join(str(exc).split()).replace("{ftype.type}", "?")
+        msg = " ".join(str(exc).split())
+        m = re.search(r'field "([^"]+)" with type "\{ftype.type\}"', msg)
+        if m:  # mcap_ros2 leaves the type unformatted: find it in the schema text
+            t = re.search(rf"^\s*(\S+)\s+{re.escape(m.group(1))}\b", schema.data.decode(
+                errors="replace"), flags=re.MULTILINE)
+            msg = msg.replace("{ftype.type}", t.group(1) if t else "?")
         warnings.append(f"{topic.name}: schema {topic.schema_name} cannot be decoded "
                         f"({type(exc).__name__}: {msg}); topic not imported")
         return None
