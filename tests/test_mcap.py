@@ -162,8 +162,8 @@ def test_hand_made_px4_mcap_values_and_times(tmp_path):
     truth = _px4_mcap(path)
     f = read_flight(path)
     n, ts = truth["n"], truth["ts"]
-    # earliest sample: the attitude's timestamp_sample (3 ms before the first timestamp)
-    t0 = (ts[0] - 3000) * 1e-6
+    # t = 0 at the earliest timestamp, as a ULog's start (timestamp_sample may precede it)
+    t0 = ts[0] * 1e-6
     rel = ts * 1e-6 - t0
     acc, gyro = f.channel("accel"), f.channel("gyro")
     np.testing.assert_allclose(acc.t_s, rel - 500e-6, atol=1e-9)
@@ -194,6 +194,7 @@ def test_hand_made_px4_mcap_values_and_times(tmp_path):
                                   np.float32(truth["acc_sp"] - truth["d_hat"]))
     np.testing.assert_allclose(f.channel("hover_thrust").values, 0.45, rtol=1e-7)
     # the wall clock of t = 0 is estimated from the log times (delivered 1-8 ms late)
+    assert f.info["boot_time_origin_s"] == pytest.approx(t0, abs=1e-12)
     assert f.start_time_utc.timestamp() == pytest.approx(EPOCH_NS * 1e-9 + t0, abs=0.01)
     broken = [w for w in f.warnings if w.startswith("/fmu/out/broken:")]
     assert len(broken) == 1 and "foo_msgs/Gone" in broken[0]

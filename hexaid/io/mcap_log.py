@@ -46,7 +46,11 @@ stamps (the log time when a stamp is zero).
 
 When PX4 (boot clock) and ROS (header / log clock) channels are mixed, the PX4 times are
 moved onto the log clock by the median of ``log_time - timestamp`` and a warning says so.
-``t_s`` is seconds since the earliest sample of any channel.
+``t_s`` is seconds since the earliest ``timestamp`` of the PX4 topics (as a ULog's start;
+a ``timestamp_sample`` before it gives a slightly negative time), or since the earliest
+sample of any channel when ROS clocks are involved.  ``start_time_utc`` is the wall clock
+of ``t_s = 0`` estimated from the log times (their median offset, so it carries the
+recorder's delivery delay).
 
 Topics whose schema cannot be decoded (no embedded definition of a nested type, a
 protobuf or other non-ros2msg encoding, a broken definition) give a warning naming the
@@ -287,6 +291,7 @@ def read_mcap(path: str | Path) -> Flight:
 
     cands: dict[str, list[_Candidate]] = defaultdict(list)
     conversions: set[str] = set()
+    px4_first_s: list[float] = []
     for tp in topics.values():
         if not tp.data:
             continue
@@ -316,6 +321,8 @@ def read_mcap(path: str | Path) -> Flight:
                             "decoded and were skipped")
         if not decoded:
             continue
+        if px4 and _has(decoded[0], "timestamp"):
+            px4_first_s.append(min(float(m.timestamp) for m in decoded) * 1e-6)
         try:
             handler(tp.name, decoded, np.asarray(log_s), cands, conversions)
         except (AttributeError, TypeError, ValueError) as exc:
@@ -344,6 +351,8 @@ def read_mcap(path: str | Path) -> Flight:
     t_abs = {n: c.t_native_s + (offset_s if c.base == "px4" and "ros" in bases else 0.0)
              for n, c in chosen.items()}
     t0 = min((float(np.nanmin(t)) for t in t_abs.values() if t.size), default=0.0)
+    if bases == {"px4"} and px4_first_s:
+        t0 = min(px4_first_s)   # as a ULog's start: the earliest ``timestamp``
 
     start = None
     if chosen:
@@ -381,7 +390,9 @@ def read_mcap(path: str | Path) -> Flight:
     duration = float(all_log_s.max() - all_log_s.min()) if all_log_s.size else 0.0
     info: dict[str, Any] = {
         "profile": profile,
-        "time_origin": "earliest channel sample (PX4 timestamp or header stamp)",
+        "time_origin": ("earliest PX4 timestamp (boot clock)" if bases == {"px4"}
+                        else "earliest channel sample (log / header-stamp clock)"),
+        "boot_time_origin_s": t0 if bases == {"px4"} else None,
         "schemas": {tp.name: tp.schema_name for tp in topics.values()},
     }
     if start is not None:
