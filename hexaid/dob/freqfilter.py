@@ -1,0 +1,114 @@
+"""Exact frequency-domain filtering of sampled signals by continuous transfer functions.
+
+``filter_exact(x, fs_hz, H)`` multiplies the DFT of ``x`` by ``H(jω)`` evaluated exactly at
+every DFT frequency and transforms back: the discrete filter's frequency response *is* the
+continuous one, up to the Nyquist frequency, with no warping (Tustin) and no hold
+(ZOH) error, and irrational factors such as a fractional delay ``e^{-sT}`` are exact.
+
+Initial and final conditions: the record is extended by ``pad_s`` of its first value
+before the start (the filter starts in the steady state of the first sample, so there is
+no start-up transient from zero state) and of its last value after the end, then a smooth
+ramp closes the period; ``pad_s`` must cover the filter's settling time, which
+:func:`settling_time_s` gives from its slowest pole.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import control
+import numpy as np
+from scipy import fft as sfft
+
+__all__ = ["tf_response", "settling_time_s", "filter_exact", "FrequencyGrid"]
+
+
+def tf_response(sys: control.TransferFunction, omega_rad_s: np.ndarray) -> np.ndarray:
+    """``sys(jω)`` for a SISO transfer function, vectorised (Horner on the coefficients)."""
+    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
+    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+    s = 1j * np.asarray(omega_rad_s, dtype=float)
+    return np.polyval(num, s) / np.polyval(den, s)
+
+
+def settling_time_s(systems: Sequence[control.TransferFunction], decades: float = 7.0,
+                    cap_s: float = 120.0) -> float:
+    """Time [s] for the slowest pole of ``systems`` to decay by ``10**-decades``."""
+    slowest = np.inf
+    for sys in systems:
+        p = control.poles(sys)
+        if p.size:
+            slowest = min(slowest, float(np.min(-p.real)))
+    if not np.isfinite(slowest) or slowest <= 0:
+        return cap_s
+    return float(min(decades * np.log(10.0) / slowest, cap_s))
+
+
+class FrequencyGrid:
+    """The padded DFT layout for records of ``n`` samples at ``fs_hz`` [Hz].
+
+    Build once per record length, then :meth:`forward` / :meth:`inverse` any number of
+    signals and filters (several τ in one pass share the forward transforms).
+    """
+
+    def __init__(self, n: int, fs_hz: float, pad_s: float):
+        if n < 2:
+            raise ValueError(f"record of n={n} samples is too short to filter")
+        if fs_hz <= 0:
+            raise ValueError(f"sampling rate fs_hz={fs_hz} must be positive")
+        self.n = int(n)
+        self.fs_hz = float(fs_hz)
+        self.pad = int(np.ceil(pad_s * fs_hz))
+        self.ramp = max(self.pad // 4, 16)
+        self.length = sfft.next_fast_len(self.n + 2 * self.pad + self.ramp, real=True)
+        self.omega = 2 * np.pi * np.fft.rfftfreq(self.length, d=1.0 / self.fs_hz)
+
+    def extend(self, x: np.ndarray) -> np.ndarray:
+        """Pad (time first, any trailing shape) as the module docstring describes."""
+        x = np.asarray(x, dtype=float)
+        first, last = x[:1], x[-1:]
+        tail = self.length - self.n - 2 * self.pad
+        w = 0.5 - 0.5 * np.cos(np.pi * (np.arange(tail) + 0.5) / tail)   # 0 -> 1
+        w = w.reshape((-1,) + (1,) * (x.ndim - 1))
+        ramp = last + (first - last) * w
+        return np.concatenate([np.repeat(first, self.pad, axis=0), x,
+                               np.repeat(last, self.pad, axis=0), ramp], axis=0)
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Spectrum of the extended record (time on the first axis)."""
+        return sfft.rfft(self.extend(x), axis=0)
+
+    def inverse(self, spectrum: np.ndarray) -> np.ndarray:
+        """Back to the time domain, cut to the original ``n`` samples."""
+        y = sfft.irfft(spectrum, n=self.length, axis=0)
+        return y[self.pad:self.pad + self.n]
+
+    def apply(self, spectrum: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """``inverse(spectrum * H)`` with ``H`` on :attr:`omega` (broadcast over columns)."""
+        H = np.asarray(H).reshape((-1,) + (1,) * (spectrum.ndim - 1))
+        return self.inverse(spectrum * H)
+
+
+def filter_exact(x: np.ndarray, fs_hz: float,
+                 H: control.TransferFunction | Callable[[np.ndarray], np.ndarray],
+                 pad_s: float | None = None) -> np.ndarray:
+    """Filter ``x`` (time first) by the continuous ``H`` exactly in the frequency domain.
+
+    Parameters
+    ----------
+    x : ndarray (N,) or (N, k)
+        Uniformly sampled signal(s).
+    fs_hz : float [Hz]
+    H : control.TransferFunction or callable
+        The filter; a callable takes ω [rad/s] and returns ``H(jω)``.
+    pad_s : float, optional [s]
+        Steady-state padding; default :func:`settling_time_s` of ``H`` (transfer functions),
+        or 30 s.
+    """
+    if isinstance(H, control.TransferFunction):
+        sys = H
+        pad = settling_time_s([sys]) if pad_s is None else pad_s
+        grid = FrequencyGrid(len(x), fs_hz, pad)
+        return grid.apply(grid.forward(x), tf_response(sys, grid.omega))
+    grid = FrequencyGrid(len(x), fs_hz, 30.0 if pad_s is None else pad_s)
+    return grid.apply(grid.forward(x), H(grid.omega))

@@ -1,0 +1,55 @@
+"""Figures of a replay: d̂ per axis (Fig. 9/12 bottom) and the command before and after
+compensation (Fig. 9/12 top).  Functions return :class:`matplotlib.figure.Figure`."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from hexaid.dob.replay import Replay
+
+__all__ = ["plot_d_hat", "plot_commands"]
+
+AXES = ("north", "east", "down")
+
+
+def plot_d_hat(rep: Replay, reference: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
+               title: str | None = None) -> Figure:
+    """d̂ [m/s², NED] per axis for every replayed τ, with optional reference curves.
+
+    ``reference`` maps a label to ``(t_s, values (N, 3))`` (e.g. the load cell through Q).
+    """
+    fig = Figure(figsize=(9, 6.5), constrained_layout=True)
+    axs = fig.subplots(3, 1, sharex=True)
+    for k, ax in enumerate(axs):
+        for i, tau in enumerate(rep.tau_s):
+            ax.plot(rep.t_s, rep.d_hat_mps2[i, :, k], lw=1.0,
+                    label=f"d̂ ({rep.mode}, τ={tau:g} s)")
+        for label, (t, vals) in (reference or {}).items():
+            ax.plot(t, vals[:, k], lw=1.0, ls="--", label=label)
+        ax.set_ylabel(f"{AXES[k]} [m/s²]")
+        ax.grid(True, alpha=0.3)
+    axs[0].legend(loc="upper right", fontsize=8)
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle(title or "Estimated disturbance d̂ (earth frame, NED)")
+    return fig
+
+
+def plot_commands(rep: Replay, title: str | None = None) -> Figure:
+    """Acceleration command before (dashed) and after (solid) compensation, per axis."""
+    fig = Figure(figsize=(9, 6.5), constrained_layout=True)
+    axs = fig.subplots(3, 1, sharex=True)
+    if rep.accel_cmd_mps2 is None:
+        axs[0].text(0.5, 0.5, "the log has no acceleration setpoint", ha="center",
+                    transform=axs[0].transAxes)
+        return fig
+    for k, ax in enumerate(axs):
+        ax.plot(rep.t_s, rep.accel_cmd_mps2[:, k], ls="--", lw=1.0, label="ẍ_d (before DOB)")
+        ax.plot(rep.t_s, rep.accel_cmd_dob_mps2[0, :, k], lw=1.0,
+                label=f"ẍ_d − d̂ (after, τ={rep.tau_s[0]:g} s)")
+        ax.set_ylabel(f"{AXES[k]} [m/s²]")
+        ax.grid(True, alpha=0.3)
+    axs[0].legend(loc="upper right", fontsize=8)
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle(title or "Acceleration command before and after compensation")
+    return fig

@@ -1,0 +1,372 @@
+"""Open-loop replay of the paper's acceleration DOB over recorded data (section IV).
+
+Both estimates of DESIGN.md, in m/s² in the earth frame (NED); force = ``m d̂``:
+
+``dob`` (default)
+    ``r̂ = G⁻¹(q, Q u4_d)(a - g Z_e)`` from the *measured* specific force and attitude
+    (``a - g Z_e = R(q) f``), then ``d̂ = G(q, Q u4_d) (Q Λ_n⁻¹ r̂ - Q r_d)`` per channel
+    ``[φ, θ, u4]``, with the sign-corrected small-angle G of :mod:`hexaid.dob.geometry`
+    (the paper's eq. 4/6/7 print the opposite lateral sign) and the Q-filtered thrust
+    command as G's thrust gain.  This is what the online DOB of Fig. 4 computes,
+    including its error ``G Q (e^{-sT_d} - 1) r_d`` from the unmodelled delay.
+``force`` (offline only)
+    ``d̂_f = Q (a - g Z_e - R(q) [0, 0, -û4]^T / m)`` with ``û4 = e^{-s T_d} Λ_n,t u4_d``:
+    the residual of the measured acceleration against the identified plant.
+
+Discretisation (``discretisation=``):
+
+``"exact"`` (default)
+    Every filter is applied in the frequency domain with its continuous response
+    (:mod:`hexaid.dob.freqfilter`): the discrete response equals ``Q Λ_n⁻¹(jω)`` up to
+    the Nyquist frequency, the delay ``e^{-sT_d}`` is exact at any fraction of a sample,
+    and each filter starts in the steady state of the first sample.
+``"online"``
+    The causal filters of :class:`hexaid.dob.discrete.OnlineDob` (Tustin for
+    ``Q Λ_n⁻¹``, ZOH for ``Q`` on the command path), to reproduce a logged online d̂.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import control
+import numpy as np
+from scipy import signal
+
+from hexaid.dob.discrete import discretise, nominal_models
+from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
+from hexaid.dob.geometry import (
+    G_MPS2,
+    g_inverse,
+    g_matrix,
+    quat_to_euler,
+    quat_to_rotmat,
+)
+from hexaid.dob.models import check_q_lambda_proper, qfilter
+from hexaid.errors import InputError, MissingSignalError
+from hexaid.io.flight import Channel, Flight
+from hexaid.io.vehicle import Vehicle
+
+__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "replay", "MODES", "DISCRETISATIONS"]
+
+MODES = ("dob", "force")
+DISCRETISATIONS = ("exact", "online")
+
+
+@dataclass(frozen=True)
+class ReplayInputs:
+    """The recorded signals on one uniform grid at the IMU rate (time first).
+
+    Attributes
+    ----------
+    t_s : (N,) [s]
+    fs_hz : float [Hz]
+    specific_force : (N, 3) [m/s², body FRD]
+    quat : (N, 4) measured attitude [w, x, y, z]
+    euler_rad : (N, 3) its ZYX Euler angles [φ, θ, ψ]
+    accel_minus_g : (N, 3) ``a - g Z_e = R(q) f`` [m/s², NED]
+    r_d : (N, 3) command ``[φ_d, θ_d, u4_d]`` [rad, rad, N] (held between setpoint samples)
+    quat_sp : (N, 4) attitude setpoint
+    accel_sp : (N, 3) or None  applied acceleration setpoint [m/s², NED]
+    accel_sp_source : str
+    thrust_scale_n : float [N per unit]  (1 when the setpoint is in newtons)
+    thrust_scale_source : str
+    """
+
+    t_s: np.ndarray
+    fs_hz: float
+    specific_force: np.ndarray
+    quat: np.ndarray
+    euler_rad: np.ndarray
+    accel_minus_g: np.ndarray
+    r_d: np.ndarray
+    quat_sp: np.ndarray
+    accel_sp: np.ndarray | None
+    accel_sp_source: str
+    thrust_scale_n: float
+    thrust_scale_source: str
+
+
+@dataclass(frozen=True)
+class Replay:
+    """d̂(t) for one or more τ.
+
+    Attributes
+    ----------
+    t_s : (N,) [s] since the log's start
+    tau_s : tuple of float [s]
+    mode : str  ``"dob"`` or ``"force"``
+    discretisation : str
+    d_hat_mps2 : (n_tau, N, 3) [m/s², NED]
+    mass_kg : float [kg]
+    accel_cmd_mps2 : (N, 3) or None  command before compensation ẍ_d [m/s², NED]
+    accel_cmd_dob_mps2 : (n_tau, N, 3) or None  compensated command ẍ_d - d̂
+    inputs : ReplayInputs
+    consistency : dict  the acceleration setpoint against the attitude/thrust setpoints
+    notes : list of str  what was assumed or identified on the way
+    warnings : list of str
+    """
+
+    t_s: np.ndarray
+    tau_s: tuple[float, ...]
+    mode: str
+    discretisation: str
+    d_hat_mps2: np.ndarray
+    mass_kg: float
+    accel_cmd_mps2: np.ndarray | None
+    accel_cmd_dob_mps2: np.ndarray | None
+    inputs: ReplayInputs
+    consistency: dict = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def force_n(self) -> np.ndarray:
+        """``m d̂`` [N, NED], shape (n_tau, N, 3)."""
+        return self.mass_kg * self.d_hat_mps2
+
+    def index_of(self, tau_s: float) -> int:
+        """Index of ``tau_s`` in :attr:`tau_s`."""
+        for i, t in enumerate(self.tau_s):
+            if np.isclose(t, tau_s):
+                return i
+        raise InputError(f"tau_s={tau_s} was not replayed (have {list(self.tau_s)})")
+
+    def to_pandas(self):
+        """Table with ``t, d_n, d_e, d_d`` (first τ), ``f_n, f_e, f_d`` [N], the commands,
+        and ``d_n@tau=...`` columns for further τ."""
+        import pandas as pd
+
+        cols: dict[str, np.ndarray] = {"t": self.t_s}
+        for k, ax in enumerate("ned"):
+            cols[f"d_{ax}"] = self.d_hat_mps2[0, :, k]
+        for k, ax in enumerate("ned"):
+            cols[f"f_{ax}"] = self.force_n[0, :, k]
+        if self.accel_cmd_mps2 is not None:
+            for k, ax in enumerate("ned"):
+                cols[f"cmd_{ax}"] = self.accel_cmd_mps2[:, k]
+            for k, ax in enumerate("ned"):
+                cols[f"cmd_dob_{ax}"] = self.accel_cmd_dob_mps2[0, :, k]
+        for i, tau in enumerate(self.tau_s[1:], start=1):
+            for k, ax in enumerate("ned"):
+                cols[f"d_{ax}@tau={tau:g}"] = self.d_hat_mps2[i, :, k]
+        return pd.DataFrame(cols)
+
+
+def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
+    """Zero-order hold of a setpoint channel onto ``t_s`` (the last sample at or before t)."""
+    idx = np.searchsorted(ch.t_s, t_s + 1e-9, side="right") - 1
+    idx = np.clip(idx, 0, len(ch) - 1)
+    return ch.values[idx]
+
+
+def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
+    """Newtons per unit of normalised thrust setpoint, in DESIGN.md's order of sources."""
+    ch = flight.channel("thrust_sp")
+    if ch.units == "N":
+        return 1.0, "setpoint already in newtons"
+    if vehicle.thrust_scale_n is not None:
+        return float(vehicle.thrust_scale_n), "vehicle file thrust.scale_N"
+    if flight.has("hover_thrust"):
+        h = float(np.median(flight.channel("hover_thrust").values))
+        if 0.05 < h < 1.0:
+            return vehicle.mass_kg * G_MPS2 / h, f"log hover_thrust_estimate ({h:.3f})"
+    raise MissingSignalError(
+        "cannot convert the normalised thrust setpoint to newtons: no thrust.scale_N in the "
+        "vehicle file and no hover_thrust_estimate in the log (run hexaid ident first)",
+        path=flight.path)
+
+
+def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = None,
+                   t0_s: float | None = None, t1_s: float | None = None) -> ReplayInputs:
+    """Resample the recorded signals onto a uniform grid at the IMU rate."""
+    acc = flight.channel("accel")
+    att = flight.channel("attitude")
+    asp = flight.channel("attitude_sp")
+    tsp = flight.channel("thrust_sp")
+    fs = float(rate_hz or acc.rate_hz)
+    lo = max(acc.t_s[0], att.t_s[0], asp.t_s[0], tsp.t_s[0])
+    hi = min(acc.t_s[-1], att.t_s[-1], asp.t_s[-1], tsp.t_s[-1])
+    if t0_s is not None:
+        lo = max(lo, t0_s)
+    if t1_s is not None:
+        hi = min(hi, t1_s)
+    n = int(np.floor((hi - lo) * fs + 1e-6)) + 1
+    if n < int(2 * fs):
+        raise MissingSignalError(
+            f"the IMU, attitude and setpoint channels overlap for only {max(hi - lo, 0):.2f} s",
+            path=flight.path)
+    t = lo + np.arange(n) / fs
+    f = acc.interp(t)
+    q = att.interp(t)
+    R = quat_to_rotmat(q)
+    a_minus_g = np.einsum("nij,nj->ni", R, f)
+    q_sp = _hold(asp, t)
+    q_sp = q_sp / np.linalg.norm(q_sp, axis=1, keepdims=True)
+    scale, src = thrust_scale(flight, vehicle)
+    u4_d = scale * _hold(tsp, t)
+    e_sp = quat_to_euler(q_sp)
+    r_d = np.column_stack([e_sp[:, 0], e_sp[:, 1], u4_d])
+    accel_sp, acc_src = None, ""
+    for name in ("accel_sp_dob", "accel_sp"):
+        if flight.has(name):
+            accel_sp = flight.channel(name).interp(t)
+            acc_src = flight.channel(name).source
+            break
+    return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=quat_to_euler(q),
+                        accel_minus_g=a_minus_g, r_d=r_d, quat_sp=q_sp, accel_sp=accel_sp,
+                        accel_sp_source=acc_src, thrust_scale_n=scale, thrust_scale_source=src)
+
+
+def _vehicle_models(vehicle: Vehicle):
+    missing = [k for k, v in (("attitude.roll", vehicle.roll), ("attitude.pitch", vehicle.pitch),
+                              ("thrust.T_th", vehicle.T_th_s), ("thrust.zeta", vehicle.zeta))
+               if v is None]
+    if missing:
+        raise InputError(f"the vehicle file lacks {', '.join(missing)} (identify them first)",
+                         path=vehicle.source)
+    return nominal_models(vehicle.roll, vehicle.pitch, vehicle.inertia_kg_m2, vehicle.T_th_s,
+                          vehicle.zeta, vehicle.thrust_pid)
+
+
+def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | None = None,
+           mode: str = "dob", discretisation: str = "exact",
+           inputs: ReplayInputs | None = None) -> Replay:
+    """Run the DOB open-loop over a recorded flight.
+
+    Parameters
+    ----------
+    flight : Flight
+        Needs ``accel``, ``attitude``, ``attitude_sp``, ``thrust_sp``.
+    vehicle : Vehicle
+        Mass, inertia, attitude PIDs, thrust model (``T_th``, ``zeta``, thrust PID),
+        ``scale_N`` (or a hover-thrust estimate in the log); ``delays.thrust`` for
+        ``mode="force"``.  :func:`hexaid.dob.complete_vehicle` fills gaps by identification.
+    tau_s : float or sequence of float [s]
+        Q-filter τ values (default the vehicle's ``dob.tau``), all in one pass.
+    mode : ``"dob"`` or ``"force"``
+    discretisation : ``"exact"`` or ``"online"`` (module docstring)
+    inputs : ReplayInputs, optional
+        Pre-resampled inputs (to share them between modes).
+    """
+    if mode not in MODES:
+        raise InputError(f"mode={mode!r} must be one of {', '.join(MODES)}")
+    if discretisation not in DISCRETISATIONS:
+        raise InputError(f"discretisation={discretisation!r} must be one of "
+                         f"{', '.join(DISCRETISATIONS)}")
+    taus = (vehicle.tau_s,) if tau_s is None else tuple(np.atleast_1d(tau_s).astype(float))
+    for tau in taus:
+        if not tau > 0:
+            raise InputError(f"tau={tau} must be positive")
+    inp = inputs or prepare_inputs(flight, vehicle)
+    lam = _vehicle_models(vehicle)
+    m = vehicle.mass_kg
+    notes: list[str] = []
+    warnings: list[str] = []
+    if mode == "force" and "thrust" not in vehicle.delays_s:
+        raise InputError("mode 'force' needs the thrust delay ([delays] thrust) of the vehicle",
+                         path=vehicle.source)
+    d_hat = np.empty((len(taus), inp.t_s.size, 3))
+    grid = None
+    if discretisation == "exact":
+        pad = settling_time_s([*lam, *(1 / lam_i for lam_i in lam),
+                               *(qfilter(tau, vehicle.q_a) for tau in taus)])
+        grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, pad)
+    for i, tau in enumerate(taus):
+        Q = qfilter(tau, vehicle.q_a)
+        for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
+            check_q_lambda_proper(Q, lam_i, name)
+        if mode == "dob":
+            d_hat[i] = (_dob_exact(inp, Q, lam, m, grid) if grid is not None
+                        else _dob_online(inp, Q, lam, m))
+        else:
+            d_hat[i] = _force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid)
+    if mode == "force" and discretisation == "online":
+        notes.append("force mode is always filtered exactly in the frequency domain")
+    consistency = _consistency(inp, m)
+    if consistency and consistency["rms_mps2"] > 0.5:
+        warnings.append(
+            f"the acceleration setpoint ({inp.accel_sp_source}) differs from the one implied by "
+            f"the attitude and thrust setpoints by {consistency['rms_mps2']:.2f} m/s² RMS "
+            "(excitation injected after the position controller, or another frame/convention)")
+    cmd = inp.accel_sp
+    cmd_dob = None
+    if cmd is not None:
+        base = inp.accel_sp
+        cmd_dob = base[None, :, :] - d_hat
+    notes.append(f"thrust scale {inp.thrust_scale_n:.3f} N/unit from {inp.thrust_scale_source}")
+    return Replay(t_s=inp.t_s, tau_s=taus, mode=mode, discretisation=discretisation,
+                  d_hat_mps2=d_hat, mass_kg=m, accel_cmd_mps2=cmd, accel_cmd_dob_mps2=cmd_dob,
+                  inputs=inp, consistency=consistency, notes=notes, warnings=warnings)
+
+
+def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.ndarray:
+    Hq = tf_response(Q, grid.omega)
+    rd_spec = grid.forward(inp.r_d)
+    q_rd = grid.apply(rd_spec, Hq)                      # Q r_d, (N, 3)
+    u_gain = q_rd[:, 2]                                 # Q u4_d [N]
+    _check_gain(u_gain)
+    r_hat = np.einsum("nij,nj->ni", g_inverse(inp.euler_rad, u_gain, m), inp.accel_minus_g)
+    r_spec = grid.forward(r_hat)
+    y1 = np.empty_like(r_hat)
+    for k in range(3):
+        y1[:, k] = grid.apply(r_spec[:, k], Hq / tf_response(lam[k], grid.omega))
+    return np.einsum("nij,nj->ni", g_matrix(inp.euler_rad, u_gain, m), y1 - q_rd)
+
+
+def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
+    fs = inp.fs_hz
+    q_rd = np.empty_like(inp.r_d)
+    zq = discretise(Q, fs, "zoh")
+    bq, aq = signal.ss2tf(zq.A, zq.B[:, None], zq.C[None, :], np.array([[zq.D]]))
+    bq = bq[0]
+    for k in range(3):
+        zi = signal.lfilter_zi(bq, aq) * inp.r_d[0, k]
+        q_rd[:, k] = signal.lfilter(bq, aq, inp.r_d[:, k], zi=zi)[0]
+    # the online filter outputs Q r_d before this step's command enters: shift by one
+    q_rd = np.vstack([q_rd[:1], q_rd[:-1]])
+    u_gain = q_rd[:, 2]
+    _check_gain(u_gain)
+    r_hat = np.einsum("nij,nj->ni", g_inverse(inp.euler_rad, u_gain, m), inp.accel_minus_g)
+    y1 = np.empty_like(r_hat)
+    for k in range(3):
+        zf = discretise(control.minreal(Q / lam[k], verbose=False), fs, "bilinear")
+        b, a = signal.ss2tf(zf.A, zf.B[:, None], zf.C[None, :], np.array([[zf.D]]))
+        zi = signal.lfilter_zi(b[0], a) * r_hat[0, k]
+        y1[:, k] = signal.lfilter(b[0], a, r_hat[:, k], zi=zi)[0]
+    return np.einsum("nij,nj->ni", g_matrix(inp.euler_rad, u_gain, m), y1 - q_rd)
+
+
+def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGrid | None
+           ) -> np.ndarray:
+    if grid is None:
+        grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, settling_time_s([lam_t, Q]))
+    w = grid.omega
+    u4_hat = grid.apply(grid.forward(inp.r_d[:, 2]), np.exp(-1j * w * T_d) * tf_response(lam_t, w))
+    R = quat_to_rotmat(inp.quat)
+    thrust_acc = -R[:, :, 2] * (u4_hat / m)[:, None]     # R [0, 0, -û4]^T / m
+    resid = inp.accel_minus_g - thrust_acc
+    return grid.apply(grid.forward(resid), tf_response(Q, w))
+
+
+def _check_gain(u_gain: np.ndarray) -> None:
+    if np.any(u_gain <= 0.05 * np.median(u_gain)):
+        raise MissingSignalError("the filtered thrust command falls to zero (on the ground or "
+                                 "disarmed): replay needs an in-air segment")
+
+
+def _consistency(inp: ReplayInputs, m: float) -> dict:
+    """The acceleration setpoint against ``R(q_d)[0,0,-u4_d]/m + g Z_e``."""
+    if inp.accel_sp is None:
+        return {}
+    R = quat_to_rotmat(inp.quat_sp)
+    implied = -R[:, :, 2] * (inp.r_d[:, 2] / m)[:, None]
+    implied[:, 2] += G_MPS2
+    diff = inp.accel_sp - implied
+    ok = np.all(np.isfinite(diff), axis=1)
+    if not ok.any():
+        return {}
+    rms_axes = np.sqrt(np.mean(diff[ok] ** 2, axis=0))
+    return {"source": inp.accel_sp_source, "rms_mps2": float(np.sqrt(np.sum(rms_axes ** 2))),
+            "rms_axes_mps2": rms_axes.tolist()}

@@ -1,0 +1,215 @@
+"""DOB replay against the simulator's truth and the continuous filters (issue 6)."""
+
+from __future__ import annotations
+
+import csv
+
+import control
+import numpy as np
+import pytest
+from scipy import signal
+
+from hexaid.dob import qfilter, replay
+from hexaid.dob.discrete import discretise, nominal_models
+from hexaid.dob.freqfilter import FrequencyGrid, filter_exact, tf_response
+from hexaid.dob.geometry import g_inverse, g_matrix, quat_to_rotmat
+from hexaid.errors import InputError
+from hexaid.io import Vehicle, read_flight
+from hexaid.io.vehicle import PID
+from hexaid.sim.core import SimConfig, simulate
+from hexaid.sim.folder import sample_vehicle, write_flight_folder
+from hexaid.sim.scenarios import circle, tether
+
+TAU = 0.25
+
+
+def _true_vehicle(res, scen) -> Vehicle:
+    v = res.config.vehicle
+    return sample_vehicle(res, scen).replace(
+        T_th_s=v.T_th_s, zeta=v.zeta, thrust_scale_n=v.thrust_scale_n,
+        delays_s={"roll": v.T_d_attitude_s, "pitch": v.T_d_attitude_s, "thrust": v.T_d_thrust_s})
+
+
+def _flight(scen, tmp_path, name):
+    res = simulate(scen.config)
+    folder = write_flight_folder(scen, res, "ulog", tmp_path / name, seed=scen.config.seed)
+    return res, read_flight(folder / "flight.ulg"), _true_vehicle(res, scen)
+
+
+def _on_grid(t_src, x, t):
+    return np.stack([np.interp(t, t_src, x[:, k]) for k in range(x.shape[1])], axis=1)
+
+
+def _q_of(x, fs, tau=TAU):
+    return filter_exact(x, fs, qfilter(tau), pad_s=40.0)
+
+
+@pytest.fixture(scope="module")
+def circle_flight(tmp_path_factory):
+    return _flight(circle(seed=4, duration_s=30.0), tmp_path_factory.mktemp("c"), "circle")
+
+
+def _exact_prediction(res, with_small_angle: bool) -> np.ndarray:
+    """G Q (Λ_n⁻¹ G⁻¹ (d + R b + ε) + (e^{-sT_d} - 1) r_d) from the truth.
+
+    ``b`` is the true accelerometer bias (body), which the DOB sees as a disturbance; ε is
+    the small-angle residual ``G⁻¹ R(q)[0,0,-u4]/m - r`` (0 under eq. 7's small angles)."""
+    v = res.config.vehicle
+    m, fs = v.mass_kg, res.config.control_rate_hz
+    lam = nominal_models(v.roll, v.pitch, v.inertia_kg_m2, v.T_th_s, v.zeta, v.thrust_pid)
+    grid = FrequencyGrid(res.t_s.size, fs, 60.0)
+    w = grid.omega
+    Hq = tf_response(qfilter(TAU), w)
+    q_rd = grid.apply(grid.forward(res.r_d), Hq)
+    u = q_rd[:, 2]
+    Gi = g_inverse(res.euler_rad, u, m)
+    bias_ned = np.einsum("nij,j->ni", quat_to_rotmat(res.quat), res.config.noise.accel_bias_mps2)
+    x = np.einsum("nij,nj->ni", Gi, res.disturbance_ned_mps2 + bias_ned)
+    if with_small_angle:
+        thrust_acc = -quat_to_rotmat(res.quat)[:, :, 2] * (res.thrust_n / m)[:, None]
+        r_true = np.column_stack([res.euler_rad[:, 0], res.euler_rad[:, 1], res.thrust_n])
+        x = x + np.einsum("nij,nj->ni", Gi, thrust_acc) - r_true
+    T_d = (v.T_d_attitude_s, v.T_d_attitude_s, v.T_d_thrust_s)
+    inner = np.empty_like(x)
+    for k in range(3):
+        inner[:, k] = (grid.apply(grid.forward(x[:, k]), Hq / tf_response(lam[k], w))
+                       + grid.apply(grid.forward(res.r_d[:, k]), Hq * (np.exp(-1j * w * T_d[k]) - 1)))
+    return np.einsum("nij,nj->ni", g_matrix(res.euler_rad, u, m), inner)
+
+
+def test_force_estimate_matches_q_of_true_disturbance(circle_flight):
+    res, fl, veh = circle_flight
+    rep = replay(fl, veh, TAU, mode="force")
+    qd = _on_grid(res.t_s, _q_of(res.disturbance_ned_mps2, 250.0), rep.t_s)
+    sel = rep.t_s > 2.0
+    peak = np.abs(qd[:, :2]).max()
+    for k in range(2):
+        rmse = np.sqrt(np.mean((rep.d_hat_mps2[0, sel, k] - qd[sel, k]) ** 2))
+        assert rmse <= 0.02 * peak, f"axis {k}: force RMSE {rmse / peak:.2%} of the peak"
+
+
+def test_dob_estimate_matches_its_exact_prediction(circle_flight):
+    res, fl, veh = circle_flight
+    rep = replay(fl, veh, TAU, mode="dob")
+    pred = _on_grid(res.t_s, _exact_prediction(res, with_small_angle=True), rep.t_s)
+    sel = rep.t_s > 2.0        # converged within 2 s, as the paper reports
+    peak = np.abs(pred[:, :2]).max()
+    for k in range(2):
+        err = np.abs(rep.d_hat_mps2[0, sel, k] - pred[sel, k])
+        assert np.sqrt(np.mean(err ** 2)) <= 0.02 * peak
+        assert err.max() <= 0.03 * peak
+
+
+def test_dob_linear_prediction_holds_at_small_tilt(tmp_path):
+    """Without the small-angle residual, the issue's formula holds where eq. 7 does."""
+    scen = circle(seed=5, duration_s=25.0)
+    weak = SimConfig(**{**scen.config.__dict__,
+                        "disturbance": lambda t, p, v: (2.1 * 1.5 * np.sin(2 * np.pi * 0.05 * t),
+                                                        2.1 * 0.8 * np.sin(2 * np.pi * 0.08 * t),
+                                                        0.0)})
+    scen = type(scen)(scen.name, weak, description="weak circle")
+    res, fl, veh = _flight(scen, tmp_path, "weak")
+    rep = replay(fl, veh, TAU, mode="dob")
+    pred = _on_grid(res.t_s, _exact_prediction(res, with_small_angle=False), rep.t_s)
+    sel = rep.t_s > 2.0
+    peak = np.abs(pred[:, :2]).max()
+    for k in range(2):
+        rmse = np.sqrt(np.mean((rep.d_hat_mps2[0, sel, k] - pred[sel, k]) ** 2))
+        assert rmse <= 0.02 * peak, f"axis {k}: {rmse / peak:.2%}"
+
+
+@pytest.mark.parametrize("disc", ["online", "exact"])
+def test_replay_reproduces_logged_online_dhat(circle_flight, disc):
+    res, fl, veh = circle_flight
+    rep = replay(fl, veh, TAU, mode="dob", discretisation=disc)
+    logged = fl.channel("dob_d_hat")
+    on = logged.interp(rep.t_s)
+    sel = rep.t_s > 1.0
+    peak = np.abs(on[:, :2]).max()
+    for k in range(2):
+        rms = np.sqrt(np.mean((rep.d_hat_mps2[0, sel, k] - on[sel, k]) ** 2))
+        assert rms <= 0.01 * peak, f"{disc} axis {k}: {rms / peak:.3%}"
+
+
+def test_no_disturbance_stays_within_imu_noise(tmp_path):
+    scen = tether(seed=6, duration_s=20.0)
+    quiet = SimConfig(**{**scen.config.__dict__, "disturbance": None})
+    scen = type(scen)(scen.name, quiet, tension_n=scen.tension_n, anchor_ned_m=scen.anchor_ned_m,
+                      loadcell=scen.loadcell)
+    res, fl, veh = _flight(scen, tmp_path, "quiet")
+    noise = res.config.noise
+    bias = np.abs(noise.accel_bias_mps2)
+    for mode in ("force", "dob"):
+        rep = replay(fl, veh, TAU, mode=mode)
+        d = rep.d_hat_mps2[0, rep.t_s > 2.0]
+        for k in range(3):
+            assert np.abs(d[:, k]).max() <= bias[k] + 3 * noise.accel_mps2, (mode, k)
+
+
+def test_exact_filter_matches_continuous_response():
+    """The replay's filters equal Q Λ_n⁻¹ (jω) to 1 % up to half the Nyquist frequency."""
+    fs = 250.0
+    v = Vehicle(mass_kg=2.1, roll=PID(0.6, 0.2, 0.15), pitch=PID(0.6, 0.2, 0.15),
+                thrust_pid=PID(1.0, 20.0, 0.0), T_th_s=0.05, zeta=0.7)
+    lam = nominal_models(v.roll, v.pitch, v.inertia_kg_m2, v.T_th_s, v.zeta, v.thrust_pid)
+    Q = qfilter(TAU)
+    t = np.arange(int(80 * fs)) / fs
+    for lam_k in (lam[0], lam[2]):
+        H = control.minreal(Q / lam_k, verbose=False)
+        for f in np.geomspace(0.05, fs / 4, 12):
+            x = np.sin(2 * np.pi * f * t)
+            y = filter_exact(x, fs, H)
+            mid = slice(t.size // 4, 3 * t.size // 4)
+            A = np.column_stack([np.sin(2 * np.pi * f * t[mid]), np.cos(2 * np.pi * f * t[mid])])
+            c, s_ = np.linalg.lstsq(A, y[mid], rcond=None)[0]
+            got = c + 1j * s_
+            want = tf_response(H, np.array([2 * np.pi * f]))[0]
+            assert abs(got - want) <= 0.01 * abs(want), f"f={f:.2f} Hz"
+
+
+def test_online_tustin_response_and_its_limit():
+    """The causal Tustin filter matches to 1 % at low frequency and departs near Nyquist
+    (the reason the replay's default is the exact frequency-domain filter)."""
+    fs = 250.0
+    H = control.minreal(qfilter(TAU) / control.tf([0.15, 0.6, 0.2], [0.03, 0.15, 0.6, 0.2]),
+                        verbose=False)
+    zf = discretise(H, fs, "bilinear")
+    b, a = signal.ss2tf(zf.A, zf.B[:, None], zf.C[None, :], np.array([[zf.D]]))
+    f = np.array([0.1, 1.0, 5.0, fs / 4])
+    _, hd = signal.freqz(b[0], a, worN=f, fs=fs)
+    hc = tf_response(H, 2 * np.pi * f)
+    rel = np.abs(hd - hc) / np.abs(hc)
+    assert rel[:3].max() < 0.01
+    assert rel[3] > 0.1
+
+
+def test_several_tau_in_one_pass_equal_separate_passes(circle_flight):
+    _, fl, veh = circle_flight
+    both = replay(fl, veh, [0.25, 0.1], mode="dob")
+    one = replay(fl, veh, 0.1, mode="dob")
+    np.testing.assert_allclose(both.d_hat_mps2[1], one.d_hat_mps2[0], atol=1e-9)
+    assert both.d_hat_mps2.shape == (2, fl.channel("accel").t_s.size, 3)
+
+
+def test_improper_q_lambda_is_refused(circle_flight):
+    _, fl, veh = circle_flight
+    first_order_q = veh.replace(q_a=(1.0,), thrust_pid=None)    # l=1 against r=2
+    with pytest.raises(InputError, match="relative degree"):
+        replay(fl, first_order_q, TAU)
+
+
+def test_cli_replay_csv(circle_flight, tmp_path):
+    from hexaid.cli import main
+
+    _, fl, veh = circle_flight
+    vfile = veh.save(tmp_path / "veh.toml")
+    out = tmp_path / "d.csv"
+    assert main(["replay", str(fl.path), "--vehicle", str(vfile), "--tau", "0.25",
+                 "--mode", "force", "--out", str(out), "--plot", str(tmp_path / "p")]) == 0
+    with open(out) as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:4] == ["t", "d_n", "d_e", "d_d"]
+    rep = replay(fl, veh, 0.25, mode="force")
+    np.testing.assert_allclose([float(x) for x in rows[200][1:4]], rep.d_hat_mps2[0, 199],
+                               rtol=1e-4, atol=1e-5)
+    assert (tmp_path / "p" / "d_hat.png").stat().st_size > 10_000
