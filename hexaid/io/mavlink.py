@@ -42,6 +42,8 @@ Systems. ``system=None`` picks the autopilot: the sysid whose ``HEARTBEAT`` has
 most messages if several, with a warning).  ``Flight.topics`` counts every message type over
 all systems, with ``instances`` per ``"sysid:compid"``.  Bad CRCs, garbage bytes and a
 trailing partial packet are skipped by pymavlink and counted in one warning.
+Parameters come from ``PARAM_VALUE`` of the chosen system (integer parameters of a PX4
+autopilot are decoded from the bytes PX4 copies into the float, as QGroundControl does).
 
 DataFlash ``.bin``: ``IMU`` (instance 0; AccX..Z [m/s²], GyrX..Z [rad/s]), ``ATT``
 (Roll/Pitch/Yaw and DesRoll/DesPitch/DesYaw [deg]), ``CTUN`` (``ThI`` -> ``thrust_sp``,
@@ -54,6 +56,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import struct
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -70,12 +73,14 @@ __all__ = [
     "read_mavlink",
     "MAV_AUTOPILOT_INVALID",
     "MAV_AUTOPILOT_ARDUPILOTMEGA",
+    "MAV_AUTOPILOT_PX4",
     "MAV_TYPE_GCS",
     "MAV_FRAME_LOCAL_NED",
 ]
 
 MAV_AUTOPILOT_INVALID = 8
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
+MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_GCS = 6
 MAV_FRAME_LOCAL_NED = 1
 
@@ -109,7 +114,7 @@ _WANTED: dict[str, tuple[str, ...]] = {
     "POSITION_TARGET_LOCAL_NED": ("time_boot_ms", "coordinate_frame", "type_mask",
                                   "x", "y", "z", "vx", "vy", "vz", "afx", "afy", "afz"),
     "DEBUG_VECT": ("time_usec", "name", "x", "y", "z"),
-    "PARAM_VALUE": ("param_id", "param_value"),
+    "PARAM_VALUE": ("param_id", "param_value", "param_type"),
 }
 _DEBUG_VECT_CHANNELS = {"DOB_DHAT": "dob_d_hat", "DOB_ACMD": "accel_sp_dob"}
 
@@ -581,8 +586,8 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
 
     params: dict[str, float] = {}
     prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
-    for _, (pid, val) in prow:
-        params[str(pid).rstrip("\x00")] = float(val)
+    for _, (pid, val, ptype) in prow:
+        params[str(pid).rstrip("\x00")] = _param_value(float(val), int(ptype), autopilot)
 
     start = None
     info: dict[str, Any] = {
@@ -612,6 +617,19 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
 
     return Flight(path=path, format="tlog", channels=channels, topics=topics, params=params,
                   info=info, start_time_utc=start, duration_s=hi - lo, warnings=warnings)
+
+
+#: MAV_PARAM_TYPE (UINT8 .. INT32) -> struct format of the bytes PX4 copies into param_value
+_PARAM_BYTEWISE = {1: "<B", 2: "<b", 3: "<H", 4: "<h", 5: "<I", 6: "<i"}
+
+
+def _param_value(value: float, param_type: int, autopilot: int | None) -> float:
+    """A PARAM_VALUE as a number: PX4 sends integer parameters bytewise in the float."""
+    fmt = _PARAM_BYTEWISE.get(param_type)
+    if autopilot != MAV_AUTOPILOT_PX4 or fmt is None:
+        return value
+    raw = struct.pack("<f", value)
+    return float(struct.unpack(fmt, raw[:struct.calcsize(fmt)])[0])
 
 
 def _normalise_quaternions(q: np.ndarray) -> tuple[np.ndarray, int]:

@@ -52,6 +52,9 @@ sample of any channel when ROS clocks are involved.  ``start_time_utc`` is the w
 of ``t_s = 0`` estimated from the log times (their median offset, so it carries the
 recorder's delivery delay).
 
+Parameters come from a ``px4_params`` metadata record (``name -> "float32 <value>"`` or
+``"int32 <value>"``, as :mod:`hexaid.sim.write_mcap` writes them) when the file has one.
+
 Topics whose schema cannot be decoded (no embedded definition of a nested type, a
 protobuf or other non-ros2msg encoding, a broken definition) give a warning naming the
 topic; the rest is imported.  Chunks with a CRC or decompression error are skipped with a
@@ -122,15 +125,16 @@ class _Topic:
     per_channel: dict[int, int] = field(default_factory=lambda: defaultdict(int))
 
 
-def _scan(path: Path, warnings: list[str]) -> tuple[dict[int, Any], dict[int, Any], dict, str]:
+def _scan(path: Path, warnings: list[str]) -> tuple[dict, dict, dict, str, dict]:
     """One linear pass: schemas, channels and raw messages, tolerant of damaged chunks."""
     from mcap.records import Channel as McapChannel
-    from mcap.records import Chunk, Header, Message, Schema
+    from mcap.records import Chunk, Header, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader, breakup_chunk
 
     schemas: dict[int, Any] = {}
     channels: dict[int, Any] = {}
     msgs: dict[int, list[tuple[int, bytes]]] = defaultdict(list)
+    metadata: dict[str, dict[str, str]] = {}
     profile = ""
     size = path.stat().st_size
     bad_chunks = 0
@@ -142,6 +146,8 @@ def _scan(path: Path, warnings: list[str]) -> tuple[dict[int, Any], dict[int, An
             channels[rec.id] = rec
         elif isinstance(rec, Message):
             msgs[rec.channel_id].append((rec.log_time, rec.data))
+        elif isinstance(rec, Metadata):
+            metadata[rec.name] = dict(rec.metadata)
 
     with open(path, "rb") as fh:
         reader = StreamReader(fh, emit_chunks=True, record_size_limit=max(size, 1024))
@@ -172,7 +178,7 @@ def _scan(path: Path, warnings: list[str]) -> tuple[dict[int, Any], dict[int, An
                             f"{n} messages read before that were imported")
     if bad_chunks > 3:
         warnings.append(f"{bad_chunks} damaged chunks skipped in total")
-    return schemas, channels, msgs, profile
+    return schemas, channels, msgs, profile, metadata
 
 
 def _decoder(topic: _Topic, schema, warnings: list[str]) -> Callable[[bytes], Any] | None:
@@ -272,7 +278,7 @@ def read_mcap(path: str | Path) -> Flight:
     if not path.is_file():
         raise InputError("no such file", path=path)
     warnings: list[str] = []
-    schemas, channels, msgs, profile = _scan(path, warnings)
+    schemas, channels, msgs, profile, metadata = _scan(path, warnings)
     if not channels:
         raise LogFormatError("MCAP file holds no channels", path=path)
 
@@ -397,7 +403,13 @@ def read_mcap(path: str | Path) -> Flight:
     }
     if start is not None:
         info["start_time_utc"] = start.isoformat()
-    return Flight(path=path, format="mcap", channels=out, topics=tinfo, params={}, info=info,
+    params: dict[str, float] = {}
+    for name, text in metadata.get("px4_params", {}).items():
+        with contextlib.suppress(ValueError, IndexError):
+            params[name] = float(text.split()[-1])
+    if "px4_info" in metadata:
+        info["px4_info"] = metadata["px4_info"]
+    return Flight(path=path, format="mcap", channels=out, topics=tinfo, params=params, info=info,
                   start_time_utc=start, duration_s=duration, warnings=warnings)
 
 
