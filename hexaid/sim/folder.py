@@ -18,7 +18,7 @@ from hexaid.sim.scenarios import SCENARIOS, Scenario
 __all__ = ["to_topic_log", "loadcell_samples", "truth_dict", "sample_vehicle",
            "write_flight_folder", "simulate_folder"]
 
-SLOW_DIVIDER = 5          # vehicle_local_position / trajectory_setpoint at 50 Hz
+SLOW_DIVIDER = 5          # local position, its setpoint, trajectory_setpoint at 50 Hz
 HOVER_DIVIDER = 25        # hover_thrust_estimate at 10 Hz
 
 
@@ -51,15 +51,6 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     sp["thrust_body"][:, 2] = -res.r_d[:, 2] / K
     topics["vehicle_attitude_setpoint"] = sp
 
-    lsp = empty_topic("vehicle_local_position_setpoint", n)
-    lsp["timestamp"][:] = ts
-    lsp["x"][:], lsp["y"][:], lsp["z"][:] = res.position_sp.T
-    lsp["vx"][:], lsp["vy"][:], lsp["vz"][:] = res.velocity_sp.T
-    lsp["acceleration"][:] = res.accel_cmd
-    lsp["thrust"][:, 2] = -res.r_d[:, 2] / K
-    lsp["yaw"][:] = res.yaw_sp
-    topics["vehicle_local_position_setpoint"] = lsp
-
     dob = empty_topic("dob_status", n)
     dob["timestamp"][:] = ts
     dob["d_hat"][:] = res.d_hat
@@ -81,6 +72,15 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     for f in ("xy_valid", "z_valid", "v_xy_valid", "v_z_valid"):
         lp[f][:] = True
     topics["vehicle_local_position"] = lp
+
+    lsp = empty_topic("vehicle_local_position_setpoint", m)
+    lsp["timestamp"][:] = ts[sl]
+    lsp["x"][:], lsp["y"][:], lsp["z"][:] = res.position_sp[sl].T
+    lsp["vx"][:], lsp["vy"][:], lsp["vz"][:] = res.velocity_sp[sl].T
+    lsp["acceleration"][:] = res.accel_cmd[sl]
+    lsp["thrust"][:, 2] = -res.r_d[sl, 2] / K
+    lsp["yaw"][:] = res.yaw_sp[sl]
+    topics["vehicle_local_position_setpoint"] = lsp
 
     tr = empty_topic("trajectory_setpoint", m)
     tr["timestamp"][:] = ts[sl]
