@@ -170,11 +170,12 @@ def attitude_thrust_from_accel(
     u4 = mass_kg * np.linalg.norm(f, axis=1)
     zb = -f / np.linalg.norm(f, axis=1, keepdims=True)   # body z in earth axes
     psi = np.broadcast_to(np.asarray(yaw_rad, dtype=np.float64), a.shape[:1])
-    # body x direction: yaw heading projected onto the plane orthogonal to zb
-    xc = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=1)
-    yb = np.cross(zb, xc)
-    yb /= np.linalg.norm(yb, axis=1, keepdims=True)
-    xb = np.cross(yb, zb)
+    # ZYX Euler: body x lies in the vertical plane of the heading, i.e. it is orthogonal
+    # to the heading frame's y axis y_C = [-sin ψ, cos ψ, 0] (as PX4's bodyzToAttitude)
+    yc = np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=1)
+    xb = np.cross(yc, zb)
+    xb /= np.linalg.norm(xb, axis=1, keepdims=True)
+    yb = np.cross(zb, xb)
     R = np.stack([xb, yb, zb], axis=2)
     return rotmat_to_quat(R), u4
 

@@ -1,0 +1,86 @@
+"""The sign-corrected G of eq. 7 against the full rotation of eq. 2 (NED/FRD)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexaid.dob.geometry import (
+    G_MPS2,
+    accel_from_attitude_thrust,
+    attitude_thrust_from_accel,
+    euler_to_quat,
+    g_inverse,
+    g_matrix,
+    quat_multiply,
+    quat_to_euler,
+    quat_to_rotmat,
+    rotmat_to_quat,
+)
+
+M = 2.1
+
+
+def test_nose_up_pitch_accelerates_towards_minus_x():
+    """The paper's eq. 4/6/7 print +; eq. 2 in NED/FRD gives -."""
+    u4 = M * G_MPS2
+    a = accel_from_attitude_thrust(euler_to_quat(np.array([[0.0, 0.1, 0.0]])), np.array([u4]), M)
+    assert a[0, 0] < -0.9
+    a = accel_from_attitude_thrust(euler_to_quat(np.array([[0.1, 0.0, 0.0]])), np.array([u4]), M)
+    assert a[0, 1] > 0.9        # roll right -> east
+
+
+@pytest.mark.parametrize("psi", [0.0, 0.7, -2.0, 3.0])
+def test_g_is_the_linearisation_of_eq2(psi):
+    u4 = M * G_MPS2 * 1.1
+    h = 1e-6
+    base = accel_from_attitude_thrust(euler_to_quat(np.array([[0.0, 0.0, psi]])), np.array([u4]), M)[0]
+    jac = np.zeros((3, 3))
+    for k, d in enumerate(([h, 0, 0], [0, h, 0])):
+        e = np.array([[d[0], d[1], psi]])
+        jac[:, k] = (accel_from_attitude_thrust(euler_to_quat(e), np.array([u4]), M)[0] - base) / h
+    jac[:, 2] = (accel_from_attitude_thrust(euler_to_quat(np.array([[0.0, 0.0, psi]])),
+                                            np.array([u4 + 1e-3]), M)[0] - base) / 1e-3
+    G = g_matrix(np.array([[0.0, 0.0, psi]]), np.array([u4]), M)[0]
+    np.testing.assert_allclose(G, jac, atol=1e-5)
+
+
+def test_g_small_angle_error_and_inverse():
+    rng = np.random.default_rng(0)
+    eul = np.column_stack([rng.uniform(-0.05, 0.05, 50), rng.uniform(-0.05, 0.05, 50),
+                           rng.uniform(-np.pi, np.pi, 50)])
+    u4 = rng.uniform(15, 30, 50)
+    G = g_matrix(eul, u4, M)
+    Gi = g_inverse(eul, u4, M)
+    np.testing.assert_allclose(np.einsum("nij,njk->nik", G, Gi), np.broadcast_to(np.eye(3), G.shape),
+                               atol=1e-12)
+    r = np.column_stack([eul[:, 0], eul[:, 1], u4])
+    exact = accel_from_attitude_thrust(euler_to_quat(eul), u4, M)
+    lin = np.einsum("nij,nj->ni", G, r) + np.array([0, 0, G_MPS2])
+    # second-order small-angle error: |err| <= (u4/m) * (angle^2)
+    assert np.abs(exact - lin).max() < (30 / M) * 0.05 ** 2 * 2
+
+
+def test_exact_inversion_round_trip():
+    rng = np.random.default_rng(1)
+    a = np.column_stack([rng.uniform(-4, 4, 40), rng.uniform(-4, 4, 40), rng.uniform(-3, 3, 40)])
+    yaw = rng.uniform(-3, 3, 40)
+    q, u4 = attitude_thrust_from_accel(a, yaw, M)
+    np.testing.assert_allclose(accel_from_attitude_thrust(q, u4, M), a, atol=1e-10)
+    np.testing.assert_allclose(np.cos(quat_to_euler(q)[:, 2] - yaw), 1.0, atol=1e-10)
+
+
+def test_quaternion_helpers():
+    rng = np.random.default_rng(2)
+    eul = np.column_stack([rng.uniform(-1, 1, 30), rng.uniform(-1.2, 1.2, 30), rng.uniform(-3, 3, 30)])
+    q = euler_to_quat(eul)
+    np.testing.assert_allclose(quat_to_euler(q), eul, atol=1e-12)
+    R = quat_to_rotmat(q)
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-12)
+    q2 = rotmat_to_quat(R)
+    np.testing.assert_allclose(np.abs(np.einsum("ni,ni->n", q, q2)), 1.0, atol=1e-12)
+    # composition: R(a ⊗ b) = R(a) R(b)
+    ab = quat_multiply(q[:15], q[15:])
+    np.testing.assert_allclose(quat_to_rotmat(ab), np.einsum("nij,njk->nik", R[:15], R[15:]),
+                               atol=1e-12)
