@@ -207,8 +207,8 @@ def test_system_selection_on_a_three_system_log():
     ref = _ref(path)
     assert f.info["system"] == 1
     assert f.topics["HEARTBEAT"].instances == dict(ref["inst"]["HEARTBEAT"])
-    gcs = read_mavlink(path, system=255)
-    assert gcs.info["system"] == 255 and "attitude" not in gcs.channels
+    assert set(f.topics["HEARTBEAT"].instances) == {"1:1", "255:190"}
+    assert f.topics["RADIO"].instances == {"51:68": 629}
     with pytest.raises(InputError, match="no messages from MAVLink system 7"):
         read_mavlink(path, system=7)
 

@@ -343,3 +343,61 @@ def test_garbage_after_magic_is_a_log_format_error(tmp_path):
         read_flight(p)
     rc, out, err = _info(p)
     assert rc == 2 and "junk.mcap" in err and "Traceback" not in err
+
+
+ATT_TARGET_DEF = ("std_msgs/Header header\nuint8 IGNORE_THRUST = 64\nuint8 IGNORE_ATTITUDE = 128\n"
+                  "uint8 type_mask\ngeometry_msgs/Quaternion orientation\n"
+                  "geometry_msgs/Vector3 body_rate\nfloat32 thrust\n" + _SEP + _QUAT + _SEP
+                  + _VEC3 + _SEP + _HEADER)
+POS_TARGET_DEF = ("std_msgs/Header header\nuint8 FRAME_LOCAL_NED = 1\nuint8 coordinate_frame\n"
+                  "uint16 type_mask\ngeometry_msgs/Point position\ngeometry_msgs/Vector3 velocity\n"
+                  "geometry_msgs/Vector3 acceleration_or_force\nfloat32 yaw\nfloat32 yaw_rate\n"
+                  + _SEP + "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n" + _SEP
+                  + _VEC3 + _SEP + _HEADER)
+TWIST_DEF = ("std_msgs/Header header\ngeometry_msgs/Twist twist\n" + _SEP
+             + "MSG: geometry_msgs/Twist\ngeometry_msgs/Vector3 linear\n"
+               "geometry_msgs/Vector3 angular\n" + _SEP + _VEC3 + _SEP + _HEADER)
+
+
+def test_mavros_setpoints_respect_type_mask_and_frames(tmp_path):
+    path = tmp_path / "mavros.mcap"
+    v3 = lambda x, y, z: {"x": x, "y": y, "z": z}  # noqa: E731
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        att = w.register_msgdef("mavros_msgs/msg/AttitudeTarget", ATT_TARGET_DEF)
+        pos = w.register_msgdef("mavros_msgs/msg/PositionTarget", POS_TARGET_DEF)
+        tw = w.register_msgdef("geometry_msgs/msg/TwistStamped", TWIST_DEF)
+        for k, mask in enumerate((0, 128, 64, 0)):
+            t = 1_700_000_000.0 + 0.1 * k
+            w.write_message("/mavros/setpoint_raw/target_attitude", att, {
+                "header": {"stamp": _stamp(t), "frame_id": ""}, "type_mask": mask | 7,
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},  # ENU yaw 0
+                "body_rate": v3(0.0, 0.0, 0.0), "thrust": 0.6 if mask != 64 else 9.0},
+                log_time=int(t * 1e9))
+        for k, (frame, mask) in enumerate(((1, 0), (1, 448), (8, 0), (1, 0))):
+            t = 1_700_000_000.0 + 0.1 * k
+            w.write_message("/mavros/setpoint_raw/target_local", pos, {
+                "header": {"stamp": _stamp(t), "frame_id": ""}, "coordinate_frame": frame,
+                "type_mask": mask, "position": v3(1.0, 2.0, 3.0), "velocity": v3(0.1, 0.2, 0.3),
+                "acceleration_or_force": v3(4.0, 5.0, 6.0), "yaw": 0.0, "yaw_rate": 0.0},
+                log_time=int(t * 1e9))
+            w.write_message("/mavros/local_position/velocity_local", tw, {
+                "header": {"stamp": _stamp(t), "frame_id": "map"},
+                "twist": {"linear": v3(1.0, 2.0, 3.0), "angular": v3(0.0, 0.0, 0.0)}},
+                log_time=int(t * 1e9))
+        w.finish()
+    f = read_flight(path)
+    asp = f.channel("attitude_sp")
+    assert len(asp) == 3
+    np.testing.assert_allclose(np.degrees(quat_to_euler(asp.values)), [[0, 0, 90]] * 3,
+                               atol=1e-9)
+    np.testing.assert_allclose(f.channel("thrust_sp").values, [0.6, 0.6, 0.6], rtol=1e-7)
+    # frame 8 (BODY_NED) is not a local setpoint; mask 448 ignores the acceleration
+    np.testing.assert_allclose(f.channel("position_sp").values, [[2.0, 1.0, -3.0]] * 3)
+    np.testing.assert_allclose(f.channel("velocity_sp").values, [[0.2, 0.1, -0.3]] * 3)
+    acc_sp = f.channel("accel_sp")
+    np.testing.assert_allclose(acc_sp.values, [[5.0, 4.0, -6.0]] * 2)
+    np.testing.assert_allclose(acc_sp.t_s, [0.0, 0.3], atol=1e-6)
+    np.testing.assert_allclose(f.channel("velocity").values, [[2.0, 1.0, -3.0]] * 4)
+    assert any("PositionTarget converted ENU -> NED" in w for w in f.warnings)
+    assert any("1 messages in frames [8]" in w for w in f.warnings)

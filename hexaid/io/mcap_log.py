@@ -592,6 +592,9 @@ def _h_position_target(topic, msgs, log_s, cands, conv) -> None:
     mask = np.array([int(m.type_mask) for m in msgs])
     frame = np.array([int(m.coordinate_frame) for m in msgs])
     local = frame == 1
+    if (~local).any():
+        conv.add(f"{topic}: {int((~local).sum())} messages in frames "
+                 f"{sorted(set(frame[~local].tolist()))} (not FRAME_LOCAL_NED) skipped")
     prio = (5, _name_rank(topic, ("target_local",)), -len(msgs), topic)
     for name, bits, fld, unit, extra in (
             ("position_sp", 7, "position", "m", 0),
