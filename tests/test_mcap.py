@@ -401,3 +401,32 @@ def test_mavros_setpoints_respect_type_mask_and_frames(tmp_path):
     np.testing.assert_allclose(f.channel("velocity").values, [[2.0, 1.0, -3.0]] * 4)
     assert any("PositionTarget converted ENU -> NED" in w for w in f.warnings)
     assert any("1 messages in frames [8]" in w for w in f.warnings)
+
+
+def test_px4_and_ros_clocks_mixed_are_aligned_on_the_log_clock(tmp_path):
+    path = tmp_path / "mixed.mcap"
+    boot_us = 7_000_000 + 10_000 * np.arange(20)        # PX4 boot clock
+    wall = 1_700_000_000.0 + 0.01 * np.arange(20)        # the same instants, ROS clock
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        sc = w.register_msgdef("px4_msgs/msg/SensorCombined", _msgdef("sensor_combined"))
+        pose = w.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_DEF)
+        for k in range(20):
+            log = int(round(wall[k] * 1e9)) + 2_000_000  # both recorded 2 ms late
+            w.write_message("/fmu/out/sensor_combined", sc, {
+                "timestamp": int(boot_us[k]), "gyro_rad": [0.0, 0.0, 0.0],
+                "accelerometer_m_s2": [0.0, 0.0, -9.8]}, log_time=log)
+            w.write_message("/mavros/local_position/pose", pose, {
+                "header": {"stamp": _stamp(wall[k]), "frame_id": "map"},
+                "pose": {"position": {"x": 0.0, "y": 0.0, "z": 1.0},
+                         "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}},
+                log_time=log)
+        w.finish()
+    f = read_flight(path)
+    mixed = [w for w in f.warnings if "are mixed" in w]
+    assert len(mixed) == 1 and "offset 1699999993.002000 s" in mixed[0]
+    acc, pos = f.channel("accel"), f.channel("position")
+    # PX4 samples land 2 ms after the poses (the recorder's delay is in the offset)
+    np.testing.assert_allclose(acc.t_s - pos.t_s, 0.002, atol=1e-6)
+    np.testing.assert_allclose(pos.t_s, 0.01 * np.arange(20), atol=1e-6)
+    assert f.info["boot_time_origin_s"] is None

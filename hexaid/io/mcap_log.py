@@ -89,13 +89,31 @@ _PX4_RE = re.compile(r"(?:^|/)fmu/out/([a-z0-9_]+?)(?:_v\d+)?$")
 
 
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
-    """Earth-frame vectors ENU -> NED: ``(x, y, z) -> (y, x, -z)``, shape (N, 3)."""
+    """Earth-frame vectors ENU -> NED: ``(x, y, z) -> (y, x, -z)``.
+
+    Parameters
+    ----------
+    v : ndarray (..., 3) [any unit, ENU]
+
+    Returns
+    -------
+    ndarray (..., 3) [same unit, NED]
+    """
     v = np.asarray(v, dtype=np.float64)
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 
 
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
-    """Body-frame vectors FLU -> FRD: ``(x, y, z) -> (x, -y, -z)``, shape (N, 3)."""
+    """Body-frame vectors FLU -> FRD: ``(x, y, z) -> (x, -y, -z)``.
+
+    Parameters
+    ----------
+    v : ndarray (..., 3) [any unit, body FLU]
+
+    Returns
+    -------
+    ndarray (..., 3) [same unit, body FRD]
+    """
     v = np.asarray(v, dtype=np.float64)
     return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
 
@@ -105,6 +123,16 @@ def quat_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
 
     ``q_ned_frd = q(NED<-ENU) ⊗ q_enu_flu ⊗ q(FLU<-FRD)``; e.g. a level vehicle with
     ENU yaw 0 (nose east) has NED yaw +90°.
+
+    Parameters
+    ----------
+    q : ndarray (..., 4)
+        Attitude quaternions ``[w, x, y, z]``, body FLU to earth ENU (ROS convention).
+
+    Returns
+    -------
+    ndarray (..., 4)
+        The same attitudes, body FRD to earth NED.
     """
     q = np.asarray(q, dtype=np.float64)
     return quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)
