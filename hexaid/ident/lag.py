@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["xcorr_lag_s"]
+__all__ = ["xcorr_lag_s", "xcorr_lag_ranges_s", "correlation_blocks", "peak_lag_s"]
 
 
 def xcorr_lag_s(command: np.ndarray, response: np.ndarray, fs_hz: float,
@@ -55,3 +55,83 @@ def xcorr_lag_s(command: np.ndarray, response: np.ndarray, fs_hz: float,
         if den != 0:
             frac = 0.5 * (a - c) / den
     return float((lags[i] + frac) / fs_hz)
+
+
+# --------------------------------------------------------------------------------------
+# The same lag over chosen segments, with the command window fixed.
+#
+# Over a finite record the plain cross-correlation of a delayed response is not exactly the
+# shifted correlation of the undelayed one (the overlap changes with the shift), which moves
+# a broad peak by a few ms.  With the *command* window W fixed and the response read beyond
+# it, ``c(k) = Σ_{t∈W} (u(t) - ū_W) y(t + k)``, a response delayed by d samples gives
+# exactly ``c(k - d)``: T_p - T_n is then exactly T_d for an integer-sample delay whatever
+# the excitation, and the parabolic refinement keeps it to a small fraction of a sample
+# otherwise.
+
+
+def correlation_blocks(command: np.ndarray, response: np.ndarray,
+                       ranges: list[tuple[int, int]], max_lag: int) -> np.ndarray:
+    """Cross-correlations ``c_b(k) = Σ_{t∈block b} (u(t) - ū_b) y(t + k)``, ``|k| <= max_lag``.
+
+    Parameters
+    ----------
+    command, response : ndarray (N,)
+        Same uniform grid.
+    ranges : list of (int, int)
+        Blocks ``[a, b)`` of command samples; the response is read over
+        ``[a - max_lag, b + max_lag)``, which must lie in ``[0, N)``.
+    max_lag : int [samples]
+
+    Returns
+    -------
+    ndarray (len(ranges), 2 max_lag + 1)
+        Row b holds ``c_b(k)`` for ``k = -max_lag .. max_lag``.
+    """
+    u = np.asarray(command, dtype=np.float64)
+    y = np.asarray(response, dtype=np.float64)
+    out = np.empty((len(ranges), 2 * max_lag + 1))
+    for j, (a, b) in enumerate(ranges):
+        if a - max_lag < 0 or b + max_lag > y.size:
+            raise ValueError(f"block [{a}, {b}) with max_lag {max_lag} leaves the record")
+        uc = u[a:b] - u[a:b].mean()
+        seg = y[a - max_lag:b + max_lag]
+        m = b - a
+        nfft = 1 << int(np.ceil(np.log2(seg.size + m)))
+        cc = np.fft.irfft(np.fft.rfft(seg, nfft) * np.conj(np.fft.rfft(uc, nfft)), nfft)
+        out[j] = cc[: 2 * max_lag + 1]
+    return out
+
+
+def peak_lag_s(c: np.ndarray, max_lag: int, fs_hz: float) -> np.ndarray:
+    """Lag [s] of the maximum of each row of ``c`` (lags ``-max_lag..max_lag``), refined by a
+    parabola through the three values around it (NaN when the peak is at the edge)."""
+    c = np.atleast_2d(np.asarray(c, dtype=np.float64))
+    i = np.argmax(c, axis=1)
+    rows = np.arange(c.shape[0])
+    inner = (i > 0) & (i < c.shape[1] - 1)
+    ii = np.clip(i, 1, c.shape[1] - 2)
+    a, b, d = c[rows, ii - 1], c[rows, ii], c[rows, ii + 1]
+    den = a - 2 * b + d
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(den != 0, 0.5 * (a - d) / den, 0.0)
+    lag = (i - max_lag + np.where(inner, frac, 0.0)) / fs_hz
+    return np.where(inner, lag, np.nan)
+
+
+def xcorr_lag_ranges_s(command: np.ndarray, response: np.ndarray, fs_hz: float,
+                       ranges: list[tuple[int, int]], max_lag_s: float = 1.0) -> float:
+    """Lag [s] of ``response`` behind ``command`` over the command windows ``ranges``.
+
+    The definition of :func:`xcorr_lag_s` (maximum of the cross-correlation of the
+    mean-removed command and the response, parabolic sub-sample refinement), summed over
+    the windows, each with the command window fixed and the response read ``max_lag_s``
+    beyond it (see above).  Ranges are clipped to leave that margin in the record.
+    """
+    kmax = int(round(max_lag_s * fs_hz))
+    n = np.asarray(response).size
+    rr = [(max(a, kmax), min(b, n - kmax)) for a, b in ranges]
+    rr = [(a, b) for a, b in rr if b - a > 2]
+    if not rr:
+        return float("nan")
+    c = correlation_blocks(command, response, rr, kmax).sum(axis=0)
+    return float(peak_lag_s(c, kmax, fs_hz)[0])

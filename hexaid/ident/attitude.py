@@ -1,0 +1,132 @@
+"""The nominal attitude model Λ_n,a (eq. 14): from the vehicle file, or fitted from data.
+
+With the vehicle file's angle PID gains and inertia, Λ_n,a is eq. 14 exactly.  Without
+them, effective gains are fitted by output error together with the delay and an offset,
+``φ(t) = Λ_n,a(P, I, D, J) e^{-s T_d} φ_d(t) + c`` (only ``P/J, I/J, D/J`` matter; J is
+the vehicle file's), and the result says so: T_n then depends on the fitted gains.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexaid.ident.fit import Z95, FitResult, output_error_fit
+from hexaid.ident.lti import simulate_runs
+from hexaid.ident.segments import Segments
+from hexaid.ident.signals import IdentSignals
+from hexaid.io.vehicle import PID
+
+__all__ = ["AttitudeModel", "attitude_tf", "fit_attitude_gains", "gains_ci", "ATTITUDE_AXES"]
+
+ATTITUDE_AXES = {"roll": 0, "pitch": 1}
+
+
+def attitude_tf(pid: PID, inertia_kg_m2: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(num, den)`` of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)``."""
+    num = np.trim_zeros(np.array([pid.D, pid.P, pid.I], dtype=np.float64), "f")
+    den = np.array([inertia_kg_m2, pid.D, pid.P, pid.I], dtype=np.float64)
+    return (num if num.size else np.array([0.0])), den
+
+
+@dataclass(frozen=True)
+class AttitudeModel:
+    """The attitude gains used for Λ_n,a.
+
+    Attributes
+    ----------
+    pids : dict[str, PID or None]
+        ``roll`` / ``pitch`` angle PID -> torque gains [N m/rad, N m/(rad s), N m s/rad]
+        (None when the log has no attitude channels).
+    inertia_kg_m2 : dict[str, float] [kg m²]
+    fitted : dict[str, bool]
+        True when the gains were fitted from the data (the vehicle file had none).
+    ci95 : dict[str, dict[str, tuple[float, float]]]
+        95 % intervals of fitted gains ``P``, ``I``, ``D`` per axis.
+    source : str
+    """
+
+    pids: dict[str, PID | None]
+    inertia_kg_m2: dict[str, float]
+    fitted: dict[str, bool]
+    ci95: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def roll(self) -> PID | None:
+        return self.pids.get("roll")
+
+    @property
+    def pitch(self) -> PID | None:
+        return self.pids.get("pitch")
+
+    def tf(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(num, den)`` of Λ_n,a for ``axis``."""
+        pid = self.pids[axis]
+        if pid is None:
+            raise ValueError(f"no attitude model for {axis}")
+        return attitude_tf(pid, self.inertia_kg_m2[axis])
+
+    def to_dict(self) -> dict:
+        return {
+            "source": self.source,
+            "inertia_kg_m2": dict(self.inertia_kg_m2),
+            "axes": {ax: {"pid": None if p is None else vars(p), "fitted": self.fitted.get(ax, False),
+                          "ci95": {k: list(v) for k, v in self.ci95.get(ax, {}).items()}}
+                     for ax, p in self.pids.items()},
+        }
+
+
+def fit_attitude_gains(sig: IdentSignals, segs: Segments, axis: str, inertia_kg_m2: float,
+                       delay0_s: float = 0.05) -> tuple[PID, float, float, FitResult]:
+    """Fit effective PID gains, the delay and an offset of one attitude axis.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    segs : Segments
+    axis : {"roll", "pitch"}
+    inertia_kg_m2 : float [kg m²]
+    delay0_s : float [s]
+        Starting delay.
+
+    Returns
+    -------
+    pid : PID
+    T_d_s : float [s]
+    offset_rad : float [rad]
+    fit : FitResult
+        Parameters ``[P/J, I/J, D/J, T_d, offset]``.
+    """
+    u, y = sig.command(axis), sig.response(axis)
+    fs = sig.fs_hz
+    ranges = segs.ranges
+    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    yr = y[idx]
+    work = np.empty_like(y)
+
+    def fun(x):
+        p, i, d, Td, c = x
+        num = np.array([d, p, i])
+        den = np.array([1.0, d, p, i])
+        pred = simulate_runs(num, den, u, fs, segs.runs, Td, out=work)
+        return yr - (pred[idx] + c)
+
+    starts = [[20.0, 7.0, 5.0, delay0_s, 0.0], [60.0, 20.0, 10.0, delay0_s, 0.0],
+              [8.0, 2.0, 2.0, delay0_s, 0.0]]
+    lo = [1e-3, 0.0, 0.0, 0.0, -np.inf]
+    hi = [1e4, 1e4, 1e3, 0.5, np.inf]
+    scale = [10.0, 5.0, 2.0, 0.05, 0.01]
+    fr = output_error_fit(fun, starts, lo, hi, scale, [b - a for a, b in ranges])
+    J = inertia_kg_m2
+    p, i, d, Td, c = fr.x
+    return PID(float(p * J), float(i * J), float(d * J)), float(Td), float(c), fr
+
+
+def gains_ci(fr: FitResult, inertia_kg_m2: float) -> dict[str, tuple[float, float]]:
+    """95 % intervals of the fitted ``P``, ``I``, ``D`` [gain units] from a
+    :func:`fit_attitude_gains` result."""
+    J = inertia_kg_m2
+    return {k: (float((v - Z95 * s) * J), float((v + Z95 * s) * J))
+            for k, v, s in zip(("P", "I", "D"), fr.x[:3], fr.std[:3])}

@@ -1,0 +1,304 @@
+"""Delays per channel (section V.B): T_n, T_p, T_d = T_p - T_n (eq. 25) and the direct fit
+of Λ_p = e^{-s T_d} Λ_n (eq. 17), each with a 95 % interval.
+
+* ``T_n``: lag of the nominal model's response (simulated on the logged command with a
+  zero-order hold) behind the command; ``T_p``: lag of the measured response.  Both are
+  the lag of maximum cross-correlation (:mod:`hexaid.ident.lag`) summed over the chosen
+  segments with the command window fixed, so that ``T_p - T_n`` is exactly the delay of
+  an exact model.
+* ``T_d_direct``: output-error fit of the delay (a continuous parameter: exact
+  fractional-delay ZOH) and an offset, with Λ_n fixed (with the thrust model or fitted
+  gains it comes from that joint fit).
+
+Intervals
+---------
+* eq. 25: block bootstrap over the segments (blocks of 2-10 s, 400 resamples, percentile
+  interval of T_p - T_n), plus the nominal model's parameter uncertainty propagated onto
+  T_n (thrust; fitted attitude gains).
+* direct: ``±1.96 σ`` of the Newey-West covariance of the fit.
+* both: a **timing term** in quadrature, ``0.95 h / 2`` with ``h`` the slower sample period
+  of the command and the response: a log cannot say where within one sample period the
+  vehicle took up a new setpoint (or sampled its response), so a delay is known only to
+  about ``±h/2`` (±10 ms at 50 Hz) whatever the noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from hexaid.ident.fit import Z95, FitResult, fit_percent, output_error_fit
+from hexaid.ident.lag import correlation_blocks, peak_lag_s
+from hexaid.ident.lti import simulate_runs
+from hexaid.ident.segments import Segments
+from hexaid.ident.signals import IdentSignals
+
+__all__ = ["ChannelDelays", "XcorrDelays", "xcorr_delays", "fit_delay", "channel_delays",
+           "timing_halfwidth_s", "CI_METHODS", "unavailable"]
+
+CI_METHODS = {
+    "T_d": "block bootstrap over segments of T_p - T_n (percentile), nominal-model "
+           "parameter uncertainty on T_n, timing term 0.95 h/2, in quadrature",
+    "T_d_direct": "Newey-West sandwich covariance of the output-error fit (+-1.96 sigma), "
+                  "timing term 0.95 h/2, in quadrature",
+}
+
+
+def timing_halfwidth_s(rate_hz: float) -> float:
+    """95 % half-width [s] of a uniform timing uncertainty of ``±h/2``, ``h = 1/rate_hz``."""
+    return 0.95 * 0.5 / rate_hz if rate_hz > 0 else float("inf")
+
+
+@dataclass(frozen=True)
+class XcorrDelays:
+    """T_n, T_p, T_d by eq. 25 with bootstrap replicates.
+
+    Attributes
+    ----------
+    T_n, T_p, T_d : float [s]
+    boot_T_n, boot_T_p, boot_T_d : ndarray [s]
+        Bootstrap replicates (NaN-free).
+    n_blocks : int
+    block_s : float [s]
+    """
+
+    T_n: float
+    T_p: float
+    T_d: float
+    boot_T_n: np.ndarray
+    boot_T_p: np.ndarray
+    boot_T_d: np.ndarray
+    n_blocks: int
+    block_s: float
+
+
+def _blocks(ranges: list[tuple[int, int]], n: int, kmax: int, block: int) -> list[tuple[int, int]]:
+    out = []
+    for a, b in ranges:
+        a, b = max(a, kmax), min(b, n - kmax)
+        if b - a < max(block // 4, 8):
+            continue
+        k = max(1, int(round((b - a) / block)))
+        edges = np.linspace(a, b, k + 1).round().astype(int)
+        out += [(int(edges[j]), int(edges[j + 1])) for j in range(k)]
+    return out
+
+
+def xcorr_delays(u: np.ndarray, y: np.ndarray, y_nom: np.ndarray, fs_hz: float,
+                 ranges: list[tuple[int, int]], max_lag_s: float = 1.0, n_boot: int = 400,
+                 seed: int = 0) -> XcorrDelays:
+    """T_n (``y_nom`` behind ``u``), T_p (``y`` behind ``u``) and their difference.
+
+    Parameters
+    ----------
+    u, y, y_nom : ndarray (N,)
+        Command, measured and nominal responses on one grid.
+    fs_hz : float [Hz]
+    ranges : list of (int, int)
+        Segment index ranges.
+    max_lag_s : float [s]
+    n_boot : int
+        Bootstrap resamples of the blocks.
+    seed : int
+        Seed of the resampling (results are reproducible).
+    """
+    kmax = int(round(max_lag_s * fs_hz))
+    total = sum(b - a for a, b in ranges)
+    block = int(np.clip(total / 10.0, 2.0 * fs_hz, 10.0 * fs_hz))
+    blocks = _blocks(ranges, u.size, kmax, block)
+    nan = float("nan")
+    if not blocks:
+        e = np.array([])
+        return XcorrDelays(nan, nan, nan, e, e, e, 0, block / fs_hz)
+    Cp = correlation_blocks(u, y, blocks, kmax)
+    Cn = correlation_blocks(u, y_nom, blocks, kmax)
+    T_p = float(peak_lag_s(Cp.sum(axis=0), kmax, fs_hz)[0])
+    T_n = float(peak_lag_s(Cn.sum(axis=0), kmax, fs_hz)[0])
+    nb = len(blocks)
+    if nb >= 2:
+        rng = np.random.default_rng(seed)
+        W = rng.multinomial(nb, np.full(nb, 1.0 / nb), size=n_boot).astype(np.float64)
+        bp = peak_lag_s(W @ Cp, kmax, fs_hz)
+        bn = peak_lag_s(W @ Cn, kmax, fs_hz)
+        ok = np.isfinite(bp) & np.isfinite(bn)
+        bp, bn = bp[ok], bn[ok]
+    else:
+        bp = bn = np.array([])
+    return XcorrDelays(T_n, T_p, T_p - T_n, bn, bp, bp - bn, nb, block / fs_hz)
+
+
+def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
+              num: np.ndarray, den: np.ndarray, delay0_s: float, offset_scale: float
+              ) -> tuple[float, float, float, FitResult]:
+    """Output-error fit of ``y = e^{-s T_d} num/den u + c`` over the segments.
+
+    Returns
+    -------
+    T_d : float [s]
+    offset : float [units of y]
+    fit_percent : float [%]
+    fit : FitResult
+        Parameters ``[T_d, c]``.
+    """
+    fs = sig.fs_hz
+    ranges = segs.ranges
+    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    yr = y[idx]
+    work = np.empty_like(y)
+
+    def fun(x):
+        pred = simulate_runs(num, den, u, fs, segs.runs, x[0], out=work)
+        return yr - (pred[idx] + x[1])
+
+    d0 = float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45))
+    starts = [[d0, 0.0]] + ([[0.05, 0.0]] if abs(d0 - 0.05) > 0.02 else [])
+    fr = output_error_fit(fun, starts, [0.0, -np.inf], [0.5, np.inf], [0.02, offset_scale],
+                          [b - a for a, b in ranges])
+    return float(fr.x[0]), float(fr.x[1]), fit_percent(yr, yr - fr.residuals), fr
+
+
+@dataclass(frozen=True)
+class ChannelDelays:
+    """Delays of one channel of Λ_p (roll, pitch or thrust).
+
+    Attributes
+    ----------
+    channel : str
+    T_n : float [s]
+        Lag of the nominal model's response behind the command.
+    T_p : float [s]
+        Lag of the measured response behind the command.
+    T_d : float [s]
+        ``T_p - T_n`` (eq. 25).
+    T_d_direct : float [s]
+        Delay of the direct fit of ``Λ_p = e^{-s T_d} Λ_n`` (eq. 17).
+    ci95 : dict[str, tuple[float, float]]
+        95 % intervals [s] of ``T_d``, ``T_d_direct``, ``T_n``, ``T_p``.
+    fit_percent : float [%]
+        Fit of ``e^{-s T_d_direct} Λ_n`` to the measured response.
+    offset : float [rad or N]
+        Offset of the direct fit.
+    rate_hz : float [Hz]
+        Slower of the command's and the response's log rates.
+    timing_s : float [s]
+        Timing term of the intervals (see the module docstring).
+    excitation : float
+        Command standard deviation over the segments [rad, or fraction of hover thrust].
+    n_blocks : int
+        Blocks of the bootstrap.
+    ci_method : dict[str, str]
+    """
+
+    channel: str
+    T_n: float
+    T_p: float
+    T_d: float
+    T_d_direct: float
+    ci95: dict[str, tuple[float, float]]
+    fit_percent: float
+    offset: float
+    rate_hz: float
+    timing_s: float
+    excitation: float
+    n_blocks: int
+    ci_method: dict[str, str] = field(default_factory=lambda: dict(CI_METHODS))
+
+    @property
+    def available(self) -> bool:
+        return bool(np.isfinite(self.T_d) or np.isfinite(self.T_d_direct))
+
+    def to_dict(self) -> dict:
+        return {"T_n": self.T_n, "T_p": self.T_p, "T_d": self.T_d,
+                "T_d_direct": self.T_d_direct,
+                "ci95": {k: list(v) for k, v in self.ci95.items()},
+                "fit_percent": self.fit_percent, "offset": self.offset,
+                "rate_hz": self.rate_hz, "timing_s": self.timing_s,
+                "excitation": self.excitation, "n_blocks": self.n_blocks,
+                "ci_method": dict(self.ci_method)}
+
+
+def unavailable(channel: str) -> ChannelDelays:
+    """A channel the log cannot identify (all NaN)."""
+    nan = float("nan")
+    return ChannelDelays(channel, nan, nan, nan, nan,
+                         {k: (nan, nan) for k in ("T_d", "T_d_direct", "T_n", "T_p")},
+                         nan, nan, nan, nan, nan, 0)
+
+
+def _interval(est: float, boot: np.ndarray, extra: list[float]) -> tuple[float, float]:
+    """Percentile distances of ``boot`` around ``est``, widened in quadrature by ``extra``."""
+    if boot.size >= 10:
+        lo_d = max(est - float(np.percentile(boot, 2.5)), 0.0)
+        hi_d = max(float(np.percentile(boot, 97.5)) - est, 0.0)
+    elif np.isfinite(est):
+        lo_d = hi_d = float("inf")
+    else:
+        return (float("nan"), float("nan"))
+    ex2 = sum(e * e for e in extra if np.isfinite(e))
+    return (float(est - np.sqrt(lo_d ** 2 + ex2)), float(est + np.sqrt(hi_d ** 2 + ex2)))
+
+
+def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndarray,
+                   den: np.ndarray, K: float = 1.0, direct: tuple[float, float, float, float] | None = None,
+                   T_n_sigma: Callable[[Callable[[np.ndarray, np.ndarray], float]], float] | None = None,
+                   rate_hz: float | None = None, max_lag_s: float = 1.0) -> ChannelDelays:
+    """Delays of one channel.
+
+    Parameters
+    ----------
+    channel : {"roll", "pitch", "thrust"}
+    sig : IdentSignals
+    segs : Segments
+    num, den : ndarray
+        Nominal model Λ_n of the channel (continuous, without delay).
+    K : float
+        Command gain (thrust: N per unit setpoint).
+    direct : (T_d, sigma, fit_percent, offset), optional
+        A direct delay already fitted jointly with the model; default: fitted here with
+        Λ_n fixed.
+    T_n_sigma : callable, optional
+        Given ``tn(num, den) -> T_n``, returns the standard deviation [s] of T_n due to the
+        nominal model's parameter uncertainty.
+    rate_hz : float, optional [Hz]
+        Slower log rate of command and response (default the grid rate).
+    max_lag_s : float [s]
+    """
+    fs = sig.fs_hz
+    u = sig.command(channel, K)
+    y = sig.response(channel)
+    ranges = segs.ranges
+    whole = [(0, u.size, [])]
+    y_nom = simulate_runs(num, den, u, fs, whole)
+    xd = xcorr_delays(u, y, y_nom, fs, ranges, max_lag_s)
+    rate = float(rate_hz or fs)
+    timing = timing_halfwidth_s(rate)
+    kmax = int(round(max_lag_s * fs))
+    blocks_all = _blocks(ranges, u.size, kmax, 10 ** 9)
+
+    sig_tn = 0.0
+    if T_n_sigma is not None:
+        def tn(n_, d_):
+            yn = simulate_runs(n_, d_, u, fs, whole)
+            c = correlation_blocks(u, yn, blocks_all, kmax).sum(axis=0)
+            return float(peak_lag_s(c, kmax, fs)[0])
+        sig_tn = float(T_n_sigma(tn))
+    if direct is None:
+        scale = float(np.std(y[np.concatenate([np.arange(a, b) for a, b in ranges])])) or 1.0
+        Td_dir, off, fpct, fr = fit_delay(sig, segs, u, y, num, den, xd.T_d, 0.1 * scale)
+        sd_dir = float(fr.std[0])
+    else:
+        Td_dir, sd_dir, fpct, off = direct
+    ci = {
+        "T_d": _interval(xd.T_d, xd.boot_T_d, [timing, Z95 * sig_tn]),
+        "T_n": _interval(xd.T_n, xd.boot_T_n, [Z95 * sig_tn]),
+        "T_p": _interval(xd.T_p, xd.boot_T_p, [timing]),
+        "T_d_direct": (float(Td_dir - np.hypot(Z95 * sd_dir, timing)),
+                       float(Td_dir + np.hypot(Z95 * sd_dir, timing))),
+    }
+    return ChannelDelays(
+        channel=channel, T_n=xd.T_n, T_p=xd.T_p, T_d=xd.T_d, T_d_direct=float(Td_dir), ci95=ci,
+        fit_percent=float(fpct), offset=float(off), rate_hz=rate, timing_s=timing,
+        excitation=float(segs.excitation.get(channel, float("nan"))), n_blocks=xd.n_blocks,
+    )

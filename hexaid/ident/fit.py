@@ -1,0 +1,188 @@
+"""Output-error least squares with a parameter covariance that does not assume white residuals.
+
+The models are simulated on the logged command and compared with the measured response
+(output error); :func:`scipy.optimize.least_squares` minimises the residual.  The
+covariance is the sandwich ``(JᵀJ)⁻¹ S (JᵀJ)⁻¹`` with ``S`` the Newey-West (Bartlett
+kernel) estimate of ``Σ_l Σ_t g_t g_{t+l}ᵀ``, ``g_t = J_t r_t``, over ``±L`` lags within
+each segment: the plain ``σ² (JᵀJ)⁻¹`` would be too narrow when the residuals are
+coloured (unmodelled dynamics, the estimator's filtering).  ``L`` grows with the
+residuals' correlation length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+from scipy import optimize
+
+__all__ = ["FitResult", "output_error_fit", "hac_covariance", "fit_percent", "Z95"]
+
+#: two-sided 95 % normal quantile
+Z95 = 1.959963984540054
+
+
+def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """MATLAB ``compare`` fit [%]: ``100 (1 - ‖y - ŷ‖ / ‖y - mean(y)‖)``."""
+    y = np.asarray(y, dtype=np.float64)
+    den = float(np.linalg.norm(y - y.mean()))
+    if den == 0:
+        return float("nan")
+    return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / den))
+
+
+def _bartlett_lag(r: np.ndarray, lengths: Sequence[int]) -> int:
+    """Lag window L: Newey-West's rule, or twice the residuals' correlation length."""
+    n = int(sum(lengths))
+    nw = int(np.ceil(4.0 * (n / 100.0) ** (2.0 / 9.0)))
+    r = r - r.mean()
+    var = float(r @ r)
+    if var == 0:
+        return nw
+    lim = 2.0 / np.sqrt(n)
+    maxlag = int(min(max(lengths) // 4, 2000))
+    corr_len = maxlag
+    # autocorrelation by FFT over the concatenated residual (segments short relative to n)
+    nfft = 1 << int(np.ceil(np.log2(2 * r.size)))
+    spec = np.fft.rfft(r, nfft)
+    acf = np.fft.irfft(spec * np.conj(spec), nfft)[: maxlag + 1] / var
+    below = np.flatnonzero(np.abs(acf[1:]) < lim)
+    if below.size:
+        corr_len = int(below[0]) + 1
+    return int(min(max(nw, 2 * corr_len), maxlag))
+
+
+def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
+                   lag: int | None = None) -> tuple[np.ndarray, int]:
+    """Newey-West sandwich covariance of least-squares parameters.
+
+    Parameters
+    ----------
+    J : ndarray (n, p)
+        Jacobian of the residuals at the solution.
+    r : ndarray (n,)
+        Residuals (concatenated segments).
+    lengths : sequence of int
+        Lengths of the contiguous segments making up ``r`` (no lag crosses a boundary).
+    lag : int, optional
+        Bartlett window ``L``; default from the residual autocorrelation.
+
+    Returns
+    -------
+    cov : ndarray (p, p)
+    lag : int
+    """
+    J = np.asarray(J, dtype=np.float64)
+    r = np.asarray(r, dtype=np.float64)
+    L = _bartlett_lag(r, lengths) if lag is None else int(lag)
+    g = J * r[:, None]
+    S = g.T @ g
+    start = 0
+    for n in lengths:
+        gs = g[start:start + n]
+        for lag_k in range(1, min(L, n - 1) + 1):
+            w = 1.0 - lag_k / (L + 1.0)
+            G = gs[lag_k:].T @ gs[:-lag_k]
+            S += w * (G + G.T)
+        start += n
+    A = J.T @ J
+    Ainv = np.linalg.pinv(A)
+    cov = Ainv @ S @ Ainv
+    # never narrower than the white-noise covariance
+    dof = max(r.size - J.shape[1], 1)
+    cov_white = Ainv * float(r @ r) / dof
+    if np.all(np.diag(cov) < np.diag(cov_white)):
+        cov = cov_white
+    return cov, L
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """An output-error fit.
+
+    Attributes
+    ----------
+    x : ndarray (p,)
+        Parameters at the optimum.
+    cov : ndarray (p, p)
+        Newey-West covariance.
+    std : ndarray (p,)
+    residuals : ndarray (n,)
+    lengths : tuple of int
+        Segment lengths of ``residuals``.
+    cost : float
+        ``½ Σ r²``.
+    lag : int
+        Bartlett window used [samples].
+    success : bool
+    nfev : int
+    """
+
+    x: np.ndarray
+    cov: np.ndarray
+    std: np.ndarray
+    residuals: np.ndarray
+    lengths: tuple[int, ...]
+    cost: float
+    lag: int
+    success: bool
+    nfev: int
+
+
+def _jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, steps: np.ndarray,
+              lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Central differences (one-sided at a bound)."""
+    cols = []
+    for i in range(x.size):
+        h = steps[i]
+        xp, xm = x.copy(), x.copy()
+        xp[i] = min(x[i] + h, hi[i])
+        xm[i] = max(x[i] - h, lo[i])
+        cols.append((fun(xp) - fun(xm)) / (xp[i] - xm[i]))
+    return np.stack(cols, axis=1)
+
+
+def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequence[float]],
+                     lower: Sequence[float], upper: Sequence[float], x_scale: Sequence[float],
+                     lengths: Sequence[int], max_nfev: int = 200) -> FitResult:
+    """Least squares from several starts; the best optimum with its HAC covariance.
+
+    Parameters
+    ----------
+    fun : callable
+        ``x -> residuals`` (measured minus simulated, concatenated segments).
+    x0s : sequence of start vectors
+    lower, upper : sequence of float
+        Bounds.
+    x_scale : sequence of float
+        Typical magnitude of each parameter (scaling and difference steps).
+    lengths : sequence of int
+        Segment lengths of the residual vector.
+    max_nfev : int
+        Evaluations per start.
+    """
+    lo = np.asarray(lower, dtype=np.float64)
+    hi = np.asarray(upper, dtype=np.float64)
+    sc = np.asarray(x_scale, dtype=np.float64)
+    best = None
+    for x0 in x0s:
+        x0 = np.clip(np.asarray(x0, dtype=np.float64), lo + 1e-12 * sc, hi - 1e-12 * sc)
+        try:
+            res = optimize.least_squares(fun, x0, bounds=(lo, hi), x_scale=sc, method="trf",
+                                         max_nfev=max_nfev, xtol=1e-10, ftol=1e-10,
+                                         diff_step=1e-4)
+        except ValueError:
+            continue
+        if best is None or res.cost < best.cost:
+            best = res
+    if best is None:
+        raise ValueError("output-error fit failed from every start")
+    x = best.x
+    J = _jacobian(fun, x, 1e-4 * sc, lo, hi)
+    r = fun(x)
+    cov, L = hac_covariance(J, r, lengths)
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return FitResult(x=x, cov=cov, std=std, residuals=r, lengths=tuple(int(n) for n in lengths),
+                     cost=float(0.5 * r @ r), lag=L, success=bool(best.success),
+                     nfev=int(best.nfev))

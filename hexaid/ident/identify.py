@@ -1,0 +1,227 @@
+"""``identify(flight, vehicle)``: thrust model (K, T_th, ζ) and delays T_n, T_p, T_d per channel.
+
+Steps: the three channels on one grid (:mod:`~hexaid.ident.signals`), in-air excited
+segments (:mod:`~hexaid.ident.segments`), the thrust model by output error
+(:mod:`~hexaid.ident.thrust`), the attitude model from the vehicle file or fitted
+(:mod:`~hexaid.ident.attitude`), then the delays of each channel
+(:mod:`~hexaid.ident.delays`).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from hexaid.errors import InputError
+from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
+from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
+from hexaid.ident.lti import simulate_runs
+from hexaid.ident.result import Identification, Trace
+from hexaid.ident.segments import SegmentOptions, Segments, select_segments
+from hexaid.ident.signals import IdentSignals, prepare_signals
+from hexaid.ident.thrust import fit_thrust, thrust_tf
+from hexaid.io.flight import Flight
+from hexaid.io.rates import MIN_RATE_HZ, rate_warnings
+from hexaid.io.vehicle import PID, Vehicle
+
+__all__ = ["identify"]
+
+#: a delay interval wider than this (half-width) [s] is reported as poorly determined
+WIDE_CI_S = 0.02
+
+
+def _tn_sigma_factory(names: Sequence[str], values: Sequence[float], cov: np.ndarray,
+                      tf_of, rel_step: float = 0.05):
+    """``tn -> σ(T_n)`` by central differences of T_n over the named parameters."""
+    def sigma(tn) -> float:
+        g = []
+        for i, v in enumerate(values):
+            h = rel_step * abs(v) if v else rel_step
+            vp, vm = list(values), list(values)
+            vp[i], vm[i] = v + h, max(v - h, 1e-9)
+            g.append((tn(*tf_of(vp)) - tn(*tf_of(vm))) / (vp[i] - vm[i]))
+        g = np.asarray(g)
+        var = float(g @ cov @ g)
+        return float(np.sqrt(var)) if np.isfinite(var) and var > 0 else 0.0
+    return sigma
+
+
+def _trace(channel: str, sig: IdentSignals, segs: Segments, num, den, K: float, delay: float,
+           offset: float, units: str) -> Trace:
+    u = sig.command(channel, K)
+    nominal = simulate_runs(num, den, u, sig.fs_hz, [(0, u.size, [])])
+    pred = simulate_runs(num, den, u, sig.fs_hz, segs.runs, max(delay, 0.0)) + offset
+    return Trace(channel, sig.t_s, u, nominal, pred, sig.response(channel), segs.ranges, units)
+
+
+def identify(flight: Flight, vehicle: Vehicle | None,
+             intervals: Sequence[tuple[float, float]] | None = None, *,
+             holdout_fraction: float = 0.2, max_lag_s: float = 1.0,
+             segment_options: SegmentOptions | None = None) -> Identification:
+    """Identify the thrust model and the delays of a flight (pure function).
+
+    Parameters
+    ----------
+    flight : Flight
+        Needs ``thrust_sp`` and ``accel``; ``attitude`` and ``attitude_sp`` for the roll
+        and pitch delays (without them those channels are NaN, with a warning).
+    vehicle : Vehicle
+        Mass [kg] (for ``u4 = -m f_z``, eq. 9), inertia [kg m²], attitude PID gains
+        (eq. 14; fitted from the data when absent), thrust PID (eq. 15; open-loop P2DU
+        model when absent).
+    intervals : sequence of (t0, t1) [s], optional
+        Segments to use instead of the automatic in-air/excitation selection.
+    holdout_fraction : float
+        Share of the chosen samples held out for the thrust model's validation fit %.
+    max_lag_s : float [s]
+        Largest lag searched by the cross-correlations.
+    segment_options : SegmentOptions, optional
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    MissingSignalError
+        The log lacks the thrust setpoint or the IMU.
+    InputError
+        No vehicle (mass unknown), bad intervals, or no usable in-air data.
+
+    Examples
+    --------
+    >>> from hexaid.io import read_flight, Vehicle          # doctest: +SKIP
+    >>> ident = identify(read_flight("flight.ulg"), Vehicle.load("vehicle.toml"))  # doctest: +SKIP
+    >>> ident.channels["roll"].T_d, ident.thrust.K           # doctest: +SKIP
+    """
+    path = str(flight.path) if flight.path else None
+    if vehicle is None:
+        raise InputError("cannot identify without the vehicle's mass (u4 = -m f_z, eq. 9): "
+                         "give a vehicle file", path=path)
+    warnings: list[str] = list(rate_warnings(flight))
+    sig = prepare_signals(flight, vehicle.mass_kg)
+    segs = select_segments(sig, intervals, segment_options, vehicle.thrust_scale_n, path)
+    warnings += segs.notes
+
+    # ---- thrust model ------------------------------------------------------------------
+    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, vehicle.thrust_scale_n,
+                           holdout_fraction, path)
+    if thrust.K_hover_n is not None and abs(thrust.K / thrust.K_hover_n - 1) > 0.05:
+        warnings.append(f"thrust gain K = {thrust.K:.2f} N differs by "
+                        f"{100 * (thrust.K / thrust.K_hover_n - 1):+.0f} % from m g / hover thrust "
+                        f"= {thrust.K_hover_n:.2f} N ({thrust.hover_source} {thrust.hover_thrust:.3f})")
+    if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
+        warnings.append(f"thrust model fits the measured thrust poorly ({thrust.fit_percent:.0f} %)")
+
+    # ---- attitude model ----------------------------------------------------------------
+    pids: dict = {}
+    fitted: dict[str, bool] = {}
+    gci: dict = {}
+    inertia = {"roll": vehicle.inertia_kg_m2[0], "pitch": vehicle.inertia_kg_m2[1]}
+    channels: dict[str, ChannelDelays] = {}
+    traces: dict[str, Trace] = {}
+    if not sig.has_attitude:
+        warnings.append("no attitude or attitude setpoint in the log: roll and pitch delays "
+                        "are not identified")
+        for ax in ATTITUDE_AXES:
+            pids[ax], fitted[ax] = None, False
+            channels[ax] = unavailable(ax)
+    for ax in ATTITUDE_AXES if sig.has_attitude else ():
+        rate = min(sig.rates_hz.get("attitude_sp", sig.fs_hz), sig.rates_hz.get("attitude", sig.fs_hz))
+        pid = vehicle.attitude_pid[ax]
+        J = inertia[ax]
+        if pid is not None:
+            pids[ax], fitted[ax] = pid, False
+            num, den = attitude_tf(pid, J)
+            cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate, max_lag_s=max_lag_s)
+        else:
+            pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
+            pids[ax], fitted[ax] = pid_f, True
+            gci[ax] = gains_ci(fr, J)
+            num, den = attitude_tf(pid_f, J)
+            warnings.append(f"{ax}: no attitude PID gains in the vehicle file; effective gains "
+                            f"fitted from the data (P={pid_f.P:.3g}, I={pid_f.I:.3g}, "
+                            f"D={pid_f.D:.3g} with J={J:g} kg m^2); T_n depends on them")
+
+            def tf_of(v, J=J):
+                return attitude_tf(PID(v[0] * J, v[1] * J, v[2] * J), J)
+
+            sig_fn = _tn_sigma_factory(("P", "I", "D"), list(fr.x[:3]), fr.cov[:3, :3], tf_of)
+            cd = channel_delays(ax, sig, segs, num, den, direct=(Td, float(fr.std[3]),
+                                _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
+                                T_n_sigma=sig_fn, rate_hz=rate, max_lag_s=max_lag_s)
+        channels[ax] = cd
+        traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct, cd.offset, "rad")
+    att_model = AttitudeModel(pids, inertia, fitted, gci,
+                              source="vehicle file" if not any(fitted.values()) else
+                              "fitted from data" if all(fitted.values()) else "vehicle file / fitted")
+
+    # ---- thrust delays -----------------------------------------------------------------
+    num_t, den_t = thrust.tf()
+    names = thrust.param_names
+    iT, iz = names.index("T_th"), names.index("zeta")
+    cov2 = thrust.cov[np.ix_([iT, iz], [iT, iz])]
+    sig_fn = _tn_sigma_factory(("T_th", "zeta"), [thrust.T_th_s, thrust.zeta], cov2,
+                               lambda v: thrust_tf(v[0], v[1], thrust.pid))
+    sd_td = float(np.sqrt(thrust.cov[names.index("T_d"), names.index("T_d")]))
+    rate_t = min(sig.rates_hz.get("thrust_sp", sig.fs_hz), sig.rates_hz.get("accel", sig.fs_hz))
+    channels["thrust"] = channel_delays(
+        "thrust", sig, segs, num_t, den_t, K=thrust.K,
+        direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
+        T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s)
+    traces["thrust"] = _trace("thrust", sig, segs, num_t, den_t, thrust.K, thrust.T_d_s,
+                              thrust.offset_n, "N")
+
+    warnings += _delay_warnings(channels, segs, segment_options or SegmentOptions())
+    return Identification(
+        thrust=thrust, channels={k: channels[k] for k in ("roll", "pitch", "thrust")},
+        segments=list(segs.intervals_s), selection=segs, attitude_model=att_model,
+        warnings=warnings, grid_rate_hz=sig.fs_hz, mass_kg=sig.mass_kg,
+        log=flight.path, traces=traces)
+
+
+def _fit_pct(sig, segs, ch, num, den, K, delay, offset) -> float:
+    from hexaid.ident.fit import fit_percent
+
+    u = sig.command(ch, K)
+    pred = simulate_runs(num, den, u, sig.fs_hz, segs.runs, delay) + offset
+    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    y = sig.response(ch)
+    return fit_percent(y[idx], pred[idx])
+
+
+def _delay_warnings(channels: dict[str, ChannelDelays], segs: Segments,
+                    opts: SegmentOptions) -> list[str]:
+    out = []
+    for name, c in channels.items():
+        if not c.available:
+            continue
+        if c.rate_hz < MIN_RATE_HZ * (1 - 1e-3):
+            out.append(f"{name}: command/response logged at {c.rate_hz:.0f} Hz "
+                       f"({1e3 / c.rate_hz:.0f} ms period) cannot resolve a delay finer than "
+                       f"about +-{1e3 * 0.5 / c.rate_hz:.0f} ms; the 95 % intervals include "
+                       f"+-{1e3 * c.timing_s:.1f} ms for it")
+        exc = c.excitation
+        lim = opts.min_std[name]
+        if np.isfinite(exc) and exc < lim:
+            unit = "rad" if name != "thrust" else "of hover thrust"
+            out.append(f"{name}: the command varies little over the segments (std {exc:.3g} "
+                       f"{unit}, want >= {lim:g}): low excitation, the delay is poorly determined")
+        for key in ("T_d", "T_d_direct"):
+            lo, hi = c.ci95[key]
+            if not (np.isfinite(lo) and np.isfinite(hi)):
+                out.append(f"{name}: no 95 % interval for {key} (too few data blocks)")
+            elif 0.5 * (hi - lo) > WIDE_CI_S:
+                out.append(f"{name}: {key} is poorly determined (95 % {lo * 1e3:.0f}..{hi * 1e3:.0f} ms)")
+        if np.isfinite(c.T_d) and c.T_d < -c.timing_s:
+            out.append(f"{name}: negative T_d = {c.T_d * 1e3:.1f} ms: the nominal model lags "
+                       "the measured response (check the vehicle's gains)")
+        if np.isfinite(c.T_d) and np.isfinite(c.T_d_direct):
+            lo1, hi1 = c.ci95["T_d"]
+            lo2, hi2 = c.ci95["T_d_direct"]
+            if hi1 < lo2 or hi2 < lo1:
+                out.append(f"{name}: T_d (eq. 25) = {c.T_d * 1e3:.1f} ms and the direct fit "
+                           f"(eq. 17) = {c.T_d_direct * 1e3:.1f} ms disagree beyond their "
+                           "intervals: Λ_p is not a pure delay of Λ_n here")
+    return out

@@ -1,0 +1,166 @@
+"""Exact zero-order-hold responses of continuous models, with fractional input delays.
+
+The inner loops of the vehicle see the logged setpoint as a zero-order hold (ZOH) of its
+samples, delayed by ``T_d`` (Fig. 4, eq. 17).  :func:`zoh_delay_filter` gives the exact
+discrete equivalent of ``e^{-s T} B(s)/A(s)`` for a ZOH input at the sample period ``h``
+for *any* ``T >= 0``, not only multiples of ``h``: with ``T = d h + ε`` (``0 <= ε < h``)
+the input sample ``u[k-d]`` acts over the last ``h - ε`` of each period and ``u[k-d-1]``
+over the first ``ε`` (Åström & Wittenmark, *Computer-Controlled Systems*, sec. 2.3)::
+
+    x[k+1] = Φ x[k] + Γ0 u[k-d] + Γ1 u[k-d-1]
+    Γ0 = ∫_0^{h-ε} e^{As} ds B,   Γ1 = e^{A(h-ε)} ∫_0^{ε} e^{As} ds B
+
+so a delay can be fitted as a continuous parameter (sub-sample resolution).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from scipy import linalg, signal
+
+__all__ = ["zoh_delay_filter", "zoh_response", "tf_coefficients", "simulate_runs"]
+
+
+def tf_coefficients(sys) -> tuple[np.ndarray, np.ndarray]:
+    """``(num, den)`` of a SISO :class:`control.TransferFunction` (descending powers)."""
+    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(np.float64)
+    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(np.float64)
+    return num, den
+
+
+def _expm_small(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix: scaling and squaring of a degree-14 Taylor
+    polynomial (relative error below 1e-15 after scaling to norm <= 1/2; for the 3x3-5x5
+    matrices here this is much faster than :func:`scipy.linalg.expm` at large norms)."""
+    norm = float(np.max(np.sum(np.abs(M), axis=1)))
+    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    X = M / (2.0 ** s)
+    n = M.shape[0]
+    E = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, 15):
+        term = term @ X / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
+def _int_expm(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(e^{A t}, ∫_0^t e^{As} ds B)`` from one augmented matrix exponential."""
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = A * t
+    M[:n, n:] = B * t
+    E = _expm_small(M) if n < 8 else linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
+                     delay_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of ``e^{-s delay} num(s)/den(s)`` at ``fs_hz``.
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Strictly proper continuous transfer function, descending powers of ``s``.
+    fs_hz : float [Hz]
+        Sample rate of the held input and of the output.
+    delay_s : float [s]
+        Input delay ``>= 0`` (any value, not only multiples of ``1/fs_hz``).
+
+    Returns
+    -------
+    b, a : ndarray
+        Discrete filter for :func:`scipy.signal.lfilter` (``a[0] = 1``).
+
+    Examples
+    --------
+    >>> b, a = zoh_delay_filter([1.0], [1.0, 1.0], 10.0, delay_s=0.25)
+    >>> float(np.sum(b) / np.sum(a))   # unit DC gain
+    1.0
+    """
+    if not fs_hz > 0:
+        raise ValueError(f"fs_hz={fs_hz} must be positive")
+    if not delay_s >= 0:
+        raise ValueError(f"delay_s={delay_s} must be non-negative")
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=np.float64)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=np.float64)), "f")
+    if num.size >= den.size:
+        raise ValueError("zoh_delay_filter needs a strictly proper transfer function")
+    h = 1.0 / fs_hz
+    d = int(np.floor(delay_s / h + 1e-9))
+    eps = max(delay_s - d * h, 0.0)
+    if eps > h * (1 - 1e-9):
+        d, eps = d + 1, 0.0
+    A, B, C, _ = signal.tf2ss(num, den)
+    Phi, G_full = _int_expm(A, B, h)
+    if eps <= 0.0:
+        G0, G1 = G_full, np.zeros_like(G_full)
+    else:
+        E_rest, G0 = _int_expm(A, B, h - eps)
+        _, G_eps = _int_expm(A, B, eps)
+        G1 = E_rest @ G_eps
+    a = np.real(np.poly(Phi))
+    # numerator of C (zI - Φ)^-1 Γ = (det(zI-Φ-ΓC) - det(zI-Φ)) with D = 0 (ss2tf identity)
+    b0 = np.real(np.poly(Phi - G0 @ C)) - a
+    b1 = np.real(np.poly(Phi - G1 @ C)) - a if eps > 0 else np.zeros_like(a)
+    # y = z^{-d} (b0(z) + z^{-1} b1(z)) / a(z) u  in powers of z^{-1}
+    b = np.concatenate([b0, [0.0]]) + np.concatenate([[0.0], b1])
+    b = np.concatenate([np.zeros(d), b])
+    a = np.concatenate([a, np.zeros(b.size - a.size)]) if b.size > a.size else a
+    return b, a
+
+
+def zoh_response(num: Sequence[float], den: Sequence[float], u: np.ndarray, fs_hz: float,
+                 delay_s: float = 0.0, u0: float | None = None) -> np.ndarray:
+    """Response at the sample instants to the ZOH of ``u``, delayed by ``delay_s``.
+
+    The system starts in the steady state of the constant input ``u0`` (default
+    ``u[0]``), held also over the delay before the first sample.
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Strictly proper continuous model (descending powers of ``s``).
+    u : ndarray (N,)
+        Input samples (uniform at ``fs_hz``, time first).
+    fs_hz : float [Hz]
+    delay_s : float [s]
+    u0 : float, optional
+        Input before the first sample.
+
+    Returns
+    -------
+    ndarray (N,)
+        ``y[k]`` at ``t_k``: depends on inputs up to ``u[k-1]`` (no feed-through).
+    """
+    u = np.asarray(u, dtype=np.float64)
+    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
+    start = float(u[0] if u0 is None else u0)
+    zi = signal.lfilter_zi(b, a) * start
+    y, _ = signal.lfilter(b, a, u, zi=zi)
+    return y
+
+
+def simulate_runs(num: Sequence[float], den: Sequence[float], u: np.ndarray, fs_hz: float,
+                  runs, delay_s: float = 0.0, out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`zoh_response` over each run ``(i0, i1, ranges)`` of the grid.
+
+    Each run is simulated from ``i0`` (steady state at ``u[i0]``) to ``i1``; samples outside
+    every run are NaN.
+
+    Returns
+    -------
+    ndarray (N,)
+    """
+    u = np.asarray(u, dtype=np.float64)
+    y = np.full(u.size, np.nan) if out is None else out
+    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
+    zi0 = signal.lfilter_zi(b, a)
+    for i0, i1, _ in runs:
+        seg = u[i0:i1]
+        y[i0:i1], _ = signal.lfilter(b, a, seg, zi=zi0 * seg[0])
+    return y

@@ -1,0 +1,265 @@
+"""Which parts of a flight identification uses: in the air, and excited.
+
+1. **In the air**: thrust setpoint above half the hover thrust (the log's
+   ``hover_thrust_estimate``, the hover parameter, the vehicle's ``scale_N``, or the
+   95th percentile of the setpoint), above 0.3 m over the ground level where the log has
+   a position and ground samples, and away from impacts (specific force beyond 2.5 g or
+   below 0.3 g, ±0.5 s).  Each in-air interval loses ``trim_s`` at a take-off or a
+   landing (the ground effect and the contact forces are not in Λ_p).
+2. **Excited**: the in-air intervals are cut into windows of ``window_s``; a window is
+   kept when the command of at least one channel varies enough there (standard deviation
+   of the mean-removed command above ``min_std``), and kept windows are merged.
+
+The in-air intervals also tell the models where they may be simulated from
+(:attr:`Segments.runs`): a model runs from the start of the in-air interval that holds a
+segment, so the segments start with the model's state settled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from hexaid.errors import InputError
+from hexaid.ident.signals import IdentSignals, hover_level
+
+__all__ = ["SegmentOptions", "Segments", "select_segments", "CHANNELS"]
+
+CHANNELS = ("roll", "pitch", "thrust")
+
+
+@dataclass(frozen=True)
+class SegmentOptions:
+    """Settings of the segment selection.
+
+    Attributes
+    ----------
+    trim_s : float [s]
+        Dropped after a take-off and before a landing.
+    edge_s : float [s]
+        Dropped at the ends of the log when it starts or ends in the air.
+    min_air_s : float [s]
+        Shortest in-air interval used.
+    window_s : float [s]
+        Excitation windows.
+    min_std : dict[str, float]
+        Smallest command standard deviation of an excited window: roll/pitch [rad],
+        thrust [fraction of the hover thrust].
+    min_height_m : float [m]
+    """
+
+    trim_s: float = 2.0
+    edge_s: float = 0.5
+    min_air_s: float = 3.0
+    window_s: float = 5.0
+    min_std: dict[str, float] = field(default_factory=lambda: {
+        "roll": 0.005, "pitch": 0.005, "thrust": 0.01})
+    min_height_m: float = 0.3
+
+
+@dataclass(frozen=True)
+class Segments:
+    """The chosen data.
+
+    Attributes
+    ----------
+    intervals_s : list of (float, float) [s]
+        Chosen segments ``[t0, t1)``.
+    air_s : list of (float, float) [s]
+        In-air intervals (before trimming), or the user intervals' simulation spans.
+    runs : list of (int, int, list of (int, int))
+        Grid index spans ``[i0, i1)`` a model is simulated over, each with the index
+        ranges ``[a, b)`` of the segments it holds.
+    user : bool
+        True when the intervals were given by the user.
+    excitation : dict[str, float]
+        Standard deviation of each channel's command over the segments [rad, or
+        fraction of hover thrust].
+    hover_thrust : float or None
+        Hover level used [setpoint units], and ``hover_source`` where it came from.
+    """
+
+    intervals_s: list[tuple[float, float]]
+    air_s: list[tuple[float, float]]
+    runs: list[tuple[int, int, list[tuple[int, int]]]]
+    user: bool
+    excitation: dict[str, float]
+    hover_thrust: float | None
+    hover_source: str
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def ranges(self) -> list[tuple[int, int]]:
+        """All segment index ranges ``[a, b)``, in time order."""
+        return [r for _, _, rr in self.runs for r in rr]
+
+    @property
+    def n_samples(self) -> int:
+        return int(sum(b - a for a, b in self.ranges))
+
+    @property
+    def duration_s(self) -> float:
+        return float(sum(b - a for a, b in self.intervals_s))
+
+    def to_dict(self) -> dict:
+        return {"intervals_s": [list(x) for x in self.intervals_s],
+                "air_s": [list(x) for x in self.air_s], "user": self.user,
+                "duration_s": self.duration_s, "excitation": dict(self.excitation),
+                "hover_thrust": self.hover_thrust, "hover_source": self.hover_source}
+
+    def to_pandas(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.intervals_s, columns=["t0_s", "t1_s"])
+
+
+def _runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
+    m = np.concatenate([[False], mask.astype(bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def _dilate(bad: np.ndarray, n: int) -> np.ndarray:
+    if n <= 0 or not bad.any():
+        return bad
+    k = np.ones(2 * n + 1)
+    return np.convolve(bad.astype(float), k, mode="same") > 0
+
+
+def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions) -> np.ndarray:
+    """Samples where the vehicle flies (see the module docstring)."""
+    thr = sig.thrust_sp
+    ref = hover if hover else float(np.percentile(thr, 95))
+    floor = 0.0 if sig.thrust_units == "N" else 0.1
+    air = thr > max(0.5 * ref, floor)
+    if sig.position_z_m is not None and (~air).sum() > sig.fs_hz:   # some ground samples
+        ground = float(np.median(sig.position_z_m[~air]))
+        air &= sig.position_z_m < ground - opts.min_height_m
+    g = 9.80665
+    bad = (sig.accel_norm_mps2 > 2.5 * g) | (sig.accel_norm_mps2 < 0.3 * g)
+    air &= ~_dilate(bad, int(round(0.5 * sig.fs_hz)))
+    return air
+
+
+def _excitation_std(sig: IdentSignals, ranges, hover: float | None) -> dict[str, float]:
+    out = {}
+    for ch in CHANNELS:
+        u = sig.command(ch)
+        if u is None:
+            out[ch] = float("nan")
+            continue
+        if not ranges:
+            out[ch] = 0.0
+            continue
+        ss = sum(float(np.sum((u[a:b] - u[a:b].mean()) ** 2)) for a, b in ranges)
+        n = sum(b - a for a, b in ranges)
+        s = float(np.sqrt(ss / max(n, 1)))
+        if ch == "thrust":
+            s = s / hover if hover else float("nan")
+        out[ch] = s
+    return out
+
+
+def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] | None = None,
+                    opts: SegmentOptions | None = None, scale_n: float | None = None,
+                    path: str | None = None) -> Segments:
+    """Choose the identification segments.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    intervals : sequence of (t0, t1) [s], optional
+        User intervals (used as given, after a check that they lie in the log).
+    opts : SegmentOptions, optional
+    scale_n : float, optional [N]
+        The vehicle's thrust scale (a hover level when the log has none).
+    path : str, optional
+        Log file named in errors.
+
+    Raises
+    ------
+    InputError
+        When a user interval is empty or outside the log, or the flight has no in-air
+        interval long enough.
+    """
+    opts = opts or SegmentOptions()
+    fs, t, n = sig.fs_hz, sig.t_s, sig.t_s.size
+    hover, hover_src = hover_level(sig, scale_n)
+    notes: list[str] = []
+    if intervals:
+        runs = []
+        chosen, air = [], []
+        for t0, t1 in sorted((float(a), float(b)) for a, b in intervals):
+            if not t1 > t0:
+                raise InputError(f"interval {t0:g}..{t1:g} s is empty", path=path)
+            if t0 < t[0] - 1e-9 or t1 > t[-1] + 1.0 / fs + 1e-9:
+                raise InputError(f"interval {t0:g}..{t1:g} s is outside the log's common span "
+                                 f"{t[0]:.3f}..{t[-1]:.3f} s", path=path)
+            a = int(np.searchsorted(t, t0 - 1e-9))
+            b = int(np.searchsorted(t, t1 - 1e-9))
+            if b - a < max(int(2 * fs), 20):
+                raise InputError(f"interval {t0:g}..{t1:g} s is too short (under 2 s)", path=path)
+            i0 = int(np.searchsorted(t, t0 - 5.0))          # 5 s to settle the models if there
+            runs.append((i0, b, [(a, b)]))
+            chosen.append((float(t[a]), float(t[b - 1] + 1.0 / fs)))
+            air.append((float(t[i0]), float(t[b - 1] + 1.0 / fs)))
+        exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
+        return Segments(chosen, air, runs, True, exc, hover, hover_src, notes)
+
+    mask = in_air_mask(sig, hover, opts)
+    trim, edge = int(round(opts.trim_s * fs)), int(round(opts.edge_s * fs))
+    runs, chosen, air = [], [], []
+    all_windows: list[tuple[int, int, int]] = []
+    for i0, i1 in _runs_of(mask):
+        a = i0 + (edge if i0 == 0 else trim)
+        b = i1 - (edge if i1 == n else trim)
+        if (b - a) < opts.min_air_s * fs:
+            continue
+        w = max(int(round(opts.window_s * fs)), 1)
+        edges = list(range(a, b, w))
+        if len(edges) > 1 and b - edges[-1] < w // 2:
+            edges.pop()
+        bounds = edges + [b]
+        for j in range(len(bounds) - 1):
+            all_windows.append((len(air), bounds[j], bounds[j + 1]))
+        air.append((i0, i1))
+    if not air:
+        raise InputError("cannot identify: no in-air interval of at least "
+                         f"{opts.min_air_s:g} s (thrust setpoint never above half the hover "
+                         "thrust, or always near the ground)", path=path)
+
+    def excited(a: int, b: int) -> bool:
+        for ch in CHANNELS:
+            u = sig.command(ch)
+            if u is None:
+                continue
+            s = float(np.std(u[a:b]))
+            lim = opts.min_std[ch] * (hover if ch == "thrust" and hover else 1.0)
+            if ch == "thrust" and not hover:
+                lim = opts.min_std[ch] * float(np.median(sig.thrust_sp[a:b]))
+            if s >= lim:
+                return True
+        return False
+
+    keep = [(k, a, b) for k, a, b in all_windows if excited(a, b)]
+    if not keep:
+        notes.append("no window of the in-air time has a command varying enough "
+                     "(low excitation): all in-air time is used")
+        keep = all_windows
+    by_air: dict[int, list[tuple[int, int]]] = {}
+    for k, a, b in keep:
+        rr = by_air.setdefault(k, [])
+        if rr and rr[-1][1] == a:
+            rr[-1] = (rr[-1][0], b)
+        else:
+            rr.append((a, b))
+    for k in sorted(by_air):
+        i0, i1 = air[k]
+        runs.append((i0, i1, by_air[k]))
+        for a, b in by_air[k]:
+            chosen.append((float(t[a]), float(t[b - 1] + 1.0 / fs)))
+    air_s = [(float(t[i0]), float(t[i1 - 1] + 1.0 / fs)) for i0, i1 in air]
+    exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
+    return Segments(chosen, air_s, runs, False, exc, hover, hover_src, notes)

@@ -1,0 +1,192 @@
+"""The three channels of the gray box Λ_p on one uniform grid (DESIGN.md, Fig. 4).
+
+``r_d = [φ_d, θ_d, u4_d]`` is taken from the attitude and thrust setpoints and held
+between its samples (the inner loops see a zero-order hold of the logged setpoint);
+``r = [φ, θ, u4]`` is the measured response: ZYX Euler angles of the attitude estimate and
+``u4 = -m f_z`` (eq. 9, ``f`` the IMU specific force, body FRD), linearly interpolated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexaid.dob.geometry import G_MPS2, quat_to_euler
+from hexaid.errors import InputError, MissingSignalError
+from hexaid.io.flight import Channel, Flight
+
+__all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level"]
+
+#: fastest grid [Hz] used for identification (faster logs are resampled down to it)
+MAX_GRID_RATE_HZ = 500.0
+
+
+def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """Zero-order hold of samples ``(channel_t_s, values)`` onto ``t_s`` (first value
+    before the first sample)."""
+    dt = np.median(np.diff(channel_t_s)) if channel_t_s.size > 1 else 1.0
+    idx = np.searchsorted(channel_t_s, t_s + 1e-6 * dt, side="right") - 1
+    return values[np.clip(idx, 0, channel_t_s.size - 1)]
+
+
+@dataclass(frozen=True)
+class IdentSignals:
+    """Commands and responses on a uniform grid (time first).
+
+    Attributes
+    ----------
+    t_s : ndarray (N,) [s]
+    fs_hz : float [Hz]
+    mass_kg : float [kg]
+    phi_d, theta_d, phi, theta : ndarray (N,) or None [rad]
+        Attitude setpoint (held) and measured attitude (ZYX Euler); None when the log
+        lacks ``attitude_sp`` / ``attitude``.
+    thrust_sp : ndarray (N,)
+        Collective thrust setpoint, positive up (held) [normalised, or N when
+        ``thrust_units == "N"``].
+    thrust_units : str
+    u4_n : ndarray (N,) [N]
+        Measured thrust ``-m f_z`` (eq. 9).
+    accel_norm_mps2 : ndarray (N,) [m/s²]
+        Norm of the specific force (take-off / landing impacts).
+    position_z_m : ndarray (N,) or None [m, NED down]
+    hover_thrust : ndarray (N,) or None [normalised]
+        The log's hover thrust estimate (held).
+    param_hover_thrust : float or None
+        PX4 ``MPC_THR_HOVER`` (ArduPilot ``MOT_THST_HOVER``) parameter [normalised].
+    rates_hz : dict[str, float]
+        Median rate of each source channel [Hz].
+    sources : dict[str, str]
+    """
+
+    t_s: np.ndarray
+    fs_hz: float
+    mass_kg: float
+    phi_d: np.ndarray | None
+    theta_d: np.ndarray | None
+    phi: np.ndarray | None
+    theta: np.ndarray | None
+    thrust_sp: np.ndarray
+    thrust_units: str
+    u4_n: np.ndarray
+    accel_norm_mps2: np.ndarray
+    position_z_m: np.ndarray | None
+    hover_thrust: np.ndarray | None
+    param_hover_thrust: float | None = None
+    rates_hz: dict[str, float] = field(default_factory=dict)
+    sources: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def has_attitude(self) -> bool:
+        return self.phi is not None
+
+    def command(self, channel: str, K: float = 1.0) -> np.ndarray:
+        """Command of ``channel`` [rad, or N for thrust with gain ``K``]."""
+        if channel == "roll":
+            return self.phi_d
+        if channel == "pitch":
+            return self.theta_d
+        return K * self.thrust_sp
+
+    def response(self, channel: str) -> np.ndarray:
+        """Measured response of ``channel`` [rad, or N]."""
+        return {"roll": self.phi, "pitch": self.theta, "thrust": self.u4_n}[channel]
+
+
+def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRID_RATE_HZ
+                    ) -> IdentSignals:
+    """Build :class:`IdentSignals` from a :class:`Flight`.
+
+    Raises
+    ------
+    MissingSignalError
+        When the log lacks the thrust setpoint or the IMU specific force (the thrust
+        channel is needed for any identification).
+    """
+    for name in ("thrust_sp", "accel"):
+        if not flight.has(name):
+            have = ", ".join(sorted(n for n in flight.channels if flight.has(n))) or "none"
+            raise MissingSignalError(
+                f"cannot identify: no '{name}' channel in this {flight.format} log "
+                f"(needs thrust_sp and accel; channels found: {have})", path=flight.path)
+    thr, acc = flight.channel("thrust_sp"), flight.channel("accel")
+    att = flight.channels.get("attitude") if flight.has("attitude") else None
+    asp = flight.channels.get("attitude_sp") if flight.has("attitude_sp") else None
+    if att is None or asp is None:
+        att = asp = None
+    used: list[Channel] = [thr, acc] + ([att, asp] if att is not None else [])
+    rates = {c.name: c.rate_hz for c in used}
+    for c in used:
+        if len(c) < 10 or not c.rate_hz > 0:
+            raise MissingSignalError(f"cannot identify: channel '{c.name}' has only {len(c)} "
+                                     f"samples", path=flight.path)
+    fs = min(max(rates.values()), max_rate_hz)
+    t0 = max(c.t_s[0] for c in used)
+    t1 = min(c.t_s[-1] for c in used)
+    if not t1 - t0 > 1.0:
+        raise MissingSignalError(
+            f"cannot identify: {', '.join(c.name for c in used)} overlap for only "
+            f"{max(t1 - t0, 0.0):.2f} s", path=flight.path)
+    # grid aligned on the thrust setpoint's first sample at or after t0
+    k0 = int(np.searchsorted(thr.t_s, t0 - 1e-9))
+    start = float(thr.t_s[min(k0, len(thr) - 1)])
+    n = int(np.floor((t1 - start) * fs + 1e-6)) + 1
+    t = start + np.arange(n) / fs
+    f = acc.interp(t)
+    u4 = -mass_kg * f[:, 2]
+    thrust_sp = hold(thr.t_s, thr.values, t)
+    units = "N" if thr.units == "N" else "normalized"
+    phi_d = theta_d = phi = theta = None
+    if att is not None and asp is not None:
+        e_sp = quat_to_euler(asp.values)
+        held = hold(asp.t_s, e_sp, t)
+        phi_d, theta_d = held[:, 0].copy(), held[:, 1].copy()
+        e = quat_to_euler(att.values)
+        phi = np.interp(t, att.t_s, e[:, 0])
+        theta = np.interp(t, att.t_s, e[:, 1])
+    pos_z = None
+    if flight.has("position"):
+        p = flight.channel("position")
+        pos_z = np.interp(t, p.t_s, p.values[:, 2])
+    hover = None
+    if flight.has("hover_thrust"):
+        h = flight.channel("hover_thrust")
+        hover = hold(h.t_s, h.values, t)
+    if not np.all(np.isfinite(u4)) or not np.all(np.isfinite(thrust_sp)):
+        raise InputError("cannot identify: non-finite thrust setpoint or acceleration samples",
+                         path=flight.path)
+    return IdentSignals(
+        t_s=t, fs_hz=float(fs), mass_kg=float(mass_kg), phi_d=phi_d, theta_d=theta_d,
+        phi=phi, theta=theta, thrust_sp=thrust_sp, thrust_units=units, u4_n=u4,
+        accel_norm_mps2=np.linalg.norm(f, axis=1), position_z_m=pos_z, hover_thrust=hover,
+        param_hover_thrust=_param_hover(flight.params),
+        rates_hz=rates, sources={c.name: c.source for c in used},
+    )
+
+
+def _param_hover(params: dict) -> float | None:
+    for key in ("MPC_THR_HOVER", "MOT_THST_HOVER"):
+        v = params.get(key)
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            continue
+        if 0.02 < v < 1.0:
+            return v
+    return None
+
+
+def hover_level(sig: IdentSignals, scale_n: float | None = None) -> tuple[float | None, str]:
+    """A hover thrust level in the setpoint's units and where it came from."""
+    if sig.thrust_units == "N":
+        return sig.mass_kg * G_MPS2, "m g"
+    if sig.hover_thrust is not None:
+        h = sig.hover_thrust[np.isfinite(sig.hover_thrust) & (sig.hover_thrust > 0.02)]
+        if h.size:
+            return float(np.median(h)), "hover_thrust_estimate"
+    if sig.param_hover_thrust is not None:
+        return sig.param_hover_thrust, "hover thrust parameter"
+    if scale_n:
+        return sig.mass_kg * G_MPS2 / scale_n, "vehicle thrust.scale_N"
+    return None, ""

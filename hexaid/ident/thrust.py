@@ -1,0 +1,273 @@
+"""The thrust model: gain K, rotor lag T_th, damping ζ (eq. 15), its delay and offset.
+
+Output error: the model is simulated on the logged thrust setpoint (zero-order hold, exact
+fractional delay, :mod:`hexaid.ident.lti`) and compared with the measured thrust
+``u4 = -m f_z`` (eq. 9)::
+
+    u4(t) = Λ_n,t(s) e^{-s T_d} [K s_sp(t)] + b
+
+with ``Λ_n,t`` of eq. 15 and the vehicle's thrust PID, or the open-loop rotor lag
+``1 / ((T_th s)² + 2 ζ T_th s + 1)`` (MATLAB ``procest`` P2DU) without one.  ``K`` is the
+newtons per unit of normalised setpoint (1, not fitted, when the setpoint is in newtons);
+``b`` [N] absorbs the IMU's z bias (``-m`` times it) and any thrust offset: left out, a
+0.05 m/s² bias moves ζ by about 10 %.  Parameters are fitted by
+:func:`hexaid.ident.fit.output_error_fit`; the 95 % intervals are ``±1.96 σ`` of its
+Newey-West covariance.
+
+The fit % (MATLAB ``compare``) is reported on all chosen data and on a held-out part:
+the last ``holdout_fraction`` of the chosen samples, predicted by the model fitted
+without them.  The reported parameters are then refitted on all chosen data.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexaid.dob.geometry import G_MPS2
+from hexaid.errors import InputError
+from hexaid.ident.fit import Z95, FitResult, fit_percent, output_error_fit
+from hexaid.ident.lag import xcorr_lag_ranges_s
+from hexaid.ident.lti import simulate_runs
+from hexaid.ident.segments import Segments
+from hexaid.ident.signals import IdentSignals
+from hexaid.io.vehicle import PID
+
+__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "CI_METHOD"]
+
+CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covariance of "
+             "the output-error least-squares Jacobian; 95 % = +-1.96 sigma")
+
+
+def thrust_tf(T_th_s: float, zeta: float, pid: PID | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(num, den)`` of Λ_n,t (eq. 15) with ``pid``, or the P2DU rotor lag without."""
+    T = float(T_th_s)
+    if pid is None:
+        return np.array([1.0]), np.array([T * T, 2.0 * zeta * T, 1.0])
+    num = np.trim_zeros(np.array([pid.D, pid.P, pid.I], dtype=np.float64), "f")
+    den = np.array([T * T, 2.0 * zeta * T + pid.D, pid.P + 1.0, pid.I])
+    return (num if num.size else np.array([0.0])), den
+
+
+def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: int
+                  ) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """``(estimation, holdout)`` ranges: the last ``fraction`` of the samples held out
+    (empty holdout when it would be shorter than ``min_samples``)."""
+    total = sum(b - a for a, b in ranges)
+    want = int(round(fraction * total))
+    if want < min_samples or total - want < min_samples:
+        return list(ranges), []
+    est, hold = [], []
+    left = want
+    for a, b in reversed(ranges):
+        n = b - a
+        if left <= 0:
+            est.insert(0, (a, b))
+        elif n <= left:
+            hold.insert(0, (a, b))
+            left -= n
+        else:
+            est.insert(0, (a, b - left))
+            hold.insert(0, (b - left, b))
+            left = 0
+    return est, hold
+
+
+@dataclass(frozen=True)
+class ThrustModel:
+    """The identified thrust path.
+
+    Attributes
+    ----------
+    K : float [N per unit normalised setpoint]
+        Thrust gain (1 when the setpoint is already in newtons).
+    T_th_s : float [s]
+        Rotor lag time constant of eq. 15.
+    zeta : float
+        Rotor lag damping of eq. 15.
+    T_d_s : float [s]
+        Transport delay fitted with the model (the thrust channel's ``T_d_direct``).
+    offset_n : float [N]
+        Offset of the measured thrust (``-m`` times the IMU's z bias, plus any thrust
+        offset).
+    fit_percent : float [%]
+        MATLAB ``compare`` fit on all chosen data.
+    fit_percent_holdout : float [%]
+        Fit on the held-out part, by the model fitted without it (NaN when too short).
+    ci95 : dict[str, tuple[float, float]]
+        95 % intervals of ``K``, ``T_th``, ``zeta``, ``T_d``, ``offset``.
+    ci_method : str
+    structure : str
+        ``"eq15"`` (closed thrust loop with the vehicle's PID) or ``"p2du"``.
+    pid : PID or None
+    K_fitted : bool
+    K_hover_n : float or None [N]
+        ``m g / hover_thrust`` from the log's hover thrust estimate (or parameter).
+    hover_thrust : float or None [normalised]
+    hover_source : str
+    K_vehicle_n : float or None [N]
+        The vehicle file's ``thrust.scale_N``, for comparison.
+    residual_rms_n : float [N]
+    n_samples : int
+    lag_samples : int
+        Newey-West window.
+    param_names : tuple of str
+    cov : ndarray
+        Covariance of the fitted parameters (order of ``param_names``).
+    """
+
+    K: float
+    T_th_s: float
+    zeta: float
+    T_d_s: float
+    offset_n: float
+    fit_percent: float
+    fit_percent_holdout: float
+    ci95: dict[str, tuple[float, float]]
+    ci_method: str
+    structure: str
+    pid: PID | None
+    K_fitted: bool
+    K_hover_n: float | None
+    hover_thrust: float | None
+    hover_source: str
+    K_vehicle_n: float | None
+    residual_rms_n: float
+    n_samples: int
+    lag_samples: int
+    param_names: tuple[str, ...]
+    cov: np.ndarray = field(repr=False)
+
+    @property
+    def offset(self) -> float:
+        """Alias of :attr:`offset_n` [N]."""
+        return self.offset_n
+
+    def tf(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(num, den)`` of the nominal Λ_n,t (without K and the delay)."""
+        return thrust_tf(self.T_th_s, self.zeta, self.pid)
+
+    def transfer_function(self):
+        """Λ_n,t as a :class:`control.TransferFunction` (eq. 15 / P2DU, unit input gain)."""
+        from hexaid.dob.models import nominal_thrust
+
+        return nominal_thrust(self.T_th_s, self.zeta, self.pid)
+
+    def to_dict(self) -> dict:
+        return {
+            "K": self.K, "T_th": self.T_th_s, "zeta": self.zeta,
+            "fit_percent": self.fit_percent, "fit_percent_holdout": self.fit_percent_holdout,
+            "ci95": {k: list(v) for k, v in self.ci95.items()}, "ci_method": self.ci_method,
+            "offset_N": self.offset_n, "T_d": self.T_d_s, "structure": self.structure,
+            "pid": None if self.pid is None else vars(self.pid), "K_fitted": self.K_fitted,
+            "K_hover": self.K_hover_n, "hover_thrust": self.hover_thrust,
+            "hover_source": self.hover_source, "K_vehicle": self.K_vehicle_n,
+            "residual_rms_N": self.residual_rms_n, "n_samples": self.n_samples,
+        }
+
+
+def _initial_K(sig: IdentSignals, segs: Segments) -> float:
+    rr = segs.ranges
+    u = np.concatenate([sig.thrust_sp[a:b] for a, b in rr])
+    y = np.concatenate([sig.u4_n[a:b] for a, b in rr])
+    if segs.hover_thrust:
+        return sig.mass_kg * G_MPS2 / segs.hover_thrust
+    return float(np.median(y) / max(np.median(u), 1e-6))
+
+
+def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
+               K_vehicle_n: float | None = None, holdout_fraction: float = 0.2,
+               path: str | None = None) -> tuple[ThrustModel, FitResult]:
+    """Fit the thrust model on the chosen segments.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    segs : Segments
+    pid : PID or None
+        The vehicle's thrust PID (eq. 15), or None for the open-loop P2DU model.
+    K_vehicle_n : float, optional [N]
+        The vehicle file's scale, reported beside the fitted K.
+    holdout_fraction : float
+        Share of the chosen samples held out for ``fit_percent_holdout``.
+    path : str, optional
+        Log named in errors.
+
+    Returns
+    -------
+    ThrustModel, FitResult
+    """
+    fs = sig.fs_hz
+    fixed_K = sig.thrust_units == "N"
+    y = sig.u4_n
+    ranges = segs.ranges
+    if segs.n_samples < 3 * fs:
+        raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
+    work = np.empty_like(y)
+
+    def unpack(x):
+        if fixed_K:
+            return 1.0, x[0], x[1], x[2], x[3]
+        return x[0], x[1], x[2], x[3], x[4]
+
+    def make_fun(rr):
+        runs = [(i0, i1, [r for r in rr if i0 <= r[0] < i1]) for i0, i1, _ in segs.runs]
+        runs = [r for r in runs if r[2]]
+        idx = np.concatenate([np.arange(a, b) for a, b in rr])
+        yr = y[idx]
+
+        def fun(x):
+            K, T, z, Td, b = unpack(x)
+            num, den = thrust_tf(T, z, pid)
+            pred = simulate_runs(num, den, K * sig.thrust_sp, fs, runs, Td, out=work)
+            return yr - (pred[idx] + b)
+        return fun, [b - a for a, b in rr]
+
+    K0 = 1.0 if fixed_K else _initial_K(sig, segs)
+    # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
+    num0, den0 = thrust_tf(0.05, 0.8, pid)
+    nom0 = simulate_runs(num0, den0, sig.thrust_sp, fs, [(0, y.size, [])])
+    Td0 = xcorr_lag_ranges_s(sig.thrust_sp, y, fs, ranges) - \
+        xcorr_lag_ranges_s(sig.thrust_sp, nom0, fs, ranges)
+    Td0 = float(np.clip(Td0 if np.isfinite(Td0) else 0.05, 0.0, 0.4))
+    starts = []
+    for T0, z0 in ((0.05, 0.8), (0.02, 0.6), (0.1, 1.2)):
+        x = [T0, z0, Td0, 0.0]
+        starts.append(x if fixed_K else [K0] + x)
+    lo = [1e-3, 0.05, 0.0, -np.inf]
+    hi = [1.0, 5.0, 0.5, np.inf]
+    scale = [0.05, 0.5, 0.05, max(0.01 * sig.mass_kg * G_MPS2, 1e-3)]
+    if not fixed_K:
+        lo, hi, scale = [1e-6] + lo, [np.inf] + hi, [max(K0, 1e-3) * 0.1] + scale
+    est, hold = split_holdout(ranges, holdout_fraction, int(2 * fs))
+    fit_pct_hold = float("nan")
+    if hold:
+        fun_e, len_e = make_fun(est)
+        fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e)
+        fun_h, _ = make_fun(hold)
+        idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
+        fit_pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
+        starts = [list(fe.x)] + starts[:1]
+    fun, lens = make_fun(ranges)
+    fr = output_error_fit(fun, starts, lo, hi, scale, lens)
+    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    K, T, z, Td, b = unpack(fr.x)
+    names = ("T_th", "zeta", "T_d", "offset") if fixed_K else ("K", "T_th", "zeta", "T_d", "offset")
+    ci = {n: (float(v - Z95 * s), float(v + Z95 * s)) for n, v, s in zip(names, fr.x, fr.std)}
+    if fixed_K:
+        ci["K"] = (1.0, 1.0)
+    K_hover = None
+    hover = segs.hover_thrust if sig.thrust_units != "N" else None
+    if hover:
+        K_hover = sig.mass_kg * G_MPS2 / hover
+    model = ThrustModel(
+        K=float(K), T_th_s=float(T), zeta=float(z), T_d_s=float(Td), offset_n=float(b),
+        fit_percent=fit_percent(y[idx], y[idx] - fr.residuals),
+        fit_percent_holdout=fit_pct_hold, ci95=ci, ci_method=CI_METHOD,
+        structure="p2du" if pid is None else "eq15", pid=pid, K_fitted=not fixed_K,
+        K_hover_n=K_hover, hover_thrust=hover, hover_source=segs.hover_source if hover else "",
+        K_vehicle_n=K_vehicle_n, residual_rms_n=float(np.sqrt(np.mean(fr.residuals ** 2))),
+        n_samples=int(idx.size), lag_samples=fr.lag, param_names=names, cov=fr.cov,
+    )
+    return model, fr
