@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.errors import InputError
+from hexaid.errors import HexaidError, InputError
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.lti import simulate_runs
@@ -96,6 +96,19 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     >>> ident.channels["roll"].T_d, ident.thrust.K           # doctest: +SKIP
     """
     path = str(flight.path) if flight.path else None
+    try:
+        return _identify(flight, vehicle, intervals, holdout_fraction, max_lag_s,
+                         segment_options, path)
+    except HexaidError:
+        raise
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
+        raise InputError(f"cannot identify this flight ({' '.join(str(exc).split())})",
+                         path=path) from exc
+
+
+def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fraction: float,
+              max_lag_s: float, segment_options: SegmentOptions | None,
+              path: str | None) -> Identification:
     if vehicle is None:
         raise InputError("cannot identify without the vehicle's mass (u4 = -m f_z, eq. 9): "
                          "give a vehicle file", path=path)

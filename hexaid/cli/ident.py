@@ -1,0 +1,134 @@
+"""``hexaid ident LOG``: thrust model (K, T_th, ζ) and delays T_n, T_p, T_d per channel.
+
+JSON (DESIGN.md): ``{"thrust": {"K", "T_th", "zeta", "fit_percent", "ci95": {...}},
+"channels": {"roll"|"pitch"|"thrust": {"T_n", "T_p", "T_d", "T_d_direct", "ci95": {...}}}}``
+plus context (:meth:`hexaid.ident.Identification.to_dict`).  ``--save-vehicle`` writes the
+vehicle file back (atomically) with ``thrust.T_th``, ``thrust.zeta``, ``thrust.scale_N``
+and ``[delays]`` filled in.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from hexaid.cli.common import add_json_option, add_vehicle_option, emit_json, is_quiet
+
+__all__ = ["register", "run", "format_text", "parse_intervals"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "ident", help="identify the thrust model and the delays T_n, T_p, T_d per channel",
+        description="Fit the thrust model (gain K, rotor lag T_th, damping zeta of eq. 15) by "
+        "output error and the delays of roll, pitch and thrust: T_d = T_p - T_n (eq. 25) and "
+        "the direct fit of Lambda_p = exp(-s T_d) Lambda_n (eq. 17), each with a 95 %% "
+        "interval.")
+    p.add_argument("log", metavar="LOG", help="flight log (.ulg, .tlog, .bin, .mcap) or folder")
+    add_vehicle_option(p)
+    add_json_option(p)
+    p.add_argument("--plot", metavar="DIR", default=None,
+                   help="write PNG fit overlays and residuals per channel into DIR")
+    p.add_argument("--save-vehicle", metavar="OUT.toml", default=None,
+                   help="write the vehicle file with the identified thrust.T_th, thrust.zeta, "
+                   "thrust.scale_N and [delays]")
+    p.add_argument("--interval", metavar="T", type=float, nargs="+", action="append",
+                   default=None,
+                   help="use these segments T0 T1 [T0 T1 ...] [s since log start] instead of "
+                   "the automatic in-air selection (repeatable)")
+    p.set_defaults(func=run)
+
+
+def parse_intervals(values) -> list[tuple[float, float]] | None:
+    """``--interval`` values (lists of numbers) as ``[(t0, t1), ...]``."""
+    from hexaid.errors import InputError
+
+    if not values:
+        return None
+    flat = [float(x) for group in values for x in group]
+    if len(flat) % 2:
+        raise InputError(f"--interval needs pairs T0 T1, got {len(flat)} numbers")
+    return [(flat[i], flat[i + 1]) for i in range(0, len(flat), 2)]
+
+
+def run(args) -> int:
+    from hexaid.cli.common import load_vehicle
+    from hexaid.errors import InputError
+    from hexaid.ident import identify
+    from hexaid.io.folder import resolve_flight
+    from hexaid.io.read import read_flight
+
+    intervals = parse_intervals(args.interval)
+    paths = resolve_flight(args.log, vehicle=args.vehicle)
+    vehicle = load_vehicle(paths.vehicle)
+    if vehicle is None:
+        raise InputError("the vehicle's mass is unknown (needed for the thrust u4 = -m f_z, "
+                         "eq. 9): pass --vehicle FILE or put vehicle.toml beside the log",
+                         path=paths.log)
+    flight = read_flight(paths.log)
+    ident = identify(flight, vehicle, intervals)
+    out = ident.to_dict()
+    out["vehicle"] = str(paths.vehicle)
+    if args.plot:
+        from hexaid.ident.plots import save_plots
+
+        try:
+            out["plots"] = [str(p) for p in save_plots(ident, args.plot)]
+        except OSError as exc:
+            raise InputError(f"cannot write the plots ({' '.join(str(exc).split())})",
+                             path=args.plot) from None
+    if args.save_vehicle:
+        try:
+            ident.to_vehicle(vehicle).save(args.save_vehicle)
+        except OSError as exc:
+            raise InputError(f"cannot write the vehicle file ({' '.join(str(exc).split())})",
+                             path=args.save_vehicle) from None
+        out["saved_vehicle"] = str(args.save_vehicle)
+    emit_json(out, args.json)
+    if not is_quiet(args):
+        sys.stdout.write(format_text(out))
+    return 0
+
+
+def _ms(v) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v * 1e3:7.1f}"
+
+
+def _ci_ms(ci) -> str:
+    if not ci or ci[0] is None or not all(math.isfinite(x) for x in ci):
+        return "(no interval)"
+    return f"[{ci[0] * 1e3:.1f} .. {ci[1] * 1e3:.1f}]"
+
+
+def format_text(d: dict) -> str:
+    """The ident result as readable lines."""
+    t = d["thrust"]
+    ci = t["ci95"]
+    lines = [f"log: {d.get('log')}   grid {d['grid_rate_hz']:.0f} Hz   segments "
+             + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in d["segments"])]
+    k_line = f"thrust ({t['structure']}): K = {t['K']:.3f} N"
+    if t["K_fitted"]:
+        k_line += f" [{ci['K'][0]:.3f} .. {ci['K'][1]:.3f}]"
+    if t.get("K_hover"):
+        k_line += f"   (m g / hover thrust {t['hover_thrust']:.3f} = {t['K_hover']:.3f} N)"
+    lines += [
+        k_line,
+        f"  T_th = {t['T_th'] * 1e3:.2f} ms [{ci['T_th'][0] * 1e3:.2f} .. {ci['T_th'][1] * 1e3:.2f}]"
+        f"   zeta = {t['zeta']:.3f} [{ci['zeta'][0]:.3f} .. {ci['zeta'][1]:.3f}]"
+        f"   offset = {t['offset_N']:.3f} N",
+        f"  fit {t['fit_percent']:.1f} %   held out {t['fit_percent_holdout']:.1f} %",
+        "delays [ms]      T_n      T_p      T_d  (95 %)              T_d_direct  (95 %)",
+    ]
+    for name, c in d["channels"].items():
+        lines.append(f"  {name:<7} {_ms(c['T_n'])}  {_ms(c['T_p'])}  {_ms(c['T_d'])}  "
+                     f"{_ci_ms(c['ci95']['T_d']):<20} {_ms(c['T_d_direct'])}  "
+                     f"{_ci_ms(c['ci95']['T_d_direct'])}")
+    am = d["attitude_model"]
+    lines.append(f"attitude model: {am['source']}")
+    for w in d["warnings"]:
+        lines.append(f"warning: {w}")
+    if d.get("saved_vehicle"):
+        lines.append(f"vehicle file written: {d['saved_vehicle']}")
+    if d.get("plots"):
+        lines.append(f"plots: {', '.join(d['plots'])}")
+    return "\n".join(lines) + "\n"
