@@ -1,0 +1,86 @@
+"""``hexaid report [LOG|FOLDER] [--loadcell CSV] [--vehicle FILE] [--criteria FILE.toml]
+[--clock-offset S] [--drift-ppm P] [--out DIR] [--json PATH|-]``: the acceptance report.
+
+Replays the DOB over the log, aligns the load cell's clock on the ``force`` estimate,
+compares the ``dob`` d̂ (and the ``force`` estimate) with Q·d of the load cell and writes
+``report.html``, ``report.json`` and ``junit.xml`` into ``--out`` (atomically).  Exit 0
+when every criterion passes, 1 when one fails (the JSON's ``pass`` agrees), 2 on bad
+input.  With no LOG it runs on the bundled sample flight ``data/samples/tether``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from hexaid.cli.common import add_json_option, add_vehicle_option, is_quiet
+
+__all__ = ["register", "run"]
+
+DEFAULT_OUT = "hexaid-report"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="acceptance report: d̂ against the load cell "
+                       "(HTML + JSON + JUnit)", description=__doc__)
+    p.add_argument("log", metavar="LOG", nargs="?", default=None,
+                   help="flight log or flight folder (default: the bundled sample "
+                   "data/samples/tether)")
+    p.add_argument("--loadcell", metavar="CSV", default=None,
+                   help="load-cell CSV (default: loadcell.csv in the flight folder)")
+    add_vehicle_option(p)
+    p.add_argument("--criteria", metavar="FILE.toml", default=None,
+                   help="acceptance thresholds overriding the defaults (docs/report.md)")
+    p.add_argument("--clock-offset", type=float, default=None, metavar="S",
+                   help="load-cell time minus log time at log time 0 [s] (default: found by "
+                   "cross-correlation)")
+    p.add_argument("--drift-ppm", type=float, default=None, metavar="P",
+                   help="load-cell clock drift [ppm] (default: fitted on long flights, else 0)")
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                   help=f"output folder (default ./{DEFAULT_OUT}); replaced atomically")
+    add_json_option(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from hexaid.cli.common import load_vehicle
+    from hexaid.errors import InputError
+    from hexaid.io import read_flight, resolve_flight
+    from hexaid.io.loadcell import read_loadcell
+    from hexaid.report import build_report, find_sample, load_criteria
+    from hexaid.report.write import report_json_text, write_report
+
+    log = args.log if args.log is not None else find_sample()
+    paths = resolve_flight(log, loadcell=args.loadcell, vehicle=args.vehicle)
+    if paths.loadcell is None:
+        raise InputError("no load cell: pass --loadcell CSV or put loadcell.csv in the flight "
+                         "folder", path=paths.log)
+    vehicle = load_vehicle(paths.vehicle, required=True)
+    criteria = load_criteria(args.criteria)
+    loadcell = read_loadcell(paths.loadcell)
+    flight = read_flight(paths.log)
+    report = build_report(flight, vehicle, loadcell, criteria, clock_offset_s=args.clock_offset,
+                          drift_ppm=args.drift_ppm, vehicle_path=paths.vehicle)
+    out = write_report(report, args.out)
+    if args.json is not None:
+        if args.json == "-":
+            sys.stdout.write(report_json_text(report))
+            sys.stdout.flush()
+        else:
+            from hexaid.io.atomic import atomic_write_text
+
+            atomic_write_text(args.json, report_json_text(report))
+    if not is_quiet(args):
+        al = report.alignment
+        off = "not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
+        print(f"clock offset {off}, drift {al.drift_ppm:.1f} ppm ({al.drift_method})")
+        if report.dob is not None:
+            d = report.dob
+            print(f"dob d̂ vs Q·d: RMSE {d.rmse_mps2:.3f} m/s² ({d.rmse_n:.2f} N), correlation "
+                  f"{d.correlation:.3f}, gain {d.gain:.3f}, lag {d.lag_s * 1e3:.0f} ms")
+        for r in report.failures:
+            print(f"FAIL {r.message}")
+        print(f"{'PASS' if report.passed else 'FAIL'}: wrote {out}/report.html, report.json, "
+              "junit.xml")
+    return 0 if report.passed else 1
+
+

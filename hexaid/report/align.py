@@ -1,0 +1,431 @@
+"""Clock alignment of a load cell to the flight log.
+
+The load cell has its own clock (DESIGN.md).  Its time relates to the log's by
+
+    t_cell = clock_offset_s + (1 + drift_ppm·1e-6) · t_log,
+
+so ``clock_offset_s`` is the load-cell time at log time 0.  :func:`align_clocks` finds both
+from two records of the same physical quantity: the load cell's force (through the same
+Q-filter as the log side) on its clock, and the log's ``force`` estimate ``m d̂_f`` along the
+tether on the log's clock.  The ``force`` estimate is used, not the ``dob`` d̂: it is the
+residual of the measured acceleration against the identified plant and has no phase of its
+own beyond Q, while the ``dob`` d̂ carries the delay-mismatch error and the phase of
+``Q Λ_n⁻¹``, which would bias the offset by tens of milliseconds.
+
+Steps
+-----
+1. Coarse: the *masked normalised cross-correlation* (the Pearson correlation over the
+   overlap of the two records, for every whole-sample lag, computed with FFTs) on a common
+   uniform grid.  Lags where the records overlap by less than ``min_overlap_fraction`` of the
+   shorter record are not considered.
+2. Confidence: the height of the best peak, and the ratio of the best correlation outside the
+   main lobe (the second-best peak) to it.  A low peak (no common pull, a flat record) or a
+   ratio near 1 (periodic pulls, several equally good lags) is *ambiguous*: the result says so
+   and carries no offset rather than a guess.
+3. Sub-sample refinement: a parabola through the three samples at the peak, then a
+   continuous maximisation of the correlation with the load-cell record interpolated by a
+   cubic spline at ``offset + (1 + drift) t_log``.
+4. Drift: when the pulls of the record span at least ``drift_min_span_s``, offset and drift
+   are maximised together; the offset of each pull on its own is found as well and the
+   straight line through them gives the drift's standard error.  Over a shorter span the
+   drift is taken as 0 (a drift of 50 ppm moves the clock by 1.5 ms over 30 s, below what a
+   few pulls resolve) and the offset is the mean offset over the flight.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy import signal as _signal
+from scipy.interpolate import CubicSpline
+from scipy.optimize import minimize, minimize_scalar
+
+from hexaid.errors import InputError
+
+__all__ = ["Alignment", "masked_ncc", "align_clocks", "DEFAULT_ALIGN_RATE_HZ"]
+
+#: grid rate of the coarse cross-correlation [Hz] (the load cell's own rate when slower)
+DEFAULT_ALIGN_RATE_HZ = 100.0
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """The load cell's clock against the log's.
+
+    Attributes
+    ----------
+    clock_offset_s : float or None [s]
+        Load-cell time minus log time at log time 0; None when ambiguous.
+    drift_ppm : float [ppm]
+        ``t_cell = clock_offset_s + (1 + drift_ppm·1e-6) t_log``.
+    method : str
+        ``"cross-correlation"``, ``"given"`` (``--clock-offset``) ...
+    drift_method : str
+        ``"fitted"``, ``"fixed at 0 (...)"`` or ``"given"``.
+    peak_correlation : float or None [-]
+        Correlation at the refined offset (1 = identical shapes).
+    second_peak_correlation : float or None [-]
+        Best correlation outside the main lobe.
+    peak_ratio : float or None [-]
+        ``second_peak_correlation / peak_correlation`` (small = unambiguous).
+    ambiguous : bool
+        True when the offset could not be found with confidence (``reason`` says why).
+    reason : str
+        Why it is ambiguous (empty otherwise).
+    drift_stderr_ppm : float or None [ppm]
+        Standard error of the drift from the per-pull offsets (3 pulls or more).
+    pull_offsets_s : list of (t_log_s, offset_s)
+        The offset found from each pull on its own, at the pull's centre (log time).
+    candidates_s : list of (offset_s, correlation)
+        The best lags of the coarse search (main peak first).
+    span_s : float [s]
+        Log-time span of the pulls used for the drift.
+    rate_hz : float [Hz]
+        Grid rate of the coarse search.
+    curve_offsets_s, curve_r : ndarray or None
+        The coarse search: offset [s] and coverage-weighted correlation [-] at each lag.
+    """
+
+    clock_offset_s: float | None
+    drift_ppm: float
+    method: str
+    drift_method: str
+    peak_correlation: float | None = None
+    second_peak_correlation: float | None = None
+    peak_ratio: float | None = None
+    ambiguous: bool = False
+    reason: str = ""
+    drift_stderr_ppm: float | None = None
+    pull_offsets_s: list[tuple[float, float]] = field(default_factory=list)
+    candidates_s: list[tuple[float, float]] = field(default_factory=list)
+    span_s: float = 0.0
+    rate_hz: float = 0.0
+    curve_offsets_s: np.ndarray | None = field(default=None, repr=False)
+    curve_r: np.ndarray | None = field(default=None, repr=False)
+
+    def cell_to_log_s(self, t_cell_s: np.ndarray) -> np.ndarray:
+        """Load-cell times [s] on the log's clock (needs an offset)."""
+        if self.clock_offset_s is None:
+            raise InputError("the load cell's clock offset is unknown (ambiguous alignment)")
+        return (np.asarray(t_cell_s, float) - self.clock_offset_s) / (1.0 + self.drift_ppm * 1e-6)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (seconds, ppm)."""
+        return {
+            "clock_offset_s": self.clock_offset_s, "drift_ppm": self.drift_ppm,
+            "method": self.method, "drift_method": self.drift_method,
+            "peak_correlation": self.peak_correlation,
+            "second_peak_correlation": self.second_peak_correlation,
+            "peak_ratio": self.peak_ratio, "ambiguous": self.ambiguous, "reason": self.reason,
+            "drift_stderr_ppm": self.drift_stderr_ppm,
+            "pull_offsets_s": [list(p) for p in self.pull_offsets_s],
+            "candidates_s": [list(c) for c in self.candidates_s],
+            "span_s": self.span_s, "rate_hz": self.rate_hz,
+        }
+
+
+# --------------------------------------------------------------------------- coarse search
+def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """``c[p] = Σ_i a[i] b[i + p - (len(a) - 1)]`` for every overlap (FFT)."""
+    return _signal.fftconvolve(b, a[::-1], mode="full")
+
+
+def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pearson correlation of ``x[i]`` with ``y[i + k]`` over their overlap, for every lag k.
+
+    Parameters
+    ----------
+    x : ndarray (n,) or (n, c)
+        First record (the log side); NaN marks missing samples.  Columns are pooled (the
+        correlation of the stacked vectors).
+    y : ndarray (m,) or (m, c)
+        Second record on the same grid step (the load-cell side), NaN = missing.
+    min_overlap : int
+        Lags with fewer valid overlapping samples get NaN.
+
+    Returns
+    -------
+    lags : ndarray (n + m - 1,) of int
+        ``k`` from ``-(n - 1)`` to ``m - 1``: ``y`` index minus ``x`` index.
+    r : ndarray [-]
+        The correlation at each lag (NaN where undefined).
+    coverage : ndarray [-]
+        ``sqrt`` of the share of ``x``'s variance (about its mean over the whole record)
+        that lies in the overlap: 1 when ``y`` covers all of ``x``'s variation.  ``r ·
+        coverage`` is the correlation with the part of ``x`` outside the overlap counted as
+        unexplained, so a lag that leaves pulls of the log out scores lower.
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if y.ndim == 1:
+        y = y[:, None]
+    if x.shape[1] != y.shape[1]:
+        raise InputError(f"records have {x.shape[1]} and {y.shape[1]} columns")
+    mx = np.all(np.isfinite(x), axis=1).astype(float)
+    my = np.all(np.isfinite(y), axis=1).astype(float)
+    # centre for numerical stability (the statistic does not depend on it)
+    x = np.where(mx[:, None] > 0, x - np.nanmean(x[mx > 0], axis=0), 0.0)
+    y = np.where(my[:, None] > 0, y - np.nanmean(y[my > 0], axis=0), 0.0)
+    cnt = np.rint(_xcorr_full(my, mx))
+    sxy = sum(_xcorr_full(y[:, c], x[:, c]) for c in range(x.shape[1]))
+    sx = [_xcorr_full(my, x[:, c]) for c in range(x.shape[1])]
+    sy = [_xcorr_full(y[:, c], mx) for c in range(x.shape[1])]
+    sxx = sum(_xcorr_full(my, x[:, c] ** 2) for c in range(x.shape[1]))
+    syy = sum(_xcorr_full(y[:, c] ** 2, mx) for c in range(x.shape[1]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.maximum(cnt, 1.0)
+        cov = sxy - sum(a * b for a, b in zip(sx, sy)) / n
+        vx = sxx - sum(a * a for a in sx) / n
+        vy = syy - sum(b * b for b in sy) / n
+        r = cov / np.sqrt(vx * vy)
+    tol = 1e-9 * max(float(np.max(sxx, initial=0.0)), float(np.max(syy, initial=0.0)), 1e-300)
+    bad = (cnt < min_overlap) | (vx <= tol) | (vy <= tol)
+    r[bad] = np.nan
+    vx_total = float(np.sum((x[mx > 0] - x[mx > 0].mean(axis=0)) ** 2))
+    cover = np.sqrt(np.clip(vx / vx_total, 0.0, 1.0)) if vx_total > 0 else np.zeros_like(vx)
+    cover[bad] = np.nan
+    lags = np.arange(-(x.shape[0] - 1), y.shape[0])
+    return lags, np.clip(r, -1.0, 1.0), cover
+
+
+def _main_lobe(r: np.ndarray, i: int) -> tuple[int, int]:
+    """Indices [lo, hi] of the main lobe around the peak ``i``: until r rises again."""
+    rr = np.where(np.isfinite(r), r, -np.inf)
+    lo = i
+    while lo > 0 and rr[lo - 1] <= rr[lo] + 1e-9:
+        lo -= 1
+    hi = i
+    while hi < rr.size - 1 and rr[hi + 1] <= rr[hi] + 1e-9:
+        hi += 1
+    return lo, hi
+
+
+def _resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    x2 = x if x.ndim == 2 else x[:, None]
+    out = np.column_stack([np.interp(grid, t, x2[:, c], left=np.nan, right=np.nan)
+                           for c in range(x2.shape[1])])
+    return out
+
+
+# --------------------------------------------------------------------------- refinement
+class _Objective:
+    """Correlation of the log record with the spline of the cell record at mapped times."""
+
+    def __init__(self, t_log: np.ndarray, s_log: np.ndarray, t_cell: np.ndarray,
+                 s_cell: np.ndarray):
+        self.t = t_log
+        self.x = s_log if s_log.ndim == 2 else s_log[:, None]
+        self.cell_lo, self.cell_hi = float(t_cell[0]), float(t_cell[-1])
+        self.spline = CubicSpline(t_cell, s_cell if s_cell.ndim == 2 else s_cell[:, None],
+                                  axis=0, extrapolate=False)
+
+    def r(self, offset_s: float, drift: float, window: tuple[float, float] | None = None
+          ) -> float:
+        tc = offset_s + (1.0 + drift) * self.t
+        ok = (tc >= self.cell_lo) & (tc <= self.cell_hi)
+        if window is not None:
+            ok &= (self.t >= window[0]) & (self.t <= window[1])
+        if ok.sum() < 16:
+            return -1.0
+        a = self.x[ok] - self.x[ok].mean(axis=0)
+        b = self.spline(tc[ok])
+        b = b - b.mean(axis=0)
+        den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
+        return float(np.sum(a * b) / den) if den > 0 else -1.0
+
+
+def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
+                   window: tuple[float, float] | None = None) -> tuple[float, float]:
+    res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
+                          bounds=(o0 - half_width_s, o0 + half_width_s),
+                          options={"xatol": 1e-6})
+    return float(res.x), float(-res.fun)
+
+
+def align_clocks(
+    t_log_s: np.ndarray,
+    s_log: np.ndarray,
+    t_cell_s: np.ndarray,
+    s_cell: np.ndarray,
+    pulls_cell_s: Sequence[tuple[float, float]] = (),
+    clock_offset_s: float | None = None,
+    drift_ppm: float | None = None,
+    rate_hz: float = DEFAULT_ALIGN_RATE_HZ,
+    min_peak: float = 0.8,
+    max_peak_ratio: float = 0.9,
+    drift_min_span_s: float = 60.0,
+    min_overlap_fraction: float = 0.5,
+) -> Alignment:
+    """Find the load cell's clock offset (and drift) to the log.
+
+    Parameters
+    ----------
+    t_log_s : ndarray (n,) [s, log clock]
+        Times of the log-side record, increasing.
+    s_log : ndarray (n,) or (n, 3) [N]
+        Log side: ``m d̂_f`` (the ``force`` estimate) along the tether, or its 3-D vector.
+    t_cell_s : ndarray (m,) [s, load-cell clock]
+        Times of the load-cell record, increasing.
+    s_cell : ndarray (m,) or (m, 3) [N]
+        Load-cell side through the same Q-filter: tension, or the 3-D force (NED).
+    pulls_cell_s : sequence of (start_s, end_s) [s, load-cell clock], optional
+        The pulls found in the load-cell record (:func:`hexaid.report.pulls.detect_pulls`):
+        the windows of the per-pull offsets (default: the record in thirds).
+    clock_offset_s : float, optional [s]
+        Given offset (``--clock-offset``): no search.
+    drift_ppm : float, optional [ppm]
+        Given drift (``--drift-ppm``): only the offset is searched (or none with both).
+    rate_hz : float [Hz]
+        Coarse-search grid rate (at most the load cell's rate).
+    min_peak : float [-]
+        A best correlation below this is ambiguous (no common pull).
+    max_peak_ratio : float [-]
+        A second-best peak above this fraction of the best is ambiguous.
+    drift_min_span_s : float [s]
+        Shortest span of the pulls over which the drift is fitted.
+    min_overlap_fraction : float [-]
+        Least overlap of the records, as a fraction of the shorter one.
+
+    Returns
+    -------
+    Alignment
+
+    Raises
+    ------
+    InputError
+        A record is too short or not increasing, or holds no finite samples.
+    """
+    t_log = np.asarray(t_log_s, float)
+    t_cell = np.asarray(t_cell_s, float)
+    x = np.asarray(s_log, float)
+    y = np.asarray(s_cell, float)
+    for name, t, v in (("log", t_log, x), ("load-cell", t_cell, y)):
+        if t.ndim != 1 or t.size < 16 or v.shape[0] != t.size:
+            raise InputError(f"the {name} record for clock alignment has {t.size} samples "
+                             f"(shape {v.shape}); need at least 16 with matching times")
+        if np.any(np.diff(t) <= 0):
+            raise InputError(f"the {name} record's times are not strictly increasing")
+    if drift_ppm is not None and not math.isfinite(drift_ppm):
+        raise InputError(f"drift_ppm={drift_ppm} must be finite")
+    if clock_offset_s is not None:
+        if not math.isfinite(clock_offset_s):
+            raise InputError(f"clock_offset_s={clock_offset_s} must be finite")
+        obj = _Objective(t_log, x, t_cell, y)
+        d = 0.0 if drift_ppm is None else float(drift_ppm)
+        r = obj.r(float(clock_offset_s), d * 1e-6)
+        return Alignment(clock_offset_s=float(clock_offset_s), drift_ppm=d, method="given",
+                         drift_method="given" if drift_ppm is not None else "fixed at 0 (offset given)",
+                         peak_correlation=r if r > -1 else None)
+
+    # ---- coarse: masked NCC on a common grid
+    fs = float(min(rate_hz, 1.0 / np.median(np.diff(t_cell))))
+    gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
+    gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
+    xs, ys = _resample(t_log, x, gl), _resample(t_cell, y, gc)
+    min_ov = int(min_overlap_fraction * min(gl.size, gc.size))
+    lags, r_ov, cover = masked_ncc(xs, ys, min_overlap=max(min_ov, 16))
+    r = r_ov * cover
+
+    def off_of(k):
+        return gc[0] - gl[0] + np.asarray(k, float) / fs
+
+    curve = (off_of(lags), r)
+    if not np.any(np.isfinite(r)):
+        return _ambiguous("the records do not vary (a flat load cell or estimate): no pull "
+                          "to align on", fs, drift_ppm, curve=(off_of(lags), r))
+    i = int(np.nanargmax(r))
+    r_pk = float(r[i])
+
+    lo, hi = _main_lobe(r, i)
+    outside = np.concatenate([r[:lo], r[hi + 1:]])
+    second = float(np.nanmax(outside)) if np.any(np.isfinite(outside)) else float("nan")
+    peaks, _ = _signal.find_peaks(np.nan_to_num(r, nan=-1.0))
+    best = sorted(peaks, key=lambda p: -r[p])[:5]
+    cands = [(float(off_of(lags[p])), float(r[p])) for p in best]
+    # ---- sub-sample: parabola, then continuous
+    frac = 0.0
+    if 0 < i < r.size - 1 and np.isfinite(r[i - 1]) and np.isfinite(r[i + 1]):
+        den = r[i - 1] - 2 * r[i] + r[i + 1]
+        if den < 0:
+            frac = float(np.clip(0.5 * (r[i - 1] - r[i + 1]) / den, -0.5, 0.5))
+    o_par = float(off_of(lags[i] + frac))
+    obj = _Objective(t_log, x, t_cell, y)
+    ratio = second / r_pk if np.isfinite(second) and r_pk > 0 else None
+    if r_pk < min_peak:
+        return _ambiguous(f"the best correlation of the load cell with the force estimate is "
+                          f"{r_pk:.2f} (< {min_peak:g}): no common pull to align on", fs,
+                          drift_ppm, r_pk, second, ratio, cands, curve)
+    if ratio is not None and ratio > max_peak_ratio:
+        return _ambiguous(f"two offsets fit almost equally well ({cands[0][0]:.3f} s: "
+                          f"r={r_pk:.3f}; second peak r={second:.3f}, ratio {ratio:.2f} > "
+                          f"{max_peak_ratio:g}): periodic or repeated pulls", fs, drift_ppm,
+                          r_pk, second, ratio, cands, curve)
+    d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
+    # a mapped offset at log time 0: the coarse search measured it at the record's middle
+    t_mid = 0.5 * (t_log[0] + t_log[-1])
+    o0 = o_par - d_fixed * t_mid
+    o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs)
+    # ---- per-pull offsets (drift 0 within a pull)
+    windows = [(a - o_par, b - o_par) for a, b in pulls_cell_s]
+    windows = [(max(a, t_log[0]), min(b, t_log[-1])) for a, b in windows if b - a > 1.0]
+    if not windows:
+        edges = np.linspace(t_log[0], t_log[-1], 4)
+        windows = list(zip(edges[:-1], edges[1:]))
+    per: list[tuple[float, float]] = []
+    for w0, w1 in windows:
+        o_k, r_k = _refine_offset(obj, o_ref + d_fixed * 0.5 * (w0 + w1), 0.0, 0.05, (w0, w1))
+        if r_k > min_peak:
+            per.append((0.5 * (w0 + w1), o_k))
+    span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
+    stderr = None
+    if len(per) >= 3:
+        tk = np.array([p[0] for p in per])
+        ok_ = np.array([p[1] for p in per])
+        A = np.column_stack([np.ones_like(tk), tk])
+        coef, *_ = np.linalg.lstsq(A, ok_, rcond=None)
+        res = ok_ - A @ coef
+        s2 = float(res @ res) / (len(per) - 2) if len(per) > 2 else float("nan")
+        cov = s2 * np.linalg.inv(A.T @ A)
+        stderr = float(math.sqrt(max(cov[1, 1], 0.0)) * 1e6)
+    if drift_ppm is not None:
+        drift_method = "given"
+        o_fin, d_fin, r_fin = o_ref, d_fixed, r_ref
+    elif span >= drift_min_span_s:
+        def neg(p: np.ndarray) -> float:
+            return -obj.r(p[0] * 1e-3, p[1] * 1e-6)
+
+        res = minimize(neg, x0=np.array([o_ref * 1e3, 0.0]), method="Nelder-Mead",
+                       options={"xatol": 1e-3, "fatol": 1e-12, "initial_simplex":
+                                np.array([[o_ref * 1e3, 0.0], [o_ref * 1e3 + 5.0, 0.0],
+                                          [o_ref * 1e3, 50.0]]), "maxiter": 2000})
+        o_fin, d_fin, r_fin = float(res.x[0]) * 1e-3, float(res.x[1]) * 1e-6, float(-res.fun)
+        drift_method = "fitted"
+    else:
+        o_fin, d_fin, r_fin = o_ref, 0.0, r_ref
+        drift_method = (f"fixed at 0 (the pulls span {span:.0f} s < {drift_min_span_s:g} s: too "
+                        "short to resolve a drift)")
+    return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
+                     drift_method=drift_method, peak_correlation=r_fin,
+                     second_peak_correlation=second if np.isfinite(second) else None,
+                     peak_ratio=ratio, drift_stderr_ppm=stderr, pull_offsets_s=per,
+                     candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=curve[0],
+                     curve_r=curve[1])
+
+
+def _ambiguous(reason: str, fs: float, drift_ppm: float | None, r_pk: float | None = None,
+               second: float | None = None, ratio: float | None = None,
+               cands: list | None = None, curve=None) -> Alignment:
+    return Alignment(clock_offset_s=None, drift_ppm=0.0 if drift_ppm is None else drift_ppm,
+                     method="cross-correlation", drift_method="not found",
+                     peak_correlation=r_pk,
+                     second_peak_correlation=second if second is not None and np.isfinite(second)
+                     else None, peak_ratio=ratio, ambiguous=True, reason=reason,
+                     candidates_s=cands or [], rate_hz=fs,
+                     curve_offsets_s=None if curve is None else curve[0],
+                     curve_r=None if curve is None else curve[1])

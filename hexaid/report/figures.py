@@ -1,0 +1,112 @@
+"""Figures of the acceptance report (matplotlib Figures, no pyplot state).
+
+* :func:`plot_disturbance` — d̂ against the load cell along the tether and per NED axis
+  (the paper's Fig. 12 bottom): the ``dob`` d̂, the ``force`` estimate, Q·d and the raw d.
+* :func:`plot_alignment` — the clock-alignment correlation against the offset.
+* the command before and after compensation (Fig. 12 top) is
+  :func:`hexaid.dob.plots.plot_commands`; the τ Bode figure (Fig. 7) is
+  :func:`hexaid.analysis.plot_fig7`.
+"""
+
+from __future__ import annotations
+
+from matplotlib.figure import Figure
+
+from hexaid.report.build import Report
+from hexaid.report.metrics import AXIS_NAMES
+
+__all__ = ["plot_disturbance", "plot_alignment", "plot_commands_from_series", "report_figures"]
+
+
+def _pulls(ax, report: Report) -> None:
+    for p in report.pulls:
+        ax.axvline(p.onset_s, color="0.6", lw=0.8, ls=":")
+
+
+def plot_disturbance(report: Report) -> Figure:
+    """d̂ (dob, force) against Q·d and d of the load cell, along the tether and per axis."""
+    s = report.series
+    along = s.direction_ned is not None
+    rows = 4 if along else 3
+    fig = Figure(figsize=(9.5, 2.1 * rows + 0.6), constrained_layout=True)
+    axs = fig.subplots(rows, 1, sharex=True)
+    curves = [("d̂ dob (paper's DOB)", s.d_dob_mps2, dict(lw=1.1, color="C0")),
+              ("d̂ force (residual)", s.d_force_mps2, dict(lw=0.9, color="C2")),
+              ("Q·d load cell", s.q_d_mps2, dict(lw=1.1, ls="--", color="C3")),
+              ("d load cell (raw)", s.d_mps2, dict(lw=0.6, color="0.55", alpha=0.8))]
+    panels = []
+    if along:
+        panels.append(("along tether", lambda x: s.along(x)))
+    for k, name in enumerate(AXIS_NAMES):
+        panels.append((name, lambda x, k=k: x[:, k]))
+    for ax, (label, pick) in zip(axs, panels):
+        for lab, x, kw in curves:
+            ax.plot(s.t_s, pick(x), label=lab, **kw)
+        _pulls(ax, report)
+        ax.set_ylabel(f"{label} [m/s²]")
+        ax.grid(True, alpha=0.3)
+    axs[0].legend(loc="upper right", fontsize=7, ncol=2)
+    axs[-1].set_xlabel("t [s, log clock]")
+    fig.suptitle("Estimated disturbance against the load cell (cf. the paper's Fig. 12 bottom)")
+    return fig
+
+
+def plot_alignment(report: Report) -> Figure:
+    """Correlation of the load cell with the force estimate against the clock offset."""
+    al = report.alignment
+    fig = Figure(figsize=(9.5, 3.2), constrained_layout=True)
+    ax = fig.subplots()
+    if al.curve_offsets_s is None:
+        ax.text(0.5, 0.5, "clock offset given (no search)", ha="center", va="center",
+                transform=ax.transAxes)
+        ax.set_axis_off()
+        return fig
+    ax.plot(al.curve_offsets_s, al.curve_r, lw=0.9)
+    if al.clock_offset_s is not None:
+        ax.axvline(al.clock_offset_s, color="C3", ls="--",
+                   label=f"offset {al.clock_offset_s:.4f} s (r = {al.peak_correlation:.4f})")
+    for o, r in al.candidates_s[1:2]:
+        ax.plot([o], [r], "v", color="C1", label=f"second peak {o:.2f} s (r = {r:.3f})")
+    ax.set_xlabel("load-cell time minus log time [s]")
+    ax.set_ylabel("correlation × coverage [-]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("Clock alignment on the force estimate")
+    return fig
+
+
+def plot_commands_from_series(report: Report) -> Figure:
+    """Acceleration command before and after compensation (the paper's Fig. 12 top)."""
+    s = report.series
+    fig = Figure(figsize=(9.5, 6.0), constrained_layout=True)
+    axs = fig.subplots(3, 1, sharex=True)
+    if s.accel_cmd_mps2 is None:
+        axs[0].text(0.5, 0.5, "the log has no acceleration setpoint", ha="center",
+                    transform=axs[0].transAxes)
+        return fig
+    for k, ax in enumerate(axs):
+        ax.plot(s.t_s, s.accel_cmd_mps2[:, k], ls="--", lw=1.0, label="ẍ_d (before DOB)")
+        ax.plot(s.t_s, s.accel_cmd_dob_mps2[:, k], lw=1.0,
+                label=f"ẍ_d − d̂ (after, τ = {report.tau_s:g} s)")
+        _pulls(ax, report)
+        ax.set_ylabel(f"{AXIS_NAMES[k]} [m/s²]")
+        ax.grid(True, alpha=0.3)
+    axs[0].legend(loc="upper right", fontsize=8)
+    axs[-1].set_xlabel("t [s, log clock]")
+    fig.suptitle("Acceleration command before and after compensation (cf. Fig. 12 top)")
+    return fig
+
+
+def report_figures(report: Report) -> dict[str, Figure]:
+    """Every figure of the report: ``{key: Figure}`` in display order."""
+    figs = {"disturbance": plot_disturbance(report), "alignment": plot_alignment(report),
+            "commands": plot_commands_from_series(report)}
+    if report.tau_range is not None:
+        from hexaid.analysis import plot_fig7, tau_range
+
+        tr = report.tau_range
+        res = tau_range(tr["T_d"], a=tr["a"], b=tr["b"], epsilon=tr["epsilon"],
+                        band_hz=tr["band_hz"])
+        taus = sorted({0.05, 0.1, 0.5, float(report.tau_s)})
+        figs["tau"] = plot_fig7(tr["T_d"], taus_s=taus, a=tr["a"], b=tr["b"], result=res)
+    return figs

@@ -1,0 +1,270 @@
+"""``report.html``: one self-contained page (inline CSS, figures as base64 PNG).
+
+The page needs nothing beside itself: no network, no files.  A small inline script marks
+``<body data-images="ok">`` once every figure has decoded (``"broken"`` otherwise), so a
+headless browser can check the rendering.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from typing import Any, Mapping
+
+from matplotlib.figure import Figure
+
+from hexaid.report.build import DEPARTURES, Report
+from hexaid.report.metrics import Metrics
+
+__all__ = ["figure_png", "render_html"]
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;max-width:1100px;
+color:#222;line-height:1.4;padding:0 1em}
+h1{margin-bottom:.2em} h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
+.verdict{display:inline-block;padding:.3em .9em;border-radius:4px;font-weight:bold;color:#fff}
+.pass{background:#2e7d32} .fail{background:#c62828} .skip{color:#777}
+table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
+td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left;vertical-align:top}
+th{background:#f3f3f3} td.num{text-align:right;font-variant-numeric:tabular-nums}
+tr.failed td{background:#fdecea} figure{margin:1em 0} img{max-width:100%;border:1px solid #ddd}
+figcaption{font-size:.9em;color:#555} .warn li{color:#8a5a00} code{background:#f5f5f5;padding:0 .2em}
+"""
+
+_SCRIPT = """
+<script>
+(function(){
+  function check(){
+    var imgs=document.images, ok=imgs.length>0;
+    for(var i=0;i<imgs.length;i++){ if(!(imgs[i].complete && imgs[i].naturalWidth>0)) ok=false; }
+    document.body.setAttribute('data-images', ok ? 'ok' : 'broken');
+    document.body.setAttribute('data-image-count', String(imgs.length));
+  }
+  if(document.readyState==='complete'){check();} else {window.addEventListener('load', check);}
+})();
+</script>
+"""
+
+
+def figure_png(fig: Figure, dpi: int = 100) -> bytes:
+    """The figure as PNG bytes."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def _e(x: Any) -> str:
+    return html.escape(str(x))
+
+
+def _n(v: Any, digits: int = 4) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return _e(v)
+    if math.isnan(f):
+        return "—"
+    if math.isinf(f):
+        return "never"
+    return f"{f:.{digits}g}"
+
+
+def _img(png: bytes, alt: str, caption: str) -> str:
+    b64 = base64.b64encode(png).decode("ascii")
+    return (f'<figure><img alt="{_e(alt)}" src="data:image/png;base64,{b64}">'
+            f"<figcaption>{_e(caption)}</figcaption></figure>")
+
+
+_ROWS = (("rmse_mps2", "RMSE [m/s²]"), ("rmse_n", "RMSE [N]"), ("nrmse", "NRMSE [-]"),
+         ("correlation", "correlation [-]"), ("bias_mps2", "bias [m/s²]"), ("bias_n", "bias [N]"),
+         ("gain", "gain [-]"), ("lag_s", "lag [s]"), ("peak_error_mps2", "peak error [m/s²]"),
+         ("peak_error_n", "peak error [N]"), ("convergence_s", "convergence (worst pull) [s]"),
+         ("rise_s", "rise to 90 % of the raw pull (worst) [s]"),
+         ("reference_std_mps2", "spread of the reference [m/s²]"), ("samples", "samples"))
+
+
+def _metrics_table(cols: Mapping[str, Metrics | None]) -> str:
+    head = "".join(f"<th>{_e(k)}</th>" for k in cols)
+    rows = []
+    for key, label in _ROWS:
+        cells = "".join(f'<td class="num">{_n(getattr(m, key, None) if m else None)}</td>'
+                        for m in cols.values())
+        rows.append(f"<tr><td>{_e(label)}</td>{cells}</tr>")
+    return f"<table><tr><th>metric</th>{head}</tr>{''.join(rows)}</table>"
+
+
+def _criteria_table(report: Report) -> str:
+    rows = []
+    for r in report.results:
+        state = "skipped" if r.skipped else ("pass" if r.passed else "FAIL")
+        cls = ' class="failed"' if state == "FAIL" else ""
+        rows.append(f"<tr{cls}><td><code>{_e(r.name)}</code></td>"
+                    f"<td>{_e(r.criterion.describe())}</td><td class=\"num\">{_n(r.value)}</td>"
+                    f"<td>{_e(state)}</td><td>{_e(r.message)}</td></tr>")
+    return ("<table><tr><th>criterion</th><th>requirement</th><th>value</th><th>result</th>"
+            f"<th>detail</th></tr>{''.join(rows)}</table>")
+
+
+def _ident_section(report: Report) -> str:
+    vu = report.vehicle_used
+    parts = []
+    idd = report.identification
+    if idd is None:
+        parts.append("<p>The vehicle file gives every value the replay needs (thrust model "
+                     "<code>T_th</code>, <code>zeta</code>, thrust scale and delays): nothing was "
+                     "identified from this flight.</p>")
+    else:
+        parts.append(f"<p>The vehicle file lacks <code>{_e(', '.join(idd['identified']))}</code>: "
+                     "they were <b>identified from this flight</b>. How well the flight supports "
+                     "that:</p>")
+        fit_rows = "".join(f"<tr><td>{_e(k)}</td><td class=\"num\">{_n(v, 3)} %</td></tr>"
+                           for k, v in idd["fit_percent"].items())
+        parts.append(f"<table><tr><th>model</th><th>fit</th></tr>{fit_rows}</table>")
+        th = idd.get("thrust", {})
+        parts.append(f"<p>Thrust model: K = {_n(th.get('K'))} N, T_th = {_n(th.get('T_th'))} s, "
+                     f"ζ = {_n(th.get('zeta'))}.</p>")
+        ch_rows = []
+        for name, c in idd.get("channels", {}).items():
+            ci = (c.get("ci95") or {}).get("T_d")
+            ci_s = "—" if not ci else f"{_n(ci[0])} .. {_n(ci[1])}"
+            ch_rows.append(f"<tr><td>{_e(name)}</td><td class=\"num\">{_n(c.get('T_n'))}</td>"
+                           f"<td class=\"num\">{_n(c.get('T_p'))}</td><td class=\"num\">"
+                           f"{_n(c.get('T_d'))}</td><td>{ci_s}</td></tr>")
+        parts.append("<table><tr><th>channel</th><th>T_n [s]</th><th>T_p [s]</th><th>T_d [s]</th>"
+                     f"<th>T_d 95 % [s]</th></tr>{''.join(ch_rows)}</table>")
+        if idd["warnings"]:
+            parts.append("<ul class=\"warn\">" + "".join(f"<li>{_e(w)}</li>"
+                                                        for w in idd["warnings"]) + "</ul>")
+    delays = ", ".join(f"{k} {_n(v)} s" for k, v in vu["delays_s"].items()) or "none"
+    parts.append(f"<p>The replay used: T_th = {_n(vu['T_th_s'])} s, ζ = {_n(vu['zeta'])}, "
+                 f"thrust scale {_n(vu['thrust_scale_n'])} N/unit "
+                 f"({_e(vu['thrust_scale_source'])}), delays {_e(delays)}; "
+                 f"mass {_n(vu['mass_kg'])} kg, τ = {_n(vu['tau_s'])} s, Q a = "
+                 f"{_e(vu['q_a'])}.</p>")
+    return "".join(parts)
+
+
+def _tau_section(report: Report, figs: Mapping[str, bytes]) -> str:
+    tr = report.tau_range
+    if tr is None:
+        return "<p>No delay T_d is known, so no τ range.</p>"
+    ci = (tr.get("ci95") or {})
+
+    def with_ci(key: str) -> str:
+        c = ci.get(key)
+        return "" if not c else f" (95 %: {_n(c[0])} .. {_n(c[1])})"
+
+    chk = tr.get("check") or {}
+    out = [f"<p>T_d = {_n(tr['T_d'])} s{with_ci('T_d')} — {_e(tr.get('T_d_source', ''))}. "
+           f"Disturbance band {_n(tr['band_hz'])} Hz ({_e(tr.get('band_source', ''))}), "
+           f"rejection tolerance ε = {_n(tr['epsilon'])}.</p>",
+           "<table>"
+           f"<tr><td>τ_min, small gain (eq. 24, ‖QΔ‖∞ &lt; 1, exact)</td><td class=\"num\">"
+           f"{_n(tr['tau_min_small_gain'])} s{with_ci('tau_min_small_gain')}</td></tr>"
+           f"<tr><td>τ_min, exact stability boundary</td><td class=\"num\">"
+           f"{_n(tr['tau_min_exact'])} s{with_ci('tau_min_exact')}</td></tr>"
+           f"<tr><td>τ_max, |1 − Q| ≤ ε over the band</td><td class=\"num\">"
+           f"{_n(tr['tau_max'])} s</td></tr>"
+           f"<tr><td>the vehicle's τ = {_n(report.tau_s)} s</td><td>‖QΔ‖∞ = "
+           f"{_n((chk.get('hinf') or {}).get('peak'))}; small gain "
+           f"{_n(chk.get('small_gain_ok'))}, stable {_n(chk.get('stable_exact'))}, rejection "
+           f"within ε {_n(chk.get('rejection_ok'))}</td></tr></table>"]
+    if "tau" in figs:
+        out.append(_img(figs["tau"], "tau Bode figure",
+                        "|Δ⁻¹(jω)| against |Q(jω)| for several τ (the paper's Fig. 7, "
+                        "recomputed for this T_d), bounds dashed"))
+    return "".join(out)
+
+
+def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
+    """The report page as a string.
+
+    Parameters
+    ----------
+    report : Report
+    figures : mapping key -> Figure or PNG bytes
+        ``disturbance``, ``alignment``, ``commands``, ``tau`` (those present are shown).
+    """
+    figs = {k: (figure_png(v) if isinstance(v, Figure) else v) for k, v in figures.items()}
+    al = report.alignment
+    verdict = ('<span class="verdict pass">PASS</span>' if report.passed else
+               '<span class="verdict fail">FAIL</span>')
+    fails = report.failures
+    summary = ("every criterion met" if report.passed else
+               "failed: " + ", ".join(r.name for r in fails))
+    off = "not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
+    body = [f"<h1>hexaid acceptance report {verdict}</h1>",
+            f"<p>{_e(summary)}</p>",
+            "<table>"
+            f"<tr><td>log</td><td>{_e(report.log)}</td></tr>"
+            f"<tr><td>load cell</td><td>{_e(report.loadcell_path)}</td></tr>"
+            f"<tr><td>vehicle file</td><td>{_e(report.vehicle_path)}</td></tr>"
+            f"<tr><td>tether</td><td>{_e(report.geometry.describe())}</td></tr>"
+            f"<tr><td>clock offset (load cell − log at log time 0)</td><td>{_e(off)}</td></tr>"
+            f"<tr><td>clock drift</td><td>{_n(al.drift_ppm)} ppm ({_e(al.drift_method)})</td></tr>"
+            "</table>",
+            "<h2>Pass / fail</h2>", _criteria_table(report),
+            "<h2>Clock alignment</h2>"]
+    if al.method == "given":
+        body.append(f"<p>Offset given on the command line ({_e(off)}); drift "
+                    f"{_n(al.drift_ppm)} ppm ({_e(al.drift_method)}).</p>")
+    else:
+        body.append(f"<p>Found by cross-correlating the load cell (through Q) with the "
+                    f"<code>force</code> estimate along the tether (it has no phase of its own; "
+                    f"the <code>dob</code> d̂ does). Peak correlation {_n(al.peak_correlation)}, "
+                    f"second-best peak {_n(al.second_peak_correlation)} (ratio "
+                    f"{_n(al.peak_ratio)}), drift standard error from the per-pull offsets "
+                    f"{_n(al.drift_stderr_ppm)} ppm.</p>")
+        if al.ambiguous:
+            body.append(f"<p><b>Ambiguous: {_e(al.reason)}.</b> No offset is assumed; pass "
+                        "<code>--clock-offset S</code> if you know it.</p>")
+    if "alignment" in figs:
+        body.append(_img(figs["alignment"], "clock alignment",
+                         "correlation (× coverage of the log) against the clock offset"))
+    body.append("<h2>Estimated disturbance against the load cell</h2>")
+    if report.dob is not None:
+        where = ("along the tether" if report.geometry.kind != "3-axis" else "over the 3-D vector")
+        body.append(f"<p>{len(report.pulls)} pull(s) found in the load cell. Metrics {where}, "
+                    "on the replay grid after the first "
+                    f"{_n(report.criteria.settings.get('skip_start_s', 2.0))} s:</p>")
+        body.append(_metrics_table({"dob d̂ vs Q·d": report.dob, "force vs Q·d": report.force,
+                                    "dob d̂ vs raw d": report.dob_vs_raw}))
+        body.append("<p>Per NED axis (an axis the tether barely loads has little signal: see "
+                    "its spread):</p>")
+        cols: dict[str, Metrics | None] = {}
+        for ax in report.dob_axes:
+            cols[f"dob {ax}"] = report.dob_axes[ax]
+        for ax in report.force_axes:
+            cols[f"force {ax}"] = report.force_axes[ax]
+        body.append(_metrics_table(cols))
+    if "disturbance" in figs:
+        body.append(_img(figs["disturbance"], "disturbance against the load cell",
+                         "d̂ of the dob and force estimates, Q·d and raw d of the load cell "
+                         "(dotted: pull onsets)"))
+    body.append("<h2>Command before and after compensation</h2>")
+    if "commands" in figs:
+        body.append(_img(figs["commands"], "acceleration command",
+                         "ẍ_d before (dashed) and after (solid) the DOB (cf. Fig. 12 top)"))
+    body += ["<h2>Identification</h2>", _ident_section(report),
+             "<h2>Admissible τ range</h2>", _tau_section(report, figs),
+             "<h2>Data quality</h2>"]
+    if report.warnings:
+        body.append("<ul class=\"warn\">" + "".join(f"<li>{_e(w)}</li>" for w in report.warnings)
+                    + "</ul>")
+    else:
+        body.append("<p>No data-quality warnings.</p>")
+    if report.notes:
+        body.append("<p>Notes:</p><ul>" + "".join(f"<li>{_e(n)}</li>" for n in report.notes)
+                    + "</ul>")
+    body.append("<h2>Where hexaid departs from the paper</h2><ul>"
+                + "".join(f"<li>{_e(d)}</li>" for d in DEPARTURES) + "</ul>")
+    title = f"hexaid report — {'PASS' if report.passed else 'FAIL'}"
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{_e(title)}</title><style>{_CSS}</style></head>"
+            f"<body data-images=\"pending\">{''.join(body)}{_SCRIPT}</body></html>\n")
