@@ -1,0 +1,139 @@
+"""Generate the 60-minute benchmark flight (ULog and tlog flight folders), cached.
+
+The simulator costs about 0.12 s of CPU per simulated second, so a 60-minute flight
+would take about 7 CPU-minutes.  Instead, ``--base-min`` minutes (default 5) of the
+``tether`` scenario are simulated once at the default high-rate profile (control, IMU,
+attitude, setpoints and ``dob_status`` at 250 Hz; local position and its setpoints at
+50 Hz; hover thrust at 10 Hz) and the :class:`~hexaid.sim.core.SimResult` is *tiled in
+time*: copy ``k`` is shifted by ``k * span`` (``span`` = base samples / 250 Hz), so the
+timestamps stay strictly increasing at exactly 4 ms.  The state jumps back at every tile
+boundary (every ``--base-min`` minutes); that is harmless for import benchmarks and only
+slightly disturbs identification.  The load cell reads the tether tension of the tiled
+flight (the tension law is evaluated at ``t mod span``).
+
+Output (git-ignored)::
+
+    benchmarks/results/long_<minutes>min/ulog/{flight.ulg, loadcell.csv, vehicle.toml, truth.json}
+    benchmarks/results/long_<minutes>min/tlog/{flight.tlog, ...}
+
+Usage::
+
+    python benchmarks/make_long_flight.py [--minutes 60] [--base-min 5] [--formats ulog tlog]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["RESULTS", "flight_dir", "make_long_flight", "tile_result", "main"]
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def flight_dir(minutes: float, fmt: str) -> Path:
+    """Folder of the cached ``minutes``-long flight in format ``fmt``."""
+    return RESULTS / f"long_{minutes:g}min" / fmt
+
+
+def tile_result(res, copies: int):
+    """``res`` (a :class:`~hexaid.sim.core.SimResult`) repeated ``copies`` times in time.
+
+    Parameters
+    ----------
+    res : SimResult
+        The base flight; its ``t_s`` [s] is uniformly sampled.
+    copies : int
+        Number of copies.
+
+    Returns
+    -------
+    SimResult
+        Time-first arrays concatenated; ``t_s`` of copy ``k`` shifted by ``k * span`` [s],
+        ``span = n / control_rate_hz``; ``config.duration_s`` scaled.
+    """
+    n = res.t_s.size
+    span = n / float(res.config.control_rate_hz)
+    out = {}
+    for f in dataclasses.fields(res):
+        v = getattr(res, f.name)
+        if f.name == "t_s":
+            out[f.name] = np.concatenate([v + k * span for k in range(copies)])
+        elif isinstance(v, np.ndarray) and v.shape[:1] == (n,):
+            out[f.name] = np.concatenate([v] * copies, axis=0)
+        else:
+            out[f.name] = v
+    out["config"] = dataclasses.replace(res.config, duration_s=res.config.duration_s * copies)
+    return type(res)(**out)
+
+
+def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,
+                     formats: tuple[str, ...] = ("ulog", "tlog"), seed: int = 0,
+                     force: bool = False) -> dict[str, Path]:
+    """Simulate, tile and write the long flight folders (skipped when cached).
+
+    Parameters
+    ----------
+    minutes : float [min]
+        Length of the tiled flight; a multiple of ``base_min``.
+    base_min : float [min]
+        Simulated span that is tiled.
+    formats : tuple of {"ulog", "tlog", "mcap"}
+        Flight folders to write.
+    seed : int
+        Scenario seed.
+    force : bool
+        Rewrite even when the folder exists.
+
+    Returns
+    -------
+    dict
+        format -> flight folder.
+    """
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import write_flight_folder
+    from hexaid.sim.scenarios import tether
+
+    copies = int(round(minutes / base_min))
+    if abs(copies * base_min - minutes) > 1e-9:
+        raise SystemExit(f"--minutes {minutes} is not a multiple of --base-min {base_min}")
+    todo = {fmt: flight_dir(minutes, fmt) for fmt in formats}
+    if not force:
+        todo = {k: v for k, v in todo.items() if not (v / "vehicle.toml").exists()}
+    if not todo:
+        return {fmt: flight_dir(minutes, fmt) for fmt in formats}
+    scen = tether(seed=seed, duration_s=base_min * 60.0)
+    t0 = time.perf_counter()
+    res = simulate(scen.config)
+    print(f"simulated {base_min:g} min in {time.perf_counter() - t0:.1f} s")
+    span = res.t_s.size / float(res.config.control_rate_hz)
+    tension = scen.tension_n
+    scen = dataclasses.replace(scen, tension_n=lambda t, p, v: tension(t % span, p, v))
+    long = tile_result(res, copies)
+    for fmt, out in todo.items():
+        t0 = time.perf_counter()
+        write_flight_folder(scen, long, fmt, out, seed)
+        log = next(p for p in out.iterdir() if p.stem == "flight")
+        print(f"wrote {log} ({log.stat().st_size / 1e6:.0f} MB) in "
+              f"{time.perf_counter() - t0:.1f} s")
+    return {fmt: flight_dir(minutes, fmt) for fmt in formats}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line: see the module docstring."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--minutes", type=float, default=60.0)
+    p.add_argument("--base-min", type=float, default=5.0)
+    p.add_argument("--formats", nargs="+", default=["ulog", "tlog"])
+    p.add_argument("--force", action="store_true")
+    a = p.parse_args(argv)
+    make_long_flight(a.minutes, a.base_min, tuple(a.formats), force=a.force)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

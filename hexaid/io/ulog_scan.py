@@ -1,0 +1,352 @@
+"""Vectorised ULog data-section scan: pyulog's result without a Python loop per message.
+
+pyulog walks the data section one message at a time in Python (a few µs per message).
+:func:`scan_ulog` finds the same messages with numpy and decodes each subscribed topic
+with one gather of fixed-size records, then builds a real :class:`pyulog.ULog` whose state
+equals ``ULog(path, message_name_filter_list=topics)`` (``ULog.__eq__`` holds; the tests
+check it on every real log and on simulated ones).
+
+How the messages are found.  A ULog message is ``u16 size, u8 type, payload``; the
+message after the one at offset ``i`` starts at ``next(i) = i + 3 + size(i)``, so the
+chain is intrinsic to the bytes.  Candidates are the offsets ``i`` with
+``byte[i+2] == 'D'`` whose size is the record size of some format (plus 2 for the
+``msg_id``).  Runs of candidates with ``next(c[k]) == c[k+1]`` are followed from the data
+section's start: a run entered at a true message boundary contains only true messages,
+whatever false candidates (payload bytes that happen to look like a header) exist, because
+each link is checked.  Between runs the few other messages (``A L C I M P Q O S``) are
+read one by one in Python with pyulog's own message classes, so their results are
+pyulog's.  The walk must reach the end of the file (a message cut by the end of file is
+dropped, as pyulog does); the scan then checks what pyulog would have checked per ``D``
+message (known ``msg_id`` subscribed before use, size within the format's limits).
+
+Anything unusual returns ``None`` so that the caller uses pyulog itself: a file that
+pyulog's header parse marks corrupt, appended data sections (flag bits), unknown message
+types in the data section (``R``, ``B``, garbage), ``D`` messages of unknown ids or odd
+sizes, a reused ``msg_id``, formats without a ``timestamp``, an exception from a pyulog
+message class.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import mmap
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+__all__ = ["ULogScan", "scan_ulog"]
+
+_TYPE_SIZES = {
+    "int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4, "uint32_t": 4,
+    "int64_t": 8, "uint64_t": 8, "float": 4, "double": 8, "bool": 1, "char": 1,
+}
+_DEF_TYPES = frozenset(b"BFIMPQ")
+_DATA_START = frozenset(b"ALC")
+_CHUNK = 1 << 24               # bytes per candidate-search chunk (bounds temporary memory)
+_D = 0x44
+
+
+@dataclass
+class ULogScan:
+    """Result of :func:`scan_ulog`.
+
+    Attributes
+    ----------
+    ulog : pyulog.ULog
+        Equal to ``ULog(path, message_name_filter_list=topics, disable_str_exceptions=True)``.
+    arrays : dict[(str, int), ndarray]
+        ``(topic, multi_id)`` -> structured array of the subscribed topic's records, with
+        pyulog's dtype (``ulog.data_list[k].data[field]`` are views of it).
+    stats : dict[(str, int), (int, int, int)]
+        Every topic instance of the log with data: ``(count, first_us, last_us)``, message
+        count and smallest / largest ``timestamp`` [µs since boot].
+    truncated_at : int or None [byte]
+        Offset of a last message that runs past the end of the file (dropped).
+    file_size : int [byte]
+    """
+
+    ulog: Any
+    arrays: dict[tuple[str, int], np.ndarray] = field(default_factory=dict)
+    stats: dict[tuple[str, int], tuple[int, int, int]] = field(default_factory=dict)
+    truncated_at: int | None = None
+    file_size: int = 0
+
+
+class _Fallback(Exception):
+    """Internal: the file needs pyulog's own parse."""
+
+
+_ERRORS = (_Fallback, ValueError, KeyError, IndexError, TypeError, struct.error,
+           OverflowError, UnicodeDecodeError, MemoryError)
+
+
+def _flat_size(name: str, formats: dict, top: bool, depth: int = 0) -> int:
+    if depth > 16:
+        raise _Fallback("format nesting too deep")
+    fields = list(formats[name].fields)
+    if top:  # pyulog drops trailing top-level padding fields
+        while fields and fields[-1][2].startswith("_padding"):
+            fields.pop()
+    size = 0
+    for type_name, array_size, _ in fields:
+        n = max(int(array_size), 1)
+        if type_name in _TYPE_SIZES:
+            size += _TYPE_SIZES[type_name] * n
+        else:
+            size += _flat_size(type_name, formats, False, depth + 1) * n
+    return size
+
+
+def _candidate_sizes(formats: dict) -> np.ndarray:
+    """Boolean lookup table over u16 sizes: plausible ``D`` message sizes."""
+    lut = np.zeros(1 << 16, dtype=bool)
+    for name in formats:
+        for top in (True, False):
+            with contextlib.suppress(KeyError, _Fallback):
+                s = _flat_size(name, formats, top) + 2
+                if s < (1 << 16):
+                    lut[s] = True
+    return lut
+
+
+def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray) -> np.ndarray:
+    """Offsets ``i`` in [start, end) with ``u8[i+2] == 'D'``, a plausible size, and the
+    whole message inside the buffer (sorted, int64)."""
+    out = []
+    for lo in range(start, end, _CHUNK):
+        hi = min(lo + _CHUNK, end)
+        seg = u8[lo + 2:min(hi + 2, u8.size)]
+        i = np.flatnonzero(seg == _D).astype(np.int64) + lo
+        i = i[i + 5 <= u8.size]
+        size = u8[i].astype(np.int64) | (u8[i + 1].astype(np.int64) << 8)
+        keep = lut[size] & (i + 3 + size <= u8.size)
+        out.append(i[keep])
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+def _data_start(buf, n: int) -> int:
+    """Offset of the first data-section message (or ``n``), walking the definitions the
+    way pyulog does for a file its header parse did not mark corrupt."""
+    pos = 16
+    unpack = struct.Struct("<HB").unpack_from
+    while pos < n:
+        if pos + 3 > n:
+            raise _Fallback("cut inside a header")
+        size, typ = unpack(buf, pos)
+        if typ in _DATA_START:
+            return pos
+        if pos + 3 + size > n:
+            raise _Fallback("definitions cut by the end of file")
+        pos += 3 + size
+    return n
+
+
+def _strided(buf, n: int, dtype: np.dtype) -> np.ndarray:
+    """An (overlapping) array with an element of ``dtype`` at every byte offset."""
+    dtype = np.dtype(dtype)
+    count = n - dtype.itemsize + 1
+    if count <= 0:
+        return np.zeros(0, dtype=dtype)
+    return np.ndarray((count,), dtype=dtype, buffer=buf, offset=0, strides=(1,))
+
+
+def scan_ulog(path: str | Path, topics: Iterable[str] | None = None) -> ULogScan | None:
+    """Parse a ULog file like ``pyulog.ULog(path, message_name_filter_list=topics)``, fast.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.ulg`` file.
+    topics : iterable of str, optional
+        Topics to decode (pyulog's ``message_name_filter_list``); None decodes all.
+
+    Returns
+    -------
+    ULogScan or None
+        The parsed log, the structured arrays of the decoded topics and the message
+        counts of every topic; None when the file holds anything the vectorised scan does
+        not reproduce exactly (module docstring): parse it with pyulog then.
+
+    Raises
+    ------
+    pyulog.core.ULogException
+        From pyulog's own header parse (not a ULog file, incompatible flags), as pyulog.
+    """
+    from pyulog import ULog
+
+    names = None if topics is None else list(topics)
+    path = str(path)
+    ulog = ULog(path, message_name_filter_list=names, disable_str_exceptions=True,
+                parse_header_only=True)
+    if ulog.file_corruption or ulog.has_data_appended or ulog._appended_offsets:
+        return None
+    try:
+        with open(path, "rb") as fh:
+            n = fh.seek(0, 2)
+            if n < 16:
+                return None
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+                try:
+                    out = _scan(ulog, mm, n, names)
+                except _ERRORS:
+                    out = None   # leaving the handler frees the frame's views of the map
+            return out
+    except (OSError, ValueError, BufferError):
+        return None
+
+
+def _scan(ulog, mm, n: int, names: list[str] | None) -> ULogScan:
+    from pyulog import ULog
+
+    formats = ulog.message_formats
+    start = _data_start(mm, n)
+    u8 = np.frombuffer(mm, dtype=np.uint8)
+    cand = _candidates(u8, start, n, _candidate_sizes(formats))
+    size = u8[cand].astype(np.int64) | (u8[cand + 1].astype(np.int64) << 8)
+    nxt = cand + 3 + size
+    breaks = np.flatnonzero(nxt[:-1] != cand[1:])     # run k ends at index breaks[...]
+    last = cand.size - 1
+    n_breaks = breaks.size
+
+    unpack = struct.Struct("<HB").unpack_from
+    runs: list[tuple[int, int]] = []                  # (first, last) candidate indices
+    subs: dict[int, Any] = {}                         # msg_id -> _MessageAddLogged
+    filtered: set[int] = set()
+    added_at: dict[int, int] = {}                     # msg_id -> offset of its 'A'
+    layouts: dict[int, Any] = {}                      # msg_id -> _MessageAddLogged (all)
+    timed: list[tuple[int, str, Any]] = []            # ('P'|'O', offset, payload) in order
+    res = ULogScan(ulog=ulog, file_size=n)
+    hdr = ULog._MessageHeader()
+    pos = start
+    while pos < n:
+        k = int(np.searchsorted(cand, pos))
+        if k <= last and cand[k] == pos:
+            b = int(np.searchsorted(breaks, k))
+            j = int(breaks[b]) if b < n_breaks else last
+            runs.append((k, j))
+            pos = int(nxt[j])
+            continue
+        if pos + 3 > n:
+            break                                      # pyulog: short header read, stop
+        size_p, typ = unpack(mm, pos)
+        end = pos + 3 + size_p
+        if end > n:
+            res.truncated_at = pos                     # pyulog: short payload read, stop
+            break
+        data = mm[pos + 3:end]
+        hdr.msg_size, hdr.msg_type = size_p, typ
+        if typ == 0x41:    # 'A'
+            msg = ULog._MessageAddLogged(data, hdr, formats)
+            if msg.msg_id in added_at:
+                raise _Fallback("msg_id reused")
+            added_at[msg.msg_id] = pos
+            layouts[msg.msg_id] = msg
+            if names is None or msg.message_name in names:
+                subs[msg.msg_id] = msg
+            else:
+                filtered.add(msg.msg_id)
+        elif typ == 0x49:  # 'I'
+            m = ULog._MessageInfo(data, hdr)
+            ulog._msg_info_dict[m.key] = m.value
+            ulog._msg_info_dict_types[m.key] = m.type
+        elif typ == 0x4D:  # 'M'
+            ulog._add_message_info_multiple(ULog._MessageInfo(data, hdr, is_info_multiple=True))
+        elif typ == 0x51:  # 'Q'
+            ulog._add_parameter_default(ULog._MessageParameterDefault(data, hdr))
+        elif typ == 0x4C:  # 'L'
+            ulog._logged_messages.append(ULog.MessageLogging(data, hdr))
+        elif typ == 0x43:  # 'C'
+            m = ULog.MessageLoggingTagged(data, hdr)
+            ulog._logged_messages_tagged.setdefault(m.tag, []).append(m)
+        elif typ == 0x53:  # 'S'
+            ulog._sync_seq_cnt += 1
+        elif typ in (0x50, 0x4F):  # 'P', 'O': need the running last timestamp
+            timed.append((pos, chr(typ), data))
+        else:              # 'D' of an odd size, 'R', 'B', unknown: pyulog's own handling
+            raise _Fallback(f"message type {typ} at {pos}")
+        pos = end
+
+    # --- the D messages: check each as pyulog's _MessageData.initialize would
+    if runs:
+        idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
+    else:
+        idx = np.zeros(0, np.int64)
+    pos_d = cand[idx]
+    size_d = size[idx].astype(np.int32)
+    del idx, cand, size, nxt, breaks
+    mid = u8[pos_d + 3].astype(np.uint16) | (u8[pos_d + 4].astype(np.uint16) << 8)
+    order = np.argsort(mid, kind="stable")   # radix sort on uint16
+    ids, first = np.unique(mid[order], return_index=True)
+    bounds = np.append(first, order.size)
+    u64 = _strided(mm, n, np.dtype("<u8"))
+    ts_of: dict[int, np.ndarray] = {}
+    pos_of: dict[int, np.ndarray] = {}
+    for q, msg_id in enumerate(ids.tolist()):
+        sel = order[bounds[q]:bounds[q + 1]]
+        p = pos_d[sel]
+        if msg_id not in added_at or int(p[0]) < added_at[msg_id]:
+            raise _Fallback(f"D message of unknown msg_id {msg_id}")
+        sub = layouts[msg_id]   # filtered topics too: their layout gives the timestamp
+        lo, hi = sub.dtype.itemsize, sub.max_data_size
+        sz = size_d[sel] - 2
+        if sz.min() < lo or sz.max() > hi:
+            raise _Fallback(f"msg_id {msg_id}: size outside the format's limits")
+        if sub.timestamp_idx < 0 or sub.timestamp_offset + 8 > lo:
+            raise _Fallback(f"msg_id {msg_id}: no timestamp")
+        ts = u64[p + 5 + sub.timestamp_offset]
+        ts_of[msg_id] = ts
+        pos_of[msg_id] = p
+        res.stats[(sub.message_name, int(sub.multi_id))] = (int(ts.size), int(ts.min()),
+                                                             int(ts.max()))
+        if msg_id in subs:
+            rec = _strided(mm, n, np.dtype((np.void, lo)))[p + 5]
+            sub.buffer = rec
+    del pos_d, size_d, mid, order
+
+    # --- running last timestamp (subscribed topics only) for 'P' and 'O' and the end
+    last_ts = int(ulog._start_timestamp)
+    sub_ids = [m for m in ts_of if m in subs]
+    if sub_ids:
+        all_ts = np.concatenate([ts_of[m] for m in sub_ids])
+        final = int(all_ts.max())
+        if timed:
+            all_pos = np.concatenate([pos_of[m] for m in sub_ids])
+            o = np.argsort(all_pos, kind="stable")
+            run_max = np.maximum.accumulate(all_ts[o])
+            sorted_pos = all_pos[o]
+            for p0, kind, data in timed:
+                k = int(np.searchsorted(sorted_pos, p0))
+                t = max(last_ts, int(run_max[k - 1])) if k else last_ts
+                _timed_message(ulog, kind, data, t)
+        last_ts = max(last_ts, final)
+    else:
+        for _p0, kind, data in timed:
+            _timed_message(ulog, kind, data, last_ts)
+    ulog._last_timestamp = last_ts
+    ulog._filtered_message_ids = filtered
+
+    data_list = []
+    for msg_id, sub in subs.items():
+        if msg_id in ts_of:
+            d = ULog.Data(sub)
+            data_list.append(d)
+            res.arrays[(sub.message_name, int(sub.multi_id))] = sub.buffer.view(sub.dtype)
+        sub.buffer = bytearray()
+    data_list.sort(key=lambda ds: (ds.name, ds.multi_id))
+    ulog._data_list = data_list
+    return res
+
+
+def _timed_message(ulog, kind: str, data: bytes, t: int) -> None:
+    from pyulog import ULog
+
+    h = ULog._MessageHeader()
+    h.msg_size = len(data)
+    if kind == "P":
+        m = ULog._MessageInfo(data, h)
+        ulog._changed_parameters.append((t, m.key, m.value))
+    else:
+        ulog._dropouts.append(ULog.MessageDropout(data, h, t))
