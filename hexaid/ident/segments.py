@@ -4,8 +4,9 @@
    ``hover_thrust_estimate``, the hover parameter, the vehicle's ``scale_N``, or the
    95th percentile of the setpoint), above 0.3 m over the ground level where the log has
    a position and ground samples, and away from impacts (specific force beyond 2.5 g or
-   below 0.3 g, ±0.5 s).  Each in-air interval loses ``trim_s`` at a take-off or a
-   landing (the ground effect and the contact forces are not in Λ_p).
+   below 0.3 g, ±0.5 s).  Each in-air interval loses ``trim_s`` (2 s; 0.5 s when the
+   height gated it) at a take-off or a landing (the ground effect and the contact forces
+   are not in Λ_p).
 2. **Excited**: the in-air intervals are cut into windows of ``window_s``; a window is
    kept when the command of at least one channel varies enough there (standard deviation
    of the mean-removed command above ``min_std``), and kept windows are merged.
@@ -38,6 +39,9 @@ class SegmentOptions:
     ----------
     trim_s : float [s]
         Dropped after a take-off and before a landing.
+    trim_height_s : float [s]
+        The same when the log's height above the ground gates the in-air time already
+        (the ground effect and contact are then excluded by ``min_height_m``).
     edge_s : float [s]
         Dropped at the ends of the log when it starts or ends in the air.
     min_air_s : float [s]
@@ -51,6 +55,7 @@ class SegmentOptions:
     """
 
     trim_s: float = 2.0
+    trim_height_s: float = 0.5
     edge_s: float = 0.5
     min_air_s: float = 3.0
     window_s: float = 5.0
@@ -128,19 +133,23 @@ def _dilate(bad: np.ndarray, n: int) -> np.ndarray:
     return np.convolve(bad.astype(float), k, mode="same") > 0
 
 
-def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions) -> np.ndarray:
-    """Samples where the vehicle flies (see the module docstring)."""
+def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions
+                ) -> tuple[np.ndarray, bool]:
+    """Samples where the vehicle flies (see the module docstring), and whether the height
+    above the ground gated them."""
     thr = sig.thrust_sp
     ref = hover if hover else float(np.percentile(thr, 95))
     floor = 0.0 if sig.thrust_units == "N" else 0.1
     air = thr > max(0.5 * ref, floor)
+    gated = False
     if sig.position_z_m is not None and (~air).sum() > sig.fs_hz:   # some ground samples
         ground = float(np.median(sig.position_z_m[~air]))
         air &= sig.position_z_m < ground - opts.min_height_m
+        gated = True
     g = 9.80665
     bad = (sig.accel_norm_mps2 > 2.5 * g) | (sig.accel_norm_mps2 < 0.3 * g)
     air &= ~_dilate(bad, int(round(0.5 * sig.fs_hz)))
-    return air
+    return air, gated
 
 
 def _excitation_std(sig: IdentSignals, ranges, hover: float | None) -> dict[str, float]:
@@ -208,8 +217,9 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
         exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
         return Segments(chosen, air, runs, True, exc, hover, hover_src, notes)
 
-    mask = in_air_mask(sig, hover, opts)
-    trim, edge = int(round(opts.trim_s * fs)), int(round(opts.edge_s * fs))
+    mask, gated = in_air_mask(sig, hover, opts)
+    trim = int(round((opts.trim_height_s if gated else opts.trim_s) * fs))
+    edge = int(round(opts.edge_s * fs))
     runs, chosen, air = [], [], []
     all_windows: list[tuple[int, int, int]] = []
     for i0, i1 in _runs_of(mask):

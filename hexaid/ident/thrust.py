@@ -240,7 +240,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     scale = [0.05, 0.5, 0.05, max(0.01 * sig.mass_kg * G_MPS2, 1e-3)]
     if not fixed_K:
         lo, hi, scale = [1e-6] + lo, [np.inf] + hi, [max(K0, 1e-3) * 0.1] + scale
-    est, hold = split_holdout(ranges, holdout_fraction, int(2 * fs))
+    est, hold = split_holdout(ranges, holdout_fraction, int(1.0 * fs))
     fit_pct_hold = float("nan")
     if hold:
         fun_e, len_e = make_fun(est)

@@ -1,0 +1,226 @@
+"""Closed-form checks of the identification building blocks (no simulator)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from hexaid.dob.geometry import G_MPS2
+from hexaid.errors import InputError, MissingSignalError
+from hexaid.ident import identify
+from hexaid.ident.fit import fit_percent, hac_covariance
+from hexaid.ident.lag import correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
+from hexaid.ident.lti import zoh_delay_filter, zoh_response
+from hexaid.ident.thrust import split_holdout
+from hexaid.io.flight import Channel, Flight
+from hexaid.io.vehicle import Vehicle
+
+ROLL = ([0.15, 0.6, 0.2], [0.03, 0.15, 0.6, 0.2])          # eq. 14, sample gains
+
+
+def _reference(num, den, u, fs, delay_s, over=200):
+    """Oversampled exact ZOH simulation with an integer delay on the fine grid."""
+    uf = np.repeat(u, over)
+    d = int(round(delay_s * fs * over))
+    if d:
+        uf = np.concatenate([np.full(d, u[0]), uf[:-d]])
+    A, B, C, _ = signal.tf2ss(num, den)
+    Ad, Bd, Cd, _, _ = signal.cont2discrete((A, B, C, np.zeros((1, 1))), 1 / (fs * over), "zoh")
+    x = np.linalg.solve(np.eye(A.shape[0]) - Ad, Bd[:, 0] * u[0])
+    y = np.empty(uf.size)
+    for k, v in enumerate(uf):
+        y[k] = Cd[0] @ x
+        x = Ad @ x + Bd[:, 0] * v
+    return y[::over]
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.02, 0.0337, 0.1])
+def test_fractional_delay_zoh_is_exact(delay_s):
+    u = np.random.default_rng(0).normal(size=150)
+    y = zoh_response(*ROLL, u, 50.0, delay_s)
+    ref = _reference(*ROLL, u, 50.0, delay_s)
+    assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
+
+
+def test_zoh_delay_filter_dc_gain_and_pure_delay():
+    b, a = zoh_delay_filter([2.0], [0.1, 1.0], 100.0, delay_s=0.035)
+    assert np.sum(b) / np.sum(a) == pytest.approx(2.0, rel=1e-12)
+    # a first-order lag, a step at t = 0.05 s delayed 3.5 samples: it acts from 0.085 s
+    u = np.r_[np.zeros(5), np.ones(20)]
+    y = zoh_response([2.0], [0.1, 1.0], u, 100.0, 0.035)
+    assert np.all(y[:9] == 0.0)
+    assert y[9] == pytest.approx(2.0 * (1 - np.exp(-0.005 / 0.1)), rel=1e-12)
+    assert y[10] == pytest.approx(2.0 * (1 - np.exp(-0.015 / 0.1)), rel=1e-12)
+
+
+def test_zoh_delay_filter_rejects_bad_input():
+    with pytest.raises(ValueError, match="fs_hz"):
+        zoh_delay_filter([1.0], [1.0, 1.0], 0.0)
+    with pytest.raises(ValueError, match="delay_s"):
+        zoh_delay_filter([1.0], [1.0, 1.0], 10.0, -0.1)
+    with pytest.raises(ValueError, match="strictly proper"):
+        zoh_delay_filter([1.0, 1.0], [1.0, 1.0], 10.0)
+
+
+def test_windowed_lag_is_shift_exact_for_integer_delays():
+    """T_p - T_n equals the delay exactly for an exact model (the fixed-window definition),
+    where the plain whole-record correlation is off by a few ms."""
+    fs = 250.0
+    rng = np.random.default_rng(3)
+    u = signal.lfilter([0.02], [1, -0.98], rng.normal(size=12000))      # slow, broad peak
+    yn = zoh_response(*ROLL, u, fs)
+    yp = zoh_response(*ROLL, u, fs, 0.1)
+    ranges = [(500, 6000), (6500, 11500)]
+    Tn = xcorr_lag_ranges_s(u, yn, fs, ranges)
+    Tp = xcorr_lag_ranges_s(u, yp, fs, ranges)
+    assert Tp - Tn == pytest.approx(0.1, abs=1e-9)
+    assert 0.02 < Tn < 0.6
+
+
+def test_peak_lag_parabola_and_edges():
+    k = np.arange(-5, 6)
+    c = -(k - 0.3) ** 2          # a parabola peaking at +0.3 samples
+    assert peak_lag_s(c, 5, 10.0)[0] == pytest.approx(0.03, abs=1e-12)
+    assert np.isnan(peak_lag_s(np.arange(11.0), 5, 10.0)[0])      # peak at the edge
+
+
+def test_correlation_blocks_rejects_leaving_the_record():
+    with pytest.raises(ValueError, match="leaves the record"):
+        correlation_blocks(np.ones(100), np.ones(100), [(0, 50)], 10)
+
+
+def test_fit_percent_closed_form():
+    y = np.array([0.0, 1.0, 2.0, 3.0])
+    assert fit_percent(y, y) == 100.0
+    assert fit_percent(y, np.full(4, 1.5)) == pytest.approx(0.0)
+    assert fit_percent(y, y + 0.5) == pytest.approx(100 * (1 - 1.0 / np.sqrt(5.0)))
+
+
+def test_hac_covariance_white_and_coloured():
+    """White residuals: the OLS covariance σ²(XᵀX)⁻¹; AR(1) residuals (ρ = 0.9): about
+    (1 + ρ)/(1 - ρ) = 19 times larger for a constant regressor."""
+    rng = np.random.default_rng(7)
+    n = 20000
+    X = np.ones((n, 1))
+    e = rng.normal(size=n)
+    cov, _ = hac_covariance(X, e, [n])
+    assert cov[0, 0] == pytest.approx(1.0 / n, rel=0.1)
+    ar = signal.lfilter([1.0], [1.0, -0.9], e) * np.sqrt(1 - 0.81)       # unit variance
+    cov2, L = hac_covariance(X, ar, [n])
+    assert L > 10
+    assert 10 < cov2[0, 0] * n < 25
+
+
+def test_split_holdout():
+    est, hold = split_holdout([(0, 100), (200, 300)], 0.25, 10)
+    assert hold == [(250, 300)] and est == [(0, 100), (200, 250)]
+    assert split_holdout([(0, 30)], 0.2, 10) == ([(0, 30)], [])
+
+
+# ------------------------------------------------------------------ a synthetic flight
+def _thrust_flight(K=40.0, T=0.04, zeta=0.8, delay=0.03, bias_mps2=0.05, units="normalized",
+                   fs=250.0, seconds=25.0, seed=0, mass=1.8, with_attitude=False,
+                   ground_s=0.0) -> Flight:
+    """Thrust path only: u4 = e^{-s delay} K / ((T s)² + 2 ζ T s + 1) s_sp (P2DU) + noise."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * fs)
+    t = np.arange(n) / fs
+    hover = mass * G_MPS2 / K
+    steps = np.repeat(rng.normal(0, 0.06 * hover, n // 25 + 1), 25)[:n]
+    sp = hover + signal.lfilter([0.3], [1, -0.7], steps)
+    ng = int(ground_s * fs)
+    sp[:ng] = 0.0
+    gain = K
+    if units == "N":                   # the setpoint in newtons, unit gain
+        sp, gain = sp * K, 1.0
+    u4 = zoh_response([gain], [T * T, 2 * zeta * T, 1.0], sp, fs, delay)
+    fz = -u4 / mass + bias_mps2 + rng.normal(0, 0.05, n)
+    fz[:ng] = -G_MPS2 + rng.normal(0, 0.05, ng)     # standing on the ground
+    acc = np.zeros((n, 3))
+    acc[:, 2] = fz
+    ch = {"thrust_sp": Channel("thrust_sp", t, sp, "synthetic", units),
+          "accel": Channel("accel", t, acc, "synthetic", "m/s^2")}
+    if with_attitude:
+        q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        ch["attitude"] = Channel("attitude", t, q, "synthetic", "1")
+    return Flight(path=Path("synthetic.ulg"), format="ulog", channels=ch, duration_s=seconds)
+
+
+def test_p2du_thrust_model_on_a_synthetic_flight():
+    """No thrust PID in the vehicle file: the open-loop model K e^{-sT}/((T_th s)² + 2ζT_th s + 1)."""
+    fl = _thrust_flight()
+    ident = identify(fl, Vehicle(mass_kg=1.8))
+    th = ident.thrust
+    assert th.structure == "p2du"
+    assert th.K == pytest.approx(40.0, rel=0.01)
+    assert th.T_th_s == pytest.approx(0.04, rel=0.03)
+    assert th.zeta == pytest.approx(0.8, rel=0.03)
+    assert th.offset_n == pytest.approx(-1.8 * 0.05, abs=0.02)
+    for key, true in (("K", 40.0), ("T_th", 0.04), ("zeta", 0.8)):
+        lo, hi = th.ci95[key]
+        assert lo < true < hi
+    c = ident.channels["thrust"]
+    assert c.T_d_direct == pytest.approx(0.03, abs=0.002)
+    assert c.T_d == pytest.approx(0.03, abs=0.002)
+    assert th.fit_percent > 80 and th.fit_percent_holdout > 80
+    # no attitude in the log: roll and pitch are NaN, with a warning
+    assert np.isnan(ident.channels["roll"].T_d)
+    assert any("no attitude" in w for w in ident.warnings)
+    d = ident.to_dict()
+    assert set(d["thrust"]) >= {"K", "T_th", "zeta", "fit_percent", "ci95"}
+    assert set(d["channels"]) == {"roll", "pitch", "thrust"}
+
+
+def test_setpoint_in_newtons_has_unit_gain():
+    fl = _thrust_flight(units="N", seconds=20.0, seed=1)
+    th = identify(fl, Vehicle(mass_kg=1.8)).thrust
+    assert th.K == 1.0 and not th.K_fitted and th.ci95["K"] == (1.0, 1.0)
+    assert th.T_th_s == pytest.approx(0.04, rel=0.03)
+
+
+def test_a_large_imu_bias_goes_into_the_offset():
+    """A 0.3 m/s² z bias is recovered as the offset -m b (within its interval) and leaves
+    K, T_th and ζ where they are."""
+    fl = _thrust_flight(bias_mps2=0.3, seed=2)
+    th = identify(fl, Vehicle(mass_kg=1.8)).thrust
+    lo, hi = th.ci95["offset"]
+    assert th.offset_n == pytest.approx(-1.8 * 0.3, abs=0.1) and hi - lo < 0.2
+    assert th.zeta == pytest.approx(0.8, rel=0.03)
+    assert th.T_th_s == pytest.approx(0.04, rel=0.03)
+    assert th.K == pytest.approx(40.0, rel=0.01)
+
+
+def test_ground_time_is_excluded():
+    fl = _thrust_flight(ground_s=8.0, seconds=30.0, seed=3)
+    ident = identify(fl, Vehicle(mass_kg=1.8))
+    assert ident.segments[0][0] >= 8.0 + 2.0 - 1e-6      # trimmed after the take-off
+    assert ident.thrust.K == pytest.approx(40.0, rel=0.01)
+
+
+def test_refusals_name_the_file_and_problem():
+    fl = _thrust_flight(seconds=10.0)
+    with pytest.raises(InputError, match="mass"):
+        identify(fl, None)
+    no_thrust = dataclasses.replace(fl, channels={"accel": fl.channels["accel"]})
+    with pytest.raises(MissingSignalError, match="synthetic.ulg.*thrust_sp"):
+        identify(no_thrust, Vehicle(mass_kg=1.8))
+    ground = _thrust_flight(ground_s=10.0, seconds=10.0)
+    with pytest.raises(InputError, match="no in-air interval"):
+        identify(ground, Vehicle(mass_kg=1.8))
+    with pytest.raises(InputError, match="outside the log"):
+        identify(fl, Vehicle(mass_kg=1.8), intervals=[(5.0, 50.0)])
+    with pytest.raises(InputError, match="empty"):
+        identify(fl, Vehicle(mass_kg=1.8), intervals=[(5.0, 4.0)])
+
+
+def test_user_intervals_are_used():
+    fl = _thrust_flight(seconds=25.0, seed=4)
+    ident = identify(fl, Vehicle(mass_kg=1.8), intervals=[(8.0, 23.0)])
+    assert ident.selection.user
+    (t0, t1), = ident.segments
+    assert t0 == pytest.approx(8.0) and t1 == pytest.approx(23.0)
+    assert ident.thrust.K == pytest.approx(40.0, rel=0.01)
