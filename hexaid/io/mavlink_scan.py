@@ -1,0 +1,446 @@
+"""Vectorised tlog scan: pymavlink's messages without a Python loop per message.
+
+A tlog is a sequence of records, an 8-byte big-endian receive time [µs since the Unix
+epoch] followed by one MAVLink frame (v1: ``0xFE len seq sys comp msgid payload crc``;
+v2: ``0xFD len incompat compat seq sys comp msgid[3] payload crc``).  pymavlink reads them
+one by one (about 80 µs per message).  :func:`scan_tlog` finds the frames with numpy:
+candidate frame starts are the magic bytes whose length, flags and message id are
+plausible for the dialect; runs of candidates whose next record starts exactly at the next
+candidate are followed from the first record (offset 8) and must end exactly at the end of
+the file.  Every frame's X.25 checksum (with the message's ``CRC_EXTRA``) is checked per
+group of equal (id, version, length), and the wanted message types are decoded with one
+``view`` of a structured dtype built from pymavlink's field definitions (wire order, i.e.
+sorted by type size), v2 payloads cut short by trailing-zero truncation zero-extended
+first, as pymavlink does.
+
+The dialect is ``ardupilotmega`` in the generation pymavlink itself would use for the
+file: MAVLink 2 definitions (with extension fields) when ``MAVLINK20`` is set in the
+environment or the first frame is a v2 frame (pymavlink switches then, and sets
+``MAVLINK20`` for the whole process), else the MAVLink 1 definitions.
+
+Anything unusual returns ``None`` so that the caller iterates with pymavlink itself: a
+record chain that does not reach the end of the file (garbage; a last record cut by the
+end of file is dropped, as pymavlink drops it), a bad checksum, an unknown message id,
+unknown incompat flags, a v1 length other than the message's.  Signed v2 frames are read
+as pymavlink reads them without a key (signature skipped); a v2 payload longer than the
+message is cut to it, as pymavlink does.
+"""
+
+from __future__ import annotations
+
+import mmap
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+__all__ = ["Rows", "TlogScan", "scan_tlog", "crc_x25"]
+
+_CHUNK = 1 << 24
+_V1, _V2 = 0xFE, 0xFD
+_NP = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "q": "<i8",
+       "Q": "<u8", "f": "<f4", "d": "<f8", "c": "S1"}
+
+
+def _crc_table() -> np.ndarray:
+    """X.25 step table: ``crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xFF]`` (pymavlink's
+    ``x25crc.accumulate`` depends on ``crc`` and ``byte`` only through that index)."""
+    x = np.arange(256, dtype=np.uint32)
+    t = (x ^ (x << 4)) & 0xFF
+    return ((t << 8) ^ (t << 3) ^ (t >> 4)).astype(np.uint16)
+
+
+_TABLE = _crc_table()
+
+
+def crc_x25(data: np.ndarray, crc_extra: int) -> np.ndarray:
+    """MAVLink X.25 checksums of the rows of ``data`` followed by ``crc_extra``.
+
+    Parameters
+    ----------
+    data : ndarray of uint8, shape (n, m)
+        One message per row: the frame from the byte after the magic to the payload end.
+    crc_extra : int
+        The message's ``CRC_EXTRA`` byte.
+
+    Returns
+    -------
+    ndarray of uint16, shape (n,)
+    """
+    crc = np.full(data.shape[0], 0xFFFF, dtype=np.uint16)
+    for j in range(data.shape[1]):
+        crc = (crc >> 8) ^ _TABLE[(crc ^ data[:, j]) & 0xFF]
+    crc = (crc >> 8) ^ _TABLE[(crc ^ np.uint16(crc_extra)) & 0xFF]
+    return crc
+
+
+class Rows:
+    """Column-wise rows of one message type from one source.
+
+    Attributes
+    ----------
+    rx : ndarray (n,) [s since the Unix epoch]
+        Receive time of each message (the tlog record stamp).
+    cols : list
+        One column per requested field: ndarray (n,) of numbers, (n, k) for array fields,
+        or an ndarray of str for char fields.
+    """
+
+    __slots__ = ("rx", "cols")
+
+    def __init__(self, rx: np.ndarray, cols: Sequence[Any]) -> None:
+        self.rx = np.asarray(rx, dtype=np.float64)
+        self.cols = list(cols)
+
+    @classmethod
+    def from_tuples(cls, rows: list, n_fields: int) -> Rows:
+        """From pymavlink's ``[(rx, (field0, field1, ...)), ...]``."""
+        rx = np.array([r for r, _ in rows], dtype=np.float64)
+        cols = []
+        for i in range(n_fields):
+            vals = [f[i] for _, f in rows]
+            if vals and isinstance(vals[0], str):
+                cols.append(np.array(vals, dtype=str))
+            elif vals and isinstance(vals[0], (list, tuple)):
+                cols.append(np.array([list(v) for v in vals], dtype=np.float64))
+            else:
+                cols.append(np.array(vals))
+        return cls(rx, cols)
+
+    @classmethod
+    def empty(cls, n_fields: int = 0) -> Rows:
+        """No rows."""
+        return cls(np.zeros(0), [np.zeros(0)] * n_fields)
+
+    def __len__(self) -> int:
+        return int(self.rx.size)
+
+    def col(self, i: int, dtype=None) -> np.ndarray:
+        """Column ``i`` (as ``dtype`` when given)."""
+        c = self.cols[i] if self.cols else np.zeros(len(self))
+        return c if dtype is None else np.asarray(c).astype(dtype)
+
+    def block(self, a: int, b: int) -> np.ndarray:
+        """Columns ``a .. b-1`` as an (n, b - a) float64 array."""
+        if len(self) == 0:
+            return np.zeros((0, b - a))
+        return np.stack([np.asarray(self.cols[i], dtype=np.float64) for i in range(a, b)],
+                        axis=1)
+
+    def take(self, mask: np.ndarray) -> Rows:
+        """The rows where ``mask`` is true."""
+        return Rows(self.rx[mask], [np.asarray(c)[mask] for c in self.cols])
+
+
+@dataclass
+class TlogScan:
+    """Result of :func:`scan_tlog` (one entry per message, in file order).
+
+    Attributes
+    ----------
+    rx : ndarray (n,) [s since the Unix epoch]
+        Receive stamps (``uint64 µs * 1e-6``, as pymavlink computes ``_timestamp``).
+    msgid, sysid, compid : ndarray (n,) of int
+    names : dict[int, str]
+        Message id -> pymavlink type name.
+    fields : dict[str, dict[str, ndarray]]
+        Decoded fields of the requested types (all messages of the type, in order).
+    index : dict[str, ndarray]
+        Type name -> indices into the per-message arrays.
+    time_boot_ms : ndarray (n,) of int64
+        ``time_boot_ms`` of each message that has the field, -1 elsewhere.
+    wire_version : int
+        1 or 2: the dialect generation used (see module docstring).
+    cut_tail_bytes : int [byte]
+        Length of a last record cut by the end of the file (dropped, as pymavlink does).
+    """
+
+    rx: np.ndarray
+    msgid: np.ndarray
+    sysid: np.ndarray
+    compid: np.ndarray
+    names: dict[int, str] = field(default_factory=dict)
+    fields: dict[str, dict[str, Any]] = field(default_factory=dict)
+    index: dict[str, np.ndarray] = field(default_factory=dict)
+    time_boot_ms: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    wire_version: int = 2
+    cut_tail_bytes: int = 0
+
+
+class _Fallback(Exception):
+    """Internal: the file needs pymavlink's own parse."""
+
+
+def _dialect(first_magic: int):
+    if "MAVLINK20" in os.environ or first_magic == _V2:
+        from pymavlink.dialects.v20 import ardupilotmega as mod
+
+        return mod, 2
+    from pymavlink.dialects.v10 import ardupilotmega as mod
+
+    return mod, 1
+
+
+@dataclass
+class _Layout:
+    cls: Any
+    size: int            # csize: the unpacker size (payload pymavlink decodes)
+    base: int            # v1 length (fields without extensions)
+    dtype: np.dtype
+    chars: tuple[str, ...]
+
+
+_LAYOUTS: dict[tuple[int, int], _Layout] = {}
+
+
+def _layout(cls, version: int) -> _Layout:
+    key = (cls.id, version)
+    if key in _LAYOUTS:
+        return _LAYOUTS[key]
+    fmt = cls.unpacker.format
+    toks = re.findall(r"(\d*)([a-zA-Z])", fmt)
+    names = list(cls.ordered_fieldnames)
+    if len(toks) != len(names):
+        raise _Fallback(f"{cls.msgname}: unexpected struct format {fmt}")
+    dt, chars = [], []
+    for (count, ch), name in zip(toks, names, strict=True):
+        k = int(count) if count else 1
+        if ch == "s":
+            dt.append((name, f"S{k}"))
+            chars.append(name)
+        elif ch not in _NP:
+            raise _Fallback(f"{cls.msgname}: struct code {ch}")
+        else:
+            dt.append((name, _NP[ch], (k,)) if k > 1 else (name, _NP[ch]))
+    dtype = np.dtype(dt)
+    if dtype.itemsize != cls.unpacker.size:
+        raise _Fallback(f"{cls.msgname}: layout size")
+    base = dtype.itemsize   # v1 length: the message without extension fields
+    if version == 2 and cls.id < 256:
+        from pymavlink.dialects.v10 import ardupilotmega as v10
+
+        old = v10.mavlink_map.get(cls.id)
+        base = old.unpacker.size if old is not None else -1
+    lay = _Layout(cls, dtype.itemsize, base, dtype, tuple(chars))
+    _LAYOUTS[key] = lay
+    return lay
+
+
+def _strided(buf, n: int, itemsize: int) -> np.ndarray:
+    count = n - itemsize + 1
+    if count <= 0:
+        return np.zeros((0,), dtype=np.dtype((np.void, max(itemsize, 1))))
+    return np.ndarray((count,), dtype=np.dtype((np.void, itemsize)), buffer=buf, offset=0,
+                      strides=(1,))
+
+
+def _gather(mm, n: int, starts: np.ndarray, width: int) -> np.ndarray:
+    """(len(starts), width) uint8 rows ``buf[s:s+width]``."""
+    if starts.size == 0 or width == 0:
+        return np.zeros((starts.size, width), dtype=np.uint8)
+    v = _strided(mm, n, width)[starts]
+    return v.view(np.uint8).reshape(starts.size, width)
+
+
+def scan_tlog(path: str | Path, wanted: dict[str, tuple[str, ...]]) -> TlogScan | None:
+    """Read every MAVLink message of a clean tlog, decoding the ``wanted`` types.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.tlog`` file.
+    wanted : dict[str, tuple[str, ...]]
+        Message type -> field names to decode (a field the dialect's message lacks is
+        returned as zeros, as ``getattr(msg, name, 0)`` gives).
+
+    Returns
+    -------
+    TlogScan or None
+        The messages; None when the file holds anything unusual (module docstring): read
+        it with pymavlink then.
+    """
+    try:
+        with open(path, "rb") as fh:
+            n = fh.seek(0, 2)
+            if n < 8 + 8:
+                return None
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+                try:
+                    out = _scan(mm, n, wanted)
+                except (_Fallback, ValueError, KeyError, IndexError, TypeError,
+                        OverflowError, MemoryError):
+                    out = None   # leaving the handler frees the frame's views of the map
+            return out
+    except (OSError, ValueError, BufferError):
+        return None
+
+
+def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]]) -> TlogScan:
+    u8 = np.frombuffer(mm, dtype=np.uint8)
+    if u8[8] not in (_V1, _V2):
+        raise _Fallback("no frame at offset 8")
+    mod, version = _dialect(int(u8[8]))
+    mmap_ = mod.mavlink_map
+    # per-id tables: v2 max payload length, v1 exact length (-1: unknown id)
+    max_id = max(mmap_) + 1
+    v2_max = np.full(max_id, -1, np.int64)
+    v1_len = np.full(256, -1, np.int64)
+    for mid, cls in mmap_.items():
+        lay = _layout(cls, version)
+        v2_max[mid] = lay.size
+        if mid < 256:
+            v1_len[mid] = lay.base
+    cand = []
+    for lo in range(8, n, _CHUNK):
+        hi = min(lo + _CHUNK, n)
+        seg = u8[lo:hi]
+        i = np.flatnonzero((seg == _V2) | (seg == _V1)).astype(np.int64) + lo
+        cand.append(i)
+    c = np.concatenate(cand)
+    del cand
+    is2 = u8[c] == _V2
+    ok = np.where(is2, c + 10 <= n, c + 6 <= n)
+    c, is2 = c[ok], is2[ok]
+    plen = u8[c + 1].astype(np.int64)
+    mid = np.where(is2, u8[np.minimum(c + 7, n - 1)].astype(np.int64)
+                   | (u8[np.minimum(c + 8, n - 1)].astype(np.int64) << 8)
+                   | (u8[np.minimum(c + 9, n - 1)].astype(np.int64) << 16),
+                   u8[np.minimum(c + 5, n - 1)].astype(np.int64))
+    flags = np.where(is2, u8[np.minimum(c + 2, n - 1)], 0)
+    known = mid < max_id
+    midc = np.where(known, mid, 0)
+    # v2: any length (pymavlink zero-extends a short payload and cuts a long one)
+    good = np.where(is2, known & (flags <= 1) & (v2_max[midc] >= 0),
+                    (mid < 256) & (v1_len[np.minimum(mid, 255)] == plen))
+    flen = np.where(is2, plen + 12 + 13 * (flags == 1), plen + 8)   # signed: + signature
+    good &= c + flen <= n
+    c, is2, plen, mid, flen = c[good], is2[good], plen[good], mid[good], flen[good]
+    nxt = c + flen + 8                      # next frame start
+    # prune candidates whose successor is not a candidate (nor the end of file)
+    for _ in range(2):
+        j = np.searchsorted(c, nxt)
+        j = np.minimum(j, c.size - 1)
+        keep = (c[j] == nxt) | (nxt + 8 + 280 > n)   # successor, or near a cut end
+        if keep.all():
+            break
+        c, is2, plen, mid, flen, nxt = (a[keep] for a in (c, is2, plen, mid, flen, nxt))
+    if c.size == 0:
+        raise _Fallback("no frames")
+    breaks = np.flatnonzero(nxt[:-1] != c[1:])
+    runs = []
+    pos, last, nb = 8, c.size - 1, breaks.size
+    tail = 0
+    while pos != n + 8:
+        k = int(np.searchsorted(c, pos))
+        if k > last or c[k] != pos:
+            tail = _cut_tail(u8, n, pos)
+            break
+        b = int(np.searchsorted(breaks, k))
+        j = int(breaks[b]) if b < nb else last
+        runs.append((k, j))
+        pos = int(nxt[j])
+    idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
+    c, is2, plen, mid = c[idx], is2[idx], plen[idx], mid[idx]
+    del idx, nxt, flen, breaks
+    hdr = np.where(is2, 10, 6)
+
+    # checksums, per (id, version, length)
+    key = (mid << 9) | (is2.astype(np.int64) << 8) | plen
+    order = np.argsort(key, kind="stable")
+    ukeys, first = np.unique(key[order], return_index=True)
+    bounds = np.append(first, order.size)
+    for q, kk in enumerate(ukeys.tolist()):
+        sel = order[bounds[q]:bounds[q + 1]]
+        m_id, v2, L = kk >> 9, (kk >> 8) & 1, kk & 0xFF
+        h = 10 if v2 else 6
+        body = _gather(mm, n, c[sel] + 1, h - 1 + L)
+        crc = crc_x25(body, int(mmap_[m_id].crc_extra))
+        got = _gather(mm, n, c[sel] + h + L, 2)
+        got = got[:, 0].astype(np.uint16) | (got[:, 1].astype(np.uint16) << 8)
+        if not np.array_equal(crc, got):
+            raise _Fallback(f"bad checksum in message id {m_id}")
+    del order, key
+
+    stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
+    rx = stamp.astype(np.float64) * 1.0e-6
+    sysid = np.where(is2, u8[c + 5], u8[c + 3]).astype(np.int64)
+    compid = np.where(is2, u8[c + 6], u8[c + 4]).astype(np.int64)
+    out = TlogScan(rx=rx, msgid=mid, sysid=sysid, compid=compid, wire_version=version,
+                   cut_tail_bytes=tail)
+    tbm = np.full(c.size, -1, dtype=np.int64)
+    ids_present = np.unique(mid)
+    by_name = {}
+    for m_id in ids_present.tolist():
+        cls = mmap_[m_id]
+        name = cls.msgname
+        out.names[m_id] = name
+        sel = np.flatnonzero(mid == m_id)
+        out.index[name] = sel
+        by_name[name] = (cls, sel)
+    for name, (cls, sel) in by_name.items():
+        has_tb = "time_boot_ms" in cls.fieldnames
+        need = name in wanted or name in ("HEARTBEAT", "SYSTEM_TIME")
+        if not (has_tb or need):
+            continue
+        rec = _decode(mm, n, c[sel], hdr[sel], plen[sel], _layout(cls, version))
+        if has_tb:
+            tbm[sel] = rec["time_boot_ms"].astype(np.int64)
+        if need:
+            cols: dict[str, Any] = {}
+            fields = set(wanted.get(name, ())) | {"type", "autopilot", "time_unix_usec",
+                                                  "time_boot_ms"}
+            for f in fields:
+                if f not in rec.dtype.names:
+                    continue
+                if f in _layout(cls, version).chars:
+                    cols[f] = _strings(rec[f])
+                else:
+                    cols[f] = rec[f]
+            out.fields[name] = cols
+    out.time_boot_ms = tbm
+    return out
+
+
+def _cut_tail(u8: np.ndarray, n: int, pos: int) -> int:
+    """Bytes of a last record cut by the end of file, which pymavlink drops silently (its
+    stamp, then a frame whose header says it is longer than what is left); else fallback."""
+    rem = n - (pos - 8)
+    if rem <= 8:
+        return rem                        # a stamp alone: pre_message reads it, no frame
+    magic = int(u8[pos])
+    if magic == _V2:
+        if pos + 3 > n:
+            return rem
+        flen = int(u8[pos + 1]) + 12 + (13 if int(u8[pos + 2]) & 1 else 0)
+    elif magic == _V1:
+        if pos + 2 > n:
+            return rem
+        flen = int(u8[pos + 1]) + 8
+    else:
+        raise _Fallback(f"no valid frame at {pos}")
+    if pos + flen <= n:
+        raise _Fallback(f"no valid frame at {pos}")
+    return rem
+
+
+def _decode(mm, n: int, starts: np.ndarray, hdr: np.ndarray, plen: np.ndarray,
+            lay: _Layout) -> np.ndarray:
+    """Structured records of one message type (payloads zero-extended to the layout)."""
+    out = np.zeros((starts.size, lay.size), dtype=np.uint8)
+    pstart = starts + hdr
+    for L in np.unique(plen).tolist():
+        sel = np.flatnonzero(plen == L)
+        w = min(L, lay.size)
+        if w:
+            out[sel, :w] = _gather(mm, n, pstart[sel], w)
+    return out.view(lay.dtype).ravel()
+
+
+def _strings(raw: np.ndarray) -> np.ndarray:
+    """pymavlink's char-field strings: up to the first NUL, ASCII with replacement."""
+    uniq, inv = np.unique(raw, return_inverse=True)
+    dec = [bytes(u).split(b"\x00", 1)[0].decode("ascii", errors="replace") for u in uniq]
+    return np.array(dec, dtype=str)[inv.ravel()] if dec else np.zeros(0, dtype=str)
