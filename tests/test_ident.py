@@ -1,0 +1,232 @@
+"""Identification on simulated flights with known truth (truth.json), and the CLI."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from hexaid.cli import main
+from hexaid.ident import identify
+from hexaid.io import Vehicle, read_flight
+from hexaid.sim.core import simulate
+from hexaid.sim.folder import sample_vehicle, to_topic_log, write_flight_folder
+from hexaid.sim.scenarios import ident as ident_scenario
+from hexaid.sim.writers import write_log
+
+CHANNELS = ("roll", "pitch", "thrust")
+FORMATS = {"ulog": 1, "tlog": 2, "mcap": 3}          # format -> seed
+DURATION_S = 30.0
+
+
+@pytest.fixture(scope="module")
+def folders(tmp_path_factory):
+    """One 30 s ident flight per format, written by the simulator's folder writer."""
+    root = tmp_path_factory.mktemp("ident_flights")
+    out = {}
+    for fmt, seed in FORMATS.items():
+        scen = ident_scenario(seed=seed, duration_s=DURATION_S)
+        res = simulate(scen.config)
+        out[fmt] = write_flight_folder(scen, res, fmt, root / fmt, seed)
+    return out
+
+
+def _log(folder):
+    return next(p for p in folder.iterdir() if p.name.startswith("flight."))
+
+
+@pytest.fixture(scope="module")
+def results(folders):
+    return {fmt: identify(read_flight(_log(d)), Vehicle.load(d / "vehicle.toml"))
+            for fmt, d in folders.items()}
+
+
+@pytest.fixture(scope="module")
+def truths(folders):
+    return {fmt: json.loads((d / "truth.json").read_text()) for fmt, d in folders.items()}
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+def test_thrust_model_matches_truth(fmt, results, truths):
+    th, tv = results[fmt].thrust, truths[fmt]["vehicle"]
+    assert th.T_th_s == pytest.approx(tv["T_th_s"], rel=0.03)
+    assert th.zeta == pytest.approx(tv["zeta"], rel=0.03)
+    assert th.K == pytest.approx(tv["K"], rel=0.01)
+    assert th.structure == "eq15" and th.K_fitted
+    # the independent cross-check: K ≈ m g / hover_thrust_estimate
+    assert th.K_hover_n == pytest.approx(tv["mass_kg"] * 9.80665 / tv["hover_thrust"], rel=0.005)
+    # the offset absorbs the IMU's z bias: -m * 0.05 m/s²
+    assert th.offset_n == pytest.approx(-tv["mass_kg"] * truths[fmt]["noise"]["accel_bias_mps2"][2],
+                                        abs=0.05)
+    assert th.fit_percent > 85 and th.fit_percent_holdout > 85
+    assert "Newey-West" in th.ci_method
+
+
+@pytest.mark.parametrize("fmt", list(FORMATS))
+def test_delays_match_truth(fmt, results, truths):
+    res, tr = results[fmt], truths[fmt]
+    for ch in CHANNELS:
+        c = res.channels[ch]
+        true_td = tr["delays_s"][ch]
+        assert c.T_d == pytest.approx(true_td, abs=0.002), ch
+        assert c.T_d_direct == pytest.approx(true_td, abs=0.002), ch
+        assert c.T_p - c.T_n == pytest.approx(c.T_d, abs=1e-12)
+        for key in ("T_d", "T_d_direct"):
+            lo, hi = c.ci95[key]
+            assert lo < true_td < hi, (ch, key)
+            assert hi - lo < 0.01
+        # T_n and T_p are excitation-dependent; over the chosen segments they stay close to
+        # truth.json's whole-flight values
+        assert c.T_n == pytest.approx(tr["channels"][ch]["T_n"], abs=0.01)
+        assert c.T_n > 0 and c.fit_percent > 85
+    assert res.warnings == []
+    (t0, t1), = res.segments                       # all in the air: one segment
+    assert t0 <= 1.0 and t1 >= DURATION_S - 1.0
+
+
+def test_identification_result_api(results, folders):
+    res = results["ulog"]
+    d = res.to_dict()
+    assert set(d["thrust"]) >= {"K", "T_th", "zeta", "fit_percent", "ci95"}
+    assert set(d["thrust"]["ci95"]) >= {"K", "T_th", "zeta", "offset"}
+    for ch in CHANNELS:
+        assert set(d["channels"][ch]) >= {"T_n", "T_p", "T_d", "T_d_direct", "ci95"}
+        assert set(d["channels"][ch]["ci95"]) == {"T_d", "T_d_direct", "T_n", "T_p"}
+    assert not d["attitude_model"]["axes"]["roll"]["fitted"]
+    df = res.to_pandas()
+    assert list(df.index) == list(CHANNELS)
+    assert df.loc["roll", "T_d"] == res.channels["roll"].T_d
+    veh = res.to_vehicle(Vehicle.load(folders["ulog"] / "vehicle.toml"))
+    assert veh.T_th_s == res.thrust.T_th_s and veh.zeta == res.thrust.zeta
+    assert veh.thrust_scale_n == res.thrust.K
+    assert veh.delays_s == {ch: res.channels[ch].T_d for ch in CHANNELS}
+    assert res.traces["thrust"].to_pandas().shape[1] == 4
+
+
+def test_attitude_gains_fitted_without_a_pid(folders, truths):
+    """No [attitude] gains in the vehicle file: effective gains are fitted, and said so."""
+    d = folders["ulog"]
+    veh = Vehicle.load(d / "vehicle.toml").replace(roll=None, pitch=None)
+    res = identify(read_flight(_log(d)), veh)
+    am = res.attitude_model
+    assert am.fitted == {"roll": True, "pitch": True}
+    true_pid = truths["ulog"]["vehicle"]["roll"]
+    for ax in ("roll", "pitch"):
+        pid = am.pids[ax]
+        assert pid.P == pytest.approx(true_pid["P"], rel=0.05)
+        assert pid.D == pytest.approx(true_pid["D"], rel=0.05)
+        assert res.channels[ax].T_d == pytest.approx(0.1, abs=0.002)
+        assert res.channels[ax].T_d_direct == pytest.approx(0.1, abs=0.002)
+    assert sum("fitted from the data" in w for w in res.warnings) == 2
+
+
+def test_ci_coverage_over_20_seeds(tmp_path):
+    """95 % intervals cover the truth in >= 90 % of 20 seeds (20 s flights, physics at the
+    250 Hz control rate to keep it quick; each goes through a ULog file)."""
+    names = ("K", "T_th", "zeta") + tuple(f"{c}.{k}" for c in CHANNELS for k in ("T_d", "T_d_direct"))
+    hits = dict.fromkeys(names, 0)
+    worst = dict.fromkeys(names, 0.0)
+    seeds = range(20, 40)
+    for seed in seeds:
+        scen = ident_scenario(seed=seed, duration_s=20.0, physics_rate_hz=250.0)
+        res = simulate(scen.config)
+        path = write_log(to_topic_log(res, seed), tmp_path / f"s{seed}.ulg", "ulog")
+        r = identify(read_flight(path), sample_vehicle(res, scen))
+        v = scen.config.vehicle
+        pairs = {"K": (r.thrust.K, r.thrust.ci95["K"], v.thrust_scale_n),
+                 "T_th": (r.thrust.T_th_s, r.thrust.ci95["T_th"], v.T_th_s),
+                 "zeta": (r.thrust.zeta, r.thrust.ci95["zeta"], v.zeta)}
+        for ch in CHANNELS:
+            true = v.T_d_thrust_s if ch == "thrust" else v.T_d_attitude_s
+            c = r.channels[ch]
+            pairs[f"{ch}.T_d"] = (c.T_d, c.ci95["T_d"], true)
+            pairs[f"{ch}.T_d_direct"] = (c.T_d_direct, c.ci95["T_d_direct"], true)
+        for name, (est, (lo, hi), true) in pairs.items():
+            hits[name] += lo <= true <= hi
+            worst[name] = max(worst[name], abs(est - true) / (true if name in ("K", "T_th", "zeta") else 1))
+    n = len(seeds)
+    assert all(hits[k] >= 0.9 * n for k in names), hits
+    assert worst["K"] < 0.01 and worst["T_th"] < 0.03 and worst["zeta"] < 0.03, worst
+    assert max(worst[k] for k in names if "." in k) < 0.002, worst
+
+
+def test_low_rate_log_widens_the_intervals_and_warns(results):
+    """The same flight (seed 1) flown and logged at 50 Hz: intervals at least 3x wider, the
+    truth still inside, and a warning that names the rate."""
+    scen = ident_scenario(seed=1, duration_s=DURATION_S, control_rate_hz=50.0)
+    res = simulate(scen.config)
+    slow = identify(_flight_of(res, scen), sample_vehicle(res, scen))
+    fast = results["ulog"]
+    for ch in CHANNELS:
+        true = 0.06 if ch == "thrust" else 0.1
+        for key in ("T_d", "T_d_direct"):
+            lo, hi = slow.channels[ch].ci95[key]
+            flo, fhi = fast.channels[ch].ci95[key]
+            assert hi - lo > 3 * (fhi - flo), (ch, key)
+            assert lo < true < hi
+        assert slow.channels[ch].T_d == pytest.approx(true, abs=0.005)
+        assert any(w.startswith(f"{ch}: command/response logged at 50 Hz") for w in slow.warnings)
+    assert any("logged below 100 Hz" in w for w in slow.warnings)
+
+
+def _flight_of(res, scen):
+    """The Flight of a simulated result, through a temporary ULog file."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_log(to_topic_log(res, scen.config.seed), Path(tmp) / "f.ulg", "ulog")
+        return read_flight(path)
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_cli_json_plots_and_saved_vehicle(folders, tmp_path, capsys):
+    d = folders["tlog"]
+    out_json, saved, plots = tmp_path / "ident.json", tmp_path / "veh.toml", tmp_path / "plots"
+    rc = main(["ident", str(d), "--json", str(out_json), "--save-vehicle", str(saved),
+               "--plot", str(plots)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "T_d" in text and "thrust (eq15)" in text
+    j = json.loads(out_json.read_text())
+    for k in ("K", "T_th", "zeta", "fit_percent", "ci95"):
+        assert k in j["thrust"]
+    for ch in CHANNELS:
+        for k in ("T_n", "T_p", "T_d", "T_d_direct", "ci95"):
+            assert k in j["channels"][ch]
+    veh = Vehicle.load(saved)
+    assert veh.T_th_s == pytest.approx(j["thrust"]["T_th"], rel=1e-12)
+    assert veh.zeta == pytest.approx(j["thrust"]["zeta"], rel=1e-12)
+    assert veh.thrust_scale_n == pytest.approx(j["thrust"]["K"], rel=1e-12)
+    assert veh.delays_s == pytest.approx({ch: j["channels"][ch]["T_d"] for ch in CHANNELS})
+    assert veh.roll == Vehicle.load(d / "vehicle.toml").roll        # the rest is kept
+    pngs = sorted(p.name for p in plots.iterdir())
+    assert pngs == ["ident_pitch.png", "ident_roll.png", "ident_thrust.png"]
+    assert all((plots / p).read_bytes()[:4] == b"\x89PNG" for p in pngs)
+
+
+def test_cli_intervals_and_stdout_json(folders, capsys):
+    rc = main(["ident", str(folders["ulog"]), "--json", "-", "--interval", "5", "15",
+               "--interval", "18", "28"])
+    assert rc == 0
+    j = json.loads(capsys.readouterr().out)
+    assert np.allclose(j["segments"], [[5.0, 15.0], [18.0, 28.0]])
+    assert j["selection"]["user"] is True
+    assert j["channels"]["roll"]["T_d"] == pytest.approx(0.1, abs=0.003)
+
+
+def test_cli_refusals_are_one_line(folders, tmp_path, capsys):
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    shutil.copy(_log(folders["ulog"]), bare / "flight.ulg")
+    assert main(["ident", str(bare)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mass" in err[0] and "flight.ulg" in err[0]
+    assert main(["ident", str(folders["ulog"]), "--interval", "5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pairs" in err[0]
+    assert main(["ident", str(folders["ulog"]), "--interval", "5", "500"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "outside the log" in err[0]
