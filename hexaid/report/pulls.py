@@ -1,11 +1,15 @@
 """Pulls of the tether, found in the load-cell record: onset, end and peak of each.
 
-A pull is a stretch where the (lightly smoothed) force rises clearly above the slack
-baseline.  The baseline is a low percentile of the record, the noise its robust spread
-around it; a pull must exceed ``baseline + max(k·noise, fraction·(peak - baseline))``, last
-at least ``min_duration_s``, and gaps shorter than ``merge_gap_s`` are merged.  Its onset is
-the last time before that crossing at which the force was still within ``onset_fraction``
-of the pull's height above the baseline.
+A pull is a stretch where the smoothed force (0.5 s moving average) rises clearly above the
+slack baseline.  The baseline is a low percentile of the record, the noise its robust spread
+around it; a pull starts when the force exceeds ``baseline + max(k·noise, level_fraction ·
+(peak - baseline))`` and ends when it falls below ``release_fraction`` of that rise
+(hysteresis), must last at least ``min_duration_s``, and releases shorter than
+``merge_gap_s`` are merged.  Its onset is
+found by walking back from that crossing along the rising edge of the smoothed record to
+the trough before it (the tether need not go slack between two pulls), then taking the
+last time the lightly smoothed force was within ``onset_fraction`` of the pull's height
+above that trough.
 """
 
 from __future__ import annotations
@@ -51,10 +55,13 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
 
 
 def detect_pulls(t_s: np.ndarray, force_n: np.ndarray, min_height_n: float = 0.5,
-                 noise_factor: float = 8.0, level_fraction: float = 0.2,
+                 noise_factor: float = 8.0, level_fraction: float = 0.5,
+                 release_fraction: float = 0.2,
                  onset_fraction: float = 0.05, min_duration_s: float = 0.5,
-                 merge_gap_s: float = 1.0, smooth_s: float = 0.1,
-                 min_relative_height: float = 0.3) -> list[Pull]:
+                 merge_gap_s: float = 0.3, smooth_s: float = 0.1,
+                 segment_smooth_s: float = 0.5,
+                 min_relative_height: float = 0.3, max_onset_search_s: float = 3.0
+                 ) -> list[Pull]:
     """Find the pulls in a load-cell record.
 
     Parameters
@@ -69,9 +76,17 @@ def detect_pulls(t_s: np.ndarray, force_n: np.ndarray, min_height_n: float = 0.5
         The detection level is at least this many noise spreads above the baseline.
     level_fraction : float [-]
         ... and at least this fraction of the record's largest rise.
+    release_fraction : float [-]
+        A pull ends when the smoothed force falls below this fraction of the largest rise
+        (hysteresis: an elastic tether oscillates during a hold).
     onset_fraction : float [-]
         The onset is where the force was last within this fraction of the pull's height.
-    min_duration_s, merge_gap_s, smooth_s : float [s]
+    min_duration_s, merge_gap_s : float [s]
+    smooth_s, segment_smooth_s : float [s]
+        Moving-average windows for the onsets (light) and for finding the pulls (heavy:
+        an elastic tether oscillates by a few newtons at a few hertz).
+    max_onset_search_s : float [s]
+        The onset is searched at most this long before the detection level is crossed.
     min_relative_height : float [-]
         A pull lower than this fraction of the largest one is not counted (a rebound of the
         elastic tether after a release is not a pull).
@@ -87,38 +102,59 @@ def detect_pulls(t_s: np.ndarray, force_n: np.ndarray, min_height_n: float = 0.5
         raise InputError(f"load-cell record of shape {f.shape} with {t.size} times: need a 1-D "
                          "force with at least 8 samples")
     dt = float(np.median(np.diff(t)))
-    fs = _smooth(f, max(int(round(smooth_s / dt)), 1))
+    fl = _smooth(f, max(int(round(smooth_s / dt)), 1))          # light: onsets
+    fs = _smooth(f, max(int(round(segment_smooth_s / dt)), 1))  # heavy: segmentation
     base = float(np.percentile(fs, 10))
-    low = f[fs <= np.percentile(fs, 30)]
+    low = f[fl <= np.percentile(fl, 30)]
     noise = 1.4826 * float(np.median(np.abs(low - np.median(low)))) if low.size else 0.0
     rise = float(fs.max() - base)
     if rise < min_height_n:
         return []
     level = base + max(noise_factor * noise, level_fraction * rise, 0.5 * min_height_n)
-    above = fs > level
-    # runs of "above"
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], above.astype(int), [0]])))
-    runs = [[int(a), int(b)] for a, b in zip(edges[::2], edges[1::2])]
+    release = base + max(0.5 * noise_factor * noise, release_fraction * rise,
+                         0.25 * min_height_n)
+    # hysteresis: a pull starts above `level` and ends when the force falls below `release`
     merged: list[list[int]] = []
-    for a, b in runs:
-        if merged and (t[a] - t[merged[-1][1] - 1]) < merge_gap_s:
-            merged[-1][1] = b
+    inside = False
+    for i, v in enumerate(fs):
+        if not inside and v > level:
+            merged.append([i, i + 1])
+            inside = True
+        elif inside:
+            if v < release:
+                inside = False
+            else:
+                merged[-1][1] = i + 1
+    # a release shorter than merge_gap_s is an oscillation of the tether, not a new pull
+    joined: list[list[int]] = []
+    for a, b in merged:
+        if joined and (t[a] - t[joined[-1][1] - 1]) < merge_gap_s:
+            joined[-1][1] = b
         else:
-            merged.append([a, b])
+            joined.append([a, b])
+    merged = joined
     pulls: list[Pull] = []
     for a, b in merged:
         if t[b - 1] - t[a] < min_duration_s:
             continue
-        seg = fs[a:b]
+        seg = fl[a:b]
         k = int(np.argmax(seg))
-        height = float(seg[k] - base)
+        # the onset: the last time before the rise that the force was still within
+        # onset_fraction of the pull's height above the lowest point before it (bounded by
+        # the previous pull's end: the tether need not go slack between pulls)
+        prev_end = pulls[-1].end_s if pulls else -np.inf
+        win = (t >= max(t[a] - max_onset_search_s, prev_end)) & (t <= t[a])
+        idx = np.flatnonzero(win)
+        if idx.size == 0:
+            idx = np.array([a])
+        trough = float(fl[idx].min())
+        height = float(seg[k] - trough)
         if height < min_height_n:
             continue
-        thr = base + onset_fraction * height
-        j = a
-        while j > 0 and fs[j - 1] > thr:
-            j -= 1
-        pulls.append(Pull(onset_s=float(t[j]), end_s=float(t[b - 1]), peak_n=height,
+        thr = trough + onset_fraction * height
+        low_idx = idx[fl[idx] <= thr]
+        onset = int(low_idx[-1]) if low_idx.size else int(idx[0])
+        pulls.append(Pull(onset_s=float(t[onset]), end_s=float(t[b - 1]), peak_n=height,
                           peak_s=float(t[a + k])))
     if pulls:
         top = max(p.peak_n for p in pulls)
