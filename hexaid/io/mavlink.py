@@ -198,8 +198,14 @@ def _open(path: Path):
 
 
 def _scan_tlog(path: Path) -> _Scan:
-    conn = _open(path)
+    from hexaid.io.mavlink_scan import Rows, fill_scan, scan_tlog
+
     sc = _Scan()
+    fast = scan_tlog(path, _WANTED)  # vectorised; None -> pymavlink's loop below
+    if fast is not None:
+        fill_scan(fast, sc, _WANTED)
+        return sc
+    conn = _open(path)
     try:
         while True:
             try:
@@ -236,6 +242,12 @@ def _scan_tlog(path: Path) -> _Scan:
     finally:
         with contextlib.suppress(Exception):
             conn.close()
+    for per in sc.data.values():  # column-wise, as the fast scan gives them
+        for mtype in per:
+            per[mtype] = Rows.from_tuples(per[mtype], len(_WANTED[mtype]))
+    for s, seq in sc.boot.items():
+        sc.boot[s] = (np.array([r for r, _ in seq], dtype=np.float64),
+                      np.array([b for _, b in seq], dtype=np.int64))
     return sc
 
 
@@ -281,14 +293,16 @@ def _choose_source(sc: _Scan, path: Path, system: int | None, component: int | N
     return system, comps.most_common(1)[0][0]
 
 
-def _pick(sc: _Scan, src: tuple[int, int], mtype: str, strict: bool) -> tuple[list, str]:
+def _pick(sc: _Scan, src: tuple[int, int], mtype: str, strict: bool) -> tuple[Any, str]:
     """Rows of ``mtype`` from ``src`` (or the system's other busiest component)."""
-    rows = sc.data.get(src, {}).get(mtype, [])
+    from hexaid.io.mavlink_scan import Rows
+
+    rows = sc.data.get(src, {}).get(mtype, Rows.empty(len(_WANTED[mtype])))
     if rows or strict:
         return rows, f"{src[0]}:{src[1]}"
-    best: tuple[list, str] = ([], "")
+    best: tuple[Any, str] = (Rows.empty(len(_WANTED[mtype])), "")
     for (s, c), per in sc.data.items():
-        if s == src[0] and len(per.get(mtype, [])) > len(best[0]):
+        if s == src[0] and mtype in per and len(per[mtype]) > len(best[0]):
             best = (per[mtype], f"{s}:{c}")
     return best
 
@@ -301,9 +315,9 @@ class _BootClock:
     the break, so that all segments share the first segment's boot clock.
     """
 
-    def __init__(self, seq: list[tuple[float, int]], warnings: list[str]) -> None:
-        rx = np.array([r for r, _ in seq], dtype=np.float64)
-        boot = np.array([b for _, b in seq], dtype=np.float64) * 1e-3
+    def __init__(self, seq: tuple[np.ndarray, np.ndarray], warnings: list[str]) -> None:
+        rx = np.asarray(seq[0], dtype=np.float64)         # receive stamps [s]
+        boot = np.asarray(seq[1], dtype=np.float64) * 1e-3  # time_boot_ms -> [s]
         self.starts_rx: list[float] = []
         self.shift_s: list[float] = [0.0]
         self.rx, self.boot = rx, boot
@@ -311,7 +325,13 @@ class _BootClock:
             return
         breaks = [0]
         top = boot[0]
-        for i in range(1, boot.size):
+        run_max = np.maximum.accumulate(boot)   # `top` while no break has happened
+        drop = boot[1:] < run_max[:-1] - _REBOOT_JUMP_S
+        if not (drop[:-1] & drop[1:]).any() and not (drop.size and drop[-1]):
+            loop_end = 1                        # no break anywhere: skip the loop
+        else:
+            loop_end = boot.size
+        for i in range(1, loop_end):
             if (boot[i] < top - _REBOOT_JUMP_S and
                     (i + 1 >= boot.size or boot[i + 1] < top - _REBOOT_JUMP_S)):
                 breaks.append(i)
@@ -403,7 +423,7 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
 
     src = _choose_source(sc, path, system, component, warnings)
     strict = component is not None
-    clock = _BootClock(sc.boot.get(src[0], []), warnings)
+    clock = _BootClock(sc.boot.get(src[0], (np.zeros(0), np.zeros(0))), warnings)
 
     ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
     autopilot = ap_rows[0][1] if ap_rows else None
@@ -415,9 +435,8 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
 
     raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = {}
 
-    def times(rows: list, mtype: str, field_name: str) -> np.ndarray:
-        rx = np.array([r for r, _ in rows], dtype=np.float64)
-        v = np.array([f[0] for _, f in rows], dtype=np.float64)
+    def times(rows, mtype: str, field_name: str) -> np.ndarray:
+        rx, v = rows.rx, rows.col(0, np.float64)
         if field_name == "time_boot_ms":
             return clock.align(rx, v * 1e-3)
         t = v * 1e-6
@@ -442,11 +461,10 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     imu_done = False
     rows, who = _pick(sc, src, "HIGHRES_IMU", strict)
     if rows:
-        ids = np.array([f[8] or 0 for _, f in rows])
-        keep = ids == ids.min()
-        rows = [r for r, k in zip(rows, keep, strict=True) if k]
-        fu = np.array([int(f[7] or 0) for _, f in rows])
-        f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+        ids = rows.col(8, np.int64)
+        rows = rows.take(ids == ids.min())
+        fu = rows.col(7, np.int64)
+        f = rows.block(1, 7)
         t = times(rows, "HIGHRES_IMU", "time_usec")
         if np.all(fu == 0):
             acc_ok = gyr_ok = np.ones(len(rows), dtype=bool)
@@ -460,7 +478,7 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
             break
         rows, who = _pick(sc, src, mtype, strict)
         if rows:
-            f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+            f = rows.block(1, 7)
             t = times(rows, mtype, "time_boot_ms")
             put("accel", t, f[:, :3] * _MG_TO_MPS2, f"{mtype}.xacc..zacc (mG)", "m/s^2")
             put("gyro", t, f[:, 3:] * 1e-3, f"{mtype}.xgyro..zgyro (mrad/s)", "rad/s")
@@ -468,9 +486,9 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     if not imu_done:
         rows, who = _pick(sc, src, "RAW_IMU", strict)
         if rows and autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            ids = np.array([f[7] or 0 for _, f in rows])
-            rows = [r for r, k in zip(rows, ids == ids.min(), strict=True) if k]
-            f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+            ids = rows.col(7, np.int64)
+            rows = rows.take(ids == ids.min())
+            f = rows.block(1, 7)
             t = times(rows, "RAW_IMU", "time_usec")
             put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
             put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
@@ -483,22 +501,22 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     # --- attitude
     rows, who = _pick(sc, src, "ATTITUDE_QUATERNION", strict)
     if rows:
-        q = np.array([f[1:5] for _, f in rows], dtype=np.float64)
+        q = rows.block(1, 5)
         put("attitude", times(rows, "ATTITUDE_QUATERNION", "time_boot_ms"), q,
             "ATTITUDE_QUATERNION.q1..q4", "1")
     else:
         rows, who = _pick(sc, src, "ATTITUDE", strict)
         if rows:
-            e = np.array([f[1:4] for _, f in rows], dtype=np.float64)
+            e = rows.block(1, 4)
             put("attitude", times(rows, "ATTITUDE", "time_boot_ms"), euler_to_quat(e),
                 "ATTITUDE.roll,pitch,yaw (ZYX Euler -> quaternion)", "1")
 
     rows, who = _pick(sc, src, "ATTITUDE_TARGET", strict)
     if rows:
         t = times(rows, "ATTITUDE_TARGET", "time_boot_ms")
-        mask = np.array([int(f[1]) for _, f in rows])
-        q = np.array([list(f[2]) for _, f in rows], dtype=np.float64)
-        thr = np.array([f[3] for _, f in rows], dtype=np.float64)
+        mask = rows.col(1, np.int64)
+        q = rows.col(2, np.float64).reshape(len(rows), -1)
+        thr = rows.col(3, np.float64)
         a_ok = (mask & _AT_ATTITUDE_IGNORE) == 0
         t_ok = (mask & _AT_THRUST_IGNORE) == 0
         if a_ok.any():
@@ -509,16 +527,16 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     rows, who = _pick(sc, src, "LOCAL_POSITION_NED", strict)
     if rows:
         t = times(rows, "LOCAL_POSITION_NED", "time_boot_ms")
-        f = np.array([f[1:7] for _, f in rows], dtype=np.float64)
+        f = rows.block(1, 7)
         put("position", t, f[:, :3], "LOCAL_POSITION_NED.x,y,z", "m")
         put("velocity", t, f[:, 3:], "LOCAL_POSITION_NED.vx,vy,vz", "m/s")
 
     rows, who = _pick(sc, src, "POSITION_TARGET_LOCAL_NED", strict)
     if rows:
         t = times(rows, "POSITION_TARGET_LOCAL_NED", "time_boot_ms")
-        frame = np.array([int(f[1]) for _, f in rows])
-        mask = np.array([int(f[2]) for _, f in rows])
-        f = np.array([f[3:12] for _, f in rows], dtype=np.float64)
+        frame = rows.col(1, np.int64)
+        mask = rows.col(2, np.int64)
+        f = rows.block(3, 12)
         ned = frame == MAV_FRAME_LOCAL_NED
         if (~ned).any():
             warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
@@ -538,11 +556,11 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
                 put(name, t[ok], f[ok, cols], f"POSITION_TARGET_LOCAL_NED.{lab}", unit)
 
     rows, who = _pick(sc, src, "DEBUG_VECT", strict)
+    vec_names = np.char.rstrip(np.asarray(rows.col(1), dtype=str), "\x00") if rows else None
     for vec_name, ch in _DEBUG_VECT_CHANNELS.items():
-        sel = [r for r in rows if str(r[1][1]).rstrip("\x00") == vec_name]
+        sel = rows.take(vec_names == vec_name) if rows else rows
         if sel:
-            put(ch, times(sel, "DEBUG_VECT", "time_usec"),
-                np.array([f[2:5] for _, f in sel], dtype=np.float64),
+            put(ch, times(sel, "DEBUG_VECT", "time_usec"), sel.block(2, 5),
                 f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
 
     # --- time origin: earliest boot time of the system
@@ -586,7 +604,8 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
 
     params: dict[str, float] = {}
     prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
-    for _, (pid, val, ptype) in prow:
+    for pid, val, ptype in zip(prow.col(0).tolist(), prow.col(1).tolist(), prow.col(2).tolist(),
+                               strict=True):
         params[str(pid).rstrip("\x00")] = _param_value(float(val), int(ptype), autopilot)
 
     start = None

@@ -31,11 +31,14 @@ from __future__ import annotations
 import mmap
 import os
 import re
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+
+from hexaid.progress import Progress
 
 __all__ = ["Rows", "TlogScan", "scan_tlog", "crc_x25"]
 
@@ -194,6 +197,7 @@ class _Layout:
 
 
 _LAYOUTS: dict[tuple[int, int], _Layout] = {}
+_V1_LEN: dict[tuple[int, int], int] = {}
 
 
 def _layout(cls, version: int) -> _Layout:
@@ -218,15 +222,19 @@ def _layout(cls, version: int) -> _Layout:
     dtype = np.dtype(dt)
     if dtype.itemsize != cls.unpacker.size:
         raise _Fallback(f"{cls.msgname}: layout size")
-    base = dtype.itemsize   # v1 length: the message without extension fields
-    if version == 2 and cls.id < 256:
-        from pymavlink.dialects.v10 import ardupilotmega as v10
-
-        old = v10.mavlink_map.get(cls.id)
-        base = old.unpacker.size if old is not None else -1
+    base = _v1_length(cls)
     lay = _Layout(cls, dtype.itemsize, base, dtype, tuple(chars))
     _LAYOUTS[key] = lay
     return lay
+
+
+def _v1_length(cls) -> int:
+    """Payload length of the message without its MAVLink 2 extension fields (the v1
+    length): extensions are the trailing wire fields, the ones whose ``__init__``
+    parameters have defaults."""
+    toks = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format)
+    n_ext = len(getattr(cls.__init__, "__defaults__", None) or ())
+    return struct.calcsize("<" + "".join(a + b for a, b in toks[:len(toks) - n_ext]))
 
 
 def _strided(buf, n: int, itemsize: int) -> np.ndarray:
@@ -267,9 +275,10 @@ def scan_tlog(path: str | Path, wanted: dict[str, tuple[str, ...]]) -> TlogScan 
             n = fh.seek(0, 2)
             if n < 8 + 8:
                 return None
-            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm, \
+                    Progress(f"reading {Path(path).name}", n) as bar:
                 try:
-                    out = _scan(mm, n, wanted)
+                    out = _scan(mm, n, wanted, bar)
                 except (_Fallback, ValueError, KeyError, IndexError, TypeError,
                         OverflowError, MemoryError):
                     out = None   # leaving the handler frees the frame's views of the map
@@ -278,7 +287,7 @@ def scan_tlog(path: str | Path, wanted: dict[str, tuple[str, ...]]) -> TlogScan 
         return None
 
 
-def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]]) -> TlogScan:
+def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> TlogScan:
     u8 = np.frombuffer(mm, dtype=np.uint8)
     if u8[8] not in (_V1, _V2):
         raise _Fallback("no frame at offset 8")
@@ -289,16 +298,16 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]]) -> TlogScan:
     v2_max = np.full(max_id, -1, np.int64)
     v1_len = np.full(256, -1, np.int64)
     for mid, cls in mmap_.items():
-        lay = _layout(cls, version)
-        v2_max[mid] = lay.size
+        v2_max[mid] = cls.unpacker.size
         if mid < 256:
-            v1_len[mid] = lay.base
+            v1_len[mid] = _V1_LEN.setdefault((mid, version), _v1_length(cls))
     cand = []
     for lo in range(8, n, _CHUNK):
         hi = min(lo + _CHUNK, n)
         seg = u8[lo:hi]
         i = np.flatnonzero((seg == _V2) | (seg == _V1)).astype(np.int64) + lo
         cand.append(i)
+        bar.update(0.3 * hi)
     c = np.concatenate(cand)
     del cand
     is2 = u8[c] == _V2
@@ -362,6 +371,7 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]]) -> TlogScan:
         got = got[:, 0].astype(np.uint16) | (got[:, 1].astype(np.uint16) << 8)
         if not np.array_equal(crc, got):
             raise _Fallback(f"bad checksum in message id {m_id}")
+        bar.update(0.3 * n + 0.5 * n * bounds[q + 1] / max(order.size, 1))
     del order, key
 
     stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
@@ -444,3 +454,80 @@ def _strings(raw: np.ndarray) -> np.ndarray:
     uniq, inv = np.unique(raw, return_inverse=True)
     dec = [bytes(u).split(b"\x00", 1)[0].decode("ascii", errors="replace") for u in uniq]
     return np.array(dec, dtype=str)[inv.ravel()] if dec else np.zeros(0, dtype=str)
+
+
+def _first_order(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique ``keys`` in order of first appearance, and each one's first index."""
+    u, first = np.unique(keys, return_index=True)
+    o = np.argsort(first, kind="stable")
+    return u[o], first[o]
+
+
+def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None:
+    """Fill the tlog importer's scan record ``sc`` from ``fs`` as its pymavlink loop would.
+
+    Parameters
+    ----------
+    fs : TlogScan
+        The vectorised scan.
+    sc : hexaid.io.mavlink._Scan
+        An empty scan record: ``counts``, ``rx``, ``heartbeats``, ``per_src``, ``data``
+        (:class:`Rows`), ``boot`` (``(rx [s], time_boot_ms)`` arrays), ``system_time``,
+        ``first_rx``, ``n_messages`` are filled with the same values and the same dict
+        insertion orders (first appearance) as the message loop gives.
+    wanted : dict[str, tuple[str, ...]]
+        Message type -> fields, as passed to :func:`scan_tlog`.
+    """
+    from collections import Counter
+
+    n = int(fs.rx.size)
+    sc.n_messages = n
+    sc.first_rx = float(fs.rx[0]) if n else None
+    src_key = (fs.sysid << 8) | fs.compid
+    names = {m: fs.names[m] for m in fs.names}
+    type_order, _ = _first_order(fs.msgid)
+    for m_id in type_order.tolist():
+        name = names[m_id]
+        sel = fs.index[name]
+        vals, cnts = np.unique(src_key[sel], return_counts=True)
+        count_of = dict(zip(vals.tolist(), cnts.tolist(), strict=True))
+        sc.counts[name] = Counter({f"{k >> 8}:{k & 0xFF}": count_of[k]
+                                   for k in _first_order(src_key[sel])[0].tolist()})
+        sc.rx[name] = fs.rx[sel]
+    keys, _ = _first_order(src_key)
+    tot = Counter(src_key.tolist())
+    for k in keys.tolist():
+        sc.per_src[(k >> 8, k & 0xFF)] = tot[k]
+    hb = fs.index.get("HEARTBEAT")
+    if hb is not None and hb.size:
+        f = fs.fields["HEARTBEAT"]
+        for k in _first_order(src_key[hb])[0].tolist():
+            last = np.flatnonzero(src_key[hb] == k)[-1]
+            sc.heartbeats[(k >> 8, k & 0xFF)] = (int(f["type"][last]), int(f["autopilot"][last]))
+    st = fs.index.get("SYSTEM_TIME")
+    if st is not None and st.size:
+        f = fs.fields["SYSTEM_TIME"]
+        for j, s in enumerate(fs.sysid[st].tolist()):
+            sc.system_time[s].append((int(f["time_unix_usec"][j]), int(f["time_boot_ms"][j])))
+    has_tb = fs.time_boot_ms >= 0
+    for s in _first_order(fs.sysid[has_tb])[0].tolist():
+        sel = has_tb & (fs.sysid == s)
+        sc.boot[s] = (fs.rx[sel], fs.time_boot_ms[sel])
+    w_ids = [m for m, nm in names.items() if nm in wanted]
+    is_w = np.isin(fs.msgid, w_ids)
+    w_idx = np.flatnonzero(is_w)
+    pos_in_type = np.zeros(n, dtype=np.int64)
+    for m_id in w_ids:
+        sel = fs.index[names[m_id]]
+        pos_in_type[sel] = np.arange(sel.size)
+    for k in _first_order(src_key[w_idx])[0].tolist():
+        src = (k >> 8, k & 0xFF)
+        from_src = w_idx[src_key[w_idx] == k]
+        for m_id in _first_order(fs.msgid[from_src])[0].tolist():
+            name = names[m_id]
+            glob = from_src[fs.msgid[from_src] == m_id]
+            rows = pos_in_type[glob]
+            dec = fs.fields.get(name, {})
+            cols = [dec[f][rows] if f in dec else np.zeros(rows.size, dtype=np.int64)
+                    for f in wanted[name]]
+            sc.data[src][name] = Rows(fs.rx[glob], cols)

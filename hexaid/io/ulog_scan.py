@@ -37,6 +37,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from hexaid.progress import Progress
+
 __all__ = ["ULogScan", "scan_ulog"]
 
 _TYPE_SIZES = {
@@ -112,7 +114,7 @@ def _candidate_sizes(formats: dict) -> np.ndarray:
     return lut
 
 
-def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray) -> np.ndarray:
+def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None) -> np.ndarray:
     """Offsets ``i`` in [start, end) with ``u8[i+2] == 'D'``, a plausible size, and the
     whole message inside the buffer (sorted, int64)."""
     out = []
@@ -124,6 +126,8 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray) -> np.nda
         size = u8[i].astype(np.int64) | (u8[i + 1].astype(np.int64) << 8)
         keep = lut[size] & (i + 3 + size <= u8.size)
         out.append(i[keep])
+        if bar is not None:
+            bar.update(0.6 * hi)
     return np.concatenate(out) if out else np.zeros(0, np.int64)
 
 
@@ -188,9 +192,10 @@ def scan_ulog(path: str | Path, topics: Iterable[str] | None = None) -> ULogScan
             n = fh.seek(0, 2)
             if n < 16:
                 return None
-            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm, \
+                    Progress(f"reading {Path(path).name}", n) as bar:
                 try:
-                    out = _scan(ulog, mm, n, names)
+                    out = _scan(ulog, mm, n, names, bar)
                 except _ERRORS:
                     out = None   # leaving the handler frees the frame's views of the map
             return out
@@ -198,13 +203,13 @@ def scan_ulog(path: str | Path, topics: Iterable[str] | None = None) -> ULogScan
         return None
 
 
-def _scan(ulog, mm, n: int, names: list[str] | None) -> ULogScan:
+def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
     from pyulog import ULog
 
     formats = ulog.message_formats
     start = _data_start(mm, n)
     u8 = np.frombuffer(mm, dtype=np.uint8)
-    cand = _candidates(u8, start, n, _candidate_sizes(formats))
+    cand = _candidates(u8, start, n, _candidate_sizes(formats), bar)
     size = u8[cand].astype(np.int64) | (u8[cand + 1].astype(np.int64) << 8)
     nxt = cand + 3 + size
     breaks = np.flatnonzero(nxt[:-1] != cand[1:])     # run k ends at index breaks[...]
@@ -304,6 +309,7 @@ def _scan(ulog, mm, n: int, names: list[str] | None) -> ULogScan:
         if msg_id in subs:
             rec = _strided(mm, n, np.dtype((np.void, lo)))[p + 5]
             sub.buffer = rec
+        bar.update(0.6 * n + 0.4 * n * (q + 1) / max(ids.size, 1))
     del pos_d, size_d, mid, order
 
     # --- running last timestamp (subscribed topics only) for 'P' and 'O' and the end
