@@ -54,11 +54,12 @@ def write_test_ulog(path: Path, topics: list, start_us: int = 1_000_000,
     for msg_id, (name, mid, fields, rows) in enumerate(topics):
         out += _msg(b"A", struct.pack("<BH", mid, msg_id) + name.encode())
         dt = np.dtype([(f, _FMT[t], (n,)) if n else (f, _FMT[t]) for t, n, f in fields])
-        arr = np.zeros(len(rows["timestamp"]), dtype=dt)
+        stamps = rows.get("timestamp", np.zeros(len(next(iter(rows.values())))))
+        arr = np.zeros(len(stamps), dtype=dt)
         for f, v in rows.items():
             arr[f] = v
         for i, rec in enumerate(arr):
-            records.append((int(rows["timestamp"][i]), msg_id,
+            records.append((int(stamps[i]), msg_id,
                             _msg(b"D", struct.pack("<H", msg_id) + rec.tobytes())))
     for _t, _i, rec in sorted(records, key=lambda r: (r[0], r[1])):
         out += rec
@@ -415,3 +416,22 @@ def test_multi_instance_selection_and_fallback_sources(tmp_path):
     doc = json.loads(out.getvalue())
     assert doc["channels"]["thrust_cmd"]["count"] == n1
     assert doc["topics"]["vehicle_thrust_setpoint"]["instances"] == {"0": n0, "1": n1}
+
+
+def test_topic_without_timestamp_field_is_counted_not_used(tmp_path):
+    ts = _stamps(20, 100.0)
+    topics = [
+        ("vehicle_attitude", 0, [("float", 4, "q")], {"q": [[1, 0, 0, 0]] * 20}),
+        ("sensor_combined", 0, TS + [("float", 3, "gyro_rad"), ("float", 3, "accelerometer_m_s2")],
+         {"timestamp": ts, "gyro_rad": np.zeros((20, 3)), "accelerometer_m_s2": np.ones((20, 3))}),
+    ]
+    path = write_test_ulog(tmp_path / "no_ts.ulg", topics)
+    fl = read_ulog(path)
+    with contextlib.redirect_stdout(io.StringIO()):  # pyulog stops at such a message
+        ref = {(d.name, len(d.data["q[0]" if d.name == "vehicle_attitude" else "timestamp"]))
+               for d in ULog(str(path)).data_list}
+    assert {(k, v.count) for k, v in fl.topics.items()} == ref
+    assert fl.topics["vehicle_attitude"].rate_hz == 0.0
+    assert "attitude" not in fl.channels
+    assert any("vehicle_attitude: its format has no timestamp" in w for w in fl.warnings)
+    assert fl.info["topic_counts_from"] == "pyulog"

@@ -236,8 +236,13 @@ def _scan_buffer(buf, n: int, formats: dict) -> _ScanResult | None:
 def _stats_from_ulog(ulog) -> dict[tuple[str, int], TopicScan]:
     out = {}
     for d in ulog.data_list:
-        ts = d.data["timestamp"]
-        if ts.size:
+        ts = d.data.get("timestamp")
+        if ts is None:  # a damaged format without a timestamp field: count, no rate
+            n = len(next(iter(d.data.values()))) if d.data else 0
+            if n:
+                start = int(ulog.start_timestamp)
+                out[(d.name, int(d.multi_id))] = TopicScan(n, start, start)
+        elif ts.size:
             out[(d.name, int(d.multi_id))] = TopicScan(int(ts.size), int(ts.min()), int(ts.max()))
     return out
 
@@ -286,6 +291,9 @@ def _pick(ulog, name: str, instance: int, warnings: list[str], used: dict) -> di
     """The field dict of topic ``name``, instance ``instance`` (see module docstring)."""
     sets = {int(d.multi_id): d for d in ulog.data_list if d.name == name}
     if not sets:
+        return None
+    if any("timestamp" not in d.data for d in sets.values()):
+        warnings.append(f"{name}: its format has no timestamp field (damaged file?); not used")
         return None
     if len(sets) == 1:
         mid = next(iter(sets))
@@ -615,7 +623,8 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
                         f"past the end ({scan.file_size} bytes); data before it imported")
 
     ctx = _Ctx(ulog=ulog, start_us=start_us, instance=int(instance), warnings=warnings)
-    _extract(ctx)
+    with np.errstate(all="ignore"):  # damaged values become non-finite rows, dropped with a note
+        _extract(ctx)
 
     last_us = max(max(s.last_us for s in stats.values()), start_us)
     duration_s = (last_us - start_us) * _US
