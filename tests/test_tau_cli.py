@@ -106,13 +106,20 @@ def test_log_identified(tmp_path, capsys, monkeypatch):
         [exact_closed_form(0.08), exact_closed_form(0.13)], rel=1e-9)
 
 
-def test_identification_unavailable_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
-    (tmp_path / "flight.ulg").write_bytes(b"x")
-    monkeypatch.setitem(sys.modules, "hexaid.ident", types.ModuleType("hexaid.ident"))
-    rc = main(["tau", str(tmp_path)])
-    err = capsys.readouterr().err
-    assert rc == 2
-    assert "identification is not available" in err and err.count("\n") == 1
+def test_log_without_delays_is_identified_first(capsys):
+    """A flight folder whose vehicle file has no [delays]: T_d is identified from the log."""
+    import json
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[1] / "data" / "samples" / "ident"
+    truth = json.loads((folder / "truth.json").read_text())
+    assert main(["tau", str(folder), "--json", "-"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    worst = max(truth["delays_s"].values())
+    assert abs(out["T_d"] - worst) < 0.002
+    # the bounds scale with the identified T_d (closed-form ratio of the exact boundary)
+    assert out["tau_min_exact"] / out["T_d"] == pytest.approx(0.364635, rel=1e-4)
+    assert "identified" in out["T_d_source"]
 
 
 @pytest.mark.parametrize("argv,match", [
