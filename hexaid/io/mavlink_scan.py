@@ -21,9 +21,9 @@ environment or the first frame is a v2 frame (pymavlink switches then, and sets
 Anything unusual returns ``None`` so that the caller iterates with pymavlink itself: a
 record chain that does not reach the end of the file (garbage; a last record cut by the
 end of file is dropped, as pymavlink drops it), a bad checksum, an unknown message id,
-unknown incompat flags, a v1 length other than the message's.  Signed v2 frames are read
-as pymavlink reads them without a key (signature skipped); a v2 payload longer than the
-message is cut to it, as pymavlink does.
+unknown incompat flags.  Signed v2 frames are read as pymavlink reads them without a key
+(signature skipped); a payload longer than the message is cut to it and a shorter one
+zero-extended, as pymavlink does.
 """
 
 from __future__ import annotations
@@ -31,7 +31,6 @@ from __future__ import annotations
 import mmap
 import os
 import re
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
@@ -191,13 +190,11 @@ def _dialect(first_magic: int):
 class _Layout:
     cls: Any
     size: int            # csize: the unpacker size (payload pymavlink decodes)
-    base: int            # v1 length (fields without extensions)
     dtype: np.dtype
     chars: tuple[str, ...]
 
 
 _LAYOUTS: dict[tuple[int, int], _Layout] = {}
-_V1_LEN: dict[tuple[int, int], int] = {}
 
 
 def _layout(cls, version: int) -> _Layout:
@@ -222,19 +219,9 @@ def _layout(cls, version: int) -> _Layout:
     dtype = np.dtype(dt)
     if dtype.itemsize != cls.unpacker.size:
         raise _Fallback(f"{cls.msgname}: layout size")
-    base = _v1_length(cls)
-    lay = _Layout(cls, dtype.itemsize, base, dtype, tuple(chars))
+    lay = _Layout(cls, dtype.itemsize, dtype, tuple(chars))
     _LAYOUTS[key] = lay
     return lay
-
-
-def _v1_length(cls) -> int:
-    """Payload length of the message without its MAVLink 2 extension fields (the v1
-    length): extensions are the trailing wire fields, the ones whose ``__init__``
-    parameters have defaults."""
-    toks = re.findall(r"(\d*)([a-zA-Z])", cls.unpacker.format)
-    n_ext = len(getattr(cls.__init__, "__defaults__", None) or ())
-    return struct.calcsize("<" + "".join(a + b for a, b in toks[:len(toks) - n_ext]))
 
 
 def _strided(buf, n: int, itemsize: int) -> np.ndarray:
@@ -293,14 +280,9 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
         raise _Fallback("no frame at offset 8")
     mod, version = _dialect(int(u8[8]))
     mmap_ = mod.mavlink_map
-    # per-id tables: v2 max payload length, v1 exact length (-1: unknown id)
-    max_id = max(mmap_) + 1
-    v2_max = np.full(max_id, -1, np.int64)
-    v1_len = np.full(256, -1, np.int64)
-    for mid, cls in mmap_.items():
-        v2_max[mid] = cls.unpacker.size
-        if mid < 256:
-            v1_len[mid] = _V1_LEN.setdefault((mid, version), _v1_length(cls))
+    max_id = max(max(mmap_) + 1, 256)
+    known_id = np.zeros(max_id, dtype=bool)
+    known_id[list(mmap_)] = True
     cand = []
     for lo in range(8, n, _CHUNK):
         hi = min(lo + _CHUNK, n)
@@ -321,9 +303,8 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
     flags = np.where(is2, u8[np.minimum(c + 2, n - 1)], 0)
     known = mid < max_id
     midc = np.where(known, mid, 0)
-    # v2: any length (pymavlink zero-extends a short payload and cuts a long one)
-    good = np.where(is2, known & (flags <= 1) & (v2_max[midc] >= 0),
-                    (mid < 256) & (v1_len[np.minimum(mid, 255)] == plen))
+    # any length (pymavlink zero-extends a short payload and cuts a long one)
+    good = known & known_id[midc] & (flags <= 1)
     flen = np.where(is2, plen + 12 + 13 * (flags == 1), plen + 8)   # signed: + signature
     good &= c + flen <= n
     c, is2, plen, mid, flen = c[good], is2[good], plen[good], mid[good], flen[good]
