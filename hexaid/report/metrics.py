@@ -17,7 +17,8 @@ metric                 definition
 ``lag_s``              lag of x behind y at the cross-correlation peak, sub-sample [s]
 ``peak_error_mps2``    ``max |x - y|`` [m/s²]; ``peak_error_n``
 ``convergence_s``      per pull: time from its onset until ``|x - y|`` stays within the band
-                       ``max(band_fraction · pull height, band_floor_mps2)`` for ``hold_s``;
+                       ``max(band_fraction · pull height, band_floor_mps2)`` for ``hold_s``
+                       (or to the end of the pull); infinite (JSON null) when it never does;
                        the worst pull at top level, every pull in ``convergence_per_pull_s``
 ``rise_s``             per pull: time from its onset until x first reaches ``rise_fraction``
                        of the pull's level in the *raw* reference (d, not Q·d; the median
@@ -117,27 +118,25 @@ def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0) ->
     max_lag_s : float [s]
         Largest lag searched, both signs.
     """
+    from hexaid.report.align import masked_ncc
+
     x = np.asarray(x, float)
     y = np.asarray(y, float)
-    if x.ndim == 1:
-        x, y = x[:, None], y[:, None]
-    x = x - x.mean(axis=0)
-    y = y - y.mean(axis=0)
     n = x.shape[0]
     kmax = int(min(max_lag_s * fs_hz, n // 2))
-    nfft = 1 << int(np.ceil(np.log2(2 * n)))
-    cc = np.sum(np.fft.irfft(np.fft.rfft(x, nfft, axis=0) * np.conj(np.fft.rfft(y, nfft, axis=0)),
-                             nfft, axis=0), axis=1)
-    lags = np.arange(-kmax, kmax + 1)
-    vals = cc[lags % nfft]
+    # the Pearson correlation over each lag's overlap: no triangular bias towards lag 0
+    lags, r, _ = masked_ncc(x, y, min_overlap=max(n - kmax, 2))
+    sel = np.abs(lags) <= kmax
+    lags, vals = lags[sel], np.nan_to_num(r[sel], nan=-np.inf)
     i = int(np.argmax(vals))
     frac = 0.0
-    if 0 < i < vals.size - 1:
+    if 0 < i < vals.size - 1 and np.isfinite(vals[i - 1]) and np.isfinite(vals[i + 1]):
         a, b, c = vals[i - 1], vals[i], vals[i + 1]
         den = a - 2 * b + c
         if den < 0:
             frac = 0.5 * (a - c) / den
-    return float((lags[i] + frac) / fs_hz)
+    # x[i] pairs with y[i + k]: x lagging y by d matches at k = -d
+    return float(-(lags[i] + frac) / fs_hz)
 
 
 def _convergence(t: np.ndarray, err: np.ndarray, ref: np.ndarray,
@@ -160,8 +159,8 @@ def _convergence(t: np.ndarray, err: np.ndarray, ref: np.ndarray,
         found = None
         for j, ok in enumerate(inside):
             run = run + 1 if ok else 0
-            if run >= need:
-                found = j - need + 1
+            if run >= need or (ok and j == inside.size - 1):   # held, or held to the end
+                found = j - run + 1
                 break
         out.append(float(t[idx[found]] - onset) if found is not None else math.inf)
     return out

@@ -57,7 +57,7 @@ def _smooth(x: np.ndarray, n: int) -> np.ndarray:
 def detect_pulls(t_s: np.ndarray, force_n: np.ndarray, min_height_n: float = 0.5,
                  noise_factor: float = 8.0, level_fraction: float = 0.5,
                  release_fraction: float = 0.2,
-                 onset_fraction: float = 0.05, min_duration_s: float = 0.5,
+                 onset_fraction: float = 0.05, min_duration_s: float = 1.5,
                  merge_gap_s: float = 0.3, smooth_s: float = 0.1,
                  segment_smooth_s: float = 0.5,
                  min_relative_height: float = 0.3, max_onset_search_s: float = 3.0

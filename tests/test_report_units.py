@@ -1,0 +1,265 @@
+"""Unit tests of the report's parts on synthetic signals with known answers (issue 8)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexaid.errors import InputError, LogFormatError
+from hexaid.io.flight import Channel, Flight
+from hexaid.report import (
+    TetherGeometry,
+    align_clocks,
+    compare,
+    detect_pulls,
+    evaluate,
+    find_sample,
+    lag_s,
+    load_criteria,
+    loadcell_disturbance,
+    masked_ncc,
+)
+from hexaid.report.criteria import DEFAULT_CRITERIA_PATH
+
+
+def _pulses(t: np.ndarray, starts, peaks, rise_s=1.0, hold_s=4.0) -> np.ndarray:
+    out = np.zeros_like(t)
+    for s0, p in zip(starts, peaks):
+        up = np.clip((t - s0) / rise_s, 0, 1)
+        down = np.clip((t - s0 - rise_s - hold_s) / rise_s, 0, 1)
+        out += p * (0.5 - 0.5 * np.cos(np.pi * up)) * (0.5 + 0.5 * np.cos(np.pi * down))
+    return out
+
+
+# --------------------------------------------------------------------------- masked NCC
+def test_masked_ncc_equals_brute_force():
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((40, 2))
+    y = rng.standard_normal((55, 2))
+    x[3] = np.nan
+    y[[7, 30]] = np.nan
+    lags, r, cover = masked_ncc(x, y, min_overlap=5)
+    for idx in (0, 10, 39, 50, 80):
+        k = lags[idx]
+        pairs = [(i, i + k) for i in range(40) if 0 <= i + k < 55]
+        a = np.array([x[i] for i, j in pairs if np.isfinite(x[i]).all() and np.isfinite(y[j]).all()])
+        b = np.array([y[j] for i, j in pairs if np.isfinite(x[i]).all() and np.isfinite(y[j]).all()])
+        if len(a) < 5:
+            assert np.isnan(r[idx])
+            continue
+        a0, b0 = a - a.mean(axis=0), b - b.mean(axis=0)
+        want = np.sum(a0 * b0) / np.sqrt(np.sum(a0 ** 2) * np.sum(b0 ** 2))
+        assert r[idx] == pytest.approx(want, abs=1e-9)
+        xv = x[np.isfinite(x).all(axis=1)]
+        cov_want = np.sqrt(np.sum(a0 ** 2) / np.sum((xv - xv.mean(axis=0)) ** 2))
+        assert cover[idx] == pytest.approx(min(cov_want, 1.0), abs=1e-9)
+
+
+# --------------------------------------------------------------------------- alignment
+@pytest.mark.parametrize("offset_s, drift_ppm", [(7.1234, 0.0), (23.4567, 50.0), (5.0, 30.0)])
+def test_align_recovers_offset_sub_sample(offset_s, drift_ppm):
+    rng = np.random.default_rng(int(offset_s * 10))
+    t_log = np.arange(0.0, 40.0, 1 / 250)
+    starts, peaks = [4.3, 15.9, 27.2], [7.0, 9.0, 6.0]
+    x = _pulses(t_log, starts, peaks) + 0.02 * rng.standard_normal(t_log.size)
+    t_cell = np.arange(0.0, offset_s + 45.0, 1 / 100)
+    t_on_log = (t_cell - offset_s) / (1 + drift_ppm * 1e-6)
+    y = 3.0 * _pulses(t_on_log, starts, peaks) + 0.05 * rng.standard_normal(t_cell.size)
+    al = align_clocks(t_log, x, t_cell, y)
+    assert not al.ambiguous and al.method == "cross-correlation"
+    assert al.drift_method.startswith("fixed at 0")           # 23 s of pulls: too short
+    mid = 0.5 * (starts[0] + starts[-1]) + 3.0
+    # with the drift held at 0 the offset is the one at mid-flight, mapped back to t = 0
+    assert abs(al.clock_offset_s - offset_s) < 1e-3 + drift_ppm * 1e-6 * mid
+    assert al.peak_correlation > 0.99
+    assert al.peak_ratio < 0.9
+
+
+def test_align_fits_drift_and_honours_given_values():
+    t_log = np.arange(0.0, 200.0, 1 / 100)
+    starts = [5.0, 60.0, 120.0, 170.0]
+    x = _pulses(t_log, starts, [5, 8, 6, 7])
+    t_cell = np.arange(0.0, 215.0, 1 / 100)
+    y = _pulses((t_cell - 10.0) / (1 + 300e-6), starts, [5, 8, 6, 7])
+    al = align_clocks(t_log, x, t_cell, y, pulls_cell_s=[(s + 8, s + 18) for s in starts])
+    assert al.drift_method == "fitted"
+    assert al.drift_ppm == pytest.approx(300.0, abs=3.0)
+    assert al.clock_offset_s == pytest.approx(10.0, abs=5e-4)
+    assert al.drift_stderr_ppm is not None and len(al.pull_offsets_s) == 4
+    given = align_clocks(t_log, x, t_cell, y, clock_offset_s=10.0, drift_ppm=300.0)
+    assert given.method == "given" and given.clock_offset_s == 10.0
+    assert given.peak_correlation > 0.999
+    fixed = align_clocks(t_log, x, t_cell, y, drift_ppm=300.0)
+    assert fixed.drift_method == "given"
+    assert fixed.clock_offset_s == pytest.approx(10.0, abs=5e-4)
+
+
+def test_align_periodic_pulls_is_ambiguous():
+    t_log = np.arange(0.0, 50.0, 1 / 100)
+    starts = np.arange(0.5, 50.0, 5.0)
+    x = _pulses(t_log, starts, np.full(starts.size, 5.0), rise_s=0.5, hold_s=1.5)
+    t_cell = np.arange(12.0, 62.0, 1 / 100)          # covers the same 50 s: offset 12 s
+    y = _pulses(t_cell - 12.0, starts, np.full(starts.size, 5.0), rise_s=0.5, hold_s=1.5)
+    al = align_clocks(t_log, x, t_cell, y)
+    assert al.ambiguous and al.clock_offset_s is None
+    assert al.peak_ratio > 0.9 and "periodic" in al.reason
+    with pytest.raises(InputError):
+        al.cell_to_log_s(t_cell)
+
+
+def test_align_flat_load_cell_is_ambiguous():
+    t = np.arange(0.0, 30.0, 0.01)
+    x = _pulses(t, [5.0, 15.0], [5.0, 6.0])
+    rng = np.random.default_rng(3)
+    al = align_clocks(t, x, t + 3.0, 0.05 * rng.standard_normal(t.size))
+    assert al.ambiguous and al.peak_correlation < 0.8
+    al2 = align_clocks(t, x, t + 3.0, np.zeros(t.size))
+    assert al2.ambiguous and "do not vary" in al2.reason
+
+
+def test_align_rejects_unusable_records():
+    t = np.arange(0.0, 1.0, 0.1)
+    with pytest.raises(InputError, match="at least 16"):
+        align_clocks(t, t, np.arange(100.0), np.arange(100.0))
+    with pytest.raises(InputError, match="increasing"):
+        align_clocks(np.arange(100.0)[::-1], np.arange(100.0), np.arange(100.0), np.arange(100.0))
+
+
+# --------------------------------------------------------------------------- pulls
+def test_detect_pulls_onsets_and_heights():
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 60.0, 0.01)
+    starts, peaks = [3.0, 21.0, 40.5], [6.0, 9.0, 7.5]
+    f = _pulses(t, starts, peaks) + 0.05 * rng.standard_normal(t.size)
+    pulls = detect_pulls(t, f)
+    assert len(pulls) == 3
+    for p, s0, pk in zip(pulls, starts, peaks):
+        assert abs(p.onset_s - s0) < 0.15
+        assert p.peak_n == pytest.approx(pk, abs=0.3)
+        assert s0 + 5.0 < p.end_s < s0 + 7.0
+    assert detect_pulls(t, 0.05 * rng.standard_normal(t.size)) == []
+
+
+# --------------------------------------------------------------------------- metrics
+def test_compare_recovers_gain_bias_lag():
+    fs = 200.0
+    t = np.arange(0.0, 40.0, 1 / fs)
+    ref = _pulses(t, [5.0, 20.0], [2.0, 3.0])
+    est = 1.2 * _pulses(t - 0.05, [5.0, 20.0], [2.0, 3.0]) + 0.1
+    m = compare(t, est, ref, mass_kg=2.0, pulls_s=[(5.0, 11.0), (20.0, 26.0)])
+    assert m.lag_s == pytest.approx(0.05, abs=2e-3)
+    assert m.gain == pytest.approx(1.2, abs=0.02)
+    e = est - ref
+    assert m.rmse_mps2 == pytest.approx(np.sqrt(np.mean(e ** 2)))
+    assert m.rmse_n == pytest.approx(2.0 * m.rmse_mps2)
+    assert m.bias_mps2 == pytest.approx(np.mean(e))
+    assert m.nrmse == pytest.approx(m.rmse_mps2 / np.std(ref))
+    assert m.peak_error_mps2 == pytest.approx(np.max(np.abs(e)))
+    assert m.correlation == pytest.approx(np.corrcoef(est, ref)[0, 1])
+    assert len(m.convergence_per_pull_s) == 2
+    # the estimate is 20 % high: off by more than the 15 % band through each hold, inside
+    # it only as the pull is released at its end (5.7 s after the onset)
+    assert all(5.0 < c < 6.0 for c in m.convergence_per_pull_s)
+    never = compare(t, est, ref, 2.0, [(5.0, 9.0)])
+    assert never.convergence_s == np.inf
+    same = compare(t, ref, ref, 2.0, [(5.0, 11.0)])
+    assert same.convergence_s == pytest.approx(0.0) and same.rmse_mps2 == 0.0
+
+
+def test_lag_of_vectors_pools_components():
+    fs = 100.0
+    t = np.arange(0.0, 20.0, 1 / fs)
+    y = np.column_stack([np.sin(0.7 * t), np.cos(1.3 * t), 0 * t])
+    x = np.column_stack([np.sin(0.7 * (t - 0.12)), np.cos(1.3 * (t - 0.12)), 0 * t])
+    assert lag_s(x, y, fs) == pytest.approx(0.12, abs=3e-3)
+
+
+# --------------------------------------------------------------------------- load cell
+def _flight_with_position(t, p) -> Flight:
+    return Flight(path=Path("fake.ulg"), format="ulog",
+                  channels={"position": Channel("position", t, p, "test", "m")})
+
+
+def test_loadcell_disturbance_direction_mass_and_clock():
+    from hexaid.io.loadcell import LoadCell
+
+    t_log = np.arange(0.0, 10.0, 0.01)
+    pos = np.column_stack([0.5 * np.sin(t_log), np.zeros_like(t_log), np.full_like(t_log, -2.0)])
+    fl = _flight_with_position(t_log, pos)
+    offset, drift = 7.5, 40.0
+    t_cell = np.arange(0.0, 20.0, 0.01)
+    tension = 1.0 + 0.1 * t_cell                      # a ramp: the mapping of time shows
+    lc = LoadCell(t_s=t_cell, tension_n=tension, force_ned_n=None, source=Path("lc.csv"))
+    geom = TetherGeometry("anchor", anchor_ned_m=(6.0, 0.0, 0.0))
+    ld = loadcell_disturbance(lc, t_log, 2.0, geom, offset, drift, fl)
+    tc = offset + (1 + drift * 1e-6) * t_log
+    v = np.array([6.0, 0.0, 0.0]) - pos
+    u = v / np.linalg.norm(v, axis=1, keepdims=True)
+    assert np.allclose(ld.force_ned_n, (1.0 + 0.1 * tc)[:, None] * u, atol=1e-9)
+    assert np.allclose(ld.accel_ned_mps2, ld.force_ned_n / 2.0)
+    assert ld.covered.all()
+    # a cell record that starts late leaves the early samples uncovered (NaN)
+    late = LoadCell(t_s=t_cell[1000:], tension_n=tension[1000:], force_ned_n=None,
+                    source=Path("lc.csv"))
+    ld2 = loadcell_disturbance(late, t_log, 2.0, geom, offset, drift, fl)
+    assert not ld2.covered[t_log < 2.4].any() and ld2.covered[t_log > 2.6].all()
+    assert np.isnan(ld2.force_ned_n[~ld2.covered]).all()
+
+
+# --------------------------------------------------------------------------- criteria
+def test_default_criteria_file_and_overrides(tmp_path):
+    crit = load_criteria()
+    names = {c.name for c in crit.criteria}
+    assert {"dob.correlation", "dob.gain", "dob.bias_mps2", "dob.convergence_s",
+            "force.correlation", "alignment.peak_ratio", "tau.small_gain_ok"} <= names
+    assert "tau.rejection_ok" not in names                 # false = not checked
+    assert crit.sources == (DEFAULT_CRITERIA_PATH,)
+    user = tmp_path / "c.toml"
+    user.write_text("[dob]\nmin_correlation = 0.99\nmax_rmse_n = 0.5\ngain = false\n"
+                    "[settings]\nskip_start_s = 5\n")
+    c2 = load_criteria(user)
+    assert c2.threshold("dob", "correlation") == 0.99
+    assert c2.threshold("dob", "rmse_n") == 0.5
+    assert c2.threshold("dob", "gain") is None
+    assert c2.threshold("force", "gain") == (0.9, 1.1)
+    assert c2.settings["skip_start_s"] == 5.0
+    res = {r.name: r for r in evaluate(c2, {"dob": {"correlation": 0.98, "rmse_n": 0.2,
+                                                    "nrmse": float("nan")}})}
+    assert not res["dob.correlation"].passed and "0.98" in res["dob.correlation"].message
+    assert res["dob.rmse_n"].passed
+    assert not res["dob.nrmse"].passed and "not computed" in res["dob.nrmse"].message
+    skipped = evaluate(c2, {}, skipped={"alignment": "offset given"})
+    assert all(r.skipped for r in skipped if r.criterion.section == "alignment")
+
+
+@pytest.mark.parametrize("text, match", [
+    ("[dob]\nmin_corelation = 0.9\n", "min_corelation"),
+    ("[bogus]\nx = 1\n", "unknown section"),
+    ("[dob]\ngain = [1.2, 0.8]\n", "lo must not exceed hi"),
+    ("[dob]\ncorrelation = 0.9\n", "min_, max_"),
+    ("[dob]\nmin_correlation = 'high'\n", "must be a finite number"),
+    ("[settings]\nspeed = 2\n", "unknown setting"),
+])
+def test_bad_criteria_files_name_file_and_key(tmp_path, text, match):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(InputError, match=match) as exc:
+        load_criteria(p)
+    assert "bad.toml" in str(exc.value)
+
+
+def test_criteria_not_toml_or_missing(tmp_path):
+    p = tmp_path / "x.toml"
+    p.write_text("[dob\n")
+    with pytest.raises(LogFormatError, match="x.toml"):
+        load_criteria(p)
+    with pytest.raises(InputError, match="not found"):
+        load_criteria(tmp_path / "none.toml")
+
+
+# --------------------------------------------------------------------------- sample
+def test_find_sample_prefers_the_current_folder(tmp_path):
+    (tmp_path / "data" / "samples" / "tether").mkdir(parents=True)
+    assert find_sample(tmp_path) == tmp_path / "data" / "samples" / "tether"
