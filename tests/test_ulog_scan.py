@@ -223,3 +223,36 @@ def test_damage_never_gives_a_different_result(tmp_path, pos, byte, cut):
     if res is not None:
         assert not ref.file_corruption
         assert res.ulog == ref
+
+
+# --------------------------------------------------------------------------- importer
+
+
+def _flights_equal(a, b) -> None:
+    assert list(a.channels) == list(b.channels)
+    for k, ca in a.channels.items():
+        cb = b.channels[k]
+        assert (ca.source, ca.units) == (cb.source, cb.units)
+        assert ca.t_s.dtype == cb.t_s.dtype and ca.values.dtype == cb.values.dtype
+        np.testing.assert_array_equal(ca.t_s, cb.t_s)
+        np.testing.assert_array_equal(ca.values, cb.values)
+    assert list(a.topics.items()) == list(b.topics.items())
+    assert a.params == b.params
+    ia = {k: v for k, v in a.info.items() if k != "raw_topics"}
+    ib = {k: v for k, v in b.info.items() if k != "raw_topics"}
+    assert ia == ib
+    assert a.warnings == b.warnings
+    assert (a.duration_s, a.start_time_utc) == (b.duration_s, b.start_time_utc)
+
+
+@pytest.mark.parametrize("all_topics", [False, True])
+@pytest.mark.parametrize("path", real_params("*/*.ulg"))
+def test_importer_fast_path_equals_pyulog_path(path, all_topics, monkeypatch):
+    import hexaid.io.ulog_scan as us
+    from hexaid.io.ulog import read_ulog
+
+    fast = read_ulog(path, all_topics=all_topics)
+    with monkeypatch.context() as m:
+        m.setattr(us, "scan_ulog", lambda *a, **k: None)
+        ref = read_ulog(path, all_topics=all_topics)
+    _flights_equal(fast, ref)

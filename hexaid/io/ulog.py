@@ -287,6 +287,23 @@ def _parse(path: Path, names: list[str] | None, warnings: list[str]):
     return ulog
 
 
+def _fast_parse(path: Path, names: list[str] | None, warnings: list[str]):
+    """:func:`hexaid.io.ulog_scan.scan_ulog` (pyulog's result, vectorised) or None."""
+    from hexaid.io.ulog_scan import scan_ulog
+
+    out = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out):
+            fast = scan_ulog(path, names)
+    except Exception:  # pyulog's own parse reports it
+        return None
+    if fast is not None:
+        for line in dict.fromkeys(out.getvalue().splitlines()):
+            if line.strip():
+                warnings.append(f"pyulog: {line.strip()}")
+    return fast
+
+
 def _pick(ulog, name: str, instance: int, warnings: list[str], used: dict) -> dict | None:
     """The field dict of topic ``name``, instance ``instance`` (see module docstring)."""
     sets = {int(d.multi_id): d for d in ulog.data_list if d.name == name}
@@ -601,10 +618,15 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
     """
     path = Path(path)
     warnings: list[str] = []
-    ulog = _parse(path, None if all_topics else list(NEEDED_TOPICS), warnings)
+    names = None if all_topics else list(NEEDED_TOPICS)
+    fast = _fast_parse(path, names, warnings)  # vectorised; None -> pyulog's own parse
+    ulog = fast.ulog if fast is not None else _parse(path, names, warnings)
     start_us = int(ulog.start_timestamp)
     scan = None
-    if not ulog.file_corruption:
+    if fast is not None:
+        scan = _ScanResult({k: TopicScan(*v) for k, v in fast.stats.items()},
+                           fast.truncated_at, fast.file_size)
+    elif not ulog.file_corruption:
         scan = scan_topics(path, ulog.message_formats)
     if all_topics:
         stats = _stats_from_ulog(ulog)
