@@ -178,7 +178,22 @@ def _param_hover(params: dict) -> float | None:
 
 
 def hover_level(sig: IdentSignals, scale_n: float | None = None) -> tuple[float | None, str]:
-    """A hover thrust level in the setpoint's units and where it came from."""
+    """A hover thrust level in the setpoint's units and where it came from.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    scale_n : float, optional [N]
+        The vehicle file's newtons per unit setpoint.
+
+    Returns
+    -------
+    level : float or None
+        ``m g`` [N] for a setpoint in newtons; else the median of the log's hover thrust
+        estimate, the hover parameter, or ``m g / scale_n`` [normalised]; None when none
+        is known.
+    source : str
+    """
     if sig.thrust_units == "N":
         return sig.mass_kg * G_MPS2, "m g"
     if sig.hover_thrust is not None:
