@@ -11,8 +11,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import real_file
+
 from hexaid.cli import main
 from hexaid.ident import identify
 from hexaid.io import Vehicle, read_flight
