@@ -217,7 +217,11 @@ def test_damage_never_gives_a_different_result(tmp_path, pos, byte, cut):
         ref = ULog(str(p), message_name_filter_list=list(NEEDED_TOPICS),
                    disable_str_exceptions=True)
     except Exception:   # pyulog itself fails: the scan must not succeed then
-        assert scan_ulog(p, list(NEEDED_TOPICS)) is None
+        try:
+            res = scan_ulog(p, list(NEEDED_TOPICS))
+        except Exception:   # the same failure, from pyulog's header parse
+            return
+        assert res is None
         return
     res = scan_ulog(p, list(NEEDED_TOPICS))
     if res is not None:

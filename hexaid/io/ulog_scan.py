@@ -114,7 +114,8 @@ def _candidate_sizes(formats: dict) -> np.ndarray:
     return lut
 
 
-def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None) -> np.ndarray:
+def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
+                mm=None) -> np.ndarray:
     """Offsets ``i`` in [start, end) with ``u8[i+2] == 'D'``, a plausible size, and the
     whole message inside the buffer (sorted, int64)."""
     out = []
@@ -126,6 +127,8 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None)
         size = u8[i].astype(np.int64) | (u8[i + 1].astype(np.int64) << 8)
         keep = lut[size] & (i + 3 + size <= u8.size)
         out.append(i[keep])
+        if mm is not None:
+            _release(mm, lo, hi)
         if bar is not None:
             bar.update(0.6 * hi)
     return np.concatenate(out) if out else np.zeros(0, np.int64)
@@ -141,11 +144,25 @@ def _data_start(buf, n: int) -> int:
             raise _Fallback("cut inside a header")
         size, typ = unpack(buf, pos)
         if typ in _DATA_START:
+            if pos + 3 + size > n:  # pyulog seeks back by more than it read: its own mess
+                raise _Fallback("first data message cut by the end of file")
             return pos
         if pos + 3 + size > n:
             raise _Fallback("definitions cut by the end of file")
         pos += 3 + size
     return n
+
+
+def _release(mm, lo: int, hi: int) -> None:
+    """Drop the mapped file pages of bytes [lo, hi) from the resident set (they stay in the
+    page cache and come back on the next access); a no-op where madvise is missing."""
+    page = mmap.PAGESIZE
+    a, b = (lo // page) * page, (hi // page) * page
+    if b > a and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED, a, b - a)
+        except (OSError, ValueError):
+            pass
 
 
 def _strided(buf, n: int, dtype: np.dtype) -> np.ndarray:
@@ -209,7 +226,7 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
     formats = ulog.message_formats
     start = _data_start(mm, n)
     u8 = np.frombuffer(mm, dtype=np.uint8)
-    cand = _candidates(u8, start, n, _candidate_sizes(formats), bar)
+    cand = _candidates(u8, start, n, _candidate_sizes(formats), bar, mm)
     size = u8[cand].astype(np.int64) | (u8[cand + 1].astype(np.int64) << 8)
     nxt = cand + 3 + size
     breaks = np.flatnonzero(nxt[:-1] != cand[1:])     # run k ends at index breaks[...]
@@ -286,7 +303,6 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
     order = np.argsort(mid, kind="stable")   # radix sort on uint16
     ids, first = np.unique(mid[order], return_index=True)
     bounds = np.append(first, order.size)
-    u64 = _strided(mm, n, np.dtype("<u8"))
     ts_of: dict[int, np.ndarray] = {}
     pos_of: dict[int, np.ndarray] = {}
     for q, msg_id in enumerate(ids.tolist()):
@@ -301,16 +317,32 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
             raise _Fallback(f"msg_id {msg_id}: size outside the format's limits")
         if sub.timestamp_idx < 0 or sub.timestamp_offset + 8 > lo:
             raise _Fallback(f"msg_id {msg_id}: no timestamp")
-        ts = u64[p + 5 + sub.timestamp_offset]
-        ts_of[msg_id] = ts
         pos_of[msg_id] = p
+        ts_of[msg_id] = np.empty(p.size, dtype="<u8")
+        if msg_id in subs:
+            sub.buffer = np.empty(p.size, dtype=np.dtype((np.void, lo)))
+    del pos_d, size_d, mid, order
+    # gather region by region, releasing each region's file pages once read (keeps the
+    # resident set near the size of the arrays rather than arrays + file)
+    u64 = _strided(mm, n, np.dtype("<u8"))
+    recs = {m: _strided(mm, n, np.dtype((np.void, subs[m].dtype.itemsize)))
+            for m in pos_of if m in subs}
+    for r0 in range(start, n, _CHUNK):
+        r1 = min(r0 + _CHUNK, n)
+        for msg_id, p in pos_of.items():
+            k0, k1 = np.searchsorted(p, (r0, r1))
+            if k1 > k0:
+                pk = p[k0:k1] + 5
+                ts_of[msg_id][k0:k1] = u64[pk + layouts[msg_id].timestamp_offset]
+                if msg_id in recs:
+                    subs[msg_id].buffer[k0:k1] = recs[msg_id][pk]
+        _release(mm, r0, r1)
+        bar.update(0.6 * n + 0.4 * r1)
+    del recs, u64
+    for msg_id, ts in ts_of.items():
+        sub = layouts[msg_id]
         res.stats[(sub.message_name, int(sub.multi_id))] = (int(ts.size), int(ts.min()),
                                                              int(ts.max()))
-        if msg_id in subs:
-            rec = _strided(mm, n, np.dtype((np.void, lo)))[p + 5]
-            sub.buffer = rec
-        bar.update(0.6 * n + 0.4 * n * (q + 1) / max(ids.size, 1))
-    del pos_d, size_d, mid, order
 
     # --- running last timestamp (subscribed topics only) for 'P' and 'O' and the end
     last_ts = int(ulog._start_timestamp)
