@@ -3,8 +3,8 @@
 1. **In the air**: thrust setpoint above half the hover thrust (the log's
    ``hover_thrust_estimate``, the hover parameter, the vehicle's ``scale_N``, or the
    95th percentile of the setpoint), above 0.3 m over the ground level where the log has
-   a position and ground samples, and away from impacts (specific force beyond 2.5 g or
-   below 0.3 g, ±0.5 s).  Each in-air interval loses ``trim_s`` (2 s; 0.5 s when the
+   a position and ground samples, and away from impacts (0.25 s mean of the specific
+   force beyond 2.5 g or below 0.3 g, ±0.5 s).  Each in-air interval loses ``trim_s`` (2 s; 0.5 s when the
    height gated it) at a take-off or a landing (the ground effect and the contact forces
    are not in Λ_p).
 2. **Excited**: the in-air intervals are cut into windows of ``window_s``; a window is
@@ -147,7 +147,11 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions
         air &= sig.position_z_m < ground - opts.min_height_m
         gated = True
     g = 9.80665
-    bad = (sig.accel_norm_mps2 > 2.5 * g) | (sig.accel_norm_mps2 < 0.3 * g)
+    # impacts and free fall on the 0.25 s mean of |f| (single vibration spikes do not count)
+    from scipy.ndimage import uniform_filter1d
+
+    f_mean = uniform_filter1d(sig.accel_norm_mps2, size=max(int(round(0.25 * sig.fs_hz)), 1) | 1)
+    bad = (f_mean > 2.5 * g) | (f_mean < 0.3 * g)
     air &= ~_dilate(bad, int(round(0.5 * sig.fs_hz)))
     return air, gated
 
