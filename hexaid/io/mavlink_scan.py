@@ -73,8 +73,9 @@ def crc_x25(data: np.ndarray, crc_extra: int) -> np.ndarray:
     ndarray of uint16, shape (n,)
     """
     crc = np.full(data.shape[0], 0xFFFF, dtype=np.uint16)
-    for j in range(data.shape[1]):
-        crc = (crc >> 8) ^ _TABLE[(crc ^ data[:, j]) & 0xFF]
+    cols = np.ascontiguousarray(data.T)        # one contiguous row per byte position
+    for j in range(cols.shape[0]):
+        crc = (crc >> 8) ^ _TABLE[(crc ^ cols[j]) & 0xFF]
     crc = (crc >> 8) ^ _TABLE[(crc ^ np.uint16(crc_extra)) & 0xFF]
     return crc
 
@@ -145,7 +146,7 @@ class TlogScan:
     ----------
     rx : ndarray (n,) [s since the Unix epoch]
         Receive stamps (``uint64 µs * 1e-6``, as pymavlink computes ``_timestamp``).
-    msgid, sysid, compid : ndarray (n,) of int
+    msgid, sysid, compid : ndarray (n,) of int (int32, uint8, uint8)
     names : dict[int, str]
         Message id -> pymavlink type name.
     fields : dict[str, dict[str, ndarray]]
@@ -283,68 +284,71 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
     max_id = max(max(mmap_) + 1, 256)
     known_id = np.zeros(max_id, dtype=bool)
     known_id[list(mmap_)] = True
-    cand = []
+    parts = []
     for lo in range(8, n, _CHUNK):
-        hi = min(lo + _CHUNK, n)
-        seg = u8[lo:hi]
-        i = np.flatnonzero((seg == _V2) | (seg == _V1)).astype(np.int64) + lo
-        cand.append(i)
-        bar.update(0.3 * hi)
-    c = np.concatenate(cand)
-    del cand
-    is2 = u8[c] == _V2
-    ok = np.where(is2, c + 10 <= n, c + 6 <= n)
-    c, is2 = c[ok], is2[ok]
-    plen = u8[c + 1].astype(np.int64)
-    mid = np.where(is2, u8[np.minimum(c + 7, n - 1)].astype(np.int64)
-                   | (u8[np.minimum(c + 8, n - 1)].astype(np.int64) << 8)
-                   | (u8[np.minimum(c + 9, n - 1)].astype(np.int64) << 16),
-                   u8[np.minimum(c + 5, n - 1)].astype(np.int64))
-    flags = np.where(is2, u8[np.minimum(c + 2, n - 1)], 0)
-    known = mid < max_id
-    midc = np.where(known, mid, 0)
-    # any length (pymavlink zero-extends a short payload and cuts a long one)
-    good = known & known_id[midc] & (flags <= 1)
-    flen = np.where(is2, plen + 12 + 13 * (flags == 1), plen + 8)   # signed: + signature
-    good &= c + flen <= n
-    c, is2, plen, mid, flen = c[good], is2[good], plen[good], mid[good], flen[good]
+        parts.append(_chunk_candidates(u8, lo, min(lo + _CHUNK, n), n, known_id))
+        _release(mm, lo, min(lo + _CHUNK, n))
+        bar.update(0.3 * min(lo + _CHUNK, n))
+    c = np.concatenate([q[0] for q in parts])
+    is2 = np.concatenate([q[1] for q in parts])
+    plen = np.concatenate([q[2] for q in parts])
+    mid = np.concatenate([q[3] for q in parts])
+    flen = np.concatenate([q[4] for q in parts])
+    del parts
     nxt = c + flen + 8                      # next frame start
+    del flen
     # prune candidates whose successor is not a candidate (nor the end of file)
-    for _ in range(2):
-        j = np.searchsorted(c, nxt)
-        j = np.minimum(j, c.size - 1)
+    for _ in range(4):
+        j = np.minimum(np.searchsorted(c, nxt), c.size - 1)
         keep = (c[j] == nxt) | (nxt + 8 + 280 > n)   # successor, or near a cut end
         if keep.all():
             break
-        c, is2, plen, mid, flen, nxt = (a[keep] for a in (c, is2, plen, mid, flen, nxt))
+        c, is2, plen, mid, nxt = (a[keep] for a in (c, is2, plen, mid, nxt))
+        del j, keep
     if c.size == 0:
         raise _Fallback("no frames")
-    breaks = np.flatnonzero(nxt[:-1] != c[1:])
+    # follow the chain from the first record: runs of consecutive links are jumped over
+    succ = np.searchsorted(c, nxt)
+    link = succ < c.size
+    link[link] = c[succ[link]] == nxt[link]
+    run_break = ~link | (succ != np.arange(1, c.size + 1))
+    brk = np.flatnonzero(run_break)
+    run_end = brk[np.searchsorted(brk, np.arange(c.size))]   # last index of k's run
+    del run_break, brk
     runs = []
-    pos, last, nb = 8, c.size - 1, breaks.size
     tail = 0
-    while pos != n + 8:
-        k = int(np.searchsorted(c, pos))
-        if k > last or c[k] != pos:
-            tail = _cut_tail(u8, n, pos)
+    k = int(np.searchsorted(c, 8))
+    if k >= c.size or c[k] != 8:
+        tail = _cut_tail(u8, n, 8)
+    else:
+        while True:
+            j = int(run_end[k])
+            runs.append((k, j))
+            if link[j]:
+                k = int(succ[j])
+                continue
+            pos = int(nxt[j])
+            if pos != n + 8:
+                tail = _cut_tail(u8, n, pos)
             break
-        b = int(np.searchsorted(breaks, k))
-        j = int(breaks[b]) if b < nb else last
-        runs.append((k, j))
-        pos = int(nxt[j])
+    del succ, link, run_end, nxt
+    if not runs:
+        raise _Fallback("no frames")
     idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
     c, is2, plen, mid = c[idx], is2[idx], plen[idx], mid[idx]
-    del idx, nxt, flen, breaks
-    hdr = np.where(is2, 10, 6)
+    del idx
+    hdr = np.where(is2, 10, 6).astype(np.uint8)
 
-    # checksums, per (id, version, length)
-    key = (mid << 9) | (is2.astype(np.int64) << 8) | plen
-    order = np.argsort(key, kind="stable")
-    ukeys, first = np.unique(key[order], return_index=True)
-    bounds = np.append(first, order.size)
-    for q, kk in enumerate(ukeys.tolist()):
-        sel = order[bounds[q]:bounds[q + 1]]
-        m_id, v2, L = kk >> 9, (kk >> 8) & 1, kk & 0xFF
+    # checksums, per (id, version, length); few groups: one mask per group, no sort
+    dense = np.full(max_id, -1, dtype=np.int64)
+    ids_here = np.flatnonzero(np.bincount(mid, minlength=max_id))
+    dense[ids_here] = np.arange(ids_here.size)
+    key = (dense[mid] << 9) | (is2.astype(np.int64) << 8) | plen
+    counts = np.bincount(key)
+    done = 0
+    for kk in np.flatnonzero(counts).tolist():
+        sel = np.flatnonzero(key == kk)
+        m_id, v2, L = int(ids_here[kk >> 9]), (kk >> 8) & 1, kk & 0xFF
         h = 10 if v2 else 6
         body = _gather(mm, n, c[sel] + 1, h - 1 + L)
         crc = crc_x25(body, int(mmap_[m_id].crc_extra))
@@ -352,13 +356,14 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
         got = got[:, 0].astype(np.uint16) | (got[:, 1].astype(np.uint16) << 8)
         if not np.array_equal(crc, got):
             raise _Fallback(f"bad checksum in message id {m_id}")
-        bar.update(0.3 * n + 0.5 * n * bounds[q + 1] / max(order.size, 1))
-    del order, key
+        done += sel.size
+        bar.update(0.3 * n + 0.5 * n * done / max(key.size, 1))
+    del key, dense
 
     stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
     rx = stamp.astype(np.float64) * 1.0e-6
-    sysid = np.where(is2, u8[c + 5], u8[c + 3]).astype(np.int64)
-    compid = np.where(is2, u8[c + 6], u8[c + 4]).astype(np.int64)
+    sysid = np.where(is2, u8[c + 5], u8[c + 3])
+    compid = np.where(is2, u8[c + 6], u8[c + 4])
     out = TlogScan(rx=rx, msgid=mid, sysid=sysid, compid=compid, wire_version=version,
                    cut_tail_bytes=tail)
     tbm = np.full(c.size, -1, dtype=np.int64)
@@ -393,6 +398,38 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
             out.fields[name] = cols
     out.time_boot_ms = tbm
     return out
+
+
+def _chunk_candidates(u8: np.ndarray, lo: int, hi: int, n: int, known_id: np.ndarray):
+    """Plausible frame starts in [lo, hi): (offset, is v2, payload length, msgid, frame
+    length) arrays; the frame must end inside the file."""
+    i = np.flatnonzero((u8[lo:hi] == _V2) | (u8[lo:hi] == _V1)).astype(np.int64) + lo
+    is2 = u8[i] == _V2
+    i = i[np.where(is2, i + 10 <= n, i + 6 <= n)]
+    is2 = u8[i] == _V2
+    last = n - 1
+    b = [u8[np.minimum(i + d, last)].astype(np.int64) for d in (1, 2, 5, 7, 8, 9)]
+    plen, flags = b[0], np.where(is2, b[1], 0)
+    mid = np.where(is2, b[3] | (b[4] << 8) | (b[5] << 16), b[2])
+    known = mid < known_id.size
+    good = known & known_id[np.where(known, mid, 0)] & (flags <= 1)
+    # any length: pymavlink zero-extends a short payload and cuts a long one
+    flen = np.where(is2, plen + 12 + 13 * (flags == 1), plen + 8)   # signed: + signature
+    good &= i + flen <= n
+    return (i[good], is2[good], plen[good].astype(np.uint8), mid[good].astype(np.int32),
+            flen[good])
+
+
+def _release(mm, lo: int, hi: int) -> None:
+    """Drop the mapped file pages of bytes [lo, hi) from the resident set (they stay in the
+    page cache and come back on the next access); a no-op where madvise is missing."""
+    page = mmap.PAGESIZE
+    a, b = (lo // page) * page, (hi // page) * page
+    if b > a and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
+        try:
+            mm.madvise(mmap.MADV_DONTNEED, a, b - a)
+        except (OSError, ValueError):
+            pass
 
 
 def _cut_tail(u8: np.ndarray, n: int, pos: int) -> int:
@@ -464,7 +501,7 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
     n = int(fs.rx.size)
     sc.n_messages = n
     sc.first_rx = float(fs.rx[0]) if n else None
-    src_key = (fs.sysid << 8) | fs.compid
+    src_key = (fs.sysid.astype(np.int64) << 8) | fs.compid.astype(np.int64)
     names = {m: fs.names[m] for m in fs.names}
     type_order, _ = _first_order(fs.msgid)
     for m_id in type_order.tolist():
@@ -475,9 +512,9 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
         sc.counts[name] = Counter({f"{k >> 8}:{k & 0xFF}": count_of[k]
                                    for k in _first_order(src_key[sel])[0].tolist()})
         sc.rx[name] = fs.rx[sel]
-    keys, _ = _first_order(src_key)
-    tot = Counter(src_key.tolist())
-    for k in keys.tolist():
+    vals, cnts = np.unique(src_key, return_counts=True)
+    tot = dict(zip(vals.tolist(), cnts.tolist(), strict=True))
+    for k in _first_order(src_key)[0].tolist():
         sc.per_src[(k >> 8, k & 0xFF)] = tot[k]
     hb = fs.index.get("HEARTBEAT")
     if hb is not None and hb.size:
@@ -509,6 +546,7 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
             glob = from_src[fs.msgid[from_src] == m_id]
             rows = pos_in_type[glob]
             dec = fs.fields.get(name, {})
-            cols = [dec[f][rows] if f in dec else np.zeros(rows.size, dtype=np.int64)
-                    for f in wanted[name]]
+            every = rows.size == fs.index[name].size       # rows 0..n-1: no copy
+            cols = [(dec[f] if every else dec[f][rows]) if f in dec
+                    else np.zeros(rows.size, dtype=np.int64) for f in wanted[name]]
             sc.data[src][name] = Rows(fs.rx[glob], cols)
