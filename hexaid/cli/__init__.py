@@ -53,8 +53,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    from hexaid.cli.common import is_quiet
+    from hexaid.progress import disabled
+
     try:
-        return int(args.func(args) or 0)
+        with disabled(is_quiet(args)):  # no progress bars when the JSON goes to stdout
+            return int(args.func(args) or 0)
     except HexaidError as exc:
         print(f"hexaid: error: {exc.one_line()}", file=sys.stderr)
         return EXIT_BAD_INPUT

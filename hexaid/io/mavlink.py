@@ -206,8 +206,13 @@ def _scan_tlog(path: Path) -> _Scan:
         fill_scan(fast, sc, _WANTED)
         return sc
     conn = _open(path)
+    from hexaid.progress import Progress
+
+    bar = Progress(f"reading {path.name}", path.stat().st_size)
     try:
         while True:
+            if sc.n_messages % 4096 == 0:
+                bar.update(conn.f.tell())
             try:
                 msg = conn.recv_msg()
             except Exception as exc:  # a defect pymavlink does not recover from
@@ -240,6 +245,7 @@ def _scan_tlog(path: Path) -> _Scan:
             if fields is not None:
                 sc.data[src][mtype].append((rx, tuple(getattr(msg, f, 0) for f in fields)))
     finally:
+        bar.close()
         with contextlib.suppress(Exception):
             conn.close()
     for per in sc.data.values():  # column-wise, as the fast scan gives them
