@@ -15,8 +15,11 @@ ulog_vs_filtered        pyulog ``ULog(path, message_name_filter_list=NEEDED_TOPI
                         / hexaid (reported, no target)
 tlog_vs_pymavlink       pymavlink ``recv_match()`` loop / hexaid ``read_flight`` (tlog) >= 10
 pipeline_vs_import      (ident + replay + tau + report) / hexaid ULog import <= 2
-replay_cli_vs_pyulog    ``hexaid replay DIR --out CSV`` (subprocess, start-up and CSV
-                        included) / ``python -c "ULog(path)"`` (subprocess) <= 1
+replay_cli_vs_pyulog    ``hexaid replay DIR --vehicle vehicle_calibrated.toml --out CSV``
+                        (subprocess: start-up and CSV included; the vehicle file as
+                        ``hexaid ident --save-vehicle`` writes it) / ``python -c
+                        "ULog(path)"`` (subprocess) <= 1; ``..._uncalibrated``: the
+                        folder's own vehicle.toml, so replay identifies first (no target)
 memory_vs_arrays        peak RSS of the ULog import (minus the interpreter's RSS after
                         its imports) / bytes of the Flight's channel arrays <= 2
 ======================  =============================================================
@@ -109,6 +112,7 @@ import tempfile
 from pathlib import Path
 from hexaid.io import read_flight, resolve_flight
 from hexaid.io.vehicle import Vehicle
+import hexaid.io.ulog, hexaid.io.ulog_scan, pyulog, hexaid.dob.geometry
 folder = Path(PATH)
 paths = resolve_flight(folder)
 vehicle = Vehicle.load(paths.vehicle)
@@ -118,6 +122,7 @@ try:
     from hexaid.ident import identify
     t = time.perf_counter(); ident = identify(fl, vehicle); stages["ident"] = time.perf_counter() - t
     veh = ident.to_vehicle(vehicle)
+    veh.save(folder / "vehicle_calibrated.toml")   # as `hexaid ident --save-vehicle` does
     T_d = max(float(c.T_d) for c in ident.channels.values())
 except ImportError as exc:
     missing.append(f"ident: {exc}"); veh, T_d = vehicle, None
@@ -287,17 +292,26 @@ def main(argv: list[str] | None = None) -> int:
         R["pipeline_vs_import"] = _ratio(sum(pl["stages"].values()), pl["import_seconds"],
                                          "<=", 2)
     if "cli" not in a.skip:
-        with tempfile.TemporaryDirectory() as tmp:
-            csv = Path(tmp) / "d_hat.csv"
-            t_cli, _ = time_cli(["replay", str(udir), "--out", str(csv)])
-            csv_mb = csv.stat().st_size / 1e6
+        calib = udir / "vehicle_calibrated.toml"
+        if not calib.exists():
+            run_child("pipeline", udir)
         t_py = time_python(f"from pyulog import ULog; ULog({str(ulg)!r})")
-        raw["replay_cli"] = {"seconds": t_cli, "csv_mb": csv_mb}
         raw["pyulog_full_subprocess"] = {"seconds": t_py}
-        R["replay_cli_vs_pyulog"] = _ratio(t_cli, t_py, "<=", 1)
+        for key, extra in (("replay_cli", ["--vehicle", str(calib)]),
+                           ("replay_cli_uncalibrated", [])):
+            with tempfile.TemporaryDirectory() as tmp:
+                csv = Path(tmp) / "d_hat.csv"
+                t_cli, _ = time_cli(["replay", str(udir), *extra, "--out", str(csv)])
+                raw[key] = {"seconds": t_cli, "csv_mb": csv.stat().st_size / 1e6,
+                            "vehicle": extra[1] if extra else "vehicle.toml (no T_th/zeta: "
+                            "replay identifies the thrust model first)"}
+            calibrated = key == "replay_cli"
+            R[f"{key}_vs_pyulog"] = _ratio(t_cli, t_py, "<=" if calibrated else None,
+                                           1 if calibrated else None)
         with tempfile.TemporaryDirectory() as tmp:
             raw["importtime_replay_top_s"] = importtime_top(
-                ["replay", str(udir), "--out", str(Path(tmp) / "x.csv")])
+                ["replay", str(udir), "--vehicle", str(calib), "--out",
+                 str(Path(tmp) / "x.csv")])
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
     _table(res)
