@@ -17,7 +17,7 @@ from hexaid.errors import HexaidError, InputError
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.lti import simulate_runs
-from hexaid.ident.result import Identification, Trace
+from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
 from hexaid.ident.thrust import fit_thrust, thrust_tf
@@ -126,6 +126,9 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                         f"= {thrust.K_hover_n:.2f} N ({thrust.hover_source} {thrust.hover_thrust:.3f})")
     if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
         warnings.append(f"thrust model fits the measured thrust poorly ({thrust.fit_percent:.0f} %)")
+    if vehicle_thrust_scale_n(thrust) != float(thrust.K):
+        warnings.append(f"the vehicle file's scale_N is taken from m g / hover thrust "
+                        f"({thrust.K_hover_n:.2f} N), not from the poorly supported fit")
 
     # ---- attitude model ----------------------------------------------------------------
     pids: dict = {}

@@ -13,7 +13,7 @@ from hexaid.ident.segments import Segments
 from hexaid.ident.thrust import ThrustModel
 from hexaid.io.vehicle import Vehicle
 
-__all__ = ["Identification", "Trace"]
+__all__ = ["Identification", "Trace", "vehicle_thrust_scale_n"]
 
 
 @dataclass(frozen=True)
@@ -134,4 +134,21 @@ class Identification:
             elif np.isfinite(c.T_d_direct):
                 delays[name] = float(c.T_d_direct)
         return vehicle.replace(T_th_s=float(self.thrust.T_th_s), zeta=float(self.thrust.zeta),
-                               thrust_scale_n=float(self.thrust.K), delays_s=delays)
+                               thrust_scale_n=float(vehicle_thrust_scale_n(self.thrust)),
+                               delays_s=delays)
+
+
+def vehicle_thrust_scale_n(thrust) -> float:
+    """The ``scale_N`` a vehicle file should get from a thrust fit [N per unit].
+
+    The fitted K, unless the fit is poorly supported (fit below 50 %, or K more than 20 %
+    from ``m g / hover thrust``) and the log has a hover-thrust estimate: then the hover
+    estimate's ``m g / hover_thrust``, which a flight without thrust excitation still gives.
+    """
+    K, K_hover = float(thrust.K), thrust.K_hover_n
+    if K_hover is None or not np.isfinite(K_hover):
+        return K
+    poor_fit = not np.isfinite(thrust.fit_percent) or thrust.fit_percent < 50.0
+    if poor_fit or abs(K / K_hover - 1.0) > 0.2:
+        return float(K_hover)
+    return K
