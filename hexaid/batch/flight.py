@@ -1,0 +1,378 @@
+"""One flight of a batch: read, identify, replay, report; every failure becomes a row.
+
+:func:`process_flight` is a plain top-level function of picklable data (a
+:class:`~hexaid.batch.discover.FlightSpec` and :class:`BatchOptions`), so the same code runs
+in-process, in a :class:`concurrent.futures.ProcessPoolExecutor` worker and on a Dask
+worker, and returns a :class:`FlightResult` whose numbers are those of the single commands:
+
+- identification: :func:`hexaid.ident.identify` of the log with its vehicle file
+  (``hexaid ident``);
+- replay: :func:`hexaid.dob.replay` in ``dob`` mode at the vehicle's τ, with the values the
+  vehicle file lacks filled in from that identification (what
+  :func:`hexaid.dob.complete_vehicle` does; ``hexaid replay``);
+- τ bounds: :func:`hexaid.analysis.tau_range` of the largest T_d of the vehicle file's
+  ``[delays]``, else of the identified ones with their interval (``hexaid tau LOG``);
+- report, where a load cell exists: :func:`hexaid.report.build_report` (``hexaid report``).
+
+A stage that raises leaves its columns empty and its one-line message in ``errors``; the
+stages after it that need its result are skipped (their columns empty, the first error
+is the one reported).  No stage's failure ends the flight's other stages, and no
+flight's failure ends the batch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexaid.batch.discover import FlightSpec
+
+__all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_line_error",
+           "summary_row", "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
+           "write_documents"]
+
+#: a flight's status: report passed, report failed, processed without a load cell, error
+STATUSES = ("pass", "fail", "ok", "error")
+
+CHANNELS = ("roll", "pitch", "thrust")
+
+
+@dataclass(frozen=True)
+class BatchOptions:
+    """Settings that apply to every flight of a batch.
+
+    Attributes
+    ----------
+    criteria : str or None
+        Acceptance criteria TOML overriding the defaults (``hexaid report --criteria``).
+    html_reports : bool
+        Also render each flight's ``report.html`` with its figures (slow: a few seconds
+        per flight); ``report.json`` and ``junit.xml`` are always kept.
+    """
+
+    criteria: str | None = None
+    html_reports: bool = False
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """What a batch found for one flight.
+
+    Attributes
+    ----------
+    spec : FlightSpec
+    status : str
+        ``"pass"``/``"fail"`` (the report's verdict), ``"ok"`` (processed, no load cell) or
+        ``"error"`` (some stage could not be computed: see ``errors``).
+    errors : dict[str, str]
+        Stage (``read``, ``vehicle``, ``ident``, ``replay``, ``tau``, ``loadcell``,
+        ``report``) -> one-line message.
+    row : dict[str, Any]
+        The flight's line of the summary table (:data:`hexaid.batch.summary.COLUMNS`).
+    documents : dict[str, str]
+        File name -> text of the per-flight outputs (``ident.json``, ``report.json``,
+        ``junit.xml``, ``report.html`` with ``html_reports``).
+    warnings : list of str
+        Data-quality warnings of the import, the identification, the replay and the report.
+    elapsed_s : float [s]
+    """
+
+    spec: FlightSpec
+    status: str
+    errors: dict[str, str]
+    row: dict[str, Any]
+    documents: dict[str, str] = field(default_factory=dict, repr=False)
+    warnings: list[str] = field(default_factory=list)
+    elapsed_s: float = 0.0
+
+    @property
+    def error(self) -> str:
+        """All stage errors on one line (``"stage: message; ..."``), or ``""``."""
+        return "; ".join(f"{k}: {v}" for k, v in self.errors.items())
+
+
+def one_line_error(exc: BaseException) -> str:
+    """The message of ``exc`` on one line: a :class:`HexaidError`'s own text, otherwise
+    ``"TypeName: message"`` (no traceback)."""
+    from hexaid.errors import HexaidError
+
+    if isinstance(exc, HexaidError):
+        return exc.one_line()
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _f(x: Any) -> float:
+    """A float (NaN for None / non-numbers)."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return math.nan
+    return v
+
+
+def _empty_row(spec: FlightSpec) -> dict[str, Any]:
+    from hexaid.batch.summary import COLUMNS
+
+    row: dict[str, Any] = {c: math.nan for c in COLUMNS}
+    row.update(flight=spec.id, log=str(spec.log), vehicle="", format="", start_time_utc="",
+               status="error", error="", report_pass=None, failures="", tau_source="")
+    return row
+
+
+def ident_values(ident) -> dict[str, float]:
+    """The summary columns of an :class:`~hexaid.ident.Identification`."""
+    th = ident.thrust
+    out = {"K_N": _f(th.K), "T_th_s": _f(th.T_th_s), "zeta": _f(th.zeta),
+           "thrust_fit_percent": _f(th.fit_percent)}
+    for ch in CHANNELS:
+        c = ident.channels.get(ch)
+        out[f"T_d_{ch}_s"] = _f(getattr(c, "T_d", None))
+        ci = (getattr(c, "ci95", None) or {}).get("T_d") if c is not None else None
+        out[f"T_d_{ch}_lo_s"] = _f(ci[0]) if ci is not None else math.nan
+        out[f"T_d_{ch}_hi_s"] = _f(ci[1]) if ci is not None else math.nan
+    return out
+
+
+def tau_delay(vehicle, ident) -> tuple[float, tuple[float, float] | None, str]:
+    """T_d [s] for the τ bounds, its 95 % interval and its source, by ``hexaid tau LOG``'s
+    rule: the largest of the vehicle file's ``[delays]`` when it has any, otherwise the
+    largest identified T_d with the interval ``(max lo, max hi)``.
+
+    Raises
+    ------
+    InputError
+        Neither the vehicle file nor the identification gives a delay.
+    """
+    from hexaid.errors import InputError
+
+    if vehicle.delays_s:
+        ch = max(vehicle.delays_s, key=lambda k: vehicle.delays_s[k])
+        return float(vehicle.delays_s[ch]), None, f"vehicle [delays].{ch}"
+    if ident is None:
+        raise InputError("no [delays] in the vehicle file and no identification")
+    found: dict[str, tuple[float, Any]] = {}
+    for name in CHANNELS:
+        chan = ident.channels[name] if name in ident.channels else None
+        td = getattr(chan, "T_d", None)
+        if td is not None and math.isfinite(float(td)):
+            found[name] = (float(td), (getattr(chan, "ci95", None) or {}).get("T_d"))
+    if not found:
+        raise InputError("identification found no delay T_d for roll, pitch or thrust")
+    ch = max(found, key=lambda k: found[k][0])
+    cis = [c for _, c in found.values() if c is not None]
+    ci = None
+    if len(cis) == len(found):
+        ci = (max(float(c[0]) for c in cis), max(float(c[1]) for c in cis))
+    return found[ch][0], ci, f"identified {ch}"
+
+
+def tau_values(res) -> dict[str, Any]:
+    """The summary columns of a :class:`~hexaid.analysis.TauRange`."""
+    out = {"T_d_tau_s": _f(res.T_d_s), "tau_min_small_gain_s": _f(res.tau_min_small_gain_s),
+           "tau_min_exact_s": _f(res.tau_min_exact_s), "tau_max_s": _f(res.tau_max_s)}
+    c = res.check
+    out["tau_small_gain_ok"] = None if c is None else bool(c.small_gain_ok)
+    return out
+
+
+def d_hat_rms(rep) -> float:
+    """RMS over the flight of ``|d̂|`` (first τ) [m/s²]."""
+    d = np.asarray(rep.d_hat_mps2[0], dtype=float)
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+
+
+def report_values(report) -> dict[str, Any]:
+    """The summary columns of a :class:`~hexaid.report.Report`."""
+    def m(x, key):
+        return math.nan if x is None else _f(getattr(x, key))
+
+    return {"report_pass": bool(report.passed),
+            "dob_rmse_mps2": m(report.dob, "rmse_mps2"),
+            "dob_correlation": m(report.dob, "correlation"),
+            "dob_lag_s": m(report.dob, "lag_s"),
+            "force_rmse_mps2": m(report.force, "rmse_mps2"),
+            "clock_offset_s": _f(report.alignment.clock_offset_s),
+            "failures": " ".join(r.name for r in report.failures)}
+
+
+def summary_row(result: FlightResult) -> dict[str, Any]:
+    """``result.row`` with its status and error text filled in."""
+    row = dict(result.row)
+    row["status"] = result.status
+    row["error"] = result.error
+    row["n_warnings"] = len(result.warnings)
+    row["elapsed_s"] = result.elapsed_s
+    return row
+
+
+def _json(obj: Any) -> str:
+    from hexaid.cli.common import to_jsonable
+
+    return json.dumps(to_jsonable(obj), indent=2, ensure_ascii=False) + "\n"
+
+
+def process_flight(spec: FlightSpec, options: BatchOptions | None = None) -> FlightResult:
+    """Identify, replay and report one flight; never raises for a bad flight.
+
+    Parameters
+    ----------
+    spec : FlightSpec
+    options : BatchOptions, optional
+
+    Returns
+    -------
+    FlightResult
+        Errors of each stage as one-line messages in ``errors``.
+    """
+    from hexaid.progress import disabled
+
+    t0 = time.monotonic()
+    opts = options or BatchOptions()
+    with disabled(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status, errors, row, docs, warns = _process(spec, opts)
+    warns = warns + [" ".join(str(w.message).split()) for w in caught]
+    # de-duplicate, keep order
+    warns = list(dict.fromkeys(warns))
+    res = FlightResult(spec=spec, status=status, errors=errors, row=row, documents=docs,
+                       warnings=warns, elapsed_s=time.monotonic() - t0)
+    return FlightResult(spec=spec, status=status, errors=errors, row=summary_row(res),
+                        documents=docs, warnings=warns, elapsed_s=res.elapsed_s)
+
+
+def _process(spec: FlightSpec, opts: BatchOptions):
+    errors: dict[str, str] = {}
+    docs: dict[str, str] = {}
+    warns: list[str] = []
+    row = _empty_row(spec)
+
+    def stage(name: str, fn):
+        try:
+            return fn()
+        except Exception as exc:  # noqa: BLE001 - a flight's failure is a row, not the end
+            errors[name] = one_line_error(exc)
+            return None
+
+    # read
+    from hexaid.io import read_flight
+
+    flight = stage("read", lambda: read_flight(spec.log))
+    if flight is None:
+        return "error", errors, row, docs, warns
+    row["format"] = flight.format
+    row["duration_s"] = _f(flight.duration_s)
+    row["start_time_utc"] = flight.start_time_utc.isoformat() if flight.start_time_utc else ""
+    warns += [f"import: {w}" for w in flight.warnings]
+
+    # vehicle
+    vehicle = None
+    if spec.vehicle is None:
+        errors["vehicle"] = (f"{spec.log.parent / 'vehicle.toml'}: no vehicle file beside the "
+                             "log (the mass is needed for ident, replay and report)")
+    else:
+        from hexaid.io.vehicle import Vehicle
+
+        vehicle = stage("vehicle", lambda: Vehicle.load(spec.vehicle))
+    if vehicle is None:
+        return "error", errors, row, docs, warns
+    row["vehicle"] = vehicle.name
+    row["tau_s"] = _f(vehicle.tau_s)
+
+    # ident
+    from hexaid.ident import identify
+
+    ident = stage("ident", lambda: identify(flight, vehicle))
+    if ident is not None:
+        row.update(ident_values(ident))
+        warns += [f"ident: {w}" for w in ident.warnings]
+        d = ident.to_dict()
+        d["vehicle"] = str(spec.vehicle)
+        docs["ident.json"] = _json(d)
+
+    # replay (dob mode at the vehicle's tau), missing values from the identification
+    from hexaid.dob import missing_for_replay, replay
+
+    def do_replay():
+        missing = missing_for_replay(flight, vehicle, "dob")
+        rv = vehicle
+        if missing:
+            if ident is None:      # the ident error is the cause; no second message
+                return None
+            rv = ident.to_vehicle(vehicle)
+        return replay(flight, rv, mode="dob")
+
+    rep = stage("replay", do_replay)
+    if rep is not None:
+        row["d_hat_rms_mps2"] = d_hat_rms(rep)
+        warns += [f"replay: {w}" for w in rep.warnings]
+
+    # tau bounds
+    def do_tau():
+        from hexaid.analysis import tau_range
+
+        if not vehicle.delays_s and ident is None:
+            return None            # the ident error is the cause; no second message
+        T_d, ci, src = tau_delay(vehicle, ident)
+        return tau_range(T_d, a=vehicle.q_a, T_d_ci95=ci, tau_s=vehicle.tau_s), src
+
+    tr = stage("tau", do_tau)
+    if tr is not None:
+        row.update(tau_values(tr[0]))
+        row["tau_source"] = tr[1]
+
+    # report, where a load cell exists
+    if spec.loadcell is not None:
+        from hexaid.io.loadcell import read_loadcell
+        from hexaid.report import build_report, load_criteria
+
+        loadcell = stage("loadcell", lambda: read_loadcell(spec.loadcell))
+        if loadcell is not None:
+            report = stage("report", lambda: build_report(
+                flight, vehicle, loadcell, load_criteria(opts.criteria),
+                vehicle_path=spec.vehicle))
+            if report is not None:
+                row.update(report_values(report))
+                warns += [f"report: {w}" for w in report.warnings]
+                stage("report", lambda: docs.update(_report_documents(report, opts)))
+
+    if errors:
+        status = "error"
+    elif row.get("report_pass") is None:
+        status = "ok"
+    else:
+        status = "pass" if row["report_pass"] else "fail"
+    return status, errors, row, docs, warns
+
+
+def _report_documents(report, opts: BatchOptions) -> dict[str, str]:
+    from hexaid.report.junit import to_junit_xml
+    from hexaid.report.write import report_json_text
+
+    docs = {"report.json": report_json_text(report), "junit.xml": to_junit_xml(report)}
+    if opts.html_reports:
+        from hexaid.report.figures import report_figures
+        from hexaid.report.html import render_html
+
+        docs["report.html"] = render_html(report, report_figures(report))
+    return docs
+
+
+def write_documents(result: FlightResult, folder: str | Path) -> Path | None:
+    """Write ``result.documents`` into ``folder`` atomically (nothing when there are none)."""
+    from hexaid.io.atomic import atomic_dir
+
+    if not result.documents:
+        return None
+    folder = Path(folder)
+    with atomic_dir(folder) as tmp:
+        for name, text in result.documents.items():
+            (tmp / name).write_text(text, encoding="utf-8")
+    return folder
