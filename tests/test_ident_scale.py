@@ -1,0 +1,23 @@
+"""The vehicle file's thrust scale from a flight that barely excites the thrust channel."""
+
+from __future__ import annotations
+
+import pytest
+
+from hexaid.ident import identify
+from hexaid.io import Vehicle, read_flight
+from hexaid.sim.folder import simulate_folder
+
+
+def test_tether_only_flight_takes_scale_from_hover_thrust(tmp_path):
+    folder = simulate_folder("tether", "ulog", tmp_path / "t", seed=11, duration_s=30.0)
+    base = Vehicle.load(folder / "vehicle.toml")
+    assert base.thrust_scale_n is None
+    ident = identify(read_flight(folder / "flight.ulg"), base)
+    veh = ident.to_vehicle(base)
+    # the simulator's K is 45 N; its hover-thrust estimate carries 0.2 % noise
+    assert veh.thrust_scale_n == pytest.approx(45.0, rel=0.01)
+    if abs(ident.thrust.K / 45.0 - 1) > 0.2 or ident.thrust.fit_percent < 50:
+        assert any("taken from m g / hover thrust" in w for w in ident.warnings)
+    else:   # a well-supported fit is kept as it is
+        assert veh.thrust_scale_n == ident.thrust.K
