@@ -333,6 +333,11 @@ def test_summary_files(cli_jobs1, fleet):
     for name in [*GOOD, *BROKEN]:
         assert name in page
     assert page.count("<img") == 2             # one trend figure per vehicle
+    # trends: identification flights only, in start-time-then-name order (tether flights out)
+    tr = trends(csv.fillna({"vehicle": ""}))
+    assert list(tr["hexa-a"]["flight"]) == ["a/ident-4-tlog", "a/ident-1", "a/ident-2",
+                                            "a/ident-3", "broken/bad-csv-columns"]
+    assert list(tr["hexa-b"]["flight"]) == ["b/ident-7-mcap", "b/ident-5", "b/ident-8"]
     assert "not a ULog file (bad magic bytes)" in page
     assert (out / "flights" / "a__tether-16" / "report.json").is_file()
     assert json.loads((out / "flights/a__tether-16/report.json").read_text())["pass"] == \
@@ -439,27 +444,52 @@ def test_exit_code_rule(statuses, code):
 
 
 def test_trends_order_by_start_time_then_name_per_vehicle():
+    fit = {"thrust_fit_percent": 93.0}
     rs = [
-        _result(0, "ok", "hexa-b", "2026-03-01T10:00:00+00:00", T_th_s=0.050, zeta=0.70),
-        _result(1, "ok", "hexa-a", "", T_th_s=0.061, zeta=0.60),
-        _result(2, "ok", "hexa-b", "2026-01-01T10:00:00+00:00", T_th_s=0.052, zeta=0.72,
-                T_d_roll_s=0.1, T_d_roll_lo_s=0.09, T_d_roll_hi_s=0.11),
+        _result(0, "ok", "hexa-b", "2026-03-01T10:00:00+00:00", T_th_s=0.050, zeta=0.70, **fit),
+        _result(1, "ok", "hexa-a", "", T_th_s=0.061, zeta=0.60, **fit),
+        _result(2, "ok", "hexa-b", "2026-01-01T10:00:00.020000+00:00", T_th_s=0.052, zeta=0.72,
+                T_d_roll_s=0.1, T_d_roll_lo_s=0.09, T_d_roll_hi_s=0.11, **fit),
         _result(3, "error", "hexa-b", "2026-02-01T10:00:00+00:00"),   # nothing identified
-        _result(4, "ok", "hexa-a", "", T_th_s=0.060, zeta=0.61),
+        _result(4, "ok", "hexa-a", "", T_th_s=0.060, zeta=0.61, **fit),
         _result(5, "error", ""),
+        # a hover without excitation: identified badly, left out of the trend
+        _result(6, "pass", "hexa-a", "", T_th_s=0.3, zeta=0.6, thrust_fit_percent=22.0),
     ]
     table = summary_table(rs)
-    assert list(table["flight"]) == ["f1", "f4", "f2", "f3", "f0", "f5"]
+    assert list(table["flight"]) == ["f1", "f4", "f6", "f2", "f3", "f0", "f5"]
     tr = trends(table)
     assert list(tr) == ["hexa-a", "hexa-b"]
     assert list(tr["hexa-a"]["flight"]) == ["f1", "f4"]            # no start time: by name
     assert list(tr["hexa-b"]["flight"]) == ["f2", "f0"]            # by start time, f3 left out
     assert list(tr["hexa-b"]["T_th_s"]) == [0.052, 0.050]
+    assert list(trends(table, min_fit_percent=0.0)["hexa-a"]["flight"]) == ["f1", "f4", "f6"]
     fig = plot_trends(tr["hexa-b"], "hexa-b")
     ax_th, ax_z, ax_td = fig.axes[:3]
     np.testing.assert_allclose(ax_th.lines[0].get_ydata(), [52.0, 50.0])
     np.testing.assert_allclose(ax_z.lines[0].get_ydata(), [0.72, 0.70])
     assert [t.get_text() for t in ax_td.get_xticklabels()] == ["f2", "f0"]
+
+
+def _dies_on_ulg(spec, options):
+    """A flight processor whose worker dies on ``*.ulg`` (a crash in a reader, say)."""
+    import os
+
+    if spec.log.suffix == ".ulg":
+        os._exit(3)
+    return process_flight(spec, options)
+
+
+def test_a_dying_worker_is_a_row_and_the_batch_goes_on(fleet):
+    specs = discover_flights(str(fleet / "broken" / "not-a-log-*"))
+    specs += [FlightSpec("empty", fleet / "broken/empty-tlog/flight.tlog", None, None, index=2)]
+    res = run_batch(specs, jobs=2, process=_dies_on_ulg)
+    by = {r.spec.id: r for r in res.results}
+    assert by["not-a-log-ulg"].errors == {"worker": "the worker process died while processing "
+                                          "this flight (a crash or the memory limit)"}
+    assert list(by["not-a-log-mcap"].errors) == ["read"]       # the others complete
+    assert list(by["empty"].errors) == ["read"]
+    assert res.exit_code == 2
 
 
 def test_process_flight_never_raises_on_unreadable(tmp_path):

@@ -31,6 +31,7 @@ from hexaid.batch.flight import (
 from hexaid.batch.runner import EXIT_CODES, BatchResult, default_jobs, run_batch
 from hexaid.batch.summary import (
     COLUMNS,
+    MIN_FIT_PERCENT,
     TREND_COLUMNS,
     fleet_junit_xml,
     plot_trends,
@@ -45,6 +46,6 @@ __all__ = [
     "STATUSES", "BatchOptions", "FlightResult", "process_flight", "one_line_error",
     "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
     "EXIT_CODES", "BatchResult", "default_jobs", "run_batch",
-    "COLUMNS", "TREND_COLUMNS", "summary_table", "trends", "plot_trends", "render_html",
+    "COLUMNS", "TREND_COLUMNS", "MIN_FIT_PERCENT", "summary_table", "trends", "plot_trends", "render_html",
     "fleet_junit_xml", "write_summary",
 ]

@@ -26,8 +26,8 @@ class FlightSpec:
     id : str
         A short unique name (the flight folder or log relative to the batch root).
     log : Path
-        The log file (or, for a matched path that is no log, that path: its row will
-        carry the read error).
+        The log file, absolute (or, for a matched path that is no log, that path: its row
+        will carry the read error).
     loadcell : Path or None
         ``loadcell.csv`` beside the log, when present.
     vehicle : Path or None
@@ -174,6 +174,7 @@ def discover_flights(target: str | Path, exclude: Iterable[str | Path] = ()) -> 
             fid = f"{base}#{k}"
             k += 1
         used.add(fid)
+        log = log.absolute()     # workers (a Dask cluster) may run in another folder
         lc, vh = log.parent / "loadcell.csv", log.parent / "vehicle.toml"
         specs.append(FlightSpec(id=fid, log=log, loadcell=lc if lc.is_file() else None,
                                 vehicle=vh if vh.is_file() else None, index=i))

@@ -36,7 +36,7 @@ from hexaid.batch.discover import FlightSpec
 
 __all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_line_error",
            "summary_row", "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
-           "write_documents"]
+           "write_documents", "empty_row"]
 
 #: a flight's status: report passed, report failed, processed without a load cell, error
 STATUSES = ("pass", "fail", "ok", "error")
@@ -118,7 +118,8 @@ def _f(x: Any) -> float:
     return v
 
 
-def _empty_row(spec: FlightSpec) -> dict[str, Any]:
+def empty_row(spec: FlightSpec) -> dict[str, Any]:
+    """A summary row with nothing computed (NaN numbers, empty text, status ``error``)."""
     from hexaid.batch.summary import COLUMNS
 
     row: dict[str, Any] = {c: math.nan for c in COLUMNS}
@@ -252,7 +253,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
     errors: dict[str, str] = {}
     docs: dict[str, str] = {}
     warns: list[str] = []
-    row = _empty_row(spec)
+    row = empty_row(spec)
 
     def stage(name: str, fn):
         try:

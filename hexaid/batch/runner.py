@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from hexaid.batch.discover import FlightSpec
-from hexaid.batch.flight import BatchOptions, FlightResult, _empty_row, process_flight, summary_row
+from hexaid.batch.flight import BatchOptions, FlightResult, empty_row, process_flight, summary_row
 from hexaid.errors import InputError
 
 __all__ = ["BatchResult", "run_batch", "default_jobs", "failed_result", "EXIT_CODES"]
@@ -38,7 +38,7 @@ def default_jobs() -> int:
 
 def failed_result(spec: FlightSpec, stage: str, message: str) -> FlightResult:
     """A result for a flight whose processing itself failed (e.g. its worker died)."""
-    res = FlightResult(spec=spec, status="error", errors={stage: message}, row=_empty_row(spec))
+    res = FlightResult(spec=spec, status="error", errors={stage: message}, row=empty_row(spec))
     return FlightResult(spec=spec, status="error", errors=res.errors, row=summary_row(res))
 
 
@@ -93,7 +93,9 @@ class BatchResult:
 
 def run_batch(flights: Sequence[FlightSpec], options: BatchOptions | None = None, *,
               jobs: int | None = None, dask: Any = None,
-              on_result: OnResult | None = None) -> BatchResult:
+              on_result: OnResult | None = None,
+              process: Callable[[FlightSpec, BatchOptions], FlightResult] = process_flight
+              ) -> BatchResult:
     """Process every flight; a bad flight is a result with its error, never an exception.
 
     Parameters
@@ -106,9 +108,14 @@ def run_batch(flights: Sequence[FlightSpec], options: BatchOptions | None = None
         Ignored with ``dask``.
     dask : str or dask.distributed.Client, optional
         A scheduler address (``"tcp://host:8786"``) or a connected client: run the flights
-        as Dask tasks (the workers need hexaid installed and the files on their disks).
+        as Dask tasks (the workers need hexaid installed and the files at the same paths;
+        one thread per worker: a flight's warnings are collected per process).
     on_result : callable, optional
         Called in this process with each :class:`FlightResult` as it completes (progress).
+    process : callable, optional
+        ``(spec, options) -> FlightResult`` run for each flight, default
+        :func:`process_flight`; an importable top-level function (it is pickled to the
+        workers).
 
     Returns
     -------
@@ -130,7 +137,7 @@ def run_batch(flights: Sequence[FlightSpec], options: BatchOptions | None = None
 
     specs = list(flights)
     if dask is not None:
-        executor = _run_dask(specs, opts, dask, done)
+        executor = _run_dask(specs, opts, dask, done, process)
     else:
         n = default_jobs() if jobs is None else int(jobs)
         if n < 1:
@@ -138,16 +145,17 @@ def run_batch(flights: Sequence[FlightSpec], options: BatchOptions | None = None
         n = min(n, max(len(specs), 1))
         if n == 1:
             for s in specs:
-                done(process_flight(s, opts))
+                done(process(s, opts))
             executor = "in-process"
         else:
-            _run_pool(specs, opts, n, done)
+            _run_pool(specs, opts, n, done, process)
             executor = f"processes ({n})"
     results = tuple(got[s.index] for s in specs)
     return BatchResult(results=results, executor=executor, elapsed_s=time.monotonic() - t0)
 
 
-def _run_pool(specs: list[FlightSpec], opts: BatchOptions, n: int, done: OnResult) -> None:
+def _run_pool(specs: list[FlightSpec], opts: BatchOptions, n: int, done: OnResult,
+              process) -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -157,7 +165,7 @@ def _run_pool(specs: list[FlightSpec], opts: BatchOptions, n: int, done: OnResul
     retry: list[FlightSpec] = []
     ex = ProcessPoolExecutor(max_workers=n, mp_context=ctx)
     try:
-        futs = {ex.submit(process_flight, s, opts): s for s in specs}
+        futs = {ex.submit(process, s, opts): s for s in specs}
         for fut in as_completed(futs):
             s = futs[fut]
             try:
@@ -178,14 +186,15 @@ def _run_pool(specs: list[FlightSpec], opts: BatchOptions, n: int, done: OnResul
         # one process per flight: a flight that kills its worker is named, the rest complete
         with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as one:
             try:
-                r = one.submit(process_flight, s, opts).result()
+                r = one.submit(process, s, opts).result()
             except BrokenProcessPool:
                 r = failed_result(s, "worker", "the worker process died while processing this "
                                   "flight (a crash or the memory limit)")
         done(r)
 
 
-def _run_dask(specs: list[FlightSpec], opts: BatchOptions, dask: Any, done: OnResult) -> str:
+def _run_dask(specs: list[FlightSpec], opts: BatchOptions, dask: Any, done: OnResult,
+              process) -> str:
     try:
         from dask.distributed import Client, as_completed
     except ImportError:
@@ -207,7 +216,7 @@ def _run_dask(specs: list[FlightSpec], opts: BatchOptions, dask: Any, done: OnRe
     try:
         futs = {}
         for s in specs:
-            f = client.submit(process_flight, s, opts, pure=False,
+            f = client.submit(process, s, opts, pure=False,
                               key=f"hexaid-batch-{token}-{s.index}")
             futs[f.key] = (f, s)
         for fut in as_completed([f for f, _ in futs.values()]):

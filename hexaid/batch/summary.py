@@ -3,7 +3,9 @@
 :func:`summary_table` is one row per flight with the columns of :data:`COLUMNS` (units in
 the names), sorted by vehicle, log start time and flight name.  :func:`trends` orders each
 vehicle's processed flights by start time (or name, when a log has no start time) for the
-T_th, ζ and T_d trend; :func:`plot_trends` draws it; :func:`write_summary` writes
+T_th, ζ and T_d trend (flights whose thrust model fits worse than
+:data:`MIN_FIT_PERCENT` are no identification flights and are left out); :func:`plot_trends`
+draws it; :func:`write_summary` writes
 ``summary.csv``, ``summary.html`` and ``junit.xml`` (one test case per flight), each
 atomically, and each flight's own files into ``flights/<name>/``.
 """
@@ -28,8 +30,9 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from hexaid.batch.runner import BatchResult
 
-__all__ = ["COLUMNS", "TREND_COLUMNS", "summary_table", "trends", "plot_trends", "render_html",
-           "fleet_junit_xml", "flight_folder_name", "write_summary"]
+__all__ = ["COLUMNS", "TREND_COLUMNS", "MIN_FIT_PERCENT", "summary_table", "trends",
+           "plot_trends", "render_html", "fleet_junit_xml", "flight_folder_name",
+           "write_summary"]
 
 #: columns of the summary table, in order (units in the names; NaN/empty when not computed)
 COLUMNS = (
@@ -72,8 +75,8 @@ def summary_table(results: Iterable[FlightResult]) -> "pd.DataFrame":
     key = pd.DataFrame({
         "novehicle": df["vehicle"].fillna("").eq(""),
         "vehicle": df["vehicle"].fillna(""),
-        "start": pd.to_datetime(df["start_time_utc"].replace("", None), utc=True,
-                                errors="coerce"),
+        "start": pd.to_datetime(df["start_time_utc"].fillna(""), utc=True, errors="coerce",
+                                format="ISO8601"),
         "flight": df["flight"],
     })
     order = key.sort_values(["novehicle", "vehicle", "start", "flight"],
@@ -81,28 +84,39 @@ def summary_table(results: Iterable[FlightResult]) -> "pd.DataFrame":
     return df.loc[order].reset_index(drop=True)
 
 
-def trends(table: "pd.DataFrame") -> dict[str, "pd.DataFrame"]:
+#: flights whose thrust model fits worse than this [%] are no identification flights (a
+#: hover without excitation, e.g. a tether test): the trends leave them out
+MIN_FIT_PERCENT = 60.0
+
+
+def trends(table: "pd.DataFrame", min_fit_percent: float = MIN_FIT_PERCENT
+           ) -> dict[str, "pd.DataFrame"]:
     """Per vehicle, its identified flights in order (start time, else name).
 
     Parameters
     ----------
     table : pandas.DataFrame
-        :func:`summary_table`.
+        :func:`summary_table` (already in vehicle, start time, name order).
+    min_fit_percent : float [%]
+        Flights whose thrust model fits the measured thrust worse than this are left out
+        (their identification did not have the excitation to mean anything).
 
     Returns
     -------
     dict[str, pandas.DataFrame]
-        Vehicle name -> ``flight``, ``start_time_utc`` and :data:`TREND_COLUMNS` (with the
-        T_d intervals), one row per flight that has a finite ``T_th_s``, in flight order;
-        vehicles with no such flight are left out.
+        Vehicle name -> ``flight``, ``start_time_utc``, ``thrust_fit_percent`` and
+        :data:`TREND_COLUMNS` (with the T_d intervals), one row per flight with a finite
+        ``T_th_s`` and a fit of at least ``min_fit_percent``, in flight order; vehicles
+        with no such flight are left out.
     """
     out: dict[str, Any] = {}
-    cols = ["flight", "start_time_utc", "status", *TREND_COLUMNS,
+    cols = ["flight", "start_time_utc", "status", "thrust_fit_percent", *TREND_COLUMNS,
             *[f"T_d_{ch}_{e}_s" for ch in ("roll", "pitch", "thrust") for e in ("lo", "hi")]]
     for name, grp in table.groupby("vehicle", sort=True):
         if not name:
             continue
-        g = grp[grp["T_th_s"].astype(float).notna()]
+        fit = grp["thrust_fit_percent"].astype(float)
+        g = grp[grp["T_th_s"].astype(float).notna() & (fit >= min_fit_percent)]
         if g.empty:
             continue
         out[str(name)] = g[cols].reset_index(drop=True)
@@ -181,7 +195,7 @@ body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}
 table{border-collapse:collapse;font-size:12px}
 th,td{border:1px solid #ccc;padding:2px 6px;text-align:right;white-space:nowrap}
 td.t,th.t{text-align:left}
-td.err{text-align:left;white-space:normal;max-width:40em;color:#900}
+td.err{text-align:left;color:#900}
 tr.pass td.s{background:#d8f5d8} tr.fail td.s{background:#f8d0d0}
 tr.error td.s{background:#f5c0c0;font-weight:bold} tr.ok td.s{background:#e8eef8}
 .counts span{margin-right:1.2em}
@@ -235,14 +249,26 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
         for col in _HTML_COLUMNS:
             v = r.get(col)
             text = html.escape(_fmt(v, col))
+            if col == "error" and len(str(v or "")) > 60:
+                text = (f"<span title='{html.escape(str(v))}'>"
+                        f"{html.escape(str(v)[:57])}…</span>")
             cls = {"flight": "t", "vehicle": "t", "error": "err", "status": "s"}.get(col, "")
             if col == "flight" and str(v) in links:
                 text = f"<a href='{html.escape(links[str(v)])}'>{text}</a>"
             cells.append(f"<td class='{cls}'>{text}</td>")
         parts.append(f"<tr class='{html.escape(str(r['status']))}'>" + "".join(cells) + "</tr>")
     parts.append("</table>")
+    errs = [(r["flight"], r["error"]) for _, r in tab.iterrows() if r["error"]]
+    if errs:
+        parts.append("<h2>Flights with errors</h2><ul>")
+        parts += [f"<li><b>{html.escape(str(f))}</b>: {html.escape(str(e))}</li>"
+                  for f, e in errs]
+        parts.append("</ul>")
     tr = trends(tab)
     parts.append("<h2>Trends per vehicle</h2>")
+    parts.append(f"<p>Identified flights only (thrust model fit ≥ {MIN_FIT_PERCENT:g} %; a "
+                 "hover without excitation, such as a tether test, identifies nothing). "
+                 "Flights in order of log start time, then name.</p>")
     if not tr:
         parts.append("<p>No vehicle has an identified flight.</p>")
     for name, t in tr.items():
