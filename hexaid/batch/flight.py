@@ -99,8 +99,18 @@ class FlightResult:
 
 
 def one_line_error(exc: BaseException) -> str:
-    """The message of ``exc`` on one line: a :class:`HexaidError`'s own text, otherwise
-    ``"TypeName: message"`` (no traceback)."""
+    """The message of ``exc`` on one line, without a traceback.
+
+    Parameters
+    ----------
+    exc : BaseException
+
+    Returns
+    -------
+    str
+        A :class:`~hexaid.errors.HexaidError`'s own text (it names the file), otherwise
+        ``"TypeName: message"``.
+    """
     from hexaid.errors import HexaidError
 
     if isinstance(exc, HexaidError):
@@ -119,7 +129,18 @@ def _f(x: Any) -> float:
 
 
 def empty_row(spec: FlightSpec) -> dict[str, Any]:
-    """A summary row with nothing computed (NaN numbers, empty text, status ``error``)."""
+    """A summary row with nothing computed.
+
+    Parameters
+    ----------
+    spec : FlightSpec
+
+    Returns
+    -------
+    dict
+        Every column of :data:`hexaid.batch.summary.COLUMNS`: NaN numbers, empty text,
+        status ``"error"``, the flight's name and log.
+    """
     from hexaid.batch.summary import COLUMNS
 
     row: dict[str, Any] = {c: math.nan for c in COLUMNS}
@@ -129,7 +150,18 @@ def empty_row(spec: FlightSpec) -> dict[str, Any]:
 
 
 def ident_values(ident) -> dict[str, float]:
-    """The summary columns of an :class:`~hexaid.ident.Identification`."""
+    """The summary columns of an identification.
+
+    Parameters
+    ----------
+    ident : hexaid.ident.Identification
+
+    Returns
+    -------
+    dict[str, float]
+        ``K_N`` [N], ``T_th_s`` [s], ``zeta``, ``thrust_fit_percent`` [%] and per channel
+        ``T_d_<ch>_s`` with its 95 % interval ``T_d_<ch>_lo_s``, ``T_d_<ch>_hi_s`` [s].
+    """
     th = ident.thrust
     out = {"K_N": _f(th.K), "T_th_s": _f(th.T_th_s), "zeta": _f(th.zeta),
            "thrust_fit_percent": _f(th.fit_percent)}
@@ -143,9 +175,21 @@ def ident_values(ident) -> dict[str, float]:
 
 
 def tau_delay(vehicle, ident) -> tuple[float, tuple[float, float] | None, str]:
-    """T_d [s] for the τ bounds, its 95 % interval and its source, by ``hexaid tau LOG``'s
-    rule: the largest of the vehicle file's ``[delays]`` when it has any, otherwise the
-    largest identified T_d with the interval ``(max lo, max hi)``.
+    """T_d for the τ bounds by ``hexaid tau LOG``'s rule.
+
+    The largest of the vehicle file's ``[delays]`` when it has any, otherwise the largest
+    identified T_d with the interval ``(max lo, max hi)`` over the channels.
+
+    Parameters
+    ----------
+    vehicle : hexaid.io.Vehicle
+    ident : hexaid.ident.Identification or None
+
+    Returns
+    -------
+    T_d_s : float [s]
+    ci95 : (float, float) or None [s]
+    source : str
 
     Raises
     ------
@@ -176,7 +220,18 @@ def tau_delay(vehicle, ident) -> tuple[float, tuple[float, float] | None, str]:
 
 
 def tau_values(res) -> dict[str, Any]:
-    """The summary columns of a :class:`~hexaid.analysis.TauRange`."""
+    """The summary columns of a τ range.
+
+    Parameters
+    ----------
+    res : hexaid.analysis.TauRange
+
+    Returns
+    -------
+    dict
+        ``T_d_tau_s``, ``tau_min_small_gain_s``, ``tau_min_exact_s``, ``tau_max_s`` [s]
+        and ``tau_small_gain_ok`` (the vehicle's τ certified by eq. 24; None without τ).
+    """
     out = {"T_d_tau_s": _f(res.T_d_s), "tau_min_small_gain_s": _f(res.tau_min_small_gain_s),
            "tau_min_exact_s": _f(res.tau_min_exact_s), "tau_max_s": _f(res.tau_max_s)}
     c = res.check
@@ -185,13 +240,36 @@ def tau_values(res) -> dict[str, Any]:
 
 
 def d_hat_rms(rep) -> float:
-    """RMS over the flight of ``|d̂|`` (first τ) [m/s²]."""
+    """RMS over the flight of ``|d̂|`` for the first τ.
+
+    Parameters
+    ----------
+    rep : hexaid.dob.Replay
+
+    Returns
+    -------
+    float [m/s²]
+        ``sqrt(mean(|d̂|²))`` over the replay grid (on a flight without a disturbance, the
+        RMSE of d̂ against the true zero).
+    """
     d = np.asarray(rep.d_hat_mps2[0], dtype=float)
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
 
 def report_values(report) -> dict[str, Any]:
-    """The summary columns of a :class:`~hexaid.report.Report`."""
+    """The summary columns of an acceptance report.
+
+    Parameters
+    ----------
+    report : hexaid.report.Report
+
+    Returns
+    -------
+    dict
+        ``report_pass``, the dob d̂ against Q·d (``dob_rmse_mps2`` [m/s²],
+        ``dob_correlation``, ``dob_lag_s`` [s]), ``force_rmse_mps2`` [m/s²],
+        ``clock_offset_s`` [s] (NaN when not found) and ``failures`` (names, space-separated).
+    """
     def m(x, key):
         return math.nan if x is None else _f(getattr(x, key))
 
@@ -205,7 +283,16 @@ def report_values(report) -> dict[str, Any]:
 
 
 def summary_row(result: FlightResult) -> dict[str, Any]:
-    """``result.row`` with its status and error text filled in."""
+    """``result.row`` with its status, error text, warning count and time filled in.
+
+    Parameters
+    ----------
+    result : FlightResult
+
+    Returns
+    -------
+    dict
+    """
     row = dict(result.row)
     row["status"] = result.status
     row["error"] = result.error
@@ -367,7 +454,18 @@ def _report_documents(report, opts: BatchOptions) -> dict[str, str]:
 
 
 def write_documents(result: FlightResult, folder: str | Path) -> Path | None:
-    """Write ``result.documents`` into ``folder`` atomically (nothing when there are none)."""
+    """Write ``result.documents`` into ``folder``, replacing it atomically.
+
+    Parameters
+    ----------
+    result : FlightResult
+    folder : str or Path
+
+    Returns
+    -------
+    Path or None
+        ``folder``, or None (nothing written) when the result has no documents.
+    """
     from hexaid.io.atomic import atomic_dir
 
     if not result.documents:

@@ -29,7 +29,13 @@ OnResult = Callable[[FlightResult], None]
 
 
 def default_jobs() -> int:
-    """The number of CPUs this process may use (at least 1)."""
+    """The number of CPUs this process may use.
+
+    Returns
+    -------
+    int
+        At least 1.
+    """
     try:
         return max(len(os.sched_getaffinity(0)), 1)
     except AttributeError:  # not on Linux
@@ -37,7 +43,21 @@ def default_jobs() -> int:
 
 
 def failed_result(spec: FlightSpec, stage: str, message: str) -> FlightResult:
-    """A result for a flight whose processing itself failed (e.g. its worker died)."""
+    """A result for a flight whose processing itself failed (e.g. its worker died).
+
+    Parameters
+    ----------
+    spec : FlightSpec
+    stage : str
+        Where it failed (``"worker"``).
+    message : str
+        One line.
+
+    Returns
+    -------
+    FlightResult
+        Status ``"error"``, nothing computed.
+    """
     res = FlightResult(spec=spec, status="error", errors={stage: message}, row=empty_row(spec))
     return FlightResult(spec=spec, status="error", errors=res.errors, row=summary_row(res))
 

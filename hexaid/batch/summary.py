@@ -289,8 +289,19 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
 
 
 def fleet_junit_xml(result: "BatchResult", suite_name: str = "hexaid.batch") -> str:
-    """One JUnit test case per flight: a failure for a failed report, an error for a flight
-    that could not be processed, a skip-free pass otherwise."""
+    """The batch as JUnit XML: one test case per flight.
+
+    Parameters
+    ----------
+    result : BatchResult
+    suite_name : str
+
+    Returns
+    -------
+    str
+        A ``<failure>`` for a failed report, an ``<error>`` (with the one-line message) for
+        a flight that could not be processed, an empty test case otherwise.
+    """
     res = result.results
     n_fail = sum(r.status == "fail" for r in res)
     n_err = sum(r.status == "error" for r in res)
@@ -318,7 +329,17 @@ def fleet_junit_xml(result: "BatchResult", suite_name: str = "hexaid.batch") -> 
 
 
 def flight_folder_name(flight_id: str) -> str:
-    """A file-system-safe folder name for a flight (``a/b c`` -> ``a__b_c``)."""
+    """A file-system-safe folder name for a flight.
+
+    Parameters
+    ----------
+    flight_id : str
+
+    Returns
+    -------
+    str
+        ``/`` as ``__``, other unsafe characters as ``_`` (``a/b c`` -> ``a__b_c``).
+    """
     name = flight_id.replace("/", "__").replace("\\", "__")
     name = re.sub(r"[^A-Za-z0-9._#-]+", "_", name).strip("._") or "flight"
     return name.replace("#", "-")
@@ -332,10 +353,20 @@ def write_summary(result: "BatchResult", out_dir: str | Path) -> dict[str, Path]
     ``report.html`` when rendered; the folder replaced atomically).  Other files in
     ``out_dir`` are left alone.
 
+    Parameters
+    ----------
+    result : BatchResult
+    out_dir : str or Path
+
     Returns
     -------
     dict[str, Path]
         ``"csv"``, ``"html"``, ``"junit"`` -> the paths written.
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` exists and is not a folder.
     """
     from hexaid.batch.flight import write_documents
     from hexaid.io.atomic import atomic_write_text
