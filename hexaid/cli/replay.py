@@ -40,8 +40,9 @@ def run(args) -> int:
                  discretisation=args.discretisation)
     if args.out:
         from hexaid.io.atomic import atomic_write_text
+        from hexaid.io.csvout import frame_to_csv  # pandas' text, 4-5x faster
 
-        atomic_write_text(args.out, rep.to_pandas().to_csv(index=False, float_format="%.6g"))
+        atomic_write_text(args.out, frame_to_csv(rep.to_pandas(), float_format="%.6g"))
     if args.plot:
         from pathlib import Path
 
