@@ -239,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--skip", nargs="*", default=[],
                    choices=["ulog", "tlog", "pipeline", "cli", "memory"])
     p.add_argument("--out", default=str(RESULTS / "latest.json"))
+    p.add_argument("--merge", action="store_true",
+                   help="keep the results of skipped parts from an existing --out file")
     a = p.parse_args(argv)
 
     make_long_flight(a.minutes, min(a.base_min, a.minutes), ("ulog", "tlog"))
@@ -253,6 +255,10 @@ def main(argv: list[str] | None = None) -> int:
                               f"{a.base_min:g} min simulated, tiled)"},
         "ratios": {}, "raw": {},
     }
+    if a.merge and Path(a.out).exists():
+        old = json.loads(Path(a.out).read_text())
+        res["ratios"], res["raw"] = old.get("ratios", {}), old.get("raw", {})
+        res["merged_from_previous_run"] = sorted(a.skip)
     R, raw = res["ratios"], res["raw"]
 
     def best(name, path):
