@@ -56,7 +56,9 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import os
 import struct
+import sys
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -153,8 +155,39 @@ def read_mavlink(path: str | Path, system: int | None = None,
         if system is not None or component is not None:
             raise InputError("system=/component= apply to tlogs only, not DataFlash .bin",
                              path=path)
-        return _read_dataflash(path)
-    return _read_tlog(path, system, component)
+        with _quiet():                    # pymavlink prints every bad header it skips
+            return _read_dataflash(path)
+    with _quiet():
+        return _read_tlog(path, system, component)
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Keep pymavlink's prints off stdout (``--json -``) and stderr (one-line errors).
+
+    Its DataFlash indexer is C code that writes "bad header" lines straight to file
+    descriptor 2, so the descriptors are redirected too, not only ``sys.stdout/stderr``.
+    """
+    saved = []
+    try:
+        for fd, stream in ((1, sys.stdout), (2, sys.stderr)):
+            try:
+                stream.flush()
+                saved.append((fd, os.dup(fd)))
+            except (OSError, ValueError, AttributeError):
+                continue
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            for fd, _ in saved:
+                os.dup2(null, fd)
+        finally:
+            os.close(null)
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            yield
+    finally:
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
 
 
 # --------------------------------------------------------------------------- tlog
