@@ -21,9 +21,9 @@ from hexaid.analysis import (
     tau_min_small_gain,
     tau_range,
 )
-from hexaid.cli.common import to_jsonable
 from hexaid.dob.models import qfilter
 from hexaid.errors import HexaidError, InputError
+from hexaid.jsonable import to_jsonable
 
 # ----------------------------------------------------------------- independent references
 X_GRID = np.linspace(0.0, 40.0, 400_001)          # ωτ, step 1e-4

@@ -302,7 +302,7 @@ def summary_row(result: FlightResult) -> dict[str, Any]:
 
 
 def _json(obj: Any) -> str:
-    from hexaid.cli.common import to_jsonable
+    from hexaid.jsonable import to_jsonable
 
     return json.dumps(to_jsonable(obj), indent=2, ensure_ascii=False) + "\n"
 

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-__all__ = ["add_json_option", "add_vehicle_option", "emit_json", "to_jsonable", "load_vehicle"]
+__all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet"]
 
 
 def add_json_option(p) -> None:
@@ -23,30 +20,12 @@ def add_vehicle_option(p) -> None:
                    help="vehicle file (TOML); default vehicle.toml in the flight folder")
 
 
-def to_jsonable(obj: Any) -> Any:
-    """Numbers, arrays and dataclass-like dicts as plain JSON (NaN/inf -> null)."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
-
-
 def emit_json(result: Any, dest: str | None) -> None:
     """Write ``result`` as JSON to ``dest`` ('-' = stdout), atomically for a file."""
     if dest is None:
         return
+    from hexaid.jsonable import to_jsonable  # numpy: not at CLI start-up
+
     text = json.dumps(to_jsonable(result), indent=2, sort_keys=False) + "\n"
     if dest == "-":
         sys.stdout.write(text)

@@ -16,7 +16,7 @@ REPORT_FILES = ("report.html", "report.json", "junit.xml")
 
 def report_json_text(report: Report) -> str:
     """``report.json`` as text (NaN and infinity as null)."""
-    from hexaid.cli.common import to_jsonable
+    from hexaid.jsonable import to_jsonable
 
     return json.dumps(to_jsonable(report.to_dict()), indent=2, ensure_ascii=False) + "\n"
 
