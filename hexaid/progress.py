@@ -80,7 +80,13 @@ class Progress:
         self.active = tty and is_enabled()
 
     def update(self, done: float) -> None:
-        """Report progress ``done`` (in the unit of ``total``); redraws when due."""
+        """Report progress; redraws when due (after ``delay_s``, at most every 0.1 s).
+
+        Parameters
+        ----------
+        done : float
+            Amount done so far, in the unit of ``total``.
+        """
         if not self.active:
             return
         now = time.monotonic()

@@ -39,7 +39,7 @@ import numpy as np
 
 from hexaid.progress import Progress
 
-__all__ = ["Rows", "TlogScan", "scan_tlog", "crc_x25"]
+__all__ = ["Rows", "TlogScan", "scan_tlog", "fill_scan", "crc_x25"]
 
 _CHUNK = 1 << 24
 _V1, _V2 = 0xFE, 0xFD
@@ -100,7 +100,20 @@ class Rows:
 
     @classmethod
     def from_tuples(cls, rows: list, n_fields: int) -> Rows:
-        """From pymavlink's ``[(rx, (field0, field1, ...)), ...]``."""
+        """From pymavlink's rows.
+
+        Parameters
+        ----------
+        rows : list of (float, tuple)
+            ``(receive time [s], (field0, field1, ...))`` per message.
+        n_fields : int
+            Fields per message.
+
+        Returns
+        -------
+        Rows
+            Numbers as int64/float64 columns, lists as (n, k) float64, str as str arrays.
+        """
         rx = np.array([r for r, _ in rows], dtype=np.float64)
         cols = []
         for i in range(n_fields):
@@ -115,26 +128,67 @@ class Rows:
 
     @classmethod
     def empty(cls, n_fields: int = 0) -> Rows:
-        """No rows."""
+        """No rows, ``n_fields`` empty columns.
+
+        Parameters
+        ----------
+        n_fields : int
+            Number of columns.
+
+        Returns
+        -------
+        Rows
+        """
         return cls(np.zeros(0), [np.zeros(0)] * n_fields)
 
     def __len__(self) -> int:
         return int(self.rx.size)
 
     def col(self, i: int, dtype=None) -> np.ndarray:
-        """Column ``i`` (as ``dtype`` when given)."""
+        """Column ``i``.
+
+        Parameters
+        ----------
+        i : int
+            Column index (the field's position in the requested field tuple).
+        dtype : numpy dtype, optional
+            Convert to this type (values are exact: float32 -> float64, ints -> int64).
+
+        Returns
+        -------
+        ndarray
+        """
         c = self.cols[i] if self.cols else np.zeros(len(self))
         return c if dtype is None else np.asarray(c).astype(dtype)
 
     def block(self, a: int, b: int) -> np.ndarray:
-        """Columns ``a .. b-1`` as an (n, b - a) float64 array."""
+        """Columns ``a .. b-1`` side by side.
+
+        Parameters
+        ----------
+        a, b : int
+            First and one-past-last column.
+
+        Returns
+        -------
+        ndarray (n, b - a) of float64
+        """
         if len(self) == 0:
             return np.zeros((0, b - a))
         return np.stack([np.asarray(self.cols[i], dtype=np.float64) for i in range(a, b)],
                         axis=1)
 
     def take(self, mask: np.ndarray) -> Rows:
-        """The rows where ``mask`` is true."""
+        """The rows where ``mask`` is true.
+
+        Parameters
+        ----------
+        mask : ndarray (n,) of bool
+
+        Returns
+        -------
+        Rows
+        """
         return Rows(self.rx[mask], [np.asarray(c)[mask] for c in self.cols])
 
 
