@@ -14,13 +14,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control
 import numpy as np
-from scipy import signal
 
-from hexaid.dob.models import check_q_lambda_proper, nominal_attitude, nominal_thrust, qfilter
+from hexaid.dob.models import (
+    Coeffs,
+    TFLike,
+    check_q_lambda_proper,
+    coefficients,
+    nominal_attitude,
+    nominal_attitude_coeffs,
+    nominal_thrust,
+    nominal_thrust_coeffs,
+    qfilter_coeffs,
+)
 
-__all__ = ["DiscreteFilter", "discretise", "OnlineDob", "nominal_models"]
+__all__ = ["DiscreteFilter", "discretise", "OnlineDob", "nominal_models", "nominal_model_coeffs",
+           "q_over_lambda"]
 
 
 @dataclass
@@ -51,13 +60,14 @@ class DiscreteFilter:
         return y
 
 
-def discretise(sys: control.TransferFunction, fs_hz: float, method: str) -> DiscreteFilter:
+def discretise(sys: TFLike, fs_hz: float, method: str) -> DiscreteFilter:
     """Discretise a proper SISO transfer function at ``fs_hz`` [Hz].
 
     ``method`` is ``"bilinear"`` (Tustin) or ``"zoh"``; returns a :class:`DiscreteFilter`.
     """
-    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+    from scipy import signal
+
+    num, den = coefficients(sys)
     A, B, C, D = signal.tf2ss(num, den)
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), 1.0 / fs_hz, method=method)
     return DiscreteFilter(Ad, Bd[:, 0].copy(), Cd[0].copy(), float(Dd[0, 0]),
@@ -68,6 +78,22 @@ def nominal_models(roll_pid, pitch_pid, inertia, T_th_s, zeta, thrust_pid):
     """``(Λ_n,roll, Λ_n,pitch, Λ_n,t)`` as transfer functions (eq. 14, 15)."""
     return (nominal_attitude(roll_pid, inertia[0]), nominal_attitude(pitch_pid, inertia[1]),
             nominal_thrust(T_th_s, zeta, thrust_pid))
+
+
+def nominal_model_coeffs(roll_pid, pitch_pid, inertia, T_th_s, zeta, thrust_pid
+                         ) -> tuple[Coeffs, Coeffs, Coeffs]:
+    """:func:`nominal_models` as ``(num, den)`` pairs."""
+    return (nominal_attitude_coeffs(roll_pid, inertia[0]),
+            nominal_attitude_coeffs(pitch_pid, inertia[1]),
+            nominal_thrust_coeffs(T_th_s, zeta, thrust_pid))
+
+
+def q_over_lambda(Q: TFLike, nominal: TFLike) -> Coeffs:
+    """``Q Λ_n⁻¹`` as ``(num, den)`` (no cancellation: the same transfer function)."""
+    qn, qd = coefficients(Q)
+    ln, ld = coefficients(nominal)
+    num, den = np.polymul(qn, ld), np.polymul(qd, ln)
+    return num / den[0], den / den[0]
 
 
 class OnlineDob:
@@ -85,7 +111,9 @@ class OnlineDob:
     @classmethod
     def create(cls, vehicle, tau_s: float, q_a, fs_hz: float, u4_hover_n: float) -> "OnlineDob":
         """Build the filters for a :class:`hexaid.sim.core.SimVehicle` at trim."""
-        Q = qfilter(tau_s, q_a)
+        import control
+
+        Q = _tf(qfilter_coeffs(tau_s, q_a))
         models = nominal_models(vehicle.roll, vehicle.pitch, vehicle.inertia_kg_m2,
                                 vehicle.T_th_s, vehicle.zeta, vehicle.thrust_pid)
         f_inv, f_cmd = [], []
@@ -127,3 +155,9 @@ class OnlineDob:
         """Feed this step's command r_d into the ``Q r_d`` filters."""
         for f, r in zip(self.f_cmd, (phi_d, theta_d, u4_d_n)):
             f.step(r)
+
+
+def _tf(c: Coeffs):
+    import control
+
+    return control.tf(list(c[0]), list(c[1]))

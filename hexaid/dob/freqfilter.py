@@ -16,27 +16,27 @@ from __future__ import annotations
 
 from typing import Callable, Sequence
 
-import control
 import numpy as np
 from scipy import fft as sfft
+
+from hexaid.dob.models import TFLike, coefficients
 
 __all__ = ["tf_response", "settling_time_s", "filter_exact", "FrequencyGrid"]
 
 
-def tf_response(sys: control.TransferFunction, omega_rad_s: np.ndarray) -> np.ndarray:
-    """``sys(jω)`` for a SISO transfer function, vectorised (Horner on the coefficients)."""
-    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
+def tf_response(sys: TFLike, omega_rad_s: np.ndarray) -> np.ndarray:
+    """``sys(jω)`` for a SISO transfer function or ``(num, den)``, vectorised (Horner)."""
+    num, den = coefficients(sys)
     s = 1j * np.asarray(omega_rad_s, dtype=float)
     return np.polyval(num, s) / np.polyval(den, s)
 
 
-def settling_time_s(systems: Sequence[control.TransferFunction], decades: float = 7.0,
+def settling_time_s(systems: Sequence[TFLike], decades: float = 7.0,
                     cap_s: float = 120.0) -> float:
     """Time [s] for the slowest pole of ``systems`` to decay by ``10**-decades``."""
     slowest = np.inf
     for sys in systems:
-        p = control.poles(sys)
+        p = np.roots(coefficients(sys)[1])
         if p.size:
             slowest = min(slowest, float(np.min(-p.real)))
     if not np.isfinite(slowest) or slowest <= 0:
@@ -90,7 +90,7 @@ class FrequencyGrid:
 
 
 def filter_exact(x: np.ndarray, fs_hz: float,
-                 H: control.TransferFunction | Callable[[np.ndarray], np.ndarray],
+                 H: TFLike | Callable[[np.ndarray], np.ndarray],
                  pad_s: float | None = None) -> np.ndarray:
     """Filter ``x`` (time first) by the continuous ``H`` exactly in the frequency domain.
 
@@ -99,13 +99,13 @@ def filter_exact(x: np.ndarray, fs_hz: float,
     x : ndarray (N,) or (N, k)
         Uniformly sampled signal(s).
     fs_hz : float [Hz]
-    H : control.TransferFunction or callable
+    H : control.TransferFunction, ``(num, den)`` or callable
         The filter; a callable takes ω [rad/s] and returns ``H(jω)``.
     pad_s : float, optional [s]
         Steady-state padding; default :func:`settling_time_s` of ``H`` (transfer functions),
         or 30 s.
     """
-    if isinstance(H, control.TransferFunction):
+    if isinstance(H, tuple) or hasattr(H, "num"):
         sys = H
         pad = settling_time_s([sys]) if pad_s is None else pad_s
         grid = FrequencyGrid(len(x), fs_hz, pad)

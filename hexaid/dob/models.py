@@ -1,29 +1,84 @@
 """The Q-filter (eq. 11) and the nominal models Λ_n,a (eq. 14) and Λ_n,t (eq. 15).
 
-All return :class:`control.TransferFunction` objects in continuous time.
+``qfilter``, ``nominal_attitude`` and ``nominal_thrust`` return
+:class:`control.TransferFunction` objects in continuous time.  Each has a ``*_coeffs``
+twin returning the same transfer function as a ``(num, den)`` pair of coefficient arrays
+(descending powers of s): the replay works on those, so that a ``hexaid replay`` run does
+not pay python-control's import (about 2 s, most of it matplotlib) at start-up.
+Functions that take a transfer function accept either form.
 """
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence, Union
 
-import control
 import numpy as np
 
 from hexaid.errors import InputError
 from hexaid.io.vehicle import PID
 
+if TYPE_CHECKING:
+    import control
+
 __all__ = [
+    "Coeffs",
+    "coefficients",
     "qfilter",
+    "qfilter_coeffs",
     "nominal_attitude",
+    "nominal_attitude_coeffs",
     "nominal_thrust",
+    "nominal_thrust_coeffs",
     "relative_degree",
     "check_q_lambda_proper",
 ]
 
+#: a continuous SISO transfer function as ``(num, den)``, descending powers of s
+Coeffs = tuple[np.ndarray, np.ndarray]
+TFLike = Union["control.TransferFunction", Coeffs]
+
+
+def coefficients(sys: TFLike) -> Coeffs:
+    """``(num, den)`` of a SISO :class:`control.TransferFunction` or of a ``(num, den)`` pair,
+    leading zeros removed."""
+    if isinstance(sys, tuple):
+        num, den = sys
+    else:
+        num, den = sys.num[0][0], sys.den[0][0]
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)).ravel(), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)).ravel(), "f")
+    return (num if num.size else np.zeros(1)), den
+
+
+def _tf(c: Coeffs):
+    import control
+
+    return control.tf(list(c[0]), list(c[1]))
+
+
+def qfilter_coeffs(tau_s: float, a: Sequence[float] = (1.0, 2.0),
+                   b: Sequence[float] | None = None) -> Coeffs:
+    """:func:`qfilter` as ``(num, den)``."""
+    if not tau_s > 0:
+        raise InputError(f"Q-filter tau_s={tau_s} must be positive")
+    a = [float(x) for x in a]
+    b = [a[0]] if b is None else [float(x) for x in b]
+    if len(a) < 1:
+        raise InputError("Q-filter needs at least one denominator coefficient a_0")
+    if not np.isclose(b[0], a[0]):
+        raise InputError(f"Q-filter b_0={b[0]} must equal a_0={a[0]} so that Q(0) = 1")
+    if len(b) - 1 >= len(a):
+        raise InputError(
+            f"Q-filter numerator order k={len(b) - 1} must be below the denominator order l={len(a)}"
+        )
+    den_asc = a + [1.0]                     # coefficients of (τs)^0 .. (τs)^l
+    den = np.array([c * tau_s**i for i, c in enumerate(den_asc)][::-1])
+    num = np.array([c * tau_s**i for i, c in enumerate(b)][::-1])
+    return num, den
+
 
 def qfilter(tau_s: float, a: Sequence[float] = (1.0, 2.0), b: Sequence[float] | None = None
-            ) -> control.TransferFunction:
+            ) -> "control.TransferFunction":
     """The Q-filter of eq. 11.
 
     ``Q(s) = (b_k (τs)^k + ... + b_0) / ((τs)^l + a_{l-1} (τs)^{l-1} + ... + a_0)``
@@ -44,59 +99,51 @@ def qfilter(tau_s: float, a: Sequence[float] = (1.0, 2.0), b: Sequence[float] | 
     >>> float(abs(Q(0)))
     1.0
     """
-    if not tau_s > 0:
-        raise InputError(f"Q-filter tau_s={tau_s} must be positive")
-    a = [float(x) for x in a]
-    b = [a[0]] if b is None else [float(x) for x in b]
-    if len(a) < 1:
-        raise InputError("Q-filter needs at least one denominator coefficient a_0")
-    if not np.isclose(b[0], a[0]):
-        raise InputError(f"Q-filter b_0={b[0]} must equal a_0={a[0]} so that Q(0) = 1")
-    if len(b) - 1 >= len(a):
-        raise InputError(
-            f"Q-filter numerator order k={len(b) - 1} must be below the denominator order l={len(a)}"
-        )
-    den_asc = a + [1.0]                     # coefficients of (τs)^0 .. (τs)^l
-    den = [c * tau_s**i for i, c in enumerate(den_asc)][::-1]
-    num = [c * tau_s**i for i, c in enumerate(b)][::-1]
-    return control.tf(num, den)
+    return _tf(qfilter_coeffs(tau_s, a, b))
 
 
-def nominal_attitude(pid: PID, inertia_kg_m2: float) -> control.TransferFunction:
-    """Λ_n,a of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)`` (angle -> angle)."""
+def nominal_attitude_coeffs(pid: PID, inertia_kg_m2: float) -> Coeffs:
+    """:func:`nominal_attitude` as ``(num, den)``."""
     if inertia_kg_m2 <= 0:
         raise InputError(f"inertia {inertia_kg_m2} must be positive")
-    num = [pid.D, pid.P, pid.I]
-    den = [inertia_kg_m2, pid.D, pid.P, pid.I]
-    return control.tf(np.trim_zeros(num, "f") or [0.0], den)
+    return coefficients((np.array([pid.D, pid.P, pid.I]),
+                         np.array([inertia_kg_m2, pid.D, pid.P, pid.I])))
+
+
+def nominal_attitude(pid: PID, inertia_kg_m2: float) -> "control.TransferFunction":
+    """Λ_n,a of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)`` (angle -> angle)."""
+    return _tf(nominal_attitude_coeffs(pid, inertia_kg_m2))
+
+
+def nominal_thrust_coeffs(T_th_s: float, zeta: float, pid: PID | None = None,
+                          gain: float = 1.0) -> Coeffs:
+    """:func:`nominal_thrust` as ``(num, den)``."""
+    if not (T_th_s > 0 and zeta > 0):
+        raise InputError(f"thrust model T_th={T_th_s}, zeta={zeta} must be positive")
+    T = T_th_s
+    if pid is None:
+        return np.array([float(gain)]), np.array([T * T, 2 * zeta * T, 1.0])
+    return coefficients((np.array([pid.D, pid.P, pid.I]),
+                         np.array([T * T, 2 * zeta * T + pid.D, pid.P + 1.0, pid.I])))
 
 
 def nominal_thrust(T_th_s: float, zeta: float, pid: PID | None = None, gain: float = 1.0
-                   ) -> control.TransferFunction:
+                   ) -> "control.TransferFunction":
     """Λ_n,t of eq. 15, or the open-loop rotor lag when there is no thrust PID.
 
     With a PID: ``(D s² + P s + I) / (T² s³ + (2ζT + D) s² + (P + 1) s + I)``.
     Without: ``gain / (T² s² + 2ζ T s + 1)`` (MATLAB ``procest`` P2DU without its delay).
     """
-    if not (T_th_s > 0 and zeta > 0):
-        raise InputError(f"thrust model T_th={T_th_s}, zeta={zeta} must be positive")
-    T = T_th_s
-    if pid is None:
-        return control.tf([gain], [T * T, 2 * zeta * T, 1.0])
-    num = np.trim_zeros([pid.D, pid.P, pid.I], "f")
-    den = [T * T, 2 * zeta * T + pid.D, pid.P + 1.0, pid.I]
-    return control.tf(list(num) or [0.0], den)
+    return _tf(nominal_thrust_coeffs(T_th_s, zeta, pid, gain))
 
 
-def relative_degree(sys: control.TransferFunction) -> int:
+def relative_degree(sys: TFLike) -> int:
     """Denominator order minus numerator order of a SISO transfer function."""
-    num = np.trim_zeros(np.atleast_1d(np.squeeze(sys.num[0][0])), "f")
-    den = np.trim_zeros(np.atleast_1d(np.squeeze(sys.den[0][0])), "f")
+    num, den = coefficients(sys)
     return int(len(den) - len(num))
 
 
-def check_q_lambda_proper(Q: control.TransferFunction, nominal: control.TransferFunction,
-                          channel: str = "") -> None:
+def check_q_lambda_proper(Q: TFLike, nominal: TFLike, channel: str = "") -> None:
     """Raise :class:`InputError` unless ``Q Λ_n⁻¹`` is proper (``l >= k + r``, eq. 11)."""
     rq, rn = relative_degree(Q), relative_degree(nominal)
     if rq < rn:

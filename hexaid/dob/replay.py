@@ -30,11 +30,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Sequence
 
-import control
 import numpy as np
-from scipy import signal
 
-from hexaid.dob.discrete import discretise, nominal_models
+from hexaid.dob.discrete import discretise, nominal_model_coeffs, q_over_lambda
 from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
 from hexaid.dob.geometry import (
     G_MPS2,
@@ -43,7 +41,7 @@ from hexaid.dob.geometry import (
     quat_to_euler,
     quat_to_rotmat,
 )
-from hexaid.dob.models import check_q_lambda_proper, qfilter
+from hexaid.dob.models import check_q_lambda_proper, qfilter_coeffs
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.vehicle import Vehicle
@@ -226,8 +224,8 @@ def _vehicle_models(vehicle: Vehicle):
     if missing:
         raise InputError(f"the vehicle file lacks {', '.join(missing)} (identify them first)",
                          path=vehicle.source)
-    return nominal_models(vehicle.roll, vehicle.pitch, vehicle.inertia_kg_m2, vehicle.T_th_s,
-                          vehicle.zeta, vehicle.thrust_pid)
+    return nominal_model_coeffs(vehicle.roll, vehicle.pitch, vehicle.inertia_kg_m2,
+                                vehicle.T_th_s, vehicle.zeta, vehicle.thrust_pid)
 
 
 def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | None = None,
@@ -270,11 +268,11 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     d_hat = np.empty((len(taus), inp.t_s.size, 3))
     grid = None
     if discretisation == "exact":
-        pad = settling_time_s([*lam, *(1 / lam_i for lam_i in lam),
-                               *(qfilter(tau, vehicle.q_a) for tau in taus)])
+        pad = settling_time_s([*lam, *((den, num) for num, den in lam),
+                               *(qfilter_coeffs(tau, vehicle.q_a) for tau in taus)])
         grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, pad)
     for i, tau in enumerate(taus):
-        Q = qfilter(tau, vehicle.q_a)
+        Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
             check_q_lambda_proper(Q, lam_i, name)
         if mode == "dob":
@@ -316,6 +314,8 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.n
 
 
 def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
+    from scipy import signal
+
     fs = inp.fs_hz
     q_rd = np.empty_like(inp.r_d)
     zq = discretise(Q, fs, "zoh")
@@ -331,7 +331,7 @@ def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
     r_hat = np.einsum("nij,nj->ni", g_inverse(inp.euler_rad, u_gain, m), inp.accel_minus_g)
     y1 = np.empty_like(r_hat)
     for k in range(3):
-        zf = discretise(control.minreal(Q / lam[k], verbose=False), fs, "bilinear")
+        zf = discretise(q_over_lambda(Q, lam[k]), fs, "bilinear")
         b, a = signal.ss2tf(zf.A, zf.B[:, None], zf.C[None, :], np.array([[zf.D]]))
         zi = signal.lfilter_zi(b[0], a) * r_hat[0, k]
         y1[:, k] = signal.lfilter(b[0], a, r_hat[:, k], zi=zi)[0]
