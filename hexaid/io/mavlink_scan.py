@@ -37,6 +37,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from hexaid.io.pages import release_pages
 from hexaid.progress import Progress
 
 __all__ = ["Rows", "TlogScan", "scan_tlog", "fill_scan", "crc_x25"]
@@ -341,7 +342,7 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
     parts = []
     for lo in range(8, n, _CHUNK):
         parts.append(_chunk_candidates(u8, lo, min(lo + _CHUNK, n), n, known_id))
-        _release(mm, lo, min(lo + _CHUNK, n))
+        release_pages(mm, lo, min(lo + _CHUNK, n))
         bar.update(0.3 * min(lo + _CHUNK, n))
     c = np.concatenate([q[0] for q in parts])
     is2 = np.concatenate([q[1] for q in parts])
@@ -472,18 +473,6 @@ def _chunk_candidates(u8: np.ndarray, lo: int, hi: int, n: int, known_id: np.nda
     good &= i + flen <= n
     return (i[good], is2[good], plen[good].astype(np.uint8), mid[good].astype(np.int32),
             flen[good])
-
-
-def _release(mm, lo: int, hi: int) -> None:
-    """Drop the mapped file pages of bytes [lo, hi) from the resident set (they stay in the
-    page cache and come back on the next access); a no-op where madvise is missing."""
-    page = mmap.PAGESIZE
-    a, b = (lo // page) * page, (hi // page) * page
-    if b > a and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
-        try:
-            mm.madvise(mmap.MADV_DONTNEED, a, b - a)
-        except (OSError, ValueError):
-            pass
 
 
 def _cut_tail(u8: np.ndarray, n: int, pos: int) -> int:

@@ -37,6 +37,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from hexaid.io.pages import release_pages
 from hexaid.progress import Progress
 
 __all__ = ["ULogScan", "scan_ulog"]
@@ -128,7 +129,7 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
         keep = lut[size] & (i + 3 + size <= u8.size)
         out.append(i[keep])
         if mm is not None:
-            _release(mm, lo, hi)
+            release_pages(mm, lo, hi)
         if bar is not None:
             bar.update(0.6 * hi)
     return np.concatenate(out) if out else np.zeros(0, np.int64)
@@ -151,18 +152,6 @@ def _data_start(buf, n: int) -> int:
             raise _Fallback("definitions cut by the end of file")
         pos += 3 + size
     return n
-
-
-def _release(mm, lo: int, hi: int) -> None:
-    """Drop the mapped file pages of bytes [lo, hi) from the resident set (they stay in the
-    page cache and come back on the next access); a no-op where madvise is missing."""
-    page = mmap.PAGESIZE
-    a, b = (lo // page) * page, (hi // page) * page
-    if b > a and hasattr(mm, "madvise") and hasattr(mmap, "MADV_DONTNEED"):
-        try:
-            mm.madvise(mmap.MADV_DONTNEED, a, b - a)
-        except (OSError, ValueError):
-            pass
 
 
 def _strided(buf, n: int, dtype: np.dtype) -> np.ndarray:
@@ -336,7 +325,7 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
                 ts_of[msg_id][k0:k1] = u64[pk + layouts[msg_id].timestamp_offset]
                 if msg_id in recs:
                     subs[msg_id].buffer[k0:k1] = recs[msg_id][pk]
-        _release(mm, r0, r1)
+        release_pages(mm, r0, r1)
         bar.update(0.6 * n + 0.4 * r1)
     del recs, u64
     for msg_id, ts in ts_of.items():
