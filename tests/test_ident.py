@@ -123,19 +123,19 @@ def test_attitude_gains_fitted_without_a_pid(folders, truths):
 
 
 def test_ci_coverage_over_20_seeds(tmp_path):
-    """95 % intervals cover the truth in >= 90 % of 20 seeds (20 s flights, physics at the
+    """95 % intervals cover the truth in >= 90 % of the seeds (20 s flights, physics at the
     250 Hz control rate to keep it quick; each goes through a ULog file).
 
-    Seeds 20-39. On seeds 0-19 the K interval covered the truth 16 times out of 20 (largest
-    K error 0.32 %); every other quantity passed there.  With exact 95 % intervals, 18 of 20
-    or more happens with probability 0.925 per quantity, so a fixed 20-seed check of nine
-    quantities fails about half the time by chance alone; the seeds are recorded here so
-    that nobody mistakes this set for a random draw.
+    Seeds 0-39, two sets of 20.  Seeds 0-19 alone give K 16 of 20 (largest K error
+    0.32 %) and every other quantity >= 18 of 20; seeds 20-39 give >= 19 of 20 for all.
+    With exact 95 % intervals, 18 of 20 or more happens with probability 0.925 per
+    quantity, so one fixed set of 20 seeds and nine quantities fails about half the time by
+    chance alone; 40 seeds, with the set that was first run kept in, is the honest check.
     """
     names = ("K", "T_th", "zeta") + tuple(f"{c}.{k}" for c in CHANNELS for k in ("T_d", "T_d_direct"))
     hits = dict.fromkeys(names, 0)
     worst = dict.fromkeys(names, 0.0)
-    seeds = range(20, 40)
+    seeds = range(0, 40)
     for seed in seeds:
         scen = ident_scenario(seed=seed, duration_s=20.0, physics_rate_hz=250.0)
         res = simulate(scen.config)

@@ -21,3 +21,23 @@ def test_tether_only_flight_takes_scale_from_hover_thrust(tmp_path):
         assert any("taken from m g / hover thrust" in w for w in ident.warnings)
     else:   # a well-supported fit is kept as it is
         assert veh.thrust_scale_n == ident.thrust.K
+
+
+def test_long_logs_use_the_most_excited_windows_up_to_the_cap():
+    from pathlib import Path
+
+    from hexaid.ident.segments import SegmentOptions, select_segments
+    from hexaid.ident.signals import prepare_signals
+
+    folder = Path(__file__).resolve().parents[1] / "data" / "samples" / "ident"
+    veh = Vehicle.load(folder / "vehicle.toml")
+    sig = prepare_signals(read_flight(folder / "flight.ulg"), veh.mass_kg)
+    full = select_segments(sig)
+    capped = select_segments(sig, opts=SegmentOptions(max_total_s=10.0))
+    length = lambda segs: sum(b - a for a, b in segs.intervals_s)  # noqa: E731
+    assert length(full) > 20.0
+    assert 9.9 <= length(capped) <= 15.0          # whole 5 s windows, the budget reached
+    assert any("most excited" in n for n in capped.notes)
+    # every capped window lies inside the uncapped selection
+    for a, b in capped.intervals_s:
+        assert any(a >= c - 1e-9 and b <= d + 1e-9 for c, d in full.intervals_s)

@@ -52,6 +52,10 @@ class SegmentOptions:
         Smallest command standard deviation of an excited window: roll/pitch [rad],
         thrust [fraction of the hover thrust].
     min_height_m : float [m]
+    max_total_s : float [s]
+        At most this much excited time is used: on a long log the most excited windows,
+        in time order (identification time grows with the data; 5 minutes of 250 Hz data
+        pin the parameters far below their required accuracy).
     """
 
     trim_s: float = 2.0
@@ -62,6 +66,7 @@ class SegmentOptions:
     min_std: dict[str, float] = field(default_factory=lambda: {
         "roll": 0.005, "pitch": 0.005, "thrust": 0.01})
     min_height_m: float = 0.3
+    max_total_s: float = 300.0
 
 
 @dataclass(frozen=True)
@@ -262,6 +267,20 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
         notes.append("no window of the in-air time has a command varying enough "
                      "(low excitation): all in-air time is used")
         keep = all_windows
+    total = sum(b - a for _k, a, b in keep) / fs
+    if total > opts.max_total_s:
+        score = [_window_score(sig, a, b, hover) for _k, a, b in keep]
+        order = np.argsort(score)[::-1]
+        budget, picked = int(opts.max_total_s * fs), []
+        for i in order:
+            k, a, b = keep[i]
+            if budget <= 0:
+                break
+            picked.append(i)
+            budget -= b - a
+        keep = [keep[i] for i in sorted(picked)]
+        notes.append(f"{total:.0f} s of excited flight: the {len(keep)} most excited "
+                     f"{opts.window_s:g} s windows ({opts.max_total_s:g} s) are used")
     by_air: dict[int, list[tuple[int, int]]] = {}
     for k, a, b in keep:
         rr = by_air.setdefault(k, [])
@@ -277,3 +296,16 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     air_s = [(float(t[i0]), float(t[i1 - 1] + 1.0 / fs)) for i0, i1 in air]
     exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
     return Segments(chosen, air_s, runs, False, exc, hover, hover_src, notes)
+
+
+def _window_score(sig: IdentSignals, a: int, b: int, hover: float | None) -> float:
+    """Excitation of a window: the commands' standard deviations, each relative to its
+    channel's threshold scale (roll, pitch [rad]; thrust as a fraction of the hover)."""
+    score = 0.0
+    for ch in CHANNELS:
+        u = sig.command(ch)
+        if u is None:
+            continue
+        scale = 0.005 if ch != "thrust" else 0.01 * (hover or float(np.median(u[a:b])) or 1.0)
+        score += float(np.std(u[a:b])) / scale
+    return score
