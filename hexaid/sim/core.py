@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-from hexaid.dob.geometry import G_MPS2, quat_to_euler
+from hexaid.dob.geometry import G_MPS2
 from hexaid.io.vehicle import PID
 
 __all__ = ["SimVehicle", "SensorNoise", "SimConfig", "SimResult", "simulate", "Reference", "hover_reference"]
@@ -514,8 +514,3 @@ def _invert(a_c, psi: float, m: float, max_tilt: float) -> tuple[float, float, f
     phi = math.asin(max(-1.0, min(1.0, -zy)))
     theta = math.atan2(zx, zz)
     return phi, theta, u4
-
-
-def euler_of_quats(q: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles of an array of quaternions (alias of geometry.quat_to_euler)."""
-    return quat_to_euler(q)
