@@ -7,6 +7,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hexaid.dob.replay import Replay
+from hexaid.plotting import envelope
 
 __all__ = ["plot_d_hat", "plot_commands"]
 
@@ -23,10 +24,10 @@ def plot_d_hat(rep: Replay, reference: dict[str, tuple[np.ndarray, np.ndarray]] 
     axs = fig.subplots(3, 1, sharex=True)
     for k, ax in enumerate(axs):
         for i, tau in enumerate(rep.tau_s):
-            ax.plot(rep.t_s, rep.d_hat_mps2[i, :, k], lw=1.0,
+            ax.plot(*envelope(rep.t_s, rep.d_hat_mps2[i, :, k]), lw=1.0,
                     label=f"d̂ ({rep.mode}, τ={tau:g} s)")
         for label, (t, vals) in (reference or {}).items():
-            ax.plot(t, vals[:, k], lw=1.0, ls="--", label=label)
+            ax.plot(*envelope(t, vals[:, k]), lw=1.0, ls="--", label=label)
         ax.set_ylabel(f"{AXES[k]} [m/s²]")
         ax.grid(True, alpha=0.3)
     axs[0].legend(loc="upper right", fontsize=8)
@@ -44,8 +45,9 @@ def plot_commands(rep: Replay, title: str | None = None) -> Figure:
                     transform=axs[0].transAxes)
         return fig
     for k, ax in enumerate(axs):
-        ax.plot(rep.t_s, rep.accel_cmd_mps2[:, k], ls="--", lw=1.0, label="ẍ_d (before DOB)")
-        ax.plot(rep.t_s, rep.accel_cmd_dob_mps2[0, :, k], lw=1.0,
+        ax.plot(*envelope(rep.t_s, rep.accel_cmd_mps2[:, k]), ls="--", lw=1.0,
+                label="ẍ_d (before DOB)")
+        ax.plot(*envelope(rep.t_s, rep.accel_cmd_dob_mps2[0, :, k]), lw=1.0,
                 label=f"ẍ_d − d̂ (after, τ={rep.tau_s[0]:g} s)")
         ax.set_ylabel(f"{AXES[k]} [m/s²]")
         ax.grid(True, alpha=0.3)

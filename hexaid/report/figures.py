@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from matplotlib.figure import Figure
 
+from hexaid.plotting import envelope
 from hexaid.report.build import Report
 from hexaid.report.metrics import AXIS_NAMES
 
@@ -41,7 +42,7 @@ def plot_disturbance(report: Report) -> Figure:
         panels.append((name, lambda x, k=k: x[:, k]))
     for ax, (label, pick) in zip(axs, panels):
         for lab, x, kw in curves:
-            ax.plot(s.t_s, pick(x), label=lab, **kw)
+            ax.plot(*envelope(s.t_s, pick(x)), label=lab, **kw)
         _pulls(ax, report)
         ax.set_ylabel(f"{label} [m/s²]")
         ax.grid(True, alpha=0.3)
@@ -85,8 +86,8 @@ def plot_commands_from_series(report: Report) -> Figure:
                     transform=axs[0].transAxes)
         return fig
     for k, ax in enumerate(axs):
-        ax.plot(s.t_s, s.accel_cmd_mps2[:, k], ls="--", lw=1.0, label="ẍ_d (before DOB)")
-        ax.plot(s.t_s, s.accel_cmd_dob_mps2[:, k], lw=1.0,
+        ax.plot(*envelope(s.t_s, s.accel_cmd_mps2[:, k]), ls="--", lw=1.0, label="ẍ_d (before DOB)")
+        ax.plot(*envelope(s.t_s, s.accel_cmd_dob_mps2[:, k]), lw=1.0,
                 label=f"ẍ_d − d̂ (after, τ = {report.tau_s:g} s)")
         _pulls(ax, report)
         ax.set_ylabel(f"{AXIS_NAMES[k]} [m/s²]")
