@@ -9,7 +9,7 @@ from matplotlib.figure import Figure
 from hexaid.dob.replay import Replay
 from hexaid.plotting import envelope
 
-__all__ = ["plot_d_hat", "plot_commands"]
+__all__ = ["plot_d_hat", "plot_commands", "plot_command_pair"]
 
 AXES = ("north", "east", "down")
 
@@ -36,22 +36,34 @@ def plot_d_hat(rep: Replay, reference: dict[str, tuple[np.ndarray, np.ndarray]] 
     return fig
 
 
-def plot_commands(rep: Replay, title: str | None = None) -> Figure:
-    """Acceleration command before (dashed) and after (solid) compensation, per axis."""
-    fig = Figure(figsize=(9, 6.5), constrained_layout=True)
+def plot_command_pair(t_s: np.ndarray, before: np.ndarray | None, after: np.ndarray | None,
+                      tau_s: float, title: str, xlabel: str = "t [s]",
+                      axis_names: tuple[str, ...] = AXES) -> Figure:
+    """Acceleration command before (dashed) and after (solid) compensation, per NED axis.
+
+    ``before`` and ``after`` are (N, 3) [m/s²]; None draws a note that the log has no
+    acceleration setpoint.  Shared by the replay and report figures.
+    """
+    fig = Figure(figsize=(9.5, 6.0), constrained_layout=True)
     axs = fig.subplots(3, 1, sharex=True)
-    if rep.accel_cmd_mps2 is None:
+    if before is None or after is None:
         axs[0].text(0.5, 0.5, "the log has no acceleration setpoint", ha="center",
                     transform=axs[0].transAxes)
         return fig
     for k, ax in enumerate(axs):
-        ax.plot(*envelope(rep.t_s, rep.accel_cmd_mps2[:, k]), ls="--", lw=1.0,
-                label="ẍ_d (before DOB)")
-        ax.plot(*envelope(rep.t_s, rep.accel_cmd_dob_mps2[0, :, k]), lw=1.0,
-                label=f"ẍ_d − d̂ (after, τ={rep.tau_s[0]:g} s)")
-        ax.set_ylabel(f"{AXES[k]} [m/s²]")
+        ax.plot(*envelope(t_s, before[:, k]), ls="--", lw=1.0, label="ẍ_d (before DOB)")
+        ax.plot(*envelope(t_s, after[:, k]), lw=1.0,
+                label=f"ẍ_d − d̂ (after, τ = {tau_s:g} s)")
+        ax.set_ylabel(f"{axis_names[k]} [m/s²]")
         ax.grid(True, alpha=0.3)
     axs[0].legend(loc="upper right", fontsize=8)
-    axs[-1].set_xlabel("t [s]")
-    fig.suptitle(title or "Acceleration command before and after compensation")
+    axs[-1].set_xlabel(xlabel)
+    fig.suptitle(title)
     return fig
+
+
+def plot_commands(rep: Replay, title: str | None = None) -> Figure:
+    """Acceleration command before (dashed) and after (solid) compensation, per axis."""
+    after = None if rep.accel_cmd_dob_mps2 is None else rep.accel_cmd_dob_mps2[0]
+    return plot_command_pair(rep.t_s, rep.accel_cmd_mps2, after, rep.tau_s[0],
+                             title or "Acceleration command before and after compensation")

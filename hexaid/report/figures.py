@@ -78,23 +78,16 @@ def plot_alignment(report: Report) -> Figure:
 
 def plot_commands_from_series(report: Report) -> Figure:
     """Acceleration command before and after compensation (the paper's Fig. 12 top)."""
+    from hexaid.dob.plots import plot_command_pair
+
     s = report.series
-    fig = Figure(figsize=(9.5, 6.0), constrained_layout=True)
-    axs = fig.subplots(3, 1, sharex=True)
-    if s.accel_cmd_mps2 is None:
-        axs[0].text(0.5, 0.5, "the log has no acceleration setpoint", ha="center",
-                    transform=axs[0].transAxes)
-        return fig
-    for k, ax in enumerate(axs):
-        ax.plot(*envelope(s.t_s, s.accel_cmd_mps2[:, k]), ls="--", lw=1.0, label="ẍ_d (before DOB)")
-        ax.plot(*envelope(s.t_s, s.accel_cmd_dob_mps2[:, k]), lw=1.0,
-                label=f"ẍ_d − d̂ (after, τ = {report.tau_s:g} s)")
-        _pulls(ax, report)
-        ax.set_ylabel(f"{AXIS_NAMES[k]} [m/s²]")
-        ax.grid(True, alpha=0.3)
-    axs[0].legend(loc="upper right", fontsize=8)
-    axs[-1].set_xlabel("t [s, log clock]")
-    fig.suptitle("Acceleration command before and after compensation (cf. Fig. 12 top)")
+    fig = plot_command_pair(
+        s.t_s, s.accel_cmd_mps2, s.accel_cmd_dob_mps2, report.tau_s,
+        "Acceleration command before and after compensation (cf. Fig. 12 top)",
+        xlabel="t [s, log clock]", axis_names=tuple(AXIS_NAMES))
+    if s.accel_cmd_mps2 is not None:
+        for ax in fig.axes:
+            _pulls(ax, report)
     return fig
 
 
