@@ -1,15 +1,17 @@
 """Generate the 60-minute benchmark flight (ULog and tlog flight folders), cached.
 
 The simulator costs about 0.12 s of CPU per simulated second, so a 60-minute flight
-would take about 7 CPU-minutes.  Instead, ``--base-min`` minutes (default 5) of the
-``tether`` scenario are simulated once at the default high-rate profile (control, IMU,
-attitude, setpoints and ``dob_status`` at 250 Hz; local position and its setpoints at
-50 Hz; hover thrust at 10 Hz) and the :class:`~hexaid.sim.core.SimResult` is *tiled in
-time*: copy ``k`` is shifted by ``k * span`` (``span`` = base samples / 250 Hz), so the
-timestamps stay strictly increasing at exactly 4 ms.  The state jumps back at every tile
-boundary (every ``--base-min`` minutes); that is harmless for import benchmarks and only
-slightly disturbs identification.  The load cell reads the tether tension of the tiled
-flight (the tension law is evaluated at ``t mod span``).
+would take about 7 CPU-minutes. Instead, ``--base-min`` minutes (default 5) of the
+``tether`` scenario, with the ``ident`` scenario's excitation (doublets and multisines
+on roll, pitch and thrust) between its first and second pull, are simulated once at the
+default high-rate profile (control, IMU, attitude, setpoints and ``dob_status`` at 250
+Hz; local position and its setpoints at 50 Hz; hover thrust at 10 Hz) and the
+:class:`~hexaid.sim.core.SimResult` is *tiled in time*: copy ``k`` is shifted by ``k *
+span`` (``span`` = base samples / 250 Hz), so the timestamps stay strictly increasing at
+exactly 4 ms. The state jumps back at every tile boundary (every ``--base-min``
+minutes); that is harmless for import benchmarks and only slightly disturbs
+identification. The load cell reads the tether tension of the tiled flight (the tension
+law is evaluated at ``t mod span``).
 
 Output (git-ignored)::
 
@@ -71,6 +73,29 @@ def tile_result(res, copies: int):
     return type(res)(**out)
 
 
+def _tether_with_ident(seed: int, duration_s: float):
+    """The ``tether`` scenario with the ``ident`` scenario's excitation (doublets and
+    multisines on roll, pitch and thrust in turn, then together) between its first and
+    second pull, so that one log has both an identification part and load-cell pulls."""
+    from hexaid.sim.scenarios import ident, tether
+
+    plain = tether(seed=seed, duration_s=duration_s)
+    starts, holds = plain.extra["pull_starts_s"], plain.extra["pull_holds_s"]
+    t_on = starts[0] + holds[0] + 2.0 + 3.0          # pull 1 released (1 s ramps) + 3 s
+    t_off = starts[1] - 2.0
+    if t_off - t_on < 20.0:
+        return plain
+    # the ident excitation is quiet for its first 3 s: start it 3 s early
+    shaped = ident(seed=seed, duration_s=t_off - t_on + 3.0).config.excitation
+
+    def excitation(t: float):
+        if t_on <= t < t_off:
+            return shaped(t - t_on + 3.0)
+        return (0.0, 0.0, 0.0)
+
+    return tether(seed=seed, duration_s=duration_s, excitation=excitation)
+
+
 def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,
                      formats: tuple[str, ...] = ("ulog", "tlog"), seed: int = 0,
                      force: bool = False) -> dict[str, Path]:
@@ -96,7 +121,6 @@ def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,
     """
     from hexaid.sim.core import simulate
     from hexaid.sim.folder import write_flight_folder
-    from hexaid.sim.scenarios import tether
 
     copies = int(round(minutes / base_min))
     if abs(copies * base_min - minutes) > 1e-9:
@@ -106,7 +130,7 @@ def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,
         todo = {k: v for k, v in todo.items() if not (v / "vehicle.toml").exists()}
     if not todo:
         return {fmt: flight_dir(minutes, fmt) for fmt in formats}
-    scen = tether(seed=seed, duration_s=base_min * 60.0)
+    scen = _tether_with_ident(seed, base_min * 60.0)
     t0 = time.perf_counter()
     res = simulate(scen.config)
     print(f"simulated {base_min:g} min in {time.perf_counter() - t0:.1f} s")

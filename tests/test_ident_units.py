@@ -12,10 +12,10 @@ from scipy import signal
 from hexaid.dob.geometry import G_MPS2
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.ident import identify
-from hexaid.ident.fit import fit_percent, hac_covariance
+from hexaid.ident.fit import _weighted_lag_sum, fit_percent, hac_covariance
 from hexaid.ident.lag import correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
-from hexaid.ident.lti import zoh_delay_filter, zoh_response
-from hexaid.ident.thrust import split_holdout
+from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs, zoh_delay_filter, zoh_response
+from hexaid.ident.thrust import coarse_ranges, split_holdout
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.vehicle import Vehicle
 
@@ -224,3 +224,83 @@ def test_user_intervals_are_used():
     (t0, t1), = ident.segments
     assert t0 == pytest.approx(8.0) and t1 == pytest.approx(23.0)
     assert ident.thrust.K == pytest.approx(40.0, rel=0.01)
+
+
+# --------------------------------------------------------------------------- fast paths
+def _hac_direct(g, lengths, L):
+    """Newey-West lag sum by its definition (the loop the FFT replaces)."""
+    p = g.shape[1]
+    S = np.zeros((p, p))
+    start = 0
+    for n in lengths:
+        gs = g[start:start + n]
+        for k in range(1, min(L, n - 1) + 1):
+            G = gs[k:].T @ gs[:-k]
+            S += (1.0 - k / (L + 1.0)) * (G + G.T)
+        start += n
+    return S
+
+
+@pytest.mark.parametrize("p, lengths, L", [(5, [1000, 37, 2500, 3], 60), (2, [500], 499),
+                                           (3, [10, 10], 30), (1, [200, 300], 5)])
+def test_hac_covariance_lag_sum_equals_its_definition(p, lengths, L):
+    rng = np.random.default_rng(p + L)
+    n = sum(lengths)
+    J = rng.standard_normal((n, p)) * np.array([1.0, 10.0, 0.1, 3.0, 7.0])[:p]
+    r = np.convolve(rng.standard_normal(n), np.ones(20) / 4.0, "same")   # coloured
+    g = J * r[:, None]
+    direct = _hac_direct(g, lengths, L)
+    np.testing.assert_allclose(_weighted_lag_sum(g, lengths, L), direct, rtol=0,
+                               atol=1e-12 * np.abs(direct).max())
+    A_inv = np.linalg.pinv(J.T @ J)
+    expect = A_inv @ (g.T @ g + direct) @ A_inv
+    cov_white = A_inv * float(r @ r) / max(n - p, 1)
+    if np.all(np.diag(expect) < np.diag(cov_white)):
+        expect = cov_white                      # never narrower than the white covariance
+    cov, lag = hac_covariance(J, r, lengths, lag=L)
+    assert lag == L
+    np.testing.assert_allclose(cov, expect, rtol=1e-9, atol=1e-14 * np.abs(expect).max())
+
+
+def test_packed_runs_simulate_as_the_whole_grid():
+    """simulate_packed on the packed runs equals simulate_runs on the grid at every
+    segment sample (same filter, same starting states), for a subset of the ranges too."""
+    rng = np.random.default_rng(5)
+    fs = 250.0
+    u = np.cumsum(rng.standard_normal(20000)) * 0.01
+    runs = [(100, 6000, [(1350, 3000), (3100, 5000)]), (8000, 9000, [(8500, 9000)]),
+            (12000, 19990, [(13250, 19000)])]
+    ref = simulate_runs(*ROLL, u, fs, runs, delay_s=0.0371)
+    pk = PackedRuns.from_runs(runs)
+    assert pk.size == (5000 - 100) + (9000 - 8000) + (19000 - 12000)   # runs end at their last range
+    y = simulate_packed(*ROLL, pk.pack(u), fs, pk, delay_s=0.0371)
+    idx = np.concatenate([np.arange(a, b) for _, _, rr in runs for a, b in rr])
+    assert np.array_equal(pk.index, idx)
+    assert pk.lengths == (1650, 1900, 500, 5750)
+    np.testing.assert_allclose(y[pk.pick], ref[idx], rtol=0, atol=1e-12)
+    sub = PackedRuns.from_runs(runs, [(3100, 4000), (13250, 14000)])
+    assert len(sub.bounds) == 2 and sub.size == (4000 - 100) + (14000 - 12000)
+    ys = simulate_packed(*ROLL, sub.pack(u), fs, sub, delay_s=0.0371)
+    np.testing.assert_allclose(ys[sub.pick], ref[sub.index], rtol=0, atol=1e-12)
+    with pytest.raises(ValueError):
+        PackedRuns.from_runs(runs, [(7000, 7100)])
+
+
+def test_coarse_ranges_spread_whole_ranges():
+    ranges = [(k * 2000, k * 2000 + 1250) for k in range(60)]       # 60 windows of 5 s
+    assert coarse_ranges(ranges, 75000) is None                      # all fit: no coarse stage
+    sub = coarse_ranges(ranges, 15000)
+    assert set(sub) <= set(ranges)                                   # whole ranges
+    assert abs(sum(b - a for a, b in sub) - 15000) <= 1250
+    starts = [a for a, _ in sub]
+    assert starts[0] < 10 * 2000 and starts[-1] > 50 * 2000          # spread over the log
+    assert coarse_ranges([(0, 100000)], 15000) == [(0, 15000)]       # a long one cut
+
+
+def test_split_runs_start_a_settle_time_before_their_segments():
+    from hexaid.ident.segments import _split_runs
+
+    rr = [(3000, 4000), (4500, 5000), (9000, 9500), (9600, 9800)]
+    assert _split_runs(rr, 1000, 1250) == [(1750, 5000, [(3000, 4000), (4500, 5000)]),
+                                           (7750, 9800, [(9000, 9500), (9600, 9800)])]
+    assert _split_runs([(1100, 2000)], 1000, 1250) == [(1000, 2000, [(1100, 2000)])]

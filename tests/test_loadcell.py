@@ -175,3 +175,44 @@ def test_info_on_a_loadcell_csv(tmp_path):
     assert doc["tension_n"]["max"] == pytest.approx(20.0)
     rc, out, _ = _cli(["info", str(p)])
     assert rc == 0 and "tension [kgf]" in out and "100.0 Hz" in out
+
+
+def _text_path_only(monkeypatch):
+    """Make read_loadcell take its text (str + to_numeric) path for every file."""
+    import hexaid.io.loadcell as lcmod
+
+    monkeypatch.setattr(lcmod, "_float_columns", lambda *a, **k: None)
+
+
+@pytest.mark.parametrize("case", ["plain", "three_axis", "extra_columns", "dirty", "blank_cell"])
+def test_typed_read_equals_text_read(tmp_path, monkeypatch, case):
+    """The typed float read of the used columns gives the same LoadCell as the text read
+    (values bit for bit, warnings); a file it cannot take falls back to the text read."""
+    rng = np.random.default_rng(3)
+    t = 0.5 + np.cumsum(rng.uniform(0.004, 0.006, 3000))
+    f = rng.normal(5.0, 2.0, (3000, 3)) * 10.0 ** rng.integers(-3, 3, (3000, 1))
+    if case == "plain":
+        header, rows = ["time [ms]", "tension [kgf]"], [[_fmt(a * 1e3), _fmt(b)] for a, b in zip(t, f[:, 0])]
+    elif case == "three_axis":
+        header = ["t_s", "Fx [N]", "Fy [N]", "Fz [N]"]
+        rows = [[_fmt(a)] + [f"{v:.9g}" for v in b] for a, b in zip(t, f)]
+    elif case == "extra_columns":
+        header = ["status", "time_s", "temp_C", "tension_N"]
+        rows = [["ok", _fmt(a), "21.5", _fmt(b)] for a, b in zip(t, f[:, 0])]
+    elif case == "dirty":
+        header, rows = ["time_s", "tension_N"], [[_fmt(a), _fmt(b)] for a, b in zip(t, f[:, 0])]
+        rows[7][1] = "overload"
+    else:
+        header, rows = ["time_s", "tension_N"], [[_fmt(a), _fmt(b)] for a, b in zip(t, f[:, 0])]
+        rows[11][1] = ""
+    path = _write(tmp_path / f"{case}.csv", header, rows)
+    typed = read_loadcell(path)
+    with monkeypatch.context() as m:
+        _text_path_only(m)
+        text = read_loadcell(path)
+    assert np.array_equal(typed.t_s, text.t_s)
+    for name in ("tension_n", "force_ned_n"):
+        a, b = getattr(typed, name), getattr(text, name)
+        assert (a is None and b is None) or np.array_equal(a, b)
+    assert typed.warnings == text.warnings and typed.columns == text.columns
+    assert len(typed) == 3000 - (case in ("dirty", "blank_cell"))

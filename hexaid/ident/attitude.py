@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexaid.ident.fit import Z95, FitResult, output_error_fit
-from hexaid.ident.lti import simulate_runs
+from hexaid.ident.lti import PackedRuns, simulate_packed
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import PID
@@ -101,24 +101,23 @@ def fit_attitude_gains(sig: IdentSignals, segs: Segments, axis: str, inertia_kg_
     """
     u, y = sig.command(axis), sig.response(axis)
     fs = sig.fs_hz
-    ranges = segs.ranges
-    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
-    yr = y[idx]
-    work = np.empty_like(y)
+    pk = PackedRuns.from_runs(segs.runs)
+    u_p, yr = pk.pack(u), y[pk.index]
+    work = np.empty(pk.size)
 
     def fun(x):
         p, i, d, Td, c = x
         num = np.array([d, p, i])
         den = np.array([1.0, d, p, i])
-        pred = simulate_runs(num, den, u, fs, segs.runs, Td, out=work)
-        return yr - (pred[idx] + c)
+        pred = simulate_packed(num, den, u_p, fs, pk, Td, out=work)
+        return yr - (pred[pk.pick] + c)
 
     starts = [[20.0, 7.0, 5.0, delay0_s, 0.0], [60.0, 20.0, 10.0, delay0_s, 0.0],
               [8.0, 2.0, 2.0, delay0_s, 0.0]]
     lo = [1e-3, 0.0, 0.0, 0.0, -np.inf]
     hi = [1e4, 1e4, 1e3, 0.5, np.inf]
     scale = [10.0, 5.0, 2.0, 0.05, 0.01]
-    fr = output_error_fit(fun, starts, lo, hi, scale, [b - a for a, b in ranges])
+    fr = output_error_fit(fun, starts, lo, hi, scale, list(pk.lengths))
     J = inertia_kg_m2
     p, i, d, Td, c = fr.x
     return PID(float(p * J), float(i * J), float(d * J)), float(Td), float(c), fr

@@ -31,7 +31,7 @@ import numpy as np
 
 from hexaid.ident.fit import Z95, FitResult, fit_percent, output_error_fit
 from hexaid.ident.lag import correlation_blocks, peak_lag_s
-from hexaid.ident.lti import simulate_runs
+from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
@@ -143,19 +143,18 @@ def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
         Parameters ``[T_d, c]``.
     """
     fs = sig.fs_hz
-    ranges = segs.ranges
-    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
-    yr = y[idx]
-    work = np.empty_like(y)
+    pk = PackedRuns.from_runs(segs.runs)
+    u_p, yr = pk.pack(u), y[pk.index]
+    work = np.empty(pk.size)
 
     def fun(x):
-        pred = simulate_runs(num, den, u, fs, segs.runs, x[0], out=work)
-        return yr - (pred[idx] + x[1])
+        pred = simulate_packed(num, den, u_p, fs, pk, x[0], out=work)
+        return yr - (pred[pk.pick] + x[1])
 
     d0 = float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45))
     starts = [[d0, 0.0]] + ([[0.05, 0.0]] if abs(d0 - 0.05) > 0.02 else [])
     fr = output_error_fit(fun, starts, [0.0, -np.inf], [0.5, np.inf], [0.02, offset_scale],
-                          [b - a for a, b in ranges])
+                          list(pk.lengths))
     return float(fr.x[0]), float(fr.x[1]), fit_percent(yr, yr - fr.residuals), fr
 
 

@@ -53,6 +53,35 @@ def _bartlett_lag(r: np.ndarray, lengths: Sequence[int]) -> int:
     return int(min(max(nw, 2 * corr_len), maxlag))
 
 
+def _weighted_lag_sum(g: np.ndarray, lengths: Sequence[int], L: int) -> np.ndarray:
+    """``Σ_{l=1..L} (1 - l/(L+1)) (G_l + G_lᵀ)``, ``G_l = Σ_t g_{t+l} g_tᵀ`` within each
+    segment, by FFT: the segments are laid end to end with ``L`` zeros between them (so
+    that no lag crosses a boundary) and ``G_l + G_lᵀ`` is the inverse transform of
+    ``2 Re(F_i conj(F_j))`` at lag ``l``."""
+    p = g.shape[1]
+    if L < 1 or g.shape[0] < 2:
+        return np.zeros((p, p))
+    lengths = [int(n) for n in lengths]
+    total = sum(lengths) + L * len(lengths)
+    padded = np.zeros((total, p))
+    src = dst = 0
+    for n in lengths:
+        padded[dst:dst + n] = g[src:src + n]
+        src += n
+        dst += n + L
+    nfft = 1 << int(np.ceil(np.log2(total + L + 1)))
+    F = np.fft.rfft(padded, nfft, axis=0)
+    iu, ju = np.triu_indices(p)
+    spec = 2.0 * np.real(F[:, iu] * np.conj(F[:, ju]))
+    both = np.fft.irfft(spec, nfft, axis=0)[1:L + 1]       # lags 1..L of G_l + G_lᵀ
+    w = 1.0 - np.arange(1, L + 1) / (L + 1.0)
+    upper = w @ both
+    out = np.zeros((p, p))
+    out[iu, ju] = upper
+    out[ju, iu] = upper
+    return out
+
+
 def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
                    lag: int | None = None) -> tuple[np.ndarray, int]:
     """Newey-West sandwich covariance of least-squares parameters.
@@ -77,15 +106,7 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
     r = np.asarray(r, dtype=np.float64)
     L = _bartlett_lag(r, lengths) if lag is None else int(lag)
     g = J * r[:, None]
-    S = g.T @ g
-    start = 0
-    for n in lengths:
-        gs = g[start:start + n]
-        for lag_k in range(1, min(L, n - 1) + 1):
-            w = 1.0 - lag_k / (L + 1.0)
-            G = gs[lag_k:].T @ gs[:-lag_k]
-            S += w * (G + G.T)
-        start += n
+    S = g.T @ g + _weighted_lag_sum(g, lengths, L)
     A = J.T @ J
     Ainv = np.linalg.pinv(A)
     cov = Ainv @ S @ Ainv
@@ -145,7 +166,8 @@ def _jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, steps: np.
 
 def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequence[float]],
                      lower: Sequence[float], upper: Sequence[float], x_scale: Sequence[float],
-                     lengths: Sequence[int], max_nfev: int = 200) -> FitResult:
+                     lengths: Sequence[int], max_nfev: int = 200,
+                     covariance: bool = True) -> FitResult:
     """Least squares from several starts; the best optimum with its HAC covariance.
 
     Parameters
@@ -161,6 +183,9 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
         Segment lengths of the residual vector.
     max_nfev : int
         Evaluations per start.
+    covariance : bool
+        False: only the optimum (``cov`` and ``std`` NaN, ``residuals`` those of the
+        optimiser), for a fit whose result is only a start of another.
     """
     lo = np.asarray(lower, dtype=np.float64)
     hi = np.asarray(upper, dtype=np.float64)
@@ -179,6 +204,12 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
     if best is None:
         raise ValueError("output-error fit failed from every start")
     x = best.x
+    if not covariance:
+        nan = np.full((x.size, x.size), np.nan)
+        r = np.asarray(best.fun)
+        return FitResult(x=x, cov=nan, std=np.diag(nan).copy(), residuals=r,
+                         lengths=tuple(int(n) for n in lengths), cost=float(best.cost), lag=0,
+                         success=bool(best.success), nfev=int(best.nfev))
     J = _jacobian(fun, x, 1e-4 * sc, lo, hi)
     r = fun(x)
     cov, L = hac_covariance(J, r, lengths)

@@ -15,12 +15,14 @@ so a delay can be fitted as a continuous parameter (sub-sample resolution).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 from scipy import linalg, signal
 
-__all__ = ["zoh_delay_filter", "zoh_response", "tf_coefficients", "simulate_runs"]
+__all__ = ["zoh_delay_filter", "zoh_response", "tf_coefficients", "simulate_runs",
+           "PackedRuns", "simulate_packed"]
 
 
 def tf_coefficients(sys) -> tuple[np.ndarray, np.ndarray]:
@@ -163,4 +165,91 @@ def simulate_runs(num: Sequence[float], den: Sequence[float], u: np.ndarray, fs_
     for i0, i1, _ in runs:
         seg = u[i0:i1]
         y[i0:i1], _ = signal.lfilter(b, a, seg, zi=zi0 * seg[0])
+    return y
+
+
+@dataclass(frozen=True)
+class PackedRuns:
+    """The simulation runs of a fit packed end to end, so that each model evaluation
+    touches only the samples it needs (not the whole grid).
+
+    Attributes
+    ----------
+    take : ndarray (M,) of int
+        Grid index of each packed sample (the runs' spans, in order).
+    bounds : tuple of (int, int)
+        Packed ``[start, end)`` of each run.
+    pick : ndarray (n,) of int
+        Packed positions of the segment samples (the residual's samples, in range order).
+    index : ndarray (n,) of int
+        Their grid indices (``take[pick]``).
+    lengths : tuple of int
+        Lengths of the segment ranges making up ``pick``.
+    """
+
+    take: np.ndarray
+    bounds: tuple[tuple[int, int], ...]
+    pick: np.ndarray
+    index: np.ndarray
+    lengths: tuple[int, ...]
+
+    @classmethod
+    def from_runs(cls, runs, ranges: Sequence[tuple[int, int]] | None = None) -> "PackedRuns":
+        """Pack ``runs`` (``(i0, i1, ranges)``, as :attr:`Segments.runs`).
+
+        ``ranges`` (default: every run's own) are the residual's samples; a run is kept
+        when it holds one of them and is simulated from its start ``i0`` up to the end
+        of its last range in ``ranges`` (the models are causal, so the values in the
+        ranges are those of the whole run).
+        """
+        if ranges is None:
+            ranges = [r for _, _, rr in runs for r in rr]
+        ranges = [(int(a), int(b)) for a, b in ranges]
+        takes, bounds, picks, lengths = [], [], [], []
+        pos = 0
+        for i0, i1, _ in runs:
+            mine = [(a, b) for a, b in ranges if i0 <= a < i1]
+            if not mine:
+                continue
+            end = max(b for _, b in mine)
+            takes.append(np.arange(i0, end))
+            bounds.append((pos, pos + end - i0))
+            for a, b in mine:
+                picks.append(np.arange(a - i0, b - i0) + pos)
+                lengths.append(b - a)
+            pos += end - i0
+        if not takes:
+            raise ValueError("no segment samples in the runs")
+        take = np.concatenate(takes)
+        pick = np.concatenate(picks)
+        return cls(take=take, bounds=tuple(bounds), pick=pick, index=take[pick],
+                   lengths=tuple(lengths))
+
+    @property
+    def size(self) -> int:
+        """Packed samples simulated per evaluation."""
+        return int(self.take.size)
+
+    def pack(self, x: np.ndarray) -> np.ndarray:
+        """``x`` on the packed samples."""
+        return np.asarray(x, dtype=np.float64)[self.take]
+
+
+def simulate_packed(num: Sequence[float], den: Sequence[float], u_packed: np.ndarray,
+                    fs_hz: float, packed: PackedRuns, delay_s: float = 0.0,
+                    out: np.ndarray | None = None) -> np.ndarray:
+    """:func:`simulate_runs` on packed runs: each run from the steady state of its first
+    input sample, on ``u_packed = packed.pack(u)``.
+
+    Returns
+    -------
+    ndarray (M,)
+        The response on the packed samples (``[packed.pick]`` gives the residual's).
+    """
+    y = np.empty(u_packed.size) if out is None else out
+    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
+    zi0 = signal.lfilter_zi(b, a)
+    for s, e in packed.bounds:
+        seg = u_packed[s:e]
+        y[s:e], _ = signal.lfilter(b, a, seg, zi=zi0 * seg[0])
     return y

@@ -12,8 +12,9 @@
    of the mean-removed command above ``min_std``), and kept windows are merged.
 
 The in-air intervals also tell the models where they may be simulated from
-(:attr:`Segments.runs`): a model runs from the start of the in-air interval that holds a
-segment, so the segments start with the model's state settled.
+(:attr:`Segments.runs`): a model runs from ``settle_s`` (5 s) before a segment, or from
+the start of its in-air interval when that is nearer, so the segments start with the
+model's state settled and a long log's unused in-air time is not simulated.
 """
 
 from __future__ import annotations
@@ -56,6 +57,13 @@ class SegmentOptions:
         At most this much excited time is used: on a long log the most excited windows,
         in time order (identification time grows with the data; 5 minutes of 250 Hz data
         pin the parameters far below their required accuracy).
+    settle_s : float [s]
+        A model is simulated from at most this long before a segment (from the start of
+        its in-air interval when that is nearer): segments further apart than this are
+        simulated as separate runs, so a long log's unused in-air time is not simulated.
+        The models start in the steady state of the command there; their slow PID
+        pole (about -I/P) nearly cancels with a zero, so 5 s settles them far below
+        the noise.
     """
 
     trim_s: float = 2.0
@@ -67,6 +75,7 @@ class SegmentOptions:
         "roll": 0.005, "pitch": 0.005, "thrust": 0.01})
     min_height_m: float = 0.3
     max_total_s: float = 300.0
+    settle_s: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -288,14 +297,29 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
             rr[-1] = (rr[-1][0], b)
         else:
             rr.append((a, b))
+    settle = int(round(opts.settle_s * fs))
     for k in sorted(by_air):
-        i0, i1 = air[k]
-        runs.append((i0, i1, by_air[k]))
+        i0, _i1 = air[k]
+        runs += _split_runs(by_air[k], i0, settle)
         for a, b in by_air[k]:
             chosen.append((float(t[a]), float(t[b - 1] + 1.0 / fs)))
     air_s = [(float(t[i0]), float(t[i1 - 1] + 1.0 / fs)) for i0, i1 in air]
     exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
     return Segments(chosen, air_s, runs, False, exc, hover, hover_src, notes)
+
+
+def _split_runs(ranges: list[tuple[int, int]], i0: int, settle: int
+                ) -> list[tuple[int, int, list[tuple[int, int]]]]:
+    """Simulation runs ``(start, end, ranges)`` of one in-air interval starting at ``i0``:
+    ranges closer than ``settle`` samples share a run, each run starts ``settle`` samples
+    before its first range (not before ``i0``) and ends with its last range."""
+    runs: list[tuple[int, int, list[tuple[int, int]]]] = []
+    for a, b in ranges:
+        if runs and a - runs[-1][1] <= settle:
+            runs[-1] = (runs[-1][0], b, runs[-1][2] + [(a, b)])
+        else:
+            runs.append((max(i0, a - settle), b, [(a, b)]))
+    return runs
 
 
 def _window_score(sig: IdentSignals, a: int, b: int, hover: float | None) -> float:

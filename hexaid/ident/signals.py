@@ -87,7 +87,7 @@ class IdentSignals:
             return self.phi_d
         if channel == "pitch":
             return self.theta_d
-        return K * self.thrust_sp
+        return self.thrust_sp if K == 1.0 else K * self.thrust_sp
 
     def response(self, channel: str) -> np.ndarray:
         """Measured response of ``channel`` [rad, or N]."""

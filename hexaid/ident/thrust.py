@@ -29,12 +29,16 @@ from hexaid.dob.geometry import G_MPS2
 from hexaid.errors import InputError
 from hexaid.ident.fit import Z95, FitResult, fit_percent, output_error_fit
 from hexaid.ident.lag import xcorr_lag_ranges_s
-from hexaid.ident.lti import simulate_runs
+from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import PID
 
-__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "CI_METHOD"]
+__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "coarse_ranges",
+           "CI_METHOD", "COARSE_S"]
+
+#: [s] chosen data beyond which the starts are searched on a subset of this length first
+COARSE_S = 60.0
 
 CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covariance of "
              "the output-error least-squares Jacobian; 95 % = +-1.96 sigma")
@@ -72,6 +76,23 @@ def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: i
             hold.insert(0, (b - left, b))
             left = 0
     return est, hold
+
+
+def coarse_ranges(ranges: list[tuple[int, int]], n_max: int) -> list[tuple[int, int]] | None:
+    """Whole ranges of ``ranges`` holding about ``n_max`` samples, spread over all of them
+    (time order; a range longer than ``n_max`` is cut to it), or None when ``ranges`` hold
+    no more than ``n_max`` samples (the fit then searches its starts on all of them)."""
+    total = sum(b - a for a, b in ranges)
+    if total <= n_max:
+        return None
+    share = n_max / total
+    out, credit = [], 0.0
+    for a, b in ranges:
+        credit += (b - a) * share
+        if credit >= 0.5 * (b - a):
+            out.append((a, min(b, a + n_max)))
+            credit -= b - a
+    return out or [(ranges[0][0], min(ranges[0][1], ranges[0][0] + n_max))]
 
 
 @dataclass(frozen=True)
@@ -204,7 +225,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     ranges = segs.ranges
     if segs.n_samples < 3 * fs:
         raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
-    work = np.empty_like(y)
+    u_sp = sig.thrust_sp
 
     def unpack(x):
         if fixed_K:
@@ -212,17 +233,16 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         return x[0], x[1], x[2], x[3], x[4]
 
     def make_fun(rr):
-        runs = [(i0, i1, [r for r in rr if i0 <= r[0] < i1]) for i0, i1, _ in segs.runs]
-        runs = [r for r in runs if r[2]]
-        idx = np.concatenate([np.arange(a, b) for a, b in rr])
-        yr = y[idx]
+        pk = PackedRuns.from_runs(segs.runs, rr)
+        u_p, yr = pk.pack(u_sp), y[pk.index]
+        work = np.empty(pk.size)
 
         def fun(x):
             K, T, z, Td, b = unpack(x)
             num, den = thrust_tf(T, z, pid)
-            pred = simulate_runs(num, den, K * sig.thrust_sp, fs, runs, Td, out=work)
-            return yr - (pred[idx] + b)
-        return fun, [b - a for a, b in rr]
+            pred = simulate_packed(num, den, u_p, fs, pk, Td, out=work)
+            return yr - (K * pred[pk.pick] + b)
+        return fun, list(pk.lengths)
 
     K0 = 1.0 if fixed_K else _initial_K(sig, segs)
     # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
@@ -241,6 +261,12 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     if not fixed_K:
         lo, hi, scale = [1e-6] + lo, [np.inf] + hi, [max(K0, 1e-3) * 0.1] + scale
     est, hold = split_holdout(ranges, holdout_fraction, int(1.0 * fs))
+    coarse = coarse_ranges(est or ranges, int(COARSE_S * fs))
+    if coarse is not None:
+        # a long log: the starts are searched on a spread subset, the fits below polish
+        fun_c, len_c = make_fun(coarse)
+        starts = [list(output_error_fit(fun_c, starts, lo, hi, scale, len_c,
+                                        covariance=False).x)]
     fit_pct_hold = float("nan")
     if hold:
         fun_e, len_e = make_fun(est)
@@ -248,7 +274,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         fun_h, _ = make_fun(hold)
         idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
         fit_pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
-        starts = [list(fe.x)] + starts[:1]
+        starts = [list(fe.x)] + (starts[:1] if coarse is None else [])
     fun, lens = make_fun(ranges)
     fr = output_error_fit(fun, starts, lo, hi, scale, lens)
     idx = np.concatenate([np.arange(a, b) for a, b in ranges])

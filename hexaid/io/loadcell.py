@@ -186,6 +186,36 @@ def _read_text(path: Path) -> str:
         return raw.decode("latin-1")
 
 
+def _lines(text: str):
+    """The lines of ``text``, lazily (a large file is not split at once)."""
+    start = 0
+    while start < len(text):
+        end = text.find("\n", start)
+        if end < 0:
+            end = len(text)
+        yield text[start:end].rstrip("\r")
+        start = end + 1
+
+
+def _float_columns(text: str, read_kw: dict, positions: list[int], names: list[str]
+                   ) -> dict[str, np.ndarray] | None:
+    """The columns at ``positions`` parsed as float64 by pandas' C reader, or None when
+    any cell is not a plain number or a row is ragged."""
+    import pandas as pd
+
+    if read_kw.get("engine") != "c":
+        return None
+    try:
+        df = pd.read_csv(io.StringIO(text), usecols=positions, dtype=np.float64, **read_kw)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError, TypeError):
+        return None
+    out = {}
+    cols = list(df.columns)
+    for pos, name in zip(positions, names):
+        out[name] = df[cols[sorted(positions).index(pos)]].to_numpy(np.float64)
+    return out
+
+
 def _delimiter(line: str) -> str | None:
     for sep in (",", ";", "\t"):
         if sep in line:
@@ -246,23 +276,28 @@ def read_loadcell(
 
     path = Path(path)
     text = _read_text(path)
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    if not lines:
+    line0 = next((ln for ln in _lines(text) if ln.strip() and not ln.lstrip().startswith("#")),
+                 None)
+    if line0 is None:
         raise LogFormatError("empty load-cell file", path=path)
-    sep = _delimiter(lines[0])
-    first = [f.strip().strip('"') for f in (lines[0].split(sep) if sep else lines[0].split())]
+    sep = _delimiter(line0)
+    first = [f.strip().strip('"') for f in (line0.split(sep) if sep else line0.split())]
     headerless = all(_is_number(f) for f in first if f != "")
     warnings: list[str] = []
-    try:
-        df = pd.read_csv(
-            io.StringIO(text), sep=sep if sep else r"\s+", header=None if headerless else 0,
-            comment="#", dtype=str, skipinitialspace=True, engine="python" if not sep else "c",
-            skip_blank_lines=True, keep_default_na=False,
-        )
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
-        msg = " ".join(str(exc).split())
-        raise LogFormatError(f"not a readable CSV ({msg}; first line: {_seen(first)})",
-                             path=path) from None
+    read_kw = dict(sep=sep if sep else r"\s+", header=None if headerless else 0, comment="#",
+                   skipinitialspace=True, engine="python" if not sep else "c",
+                   skip_blank_lines=True, keep_default_na=False)
+
+    def read_text_frame(nrows: int | None = None):
+        try:
+            return pd.read_csv(io.StringIO(text), dtype=str, nrows=nrows, **read_kw)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
+            msg = " ".join(str(exc).split())
+            raise LogFormatError(f"not a readable CSV ({msg}; first line: {_seen(first)})",
+                                 path=path) from None
+
+    # the header and a few rows first (columns and units); the numbers below
+    df = read_text_frame(nrows=64)
     if headerless:
         df.columns = [str(i) for i in range(df.shape[1])]
     columns = [str(c).strip() for c in df.columns]
@@ -355,9 +390,16 @@ def read_loadcell(
     t_scale = _scale(t_unit, TIME_UNITS_S, "time", path)
     f_scale = _scale(f_unit, FORCE_UNITS_N, "force", path)
 
-    # ---- numbers
-    num = {c: pd.to_numeric(df[c].str.strip(), errors="coerce").to_numpy(np.float64)
-           for c in [tcol] + fcols}
+    # ---- numbers: one typed read of the used columns; any odd cell or row (text, empty,
+    # ragged) -> the text read, which names the problem or drops the rows it cannot use
+    used = [tcol] + fcols
+    num = _float_columns(text, read_kw, [columns.index(c) for c in used], used)
+    if num is None:
+        df = read_text_frame()
+        df.columns = [str(i) for i in range(df.shape[1])] if headerless else \
+            [str(c).strip() for c in df.columns]
+        num = {c: pd.to_numeric(df[c].str.strip(), errors="coerce").to_numpy(np.float64)
+               for c in used}
     ok = np.isfinite(num[tcol])
     for c in fcols:
         ok &= np.isfinite(num[c])

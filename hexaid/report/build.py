@@ -223,6 +223,24 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any]:
                          path=vehicle.source) from None
 
 
+def _check_reusable(rep, vehicle) -> None:
+    """Refuse a replay that was not made for this report's vehicle."""
+    problems = []
+    if rep.mode != "dob":
+        problems.append(f"mode {rep.mode!r} (want 'dob')")
+    if rep.discretisation != "exact":
+        problems.append(f"discretisation {rep.discretisation!r} (want 'exact')")
+    if not rep.tau_s or rep.tau_s[0] != vehicle.tau_s:
+        problems.append(f"tau {rep.tau_s[:1]} (the vehicle's is {vehicle.tau_s:g} s)")
+    if rep.mass_kg != vehicle.mass_kg:
+        problems.append(f"mass {rep.mass_kg:g} kg (the vehicle's is {vehicle.mass_kg:g} kg)")
+    if rep.inputs is None:
+        problems.append("no resampled inputs")
+    if problems:
+        raise InputError("the replay given to the report does not match its vehicle: "
+                         + "; ".join(problems), path=vehicle.source)
+
+
 def _ident_summary(ident, missing_before: list[str]) -> dict | None:
     if ident is None:
         return None
@@ -266,7 +284,7 @@ def _tau(vehicle, ident, band_hz: float | None, epsilon: float) -> tuple[dict | 
 # --------------------------------------------------------------------------- the report
 def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
-                 vehicle_path: Path | None = None) -> Report:
+                 vehicle_path: Path | None = None, dob_replay=None) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -285,6 +303,11 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         Clock drift (skips its estimation).
     vehicle_path : Path, optional
         Recorded in the report (default ``vehicle.source``).
+    dob_replay : Replay, optional
+        The ``mode="dob"`` replay of this flight with this vehicle (exact discretisation,
+        the vehicle's τ first), when the caller has one already: it and its resampled
+        inputs are reused instead of recomputed.  Ignored when the vehicle lacks
+        identified values (the report identifies them and replays with the result).
 
     Returns
     -------
@@ -315,8 +338,12 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [f"identification: {w}" for w in ident_d["warnings"]]
-    inp = prepare_inputs(flight, veh)
-    rd = replay(flight, veh, mode="dob", inputs=inp)
+    if dob_replay is not None and not missing:
+        _check_reusable(dob_replay, veh)
+        inp, rd = dob_replay.inputs, dob_replay
+    else:
+        inp = prepare_inputs(flight, veh)
+        rd = replay(flight, veh, mode="dob", inputs=inp)
     rf = replay(flight, veh, mode="force", inputs=inp)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
