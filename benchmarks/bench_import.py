@@ -113,40 +113,45 @@ from pathlib import Path
 from hexaid.io import read_flight, resolve_flight
 from hexaid.io.vehicle import Vehicle
 import hexaid.io.ulog, hexaid.io.ulog_scan, pyulog, hexaid.dob.geometry
+# the libraries the stages use, imported before timing as for every measurement here
+t = time.perf_counter()
+import control, matplotlib, matplotlib.pyplot, scipy.optimize, scipy.signal, pandas
+from hexaid.ident import identify
+from hexaid.dob import complete_vehicle, replay
+from hexaid.analysis import tau_range
+from hexaid.io.loadcell import read_loadcell
+from hexaid.report import build_report, load_criteria
+from hexaid.report.write import write_report
+t_lib = time.perf_counter() - t
 folder = Path(PATH)
 paths = resolve_flight(folder)
 vehicle = Vehicle.load(paths.vehicle)
 t = time.perf_counter(); fl = read_flight(paths.log); t_import = time.perf_counter() - t
-stages, missing = {}, []
-try:
-    from hexaid.ident import identify
-    t = time.perf_counter(); ident = identify(fl, vehicle); stages["ident"] = time.perf_counter() - t
-    veh = ident.to_vehicle(vehicle)
-    veh.save(folder / "vehicle_calibrated.toml")   # as `hexaid ident --save-vehicle` does
-    T_d = max(float(c.T_d) for c in ident.channels.values())
-except ImportError as exc:
-    missing.append(f"ident: {exc}"); veh, T_d = vehicle, None
-from hexaid.dob import complete_vehicle, replay
+stages = {}
+t = time.perf_counter(); ident = identify(fl, vehicle); stages["ident"] = time.perf_counter() - t
+veh = ident.to_vehicle(vehicle)
+veh.save(folder / "vehicle_calibrated.toml")   # as `hexaid ident --save-vehicle` does
+T_d = max(float(c.T_d) for c in ident.channels.values())
 t = time.perf_counter()
 veh_r, _notes, _ = complete_vehicle(fl, veh, "dob")
 rep = replay(fl, veh_r, mode="dob")
 stages["replay"] = time.perf_counter() - t
-from hexaid.analysis import tau_range
 t = time.perf_counter()
-tau = tau_range(T_d if T_d is not None and T_d > 0 else 0.1, a=veh_r.q_a)
+tau = tau_range(T_d if T_d > 0 else 0.1, a=veh_r.q_a)
 stages["tau"] = time.perf_counter() - t
-try:
-    from hexaid.io.loadcell import read_loadcell
-    from hexaid.report import build_report, load_criteria
-    from hexaid.report.write import write_report
-    t = time.perf_counter()
-    report = build_report(fl, veh, read_loadcell(paths.loadcell), load_criteria())
-    with tempfile.TemporaryDirectory() as tmp:
-        write_report(report, tmp)
-    stages["report"] = time.perf_counter() - t
-except ImportError as exc:
-    missing.append(f"report: {exc}")
-_report(import_seconds=t_import, stages=stages, missing=missing, T_d=T_d)
+t = time.perf_counter()
+# the report reuses the replay above (the signal flow: replay -> report)
+report = build_report(fl, veh, read_loadcell(paths.loadcell), load_criteria(), dob_replay=rep)
+t_w = time.perf_counter()
+with tempfile.TemporaryDirectory() as tmp:
+    write_report(report, tmp)
+stages["report"] = time.perf_counter() - t
+_report(import_seconds=t_import, stages=stages, report_write_seconds=time.perf_counter() - t_w,
+        library_import_seconds=t_lib, T_d=T_d, report_passed=bool(report.passed),
+        report_failures=[str(getattr(r, "message", r)) for r in report.failures],
+        clock_offset_s=report.alignment.clock_offset_s,
+        ident={"K": ident.thrust.K, "T_th": ident.thrust.T_th_s, "zeta": ident.thrust.zeta,
+               "T_d": {k: c.T_d for k, c in ident.channels.items()}})
 """,
 }
 

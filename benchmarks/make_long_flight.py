@@ -1,17 +1,19 @@
 """Generate the 60-minute benchmark flight (ULog and tlog flight folders), cached.
 
 The simulator costs about 0.12 s of CPU per simulated second, so a 60-minute flight
-would take about 7 CPU-minutes. Instead, ``--base-min`` minutes (default 5) of the
-``tether`` scenario, with the ``ident`` scenario's excitation (doublets and multisines
-on roll, pitch and thrust) between its first and second pull, are simulated once at the
-default high-rate profile (control, IMU, attitude, setpoints and ``dob_status`` at 250
-Hz; local position and its setpoints at 50 Hz; hover thrust at 10 Hz) and the
-:class:`~hexaid.sim.core.SimResult` is *tiled in time*: copy ``k`` is shifted by ``k *
-span`` (``span`` = base samples / 250 Hz), so the timestamps stay strictly increasing at
-exactly 4 ms. The state jumps back at every tile boundary (every ``--base-min``
-minutes); that is harmless for import benchmarks and only slightly disturbs
-identification. The load cell reads the tether tension of the tiled flight (the tension
-law is evaluated at ``t mod span``).
+would take about 7 CPU-minutes. Instead, three blocks of ``--base-min`` minutes (default
+5) of the ``tether`` scenario (seeds ``seed``, ``seed + 1``, ``seed + 2``: other pull
+times and forces), each with the ``ident`` scenario's excitation (doublets and
+multisines on roll, pitch and thrust) between its first and second pull, are simulated
+at the default high-rate profile (control, IMU, attitude, setpoints and ``dob_status``
+at 250 Hz; local position and its setpoints at 50 Hz; hover thrust at 10 Hz) and *tiled
+in time* in an irregular order (:func:`tile_order`: each block once, then a seeded
+random sequence), so that the pulls are not periodic and the load cell's clock alignment
+stays unique: tile ``k`` is shifted by ``k * span`` (``span`` = block samples / 250 Hz),
+so the timestamps stay strictly increasing at exactly 4 ms. The state jumps at every
+tile boundary (every ``--base-min`` minutes); that is harmless for import benchmarks and
+only slightly disturbs identification. The load cell reads the tether tension of the
+tiled flight (each tile's own tension law at its local time).
 
 Output (git-ignored)::
 
@@ -32,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RESULTS", "flight_dir", "make_long_flight", "tile_result", "main"]
+__all__ = ["RESULTS", "flight_dir", "make_long_flight", "tile_result", "tile_results", "tile_order",
+           "main"]
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
@@ -43,34 +46,55 @@ def flight_dir(minutes: float, fmt: str) -> Path:
 
 
 def tile_result(res, copies: int):
-    """``res`` (a :class:`~hexaid.sim.core.SimResult`) repeated ``copies`` times in time.
+    """``res`` (a :class:`~hexaid.sim.core.SimResult`) repeated ``copies`` times in time
+    (:func:`tile_results` with one block)."""
+    return tile_results([res], [0] * copies)
+
+
+def tile_results(blocks, order):
+    """Simulated blocks laid end to end in time, in ``order``.
 
     Parameters
     ----------
-    res : SimResult
-        The base flight; its ``t_s`` [s] is uniformly sampled.
-    copies : int
-        Number of copies.
+    blocks : sequence of SimResult
+        Flights of equal length and rate; their ``t_s`` [s] is uniformly sampled.
+    order : sequence of int
+        Block index of each tile.
 
     Returns
     -------
     SimResult
-        Time-first arrays concatenated; ``t_s`` of copy ``k`` shifted by ``k * span`` [s],
-        ``span = n / control_rate_hz``; ``config.duration_s`` scaled.
+        Time-first arrays concatenated; ``t_s`` of tile ``k`` shifted by ``k * span`` [s],
+        ``span = n / control_rate_hz``; the first block's configuration with
+        ``duration_s`` scaled.
     """
+    res = blocks[0]
     n = res.t_s.size
+    if any(b.t_s.size != n for b in blocks):
+        raise ValueError("blocks of different lengths")
     span = n / float(res.config.control_rate_hz)
     out = {}
     for f in dataclasses.fields(res):
         v = getattr(res, f.name)
         if f.name == "t_s":
-            out[f.name] = np.concatenate([v + k * span for k in range(copies)])
+            out[f.name] = np.concatenate([blocks[b].t_s + k * span for k, b in enumerate(order)])
         elif isinstance(v, np.ndarray) and v.shape[:1] == (n,):
-            out[f.name] = np.concatenate([v] * copies, axis=0)
+            out[f.name] = np.concatenate([getattr(blocks[b], f.name) for b in order], axis=0)
         else:
             out[f.name] = v
-    out["config"] = dataclasses.replace(res.config, duration_s=res.config.duration_s * copies)
+    out["config"] = dataclasses.replace(res.config, duration_s=res.config.duration_s * len(order))
     return type(res)(**out)
+
+
+#: distinct simulated blocks of the long flight
+BLOCKS = 3
+
+
+def tile_order(n_blocks: int, copies: int, seed: int = 0) -> list[int]:
+    """Block of each tile: every block once first, then an irregular (seeded) sequence."""
+    rng = np.random.default_rng(1000 + seed)
+    first = list(range(min(n_blocks, copies)))
+    return first + [int(b) for b in rng.integers(0, n_blocks, copies - len(first))]
 
 
 def _tether_with_ident(seed: int, duration_s: float):
@@ -130,14 +154,25 @@ def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,
         todo = {k: v for k, v in todo.items() if not (v / "vehicle.toml").exists()}
     if not todo:
         return {fmt: flight_dir(minutes, fmt) for fmt in formats}
-    scen = _tether_with_ident(seed, base_min * 60.0)
+    # a few distinct blocks (other pull times and forces) in an irregular order, so
+    # that the load cell's pulls are not periodic (the clock alignment stays unique)
+    seeds = [seed + k for k in range(min(BLOCKS, copies))]
+    scens = [_tether_with_ident(s, base_min * 60.0) for s in seeds]
     t0 = time.perf_counter()
-    res = simulate(scen.config)
-    print(f"simulated {base_min:g} min in {time.perf_counter() - t0:.1f} s")
-    span = res.t_s.size / float(res.config.control_rate_hz)
-    tension = scen.tension_n
-    scen = dataclasses.replace(scen, tension_n=lambda t, p, v: tension(t % span, p, v))
-    long = tile_result(res, copies)
+    blocks = [simulate(sc.config) for sc in scens]
+    print(f"simulated {len(blocks)} x {base_min:g} min in {time.perf_counter() - t0:.1f} s")
+    span = blocks[0].t_s.size / float(blocks[0].config.control_rate_hz)
+    order = tile_order(len(blocks), copies, seed)
+    tensions = [sc.tension_n for sc in scens]
+
+    def tension(t, p, v):
+        k = min(int(t // span), copies - 1)
+        return tensions[order[k]](t - k * span, p, v)
+
+    scen = dataclasses.replace(scens[0], tension_n=tension, extra={
+        **scens[0].extra, "benchmark_blocks_seeds": seeds, "benchmark_tile_order": order,
+        "benchmark_tile_span_s": span})
+    long = tile_results(blocks, order)
     for fmt, out in todo.items():
         t0 = time.perf_counter()
         write_flight_folder(scen, long, fmt, out, seed)

@@ -13,6 +13,7 @@ from hexaid.dob.geometry import (
     g_inverse,
     g_matrix,
     quat_multiply,
+    quat_to_body_z,
     quat_to_euler,
     quat_to_rotmat,
     rotmat_to_quat,
@@ -78,6 +79,8 @@ def test_quaternion_helpers():
     R = quat_to_rotmat(q)
     np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape),
                                atol=1e-12)
+    # the body z axis alone is R's third column (also for unnormalised quaternions)
+    np.testing.assert_allclose(quat_to_body_z(3.0 * q), R[:, :, 2], rtol=0, atol=1e-15)
     q2 = rotmat_to_quat(R)
     np.testing.assert_allclose(np.abs(np.einsum("ni,ni->n", q, q2)), 1.0, atol=1e-12)
     # composition: R(a ⊗ b) = R(a) R(b)

@@ -12,10 +12,10 @@ from scipy import signal
 from hexaid.dob.geometry import G_MPS2
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.ident import identify
-from hexaid.ident.fit import _weighted_lag_sum, fit_percent, hac_covariance
+from hexaid.ident.fit import _weighted_lag_sum, coarse_ranges, fit_percent, hac_covariance
 from hexaid.ident.lag import correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
 from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs, zoh_delay_filter, zoh_response
-from hexaid.ident.thrust import coarse_ranges, split_holdout
+from hexaid.ident.thrust import split_holdout
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.vehicle import Vehicle
 

@@ -462,3 +462,23 @@ def test_no_log_runs_on_the_bundled_sample(flights, tmp_path, monkeypatch):
     assert main(["report", "--out", "out"]) == 0
     rj = json.loads((tmp_path / "out" / "report.json").read_text())
     assert rj["log"].endswith("flight.tlog") and rj["pass"] is True
+
+
+def test_report_reuses_a_dob_replay_and_refuses_a_mismatched_one(flights, reports):
+    """A dob replay passed in gives the same report as the report's own; one made for
+    another Q-filter or mass is refused."""
+    from hexaid.dob import replay
+    from hexaid.errors import InputError
+
+    folder = flights["ulog"]
+    fl = read_flight(_log(folder))
+    veh = Vehicle.load(folder / "vehicle.toml")
+    lc = read_loadcell(folder / "loadcell.csv")
+    rep = replay(fl, veh, mode="dob")
+    reused = build_report(fl, veh, lc, dob_replay=rep)
+    assert json.dumps(reused.to_dict(), sort_keys=True, default=str) == \
+        json.dumps(reports["ulog"].to_dict(), sort_keys=True, default=str)
+    with pytest.raises(InputError, match="tau"):
+        build_report(fl, veh, lc, dob_replay=replay(fl, veh, tau_s=0.1, mode="dob"))
+    with pytest.raises(InputError, match="mass"):
+        build_report(fl, veh, lc, dob_replay=replay(fl, veh.replace(mass_kg=2.5), mode="dob"))

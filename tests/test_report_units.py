@@ -57,6 +57,44 @@ def test_masked_ncc_equals_brute_force():
         assert cover[idx] == pytest.approx(min(cov_want, 1.0), abs=1e-9)
 
 
+@pytest.mark.parametrize("n, c, K", [(400, 1, 60), (300, 3, 120), (30, 2, 29), (7, 1, 6)])
+def test_ncc_near_lags_equals_masked_ncc_on_complete_records(n, c, K):
+    """The prefix-sum / one-correlation path equals masked_ncc lag for lag (|k| <= K)."""
+    from hexaid.report.align import ncc_near_lags
+
+    rng = np.random.default_rng(n + c)
+    base = np.convolve(rng.standard_normal(n + 60), np.ones(9) / 9, "same")
+    x = (base[:n, None] + 0.2 * rng.standard_normal((n, c))) * np.arange(1, c + 1) + 3.0
+    y = (base[5:n + 5, None] + 0.2 * rng.standard_normal((n, c))) * np.arange(1, c + 1) - 1.0
+    lags, r, _ = masked_ncc(x, y, min_overlap=2)
+    sel = np.abs(lags) <= K
+    k2, r2 = ncc_near_lags(x, y, K)
+    assert np.array_equal(lags[sel], k2)
+    assert np.array_equal(np.isnan(r[sel]), np.isnan(r2))
+    np.testing.assert_allclose(r2, r[sel], rtol=0, atol=1e-12)
+    with pytest.raises(InputError):
+        ncc_near_lags(np.where(np.arange(n)[:, None] == 3, np.nan, x), y, K)
+
+
+def test_first_settled_equals_the_running_count():
+    """The run search of the convergence time equals its definition (a running count)."""
+    from hexaid.report.metrics import _first_settled
+
+    def by_count(inside, need):
+        run = 0
+        for j, ok in enumerate(inside):
+            run = run + 1 if ok else 0
+            if run >= need or (ok and j == inside.size - 1):
+                return j - run + 1
+        return None
+
+    rng = np.random.default_rng(2)
+    for _ in range(3000):
+        inside = rng.random(int(rng.integers(1, 40))) < rng.random()
+        need = int(rng.integers(1, 10))
+        assert _first_settled(inside, need) == by_count(inside, need)
+
+
 # --------------------------------------------------------------------------- alignment
 @pytest.mark.parametrize("offset_s, drift_ppm", [(7.1234, 0.0), (23.4567, 50.0), (5.0, 30.0)])
 def test_align_recovers_offset_sub_sample(offset_s, drift_ppm):

@@ -75,12 +75,13 @@ class FrequencyGrid:
                                np.repeat(last, self.pad, axis=0), ramp], axis=0)
 
     def forward(self, x: np.ndarray) -> np.ndarray:
-        """Spectrum of the extended record (time on the first axis)."""
-        return sfft.rfft(self.extend(x), axis=0)
+        """Spectrum of the extended record (time on the first axis; the columns of a 2-D
+        record are transformed in parallel)."""
+        return sfft.rfft(self.extend(x), axis=0, workers=-1)
 
     def inverse(self, spectrum: np.ndarray) -> np.ndarray:
         """Back to the time domain, cut to the original ``n`` samples."""
-        y = sfft.irfft(spectrum, n=self.length, axis=0)
+        y = sfft.irfft(spectrum, n=self.length, axis=0, workers=-1)
         return y[self.pad:self.pad + self.n]
 
     def apply(self, spectrum: np.ndarray, H: np.ndarray) -> np.ndarray:

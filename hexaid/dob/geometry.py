@@ -25,6 +25,7 @@ import numpy as np
 __all__ = [
     "G_MPS2",
     "quat_to_rotmat",
+    "quat_to_body_z",
     "quat_to_euler",
     "euler_to_quat",
     "quat_multiply",
@@ -57,6 +58,16 @@ def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     R[..., 2, 1] = 2 * (y * z + w * x)
     R[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return R
+
+
+def quat_to_body_z(q: np.ndarray) -> np.ndarray:
+    """The body z axis in earth axes (third column of :func:`quat_to_rotmat`), shape
+    (..., 3), without the other eight entries."""
+    q = np.asarray(q, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)],
+                    axis=-1)
 
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
@@ -150,8 +161,7 @@ def g_inverse(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray
 
 def accel_from_attitude_thrust(q: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
     """Exact eq. 2: earth acceleration ``R(q)[0,0,-u4]/m + g Z_e`` [m/s², NED], shape (N, 3)."""
-    R = quat_to_rotmat(q)
-    a = -R[..., :, 2] * (np.asarray(u4_n, dtype=np.float64)[..., None] / mass_kg)
+    a = -quat_to_body_z(q) * (np.asarray(u4_n, dtype=np.float64)[..., None] / mass_kg)
     a[..., 2] += G_MPS2
     return a
 

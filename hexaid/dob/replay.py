@@ -38,6 +38,7 @@ from hexaid.dob.geometry import (
     G_MPS2,
     g_inverse,
     g_matrix,
+    quat_to_body_z,
     quat_to_euler,
     quat_to_rotmat,
 )
@@ -307,9 +308,8 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.n
     _check_gain(u_gain)
     r_hat = np.einsum("nij,nj->ni", g_inverse(inp.euler_rad, u_gain, m), inp.accel_minus_g)
     r_spec = grid.forward(r_hat)
-    y1 = np.empty_like(r_hat)
-    for k in range(3):
-        y1[:, k] = grid.apply(r_spec[:, k], Hq / tf_response(lam[k], grid.omega))
+    H = np.stack([Hq / tf_response(lam[k], grid.omega) for k in range(3)], axis=1)
+    y1 = grid.inverse(r_spec * H)                       # Q Λ_n⁻¹ r̂ per axis
     return np.einsum("nij,nj->ni", g_matrix(inp.euler_rad, u_gain, m), y1 - q_rd)
 
 
@@ -344,8 +344,7 @@ def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGri
         grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, settling_time_s([lam_t, Q]))
     w = grid.omega
     u4_hat = grid.apply(grid.forward(inp.r_d[:, 2]), np.exp(-1j * w * T_d) * tf_response(lam_t, w))
-    R = quat_to_rotmat(inp.quat)
-    thrust_acc = -R[:, :, 2] * (u4_hat / m)[:, None]     # R [0, 0, -û4]^T / m
+    thrust_acc = -quat_to_body_z(inp.quat) * (u4_hat / m)[:, None]     # R [0, 0, -û4]^T / m
     resid = inp.accel_minus_g - thrust_acc
     return grid.apply(grid.forward(resid), tf_response(Q, w))
 
@@ -360,8 +359,7 @@ def _consistency(inp: ReplayInputs, m: float) -> dict:
     """The acceleration setpoint against ``R(q_d)[0,0,-u4_d]/m + g Z_e``."""
     if inp.accel_sp is None:
         return {}
-    R = quat_to_rotmat(inp.quat_sp)
-    implied = -R[:, :, 2] * (inp.r_d[:, 2] / m)[:, None]
+    implied = -quat_to_body_z(inp.quat_sp) * (inp.r_d[:, 2] / m)[:, None]
     implied[:, 2] += G_MPS2
     diff = inp.accel_sp - implied
     ok = np.all(np.isfinite(diff), axis=1)

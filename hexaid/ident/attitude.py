@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hexaid.ident.fit import Z95, FitResult, output_error_fit
+from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_ranges, output_error_fit
 from hexaid.ident.lti import PackedRuns, simulate_packed
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
@@ -101,23 +101,32 @@ def fit_attitude_gains(sig: IdentSignals, segs: Segments, axis: str, inertia_kg_
     """
     u, y = sig.command(axis), sig.response(axis)
     fs = sig.fs_hz
-    pk = PackedRuns.from_runs(segs.runs)
-    u_p, yr = pk.pack(u), y[pk.index]
-    work = np.empty(pk.size)
 
-    def fun(x):
-        p, i, d, Td, c = x
-        num = np.array([d, p, i])
-        den = np.array([1.0, d, p, i])
-        pred = simulate_packed(num, den, u_p, fs, pk, Td, out=work)
-        return yr - (pred[pk.pick] + c)
+    def make_fun(ranges=None):
+        pk = PackedRuns.from_runs(segs.runs, ranges)
+        u_p, yr = pk.pack(u), y[pk.index]
+        work = np.empty(pk.size)
+
+        def fun(x):
+            p, i, d, Td, c = x
+            num = np.array([d, p, i])
+            den = np.array([1.0, d, p, i])
+            pred = simulate_packed(num, den, u_p, fs, pk, Td, out=work)
+            return yr - (pred[pk.pick] + c)
+        return fun, list(pk.lengths)
 
     starts = [[20.0, 7.0, 5.0, delay0_s, 0.0], [60.0, 20.0, 10.0, delay0_s, 0.0],
               [8.0, 2.0, 2.0, delay0_s, 0.0]]
     lo = [1e-3, 0.0, 0.0, 0.0, -np.inf]
     hi = [1e4, 1e4, 1e3, 0.5, np.inf]
     scale = [10.0, 5.0, 2.0, 0.05, 0.01]
-    fr = output_error_fit(fun, starts, lo, hi, scale, list(pk.lengths))
+    coarse = coarse_ranges(segs.ranges, int(COARSE_S * fs))
+    if coarse is not None:      # a long log: the starts on a spread subset, then polish
+        fun_c, len_c = make_fun(coarse)
+        starts = [list(output_error_fit(fun_c, starts, lo, hi, scale, len_c,
+                                        covariance=False).x)]
+    fun, lengths = make_fun()
+    fr = output_error_fit(fun, starts, lo, hi, scale, lengths)
     J = inertia_kg_m2
     p, i, d, Td, c = fr.x
     return PID(float(p * J), float(i * J), float(d * J)), float(Td), float(c), fr

@@ -17,10 +17,15 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize
 
-__all__ = ["FitResult", "output_error_fit", "hac_covariance", "fit_percent", "Z95"]
+__all__ = ["FitResult", "output_error_fit", "hac_covariance", "fit_percent", "Z95",
+           "coarse_ranges", "COARSE_S"]
 
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
+
+#: [s] chosen data beyond which a fit searches its starts on a subset of this length first
+#: (:func:`coarse_ranges`) and then polishes the best one on all the data
+COARSE_S = 60.0
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
@@ -30,6 +35,23 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
     if den == 0:
         return float("nan")
     return float(100.0 * (1.0 - np.linalg.norm(y - y_hat) / den))
+
+
+def coarse_ranges(ranges: list[tuple[int, int]], n_max: int) -> list[tuple[int, int]] | None:
+    """Whole ranges of ``ranges`` holding about ``n_max`` samples, spread over all of them
+    (time order; a range longer than ``n_max`` is cut to it), or None when ``ranges`` hold
+    no more than ``n_max`` samples (the fit then searches its starts on all of them)."""
+    total = sum(b - a for a, b in ranges)
+    if total <= n_max:
+        return None
+    share = n_max / total
+    out, credit = [], 0.0
+    for a, b in ranges:
+        credit += (b - a) * share
+        if credit >= 0.5 * (b - a):
+            out.append((a, min(b, a + n_max)))
+            credit -= b - a
+    return out or [(ranges[0][0], min(ranges[0][1], ranges[0][0] + n_max))]
 
 
 def _bartlett_lag(r: np.ndarray, lengths: Sequence[int]) -> int:

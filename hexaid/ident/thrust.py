@@ -27,18 +27,14 @@ import numpy as np
 
 from hexaid.dob.geometry import G_MPS2
 from hexaid.errors import InputError
-from hexaid.ident.fit import Z95, FitResult, fit_percent, output_error_fit
+from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_ranges, fit_percent, output_error_fit
 from hexaid.ident.lag import xcorr_lag_ranges_s
 from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import PID
 
-__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "coarse_ranges",
-           "CI_METHOD", "COARSE_S"]
-
-#: [s] chosen data beyond which the starts are searched on a subset of this length first
-COARSE_S = 60.0
+__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "CI_METHOD"]
 
 CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covariance of "
              "the output-error least-squares Jacobian; 95 % = +-1.96 sigma")
@@ -76,23 +72,6 @@ def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: i
             hold.insert(0, (b - left, b))
             left = 0
     return est, hold
-
-
-def coarse_ranges(ranges: list[tuple[int, int]], n_max: int) -> list[tuple[int, int]] | None:
-    """Whole ranges of ``ranges`` holding about ``n_max`` samples, spread over all of them
-    (time order; a range longer than ``n_max`` is cut to it), or None when ``ranges`` hold
-    no more than ``n_max`` samples (the fit then searches its starts on all of them)."""
-    total = sum(b - a for a, b in ranges)
-    if total <= n_max:
-        return None
-    share = n_max / total
-    out, credit = [], 0.0
-    for a, b in ranges:
-        credit += (b - a) * share
-        if credit >= 0.5 * (b - a):
-            out.append((a, min(b, a + n_max)))
-            credit -= b - a
-    return out or [(ranges[0][0], min(ranges[0][1], ranges[0][0] + n_max))]
 
 
 @dataclass(frozen=True)

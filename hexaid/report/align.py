@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
+from scipy import fft as sfft
 from scipy import signal as _signal
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize, minimize_scalar
@@ -194,6 +195,81 @@ def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
     return lags, np.clip(r, -1.0, 1.0), cover
 
 
+def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`masked_ncc` of two complete records of equal length at lags ``|k| <= max_lag``.
+
+    With no missing sample the overlap of lag ``k`` is ``n - |k|`` samples, so its sums of
+    ``x``, ``x²``, ``y``, ``y²`` are differences of prefix sums and only ``Σ x[i] y[i+k]``
+    needs a transform (one correlation per column, of length ``n + max_lag`` instead of
+    the ``2 n`` of every lag).
+
+    Parameters
+    ----------
+    x, y : ndarray (n,) or (n, c)
+        The records, finite, same grid; columns are pooled.
+    max_lag : int [samples]
+
+    Returns
+    -------
+    lags : ndarray (2 max_lag + 1,) of int
+        ``-max_lag .. max_lag`` (``y`` index minus ``x`` index).
+    r : ndarray
+        The correlation at each lag (NaN where a record does not vary over the overlap).
+    """
+    x = np.asarray(x, float)
+    y = np.asarray(y, float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if y.ndim == 1:
+        y = y[:, None]
+    if x.shape != y.shape:
+        raise InputError(f"records of shapes {x.shape} and {y.shape}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise InputError("ncc_near_lags needs complete records (use masked_ncc)")
+    n = x.shape[0]
+    K = int(min(max_lag, n - 1))
+    # columns as contiguous rows (sums and transforms along a strided axis are slower)
+    xr = np.ascontiguousarray(x.T)
+    yr = np.ascontiguousarray(y.T)
+    xr -= xr.mean(axis=1, keepdims=True)
+    yr -= yr.mean(axis=1, keepdims=True)
+    xx, yy = xr * xr, yr * yr
+    k = np.arange(-K, K + 1)
+    # x over [max(0,-k), min(n, n-k)), y over [max(0,k), min(n, n+k)): every bound is
+    # within K of an end, so the prefix sums are needed there only
+    xa, xb = np.maximum(0, -k), np.minimum(n, n - k)
+    ya, yb = np.maximum(0, k), np.minimum(n, n + k)
+    sx = _prefix(xr, K, xb) - _prefix(xr, K, xa)                 # (c, 2K+1)
+    sy = _prefix(yr, K, yb) - _prefix(yr, K, ya)
+    sxx = (_prefix(xx, K, xb) - _prefix(xx, K, xa)).sum(axis=0)
+    syy = (_prefix(yy, K, yb) - _prefix(yy, K, ya)).sum(axis=0)
+    L = sfft.next_fast_len(n + K, real=True)
+    X = sfft.rfft(xr, L, axis=-1, workers=-1)
+    Y = sfft.rfft(yr, L, axis=-1, workers=-1)
+    c = sfft.irfft(np.conj(X) * Y, L, axis=-1, workers=-1).sum(axis=0)
+    sxy = c[k % L]                                   # Σ x[i] y[i+k]
+    cnt = (n - np.abs(k)).astype(float)
+    Pxx_total, Pyy_total = float(np.sum(xx)), float(np.sum(yy))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cov = sxy - np.sum(sx * sy, axis=0) / cnt
+        vx = sxx - np.sum(sx * sx, axis=0) / cnt
+        vy = syy - np.sum(sy * sy, axis=0) / cnt
+        r = cov / np.sqrt(vx * vy)
+    tol = 1e-9 * max(Pxx_total, Pyy_total, 1e-300)
+    r[(vx <= tol) | (vy <= tol)] = np.nan
+    return k, np.clip(r, -1.0, 1.0)
+
+
+def _prefix(a: np.ndarray, K: int, j: np.ndarray) -> np.ndarray:
+    """``Σ_{i<j} a[:, i]`` (each row) at indices ``j`` within ``K`` of either end, (rows, len(j))."""
+    n = a.shape[1]
+    zero = np.zeros((a.shape[0], 1))
+    head = np.hstack([zero, np.cumsum(a[:, :K], axis=1)])              # j = 0 .. K
+    tail = np.hstack([zero, np.cumsum(a[:, ::-1][:, :K], axis=1)])     # sums of the last m
+    total = a.sum(axis=1, keepdims=True)
+    return np.where(j <= K, head[:, np.minimum(j, K)], total - tail[:, np.clip(n - j, 0, K)])
+
+
 def _main_lobe(r: np.ndarray, i: int) -> tuple[int, int]:
     """Indices [lo, hi] of the main lobe around the peak ``i``: until r rises again."""
     rr = np.where(np.isfinite(r), r, -np.inf)
@@ -220,24 +296,37 @@ class _Objective:
     def __init__(self, t_log: np.ndarray, s_log: np.ndarray, t_cell: np.ndarray,
                  s_cell: np.ndarray):
         self.t = t_log
-        self.x = s_log if s_log.ndim == 2 else s_log[:, None]
+        x = s_log if s_log.ndim == 2 else s_log[:, None]
+        self.x = x - x.mean(axis=0)           # r does not depend on it; the sums below do
+        zero = np.zeros((1, self.x.shape[1]))
+        self.px = np.vstack([zero, np.cumsum(self.x, axis=0)])              # Σ x before i
+        self.pxx = np.concatenate([[0.0], np.cumsum(np.sum(self.x ** 2, axis=1))])
         self.cell_lo, self.cell_hi = float(t_cell[0]), float(t_cell[-1])
         self.spline = CubicSpline(t_cell, s_cell if s_cell.ndim == 2 else s_cell[:, None],
                                   axis=0, extrapolate=False)
 
     def r(self, offset_s: float, drift: float, window: tuple[float, float] | None = None
           ) -> float:
-        tc = offset_s + (1.0 + drift) * self.t
-        ok = (tc >= self.cell_lo) & (tc <= self.cell_hi)
+        """Pearson correlation over the log samples (in ``window`` [s, log clock]) whose
+        mapped times ``offset + (1 + drift) t`` fall within the cell record."""
+        i0, i1 = 0, self.t.size
         if window is not None:
-            ok &= (self.t >= window[0]) & (self.t <= window[1])
-        if ok.sum() < 16:
+            i0 = int(np.searchsorted(self.t, window[0], side="left"))
+            i1 = int(np.searchsorted(self.t, window[1], side="right"))
+        tc = offset_s + (1.0 + drift) * self.t[i0:i1]          # increasing
+        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
+        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
+        a0, a1 = i0 + j0, i0 + j1
+        cnt = a1 - a0
+        if cnt < 16:
             return -1.0
-        a = self.x[ok] - self.x[ok].mean(axis=0)
-        b = self.spline(tc[ok])
+        b = self.spline(tc[j0:j1])
         b = b - b.mean(axis=0)
-        den = math.sqrt(float(np.sum(a * a)) * float(np.sum(b * b)))
-        return float(np.sum(a * b) / den) if den > 0 else -1.0
+        sx = self.px[a1] - self.px[a0]
+        saa = float(self.pxx[a1] - self.pxx[a0] - np.sum(sx * sx) / cnt)
+        sab = float(np.sum(self.x[a0:a1] * b))                # Σ (x - x̄) b with Σ b = 0
+        den = math.sqrt(max(saa, 0.0) * float(np.sum(b * b)))
+        return sab / den if den > 0 else -1.0
 
 
 def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
@@ -370,7 +459,6 @@ def align_clocks(
     # a mapped offset at log time 0: the coarse search measured it at the record's middle
     t_mid = 0.5 * (t_log[0] + t_log[-1])
     o0 = o_par - d_fixed * t_mid
-    o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs)
     # ---- per-pull offsets (drift 0 within a pull)
     windows = [(a - o_par, b - o_par) for a, b in pulls_cell_s]
     windows = [(max(a, t_log[0]), min(b, t_log[-1])) for a, b in windows if b - a > 1.0]
@@ -379,7 +467,7 @@ def align_clocks(
         windows = list(zip(edges[:-1], edges[1:]))
     per: list[tuple[float, float]] = []
     for w0, w1 in windows:
-        o_k, r_k = _refine_offset(obj, o_ref + d_fixed * 0.5 * (w0 + w1), 0.0, 0.05, (w0, w1))
+        o_k, r_k = _refine_offset(obj, o0 + d_fixed * 0.5 * (w0 + w1), 0.0, 0.05, (w0, w1))
         if r_k > min_peak:
             per.append((0.5 * (w0 + w1), o_k))
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
@@ -393,17 +481,24 @@ def align_clocks(
         s2 = float(res @ res) / (len(per) - 2) if len(per) > 2 else float("nan")
         cov = s2 * np.linalg.inv(A.T @ A)
         stderr = float(math.sqrt(max(cov[1, 1], 0.0)) * 1e6)
+    fit_drift = drift_ppm is None and span >= drift_min_span_s
+    if not fit_drift:       # the offset alone, continuous (the fit below starts from o0)
+        o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs)
     if drift_ppm is not None:
         drift_method = "given"
         o_fin, d_fin, r_fin = o_ref, d_fixed, r_ref
-    elif span >= drift_min_span_s:
+    elif fit_drift:
         def neg(p: np.ndarray) -> float:
             return -obj.r(p[0] * 1e-3, p[1] * 1e-6)
 
-        res = minimize(neg, x0=np.array([o_ref * 1e3, 0.0]), method="Nelder-Mead",
-                       options={"xatol": 1e-3, "fatol": 1e-12, "initial_simplex":
-                                np.array([[o_ref * 1e3, 0.0], [o_ref * 1e3 + 5.0, 0.0],
-                                          [o_ref * 1e3, 50.0]]), "maxiter": 2000})
+        # start from the line through the per-pull offsets (offset [ms], drift [ppm])
+        tk = np.array([p[0] for p in per])
+        slope, icpt = np.polyfit(tk, np.array([p[1] for p in per]), 1)
+        x0 = np.array([icpt * 1e3, slope * 1e6])
+        res = minimize(neg, x0=x0, method="Nelder-Mead",
+                       options={"xatol": 1e-2, "fatol": 1e-10, "initial_simplex":
+                                np.array([x0, x0 + [1.0, 0.0], x0 + [0.0, 5.0]]),
+                                "maxiter": 2000})
         o_fin, d_fin, r_fin = float(res.x[0]) * 1e-3, float(res.x[1]) * 1e-6, float(-res.fun)
         drift_method = "fitted"
     else:

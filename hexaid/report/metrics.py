@@ -118,14 +118,17 @@ def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0) ->
     max_lag_s : float [s]
         Largest lag searched, both signs.
     """
-    from hexaid.report.align import masked_ncc
+    from hexaid.report.align import masked_ncc, ncc_near_lags
 
     x = np.asarray(x, float)
     y = np.asarray(y, float)
     n = x.shape[0]
     kmax = int(min(max_lag_s * fs_hz, n // 2))
     # the Pearson correlation over each lag's overlap: no triangular bias towards lag 0
-    lags, r, _ = masked_ncc(x, y, min_overlap=max(n - kmax, 2))
+    if x.shape == y.shape and np.all(np.isfinite(x)) and np.all(np.isfinite(y)):
+        lags, r = ncc_near_lags(x, y, kmax)
+    else:
+        lags, r, _ = masked_ncc(x, y, min_overlap=max(n - kmax, 2))
     sel = np.abs(lags) <= kmax
     lags, vals = lags[sel], np.nan_to_num(r[sel], nan=-np.inf)
     i = int(np.argmax(vals))
@@ -139,30 +142,39 @@ def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0) ->
     return float(-(lags[i] + frac) / fs_hz)
 
 
+def _span(t: np.ndarray, lo: float, hi: float) -> slice:
+    """The samples with ``lo <= t <= hi`` of the increasing ``t``."""
+    return slice(int(np.searchsorted(t, lo, side="left")), int(np.searchsorted(t, hi, side="right")))
+
+
+def _first_settled(inside: np.ndarray, need: int) -> int | None:
+    """Start of the first run of ``need`` True values, else of a run of True that lasts to
+    the end of ``inside``, else None."""
+    d = np.diff(np.concatenate([[0], inside.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    if not starts.size:
+        return None
+    long_ = np.flatnonzero(ends - starts >= need)
+    if long_.size:
+        return int(starts[long_[0]])
+    return int(starts[-1]) if ends[-1] == inside.size else None
+
+
 def _convergence(t: np.ndarray, err: np.ndarray, ref: np.ndarray,
                  pulls: Sequence[tuple[float, float]], cs: ConvergenceSettings) -> list[float]:
     """Per pull (onset_s, end_s): time until ``err`` stays within the band for hold_s."""
     out = []
     dt = float(np.median(np.diff(t)))
     base = float(np.percentile(ref, 10))
+    need = max(int(round(cs.hold_s / dt)), 1)
     for onset, end in pulls:
-        sel = (t >= onset) & (t <= end)
-        if sel.sum() < 2:
+        sel = _span(t, onset, end)
+        if sel.stop - sel.start < 2:
             continue
         height = float(np.max(ref[sel]) - base)
         band = max(cs.band_fraction * abs(height), cs.band_floor_mps2)
-        idx = np.flatnonzero(sel)
-        inside = err[idx] <= band
-        need = max(int(round(cs.hold_s / dt)), 1)
-        # first index from which `need` consecutive samples are inside
-        run = 0
-        found = None
-        for j, ok in enumerate(inside):
-            run = run + 1 if ok else 0
-            if run >= need or (ok and j == inside.size - 1):   # held, or held to the end
-                found = j - run + 1
-                break
-        out.append(float(t[idx[found]] - onset) if found is not None else math.inf)
+        found = _first_settled(err[sel] <= band, need)
+        out.append(float(t[sel.start + found] - onset) if found is not None else math.inf)
     return out
 
 
@@ -170,18 +182,18 @@ def _rise(t: np.ndarray, x: np.ndarray, raw: np.ndarray,
           pulls: Sequence[tuple[float, float]], fraction: float) -> list[float]:
     out = []
     for onset, end in pulls:
-        mid = (t >= onset + 0.25 * (end - onset)) & (t <= onset + 0.75 * (end - onset))
-        sel = (t >= onset) & (t <= end)
-        if mid.sum() < 2:
+        mid = _span(t, onset + 0.25 * (end - onset), onset + 0.75 * (end - onset))
+        sel = _span(t, onset, end)
+        if mid.stop - mid.start < 2:
             continue
-        pre = (t >= onset - 1.0) & (t < onset)
-        base = float(np.median(raw[pre])) if pre.sum() else 0.0
+        pre = slice(int(np.searchsorted(t, onset - 1.0, side="left")),
+                    int(np.searchsorted(t, onset, side="left")))          # onset-1 <= t < onset
+        base = float(np.median(raw[pre])) if pre.stop > pre.start else 0.0
         level = float(np.median(raw[mid])) - base
         if level == 0:
             continue
-        idx = np.flatnonzero(sel)
-        hit = np.flatnonzero((x[idx] - base) * np.sign(level) >= fraction * abs(level))
-        out.append(float(t[idx[hit[0]]] - onset) if hit.size else math.inf)
+        hit = np.flatnonzero((x[sel] - base) * np.sign(level) >= fraction * abs(level))
+        out.append(float(t[sel.start + hit[0]] - onset) if hit.size else math.inf)
     return out
 
 
