@@ -522,9 +522,7 @@ def _scalar(ctx: _Ctx, channel: str, topic: str, fld: str, sample: bool) -> None
                 f"{topic}.{fld}")
 
 
-def _extract(ctx: _Ctx) -> None:
-    _imu(ctx, "accel")
-    _imu(ctx, "gyro")
+def _attitude(ctx: _Ctx) -> None:
     d = ctx.topic("vehicle_attitude")
     if d is not None and "q[0]" in d:
         q = _vec(d, "q", 4)
@@ -532,25 +530,54 @@ def _extract(ctx: _Ctx) -> None:
         if not ok.all():
             ctx.warnings.append(f"attitude: dropped {int((~ok).sum())} non-unit quaternions")
         ctx.add("attitude", _times(d, ctx.start_us, True)[ok], q[ok], "vehicle_attitude.q[0..3]")
-    _attitude_sp(ctx)
-    _thrust_sp(ctx)
-    _thrust_cmd(ctx)
-    _vector3(ctx, "accel_sp", [
+
+
+#: the channel extractors in order, each with the topics it may read
+_STEPS: list[tuple[Callable[[_Ctx], None], tuple[str, ...]]] = [
+    (lambda c: _imu(c, "accel"), ("sensor_combined", "sensor_accel", "vehicle_acceleration")),
+    (lambda c: _imu(c, "gyro"), ("sensor_combined", "sensor_gyro", "vehicle_angular_velocity")),
+    (_attitude, ("vehicle_attitude",)),
+    (_attitude_sp, ("vehicle_attitude_setpoint",)),
+    (_thrust_sp, ("vehicle_attitude_setpoint",)),
+    (_thrust_cmd, ("vehicle_thrust_setpoint", "actuator_controls_0", "vehicle_rates_setpoint")),
+    (lambda c: _vector3(c, "accel_sp", [
         ("vehicle_local_position_setpoint", ("acceleration",), False),
-        ("vehicle_local_position_setpoint", ("acc_x", "acc_y", "acc_z"), False)])
-    _vector3(ctx, "position", [("vehicle_local_position", ("x", "y", "z"), True)])
-    _vector3(ctx, "velocity", [("vehicle_local_position", ("vx", "vy", "vz"), True)])
-    _vector3(ctx, "position_sp", [
+        ("vehicle_local_position_setpoint", ("acc_x", "acc_y", "acc_z"), False)]),
+     ("vehicle_local_position_setpoint",)),
+    (lambda c: _vector3(c, "position", [("vehicle_local_position", ("x", "y", "z"), True)]),
+     ("vehicle_local_position",)),
+    (lambda c: _vector3(c, "velocity", [("vehicle_local_position", ("vx", "vy", "vz"), True)]),
+     ("vehicle_local_position",)),
+    (lambda c: _vector3(c, "position_sp", [
         ("trajectory_setpoint", ("position",), False),
         ("trajectory_setpoint", ("x", "y", "z"), False),
-        ("vehicle_local_position_setpoint", ("x", "y", "z"), False)])
-    _vector3(ctx, "velocity_sp", [
+        ("vehicle_local_position_setpoint", ("x", "y", "z"), False)]),
+     ("trajectory_setpoint", "vehicle_local_position_setpoint")),
+    (lambda c: _vector3(c, "velocity_sp", [
         ("trajectory_setpoint", ("velocity",), False),
         ("trajectory_setpoint", ("vx", "vy", "vz"), False),
-        ("vehicle_local_position_setpoint", ("vx", "vy", "vz"), False)])
-    _scalar(ctx, "hover_thrust", "hover_thrust_estimate", "hover_thrust", True)
-    _vector3(ctx, "dob_d_hat", [("dob_status", ("d_hat",), False)])
-    _vector3(ctx, "accel_sp_dob", [("dob_status", ("accel_sp_dob",), False)])
+        ("vehicle_local_position_setpoint", ("vx", "vy", "vz"), False)]),
+     ("trajectory_setpoint", "vehicle_local_position_setpoint")),
+    (lambda c: _scalar(c, "hover_thrust", "hover_thrust_estimate", "hover_thrust", True),
+     ("hover_thrust_estimate",)),
+    (lambda c: _vector3(c, "dob_d_hat", [("dob_status", ("d_hat",), False)]), ("dob_status",)),
+    (lambda c: _vector3(c, "accel_sp_dob", [("dob_status", ("accel_sp_dob",), False)]),
+     ("dob_status",)),
+]
+
+
+def _extract(ctx: _Ctx, release: bool = False) -> None:
+    """Build every channel.  With ``release``, a topic's decoded arrays are dropped after
+    the last extractor that reads it (the raw records and the float64 channels then do
+    not all coexist: the import's peak memory stays near the channels' size)."""
+    last_use = {t: k for k, (_f, topics) in enumerate(_STEPS) for t in topics}
+    for k, (step, _topics) in enumerate(_STEPS):
+        step(ctx)
+        if release:
+            done = {t for t, j in last_use.items() if j == k}
+            for d in ctx.ulog.data_list:
+                if d.name in done:
+                    d.data = {}
 
 
 def _start_time_utc(ulog, start_us: int) -> datetime | None:
@@ -644,9 +671,11 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
         warnings.insert(0, f"file is truncated: the message at byte {scan.truncated_at} runs "
                         f"past the end ({scan.file_size} bytes); data before it imported")
 
+    if fast is not None:
+        fast.arrays.clear()          # views of the records: they are freed topic by topic
     ctx = _Ctx(ulog=ulog, start_us=start_us, instance=int(instance), warnings=warnings)
     with np.errstate(all="ignore"):  # damaged values become non-finite rows, dropped with a note
-        _extract(ctx)
+        _extract(ctx, release=not all_topics)
 
     last_us = max(max(s.last_us for s in stats.values()), start_us)
     duration_s = (last_us - start_us) * _US

@@ -116,10 +116,12 @@ def _candidate_sizes(formats: dict) -> np.ndarray:
 
 
 def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
-                mm=None) -> np.ndarray:
+                mm=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offsets ``i`` in [start, end) with ``u8[i+2] == 'D'``, a plausible size, and the
-    whole message inside the buffer (sorted, int64)."""
-    out = []
+    whole message inside the buffer (sorted, int64), with the message size and the
+    ``msg_id`` read there (uint16 each): read while the chunk is resident, so that the
+    file is not paged in again for them."""
+    out, sizes, mids = [], [], []
     for lo in range(start, end, _CHUNK):
         hi = min(lo + _CHUNK, end)
         seg = u8[lo + 2:min(hi + 2, u8.size)]
@@ -127,12 +129,17 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
         i = i[i + 5 <= u8.size]
         size = u8[i].astype(np.int64) | (u8[i + 1].astype(np.int64) << 8)
         keep = lut[size] & (i + 3 + size <= u8.size)
-        out.append(i[keep])
+        i = i[keep]
+        out.append(i)
+        sizes.append(size[keep].astype(np.uint16))
+        mids.append(u8[i + 3].astype(np.uint16) | (u8[i + 4].astype(np.uint16) << 8))
         if mm is not None:
             release_pages(mm, lo, hi)
         if bar is not None:
             bar.update(0.6 * hi)
-    return np.concatenate(out) if out else np.zeros(0, np.int64)
+    if not out:
+        return np.zeros(0, np.int64), np.zeros(0, np.uint16), np.zeros(0, np.uint16)
+    return np.concatenate(out), np.concatenate(sizes), np.concatenate(mids)
 
 
 def _data_start(buf, n: int) -> int:
@@ -215,8 +222,7 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
     formats = ulog.message_formats
     start = _data_start(mm, n)
     u8 = np.frombuffer(mm, dtype=np.uint8)
-    cand = _candidates(u8, start, n, _candidate_sizes(formats), bar, mm)
-    size = u8[cand].astype(np.int64) | (u8[cand + 1].astype(np.int64) << 8)
+    cand, size, mid_all = _candidates(u8, start, n, _candidate_sizes(formats), bar, mm)
     nxt = cand + 3 + size
     breaks = np.flatnonzero(nxt[:-1] != cand[1:])     # run k ends at index breaks[...]
     last = cand.size - 1
@@ -287,8 +293,8 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
         idx = np.zeros(0, np.int64)
     pos_d = cand[idx]
     size_d = size[idx].astype(np.int32)
-    del idx, cand, size, nxt, breaks
-    mid = u8[pos_d + 3].astype(np.uint16) | (u8[pos_d + 4].astype(np.uint16) << 8)
+    mid = mid_all[idx]
+    del idx, cand, size, nxt, breaks, mid_all
     order = np.argsort(mid, kind="stable")   # radix sort on uint16
     ids, first = np.unique(mid[order], return_index=True)
     bounds = np.append(first, order.size)
