@@ -16,6 +16,7 @@ from hexaid.dob.geometry import (
     quat_to_body_z,
     quat_to_euler,
     quat_to_rotmat,
+    rotate_body_to_earth,
     rotmat_to_quat,
 )
 
@@ -79,6 +80,10 @@ def test_quaternion_helpers():
     R = quat_to_rotmat(q)
     np.testing.assert_allclose(np.einsum("nji,njk->nik", R, R), np.broadcast_to(np.eye(3), R.shape),
                                atol=1e-12)
+    # rotating vectors without the matrices: R v
+    v = rng.standard_normal((30, 3))
+    np.testing.assert_allclose(rotate_body_to_earth(2.5 * q, v), np.einsum("nij,nj->ni", R, v),
+                               rtol=0, atol=1e-14)
     # the body z axis alone is R's third column (also for unnormalised quaternions)
     np.testing.assert_allclose(quat_to_body_z(3.0 * q), R[:, :, 2], rtol=0, atol=1e-15)
     q2 = rotmat_to_quat(R)

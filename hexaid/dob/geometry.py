@@ -116,8 +116,19 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 
 def rotate_body_to_earth(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
-    """``R(q) v`` for arrays of quaternions (N, 4) and body vectors (N, 3)."""
-    return np.einsum("...ij,...j->...i", quat_to_rotmat(q), np.asarray(v_body, dtype=np.float64))
+    """``R(q) v`` for arrays of quaternions (N, 4) and body vectors (N, 3), without forming
+    the rotation matrices."""
+    q = np.asarray(q, dtype=np.float64)
+    v = np.asarray(v_body, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w = q[..., 0]
+    u = [q[..., 1], q[..., 2], q[..., 3]]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    # v' = v + 2 w (u × v) + 2 u × (u × v)  (the rotation by a unit quaternion)
+    cx, cy, cz = u[1] * vz - u[2] * vy, u[2] * vx - u[0] * vz, u[0] * vy - u[1] * vx
+    ddx, ddy, ddz = u[1] * cz - u[2] * cy, u[2] * cx - u[0] * cz, u[0] * cy - u[1] * cx
+    return np.stack([vx + 2 * (w * cx + ddx), vy + 2 * (w * cy + ddy), vz + 2 * (w * cz + ddz)],
+                    axis=-1)
 
 
 def g_matrix(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:

@@ -40,7 +40,7 @@ from hexaid.dob.geometry import (
     g_matrix,
     quat_to_body_z,
     quat_to_euler,
-    quat_to_rotmat,
+    rotate_body_to_earth,
 )
 from hexaid.dob.models import check_q_lambda_proper, qfilter_coeffs
 from hexaid.errors import InputError, MissingSignalError
@@ -199,8 +199,7 @@ def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = Non
     t = lo + np.arange(n) / fs
     f = acc.interp(t)
     q = att.interp(t)
-    R = quat_to_rotmat(q)
-    a_minus_g = np.einsum("nij,nj->ni", R, f)
+    a_minus_g = rotate_body_to_earth(q, f)
     q_sp = _hold(asp, t)
     q_sp = q_sp / np.linalg.norm(q_sp, axis=1, keepdims=True)
     scale, src = thrust_scale(flight, vehicle)
