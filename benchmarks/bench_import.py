@@ -256,8 +256,9 @@ def main(argv: list[str] | None = None) -> int:
                     "cpu": _cpu(), "cores": os.cpu_count()},
         "flight": {"minutes": a.minutes, "ulog_mb": ulg.stat().st_size / 1e6,
                    "tlog_mb": tlog.stat().st_size / 1e6,
-                   "made_by": "benchmarks/make_long_flight.py (tether scenario, "
-                              f"{a.base_min:g} min simulated, tiled)"},
+                   "made_by": "benchmarks/make_long_flight.py (3 blocks of "
+                              f"{a.base_min:g} min of the tether scenario with an "
+                              "identification part, tiled in an irregular order)"},
         "ratios": {}, "raw": {},
     }
     if a.merge and Path(a.out).exists():
@@ -326,6 +327,11 @@ def main(argv: list[str] | None = None) -> int:
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
     _table(res)
+    if "pipeline" in raw:
+        pl = raw["pipeline"]
+        print("pipeline stages [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in pl["stages"].items())
+              + f" (report writing {pl.get('report_write_seconds', float('nan')):.2f}); "
+              f"import {pl['import_seconds']:.2f}; report passed: {pl.get('report_passed')}")
     print(f"wrote {a.out}")
     return 0
 

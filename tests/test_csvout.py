@@ -36,3 +36,11 @@ def test_other_frames_as_pandas(case):
     else:
         df = df.iloc[:0]
     assert frame_to_csv(df) == df.to_csv(index=False, float_format="%.6g")
+
+
+def test_equals_pandas_over_several_blocks():
+    """Rows are formatted in blocks: a table of a few blocks and a ragged last one."""
+    from hexaid.io import csvout
+
+    df = _frame(2 * csvout._BLOCK_ROWS + 123, seed=1)
+    assert frame_to_csv(df) == df.to_csv(index=False, float_format="%.6g")

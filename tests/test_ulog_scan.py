@@ -242,8 +242,9 @@ def _flights_equal(a, b) -> None:
         np.testing.assert_array_equal(ca.values, cb.values)
     assert list(a.topics.items()) == list(b.topics.items())
     assert a.params == b.params
-    ia = {k: v for k, v in a.info.items() if k != "raw_topics"}
-    ib = {k: v for k, v in b.info.items() if k != "raw_topics"}
+    skip = ("raw_topics", "topic_counts_from")     # the latter names the path taken
+    ia = {k: v for k, v in a.info.items() if k not in skip}
+    ib = {k: v for k, v in b.info.items() if k not in skip}
     assert ia == ib
     assert a.warnings == b.warnings
     assert (a.duration_s, a.start_time_utc) == (b.duration_s, b.start_time_utc)
@@ -260,3 +261,7 @@ def test_importer_fast_path_equals_pyulog_path(path, all_topics, monkeypatch):
         m.setattr(us, "scan_ulog", lambda *a, **k: None)
         ref = read_ulog(path, all_topics=all_topics)
     _flights_equal(fast, ref)
+    # the path taken is named (the scan falls back to pyulog on appended data, etc.)
+    assert ref.info["topic_counts_from"] in ("header scan", "pyulog")
+    assert fast.info["topic_counts_from"] in (
+        ("pyulog",) if all_topics else ("vectorised scan", ref.info["topic_counts_from"]))

@@ -2,7 +2,7 @@
 
 ``DataFrame.to_csv(float_format="%.6g")`` calls a Python formatter per value (about 5 µs
 each: 60 s for a 60-minute d̂ table of 900 000 rows × 13 columns).  :func:`frame_to_csv`
-formats one row per ``%`` operation instead (4-5× faster) and gives the same text; any
+formats a block of rows per ``%`` operation instead (about 6× faster) and gives the same text; any
 frame it cannot reproduce exactly (non-float columns, NaN, names that need quoting, a
 non-default index) goes to pandas itself.
 """
@@ -16,6 +16,7 @@ import numpy as np
 __all__ = ["frame_to_csv"]
 
 _SPECIAL = set(',"\n\r')
+_BLOCK_ROWS = 20_000        # rows per % operation (bounds the temporary tuple)
 
 
 def frame_to_csv(df: Any, float_format: str = "%.6g") -> str:
@@ -46,6 +47,10 @@ def frame_to_csv(df: Any, float_format: str = "%.6g") -> str:
         fast = not np.isnan(arr).any()   # pandas writes NaN as an empty field
     if not fast:
         return df.to_csv(index=False, float_format=float_format)
-    fmt = ",".join([float_format] * arr.shape[1])
-    rows = map(fmt.__mod__, map(tuple, arr.tolist()))
-    return ",".join(names) + "\n" + "".join(r + "\n" for r in rows)
+    # one % operation per block of rows (the format string repeated row by row)
+    row = ",".join([float_format] * arr.shape[1]) + "\n"
+    out = [",".join(names) + "\n"]
+    for s in range(0, arr.shape[0], _BLOCK_ROWS):
+        block = arr[s:s + _BLOCK_ROWS]
+        out.append((row * block.shape[0]) % tuple(block.ravel().tolist()))
+    return "".join(out)

@@ -708,7 +708,8 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
     info["logged_messages"] = [((int(m.timestamp) - start_us) * _US, m.log_level_str(),
                                 m.message) for m in ulog.logged_messages]
     info["instances_used"] = dict(ctx.used)
-    info["topic_counts_from"] = ("pyulog" if (all_topics or scan is None) else "header scan")
+    info["topic_counts_from"] = ("pyulog" if (all_topics or scan is None) else
+                                 "vectorised scan" if fast is not None else "header scan")
     if all_topics:
         raw: dict[str, dict[int, dict[str, np.ndarray]]] = {}
         for d in ulog.data_list:
