@@ -602,6 +602,13 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
             put(ch, times(sel, "DEBUG_VECT", "time_usec"), sel.block(2, 5),
                 f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
 
+    params: dict[str, float] = {}
+    prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
+    for pid, val, ptype in zip(prow.col(0).tolist(), prow.col(1).tolist(), prow.col(2).tolist(),
+                               strict=True):
+        params[str(pid).rstrip("\x00")] = _param_value(float(val), int(ptype), autopilot)
+    sc.data.clear()                  # the decoded messages: every channel has its copy now
+
     # --- time origin: earliest boot time of the system
     t_all = [v[0] for v in raw.values() if v[0].size]
     if clock.boot.size:
@@ -609,7 +616,8 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     t0 = float(min(np.nanmin(t) for t in t_all)) if t_all else 0.0
 
     channels: dict[str, Channel] = {}
-    for name, (t, v, source, units) in raw.items():
+    for name in list(raw):
+        t, v, source, units = raw.pop(name)     # freed once its channel is made
         if v.ndim == 2 and v.shape[1] == 4:
             v, dropped = _normalise_quaternions(v)
             if dropped:
@@ -640,12 +648,6 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
         rx = np.asarray(sc.rx[mtype], dtype=np.float64)
         rx = rx[(rx >= lo) & (rx <= hi)]
         topics[mtype] = TopicInfo(topics[mtype].count, topic_rate_hz(rx), topics[mtype].instances)
-
-    params: dict[str, float] = {}
-    prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
-    for pid, val, ptype in zip(prow.col(0).tolist(), prow.col(1).tolist(), prow.col(2).tolist(),
-                               strict=True):
-        params[str(pid).rstrip("\x00")] = _param_value(float(val), int(ptype), autopilot)
 
     start = None
     info: dict[str, Any] = {

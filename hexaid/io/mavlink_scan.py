@@ -413,12 +413,14 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
             raise _Fallback(f"bad checksum in message id {m_id}")
         done += sel.size
         bar.update(0.3 * n + 0.5 * n * done / max(key.size, 1))
+        release_pages(mm, 8, n)          # a group's frames are spread over the file
     del key, dense
 
     stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
     rx = stamp.astype(np.float64) * 1.0e-6
     sysid = np.where(is2, u8[c + 5], u8[c + 3])
     compid = np.where(is2, u8[c + 6], u8[c + 4])
+    release_pages(mm, 0, n)              # those reads paged the whole file in again
     out = TlogScan(rx=rx, msgid=mid, sysid=sysid, compid=compid, wire_version=version,
                    cut_tail_bytes=tail)
     tbm = np.full(c.size, -1, dtype=np.int64)
@@ -437,6 +439,7 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
         if not (has_tb or need):
             continue
         rec = _decode(mm, n, c[sel], hdr[sel], plen[sel], _layout(cls, version))
+        release_pages(mm, 8, n)
         if has_tb:
             tbm[sel] = rec["time_boot_ms"].astype(np.int64)
         if need:
@@ -448,10 +451,12 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
                     continue
                 if f in _layout(cls, version).chars:
                     cols[f] = _strings(rec[f])
-                else:
-                    cols[f] = rec[f]
+                else:       # a copy: the records of the other fields are freed below
+                    cols[f] = np.ascontiguousarray(rec[f])
             out.fields[name] = cols
+        del rec
     out.time_boot_ms = tbm
+    release_pages(mm, 0, n)
     return out
 
 
