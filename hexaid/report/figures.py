@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from hexaid.plotting import envelope
@@ -20,8 +21,13 @@ __all__ = ["plot_disturbance", "plot_alignment", "plot_commands_from_series", "r
 
 
 def _pulls(ax, report: Report) -> None:
-    for p in report.pulls:
-        ax.axvline(p.onset_s, color="0.6", lw=0.8, ls=":")
+    """A dotted vertical line at each pull's onset (one artist for all of them)."""
+    if report.pulls:
+        from matplotlib.collections import LineCollection
+
+        segs = [[(p.onset_s, 0.0), (p.onset_s, 1.0)] for p in report.pulls]
+        ax.add_collection(LineCollection(segs, colors="0.6", linewidths=0.8, linestyles=":",
+                                         transform=ax.get_xaxis_transform()), autolim=False)
 
 
 def plot_disturbance(report: Report) -> Figure:
@@ -62,7 +68,7 @@ def plot_alignment(report: Report) -> Figure:
                 transform=ax.transAxes)
         ax.set_axis_off()
         return fig
-    ax.plot(al.curve_offsets_s, al.curve_r, lw=0.9)
+    ax.plot(*envelope(np.asarray(al.curve_offsets_s), np.asarray(al.curve_r)), lw=0.9)
     if al.clock_offset_s is not None:
         ax.axvline(al.clock_offset_s, color="C3", ls="--",
                    label=f"offset {al.clock_offset_s:.4f} s (r = {al.peak_correlation:.4f})")
