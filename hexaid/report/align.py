@@ -134,6 +134,12 @@ def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
     return _signal.fftconvolve(b, a[::-1], mode="full")
 
 
+def _as_columns(a: np.ndarray) -> np.ndarray:
+    """A record as float columns: (n,) -> (n, 1)."""
+    a = np.asarray(a, float)
+    return a[:, None] if a.ndim == 1 else a
+
+
 def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pearson correlation of ``x[i]`` with ``y[i + k]`` over their overlap, for every lag k.
@@ -160,12 +166,7 @@ def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
         coverage`` is the correlation with the part of ``x`` outside the overlap counted as
         unexplained, so a lag that leaves pulls of the log out scores lower.
     """
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    if x.ndim == 1:
-        x = x[:, None]
-    if y.ndim == 1:
-        y = y[:, None]
+    x, y = _as_columns(x), _as_columns(y)
     if x.shape[1] != y.shape[1]:
         raise InputError(f"records have {x.shape[1]} and {y.shape[1]} columns")
     mx = np.all(np.isfinite(x), axis=1).astype(float)
@@ -216,12 +217,7 @@ def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarra
     r : ndarray
         The correlation at each lag (NaN where a record does not vary over the overlap).
     """
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
-    if x.ndim == 1:
-        x = x[:, None]
-    if y.ndim == 1:
-        y = y[:, None]
+    x, y = _as_columns(x), _as_columns(y)
     if x.shape != y.shape:
         raise InputError(f"records of shapes {x.shape} and {y.shape}")
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
