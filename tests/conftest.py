@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
@@ -37,3 +38,23 @@ def real_data() -> Path:
     if not REAL.is_dir():
         pytest.skip(_ABSENT)
     return REAL
+
+
+def assert_flights_equal(a, b, skip_info: tuple[str, ...] = ()) -> None:
+    """Two Flights are the same: channels (names and order, sources, units, dtypes, values
+    bit for bit), topics, params (and their order), info (but ``skip_info``), warnings,
+    duration, start time and format."""
+    assert list(a.channels) == list(b.channels)
+    for k, ca in a.channels.items():
+        cb = b.channels[k]
+        assert (ca.source, ca.units) == (cb.source, cb.units)
+        assert ca.t_s.dtype == cb.t_s.dtype and ca.values.dtype == cb.values.dtype
+        np.testing.assert_array_equal(ca.t_s, cb.t_s)
+        np.testing.assert_array_equal(ca.values, cb.values)
+    assert list(a.topics.items()) == list(b.topics.items())
+    assert a.params == b.params and list(a.params) == list(b.params)
+    assert ({k: v for k, v in a.info.items() if k not in skip_info}
+            == {k: v for k, v in b.info.items() if k not in skip_info})
+    assert a.warnings == b.warnings
+    assert (a.duration_s, a.start_time_utc, a.format) == (b.duration_s, b.start_time_utc,
+                                                          b.format)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import real_params
+from conftest import assert_flights_equal, real_params
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink import mavutil
@@ -87,21 +87,6 @@ def test_real_tlogs_equal_pymavlink(path, dialect_env):
         _check_same(path)
 
 
-def _flights_equal(a, b) -> None:
-    assert list(a.channels) == list(b.channels)
-    for k, ca in a.channels.items():
-        cb = b.channels[k]
-        assert (ca.source, ca.units) == (cb.source, cb.units)
-        assert ca.t_s.dtype == cb.t_s.dtype and ca.values.dtype == cb.values.dtype
-        np.testing.assert_array_equal(ca.t_s, cb.t_s)
-        np.testing.assert_array_equal(ca.values, cb.values)
-    assert list(a.topics.items()) == list(b.topics.items())
-    assert a.params == b.params and list(a.params) == list(b.params)
-    assert a.info == b.info
-    assert a.warnings == b.warnings
-    assert (a.duration_s, a.start_time_utc, a.format) == (b.duration_s, b.start_time_utc,
-                                                          b.format)
-
 
 def _reference(path, monkeypatch, **kw):
     with monkeypatch.context() as m:
@@ -113,7 +98,7 @@ def _reference(path, monkeypatch, **kw):
                                   if p.values[0] is None or p.values[0].name not in BAD_DATA])
 def test_importer_fast_path_equals_pymavlink_path(path, monkeypatch):
     assert scan_tlog(path, _WANTED) is not None
-    _flights_equal(read_mavlink(path), _reference(path, monkeypatch))
+    assert_flights_equal(read_mavlink(path), _reference(path, monkeypatch))
 
 
 def test_simulated_tlog(tmp_path, monkeypatch):
@@ -126,7 +111,7 @@ def test_simulated_tlog(tmp_path, monkeypatch):
     p = write_log(to_topic_log(res, 2), tmp_path / "sim.tlog", "tlog")
     fs = _check_same(p)
     assert fs.fields["DEBUG_VECT"]["name"][:2].tolist() == ["DOB_DHAT", "DOB_ACMD"]
-    _flights_equal(read_mavlink(p), _reference(p, monkeypatch))
+    assert_flights_equal(read_mavlink(p), _reference(p, monkeypatch))
 
 
 # --------------------------------------------------------------------------- hand-made

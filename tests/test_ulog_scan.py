@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import real_params
+from conftest import assert_flights_equal, real_params
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pyulog import ULog
@@ -232,23 +232,6 @@ def test_damage_never_gives_a_different_result(tmp_path, pos, byte, cut):
 # --------------------------------------------------------------------------- importer
 
 
-def _flights_equal(a, b) -> None:
-    assert list(a.channels) == list(b.channels)
-    for k, ca in a.channels.items():
-        cb = b.channels[k]
-        assert (ca.source, ca.units) == (cb.source, cb.units)
-        assert ca.t_s.dtype == cb.t_s.dtype and ca.values.dtype == cb.values.dtype
-        np.testing.assert_array_equal(ca.t_s, cb.t_s)
-        np.testing.assert_array_equal(ca.values, cb.values)
-    assert list(a.topics.items()) == list(b.topics.items())
-    assert a.params == b.params
-    skip = ("raw_topics", "topic_counts_from")     # the latter names the path taken
-    ia = {k: v for k, v in a.info.items() if k not in skip}
-    ib = {k: v for k, v in b.info.items() if k not in skip}
-    assert ia == ib
-    assert a.warnings == b.warnings
-    assert (a.duration_s, a.start_time_utc) == (b.duration_s, b.start_time_utc)
-
 
 @pytest.mark.parametrize("all_topics", [False, True])
 @pytest.mark.parametrize("path", real_params("*/*.ulg"))
@@ -260,7 +243,7 @@ def test_importer_fast_path_equals_pyulog_path(path, all_topics, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(us, "scan_ulog", lambda *a, **k: None)
         ref = read_ulog(path, all_topics=all_topics)
-    _flights_equal(fast, ref)
+    assert_flights_equal(fast, ref, skip_info=("raw_topics", "topic_counts_from"))
     # the path taken is named (the scan falls back to pyulog on appended data, etc.)
     assert ref.info["topic_counts_from"] in ("header scan", "pyulog")
     assert fast.info["topic_counts_from"] in (
