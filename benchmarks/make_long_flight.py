@@ -98,26 +98,10 @@ def tile_order(n_blocks: int, copies: int, seed: int = 0) -> list[int]:
 
 
 def _tether_with_ident(seed: int, duration_s: float):
-    """The ``tether`` scenario with the ``ident`` scenario's excitation (doublets and
-    multisines on roll, pitch and thrust in turn, then together) between its first and
-    second pull, so that one log has both an identification part and load-cell pulls."""
-    from hexaid.sim.scenarios import ident, tether
+    """The ``tether_ident`` scenario (:func:`hexaid.sim.scenarios.tether_ident`)."""
+    from hexaid.sim.scenarios import tether_ident
 
-    plain = tether(seed=seed, duration_s=duration_s)
-    starts, holds = plain.extra["pull_starts_s"], plain.extra["pull_holds_s"]
-    t_on = starts[0] + holds[0] + 2.0 + 3.0          # pull 1 released (1 s ramps) + 3 s
-    t_off = starts[1] - 2.0
-    if t_off - t_on < 20.0:
-        return plain
-    # the ident excitation is quiet for its first 3 s: start it 3 s early
-    shaped = ident(seed=seed, duration_s=t_off - t_on + 3.0).config.excitation
-
-    def excitation(t: float):
-        if t_on <= t < t_off:
-            return shaped(t - t_on + 3.0)
-        return (0.0, 0.0, 0.0)
-
-    return tether(seed=seed, duration_s=duration_s, excitation=excitation)
+    return tether_ident(seed=seed, duration_s=duration_s)
 
 
 def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,

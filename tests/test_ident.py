@@ -237,3 +237,69 @@ def test_cli_refusals_are_one_line(folders, tmp_path, capsys):
     assert main(["ident", str(folders["ulog"]), "--interval", "5", "500"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "outside the log" in err[0]
+
+
+@pytest.fixture(scope="module")
+def tether_ident_result(tmp_path_factory):
+    """A 120 s tether_ident flight (DOB on): an identification part between tether pulls."""
+    from hexaid.sim.scenarios import tether_ident
+
+    scen = tether_ident(seed=4, duration_s=120.0)
+    res = simulate(scen.config)
+    d = write_flight_folder(scen, res, "ulog", tmp_path_factory.mktemp("tether_ident") / "f", 4)
+    return (identify(read_flight(_log(d)), Vehicle.load(d / "vehicle.toml")),
+            json.loads((d / "truth.json").read_text()))
+
+
+def test_identification_leaves_out_the_tether_pulls(tether_ident_result):
+    """The pulls (an external force: it enters u4 = -m f_z) are left out by the
+    body-horizontal specific force; the thrust model and the delays then match the truth.
+    With the pulls in, K came out 22-27 N against 45 N on such flights."""
+    idn, truth = tether_ident_result
+    tv = truth["vehicle"]
+    assert idn.thrust.K == pytest.approx(tv["K"], rel=0.01)
+    assert idn.thrust.T_th_s == pytest.approx(tv["T_th_s"], rel=0.03)
+    assert idn.thrust.zeta == pytest.approx(tv["zeta"], rel=0.03)
+    for ch in CHANNELS:
+        assert idn.channels[ch].T_d == pytest.approx(truth["channels"][ch]["T_d"], abs=1.5e-3)
+    assert any("external force" in w for w in idn.warnings)
+    pulls = [(s, s + 1.0 + h + 1.0) for s, h in zip(truth["tether"]["pull_starts_s"],
+                                                   truth["tether"]["pull_holds_s"])]
+    for t0, t1 in idn.segments:               # no segment overlaps a pull
+        assert all(t1 <= a or t0 >= b for a, b in pulls), (t0, t1, pulls)
+
+
+def test_external_force_mask_marks_a_sustained_horizontal_force():
+    from hexaid.ident.segments import SegmentOptions, external_force_mask
+    from hexaid.ident.signals import IdentSignals
+
+    fs, n = 250.0, 250 * 60
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(0)
+    xy = rng.normal(0.0, 0.05, (n, 2))          # noise only, ...
+    xy[(t >= 20) & (t < 26), 0] += 2.0          # ... a 6 s pull, ...
+    xy[int(40 * fs), 1] += 30.0                 # ... a single vibration spike
+    z = np.zeros(n)
+    sig = IdentSignals(t_s=t, fs_hz=fs, mass_kg=2.0, phi_d=None, theta_d=None, phi=None,
+                       theta=None, thrust_sp=z, thrust_units="normalized", u4_n=z,
+                       accel_norm_mps2=z + 9.8, position_z_m=None, hover_thrust=None,
+                       accel_xy_mps2=xy)
+    m = external_force_mask(sig, SegmentOptions())
+    on = t[m]
+    assert on.min() == pytest.approx(19.5, abs=0.2) and on.max() == pytest.approx(26.5, abs=0.2)
+    assert not m[(t > 30)].any() and m[(t >= 20) & (t < 26)].all()
+    assert not external_force_mask(sig, SegmentOptions(max_external_mps2=0.0)).any()
+
+
+def test_thrust_outlier_windows_and_range_arithmetic():
+    from hexaid.ident.thrust import merge_ranges, outlier_windows, subtract_ranges
+
+    ranges = [(0, 5000), (8000, 10000)]
+    r = np.full(7000, 0.2)
+    r[2500:3750] = 2.0                           # one 5 s window (1250 samples) far off
+    bad = outlier_windows(r, ranges, 1250)
+    assert bad == [(2500, 3750)]
+    assert outlier_windows(r[:2500], [(0, 2500)], 1250) == []    # too few windows to judge
+    assert subtract_ranges(ranges, bad) == [(0, 2500), (3750, 5000), (8000, 10000)]
+    assert subtract_ranges(ranges, [(8000, 10000)]) == [(0, 5000)]
+    assert merge_ranges([(5, 9), (0, 3), (3, 4), (8, 12)]) == [(0, 4), (5, 12)]

@@ -304,3 +304,36 @@ def test_split_runs_start_a_settle_time_before_their_segments():
     assert _split_runs(rr, 1000, 1250) == [(1750, 5000, [(3000, 4000), (4500, 5000)]),
                                            (7750, 9800, [(9000, 9500), (9600, 9800)])]
     assert _split_runs([(1100, 2000)], 1000, 1250) == [(1000, 2000, [(1100, 2000)])]
+
+
+def test_grid_rate_snaps_rounded_logger_rates_only():
+    from hexaid.io.rates import grid_rate_hz
+
+    assert grid_rate_hz(250.00000000591172) == 250.0          # µs timestamps' median rate
+    assert grid_rate_hz(49.99999999) == 50.0
+    assert grid_rate_hz(248.3) == 248.3 and grid_rate_hz(333.3333) == 333.3333
+    assert grid_rate_hz(0.0) == 0.0
+
+
+def test_long_log_grid_holds_each_setpoint_at_its_own_instant():
+    """An hour at 250 Hz with microsecond timestamps (as a ULog gives them): the grid stays
+    on the sample instants, so the held setpoint at the end of the log is that instant's
+    sample, not the one before (a false one-sample delay, 4 ms, in a long log's later part;
+    it once read every delay of the 60-minute benchmark flight 4 ms short)."""
+    from hexaid.dob.replay import _hold
+    from hexaid.ident.signals import prepare_signals
+
+    fs, n = 250.0, 250 * 3600
+    t = (np.arange(n, dtype=np.int64) * 4000 - 0) * 1e-6        # µs -> s, as the importer
+    assert Channel("x", t, np.zeros(n), "synthetic", "1").rate_hz != fs   # median rounding
+    sp = np.arange(n, dtype=np.float64)                          # each sample unique
+    acc = np.zeros((n, 3))
+    acc[:, 2] = -G_MPS2
+    ch = {"thrust_sp": Channel("thrust_sp", t, sp, "synthetic", "normalized"),
+          "accel": Channel("accel", t, acc, "synthetic", "m/s^2")}
+    fl = Flight(path=Path("long.ulg"), format="ulog", channels=ch, duration_s=3600.0)
+    sig = prepare_signals(fl, 2.0)
+    assert sig.fs_hz == fs
+    np.testing.assert_array_equal(sig.thrust_sp[-1000:], sp[-1000:])
+    grid = t[0] + np.arange(n) / fs                              # the replay's grid
+    np.testing.assert_array_equal(_hold(ch["thrust_sp"], grid)[-1000:], sp[-1000:])

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 __all__ = ["register"]
 
-SCENARIO_NAMES = ("ident", "tether", "circle")
+SCENARIO_NAMES = ("ident", "tether", "circle", "tether_ident")
 
 
 def register(sub) -> None:
@@ -20,8 +20,9 @@ def register(sub) -> None:
     p.add_argument("--dob", choices=("on", "off"), default=None,
                    help="online DOB fed back or not (default: the scenario's)")
     p.add_argument("--clock-offset", type=float, default=None, metavar="S",
-                   help="tether: load-cell clock offset [s]")
-    p.add_argument("--drift-ppm", type=float, default=None, help="tether: load-cell clock drift")
+                   help="tether, tether_ident: load-cell clock offset [s]")
+    p.add_argument("--drift-ppm", type=float, default=None,
+                   help="tether, tether_ident: load-cell clock drift")
     p.set_defaults(func=run)
 
 
@@ -36,13 +37,13 @@ def run(args) -> int:
         if args.scenario == "ident":
             raise InputError("--dob applies to the tether and circle scenarios")
         kwargs["dob_enabled"] = args.dob == "on"
-    if args.scenario == "tether":
+    if args.scenario in ("tether", "tether_ident"):
         if args.clock_offset is not None:
             kwargs["clock_offset_s"] = args.clock_offset
         if args.drift_ppm is not None:
             kwargs["drift_ppm"] = args.drift_ppm
     elif args.clock_offset is not None or args.drift_ppm is not None:
-        raise InputError("--clock-offset/--drift-ppm apply to the tether scenario")
+        raise InputError("--clock-offset/--drift-ppm apply to the tether scenarios")
     out = simulate_folder(args.scenario, args.fmt, args.out, seed=args.seed,
                           duration_s=args.duration, **kwargs)
     print(f"wrote {out}")

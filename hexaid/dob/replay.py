@@ -45,6 +45,7 @@ from hexaid.dob.geometry import (
 from hexaid.dob.models import check_q_lambda_proper, qfilter_coeffs
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
+from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz
 from hexaid.io.vehicle import Vehicle
 
 __all__ = ["ReplayInputs", "Replay", "prepare_inputs", "replay", "MODES", "DISCRETISATIONS"]
@@ -154,8 +155,10 @@ class Replay:
 
 
 def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
-    """Zero-order hold of a setpoint channel onto ``t_s`` (the last sample at or before t)."""
-    idx = np.searchsorted(ch.t_s, t_s + 1e-9, side="right") - 1
+    """Zero-order hold of a setpoint channel onto ``t_s`` (the last sample at or before t,
+    within :data:`~hexaid.io.rates.HOLD_TOLERANCE` of the grid period)."""
+    dt = float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0
+    idx = np.searchsorted(ch.t_s, t_s + max(HOLD_TOLERANCE * dt, 1e-9), side="right") - 1
     idx = np.clip(idx, 0, len(ch) - 1)
     return ch.values[idx]
 
@@ -184,7 +187,7 @@ def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = Non
     att = flight.channel("attitude")
     asp = flight.channel("attitude_sp")
     tsp = flight.channel("thrust_sp")
-    fs = float(rate_hz or acc.rate_hz)
+    fs = float(rate_hz or grid_rate_hz(acc.rate_hz))
     lo = max(acc.t_s[0], att.t_s[0], asp.t_s[0], tsp.t_s[0])
     hi = min(acc.t_s[-1], att.t_s[-1], asp.t_s[-1], tsp.t_s[-1])
     if t0_s is not None:

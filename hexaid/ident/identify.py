@@ -9,6 +9,7 @@ segments (:mod:`~hexaid.ident.segments`), the thrust model by output error
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Sequence
 
 import numpy as np
@@ -126,6 +127,14 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                         f"= {thrust.K_hover_n:.2f} N ({thrust.hover_source} {thrust.hover_thrust:.3f})")
     if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
         warnings.append(f"thrust model fits the measured thrust poorly ({thrust.fit_percent:.0f} %)")
+    if thrust.excluded_s:
+        span = sum(b - a for a, b in thrust.excluded_s)
+        where = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in thrust.excluded_s[:4])
+        more = f" and {len(thrust.excluded_s) - 4} more" if len(thrust.excluded_s) > 4 else ""
+        warnings.append(f"thrust: {span:.0f} s of the segments left out of the thrust fit "
+                        f"({where}{more}): the measured thrust there departs from the model "
+                        "by over 3x the typical residual (an external force such as a tether "
+                        "pull or contact enters u4 = -m f_z)")
     if vehicle_thrust_scale_n(thrust) != float(thrust.K):
         warnings.append(f"the vehicle file's scale_N is taken from m g / hover thrust "
                         f"({thrust.K_hover_n:.2f} N), not from the poorly supported fit")
@@ -182,11 +191,12 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                                lambda v: thrust_tf(v[0], v[1], thrust.pid))
     sd_td = float(np.sqrt(thrust.cov[names.index("T_d"), names.index("T_d")]))
     rate_t = min(sig.rates_hz.get("thrust_sp", sig.fs_hz), sig.rates_hz.get("accel", sig.fs_hz))
+    segs_t = _restricted(segs, thrust.ranges) if thrust.excluded_s else segs
     channels["thrust"] = channel_delays(
-        "thrust", sig, segs, num_t, den_t, K=thrust.K,
+        "thrust", sig, segs_t, num_t, den_t, K=thrust.K,
         direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
         T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s)
-    traces["thrust"] = _trace("thrust", sig, segs, num_t, den_t, thrust.K, thrust.T_d_s,
+    traces["thrust"] = _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,
                               thrust.offset_n, "N")
 
     warnings += _delay_warnings(channels, segs, segment_options or SegmentOptions())
@@ -195,6 +205,16 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         segments=list(segs.intervals_s), selection=segs, attitude_model=att_model,
         warnings=warnings, grid_rate_hz=sig.fs_hz, mass_kg=sig.mass_kg,
         log=flight.path, traces=traces)
+
+
+def _restricted(segs: Segments, ranges) -> Segments:
+    """``segs`` with only the index ``ranges`` (parts of its own) in its runs."""
+    runs = []
+    for i0, i1, _ in segs.runs:
+        mine = [(a, b) for a, b in ranges if i0 <= a < i1]
+        if mine:
+            runs.append((i0, i1, mine))
+    return dataclasses.replace(segs, runs=runs)
 
 
 def _fit_pct(sig, segs, ch, num, den, K, delay, offset) -> float:

@@ -3,10 +3,12 @@
 1. **In the air**: thrust setpoint above half the hover thrust (the log's
    ``hover_thrust_estimate``, the hover parameter, the vehicle's ``scale_N``, or the
    95th percentile of the setpoint), above 0.3 m over the ground level where the log has
-   a position and ground samples, and away from impacts (0.25 s mean of the specific
-   force beyond 2.5 g or below 0.3 g, ±0.5 s).  Each in-air interval loses ``trim_s`` (2 s; 0.5 s when the
-   height gated it) at a take-off or a landing (the ground effect and the contact forces
-   are not in Λ_p).
+   a position and ground samples, away from impacts (0.25 s mean of the specific force
+   beyond 2.5 g or below 0.3 g, ±0.5 s) and from external forces (0.25 s mean of the
+   body-horizontal specific force beyond 0.5 m/s² or 4× its median, ±0.5 s: a tether
+   pull or contact, which also enters the measured thrust ``u4 = -m f_z``).  Each in-air
+   interval loses ``trim_s`` (2 s; 0.5 s when the height gated it) at its ends (the
+   ground effect, contact forces and the release of a pull are not in Λ_p).
 2. **Excited**: the in-air intervals are cut into windows of ``window_s``; a window is
    kept when the command of at least one channel varies enough there (standard deviation
    of the mean-removed command above ``min_std``), and kept windows are merged.
@@ -27,7 +29,7 @@ import numpy as np
 from hexaid.errors import InputError
 from hexaid.ident.signals import IdentSignals, hover_level
 
-__all__ = ["SegmentOptions", "Segments", "select_segments", "CHANNELS"]
+__all__ = ["SegmentOptions", "Segments", "select_segments", "external_force_mask", "CHANNELS"]
 
 CHANNELS = ("roll", "pitch", "thrust")
 
@@ -57,6 +59,10 @@ class SegmentOptions:
         At most this much excited time is used: on a long log the most excited windows,
         in time order (identification time grows with the data; 5 minutes of 250 Hz data
         pin the parameters far below their required accuracy).
+    max_external_mps2 : float [m/s²]
+        Samples where the 0.25 s mean body-horizontal specific force exceeds this (or 4×
+        its median over the flight) are left out, ±0.5 s: an external force such as a
+        tether pull (:func:`external_force_mask`). 0 keeps them.
     settle_s : float [s]
         A model is simulated from at most this long before a segment (from the start of
         its in-air interval when that is nearer): segments further apart than this are
@@ -76,6 +82,7 @@ class SegmentOptions:
     min_height_m: float = 0.3
     max_total_s: float = 300.0
     settle_s: float = 5.0
+    max_external_mps2: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -170,6 +177,25 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions
     return air, gated
 
 
+def external_force_mask(sig: IdentSignals, opts: SegmentOptions) -> np.ndarray:
+    """Samples with an external force on the vehicle: the 0.25 s mean of the body-horizontal
+    specific force beyond ``max(opts.max_external_mps2, 4 × its median)``, ±0.5 s.
+
+    A multirotor's thrust is along body z, so ``hypot(f_x, f_y)`` is the external force's
+    body-horizontal part per unit mass (plus drag): a tether pull or contact shows there,
+    while it also enters ``u4 = -m f_z`` (eq. 9), which the thrust model does not hold.
+    """
+    if sig.accel_xy_mps2 is None or not opts.max_external_mps2 > 0:
+        return np.zeros(sig.t_s.size, dtype=bool)
+    from scipy.ndimage import uniform_filter1d
+
+    size = max(int(round(0.25 * sig.fs_hz)), 1) | 1
+    m = uniform_filter1d(sig.accel_xy_mps2, size=size, axis=0)
+    xy = np.hypot(m[:, 0], m[:, 1])
+    lim = max(opts.max_external_mps2, 4.0 * float(np.median(xy)))
+    return _dilate(xy > lim, int(round(0.5 * sig.fs_hz)))
+
+
 def _excitation_std(sig: IdentSignals, ranges, hover: float | None) -> dict[str, float]:
     out = {}
     for ch in CHANNELS:
@@ -238,21 +264,21 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     mask, gated = in_air_mask(sig, hover, opts)
     trim = int(round((opts.trim_height_s if gated else opts.trim_s) * fs))
     edge = int(round(opts.edge_s * fs))
-    runs, chosen, air = [], [], []
-    all_windows: list[tuple[int, int, int]] = []
-    for i0, i1 in _runs_of(mask):
-        a = i0 + (edge if i0 == 0 else trim)
-        b = i1 - (edge if i1 == n else trim)
-        if (b - a) < opts.min_air_s * fs:
-            continue
-        w = max(int(round(opts.window_s * fs)), 1)
-        edges = list(range(a, b, w))
-        if len(edges) > 1 and b - edges[-1] < w // 2:
-            edges.pop()
-        bounds = edges + [b]
-        for j in range(len(bounds) - 1):
-            all_windows.append((len(air), bounds[j], bounds[j + 1]))
-        air.append((i0, i1))
+    ext = external_force_mask(sig, opts) & mask
+    air, all_windows = _air_windows(mask & ~ext, n, fs, trim, edge, opts)
+    if ext.any() and air:
+        notes.append(f"{ext.sum() / fs:.0f} s of in-air time left out: an external force "
+                     "(0.25 s mean body-horizontal specific force over "
+                     f"{opts.max_external_mps2:g} m/s² or 4x its median; a tether pull or "
+                     "contact also enters u4 = -m f_z)")
+    elif ext.any():
+        air, all_windows = _air_windows(mask, n, fs, trim, edge, opts)
+        if air:
+            notes.append(f"an external force acts for {ext.sum() / fs:.0f} s of the in-air "
+                         "time and no interval free of it is long enough: it is used anyway, "
+                         "so the thrust model (u4 = -m f_z holds the force too) and the "
+                         "delays are unreliable; identify on a flight without it")
+    runs, chosen = [], []
     if not air:
         raise InputError("cannot identify: no in-air interval of at least "
                          f"{opts.min_air_s:g} s (thrust setpoint never above half the hover "
@@ -320,6 +346,28 @@ def _split_runs(ranges: list[tuple[int, int]], i0: int, settle: int
         else:
             runs.append((max(i0, a - settle), b, [(a, b)]))
     return runs
+
+
+def _air_windows(mask: np.ndarray, n: int, fs: float, trim: int, edge: int,
+                 opts: SegmentOptions) -> tuple[list[tuple[int, int]], list[tuple[int, int, int]]]:
+    """In-air intervals of ``mask`` long enough after trimming, and their excitation
+    windows ``(interval number, a, b)``."""
+    air: list[tuple[int, int]] = []
+    windows: list[tuple[int, int, int]] = []
+    w = max(int(round(opts.window_s * fs)), 1)
+    for i0, i1 in _runs_of(mask):
+        a = i0 + (edge if i0 == 0 else trim)
+        b = i1 - (edge if i1 == n else trim)
+        if (b - a) < opts.min_air_s * fs:
+            continue
+        edges = list(range(a, b, w))
+        if len(edges) > 1 and b - edges[-1] < w // 2:
+            edges.pop()
+        bounds = edges + [b]
+        for j in range(len(bounds) - 1):
+            windows.append((len(air), bounds[j], bounds[j + 1]))
+        air.append((i0, i1))
+    return air, windows
 
 
 def _window_score(sig: IdentSignals, a: int, b: int, hover: float | None) -> float:

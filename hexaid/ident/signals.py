@@ -15,6 +15,7 @@ import numpy as np
 from hexaid.dob.geometry import G_MPS2, quat_to_euler
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
+from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz
 
 __all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level"]
 
@@ -26,7 +27,7 @@ def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.nda
     """Zero-order hold of samples ``(channel_t_s, values)`` onto ``t_s`` (first value
     before the first sample)."""
     dt = np.median(np.diff(channel_t_s)) if channel_t_s.size > 1 else 1.0
-    idx = np.searchsorted(channel_t_s, t_s + 1e-6 * dt, side="right") - 1
+    idx = np.searchsorted(channel_t_s, t_s + HOLD_TOLERANCE * dt, side="right") - 1
     return values[np.clip(idx, 0, channel_t_s.size - 1)]
 
 
@@ -50,6 +51,9 @@ class IdentSignals:
         Measured thrust ``-m f_z`` (eq. 9).
     accel_norm_mps2 : ndarray (N,) [m/s²]
         Norm of the specific force (take-off / landing impacts).
+    accel_xy_mps2 : ndarray (N, 2) or None [m/s², body FRD]
+        Body-horizontal specific force ``[f_x, f_y]``: a multirotor's thrust has none, so
+        it shows an external force (a tether pull, contact) besides drag.
     position_z_m : ndarray (N,) or None [m, NED down]
     hover_thrust : ndarray (N,) or None [normalised]
         The log's hover thrust estimate (held).
@@ -74,6 +78,7 @@ class IdentSignals:
     position_z_m: np.ndarray | None
     hover_thrust: np.ndarray | None
     param_hover_thrust: float | None = None
+    accel_xy_mps2: np.ndarray | None = None
     rates_hz: dict[str, float] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
 
@@ -121,7 +126,7 @@ def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRI
         if len(c) < 10 or not c.rate_hz > 0:
             raise MissingSignalError(f"cannot identify: channel '{c.name}' has only {len(c)} "
                                      f"samples", path=flight.path)
-    fs = min(max(rates.values()), max_rate_hz)
+    fs = grid_rate_hz(min(max(rates.values()), max_rate_hz))
     t0 = max(c.t_s[0] for c in used)
     t1 = min(c.t_s[-1] for c in used)
     if not t1 - t0 > 1.0:
@@ -159,7 +164,8 @@ def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRI
     return IdentSignals(
         t_s=t, fs_hz=float(fs), mass_kg=float(mass_kg), phi_d=phi_d, theta_d=theta_d,
         phi=phi, theta=theta, thrust_sp=thrust_sp, thrust_units=units, u4_n=u4,
-        accel_norm_mps2=np.linalg.norm(f, axis=1), position_z_m=pos_z, hover_thrust=hover,
+        accel_norm_mps2=np.linalg.norm(f, axis=1), accel_xy_mps2=f[:, :2].copy(),
+        position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),
         rates_hz=rates, sources={c.name: c.source for c in used},
     )

@@ -34,7 +34,8 @@ from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import PID
 
-__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "CI_METHOD"]
+__all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "outlier_windows",
+           "subtract_ranges", "merge_ranges", "CI_METHOD"]
 
 CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covariance of "
              "the output-error least-squares Jacobian; 95 % = +-1.96 sigma")
@@ -72,6 +73,80 @@ def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: i
             hold.insert(0, (b - left, b))
             left = 0
     return est, hold
+
+
+#: [s] windows of the outlier check, the factor over the median window RMS, rounds at most
+OUTLIER_WINDOW_S = 5.0
+OUTLIER_FACTOR = 3.0
+OUTLIER_ROUNDS = 3
+
+
+def outlier_windows(residuals: np.ndarray, ranges: list[tuple[int, int]], window: int,
+                    factor: float = OUTLIER_FACTOR) -> list[tuple[int, int]]:
+    """Windows of ``ranges`` whose residual RMS exceeds ``factor`` × the median window's.
+
+    Parameters
+    ----------
+    residuals : ndarray
+        The fit's residuals, the ranges' samples concatenated in order.
+    ranges : list of (int, int)
+        Grid index ranges ``[a, b)``.
+    window : int [samples]
+        Window length (a range's last window takes a remainder shorter than half of it).
+    factor : float
+
+    Returns
+    -------
+    list of (int, int)
+        Grid index ranges of the outlying windows (none when there are under 4 windows).
+    """
+    wins, rms = [], []
+    pos = 0
+    for a, b in ranges:
+        edges = list(range(a, b, window))
+        if len(edges) > 1 and b - edges[-1] < window // 2:
+            edges.pop()
+        for w0, w1 in zip(edges, edges[1:] + [b]):
+            r = residuals[pos + w0 - a:pos + w1 - a]
+            wins.append((w0, w1))
+            rms.append(float(np.sqrt(np.mean(r * r))))
+        pos += b - a
+    if len(wins) < 4:
+        return []
+    lim = factor * float(np.median(rms))
+    return [w for w, v in zip(wins, rms) if v > lim]
+
+
+def subtract_ranges(ranges: list[tuple[int, int]], cut: list[tuple[int, int]]
+                    ) -> list[tuple[int, int]]:
+    """``ranges`` less the sub-ranges ``cut`` (each inside one of them), in order."""
+    out = []
+    for a, b in ranges:
+        pieces = [(a, b)]
+        for c0, c1 in cut:
+            nxt = []
+            for p0, p1 in pieces:
+                if c1 <= p0 or c0 >= p1:
+                    nxt.append((p0, p1))
+                    continue
+                if c0 > p0:
+                    nxt.append((p0, c0))
+                if c1 < p1:
+                    nxt.append((c1, p1))
+            pieces = nxt
+        out += pieces
+    return out
+
+
+def merge_ranges(ranges: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """Sorted ranges with touching or overlapping ones joined."""
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(ranges):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
 
 
 @dataclass(frozen=True)
@@ -115,6 +190,12 @@ class ThrustModel:
     param_names : tuple of str
     cov : ndarray
         Covariance of the fitted parameters (order of ``param_names``).
+    excluded_s : list of (float, float) [s]
+        Parts of the segments left out of the fit: 5 s windows whose residual RMS exceeded
+        3× the median window's (an external force, e.g. a tether pull, enters
+        ``u4 = -m f_z`` but not the model), found after a fit and refitted without.
+    ranges : tuple of (int, int)
+        Grid index ranges the model was fitted on (the segments less ``excluded_s``).
     """
 
     K: float
@@ -138,6 +219,8 @@ class ThrustModel:
     lag_samples: int
     param_names: tuple[str, ...]
     cov: np.ndarray = field(repr=False)
+    excluded_s: list[tuple[float, float]] = field(default_factory=list)
+    ranges: tuple[tuple[int, int], ...] = field(default=(), repr=False)
 
     @property
     def offset(self) -> float:
@@ -164,6 +247,7 @@ class ThrustModel:
             "K_hover": self.K_hover_n, "hover_thrust": self.hover_thrust,
             "hover_source": self.hover_source, "K_vehicle": self.K_vehicle_n,
             "residual_rms_N": self.residual_rms_n, "n_samples": self.n_samples,
+            "excluded_s": [list(x) for x in self.excluded_s],
         }
 
 
@@ -239,23 +323,39 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     scale = [0.05, 0.5, 0.05, max(0.01 * sig.mass_kg * G_MPS2, 1e-3)]
     if not fixed_K:
         lo, hi, scale = [1e-6] + lo, [np.inf] + hi, [max(K0, 1e-3) * 0.1] + scale
-    est, hold = split_holdout(ranges, holdout_fraction, int(1.0 * fs))
-    coarse = coarse_ranges(est or ranges, int(COARSE_S * fs))
-    if coarse is not None:
-        # a long log: the starts are searched on a spread subset, the fits below polish
-        fun_c, len_c = make_fun(coarse)
-        starts = [list(output_error_fit(fun_c, starts, lo, hi, scale, len_c,
-                                        covariance=False).x)]
-    fit_pct_hold = float("nan")
-    if hold:
-        fun_e, len_e = make_fun(est)
-        fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e)
-        fun_h, _ = make_fun(hold)
-        idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
-        fit_pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
-        starts = [list(fe.x)] + (starts[:1] if coarse is None else [])
-    fun, lens = make_fun(ranges)
-    fr = output_error_fit(fun, starts, lo, hi, scale, lens)
+    def run(rr, starts, search: bool):
+        """The holdout fit and the fit on all of ``rr``: (fit, holdout fit %)."""
+        est, hold = split_holdout(rr, holdout_fraction, int(1.0 * fs))
+        coarse = coarse_ranges(est or rr, int(COARSE_S * fs)) if search else None
+        if coarse is not None:
+            # a long log: the starts are searched on a spread subset, the fits below polish
+            fun_c, len_c = make_fun(coarse)
+            starts = [list(output_error_fit(fun_c, starts, lo, hi, scale, len_c,
+                                            covariance=False).x)]
+        pct_hold = float("nan")
+        if hold:
+            fun_e, len_e = make_fun(est)
+            fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e)
+            fun_h, _ = make_fun(hold)
+            idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
+            pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
+            starts = [list(fe.x)] + (starts[:1] if coarse is None and search else [])
+        fun, lens = make_fun(rr)
+        return output_error_fit(fun, starts, lo, hi, scale, lens), pct_hold
+
+    fr, fit_pct_hold = run(ranges, starts, True)
+    # windows the model cannot explain (an external force on the vehicle: u4 = -m f_z then
+    # holds it too) are left out and the model refitted, a few rounds at most
+    window = max(int(round(OUTLIER_WINDOW_S * fs)), 8)
+    excluded: list[tuple[int, int]] = []
+    for _round in range(OUTLIER_ROUNDS):
+        bad = outlier_windows(fr.residuals, ranges, window)
+        kept = subtract_ranges(ranges, bad)
+        if not bad or sum(b - a for a, b in kept) < 3 * fs:
+            break
+        excluded += bad
+        ranges = kept
+        fr, fit_pct_hold = run(ranges, [list(fr.x)], False)
     idx = np.concatenate([np.arange(a, b) for a, b in ranges])
     K, T, z, Td, b = unpack(fr.x)
     names = ("T_th", "zeta", "T_d", "offset") if fixed_K else ("K", "T_th", "zeta", "T_d", "offset")
@@ -274,5 +374,8 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         K_hover_n=K_hover, hover_thrust=hover, hover_source=segs.hover_source if hover else "",
         K_vehicle_n=K_vehicle_n, residual_rms_n=float(np.sqrt(np.mean(fr.residuals ** 2))),
         n_samples=int(idx.size), lag_samples=fr.lag, param_names=names, cov=fr.cov,
+        excluded_s=[(float(sig.t_s[a]), float(sig.t_s[b - 1] + 1.0 / fs))
+                    for a, b in merge_ranges(excluded)],
+        ranges=tuple(ranges),
     )
     return model, fr

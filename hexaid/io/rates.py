@@ -13,7 +13,11 @@ from typing import Iterable
 from hexaid.io.flight import Flight
 
 __all__ = ["MIN_RATE_HZ", "RATE_CHANNELS", "SDLOG_SYSID_BIT", "SDLOG_HIGH_RATE_BIT",
-           "rate_warnings", "faster_logging_hint"]
+           "rate_warnings", "faster_logging_hint", "grid_rate_hz", "HOLD_TOLERANCE"]
+
+#: a setpoint sample up to this fraction of a grid period after a grid instant is held
+#: from that instant on (timestamps of samples taken at the grid instants carry rounding)
+HOLD_TOLERANCE = 1e-3
 
 #: slowest rate [Hz] that resolves ~10 ms delays
 MIN_RATE_HZ = 100.0
@@ -23,6 +27,22 @@ RATE_CHANNELS = ("attitude", "attitude_sp", "thrust_sp", "accel")
 SDLOG_SYSID_BIT = 3
 #: PX4 SDLOG_PROFILE bit: "High rate" (full rates of attitude, rates and actuators)
 SDLOG_HIGH_RATE_BIT = 4
+
+
+def grid_rate_hz(rate_hz: float) -> float:
+    """The rate of a uniform resampling grid for a channel logged at ``rate_hz`` [Hz].
+
+    A median sample rate estimated from microsecond timestamps carries rounding (a 250 Hz
+    log gives 250.000000006 Hz); a grid built on it drifts away from the sample instants
+    (by 20 ns after 15 minutes), and a zero-order hold of a setpoint on it then takes the
+    sample before instead of the one at the instant: a whole sample of false delay in the
+    later part of a long log.  A rate within 1e-6 of a whole number of hertz (every PX4
+    and ArduPilot logging rate) is therefore taken as that number; any other is used as
+    it is.
+    """
+    r = float(rate_hz)
+    n = round(r)
+    return float(n) if n > 0 and abs(r - n) <= 1e-6 * r else r
 
 
 def faster_logging_hint(fmt: str, params: dict | None = None) -> str:

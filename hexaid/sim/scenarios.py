@@ -6,6 +6,7 @@ what the flight folder needs: the load cell, the tether geometry).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -14,7 +15,7 @@ import numpy as np
 
 from hexaid.sim.core import SimConfig, SimVehicle, hover_reference
 
-__all__ = ["Scenario", "LoadCellSpec", "ident", "tether", "circle", "SCENARIOS"]
+__all__ = ["Scenario", "LoadCellSpec", "ident", "tether", "circle", "tether_ident", "SCENARIOS"]
 
 
 @dataclass(frozen=True)
@@ -179,5 +180,41 @@ def circle(seed: int = 0, duration_s: float = 30.0, vehicle: SimVehicle | None =
                     "disturbance up to 5.5 m/s^2; DOB " + ("on" if dob_enabled else "off (PID only)"))
 
 
+def tether_ident(seed: int = 0, duration_s: float = 120.0, vehicle: SimVehicle | None = None,
+                 **overrides) -> Scenario:
+    """The ``tether`` flight with an identification part: the ``ident`` scenario's
+    excitation (doublets and multisines on roll, pitch and thrust in turn, then together)
+    between the first and the second pull, DOB on.  One log then has both what
+    identification needs and the pulls the report compares with the load cell (and the
+    pulls are what identification must leave out: an external force enters the measured
+    thrust ``u4 = -m f_z``).  Needs about 20 s between the pulls (``duration_s`` >= 100).
+    """
+    plain = tether(seed=seed, duration_s=duration_s, vehicle=vehicle, **overrides)
+    starts, holds = plain.extra["pull_starts_s"], plain.extra["pull_holds_s"]
+    t_on = starts[0] + holds[0] + 2.0 + 3.0          # pull 1 released (1 s ramps) + 3 s
+    t_off = starts[1] - 2.0
+    if t_off - t_on < 20.0:
+        from hexaid.errors import InputError
+
+        raise InputError(f"tether_ident needs a duration of 100 s or more (got {duration_s:g} "
+                         f"s: {max(t_off - t_on, 0.0):.0f} s between the pulls)")
+    # the ident excitation is quiet for its first 3 s: start it 3 s early
+    shaped = ident(seed=seed, duration_s=t_off - t_on + 3.0, vehicle=vehicle).config.excitation
+
+    def excitation(t: float):
+        if t_on <= t < t_off:
+            return shaped(t - t_on + 3.0)
+        return (0.0, 0.0, 0.0)
+
+    scen = tether(seed=seed, duration_s=duration_s, vehicle=vehicle, excitation=excitation,
+                  **overrides)
+    return dataclasses.replace(
+        scen, name="tether_ident",
+        description=f"{scen.description}; identification excitation (doublets + multisines "
+                    f"on roll, pitch, thrust) from {t_on:.1f} to {t_off:.1f} s",
+        extra={**scen.extra, "excitation_s": [t_on, t_off]})
+
+
 #: scenario name -> function(seed=..., duration_s=..., ...)
-SCENARIOS: dict[str, Callable[..., Scenario]] = {"ident": ident, "tether": tether, "circle": circle}
+SCENARIOS: dict[str, Callable[..., Scenario]] = {"ident": ident, "tether": tether, "circle": circle,
+                                                 "tether_ident": tether_ident}
