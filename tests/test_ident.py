@@ -303,3 +303,25 @@ def test_thrust_outlier_windows_and_range_arithmetic():
     assert subtract_ranges(ranges, bad) == [(0, 2500), (3750, 5000), (8000, 10000)]
     assert subtract_ranges(ranges, [(8000, 10000)]) == [(0, 5000)]
     assert merge_ranges([(5, 9), (0, 3), (3, 4), (8, 12)]) == [(0, 4), (5, 12)]
+
+
+def test_external_force_throughout_is_used_with_a_warning():
+    """When no interval free of the external force is long enough, the in-air time is used
+    anyway and the note says the result is unreliable (no silent number, no refusal)."""
+    from hexaid.ident.segments import select_segments
+    from hexaid.ident.signals import IdentSignals
+
+    fs, n = 250.0, 250 * 30
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(1)
+    thr = 0.5 + 0.05 * np.sign(np.sin(2 * np.pi * 0.5 * t))      # excited, in the air
+    xy = rng.normal(0.0, 0.05, (n, 2))
+    xy[:, 0] += np.where(t % 7.0 < 2.0, 2.0, 0.0)      # a 2 s pull every 7 s: no 3 s left free
+    z = np.zeros(n)
+    sig = IdentSignals(t_s=t, fs_hz=fs, mass_kg=2.0, phi_d=None, theta_d=None, phi=None,
+                       theta=None, thrust_sp=thr, thrust_units="normalized", u4_n=z,
+                       accel_norm_mps2=z + 9.8, position_z_m=None, hover_thrust=None,
+                       accel_xy_mps2=xy)
+    segs = select_segments(sig)
+    assert segs.duration_s > 20.0
+    assert any("used anyway" in note and "unreliable" in note for note in segs.notes)

@@ -267,14 +267,14 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     ext = external_force_mask(sig, opts) & mask
     air, all_windows = _air_windows(mask & ~ext, n, fs, trim, edge, opts)
     if ext.any() and air:
-        notes.append(f"{ext.sum() / fs:.0f} s of in-air time left out: an external force "
+        notes.append(f"{ext.sum() / fs:.1f} s of in-air time left out: an external force "
                      "(0.25 s mean body-horizontal specific force over "
                      f"{opts.max_external_mps2:g} m/s² or 4x its median; a tether pull or "
                      "contact also enters u4 = -m f_z)")
     elif ext.any():
         air, all_windows = _air_windows(mask, n, fs, trim, edge, opts)
         if air:
-            notes.append(f"an external force acts for {ext.sum() / fs:.0f} s of the in-air "
+            notes.append(f"an external force acts for {ext.sum() / fs:.1f} s of the in-air "
                          "time and no interval free of it is long enough: it is used anyway, "
                          "so the thrust model (u4 = -m f_z holds the force too) and the "
                          "delays are unreliable; identify on a flight without it")
