@@ -17,6 +17,13 @@ Newey-West covariance.
 The fit % (MATLAB ``compare``) is reported on all chosen data and on a held-out part:
 the last ``holdout_fraction`` of the chosen samples, predicted by the model fitted
 without them.  The reported parameters are then refitted on all chosen data.
+
+Eq. 9 holds only without an external force: one acting on the vehicle (a tether pull,
+contact) enters ``f`` and so ``u4``.  The segments already leave out what the
+body-horizontal specific force shows (:func:`hexaid.ident.segments.external_force_mask`);
+after the fit, 5 s windows whose residual RMS exceeds 3× the median window's are left out
+too and the model refitted (:func:`outlier_windows`, at most three rounds; they are
+reported in :attr:`ThrustModel.excluded_s`).
 """
 
 from __future__ import annotations
