@@ -45,7 +45,7 @@ from hexaid.dob.geometry import (
 from hexaid.dob.models import check_q_lambda_proper, qfilter_coeffs
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
-from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz
+from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
 
 __all__ = ["ReplayInputs", "Replay", "prepare_inputs", "replay", "MODES", "DISCRETISATIONS"]
@@ -158,9 +158,7 @@ def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
     """Zero-order hold of a setpoint channel onto ``t_s`` (the last sample at or before t,
     within :data:`~hexaid.io.rates.HOLD_TOLERANCE` of the grid period)."""
     dt = float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0
-    idx = np.searchsorted(ch.t_s, t_s + max(HOLD_TOLERANCE * dt, 1e-9), side="right") - 1
-    idx = np.clip(idx, 0, len(ch) - 1)
-    return ch.values[idx]
+    return ch.values[held_index(ch.t_s, t_s, max(HOLD_TOLERANCE * dt, 1e-9))]
 
 
 def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_ranges, output_error_fit
-from hexaid.ident.lti import PackedRuns, simulate_packed
+from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, output_error_fit
+from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import PID
@@ -103,28 +103,19 @@ def fit_attitude_gains(sig: IdentSignals, segs: Segments, axis: str, inertia_kg_
     fs = sig.fs_hz
 
     def make_fun(ranges=None):
-        pk = PackedRuns.from_runs(segs.runs, ranges)
-        u_p, yr = pk.pack(u), y[pk.index]
-        work = np.empty(pk.size)
-
-        def fun(x):
+        def model(x):
             p, i, d, Td, c = x
-            num = np.array([d, p, i])
-            den = np.array([1.0, d, p, i])
-            pred = simulate_packed(num, den, u_p, fs, pk, Td, out=work)
-            return yr - (pred[pk.pick] + c)
-        return fun, list(pk.lengths)
+            return np.array([d, p, i]), np.array([1.0, d, p, i]), Td, 1.0, c
+        fun, _, lengths = packed_residuals(u, y, fs, segs.runs, ranges, model)
+        return fun, lengths
 
     starts = [[20.0, 7.0, 5.0, delay0_s, 0.0], [60.0, 20.0, 10.0, delay0_s, 0.0],
               [8.0, 2.0, 2.0, delay0_s, 0.0]]
     lo = [1e-3, 0.0, 0.0, 0.0, -np.inf]
     hi = [1e4, 1e4, 1e3, 0.5, np.inf]
     scale = [10.0, 5.0, 2.0, 0.05, 0.01]
-    coarse = coarse_ranges(segs.ranges, int(COARSE_S * fs))
-    if coarse is not None:      # a long log: the starts on a spread subset, then polish
-        fun_c, len_c = make_fun(coarse)
-        starts = [list(output_error_fit(fun_c, starts, lo, hi, scale, len_c,
-                                        covariance=False).x)]
+    # a long log: the starts on a spread subset, then polished on all the data
+    starts = coarse_starts(make_fun, starts, lo, hi, scale, segs.ranges, int(COARSE_S * fs))
     fun, lengths = make_fun()
     fr = output_error_fit(fun, starts, lo, hi, scale, lengths)
     J = inertia_kg_m2

@@ -29,9 +29,9 @@ from typing import Callable
 
 import numpy as np
 
-from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_ranges, fit_percent, output_error_fit
+from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, fit_percent, output_error_fit
 from hexaid.ident.lag import correlation_blocks, peak_lag_s
-from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs
+from hexaid.ident.lti import packed_residuals, simulate_runs
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
@@ -144,24 +144,19 @@ def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
     """
     fs = sig.fs_hz
 
-    def make_fun(ranges=None):
-        pk = PackedRuns.from_runs(segs.runs, ranges)
-        u_p, yr = pk.pack(u), y[pk.index]
-        work = np.empty(pk.size)
+    def model(x):
+        return num, den, x[0], 1.0, x[1]
 
-        def fun(x):
-            pred = simulate_packed(num, den, u_p, fs, pk, x[0], out=work)
-            return yr - (pred[pk.pick] + x[1])
-        return fun, yr, list(pk.lengths)
+    def make_fun(ranges=None):
+        fun, _, lengths = packed_residuals(u, y, fs, segs.runs, ranges, model)
+        return fun, lengths
 
     d0 = float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45))
     starts = [[d0, 0.0]] + ([[0.05, 0.0]] if abs(d0 - 0.05) > 0.02 else [])
     bounds = ([0.0, -np.inf], [0.5, np.inf], [0.02, offset_scale])
-    coarse = coarse_ranges(segs.ranges, int(COARSE_S * fs)) if len(starts) > 1 else None
-    if coarse is not None:      # a long log: the starts on a spread subset, then polish
-        fun_c, _, len_c = make_fun(coarse)
-        starts = [list(output_error_fit(fun_c, starts, *bounds, len_c, covariance=False).x)]
-    fun, yr, lengths = make_fun()
+    if len(starts) > 1:         # a long log: the starts on a spread subset, then polish
+        starts = coarse_starts(make_fun, starts, *bounds, segs.ranges, int(COARSE_S * fs))
+    fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, model)
     fr = output_error_fit(fun, starts, *bounds, lengths)
     return float(fr.x[0]), float(fr.x[1]), fit_percent(yr, yr - fr.residuals), fr
 

@@ -18,7 +18,7 @@ import numpy as np
 from scipy import optimize
 
 __all__ = ["FitResult", "output_error_fit", "hac_covariance", "fit_percent", "Z95",
-           "coarse_ranges", "COARSE_S"]
+           "coarse_ranges", "coarse_starts", "COARSE_S"]
 
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
@@ -239,3 +239,19 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
     return FitResult(x=x, cov=cov, std=std, residuals=r, lengths=tuple(int(n) for n in lengths),
                      cost=float(0.5 * r @ r), lag=L, success=bool(best.success),
                      nfev=int(best.nfev))
+
+
+def coarse_starts(make_fun: Callable, x0s: Sequence[Sequence[float]], lower, upper, x_scale,
+                  ranges: list[tuple[int, int]], n_max: int) -> list[list[float]]:
+    """The starts of a fit on ``ranges``: ``x0s`` as they are, or, when the ranges hold
+    more than ``n_max`` samples, the one optimum of ``x0s`` on a spread subset of them
+    (:func:`coarse_ranges`), to be polished on all the data.
+
+    ``make_fun(ranges) -> (fun, lengths)`` builds the residual of a set of ranges.
+    """
+    coarse = coarse_ranges(ranges, n_max)
+    if coarse is None:
+        return [list(x) for x in x0s]
+    fun, lengths = make_fun(coarse)
+    return [list(output_error_fit(fun, x0s, lower, upper, x_scale, lengths,
+                                  covariance=False).x)]

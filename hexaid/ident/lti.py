@@ -22,7 +22,7 @@ import numpy as np
 from scipy import linalg, signal
 
 __all__ = ["zoh_delay_filter", "zoh_response", "tf_coefficients", "simulate_runs",
-           "PackedRuns", "simulate_packed"]
+           "PackedRuns", "simulate_packed", "packed_residuals"]
 
 
 def tf_coefficients(sys) -> tuple[np.ndarray, np.ndarray]:
@@ -253,3 +253,40 @@ def simulate_packed(num: Sequence[float], den: Sequence[float], u_packed: np.nda
         seg = u_packed[s:e]
         y[s:e], _ = signal.lfilter(b, a, seg, zi=zi0 * seg[0])
     return y
+
+
+def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
+                     ranges: Sequence[tuple[int, int]] | None, model):
+    """The output-error residual of a model simulated on packed runs.
+
+    Parameters
+    ----------
+    u, y : ndarray (N,)
+        Command and measured response on the grid.
+    fs_hz : float [Hz]
+    runs : list of (int, int, list)
+        :attr:`hexaid.ident.segments.Segments.runs`.
+    ranges : sequence of (int, int), optional
+        The residual's samples (default every run's own; :meth:`PackedRuns.from_runs`).
+    model : callable
+        ``x -> (num, den, delay_s, gain, offset)``: the prediction is
+        ``gain · e^{-s delay} num/den u + offset``.
+
+    Returns
+    -------
+    fun : callable
+        ``x -> y - prediction`` on the residual's samples.
+    measured : ndarray
+        ``y`` on those samples.
+    lengths : list of int
+        Lengths of the ranges making up the residual.
+    """
+    pk = PackedRuns.from_runs(runs, ranges)
+    u_p, yr = pk.pack(u), np.asarray(y, dtype=np.float64)[pk.index]
+    work = np.empty(pk.size)
+
+    def fun(x):
+        num, den, delay, gain, offset = model(x)
+        pred = simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work)
+        return yr - (gain * pred[pk.pick] + offset)
+    return fun, yr, list(pk.lengths)

@@ -15,7 +15,7 @@ import numpy as np
 from hexaid.dob.geometry import G_MPS2, quat_to_euler
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
-from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz
+from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 
 __all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level"]
 
@@ -27,8 +27,7 @@ def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.nda
     """Zero-order hold of samples ``(channel_t_s, values)`` onto ``t_s`` (first value
     before the first sample)."""
     dt = np.median(np.diff(channel_t_s)) if channel_t_s.size > 1 else 1.0
-    idx = np.searchsorted(channel_t_s, t_s + HOLD_TOLERANCE * dt, side="right") - 1
-    return values[np.clip(idx, 0, channel_t_s.size - 1)]
+    return values[held_index(channel_t_s, t_s, HOLD_TOLERANCE * dt)]
 
 
 @dataclass(frozen=True)

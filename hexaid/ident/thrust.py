@@ -34,9 +34,17 @@ import numpy as np
 
 from hexaid.dob.geometry import G_MPS2
 from hexaid.errors import InputError
-from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_ranges, fit_percent, output_error_fit
+from hexaid.ident.fit import (
+    COARSE_S,
+    Z95,
+    FitResult,
+    coarse_ranges,
+    coarse_starts,
+    fit_percent,
+    output_error_fit,
+)
 from hexaid.ident.lag import xcorr_lag_ranges_s
-from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs
+from hexaid.ident.lti import packed_residuals, simulate_runs
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import PID
@@ -302,17 +310,14 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
             return 1.0, x[0], x[1], x[2], x[3]
         return x[0], x[1], x[2], x[3], x[4]
 
-    def make_fun(rr):
-        pk = PackedRuns.from_runs(segs.runs, rr)
-        u_p, yr = pk.pack(u_sp), y[pk.index]
-        work = np.empty(pk.size)
+    def prediction(x):
+        K, T, z, Td, b = unpack(x)
+        num, den = thrust_tf(T, z, pid)
+        return num, den, Td, K, b
 
-        def fun(x):
-            K, T, z, Td, b = unpack(x)
-            num, den = thrust_tf(T, z, pid)
-            pred = simulate_packed(num, den, u_p, fs, pk, Td, out=work)
-            return yr - (K * pred[pk.pick] + b)
-        return fun, list(pk.lengths)
+    def make_fun(rr):
+        fun, _, lengths = packed_residuals(u_sp, y, fs, segs.runs, rr, prediction)
+        return fun, lengths
 
     K0 = 1.0 if fixed_K else _initial_K(sig, segs)
     # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
@@ -333,12 +338,11 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     def run(rr, starts, search: bool):
         """The holdout fit and the fit on all of ``rr``: (fit, holdout fit %)."""
         est, hold = split_holdout(rr, holdout_fraction, int(1.0 * fs))
-        coarse = coarse_ranges(est or rr, int(COARSE_S * fs)) if search else None
-        if coarse is not None:
+        searched = search and coarse_ranges(est or rr, int(COARSE_S * fs)) is not None
+        if searched:
             # a long log: the starts are searched on a spread subset, the fits below polish
-            fun_c, len_c = make_fun(coarse)
-            starts = [list(output_error_fit(fun_c, starts, lo, hi, scale, len_c,
-                                            covariance=False).x)]
+            starts = coarse_starts(make_fun, starts, lo, hi, scale, est or rr,
+                                   int(COARSE_S * fs))
         pct_hold = float("nan")
         if hold:
             fun_e, len_e = make_fun(est)
@@ -346,7 +350,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
             fun_h, _ = make_fun(hold)
             idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
             pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
-            starts = [list(fe.x)] + (starts[:1] if coarse is None and search else [])
+            starts = [list(fe.x)] + (starts[:1] if search and not searched else [])
         fun, lens = make_fun(rr)
         return output_error_fit(fun, starts, lo, hi, scale, lens), pct_hold
 

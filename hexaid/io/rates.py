@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from typing import Iterable
 
+import numpy as np
+
 from hexaid.io.flight import Flight
 
 __all__ = ["MIN_RATE_HZ", "RATE_CHANNELS", "SDLOG_SYSID_BIT", "SDLOG_HIGH_RATE_BIT",
-           "rate_warnings", "faster_logging_hint", "grid_rate_hz", "HOLD_TOLERANCE"]
+           "rate_warnings", "faster_logging_hint", "grid_rate_hz", "held_index", "HOLD_TOLERANCE"]
 
 #: a setpoint sample up to this fraction of a grid period after a grid instant is held
 #: from that instant on (timestamps of samples taken at the grid instants carry rounding)
@@ -43,6 +45,13 @@ def grid_rate_hz(rate_hz: float) -> float:
     r = float(rate_hz)
     n = round(r)
     return float(n) if n > 0 and abs(r - n) <= 1e-6 * r else r
+
+
+def held_index(sample_t_s: np.ndarray, t_s: np.ndarray, tolerance_s: float) -> np.ndarray:
+    """Zero-order hold: the index of the last sample at or before each of ``t_s`` [s] (a
+    sample up to ``tolerance_s`` after it counts as at it), the first before the first."""
+    idx = np.searchsorted(sample_t_s, np.asarray(t_s) + tolerance_s, side="right") - 1
+    return np.clip(idx, 0, len(sample_t_s) - 1)
 
 
 def faster_logging_hint(fmt: str, params: dict | None = None) -> str:
