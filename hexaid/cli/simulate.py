@@ -1,17 +1,23 @@
-"""``hexaid simulate SCENARIO --format ulog|tlog|mcap --out DIR``: a closed-loop flight with
-known truth (``truth.json``) beside the log, its vehicle file and its load-cell CSV."""
+"""``hexaid simulate SCENARIO [--profile paper|px4] --format ulog|tlog|mcap --out DIR``: a
+closed-loop flight with known truth (``truth.json``) beside the log, its vehicle file and its
+load-cell CSV.  ``--profile`` picks the inner loops the vehicle flies: ``paper`` (eq. 14/15,
+the default) or ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
+the log)."""
 
 from __future__ import annotations
 
 __all__ = ["register"]
 
 SCENARIO_NAMES = ("ident", "tether", "circle", "tether_ident")
+PROFILE_NAMES = ("paper", "px4")
 
 
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate the paper's closed loop and write a flight folder",
                        description=__doc__)
     p.add_argument("scenario", choices=SCENARIO_NAMES)
+    p.add_argument("--profile", choices=PROFILE_NAMES, default="paper",
+                   help="vehicle profile: the paper's loops or PX4's cascade (default paper)")
     p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap"), default="ulog")
     p.add_argument("--out", required=True, metavar="DIR", help="flight folder to write")
     p.add_argument("--seed", type=int, default=0)
@@ -45,6 +51,6 @@ def run(args) -> int:
     elif args.clock_offset is not None or args.drift_ppm is not None:
         raise InputError("--clock-offset/--drift-ppm apply to the tether scenarios")
     out = simulate_folder(args.scenario, args.fmt, args.out, seed=args.seed,
-                          duration_s=args.duration, **kwargs)
+                          duration_s=args.duration, profile=args.profile, **kwargs)
     print(f"wrote {out}")
     return 0

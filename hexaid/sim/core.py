@@ -25,6 +25,7 @@ So the true gray box is exactly ``exp(-s T_d) Λ_n`` (eq. 17) for a ZOH input.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from hexaid.dob.geometry import G_MPS2
 from hexaid.io.vehicle import PID
+from hexaid.sim.px4_loop import Px4Params, Px4Plant
 
 __all__ = ["SimVehicle", "SensorNoise", "SimConfig", "SimResult", "simulate", "Reference", "hover_reference"]
 
@@ -55,8 +57,15 @@ class SimVehicle:
     thrust_scale_n : float [N]
         Newtons per unit of normalised thrust setpoint (the gain K).
     T_d_attitude_s, T_d_thrust_s : float [s]
-        Transport delays between the setpoint and the inner loops (multiples of the
-        physics step).
+        Transport delays between the setpoint and the inner loops (any value: a setpoint
+        sample reaches the inner loops exactly ``T_d`` after it was logged, between
+        physics steps if need be).
+    px4 : Px4Params or None
+        None: the paper's inner loops (eq. 14 angle PID -> torque, eq. 15 thrust PID).
+        Given: PX4's cascade (:mod:`hexaid.sim.px4_loop`: attitude P -> rate PID ->
+        normalised torque -> control effectiveness) and an open-loop thrust path
+        (normalised thrust -> rotor lag ``T_th``, ``ζ``); ``roll``, ``pitch``, ``yaw`` and
+        ``thrust_pid`` are then unused.
     """
 
     name: str = "sim-hexa"
@@ -71,6 +80,7 @@ class SimVehicle:
     thrust_scale_n: float = 45.0
     T_d_attitude_s: float = 0.100
     T_d_thrust_s: float = 0.060
+    px4: Px4Params | None = None
 
 
 @dataclass(frozen=True)
@@ -186,6 +196,10 @@ class SimResult:
     yaw_sp : (N,) [rad]
     quat_sp : (N, 4) attitude setpoint quaternion
     config : SimConfig
+    rate_sp : (N, 3) or None
+        ``px4`` profile: the attitude controller's body rate setpoint [rad/s, FRD].
+    gyro_filtered : (N, 3) or None
+        ``px4`` profile: the gyro after the ``IMU_GYRO_CUTOFF`` low-pass [rad/s, FRD].
     """
 
     t_s: np.ndarray
@@ -210,6 +224,8 @@ class SimResult:
     yaw_sp: np.ndarray
     quat_sp: np.ndarray
     config: SimConfig
+    rate_sp: np.ndarray | None = None
+    gyro_filtered: np.ndarray | None = None
 
 
 def _wrap(a: float) -> float:
@@ -339,11 +355,9 @@ def simulate(cfg: SimConfig) -> SimResult:
     n = int(round(cfg.duration_s * fs_c))
     m = v.mass_kg
     u4_hover = m * G_MPS2
-    plant = _Plant(v, cfg.start_position_ned_m, u4_hover)
-    delay_a = int(round(v.T_d_attitude_s * fs_p))
-    delay_t = int(round(v.T_d_thrust_s * fs_p))
-    if abs(delay_a / fs_p - v.T_d_attitude_s) > 1e-9 or abs(delay_t / fs_p - v.T_d_thrust_s) > 1e-9:
-        raise ValueError("T_d values must be multiples of the physics step")
+    plant = (Px4Plant if v.px4 is not None else _Plant)(v, cfg.start_position_ned_m, u4_hover)
+    if v.T_d_attitude_s < 0 or v.T_d_thrust_s < 0:
+        raise ValueError("T_d values must not be negative")
     dob = OnlineDob.create(v, cfg.tau_s, cfg.q_a, fs_c, u4_hover)
 
     noise = cfg.noise
@@ -357,6 +371,8 @@ def simulate(cfg: SimConfig) -> SimResult:
     out = {k: np.zeros((n, 3)) for k in (
         "pos", "vel", "acc", "eul", "dist", "f_meas", "g_meas", "p_meas", "v_meas", "p_sp",
         "v_sp", "a_cmd", "a_dob", "d_hat", "r_d")}
+    rate_sp = np.zeros((n, 3))
+    gyro_filt = np.zeros((n, 3))
     quat = np.zeros((n, 4))
     quat_meas = np.zeros((n, 4))
     quat_sp = np.zeros((n, 4))
@@ -366,18 +382,28 @@ def simulate(cfg: SimConfig) -> SimResult:
     kp_xy, kd_xy, ki_xy = cfg.position_gains["xy"]
     kp_z, kd_z, ki_z = cfg.position_gains["z"]
     integ = [0.0, 0.0, 0.0]
-    # held setpoints as seen by the inner loops, with their delay lines (per physics step)
-    sp_att_hist: list[tuple[float, float, float]] = []
-    sp_thr_hist: list[float] = []
-    held = [0.0, 0.0, 0.0, u4_hover]
-    step_index = 0
+    # the inner loops see a zero-order hold of the logged setpoints, each sample arriving
+    # exactly T_d after it was logged (between physics steps when T_d is not a multiple)
+    pending_att: deque[tuple[float, tuple[float, float, float]]] = deque()
+    pending_thr: deque[tuple[float, float]] = deque()
+    held = [0.0, 0.0, float(cfg.reference(0.0)[3]), u4_hover]
+    eps = 1e-9 / fs_p
+    px4 = v.px4 is not None
+    if px4:
+        rng_g = np.random.default_rng(50_000 + cfg.seed)
+        gyr_fast = (rng_g.normal(0.0, noise.gyro_radps * math.sqrt(sub), (n * sub, 3))
+                    if noise.gyro_radps else np.zeros((n * sub, 3)))
 
-    def delayed_setpoint(i: int) -> tuple[float, float, float, float]:
-        ja = (i - delay_a) // sub
-        jt = (i - delay_t) // sub
-        a = sp_att_hist[ja] if ja >= 0 else (0.0, 0.0, sp_att_hist[0][2] if sp_att_hist else 0.0)
-        t = sp_thr_hist[jt] if jt >= 0 else u4_hover
-        return a[0], a[1], a[2], t
+    def switch(kind: str, value) -> None:
+        nonlocal held
+        new = list(held)
+        if kind == "att":
+            new[0], new[1], new[2] = value
+        else:
+            new[3] = value
+        plant.setpoint_jump(new[0] - held[0], new[1] - held[1], _wrap(new[2] - held[2]),
+                            new[3] - held[3])
+        held = new
 
     for k in range(n):
         t = k / fs_c
@@ -420,8 +446,6 @@ def simulate(cfg: SimConfig) -> SimResult:
             u4_d += e_u4
         u4_d = min(max(u4_d, 0.1 * v.thrust_scale_n), 0.95 * v.thrust_scale_n)
         dob.update_command(phi_d, theta_d, u4_d)
-        sp_att_hist.append((phi_d, theta_d, psi_ref))
-        sp_thr_hist.append(u4_d)
         # --- record --------------------------------------------------------------------
         eul = _euler_of(*qt)
         out["pos"][k] = (px, py, pz)
@@ -444,15 +468,33 @@ def simulate(cfg: SimConfig) -> SimResult:
         quat_sp[k] = _quat_of(phi_d, theta_d, psi_ref)
         thrust[k] = x[13]
         yaw_sp[k] = psi_ref
+        if px4:
+            rate_sp[k] = plant.rate_setpoint(plant.x, tuple(held))
+            gyro_filt[k] = plant.filtered_gyro()
+        pending_att.append((t + v.T_d_attitude_s, (phi_d, theta_d, psi_ref)))
+        pending_thr.append((t + v.T_d_thrust_s, u4_d))
         # --- physics until the next control instant ---------------------------------------
-        for _ in range(sub):
-            sp = delayed_setpoint(step_index)
-            if sp != tuple(held):
-                plant.setpoint_jump(sp[0] - held[0], sp[1] - held[1], _wrap(sp[2] - held[2]),
-                                    sp[3] - held[3])
-                held = list(sp)
-            plant.step(dt, sp)
-            step_index += 1
+        for j in range(sub):
+            if px4:
+                w = gyr_fast[k * sub + j]
+                plant.gyro_offset = (gb[0] + w[0], gb[1] + w[1], gb[2] + w[2])
+            t0 = t + j * dt
+            t1 = t0 + dt
+            now = t0
+            while True:
+                ta = pending_att[0][0] if pending_att else math.inf
+                tt = pending_thr[0][0] if pending_thr else math.inf
+                te = min(ta, tt)
+                if te >= t1 - eps:
+                    break
+                if te > now + eps:
+                    plant.step(te - now, tuple(held))
+                    now = te
+                if ta <= tt:
+                    switch("att", pending_att.popleft()[1])
+                else:
+                    switch("thr", pending_thr.popleft()[1])
+            plant.step(dt if now == t0 else t1 - now, tuple(held))
 
     return SimResult(
         t_s=np.arange(n) / fs_c,
@@ -463,6 +505,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         velocity_meas=out["v_meas"], position_sp=out["p_sp"], velocity_sp=out["v_sp"],
         accel_cmd=out["a_cmd"], accel_cmd_dob=out["a_dob"], d_hat=out["d_hat"],
         r_d=out["r_d"], yaw_sp=yaw_sp, quat_sp=quat_sp, config=cfg,
+        rate_sp=rate_sp if px4 else None, gyro_filtered=gyro_filt if px4 else None,
     )
 
 

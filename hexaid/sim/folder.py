@@ -51,6 +51,19 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     sp["thrust_body"][:, 2] = -res.r_d[:, 2] / K
     topics["vehicle_attitude_setpoint"] = sp
 
+    if res.rate_sp is not None:           # px4 profile: the rate loop's input and feedback
+        rs = empty_topic("vehicle_rates_setpoint", n)
+        rs["timestamp"][:] = ts
+        rs["roll"][:], rs["pitch"][:], rs["yaw"][:] = res.rate_sp.T
+        rs["thrust_body"][:, 2] = -res.r_d[:, 2] / K
+        topics["vehicle_rates_setpoint"] = rs
+        av = empty_topic("vehicle_angular_velocity", n)
+        av["timestamp"][:] = ts
+        av["timestamp_sample"][:] = ts
+        av["xyz"][:] = res.gyro_filtered
+        av["xyz_derivative"][1:] = np.diff(res.gyro_filtered, axis=0) * cfg.control_rate_hz
+        topics["vehicle_angular_velocity"] = av
+
     dob = empty_topic("dob_status", n)
     dob["timestamp"][:] = ts
     dob["d_hat"][:] = res.d_hat
@@ -103,13 +116,18 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     ht["valid"][:] = True
     topics["hover_thrust_estimate"] = ht
 
-    params = {
-        "MPC_THR_HOVER": float(v.mass_kg * G_MPS2 / K),
-        "SDLOG_PROFILE": 1 + 8 + 16,     # default + system identification + high rate
-        "IMU_GYRO_RATEMAX": 1000,
-        "MC_ROLL_P": float(v.roll.P),
-        "MC_PITCH_P": float(v.pitch.P),
-    }
+    hover = float(v.mass_kg * G_MPS2 / K)
+    if v.px4 is not None:
+        params = {**v.px4.log_params(hover, int(round(cfg.physics_rate_hz))),
+                  "SDLOG_PROFILE": 1 + 8 + 16}
+    else:
+        params = {
+            "MPC_THR_HOVER": hover,
+            "SDLOG_PROFILE": 1 + 8 + 16,     # default + system identification + high rate
+            "IMU_GYRO_RATEMAX": 1000,
+            "MC_ROLL_P": float(v.roll.P),
+            "MC_PITCH_P": float(v.pitch.P),
+        }
     info = {"sys_name": "hexaid-sim", "ver_sw": "hexaid-sim-0.1", "ver_hw": "SITL",
             "sys_mav_type": "13"}
     return TopicLog(topics=topics, params=params, info=info)
@@ -140,6 +158,10 @@ def loadcell_samples(scenario: Scenario, res: SimResult, seed: int = 0
 def sample_vehicle(res: SimResult, scenario: Scenario) -> Vehicle:
     """The vehicle file a user would have before identification: mass, inertia, gains."""
     v, cfg = res.config.vehicle, res.config
+    if v.px4 is not None:       # PX4: the gains are in the log; the thrust path is open loop
+        return Vehicle(name=v.name, mass_kg=v.mass_kg, inertia_kg_m2=v.inertia_kg_m2,
+                       tau_s=cfg.tau_s, q_a=tuple(cfg.q_a),
+                       tether_anchor_ned_m=scenario.anchor_ned_m)
     return Vehicle(
         name=v.name, mass_kg=v.mass_kg, inertia_kg_m2=v.inertia_kg_m2, roll=v.roll,
         pitch=v.pitch, thrust_pid=v.thrust_pid, tau_s=cfg.tau_s, q_a=tuple(cfg.q_a),
@@ -148,22 +170,24 @@ def sample_vehicle(res: SimResult, scenario: Scenario) -> Vehicle:
 
 
 def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
-    """Every true parameter of the flight (``truth.json``)."""
-    from hexaid.dob.discrete import nominal_models
-    from hexaid.ident.lag import xcorr_lag_s
+    """Every true parameter of the flight (``truth.json``).
+
+    T_d is the transport delay the simulator injected; T_n and T_p come from the
+    simulator's own linear models and lag definition (:mod:`hexaid.sim.linear`), never
+    from an estimator.
+    """
+    from hexaid.sim.linear import LAG_RATE_HZ, channel_models, lag_s, response_zoh
 
     cfg, v = res.config, res.config.vehicle
     fs = cfg.control_rate_hz
-    lam = nominal_models(v.roll, v.pitch, v.inertia_kg_m2, v.T_th_s, v.zeta, v.thrust_pid)
+    models = channel_models(v)
     channels = {}
     T_d = {"roll": v.T_d_attitude_s, "pitch": v.T_d_attitude_s, "thrust": v.T_d_thrust_s}
-    true_out = {"roll": res.euler_rad[:, 0], "pitch": res.euler_rad[:, 1], "thrust": res.thrust_n}
-    for i, (name, sys) in enumerate(zip(("roll", "pitch", "thrust"), lam)):
-        cmd = res.r_d[:, i]
-        nom = _zoh_response(sys, cmd, fs)
-        T_n = xcorr_lag_s(cmd, nom, fs)
-        T_p = xcorr_lag_s(cmd, true_out[name], fs)
-        channels[name] = {"T_d": T_d[name], "T_n": T_n, "T_p": T_p}
+    up = int(round(LAG_RATE_HZ / fs))
+    for i, name in enumerate(("roll", "pitch", "thrust")):
+        cmd = np.repeat(res.r_d[:, i], up)
+        T_n = lag_s(cmd, response_zoh(models[name], res.r_d[:, i], fs))
+        channels[name] = {"T_d": T_d[name], "T_n": T_n, "T_p": T_n + T_d[name]}
     out = {
         "scenario": scenario.name,
         "description": scenario.description,
@@ -172,17 +196,27 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
         "duration_s": float(cfg.duration_s),
         "vehicle": {
             "mass_kg": v.mass_kg, "inertia_kg_m2": list(v.inertia_kg_m2),
-            "roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
-            "thrust_pid": vars(v.thrust_pid), "T_th_s": v.T_th_s, "zeta": v.zeta,
+            **({"roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
+                "thrust_pid": vars(v.thrust_pid)} if v.px4 is None else {}),
+            "T_th_s": v.T_th_s, "zeta": v.zeta,
             "thrust_scale_n": v.thrust_scale_n, "K": v.thrust_scale_n,
             "hover_thrust": v.mass_kg * G_MPS2 / v.thrust_scale_n,
+            "profile": "px4" if v.px4 is not None else "paper",
+            **({"px4": v.px4.as_dict(),
+                "control_effectiveness_radps2": list(v.px4.effectiveness_radps2),
+                "thrust_path": "open loop: normalised thrust -> rotor lag (T_th_s, zeta) -> "
+                               "thrust_scale_n"} if v.px4 is not None else {}),
         },
         "delays_s": T_d,
         "channels": channels,
-        "lag_definition": "T_n, T_p: lag of maximum cross-correlation of the mean-removed "
-                          "command and response over the whole flight (hexaid.ident.lag), "
-                          "nominal response simulated with a zero-order hold of the logged "
-                          "command; T_d = T_p - T_n is the simulator's transport delay",
+        "lag_definition": "T_d: the transport delay the simulator injected between the logged "
+                          "setpoint and the inner loops. T_n: lag of the simulator's own "
+                          "delay-free linear model of the inner loop (hexaid.sim.linear) "
+                          "behind the command; T_p = T_n + T_d (the plant is that model "
+                          "delayed by T_d by construction); lag = "
+                          "maximum over 0-0.5 s of the cross-correlation of the mean-removed "
+                          "zero-order-held command and the response on a 1 kHz grid, refined "
+                          "on a cubic spline (hexaid.sim.linear.lag_s)",
         "dob": {"enabled": cfg.dob_enabled, "tau_s": cfg.tau_s, "a": list(cfg.q_a),
                 "discretisation": "Q Lambda_n^-1 Tustin, Q on r_d zero-order hold, at the "
                                   "control rate"},
@@ -207,20 +241,6 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
     return out
 
 
-def _zoh_response(sys, u: np.ndarray, fs_hz: float) -> np.ndarray:
-    """Response of a continuous system to the zero-order hold of samples ``u`` (from rest
-    at the first sample's steady state)."""
-    from scipy import signal
-
-    num = np.atleast_1d(np.squeeze(sys.num[0][0])).astype(float)
-    den = np.atleast_1d(np.squeeze(sys.den[0][0])).astype(float)
-    bd, ad, _ = signal.cont2discrete((num, den), 1.0 / fs_hz, method="zoh")
-    bd = np.atleast_1d(np.squeeze(bd))
-    zi = signal.lfilter_zi(bd, ad) * u[0]
-    y, _ = signal.lfilter(bd, ad, u, zi=zi)
-    return y
-
-
 def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: str | Path,
                         seed: int = 0, vehicle: Vehicle | None = None) -> Path:
     """Write the flight folder atomically: ``flight<ext>``, ``loadcell.csv`` (when the
@@ -243,14 +263,18 @@ def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: s
 
 
 def simulate_folder(name: str, fmt: str, out_dir: str | Path, seed: int = 0,
-                    duration_s: float | None = None, **kwargs) -> Path:
-    """Run scenario ``name`` and write its flight folder; returns the folder."""
+                    duration_s: float | None = None, profile: str = "paper", **kwargs) -> Path:
+    """Run scenario ``name`` with the vehicle of ``profile``
+    (:data:`hexaid.sim.profiles.PROFILES`) and write its flight folder; returns the folder."""
+    from hexaid.sim.profiles import profile_vehicle
+
     if name not in SCENARIOS:
         from hexaid.errors import InputError
 
         raise InputError(f"unknown scenario '{name}' (choose from {', '.join(SCENARIOS)})")
     if duration_s is not None:
         kwargs["duration_s"] = duration_s
+    kwargs["vehicle"] = profile_vehicle(profile)
     scen = SCENARIOS[name](seed=seed, **kwargs)
     res = simulate(scen.config)
     return write_flight_folder(scen, res, fmt, out_dir, seed)

@@ -49,6 +49,22 @@ TOPICS: dict[str, list[tuple[str, str, int]]] = {
         ("reset_integral", "bool", 0),
         ("fw_control_yaw_wheel", "bool", 0),
     ],
+    # output of the attitude controller (px4 profile): body rate setpoint [rad/s, FRD]
+    "vehicle_rates_setpoint": [
+        ("timestamp", "uint64_t", 0),
+        ("roll", "float", 0),
+        ("pitch", "float", 0),
+        ("yaw", "float", 0),
+        ("thrust_body", "float", 3),
+        ("reset_integral", "bool", 0),
+    ],
+    # the gyro after IMU_GYRO_CUTOFF (px4 profile) [rad/s, FRD]
+    "vehicle_angular_velocity": [
+        ("timestamp", "uint64_t", 0),
+        ("timestamp_sample", "uint64_t", 0),
+        ("xyz", "float", 3),
+        ("xyz_derivative", "float", 3),
+    ],
     "vehicle_thrust_setpoint": [
         ("timestamp", "uint64_t", 0),
         ("timestamp_sample", "uint64_t", 0),
@@ -135,6 +151,8 @@ ROS2_TYPES: dict[str, str] = {
     "vehicle_attitude": "px4_msgs/msg/VehicleAttitude",
     "vehicle_attitude_setpoint": "px4_msgs/msg/VehicleAttitudeSetpoint",
     "vehicle_thrust_setpoint": "px4_msgs/msg/VehicleThrustSetpoint",
+    "vehicle_rates_setpoint": "px4_msgs/msg/VehicleRatesSetpoint",
+    "vehicle_angular_velocity": "px4_msgs/msg/VehicleAngularVelocity",
     "vehicle_local_position": "px4_msgs/msg/VehicleLocalPosition",
     "vehicle_local_position_setpoint": "px4_msgs/msg/VehicleLocalPositionSetpoint",
     "trajectory_setpoint": "px4_msgs/msg/TrajectorySetpoint",

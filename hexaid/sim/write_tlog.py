@@ -16,10 +16,13 @@ HEARTBEAT (1 Hz)            MAV_TYPE_HEXAROTOR, MAV_AUTOPILOT_PX4, armed, PX4 PO
 PARAM_VALUE                 each ``TopicLog.params`` entry once, at the first timestamp
 HIGHRES_IMU                 sensor_combined (``time_usec`` = accelerometer sample time)
 ATTITUDE_QUATERNION         vehicle_attitude ``q`` (w, x, y, z); body rates from the latest
-                            sensor_combined gyro sample at or before the attitude
+                            vehicle_angular_velocity ``xyz`` (else sensor_combined gyro)
+                            sample at or before the attitude
 ATTITUDE_TARGET             vehicle_attitude_setpoint: ``q_d`` (old generation: ``q_d`` if
                             ``q_d_valid`` else from the Euler angles), thrust
-                            ``-thrust_body[2]`` (old generation: ``thrust``), rates ignored
+                            ``-thrust_body[2]`` (old generation: ``thrust``); body rates
+                            from the latest vehicle_rates_setpoint at or before it (rates
+                            flagged ignored when the log has none)
 LOCAL_POSITION_NED          vehicle_local_position
 POSITION_TARGET_LOCAL_NED   vehicle_local_position_setpoint (NaN entries flagged ignored)
 DEBUG_VECT "DOB_DHAT"       dob_status ``d_hat`` [m/s², NED]
@@ -107,17 +110,29 @@ def _highres_imu(fields: dict[str, np.ndarray]) -> _Builder:
     return build
 
 
+def _latest(stamp: np.ndarray, source_stamp: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """The latest ``values`` row at or before each of ``stamp`` (zeros before the first)."""
+    out = np.zeros((len(stamp), values.shape[1]), dtype=np.float32)
+    if len(source_stamp):
+        k = np.searchsorted(np.asarray(source_stamp), stamp, side="right") - 1
+        have = k >= 0
+        out[have] = np.asarray(values, dtype=np.float32)[k[have]]
+    return out
+
+
 def _attitude_quaternion(fields: dict[str, np.ndarray],
-                         imu: dict[str, np.ndarray] | None) -> _Builder:
+                         imu: dict[str, np.ndarray] | None,
+                         rates_topic: dict[str, np.ndarray] | None = None) -> _Builder:
     get = lambda name: _column(fields, "vehicle_attitude", name)  # noqa: E731
     stamp = get("timestamp")
     ms = _time_boot_ms(stamp)
     q = get("q").astype(np.float32).tolist()
-    rates = np.zeros((len(stamp), 3), dtype=np.float32)
-    if imu is not None and len(imu["timestamp"]):
-        k = np.searchsorted(np.asarray(imu["timestamp"]), stamp, side="right") - 1
-        have = k >= 0
-        rates[have] = np.asarray(imu["gyro_rad"], dtype=np.float32)[k[have]]
+    if rates_topic is not None:
+        rates = _latest(stamp, rates_topic["timestamp"], np.asarray(rates_topic["xyz"]))
+    elif imu is not None:
+        rates = _latest(stamp, imu["timestamp"], np.asarray(imu["gyro_rad"]))
+    else:
+        rates = np.zeros((len(stamp), 3), dtype=np.float32)
     rate_list = rates.tolist()
 
     def build(i: int) -> mavlink2.MAVLink_message:
@@ -127,7 +142,8 @@ def _attitude_quaternion(fields: dict[str, np.ndarray],
     return build
 
 
-def _attitude_target(fields: dict[str, np.ndarray]) -> _Builder:
+def _attitude_target(fields: dict[str, np.ndarray],
+                     rates_sp: dict[str, np.ndarray] | None = None) -> _Builder:
     topic = "vehicle_attitude_setpoint"
     get = lambda name: _column(fields, topic, name)  # noqa: E731
     ms = _time_boot_ms(get("timestamp"))
@@ -141,10 +157,17 @@ def _attitude_target(fields: dict[str, np.ndarray]) -> _Builder:
         q = np.where(valid[:, None], q, euler_to_quat(euler.astype(np.float64)))
     q_list = q.astype(np.float32).tolist()
     thrust_list = thrust.tolist()
+    if rates_sp is None:
+        mask, rate_list = _ATT_TARGET_IGNORE_RATES, [(0.0, 0.0, 0.0)] * len(q_list)
+    else:
+        body = np.stack([rates_sp["roll"], rates_sp["pitch"], rates_sp["yaw"]], axis=-1)
+        mask = 0
+        rate_list = _latest(get("timestamp"), rates_sp["timestamp"], body).tolist()
 
     def build(i: int) -> mavlink2.MAVLink_message:
+        r = rate_list[i]
         return mavlink2.MAVLink_attitude_target_message(
-            ms[i], _ATT_TARGET_IGNORE_RATES, q_list[i], 0.0, 0.0, 0.0, thrust_list[i])
+            ms[i], mask, q_list[i], r[0], r[1], r[2], thrust_list[i])
     return build
 
 
@@ -266,8 +289,10 @@ def tlog_bytes(topic_log: TopicLog, *, armed: bool = True) -> bytes:
     imu = topics.get("sensor_combined")
     makers = {
         "sensor_combined": _highres_imu,
-        "vehicle_attitude": lambda f: _attitude_quaternion(f, imu),
-        "vehicle_attitude_setpoint": _attitude_target,
+        "vehicle_attitude": lambda f: _attitude_quaternion(
+            f, imu, topics.get("vehicle_angular_velocity")),
+        "vehicle_attitude_setpoint": lambda f: _attitude_target(
+            f, topics.get("vehicle_rates_setpoint")),
         "vehicle_local_position": _local_position,
         "vehicle_local_position_setpoint": _position_target,
     }
