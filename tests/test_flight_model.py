@@ -120,8 +120,9 @@ def test_vehicle_toml_round_trip(tmp_path):
 def test_vehicle_file_errors(tmp_path):
     p = tmp_path / "v.toml"
     p.write_text('name = "x"\n')
-    with pytest.raises(InputError, match="v.toml.*no mass_kg"):
-        Vehicle.load(p)
+    assert Vehicle.load(p).mass_kg is None          # the mass is optional (per unit mass)
+    back = Vehicle.from_dict(__import__("tomllib").loads(Vehicle.load(p).to_toml()))
+    assert back.mass_kg is None
     p.write_text("mass_kg = -1\n")
     with pytest.raises(InputError, match="mass_kg=-1.0 must be positive"):
         Vehicle.load(p)

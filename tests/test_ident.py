@@ -228,9 +228,17 @@ def test_cli_refusals_are_one_line(folders, tmp_path, capsys):
     bare = tmp_path / "bare"
     bare.mkdir()
     shutil.copy(_log(folders["ulog"]), bare / "flight.ulg")
-    assert main(["ident", str(bare)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "mass" in err[0] and "flight.ulg" in err[0]
+    # no vehicle file and no mass: identified per unit mass (K null, K_mps2 = K / m)
+    assert main(["ident", str(bare), "--json", str(tmp_path / "i.json")]) == 0
+    capsys.readouterr()
+    got = json.loads((tmp_path / "i.json").read_text())
+    truth = json.loads((folders["ulog"] / "truth.json").read_text())["vehicle"]
+    assert got["thrust"]["K"] is None and got["mass_kg"] is None
+    assert got["thrust"]["K_hover_mps2"] == pytest.approx(9.80665 / truth["hover_thrust"], rel=0.005)
+    assert isinstance(got["thrust"]["reliable"], bool) and got["thrust"]["why"]
+    for ch in ("roll", "pitch", "thrust"):
+        c = got["channels"][ch]
+        assert c["loop"] == "attitude" and isinstance(c["reliable"], bool) and c["why"]
     assert main(["ident", str(folders["ulog"]), "--interval", "5"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pairs" in err[0]

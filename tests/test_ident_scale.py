@@ -18,7 +18,7 @@ def test_tether_only_flight_takes_scale_from_hover_thrust(tmp_path):
     # the simulator's K is 45 N; its hover-thrust estimate carries 0.2 % noise
     assert veh.thrust_scale_n == pytest.approx(45.0, rel=0.01)
     if abs(ident.thrust.K / 45.0 - 1) > 0.2 or ident.thrust.fit_percent < 50:
-        assert any("taken from m g / hover thrust" in w for w in ident.warnings)
+        assert any("taken from g / hover thrust" in w for w in ident.warnings)
     else:   # a well-supported fit is kept as it is
         assert veh.thrust_scale_n == ident.thrust.K
 

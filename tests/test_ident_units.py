@@ -203,8 +203,9 @@ def test_ground_time_is_excluded():
 
 def test_refusals_name_the_file_and_problem():
     fl = _thrust_flight(seconds=10.0)
-    with pytest.raises(InputError, match="mass"):
-        identify(fl, None)
+    per_kg = identify(fl, None).thrust              # no mass: per unit mass, K_mps2 = K / m
+    assert per_kg.K_n is None and per_kg.K_mps2 == pytest.approx(40.0 / 1.8, rel=0.01)
+    assert per_kg.to_dict()["K"] is None
     no_thrust = dataclasses.replace(fl, channels={"accel": fl.channels["accel"]})
     with pytest.raises(MissingSignalError, match="synthetic.ulg.*thrust_sp"):
         identify(no_thrust, Vehicle(mass_kg=1.8))

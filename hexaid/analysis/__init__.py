@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from hexaid.analysis.delay import TauDelay, delay_for_tau
 from hexaid.analysis.spectrum import disturbance_band_hz
 from hexaid.analysis.tau import (
     DEFAULT_BAND_HZ,
@@ -33,6 +34,8 @@ __all__ = [
     "TauCheck",
     "TauRange",
     "count_rhp_roots",
+    "delay_for_tau",
+    "TauDelay",
     "disturbance_band_hz",
     "hinf_q_delta",
     "loop_crossings",

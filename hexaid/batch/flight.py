@@ -175,48 +175,18 @@ def ident_values(ident) -> dict[str, float]:
 
 
 def tau_delay(vehicle, ident) -> tuple[float, tuple[float, float] | None, str]:
-    """T_d for the τ bounds by ``hexaid tau LOG``'s rule.
-
-    The largest of the vehicle file's ``[delays]`` when it has any, otherwise the largest
-    identified T_d with the interval ``(max lo, max hi)`` over the channels.
-
-    Parameters
-    ----------
-    vehicle : hexaid.io.Vehicle
-    ident : hexaid.ident.Identification or None
-
-    Returns
-    -------
-    T_d_s : float [s]
-    ci95 : (float, float) or None [s]
-    source : str
+    """T_d for the τ bounds by ``hexaid tau LOG``'s rule
+    (:func:`hexaid.analysis.delay_for_tau`): ``(T_d_s [s], ci95 [s] or None, source)``.
 
     Raises
     ------
     InputError
         Neither the vehicle file nor the identification gives a delay.
     """
-    from hexaid.errors import InputError
+    from hexaid.analysis.delay import delay_for_tau
 
-    if vehicle.delays_s:
-        ch = max(vehicle.delays_s, key=lambda k: vehicle.delays_s[k])
-        return float(vehicle.delays_s[ch]), None, f"vehicle [delays].{ch}"
-    if ident is None:
-        raise InputError("no [delays] in the vehicle file and no identification")
-    found: dict[str, tuple[float, Any]] = {}
-    for name in CHANNELS:
-        chan = ident.channels[name] if name in ident.channels else None
-        td = getattr(chan, "T_d", None)
-        if td is not None and math.isfinite(float(td)):
-            found[name] = (float(td), (getattr(chan, "ci95", None) or {}).get("T_d"))
-    if not found:
-        raise InputError("identification found no delay T_d for roll, pitch or thrust")
-    ch = max(found, key=lambda k: found[k][0])
-    cis = [c for _, c in found.values() if c is not None]
-    ci = None
-    if len(cis) == len(found):
-        ci = (max(float(c[0]) for c in cis), max(float(c[1]) for c in cis))
-    return found[ch][0], ci, f"identified {ch}"
+    chosen = delay_for_tau(vehicle, ident)
+    return chosen.T_d_s, chosen.ci95, chosen.source
 
 
 def tau_values(res) -> dict[str, Any]:

@@ -1,10 +1,11 @@
 """``hexaid ident LOG``: thrust model (K, T_th, ζ) and delays T_n, T_p, T_d per channel.
 
-JSON (DESIGN.md): ``{"thrust": {"K", "T_th", "zeta", "fit_percent", "ci95": {...}},
-"channels": {"roll"|"pitch"|"thrust": {"T_n", "T_p", "T_d", "T_d_direct", "ci95": {...}}}}``
-plus context (:meth:`hexaid.ident.Identification.to_dict`).  ``--save-vehicle`` writes the
-vehicle file back (atomically) with ``thrust.T_th``, ``thrust.zeta``, ``thrust.scale_N``
-and ``[delays]`` filled in.
+JSON (DESIGN.md): ``{"thrust": {"K" (N, null without mass), "K_mps2", "K_hover_mps2", "T_th",
+"zeta", "fit_percent", "ci95": {...}, "reliable", "why"}, "channels": {"roll"|"pitch"|"thrust":
+{"T_n", "T_p", "T_d", "T_d_direct", "ci95": {...}, "loop", "reliable", "why"}}}`` plus context
+(:meth:`hexaid.ident.Identification.to_dict`).  No vehicle file and no mass are needed: the
+thrust model is then per unit mass.  ``--save-vehicle`` writes the vehicle file back
+(atomically) with the thrust model, ``[delays]``, the attitude models and their sources.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ def register(subparsers) -> None:
     p.add_argument("--plot", metavar="DIR", default=None,
                    help="write PNG fit overlays and residuals per channel into DIR")
     p.add_argument("--save-vehicle", metavar="OUT.toml", default=None,
-                   help="write the vehicle file with the identified thrust.T_th, thrust.zeta, "
-                   "thrust.scale_N and [delays]")
+                   help="write the vehicle file with everything identified (thrust model, "
+                   "[delays], attitude models and where each came from, 95 %% intervals as "
+                   "comments)")
     p.add_argument("--interval", metavar="T", type=float, nargs="+", action="append",
                    default=None,
                    help="use these segments T0 T1 [T0 T1 ...] [s since log start] instead of "
@@ -52,7 +54,7 @@ def parse_intervals(values) -> list[tuple[float, float]] | None:
 
 
 def run(args) -> int:
-    from hexaid.cli.common import load_vehicle
+    from hexaid.cli.common import vehicle_or_default
     from hexaid.errors import InputError
     from hexaid.ident import identify
     from hexaid.io.folder import resolve_flight
@@ -60,15 +62,11 @@ def run(args) -> int:
 
     intervals = parse_intervals(args.interval)
     paths = resolve_flight(args.log, vehicle=args.vehicle)
-    vehicle = load_vehicle(paths.vehicle)
-    if vehicle is None:
-        raise InputError("the vehicle's mass is unknown (needed for the thrust u4 = -m f_z, "
-                         "eq. 9): pass --vehicle FILE or put vehicle.toml beside the log",
-                         path=paths.log)
+    vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
     flight = read_flight(paths.log)
     ident = identify(flight, vehicle, intervals)
     out = ident.to_dict()
-    out["vehicle"] = str(paths.vehicle)
+    out["vehicle"] = None if paths.vehicle is None else str(paths.vehicle)
     if args.plot:
         from hexaid.ident.plots import save_plots
 
@@ -100,31 +98,46 @@ def _ci_ms(ci) -> str:
     return f"[{ci[0] * 1e3:.1f} .. {ci[1] * 1e3:.1f}]"
 
 
+def _trust(x: dict) -> str:
+    return ("reliable" if x.get("reliable") else "NOT RELIABLE") + f": {x.get('why', '')}"
+
+
 def format_text(d: dict) -> str:
     """The ident result as readable lines."""
     t = d["thrust"]
     ci = t["ci95"]
+    m = d.get("mass_kg")
     lines = [f"log: {d.get('log')}   grid {d['grid_rate_hz']:.0f} Hz   segments "
-             + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in d["segments"])]
-    k_line = f"thrust ({t['structure']}): K = {t['K']:.3f} N"
-    if t["K_fitted"]:
-        k_line += f" [{ci['K'][0]:.3f} .. {ci['K'][1]:.3f}]"
-    if t.get("K_hover"):
-        k_line += f"   (m g / hover thrust {t['hover_thrust']:.3f} = {t['K_hover']:.3f} N)"
+             + ", ".join(f"{a:.1f}-{b:.1f} s" for a, b in d["segments"]),
+             f"mass: {m:g} kg" if m is not None else
+             "mass: unknown (per unit mass; --mass-kg KG or mass_kg in a vehicle file for newtons)"]
+    k_line = f"thrust ({t['structure']}): K_mps2 = {t['K_mps2']:.3f} m/s² per unit"
+    if t["K_fitted"] and "K" in ci:
+        k_line += f" [{ci['K'][0] / (m or 1.0):.3f} .. {ci['K'][1] / (m or 1.0):.3f}]"
+    if t.get("K") is not None:
+        k_line += f"   K = {t['K']:.3f} N"
+    if t.get("K_hover_mps2"):
+        k_line += f"   (g / hover thrust {t['hover_thrust']:.3f} = {t['K_hover_mps2']:.3f} m/s²)"
     lines += [
         k_line,
         f"  T_th = {t['T_th'] * 1e3:.2f} ms [{ci['T_th'][0] * 1e3:.2f} .. {ci['T_th'][1] * 1e3:.2f}]"
         f"   zeta = {t['zeta']:.3f} [{ci['zeta'][0]:.3f} .. {ci['zeta'][1]:.3f}]"
-        f"   offset = {t['offset_N']:.3f} N",
+        f"   offset = {t['offset_mps2']:.3f} m/s²",
         f"  fit {t['fit_percent']:.1f} %   held out {t['fit_percent_holdout']:.1f} %",
-        "delays [ms]      T_n      T_p      T_d  (95 %)              T_d_direct  (95 %)",
+        f"  {_trust(t)}",
+        "delays [ms]      T_n      T_p      T_d  (95 %)              T_d_direct  (95 %)         loop",
     ]
     for name, c in d["channels"].items():
         lines.append(f"  {name:<7} {_ms(c['T_n'])}  {_ms(c['T_p'])}  {_ms(c['T_d'])}  "
                      f"{_ci_ms(c['ci95']['T_d']):<20} {_ms(c['T_d_direct'])}  "
-                     f"{_ci_ms(c['ci95']['T_d_direct'])}")
+                     f"{_ci_ms(c['ci95']['T_d_direct']):<20} {c.get('loop', '')}")
+    for name, c in d["channels"].items():
+        lines.append(f"  {name}: {_trust(c)}")
     am = d["attitude_model"]
     lines.append(f"attitude model: {am['source']}")
+    for ax, a in am.get("axes", {}).items():
+        if a.get("source"):
+            lines.append(f"  {ax}: {a['source']}" + (f" ({a['structure']})" if a.get("structure") else ""))
     for w in d["warnings"]:
         lines.append(f"warning: {w}")
     if d.get("saved_vehicle"):

@@ -28,16 +28,16 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from hexaid.cli.common import load_vehicle
-    from hexaid.dob import complete_vehicle, replay
+    from hexaid.cli.common import vehicle_or_default
+    from hexaid.dob import complete_vehicle, replay_airborne
     from hexaid.io import read_flight, resolve_flight
 
     paths = resolve_flight(args.log, vehicle=args.vehicle)
-    vehicle = load_vehicle(paths.vehicle, required=True)
+    vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
     flight = read_flight(paths.log)
     vehicle, notes, _ = complete_vehicle(flight, vehicle, args.mode)
-    rep = replay(flight, vehicle, tau_s=args.tau, mode=args.mode,
-                 discretisation=args.discretisation)
+    rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
+                          discretisation=args.discretisation)
     if args.out:
         from hexaid.io.atomic import atomic_write_text
         from hexaid.io.csvout import frame_to_csv  # pandas' text, 4-5x faster

@@ -1,22 +1,19 @@
 """``hexaid tau (--td SECONDS | LOG)``: the admissible Q-filter time constant τ.
 
 JSON (DESIGN.md): ``{"tau_min_small_gain", "tau_min_exact", "tau_max", "T_d", ...}`` in
-seconds (:meth:`hexaid.analysis.TauRange.to_dict`) plus ``"T_d_source"``.  With a LOG, T_d
-is the largest of the vehicle file's ``[delays]`` (roll/pitch/thrust) when it has any,
-otherwise the largest identified one (``hexaid.ident.identify``).
+seconds (:meth:`hexaid.analysis.TauRange.to_dict`) plus ``"T_d_source"``, ``"T_d_reliable"``,
+``"notes"`` and ``"warnings"``.  With a LOG, T_d follows
+:func:`hexaid.analysis.delay_for_tau` (the vehicle file's ``[delays]``, else the identified
+ones, reliable ones first; an unreliable T_d gives the bounds with a warning).
 """
 
 from __future__ import annotations
 
-import math
 import sys
-from typing import Any
 
 from hexaid.cli.common import add_json_option, add_vehicle_option, emit_json, is_quiet
 
 __all__ = ["register", "run", "resolve_delay", "format_text"]
-
-CHANNELS = ("roll", "pitch", "thrust")
 
 
 def register(subparsers) -> None:
@@ -52,50 +49,27 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def resolve_delay(log: str, vehicle_path: str | None
-                  ) -> tuple[float, tuple[float, float] | None, str, Any]:
-    """T_d [s], its 95 % interval or None, a description of its source, and the vehicle.
+def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = None):
+    """The :class:`hexaid.analysis.TauDelay` for ``log`` and the vehicle (or None).
 
-    The largest delay over roll/pitch/thrust is used (the worst case for the lower
-    bounds); its interval is ``(max lo, max hi)``, the interval of that maximum.
+    The vehicle file's ``[delays]`` when it has any, else the identification of the log
+    (no vehicle file or mass needed), by :func:`hexaid.analysis.delay_for_tau`.
     """
-    from hexaid.cli.common import load_vehicle
-    from hexaid.errors import InputError
+    from hexaid.analysis.delay import delay_for_tau
+    from hexaid.cli.common import vehicle_or_default
     from hexaid.io.folder import resolve_flight
 
     paths = resolve_flight(log, vehicle=vehicle_path)
-    vehicle = load_vehicle(paths.vehicle)
-    if vehicle is not None and vehicle.delays_s:
-        ch = max(vehicle.delays_s, key=lambda k: vehicle.delays_s[k])
-        src = f"vehicle file [delays].{ch} (max over {', '.join(sorted(vehicle.delays_s))}) " \
-              f"in {paths.vehicle}"
-        return float(vehicle.delays_s[ch]), None, src, vehicle
-    try:
-        from hexaid.ident import identify  # type: ignore[attr-defined]
-    except ImportError:
-        raise InputError("identification is not available in this build (hexaid.ident."
-                         "identify); pass --td SECONDS or put [delays] in the vehicle file",
-                         path=paths.log) from None
-    from hexaid.io.read import read_flight
+    vehicle = vehicle_or_default(paths.vehicle, mass_kg)
+    ident = None
+    if not vehicle.delays_s:
+        from hexaid.ident import identify
+        from hexaid.io.read import read_flight
 
-    ident = identify(read_flight(paths.log), vehicle)
-    found: dict[str, tuple[float, Any]] = {}
-    chans = ident.channels
-    for name in CHANNELS:
-        chan = chans[name] if name in chans else None
-        td = getattr(chan, "T_d", None)
-        if td is not None and math.isfinite(float(td)):
-            found[name] = (float(td), (getattr(chan, "ci95", None) or {}).get("T_d"))
-    if not found:
-        raise InputError("identification found no delay T_d for roll, pitch or thrust",
-                         path=paths.log)
-    ch = max(found, key=lambda k: found[k][0])
-    cis = [c for _, c in found.values() if c is not None]
-    ci = None
-    if len(cis) == len(found):
-        ci = (max(float(c[0]) for c in cis), max(float(c[1]) for c in cis))
-    src = f"identified from {paths.log.name}: {ch} (max over {', '.join(found)})"
-    return found[ch][0], ci, src, vehicle
+        ident = identify(read_flight(paths.log), vehicle)
+    chosen = delay_for_tau(vehicle, ident, vehicle_path=paths.vehicle,
+                           log_name=paths.log.name)
+    return chosen, (vehicle if paths.vehicle is not None else None)
 
 
 def run(args) -> int:
@@ -109,10 +83,13 @@ def run(args) -> int:
         if args.td_ci95 is not None:
             raise InputError("--td-ci95 goes with --td; with LOG the interval comes from "
                              "identification")
-        T_d, ci, source, vehicle = resolve_delay(args.log, args.vehicle)
+        chosen, vehicle = resolve_delay(args.log, args.vehicle, getattr(args, "mass_kg", None))
+        T_d, ci, source = chosen.T_d_s, chosen.ci95, chosen.source
+        notes, warns, reliable = chosen.notes, chosen.warnings, chosen.reliable
     else:
         vehicle = load_vehicle(args.vehicle)
         T_d, ci, source = args.td, args.td_ci95, "--td"
+        notes, warns, reliable = [], [], True
     a = args.a if args.a is not None else (vehicle.q_a if vehicle is not None else (1.0, 2.0))
     tau = args.tau if args.tau is not None else (vehicle.tau_s if vehicle is not None else None)
     res = tau_range(T_d, a=a, b=args.b,
@@ -121,6 +98,8 @@ def run(args) -> int:
                     T_d_ci95=None if ci is None else tuple(ci), tau_s=tau)
     out = res.to_dict()
     out["T_d_source"] = source
+    out["T_d_reliable"] = reliable
+    out["notes"], out["warnings"] = list(notes), list(warns)
     if args.plot:
         from hexaid.analysis.bode import plot_fig7
 
@@ -179,4 +158,6 @@ def format_text(d: dict) -> str:
             f"({'ok' if c['rejection_ok'] else 'above epsilon'})")
     if d.get("plot"):
         lines.append(f"plot: {d['plot']}")
+    lines += [f"note: {n}" for n in d.get("notes", [])]
+    lines += [f"warning: {w}" for w in d.get("warnings", [])]
     return "\n".join(lines) + "\n"

@@ -10,7 +10,7 @@ from hexaid.dob.models import (
     relative_degree,
 )
 from hexaid.dob.replay import DISCRETISATIONS, MODES, Replay, ReplayInputs, prepare_inputs, replay
-from hexaid.dob.setup import complete_vehicle, missing_for_replay
+from hexaid.dob.setup import airborne_intervals, complete_vehicle, missing_for_replay, replay_airborne
 
 __all__ = [
     "qfilter",
@@ -28,5 +28,7 @@ __all__ = [
     "MODES",
     "DISCRETISATIONS",
     "complete_vehicle",
+    "airborne_intervals",
+    "replay_airborne",
     "missing_for_replay",
 ]

@@ -31,6 +31,7 @@ __all__ = [
     "nominal_thrust_coeffs",
     "relative_degree",
     "check_q_lambda_proper",
+    "vehicle_attitude_coeffs",
 ]
 
 #: a continuous SISO transfer function as ``(num, den)``, descending powers of s
@@ -135,6 +136,23 @@ def nominal_thrust(T_th_s: float, zeta: float, pid: PID | None = None, gain: flo
     Without: ``gain / (T² s² + 2ζ T s + 1)`` (MATLAB ``procest`` P2DU without its delay).
     """
     return _tf(nominal_thrust_coeffs(T_th_s, zeta, pid, gain))
+
+
+def vehicle_attitude_coeffs(vehicle, axis: str) -> Coeffs | None:
+    """Λ_n,a of ``axis`` (``"roll"``, ``"pitch"``) from a vehicle description, or None.
+
+    Eq. 14 with the vehicle's angle PID when it has one; otherwise the model it carries as
+    a transfer function (:class:`hexaid.io.vehicle.ModelTF`: e.g. the autopilot's cascade
+    built from the log's parameters by ``hexaid ident --save-vehicle``).
+    """
+    pid = vehicle.attitude_pid[axis]
+    if pid is not None:
+        j = vehicle.inertia_kg_m2[0 if axis == "roll" else 1]
+        return nominal_attitude_coeffs(pid, j)
+    m = vehicle.attitude_models.get(axis)
+    if m is None:
+        return None
+    return coefficients((np.asarray(m.num, dtype=float), np.asarray(m.den, dtype=float)))
 
 
 def relative_degree(sys: TFLike) -> int:

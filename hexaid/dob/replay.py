@@ -32,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.dob.discrete import discretise, nominal_model_coeffs, q_over_lambda
+from hexaid.dob.discrete import discretise, q_over_lambda
 from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
 from hexaid.dob.geometry import (
     G_MPS2,
@@ -42,7 +42,12 @@ from hexaid.dob.geometry import (
     quat_to_euler,
     rotate_body_to_earth,
 )
-from hexaid.dob.models import check_q_lambda_proper, qfilter_coeffs
+from hexaid.dob.models import (
+    check_q_lambda_proper,
+    nominal_thrust_coeffs,
+    qfilter_coeffs,
+    vehicle_attitude_coeffs,
+)
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
@@ -99,7 +104,8 @@ class Replay:
     mode : str  ``"dob"`` or ``"force"``
     discretisation : str
     d_hat_mps2 : (n_tau, N, 3) [m/s², NED]
-    mass_kg : float [kg]
+    mass_kg : float or None [kg]
+        None when unknown (d̂ is per unit mass anyway; forces need it).
     accel_cmd_mps2 : (N, 3) or None  command before compensation ẍ_d [m/s², NED]
     accel_cmd_dob_mps2 : (n_tau, N, 3) or None  compensated command ẍ_d - d̂
     inputs : ReplayInputs
@@ -113,7 +119,7 @@ class Replay:
     mode: str
     discretisation: str
     d_hat_mps2: np.ndarray
-    mass_kg: float
+    mass_kg: float | None
     accel_cmd_mps2: np.ndarray | None
     accel_cmd_dob_mps2: np.ndarray | None
     inputs: ReplayInputs
@@ -123,8 +129,8 @@ class Replay:
 
     @property
     def force_n(self) -> np.ndarray:
-        """``m d̂`` [N, NED], shape (n_tau, N, 3)."""
-        return self.mass_kg * self.d_hat_mps2
+        """``m d̂`` [N, NED], shape (n_tau, N, 3) (NaN when the mass is unknown)."""
+        return (np.nan if self.mass_kg is None else self.mass_kg) * self.d_hat_mps2
 
     def index_of(self, tau_s: float) -> int:
         """Index of ``tau_s`` in :attr:`tau_s`."""
@@ -162,16 +168,25 @@ def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
 
 
 def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
-    """Newtons per unit of normalised thrust setpoint, in DESIGN.md's order of sources."""
+    """Newtons per unit of normalised thrust setpoint, in DESIGN.md's order of sources.
+
+    With an unknown mass: m/s² per unit (the replay then runs per unit mass, ``m = 1``).
+    """
     ch = flight.channel("thrust_sp")
+    m = vehicle.mass_kg
     if ch.units == "N":
+        if m is None:
+            raise InputError("the thrust setpoint is in newtons: the replay needs the mass "
+                             "(--mass-kg KG)", path=flight.path)
         return 1.0, "setpoint already in newtons"
-    if vehicle.thrust_scale_n is not None:
+    if m is not None and vehicle.thrust_scale_n is not None:
         return float(vehicle.thrust_scale_n), "vehicle file thrust.scale_N"
+    if vehicle.thrust_scale_mps2 is not None:
+        return (m or 1.0) * float(vehicle.thrust_scale_mps2), "vehicle file thrust.scale_mps2"
     if flight.has("hover_thrust"):
         h = float(np.median(flight.channel("hover_thrust").values))
         if 0.05 < h < 1.0:
-            return vehicle.mass_kg * G_MPS2 / h, f"log hover_thrust_estimate ({h:.3f})"
+            return (m or 1.0) * G_MPS2 / h, f"log hover_thrust_estimate ({h:.3f})"
     raise MissingSignalError(
         "cannot convert the normalised thrust setpoint to newtons: no thrust.scale_N in the "
         "vehicle file and no hover_thrust_estimate in the log (run hexaid ident first)",
@@ -219,14 +234,15 @@ def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = Non
 
 
 def _vehicle_models(vehicle: Vehicle):
-    missing = [k for k, v in (("attitude.roll", vehicle.roll), ("attitude.pitch", vehicle.pitch),
+    att = {ax: vehicle_attitude_coeffs(vehicle, ax) for ax in ("roll", "pitch")}
+    missing = [k for k, v in (("attitude.roll", att["roll"]), ("attitude.pitch", att["pitch"]),
                               ("thrust.T_th", vehicle.T_th_s), ("thrust.zeta", vehicle.zeta))
                if v is None]
     if missing:
         raise InputError(f"the vehicle file lacks {', '.join(missing)} (identify them first)",
                          path=vehicle.source)
-    return nominal_model_coeffs(vehicle.roll, vehicle.pitch, vehicle.inertia_kg_m2,
-                                vehicle.T_th_s, vehicle.zeta, vehicle.thrust_pid)
+    return (att["roll"], att["pitch"],
+            nominal_thrust_coeffs(vehicle.T_th_s, vehicle.zeta, vehicle.thrust_pid))
 
 
 def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | None = None,
@@ -260,7 +276,7 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
             raise InputError(f"tau={tau} must be positive")
     inp = inputs or prepare_inputs(flight, vehicle)
     lam = _vehicle_models(vehicle)
-    m = vehicle.mass_kg
+    m = vehicle.mass_kg if vehicle.mass_kg is not None else 1.0     # per unit mass
     notes: list[str] = []
     warnings: list[str] = []
     if mode == "force" and "thrust" not in vehicle.delays_s:
@@ -294,9 +310,10 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     if cmd is not None:
         base = inp.accel_sp
         cmd_dob = base[None, :, :] - d_hat
-    notes.append(f"thrust scale {inp.thrust_scale_n:.3f} N/unit from {inp.thrust_scale_source}")
+    unit = "N/unit" if vehicle.mass_kg is not None else "m/s² per unit (mass unknown)"
+    notes.append(f"thrust scale {inp.thrust_scale_n:.3f} {unit} from {inp.thrust_scale_source}")
     return Replay(t_s=inp.t_s, tau_s=taus, mode=mode, discretisation=discretisation,
-                  d_hat_mps2=d_hat, mass_kg=m, accel_cmd_mps2=cmd, accel_cmd_dob_mps2=cmd_dob,
+                  d_hat_mps2=d_hat, mass_kg=vehicle.mass_kg, accel_cmd_mps2=cmd, accel_cmd_dob_mps2=cmd_dob,
                   inputs=inp, consistency=consistency, notes=notes, warnings=warnings)
 
 

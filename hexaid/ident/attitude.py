@@ -16,7 +16,7 @@ from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, output_err
 from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
-from hexaid.io.vehicle import PID
+from hexaid.io.vehicle import PID, ModelTF
 
 __all__ = ["AttitudeModel", "attitude_tf", "fit_attitude_gains", "gains_ci", "ATTITUDE_AXES"]
 
@@ -45,6 +45,15 @@ class AttitudeModel:
     ci95 : dict[str, dict[str, tuple[float, float]]]
         95 % intervals of fitted gains ``P``, ``I``, ``D`` per axis.
     source : str
+        A summary of ``sources``.
+    sources : dict[str, str]
+        Per axis where its model came from: ``"vehicle file"``, ``"log parameters"`` (the
+        autopilot's cascade), ``"fitted"``.
+    models : dict[str, ModelTF]
+        Per axis a model that is not eq. 14 (the cascade built from the log's
+        parameters); it replaces ``pids[axis]`` in :meth:`tf`.
+    details : dict[str, dict]
+        Per axis what the model was built from (parameters, identified effectiveness).
     """
 
     pids: dict[str, PID | None]
@@ -52,6 +61,9 @@ class AttitudeModel:
     fitted: dict[str, bool]
     ci95: dict[str, dict[str, tuple[float, float]]] = field(default_factory=dict)
     source: str = ""
+    sources: dict[str, str] = field(default_factory=dict)
+    models: dict[str, ModelTF] = field(default_factory=dict)
+    details: dict[str, dict] = field(default_factory=dict)
 
     @property
     def roll(self) -> PID | None:
@@ -63,6 +75,9 @@ class AttitudeModel:
 
     def tf(self, axis: str) -> tuple[np.ndarray, np.ndarray]:
         """``(num, den)`` of Λ_n,a for ``axis``."""
+        if axis in self.models:
+            m = self.models[axis]
+            return np.asarray(m.num, dtype=np.float64), np.asarray(m.den, dtype=np.float64)
         pid = self.pids[axis]
         if pid is None:
             raise ValueError(f"no attitude model for {axis}")
@@ -73,7 +88,11 @@ class AttitudeModel:
             "source": self.source,
             "inertia_kg_m2": dict(self.inertia_kg_m2),
             "axes": {ax: {"pid": None if p is None else vars(p), "fitted": self.fitted.get(ax, False),
-                          "ci95": {k: list(v) for k, v in self.ci95.get(ax, {}).items()}}
+                          "ci95": {k: list(v) for k, v in self.ci95.get(ax, {}).items()},
+                          "source": self.sources.get(ax, ""),
+                          "structure": self.models[ax].structure if ax in self.models else
+                          ("eq. 14 angle PID -> torque" if p is not None else ""),
+                          **({"model": self.details[ax]} if ax in self.details else {})}
                      for ax, p in self.pids.items()},
         }
 

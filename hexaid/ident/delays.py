@@ -191,6 +191,12 @@ class ChannelDelays:
     n_blocks : int
         Blocks of the bootstrap.
     ci_method : dict[str, str]
+    loop : str
+        ``"attitude"`` (angle setpoint -> angle) or ``"rate"`` (rate setpoint -> rate).
+    reliable : bool
+        Whether the delays can be trusted (:mod:`hexaid.ident.reliability`).
+    why : str
+        The evidence, one line.
     """
 
     channel: str
@@ -206,6 +212,9 @@ class ChannelDelays:
     excitation: float
     n_blocks: int
     ci_method: dict[str, str] = field(default_factory=lambda: dict(CI_METHODS))
+    loop: str = "attitude"
+    reliable: bool = False
+    why: str = ""
 
     @property
     def available(self) -> bool:
@@ -218,7 +227,8 @@ class ChannelDelays:
                 "fit_percent": self.fit_percent, "offset": self.offset,
                 "rate_hz": self.rate_hz, "timing_s": self.timing_s,
                 "excitation": self.excitation, "n_blocks": self.n_blocks,
-                "ci_method": dict(self.ci_method)}
+                "ci_method": dict(self.ci_method), "loop": self.loop,
+                "reliable": bool(self.reliable), "why": self.why}
 
 
 def unavailable(channel: str) -> ChannelDelays:

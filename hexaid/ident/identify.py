@@ -14,10 +14,14 @@ from typing import Sequence
 
 import numpy as np
 
+from hexaid.dob.cascade import rate_loop_coeffs
 from hexaid.errors import HexaidError, InputError
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
+from hexaid.ident.autopilot import read_autopilot
+from hexaid.ident.cascade_fit import fit_cascade_axis
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.lti import simulate_runs
+from hexaid.ident.reliability import judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
@@ -67,10 +71,11 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     flight : Flight
         Needs ``thrust_sp`` and ``accel``; ``attitude`` and ``attitude_sp`` for the roll
         and pitch delays (without them those channels are NaN, with a warning).
-    vehicle : Vehicle
-        Mass [kg] (for ``u4 = -m f_z``, eq. 9), inertia [kg m²], attitude PID gains
+    vehicle : Vehicle or None
+        Mass [kg] (for ``u4 = -m f_z``, eq. 9; without it everything is per unit mass:
+        ``K_mps2``, the delays, ``u4 / m``), inertia [kg m²], attitude PID gains
         (eq. 14; fitted from the data when absent), thrust PID (eq. 15; open-loop P2DU
-        model when absent).
+        model when absent).  None: a blank vehicle (no mass, no gains).
     intervals : sequence of (t0, t1) [s], optional
         Segments to use instead of the automatic in-air/excitation selection.
     holdout_fraction : float
@@ -88,7 +93,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     MissingSignalError
         The log lacks the thrust setpoint or the IMU.
     InputError
-        No vehicle (mass unknown), bad intervals, or no usable in-air data.
+        Bad intervals, or no usable in-air data.
 
     Examples
     --------
@@ -110,21 +115,26 @@ def identify(flight: Flight, vehicle: Vehicle | None,
 def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fraction: float,
               max_lag_s: float, segment_options: SegmentOptions | None,
               path: str | None) -> Identification:
-    if vehicle is None:
-        raise InputError("cannot identify without the vehicle's mass (u4 = -m f_z, eq. 9): "
-                         "give a vehicle file", path=path)
+    vehicle = vehicle if vehicle is not None else Vehicle()
     warnings: list[str] = list(rate_warnings(flight))
     sig = prepare_signals(flight, vehicle.mass_kg)
-    segs = select_segments(sig, intervals, segment_options, vehicle.thrust_scale_n, path)
+    # the vehicle's thrust scale in the units of the measured thrust (N, or m/s² per unit mass)
+    scale = vehicle.thrust_scale_n if sig.mass_known else vehicle.thrust_scale_mps2
+    segs = select_segments(sig, intervals, segment_options, scale, path)
     warnings += segs.notes
+    opts = segment_options or SegmentOptions()
 
     # ---- thrust model ------------------------------------------------------------------
-    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, vehicle.thrust_scale_n,
-                           holdout_fraction, path)
-    if thrust.K_hover_n is not None and abs(thrust.K / thrust.K_hover_n - 1) > 0.05:
-        warnings.append(f"thrust gain K = {thrust.K:.2f} N differs by "
-                        f"{100 * (thrust.K / thrust.K_hover_n - 1):+.0f} % from m g / hover thrust "
-                        f"= {thrust.K_hover_n:.2f} N ({thrust.hover_source} {thrust.hover_thrust:.3f})")
+    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, scale, holdout_fraction, path)
+    rate_sp = sig.rates_hz.get("thrust_sp", sig.fs_hz)
+    ok, why = judge_thrust(thrust, rate_sp, segs.excitation.get("thrust", float("nan")),
+                           opts.min_std["thrust"])
+    thrust = dataclasses.replace(thrust, reliable=ok, why=why)
+    if thrust.K_hover_mps2 is not None and abs(thrust.K_mps2 / thrust.K_hover_mps2 - 1) > 0.05:
+        warnings.append(f"thrust gain K_mps2 = {thrust.K_mps2:.2f} m/s² differs by "
+                        f"{100 * (thrust.K_mps2 / thrust.K_hover_mps2 - 1):+.0f} % from g / hover "
+                        f"thrust = {thrust.K_hover_mps2:.2f} m/s² ({thrust.hover_source} "
+                        f"{thrust.hover_thrust:.3f})")
     if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
         warnings.append(f"thrust model fits the measured thrust poorly ({thrust.fit_percent:.0f} %)")
     if thrust.excluded_s:
@@ -136,33 +146,76 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                         "by over 3x the typical residual (an external force such as a tether "
                         "pull or contact enters u4 = -m f_z)")
     if vehicle_thrust_scale_n(thrust) != float(thrust.K):
-        warnings.append(f"the vehicle file's scale_N is taken from m g / hover thrust "
-                        f"({thrust.K_hover_n:.2f} N), not from the poorly supported fit")
+        warnings.append(f"the vehicle file's thrust scale is taken from g / hover thrust "
+                        f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit")
 
     # ---- attitude model ----------------------------------------------------------------
     pids: dict = {}
     fitted: dict[str, bool] = {}
     gci: dict = {}
+    sources: dict[str, str] = {}
     inertia = {"roll": vehicle.inertia_kg_m2[0], "pitch": vehicle.inertia_kg_m2[1]}
     channels: dict[str, ChannelDelays] = {}
     traces: dict[str, Trace] = {}
+    loops = read_autopilot(flight.params)
+    models: dict = {}
+    details: dict = {}
+    other_loops: dict[str, ChannelDelays] = {}
     if not sig.has_attitude:
-        warnings.append("no attitude or attitude setpoint in the log: roll and pitch delays "
-                        "are not identified")
-        for ax in ATTITUDE_AXES:
-            pids[ax], fitted[ax] = None, False
-            channels[ax] = unavailable(ax)
-    for ax in ATTITUDE_AXES if sig.has_attitude else ():
-        rate = min(sig.rates_hz.get("attitude_sp", sig.fs_hz), sig.rates_hz.get("attitude", sig.fs_hz))
+        warnings.append("no attitude or attitude setpoint in the log: roll and pitch attitude "
+                        "delays are not identified" + (" (the rate loop is)" if sig.has_rates
+                                                       and loops else ""))
+    rate_att = min(sig.rates_hz.get("attitude_sp", sig.fs_hz), sig.rates_hz.get("attitude", sig.fs_hz))
+    rate_rate = min(sig.rates_hz.get("rates_sp", sig.fs_hz), sig.rates_hz.get("gyro", sig.fs_hz))
+    for ax in ATTITUDE_AXES:
         pid = vehicle.attitude_pid[ax]
+        vmodel = vehicle.attitude_models.get(ax)
         J = inertia[ax]
-        if pid is not None:
-            pids[ax], fitted[ax] = pid, False
-            num, den = attitude_tf(pid, J)
-            cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate, max_lag_s=max_lag_s)
+        pids[ax], fitted[ax] = pid, False
+        loop = loops.get(ax) if pid is None and vmodel is None else None
+        if loop is not None and (sig.has_attitude or sig.has_rates):
+            cands = []
+            for kind, ok, rate in (("attitude", sig.has_attitude, rate_att),
+                                   ("rate", sig.has_rates, rate_rate)):
+                if ok:
+                    cands.append(fit_cascade_axis(sig, segs, ax, loop, kind, rate, max_lag_s,
+                                                  _tn_sigma_factory))
+            best = min(cands, key=lambda c: _loop_rank(c, opts))
+            for c in cands:
+                if c is not best:
+                    other_loops[ax] = c.delays
+            cd = best.delays
+            models[ax] = best.model
+            sources[ax] = best.model.source
+            details[ax] = {**loop.to_dict(), **best.to_dict(),
+                           "loops_tried": [c.delays.loop for c in cands]}
+            warnings += [f"{ax}: {n}" for n in loop.notes]
+            if best.at_bound:
+                warnings.append(f"{ax}: the control effectiveness "
+                                f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its search")
+            ch = ax if cd.loop == "attitude" else f"{ax}_rate"
+            num, den = (best.model.num, best.model.den) if cd.loop == "attitude" else \
+                rate_loop_coeffs(loop, best.effectiveness_radps2)
+            channels[ax] = cd
+            traces[ax] = _trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0,
+                                cd.T_d_direct, cd.offset, "rad" if cd.loop == "attitude" else "rad/s")
+            continue
+        if not sig.has_attitude:
+            channels[ax] = unavailable(ax)
+            continue
+        if pid is not None or vmodel is not None:
+            if pid is not None:
+                sources[ax] = "vehicle file (eq. 14 angle PID)"
+                num, den = attitude_tf(pid, J)
+            else:
+                sources[ax] = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
+                                                if vehicle.model_sources.get(ax) else "")
+                num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
+            cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate_att, max_lag_s=max_lag_s)
         else:
             pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
             pids[ax], fitted[ax] = pid_f, True
+            sources[ax] = "fitted (effective eq. 14 gains)"
             gci[ax] = gains_ci(fr, J)
             num, den = attitude_tf(pid_f, J)
             warnings.append(f"{ax}: no attitude PID gains in the vehicle file; effective gains "
@@ -175,12 +228,13 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
             sig_fn = _tn_sigma_factory(("P", "I", "D"), list(fr.x[:3]), fr.cov[:3, :3], tf_of)
             cd = channel_delays(ax, sig, segs, num, den, direct=(Td, float(fr.std[3]),
                                 _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
-                                T_n_sigma=sig_fn, rate_hz=rate, max_lag_s=max_lag_s)
+                                T_n_sigma=sig_fn, rate_hz=rate_att, max_lag_s=max_lag_s)
         channels[ax] = cd
         traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct, cd.offset, "rad")
     att_model = AttitudeModel(pids, inertia, fitted, gci,
-                              source="vehicle file" if not any(fitted.values()) else
-                              "fitted from data" if all(fitted.values()) else "vehicle file / fitted")
+                              source=" / ".join(dict.fromkeys(
+                                  v.split(" (")[0].split(";")[0] for v in sources.values())) or "none",
+                              sources=sources, models=models, details=details)
 
     # ---- thrust delays -----------------------------------------------------------------
     num_t, den_t = thrust.tf()
@@ -197,14 +251,43 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
         T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s)
     traces["thrust"] = _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,
-                              thrust.offset_n, "N")
+                              thrust.offset_n, "N" if sig.mass_known else "m/s^2")
 
-    warnings += _delay_warnings(channels, segs, segment_options or SegmentOptions())
+    warnings += _delay_warnings(channels, segs, opts)
+    for name, c in channels.items():
+        ok, why = _judge(c, opts)
+        if details.get(name, {}).get("effectiveness_at_bound"):
+            b = details[name]["effectiveness_radps2"]
+            reason = (f"the control effectiveness {b:.3g} rad/s^2 per unit torque is at a bound "
+                      "of its search (the cascade read from the parameters does not explain "
+                      "the response)")
+            ok, why = False, reason + ("" if ok else "; " + why)
+        channels[name] = dataclasses.replace(c, reliable=ok, why=why)
+    other_loops = {k: dataclasses.replace(c, reliable=_judge(c, opts)[0], why=_judge(c, opts)[1])
+                   for k, c in other_loops.items()}
     return Identification(
         thrust=thrust, channels={k: channels[k] for k in ("roll", "pitch", "thrust")},
         segments=list(segs.intervals_s), selection=segs, attitude_model=att_model,
-        warnings=warnings, grid_rate_hz=sig.fs_hz, mass_kg=sig.mass_kg,
-        log=flight.path, traces=traces)
+        warnings=warnings, grid_rate_hz=sig.fs_hz,
+        mass_kg=sig.mass_kg if sig.mass_known else None,
+        log=flight.path, traces=traces, other_loops=other_loops)
+
+
+def _judge(c: ChannelDelays, opts: SegmentOptions) -> tuple[bool, str]:
+    """:func:`judge_channel` with the segment selection's excitation threshold."""
+    if c.loop == "rate":
+        return judge_channel(c, 0.0, "rad/s")
+    unit = "rad" if c.channel != "thrust" else "of hover thrust"
+    return judge_channel(c, opts.min_std.get(c.channel, 0.0), unit)
+
+
+def _loop_rank(cand, opts: SegmentOptions) -> tuple:
+    """Sort key of the loops of one axis: reliable first, then the narrower T_d interval."""
+    c = cand.delays
+    ok, _ = _judge(c, opts)
+    lo, hi = c.ci95.get("T_d", (np.nan, np.nan))
+    width = hi - lo if np.isfinite(lo) and np.isfinite(hi) else np.inf
+    return (not ok, width)
 
 
 def _restricted(segs: Segments, ranges) -> Segments:

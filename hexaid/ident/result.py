@@ -77,10 +77,14 @@ class Identification:
         The attitude gains used and whether they were fitted.
     warnings : list of str
     grid_rate_hz : float [Hz]
-    mass_kg : float [kg]
+    mass_kg : float or None [kg]
+        None when unknown (the thrust model is then per unit mass).
     log : Path or None
     traces : dict[str, Trace]
         Signals for :mod:`hexaid.ident.plots`.
+    other_loops : dict[str, ChannelDelays]
+        Per axis the loop identified but not chosen (``channels[axis].loop`` is the one the
+        log resolves best).
     """
 
     thrust: ThrustModel
@@ -90,9 +94,10 @@ class Identification:
     attitude_model: AttitudeModel
     warnings: list[str]
     grid_rate_hz: float
-    mass_kg: float
+    mass_kg: float | None
     log: Path | None = None
     traces: dict[str, Trace] = field(default_factory=dict, repr=False)
+    other_loops: dict[str, ChannelDelays] = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         """DESIGN.md's ident JSON (``thrust`` and ``channels``) plus context keys."""
@@ -106,6 +111,7 @@ class Identification:
             "grid_rate_hz": self.grid_rate_hz,
             "mass_kg": self.mass_kg,
             "log": None if self.log is None else str(self.log),
+            "other_loops": {k: v.to_dict() for k, v in self.other_loops.items()},
         }
 
     def to_pandas(self):
@@ -121,21 +127,76 @@ class Identification:
             rows.append(row)
         return pd.DataFrame(rows).set_index("channel")
 
-    def to_vehicle(self, vehicle: Vehicle) -> Vehicle:
-        """``vehicle`` with the identified ``thrust.T_th``, ``thrust.zeta``,
-        ``thrust.scale_N`` (= K) and ``[delays]`` (T_d of eq. 25 per channel) filled in.
+    def to_vehicle(self, vehicle: Vehicle | None = None) -> Vehicle:
+        """``vehicle`` with everything identified filled in, for replay, tau and report.
 
-        Channels the log could not identify keep the vehicle's value.
+        ``thrust.T_th``, ``thrust.zeta``, ``thrust.scale_N`` (with a mass) and
+        ``thrust.scale_mps2``, ``[delays]`` (T_d of eq. 25 per channel, clamped at 0), the
+        attitude models where the vehicle file gives none (fitted gains, or the cascade
+        built from the log's parameters) and where each model came from; provenance
+        comments (source log, date, 95 % intervals, reliability).  Channels the log
+        could not identify keep the vehicle's value.
         """
+        vehicle = vehicle if vehicle is not None else Vehicle()
         delays = dict(vehicle.delays_s)
         for name, c in self.channels.items():
             if np.isfinite(c.T_d):
-                delays[name] = float(c.T_d)
+                delays[name] = max(float(c.T_d), 0.0)
             elif np.isfinite(c.T_d_direct):
-                delays[name] = float(c.T_d_direct)
-        return vehicle.replace(T_th_s=float(self.thrust.T_th_s), zeta=float(self.thrust.zeta),
-                               thrust_scale_n=float(vehicle_thrust_scale_n(self.thrust)),
-                               delays_s=delays)
+                delays[name] = max(float(c.T_d_direct), 0.0)
+        scale = float(vehicle_thrust_scale_n(self.thrust))      # units of the fit
+        m = self.mass_kg
+        scale_mps2 = scale / (m or 1.0)
+        am = self.attitude_model
+        changes: dict = {}
+        sources = dict(vehicle.model_sources)
+        models = dict(vehicle.attitude_models)
+        for ax in ("roll", "pitch"):
+            if getattr(vehicle, ax) is not None or ax in vehicle.attitude_models:
+                sources.setdefault(ax, "vehicle file")
+                continue
+            src = am.sources.get(ax, "")
+            if ax in am.models:
+                models[ax] = am.models[ax]
+            elif am.pids.get(ax) is not None:
+                changes[ax] = am.pids[ax]
+            else:
+                continue
+            sources[ax] = src
+        sources["thrust"] = ("fitted (T_th, zeta); scale from g / hover thrust"
+                             if scale != float(self.thrust.K) else "fitted")
+        return vehicle.replace(
+            T_th_s=float(self.thrust.T_th_s), zeta=float(self.thrust.zeta),
+            thrust_scale_n=scale if m is not None else vehicle.thrust_scale_n,
+            thrust_scale_mps2=scale_mps2, delays_s=delays, attitude_models=models,
+            model_sources=sources, provenance=tuple(self.provenance()), **changes)
+
+    def provenance(self) -> list[str]:
+        """Comment lines for a saved vehicle file: source log, date, estimates with their
+        95 % intervals and whether each is reliable."""
+        import datetime
+
+        th = self.thrust
+        now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        out = [f"written by hexaid ident from {self.log if self.log else 'a flight'} on {now}",
+               f"segments [s]: {', '.join(f'{a:.1f}-{b:.1f}' for a, b in self.segments)}"]
+        ci = th.ci95
+        mass = f"{self.mass_kg:g} kg" if self.mass_kg is not None else "unknown (per unit mass)"
+        k_ci = [v / (self.mass_kg or 1.0) for v in ci.get("K", (np.nan, np.nan))]
+        out.append(f"mass: {mass}; thrust K_mps2 = {th.K_mps2:.4g} [{k_ci[0]:.4g} .. {k_ci[1]:.4g}]"
+                   f" m/s2 per unit, T_th = {th.T_th_s:.4g} s [{ci['T_th'][0]:.4g} .. "
+                   f"{ci['T_th'][1]:.4g}], zeta = {th.zeta:.4g} [{ci['zeta'][0]:.4g} .. "
+                   f"{ci['zeta'][1]:.4g}] (95 %)")
+        out.append(f"thrust model {'reliable' if th.reliable else 'NOT reliable'}: {th.why}")
+        for name, c in self.channels.items():
+            lo, hi = c.ci95.get("T_d", (np.nan, np.nan))
+            out.append(f"{name} ({c.loop} loop): T_d = {c.T_d:.4g} s [{lo:.4g} .. {hi:.4g}] (95 %), "
+                       f"{'reliable' if c.reliable else 'NOT reliable'}: {c.why}")
+        am = self.attitude_model
+        for ax in ("roll", "pitch"):
+            if am.sources.get(ax):
+                out.append(f"attitude model {ax}: {am.sources[ax]}")
+        return [" ".join(line.split()) for line in out]
 
 
 def vehicle_thrust_scale_n(thrust) -> float:

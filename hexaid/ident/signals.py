@@ -19,6 +19,8 @@ from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 
 __all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level"]
 
+_RATE_COLS = {"roll_rate": 0, "pitch_rate": 1}
+
 #: fastest grid [Hz] used for identification (faster logs are resampled down to it)
 MAX_GRID_RATE_HZ = 500.0
 
@@ -39,6 +41,7 @@ class IdentSignals:
     t_s : ndarray (N,) [s]
     fs_hz : float [Hz]
     mass_kg : float [kg]
+        1 when the mass is unknown (``mass_known`` False): thrust then per unit mass.
     phi_d, theta_d, phi, theta : ndarray (N,) or None [rad]
         Attitude setpoint (held) and measured attitude (ZYX Euler); None when the log
         lacks ``attitude_sp`` / ``attitude``.
@@ -61,6 +64,11 @@ class IdentSignals:
     rates_hz : dict[str, float]
         Median rate of each source channel [Hz].
     sources : dict[str, str]
+    mass_known : bool
+        False when ``mass_kg`` is a stand-in 1 and ``u4_n`` is ``-f_z`` [m/s²].
+    rates_sp, rates : ndarray (N, 2) or None [rad/s, body FRD]
+        Roll and pitch rate setpoint (held) and measured rate (gyro), where the log has
+        a rate setpoint (channels ``roll_rate``, ``pitch_rate``).
     """
 
     t_s: np.ndarray
@@ -80,10 +88,17 @@ class IdentSignals:
     accel_xy_mps2: np.ndarray | None = None
     rates_hz: dict[str, float] = field(default_factory=dict)
     sources: dict[str, str] = field(default_factory=dict)
+    mass_known: bool = True
+    rates_sp: np.ndarray | None = None
+    rates: np.ndarray | None = None
 
     @property
     def has_attitude(self) -> bool:
         return self.phi is not None
+
+    @property
+    def has_rates(self) -> bool:
+        return self.rates_sp is not None
 
     def command(self, channel: str, K: float = 1.0) -> np.ndarray:
         """Command of ``channel`` [rad, or N for thrust with gain ``K``]."""
@@ -91,16 +106,22 @@ class IdentSignals:
             return self.phi_d
         if channel == "pitch":
             return self.theta_d
+        if channel in _RATE_COLS:
+            return None if self.rates_sp is None else self.rates_sp[:, _RATE_COLS[channel]]
         return self.thrust_sp if K == 1.0 else K * self.thrust_sp
 
     def response(self, channel: str) -> np.ndarray:
-        """Measured response of ``channel`` [rad, or N]."""
+        """Measured response of ``channel`` [rad, rad/s, or N]."""
+        if channel in _RATE_COLS:
+            return None if self.rates is None else self.rates[:, _RATE_COLS[channel]]
         return {"roll": self.phi, "pitch": self.theta, "thrust": self.u4_n}[channel]
 
 
-def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRID_RATE_HZ
+def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = MAX_GRID_RATE_HZ
                     ) -> IdentSignals:
     """Build :class:`IdentSignals` from a :class:`Flight`.
+
+    ``mass_kg`` None (unknown): the thrust is per unit mass, ``u4 = -f_z`` [m/s²].
 
     Raises
     ------
@@ -120,12 +141,12 @@ def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRI
     if att is None or asp is None:
         att = asp = None
     used: list[Channel] = [thr, acc] + ([att, asp] if att is not None else [])
-    rates = {c.name: c.rate_hz for c in used}
+    rates_hz = {c.name: c.rate_hz for c in used}
     for c in used:
         if len(c) < 10 or not c.rate_hz > 0:
             raise MissingSignalError(f"cannot identify: channel '{c.name}' has only {len(c)} "
                                      f"samples", path=flight.path)
-    fs = grid_rate_hz(min(max(rates.values()), max_rate_hz))
+    fs = grid_rate_hz(min(max(rates_hz.values()), max_rate_hz))
     t0 = max(c.t_s[0] for c in used)
     t1 = min(c.t_s[-1] for c in used)
     if not t1 - t0 > 1.0:
@@ -137,6 +158,8 @@ def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRI
     start = float(thr.t_s[min(k0, len(thr) - 1)])
     n = int(np.floor((t1 - start) * fs + 1e-6)) + 1
     t = start + np.arange(n) / fs
+    mass_known = mass_kg is not None
+    mass_kg = float(mass_kg) if mass_known else 1.0
     f = acc.interp(t)
     u4 = -mass_kg * f[:, 2]
     thrust_sp = hold(thr.t_s, thr.values, t)
@@ -157,6 +180,15 @@ def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRI
     if flight.has("hover_thrust"):
         h = flight.channel("hover_thrust")
         hover = hold(h.t_s, h.values, t)
+    rates_sp = rates = None
+    if flight.has("rates_sp") and flight.has("gyro"):
+        rs, gy = flight.channel("rates_sp"), flight.channel("gyro")
+        if len(rs) >= 10 and rs.rate_hz > 0 and rs.t_s[0] < t[-1] and rs.t_s[-1] > t[0]:
+            rates_sp = hold(rs.t_s, rs.values[:, :2], t)
+            rates = gy.interp(t)[:, :2]
+            rates_hz["rates_sp"], rates_hz["gyro"] = rs.rate_hz, gy.rate_hz
+            if not (np.all(np.isfinite(rates_sp)) and np.all(np.isfinite(rates))):
+                rates_sp = rates = None
     if not np.all(np.isfinite(u4)) or not np.all(np.isfinite(thrust_sp)):
         raise InputError("cannot identify: non-finite thrust setpoint or acceleration samples",
                          path=flight.path)
@@ -166,7 +198,8 @@ def prepare_signals(flight: Flight, mass_kg: float, max_rate_hz: float = MAX_GRI
         accel_norm_mps2=np.linalg.norm(f, axis=1), accel_xy_mps2=f[:, :2].copy(),
         position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),
-        rates_hz=rates, sources={c.name: c.source for c in used},
+        rates_hz=rates_hz, sources={c.name: c.source for c in used}, mass_known=mass_known,
+        rates_sp=rates_sp, rates=rates,
     )
 
 
@@ -189,7 +222,8 @@ def hover_level(sig: IdentSignals, scale_n: float | None = None) -> tuple[float 
     ----------
     sig : IdentSignals
     scale_n : float, optional [N]
-        The vehicle file's newtons per unit setpoint.
+        The vehicle file's newtons per unit setpoint (m/s² per unit when the mass is
+        unknown).
 
     Returns
     -------
@@ -199,7 +233,7 @@ def hover_level(sig: IdentSignals, scale_n: float | None = None) -> tuple[float 
         is known.
     source : str
     """
-    if sig.thrust_units == "N":
+    if sig.thrust_units == "N" and sig.mass_known:
         return sig.mass_kg * G_MPS2, "m g"
     if sig.hover_thrust is not None:
         h = sig.hover_thrust[np.isfinite(sig.hover_thrust) & (sig.hover_thrust > 0.02)]

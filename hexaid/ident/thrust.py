@@ -170,8 +170,9 @@ class ThrustModel:
 
     Attributes
     ----------
-    K : float [N per unit normalised setpoint]
-        Thrust gain (1 when the setpoint is already in newtons).
+    K : float [N per unit normalised setpoint; m/s² per unit when ``mass_kg`` is None]
+        Thrust gain in the units of the measured thrust (1 when the setpoint is already
+        in newtons): with an unknown mass the fit runs per unit mass.
     T_th_s : float [s]
         Rotor lag time constant of eq. 15.
     zeta : float
@@ -211,6 +212,12 @@ class ThrustModel:
         ``u4 = -m f_z`` but not the model), found after a fit and refitted without.
     ranges : tuple of (int, int)
         Grid index ranges the model was fitted on (the segments less ``excluded_s``).
+    mass_kg : float or None [kg]
+        The mass ``u4 = -m f_z`` used; None when unknown (everything per unit mass).
+    reliable : bool
+        Whether the model can be trusted (:mod:`hexaid.ident.reliability`).
+    why : str
+        The evidence, one line.
     """
 
     K: float
@@ -236,6 +243,24 @@ class ThrustModel:
     cov: np.ndarray = field(repr=False)
     excluded_s: list[tuple[float, float]] = field(default_factory=list)
     ranges: tuple[tuple[int, int], ...] = field(default=(), repr=False)
+    mass_kg: float | None = None
+    reliable: bool = False
+    why: str = ""
+
+    @property
+    def K_n(self) -> float | None:
+        """Thrust gain [N per unit setpoint]; None when the mass is unknown."""
+        return None if self.mass_kg is None else float(self.K)
+
+    @property
+    def K_mps2(self) -> float:
+        """Thrust gain per unit mass [m/s² per unit setpoint] (``K / m``)."""
+        return float(self.K) / (self.mass_kg or 1.0)
+
+    @property
+    def K_hover_mps2(self) -> float | None:
+        """``g / hover thrust`` [m/s² per unit]; None without a hover estimate."""
+        return None if self.K_hover_n is None else float(self.K_hover_n) / (self.mass_kg or 1.0)
 
     @property
     def offset(self) -> float:
@@ -253,16 +278,23 @@ class ThrustModel:
         return nominal_thrust(self.T_th_s, self.zeta, self.pid)
 
     def to_dict(self) -> dict:
+        per_kg = self.mass_kg is None
         return {
-            "K": self.K, "T_th": self.T_th_s, "zeta": self.zeta,
+            "K": self.K_n, "K_mps2": self.K_mps2, "K_hover_mps2": self.K_hover_mps2,
+            "T_th": self.T_th_s, "zeta": self.zeta,
             "fit_percent": self.fit_percent, "fit_percent_holdout": self.fit_percent_holdout,
             "ci95": {k: list(v) for k, v in self.ci95.items()}, "ci_method": self.ci_method,
-            "offset_N": self.offset_n, "T_d": self.T_d_s, "structure": self.structure,
+            "offset_N": None if per_kg else self.offset_n,
+            "offset_mps2": self.offset_n / (self.mass_kg or 1.0),
+            "T_d": self.T_d_s, "structure": self.structure,
             "pid": None if self.pid is None else vars(self.pid), "K_fitted": self.K_fitted,
-            "K_hover": self.K_hover_n, "hover_thrust": self.hover_thrust,
+            "K_hover": None if per_kg else self.K_hover_n, "hover_thrust": self.hover_thrust,
             "hover_source": self.hover_source, "K_vehicle": self.K_vehicle_n,
-            "residual_rms_N": self.residual_rms_n, "n_samples": self.n_samples,
+            "residual_rms_N": None if per_kg else self.residual_rms_n,
+            "residual_rms_mps2": self.residual_rms_n / (self.mass_kg or 1.0),
+            "n_samples": self.n_samples, "mass_kg": self.mass_kg,
             "excluded_s": [list(x) for x in self.excluded_s],
+            "reliable": bool(self.reliable), "why": self.why,
         }
 
 
@@ -298,7 +330,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     ThrustModel, FitResult
     """
     fs = sig.fs_hz
-    fixed_K = sig.thrust_units == "N"
+    fixed_K = sig.thrust_units == "N" and sig.mass_known
     y = sig.u4_n
     ranges = segs.ranges
     if segs.n_samples < 3 * fs:
@@ -374,7 +406,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     if fixed_K:
         ci["K"] = (1.0, 1.0)
     K_hover = None
-    hover = segs.hover_thrust if sig.thrust_units != "N" else None
+    hover = segs.hover_thrust if sig.thrust_units != "N" and segs.hover_source != "m g" else None
     if hover:
         K_hover = sig.mass_kg * G_MPS2 / hover
     model = ThrustModel(
@@ -387,6 +419,6 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         n_samples=int(idx.size), lag_samples=fr.lag, param_names=names, cov=fr.cov,
         excluded_s=[(float(sig.t_s[a]), float(sig.t_s[b - 1] + 1.0 / fs))
                     for a, b in merge_ranges(excluded)],
-        ranges=tuple(ranges),
+        ranges=tuple(ranges), mass_kg=sig.mass_kg if sig.mass_known else None,
     )
     return model, fr

@@ -51,6 +51,7 @@ __all__ = [
 CHANNELS: Mapping[str, tuple[int, str, str]] = {
     "accel": (3, "m/s^2", "IMU specific force, body FRD"),
     "gyro": (3, "rad/s", "body angular rate, body FRD"),
+    "rates_sp": (3, "rad/s", "body angular rate setpoint [roll, pitch, yaw], body FRD"),
     "attitude": (4, "1", "attitude quaternion [w,x,y,z], body to NED"),
     "attitude_sp": (4, "1", "attitude setpoint quaternion [w,x,y,z], body to NED"),
     "thrust_sp": (0, "normalized", "collective thrust setpoint, positive up"),

@@ -717,6 +717,7 @@ def _read_dataflash(path: Path) -> Flight:
         "IMU": ("I", "AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ"),
         "ATT": ("Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"),
         "CTUN": ("ThI", "ThO", "ThH"),
+        "RATE": ("RDes", "PDes", "YDes"),
         "XKF1": ("C", "PN", "PE", "PD", "VN", "VE", "VD"),
         "NKF1": ("C", "PN", "PE", "PD", "VN", "VE", "VD"),
     }
@@ -779,6 +780,9 @@ def _read_dataflash(path: Path) -> Flight:
                            "ATT.Roll,Pitch,Yaw (deg, ZYX -> quaternion)", "1")
         raw["attitude_sp"] = (t, euler_to_quat(np.radians(v[:, 3:6])),
                               "ATT.DesRoll,DesPitch,DesYaw (deg, ZYX -> quaternion)", "1")
+    if rows.get("RATE"):
+        t, v = arr("RATE")
+        raw["rates_sp"] = (t, np.radians(v), "RATE.RDes,PDes,YDes (deg/s)", "rad/s")
     if rows.get("CTUN"):
         t, v = arr("CTUN")
         raw["thrust_sp"] = (t, v[:, 0], "CTUN.ThI", "normalized")

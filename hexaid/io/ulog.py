@@ -540,6 +540,8 @@ _STEPS: list[tuple[Callable[[_Ctx], None], tuple[str, ...]]] = [
     (_attitude_sp, ("vehicle_attitude_setpoint",)),
     (_thrust_sp, ("vehicle_attitude_setpoint",)),
     (_thrust_cmd, ("vehicle_thrust_setpoint", "actuator_controls_0", "vehicle_rates_setpoint")),
+    (lambda c: _vector3(c, "rates_sp", [("vehicle_rates_setpoint", ("roll", "pitch", "yaw"), False)]),
+     ("vehicle_rates_setpoint",)),
     (lambda c: _vector3(c, "accel_sp", [
         ("vehicle_local_position_setpoint", ("acceleration",), False),
         ("vehicle_local_position_setpoint", ("acc_x", "acc_y", "acc_z"), False)]),

@@ -15,7 +15,7 @@ from typing import Any
 
 from hexaid.errors import InputError, LogFormatError
 
-__all__ = ["PID", "Vehicle"]
+__all__ = ["PID", "ModelTF", "Vehicle"]
 
 CHANNEL_NAMES = ("roll", "pitch", "thrust")
 
@@ -30,13 +30,38 @@ class PID:
 
 
 @dataclass(frozen=True)
+class ModelTF:
+    """A nominal model as a continuous transfer function (angle setpoint -> angle).
+
+    Written by ``hexaid ident --save-vehicle`` when the attitude model is not eq. 14's
+    angle PID (e.g. the cascade an autopilot runs, built from the log's parameters).
+
+    Attributes
+    ----------
+    num, den : tuple of float
+        Coefficients in descending powers of s.
+    source : str
+        Where it came from (``"log parameters"``, ``"fitted"``, ``"vehicle file"``).
+    structure : str
+        What it is (e.g. ``"px4 cascade: angle P -> rate PID -> rigid body"``).
+    """
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+    source: str = ""
+    structure: str = ""
+
+
+@dataclass(frozen=True)
 class Vehicle:
     """A vehicle description.
 
     Attributes
     ----------
     name : str
-    mass_kg : float [kg]
+    mass_kg : float or None [kg]
+        None when unknown: everything per unit mass (d̂ in m/s², the thrust model in
+        m/s² per unit setpoint) still works; forces in newtons need it.
     inertia_kg_m2 : tuple of 3 floats [kg m²]
         Jxx, Jyy, Jzz.
     roll, pitch : PID or None
@@ -49,6 +74,14 @@ class Vehicle:
         Damping of the rotor lag of eq. 15.
     thrust_scale_n : float or None [N]
         Newtons per unit of normalised thrust setpoint.
+    thrust_scale_mps2 : float or None [m/s²]
+        The same per unit mass (``K_mps2``); used when the mass is unknown.
+    attitude_models : dict[str, ModelTF]
+        ``roll`` / ``pitch`` nominal models used when the axis has no eq. 14 PID.
+    model_sources : dict[str, str]
+        Where each channel's nominal model came from (``roll``, ``pitch``, ``thrust``).
+    provenance : tuple of str
+        Comment lines written at the top of the file (source log, date, intervals).
     delays_s : dict[str, float]
         Identified T_d per channel (``roll``, ``pitch``, ``thrust``) [s].
     tau_s : float [s]
@@ -62,7 +95,7 @@ class Vehicle:
     """
 
     name: str = "vehicle"
-    mass_kg: float = 1.0
+    mass_kg: float | None = None
     inertia_kg_m2: tuple[float, float, float] = (0.03, 0.03, 0.05)
     roll: PID | None = None
     pitch: PID | None = None
@@ -70,6 +103,10 @@ class Vehicle:
     T_th_s: float | None = None
     zeta: float | None = None
     thrust_scale_n: float | None = None
+    thrust_scale_mps2: float | None = None
+    attitude_models: dict[str, ModelTF] = field(default_factory=dict)
+    model_sources: dict[str, str] = field(default_factory=dict)
+    provenance: tuple[str, ...] = ()
     delays_s: dict[str, float] = field(default_factory=dict)
     tau_s: float = 0.25
     q_a: tuple[float, ...] = (1.0, 2.0)
@@ -79,7 +116,7 @@ class Vehicle:
 
     def __post_init__(self) -> None:
         where = str(self.source) if self.source else None
-        if not (self.mass_kg > 0 and math.isfinite(self.mass_kg)):
+        if self.mass_kg is not None and not (self.mass_kg > 0 and math.isfinite(self.mass_kg)):
             raise InputError(f"mass_kg={self.mass_kg} must be positive", path=where)
         if len(self.inertia_kg_m2) != 3 or min(self.inertia_kg_m2) <= 0:
             raise InputError(
@@ -133,8 +170,6 @@ class Vehicle:
             return PID(num(sec["P"], f"{key}.P"), num(sec.get("I", 0.0), f"{key}.I"),
                        num(sec.get("D", 0.0), f"{key}.D"))
 
-        if "mass_kg" not in doc:
-            raise InputError("vehicle file has no mass_kg", path=where)
         att = doc.get("attitude", {}) or {}
         thr = doc.get("thrust", {}) or {}
         dob = doc.get("dob", {}) or {}
@@ -159,7 +194,7 @@ class Vehicle:
             direction = tuple(x / n for x in direction)  # type: ignore[assignment]
         return cls(
             name=str(doc.get("name", "vehicle")),
-            mass_kg=num(doc["mass_kg"], "mass_kg"),
+            mass_kg=None if "mass_kg" not in doc else num(doc["mass_kg"], "mass_kg"),
             inertia_kg_m2=tuple(num(x, "inertia_kg_m2") for x in inertia),  # type: ignore[arg-type]
             roll=pid(att.get("roll"), "attitude.roll"),
             pitch=pid(att.get("pitch"), "attitude.pitch"),
@@ -167,6 +202,10 @@ class Vehicle:
             T_th_s=None if "T_th" not in thr else num(thr["T_th"], "thrust.T_th"),
             zeta=None if "zeta" not in thr else num(thr["zeta"], "thrust.zeta"),
             thrust_scale_n=None if "scale_N" not in thr else num(thr["scale_N"], "thrust.scale_N"),
+            thrust_scale_mps2=(None if "scale_mps2" not in thr
+                               else num(thr["scale_mps2"], "thrust.scale_mps2")),
+            attitude_models=_models_from_doc(att, num),
+            model_sources=_sources_from_doc(att, thr),
             delays_s={k: num(v, f"delays.{k}") for k, v in (doc.get("delays", {}) or {}).items()},
             tau_s=num(dob.get("tau", 0.25), "dob.tau"),
             q_a=tuple(num(x, "dob.a") for x in dob.get("a", [1.0, 2.0])),
@@ -177,20 +216,40 @@ class Vehicle:
 
     def to_toml(self) -> str:
         """The vehicle file text (DESIGN.md layout); reads back to an equal Vehicle."""
-        out = [f'name = "{self.name}"', f"mass_kg = {self.mass_kg!r}",
-               f"inertia_kg_m2 = [{', '.join(repr(float(x)) for x in self.inertia_kg_m2)}]", ""]
+        out = [f"# {line}" for line in self.provenance]
+        out += [f'name = "{self.name}"']
+        if self.mass_kg is not None:
+            out.append(f"mass_kg = {self.mass_kg!r}")
+        else:
+            out.append("# mass_kg unknown: the models are per unit mass (add mass_kg for newtons)")
+        out += [f"inertia_kg_m2 = [{', '.join(repr(float(x)) for x in self.inertia_kg_m2)}]", ""]
         for ax in ("roll", "pitch"):
             p = getattr(self, ax)
+            m = self.attitude_models.get(ax)
+            src = self.model_sources.get(ax)
+            if p is None and m is None:
+                continue
+            out.append(f"[attitude.{ax}]")
             if p is not None:
-                out += [f"[attitude.{ax}]", f"P = {p.P!r}", f"I = {p.I!r}", f"D = {p.D!r}", ""]
+                out += [f"P = {p.P!r}", f"I = {p.I!r}", f"D = {p.D!r}"]
+            elif m is not None:
+                out += [f"num = [{', '.join(repr(float(x)) for x in m.num)}]",
+                        f"den = [{', '.join(repr(float(x)) for x in m.den)}]"]
+                if m.structure:
+                    out.append(f"structure = {_toml_str(m.structure)}")
+            if src:
+                out.append(f"source = {_toml_str(src)}")
+            out.append("")
         out.append("[thrust]")
         if self.thrust_pid is not None:
             out += [f"P = {self.thrust_pid.P!r}", f"I = {self.thrust_pid.I!r}",
                     f"D = {self.thrust_pid.D!r}"]
         for key, val in (("T_th", self.T_th_s), ("zeta", self.zeta),
-                         ("scale_N", self.thrust_scale_n)):
+                         ("scale_N", self.thrust_scale_n), ("scale_mps2", self.thrust_scale_mps2)):
             if val is not None:
                 out.append(f"{key} = {float(val)!r}")
+        if self.model_sources.get("thrust"):
+            out.append(f"source = {_toml_str(self.model_sources['thrust'])}")
         out.append("")
         if self.delays_s:
             out.append("[delays]")
@@ -213,3 +272,34 @@ class Vehicle:
         from hexaid.io.atomic import atomic_write_text
 
         return atomic_write_text(path, self.to_toml())
+
+
+def _toml_str(text: str) -> str:
+    """``text`` as a TOML basic string."""
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _models_from_doc(att: dict, num) -> dict[str, ModelTF]:
+    """``[attitude.<axis>]`` sections that give ``num``/``den`` (and no eq. 14 ``P``)."""
+    out = {}
+    for ax in ("roll", "pitch"):
+        sec = att.get(ax)
+        if not isinstance(sec, dict) or "P" in sec or "num" not in sec or "den" not in sec:
+            continue
+        coeffs = []
+        for key in ("num", "den"):
+            v = sec[key]
+            if not isinstance(v, list) or not v:
+                raise InputError(f"attitude.{ax}.{key}={v!r} must be a list of numbers")
+            coeffs.append(tuple(num(x, f"attitude.{ax}.{key}") for x in v))
+        out[ax] = ModelTF(coeffs[0], coeffs[1], str(sec.get("source", "")),
+                          str(sec.get("structure", "")))
+    return out
+
+
+def _sources_from_doc(att: dict, thr: dict) -> dict[str, str]:
+    out = {ax: str(att[ax]["source"]) for ax in ("roll", "pitch")
+           if isinstance(att.get(ax), dict) and "source" in att[ax]}
+    if "source" in thr:
+        out["thrust"] = str(thr["source"])
+    return out

@@ -1,0 +1,100 @@
+"""Nominal attitude models of an autopilot's cascade: angle P -> rate PID -> rigid body.
+
+Per axis, small angles, decoupled (the rate loop of one axis does not see the others),
+the normalised torque ``τ`` accelerates the body through the control effectiveness ``b``
+[rad/s² per unit torque]: ``ω = (b / s) τ``, ``φ = ω / s``.  With the loop of
+:class:`hexaid.ident.autopilot.RateLoop`:
+
+PX4
+    ``τ = A(s) ω_sp - B(s) ω`` with ``A = K (P + I/s) + FF`` and
+    ``B = K (P + I/s) F_g + K D s F_D`` (``F_g`` the gyro low-pass, ``F_D`` the D
+    term's: the D low-pass on the gyro, or after ``F_g`` on older PX4).
+ArduCopter
+    ``τ = (C + FF) F_T ω_t - C F_g ω`` with ``C = P F_E + I/s + D s F_E F_Dd``.
+
+The rate loop ``T_r = ω / ω_sp = b A / (s + b B)`` (:func:`rate_loop_coeffs`) and the
+angle loop ``φ / φ_d = T_r F_a / (s + P_a T_r)`` with ``F_a = P_a`` (+ ``s`` with
+ArduCopter's rate feed-forward) (:func:`cascade_coeffs`) are formed as polynomials with
+the integrator's ``s`` cancelled by hand, so that neither has a pole at 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hexaid.dob.models import Coeffs
+
+__all__ = ["rate_loop_coeffs", "cascade_coeffs", "lowpass"]
+
+
+def lowpass(cutoff_hz: float, order: int) -> Coeffs:
+    """``(num, den)`` of a unit-gain low-pass: second-order Butterworth or first order;
+    ``([1], [1])`` for a cut-off of 0 (no filter)."""
+    if not cutoff_hz > 0:
+        return np.array([1.0]), np.array([1.0])
+    w = 2.0 * math.pi * float(cutoff_hz)
+    if order == 1:
+        return np.array([w]), np.array([1.0, w])
+    return np.array([w * w]), np.array([1.0, math.sqrt(2.0) * w, w * w])
+
+
+def _mul(*ps) -> np.ndarray:
+    out = np.array([1.0])
+    for p in ps:
+        out = np.polymul(out, p)
+    return out
+
+
+def _add(*ps) -> np.ndarray:
+    out = np.array([0.0])
+    for p in ps:
+        out = np.polyadd(out, p)
+    return out
+
+
+S = np.array([1.0, 0.0])          # s
+S2 = np.array([1.0, 0.0, 0.0])    # s²
+
+
+def _rate_loop(loop, b: float) -> tuple[np.ndarray, np.ndarray]:
+    b = float(b)
+    ng, dg = lowpass(loop.gyro_cutoff_hz, 2)
+    if loop.autopilot == "px4":
+        nd, dd = lowpass(loop.d_cutoff_hz if loop.D else 0.0, 2)
+        if loop.D and not loop.d_cutoff_on_gyro:  # older PX4: D after the gyro low-pass
+            nd, dd = np.polymul(nd, ng), np.polymul(dd, dg)
+        K = loop.K
+        pi = np.array([K * loop.P, K * loop.I])                  # K P s + K I
+        num = b * _mul(_add(pi, [loop.FF, 0.0]), dg, dd)
+        den = _add(_mul(S2, dg, dd), b * _mul(pi, ng, dd), b * K * loop.D * _mul(S2, nd, dg))
+        return num, den
+    nt, dt = lowpass(loop.target_cutoff_hz, 1)
+    ne, de = lowpass(loop.error_cutoff_hz, 1)
+    nd, dd = lowpass(loop.d_cutoff_hz if loop.D else 0.0, 1)
+    cd = np.polymul(de, dd)
+    cn = _add(loop.P * _mul(ne, dd, S), loop.I * cd, loop.D * _mul(S2, ne, nd))
+    num = b * _mul(_add(cn, loop.FF * np.polymul(S, cd)), nt, dg)
+    den = np.polymul(dt, _add(_mul(S2, cd, dg), b * np.polymul(cn, ng)))
+    return num, den
+
+
+def _normalised(num: np.ndarray, den: np.ndarray) -> Coeffs:
+    num = np.trim_zeros(np.asarray(num, dtype=np.float64), "f")
+    den = np.trim_zeros(np.asarray(den, dtype=np.float64), "f")
+    return (num if num.size else np.zeros(1)) / den[0], den / den[0]
+
+
+def rate_loop_coeffs(loop, effectiveness_radps2: float) -> Coeffs:
+    """``(num, den)`` of the closed rate loop ``ω / ω_sp`` (the body rate, before the gyro
+    low-pass) for control effectiveness ``b`` [rad/s² per unit torque]."""
+    return _normalised(*_rate_loop(loop, effectiveness_radps2))
+
+
+def cascade_coeffs(loop, effectiveness_radps2: float) -> Coeffs:
+    """``(num, den)`` of the closed angle loop ``φ / φ_d`` of the cascade (module
+    docstring) for control effectiveness ``b`` [rad/s² per unit torque]."""
+    nr, dr = _rate_loop(loop, effectiveness_radps2)
+    fa = np.array([loop.rate_ff, loop.angle_p]) if loop.rate_ff else np.array([loop.angle_p])
+    return _normalised(np.polymul(nr, fa), _add(np.polymul(S, dr), loop.angle_p * nr))
