@@ -7,12 +7,15 @@ skipped param when absent).  The files are never copied into the repository.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+#: ../shared/data/real beside the checkout, or $HEXAID_REAL_DATA (e.g. from a git worktree)
+REAL = Path(os.environ.get("HEXAID_REAL_DATA")
+            or Path(__file__).resolve().parents[2] / "shared" / "data" / "real")
 _ABSENT = f"real third-party data not available ({REAL} is absent)"
 
 

@@ -1,8 +1,8 @@
 """Identification on the real public logs (../shared/data/real): what each can support.
 
-None of these logs comes with a vehicle file, so a generic one (mass only, no gains) is
-used: the thrust gain K then scales with the assumed mass, but its ratio to the log's own
-``m g / hover_thrust`` does not.
+None of these logs comes with a vehicle file.  With a generic one (mass only, no gains)
+the thrust gain K scales with the assumed mass, but its ratio to the log's own
+``m g / hover_thrust`` does not; with none, the thrust model is per unit mass.
 """
 
 from __future__ import annotations
@@ -39,14 +39,18 @@ def test_px4_events_thrust_gain_against_hover_estimate(generic_vehicle):
     assert th.structure == "p2du" and th.fit_percent > 50
     (t0, t1), = res.segments
     assert 19.0 < t0 and t1 < 26.0                   # only the in-air part, above 0.3 m
-    assert res.attitude_model.fitted == {"roll": True, "pitch": True}
+    # the log holds PX4's gains: the attitude model is the cascade, not fitted eq. 14 gains
+    assert res.attitude_model.fitted == {"roll": False, "pitch": False}
+    assert all(s.startswith("log parameters (PX4") for s in res.attitude_model.sources.values())
     assert any("logged below 100 Hz" in w for w in res.warnings)
+    # 21 Hz setpoints cannot resolve the 11 ms rotor lag: said, not trusted
+    assert not th.reliable and "21 Hz" in th.why
     for ch in ("roll", "pitch", "thrust"):
         c = res.channels[ch]
-        assert c.rate_hz < 25
-        assert c.timing_s > 0.02                     # ±h/2 of a 48 ms period is in the interval
+        assert c.timing_s > 0.009                    # ±h/2 of a 20-48 ms period is in it
         lo, hi = c.ci95["T_d_direct"]
-        assert hi - lo > 0.04
+        assert hi - lo > 0.018
+        assert not c.reliable and c.why              # every delay here is marked unreliable
 
 
 def test_px4_events_cli(generic_vehicle, tmp_path, capsys):
@@ -60,13 +64,18 @@ def test_px4_events_cli(generic_vehicle, tmp_path, capsys):
     assert set(v.delays_s) == {"roll", "pitch", "thrust"} and v.thrust_scale_n == j["thrust"]["K"]
 
 
-def test_thrust_only_log_reports_what_it_can(generic_vehicle):
-    """impulse-response/log1.ulg has setpoints and a 1 kHz IMU but no attitude estimate:
-    the thrust channel is identified, roll and pitch are NaN with a warning."""
+def test_rate_commanded_log_without_attitude_uses_the_rate_loop():
+    """impulse-response/log1.ulg has rate setpoints at 208 Hz and a 1 kHz IMU but no
+    attitude estimate: roll and pitch come from the rate loop; its old PX4 logs no gyro
+    or D-term filter, and the effectiveness runs to its bound, which is said."""
     path = real_file("impulse-response/log1.ulg")
-    res = identify(read_flight(path), Vehicle.load(generic_vehicle))
-    assert np.isnan(res.channels["roll"].T_d) and np.isnan(res.channels["pitch"].T_d_direct)
-    assert np.isfinite(res.thrust.K) and np.isfinite(res.channels["thrust"].T_d)
+    res = identify(read_flight(path), None)
+    for ax in ("roll", "pitch"):
+        c = res.channels[ax]
+        assert c.loop == "rate" and 0.0 < c.T_d < 0.02
+        assert not c.reliable and "bound of its search" in c.why
+    assert res.thrust.K_n is None and np.isfinite(res.thrust.K_mps2)
+    assert not res.thrust.reliable and "fits the measured thrust poorly" in res.thrust.why
     assert any("no attitude" in w for w in res.warnings)
 
 
@@ -78,16 +87,25 @@ def test_thrust_only_log_reports_what_it_can(generic_vehicle):
     ("methodic-configurator/backend_log_80k.bin", "only 5 samples"),
     ("rosbag2/talker.mcap", "no 'thrust_sp'"),
 ])
-def test_logs_that_cannot_support_identification_are_refused(rel, why, generic_vehicle, capsys):
+def test_logs_that_cannot_support_identification_are_refused(rel, why, capsys):
     path = real_file(rel)
-    assert main(["ident", str(path), "--vehicle", str(generic_vehicle)]) == 2
+    assert main(["ident", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert why in err[0] and path.name in err[0]
 
 
-def test_missing_vehicle_is_refused(capsys):
+def test_no_vehicle_gives_the_same_model_per_unit_mass(generic_vehicle):
+    """No vehicle file, no mass: K_mps2 is the generic vehicle's K over its 1.5 kg, and
+    the delays and the rotor lag are the same (to the optimiser's tolerance on this
+    weakly determined 21 Hz fit)."""
     path = real_file("pyulog/sample_px4_events.ulg")
-    assert main(["ident", str(path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "mass" in err[0]
+    fl = read_flight(path)
+    a, b = identify(fl, None), identify(fl, Vehicle.load(generic_vehicle))
+    assert a.thrust.K_n is None and a.mass_kg is None
+    assert a.thrust.K_mps2 == pytest.approx(b.thrust.K / 1.5, rel=0.01)
+    assert a.thrust.K_hover_mps2 == pytest.approx(b.thrust.K_hover_n / 1.5, rel=1e-9)
+    assert a.thrust.T_th_s == pytest.approx(b.thrust.T_th_s, rel=0.03)
+    for ch in ("roll", "pitch"):      # the attitude channels do not involve the mass at all
+        assert a.channels[ch].T_d == b.channels[ch].T_d
+    assert a.channels["thrust"].T_d == pytest.approx(b.channels["thrust"].T_d, abs=1e-3)

@@ -105,13 +105,16 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
     costs = []
     for x in grid:
         try:
-            r = fun(np.asarray(x))
-            costs.append(float(r @ r) if np.all(np.isfinite(r)) else np.inf)
+            with np.errstate(all="ignore"):
+                r = fun(np.asarray(x))
+                c = float(r @ r)
+            costs.append(c if np.isfinite(c) else np.inf)
         except (ValueError, np.linalg.LinAlgError):
             costs.append(np.inf)
     starts = [grid[int(np.argmin(costs))]]
     starts = coarse_starts(make_fun, starts, lo, hi, scale, segs.ranges, int(COARSE_S * fs))
-    fr = output_error_fit(fun, starts, lo, hi, scale, lengths, max_nfev=100)
+    with np.errstate(over="ignore", invalid="ignore"):
+        fr = output_error_fit(fun, starts, lo, hi, scale, lengths, max_nfev=100)
     b, Td, off = (float(v) for v in fr.x)
     sd_b = float(fr.std[0])
     num, den = build(loop, b)

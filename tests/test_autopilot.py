@@ -1,0 +1,145 @@
+"""The autopilot's cascade read from log parameters, its closed forms, the reliability
+rules and the one rule for the delay that feeds the tau bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexaid.analysis.delay import delay_for_tau
+from hexaid.dob.cascade import cascade_coeffs, rate_loop_coeffs
+from hexaid.ident.autopilot import RateLoop, read_autopilot
+from hexaid.ident.delays import ChannelDelays
+from hexaid.ident.reliability import judge_channel
+from hexaid.io.vehicle import Vehicle
+
+PX4 = {"MC_ROLL_P": 6.5, "MC_PITCH_P": 6.0, "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_I": 0.2,
+       "MC_ROLLRATE_D": 0.003, "MC_ROLLRATE_K": 1.05, "MC_ROLLRATE_FF": 0.0,
+       "MC_PITCHRATE_P": 0.15, "MC_PITCHRATE_I": 0.2, "MC_PITCHRATE_D": 0.003,
+       "IMU_GYRO_CUTOFF": 40.0, "IMU_DGYRO_CUTOFF": 30.0, "MPC_THR_HOVER": 0.5}
+ARDU = {"ATC_ANG_RLL_P": 4.5, "ATC_ANG_PIT_P": 4.5, "ATC_RAT_RLL_P": 0.121,
+        "ATC_RAT_RLL_I": 0.121, "ATC_RAT_RLL_D": 0.0036, "ATC_RAT_RLL_FF": 0.0,
+        "ATC_RAT_RLL_FLTD": 21.0, "ATC_RAT_RLL_FLTE": 0.0, "ATC_RAT_RLL_FLTT": 21.0,
+        "ATC_RAT_PIT_P": 0.121, "ATC_RAT_PIT_I": 0.121, "ATC_RAT_PIT_D": 0.0036,
+        "INS_GYRO_FILTER": 42.0, "ATC_INPUT_TC": 0.15}
+
+
+def _freq(num, den, w):
+    s = 1j * np.asarray(w)
+    return np.polyval(num, s) / np.polyval(den, s)
+
+
+def test_px4_parameters_are_read_with_their_defaults():
+    loops = read_autopilot(PX4)
+    r, p = loops["roll"], loops["pitch"]
+    assert (r.autopilot, r.angle_p, r.P, r.I, r.D, r.K) == ("px4", 6.5, 0.15, 0.2, 0.003, 1.05)
+    assert r.gyro_cutoff_hz == 40.0 and r.d_cutoff_hz == 30.0 and r.d_cutoff_on_gyro
+    assert p.angle_p == 6.0 and p.K == 1.0 and any("MC_PITCHRATE_K" in n for n in p.notes)
+    old = read_autopilot({**{k: v for k, v in PX4.items() if k != "IMU_DGYRO_CUTOFF"},
+                          "MC_DTERM_CUTOFF": 20.0})["roll"]
+    assert old.d_cutoff_hz == 20.0 and not old.d_cutoff_on_gyro
+    assert read_autopilot({"MC_ROLL_P": 0.6, "MC_PITCH_P": 0.6}) == {}   # no rate gains
+
+
+def test_ardupilot_parameters_are_read():
+    r = read_autopilot(ARDU)["roll"]
+    assert (r.autopilot, r.angle_p, r.P, r.D, r.d_cutoff_hz, r.target_cutoff_hz) == \
+        ("ardupilot", 4.5, 0.121, 0.0036, 21.0, 21.0)
+    assert r.gyro_cutoff_hz == 42.0 and r.rate_ff == 1.0 and r.d_order == 1
+    assert "ATC_INPUT_TC" in r.params
+
+
+def test_cascade_closed_form_of_a_p_only_loop():
+    # no filters, P only: T_r = bKP/(s + bKP), phi/phi_d = Pa bKP / (s^2 + bKP s + Pa bKP)
+    loop = RateLoop("px4", "roll", angle_p=5.0, P=0.2, I=0.0, D=0.0, K=1.5)
+    b = 80.0
+    g = b * 1.5 * 0.2
+    w = np.array([0.3, 3.0, 30.0, 300.0])
+    num, den = rate_loop_coeffs(loop, b)
+    assert np.allclose(_freq(num, den, w), g / (1j * w + g), rtol=1e-12)
+    num, den = cascade_coeffs(loop, b)
+    want = 5.0 * g / ((1j * w) ** 2 + g * 1j * w + 5.0 * g)
+    assert np.allclose(_freq(num, den, w), want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("params", [PX4, ARDU])
+def test_cascade_has_unit_dc_gain_and_no_pole_at_zero(params):
+    loop = read_autopilot(params)["roll"]
+    for f in (rate_loop_coeffs, cascade_coeffs):
+        num, den = f(loop, 120.0)
+        assert abs(den[-1]) > 0                            # the integrator's s cancelled
+        assert num[-1] / den[-1] == pytest.approx(1.0, rel=1e-9)
+        assert np.all(np.roots(den).real < 0)              # stable for this effectiveness
+
+
+def test_px4_cascade_against_its_loop_equations():
+    """The closed loop from the block equations evaluated at single frequencies."""
+    loop = read_autopilot(PX4)["roll"]
+    b, w = 110.0, np.array([1.0, 10.0, 60.0])
+    s = 1j * w
+    lp = lambda fc: (2 * math.pi * fc) ** 2 / (s ** 2 + math.sqrt(2) * 2 * math.pi * fc * s  # noqa: E731
+                                              + (2 * math.pi * fc) ** 2)
+    K, P, I, D = loop.K, loop.P, loop.I, loop.D
+    A = K * (P + I / s)
+    B = K * (P + I / s) * lp(40.0) + K * D * s * lp(30.0)
+    Tr = b * A / (s + b * B)
+    want = Tr * 6.5 / (s + 6.5 * Tr)
+    num, den = cascade_coeffs(loop, b)
+    assert np.allclose(_freq(num, den, w), want, rtol=1e-9)
+
+
+def _cd(ch, td, lo, hi, tdd=None, fit=90.0, rate=250.0, exc=0.05):
+    tdd = td if tdd is None else tdd
+    return ChannelDelays(ch, 0.05, 0.05 + td, td, tdd,
+                         {"T_d": (lo, hi), "T_d_direct": (tdd - 0.003, tdd + 0.003),
+                          "T_n": (0.0, 0.1), "T_p": (0.0, 0.2)}, fit, 0.0, rate,
+                         0.95 * 0.5 / rate, exc, 10)
+
+
+def test_reliability_rules():
+    ok, why = judge_channel(_cd("roll", 0.030, 0.027, 0.033), 0.005)
+    assert ok and "30.0 ms" in why
+    ok, why = judge_channel(_cd("roll", -0.030, -0.040, -0.020, tdd=0.0), 0.005)
+    assert not ok and "negative T_d" in why
+    ok, why = judge_channel(_cd("roll", 0.4, 0.39, 0.41, tdd=0.4), 0.005)
+    assert not ok and "plausible" in why
+    ok, why = judge_channel(_cd("roll", 0.05, -0.02, 0.12, rate=10.0), 0.005)
+    assert not ok and "poorly determined" in why and "10 Hz" in why
+    ok, why = judge_channel(_cd("roll", 0.05, 0.045, 0.055, exc=0.001), 0.005)
+    assert not ok and "excitation" in why
+
+
+class _Ident:
+    def __init__(self, channels):
+        self.channels = channels
+
+
+def _rel(c, ok):
+    import dataclasses
+
+    return dataclasses.replace(c, reliable=ok, why="x")
+
+
+def test_delay_for_tau_rule():
+    chans = {"roll": _rel(_cd("roll", 0.030, 0.025, 0.035), True),
+             "pitch": _rel(_cd("pitch", 0.050, -0.010, 0.110), False),
+             "thrust": _rel(_cd("thrust", 0.020, -0.004, 0.041), True)}
+    d = delay_for_tau(None, _Ident(chans))
+    # reliable ones only: roll is the largest; the interval (max lo, max hi) over them
+    assert d.T_d_s == 0.030 and d.channel == "roll" and d.reliable
+    assert d.ci95 == (0.025, 0.041)
+    assert any("pitch" in n for n in d.notes)
+    # none reliable: all of them, with a warning, never a refusal; lower bound clamped at 0
+    chans = {k: _rel(v, False) for k, v in chans.items()}
+    d = delay_for_tau(None, _Ident(chans))
+    assert d.T_d_s == 0.050 and not d.reliable and d.warnings
+    assert d.ci95 == (0.025, 0.110)
+    neg = {"roll": _rel(_cd("roll", -0.030, -0.050, -0.010), False)}
+    d = delay_for_tau(None, _Ident(neg))
+    assert d.T_d_s == pytest.approx(1e-3) and d.ci95 == (0.0, 1e-3) and d.warnings
+    assert any("clamped at 0" in n for n in d.notes)
+    v = Vehicle(delays_s={"roll": 0.08, "thrust": 0.05})
+    d = delay_for_tau(v, _Ident(chans))
+    assert d.T_d_s == 0.08 and d.ci95 is None and "vehicle file" in d.source
