@@ -16,6 +16,9 @@ __all__ = ["missing_for_replay", "complete_vehicle", "airborne_intervals", "repl
 
 #: shortest airborne stretch replayed [s]
 MIN_AIRBORNE_S = 2.0
+#: height above the ground level [m] from which a replay counts the vehicle airborne (lower
+#: than identification's 0.3 m: the ground effect is a disturbance the DOB should show)
+REPLAY_MIN_HEIGHT_M = 0.1
 
 
 def missing_for_replay(flight: Flight, vehicle: Vehicle, mode: str = "dob") -> list[str]:
@@ -70,8 +73,9 @@ def airborne_intervals(flight: Flight, vehicle: Vehicle | None = None,
     """The flight's airborne stretches [s] and the log span they are taken from [s].
 
     The in-air test of the identification (:func:`hexaid.ident.segments.in_air_mask`:
-    thrust setpoint above half the hover thrust, height above the ground where the log has
-    it, no impacts), without its trimming; stretches shorter than ``min_s`` are dropped.
+    thrust setpoint above half the hover thrust, :data:`REPLAY_MIN_HEIGHT_M` above the
+    ground where the log has a height; impacts are kept: the DOB shows them), without its
+    trimming; stretches shorter than ``min_s`` are dropped.
 
     Returns
     -------
@@ -86,7 +90,8 @@ def airborne_intervals(flight: Flight, vehicle: Vehicle | None = None,
     sig = prepare_signals(flight, vehicle.mass_kg)
     scale = vehicle.thrust_scale_n if sig.mass_known else vehicle.thrust_scale_mps2
     hover, _ = hover_level(sig, scale)
-    mask, _ = in_air_mask(sig, hover, SegmentOptions())
+    mask, _ = in_air_mask(sig, hover, SegmentOptions(min_height_m=REPLAY_MIN_HEIGHT_M),
+                          impacts=False)
     t, fs = sig.t_s, sig.fs_hz
     out = [(float(t[a]), float(t[b - 1] + 1.0 / fs)) for a, b in _runs_of(mask)
            if (b - a) / fs >= min_s]

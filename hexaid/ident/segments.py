@@ -154,10 +154,10 @@ def _dilate(bad: np.ndarray, n: int) -> np.ndarray:
     return np.convolve(bad.astype(float), k, mode="same") > 0
 
 
-def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions
-                ) -> tuple[np.ndarray, bool]:
+def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,
+                impacts: bool = True) -> tuple[np.ndarray, bool]:
     """Samples where the vehicle flies (see the module docstring), and whether the height
-    above the ground gated them."""
+    above the ground gated them; ``impacts=False`` keeps the impacts (a replay shows them)."""
     thr = sig.thrust_sp
     ref = hover if hover else float(np.percentile(thr, 95))
     floor = 0.0 if sig.thrust_units == "N" else 0.1
@@ -167,6 +167,8 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions
         ground = float(np.median(sig.position_z_m[~air]))
         air &= sig.position_z_m < ground - opts.min_height_m
         gated = True
+    if not impacts:
+        return air, gated
     g = 9.80665
     # impacts and free fall on the 0.25 s mean of |f| (single vibration spikes do not count)
     from scipy.ndimage import uniform_filter1d
