@@ -143,3 +143,36 @@ def test_delay_for_tau_rule():
     v = Vehicle(delays_s={"roll": 0.08, "thrust": 0.05})
     d = delay_for_tau(v, _Ident(chans))
     assert d.T_d_s == 0.08 and d.ci95 is None and "vehicle file" in d.source
+
+
+@pytest.mark.parametrize("fmt", ["ulog", "tlog"])
+def test_px4_profile_read_from_the_log(fmt, tmp_path):
+    """The simulator's PX4 profile (PX4's cascade, parameters in the ULog parameter section
+    or the tlog's PARAM_VALUE): with no vehicle file the controller is read from the log,
+    the effectiveness fitted, T_d within 2 ms of the injected delays and K_mps2 within 1 %."""
+    import json
+
+    from hexaid.ident import identify
+    from hexaid.io import read_flight
+    from hexaid.sim.folder import simulate_folder
+
+    d = simulate_folder("ident", fmt, tmp_path / "f", seed=5, duration_s=20.0, profile="px4")
+    truth = json.loads((d / "truth.json").read_text())
+    res = identify(read_flight(next(d.glob("flight.*"))), None)
+    tv = truth["vehicle"]
+    assert res.thrust.K_n is None
+    assert res.thrust.K_mps2 == pytest.approx(tv["K"] / tv["mass_kg"], rel=0.01)
+    assert res.thrust.T_th_s == pytest.approx(tv["T_th_s"], rel=0.05) and res.thrust.reliable
+    for k, ax in enumerate(("roll", "pitch")):
+        assert res.attitude_model.sources[ax].startswith("log parameters (PX4")
+        b = res.attitude_model.details[ax]["effectiveness_radps2"]
+        assert b == pytest.approx(tv["control_effectiveness_radps2"][k], rel=0.02)
+    for ch in ("roll", "pitch", "thrust"):
+        c = res.channels[ch]
+        assert c.loop == "attitude" and c.reliable, c.why
+        assert abs(c.T_d - truth["channels"][ch]["T_d"]) < 0.002
+        lo, hi = c.ci95["T_d"]
+        assert lo <= truth["channels"][ch]["T_d"] <= hi
+    if fmt == "ulog":           # the rate loop too: its setpoint is after the injected delay
+        for ax in ("roll", "pitch"):
+            assert res.other_loops[ax].loop == "rate" and abs(res.other_loops[ax].T_d) < 0.002
