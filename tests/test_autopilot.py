@@ -176,3 +176,26 @@ def test_px4_profile_read_from_the_log(fmt, tmp_path):
     if fmt == "ulog":           # the rate loop too: its setpoint is after the injected delay
         for ax in ("roll", "pitch"):
             assert res.other_loops[ax].loop == "rate" and abs(res.other_loops[ax].T_d) < 0.002
+
+
+def test_report_needs_the_mass_and_takes_it_from_the_option(tmp_path, capsys):
+    """The acceptance report compares newtons of the load cell with d̂ in m/s²: without a
+    mass it is refused in one line (exit 2), --mass-kg supplies it."""
+    import shutil
+    from pathlib import Path
+
+    from hexaid.cli import main
+
+    src = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
+    d = tmp_path / "f"
+    d.mkdir()
+    for f in ("flight.ulg", "loadcell.csv"):
+        shutil.copy(src / f, d / f)
+    text = (src / "vehicle.toml").read_text()
+    (d / "vehicle.toml").write_text("\n".join(x for x in text.splitlines()
+                                              if not x.startswith("mass_kg")))
+    assert main(["report", str(d), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "mass" in err[0] and "vehicle.toml" in err[0]
+    assert main(["report", str(d), "--mass-kg", "2.1", "--out", str(tmp_path / "o")]) in (0, 1)
+    assert (tmp_path / "o" / "report.json").exists()

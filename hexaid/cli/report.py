@@ -55,6 +55,10 @@ def run(args) -> int:
         raise InputError("no load cell: pass --loadcell CSV or put loadcell.csv in the flight "
                          "folder", path=paths.log)
     vehicle = load_vehicle(paths.vehicle, required=True)
+    if getattr(args, "mass_kg", None) is not None:
+        from hexaid.cli.common import vehicle_or_default
+
+        vehicle = vehicle_or_default(paths.vehicle, args.mass_kg)
     criteria = load_criteria(args.criteria)
     loadcell = read_loadcell(paths.loadcell)
     flight = read_flight(paths.log)

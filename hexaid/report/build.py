@@ -319,6 +319,10 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         No usable data: the log lacks the replay's signals, the load cell has too few
         samples or does not overlap the flight at the given offset, no tether geometry.
     """
+    if vehicle.mass_kg is None:       # the load cell's newtons -> m/s² need it
+        raise InputError("the report compares the load cell's force [N] with d̂ [m/s²]: it needs "
+                         "the vehicle's mass (--mass-kg KG or mass_kg in the vehicle file)",
+                         path=vehicle.source)
     from hexaid.dob import missing_for_replay, prepare_inputs, qfilter, replay
     from hexaid.dob.freqfilter import filter_exact
     from hexaid.io.rates import rate_warnings
