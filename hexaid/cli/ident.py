@@ -112,8 +112,8 @@ def format_text(d: dict) -> str:
              f"mass: {m:g} kg" if m is not None else
              "mass: unknown (per unit mass; --mass-kg KG or mass_kg in a vehicle file for newtons)"]
     k_line = f"thrust ({t['structure']}): K_mps2 = {t['K_mps2']:.3f} m/s² per unit"
-    if t["K_fitted"] and "K" in ci:
-        k_line += f" [{ci['K'][0] / (m or 1.0):.3f} .. {ci['K'][1] / (m or 1.0):.3f}]"
+    if t["K_fitted"] and "K_mps2" in ci:
+        k_line += f" [{ci['K_mps2'][0]:.3f} .. {ci['K_mps2'][1]:.3f}]"
     if t.get("K") is not None:
         k_line += f"   K = {t['K']:.3f} N"
     if t.get("K_hover_mps2"):

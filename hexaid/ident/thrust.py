@@ -277,13 +277,25 @@ class ThrustModel:
 
         return nominal_thrust(self.T_th_s, self.zeta, self.pid)
 
+    def _ci95_dict(self) -> dict:
+        """95 % intervals for the JSON: ``K`` [N] only with a mass, ``K_mps2`` always."""
+        m = self.mass_kg or 1.0
+        out = {k: list(v) for k, v in self.ci95.items() if k != "K" or self.mass_kg is not None}
+        if "K" in self.ci95:
+            out["K_mps2"] = [float(v) / m for v in self.ci95["K"]]
+        if "offset" in self.ci95:
+            out["offset_mps2"] = [float(v) / m for v in self.ci95["offset"]]
+            if self.mass_kg is None:
+                del out["offset"]
+        return out
+
     def to_dict(self) -> dict:
         per_kg = self.mass_kg is None
         return {
             "K": self.K_n, "K_mps2": self.K_mps2, "K_hover_mps2": self.K_hover_mps2,
             "T_th": self.T_th_s, "zeta": self.zeta,
             "fit_percent": self.fit_percent, "fit_percent_holdout": self.fit_percent_holdout,
-            "ci95": {k: list(v) for k, v in self.ci95.items()}, "ci_method": self.ci_method,
+            "ci95": self._ci95_dict(), "ci_method": self.ci_method,
             "offset_N": None if per_kg else self.offset_n,
             "offset_mps2": self.offset_n / (self.mass_kg or 1.0),
             "T_d": self.T_d_s, "structure": self.structure,
