@@ -15,34 +15,52 @@ tile boundary (every ``--base-min`` minutes); that is harmless for import benchm
 only slightly disturbs identification. The load cell reads the tether tension of the
 tiled flight (each tile's own tension law at its local time).
 
-Output (git-ignored)::
+Besides ``ulog`` and ``tlog``, the format ``ulog_minimal`` writes the same flight with
+only the topics of a minimal PX4 logging profile (:data:`MINIMAL_TOPICS`: IMU, attitude
+and the attitude and position-controller setpoints at 250 / 50 Hz, plus the local
+position at 50 Hz, which the report needs for the tether's direction; no trajectory
+setpoint, hover thrust or ``dob_status``), since pyulog's parse time depends on the
+topic mix.
 
-    benchmarks/results/long_<minutes>min/ulog/{flight.ulg, loadcell.csv, vehicle.toml, truth.json}
-    benchmarks/results/long_<minutes>min/tlog/{flight.tlog, ...}
+Output (outside the repository: ``$HEXAID_BENCH_DIR``, default ``/tmp/hexaid-bench``)::
+
+    <root>/long_<minutes>min/ulog/{flight.ulg, loadcell.csv, vehicle.toml, truth.json}
+    <root>/long_<minutes>min/ulog_minimal/{flight.ulg, ...}
+    <root>/long_<minutes>min/tlog/{flight.tlog, ...}
 
 Usage::
 
-    python benchmarks/make_long_flight.py [--minutes 60] [--base-min 5] [--formats ulog tlog]
+    nice -n 10 python benchmarks/make_long_flight.py [--minutes 60] [--base-min 5] \
+        [--formats ulog ulog_minimal tlog]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["RESULTS", "flight_dir", "make_long_flight", "tile_result", "tile_results", "tile_order",
-           "main"]
+__all__ = ["RESULTS", "FLIGHTS", "MINIMAL_TOPICS", "flight_dir", "make_long_flight", "tile_result",
+           "tile_results", "tile_order", "main"]
 
+#: benchmark results (JSON, git-ignored)
 RESULTS = Path(__file__).resolve().parent / "results"
+#: the generated flights (hundreds of MB): kept outside the repository
+FLIGHTS = Path(os.environ.get("HEXAID_BENCH_DIR", "/tmp/hexaid-bench"))
+
+#: topics of the ``ulog_minimal`` flight: IMU, attitude, setpoints (a minimal PX4 profile)
+#: and the local position (the tether's direction in the report)
+MINIMAL_TOPICS = ("sensor_combined", "vehicle_attitude", "vehicle_attitude_setpoint",
+                  "vehicle_local_position_setpoint", "vehicle_local_position")
 
 
 def flight_dir(minutes: float, fmt: str) -> Path:
     """Folder of the cached ``minutes``-long flight in format ``fmt``."""
-    return RESULTS / f"long_{minutes:g}min" / fmt
+    return FLIGHTS / f"long_{minutes:g}min" / fmt
 
 
 def tile_result(res, copies: int):
@@ -159,11 +177,24 @@ def make_long_flight(minutes: float = 60.0, base_min: float = 5.0,
     long = tile_results(blocks, order)
     for fmt, out in todo.items():
         t0 = time.perf_counter()
-        write_flight_folder(scen, long, fmt, out, seed)
+        write_flight_folder(scen, long, "ulog" if fmt == "ulog_minimal" else fmt, out, seed)
+        if fmt == "ulog_minimal":
+            _keep_topics(out / "flight.ulg", long, seed, MINIMAL_TOPICS)
         log = next(p for p in out.iterdir() if p.stem == "flight")
         print(f"wrote {log} ({log.stat().st_size / 1e6:.0f} MB) in "
               f"{time.perf_counter() - t0:.1f} s")
     return {fmt: flight_dir(minutes, fmt) for fmt in formats}
+
+
+def _keep_topics(path: Path, res, seed: int, topics: tuple[str, ...]) -> None:
+    """Rewrite the ULog ``path`` of ``res`` with only ``topics`` (same params and info)."""
+    from hexaid.sim.folder import to_topic_log
+    from hexaid.sim.px4_topics import TopicLog
+    from hexaid.sim.write_ulog import write_ulog
+
+    log = to_topic_log(res, seed)
+    write_ulog(TopicLog({k: v for k, v in log.topics.items() if k in topics}, params=log.params,
+                        info=log.info), path)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -171,7 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--minutes", type=float, default=60.0)
     p.add_argument("--base-min", type=float, default=5.0)
-    p.add_argument("--formats", nargs="+", default=["ulog", "tlog"])
+    p.add_argument("--formats", nargs="+", default=["ulog", "ulog_minimal", "tlog"],
+                   choices=["ulog", "ulog_minimal", "tlog", "mcap"])
     p.add_argument("--force", action="store_true")
     a = p.parse_args(argv)
     make_long_flight(a.minutes, a.base_min, tuple(a.formats), force=a.force)

@@ -1,5 +1,6 @@
-"""``hexaid replay LOG [--tau T ...] [--mode dob|force] [--out CSV] [--plot DIR]``: the DOB
-run open-loop over the recorded IMU and attitude; d̂ time series ``t, d_n, d_e, d_d`` [m/s²]."""
+"""``hexaid replay LOG [--tau T ...] [--mode dob|force] [--out CSV|PARQUET] [--columns all]
+[--plot DIR]``: the DOB run open-loop over the recorded IMU and attitude; d̂ time series
+``t, d_n, d_e, d_d`` [s, m/s²]."""
 
 from __future__ import annotations
 
@@ -21,7 +22,12 @@ def register(sub) -> None:
     p.add_argument("--discretisation", choices=("exact", "online"), default="exact",
                    help="exact: continuous responses in the frequency domain (default); "
                         "online: the vehicle's causal Tustin/ZOH filters")
-    p.add_argument("--out", metavar="CSV", default=None, help="write the d̂ time series here")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the d̂ time series here: CSV (units in FILE's .units.json "
+                        "beside it), or Parquet when FILE ends in .parquet (default: none)")
+    p.add_argument("--columns", choices=("contract", "all"), default="contract",
+                   help="contract: t, d_n, d_e, d_d (and d̂ of further τ); all: also the "
+                        "force m·d̂ and the commands (default: contract)")
     p.add_argument("--plot", metavar="DIR", default=None, help="write figures (PNG) here")
     add_json_option(p)
     p.set_defaults(func=run)
@@ -38,11 +44,17 @@ def run(args) -> int:
     vehicle, notes, _ = complete_vehicle(flight, vehicle, args.mode)
     rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
                           discretisation=args.discretisation)
+    written = []
     if args.out:
-        from hexaid.io.atomic import atomic_write_text
-        from hexaid.io.csvout import frame_to_csv  # pandas' text, 4-5x faster
+        from hexaid.dob.replay import column_unit
+        from hexaid.io.csvout import write_table
 
-        atomic_write_text(args.out, frame_to_csv(rep.to_pandas(), float_format="%.6g"))
+        cols = rep.table(args.columns)
+        meta = {"log": str(paths.log), "mode": rep.mode, "discretisation": rep.discretisation,
+                "tau_s": list(rep.tau_s), "rate_hz": rep.inputs.fs_hz, "frame": "NED"}
+        # t to the µs up to 9999 s (6 significant digits would be 10 ms after 1000 s)
+        written = write_table(args.out, cols, {n: column_unit(n) for n in cols}, meta,
+                              formats={"t": "%.10g"})
     if args.plot:
         from pathlib import Path
 
@@ -72,8 +84,8 @@ def run(args) -> int:
             pk = abs(d[i]).max(axis=0)
             print(f"tau {tau:g} s: peak |d̂| N {pk[0]:.3f}  E {pk[1]:.3f}  D {pk[2]:.3f} m/s² "
                   f"({rep.t_s.size} samples at {rep.inputs.fs_hz:.0f} Hz, mode {rep.mode})")
-        if args.out:
-            print(f"wrote {args.out}")
+        if written:
+            print(f"wrote {', '.join(str(w) for w in written)}")
     return 0
 
 

@@ -53,10 +53,32 @@ from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
 
-__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "replay", "MODES", "DISCRETISATIONS"]
+__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "replay", "MODES", "DISCRETISATIONS",
+           "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
 
 MODES = ("dob", "force")
 DISCRETISATIONS = ("exact", "online")
+#: the column sets of :meth:`Replay.table`
+TABLE_COLUMNS = ("contract", "all")
+#: column-name prefix of :meth:`Replay.table` -> (unit, meaning); ``*`` is the axis n/e/d
+COLUMN_UNITS: dict[str, tuple[str, str]] = {
+    "t": ("s", "log time since the log's start"),
+    "d_": ("m/s^2", "estimated disturbance d̂, NED axis *"),
+    "f_": ("N", "estimated force m d̂, NED axis *"),
+    "cmd_dob_": ("m/s^2", "compensated acceleration command ẍ_d - d̂, NED axis *"),
+    "cmd_": ("m/s^2", "acceleration command of the position controller ẍ_d, NED axis *"),
+}
+
+
+def column_unit(name: str) -> tuple[str, str]:
+    """``(unit, meaning)`` of a column of :meth:`Replay.table` (``d_n@tau=0.1`` included)."""
+    base, _, tau = name.partition("@tau=")
+    for prefix in sorted(COLUMN_UNITS, key=len, reverse=True):
+        if base == prefix or (prefix.endswith("_") and base.startswith(prefix)):
+            unit, meaning = COLUMN_UNITS[prefix]
+            meaning = meaning.replace("*", base[len(prefix):])
+            return unit, meaning + (f", Q-filter tau {tau} s" if tau else "")
+    raise KeyError(name)
 
 
 @dataclass(frozen=True)
@@ -139,25 +161,45 @@ class Replay:
                 return i
         raise InputError(f"tau_s={tau_s} was not replayed (have {list(self.tau_s)})")
 
+    def table(self, columns: str = "all") -> dict[str, np.ndarray]:
+        """The d̂ time series as named columns (:data:`COLUMN_UNITS` gives their units).
+
+        Parameters
+        ----------
+        columns : {"contract", "all"}
+            ``"contract"``: DESIGN.md's ``t, d_n, d_e, d_d`` (first τ), then ``d_n@tau=...``
+            columns for further τ; ``"all"``: also ``f_n, f_e, f_d`` [N] and the commands
+            ``cmd_*`` / ``cmd_dob_*`` [m/s²], in :meth:`to_pandas`'s order.
+
+        Returns
+        -------
+        dict
+            column name -> (N,) float64 array (views of this replay's arrays).
+        """
+        if columns not in TABLE_COLUMNS:
+            raise InputError(f"columns={columns!r}: choose from {', '.join(TABLE_COLUMNS)}")
+        cols: dict[str, np.ndarray] = {"t": self.t_s}
+        for k, ax in enumerate("ned"):
+            cols[f"d_{ax}"] = self.d_hat_mps2[0, :, k]
+        if columns == "all":
+            for k, ax in enumerate("ned"):
+                cols[f"f_{ax}"] = self.force_n[0, :, k]
+            if self.accel_cmd_mps2 is not None:
+                for k, ax in enumerate("ned"):
+                    cols[f"cmd_{ax}"] = self.accel_cmd_mps2[:, k]
+                for k, ax in enumerate("ned"):
+                    cols[f"cmd_dob_{ax}"] = self.accel_cmd_dob_mps2[0, :, k]
+        for i, tau in enumerate(self.tau_s[1:], start=1):
+            for k, ax in enumerate("ned"):
+                cols[f"d_{ax}@tau={tau:g}"] = self.d_hat_mps2[i, :, k]
+        return cols
+
     def to_pandas(self):
         """Table with ``t, d_n, d_e, d_d`` (first τ), ``f_n, f_e, f_d`` [N], the commands,
         and ``d_n@tau=...`` columns for further τ."""
         import pandas as pd
 
-        cols: dict[str, np.ndarray] = {"t": self.t_s}
-        for k, ax in enumerate("ned"):
-            cols[f"d_{ax}"] = self.d_hat_mps2[0, :, k]
-        for k, ax in enumerate("ned"):
-            cols[f"f_{ax}"] = self.force_n[0, :, k]
-        if self.accel_cmd_mps2 is not None:
-            for k, ax in enumerate("ned"):
-                cols[f"cmd_{ax}"] = self.accel_cmd_mps2[:, k]
-            for k, ax in enumerate("ned"):
-                cols[f"cmd_dob_{ax}"] = self.accel_cmd_dob_mps2[0, :, k]
-        for i, tau in enumerate(self.tau_s[1:], start=1):
-            for k, ax in enumerate("ned"):
-                cols[f"d_{ax}@tau={tau:g}"] = self.d_hat_mps2[i, :, k]
-        return pd.DataFrame(cols)
+        return pd.DataFrame(self.table("all"))
 
 
 def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:

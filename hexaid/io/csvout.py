@@ -1,19 +1,25 @@
-"""Fast CSV text of numeric tables, byte-identical to pandas' ``to_csv``.
+"""Numeric tables out: fast CSV text (byte-identical to pandas' ``to_csv``) and Parquet.
 
 ``DataFrame.to_csv(float_format="%.6g")`` calls a Python formatter per value (about 5 µs
-each: 60 s for a 60-minute d̂ table of 900 000 rows × 13 columns).  :func:`frame_to_csv`
-formats a block of rows per ``%`` operation instead (about 6× faster) and gives the same text; any
-frame it cannot reproduce exactly (non-float columns, NaN, names that need quoting, a
-non-default index) goes to pandas itself.
+each: 60 s for a 60-minute d̂ table of 900 000 rows × 13 columns).  :func:`columns_to_csv`
+formats a block of rows per ``%`` operation instead (about 6× faster) and gives the same
+text; :func:`frame_to_csv` sends any frame it cannot reproduce exactly (non-float columns,
+names that need quoting) to pandas itself.
+
+:func:`write_table` writes named columns as CSV (with the units in a JSON sidecar, so the
+CSV itself stays a plain table that every reader parses) or as Parquet (the units in the
+schema's field metadata), chosen by the file name.
 """
 
 from __future__ import annotations
 
-from typing import Any
+import json
+from pathlib import Path
+from typing import Any, Mapping
 
 import numpy as np
 
-__all__ = ["frame_to_csv"]
+__all__ = ["frame_to_csv", "columns_to_csv", "write_table", "units_sidecar"]
 
 _SPECIAL = set(',"\n\r')
 _BLOCK_ROWS = 20_000        # rows per % operation (bounds the temporary tuple)
@@ -40,17 +46,109 @@ def frame_to_csv(df: Any, float_format: str = "%.6g") -> str:
     names = [str(c) for c in df.columns]
     fast = (os.linesep == "\n" and len(names) > 0
             and all(np.dtype(t).kind == "f" for t in df.dtypes)
-            and not any(_SPECIAL & set(n) for n in names)
             and df.columns.is_unique)
+    text = None
     if fast:
-        arr = df.to_numpy(dtype=np.float64)
-        fast = not np.isnan(arr).any()   # pandas writes NaN as an empty field
-    if not fast:
-        return df.to_csv(index=False, float_format=float_format)
+        text = columns_to_csv(names, df.to_numpy(dtype=np.float64).T, float_format)
+    return df.to_csv(index=False, float_format=float_format) if text is None else text
+
+
+def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%.6g"
+                   ) -> str | None:
+    """CSV text of float columns, or None when it would differ from pandas' ``to_csv``.
+
+    Parameters
+    ----------
+    names : list of str
+        Column names (the header row).
+    columns : sequence of (N,) float arrays
+        The columns, in ``names``' order.
+    formats : str or list of str
+        printf-style format of each float, one for all columns or one per column.
+
+    Returns
+    -------
+    str or None
+        ``pd.DataFrame(dict(zip(names, columns))).to_csv(index=False, float_format=...)``
+        for a single format (one line per row, ``\\n`` line ends; NaN as an empty field);
+        None when a name needs quoting or there are no columns.
+    """
+    if not names or any(_SPECIAL & set(n) for n in names):
+        return None
+    fmts = [formats] * len(names) if isinstance(formats, str) else list(formats)
+    arr = np.column_stack([np.asarray(c, dtype=np.float64) for c in columns])
+    has_nan = bool(np.isnan(arr).any())
     # one % operation per block of rows (the format string repeated row by row)
-    row = ",".join([float_format] * arr.shape[1]) + "\n"
+    row = ",".join(fmts) + "\n"
     out = [",".join(names) + "\n"]
     for s in range(0, arr.shape[0], _BLOCK_ROWS):
         block = arr[s:s + _BLOCK_ROWS]
-        out.append((row * block.shape[0]) % tuple(block.ravel().tolist()))
+        text = (row * block.shape[0]) % tuple(block.ravel().tolist())
+        # pandas writes NaN as an empty field; a formatted number holds "nan" only as NaN
+        out.append(text.replace("nan", "") if has_nan else text)
     return "".join(out)
+
+
+def units_sidecar(path: str | Path) -> Path:
+    """The units file written beside a CSV table: ``d.csv`` -> ``d.units.json``."""
+    path = Path(path)
+    return path.with_name(path.stem + ".units.json") if path.suffix else \
+        path.with_name(path.name + ".units.json")
+
+
+def write_table(path: str | Path, columns: Mapping[str, np.ndarray],
+                units: Mapping[str, tuple[str, str]], meta: Mapping[str, Any] | None = None,
+                formats: Mapping[str, str] | None = None) -> list[Path]:
+    """Write named float columns as CSV or Parquet (by ``path``'s suffix), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``*.parquet`` (or ``*.pq``): Parquet, one float64 column per entry, each field's
+        metadata ``unit`` and ``description``, the schema's metadata ``hexaid`` = JSON of
+        ``meta``.  Anything else: CSV (header row of the names; ``formats`` per column,
+        default ``%.6g``) and the sidecar :func:`units_sidecar` (JSON: ``columns`` ->
+        ``{"unit", "description"}`` in column order, plus ``meta``).
+    columns : mapping of str -> (N,) array
+        The table, in column order.
+    units : mapping of str -> (unit, description)
+        Unit and meaning of every column.
+    meta : mapping, optional
+        What the table was computed from (JSON-serialisable).
+    formats : mapping of str -> str, optional
+        CSV number format of some columns (printf style).
+
+    Returns
+    -------
+    list of Path
+        The files written (the table first).
+    """
+    from hexaid.io.atomic import atomic_write_bytes, atomic_write_text
+
+    path = Path(path)
+    names = list(columns)
+    meta = dict(meta or {})
+    if path.suffix.lower() in (".parquet", ".pq"):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        fields = [pa.field(n, pa.float64(), metadata={"unit": units[n][0],
+                                                      "description": units[n][1]})
+                  for n in names]
+        schema = pa.schema(fields, metadata={"hexaid": json.dumps(meta)})
+        table = pa.Table.from_arrays([pa.array(np.asarray(columns[n], dtype=np.float64))
+                                      for n in names], schema=schema)
+        buf = pa.BufferOutputStream()
+        pq.write_table(table, buf)
+        atomic_write_bytes(path, buf.getvalue().to_pybytes())
+        return [path]
+    fmts = [(formats or {}).get(n, "%.6g") for n in names]
+    text = columns_to_csv(names, [columns[n] for n in names], fmts)
+    if text is None:
+        raise ValueError(f"column names that need quoting in a CSV: {names}")
+    atomic_write_text(path, text)
+    side = units_sidecar(path)
+    doc = {"table": path.name, "columns": {n: {"unit": units[n][0], "description": units[n][1]}
+                                           for n in names}, **meta}
+    atomic_write_text(side, json.dumps(doc, indent=2, ensure_ascii=False) + "\n")
+    return [path, side]
