@@ -82,7 +82,7 @@ class _NormQ:
 
 def _norm_q(a: Sequence[float], b: Sequence[float] | None) -> _NormQ:
     """Validate eq. 11's coefficients (through :func:`qfilter`) and require a stable Q."""
-    from hexaid.dob.models import qfilter
+    from hexaid.dob.models import qfilter_coeffs  # not qfilter: no python-control import
 
     try:
         a_f = [float(v) for v in a]
@@ -91,9 +91,9 @@ def _norm_q(a: Sequence[float], b: Sequence[float] | None) -> _NormQ:
         raise InputError(f"Q-filter coefficients a={a!r}, b={b!r} must be numbers") from None
     if not all(math.isfinite(v) for v in a_f + (b_f or [])):
         raise InputError(f"Q-filter coefficients a={a_f}, b={b_f} must be finite")
-    tf = qfilter(1.0, a_f, b_f)       # validates b_0 = a_0, k < l
-    num = np.asarray(tf.num[0][0], dtype=float)[::-1]
-    den = np.asarray(tf.den[0][0], dtype=float)[::-1]
+    num, den = qfilter_coeffs(1.0, a_f, b_f)       # validates b_0 = a_0, k < l
+    num = np.asarray(num, dtype=float)[::-1]
+    den = np.asarray(den, dtype=float)[::-1]
     num = np.trim_zeros(num, "b")
     if num.size == 0 or num[0] == 0:
         raise InputError(f"Q-filter a_0={a_f[0]} must be non-zero (Q(0) = 1)")

@@ -17,11 +17,37 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 import numpy as np
-from scipy import fft as sfft
 
 from hexaid.dob.models import TFLike, coefficients
 
-__all__ = ["tf_response", "settling_time_s", "filter_exact", "FrequencyGrid"]
+# numpy's FFT (pocketfft, as scipy.fft: the same values bit for bit), so that a replay
+# does not pay scipy's import (about 0.4-0.9 s) at start-up
+
+__all__ = ["tf_response", "settling_time_s", "filter_exact", "FrequencyGrid", "next_fast_len"]
+
+
+def next_fast_len(target: int) -> int:
+    """The smallest ``2^a 3^b 5^c >= target`` (``scipy.fft.next_fast_len(target, real=True)``)."""
+    target = int(target)
+    if target <= 6:
+        return max(target, 1)
+    best = 1 << (target - 1).bit_length()        # a power of two is always a candidate
+    p5 = 1
+    while p5 < best:
+        p35 = p5
+        while p35 < best:
+            # the smallest power of two taking p35 to at least target
+            q = -(-target // p35)
+            m = p35 << (q - 1).bit_length()
+            if m < best:
+                best = m
+            p35 *= 3
+            if p35 == target:
+                return target
+        p5 *= 5
+        if p5 == target:
+            return target
+    return best
 
 
 def tf_response(sys: TFLike, omega_rad_s: np.ndarray) -> np.ndarray:
@@ -60,7 +86,7 @@ class FrequencyGrid:
         self.fs_hz = float(fs_hz)
         self.pad = int(np.ceil(pad_s * fs_hz))
         self.ramp = max(self.pad // 4, 16)
-        self.length = sfft.next_fast_len(self.n + 2 * self.pad + self.ramp, real=True)
+        self.length = next_fast_len(self.n + 2 * self.pad + self.ramp)
         self.omega = 2 * np.pi * np.fft.rfftfreq(self.length, d=1.0 / self.fs_hz)
 
     def extend(self, x: np.ndarray) -> np.ndarray:
@@ -76,12 +102,12 @@ class FrequencyGrid:
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Spectrum of the extended record (time on the first axis; the columns of a 2-D
-        record are transformed in parallel)."""
-        return sfft.rfft(self.extend(x), axis=0, workers=-1)
+        record are transformed one after the other)."""
+        return np.fft.rfft(self.extend(x), axis=0)
 
     def inverse(self, spectrum: np.ndarray) -> np.ndarray:
         """Back to the time domain, cut to the original ``n`` samples."""
-        y = sfft.irfft(spectrum, n=self.length, axis=0, workers=-1)
+        y = np.fft.irfft(spectrum, n=self.length, axis=0)
         return y[self.pad:self.pad + self.n]
 
     def apply(self, spectrum: np.ndarray, H: np.ndarray) -> np.ndarray:

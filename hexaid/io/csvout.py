@@ -136,8 +136,11 @@ def write_table(path: str | Path, columns: Mapping[str, np.ndarray],
                                                       "description": units[n][1]})
                   for n in names]
         schema = pa.schema(fields, metadata={"hexaid": json.dumps(meta)})
-        table = pa.Table.from_arrays([pa.array(np.asarray(columns[n], dtype=np.float64))
-                                      for n in names], schema=schema)
+        arrays = [np.ascontiguousarray(columns[n], dtype=np.float64) for n in names]
+        # from the buffers: pa.array() would import pandas to check for a pandas object
+        table = pa.Table.from_arrays([pa.Array.from_buffers(pa.float64(), a.size,
+                                                            [None, pa.py_buffer(a)])
+                                      for a in arrays], schema=schema)
         buf = pa.BufferOutputStream()
         pq.write_table(table, buf)
         atomic_write_bytes(path, buf.getvalue().to_pybytes())

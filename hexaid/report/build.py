@@ -323,8 +323,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         raise InputError("the report compares the load cell's force [N] with d̂ [m/s²]: it needs "
                          "the vehicle's mass (--mass-kg KG or mass_kg in the vehicle file)",
                          path=vehicle.source)
-    from hexaid.dob import missing_for_replay, prepare_inputs, qfilter, replay
+    from hexaid.dob import missing_for_replay, prepare_inputs, replay
     from hexaid.dob.freqfilter import filter_exact
+    from hexaid.dob.models import qfilter_coeffs
     from hexaid.io.rates import rate_warnings
 
     crit = criteria or load_criteria()
@@ -354,7 +355,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     t = rd.t_s
     fs = inp.fs_hz
     m = veh.mass_kg
-    Q = qfilter(veh.tau_s, veh.q_a)
+    Q = qfilter_coeffs(veh.tau_s, veh.q_a)    # (num, den): no python-control import
     u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
     d_dob, d_force = rd.d_hat_mps2[0], rf.d_hat_mps2[0]
 

@@ -2,20 +2,20 @@
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 from hexaid.errors import InputError
 from hexaid.sim.px4_topics import TopicLog
-from hexaid.sim.write_mcap import write_mcap
-from hexaid.sim.write_tlog import write_tlog
-from hexaid.sim.write_ulog import write_ulog
 
 __all__ = ["LOG_EXTENSIONS", "write_log"]
 
 #: log format -> conventional file extension
 LOG_EXTENSIONS: dict[str, str] = {"ulog": ".ulg", "tlog": ".tlog", "mcap": ".mcap"}
 
-_WRITERS = {"ulog": write_ulog, "tlog": write_tlog, "mcap": write_mcap}
+#: format -> writer function in ``hexaid.sim.write_<fmt>`` (imported when used: the tlog and
+#: MCAP writers import pymavlink and mcap)
+_WRITERS = {"ulog": "write_ulog", "tlog": "write_tlog", "mcap": "write_mcap"}
 
 
 def write_log(topic_log: TopicLog, path: str | Path, fmt: str) -> Path:
@@ -44,4 +44,5 @@ def write_log(topic_log: TopicLog, path: str | Path, fmt: str) -> Path:
     """
     if fmt not in _WRITERS:
         raise InputError(f"log format fmt={fmt!r} is not one of {sorted(_WRITERS)}")
-    return _WRITERS[fmt](topic_log, path)
+    writer = getattr(importlib.import_module(f"hexaid.sim.{_WRITERS[fmt]}"), _WRITERS[fmt])
+    return writer(topic_log, path)
