@@ -41,6 +41,24 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _read_inputs(paths, read_flight, read_loadcell):
+    """The log and the load cell, read on two processes; the load cell's error first, as
+    when they are read one after the other."""
+    from hexaid.errors import HexaidError
+    from hexaid.parallel import run_tasks
+
+    def log():
+        try:
+            return read_flight(paths.log), None
+        except HexaidError as exc:
+            return None, exc
+
+    (flight, err), loadcell = run_tasks([log, lambda: read_loadcell(paths.loadcell)])
+    if err is not None:
+        raise err
+    return flight, loadcell
+
+
 def run(args) -> int:
     from hexaid.cli.common import load_vehicle
     from hexaid.errors import InputError
@@ -60,8 +78,7 @@ def run(args) -> int:
 
         vehicle = vehicle_or_default(paths.vehicle, args.mass_kg)
     criteria = load_criteria(args.criteria)
-    loadcell = read_loadcell(paths.loadcell)
-    flight = read_flight(paths.log)
+    flight, loadcell = _read_inputs(paths, read_flight, read_loadcell)
     report = build_report(flight, vehicle, loadcell, criteria, clock_offset_s=args.clock_offset,
                           drift_ppm=args.drift_ppm, vehicle_path=paths.vehicle)
     out = write_report(report, args.out)

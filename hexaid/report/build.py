@@ -22,6 +22,7 @@ it into files.  The steps:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -284,7 +285,8 @@ def _tau(vehicle, ident, band_hz: float | None, epsilon: float) -> tuple[dict | 
 # --------------------------------------------------------------------------- the report
 def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
-                 vehicle_path: Path | None = None, dob_replay=None) -> Report:
+                 vehicle_path: Path | None = None, dob_replay=None,
+                 jobs: int | None = None) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -308,6 +310,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         the vehicle's τ first), when the caller has one already: it and its resampled
         inputs are reused instead of recomputed.  Ignored when the vehicle lacks
         identified values (the report identifies them and replays with the result).
+    jobs : int, optional
+        Processes for the independent replays (:func:`hexaid.parallel.run_tasks`; default
+        the available cores; the report is the same with any number).
 
     Returns
     -------
@@ -346,10 +351,18 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     if dob_replay is not None and not missing:
         _check_reusable(dob_replay, veh)
         inp, rd = dob_replay.inputs, dob_replay
-    else:
+        rf = replay(flight, veh, mode="force", inputs=inp)
+    else:       # the two replays are independent: on two processes (the same values)
+        from hexaid.parallel import run_tasks
+
         inp = prepare_inputs(flight, veh)
-        rd = replay(flight, veh, mode="dob", inputs=inp)
-    rf = replay(flight, veh, mode="force", inputs=inp)
+
+        def one(mode):      # without the shared inputs, which need not come back
+            return lambda: dataclasses.replace(replay(flight, veh, mode=mode, inputs=inp),
+                                               inputs=None)
+
+        rd, rf = (dataclasses.replace(r, inputs=inp)
+                  for r in run_tasks([one("dob"), one("force")], jobs))
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
     t = rd.t_s

@@ -17,7 +17,8 @@ from hexaid.plotting import envelope
 from hexaid.report.build import Report
 from hexaid.report.metrics import AXIS_NAMES
 
-__all__ = ["plot_disturbance", "plot_alignment", "plot_commands_from_series", "report_figures"]
+__all__ = ["plot_disturbance", "plot_alignment", "plot_commands_from_series", "report_figures",
+           "FIGURE_KEYS"]
 
 
 def _pulls(ax, report: Report) -> None:
@@ -97,11 +98,16 @@ def plot_commands_from_series(report: Report) -> Figure:
     return fig
 
 
-def report_figures(report: Report) -> dict[str, Figure]:
-    """Every figure of the report: ``{key: Figure}`` in display order."""
-    figs = {"disturbance": plot_disturbance(report), "alignment": plot_alignment(report),
-            "commands": plot_commands_from_series(report)}
-    if report.tau_range is not None:
+#: the report's figures in display order (``tau`` only with a τ range)
+FIGURE_KEYS = ("disturbance", "alignment", "commands", "tau")
+
+
+def report_figures(report: Report, only: tuple[str, ...] | None = None) -> dict[str, Figure]:
+    """Every figure of the report (or those of ``only``): ``{key: Figure}`` in display order."""
+    builders = {"disturbance": plot_disturbance, "alignment": plot_alignment,
+                "commands": plot_commands_from_series}
+    figs = {k: f(report) for k, f in builders.items() if only is None or k in only}
+    if report.tau_range is not None and (only is None or "tau" in only):
         from hexaid.analysis import plot_fig7, tau_range
 
         tr = report.tau_range

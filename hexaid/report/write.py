@@ -8,7 +8,7 @@ from pathlib import Path
 from hexaid.io.atomic import atomic_dir
 from hexaid.report.build import Report
 
-__all__ = ["REPORT_FILES", "report_json_text", "write_report"]
+__all__ = ["REPORT_FILES", "FIGURE_GROUPS", "figure_pngs", "report_json_text", "write_report"]
 
 #: the files of a report folder
 REPORT_FILES = ("report.html", "report.json", "junit.xml")
@@ -21,13 +21,35 @@ def report_json_text(report: Report) -> str:
     return json.dumps(to_jsonable(report.to_dict()), indent=2, ensure_ascii=False) + "\n"
 
 
-def write_report(report: Report, out_dir: str | Path) -> Path:
+#: the figures drawn by each process (about equal drawing times; the first group here)
+FIGURE_GROUPS = (("disturbance", "alignment"), ("commands", "tau"))
+
+
+def figure_pngs(report: Report, jobs: int | None = None) -> dict[str, bytes]:
+    """The report's figures as PNG bytes, in display order, drawn in :data:`FIGURE_GROUPS`
+    on up to ``jobs`` processes (:func:`hexaid.parallel.run_tasks`: the same bytes as one
+    process draws)."""
+    import matplotlib.figure  # noqa: F401 - imported once, before the children fork
+
+    from hexaid.parallel import run_tasks
+    from hexaid.report.figures import FIGURE_KEYS, report_figures
+    from hexaid.report.html import figure_png
+
+    def draw(keys):
+        return lambda: {k: figure_png(f) for k, f in report_figures(report, keys).items()}
+
+    parts = run_tasks([draw(g) for g in FIGURE_GROUPS], jobs)
+    got = {k: v for part in parts for k, v in part.items()}
+    return {k: got[k] for k in FIGURE_KEYS if k in got}
+
+
+def write_report(report: Report, out_dir: str | Path, jobs: int | None = None) -> Path:
     """Write ``report.html``, ``report.json`` and ``junit.xml`` into ``out_dir``.
 
     The files are written into a temporary folder beside ``out_dir`` which replaces it at
     the end (:func:`hexaid.io.atomic.atomic_dir`): the folder is complete or unchanged.
+    The figures are drawn on up to ``jobs`` processes (:func:`figure_pngs`).
     """
-    from hexaid.report.figures import report_figures
     from hexaid.report.html import render_html
     from hexaid.report.junit import to_junit_xml
 
@@ -36,7 +58,7 @@ def write_report(report: Report, out_dir: str | Path) -> Path:
         from hexaid.errors import InputError
 
         raise InputError("exists and is not a folder (the report writes a folder)", path=out)
-    figs = report_figures(report)
+    figs = figure_pngs(report, jobs)
     page = render_html(report, figs)
     with atomic_dir(out) as tmp:
         (tmp / "report.html").write_text(page, encoding="utf-8")

@@ -1,0 +1,148 @@
+"""Independent stages on several cores: :func:`run_tasks` (forked children, results by pipe).
+
+The report's stages that do not depend on each other (the ``dob`` and ``force`` replays,
+the load cell beside the log, the figures) run in forked child processes while this
+process runs the first one.  A forked child starts with this process's memory (no inputs
+are copied or pickled) and runs the same code on the same data, so its result is the one
+this process would compute, bit for bit; only the result comes back (pickled through a
+pipe).  Threads would not help: the stages are Python-heavy and hold the GIL.
+
+Where ``fork`` is unavailable (not Linux), with ``jobs=1``, or with ``HEXAID_JOBS=1`` in
+the environment, the tasks run one after the other here.  A child that fails in any way
+(an exception, a result that cannot be pickled, a crash) is not trusted: its task is run
+again here, so the caller sees the serial behaviour (the same result or the same
+exception).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import sys
+from typing import Any, Callable, Sequence
+
+__all__ = ["default_jobs", "run_tasks"]
+
+
+def default_jobs() -> int:
+    """Processes to use: ``HEXAID_JOBS`` if set, else the cores this process may run on."""
+    env = os.environ.get("HEXAID_JOBS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            pass
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _can_fork() -> bool:
+    return sys.platform.startswith("linux") and hasattr(os, "fork")
+
+
+def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None) -> list[Any]:
+    """Call every task and return their results in order.
+
+    Parameters
+    ----------
+    tasks : sequence of callables without arguments
+        Independent of each other (none may need another's side effects).  The first runs
+        in this process, the others in forked children, at most ``jobs - 1`` at a time.
+    jobs : int, optional
+        Processes at once, this one included (default :func:`default_jobs`).
+
+    Returns
+    -------
+    list
+        ``[task() for task in tasks]``; an exception of a task is raised here as the
+        serial loop would raise it.
+    """
+    tasks = list(tasks)
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    if len(tasks) <= 1 or jobs <= 1 or not _can_fork():
+        return [t() for t in tasks]
+    results: list[Any] = [None] * len(tasks)
+    rest = list(range(1, len(tasks)))
+    while rest:
+        batch, rest = rest[:jobs - 1], rest[jobs - 1:]
+        children = [_spawn(tasks[i]) for i in batch]
+        if batch[0] == 1:
+            try:
+                results[0] = tasks[0]()  # this process's share, while the children run
+            except BaseException:
+                for child in children:
+                    _kill(child)
+                raise
+        for i, child in zip(batch, children):
+            ok, value = _collect(child)
+            results[i] = value if ok else tasks[i]()
+    return results
+
+
+def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
+    """Fork a child that runs ``task`` and writes ``pickle((True, result))`` to a pipe."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    r, w = os.pipe()
+    try:
+        pid = os.fork()
+    except OSError:
+        os.close(r)
+        os.close(w)
+        return None
+    if pid == 0:                          # the child: never returns
+        code = 1
+        try:
+            os.close(r)
+            from hexaid.progress import disabled
+
+            with disabled():              # one progress bar: the parent's
+                data = pickle.dumps((True, task()), protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(w, "wb") as fh:
+                fh.write(data)
+            code = 0
+        except BaseException:             # noqa: BLE001 - the parent re-runs the task
+            pass
+        finally:
+            os._exit(code)
+    os.close(w)
+    return pid, r
+
+
+def _kill(child: tuple[int, int] | None) -> None:
+    """Stop a child whose result is no longer wanted, and reap it."""
+    if child is None:
+        return
+    pid, r = child
+    import signal
+
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except OSError:
+        pass
+    os.close(r)
+    os.waitpid(pid, 0)
+
+
+def _collect(child: tuple[int, int] | None) -> tuple[bool, Any]:
+    """The child's result, or ``(False, None)`` when it did not deliver one."""
+    if child is None:
+        return False, None
+    pid, r = child
+    chunks = []
+    with os.fdopen(r, "rb") as fh:
+        while True:
+            b = fh.read(1 << 22)
+            if not b:
+                break
+            chunks.append(b)
+    _, status = os.waitpid(pid, 0)
+    if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0) or not chunks:
+        return False, None
+    try:
+        ok, value = pickle.loads(b"".join(chunks))
+    except Exception:                     # noqa: BLE001
+        return False, None
+    return bool(ok), value

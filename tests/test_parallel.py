@@ -1,0 +1,90 @@
+"""Stages on several processes (:mod:`hexaid.parallel`) give the serial results, bit for bit
+(issue 18): the helper itself, and the acceptance report of a sample flight."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexaid.errors import InputError
+from hexaid.parallel import run_tasks
+
+SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
+
+
+def test_tasks_run_in_other_processes_in_order():
+    me = os.getpid()
+    got = run_tasks([os.getpid, os.getpid, lambda: np.arange(5) ** 2], jobs=2)
+    assert got[0] == me and got[1] != me            # the second one ran in a child
+    np.testing.assert_array_equal(got[2], [0, 1, 4, 9, 16])
+    assert run_tasks([os.getpid, os.getpid], jobs=1) == [me, me]
+
+
+def test_a_failing_child_task_fails_as_in_the_serial_loop():
+    def bad():
+        raise InputError("no such file", path="x.ulg")
+
+    with pytest.raises(InputError, match="no such file"):
+        run_tasks([lambda: 1, bad], jobs=2)
+    # a result that cannot come back through the pipe is computed here instead
+    assert run_tasks([lambda: 1, lambda: (lambda: 2)], jobs=2)[1]() == 2
+    # the parent's own task failing stops and reaps the child
+    with pytest.raises(ZeroDivisionError):
+        run_tasks([lambda: 1 / 0, lambda: np.zeros(10**6)], jobs=2)
+
+
+def test_large_results_come_back_whole():
+    x = np.random.default_rng(0).normal(size=(300_000, 3))    # 7 MB: many pipe buffers
+    a, b = run_tasks([lambda: x.sum(), lambda: x * 2.0], jobs=2)
+    assert a == x.sum()
+    np.testing.assert_array_equal(b, x * 2.0)
+
+
+@pytest.fixture(scope="module")
+def sample_inputs():
+    from hexaid.io import Vehicle, read_flight
+    from hexaid.io.loadcell import read_loadcell
+
+    return (read_flight(SAMPLE / "flight.ulg"), Vehicle.load(SAMPLE / "vehicle.toml"),
+            read_loadcell(SAMPLE / "loadcell.csv"))
+
+
+def test_report_on_two_processes_equals_the_serial_report(sample_inputs, tmp_path):
+    from hexaid.report import build_report
+    from hexaid.report.write import REPORT_FILES, report_json_text, write_report
+
+    fl, veh, lc = sample_inputs
+    # no dob_replay given: the report runs its two replays on two processes
+    serial = build_report(fl, veh, lc, jobs=1)
+    par = build_report(fl, veh, lc, jobs=2)
+    assert report_json_text(par) == report_json_text(serial)
+    for f in dataclasses.fields(serial.series):
+        a, b = getattr(serial.series, f.name), getattr(par.series, f.name)
+        if isinstance(a, np.ndarray):
+            assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
+        else:
+            assert a == b, f.name
+    write_report(serial, tmp_path / "serial", jobs=1)
+    write_report(par, tmp_path / "par", jobs=2)
+    for name in REPORT_FILES:     # the same bytes, figures included (not the JUnit time stamp)
+        a, b = ((tmp_path / d / name).read_bytes() for d in ("par", "serial"))
+        if name == "junit.xml":
+            a, b = (re.sub(rb'timestamp="[^"]*"', b"", x) for x in (a, b))
+        assert a == b, name
+    assert serial.passed
+
+
+def test_report_cli_reads_the_load_cell_error_first(tmp_path):
+    """Log and load cell are read on two processes; a broken load cell is still reported as
+    when they are read one after the other."""
+    from hexaid.cli import main
+
+    bad = tmp_path / "lc.csv"
+    bad.write_text("time_s,tension_N\n")
+    assert main(["report", str(SAMPLE), "--loadcell", str(bad), "--out",
+                 str(tmp_path / "r")]) == 2
