@@ -25,13 +25,19 @@ __all__ = ["default_jobs", "run_tasks"]
 
 
 def default_jobs() -> int:
-    """Processes to use: ``HEXAID_JOBS`` if set, else the cores this process may run on."""
+    """Processes to use: ``HEXAID_JOBS`` if set; 1 inside a worker process of a pool
+    (``hexaid batch`` already runs a flight per core); else the cores this process may run
+    on."""
     env = os.environ.get("HEXAID_JOBS", "").strip()
     if env:
         try:
             return max(1, int(env))
         except ValueError:
             pass
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:
+        return 1
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):

@@ -44,3 +44,17 @@ def test_equals_pandas_over_several_blocks():
 
     df = _frame(2 * csvout._BLOCK_ROWS + 123, seed=1)
     assert frame_to_csv(df) == df.to_csv(index=False, float_format="%.6g")
+
+
+def test_two_processes_write_the_same_text(monkeypatch):
+    """Long tables are formatted in two halves on two processes: the same bytes."""
+    from hexaid.io import csvout
+
+    monkeypatch.setattr(csvout, "_PARALLEL_ROWS", 1000)
+    df = _frame(2 * csvout._BLOCK_ROWS + 1001, seed=2)
+    df.iloc[30_000, 2] = np.nan
+    cols = [df[c].to_numpy() for c in df.columns]
+    names = list(df.columns)
+    two = csvout.columns_to_csv(names, cols, jobs=2)
+    assert two == csvout.columns_to_csv(names, cols, jobs=1)
+    assert two == df.to_csv(index=False, float_format="%.6g")

@@ -23,6 +23,7 @@ __all__ = ["frame_to_csv", "columns_to_csv", "write_table", "units_sidecar"]
 
 _SPECIAL = set(',"\n\r')
 _BLOCK_ROWS = 20_000        # rows per % operation (bounds the temporary tuple)
+_PARALLEL_ROWS = 200_000    # from this many rows, two processes format half each
 
 
 def frame_to_csv(df: Any, float_format: str = "%.6g") -> str:
@@ -53,8 +54,8 @@ def frame_to_csv(df: Any, float_format: str = "%.6g") -> str:
     return df.to_csv(index=False, float_format=float_format) if text is None else text
 
 
-def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%.6g"
-                   ) -> str | None:
+def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%.6g",
+                   jobs: int | None = None) -> str | None:
     """CSV text of float columns, or None when it would differ from pandas' ``to_csv``.
 
     Parameters
@@ -65,6 +66,8 @@ def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%
         The columns, in ``names``' order.
     formats : str or list of str
         printf-style format of each float, one for all columns or one per column.
+    jobs : int, optional
+        Processes for long tables (:func:`hexaid.parallel.run_tasks`; the same text).
 
     Returns
     -------
@@ -80,13 +83,27 @@ def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%
     has_nan = bool(np.isnan(arr).any())
     # one % operation per block of rows (the format string repeated row by row)
     row = ",".join(fmts) + "\n"
-    out = [",".join(names) + "\n"]
-    for s in range(0, arr.shape[0], _BLOCK_ROWS):
-        block = arr[s:s + _BLOCK_ROWS]
-        text = (row * block.shape[0]) % tuple(block.ravel().tolist())
-        # pandas writes NaN as an empty field; a formatted number holds "nan" only as NaN
-        out.append(text.replace("nan", "") if has_nan else text)
-    return "".join(out)
+
+    def rows(a: int, b: int):
+        def text() -> str:
+            out = []
+            for s in range(a, b, _BLOCK_ROWS):
+                block = arr[s:min(s + _BLOCK_ROWS, b)]
+                t = (row * block.shape[0]) % tuple(block.ravel().tolist())
+                # pandas writes NaN as an empty field; a formatted number holds "nan" only
+                # as NaN
+                out.append(t.replace("nan", "") if has_nan else t)
+            return "".join(out)
+        return text
+
+    n = arr.shape[0]
+    if n >= _PARALLEL_ROWS:     # halves on two processes (the same text)
+        from hexaid.parallel import run_tasks
+
+        parts = run_tasks([rows(0, n // 2), rows(n // 2, n)], jobs)
+    else:
+        parts = [rows(0, n)()]
+    return "".join([",".join(names) + "\n"] + parts)
 
 
 def units_sidecar(path: str | Path) -> Path:
