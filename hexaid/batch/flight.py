@@ -395,7 +395,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
         if loadcell is not None:
             report = stage("report", lambda: build_report(
                 flight, vehicle, loadcell, load_criteria(opts.criteria),
-                vehicle_path=spec.vehicle))
+                vehicle_path=spec.vehicle, jobs=1))    # flights side by side, not stages
             if report is not None:
                 row.update(report_values(report))
                 warns += [f"report: {w}" for w in report.warnings]
