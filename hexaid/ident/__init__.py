@@ -5,16 +5,34 @@ with 95 % intervals.
 ``identify(flight, vehicle) -> Identification``; the pieces are public too.
 """
 
-from hexaid.ident.attitude import AttitudeModel, attitude_tf, fit_attitude_gains
-from hexaid.ident.delays import ChannelDelays, channel_delays, xcorr_delays
-from hexaid.ident.fit import FitResult, fit_percent, hac_covariance, output_error_fit
-from hexaid.ident.identify import identify
-from hexaid.ident.lag import xcorr_lag_ranges_s, xcorr_lag_s
-from hexaid.ident.lti import simulate_runs, zoh_delay_filter, zoh_response
-from hexaid.ident.result import Identification, Trace
-from hexaid.ident.segments import SegmentOptions, Segments, select_segments
-from hexaid.ident.signals import IdentSignals, prepare_signals
-from hexaid.ident.thrust import ThrustModel, fit_thrust, thrust_tf
+import importlib
+
+#: public name -> submodule; imported on first use (PEP 562), so that importing one
+#: submodule (the replay uses ``segments``) does not import scipy's optimiser
+_WHERE = {
+    "AttitudeModel": "attitude", "attitude_tf": "attitude", "fit_attitude_gains": "attitude",
+    "ChannelDelays": "delays", "channel_delays": "delays", "xcorr_delays": "delays",
+    "FitResult": "fit", "fit_percent": "fit", "hac_covariance": "fit",
+    "output_error_fit": "fit", "identify": "identify", "xcorr_lag_ranges_s": "lag",
+    "xcorr_lag_s": "lag", "simulate_runs": "lti", "zoh_delay_filter": "lti",
+    "zoh_response": "lti", "Identification": "result", "Trace": "result",
+    "SegmentOptions": "segments", "Segments": "segments", "select_segments": "segments",
+    "IdentSignals": "signals", "prepare_signals": "signals", "ThrustModel": "thrust",
+    "fit_thrust": "thrust", "thrust_tf": "thrust",
+}
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f"hexaid.ident.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'hexaid.ident' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "identify",
