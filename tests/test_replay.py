@@ -6,13 +6,13 @@ import csv
 
 import control
 import numpy as np
+import oracle
 import pytest
 from scipy import signal
 
-from hexaid.dob import qfilter, replay
-from hexaid.dob.discrete import discretise, nominal_models
-from hexaid.dob.freqfilter import FrequencyGrid, filter_exact, tf_response
-from hexaid.dob.geometry import g_inverse, g_matrix, quat_to_rotmat
+from hexaid.dob import replay
+from hexaid.dob.discrete import discretise
+from hexaid.dob.freqfilter import filter_exact
 from hexaid.errors import InputError
 from hexaid.io import Vehicle, read_flight
 from hexaid.io.vehicle import PID
@@ -41,7 +41,9 @@ def _on_grid(t_src, x, t):
 
 
 def _q_of(x, fs, tau=TAU):
-    return filter_exact(x, fs, qfilter(tau), pad_s=40.0)
+    """Q·x by a direct time-domain simulation of eq. 11 (tests/oracle.py), not hexaid's filters."""
+    return np.column_stack([oracle.lsim_fine(oracle.q_filter(tau), x[:, k], fs)
+                            for k in range(x.shape[1])])
 
 
 @pytest.fixture(scope="module")
@@ -50,31 +52,37 @@ def circle_flight(tmp_path_factory):
 
 
 def _exact_prediction(res, with_small_angle: bool) -> np.ndarray:
-    """G Q (Λ_n⁻¹ G⁻¹ (d + R b + ε) + (e^{-sT_d} - 1) r_d) from the truth.
+    """G Q (Λ_n⁻¹ G⁻¹ (d + R b + ε) + (e^{-sT_d} - 1) r_d) from the truth, built from the
+    independent oracles (tests/oracle.py: scipy Rotation, the paper's filters by lsim).
 
     ``b`` is the true accelerometer bias (body), which the DOB sees as a disturbance; ε is
     the small-angle residual ``G⁻¹ R(q)[0,0,-u4]/m - r`` (0 under eq. 7's small angles)."""
     v = res.config.vehicle
     m, fs = v.mass_kg, res.config.control_rate_hz
-    lam = nominal_models(v.roll, v.pitch, v.inertia_kg_m2, v.T_th_s, v.zeta, v.thrust_pid)
-    grid = FrequencyGrid(res.t_s.size, fs, 60.0)
-    w = grid.omega
-    Hq = tf_response(qfilter(TAU), w)
-    q_rd = grid.apply(grid.forward(res.r_d), Hq)
+    lams = [oracle.lambda_attitude(v.roll.P, v.roll.I, v.roll.D, v.inertia_kg_m2[0]),
+            oracle.lambda_attitude(v.pitch.P, v.pitch.I, v.pitch.D, v.inertia_kg_m2[1]),
+            oracle.lambda_thrust(v.thrust_pid.P, v.thrust_pid.I, v.thrust_pid.D, v.T_th_s, v.zeta)]
+    Q = oracle.q_filter(TAU)
+    q_rd = np.column_stack([oracle.lsim_fine(Q, res.r_d[:, k], fs) for k in range(3)])
     u = q_rd[:, 2]
-    Gi = g_inverse(res.euler_rad, u, m)
-    bias_ned = np.einsum("nij,j->ni", quat_to_rotmat(res.quat), res.config.noise.accel_bias_mps2)
+    eul = oracle.euler_zyx(res.quat)
+    Gm = oracle.g_small_angle(eul, u, m)
+    Gi = np.linalg.inv(Gm)
+    rot = oracle.rotation(res.quat)
+    bias_ned = rot.apply(np.asarray(res.config.noise.accel_bias_mps2))
     x = np.einsum("nij,nj->ni", Gi, res.disturbance_ned_mps2 + bias_ned)
     if with_small_angle:
-        thrust_acc = -quat_to_rotmat(res.quat)[:, :, 2] * (res.thrust_n / m)[:, None]
-        r_true = np.column_stack([res.euler_rad[:, 0], res.euler_rad[:, 1], res.thrust_n])
+        thrust_acc = rot.apply(np.column_stack([np.zeros_like(u), np.zeros_like(u), -res.thrust_n / m]))
+        r_true = np.column_stack([eul[:, 0], eul[:, 1], res.thrust_n])
         x = x + np.einsum("nij,nj->ni", Gi, thrust_acc) - r_true
     T_d = (v.T_d_attitude_s, v.T_d_attitude_s, v.T_d_thrust_s)
+    t = res.t_s
     inner = np.empty_like(x)
     for k in range(3):
-        inner[:, k] = (grid.apply(grid.forward(x[:, k]), Hq / tf_response(lam[k], w))
-                       + grid.apply(grid.forward(res.r_d[:, k]), Hq * (np.exp(-1j * w * T_d[k]) - 1)))
-    return np.einsum("nij,nj->ni", g_matrix(res.euler_rad, u, m), inner)
+        delayed = np.interp(t - T_d[k], t, res.r_d[:, k])
+        inner[:, k] = (oracle.lsim_fine(oracle.q_over_lambda(Q, lams[k]), x[:, k], fs)
+                       + oracle.lsim_fine(Q, delayed, fs) - q_rd[:, k])
+    return np.einsum("nij,nj->ni", Gm, inner)
 
 
 def test_force_estimate_matches_q_of_true_disturbance(circle_flight):
@@ -118,8 +126,11 @@ def test_dob_linear_prediction_holds_at_small_tilt(tmp_path):
         assert rmse <= 0.02 * peak, f"axis {k}: {rmse / peak:.2%}"
 
 
-@pytest.mark.parametrize("disc", ["online", "exact"])
+@pytest.mark.parametrize("disc", ["exact"])
 def test_replay_reproduces_logged_online_dhat(circle_flight, disc):
+    """The offline exact replay agrees with the d̂ the simulator's online DOB logged (a
+    consistency check between two discretisations; the online replay's own oracle is
+    scipy's cont2discrete, in test_oracles.py)."""
     res, fl, veh = circle_flight
     rep = replay(fl, veh, TAU, mode="dob", discretisation=disc)
     logged = fl.channel("dob_d_hat")
@@ -151,11 +162,13 @@ def test_exact_filter_matches_continuous_response():
     fs = 250.0
     v = Vehicle(mass_kg=2.1, roll=PID(0.6, 0.2, 0.15), pitch=PID(0.6, 0.2, 0.15),
                 thrust_pid=PID(1.0, 20.0, 0.0), T_th_s=0.05, zeta=0.7)
-    lam = nominal_models(v.roll, v.pitch, v.inertia_kg_m2, v.T_th_s, v.zeta, v.thrust_pid)
-    Q = qfilter(TAU)
+    Qp = oracle.q_filter(TAU)
+    lams = (oracle.lambda_attitude(0.6, 0.2, 0.15, v.inertia_kg_m2[0]),
+            oracle.lambda_thrust(1.0, 20.0, 0.0, 0.05, 0.7))
     t = np.arange(int(80 * fs)) / fs
-    for lam_k in (lam[0], lam[2]):
-        H = control.minreal(Q / lam_k, verbose=False)
+    for lam_k in lams:
+        num, den = oracle.q_over_lambda(Qp, lam_k)
+        H = control.tf(num, den)
         for f in np.geomspace(0.05, fs / 4, 12):
             x = np.sin(2 * np.pi * f * t)
             y = filter_exact(x, fs, H)
@@ -163,7 +176,7 @@ def test_exact_filter_matches_continuous_response():
             A = np.column_stack([np.sin(2 * np.pi * f * t[mid]), np.cos(2 * np.pi * f * t[mid])])
             c, s_ = np.linalg.lstsq(A, y[mid], rcond=None)[0]
             got = c + 1j * s_
-            want = tf_response(H, np.array([2 * np.pi * f]))[0]
+            want = np.polyval(num, 2j * np.pi * f) / np.polyval(den, 2j * np.pi * f)
             assert abs(got - want) <= 0.01 * abs(want), f"f={f:.2f} Hz"
 
 
@@ -171,13 +184,12 @@ def test_online_tustin_response_and_its_limit():
     """The causal Tustin filter matches to 1 % at low frequency and departs near Nyquist
     (the reason the replay's default is the exact frequency-domain filter)."""
     fs = 250.0
-    H = control.minreal(qfilter(TAU) / control.tf([0.15, 0.6, 0.2], [0.03, 0.15, 0.6, 0.2]),
-                        verbose=False)
-    zf = discretise(H, fs, "bilinear")
+    num, den = oracle.q_over_lambda(oracle.q_filter(TAU), oracle.lambda_attitude(0.6, 0.2, 0.15, 0.03))
+    zf = discretise(control.tf(num, den), fs, "bilinear")
     b, a = signal.ss2tf(zf.A, zf.B[:, None], zf.C[None, :], np.array([[zf.D]]))
     f = np.array([0.1, 1.0, 5.0, fs / 4])
     _, hd = signal.freqz(b[0], a, worN=f, fs=fs)
-    hc = tf_response(H, 2 * np.pi * f)
+    hc = np.polyval(num, 2j * np.pi * f) / np.polyval(den, 2j * np.pi * f)
     rel = np.abs(hd - hc) / np.abs(hc)
     assert rel[:3].max() < 0.01
     assert rel[3] > 0.1

@@ -122,13 +122,14 @@ def test_per_axis_metrics_and_tether_direction(reports):
 
 def test_dob_and_force_estimates_against_truth_of_q_d(flights, reports):
     """The reference Q·d built from the load cell agrees with Q·d of the true disturbance."""
-    from hexaid.dob import qfilter
-    from hexaid.dob.freqfilter import filter_exact
+    import oracle
 
     res = _SIMS[flights["ulog"]]
     rep = reports["ulog"]
     s = rep.series
-    true_q = filter_exact(res.disturbance_ned_mps2, res.config.control_rate_hz, qfilter(0.25))
+    fs = res.config.control_rate_hz
+    true_q = np.column_stack([oracle.lsim_fine(oracle.q_filter(0.25), res.disturbance_ned_mps2[:, k], fs)
+                              for k in range(3)])
     true_on = np.column_stack([np.interp(s.t_s, res.t_s, true_q[:, k]) for k in range(3)])
     ok = s.valid
     err = s.along(s.q_d_mps2)[ok] - s.along(true_on)[ok]

@@ -8,17 +8,17 @@ import json
 
 import control
 import numpy as np
+import oracle
 import pytest
 
 from hexaid.dob.geometry import G_MPS2
-from hexaid.dob.models import nominal_attitude, nominal_thrust, qfilter
 from hexaid.sim.core import SensorNoise, SimConfig, SimVehicle, simulate
 from hexaid.sim.folder import simulate_folder
 from hexaid.sim.scenarios import circle
 
 
 def _qfiltered(x: np.ndarray, t: np.ndarray, tau: float) -> np.ndarray:
-    Q = qfilter(tau)
+    Q = control.tf(*oracle.q_filter(tau))
     return np.stack([control.forced_response(Q, t, x[:, i]).y[0] for i in range(x.shape[1])], 1)
 
 
@@ -48,7 +48,7 @@ def test_attitude_step_matches_eq14(axis):
                     position_gains={"xy": (0.0, 0.0, 0.0), "z": (0.0, 0.0, 0.0)}, dob_enabled=False)
     res = simulate(cfg)
     pid = veh.roll if axis == 0 else veh.pitch
-    lam = nominal_attitude(pid, veh.inertia_kg_m2[axis])
+    lam = control.tf(*oracle.lambda_attitude(pid.P, pid.I, pid.D, veh.inertia_kg_m2[axis]))
     t_rel = res.t_s - t_step
     sel = t_rel >= 0
     expected = amp * control.step_response(lam, t_rel[sel]).y[0, 0]
@@ -63,7 +63,8 @@ def test_thrust_step_matches_eq15():
                     excitation=lambda t: (0.0, 0.0, amp if t >= t_step else 0.0),
                     position_gains={"xy": (0.0, 0.0, 0.0), "z": (0.0, 0.0, 0.0)}, dob_enabled=False)
     res = simulate(cfg)
-    lam = nominal_thrust(veh.T_th_s, veh.zeta, veh.thrust_pid)
+    tp = veh.thrust_pid
+    lam = control.tf(*oracle.lambda_thrust(tp.P, tp.I, tp.D, veh.T_th_s, veh.zeta))
     sel = res.t_s >= t_step
     expected = res.thrust_n[0] + amp * control.step_response(lam, res.t_s[sel] - t_step).y[0, 0]
     assert np.abs(res.thrust_n[sel] - expected).max() <= 0.01 * amp

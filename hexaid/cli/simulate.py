@@ -1,15 +1,16 @@
 """``hexaid simulate SCENARIO [--profile paper|px4] --format ulog|tlog|mcap --out DIR``: a
 closed-loop flight with known truth (``truth.json``) beside the log, its vehicle file and its
 load-cell CSV.  ``--profile`` picks the inner loops the vehicle flies: ``paper`` (eq. 14/15,
-the default) or ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
-the log)."""
+the default), ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
+the log) or ``realistic`` (``px4`` with per-motor dynamics, vibration, an EKF-like attitude
+estimate, gusty wind, battery sag and ground effect at take-off)."""
 
 from __future__ import annotations
 
 __all__ = ["register"]
 
 SCENARIO_NAMES = ("ident", "tether", "circle", "tether_ident")
-PROFILE_NAMES = ("paper", "px4")
+PROFILE_NAMES = ("paper", "px4", "realistic")
 
 
 def register(sub) -> None:
@@ -17,7 +18,8 @@ def register(sub) -> None:
                        description=__doc__)
     p.add_argument("scenario", choices=SCENARIO_NAMES)
     p.add_argument("--profile", choices=PROFILE_NAMES, default="paper",
-                   help="vehicle profile: the paper's loops or PX4's cascade (default paper)")
+                   help="vehicle profile: the paper's loops, PX4's cascade, or PX4's with every "
+                        "realism factor on (default paper)")
     p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap"), default="ulog")
     p.add_argument("--out", required=True, metavar="DIR", help="flight folder to write")
     p.add_argument("--seed", type=int, default=0)

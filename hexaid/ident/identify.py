@@ -20,6 +20,7 @@ from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
+from hexaid.ident.drift import gain_trend
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.reliability import judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
@@ -145,6 +146,17 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                         f"({where}{more}): the measured thrust there departs from the model "
                         "by over 3x the typical residual (an external force such as a tether "
                         "pull or contact enters u4 = -m f_z)")
+    trend = gain_trend(sig.t_s, sig.thrust_sp, sig.u4_n, sig.fs_hz, segs.runs,
+                       list(thrust.ranges), *thrust.tf(), thrust.T_d_s, thrust.offset_n)
+    if trend is not None:
+        thrust = dataclasses.replace(thrust, K_trend=trend.to_dict())
+        if not trend.stationary:
+            warnings.append(
+                f"thrust: the thrust per unit command is not stationary: K drifts by "
+                f"{trend.change_percent:+.1f} % over the flight ({trend.K_start:.4g} -> "
+                f"{trend.K_end:.4g}; slope 95 % interval {trend.slope_ci95[0]:.3g} to "
+                f"{trend.slope_ci95[1]:.3g} per s), e.g. battery sag: the single K and its interval "
+                f"assume a constant gain and do not hold")
     if vehicle_thrust_scale_n(thrust) != float(thrust.K):
         warnings.append(f"the vehicle file's thrust scale is taken from g / hover thrust "
                         f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit")

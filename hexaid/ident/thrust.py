@@ -218,6 +218,9 @@ class ThrustModel:
         Whether the model can be trusted (:mod:`hexaid.ident.reliability`).
     why : str
         The evidence, one line.
+    K_trend : dict or None
+        K per time window and its linear trend (:mod:`hexaid.ident.drift`); None when
+        the data are too short.
     """
 
     K: float
@@ -261,6 +264,7 @@ class ThrustModel:
     def K_hover_mps2(self) -> float | None:
         """``g / hover thrust`` [m/s² per unit]; None without a hover estimate."""
         return None if self.K_hover_n is None else float(self.K_hover_n) / (self.mass_kg or 1.0)
+    K_trend: dict | None = field(default=None, repr=False)
 
     @property
     def offset(self) -> float:
@@ -307,6 +311,7 @@ class ThrustModel:
             "n_samples": self.n_samples, "mass_kg": self.mass_kg,
             "excluded_s": [list(x) for x in self.excluded_s],
             "reliable": bool(self.reliable), "why": self.why,
+            "K_trend": self.K_trend,
         }
 
 

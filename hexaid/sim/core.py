@@ -27,13 +27,16 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
 from hexaid.dob.geometry import G_MPS2
 from hexaid.io.vehicle import PID
 from hexaid.sim.px4_loop import Px4Params, Px4Plant
+
+if TYPE_CHECKING:
+    from hexaid.sim.realism import Realism
 
 __all__ = ["SimVehicle", "SensorNoise", "SimConfig", "SimResult", "simulate", "Reference", "hover_reference"]
 
@@ -66,6 +69,8 @@ class SimVehicle:
         normalised torque -> control effectiveness) and an open-loop thrust path
         (normalised thrust -> rotor lag ``T_th``, ``ζ``); ``roll``, ``pitch``, ``yaw`` and
         ``thrust_pid`` are then unused.
+    realism : Realism or None
+        Realism factors (:mod:`hexaid.sim.realism`).
     """
 
     name: str = "sim-hexa"
@@ -81,6 +86,7 @@ class SimVehicle:
     T_d_attitude_s: float = 0.100
     T_d_thrust_s: float = 0.060
     px4: Px4Params | None = None
+    realism: "Realism | None" = None
 
 
 @dataclass(frozen=True)
@@ -200,6 +206,8 @@ class SimResult:
         ``px4`` profile: the attitude controller's body rate setpoint [rad/s, FRD].
     gyro_filtered : (N, 3) or None
         ``px4`` profile: the gyro after the ``IMU_GYRO_CUTOFF`` low-pass [rad/s, FRD].
+    thrust_scale_true_n : float or None [N]
+        Static thrust per unit normalised command at the start (with the motors' spread).
     """
 
     t_s: np.ndarray
@@ -226,6 +234,7 @@ class SimResult:
     config: SimConfig
     rate_sp: np.ndarray | None = None
     gyro_filtered: np.ndarray | None = None
+    thrust_scale_true_n: float | None = None
 
 
 def _wrap(a: float) -> float:
@@ -302,6 +311,7 @@ class _Plant:
         cmd = tp_.P * et + tp_.I * x[15] - tp_.D * ucd
         T = v.T_th_s
         ucdd = (cmd - 2 * v.zeta * T * ucd - uc) / (T * T)
+        self.last_demands = (tr, tp, ty, cmd)
         return [x[3], x[4], x[5], ax, ay, az, dqw, dqx, dqy, dqz, dwx, dwy, dwz,
                 ucd, ucdd, et, er, ep, ey]
 
@@ -334,6 +344,10 @@ class _Plant:
         d = self.deriv(self.x, (0.0, 0.0, 0.0, 0.0))
         return d[3], d[4], d[5]
 
+    def thrust(self) -> float:
+        """The rotors' total thrust [N]."""
+        return self.x[13]
+
 
 def simulate(cfg: SimConfig) -> SimResult:
     """Run one closed-loop flight; deterministic for a given ``cfg.seed``.
@@ -355,7 +369,17 @@ def simulate(cfg: SimConfig) -> SimResult:
     n = int(round(cfg.duration_s * fs_c))
     m = v.mass_kg
     u4_hover = m * G_MPS2
-    plant = (Px4Plant if v.px4 is not None else _Plant)(v, cfg.start_position_ned_m, u4_hover)
+    real = v.realism
+    if real is not None and real.motors:
+        from hexaid.sim.realism import MotorPlant, MotorPx4Plant
+
+        if v.px4 is not None:
+            plant = MotorPx4Plant(v, cfg.start_position_ned_m, u4_hover, seed=cfg.seed)
+        else:
+            plant = MotorPlant(_Plant(v, cfg.start_position_ned_m, u4_hover), v, u4_hover,
+                               seed=cfg.seed)
+    else:
+        plant = (Px4Plant if v.px4 is not None else _Plant)(v, cfg.start_position_ned_m, u4_hover)
     if v.T_d_attitude_s < 0 or v.T_d_thrust_s < 0:
         raise ValueError("T_d values must not be negative")
     dob = OnlineDob.create(v, cfg.tau_s, cfg.q_a, fs_c, u4_hover)
@@ -367,6 +391,28 @@ def simulate(cfg: SimConfig) -> SimResult:
     pos_noise = rng.normal(0.0, noise.position_m, (n, 3)) if noise.position_m else np.zeros((n, 3))
     vel_noise = rng.normal(0.0, noise.velocity_mps, (n, 3)) if noise.velocity_mps else np.zeros((n, 3))
     ab, gb = noise.accel_bias_mps2, noise.gyro_bias_radps
+    # realism factors on the sensors and the environment (hexaid.sim.realism)
+    vib_acc = vib_gyr = None
+    wind = None
+    ekf_err = None
+    if real is not None:
+        from hexaid.sim import realism as rl
+
+        t_log = np.arange(n) / fs_c
+        ph = np.random.default_rng(90_000 + cfg.seed).uniform(0, 2 * np.pi, (2, 3))
+        if real.vibration_accel_mps2:
+            vib_acc = rl.vibration(t_log, real.vibration_accel_mps2, real.vibration_hz, ph[0],
+                                   1.0 / fs_c)
+        if real.vibration_gyro_radps:
+            vib_gyr = rl.vibration(t_log, real.vibration_gyro_radps, real.vibration_hz, ph[1],
+                                   1.0 / fs_c)
+        if real.wind_mps is not None:
+            wind = rl.Wind(real, fs_c, n, cfg.seed)
+        if real.ekf_lag_s or real.ekf_error_rad:
+            ekf_err = rl.ekf_error(t_log, real, cfg.seed)
+        w_vib = 2 * math.pi * real.vibration_hz
+    q_est = None
+    prev_f = prev_w = None
 
     out = {k: np.zeros((n, 3)) for k in (
         "pos", "vel", "acc", "eul", "dist", "f_meas", "g_meas", "p_meas", "v_meas", "p_sp",
@@ -411,16 +457,34 @@ def simulate(cfg: SimConfig) -> SimResult:
         px, py, pz, vx, vy, vz = x[0], x[1], x[2], x[3], x[4], x[5]
         qt = (x[6], x[7], x[8], x[9])
         F = cfg.disturbance(t, (px, py, pz), (vx, vy, vz)) if cfg.disturbance else (0.0, 0.0, 0.0)
+        if wind is not None:
+            Fw = wind.force(k, (vx, vy, vz))
+            F = (F[0] + Fw[0], F[1] + Fw[1], F[2] + Fw[2])
         plant.F = (float(F[0]), float(F[1]), float(F[2]))
         a_true = plant.accel()
         # --- sensors ------------------------------------------------------------------
         R = _rotmat(qt)
         sf = [a_true[0], a_true[1], a_true[2] - G_MPS2]                 # R f = a - g Z
         f_body = [R[0][i] * sf[0] + R[1][i] * sf[1] + R[2][i] * sf[2] for i in range(3)]
-        f_meas = [f_body[i] + ab[i] + acc_noise[k, i] for i in range(3)]
-        g_meas = [x[10 + i] + gb[i] + gyr_noise[k, i] for i in range(3)]
+        w_true = [x[10], x[11], x[12]]
+        if real is not None:           # the IMU integrator logs the mean over the interval
+            f_log = f_body if prev_f is None else [0.5 * (a + b) for a, b in zip(f_body, prev_f)]
+            w_log = w_true if prev_w is None else [0.5 * (a + b) for a, b in zip(w_true, prev_w)]
+            prev_f, prev_w = f_body, w_true
+            if vib_acc is not None:
+                f_log = [f_log[i] + vib_acc[k, i] for i in range(3)]
+            if vib_gyr is not None:
+                w_log = [w_log[i] + vib_gyr[k, i] for i in range(3)]
+        else:
+            f_log, w_log = f_body, w_true
+        f_meas = [f_log[i] + ab[i] + acc_noise[k, i] for i in range(3)]
+        g_meas = [w_log[i] + gb[i] + gyr_noise[k, i] for i in range(3)]
         dq = _small_rotation(att_noise[k])
-        q_meas = _qmul(qt, dq)
+        if ekf_err is not None:
+            q_est = qt if q_est is None else _lag_rotation(q_est, qt, 1.0 / fs_c, real.ekf_lag_s)
+            q_meas = _qmul(_qmul(q_est, _small_rotation(ekf_err[k])), dq)
+        else:
+            q_meas = _qmul(qt, dq)
         p_meas = [x[i] + pos_noise[k, i] for i in range(3)]
         v_meas = [x[3 + i] + vel_noise[k, i] for i in range(3)]
         # --- position controller -------------------------------------------------------
@@ -466,7 +530,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         quat[k] = qt
         quat_meas[k] = q_meas
         quat_sp[k] = _quat_of(phi_d, theta_d, psi_ref)
-        thrust[k] = x[13]
+        thrust[k] = plant.thrust()
         yaw_sp[k] = psi_ref
         if px4:
             rate_sp[k] = plant.rate_setpoint(plant.x, tuple(held))
@@ -477,7 +541,16 @@ def simulate(cfg: SimConfig) -> SimResult:
         for j in range(sub):
             if px4:
                 w = gyr_fast[k * sub + j]
+                if vib_gyr is not None:
+                    tv = t + j * dt
+                    a_g = real.vibration_gyro_radps
+                    w = [w[i] + a_g * math.sin(w_vib * tv + ph[1, i]) for i in range(3)]
                 plant.gyro_offset = (gb[0] + w[0], gb[1] + w[1], gb[2] + w[2])
+            if real is not None:
+                factor = 1.0 - real.battery_sag * (t + j * dt) / cfg.duration_s
+                if real.ground_effect:
+                    factor *= rl.ground_effect(-plant.x[2], real.rotor_radius_m)
+                plant.thrust_factor = factor
             t0 = t + j * dt
             t1 = t0 + dt
             now = t0
@@ -506,7 +579,17 @@ def simulate(cfg: SimConfig) -> SimResult:
         accel_cmd=out["a_cmd"], accel_cmd_dob=out["a_dob"], d_hat=out["d_hat"],
         r_d=out["r_d"], yaw_sp=yaw_sp, quat_sp=quat_sp, config=cfg,
         rate_sp=rate_sp if px4 else None, gyro_filtered=gyro_filt if px4 else None,
+        thrust_scale_true_n=_true_thrust_scale(plant, v),
     )
+
+
+def _true_thrust_scale(plant, v) -> float:
+    """Static thrust per unit of normalised thrust command [N] of the simulated rotors at
+    the start of the flight (the motors' spread included)."""
+    k = getattr(plant, "k", None)
+    if k is None:
+        return float(v.thrust_scale_n)
+    return float(sum(k) * plant.omega_max ** 2)
 
 
 def _rotmat(q):
@@ -523,6 +606,21 @@ def _qmul(a, b):
     bw, bx, by, bz = b
     return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
             aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _lag_rotation(q_est, q_true, dt: float, lag_s: float):
+    """One first-order step of an estimate towards the truth: rotate ``q_est`` by the
+    fraction ``dt / (lag + dt)`` of the rotation from it to ``q_true``."""
+    if lag_s <= 0:
+        return q_true
+    w, x, y, z = _qmul((q_est[0], -q_est[1], -q_est[2], -q_est[3]), q_true)
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s == 0:
+        return q_est
+    angle = 2 * math.atan2(s, w) * dt / (lag_s + dt)
+    return _qmul(q_est, _small_rotation((x / s * angle, y / s * angle, z / s * angle)))
 
 
 def _small_rotation(rv):

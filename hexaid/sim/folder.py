@@ -111,12 +111,13 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     ht = empty_topic("hover_thrust_estimate", h)
     ht["timestamp"][:] = ts[hs]
     ht["timestamp_sample"][:] = ts[hs]
-    ht["hover_thrust"][:] = v.mass_kg * G_MPS2 / K + rng.normal(0, 0.001, h)
+    ht["hover_thrust"][:] = (v.mass_kg * G_MPS2 / (_true_scale(res) * _sag(res, res.t_s[hs]))
+                             + rng.normal(0, 0.001, h))
     ht["hover_thrust_var"][:] = 1e-6
     ht["valid"][:] = True
     topics["hover_thrust_estimate"] = ht
 
-    hover = float(v.mass_kg * G_MPS2 / K)
+    hover = float(v.mass_kg * G_MPS2 / _true_scale(res))
     if v.px4 is not None:
         params = {**v.px4.log_params(hover, int(round(cfg.physics_rate_hz))),
                   "SDLOG_PROFILE": 1 + 8 + 16}
@@ -131,6 +132,18 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     info = {"sys_name": "hexaid-sim", "ver_sw": "hexaid-sim-0.1", "ver_hw": "SITL",
             "sys_mav_type": "13"}
     return TopicLog(topics=topics, params=params, info=info)
+
+
+def _true_scale(res: SimResult) -> float:
+    """Static thrust per unit normalised command at the start [N] (the motors' spread in)."""
+    return float(res.thrust_scale_true_n or res.config.vehicle.thrust_scale_n)
+
+
+def _sag(res: SimResult, t_s: np.ndarray) -> np.ndarray:
+    """Thrust per unit command relative to the start at ``t_s`` (battery sag)."""
+    r = res.config.vehicle.realism
+    sag = r.battery_sag if r is not None else 0.0
+    return 1.0 - sag * np.asarray(t_s) / res.config.duration_s
 
 
 def loadcell_samples(scenario: Scenario, res: SimResult, seed: int = 0
@@ -199,8 +212,10 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
             **({"roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
                 "thrust_pid": vars(v.thrust_pid)} if v.px4 is None else {}),
             "T_th_s": v.T_th_s, "zeta": v.zeta,
-            "thrust_scale_n": v.thrust_scale_n, "K": v.thrust_scale_n,
-            "hover_thrust": v.mass_kg * G_MPS2 / v.thrust_scale_n,
+            "thrust_scale_n": v.thrust_scale_n, "K": _true_scale(res),
+            "K_end": _true_scale(res) * float(_sag(res, cfg.duration_s)),
+            "K_mean": _true_scale(res) * float(np.mean(_sag(res, res.t_s))),
+            "hover_thrust": v.mass_kg * G_MPS2 / _true_scale(res),
             "profile": "px4" if v.px4 is not None else "paper",
             **({"px4": v.px4.as_dict(),
                 "control_effectiveness_radps2": list(v.px4.effectiveness_radps2),
@@ -208,6 +223,7 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
                                "thrust_scale_n"} if v.px4 is not None else {}),
         },
         "delays_s": T_d,
+        "realism": _realism_dict(v),
         "channels": channels,
         "lag_definition": "T_d: the transport delay the simulator injected between the logged "
                           "setpoint and the inner loops. T_n: lag of the simulator's own "
@@ -239,6 +255,20 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
                            "definition": "t_cell = clock_offset_s + (1 + drift) * t_log"}
         out["tether"] = {"anchor_ned_m": list(scenario.anchor_ned_m), **scenario.extra}
     return out
+
+
+def _realism_dict(v) -> dict | None:
+    r = v.realism
+    if r is None:
+        return None
+    d = {k: (list(val) if isinstance(val, tuple) else val) for k, val in vars(r).items()}
+    d["factors"] = r.factors()
+    d["K_definition"] = ("vehicle.K: static thrust per unit normalised command at the start "
+                         "(motor spread included); battery sag lowers it linearly to K_end")
+    if r.motors:
+        d["thrust_path"] = ("per-motor first order in speed (motor_T_s), thrust k w^2, through "
+                            "PX4's mixer; small-signal thrust lag first order, T_m = motor_T_s")
+    return d
 
 
 def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: str | Path,

@@ -8,17 +8,28 @@
   delays that are not multiples of the 1 ms physics step (attitude 43.7 ms, thrust
   28.1 ms).
 
-A profile is a function returning the :class:`~hexaid.sim.core.SimVehicle`.
+- ``realistic``: the ``px4`` vehicle with every realism factor of
+  :mod:`hexaid.sim.realism` on: six motors (T_m 40 ms, 3 % spread, thrust k ω²,
+  saturation) through PX4's mixer, vibration at 108 Hz (accelerometer 2 m/s², gyro
+  0.05 rad/s), an attitude estimate with a 4 ms lag and a 0.3° slowly varying error,
+  wind 3 m/s north with 1 m/s gusts and quadratic drag, a 10 % battery sag and a
+  take-off from 0.2 m in ground effect.
+
+A profile is a function returning the :class:`~hexaid.sim.core.SimVehicle`;
+:func:`with_factors` switches single realism factors on for a profile's vehicle.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Callable
 
 from hexaid.sim.core import SimVehicle
 from hexaid.sim.px4_loop import Px4Params
+from hexaid.sim.realism import Realism
 
-__all__ = ["PROFILES", "paper", "px4", "profile_vehicle"]
+__all__ = ["PROFILES", "REALISTIC", "FACTORS", "paper", "px4", "realistic", "with_factors",
+           "profile_vehicle"]
 
 
 def paper() -> SimVehicle:
@@ -32,8 +43,42 @@ def px4() -> SimVehicle:
                       T_d_attitude_s=0.0437, T_d_thrust_s=0.0281)
 
 
+#: every realism factor on, at the sizes of the ``realistic`` profile
+REALISTIC = Realism(motors="hexa", motor_T_s=0.04, motor_spread=0.03,
+                    vibration_accel_mps2=2.0, vibration_gyro_radps=0.05, vibration_hz=108.0,
+                    ekf_lag_s=0.004, ekf_error_rad=0.005, wind_mps=(3.0, 0.0, 0.0), gust_mps=1.0,
+                    battery_sag=0.10, ground_effect=True)
+
+#: factor name -> the fields of :data:`REALISTIC` that switch it on alone
+FACTORS: dict[str, dict] = {
+    "motors": {"motors": "hexa", "motor_T_s": 0.04, "motor_spread": 0.03},
+    "motors_quad": {"motors": "quad", "motor_T_s": 0.04, "motor_spread": 0.03},
+    "vibration": {"vibration_accel_mps2": 2.0, "vibration_gyro_radps": 0.05},
+    "ekf": {"ekf_lag_s": 0.004, "ekf_error_rad": 0.005},
+    "wind": {"wind_mps": (3.0, 0.0, 0.0), "gust_mps": 1.0},
+    "battery_sag": {"battery_sag": 0.10},
+    "ground_effect": {"ground_effect": True},
+}
+
+
+def with_factors(*names: str, base: SimVehicle | None = None) -> SimVehicle:
+    """The ``px4`` vehicle (or ``base``) with the named realism factors of :data:`FACTORS`
+    switched on (the even-delays factor is the profile's own: 43.7/28.1 ms)."""
+    fields: dict = {}
+    for name in names:
+        fields.update(FACTORS[name])
+    v = base or px4()
+    return dataclasses.replace(v, realism=Realism(**fields), name=v.name + "+" + "+".join(names))
+
+
+def realistic() -> SimVehicle:
+    """The ``px4`` vehicle with every realism factor on (module docstring)."""
+    return dataclasses.replace(px4(), name="sim-hexa-realistic", realism=REALISTIC)
+
+
 #: profile name -> function returning its SimVehicle
-PROFILES: dict[str, Callable[[], SimVehicle]] = {"paper": paper, "px4": px4}
+PROFILES: dict[str, Callable[[], SimVehicle]] = {"paper": paper, "px4": px4,
+                                                 "realistic": realistic}
 
 
 def profile_vehicle(name: str) -> SimVehicle:

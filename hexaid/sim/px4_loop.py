@@ -147,7 +147,10 @@ class Px4Plant:
     Attributes
     ----------
     F : tuple [N, NED]  external force on the translational dynamics
-    gyro_offset : tuple [rad/s]  bias + noise added to the gyro the filters see (held)
+    gyro_offset : tuple [rad/s]  bias + noise (+ vibration) added to the gyro the filters
+        see (held over a step)
+    thrust_factor : float  thrust per unit command relative to nominal (battery sag,
+        ground effect; held over a step)
     """
 
     def __init__(self, v, p0, u4_hover: float):
@@ -159,6 +162,7 @@ class Px4Plant:
                   u4_hover, 0.0] + [0.0] * 15
         self.F = (0.0, 0.0, 0.0)
         self.gyro_offset = (0.0, 0.0, 0.0)
+        self.thrust_factor = 1.0
         c = self.c
         self._wg = 2 * math.pi * c.gyro_cutoff_hz
         self._wd = 2 * math.pi * c.dgyro_cutoff_hz
@@ -194,14 +198,11 @@ class Px4Plant:
             out.append(rmax if r > rmax else (-rmax if r < -rmax else r))
         return out[0], out[1], out[2]
 
-    def deriv(self, x, sp):
-        (px, py, pz, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz, uc, ucd,
-         g0, g0d, g1, g1d, g2, g2d, d0, d0d, d1, d1d, d2, d2d, i0, i1, i2) = x
-        m = self.m
-        Fx, Fy, Fz = self.F
-        ax = (-2 * (qx * qz + qw * qy) * uc + Fx) / m
-        ay = (-2 * (qy * qz - qw * qx) * uc + Fy) / m
-        az = (-(1 - 2 * (qx * qx + qy * qy)) * uc + Fz) / m + 9.80665
+    def _control(self, x, sp):
+        """PX4's cascade at state ``x``: normalised torques ``(τ_r, τ_p, τ_y)`` and the
+        derivatives of the 15 controller states (both low-passes and the integrators)."""
+        (g0, g0d, g1, g1d, g2, g2d, d0, d0d, d1, d1d, d2, d2d, i0, i1, i2) = x[15:30]
+        qw, qx, qy, qz, wx, wy, wz = x[6:13]
         # attitude P on the quaternion error q_e = conj(q) ⊗ q_d
         dw, dx, dy, dz = self._q_setpoint(sp)
         s = 2.0 if qw * dw + qx * dx + qy * dy + qz * dz >= 0 else -2.0
@@ -227,24 +228,44 @@ class Px4Plant:
         t1 = 1.0 if t1 > 1.0 else (-1.0 if t1 < -1.0 else t1)
         t2 = 1.0 if t2 > 1.0 else (-1.0 if t2 < -1.0 else t2)
         f0, f1, f2 = e0 / _I_FACTOR_RATE, e1 / _I_FACTOR_RATE, e2 / _I_FACTOR_RATE
-        B0, B1, B2 = self.c.effectiveness_radps2
-        Jx, Jy, Jz = self.J
-        T, zeta = self._T_th, self._zeta
         wm0, wm1, wm2 = wx + o0, wy + o1, wz + o2
-        return [vx, vy, vz, ax, ay, az,
+        return t0, t1, t2, [
+            g0d, wg2 * (wm0 - g0) - kg * g0d, g1d, wg2 * (wm1 - g1) - kg * g1d,
+            g2d, wg2 * (wm2 - g2) - kg * g2d,
+            d0d, wd2 * (wm0 - d0) - kd * d0d, d1d, wd2 * (wm1 - d1) - kd * d1d,
+            d2d, wd2 * (wm2 - d2) - kd * d2d,
+            (1.0 - f0 * f0 if f0 * f0 < 1.0 else 0.0) * a0[1] * e0,
+            (1.0 - f1 * f1 if f1 * f1 < 1.0 else 0.0) * a1[1] * e1,
+            (1.0 - f2 * f2 if f2 * f2 < 1.0 else 0.0) * a2[1] * e2]
+
+    def _body(self, x, thrust_n: float, torque_acc) -> list[float]:
+        """Rigid-body derivatives (p, v, q, ω) for a thrust [N] along body -z and angular
+        accelerations from the torques ``torque_acc`` [rad/s², before the gyroscopic term]."""
+        qw, qx, qy, qz, wx, wy, wz = x[6:13]
+        m = self.m
+        Fx, Fy, Fz = self.F
+        Jx, Jy, Jz = self.J
+        return [x[3], x[4], x[5],
+                (-2 * (qx * qz + qw * qy) * thrust_n + Fx) / m,
+                (-2 * (qy * qz - qw * qx) * thrust_n + Fy) / m,
+                (-(1 - 2 * (qx * qx + qy * qy)) * thrust_n + Fz) / m + 9.80665,
                 0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
                 0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
-                B0 * t0 - (wy * Jz * wz - wz * Jy * wy) / Jx,
-                B1 * t1 - (wz * Jx * wx - wx * Jz * wz) / Jy,
-                B2 * t2 - (wx * Jy * wy - wy * Jx * wx) / Jz,
-                ucd, (sp[3] - 2 * zeta * T * ucd - uc) / (T * T),
-                g0d, wg2 * (wm0 - g0) - kg * g0d, g1d, wg2 * (wm1 - g1) - kg * g1d,
-                g2d, wg2 * (wm2 - g2) - kg * g2d,
-                d0d, wd2 * (wm0 - d0) - kd * d0d, d1d, wd2 * (wm1 - d1) - kd * d1d,
-                d2d, wd2 * (wm2 - d2) - kd * d2d,
-                (1.0 - f0 * f0 if f0 * f0 < 1.0 else 0.0) * a0[1] * e0,
-                (1.0 - f1 * f1 if f1 * f1 < 1.0 else 0.0) * a1[1] * e1,
-                (1.0 - f2 * f2 if f2 * f2 < 1.0 else 0.0) * a2[1] * e2]
+                torque_acc[0] - (wy * Jz * wz - wz * Jy * wy) / Jx,
+                torque_acc[1] - (wz * Jx * wx - wx * Jz * wz) / Jy,
+                torque_acc[2] - (wx * Jy * wy - wy * Jx * wx) / Jz]
+
+    def deriv(self, x, sp):
+        t0, t1, t2, ctrl = self._control(x, sp)
+        B0, B1, B2 = self.c.effectiveness_radps2
+        uc, ucd = x[13], x[14]
+        T, zeta = self._T_th, self._zeta
+        return (self._body(x, self.thrust_factor * uc, (B0 * t0, B1 * t1, B2 * t2))
+                + [ucd, (sp[3] - 2 * zeta * T * ucd - uc) / (T * T)] + ctrl)
+
+    def thrust(self) -> float:
+        """The rotors' total thrust [N]."""
+        return self.thrust_factor * self.x[13]
 
     def step(self, dt: float, sp) -> None:
         x = self.x

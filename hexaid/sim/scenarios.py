@@ -66,6 +66,32 @@ def _multisine(t: float, freqs_hz, amp: float, phases) -> float:
     return amp * total / math.sqrt(len(freqs_hz))
 
 
+def takeoff_reference(hover_ned_m, height0_m: float = 0.2, climb_s: float = 2.5):
+    """Climb from ``height0_m`` above the ground (z = 0) to the hover point on a raised
+    cosine over ``climb_s``, then hold it."""
+    z0, z1 = -height0_m, hover_ned_m[2]
+
+    def ref(t: float):
+        if t >= climb_s:
+            return tuple(hover_ned_m), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
+        c = 0.5 - 0.5 * math.cos(math.pi * t / climb_s)
+        dc = 0.5 * math.pi / climb_s * math.sin(math.pi * t / climb_s)
+        ddc = 0.5 * (math.pi / climb_s) ** 2 * math.cos(math.pi * t / climb_s)
+        dz = z1 - z0
+        return ((hover_ned_m[0], hover_ned_m[1], z0 + dz * c), (0.0, 0.0, dz * dc),
+                (0.0, 0.0, dz * ddc), 0.0)
+
+    return ref
+
+
+def _hover_start(v: SimVehicle, hover):
+    """Reference and start position of a hover flight: a take-off from 0.2 m when the
+    vehicle has ground effect switched on, else trimmed at the hover point."""
+    if v.realism is not None and v.realism.ground_effect:
+        return takeoff_reference(hover), (hover[0], hover[1], -0.2)
+    return hover_reference(hover), tuple(hover)
+
+
 def ident(seed: int = 0, duration_s: float = 45.0, vehicle: SimVehicle | None = None,
           **overrides) -> Scenario:
     """Hover at 2 m with doublets and multisines on roll, pitch and thrust.
@@ -98,9 +124,10 @@ def ident(seed: int = 0, duration_s: float = 45.0, vehicle: SimVehicle | None = 
                 out[c] += _multisine(t, freqs, amp[c], phases[c])
         return tuple(out)
 
-    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=hover_reference((0.0, 0.0, -2.0)),
+    ref, start = _hover_start(v, (0.0, 0.0, -2.0))
+    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=ref,
                     excitation=excitation, dob_enabled=False, seed=seed,
-                    start_position_ned_m=(0.0, 0.0, -2.0), **overrides)
+                    start_position_ned_m=start, **overrides)
     return Scenario("ident", cfg, description="hover at 2 m, doublets + multisine on roll, "
                     "pitch and thrust in turn then together; DOB off")
 
@@ -144,9 +171,10 @@ def tether(seed: int = 0, duration_s: float = 45.0, vehicle: SimVehicle | None =
         n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
         return (T * d[0] / n, T * d[1] / n, T * d[2] / n)
 
-    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=hover_reference(hover),
+    ref, start = _hover_start(v, hover)
+    cfg = SimConfig(duration_s=duration_s, vehicle=v, reference=ref,
                     disturbance=disturbance, dob_enabled=dob_enabled, seed=seed,
-                    start_position_ned_m=hover, **overrides)
+                    start_position_ned_m=start, **overrides)
     lc = LoadCellSpec(offset_s=clock_offset_s, drift_ppm=drift_ppm)
     return Scenario("tether", cfg, tension_n=tension, anchor_ned_m=anchor, loadcell=lc,
                     description="hover at 2 m; elastic tether to an anchor 6 m north pulled "

@@ -1,0 +1,124 @@
+"""Is the thrust gain stationary?  A K(t) trend over the flight (battery sag).
+
+The thrust model is fitted once over the flight; a battery that sags lowers the thrust per
+unit command as the flight goes on, and one K then averages a drift (worse: the offset,
+which shares the hover level with K, absorbs part of it, and the single K is biased).
+With the fitted lag, delay and offset held, each time window's steady gain is the mean
+measured thrust over the mean of the model's unit-gain response (the vehicle's own
+accelerations average out over a window; a constant error in the offset scales every
+window alike, so the relative trend holds even when the single fit is biased); a
+weighted line through the windows' gains gives the trend and its 95 % interval.  A
+window's standard error is the spread of the gains of its ten blocks.  (Fitting each
+window's gain from the thrust's variations instead leaves windows without thrust
+excitation undetermined, and it inherits the single fit's biased lag.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hexaid.ident.fit import Z95
+from hexaid.ident.lti import simulate_runs
+
+__all__ = ["GainTrend", "gain_trend", "DRIFT_LIMIT"]
+
+#: a change of K over the flight above this fraction, with a slope whose 95 % interval
+#: excludes zero, makes the flight non-stationary
+DRIFT_LIMIT = 0.02
+
+
+@dataclass(frozen=True)
+class GainTrend:
+    """K(t) over the flight.
+
+    Attributes
+    ----------
+    t_s : ndarray [s]  window centres
+    K : ndarray  the windows' gains (unit of the thrust model's K)
+    K_std : ndarray  their standard errors
+    slope_per_s : float  the weighted line's slope [K per s]
+    slope_ci95 : (float, float)
+    K_start, K_end : float  the line at the first and last chosen sample
+    change_percent : float  ``100 (K_end / K_start - 1)``
+    stationary : bool
+        False when the slope's 95 % interval excludes zero and the change exceeds
+        :data:`DRIFT_LIMIT`.
+    """
+
+    t_s: np.ndarray
+    K: np.ndarray
+    K_std: np.ndarray
+    slope_per_s: float
+    slope_ci95: tuple[float, float]
+    K_start: float
+    K_end: float
+    change_percent: float
+    stationary: bool
+
+    def to_dict(self) -> dict:
+        return {"t_s": self.t_s.tolist(), "K": self.K.tolist(), "K_std": self.K_std.tolist(),
+                "slope_per_s": self.slope_per_s, "slope_ci95": list(self.slope_ci95),
+                "K_start": self.K_start, "K_end": self.K_end,
+                "change_percent": self.change_percent, "stationary": self.stationary}
+
+
+def gain_trend(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
+               ranges, num, den, delay_s: float, offset: float, n_windows: int = 6
+               ) -> GainTrend | None:
+    """The thrust gain per time window and its linear trend.
+
+    Parameters
+    ----------
+    t_s : ndarray (N,) [s]  the identification grid
+    u : ndarray (N,)  thrust setpoint
+    y : ndarray (N,)  measured thrust
+    fs_hz : float [Hz]
+    runs, ranges :  the grid's simulation runs and the fitted index ranges
+    num, den :  the unit-gain thrust model
+    delay_s : float [s]  its fitted delay
+    offset : float  its fitted offset (unit of ``y``)
+    n_windows : int
+
+    Returns
+    -------
+    GainTrend or None
+        None when the chosen data are too short for ``n_windows`` windows of 3 s.
+    """
+    idx = np.concatenate([np.arange(a, b) for a, b in ranges]) if ranges else np.zeros(0, int)
+    if idx.size < n_windows * 3 * fs_hz:
+        return None
+    s = simulate_runs(num, den, u, fs_hz, runs, max(delay_s, 0.0))[idx]
+    yy = y[idx] - offset
+    ok = np.isfinite(s) & np.isfinite(yy)
+    idx, s, yy = idx[ok], s[ok], yy[ok]
+    tw, Kw, Sw = [], [], []
+    for chunk in np.array_split(np.arange(idx.size), n_windows):
+        if abs(np.mean(s[chunk])) < 1e-9:
+            continue
+        # the window's steady gain: the mean thrust over the mean model response (the
+        # vehicle's accelerations average out; the fitted offset is taken off first)
+        kb = [np.mean(yy[b]) / np.mean(s[b]) for b in np.array_split(chunk, 10) if b.size]
+        tw.append(float(np.mean(t_s[idx[chunk]])))
+        Kw.append(float(np.mean(yy[chunk]) / np.mean(s[chunk])))
+        Sw.append(float(np.std(kb, ddof=1) / np.sqrt(len(kb))))
+    if len(tw) < 3:
+        return None
+    t, K, S = np.array(tw), np.array(Kw), np.maximum(np.array(Sw), 1e-12)
+    S = np.where(np.isfinite(S), S, 1e12)
+    w = 1.0 / S ** 2
+    tm = np.sum(w * t) / np.sum(w)
+    slope = float(np.sum(w * (t - tm) * (K - np.sum(w * K) / np.sum(w))) / np.sum(w * (t - tm) ** 2))
+    mean = float(np.sum(w * K) / np.sum(w))
+    resid = K - (mean + slope * (t - tm))
+    # scale the weights' error by the scatter about the line when that is the larger
+    chi2 = float(np.sum(w * resid ** 2) / max(t.size - 2, 1))
+    sd = float(np.sqrt(max(chi2, 1.0) / np.sum(w * (t - tm) ** 2)))
+    t0, t1 = float(t_s[idx[0]]), float(t_s[idx[-1]])
+    k0, k1 = mean + slope * (t0 - tm), mean + slope * (t1 - tm)
+    ci = (slope - Z95 * sd, slope + Z95 * sd)
+    change = 100.0 * (k1 / k0 - 1.0)
+    drifting = (ci[0] > 0 or ci[1] < 0) and abs(change) > 100 * DRIFT_LIMIT
+    return GainTrend(t_s=t, K=K, K_std=S, slope_per_s=slope, slope_ci95=ci, K_start=k0,
+                     K_end=k1, change_percent=change, stationary=not drifting)
