@@ -130,9 +130,10 @@ def xcorr_delays(u: np.ndarray, y: np.ndarray, y_nom: np.ndarray, fs_hz: float,
 
 
 def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
-              num: np.ndarray, den: np.ndarray, delay0_s: float, offset_scale: float
-              ) -> tuple[float, float, float, FitResult]:
-    """Output-error fit of ``y = e^{-s T_d} num/den u + c`` over the segments.
+              num: np.ndarray, den: np.ndarray, delay0_s: float, offset_scale: float,
+              only_start: bool = False) -> tuple[float, float, float, FitResult]:
+    """Output-error fit of ``y = e^{-s T_d} num/den u + c`` over the segments, started at
+    ``delay0_s`` (and at 50 ms too, unless ``only_start``).
 
     Returns
     -------
@@ -152,7 +153,7 @@ def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
         return fun, lengths
 
     d0 = float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45))
-    starts = [[d0, 0.0]] + ([[0.05, 0.0]] if abs(d0 - 0.05) > 0.02 else [])
+    starts = [[d0, 0.0]] + ([[0.05, 0.0]] if abs(d0 - 0.05) > 0.02 and not only_start else [])
     bounds = ([0.0, -np.inf], [0.5, np.inf], [0.02, offset_scale])
     if len(starts) > 1:         # a long log: the starts on a spread subset, then polish
         starts = coarse_starts(make_fun, starts, *bounds, segs.ranges, int(COARSE_S * fs))
@@ -255,7 +256,8 @@ def _interval(est: float, boot: np.ndarray, extra: list[float]) -> tuple[float, 
 def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndarray,
                    den: np.ndarray, K: float = 1.0, direct: tuple[float, float, float, float] | None = None,
                    T_n_sigma: Callable[[Callable[[np.ndarray, np.ndarray], float]], float] | None = None,
-                   rate_hz: float | None = None, max_lag_s: float = 1.0) -> ChannelDelays:
+                   rate_hz: float | None = None, max_lag_s: float = 1.0,
+                   delay0_s: float | None = None) -> ChannelDelays:
     """Delays of one channel.
 
     Parameters
@@ -276,6 +278,8 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     rate_hz : float, optional [Hz]
         Slower log rate of command and response (default the grid rate).
     max_lag_s : float [s]
+    delay0_s : float, optional [s]
+        Starting value of the direct delay fit (default eq. 25's cross-correlation delay).
     """
     fs = sig.fs_hz
     u = sig.command(channel, K)
@@ -298,7 +302,9 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
         sig_tn = float(T_n_sigma(tn))
     if direct is None:
         scale = float(np.std(y[np.concatenate([np.arange(a, b) for a, b in ranges])])) or 1.0
-        Td_dir, off, fpct, fr = fit_delay(sig, segs, u, y, num, den, xd.T_d, 0.1 * scale)
+        d0 = xd.T_d if delay0_s is None else delay0_s
+        Td_dir, off, fpct, fr = fit_delay(sig, segs, u, y, num, den, d0, 0.1 * scale,
+                                          only_start=delay0_s is not None)
         sd_dir = float(fr.std[0])
     else:
         Td_dir, sd_dir, fpct, off = direct

@@ -64,7 +64,8 @@ def _trace(channel: str, sig: IdentSignals, segs: Segments, num, den, K: float, 
 def identify(flight: Flight, vehicle: Vehicle | None,
              intervals: Sequence[tuple[float, float]] | None = None, *,
              holdout_fraction: float = 0.2, max_lag_s: float = 1.0,
-             segment_options: SegmentOptions | None = None) -> Identification:
+             segment_options: SegmentOptions | None = None,
+             start: dict | None = None) -> Identification:
     """Identify the thrust model and the delays of a flight (pure function).
 
     Parameters
@@ -84,6 +85,10 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     max_lag_s : float [s]
         Largest lag searched by the cross-correlations.
     segment_options : SegmentOptions, optional
+    start : dict, optional
+        Starting values of the fits instead of the defaults: ``T_th`` [s] and ``zeta`` of
+        the thrust model, ``T_d`` = ``{"roll": s, "pitch": s, "thrust": s}`` of the delay
+        fits (any may be missing).
 
     Returns
     -------
@@ -105,7 +110,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     path = str(flight.path) if flight.path else None
     try:
         return _identify(flight, vehicle, intervals, holdout_fraction, max_lag_s,
-                         segment_options, path)
+                         segment_options, path, start or {})
     except HexaidError:
         raise
     except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
@@ -115,7 +120,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
 
 def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fraction: float,
               max_lag_s: float, segment_options: SegmentOptions | None,
-              path: str | None) -> Identification:
+              path: str | None, start: dict) -> Identification:
     vehicle = vehicle if vehicle is not None else Vehicle()
     warnings: list[str] = list(rate_warnings(flight))
     sig = prepare_signals(flight, vehicle.mass_kg)
@@ -126,7 +131,11 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     opts = segment_options or SegmentOptions()
 
     # ---- thrust model ------------------------------------------------------------------
-    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, scale, holdout_fraction, path)
+    td0 = start.get("T_d", {})
+    thrust_start = {k: v for k, v in (("T_th", start.get("T_th")), ("zeta", start.get("zeta")),
+                                      ("T_d", td0.get("thrust"))) if v is not None}
+    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, scale, holdout_fraction, path,
+                           start=thrust_start or None)
     rate_sp = sig.rates_hz.get("thrust_sp", sig.fs_hz)
     ok, why = judge_thrust(thrust, rate_sp, segs.excitation.get("thrust", float("nan")),
                            opts.min_std["thrust"])
@@ -223,7 +232,8 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                 sources[ax] = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
                                                 if vehicle.model_sources.get(ax) else "")
                 num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
-            cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate_att, max_lag_s=max_lag_s)
+            cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate_att, max_lag_s=max_lag_s,
+                                delay0_s=td0.get(ax))
         else:
             pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
             pids[ax], fitted[ax] = pid_f, True

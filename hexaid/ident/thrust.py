@@ -326,7 +326,8 @@ def _initial_K(sig: IdentSignals, segs: Segments) -> float:
 
 def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
                K_vehicle_n: float | None = None, holdout_fraction: float = 0.2,
-               path: str | None = None) -> tuple[ThrustModel, FitResult]:
+               path: str | None = None, start: dict | None = None
+               ) -> tuple[ThrustModel, FitResult]:
     """Fit the thrust model on the chosen segments.
 
     Parameters
@@ -341,6 +342,10 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         Share of the chosen samples held out for ``fit_percent_holdout``.
     path : str, optional
         Log named in errors.
+    start : dict, optional
+        The only starting values: ``T_th`` [s], ``zeta``, ``T_d`` [s] (any may be
+        missing); default several starts (50 ms / 0.8, 20 ms / 0.6, 100 ms / 1.2) and the
+        cross-correlation delay.
 
     Returns
     -------
@@ -376,7 +381,11 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         xcorr_lag_ranges_s(sig.thrust_sp, nom0, fs, ranges)
     Td0 = float(np.clip(Td0 if np.isfinite(Td0) else 0.05, 0.0, 0.4))
     starts = []
-    for T0, z0 in ((0.05, 0.8), (0.02, 0.6), (0.1, 1.2)):
+    pairs = ((0.05, 0.8), (0.02, 0.6), (0.1, 1.2))
+    if start:
+        pairs = ((start.get("T_th", 0.05), start.get("zeta", 0.8)),)
+        Td0 = float(start.get("T_d", Td0))
+    for T0, z0 in pairs:
         x = [T0, z0, Td0, 0.0]
         starts.append(x if fixed_K else [K0] + x)
     lo = [1e-3, 0.05, 0.0, -np.inf]

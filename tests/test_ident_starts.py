@@ -1,0 +1,54 @@
+"""Fits that do not start at the answer: T_th at 3x, zeta at 0.4x and every delay at 2x
+the truth, on an in-class flight and on one whose rotors are out of the model's class
+(per-motor first-order dynamics through the mixer)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hexaid.ident import identify
+from hexaid.io import Vehicle, read_flight
+from hexaid.sim.core import simulate
+from hexaid.sim.folder import write_flight_folder
+from hexaid.sim.profiles import paper, with_factors
+from hexaid.sim.scenarios import ident
+
+
+def _identify_far(vehicle, tmp_path, seed, thrust_model_too=True):
+    scen = ident(seed=seed, duration_s=24.0, vehicle=vehicle)
+    folder = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", seed)
+    truth = json.loads((folder / "truth.json").read_text())
+    tv, td = truth["vehicle"], truth["delays_s"]
+    start = {"T_d": {ch: 2.0 * td[ch] for ch in ("roll", "pitch", "thrust")}}
+    if thrust_model_too:
+        start.update({"T_th": 3.0 * tv["T_th_s"], "zeta": 0.4 * tv["zeta"]})
+    idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"),
+                   start=start)
+    return idn, truth
+
+
+def test_in_class_fit_from_far_starts(tmp_path):
+    idn, truth = _identify_far(paper(), tmp_path, 21)
+    tv = truth["vehicle"]
+    th = idn.thrust
+    assert th.K == pytest.approx(tv["K"], rel=0.01)
+    assert th.T_th_s == pytest.approx(tv["T_th_s"], rel=0.05)
+    assert th.zeta == pytest.approx(tv["zeta"], rel=0.05)
+    for ch in ("roll", "pitch", "thrust"):
+        assert idn.channels[ch].T_d_direct == pytest.approx(truth["delays_s"][ch], abs=0.002), ch
+
+
+def test_out_of_class_rotors_from_far_starts(tmp_path):
+    """First-order motors, delays started at 2x: the second-order model's mean lag 2ζT_th
+    lands within 15 % of the motors' T_m, K within 3 % and the thrust delay within 3 ms.
+
+    The thrust model keeps its default starts here: from the single start T_th 3x / ζ 0.4x
+    this out-of-class fit falls into a local minimum (K 16.6 N for 45 N; docs/method.md)."""
+    v = with_factors("motors", base=paper())
+    idn, truth = _identify_far(v, tmp_path, 22, thrust_model_too=False)
+    th = idn.thrust
+    assert th.K == pytest.approx(truth["vehicle"]["K"], rel=0.03)
+    assert 2 * th.zeta * th.T_th_s == pytest.approx(v.realism.motor_T_s, rel=0.15)
+    assert idn.channels["thrust"].T_d_direct == pytest.approx(truth["delays_s"]["thrust"], abs=0.003)
