@@ -1,0 +1,82 @@
+"""How often the identification's 95 % intervals cover the truth (issue 16; run by hand,
+niced, in the background; not run for the figures yet).
+
+    nice python benchmarks/coverage.py [--seeds 80] [--first-seed 100] [--duration 20]
+                                       [--profile paper] [--factors motors,...] [--json out.json]
+
+Each seed simulates a short ``ident`` flight (ULog), identifies it from its vehicle file
+and counts whether each 95 % interval (K, T_th, ζ, and each channel's T_d and
+T_d_direct) holds the truth of ``truth.json``.  It prints the coverage per parameter
+(target 90-98 %) and the spread of the errors over the stated σ (1 for honest intervals).
+With per-motor dynamics (``--factors motors``) the thrust model is out of its class: T_th
+and ζ then have no truth and are left out; K is the static thrust per unit command.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], work: Path) -> dict:
+    from hexaid.ident import identify
+    from hexaid.io import Vehicle, read_flight
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import write_flight_folder
+    from hexaid.sim.profiles import profile_vehicle, with_factors
+    from hexaid.sim.scenarios import ident
+
+    v = profile_vehicle(profile)
+    if factors:
+        v = with_factors(*factors, base=v)
+    scen = ident(seed=seed, duration_s=duration_s, vehicle=v)
+    folder = write_flight_folder(scen, simulate(scen.config), "ulog", work / str(seed), seed)
+    truth = json.loads((folder / "truth.json").read_text())
+    idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"))
+    th, tv = idn.thrust, truth["vehicle"]
+    want = {"K": (th.K, tv["K"], th.ci95["K"])}
+    if v.realism is None or not v.realism.motors:
+        want["T_th"] = (th.T_th_s, tv["T_th_s"], th.ci95["T_th"])
+        want["zeta"] = (th.zeta, tv["zeta"], th.ci95["zeta"])
+    for ch, c in idn.channels.items():
+        for key in ("T_d", "T_d_direct"):
+            want[f"{ch}.{key}"] = (getattr(c, key), truth["delays_s"][ch], c.ci95[key])
+    return {k: {"est": e, "true": t, "lo": lo, "hi": hi} for k, (e, t, (lo, hi)) in want.items()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=80)
+    ap.add_argument("--first-seed", type=int, default=100)
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--profile", default="paper")
+    ap.add_argument("--factors", default="")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    factors = [f for f in args.factors.split(",") if f]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in range(args.first_seed, args.first_seed + args.seeds):
+            try:
+                rows.append(one_seed(s, args.duration, args.profile, factors, Path(tmp)))
+            except Exception as exc:  # noqa: BLE001 - a failed seed is counted, not fatal
+                print(f"seed {s}: {exc}", file=sys.stderr)
+            if args.json:
+                args.json.write_text(json.dumps(rows, indent=1) + "\n")
+    print(f"{len(rows)} seeds, profile {args.profile} {'+'.join(factors)}")
+    for key in rows[0] if rows else []:
+        r = [x[key] for x in rows if key in x]
+        cover = sum(x["lo"] <= x["true"] <= x["hi"] for x in r)
+        z = [(x["est"] - x["true"]) / ((x["hi"] - x["lo"]) / 3.92) for x in r if x["hi"] > x["lo"]]
+        print(f"{key:18s} coverage {cover}/{len(r)} = {100 * cover / len(r):.0f} %   "
+              f"spread of error / sigma {np.std(z):.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
