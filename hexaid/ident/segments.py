@@ -5,8 +5,7 @@
    95th percentile of the setpoint), above 0.3 m over the ground level where the log has
    a position and ground samples, away from impacts (0.25 s mean of the specific force
    beyond 2.5 g or below 0.3 g, ±0.5 s) and from external forces (0.25 s mean of the
-   body-horizontal specific force departing from its median by 0.5 m/s² or 4× the median
-   departure, ±0.5 s: a tether
+   body-horizontal specific force beyond 0.5 m/s² or 4× its median, ±0.5 s: a tether
    pull or contact, which also enters the measured thrust ``u4 = -m f_z``).  Each in-air
    interval loses ``trim_s`` (2 s; 0.5 s when the height gated it) at its ends (the
    ground effect, contact forces and the release of a pull are not in Λ_p).
@@ -182,15 +181,11 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,
 
 def external_force_mask(sig: IdentSignals, opts: SegmentOptions) -> np.ndarray:
     """Samples with an external force on the vehicle: the 0.25 s mean of the body-horizontal
-    specific force departing from its flight median (per axis) by more than
-    ``max(opts.max_external_mps2, 4 × the median departure)``, ±0.5 s.
+    specific force beyond ``max(opts.max_external_mps2, 4 × its median)``, ±0.5 s.
 
-    A multirotor's thrust is along body z, so ``(f_x, f_y)`` is the external force's
+    A multirotor's thrust is along body z, so ``hypot(f_x, f_y)`` is the external force's
     body-horizontal part per unit mass (plus drag): a tether pull or contact shows there,
     while it also enters ``u4 = -m f_z`` (eq. 9), which the thrust model does not hold.
-    The departure is taken from the median vector so that a steady wind's drag does not
-    raise the limit above the pulls (with 3 m/s of wind the magnitude's median quadrupled
-    was above most of a 6-10 N pull, and K came out 14 % low).
     """
     if sig.accel_xy_mps2 is None or not opts.max_external_mps2 > 0:
         return np.zeros(sig.t_s.size, dtype=bool)
@@ -198,7 +193,7 @@ def external_force_mask(sig: IdentSignals, opts: SegmentOptions) -> np.ndarray:
 
     size = max(int(round(0.25 * sig.fs_hz)), 1) | 1
     m = uniform_filter1d(sig.accel_xy_mps2, size=size, axis=0)
-    xy = np.hypot(m[:, 0] - np.median(m[:, 0]), m[:, 1] - np.median(m[:, 1]))
+    xy = np.hypot(m[:, 0], m[:, 1])
     lim = max(opts.max_external_mps2, 4.0 * float(np.median(xy)))
     return _dilate(xy > lim, int(round(0.5 * sig.fs_hz)))
 
@@ -275,8 +270,8 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     air, all_windows = _air_windows(mask & ~ext, n, fs, trim, edge, opts)
     if ext.any() and air:
         notes.append(f"{ext.sum() / fs:.1f} s of in-air time left out: an external force "
-                     "(0.25 s mean body-horizontal specific force departing from its median by over "
-                     f"{opts.max_external_mps2:g} m/s² or 4x the median departure; a tether pull or "
+                     "(0.25 s mean body-horizontal specific force over "
+                     f"{opts.max_external_mps2:g} m/s² or 4x its median; a tether pull or "
                      "contact also enters u4 = -m f_z)")
     elif ext.any():
         air, all_windows = _air_windows(mask, n, fs, trim, edge, opts)
