@@ -21,7 +21,7 @@ __all__ = ["main", "console_main", "COMMANDS"]
 #: command modules in the order ``hexaid --help`` lists them
 COMMANDS = ("info", "ident", "replay", "tau", "report", "simulate", "batch")
 
-EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,7 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (0 ok, 1 failed acceptance check, 2 bad input)."""
+    """Run the CLI; returns the exit code (0 ok, 1 failed acceptance check, 2 bad input,
+    3 internal error)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -53,25 +54,54 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
-    from hexaid.cli.common import is_quiet
+    from hexaid.cli.common import guard_paths, is_quiet, numeric_warnings
     from hexaid.progress import disabled
 
     try:
-        with disabled(is_quiet(args)):  # no progress bars when the JSON goes to stdout
-            return int(args.func(args) or 0)
+        with disabled(is_quiet(args)), numeric_warnings() as caught:
+            guard_paths(args)
+            code = int(args.func(args) or 0)
+        for line in caught:
+            print(f"hexaid: warning: {line}", file=sys.stderr)
+        return code
     except HexaidError as exc:
         print(f"hexaid: error: {exc.one_line()}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("hexaid: interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # never a traceback on the terminal; HEXAID_DEBUG=1 shows it
-        if os.environ.get("HEXAID_DEBUG"):
-            raise
-        msg = " ".join(f"{type(exc).__name__}: {exc}".split())
-        print(f"hexaid: error: unexpected failure ({msg}); set HEXAID_DEBUG=1 for details",
-              file=sys.stderr)
+    except OSError as exc:
+        if exc.filename is None:
+            return _internal(exc)
+        # the file system said no (permissions, a vanished file): bad input, not a bug
+        name = os.fsdecode(exc.filename) if isinstance(exc.filename, bytes) else exc.filename
+        print(f"hexaid: error: {name}: {exc.strerror or type(exc).__name__}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Exception as exc:  # a bug: one line, the traceback in a file
+        return _internal(exc)
+
+
+def _internal(exc: BaseException) -> int:
+    """Exit 3 for a bug: one line, the traceback saved to a temporary file (or shown with
+    ``HEXAID_DEBUG=1``)."""
+    import tempfile
+    import traceback
+
+    if os.environ.get("HEXAID_DEBUG"):
+        raise exc
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    where = "not saved"
+    try:
+        fd, path = tempfile.mkstemp(prefix="hexaid-traceback-", suffix=".txt")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(f"hexaid {__version__}\nargv: {sys.argv!r}\n\n{text}")
+        where = f"saved to {path}"
+    except OSError:
+        pass
+    msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+    print(f"hexaid: internal error: {msg} (traceback {where}; please report it)",
+          file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 def console_main() -> None:

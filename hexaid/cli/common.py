@@ -2,13 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 __all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet",
-           "add_mass_option", "vehicle_or_default"]
+           "add_mass_option", "vehicle_or_default", "OUTPUT_OPTIONS", "guard_paths",
+           "numeric_warnings"]
+
+#: one-line numeric/library warnings of the running command (see numeric_warnings)
+_CAUGHT: list[str] = []
 
 
 def add_json_option(p) -> None:
@@ -35,6 +41,10 @@ def emit_json(result: Any, dest: str | None) -> None:
         return
     from hexaid.jsonable import to_jsonable  # numpy: not at CLI start-up
 
+    if isinstance(result, dict) and _CAUGHT:
+        result = dict(result)
+        result["warnings"] = list(result.get("warnings") or []) + [
+            w for w in _CAUGHT if w not in (result.get("warnings") or [])]
     text = json.dumps(to_jsonable(result), indent=2, sort_keys=False) + "\n"
     if dest == "-":
         sys.stdout.write(text)
@@ -75,3 +85,109 @@ def vehicle_or_default(path: str | Path | None, mass_kg: float | None = None):
             raise InputError(f"--mass-kg {mass_kg:g} must be positive")
         vehicle = vehicle.replace(mass_kg=float(mass_kg))
     return vehicle
+
+
+#: per command, the options that name outputs: (attribute, option, is a folder)
+OUTPUT_OPTIONS: dict[str, tuple[tuple[str, str, bool], ...]] = {
+    "info": (("json", "--json", False),),
+    "ident": (("json", "--json", False), ("plot", "--plot", True),
+              ("save_vehicle", "--save-vehicle", False)),
+    "replay": (("out", "--out", False), ("plot", "--plot", True), ("json", "--json", False)),
+    "tau": (("plot", "--plot", False), ("json", "--json", False)),
+    "report": (("out", "--out", True), ("json", "--json", False)),
+    "batch": (("out", "--out", True), ("json", "--json", False)),
+    "simulate": (("out", "--out", True),),
+}
+
+
+def _inputs(args) -> list[Path]:
+    """Every file the command will read (the flight folder resolved), each checked to be a
+    regular file before anything opens it."""
+    from hexaid.io.folder import resolve_flight
+    from hexaid.io.paths import check_input_file
+
+    files: list[Path] = []
+    log = getattr(args, "log", None)
+    if log is not None and args.command != "batch":
+        if Path(log).suffix.lower() == ".csv" and not Path(log).is_dir():
+            files.append(check_input_file(log, "load-cell file"))
+        else:
+            paths = resolve_flight(log, loadcell=getattr(args, "loadcell", None),
+                                   vehicle=getattr(args, "vehicle", None))
+            files.append(check_input_file(paths.log, "log"))
+            for p, what in ((paths.loadcell, "load-cell file"), (paths.vehicle, "vehicle file")):
+                if p is not None:
+                    files.append(check_input_file(p, what))
+    else:
+        for attr, what in (("loadcell", "load-cell file"), ("vehicle", "vehicle file")):
+            if getattr(args, attr, None):
+                files.append(check_input_file(getattr(args, attr), what))
+    if getattr(args, "criteria", None):
+        files.append(check_input_file(args.criteria, "criteria file"))
+    return files
+
+
+def guard_paths(args) -> None:
+    """Check the command's inputs and outputs before any work (DESIGN.md: never destroy).
+
+    Inputs must be regular files; every output must be a usable destination, must not be
+    an input, must not be a folder holding an input and must not be another output.
+
+    Raises
+    ------
+    InputError
+        One line naming the option, the path and the problem.
+    """
+    from hexaid.io.paths import check_output_dir, check_output_file, check_overlap, probe_writable
+
+    outputs = []
+    for attr, option, is_dir in OUTPUT_OPTIONS.get(args.command, ()):
+        value = getattr(args, attr, None)
+        if value is None or (attr == "json" and value == "-"):
+            continue
+        value = str(value)
+        (check_output_dir if is_dir else check_output_file)(value, option)
+        outputs.append((option, value, is_dir))
+    if not outputs:
+        if args.command != "batch":
+            _inputs(args)
+        return
+    inputs = _inputs(args)
+    if args.command == "batch":
+        target = str(args.target)
+        from hexaid.batch.discover import has_glob
+
+        if has_glob(target):  # the fixed folder part of the pattern
+            parts = Path(target).parts
+            cut = next((i for i, s in enumerate(parts) if has_glob(s)), len(parts))
+            target = str(Path(*parts[:cut])) if cut else "."
+        inputs.append(Path(target))
+    check_overlap(inputs, outputs)
+    for option, value, is_dir in outputs:
+        probe_writable(value, option, is_dir)
+
+
+@contextlib.contextmanager
+def numeric_warnings():
+    """Catch Python warnings (numpy/scipy RuntimeWarnings, library warnings) of a command.
+
+    Yields the list of their one-line texts (de-duplicated); nothing is printed raw to
+    stderr.  :func:`emit_json` adds them to a result's ``"warnings"``; the CLI prints them
+    as ``hexaid: warning: ...`` lines.
+    """
+    _CAUGHT.clear()
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        where = Path(str(filename)).name
+        if issubclass(category, RuntimeWarning):
+            text = (f"numeric problem in the computation ({' '.join(str(message).split())}, "
+                    f"{where}:{lineno}); results may be degraded")
+        else:
+            text = " ".join(str(message).split())
+        if text not in _CAUGHT:
+            _CAUGHT.append(text)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default")
+        warnings.showwarning = show
+        yield _CAUGHT

@@ -172,6 +172,9 @@ def _seen(columns: Sequence[str]) -> str:
 
 
 def _read_text(path: Path) -> str:
+    from hexaid.io.paths import check_input_file
+
+    check_input_file(path, "load-cell file")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:

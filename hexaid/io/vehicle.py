@@ -144,7 +144,9 @@ class Vehicle:
     @classmethod
     def load(cls, path: str | Path) -> "Vehicle":
         """Read a vehicle file; :class:`InputError` / :class:`LogFormatError` naming it."""
-        path = Path(path)
+        from hexaid.io.paths import check_input_file
+
+        path = check_input_file(path, "vehicle file")
         try:
             with open(path, "rb") as fh:
                 doc = tomllib.load(fh)
