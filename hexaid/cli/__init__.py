@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 from typing import Sequence
 
@@ -24,8 +25,25 @@ COMMANDS = ("info", "ident", "replay", "tau", "report", "simulate", "batch")
 EXIT_OK, EXIT_FAIL, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 
 
+#: a number as an option value, negative and in exponent form too (``--tau -1e-3``)
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with negative numbers in any form as values and one-line usage errors."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NUMBER
+
+    def error(self, message: str):  # one line on stderr, exit 2
+        print(f"hexaid: error: {self.prog}: {' '.join(message.split())} (see {self.prog} "
+              "--help)", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hexaid",
         description="Identification, DOB replay, tau analysis and acceptance reports "
         "for multirotor flight logs (PX4 ULog, MAVLink tlog/bin, ROS 2 MCAP).",

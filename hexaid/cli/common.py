@@ -11,7 +11,7 @@ from typing import Any
 
 __all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet",
            "add_mass_option", "vehicle_or_default", "OUTPUT_OPTIONS", "guard_paths",
-           "numeric_warnings"]
+           "numeric_warnings", "check_options", "OPTION_RANGES"]
 
 #: one-line numeric/library warnings of the running command (see numeric_warnings)
 _CAUGHT: list[str] = []
@@ -140,6 +140,7 @@ def guard_paths(args) -> None:
     """
     from hexaid.io.paths import check_output_dir, check_output_file, check_overlap, probe_writable
 
+    check_options(args)
     outputs = []
     for attr, option, is_dir in OUTPUT_OPTIONS.get(args.command, ()):
         value = getattr(args, attr, None)
@@ -191,3 +192,64 @@ def numeric_warnings():
         warnings.simplefilter("default")
         warnings.showwarning = show
         yield _CAUGHT
+
+
+#: numeric options (attribute -> option, low, high, low inclusive); every value finite
+OPTION_RANGES: dict[str, tuple[str, float, float, bool]] = {
+    "tau": ("--tau", 0.0, 60.0, False),
+    "td": ("--td", 0.0, 10.0, True),
+    "td_ci95": ("--td-ci95", -10.0, 10.0, True),
+    "a": ("--a", -1e9, 1e9, True),
+    "b": ("--b", -1e9, 1e9, True),
+    "epsilon": ("--epsilon", 0.0, 10.0, False),
+    "band_hz": ("--band-hz", 0.0, 1e5, False),
+    "clock_offset": ("--clock-offset", -1e10, 1e10, True),
+    "drift_ppm": ("--drift-ppm", -1e5, 1e5, True),
+    "duration": ("--duration", 0.0, 86400.0, False),
+    "interval": ("--interval", -1e7, 1e7, True),
+    "mass_kg": ("--mass-kg", 0.0, 1000.0, False),
+    "instance": ("--instance", 0, 1000, True),
+    "jobs": ("--jobs", 1, 4096, True),
+}
+
+
+def check_options(args) -> None:
+    """Every numeric option finite and in its range (:data:`OPTION_RANGES`); a Q-filter
+    ``--a`` a stable denominator.
+
+    Raises
+    ------
+    InputError
+        ``--tau -0.001: must be > 0 and <= 60``.
+    """
+    import math
+
+    from hexaid.errors import InputError
+
+    def flat(v):
+        if isinstance(v, (list, tuple)):
+            for x in v:
+                yield from flat(x)
+        else:
+            yield v
+
+    for attr, (option, lo, hi, lo_in) in OPTION_RANGES.items():
+        value = getattr(args, attr, None)
+        if value is None or isinstance(value, str):
+            continue
+        for v in flat(value):
+            if not isinstance(v, (int, float)) or isinstance(v, bool):
+                continue
+            ok = math.isfinite(v) and (v >= lo if lo_in else v > lo) and v <= hi
+            if not ok:
+                rng = f"{'>=' if lo_in else '>'} {lo:g} and <= {hi:g}"
+                raise InputError(f"{option} {v:g}: must be finite, {rng}")
+    if getattr(args, "td_ci95", None) and args.td_ci95[0] > args.td_ci95[1]:
+        raise InputError(f"--td-ci95 {args.td_ci95[0]:g} {args.td_ci95[1]:g}: LO must not "
+                         "exceed HI")
+    if getattr(args, "a", None):
+        from hexaid.io.vehicle_check import stable_q_denominator
+
+        if not stable_q_denominator(list(args.a)):
+            raise InputError(f"--a {' '.join(f'{x:g}' for x in args.a)}: not a stable Q-filter "
+                             "denominator (a0 > 0, every root in the left half-plane; e.g. 1 2)")

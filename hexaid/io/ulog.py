@@ -59,7 +59,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hexaid.errors import LogFormatError
+from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import CHANNELS, Channel, Flight, TopicInfo, clean_time_base, find_gaps
 
 __all__ = ["NEEDED_TOPICS", "read_ulog", "scan_topics", "TopicScan"]
@@ -666,6 +666,10 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
     if not stats:
         raise LogFormatError("ULog file holds no data messages (cut after the header?)",
                              path=path)
+    have = sorted({int(m) for (_n, m) in stats})
+    if int(instance) not in have:
+        raise InputError(f"instance {instance} does not exist in this log (its multi-instance "
+                         f"topics have instance(s) {', '.join(map(str, have))})", path=path)
     if ulog.file_corruption:
         warnings.insert(0, "file is corrupt: pyulog skipped unreadable bytes; samples and "
                         "counts may be incomplete")

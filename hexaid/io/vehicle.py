@@ -158,7 +158,10 @@ class Vehicle:
 
     @classmethod
     def from_dict(cls, doc: dict[str, Any], source: Path | None = None) -> "Vehicle":
+        from hexaid.io.vehicle_check import check_vehicle_doc
+
         where = str(source) if source else None
+        check_vehicle_doc(doc, where)  # types, finite, ranges, key by key
 
         def num(value: Any, key: str) -> float:
             try:
