@@ -83,7 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"hexaid: warning: {line}", file=sys.stderr)
         return code
     except HexaidError as exc:
-        print(f"hexaid: error: {exc.one_line()}", file=sys.stderr)
+        print(f"hexaid: error: {_naming_the_input(exc, args)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("hexaid: interrupted", file=sys.stderr)
@@ -97,6 +97,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except Exception as exc:  # a bug: one line, the traceback in a file
         return _internal(exc)
+
+
+def _naming_the_input(exc: HexaidError, args) -> str:
+    """The error's line, prefixed with the command's LOG when it names no file or option."""
+    line = exc.one_line()
+    log = getattr(args, "log", None) or getattr(args, "target", None)
+    if exc.path is None and log and not line.startswith("--") and str(log) not in line:
+        return f"{log}: {line}"
+    return line
 
 
 def _internal(exc: BaseException) -> int:

@@ -209,7 +209,6 @@ OPTION_RANGES: dict[str, tuple[str, float, float, bool]] = {
     "interval": ("--interval", -1e7, 1e7, True),
     "mass_kg": ("--mass-kg", 0.0, 1000.0, False),
     "instance": ("--instance", 0, 1000, True),
-    "jobs": ("--jobs", 1, 4096, True),
 }
 
 

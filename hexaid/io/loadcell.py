@@ -30,6 +30,8 @@ from typing import Sequence
 import numpy as np
 
 from hexaid.errors import InputError, LogFormatError
+from hexaid.io.flight import find_gaps
+from hexaid.io.timecheck import breaks, longest_run
 
 __all__ = ["LoadCell", "read_loadcell", "TIME_UNITS_S", "FORCE_UNITS_N"]
 
@@ -435,6 +437,18 @@ def read_loadcell(
     if not keep.all():
         warnings.append(f"dropped {int((~keep).sum())} rows with repeated timestamps")
         t, f = t[keep], f[keep]
+    jumps = breaks(t)
+    if jumps.size:   # never grid the load cell across a jump of its clock
+        a, z = longest_run(t)
+        gap = float(np.max(np.diff(t)[jumps]))
+        warnings.append(f"time column '{tcol}' jumps {jumps.size} time(s) (largest {gap:.6g} s): "
+                        f"kept the longest stretch without a jump, {t[a]:.3f}-{t[z - 1]:.3f} s "
+                        f"({z - a} of {t.size} samples)")
+        t, f = t[a:z], f[a:z]
+        if t.size < 2:
+            raise LogFormatError(f"time column '{tcol}' has no two samples without a jump",
+                                 path=path)
+    find_gaps("load cell", t, warnings)
 
     roles = {"time": tcol}
     if len(fcols) == 3:

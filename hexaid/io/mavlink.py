@@ -61,7 +61,6 @@ import struct
 import sys
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -70,6 +69,7 @@ import numpy as np
 from hexaid.dob.geometry import G_MPS2, euler_to_quat
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
+from hexaid.io.timecheck import utc_from_epoch
 
 __all__ = [
     "read_mavlink",
@@ -664,16 +664,19 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     if sc.first_rx is not None and math.isfinite(sc.first_rx) and ok_all.any():
         first = float(rx_all[ok_all][0])
         info["receive_time_start_s"] = first
-        if first > 1e9:  # after 2001-09: a wall-clock stamp
-            start = datetime.fromtimestamp(first, tz=timezone.utc)
+        start = utc_from_epoch(first)  # 2001-2100: a wall-clock stamp
+        if start is not None:
             info["start_time_utc"] = start.isoformat()
         else:
             warnings.append(f"receive stamps are not wall-clock times (first {first:.3f} s "
                             "since the epoch): no start_time_utc")
     info.update(clock.latency())
-    if boot_epoch_s is not None:
-        info["vehicle_boot_time_utc"] = datetime.fromtimestamp(
-            boot_epoch_s, tz=timezone.utc).isoformat()
+    boot_utc = utc_from_epoch(boot_epoch_s)
+    if boot_utc is not None:
+        info["vehicle_boot_time_utc"] = boot_utc.isoformat()
+    elif boot_epoch_s is not None:
+        warnings.append(f"the vehicle's boot time ({boot_epoch_s:.6g} s since 1970) is not a "
+                        "plausible date (corrupt SYSTEM_TIME?); not used")
 
     return Flight(path=path, format="tlog", channels=channels, topics=topics, params=params,
                   info=info, start_time_utc=start, duration_s=hi - lo, warnings=warnings)
@@ -809,9 +812,9 @@ def _read_dataflash(path: Path) -> Flight:
                                   dict(sorted(per.items())))
     start = None
     if first_wall is not None and first_wall[0] > 1e9:
-        start = datetime.fromtimestamp(first_wall[0] - (first_wall[1] - t0_us) * 1e-6,
-                                       tz=timezone.utc)
-        info["start_time_utc"] = start.isoformat()
+        start = utc_from_epoch(first_wall[0] - (first_wall[1] - t0_us) * 1e-6)
+        if start is not None:
+            info["start_time_utc"] = start.isoformat()
     info["time_origin"] = "earliest TimeUS in the log (vehicle clock)"
     info["boot_time_origin_s"] = t0_us * 1e-6
     duration = float((all_t.max() - all_t.min()) * 1e-6) if all_t.size else 0.0

@@ -68,7 +68,6 @@ import io
 import re
 from collections import defaultdict
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
@@ -77,6 +76,7 @@ import numpy as np
 from hexaid.dob.geometry import quat_multiply
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
+from hexaid.io.timecheck import utc_from_epoch
 
 __all__ = ["read_mcap", "enu_to_ned", "flu_to_frd", "quat_enu_flu_to_ned_frd"]
 
@@ -395,12 +395,10 @@ def read_mcap(path: str | Path) -> Flight:
         else:
             d = np.concatenate([c.log_s - c.t_native_s for c in chosen.values()])
             wall0 = t0 + float(np.median(d))
-        if wall0 > 1e9:
-            start = datetime.fromtimestamp(wall0, tz=timezone.utc)
+        start = utc_from_epoch(wall0)
     else:
         first = min((min(tp.log_ns) for tp in topics.values() if tp.log_ns), default=0) * 1e-9
-        if first > 1e9:
-            start = datetime.fromtimestamp(first, tz=timezone.utc)
+        start = utc_from_epoch(first)
 
     out: dict[str, Channel] = {}
     for name, c in chosen.items():

@@ -68,7 +68,12 @@ def read_flight(path: str | Path, **options) -> Flight:
         from hexaid.io.folder import resolve_flight
 
         path = resolve_flight(path).log
-    fmt = sniff_format(path)
+    from hexaid.io.timecheck import drop_time_outliers
+
+    return drop_time_outliers(_read(path, sniff_format(path), options))
+
+
+def _read(path: Path, fmt: str, options: dict) -> Flight:
     if fmt == "ulog":
         from hexaid.io.ulog import read_ulog
 
