@@ -124,7 +124,7 @@ def test_vehicle_file_errors(tmp_path):
     back = Vehicle.from_dict(__import__("tomllib").loads(Vehicle.load(p).to_toml()))
     assert back.mass_kg is None
     p.write_text("mass_kg = -1\n")
-    with pytest.raises(InputError, match="mass_kg=-1.0 must be positive"):
+    with pytest.raises(InputError, match=r"mass_kg = -1 is out of range \(allowed \(0, 1000\] kg\)"):
         Vehicle.load(p)
     p.write_text("mass_kg = [\n")
     with pytest.raises(LogFormatError, match="not valid TOML"):

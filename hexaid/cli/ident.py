@@ -57,13 +57,14 @@ def run(args) -> int:
     from hexaid.cli.common import vehicle_or_default
     from hexaid.errors import InputError
     from hexaid.ident import identify
+    from hexaid.io.airframe import require_multirotor
     from hexaid.io.folder import resolve_flight
     from hexaid.io.read import read_flight
 
     intervals = parse_intervals(args.interval)
     paths = resolve_flight(args.log, vehicle=args.vehicle)
     vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
-    flight = read_flight(paths.log)
+    flight = require_multirotor(read_flight(paths.log))
     ident = identify(flight, vehicle, intervals)
     out = ident.to_dict()
     out["vehicle"] = None if paths.vehicle is None else str(paths.vehicle)

@@ -37,10 +37,11 @@ def run(args) -> int:
     from hexaid.cli.common import vehicle_or_default
     from hexaid.dob import complete_vehicle, replay_airborne
     from hexaid.io import read_flight, resolve_flight
+    from hexaid.io.airframe import require_multirotor
 
     paths = resolve_flight(args.log, vehicle=args.vehicle)
     vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
-    flight = read_flight(paths.log)
+    flight = require_multirotor(read_flight(paths.log))
     vehicle, notes, _ = complete_vehicle(flight, vehicle, args.mode)
     rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
                           discretisation=args.discretisation)

@@ -63,6 +63,7 @@ def run(args) -> int:
     from hexaid.cli.common import load_vehicle
     from hexaid.errors import InputError
     from hexaid.io import read_flight, resolve_flight
+    from hexaid.io.airframe import require_multirotor
     from hexaid.io.loadcell import read_loadcell
     from hexaid.report import build_report, find_sample, load_criteria
     from hexaid.report.write import report_json_text, write_report
@@ -79,6 +80,7 @@ def run(args) -> int:
         vehicle = vehicle_or_default(paths.vehicle, args.mass_kg)
     criteria = load_criteria(args.criteria)
     flight, loadcell = _read_inputs(paths, read_flight, read_loadcell)
+    require_multirotor(flight)
     report = build_report(flight, vehicle, loadcell, criteria, clock_offset_s=args.clock_offset,
                           drift_ppm=args.drift_ppm, vehicle_path=paths.vehicle)
     out = write_report(report, args.out)

@@ -64,9 +64,10 @@ def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = No
     ident = None
     if not vehicle.delays_s:
         from hexaid.ident import identify
+        from hexaid.io.airframe import require_multirotor
         from hexaid.io.read import read_flight
 
-        ident = identify(read_flight(paths.log), vehicle)
+        ident = identify(require_multirotor(read_flight(paths.log)), vehicle)
     chosen = delay_for_tau(vehicle, ident, vehicle_path=paths.vehicle,
                            log_name=paths.log.name)
     return chosen, (vehicle if paths.vehicle is not None else None)

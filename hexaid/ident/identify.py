@@ -114,8 +114,9 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     except HexaidError:
         raise
     except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-        raise InputError(f"cannot identify this flight ({' '.join(str(exc).split())})",
-                         path=path) from exc
+        from hexaid.ident.excitation import degenerate_fit_message  # never "Singular matrix"
+
+        raise InputError(degenerate_fit_message(flight), path=path) from exc
 
 
 def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fraction: float,

@@ -174,9 +174,10 @@ def _seen(columns: Sequence[str]) -> str:
 
 
 def _read_text(path: Path) -> str:
-    from hexaid.io.paths import check_input_file
+    from hexaid.io.paths import check_input_file, check_not_mostly_zeros
 
     check_input_file(path, "load-cell file")
+    check_not_mostly_zeros(path)
     try:
         raw = path.read_bytes()
     except FileNotFoundError:

@@ -706,6 +706,15 @@ def _normalise_quaternions(q: np.ndarray) -> tuple[np.ndarray, int]:
 # ---------------------------------------------------------------------- DataFlash
 
 
+def _first_field(msg, names: tuple[str, ...]) -> float:
+    """The first of ``names`` that the message has, as a float (NaN when none)."""
+    for name in names:
+        v = getattr(msg, name, None)
+        if v is not None:
+            return float(v)
+    return math.nan
+
+
 def _read_dataflash(path: Path) -> Flight:
     conn = _open(path)
     warnings: list[str] = []
@@ -716,14 +725,18 @@ def _read_dataflash(path: Path) -> Flight:
     info: dict[str, Any] = {}
     first_wall: tuple[float, float] | None = None
     error = None
+    # fields per message, each with its older names (ArduCopter 3.2: ThrIn, ThrOut; no IMU
+    # instance or EKF core field); a field the log does not have is NaN
     keep = {
-        "IMU": ("I", "AccX", "AccY", "AccZ", "GyrX", "GyrY", "GyrZ"),
-        "ATT": ("Roll", "Pitch", "Yaw", "DesRoll", "DesPitch", "DesYaw"),
-        "CTUN": ("ThI", "ThO", "ThH"),
-        "RATE": ("RDes", "PDes", "YDes"),
-        "XKF1": ("C", "PN", "PE", "PD", "VN", "VE", "VD"),
-        "NKF1": ("C", "PN", "PE", "PD", "VN", "VE", "VD"),
+        "IMU": (("I",), ("AccX",), ("AccY",), ("AccZ",), ("GyrX",), ("GyrY",), ("GyrZ",)),
+        "ATT": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
+        "CTUN": (("ThI", "ThrIn"), ("ThO", "ThrOut"), ("ThH", "ThrHov")),
+        "RATE": (("RDes",), ("PDes",), ("YDes",)),
+        "XKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+        "NKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+        "EKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
     }
+    time_ms = 0
     n = 0
     try:
         while True:
@@ -741,6 +754,9 @@ def _read_dataflash(path: Path) -> Flight:
             inst = str(getattr(msg, inst_field, 0)) if inst_field else "0"
             counts[mtype][inst] += 1
             t_us = getattr(msg, "TimeUS", None)
+            if t_us is None and getattr(msg, "TimeMS", None) is not None:
+                t_us = float(msg.TimeMS) * 1e3     # ArduPilot before 3.3: milliseconds
+                time_ms += 1
             if t_us is not None:
                 tus[mtype].append(float(t_us))
                 wall = float(getattr(msg, "_timestamp", math.nan))
@@ -751,8 +767,8 @@ def _read_dataflash(path: Path) -> Flight:
             elif mtype == "MSG" and "ver_sw" not in info and "Ardu" in str(msg.Message):
                 info["ver_sw"] = str(msg.Message)
             elif mtype in keep and t_us is not None:
-                rows[mtype].append((float(t_us),
-                                    tuple(getattr(msg, f, 0) for f in keep[mtype])))
+                rows[mtype].append((float(t_us), tuple(_first_field(msg, names)
+                                                       for names in keep[mtype])))
     finally:
         with contextlib.suppress(Exception):
             conn.close()
@@ -761,6 +777,10 @@ def _read_dataflash(path: Path) -> Flight:
         raise LogFormatError(f"no DataFlash message found{extra}", path=path)
     if error:
         warnings.append(f"reading stopped early ({error}); data up to there imported")
+    if time_ms:
+        info["time_field"] = "TimeMS (ms)"
+        warnings.append(f"{time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
+                        "times at 1 ms resolution")
 
     all_t = np.concatenate([np.asarray(v) for v in tus.values()]) if tus else np.zeros(0)
     t0_us = float(all_t.min()) if all_t.size else 0.0
@@ -774,6 +794,7 @@ def _read_dataflash(path: Path) -> Flight:
 
     if rows.get("IMU"):
         t, v = arr("IMU")
+        v[:, 0] = np.nan_to_num(v[:, 0], nan=0.0)   # no instance field: one IMU
         sel = v[:, 0] == v[:, 0].min()
         raw["accel"] = (t[sel], v[sel, 1:4], f"IMU[{int(v[:, 0].min())}].AccX..AccZ", "m/s^2")
         raw["gyro"] = (t[sel], v[sel, 4:7], f"IMU[{int(v[:, 0].min())}].GyrX..GyrZ", "rad/s")
@@ -788,13 +809,16 @@ def _read_dataflash(path: Path) -> Flight:
         raw["rates_sp"] = (t, np.radians(v), "RATE.RDes,PDes,YDes (deg/s)", "rad/s")
     if rows.get("CTUN"):
         t, v = arr("CTUN")
-        raw["thrust_sp"] = (t, v[:, 0], "CTUN.ThI", "normalized")
-        raw["thrust_cmd"] = (t, v[:, 1], "CTUN.ThO", "normalized")
-        raw["hover_thrust"] = (t, v[:, 2], "CTUN.ThH", "normalized")
-    for ek in ("XKF1", "NKF1"):
+        scale = 1e-3 if np.nanmax(np.abs(v[:, 0]), initial=0.0) > 2.0 else 1.0  # 3.2: 0..1000
+        for k, (name, fld) in enumerate((("thrust_sp", "ThI"), ("thrust_cmd", "ThO"),
+                                         ("hover_thrust", "ThH"))):
+            if not np.isnan(v[:, k]).all():
+                raw[name] = (t, v[:, k] * scale, f"CTUN.{fld}" + (" / 1000" if scale < 1 else ""),
+                             "normalized")
+    for ek in ("XKF1", "NKF1", "EKF1"):
         if rows.get(ek):
             t, v = arr(ek)
-            sel = v[:, 0] == 0
+            sel = (v[:, 0] == 0) | np.isnan(v[:, 0])
             raw["position"] = (t[sel], v[sel, 1:4], f"{ek}[0].PN,PE,PD", "m")
             raw["velocity"] = (t[sel], v[sel, 4:7], f"{ek}[0].VN,VE,VD", "m/s")
             break
@@ -804,6 +828,9 @@ def _read_dataflash(path: Path) -> Flight:
         ts, vs = clean_time_base(name, t, v, warnings)
         find_gaps(name, ts, warnings)
         channels[name] = Channel(name, ts, vs, source=source, units=units)
+    if not channels:
+        warnings.append("no canonical channel found in this DataFlash log (messages: "
+                        f"{', '.join(sorted(counts))[:300]})")
 
     topics = {}
     for mtype, per in counts.items():

@@ -20,8 +20,8 @@ from typing import Iterable
 
 from hexaid.errors import InputError
 
-__all__ = ["check_input_file", "check_output_file", "check_output_dir", "check_overlap",
-           "probe_writable"]
+__all__ = ["check_input_file", "check_not_mostly_zeros", "check_output_file", "check_output_dir",
+           "check_overlap", "probe_writable"]
 
 
 def _kind(mode: int) -> str:
@@ -53,6 +53,50 @@ def check_input_file(path: str | Path, what: str = "file") -> Path:
     if not stat.S_ISREG(st.st_mode):
         raise InputError(f"the {what} is {_kind(st.st_mode)}, not a regular file", path=p)
     return p
+
+
+#: files at least this large [bytes] are sampled for zero blocks before an importer sees them
+ZERO_CHECK_MIN_BYTES = 16 << 20
+
+
+def check_not_mostly_zeros(path: str | Path, samples: int = 512, block: int = 4096) -> None:
+    """Refuse a large file that is mostly zero bytes (pre-allocated, sparse or wiped).
+
+    An importer that resynchronises byte by byte would spend minutes in gigabytes of
+    zeros; no flight log of that size is mostly zero blocks.  Files below
+    :data:`ZERO_CHECK_MIN_BYTES` are not checked.  ``samples`` blocks of ``block`` bytes
+    at evenly spaced offsets are read (a few milliseconds).
+
+    Raises
+    ------
+    LogFormatError
+        Naming the file, its size and the share of zero blocks.
+    """
+    from hexaid.errors import LogFormatError
+
+    p = Path(path)
+    st = os.stat(p)
+    size = st.st_size
+    if size < ZERO_CHECK_MIN_BYTES:
+        return
+    allocated = getattr(st, "st_blocks", size // 512 + 1) * 512
+    zero = 0
+    first_zero = None
+    with open(p, "rb") as fh:
+        for k in range(samples):
+            off = (size - block) * k // max(samples - 1, 1)
+            fh.seek(off)
+            chunk = fh.read(block)
+            if not chunk.strip(b"\x00"):
+                zero += 1
+                if first_zero is None:
+                    first_zero = off
+    if zero > samples // 2 or allocated < size // 10:
+        raise LogFormatError(
+            f"the file ({size / 2**30:.2f} GiB) is mostly zero bytes ({zero} of {samples} "
+            f"sampled blocks{'; sparse on disk' if allocated < size // 10 else ''}, from about "
+            f"byte {first_zero if first_zero is not None else 0}): a pre-allocated or wiped file, "
+            "not a flight log", path=p)
 
 
 def _existing_ancestor(p: Path) -> Path:

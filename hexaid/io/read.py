@@ -15,12 +15,13 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 def sniff_format(path: str | Path) -> str:
     """``"ulog"``, ``"mcap"``, ``"tlog"`` or ``"bin"`` from the magic bytes and extension."""
-    from hexaid.io.paths import check_input_file
+    from hexaid.io.paths import check_input_file, check_not_mostly_zeros
 
     path = Path(path)
     if path.is_dir():
         raise InputError("is a folder, not a log file", path=path)
     check_input_file(path, "log")
+    check_not_mostly_zeros(path)
     try:
         with open(path, "rb") as fh:
             head = fh.read(16)

@@ -147,6 +147,9 @@ class Vehicle:
         from hexaid.io.paths import check_input_file
 
         path = check_input_file(path, "vehicle file")
+        if path.stat().st_size > 1 << 20:
+            raise InputError(f"vehicle file of {path.stat().st_size} bytes: too large to be one "
+                             "(at most 1 MiB)", path=path)
         try:
             with open(path, "rb") as fh:
                 doc = tomllib.load(fh)
