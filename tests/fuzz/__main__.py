@@ -24,7 +24,7 @@ from pathlib import Path
 EXIT_MEMORY = 99
 
 
-def _worker(seed: int, timeout_s: float, mem_mb: float) -> int:
+def _worker(seed: int, timeout_s: float, mem_mb: float, quick: bool = False) -> int:
     import resource
 
     from .cases import make_case, sources
@@ -44,7 +44,7 @@ def _worker(seed: int, timeout_s: float, mem_mb: float) -> int:
 
     for line in sys.stdin:
         index = int(line)
-        res = run_case(make_case(seed, index, srcs), root, timeout_s, mem_mb, over).to_dict()
+        res = run_case(make_case(seed, index, srcs, quick), root, timeout_s, mem_mb, over).to_dict()
         out.write(json.dumps(res) + "\n")
         out.flush()
     return 0
@@ -61,6 +61,7 @@ class _Slot:
     def start(self) -> None:
         cmd = [sys.executable, "-m", "tests.fuzz", "--worker", "--seed", str(self.args.seed),
                "--timeout", str(self.args.timeout), "--mem-mb", str(self.args.mem_mb)]
+        cmd += ["--quick"] if self.args.quick else []
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.DEVNULL, text=True, bufsize=1,
                                      cwd=Path(__file__).resolve().parents[2])
@@ -100,11 +101,13 @@ def main(argv=None) -> int:
     p.add_argument("--timeout", type=float, default=60.0, help="per case [s]")
     p.add_argument("--mem-mb", type=float, default=2048.0, help="resident memory limit [MB]")
     p.add_argument("--log", default=None, help="append every outcome as a JSON line here")
+    p.add_argument("--quick", action="store_true",
+                   help="the test suite's cases: analysed logs cut to a few seconds of flight")
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args(argv)
     os.environ.setdefault("MPLBACKEND", "Agg")
     if a.worker:
-        return _worker(a.seed, a.timeout, a.mem_mb)
+        return _worker(a.seed, a.timeout, a.mem_mb, a.quick)
     todo: queue.Queue = queue.Queue()
     for i in range(a.start, a.start + a.cases):
         todo.put(i)
@@ -154,7 +157,8 @@ def summarise(results: list[dict], elapsed_s: float, a) -> dict:
             problems[pr.split(":")[0]] += 1
     return {
         "command": f"python -m tests.fuzz --cases {a.cases} --seed {a.seed} --start {a.start} "
-                   f"--jobs {a.jobs} --timeout {a.timeout:g} --mem-mb {a.mem_mb:g}",
+                   f"--jobs {a.jobs} --timeout {a.timeout:g} --mem-mb {a.mem_mb:g}"
+                   + (" --quick" if a.quick else ""),
         "cases": len(results), "elapsed_s": round(elapsed_s, 1),
         "per_command_exit_codes": {k: dict(v) for k, v in sorted(per.items())},
         "cases_with_problems": sum(1 for r in results if r.get("problems")),

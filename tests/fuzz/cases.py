@@ -326,8 +326,14 @@ def _output_path(kind: str, names: list[str], log: str, rng: np.random.Generator
     return ".", kind == "dir"
 
 
-def make_case(seed: int, index: int, srcs: list[Source] | None = None) -> Case:
-    """Case ``index`` of the campaign ``seed``."""
+def make_case(seed: int, index: int, srcs: list[Source] | None = None,
+              quick: bool = False) -> Case:
+    """Case ``index`` of the campaign ``seed``.
+
+    ``quick`` (the test suite's cases): the commands that analyse a flight get a log cut to
+    its first 15 % at most (a few seconds of flight), so that a case takes well under a
+    second; ``info`` cases are unchanged.
+    """
     rng = np.random.default_rng([seed, index])
     srcs = srcs if srcs is not None else sources()
     src = srcs[int(rng.integers(len(srcs)))]
@@ -338,8 +344,12 @@ def make_case(seed: int, index: int, srcs: list[Source] | None = None) -> Case:
     target = str(rng.choice(["log", "log", "log", "log", "loadcell", "vehicle", "options",
                              "outputs", "extension"]))
     data, what = src.log.read_bytes(), "none"
+    if quick and command != "info":
+        data = data[:max(4096, int(len(data) * rng.uniform(0.02, 0.15)))]
+        what = f"cut to {len(data)} bytes"
     if target == "log":
-        data, what = mutate_bytes(data, rng)
+        data, what2 = mutate_bytes(data, rng)
+        what = what2 if what == "none" else f"{what}, {what2}"
     elif target == "extension":
         log_name = "flight" + str(rng.choice([s for s in LOG_SUFFIXES + (".csv", "")
                                              if s != src.log.suffix.lower()]))
@@ -376,7 +386,11 @@ def make_case(seed: int, index: int, srcs: list[Source] | None = None) -> Case:
     refuse = False
     for opt, kind in OUTPUTS[command]:
         if target == "outputs" or rng.random() < 0.3:
-            path, overlap = _output_path(kind, list(files), log_name, rng)
+            if target == "outputs":
+                path, overlap = _output_path(kind, list(files), log_name, rng)
+            else:  # a usable destination: the case is about its input
+                path, overlap = ("{D}/out/rep" if kind == "dir" else
+                                 str(rng.choice(["-", "{D}/out/result.out"]))), False
             if opt != "--json" and path == "-":
                 continue
             argv += [opt, path]
