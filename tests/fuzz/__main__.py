@@ -47,6 +47,8 @@ def _worker(seed: int, timeout_s: float, mem_mb: float, quick: bool = False) -> 
         res = run_case(make_case(seed, index, srcs, quick), root, timeout_s, mem_mb, over).to_dict()
         out.write(json.dumps(res) + "\n")
         out.flush()
+        if any(p.startswith(("timeout", "escaped")) for p in res["problems"]):
+            return 0   # interrupted mid-computation: module state may be damaged; restart
     return 0
 
 
@@ -75,7 +77,7 @@ class _Slot:
             self.start()
         self.proc.stdin.write(f"{index}\n")
         self.proc.stdin.flush()
-        hard = self.args.timeout + 30.0
+        hard = self.args.wall
         try:
             line = self.lines.get(timeout=hard)
         except queue.Empty:
@@ -88,7 +90,15 @@ class _Slot:
             self.proc.wait()
             self.proc = None
             return {"index": index, "rc": None, "problems": [what]}
-        return json.loads(line)
+        res = json.loads(line)
+        if any(p.startswith(("timeout", "escaped")) for p in res.get("problems", [])):
+            try:                       # the worker exits after such a case: wait for it
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+            self.proc = None
+        return res
 
 
 def main(argv=None) -> int:
@@ -98,7 +108,9 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start", type=int, default=0, help="first case index")
     p.add_argument("--jobs", type=int, default=1)
-    p.add_argument("--timeout", type=float, default=60.0, help="per case [s]")
+    p.add_argument("--timeout", type=float, default=60.0, help="CPU time per case [s]")
+    p.add_argument("--wall", type=float, default=300.0,
+                   help="wall-clock limit per case [s] (a hang in C code; the worker is killed)")
     p.add_argument("--mem-mb", type=float, default=2048.0, help="resident memory limit [MB]")
     p.add_argument("--log", default=None, help="append every outcome as a JSON line here")
     p.add_argument("--quick", action="store_true",
@@ -157,7 +169,7 @@ def summarise(results: list[dict], elapsed_s: float, a) -> dict:
             problems[pr.split(":")[0]] += 1
     return {
         "command": f"python -m tests.fuzz --cases {a.cases} --seed {a.seed} --start {a.start} "
-                   f"--jobs {a.jobs} --timeout {a.timeout:g} --mem-mb {a.mem_mb:g}"
+                   f"--jobs {a.jobs} --timeout {a.timeout:g} --wall {a.wall:g} --mem-mb {a.mem_mb:g}"
                    + (" --quick" if a.quick else ""),
         "cases": len(results), "elapsed_s": round(elapsed_s, 1),
         "per_command_exit_codes": {k: dict(v) for k, v in sorted(per.items())},

@@ -22,7 +22,7 @@ TMP_MARKERS = (".hexaid-tmp-", ".hexaid-probe-")
 
 
 class CaseTimeout(BaseException):
-    """Raised by SIGALRM inside the case (a BaseException: the CLI catches Exception)."""
+    """Raised by SIGPROF inside the case (a BaseException: the CLI catches Exception)."""
 
 
 @dataclass
@@ -88,6 +88,22 @@ def _listing(folder: Path) -> set[str]:
     return {str(p.relative_to(folder)) for p in folder.rglob("*")}
 
 
+#: imported before the first case, so that a timeout cannot interrupt (and poison) an import
+PRELOAD = ("scipy.signal", "scipy.optimize", "scipy.interpolate", "control", "pandas",
+           "matplotlib.figure", "matplotlib.backends.backend_agg", "pyulog", "pymavlink.mavutil",
+           "pymavlink.DFReader", "mcap.reader", "hexaid.ident", "hexaid.dob", "hexaid.report",
+           "hexaid.analysis", "hexaid.io.loadcell", "hexaid.report.html", "hexaid.report.figures")
+
+
+def preload() -> None:
+    """Import the heavy libraries once (see :data:`PRELOAD`)."""
+    import importlib
+
+    for name in PRELOAD:
+        with contextlib.suppress(ImportError):
+            importlib.import_module(name)
+
+
 def run_case(case: Case, root: Path, timeout_s: float = 60.0, mem_limit_mb: float = 2048.0,
              on_memory_limit=None) -> Outcome:
     """Run ``case`` in a fresh folder under ``root`` and check every invariant.
@@ -98,7 +114,9 @@ def run_case(case: Case, root: Path, timeout_s: float = 60.0, mem_limit_mb: floa
     root : Path
         Scratch folder; the case folder is removed afterwards.
     timeout_s : float [s]
-        Wall-clock limit (SIGALRM; the main thread only).
+        CPU-time limit of the case (SIGPROF: user + system time of this process, so that
+        a loaded machine does not turn slowness into a "hang"; the campaign adds a
+        wall-clock limit per case in the parent).
     mem_limit_mb : float [MB]
         Resident-memory limit; over it is a problem (and ``on_memory_limit(rss_mb)`` is
         called from the watching thread: the campaign's workers exit there).
@@ -118,22 +136,23 @@ def run_case(case: Case, root: Path, timeout_s: float = 60.0, mem_limit_mb: floa
     def alarm(signum, frame):
         raise CaseTimeout()
 
-    old = signal.signal(signal.SIGALRM, alarm)
+    preload()
+    old = signal.signal(signal.SIGPROF, alarm)
     watch = _Watch(mem_limit_mb, on_memory_limit)
     watch.start()
     t0 = time.monotonic()
     try:
         os.chdir(folder)
-        signal.setitimer(signal.ITIMER_REAL, timeout_s)
+        signal.setitimer(signal.ITIMER_PROF, timeout_s)
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
             out.rc = main(argv)
     except CaseTimeout:
-        out.problems.append(f"timeout: still running after {timeout_s:g} s")
+        out.problems.append(f"timeout: still running after {timeout_s:g} s of CPU time")
     except BaseException as exc:  # noqa: BLE001 - anything escaping main is a finding
         out.problems.append(f"escaped main: {type(exc).__name__}: {exc}")
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+        signal.setitimer(signal.ITIMER_PROF, 0)
+        signal.signal(signal.SIGPROF, old)
         out.elapsed_s = time.monotonic() - t0
         out.peak_rss_mb = watch.stop()
         os.chdir(cwd)
