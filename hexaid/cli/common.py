@@ -197,7 +197,7 @@ def numeric_warnings():
 #: numeric options (attribute -> option, low, high, low inclusive); every value finite
 OPTION_RANGES: dict[str, tuple[str, float, float, bool]] = {
     "tau": ("--tau", 0.0, 60.0, False),
-    "td": ("--td", 0.0, 10.0, True),
+    "td": ("--td", 0.0, 10.0, False),
     "td_ci95": ("--td-ci95", -10.0, 10.0, True),
     "a": ("--a", -1e9, 1e9, True),
     "b": ("--b", -1e9, 1e9, True),

@@ -61,6 +61,7 @@ import numpy as np
 
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import CHANNELS, Channel, Flight, TopicInfo, clean_time_base, find_gaps
+from hexaid.io.ulog_guard import BoundedFile
 
 __all__ = ["NEEDED_TOPICS", "read_ulog", "scan_topics", "TopicScan"]
 
@@ -272,8 +273,8 @@ def _parse(path: Path, names: list[str] | None, warnings: list[str]):
 
     out = io.StringIO()
     try:
-        with contextlib.redirect_stdout(out):
-            ulog = ULog(str(path), message_name_filter_list=names, disable_str_exceptions=True)
+        with contextlib.redirect_stdout(out), BoundedFile(path) as fh:
+            ulog = ULog(fh, message_name_filter_list=names, disable_str_exceptions=True)
     except ULogException as exc:
         raise LogFormatError(f"not a readable ULog file ({exc})", path=path) from None
     except MemoryError:

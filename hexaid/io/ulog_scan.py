@@ -196,8 +196,11 @@ def scan_ulog(path: str | Path, topics: Iterable[str] | None = None) -> ULogScan
 
     names = None if topics is None else list(topics)
     path = str(path)
-    ulog = ULog(path, message_name_filter_list=names, disable_str_exceptions=True,
-                parse_header_only=True)
+    from hexaid.io.ulog_guard import BoundedFile
+
+    with BoundedFile(path) as fh:
+        ulog = ULog(fh, message_name_filter_list=names, disable_str_exceptions=True,
+                    parse_header_only=True)
     if ulog.file_corruption or ulog.has_data_appended or ulog._appended_offsets:
         return None
     try:
