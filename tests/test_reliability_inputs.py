@@ -100,7 +100,7 @@ def test_a_bad_vehicle_file_through_the_cli_names_file_and_key(tmp_path, capfd):
     (["tau", "--td", "0.05", "--tau", "inf"], "--tau inf: must be finite"),
     (["tau", "--td", "-1e-3"], "--td -0.001: must be finite, > 0"),
     (["tau", "--td", "0"], "--td 0: must be finite, > 0"),
-    (["tau", "--td", "0.05", "--a", "0", "0"], "--a 0 0: not a stable Q-filter"),
+    (["tau", "--td", "0.05", "--a", "0", "0"], "--a 0 0: not stable as a Q-filter"),
     (["tau", "--td", "0.05", "--td-ci95", "0.06", "0.04"], "--td-ci95 0.06 0.04: LO must not"),
     (["tau", "--td", "0.05", "--epsilon", "-1"], "--epsilon -1: must be finite, > 0"),
     (["replay", "{F}", "--tau", "-1e-3"], "--tau -0.001: must be finite, > 0"),

@@ -125,7 +125,7 @@ def test_log_without_delays_is_identified_first(capsys):
 @pytest.mark.parametrize("argv,match", [
     (["tau"], "exactly one"),
     (["tau", "--td", "0.1", "somewhere"], "exactly one"),
-    (["tau", "--td", "-0.1"], "T_d_s"),
+    (["tau", "--td", "-0.1"], "--td -0.1: must be finite, > 0"),
     (["tau", "--td", "0.1", "--a", "1", "-2"], "not stable"),
     (["tau", "--td", "0.1", "--epsilon", "0"], "epsilon"),
     (["tau", "/no/such/log.ulg"], "no such file"),

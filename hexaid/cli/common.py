@@ -108,6 +108,8 @@ def _inputs(args) -> list[Path]:
 
     files: list[Path] = []
     log = getattr(args, "log", None)
+    if args.command == "tau" and getattr(args, "td", None) is not None:
+        log = None           # tau --td with a LOG too: the command itself refuses that
     if log is not None and args.command != "batch":
         if Path(log).suffix.lower() == ".csv" and not Path(log).is_dir():
             files.append(check_input_file(log, "load-cell file"))
@@ -250,5 +252,5 @@ def check_options(args) -> None:
         from hexaid.io.vehicle_check import stable_q_denominator
 
         if not stable_q_denominator(list(args.a)):
-            raise InputError(f"--a {' '.join(f'{x:g}' for x in args.a)}: not a stable Q-filter "
+            raise InputError(f"--a {' '.join(f'{x:g}' for x in args.a)}: not stable as a Q-filter "
                              "denominator (a0 > 0, every root in the left half-plane; e.g. 1 2)")

@@ -177,8 +177,14 @@ class Identification:
         import datetime
 
         th = self.thrust
-        now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-        out = [f"written by hexaid ident from {self.log if self.log else 'a flight'} on {now}",
+        # the log's date, not the time of writing: same input, same file (issue 14)
+        try:
+            mtime = datetime.datetime.fromtimestamp(Path(self.log).stat().st_mtime,
+                                                    datetime.timezone.utc)
+            dated = f" (log file dated {mtime.strftime('%Y-%m-%d %H:%M UTC')})"
+        except (OSError, TypeError, ValueError, OverflowError):
+            dated = ""
+        out = [f"written by hexaid ident from {self.log if self.log else 'a flight'}{dated}",
                f"segments [s]: {', '.join(f'{a:.1f}-{b:.1f}' for a, b in self.segments)}"]
         ci = th.ci95
         mass = f"{self.mass_kg:g} kg" if self.mass_kg is not None else "unknown (per unit mass)"

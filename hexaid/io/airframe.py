@@ -33,19 +33,20 @@ _ARDUPILOT = {"ArduPlane": 1, "ArduRover": 10, "Rover": 10, "ArduSub": 12,
 
 def mav_type(flight) -> int | None:
     """The MAVLink vehicle type of ``flight`` (a :class:`~hexaid.io.Flight`), or None."""
-    t = flight.info.get("mav_type")
+    info, params = getattr(flight, "info", None) or {}, getattr(flight, "params", None) or {}
+    t = info.get("mav_type")
     if t is not None:
         try:
             return int(t)
         except (TypeError, ValueError):
             pass
-    p = flight.params.get("MAV_TYPE")
+    p = params.get("MAV_TYPE")
     if p is not None:
         try:
             return int(p)
         except (TypeError, ValueError, OverflowError):
             pass
-    ver = str(flight.info.get("ver_sw") or "")
+    ver = str(info.get("ver_sw") or "")
     for name, typ in _ARDUPILOT.items():
         if ver.startswith(name):
             return typ
@@ -66,5 +67,5 @@ def require_multirotor(flight):
     if t in NOT_MULTIROTOR:
         raise InputError(f"not a multirotor (MAV_TYPE {t}: {NOT_MULTIROTOR[t]}): hexaid "
                          "identifies and replays multirotor flights only ('hexaid info' still "
-                         "lists this log)", path=flight.path)
+                         "lists this log)", path=getattr(flight, "path", None))
     return flight
