@@ -429,7 +429,7 @@ def test_html_is_self_contained(written):
     assert page.count('src="data:image/png;base64,') == 4
     for bad in ("http://", "https://", "src=\"file:", "<link "):
         assert bad not in page
-    for text in ("Pass / fail", "Clock alignment", "Identification", "Admissible τ range",
+    for text in ("Criteria", "Clock alignment", "Identification", "Admissible τ range",
                  "Data quality", "departs from the paper", "eq. 4, 6 and 7", "Fig. 7"):
         assert text in page
     assert "PASS" in page and "FAIL" in (written[1] / "report.html").read_text()

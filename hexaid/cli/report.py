@@ -4,8 +4,8 @@
 Replays the DOB over the log, aligns the load cell's clock on the ``force`` estimate,
 compares the ``dob`` d̂ (and the ``force`` estimate) with Q·d of the load cell and writes
 ``report.html``, ``report.json`` and ``junit.xml`` into ``--out`` (atomically).  Exit 0
-when every criterion passes, 1 when one fails (the JSON's ``pass`` agrees), 2 on bad
-input.  With no LOG it runs on the bundled sample flight ``data/samples/tether``.
+when the verdict is pass, 1 when it is fail or inconclusive (the JSON's ``verdict`` and
+``pass`` agree), 2 on bad input.  With no LOG it runs on the bundled sample flight ``data/samples/tether``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import sys
 
 from hexaid.cli.common import add_json_option, add_vehicle_option, is_quiet
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "console_summary"]
 
 DEFAULT_OUT = "hexaid-report"
 
@@ -93,17 +93,32 @@ def run(args) -> int:
 
             atomic_write_text(args.json, report_json_text(report))
     if not is_quiet(args):
-        al = report.alignment
-        off = "not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
-        print(f"clock offset {off}, drift {al.drift_ppm:.1f} ppm ({al.drift_method})")
-        if report.dob is not None:
-            d = report.dob
-            print(f"dob d̂ vs Q·d: RMSE {d.rmse_mps2:.3f} m/s² ({d.rmse_n:.2f} N), correlation "
-                  f"{d.correlation:.3f}, gain {d.gain:.3f}, lag {d.lag_s * 1e3:.0f} ms")
-        for r in report.failures:
-            print(f"FAIL {r.message}")
-        print(f"{'PASS' if report.passed else 'FAIL'}: wrote {out}/report.html, report.json, "
-              "junit.xml")
+        print(console_summary(report, out))
     return 0 if report.passed else 1
 
 
+def console_summary(report, out) -> str:
+    """The console summary: the verdict and its reasons first, then the criteria table."""
+    from hexaid.report.criteria import format_value
+
+    al = report.alignment
+    lines = [f"verdict: {report.verdict.upper()}"]
+    if report.reasons:
+        lines.append("  inconclusive because:")
+        lines += [f"  - {r}" for r in report.reasons]
+    half = al.offset_ci95_half_s
+    off = ("not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
+           + ("" if half is None else f" ± {half * 1e3:.1f} ms"))
+    lines.append(f"clock offset {off}, drift {al.drift_ppm:.1f} ppm ({al.drift_method})")
+    if report.dob is not None:
+        d = report.dob
+        lines.append(f"dob d̂ vs Q·d: RMSE {d.rmse_mps2:.3f} m/s² ({d.rmse_n:.2f} N), correlation "
+                     f"{d.correlation:.3f}, gain {d.gain:.3f}, lag {d.lag_s * 1e3:.0f} ms")
+    rows = [(r.name, format_value(r.value), r.criterion.describe(),
+             "skipped" if r.skipped else ("pass" if r.passed else "FAIL")) for r in report.results]
+    w = [max(len(x[k]) for x in rows + [("criterion", "value", "requirement", "result")])
+         for k in range(4)]
+    for row in [("criterion", "value", "requirement", "result"), *rows]:
+        lines.append("  ".join(c.ljust(w[k]) for k, c in enumerate(row)).rstrip())
+    lines.append(f"{report.verdict.upper()}: wrote {out}/report.html, report.json, junit.xml")
+    return "\n".join(lines)

@@ -6,11 +6,19 @@ The load cell has its own clock (DESIGN.md).  Its time relates to the log's by
 
 so ``clock_offset_s`` is the load-cell time at log time 0.  :func:`align_clocks` finds both
 from two records of the same physical quantity: the load cell's force (through the same
-Q-filter as the log side) on its clock, and the log's ``force`` estimate ``m d̂_f`` along the
-tether on the log's clock.  The ``force`` estimate is used, not the ``dob`` d̂: it is the
-residual of the measured acceleration against the identified plant and has no phase of its
-own beyond Q, while the ``dob`` d̂ carries the delay-mismatch error and the phase of
-``Q Λ_n⁻¹``, which would bias the offset by tens of milliseconds.
+Q-filter as the log side) on its clock, and a record of the tether force on the log's clock.
+
+For a tension cell the log side is :func:`implied_tension_n`, the tension that the measured
+acceleration alone implies: ``a - g Z_e = -(u4/m) b_z + (T/m) u`` holds two unknown scalars
+(the thrust ``u4`` along the body z axis ``b_z`` and the tension ``T`` along the tether's
+unit vector ``u``) in three equations, so ``T`` follows by least squares from the IMU and the
+attitude with no model at all.  It does not depend on the identified thrust model or the
+delays: a poorly identified model (a tether flight without identification manoeuvres gave
+T_th = 0.21 s against 0.05 s) made the ``force`` estimate ``m d̂_f`` lag and moved the
+offset by 60-75 ms; the implied tension stays within about 1 ms.  A 3-axis cell (no fixed
+direction), or a tether nearly along the thrust axis, uses the ``force`` estimate along the
+tether (or its 3-D vector), which is as good when the model is.  The ``dob`` d̂ is never
+used: it carries the delay-mismatch error and the phase of ``Q Λ_n⁻¹``.
 
 Steps
 -----
@@ -30,6 +38,11 @@ Steps
    straight line through them gives the drift's standard error.  Over a shorter span the
    drift is taken as 0 (a drift of 50 ppm moves the clock by 1.5 ms over 30 s, below what a
    few pulls resolve) and the offset is the mean offset over the flight.
+5. Interval: each pull's own offset at log time 0, with the final drift, is an independent
+   measurement of the offset, so their scatter gives a Student-t 95 % interval,
+   ``± t(0.975, n - p) s / √n`` (``p`` = 1, or 2 with a fitted drift).  A pull whose own
+   offset runs into the edge of its ±50 ms search, or correlates below ``min_peak``, does
+   not count; with fewer than ``p + 1`` counted pulls the interval is unknown (None).
 """
 
 from __future__ import annotations
@@ -46,10 +59,59 @@ from scipy.optimize import minimize, minimize_scalar
 
 from hexaid.errors import InputError
 
-__all__ = ["Alignment", "masked_ncc", "align_clocks", "DEFAULT_ALIGN_RATE_HZ"]
+__all__ = ["Alignment", "masked_ncc", "align_clocks", "implied_tension_n", "DEFAULT_ALIGN_RATE_HZ",
+           "MIN_TETHER_ANGLE_SIN"]
 
 #: grid rate of the coarse cross-correlation [Hz] (the load cell's own rate when slower)
 DEFAULT_ALIGN_RATE_HZ = 100.0
+#: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
+MIN_TETHER_ANGLE_SIN = 0.3
+#: half-width of each pull's own offset search [s]
+_PULL_SEARCH_S = 0.05
+
+
+def implied_tension_n(accel_minus_g_mps2: np.ndarray, body_z_ned: np.ndarray,
+                      direction_ned: np.ndarray, mass_kg: float) -> tuple[np.ndarray, np.ndarray]:
+    """The tether tension the measured acceleration implies, with no model.
+
+    Solves ``a - g Z_e = -(u4/m) b_z + (T/m) u`` for the two scalars by least squares at
+    every sample (the tension ``T`` along the tether's unit vector ``u``, the thrust ``u4``
+    along the body z axis ``b_z``).  Other forces (drag) enter in proportion to their part
+    along ``u`` that ``b_z`` does not explain.
+
+    Parameters
+    ----------
+    accel_minus_g_mps2 : ndarray (N, 3) [m/s², NED]
+        ``a - g Z_e = R(q) f``, the rotated IMU specific force.
+    body_z_ned : ndarray (N, 3)
+        The body z axis in earth axes (:func:`hexaid.dob.geometry.quat_to_body_z`).
+    direction_ned : ndarray (N, 3)
+        Unit vectors of the tether force (vehicle towards the anchor).
+    mass_kg : float [kg]
+
+    Returns
+    -------
+    tension_n : ndarray (N,) [N]
+    sin_angle : ndarray (N,) [-]
+        Sine of the angle between ``u`` and ``b_z`` (0: parallel, ``T`` undetermined).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> bz = np.array([[0.0, 0.0, 1.0]]); u = np.array([[0.6, 0.0, 0.8]])
+    >>> a = -(20.0 / 2.0) * bz + (5.0 / 2.0) * u
+    >>> T, s = implied_tension_n(a, bz, u, 2.0)
+    >>> round(float(T[0]), 9), round(float(s[0]), 3)
+    (5.0, 0.6)
+    """
+    A = np.asarray(accel_minus_g_mps2, float)
+    bz = np.asarray(body_z_ned, float)
+    u = np.asarray(direction_ned, float)
+    c = np.einsum("ni,ni->n", bz, u)
+    det = 1.0 - c * c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        beta = (np.einsum("ni,ni->n", u, A) - c * np.einsum("ni,ni->n", bz, A)) / det
+    return float(mass_kg) * beta, np.sqrt(np.clip(det, 0.0, 1.0))
 
 
 @dataclass(frozen=True)
@@ -88,6 +150,13 @@ class Alignment:
         Grid rate of the coarse search.
     curve_offsets_s, curve_r : ndarray or None
         The coarse search: offset [s] and coverage-weighted correlation [-] at each lag.
+    offset_ci95_s : (float, float) or None [s]
+        95 % interval of ``clock_offset_s`` from the scatter of the per-pull offsets (None
+        when fewer pulls than needed aligned on their own, or the offset was given).
+    pulls_not_aligned : int
+        Pulls whose own offset search failed (left out of the interval).
+    signal : str
+        The log-side record the alignment used.
     """
 
     clock_offset_s: float | None
@@ -106,6 +175,16 @@ class Alignment:
     rate_hz: float = 0.0
     curve_offsets_s: np.ndarray | None = field(default=None, repr=False)
     curve_r: np.ndarray | None = field(default=None, repr=False)
+    offset_ci95_s: tuple[float, float] | None = None
+    pulls_not_aligned: int = 0
+    signal: str = ""
+
+    @property
+    def offset_ci95_half_s(self) -> float | None:
+        """Half-width of :attr:`offset_ci95_s` [s] (None when unknown)."""
+        if self.offset_ci95_s is None:
+            return None
+        return 0.5 * (self.offset_ci95_s[1] - self.offset_ci95_s[0])
 
     def cell_to_log_s(self, t_cell_s: np.ndarray) -> np.ndarray:
         """Load-cell times [s] on the log's clock (needs an offset)."""
@@ -125,6 +204,9 @@ class Alignment:
             "pull_offsets_s": [list(p) for p in self.pull_offsets_s],
             "candidates_s": [list(c) for c in self.candidates_s],
             "span_s": self.span_s, "rate_hz": self.rate_hz,
+            "offset_ci95_s": None if self.offset_ci95_s is None else list(self.offset_ci95_s),
+            "offset_ci95_half_s": self.offset_ci95_half_s,
+            "pulls_not_aligned": self.pulls_not_aligned, "signal": self.signal,
         }
 
 
@@ -463,9 +545,11 @@ def align_clocks(
         windows = list(zip(edges[:-1], edges[1:]))
     per: list[tuple[float, float]] = []
     for w0, w1 in windows:
-        o_k, r_k = _refine_offset(obj, o0 + d_fixed * 0.5 * (w0 + w1), 0.0, 0.05, (w0, w1))
-        if r_k > min_peak:
+        start = o0 + d_fixed * 0.5 * (w0 + w1)
+        o_k, r_k = _refine_offset(obj, start, 0.0, _PULL_SEARCH_S, (w0, w1))
+        if r_k > min_peak and abs(o_k - start) < 0.95 * _PULL_SEARCH_S:
             per.append((0.5 * (w0 + w1), o_k))
+    not_aligned = len(windows) - len(per)
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
     stderr = None
     if len(per) >= 3:
@@ -501,12 +585,40 @@ def align_clocks(
         o_fin, d_fin, r_fin = o_ref, 0.0, r_ref
         drift_method = (f"fixed at 0 (the pulls span {span:.0f} s < {drift_min_span_s:g} s: too "
                         "short to resolve a drift)")
+    # each pull's own offset at log time 0 with the final drift: their scatter is the interval
+    at0 = []
+    for w0, w1 in windows:
+        o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1))
+        if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
+            at0.append(o_k)
+    ci = _offset_interval(at0, o_fin, with_drift=fit_drift)
     return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
                      drift_method=drift_method, peak_correlation=r_fin,
                      second_peak_correlation=second if np.isfinite(second) else None,
                      peak_ratio=ratio, drift_stderr_ppm=stderr, pull_offsets_s=per,
                      candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=curve[0],
-                     curve_r=curve[1])
+                     curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=not_aligned)
+
+
+def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bool
+                     ) -> tuple[float, float] | None:
+    """Student-t 95 % interval of the offset from the per-pull offsets (None: too few).
+
+    Each pull's offset at log time 0 (found with the final drift) is its own measurement
+    of the offset; their scatter ``s`` about their mean, with ``n - p`` degrees of freedom
+    (``p`` = 2 with a fitted drift, else 1), gives ``offset_s ± t(0.975, n - p) s / √n``.
+    """
+    from scipy.stats import t as student_t
+
+    p = 2 if with_drift else 1
+    n = len(offsets_s)
+    if n < p + 1:
+        return None
+    ok = np.asarray(offsets_s, float)
+    res = ok - ok.mean()
+    s = math.sqrt(float(res @ res) / (n - p))
+    half = float(student_t.ppf(0.975, n - p)) * s / math.sqrt(n)
+    return (offset_s - half, offset_s + half)
 
 
 def _ambiguous(reason: str, fs: float, drift_ppm: float | None, r_pk: float | None = None,

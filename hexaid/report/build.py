@@ -17,7 +17,10 @@ it into files.  The steps:
 5. Compare (:mod:`~hexaid.report.metrics`) the ``dob`` d̂ and the ``force`` estimate with Q·d
    along the tether (over the 3-D vector for a 3-axis cell) and per NED axis.
 6. The τ range of the identified T_d, with the band of the load-cell disturbance.
-7. Apply the criteria; the report passes when every checked criterion passes.
+7. Apply the criteria and decide the verdict (:mod:`~hexaid.report.verdict`): ``pass``
+   when every checked criterion passes and the report can be trusted, ``inconclusive`` when
+   the models behind d̂ were identified from this log and are unreliable or the clock
+   alignment cannot be trusted, ``fail`` otherwise.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from hexaid.errors import InputError
-from hexaid.report.align import Alignment, align_clocks
+from hexaid.report.align import MIN_TETHER_ANGLE_SIN, Alignment, align_clocks, implied_tension_n
 from hexaid.report.criteria import Criteria, Criterion, CriterionResult, evaluate, load_criteria
 from hexaid.report.loadcell_disturbance import (
     TetherGeometry,
@@ -42,6 +45,7 @@ from hexaid.report.loadcell_disturbance import (
 )
 from hexaid.report.metrics import AXIS_NAMES, ConvergenceSettings, Metrics, compare
 from hexaid.report.pulls import Pull, detect_pulls
+from hexaid.report.verdict import decide, model_doubts
 
 __all__ = ["ReportSeries", "Report", "build_report", "DEPARTURES"]
 
@@ -107,7 +111,8 @@ class Report:
     Attributes
     ----------
     passed : bool
-        Every checked criterion passed.
+        The verdict is ``pass`` (every checked criterion passed and the report can be
+        trusted).
     log, loadcell_path, vehicle_path : Path or None
     mass_kg : float [kg]
     tau_s : float [s]  the Q-filter τ of the replay
@@ -124,6 +129,10 @@ class Report:
     criteria : Criteria
     warnings, notes : list of str
     series : ReportSeries or None
+    verdict : str
+        ``"pass"``, ``"fail"`` or ``"inconclusive"`` (:func:`hexaid.report.verdict.decide`).
+    reasons : list of str
+        Why the verdict is inconclusive (empty for pass and fail).
     """
 
     passed: bool
@@ -148,6 +157,14 @@ class Report:
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     series: ReportSeries | None = field(default=None, repr=False)
+    verdict: str = ""
+    reasons: list[str] = field(default_factory=list)
+
+    def __post_init__(self):
+        if not self.verdict:
+            object.__setattr__(self, "verdict", "pass" if self.passed else "fail")
+        if self.passed != (self.verdict == "pass"):
+            raise ValueError(f"Report: passed={self.passed} contradicts verdict={self.verdict!r}")
 
     @property
     def failures(self) -> list[CriterionResult]:
@@ -155,8 +172,8 @@ class Report:
         return [r for r in self.results if not r.passed and not r.skipped]
 
     def to_dict(self) -> dict:
-        """``report.json`` (DESIGN.md): ``pass``, ``metrics`` (the dob estimate against Q·d,
-        with ``axes``), ``clock_offset_s`` and the rest."""
+        """``report.json`` (DESIGN.md): ``verdict``, ``pass``, ``metrics`` (the dob estimate
+        against Q·d, with ``axes``), ``clock_offset_s`` and the rest."""
         def m(x: Metrics | None, axes: dict[str, Metrics]) -> dict:
             d: dict[str, Any] = x.to_dict() if x is not None else {
                 k: None for k in ("rmse_mps2", "rmse_n", "nrmse", "correlation", "bias_mps2",
@@ -166,7 +183,9 @@ class Report:
             return d
 
         return {
+            "verdict": self.verdict,
             "pass": self.passed,
+            "verdict_reasons": list(self.reasons),
             "metrics": {**m(self.dob, self.dob_axes), "estimate": "dob",
                         "reference": "Q·d of the load cell",
                         "along": "tether direction" if self.geometry.kind != "3-axis"
@@ -174,6 +193,8 @@ class Report:
             "force_metrics": m(self.force, self.force_axes),
             "dob_vs_raw_metrics": None if self.dob_vs_raw is None else self.dob_vs_raw.to_dict(),
             "clock_offset_s": self.alignment.clock_offset_s,
+            "clock_offset_ci95_s": (None if self.alignment.offset_ci95_s is None
+                                    else list(self.alignment.offset_ci95_s)),
             "drift_ppm": self.alignment.drift_ppm,
             "alignment": self.alignment.to_dict(),
             "criteria": [r.to_dict() for r in self.results],
@@ -217,11 +238,51 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any]:
     if not missing:
         return vehicle, [], None
     try:
-        return complete_vehicle(flight, vehicle, "force")
+        full, notes, ident = complete_vehicle(flight, vehicle, "force")
     except ImportError:
         raise InputError(f"the vehicle file lacks {', '.join(missing)} and identification "
                          "(hexaid.ident) is not available: add them to the vehicle file",
                          path=vehicle.source) from None
+    # what the vehicle file gives stays (identification fills only the gaps)
+    keep = {k: getattr(vehicle, k) for k in ("T_th_s", "zeta", "thrust_scale_n")
+            if getattr(vehicle, k) is not None}
+    full = full.replace(delays_s={**full.delays_s, **vehicle.delays_s}, **keep)
+    return full, notes, ident
+
+
+def _identified_scale_source(ident) -> str:
+    """Where an identified ``scale_N`` came from (the hover estimate or the fitted K)."""
+    from hexaid.ident.result import vehicle_thrust_scale_n
+
+    th = ident.thrust
+    K = vehicle_thrust_scale_n(th)
+    if th.K_hover_n is not None and K == th.K_hover_n:
+        return (f"identified from this log: m g / hover thrust ({th.hover_source}, "
+                f"{th.hover_thrust:.3f}), not the fitted K = {th.K:.3g} N")
+    return f"identified from this log: fitted K (fit {th.fit_percent:.0f} %)"
+
+
+def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: float, Q
+                      ) -> tuple[np.ndarray, str]:
+    """The log-side record of the clock alignment [N] and what it is.
+
+    For a tension cell, the tension the measured acceleration implies
+    (:func:`~hexaid.report.align.implied_tension_n`, no model) through Q, when the tether
+    is clear of the thrust axis (sine of the angle >= ``MIN_TETHER_ANGLE_SIN`` at 95 % of
+    the samples); otherwise the ``force`` estimate along the tether (or its 3-D vector).
+    """
+    from hexaid.dob.freqfilter import filter_exact
+    from hexaid.dob.geometry import quat_to_body_z
+
+    if u is not None:
+        T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, mass_kg)
+        if np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)):
+            return filter_exact(T, inp.fs_hz, Q), ("the tension the measured acceleration "
+                                                   "implies (no model), through Q")
+        return mass_kg * np.einsum("ni,ni->n", d_force, u), (
+            "the force estimate along the tether (the tether is too close to the thrust axis "
+            "to separate the tension from the thrust)")
+    return mass_kg * d_force, "the force estimate (3-D vector)"
 
 
 def _check_reusable(rep, vehicle) -> None:
@@ -255,7 +316,13 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
             "segments": d.get("segments", [])}
 
 
-def _tau(vehicle, ident, band_hz: float | None, epsilon: float) -> tuple[dict | None, str]:
+def _tau(vehicle, ident, band_hz: float | None, epsilon: float, file_delays: dict | None = None
+         ) -> tuple[dict | None, str]:
+    """The τ range of the largest known T_d, with ``tau_margin`` and ``T_d_channel``.
+
+    ``tau_margin`` is the vehicle's τ over ``tau_min_small_gain`` at the upper 95 % bound of
+    T_d (at T_d itself when it has no interval, e.g. from the vehicle file).
+    """
     from hexaid.analysis import DEFAULT_BAND_HZ, tau_range
 
     delays = {k: v for k, v in vehicle.delays_s.items() if v is not None and math.isfinite(v)
@@ -263,10 +330,11 @@ def _tau(vehicle, ident, band_hz: float | None, epsilon: float) -> tuple[dict | 
     if not delays:
         return None, "no positive delay T_d known (vehicle file or identification)"
     ch = max(delays, key=lambda k: delays[k])
+    from_file = file_delays is not None and ch in file_delays
     ci = None
-    src = f"{'identified' if ident is not None else 'vehicle file'} T_d of {ch} (max over " \
-          f"{', '.join(sorted(delays))})"
-    if ident is not None and ch in ident.channels:
+    src = f"{'vehicle file' if from_file or ident is None else 'identified'} T_d of {ch} " \
+          f"(max over {', '.join(sorted(delays))})"
+    if not from_file and ident is not None and ch in ident.channels:
         c = ident.channels[ch].ci95.get("T_d") if hasattr(ident.channels[ch], "ci95") else None
         if c is not None and all(math.isfinite(float(v)) for v in c):
             lo, hi = float(c[0]), float(c[1])
@@ -277,8 +345,14 @@ def _tau(vehicle, ident, band_hz: float | None, epsilon: float) -> tuple[dict | 
                     T_d_ci95=ci, tau_s=vehicle.tau_s)
     out = res.to_dict()
     out["T_d_source"] = src
+    out["T_d_channel"] = ch
+    out["T_d_identified"] = not from_file and ident is not None
     out["band_source"] = ("disturbance_band_hz of the load-cell disturbance" if band_hz
                           else "default band (load-cell band unavailable)")
+    sg_ci = (out.get("ci95") or {}).get("tau_min_small_gain")
+    tau_min_hi = float(sg_ci[1]) if sg_ci else float(out["tau_min_small_gain"])
+    out["tau_min_small_gain_upper95"] = tau_min_hi
+    out["tau_margin"] = vehicle.tau_s / tau_min_hi if tau_min_hi > 0 else None
     return out, ""
 
 
@@ -378,23 +452,30 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     q_cell = filter_exact(raw_u, fs_cell, Q)
     mag = np.linalg.norm(raw_u, axis=1) if raw_u.ndim == 2 else raw_u
     pulls_cell = detect_pulls(tc, mag)
-    s_log = m * (d_force if u is None else np.einsum("ni,ni->n", d_force, u))
+    s_log, signal = _alignment_record(inp, d_force, u, m, Q)
     al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],
                       clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
                       min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
                       max_peak_ratio=float(crit.threshold("alignment", "peak_ratio", 0.9)),
                       drift_min_span_s=float(st.get("drift_min_span_s", 60.0)))
+    al = dataclasses.replace(al, signal=signal)
     if not pulls_cell:
         warnings.append("the load cell shows no pull (its force never rises clearly above the "
                         "slack level): nothing to compare the estimates with")
     cmd = rd.accel_cmd_mps2
     cmd_dob = None if rd.accel_cmd_dob_mps2 is None else rd.accel_cmd_dob_mps2[0]
     nan3 = np.full((t.size, 3), np.nan)
+    scale_src = inp.thrust_scale_source
+    if "thrust.scale_N" in missing and ident is not None:
+        scale_src = _identified_scale_source(ident)
+        notes = [n for n in notes if not n.startswith("thrust scale ")]
+        notes.append(f"thrust scale {inp.thrust_scale_n:.3f} N/unit {scale_src}")
     vehicle_used = {
         "T_th_s": veh.T_th_s, "zeta": veh.zeta, "thrust_scale_n": inp.thrust_scale_n,
-        "thrust_scale_source": inp.thrust_scale_source, "delays_s": dict(veh.delays_s),
+        "thrust_scale_source": scale_src, "delays_s": dict(veh.delays_s),
         "identified": missing, "tau_s": veh.tau_s, "q_a": list(veh.q_a), "mass_kg": m,
     }
+    doubts = model_doubts(ident_d, missing)
     values: dict[str, dict[str, Any]] = {"alignment": {
         "peak_correlation": al.peak_correlation, "peak_ratio": al.peak_ratio}}
     skipped: dict[str, str] = {}
@@ -409,7 +490,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                                           f"alignment.clock_offset: not found — {al.reason}"))
         series = ReportSeries(t, d_dob, d_force, nan3, nan3.copy(), u, cmd, cmd_dob,
                               np.zeros(t.size, bool), al.curve_offsets_s, al.curve_r)
-        return Report(passed=False, log=flight.path, loadcell_path=loadcell.source,
+        verdict, reasons = decide(results, doubts)
+        return Report(passed=False, verdict=verdict, reasons=reasons, log=flight.path,
+                      loadcell_path=loadcell.source,
                       vehicle_path=vehicle_path or vehicle.source, mass_kg=m, tau_s=veh.tau_s,
                       alignment=al, geometry=geom, pulls=[], dob=None, force=None, dob_axes={},
                       force_axes={}, dob_vs_raw=None, tau_range=None, identification=ident_d,
@@ -469,15 +552,24 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         band = disturbance_band_hz(t[cov], along_d[cov])
     except InputError as exc:
         warnings.append(f"disturbance band: {exc.one_line()}")
-    tau_d, why = _tau(veh, ident, band, float(st.get("tau_epsilon", 0.5)))
+    tau_d, why = _tau(veh, ident, band, float(st.get("tau_epsilon", 0.5)), vehicle.delays_s)
     if tau_d is None:
         skipped["tau"] = why
     else:
         c = tau_d.get("check") or {}
         values["tau"] = {k: c.get(k) for k in ("small_gain_ok", "stable_exact", "rejection_ok")}
+        values["tau"]["tau_margin"] = tau_d.get("tau_margin")
+        if tau_d.get("T_d_identified"):
+            doubts += [d for d in model_doubts(ident_d, [f"delays.{tau_d['T_d_channel']}"])
+                       if d not in doubts]
 
-    # 7. criteria
-    results = evaluate(crit, values, skipped)
+    # 7. criteria and verdict
+    values["alignment"]["offset_ci95_s"] = al.offset_ci95_half_s
+    why_missing = {"alignment.offset_ci95_s": (
+        f"{len(al.pull_offsets_s)} pull(s) aligned on their own"
+        + (f", {al.pulls_not_aligned} not" if al.pulls_not_aligned else "")
+        + f"; the interval needs {3 if al.drift_method == 'fitted' else 2}")}
+    results = evaluate(crit, values, skipped, why_missing)
     found = Criterion("alignment", "clock_offset", "flag", True)
     how = ("given" if al.method == "given" else
            f"found by cross-correlation, r = {al.peak_correlation:.4f}")
@@ -488,8 +580,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         results.append(CriterionResult(none, 0, False, False,
                                        "dob.pulls: the load cell shows no pull during the flight: "
                                        "the estimate cannot be judged"))
-    passed = all(r.passed or r.skipped for r in results)
-    return Report(passed=passed, log=flight.path, loadcell_path=loadcell.source,
+    verdict, reasons = decide(results, doubts)
+    return Report(passed=verdict == "pass", verdict=verdict, reasons=reasons, log=flight.path,
+                  loadcell_path=loadcell.source,
                   vehicle_path=vehicle_path or vehicle.source, mass_kg=m, tau_s=veh.tau_s,
                   alignment=al, geometry=geom, pulls=pulls, dob=mets["dob"], force=mets["force"],
                   dob_axes=axes["dob"], force_axes=axes["force"], dob_vs_raw=vs_raw,

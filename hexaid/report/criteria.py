@@ -30,7 +30,7 @@ from typing import Any, Mapping
 from hexaid.errors import InputError, LogFormatError
 
 __all__ = ["DEFAULT_CRITERIA_PATH", "Criteria", "Criterion", "CriterionResult", "load_criteria",
-           "evaluate", "SECTIONS", "METRICS", "SETTINGS"]
+           "evaluate", "format_value", "SECTIONS", "METRICS", "SETTINGS"]
 
 DEFAULT_CRITERIA_PATH = Path(__file__).with_name("default_criteria.toml")
 #: sections that hold criteria, and what they judge
@@ -38,16 +38,16 @@ SECTIONS = {
     "alignment": "clock alignment of the load cell",
     "dob": "dob d̂ against Q·d of the load cell",
     "force": "force estimate against Q·d of the load cell",
-    "tau": "the vehicle's tau against the tau range",
+    "tau": "the vehicle's tau against the tau range of its T_d",
 }
 _COMPARISON = ("rmse_mps2", "rmse_n", "nrmse", "correlation", "bias_mps2", "bias_n", "gain",
                "lag_s", "peak_error_mps2", "peak_error_n", "convergence_s", "rise_s")
 #: metrics each section's criteria may name
 METRICS = {
-    "alignment": ("peak_correlation", "peak_ratio"),
+    "alignment": ("peak_correlation", "peak_ratio", "offset_ci95_s"),
     "dob": _COMPARISON,
     "force": _COMPARISON,
-    "tau": ("small_gain_ok", "stable_exact", "rejection_ok"),
+    "tau": ("small_gain_ok", "stable_exact", "rejection_ok", "tau_margin"),
 }
 #: settings keys
 SETTINGS = ("skip_start_s", "band_fraction", "band_floor_mps2", "hold_s", "rise_fraction",
@@ -273,7 +273,8 @@ def load_criteria(path: str | Path | None = None) -> Criteria:
                     sources=tuple(sources))
 
 
-def _fmt(v: Any) -> str:
+def format_value(v: Any) -> str:
+    """A criterion's value for a message or table (``not computed``, ``yes``/``no``, 4 digits)."""
     if v is None:
         return "not computed"
     if isinstance(v, bool):
@@ -285,7 +286,8 @@ def _fmt(v: Any) -> str:
 
 
 def evaluate(criteria: Criteria, values: Mapping[str, Mapping[str, Any]],
-             skipped: Mapping[str, str] | None = None) -> list[CriterionResult]:
+             skipped: Mapping[str, str] | None = None,
+             why_missing: Mapping[str, str] | None = None) -> list[CriterionResult]:
     """Apply every criterion to ``values[section][metric]``.
 
     Parameters
@@ -295,6 +297,8 @@ def evaluate(criteria: Criteria, values: Mapping[str, Mapping[str, Any]],
         The report's metrics; a missing section or metric (or NaN) fails as "not computed".
     skipped : mapping section -> reason, optional
         Sections not applicable to this report (their criteria are skipped, not failed).
+    why_missing : mapping ``section.metric`` -> reason, optional
+        Why a metric could not be computed (added to the failed criterion's message).
     """
     out = []
     skipped = skipped or {}
@@ -308,7 +312,9 @@ def evaluate(criteria: Criteria, values: Mapping[str, Mapping[str, Any]],
             v = None
         ok = c.check(v)
         what = SECTIONS[c.section]
-        msg = (f"{c.name} = {_fmt(v)} ({what}): requirement {c.describe()} "
+        msg = (f"{c.name} = {format_value(v)} ({what}): requirement {c.describe()} "
                f"{'met' if ok else 'FAILED'}")
+        if v is None and (why_missing or {}).get(c.name):
+            msg += f" ({why_missing[c.name]})"
         out.append(CriterionResult(c, v, ok, False, msg))
     return out

@@ -25,7 +25,9 @@ body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em a
 color:#222;line-height:1.4;padding:0 1em}
 h1{margin-bottom:.2em} h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
 .verdict{display:inline-block;padding:.3em .9em;border-radius:4px;font-weight:bold;color:#fff}
-.pass{background:#2e7d32} .fail{background:#c62828} .skip{color:#777}
+.pass{background:#2e7d32} .fail{background:#c62828} .inconclusive{background:#b26a00}
+.skip{color:#777} .reasons{border-left:4px solid #b26a00;background:#fff6e5;padding:.4em 1em;margin:.6em 0}
+.reasons.fail{border-color:#c62828;background:#fdecea;color:#222}
 table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
 td,th{border:1px solid #ccc;padding:.25em .6em;text-align:left;vertical-align:top}
 th{background:#f3f3f3} td.num{text-align:right;font-variant-numeric:tabular-nums}
@@ -193,34 +195,49 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
     """
     figs = {k: (figure_png(v) if isinstance(v, Figure) else v) for k, v in figures.items()}
     al = report.alignment
-    verdict = ('<span class="verdict pass">PASS</span>' if report.passed else
-               '<span class="verdict fail">FAIL</span>')
+    label = report.verdict.upper()
+    verdict = f'<span class="verdict {_e(report.verdict)}" id="verdict">{_e(label)}</span>'
     fails = report.failures
-    summary = ("every criterion met" if report.passed else
-               "failed: " + ", ".join(r.name for r in fails))
+    if report.verdict == "pass":
+        summary = "<p>every criterion met</p>"
+    elif report.verdict == "fail":
+        summary = ('<div class="reasons fail" id="reasons"><p>Failed criteria:</p><ul>'
+                   + "".join(f"<li>{_e(r.message)}</li>" for r in fails) + "</ul></div>")
+    else:
+        summary = ('<div class="reasons" id="reasons"><p>Inconclusive: the comparison cannot be '
+                   "trusted, whatever the criteria say, because</p><ul>"
+                   + "".join(f"<li>{_e(r)}</li>" for r in report.reasons) + "</ul>"
+                   + ("<p>Failed criteria besides: " + _e(", ".join(r.name for r in fails
+                                                                     if r.criterion.section
+                                                                     != "alignment"))
+                      + "</p>" if any(r.criterion.section != "alignment" for r in fails) else "")
+                   + "</div>")
     off = "not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
-    body = [f"<h1>hexaid acceptance report {verdict}</h1>",
-            f"<p>{_e(summary)}</p>",
+    half = al.offset_ci95_half_s
+    ci = "" if half is None else f" ± {1e3 * half:.1f} ms (95 %)"
+    body = [f"<h1>hexaid acceptance report {verdict}</h1>", summary,
             "<table>"
             f"<tr><td>log</td><td>{_e(report.log)}</td></tr>"
             f"<tr><td>load cell</td><td>{_e(report.loadcell_path)}</td></tr>"
             f"<tr><td>vehicle file</td><td>{_e(report.vehicle_path)}</td></tr>"
             f"<tr><td>tether</td><td>{_e(report.geometry.describe())}</td></tr>"
-            f"<tr><td>clock offset (load cell − log at log time 0)</td><td>{_e(off)}</td></tr>"
+            f"<tr><td>clock offset (load cell − log at log time 0)</td><td>{_e(off)}{_e(ci)}</td></tr>"
             f"<tr><td>clock drift</td><td>{_n(al.drift_ppm)} ppm ({_e(al.drift_method)})</td></tr>"
             "</table>",
-            "<h2>Pass / fail</h2>", _criteria_table(report),
+            "<h2>Criteria</h2>", _criteria_table(report),
             "<h2>Clock alignment</h2>"]
     if al.method == "given":
         body.append(f"<p>Offset given on the command line ({_e(off)}); drift "
                     f"{_n(al.drift_ppm)} ppm ({_e(al.drift_method)}).</p>")
     else:
         body.append(f"<p>Found by cross-correlating the load cell (through Q) with the "
-                    f"<code>force</code> estimate along the tether (it has no phase of its own; "
-                    f"the <code>dob</code> d̂ does). Peak correlation {_n(al.peak_correlation)}, "
+                    f"log's record of the tether force: {_e(al.signal or 'the force estimate')}. "
+                    f"Peak correlation {_n(al.peak_correlation)}, "
                     f"second-best peak {_n(al.second_peak_correlation)} (ratio "
                     f"{_n(al.peak_ratio)}), drift standard error from the per-pull offsets "
-                    f"{_n(al.drift_stderr_ppm)} ppm.</p>")
+                    f"{_n(al.drift_stderr_ppm)} ppm; offset 95 % interval from "
+                    f"{len(al.pull_offsets_s)} per-pull offsets: "
+                    f"{_e(ci.strip() or 'unknown (too few pulls aligned on their own)')}.</p>")
         if al.ambiguous:
             body.append(f"<p><b>Ambiguous: {_e(al.reason)}.</b> No offset is assumed; pass "
                         "<code>--clock-offset S</code> if you know it.</p>")
@@ -264,7 +281,7 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
                     + "</ul>")
     body.append("<h2>Where hexaid departs from the paper</h2><ul>"
                 + "".join(f"<li>{_e(d)}</li>" for d in DEPARTURES) + "</ul>")
-    title = f"hexaid report — {'PASS' if report.passed else 'FAIL'}"
+    title = f"hexaid report — {label}"
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{_e(title)}</title><style>{_CSS}</style></head>"
             f"<body data-images=\"pending\">{''.join(body)}{_SCRIPT}</body></html>\n")

@@ -5,7 +5,9 @@ Layout (the common JUnit XML schema):
 failures errors skipped time timestamp>`` with ``<properties>`` (clock offset, drift, log),
 then a ``<testcase name classname time>`` per criterion; a failed criterion has a
 ``<failure message type>`` child (the message names the quantity, its value and the
-requirement), a skipped one a ``<skipped message>``.
+requirement), a skipped one a ``<skipped message>``.  An inconclusive verdict adds a
+``verdict`` testcase that fails with type ``InconclusiveVerdict`` and the reasons, so a CI
+gate counts it as a failure even when no criterion failed.
 """
 
 from __future__ import annotations
@@ -22,10 +24,11 @@ def to_junit_xml(report: Report, suite_name: str = "hexaid.report",
                  timestamp: _dt.datetime | None = None) -> str:
     """The report's criteria as JUnit XML text (UTF-8, with declaration)."""
     results = report.results
-    n_fail = sum(1 for r in results if not r.passed and not r.skipped)
+    inconclusive = report.verdict == "inconclusive"
+    n_fail = sum(1 for r in results if not r.passed and not r.skipped) + int(inconclusive)
     n_skip = sum(1 for r in results if r.skipped)
     ts = (timestamp or _dt.datetime.now(_dt.timezone.utc)).replace(microsecond=0)
-    counts = {"tests": str(len(results)), "failures": str(n_fail), "errors": "0",
+    counts = {"tests": str(len(results) + int(inconclusive)), "failures": str(n_fail), "errors": "0",
               "skipped": str(n_skip), "time": "0"}
     root = ET.Element("testsuites", {"name": "hexaid report", **counts})
     suite = ET.SubElement(root, "testsuite", {
@@ -36,9 +39,15 @@ def to_junit_xml(report: Report, suite_name: str = "hexaid.report",
     for name, value in (("log", report.log), ("loadcell", report.loadcell_path),
                         ("vehicle", report.vehicle_path),
                         ("clock_offset_s", al.clock_offset_s), ("drift_ppm", al.drift_ppm),
-                        ("pass", report.passed)):
+                        ("verdict", report.verdict), ("pass", report.passed)):
         ET.SubElement(props, "property", {"name": name, "value": "" if value is None
                                           else str(value)})
+    if inconclusive:
+        case = ET.SubElement(suite, "testcase", {"name": "verdict",
+                                                 "classname": "hexaid.report", "time": "0"})
+        f = ET.SubElement(case, "failure", {"message": "inconclusive: " + "; ".join(report.reasons),
+                                            "type": "InconclusiveVerdict"})
+        f.text = "\n".join(report.reasons)
     for r in results:
         case = ET.SubElement(suite, "testcase", {
             "name": r.name, "classname": f"hexaid.report.{r.criterion.section}", "time": "0"})
