@@ -1,4 +1,9 @@
-"""A tiny progress bar on stderr for steps that take more than a second (log imports).
+"""A tiny progress bar on stderr for steps that take more than a second.
+
+:class:`Progress` is a bar for a step that knows how far it is (an import's bytes, a
+batch's flights: ``k/N`` with the time left); :func:`working` an indicator for one that
+does not (a simulation, a report's stages): ``hexaid report: aligning the clocks … 3.2 s``,
+redrawn by a background thread.
 
 The bar appears only when the stream is a terminal, only once the step has run for
 ``delay_s`` (1 s), and never inside :func:`disabled` (the CLI uses it when ``--json -``
@@ -20,7 +25,7 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from typing import IO, Iterator
 
-__all__ = ["Progress", "disabled", "is_enabled"]
+__all__ = ["Progress", "disabled", "is_enabled", "eta_text", "Working", "working"]
 
 _ENABLED: ContextVar[bool] = ContextVar("hexaid_progress_enabled", default=True)
 
@@ -46,6 +51,29 @@ def is_enabled() -> bool:
     return _ENABLED.get()
 
 
+def eta_text(elapsed_s: float, done: float, total: float) -> str:
+    """The estimated time left, ``"ETA 1m05s"``, from the mean time per item so far.
+
+    Parameters
+    ----------
+    elapsed_s : float [s]
+    done, total : float
+        Items done and in all.
+
+    Examples
+    --------
+    >>> eta_text(30.0, 2, 6)
+    'ETA 1m00s'
+    >>> eta_text(5.0, 0, 6)
+    'ETA unknown'
+    """
+    if done <= 0:
+        return "ETA unknown"
+    left = max(elapsed_s / done * (total - done), 0.0)
+    m, sec = divmod(int(round(left)), 60)
+    return f"ETA {m}m{sec:02d}s" if m else f"ETA {sec}s"
+
+
 class Progress:
     """A one-line progress bar: ``label [#####.....]  42 %``.
 
@@ -61,10 +89,14 @@ class Progress:
         Nothing is drawn before the step has run this long.
     width : int
         Bar width [characters].
+    counter : bool
+        Show ``k/N`` and the estimated time left (``ETA 1m05s``, from the mean time per
+        item so far) instead of the percentage: for a count of items (a batch's flights).
     """
 
     def __init__(self, label: str, total: float, *, stream: IO[str] | None = None,
-                 delay_s: float = 1.0, width: int = 30) -> None:
+                 delay_s: float = 1.0, width: int = 30, counter: bool = False) -> None:
+        self.counter = bool(counter)
         self.label = label
         self.total = float(total) if total and total > 0 else 1.0
         self.stream = stream if stream is not None else sys.stderr
@@ -73,6 +105,8 @@ class Progress:
         self.shown = False
         self._t0 = time.monotonic()
         self._last_draw = -1.0
+        self._last_done: float = -1.0
+        self._last_len = 0
         try:
             tty = bool(self.stream.isatty())
         except (AttributeError, ValueError):
@@ -90,20 +124,27 @@ class Progress:
         if not self.active:
             return
         now = time.monotonic()
-        if now - self._t0 < self.delay_s or now - self._last_draw < 0.1:
+        due = now - self._last_draw >= 0.1 or (self.counter and done != self._last_done)
+        if now - self._t0 < self.delay_s or not due:
             return
         self._last_draw = now
+        self._last_done = done
         frac = min(max(float(done) / self.total, 0.0), 1.0)
         k = int(round(frac * self.width))
-        self.stream.write(f"\r{self.label} [{'#' * k}{'.' * (self.width - k)}] "
-                          f"{100 * frac:3.0f} %")
+        tail = (f"{int(done)}/{int(self.total)}, {eta_text(now - self._t0, done, self.total)}"
+                if self.counter else f"{100 * frac:3.0f} %")
+        line = f"{self.label} [{'#' * k}{'.' * (self.width - k)}] {tail}"
+        pad = max(self._last_len - len(line), 0)
+        self._last_len = len(line)
+        self.stream.write("\r" + line + " " * pad)
         self.stream.flush()
         self.shown = True
 
     def close(self) -> None:
         """Erase the bar (when it was drawn)."""
         if self.shown:
-            self.stream.write("\r" + " " * (len(self.label) + self.width + 10) + "\r")
+            self.stream.write("\r" + " " * max(self._last_len, len(self.label) + self.width + 10)
+                              + "\r")
             self.stream.flush()
             self.shown = False
         self.active = False
@@ -113,3 +154,93 @@ class Progress:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Working:
+    """An indicator for a step of unknown length: ``label: stage … 3.2 s`` on stderr.
+
+    Drawn by a daemon thread every 0.2 s once the step has run ``delay_s``, on a terminal
+    only and never inside :func:`disabled`; erased by :meth:`close`.  Use :func:`working`.
+
+    Parameters
+    ----------
+    label : str
+    stream : file, optional
+        Default ``sys.stderr``.
+    delay_s : float [s]
+    """
+
+    def __init__(self, label: str, *, stream: IO[str] | None = None, delay_s: float = 1.0):
+        import threading
+
+        self.label = label
+        self.stage = ""
+        self.stream = stream if stream is not None else sys.stderr
+        self.delay_s = float(delay_s)
+        self.shown = False
+        self._len = 0
+        self._t0 = time.monotonic()
+        try:
+            tty = bool(self.stream.isatty())
+        except (AttributeError, ValueError):
+            tty = False
+        self.active = tty and is_enabled()
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = None
+        if self.active:
+            self._thread = threading.Thread(target=self._run, daemon=True)
+            self._thread.start()
+
+    def set_stage(self, stage: str) -> None:
+        """Name what is being done now (shown after the label)."""
+        self.stage = stage
+        if self.active:
+            self._draw()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.2):
+            self._draw()
+
+    def _draw(self) -> None:
+        el = time.monotonic() - self._t0
+        if el < self.delay_s:
+            return
+        with self._lock:
+            if self._stop.is_set():
+                return
+            line = f"{self.label}{': ' + self.stage if self.stage else ''} … {el:.1f} s"
+            pad = max(self._len - len(line), 0)
+            self._len = len(line)
+            self.stream.write("\r" + line + " " * pad)
+            self.stream.flush()
+            self.shown = True
+
+    def close(self) -> None:
+        """Stop the thread and erase the line."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        with self._lock:
+            if self.shown:
+                self.stream.write("\r" + " " * self._len + "\r")
+                self.stream.flush()
+                self.shown = False
+        self.active = False
+
+
+@contextmanager
+def working(label: str, **kwargs) -> Iterator[Working]:
+    """A :class:`Working` indicator for the block (closed, and erased, at its end).
+
+    Examples
+    --------
+    >>> with working("hexaid simulate") as w:   # doctest: +SKIP
+    ...     w.set_stage("tether, 45 s")
+    ...     run()
+    """
+    w = Working(label, **kwargs)
+    try:
+        yield w
+    finally:
+        w.close()

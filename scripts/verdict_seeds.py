@@ -1,10 +1,12 @@
 """Measure the report's verdict on simulated tether flights over many seeds (docs/report.md).
 
 For each seed: ``hexaid simulate tether`` and ``hexaid simulate ident`` (same vehicle),
-``hexaid report`` with the tether folder's own vehicle file (uncalibrated: thrust model and
+the report (:func:`hexaid.report.build_report`, what ``hexaid report`` computes, without
+drawing the HTML) with the tether folder's own vehicle file (uncalibrated: thrust model and
 delays identified from the tether flight), then ``hexaid ident IDENT --vehicle
-TETHER/vehicle.toml --save-vehicle CAL.toml`` and ``hexaid report --vehicle CAL.toml``
-(calibrated).  Prints one Markdown table row per seed: verdict, clock offset error against
+TETHER/vehicle.toml --save-vehicle CAL.toml`` and the report with ``CAL.toml``
+(calibrated).  Everything runs in this process (no interpreter start-ups).
+Prints one Markdown table row per seed: verdict, clock offset error against
 ``truth.json`` (at the middle of the flight when the drift was not fitted) and the width of
 the offset's interval.
 
@@ -15,14 +17,29 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 
 def _run(*args: str) -> int:
-    return subprocess.run(["hexaid", *args], capture_output=True, text=True).returncode
+    import contextlib
+    import io
+
+    from hexaid.cli import main
+
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        return main(list(args))
+
+
+def _report(folder: Path, vehicle: Path) -> tuple[dict, int]:
+    from hexaid.io import Vehicle, read_flight
+    from hexaid.io.loadcell import read_loadcell
+    from hexaid.report import build_report
+
+    rep = build_report(read_flight(folder / "flight.ulg"), Vehicle.load(vehicle),
+                       read_loadcell(folder / "loadcell.csv"), vehicle_path=vehicle)
+    return rep.to_dict(), 0 if rep.passed else 1
 
 
 def _offset_error_ms(rep: dict, truth: dict) -> float | None:
@@ -35,6 +52,15 @@ def _offset_error_ms(rep: dict, truth: dict) -> float | None:
     else:   # drift fixed at 0: the best offset is the true one at the flight's middle
         want = lc["clock_offset_s"] + lc["drift_ppm"] * 1e-6 * 0.5 * truth["duration_s"]
     return 1e3 * (off - want)
+
+
+def _short(reason: str) -> str:
+    """``thrust model``, ``roll T_d``, ``alignment...`` from a verdict reason."""
+    if reason.startswith("the thrust model"):
+        return "thrust model"
+    if reason.startswith("the ") and "channel's delay" in reason:
+        return reason.split()[1] + " T_d"
+    return reason.split(" = ")[0]
 
 
 def _row(rep: dict, truth: dict, rc: int) -> str:
@@ -60,14 +86,12 @@ def main(argv=None) -> int:
         _run("simulate", "tether", "--seed", str(seed), "--out", str(t))
         _run("simulate", "ident", "--seed", str(seed), "--out", str(i))
         truth = json.loads((t / "truth.json").read_text())
-        rc_u = _run("report", str(t), "--out", str(work / f"rep_u{seed}"))
-        rep_u = json.loads((work / f"rep_u{seed}" / "report.json").read_text())
+        rep_u, rc_u = _report(t, t / "vehicle.toml")
         cal = work / f"cal{seed}.toml"
         _run("ident", str(i), "--vehicle", str(t / "vehicle.toml"), "--save-vehicle", str(cal))
-        rc_c = _run("report", str(t), "--vehicle", str(cal), "--out", str(work / f"rep_c{seed}"))
-        rep_c = json.loads((work / f"rep_c{seed}" / "report.json").read_text())
-        why = "; ".join(r.split(":")[0] for r in rep_u.get("verdict_reasons", []))
-        print(f"| {seed} | {_row(rep_u, truth, rc_u).replace(' | ', ' | ', 2)} | {why} | "
+        rep_c, rc_c = _report(t, cal)
+        why = "; ".join(_short(r) for r in rep_u.get("verdict_reasons", []))
+        print(f"| {seed} | {_row(rep_u, truth, rc_u)} | {why} | "
               f"{_row(rep_c, truth, rc_c)} |", flush=True)
     return 0
 

@@ -74,7 +74,9 @@ BROKEN = {
 
 NUMERIC = [c for c in COLUMNS if c not in (
     "flight", "vehicle", "status", "error", "format", "start_time_utc", "tau_source",
-    "failures", "log", "elapsed_s", "n_warnings", "report_pass", "tau_small_gain_ok")]
+    "failures", "log", "elapsed_s", "n_warnings", "report_pass", "tau_small_gain_ok",
+    "verdict", "verdict_reasons", "thrust_reliable", "T_d_roll_reliable", "T_d_pitch_reliable",
+    "T_d_thrust_reliable", "unreliable")]
 
 
 def _simulate(job: tuple[str, str, str, int, str]) -> str:
@@ -203,7 +205,8 @@ def _single(folder: Path) -> dict:
         rep = build_report(flight, vehicle, cell, vehicle_path=vpath)
         nan = math.nan
         dob, force = rep.dob, rep.force        # None when the clocks could not be aligned
-        out.update(report_pass=rep.passed,
+        out.update(report_pass=rep.passed, verdict=rep.verdict,
+                   verdict_reasons="; ".join(rep.reasons),
                    dob_rmse_mps2=nan if dob is None else dob.rmse_mps2,
                    dob_correlation=nan if dob is None else dob.correlation,
                    dob_lag_s=nan if dob is None else dob.lag_s,
@@ -231,8 +234,11 @@ def singles(fleet) -> dict[str, dict]:
 
 
 def _same(a, b) -> bool:
-    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
-        return True
+    """Equal; floats to the 15 significant digits the JSON keeps (hexaid.jsonable)."""
+    if isinstance(a, float) and isinstance(b, float):
+        if math.isnan(a) and math.isnan(b):
+            return True
+        return a == pytest.approx(b, rel=1e-14, abs=0.0)
     return a == b
 
 
@@ -245,8 +251,9 @@ def _check_rows(rows: dict[str, dict], singles: dict[str, dict]) -> None:
         for key, val in ref.items():
             assert _same(row[key], val), (name, key, row[key], val)
         has_cell = GOOD[name][0] == "tether"
-        assert row["status"] == (("pass" if ref["report_pass"] else "fail") if has_cell
-                                 else "ok"), name
+        assert row["status"] == (ref["verdict"] if has_cell else "ok"), name
+        assert row["verdict"] == (ref["verdict"] if has_cell else ""), name
+        assert isinstance(row["thrust_reliable"], bool), name
         assert row["vehicle"] == GOOD[name][3]
         assert row["format"] == GOOD[name][1]
     for name, stage in BROKEN.items():
@@ -306,7 +313,8 @@ def test_cli_jobs1_equals_single_runs(cli_jobs1, singles):
     assert code == 2                                   # broken flights present
     assert doc["flights"] == 20 and doc["executor"] == "in-process"
     assert doc["counts"]["error"] == len(BROKEN)
-    assert doc["counts"] == {"pass": 2, "fail": 1, "ok": 7, "error": len(BROKEN)}
+    assert doc["counts"] == {"pass": 2, "fail": 0, "inconclusive": 1, "ok": 7,
+                             "error": len(BROKEN)}
     _check_rows(_json_rows(doc), singles)
 
 
@@ -393,9 +401,10 @@ def test_progress_bar_on_a_terminal_only(fleet, tmp_path, monkeypatch, capsys):
     monkeypatch.setattr("sys.stderr", tty)
     code = main(["batch", pattern, "--jobs", "1", "--out", str(tmp_path / "o1")])
     assert code == 2
-    assert "hexaid batch: 2 flights [" in tty.getvalue()
+    assert "hexaid batch: flights [" in tty.getvalue()
+    assert "0/2, ETA unknown" in tty.getvalue() and "2/2, ETA 0s" in tty.getvalue()
     out = capsys.readouterr().out
-    assert "ERROR not-a-log-mcap  read: " in out and "2 flights (in-process" in out
+    assert "ERROR        not-a-log-mcap  read: " in out and "2 flights (in-process" in out
     tty2 = _Tty()
     monkeypatch.setattr("sys.stderr", tty2)
     code = main(["batch", pattern, "--jobs", "1", "--out", str(tmp_path / "o2"), "--json", "-"])
@@ -403,13 +412,15 @@ def test_progress_bar_on_a_terminal_only(fleet, tmp_path, monkeypatch, capsys):
     assert json.loads(capsys.readouterr().out)["counts"]["error"] == 2
 
 
-def test_exit_1_for_a_failed_report_0_without_failures(fleet, tmp_path, capsys, singles):
-    assert singles["b/tether-28-tlog"]["report_pass"] is False
+def test_exit_1_for_an_inconclusive_report_0_without_failures(fleet, tmp_path, capsys, singles):
+    # 10 s with one pull in a periodic pattern: the clocks cannot be aligned -> inconclusive
+    assert singles["b/tether-28-tlog"]["verdict"] == "inconclusive"
     assert main(["batch", str(fleet / "b/tether-28-tlog"), "--jobs", "1",
                  "--out", str(tmp_path / "o1")]) == 1
-    assert "FAIL  tether-28-tlog  failed: alignment.clock_offset" in capsys.readouterr().out
+    assert ("INCONCLUSIVE tether-28-tlog  inconclusive: alignment.clock_offset"
+            in capsys.readouterr().out)
     assert main(["batch", str(fleet / "a/ident-2"), "--out", str(tmp_path / "o2")]) == 0
-    assert "OK    ident-2" in capsys.readouterr().out
+    assert "OK           ident-2" in capsys.readouterr().out
 
 
 def test_bad_input_exits_2_with_one_line(tmp_path, capsys):
@@ -433,6 +444,8 @@ def _result(i: int, status: str, vehicle: str = "v", start: str = "", **vals) ->
 @pytest.mark.parametrize("statuses, code", [
     (["pass", "ok", "pass"], 0),
     (["pass", "fail", "ok"], 1),
+    (["pass", "inconclusive", "ok"], 1),
+    (["inconclusive", "error"], 2),
     (["fail", "error", "pass"], 2),
     (["ok"], 0),
 ])
@@ -500,3 +513,41 @@ def test_process_flight_never_raises_on_unreadable(tmp_path):
     with pytest.raises(HexaidError) as exc:
         read_flight(p)
     assert r.errors["read"] == exc.value.one_line()
+
+
+def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp_path, capsys):
+    """--vehicle for every flight, --mass-kg over it; the verdict column; unreliable
+    estimates marked in summary.csv and the HTML table (not only left out of the trends)."""
+    one = fleet / "a/tether-16"
+    other = tmp_path / "other.toml"
+    other.write_text((fleet / "b/ident-5/vehicle.toml").read_text()
+                     + "\n[tether]\nanchor_ned_m = [6.0, 0.0, 0.0]\n")
+    base = main(["batch", str(one), "--jobs", "1", "--out", str(tmp_path / "o0"),
+                 "--json", str(tmp_path / "b0.json")])
+    row0 = json.loads((tmp_path / "b0.json").read_text())["results"][0]
+    code = main(["batch", str(one), "--jobs", "1", "--vehicle", str(other), "--mass-kg", "3.0",
+                 "--out", str(tmp_path / "o1"), "--json", str(tmp_path / "b1.json")])
+    capsys.readouterr()
+    row1 = json.loads((tmp_path / "b1.json").read_text())["results"][0]
+    assert row0["vehicle"] == "hexa-a" and row1["vehicle"] == "hexa-b"
+    # u4 = -m f_z: the thrust gain scales with the mass given
+    assert row1["K_N"] / row0["K_N"] == pytest.approx(3.0 / Vehicle.load(
+        one / "vehicle.toml").mass_kg, rel=1e-6)
+    assert row0["verdict"] == row0["status"] and row0["verdict"] in ("pass", "fail",
+                                                                     "inconclusive")
+    assert base == (0 if row0["verdict"] == "pass" else 1)
+    assert code in (0, 1) and row1["verdict"] in ("pass", "fail", "inconclusive")
+    # a tether hover does not support a thrust model: marked, with why
+    assert row0["thrust_reliable"] is False and "thrust model" in row0["unreliable"]
+    csv = pd.read_csv(tmp_path / "o0" / "summary.csv", keep_default_na=False, na_values=[""])
+    assert {"verdict", "verdict_reasons", "thrust_reliable", "unreliable"} <= set(csv.columns)
+    assert not bool(csv["thrust_reliable"][0])
+    page = (tmp_path / "o0" / "summary.html").read_text()
+    assert page.count("class='unreliable'") >= 3        # K, T_th, zeta of the tether flight
+    with pytest.raises(SystemExit):
+        pass_ = main(["batch", "--help"])
+        raise SystemExit(pass_)
+    help_text = capsys.readouterr().out
+    assert "--vehicle FILE" in help_text and "--mass-kg KG" in help_text
+    assert main(["batch", str(one), "--mass-kg", "-1"]) == 2
+    assert "--mass-kg -1.0 must be positive" in capsys.readouterr().err

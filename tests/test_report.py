@@ -260,6 +260,7 @@ def test_ambiguous_alignment_flat_load_cell_fails(flights, tmp_path):
     assert main(["report", str(flat), "--out", str(out)]) == 1
     rj = json.loads((out / "report.json").read_text())
     assert rj["pass"] is False and rj["clock_offset_s"] is None
+    assert rj["verdict"] == "inconclusive" and rj["verdict_reasons"]
     assert rj["alignment"]["ambiguous"] is True
     assert "alignment.clock_offset" in rj["failures"]
     assert any("no pull" in w for w in rj["warnings"])
@@ -422,6 +423,8 @@ def test_junit_validates(written, which):
     failed = {c.get("name") for c in root.iter("testcase") if c.find("failure") is not None}
     assert failed == set(rj["failures"])
     assert bool(failed) is (which == 1)
+    verdict = {p.get("name"): p.get("value") for p in root.iter("property")}["verdict"]
+    assert verdict == rj["verdict"] == ("fail" if which else "pass")
 
 
 def test_html_is_self_contained(written):
@@ -438,21 +441,68 @@ def test_html_is_self_contained(written):
 CHROMIUM = Path("/usr/bin/chromium")
 
 
-@pytest.mark.skipif(not CHROMIUM.exists(), reason="/usr/bin/chromium is absent (CI installs "
-                    "Debian's chromium package: apt-get install -y chromium)")
-def test_html_renders_in_headless_chromium(written):
-    page = written[0] / "report.html"
+def _chromium_dom(page: Path, fragment: str = "") -> str:
     with tempfile.TemporaryDirectory() as profile:
         p = subprocess.run(
             [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
              "--no-first-run", "--disable-background-networking", "--disable-component-update",
              "--disable-sync", f"--user-data-dir={profile}", "--virtual-time-budget=10000",
-             "--dump-dom", page.resolve().as_uri()],
+             "--window-size=1280,800", "--dump-dom", page.resolve().as_uri() + fragment],
             capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr[-2000:]
-    dom = p.stdout
+    return p.stdout
+
+
+def _attr(dom: str, tag_start: str, name: str) -> str:
+    import html as _html
+    import re
+
+    tag = re.search(re.escape(tag_start) + r"[^>]*>", dom)
+    assert tag, tag_start
+    m = re.search(rf'{name}="([^"]*)"', tag.group(0))
+    assert m, (name, tag.group(0)[:300])
+    return _html.unescape(m.group(1))
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason="/usr/bin/chromium is absent (CI installs "
+                    "Debian's chromium package: apt-get install -y chromium)")
+def test_html_renders_in_headless_chromium(written):
+    page = written[0] / "report.html"
+    dom = _chromium_dom(page)
     assert 'data-image-count="4"' in dom, dom[:500]
     assert 'data-images="ok"' in dom            # every <img> decoded (naturalWidth > 0)
+    assert _attr(dom, "<body", "data-resources") == "0"      # nothing fetched: no network
+    # the interactive figure drew itself, over the whole flight
+    fig = '<figure id="dist-fig"'
+    assert int(_attr(dom, fig, "data-draws")) >= 1
+    assert float(_attr(dom, fig, "data-xmin")) < 0.1 < 30 < float(_attr(dom, fig, "data-xmax"))
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason="/usr/bin/chromium is absent (CI installs "
+                    "Debian's chromium package: apt-get install -y chromium)")
+def test_report_page_verdict_first_figure_zooms_no_network(flights, tmp_path):
+    """An inconclusive report (the folder's vehicle file without its identified values):
+    the verdict and its reasons fit the first screen; the d̂ figure zooms and pans through
+    its own wheel and drag handlers; the page fetches nothing."""
+    folder = flights["ulog"]
+    raw = Vehicle.load(folder / "vehicle.toml").replace(T_th_s=None, zeta=None,
+                                                        thrust_scale_n=None, delays_s={})
+    rep = _build(folder, raw)
+    assert rep.verdict == "inconclusive" and rep.reasons
+    page = write_report(rep, tmp_path / "rep") / "report.html"
+    dom = _chromium_dom(page, "#selftest-zoom")
+    assert _attr(dom, "<body", "data-resources") == "0"
+    assert 0 < int(_attr(dom, "<body", "data-verdict-bottom")) <= int(
+        _attr(dom, "<body", "data-viewport-height"))
+    head = dom[:dom.index("<h2>")]
+    assert "INCONCLUSIVE" in head and rep.reasons[0][:60] in head.replace("&amp;", "&")
+    st = json.loads(_attr(dom, '<figure id="dist-fig"', "data-selftest"))
+    (b0, b1), (z0, z1), (p0, p1) = st["before"], st["zoomed"], st["panned"]
+    assert b0 == pytest.approx(rep.series.t_s[0]) and b1 == pytest.approx(rep.series.t_s[-1])
+    assert z1 - z0 == pytest.approx(0.64 * (b1 - b0), rel=1e-6)    # two wheel steps of 0.8
+    assert b0 < z0 < z1 < b1                                        # about the pointer
+    assert p1 - p0 == pytest.approx(z1 - z0, rel=1e-9) and p0 < z0  # dragged right: earlier
+    assert int(_attr(dom, '<figure id="dist-fig"', "data-draws")) >= 4
 
 
 # --------------------------------------------------------------------------- sample

@@ -38,8 +38,9 @@ __all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_li
            "summary_row", "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
            "write_documents", "empty_row"]
 
-#: a flight's status: report passed, report failed, processed without a load cell, error
-STATUSES = ("pass", "fail", "ok", "error")
+#: a flight's status: the report's verdict (pass, fail, inconclusive), processed without a
+#: load cell, error
+STATUSES = ("pass", "fail", "inconclusive", "ok", "error")
 
 CHANNELS = ("roll", "pitch", "thrust")
 
@@ -55,10 +56,17 @@ class BatchOptions:
     html_reports : bool
         Also render each flight's ``report.html`` with its figures (slow: a few seconds
         per flight); ``report.json`` and ``junit.xml`` are always kept.
+    vehicle : str or None
+        A vehicle file for every flight instead of the ``vehicle.toml`` beside each log
+        (e.g. one calibrated by an identification flight).
+    mass_kg : float or None [kg]
+        The vehicle's mass for every flight, overriding the vehicle file's.
     """
 
     criteria: str | None = None
     html_reports: bool = False
+    vehicle: str | None = None
+    mass_kg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -69,8 +77,9 @@ class FlightResult:
     ----------
     spec : FlightSpec
     status : str
-        ``"pass"``/``"fail"`` (the report's verdict), ``"ok"`` (processed, no load cell) or
-        ``"error"`` (some stage could not be computed: see ``errors``).
+        ``"pass"``/``"fail"``/``"inconclusive"`` (the report's verdict), ``"ok"``
+        (processed, no load cell) or ``"error"`` (some stage could not be computed: see
+        ``errors``).
     errors : dict[str, str]
         Stage (``read``, ``vehicle``, ``ident``, ``replay``, ``tau``, ``loadcell``,
         ``report``) -> one-line message.
@@ -145,7 +154,9 @@ def empty_row(spec: FlightSpec) -> dict[str, Any]:
 
     row: dict[str, Any] = {c: math.nan for c in COLUMNS}
     row.update(flight=spec.id, log=str(spec.log), vehicle="", format="", start_time_utc="",
-               status="error", error="", report_pass=None, failures="", tau_source="")
+               status="error", error="", report_pass=None, verdict="", verdict_reasons="",
+               failures="", tau_source="", thrust_reliable=None, unreliable="",
+               **{f"T_d_{ch}_reliable": None for ch in CHANNELS})
     return row
 
 
@@ -158,19 +169,32 @@ def ident_values(ident) -> dict[str, float]:
 
     Returns
     -------
-    dict[str, float]
-        ``K_N`` [N], ``T_th_s`` [s], ``zeta``, ``thrust_fit_percent`` [%] and per channel
-        ``T_d_<ch>_s`` with its 95 % interval ``T_d_<ch>_lo_s``, ``T_d_<ch>_hi_s`` [s].
+    dict
+        ``K_N`` [N], ``T_th_s`` [s], ``zeta``, ``thrust_fit_percent`` [%],
+        ``thrust_reliable``, per channel ``T_d_<ch>_s`` with its 95 % interval
+        ``T_d_<ch>_lo_s``, ``T_d_<ch>_hi_s`` [s] and ``T_d_<ch>_reliable``, and
+        ``unreliable`` (what is not reliable and why, ``;``-separated).
     """
+    from hexaid.report.verdict import channel_reliable, thrust_reliable
+
     th = ident.thrust
-    out = {"K_N": _f(th.K), "T_th_s": _f(th.T_th_s), "zeta": _f(th.zeta),
-           "thrust_fit_percent": _f(th.fit_percent)}
+    d = ident.to_dict()
+    warns = list(d.get("warnings") or [])
+    ok, why = thrust_reliable(d.get("thrust") or {})
+    out: dict[str, Any] = {"K_N": _f(th.K), "T_th_s": _f(th.T_th_s), "zeta": _f(th.zeta),
+                           "thrust_fit_percent": _f(th.fit_percent), "thrust_reliable": ok}
+    bad = [] if ok else [f"thrust model: {why}"]
     for ch in CHANNELS:
         c = ident.channels.get(ch)
         out[f"T_d_{ch}_s"] = _f(getattr(c, "T_d", None))
         ci = (getattr(c, "ci95", None) or {}).get("T_d") if c is not None else None
         out[f"T_d_{ch}_lo_s"] = _f(ci[0]) if ci is not None else math.nan
         out[f"T_d_{ch}_hi_s"] = _f(ci[1]) if ci is not None else math.nan
+        ok, why = channel_reliable(ch, (d.get("channels") or {}).get(ch) or {}, warns)
+        out[f"T_d_{ch}_reliable"] = ok
+        if not ok:
+            bad.append(f"T_d {ch}: {why}")
+    out["unreliable"] = "; ".join(bad)
     return out
 
 
@@ -236,14 +260,15 @@ def report_values(report) -> dict[str, Any]:
     Returns
     -------
     dict
-        ``report_pass``, the dob d̂ against Q·d (``dob_rmse_mps2`` [m/s²],
+        ``report_pass``, ``verdict``, ``verdict_reasons``, the dob d̂ against Q·d (``dob_rmse_mps2`` [m/s²],
         ``dob_correlation``, ``dob_lag_s`` [s]), ``force_rmse_mps2`` [m/s²],
         ``clock_offset_s`` [s] (NaN when not found) and ``failures`` (names, space-separated).
     """
     def m(x, key):
         return math.nan if x is None else _f(getattr(x, key))
 
-    return {"report_pass": bool(report.passed),
+    return {"report_pass": bool(report.passed), "verdict": report.verdict,
+            "verdict_reasons": "; ".join(report.reasons),
             "dob_rmse_mps2": m(report.dob, "rmse_mps2"),
             "dob_correlation": m(report.dob, "correlation"),
             "dob_lag_s": m(report.dob, "lag_s"),
@@ -332,15 +357,19 @@ def _process(spec: FlightSpec, opts: BatchOptions):
 
     # vehicle
     vehicle = None
-    if spec.vehicle is None:
+    vpath = Path(opts.vehicle) if opts.vehicle else spec.vehicle
+    if vpath is None:
         errors["vehicle"] = (f"{spec.log.parent / 'vehicle.toml'}: no vehicle file beside the "
-                             "log (the mass is needed for ident, replay and report)")
+                             "log (the mass is needed for ident, replay and report; or "
+                             "give --vehicle)")
     else:
         from hexaid.io.vehicle import Vehicle
 
-        vehicle = stage("vehicle", lambda: Vehicle.load(spec.vehicle))
+        vehicle = stage("vehicle", lambda: Vehicle.load(vpath))
     if vehicle is None:
         return "error", errors, row, docs, warns
+    if opts.mass_kg is not None:
+        vehicle = vehicle.replace(mass_kg=float(opts.mass_kg))
     row["vehicle"] = vehicle.name
     row["tau_s"] = _f(vehicle.tau_s)
 
@@ -352,7 +381,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
         row.update(ident_values(ident))
         warns += [f"ident: {w}" for w in ident.warnings]
         d = ident.to_dict()
-        d["vehicle"] = str(spec.vehicle)
+        d["vehicle"] = str(vpath)
         docs["ident.json"] = _json(d)
 
     # replay (dob mode at the vehicle's tau), missing values from the identification
@@ -395,7 +424,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
         if loadcell is not None:
             report = stage("report", lambda: build_report(
                 flight, vehicle, loadcell, load_criteria(opts.criteria),
-                vehicle_path=spec.vehicle, jobs=1))    # flights side by side, not stages
+                vehicle_path=vpath, jobs=1))    # flights side by side, not stages
             if report is not None:
                 row.update(report_values(report))
                 warns += [f"report: {w}" for w in report.warnings]
@@ -406,7 +435,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
     elif row.get("report_pass") is None:
         status = "ok"
     else:
-        status = "pass" if row["report_pass"] else "fail"
+        status = row["verdict"] or ("pass" if row["report_pass"] else "fail")
     return status, errors, row, docs, warns
 
 

@@ -23,7 +23,7 @@ from hexaid.errors import InputError
 __all__ = ["BatchResult", "run_batch", "default_jobs", "failed_result", "EXIT_CODES"]
 
 #: exit codes of ``hexaid batch``
-EXIT_CODES = {"ok": 0, "report failed": 1, "flight not processed": 2}
+EXIT_CODES = {"ok": 0, "report failed or inconclusive": 1, "flight not processed": 2}
 
 OnResult = Callable[[FlightResult], None]
 
@@ -80,8 +80,9 @@ class BatchResult:
 
     @property
     def counts(self) -> dict[str, int]:
-        """Number of flights per status (``pass``, ``fail``, ``ok``, ``error``)."""
-        out = {"pass": 0, "fail": 0, "ok": 0, "error": 0}
+        """Number of flights per status (``pass``, ``fail``, ``inconclusive``, ``ok``,
+        ``error``)."""
+        out = {"pass": 0, "fail": 0, "inconclusive": 0, "ok": 0, "error": 0}
         for r in self.results:
             out[r.status] = out.get(r.status, 0) + 1
         return out
@@ -89,11 +90,11 @@ class BatchResult:
     @property
     def exit_code(self) -> int:
         """2 when a flight could not be processed (any stage error), else 1 when a report
-        failed, else 0."""
+        failed or was inconclusive, else 0."""
         c = self.counts
         if c["error"]:
             return 2
-        if c["fail"]:
+        if c["fail"] or c["inconclusive"]:
             return 1
         return 0
 

@@ -36,11 +36,12 @@ __all__ = ["COLUMNS", "TREND_COLUMNS", "MIN_FIT_PERCENT", "summary_table", "tren
 
 #: columns of the summary table, in order (units in the names; NaN/empty when not computed)
 COLUMNS = (
-    "flight", "vehicle", "status", "error", "format", "start_time_utc", "duration_s",
-    "K_N", "T_th_s", "zeta", "thrust_fit_percent",
-    "T_d_roll_s", "T_d_roll_lo_s", "T_d_roll_hi_s",
-    "T_d_pitch_s", "T_d_pitch_lo_s", "T_d_pitch_hi_s",
-    "T_d_thrust_s", "T_d_thrust_lo_s", "T_d_thrust_hi_s",
+    "flight", "vehicle", "status", "verdict", "verdict_reasons", "error", "format",
+    "start_time_utc", "duration_s",
+    "K_N", "T_th_s", "zeta", "thrust_fit_percent", "thrust_reliable",
+    "T_d_roll_s", "T_d_roll_lo_s", "T_d_roll_hi_s", "T_d_roll_reliable",
+    "T_d_pitch_s", "T_d_pitch_lo_s", "T_d_pitch_hi_s", "T_d_pitch_reliable",
+    "T_d_thrust_s", "T_d_thrust_lo_s", "T_d_thrust_hi_s", "T_d_thrust_reliable", "unreliable",
     "tau_s", "T_d_tau_s", "tau_source", "tau_min_small_gain_s", "tau_min_exact_s", "tau_max_s",
     "tau_small_gain_ok",
     "d_hat_rms_mps2",
@@ -198,6 +199,8 @@ td.t,th.t{text-align:left}
 td.err{text-align:left;color:#900}
 tr.pass td.s{background:#d8f5d8} tr.fail td.s{background:#f8d0d0}
 tr.error td.s{background:#f5c0c0;font-weight:bold} tr.ok td.s{background:#e8eef8}
+tr.inconclusive td.s{background:#ffe2b0} td.unreliable{color:#8a5a00;background:#fff6e5}
+td.unreliable::after{content:" ?";font-weight:bold}
 .counts span{margin-right:1.2em}
 """
 
@@ -205,7 +208,11 @@ tr.error td.s{background:#f5c0c0;font-weight:bold} tr.ok td.s{background:#e8eef8
 _HTML_COLUMNS = ("flight", "vehicle", "status", "format", "start_time_utc", "K_N", "T_th_s",
                  "zeta", "T_d_roll_s", "T_d_pitch_s", "T_d_thrust_s", "tau_s",
                  "tau_min_small_gain_s", "tau_min_exact_s", "tau_max_s", "d_hat_rms_mps2",
-                 "dob_rmse_mps2", "dob_correlation", "failures", "error")
+                 "dob_rmse_mps2", "dob_correlation", "failures", "verdict_reasons", "error")
+#: HTML cells marked unreliable, by the summary column that says whether they are
+_RELIABLE_OF = {"K_N": "thrust_reliable", "T_th_s": "thrust_reliable",
+                "zeta": "thrust_reliable", "T_d_roll_s": "T_d_roll_reliable",
+                "T_d_pitch_s": "T_d_pitch_reliable", "T_d_thrust_s": "T_d_thrust_reliable"}
 
 
 def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
@@ -225,6 +232,8 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
     str
         A self-contained HTML page (figures embedded as PNG).
     """
+    import numpy as np
+
     tab = result.to_pandas() if table is None else table
     links = links or {}
     c = result.counts
@@ -236,9 +245,13 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
             f"<span><b>{html.escape(k)}</b> {v}</span>" for k, v in c.items()) +
         f"<span>exit code {result.exit_code}</span><span>ran {html.escape(result.executor)}, "
         f"{result.elapsed_s:.1f} s</span></p>",
-        "<p>status: <b>pass</b>/<b>fail</b> = the acceptance report against the load cell; "
+        "<p>status: <b>pass</b>/<b>fail</b>/<b>inconclusive</b> = the acceptance report's "
+        "verdict against the load cell (inconclusive: the report cannot be trusted, see "
+        "verdict_reasons); "
         "<b>ok</b> = identified and replayed, no load cell; <b>error</b> = a stage could not "
-        "be computed (see the error column). Delays and τ in ms; d̂ in m/s². "
+        "be computed (see the error column). Delays and τ in ms; d̂ in m/s². An estimate "
+        "marked <span style='color:#8a5a00'>?</span> is not reliable (summary.csv: the "
+        "*_reliable and unreliable columns say why). "
         "summary.csv has every column.</p>",
         "<table><tr>" + "".join(
             f"<th class='{'t' if col in ('flight', 'vehicle', 'error') else ''}'>"
@@ -252,7 +265,15 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
             if col == "error" and len(str(v or "")) > 60:
                 text = (f"<span title='{html.escape(str(v))}'>"
                         f"{html.escape(str(v)[:57])}…</span>")
-            cls = {"flight": "t", "vehicle": "t", "error": "err", "status": "s"}.get(col, "")
+            cls = {"flight": "t", "vehicle": "t", "error": "err", "status": "s",
+                   "verdict_reasons": "err"}.get(col, "")
+            if col == "verdict_reasons" and len(str(v or "")) > 60:
+                text = (f"<span title='{html.escape(str(v))}'>"
+                        f"{html.escape(str(v)[:57])}…</span>")
+            rel = r.get(_RELIABLE_OF.get(col, ""), None)
+            if isinstance(rel, (bool, np.bool_)) and not rel and text:
+                cls = "unreliable"
+                text = f"<span title='{html.escape(str(r.get('unreliable') or ''))}'>{text}</span>"
             if col == "flight" and str(v) in links:
                 text = f"<a href='{html.escape(links[str(v)])}'>{text}</a>"
             cells.append(f"<td class='{cls}'>{text}</td>")
@@ -299,11 +320,11 @@ def fleet_junit_xml(result: "BatchResult", suite_name: str = "hexaid.batch") -> 
     Returns
     -------
     str
-        A ``<failure>`` for a failed report, an ``<error>`` (with the one-line message) for
+        A ``<failure>`` for a failed or inconclusive report, an ``<error>`` (with the one-line message) for
         a flight that could not be processed, an empty test case otherwise.
     """
     res = result.results
-    n_fail = sum(r.status == "fail" for r in res)
+    n_fail = sum(r.status in ("fail", "inconclusive") for r in res)
     n_err = sum(r.status == "error" for r in res)
     ts = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     out = ["<?xml version='1.0' encoding='UTF-8'?>",
@@ -315,8 +336,10 @@ def fleet_junit_xml(result: "BatchResult", suite_name: str = "hexaid.batch") -> 
     for r in res:
         case = (f"    <testcase classname={quoteattr(suite_name)} name={quoteattr(r.spec.id)} "
                 f"time='{r.elapsed_s:.3f}'")
-        if r.status == "fail":
-            msg = "report failed: " + str(r.row.get("failures") or "")
+        if r.status in ("fail", "inconclusive"):
+            msg = (f"report inconclusive: {r.row.get('verdict_reasons') or ''}"
+                   if r.status == "inconclusive" else
+                   "report failed: " + str(r.row.get("failures") or ""))
             out += [case + ">", f"      <failure message={quoteattr(msg)}>"
                     f"{escape(msg)}</failure>", "    </testcase>"]
         elif r.status == "error":

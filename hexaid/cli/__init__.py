@@ -58,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue  # command not built yet
         mod.register(sub)
+    from hexaid.cli.helptext import use_plain_help
+
+    use_plain_help(parser)
     return parser
 
 

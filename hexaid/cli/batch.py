@@ -1,5 +1,6 @@
 """``hexaid batch DIR|GLOB [--jobs N] [--dask ADDRESS] [--out DIR] [--criteria FILE.toml]
-[--html-reports] [--json PATH|-]``: ident, replay and report for every flight found.
+[--vehicle FILE] [--mass-kg KG] [--html-reports] [--json PATH|-]``: ident, replay and report
+for every flight found.
 
 Flights are the logs (``*.ulg``, ``*.tlog``, ``*.bin``, ``*.mcap``) under DIR, or the
 matches of GLOB (quote it), each with the ``loadcell.csv`` and ``vehicle.toml`` beside it.
@@ -10,8 +11,8 @@ installed and the files at the same paths).  Writes ``summary.csv``, ``summary.h
 ``ident.json``, ``report.json``, ``junit.xml`` under ``--out/flights/``.
 
 A flight that cannot be read or processed is a row with its one-line error.  Exit code:
-0 when every flight was processed and every report passed, 1 when a report failed (and
-every flight was processed), 2 when a flight could not be processed (some stage has an
+0 when every flight was processed and every report passed, 1 when a report failed or was
+inconclusive (and every flight was processed), 2 when a flight could not be processed (some stage has an
 error) or nothing was found.
 """
 
@@ -42,6 +43,11 @@ def register(sub) -> None:
                    "atomically, other files are left alone")
     p.add_argument("--criteria", metavar="FILE.toml", default=None,
                    help="acceptance thresholds for every report (as hexaid report --criteria)")
+    p.add_argument("--vehicle", metavar="FILE", default=None,
+                   help="vehicle file for every flight (default: the vehicle.toml beside each "
+                   "log)")
+    p.add_argument("--mass-kg", type=float, default=None, metavar="KG",
+                   help="vehicle mass for every flight [kg] (default: the vehicle file's)")
     p.add_argument("--html-reports", action="store_true",
                    help="also render each flight's report.html with figures (a few seconds "
                    "per flight)")
@@ -63,12 +69,21 @@ def run(args) -> int:
         args.criteria = str(Path(args.criteria).resolve())
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs {args.jobs} must be at least 1")
+    if args.mass_kg is not None and not args.mass_kg > 0:
+        raise InputError(f"--mass-kg {args.mass_kg} must be positive")
+    vehicle = None
+    if args.vehicle is not None:
+        from hexaid.io.vehicle import Vehicle
+
+        Vehicle.load(args.vehicle)            # a bad vehicle file is bad input, once
+        vehicle = str(Path(args.vehicle).resolve())
     flights = discover_flights(args.target, exclude=[args.out])
-    opts = BatchOptions(criteria=args.criteria, html_reports=args.html_reports)
+    opts = BatchOptions(criteria=args.criteria, html_reports=args.html_reports,
+                        vehicle=vehicle, mass_kg=args.mass_kg)
     quiet = is_quiet(args)
     with disabled(quiet):
-        bar = Progress(f"hexaid batch: {len(flights)} flights", total=len(flights),
-                       delay_s=0.0)
+        bar = Progress("hexaid batch: flights", total=len(flights), delay_s=0.0, counter=True)
+        bar.update(0)
         done = [0]
 
         def tick(_result) -> None:
@@ -99,7 +114,9 @@ def format_text(result, paths: dict) -> str:
             extra = r.error
         elif r.status == "fail":
             extra = f"failed: {row.get('failures')}"
-        lines.append(f"{r.status.upper():<5} {r.spec.id:<{width}}  {extra}".rstrip())
+        elif r.status == "inconclusive":
+            extra = f"inconclusive: {row.get('verdict_reasons')}"
+        lines.append(f"{r.status.upper():<12} {r.spec.id:<{width}}  {extra}".rstrip())
     c = result.counts
     lines.append(f"{len(result.results)} flights ({result.executor}, {result.elapsed_s:.1f} s): "
                  + ", ".join(f"{v} {k}" for k, v in c.items()))

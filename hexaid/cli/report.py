@@ -1,9 +1,12 @@
 """``hexaid report [LOG|FOLDER] [--loadcell CSV] [--vehicle FILE] [--criteria FILE.toml]
 [--clock-offset S] [--drift-ppm P] [--out DIR] [--json PATH|-]``: the acceptance report.
 
-Replays the DOB over the log, aligns the load cell's clock on the ``force`` estimate,
-compares the ``dob`` d̂ (and the ``force`` estimate) with Q·d of the load cell and writes
-``report.html``, ``report.json`` and ``junit.xml`` into ``--out`` (atomically).  Exit 0
+Replays the DOB over the log, aligns the load cell's clock on the tension the measured
+acceleration implies, compares the ``dob`` d̂ (and the ``force`` estimate) with Q·d of the
+load cell and writes ``report.html``, ``report.json`` and ``junit.xml`` into ``--out``.
+The verdict is ``pass``, ``fail`` or ``inconclusive`` (the models behind d̂ were identified
+from this log and are unreliable, or the clock alignment cannot be trusted): its reasons
+come first, on the console and at the top of the HTML.  Exit 0
 when the verdict is pass, 1 when it is fail or inconclusive (the JSON's ``verdict`` and
 ``pass`` agree), 2 on bad input.  With no LOG it runs on the bundled sample flight ``data/samples/tether``.
 """
@@ -65,6 +68,7 @@ def run(args) -> int:
     from hexaid.io import read_flight, resolve_flight
     from hexaid.io.airframe import require_multirotor
     from hexaid.io.loadcell import read_loadcell
+    from hexaid.progress import working
     from hexaid.report import build_report, find_sample, load_criteria
     from hexaid.report.write import report_json_text, write_report
 
@@ -81,9 +85,12 @@ def run(args) -> int:
     criteria = load_criteria(args.criteria)
     flight, loadcell = _read_inputs(paths, read_flight, read_loadcell)
     require_multirotor(flight)
-    report = build_report(flight, vehicle, loadcell, criteria, clock_offset_s=args.clock_offset,
-                          drift_ppm=args.drift_ppm, vehicle_path=paths.vehicle)
-    out = write_report(report, args.out)
+    with working("hexaid report") as w:
+        report = build_report(flight, vehicle, loadcell, criteria,
+                              clock_offset_s=args.clock_offset, drift_ppm=args.drift_ppm,
+                              vehicle_path=paths.vehicle, on_stage=w.set_stage)
+        w.set_stage("writing the figures and files")
+        out = write_report(report, args.out)
     if args.json is not None:
         if args.json == "-":
             sys.stdout.write(report_json_text(report))

@@ -1,4 +1,5 @@
-"""``hexaid simulate SCENARIO [--profile paper|px4] --format ulog|tlog|mcap --out DIR``: a
+"""``hexaid simulate SCENARIO [--profile paper|px4] --format ulog|tlog|mcap --out DIR
+[--json PATH|-]``: a
 closed-loop flight with known truth (``truth.json``) beside the log, its vehicle file and its
 load-cell CSV.  ``--profile`` picks the inner loops the vehicle flies: ``paper`` (eq. 14/15,
 the default), ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
@@ -6,6 +7,8 @@ the log) or ``realistic`` (``px4`` with per-motor dynamics, vibration, an EKF-li
 estimate, gusty wind, battery sag and ground effect at take-off)."""
 
 from __future__ import annotations
+
+from hexaid.cli.common import add_json_option, emit_json, is_quiet
 
 __all__ = ["register"]
 
@@ -16,26 +19,35 @@ PROFILE_NAMES = ("paper", "px4", "realistic")
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate the paper's closed loop and write a flight folder",
                        description=__doc__)
-    p.add_argument("scenario", choices=SCENARIO_NAMES)
+    p.add_argument("scenario", choices=SCENARIO_NAMES,
+                   help="ident: hover with doublets and multisines (identification); tether: "
+                   "hover while an elastic tether is pulled (the acceptance test); circle: "
+                   "circular flight; tether_ident: identification part between tether pulls")
     p.add_argument("--profile", choices=PROFILE_NAMES, default="paper",
                    help="vehicle profile: the paper's loops, PX4's cascade, or PX4's with every "
                         "realism factor on (default paper)")
-    p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap"), default="ulog")
+    p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap"), default="ulog",
+                   help="log format")
     p.add_argument("--out", required=True, metavar="DIR", help="flight folder to write")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0,
+                   help="random seed of the noise and the manoeuvres")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help="flight duration [s] (default: the scenario's)")
     p.add_argument("--dob", choices=("on", "off"), default=None,
                    help="online DOB fed back or not (default: the scenario's)")
     p.add_argument("--clock-offset", type=float, default=None, metavar="S",
-                   help="tether, tether_ident: load-cell clock offset [s]")
-    p.add_argument("--drift-ppm", type=float, default=None,
-                   help="tether, tether_ident: load-cell clock drift")
+                   help="tether, tether_ident: load-cell clock offset [s] (default: the "
+                   "scenario's, 12.345)")
+    p.add_argument("--drift-ppm", type=float, default=None, metavar="PPM",
+                   help="tether, tether_ident: load-cell clock drift [ppm] (default: the "
+                   "scenario's, 20)")
+    add_json_option(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from hexaid.errors import InputError
+    from hexaid.progress import working
     from hexaid.sim.folder import simulate_folder
 
     if args.duration is not None and not args.duration > 1.0:
@@ -52,7 +64,17 @@ def run(args) -> int:
             kwargs["drift_ppm"] = args.drift_ppm
     elif args.clock_offset is not None or args.drift_ppm is not None:
         raise InputError("--clock-offset/--drift-ppm apply to the tether scenarios")
-    out = simulate_folder(args.scenario, args.fmt, args.out, seed=args.seed,
-                          duration_s=args.duration, profile=args.profile, **kwargs)
-    print(f"wrote {out}")
+    with working("hexaid simulate") as w:
+        w.set_stage(f"{args.scenario}, seed {args.seed}")
+        out = simulate_folder(args.scenario, args.fmt, args.out, seed=args.seed,
+                              duration_s=args.duration, profile=args.profile, **kwargs)
+    if args.json is not None:
+        import json
+
+        truth = json.loads((out / "truth.json").read_text())
+        emit_json({"out": str(out), "scenario": args.scenario, "format": args.fmt,
+                   "seed": args.seed, "duration_s": truth.get("duration_s"),
+                   "files": sorted(p.name for p in out.iterdir())}, args.json)
+    if not is_quiet(args):
+        print(f"wrote {out}")
     return 0

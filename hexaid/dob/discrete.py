@@ -74,8 +74,39 @@ def discretise(sys: TFLike, fs_hz: float, method: str) -> DiscreteFilter:
                           np.zeros(Ad.shape[0]))
 
 
-def nominal_models(roll_pid, pitch_pid, inertia, T_th_s, zeta, thrust_pid):
-    """``(Λ_n,roll, Λ_n,pitch, Λ_n,t)`` as transfer functions (eq. 14, 15)."""
+def nominal_models(roll_pid, pitch_pid=None, inertia=None, T_th_s=None, zeta=None,
+                   thrust_pid=None):
+    """``(Λ_n,roll, Λ_n,pitch, Λ_n,t)`` as transfer functions (eq. 14, 15).
+
+    Parameters
+    ----------
+    roll_pid : PID or Vehicle
+        The roll angle PID, or a :class:`~hexaid.io.vehicle.Vehicle` (then the other
+        arguments come from it: its gains, inertia [kg m²], ``T_th`` [s] and ``zeta``).
+    pitch_pid : PID
+    inertia : sequence of 3 float [kg m²]
+    T_th_s : float [s]
+    zeta : float
+    thrust_pid : PID or None
+
+    Raises
+    ------
+    InputError
+        A Vehicle that lacks the attitude gains, ``T_th`` or ``zeta``.
+    """
+    from hexaid.io.vehicle import Vehicle
+
+    if isinstance(roll_pid, Vehicle):
+        v = roll_pid
+        lacks = [k for k, x in (("attitude.roll", v.roll), ("attitude.pitch", v.pitch),
+                                ("thrust.T_th", v.T_th_s), ("thrust.zeta", v.zeta)) if x is None]
+        if lacks:
+            from hexaid.errors import InputError
+
+            raise InputError(f"the vehicle lacks {', '.join(lacks)} for the nominal models "
+                             "(identify them: hexaid ident --save-vehicle)", path=v.source)
+        roll_pid, pitch_pid, inertia = v.roll, v.pitch, v.inertia_kg_m2
+        T_th_s, zeta, thrust_pid = v.T_th_s, v.zeta, v.thrust_pid
     return (nominal_attitude(roll_pid, inertia[0]), nominal_attitude(pitch_pid, inertia[1]),
             nominal_thrust(T_th_s, zeta, thrust_pid))
 

@@ -293,6 +293,33 @@ class ThrustModel:
                 del out["offset"]
         return out
 
+    def control_model(self, pade_order: int | None = None):
+        """``K e^{-s T_d} Λ_n,t`` as a :class:`control.TransferFunction` [N per unit setpoint].
+
+        Parameters
+        ----------
+        pade_order : int, optional
+            Without it the TF is ``K Λ_n,t`` and the delay is its ``delay_s`` attribute
+            [s] (python-control has no pure delay); with it the delay is a Padé
+            approximation of that order multiplied in (``delay_s`` is then 0).
+
+        Returns
+        -------
+        control.TransferFunction
+            With ``delay_s`` [s]: the transport delay still to apply.
+        """
+        import control
+
+        sys_ = self.transfer_function() * float(self.K)
+        T_d = float(self.T_d_s) if np.isfinite(self.T_d_s) else 0.0
+        if pade_order and T_d > 0:
+            num, den = control.pade(T_d, int(pade_order))
+            sys_ = sys_ * control.tf(num, den)
+            sys_.delay_s = 0.0
+        else:
+            sys_.delay_s = T_d
+        return sys_
+
     def to_dict(self) -> dict:
         per_kg = self.mass_kg is None
         return {

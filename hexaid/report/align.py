@@ -38,11 +38,14 @@ Steps
    straight line through them gives the drift's standard error.  Over a shorter span the
    drift is taken as 0 (a drift of 50 ppm moves the clock by 1.5 ms over 30 s, below what a
    few pulls resolve) and the offset is the mean offset over the flight.
-5. Interval: each pull's own offset at log time 0, with the final drift, is an independent
-   measurement of the offset, so their scatter gives a Student-t 95 % interval,
-   ``± t(0.975, n - p) s / √n`` (``p`` = 1, or 2 with a fitted drift).  A pull whose own
-   offset runs into the edge of its ±50 ms search, or correlates below ``min_peak``, does
-   not count; with fewer than ``p + 1`` counted pulls the interval is unknown (None).
+5. Interval, the wider of two: (a) each pull's own offset at log time 0, with the final
+   drift, is an independent measurement of the offset, so their scatter gives a Student-t
+   95 % interval, ``± t(0.975, n - p) s / √n`` (``p`` = 1, or 2 with a fitted drift; a pull
+   whose own offset runs into the edge of its ±50 ms search, or correlates below
+   ``min_peak``, does not count); (b) the residual of the two records at the offset gives
+   the standard error of a least-squares shift (coloured residual, Bartlett lag window),
+   ``± 1.96 σ``, which needs no second pull.  The scatter (a) catches a record that fits
+   each pull at a different offset (a model that lags); (b) the noise of a single pull.
 """
 
 from __future__ import annotations
@@ -407,6 +410,43 @@ class _Objective:
         return sab / den if den > 0 else -1.0
 
 
+    def shift_sigma(self, offset_s: float, drift: float, max_lag_s: float = 1.0) -> float:
+        """Standard error [s] of the offset from the residual of the two records.
+
+        Linearised, the least-squares shift of the cell record ``y`` onto the log record is
+        ``Σ ẏ e / Σ ẏ²`` (``e`` = residual of ``y`` against ``α + β x``), so its variance is
+        ``Σ_k γ_e(k) R_ẏ(k) / (Σ ẏ²)²`` with the residual's autocovariance ``γ_e`` and the
+        derivative's autocorrelation sum ``R_ẏ`` over lags up to ``max_lag_s`` (Bartlett
+        weights): the residual is coloured (both records went through Q).  NaN when the
+        records barely overlap.
+        """
+        tc = offset_s + (1.0 + drift) * self.t
+        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
+        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
+        if j1 - j0 < 64:
+            return float("nan")
+        x = self.x[j0:j1]
+        y = self.spline(tc[j0:j1])
+        dy = self.spline(tc[j0:j1], 1) * (1.0 + drift)
+        X = np.column_stack([np.ones(x.shape[0]), x.reshape(x.shape[0], -1)])
+        e = np.empty_like(y)
+        for c in range(y.shape[1]):
+            coef, *_ = np.linalg.lstsq(X, y[:, c], rcond=None)
+            e[:, c] = y[:, c] - X @ coef
+        dt = float(np.median(np.diff(self.t)))
+        L = int(min(max_lag_s / dt, (j1 - j0) // 4))
+        n = e.shape[0]
+        nfft = sfft.next_fast_len(n + L + 1, real=True)
+        E = sfft.rfft(e, nfft, axis=0)
+        D = sfft.rfft(dy, nfft, axis=0)
+        ge = sfft.irfft(np.abs(E) ** 2, nfft, axis=0)[:L + 1].sum(axis=1) / n
+        rd = sfft.irfft(np.abs(D) ** 2, nfft, axis=0)[:L + 1].sum(axis=1)
+        w = 1.0 - np.arange(L + 1) / (L + 1)
+        var = float(ge[0] * rd[0] + 2.0 * np.sum(w[1:] * ge[1:] * rd[1:]))
+        s2 = float(np.sum(dy * dy))
+        return math.sqrt(max(var, 0.0)) / s2 if s2 > 0 else float("nan")
+
+
 def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
                    window: tuple[float, float] | None = None) -> tuple[float, float]:
     res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
@@ -591,7 +631,8 @@ def align_clocks(
         o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1))
         if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
             at0.append(o_k)
-    ci = _offset_interval(at0, o_fin, with_drift=fit_drift)
+    ci = _offset_interval(at0, o_fin, with_drift=fit_drift,
+                          sigma_s=obj.shift_sigma(o_fin, d_fin))
     return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
                      drift_method=drift_method, peak_correlation=r_fin,
                      second_peak_correlation=second if np.isfinite(second) else None,
@@ -600,24 +641,31 @@ def align_clocks(
                      curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=not_aligned)
 
 
-def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bool
-                     ) -> tuple[float, float] | None:
-    """Student-t 95 % interval of the offset from the per-pull offsets (None: too few).
+def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bool,
+                     sigma_s: float = float("nan")) -> tuple[float, float] | None:
+    """95 % interval of the offset: the wider of the per-pull and the residual intervals.
 
     Each pull's offset at log time 0 (found with the final drift) is its own measurement
     of the offset; their scatter ``s`` about their mean, with ``n - p`` degrees of freedom
-    (``p`` = 2 with a fitted drift, else 1), gives ``offset_s ± t(0.975, n - p) s / √n``.
+    (``p`` = 2 with a fitted drift, else 1), gives ``± t(0.975, n - p) s / √n``.  The
+    residual of the records gives ``± 1.96 sigma_s`` (:meth:`_Objective.shift_sigma`).  None
+    when neither is available.
     """
     from scipy.stats import t as student_t
 
+    halves = []
+    if math.isfinite(sigma_s):
+        halves.append(1.96 * sigma_s)
     p = 2 if with_drift else 1
     n = len(offsets_s)
-    if n < p + 1:
+    if n >= p + 1:
+        ok = np.asarray(offsets_s, float)
+        res = ok - ok.mean()
+        s = math.sqrt(float(res @ res) / (n - p))
+        halves.append(float(student_t.ppf(0.975, n - p)) * s / math.sqrt(n))
+    if not halves:
         return None
-    ok = np.asarray(offsets_s, float)
-    res = ok - ok.mean()
-    s = math.sqrt(float(res @ res) / (n - p))
-    half = float(student_t.ppf(0.975, n - p)) * s / math.sqrt(n)
+    half = max(halves)
     return (offset_s - half, offset_s + half)
 
 

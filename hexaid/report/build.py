@@ -250,6 +250,35 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any]:
     return full, notes, ident
 
 
+def _substitution_warnings(ident_d: dict | None, missing: list[str], used: dict) -> list[str]:
+    """One warning per value the report identified from this log because the vehicle file
+    lacks it: what, the value used and how reliable it is."""
+    from hexaid.report.verdict import channel_reliable, thrust_reliable
+
+    if ident_d is None or not missing:
+        return []
+    out = []
+    warns = ident_d.get("warnings") or []
+    th = [k for k in missing if k in ("thrust.T_th", "thrust.zeta")]
+    if th:
+        ok, why = thrust_reliable(ident_d.get("thrust") or {})
+        out.append(f"the vehicle file lacks {', '.join(th)}: identified from this log "
+                   f"(T_th = {used['T_th_s']:.3g} s, ζ = {used['zeta']:.3g}); "
+                   f"{'reliable' if ok else 'NOT reliable'}: {why}")
+    if "thrust.scale_N" in missing:
+        out.append(f"the vehicle file lacks thrust.scale_N: {used['thrust_scale_n']:.4g} N/unit "
+                   f"{used['thrust_scale_source']}")
+    for k in missing:
+        if k.startswith("delays."):
+            ch = k.split(".", 1)[1]
+            ok, why = channel_reliable(ch, (ident_d.get("channels") or {}).get(ch) or {}, warns)
+            td = used["delays_s"].get(ch)
+            out.append(f"the vehicle file lacks {k}: identified from this log (T_d = "
+                       f"{1e3 * td:.1f} ms); {'reliable' if ok else 'NOT reliable'}: {why}"
+                       if td is not None else f"the vehicle file lacks {k}: not identified")
+    return out
+
+
 def _identified_scale_source(ident) -> str:
     """Where an identified ``scale_N`` came from (the hover estimate or the fitted K)."""
     from hexaid.ident.result import vehicle_thrust_scale_n
@@ -360,7 +389,7 @@ def _tau(vehicle, ident, band_hz: float | None, epsilon: float, file_delays: dic
 def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
                  vehicle_path: Path | None = None, dob_replay=None,
-                 jobs: int | None = None) -> Report:
+                 jobs: int | None = None, on_stage=None) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -387,6 +416,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     jobs : int, optional
         Processes for the independent replays (:func:`hexaid.parallel.run_tasks`; default
         the available cores; the report is the same with any number).
+    on_stage : callable, optional
+        Called with the name of each stage as it starts (a progress indicator).
 
     Returns
     -------
@@ -409,6 +440,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
 
     crit = criteria or load_criteria()
     st = crit.settings
+    stage = on_stage or (lambda _name: None)
     warnings: list[str] = list(flight.warnings) + list(rate_warnings(flight)) + [
         f"load cell: {w}" for w in loadcell.warnings]
     if len(loadcell) < 16:
@@ -418,10 +450,13 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
 
     # 1-2. vehicle and replays
     missing = missing_for_replay(flight, vehicle, "force")
+    if missing:
+        stage("identifying " + ", ".join(missing))
     veh, notes, ident = _identify(flight, vehicle)
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [f"identification: {w}" for w in ident_d["warnings"]]
+    stage("replaying the DOB")
     if dob_replay is not None and not missing:
         _check_reusable(dob_replay, veh)
         inp, rd = dob_replay.inputs, dob_replay
@@ -446,7 +481,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
     d_dob, d_force = rd.d_hat_mps2[0], rf.d_hat_mps2[0]
 
-    # 3. clock alignment on the force estimate
+    # 3. clock alignment
+    stage("aligning the clocks")
     raw = cell_force(loadcell)
     tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
     q_cell = filter_exact(raw_u, fs_cell, Q)
@@ -476,6 +512,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         "identified": missing, "tau_s": veh.tau_s, "q_a": list(veh.q_a), "mass_kg": m,
     }
     doubts = model_doubts(ident_d, missing)
+    warnings += _substitution_warnings(ident_d, missing, vehicle_used)
     values: dict[str, dict[str, Any]] = {"alignment": {
         "peak_correlation": al.peak_correlation, "peak_ratio": al.peak_ratio}}
     skipped: dict[str, str] = {}
@@ -523,6 +560,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     windows = [(p.onset_s, p.end_s) for p in pulls]
 
     # 5. metrics
+    stage("comparing d̂ with the load cell")
     cs = ConvergenceSettings(band_fraction=float(st.get("band_fraction", 0.15)),
                              band_floor_mps2=float(st.get("band_floor_mps2", 0.15)),
                              hold_s=float(st.get("hold_s", 1.0)),

@@ -60,7 +60,7 @@ def plot_disturbance(report: Report) -> Figure:
 
 
 def plot_alignment(report: Report) -> Figure:
-    """Correlation of the load cell with the force estimate against the clock offset."""
+    """Correlation of the load cell with the log's tether-force record against the offset."""
     al = report.alignment
     fig = Figure(figsize=(9.5, 3.2), constrained_layout=True)
     ax = fig.subplots()
@@ -79,7 +79,9 @@ def plot_alignment(report: Report) -> Figure:
     ax.set_ylabel("correlation × coverage [-]")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    ax.set_title("Clock alignment on the force estimate")
+    ax.set_title("Clock alignment: the load cell against "
+                 + ("the tension the acceleration implies" if "implies" in al.signal
+                    else "the force estimate"))
     return fig
 
 

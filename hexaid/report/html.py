@@ -1,8 +1,11 @@
-"""``report.html``: one self-contained page (inline CSS, figures as base64 PNG).
+"""``report.html``: one self-contained page (inline CSS, figures as base64 PNG, the
+d̂-against-load-cell figure interactive on an inline canvas: :mod:`hexaid.report.interactive`).
 
-The page needs nothing beside itself: no network, no files.  A small inline script marks
-``<body data-images="ok">`` once every figure has decoded (``"broken"`` otherwise), so a
-headless browser can check the rendering.
+The page needs nothing beside itself: no network, no files.  The verdict and its reasons
+come first.  A small inline script marks ``<body data-images="ok">`` once every figure has
+decoded (``"broken"`` otherwise), the number of resources the page fetched
+(``data-resources``, 0) and where the verdict block ends against the window height
+(``data-verdict-bottom``, ``data-viewport-height``), so a headless browser can check it.
 """
 
 from __future__ import annotations
@@ -39,10 +42,16 @@ _SCRIPT = """
 <script>
 (function(){
   function check(){
-    var imgs=document.images, ok=imgs.length>0;
+    var imgs=document.images, ok=imgs.length>0, b=document.body;
     for(var i=0;i<imgs.length;i++){ if(!(imgs[i].complete && imgs[i].naturalWidth>0)) ok=false; }
-    document.body.setAttribute('data-images', ok ? 'ok' : 'broken');
-    document.body.setAttribute('data-image-count', String(imgs.length));
+    b.setAttribute('data-images', ok ? 'ok' : 'broken');
+    b.setAttribute('data-image-count', String(imgs.length));
+    var res=(window.performance && performance.getEntriesByType) ?
+      performance.getEntriesByType('resource').length : -1;
+    b.setAttribute('data-resources', String(res));
+    var top=document.getElementById('verdict-block');
+    if(top){ b.setAttribute('data-verdict-bottom', String(Math.ceil(top.getBoundingClientRect().bottom)));
+             b.setAttribute('data-viewport-height', String(window.innerHeight)); }
   }
   if(document.readyState==='complete'){check();} else {window.addEventListener('load', check);}
 })();
@@ -215,7 +224,7 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
     off = "not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
     half = al.offset_ci95_half_s
     ci = "" if half is None else f" ± {1e3 * half:.1f} ms (95 %)"
-    body = [f"<h1>hexaid acceptance report {verdict}</h1>", summary,
+    body = [f'<div id="verdict-block"><h1>hexaid acceptance report {verdict}</h1>{summary}</div>',
             "<table>"
             f"<tr><td>log</td><td>{_e(report.log)}</td></tr>"
             f"<tr><td>load cell</td><td>{_e(report.loadcell_path)}</td></tr>"
@@ -260,6 +269,9 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
         for ax in report.force_axes:
             cols[f"force {ax}"] = report.force_axes[ax]
         body.append(_metrics_table(cols))
+    from hexaid.report.interactive import interactive_disturbance
+
+    body.append(interactive_disturbance(report))
     if "disturbance" in figs:
         body.append(_img(figs["disturbance"], "disturbance against the load cell",
                          "d̂ of the dob and force estimates, Q·d and raw d of the load cell "

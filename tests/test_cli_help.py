@@ -1,0 +1,62 @@
+"""Help texts (issue 17): plain text, every option with help and its default."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import re
+
+import pytest
+
+from hexaid.cli import COMMANDS, build_parser, main
+
+
+def _subparsers(parser):
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            return a.choices
+    return {}
+
+
+@pytest.fixture(scope="module")
+def helps():
+    out = {}
+    for name in COMMANDS:
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            assert main([name, "--help"]) == 0
+        out[name] = buf.getvalue()
+    return out
+
+
+def test_every_command_has_a_parser():
+    assert set(_subparsers(build_parser())) == set(COMMANDS)
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_help_is_plain_text(helps, name):
+    text = helps[name]
+    assert "``" not in text and "%%" not in text, text
+    assert not re.search(r":(func|class|meth|mod|data|attr):`", text), text
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_every_option_has_help_and_its_default(name):
+    sp = _subparsers(build_parser())[name]
+    fmt = sp._get_formatter()
+    for a in sp._actions:
+        if isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
+            continue
+        assert a.help, (name, a.dest)
+        shown = fmt._expand_help(a) if a.help else ""
+        if a.option_strings and a.default not in (None, False, argparse.SUPPRESS):
+            assert "default" in shown, (name, a.option_strings, shown)
+            assert str(a.default) in shown or "default:" not in shown, (name, shown)
+
+
+def test_plain_text_rules():
+    from hexaid.cli.helptext import plain_text
+
+    assert plain_text("``a`` :func:`~x.y` :class:`Z` `q` 5 %%") == "a x.y Z q 5 %"
+    assert plain_text("no markup, 50% said") == "no markup, 50% said"
