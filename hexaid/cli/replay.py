@@ -63,7 +63,7 @@ def run(args) -> int:
 
         out = Path(args.plot)
         out.mkdir(parents=True, exist_ok=True)
-        _save(plot_d_hat(rep), out / "d_hat.png")
+        _save(plot_d_hat(rep, flight=flight), out / "d_hat.png")
         _save(plot_commands(rep), out / "commands.png")
     d = rep.d_hat_mps2
     summary = {

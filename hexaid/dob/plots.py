@@ -15,22 +15,31 @@ AXES = ("north", "east", "down")
 
 
 def plot_d_hat(rep: Replay, reference: dict[str, tuple[np.ndarray, np.ndarray]] | None = None,
-               title: str | None = None) -> Figure:
+               title: str | None = None, flight=None) -> Figure:
     """d̂ [m/s², NED] per axis for every replayed τ, with optional reference curves.
 
     ``reference`` maps a label to ``(t_s, values (N, 3))`` (e.g. the load cell through Q).
+    With the ``flight`` whose log holds the vehicle's own online d̂ (channel ``dob_d_hat``),
+    that is drawn too (dotted), for comparison with the replay.  The legend sits above the
+    first panel, where it covers no data.
     """
-    fig = Figure(figsize=(9, 6.5), constrained_layout=True)
+    reference = dict(reference or {})
+    if flight is not None and flight.has("dob_d_hat"):
+        ch = flight.channel("dob_d_hat")
+        reference["d̂ logged online"] = (np.asarray(ch.t_s), np.asarray(ch.values))
+    fig = Figure(figsize=(9, 6.8), constrained_layout=True)
     axs = fig.subplots(3, 1, sharex=True)
     for k, ax in enumerate(axs):
         for i, tau in enumerate(rep.tau_s):
             ax.plot(*envelope(rep.t_s, rep.d_hat_mps2[i, :, k]), lw=1.0,
                     label=f"d̂ ({rep.mode}, τ={tau:g} s)")
-        for label, (t, vals) in (reference or {}).items():
-            ax.plot(*envelope(t, vals[:, k]), lw=1.0, ls="--", label=label)
+        for label, (t, vals) in reference.items():
+            ax.plot(*envelope(t, vals[:, k]), lw=1.0,
+                    ls=":" if label == "d̂ logged online" else "--", label=label)
         ax.set_ylabel(f"{AXES[k]} [m/s²]")
         ax.grid(True, alpha=0.3)
-    axs[0].legend(loc="upper right", fontsize=8)
+    axs[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), fontsize=8, ncol=3,
+                  borderaxespad=0.0, frameon=False)
     axs[-1].set_xlabel("t [s]")
     fig.suptitle(title or "Estimated disturbance d̂ (earth frame, NED)")
     return fig
@@ -56,7 +65,8 @@ def plot_command_pair(t_s: np.ndarray, before: np.ndarray | None, after: np.ndar
                 label=f"ẍ_d − d̂ (after, τ = {tau_s:g} s)")
         ax.set_ylabel(f"{axis_names[k]} [m/s²]")
         ax.grid(True, alpha=0.3)
-    axs[0].legend(loc="upper right", fontsize=8)
+    axs[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), fontsize=8, ncol=2,
+                  borderaxespad=0.0, frameon=False)
     axs[-1].set_xlabel(xlabel)
     fig.suptitle(title)
     return fig

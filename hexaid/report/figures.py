@@ -53,7 +53,9 @@ def plot_disturbance(report: Report) -> Figure:
         _pulls(ax, report)
         ax.set_ylabel(f"{label} [m/s²]")
         ax.grid(True, alpha=0.3)
-    axs[0].legend(loc="upper right", fontsize=7, ncol=2)
+    # above the first panel: a legend inside would cover the pulls
+    axs[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), fontsize=7, ncol=4,
+                  borderaxespad=0.0, frameon=False)
     axs[-1].set_xlabel("t [s, log clock]")
     fig.suptitle("Estimated disturbance against the load cell (cf. the paper's Fig. 12 bottom)")
     return fig
@@ -78,7 +80,7 @@ def plot_alignment(report: Report) -> Figure:
     ax.set_xlabel("load-cell time minus log time [s]")
     ax.set_ylabel("correlation × coverage [-]")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     ax.set_title("Clock alignment: the load cell against "
                  + ("the tension the acceleration implies" if "implies" in al.signal
                     else "the force estimate"))
@@ -115,6 +117,31 @@ def report_figures(report: Report, only: tuple[str, ...] | None = None) -> dict[
         tr = report.tau_range
         res = tau_range(tr["T_d"], a=tr["a"], b=tr["b"], epsilon=tr["epsilon"],
                         band_hz=tr["band_hz"])
-        taus = sorted({0.05, 0.1, 0.5, float(report.tau_s)})
-        figs["tau"] = plot_fig7(tr["T_d"], taus_s=taus, a=tr["a"], b=tr["b"], result=res)
+        flown = float(report.tau_s)
+        tau_max = tr.get("tau_max")
+        taus = sorted({0.05, 0.1, 0.5, flown} | ({float(tau_max)} if tau_max else set()))
+        fig = plot_fig7(tr["T_d"], taus_s=taus, a=tr["a"], b=tr["b"], result=res)
+        _mark_taus(fig, taus, flown, tau_max)
+        figs["tau"] = fig
     return figs
+
+
+def _mark_taus(fig: Figure, taus: list[float], flown: float, tau_max: float | None) -> None:
+    """Fig. 7 with the flown τ drawn thick and τ_max (rejection side) named in its legend.
+
+    :func:`hexaid.analysis.plot_fig7` draws one Q curve per τ of ``taus`` in that order,
+    after the ``|Δ⁻¹|`` line of the upper axes (the lower axes hold the same curves).
+    """
+    top, bottom = fig.axes[0], fig.axes[1]
+    for i, t in enumerate(taus):
+        names = []
+        if t == flown:
+            names.append(f"flown τ = {t:g} s")
+        if tau_max is not None and t == float(tau_max):
+            names.append(f"τ_max (rejection) = {t:.3g} s")
+        if not names:
+            continue
+        for line in (top.lines[1 + i], bottom.lines[i]):
+            line.set_linewidth(3.0 if t == flown else 2.0)
+        top.lines[1 + i].set_label(", ".join(names))
+    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
