@@ -60,7 +60,7 @@ def run(args) -> int:
         options["instance"] = args.instance
     flight = read_flight(log, **options)
     summary = flight.summary()
-    summary["warnings"] = list(flight.warnings) + rate_warnings(flight)
+    summary["warnings"] = list(flight.warnings) + rate_warnings(flight) + usable_warnings(flight)
     if paths.loadcell is not None and Path(args.log).is_dir():
         try:
             summary["loadcell"] = _read_loadcell(paths.loadcell, args).summary()
@@ -81,6 +81,34 @@ def _read_loadcell(path, args):
     return read_loadcell(path, time_col=args.time_col,
                          force_cols=force[0] if force and len(force) == 1 else force,
                          time_unit=args.time_unit, force_unit=args.force_unit)
+
+
+#: the channels the DOB replay (and so the report) needs
+REPLAY_CHANNELS = ("accel", "attitude", "attitude_sp", "thrust_sp")
+
+
+def usable_warnings(flight) -> list[str]:
+    """A warning when the log holds no channel hexaid can use, or not those a replay needs.
+
+    Parameters
+    ----------
+    flight : Flight
+
+    Returns
+    -------
+    list of str
+        Empty when every channel of :data:`REPLAY_CHANNELS` is there.
+    """
+    present = [n for n in flight.channels if flight.has(n) and len(flight.channel(n)) > 0]
+    if not present:
+        return [f"no usable channel: hexaid found none of its signals (IMU, attitude, setpoints, "
+                f"position) in this {flight.format} log's {len(flight.topics)} topics; ident, "
+                "replay and report cannot run on it"]
+    lack = [n for n in REPLAY_CHANNELS if n not in present]
+    if lack:
+        return [f"no {', '.join(lack)} channel: the DOB replay and the report need "
+                f"{', '.join(REPLAY_CHANNELS)}"]
+    return []
 
 
 def format_loadcell(summary: dict) -> str:
