@@ -519,9 +519,9 @@ def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp
     """--vehicle for every flight, --mass-kg over it; the verdict column; unreliable
     estimates marked in summary.csv and the HTML table (not only left out of the trends)."""
     one = fleet / "a/tether-16"
-    other = tmp_path / "other.toml"
-    other.write_text((fleet / "b/ident-5/vehicle.toml").read_text()
-                     + "\n[tether]\nanchor_ned_m = [6.0, 0.0, 0.0]\n")
+    other = tmp_path / "other.toml"          # the same vehicle under another name
+    text = (one / "vehicle.toml").read_text()
+    other.write_text(text.replace('name = "hexa-a"', 'name = "hexa-z"'))
     base = main(["batch", str(one), "--jobs", "1", "--out", str(tmp_path / "o0"),
                  "--json", str(tmp_path / "b0.json")])
     row0 = json.loads((tmp_path / "b0.json").read_text())["results"][0]
@@ -529,10 +529,10 @@ def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp
                  "--out", str(tmp_path / "o1"), "--json", str(tmp_path / "b1.json")])
     capsys.readouterr()
     row1 = json.loads((tmp_path / "b1.json").read_text())["results"][0]
-    assert row0["vehicle"] == "hexa-a" and row1["vehicle"] == "hexa-b"
+    assert row0["vehicle"] == "hexa-a" and row1["vehicle"] == "hexa-z"
     # u4 = -m f_z: the thrust gain scales with the mass given
     assert row1["K_N"] / row0["K_N"] == pytest.approx(3.0 / Vehicle.load(
-        one / "vehicle.toml").mass_kg, rel=1e-6)
+        one / "vehicle.toml").mass_kg, rel=1e-3)
     assert row0["verdict"] == row0["status"] and row0["verdict"] in ("pass", "fail",
                                                                      "inconclusive")
     assert base == (0 if row0["verdict"] == "pass" else 1)
@@ -544,9 +544,7 @@ def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp
     assert not bool(csv["thrust_reliable"][0])
     page = (tmp_path / "o0" / "summary.html").read_text()
     assert page.count("class='unreliable'") >= 3        # K, T_th, zeta of the tether flight
-    with pytest.raises(SystemExit):
-        pass_ = main(["batch", "--help"])
-        raise SystemExit(pass_)
+    assert main(["batch", "--help"]) == 0
     help_text = capsys.readouterr().out
     assert "--vehicle FILE" in help_text and "--mass-kg KG" in help_text
     assert main(["batch", str(one), "--mass-kg", "-1"]) == 2

@@ -60,3 +60,17 @@ def test_plain_text_rules():
 
     assert plain_text("``a`` :func:`~x.y` :class:`Z` `q` 5 %%") == "a x.y Z q 5 %"
     assert plain_text("no markup, 50% said") == "no markup, 50% said"
+
+
+def test_simulate_takes_json(tmp_path):
+    import json
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["simulate", "ident", "--duration", "2", "--out", str(tmp_path / "f"),
+                     "--json", "-"]) == 0
+    doc = json.loads(buf.getvalue())           # stdout is the JSON only
+    assert doc["scenario"] == "ident" and doc["seed"] == 0 and doc["duration_s"] == 2.0
+    assert doc["files"] == ["flight.ulg", "truth.json", "vehicle.toml"]
+    truth = json.loads((tmp_path / "f" / "truth.json").read_text())
+    assert truth["duration_s"] == doc["duration_s"]

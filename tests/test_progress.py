@@ -57,3 +57,47 @@ def test_cli_json_to_stdout_disables_bars(monkeypatch, tmp_path):
     main(["info", str(log), "--json", "-"])
     main(["info", str(log)])
     assert seen == [False, True]
+
+
+def test_counter_shows_k_of_n_and_eta():
+    from hexaid.progress import Progress, eta_text
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    s = Tty()
+    bar = Progress("hexaid batch: flights", total=4, stream=s, delay_s=0.0, counter=True)
+    bar.update(0)
+    bar.update(1)
+    bar.update(1)                     # the same count: not drawn again
+    text = s.getvalue()
+    assert text.count("\r") == 2 and "0/4, ETA unknown" in text and "1/4, ETA " in text
+    assert eta_text(90.0, 3, 5) == "ETA 1m00s" and eta_text(1.0, 4, 4) == "ETA 0s"
+    bar.close()
+    assert s.getvalue().endswith("\r")
+
+
+def test_working_indicator_on_a_terminal_only():
+    import time
+
+    from hexaid.progress import disabled, working
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    s = Tty()
+    with working("hexaid report", stream=s, delay_s=0.0) as w:
+        w.set_stage("aligning the clocks")
+        time.sleep(0.3)
+    text = s.getvalue()
+    assert "hexaid report: aligning the clocks … " in text and text.endswith("\r")
+    plain = io.StringIO()
+    with working("x", stream=plain, delay_s=0.0) as w:
+        w.set_stage("y")
+    assert plain.getvalue() == ""
+    s2 = Tty()
+    with disabled(), working("x", stream=s2, delay_s=0.0) as w:
+        w.set_stage("y")
+    assert s2.getvalue() == ""

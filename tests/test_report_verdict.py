@@ -142,3 +142,25 @@ def test_model_doubts_use_the_identifications_reliable_flags_and_fall_back():
     assert model_doubts(bad_fit, ["thrust.scale_N"]) == []
     no_hover = {**bad_fit, "thrust": {"fit_percent": 14.0, "K": 6.1, "K_hover": None}}
     assert model_doubts(no_hover, ["thrust.scale_N"])
+
+
+def test_tau_margin_uses_the_upper_95_bound_of_an_identified_T_d():
+    from types import SimpleNamespace
+
+    from hexaid.analysis import tau_range
+    from hexaid.io import Vehicle
+    from hexaid.report.build import _tau
+
+    v = Vehicle(mass_kg=2.0, delays_s={"roll": 0.10, "pitch": 0.08, "thrust": 0.06}, tau_s=0.05)
+    ident = SimpleNamespace(channels={"roll": SimpleNamespace(ci95={"T_d": (0.09, 0.12)})})
+    d, _ = _tau(v, ident, 1.0, 0.5, file_delays={})
+    hi = tau_range(0.12).tau_min_small_gain_s
+    assert d["T_d_channel"] == "roll" and d["T_d_identified"] is True
+    assert d["tau_min_small_gain_upper95"] == pytest.approx(hi, rel=1e-6)
+    assert d["tau_margin"] == pytest.approx(0.05 / hi, rel=1e-6)
+    assert d["tau_margin"] < 1.0 < 0.05 / tau_range(0.10).tau_min_small_gain_s
+    # from the vehicle file: its T_d itself, no interval
+    d, _ = _tau(v, ident, 1.0, 0.5, file_delays=v.delays_s)
+    assert d["T_d_identified"] is False
+    assert d["tau_margin"] == pytest.approx(0.05 / tau_range(0.10).tau_min_small_gain_s,
+                                            rel=1e-6)
