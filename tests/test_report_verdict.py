@@ -66,6 +66,16 @@ def test_uncalibrated_is_inconclusive_and_offset_within_5ms(flights, seed):
     d = rep.to_dict()
     assert d["verdict"] == "inconclusive" and d["pass"] is False
     assert d["verdict_reasons"] == rep.reasons
+    # no silent substitution: each identified value is named with how reliable it is, and
+    # the scale's source does not contradict the identification
+    subs = [w for w in rep.warnings if w.startswith("the vehicle file lacks ")]
+    assert any(w.startswith("the vehicle file lacks thrust.T_th, thrust.zeta: identified from "
+                            "this log") and "NOT reliable" in w for w in subs), subs
+    assert any(w.startswith("the vehicle file lacks delays.thrust: identified") for w in subs)
+    assert any(w.startswith("the vehicle file lacks thrust.scale_N") for w in subs)
+    src = d["vehicle_used"]["thrust_scale_source"]
+    assert src.startswith("identified from this log") and "vehicle file" not in src
+    assert not any("from vehicle file thrust.scale_N" in n for n in rep.notes)
 
 
 @pytest.mark.parametrize("seed", SEEDS)
