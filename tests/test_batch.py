@@ -518,32 +518,35 @@ def test_process_flight_never_raises_on_unreadable(tmp_path):
 def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp_path, capsys):
     """--vehicle for every flight, --mass-kg over it; the verdict column; unreliable
     estimates marked in summary.csv and the HTML table (not only left out of the trends)."""
-    one = fleet / "a/tether-16"
+    ident, one = fleet / "a/ident-2", fleet / "a/tether-16"
     other = tmp_path / "other.toml"          # the same vehicle under another name
-    text = (one / "vehicle.toml").read_text()
-    other.write_text(text.replace('name = "hexa-a"', 'name = "hexa-z"'))
-    base = main(["batch", str(one), "--jobs", "1", "--out", str(tmp_path / "o0"),
-                 "--json", str(tmp_path / "b0.json")])
-    row0 = json.loads((tmp_path / "b0.json").read_text())["results"][0]
-    code = main(["batch", str(one), "--jobs", "1", "--vehicle", str(other), "--mass-kg", "3.0",
-                 "--out", str(tmp_path / "o1"), "--json", str(tmp_path / "b1.json")])
-    capsys.readouterr()
-    row1 = json.loads((tmp_path / "b1.json").read_text())["results"][0]
-    assert row0["vehicle"] == "hexa-a" and row1["vehicle"] == "hexa-z"
-    # u4 = -m f_z: the thrust gain scales with the mass given
-    assert row1["K_N"] / row0["K_N"] == pytest.approx(3.0 / Vehicle.load(
-        one / "vehicle.toml").mass_kg, rel=1e-3)
-    assert row0["verdict"] == row0["status"] and row0["verdict"] in ("pass", "fail",
-                                                                     "inconclusive")
-    assert base == (0 if row0["verdict"] == "pass" else 1)
-    assert code in (0, 1) and row1["verdict"] in ("pass", "fail", "inconclusive")
+    other.write_text((ident / "vehicle.toml").read_text().replace('name = "hexa-a"',
+                                                                  'name = "hexa-z"'))
+
+    def row(folder, *opts, name="b"):
+        code = main(["batch", str(folder), "--jobs", "1", "--out", str(tmp_path / name),
+                     "--json", str(tmp_path / f"{name}.json"), *opts])
+        capsys.readouterr()
+        return code, json.loads((tmp_path / f"{name}.json").read_text())["results"][0]
+
+    _, i0 = row(ident, name="i0")
+    _, i1 = row(ident, "--vehicle", str(other), "--mass-kg", "3.0", name="i1")
+    assert i0["vehicle"] == "hexa-a" and i1["vehicle"] == "hexa-z"
+    # u4 = -m f_z: on an identification flight the thrust gain scales with the mass given
+    m0 = Vehicle.load(ident / "vehicle.toml").mass_kg
+    assert i1["K_N"] / i0["K_N"] == pytest.approx(3.0 / m0, rel=1e-3)
+    assert i0["thrust_reliable"] is True and i0["unreliable"] == ""
+    base, t0 = row(one, name="t0")
+    assert t0["verdict"] == t0["status"] and t0["verdict"] in ("pass", "fail", "inconclusive")
+    assert base == (0 if t0["verdict"] == "pass" else 1)
     # a tether hover does not support a thrust model: marked, with why
-    assert row0["thrust_reliable"] is False and "thrust model" in row0["unreliable"]
-    csv = pd.read_csv(tmp_path / "o0" / "summary.csv", keep_default_na=False, na_values=[""])
+    assert t0["thrust_reliable"] is False and "thrust model" in t0["unreliable"]
+    csv = pd.read_csv(tmp_path / "t0" / "summary.csv", keep_default_na=False, na_values=[""])
     assert {"verdict", "verdict_reasons", "thrust_reliable", "unreliable"} <= set(csv.columns)
     assert not bool(csv["thrust_reliable"][0])
-    page = (tmp_path / "o0" / "summary.html").read_text()
+    page = (tmp_path / "t0" / "summary.html").read_text()
     assert page.count("class='unreliable'") >= 3        # K, T_th, zeta of the tether flight
+    assert "class='unreliable'" not in (tmp_path / "i0" / "summary.html").read_text()
     assert main(["batch", "--help"]) == 0
     help_text = capsys.readouterr().out
     assert "--vehicle FILE" in help_text and "--mass-kg KG" in help_text
