@@ -550,4 +550,5 @@ def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp
     help_text = capsys.readouterr().out
     assert "--vehicle FILE" in help_text and "--mass-kg KG" in help_text
     assert main(["batch", str(one), "--mass-kg", "-1"]) == 2
-    assert "--mass-kg -1.0 must be positive" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--mass-kg -1" in err and "> 0" in err

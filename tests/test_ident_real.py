@@ -61,7 +61,8 @@ def test_px4_events_cli(generic_vehicle, tmp_path, capsys):
     j = json.loads(capsys.readouterr().out)
     assert j["thrust"]["K_hover"] == pytest.approx(1.5 * 9.80665 / j["thrust"]["hover_thrust"])
     v = Vehicle.load(tmp_path / "out.toml")
-    assert set(v.delays_s) == {"roll", "pitch", "thrust"} and v.thrust_scale_n == j["thrust"]["K"]
+    assert set(v.delays_s) == {"roll", "pitch", "thrust"}
+    assert v.thrust_scale_n == pytest.approx(j["thrust"]["K"], rel=1e-12)  # JSON: 15 digits
 
 
 def test_rate_commanded_log_without_attitude_uses_the_rate_loop():
@@ -105,7 +106,12 @@ def test_no_vehicle_gives_the_same_model_per_unit_mass(generic_vehicle):
     assert a.thrust.K_n is None and a.mass_kg is None
     assert a.thrust.K_mps2 == pytest.approx(b.thrust.K / 1.5, rel=0.01)
     assert a.thrust.K_hover_mps2 == pytest.approx(b.thrust.K_hover_n / 1.5, rel=1e-9)
-    assert a.thrust.T_th_s == pytest.approx(b.thrust.T_th_s, rel=0.03)
+    # T_th is not determined by this 21 Hz thrust setpoint (both fits land at 4-11 ms, under
+    # one sample period, in a flat cost): both must say so rather than agree by luck
+    for x in (a, b):
+        assert x.thrust.reliable is False and "logged at 21 Hz" in x.thrust.why
     for ch in ("roll", "pitch"):      # the attitude channels do not involve the mass at all
         assert a.channels[ch].T_d == b.channels[ch].T_d
-    assert a.channels["thrust"].T_d == pytest.approx(b.channels["thrust"].T_d, abs=1e-3)
+    # the thrust delay rests on that undetermined rotor lag: negative in both, never reliable
+    for x in (a, b):
+        assert x.channels["thrust"].T_d < 0 and x.channels["thrust"].reliable is False

@@ -41,8 +41,15 @@ def test_info_json_lists_every_topic_with_pyulog_counts(path):
         assert t["instances"] == inst, name
         assert t["count"] == sum(inst.values()), name
         assert t["rate_hz"] >= 0
-    assert doc["duration_s"] == pytest.approx(
-        (ulog.last_timestamp - ulog.start_timestamp) * 1e-6)
+    span_s = (ulog.last_timestamp - ulog.start_timestamp) * 1e-6
+    implausible = [w for w in doc["warnings"] if w.startswith("the log's own time span")]
+    if implausible:
+        # sample_log_small: one outlying record at 1174 s, the channels end at 6.5 s
+        assert f"({span_s:.2f} s)" in implausible[0]
+        assert doc["duration_s"] < span_s
+        assert f"{doc['duration_s']:.3f} s" in implausible[0]
+    else:
+        assert doc["duration_s"] == pytest.approx(span_s)
     for name, ch in doc["channels"].items():
         assert set(ch) >= {"source", "count", "rate_hz"}
         topic = ch["source"].lstrip("-").split(".")[0]

@@ -68,7 +68,10 @@ def run(args) -> int:
             summary["warnings"].append(f"load cell: {exc.one_line()}")
     emit_json(summary, args.json)
     if not is_quiet(args):
-        sys.stdout.write(format_table(summary))
+        from hexaid.jsonable import to_jsonable
+
+        # the table shows the same rounded figures as the JSON
+        sys.stdout.write(format_table(to_jsonable(summary)))
         if "loadcell" in summary:
             sys.stdout.write("\n" + format_loadcell(summary["loadcell"]))
     return 0
