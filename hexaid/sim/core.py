@@ -33,7 +33,7 @@ import numpy as np
 
 from hexaid.dob.geometry import G_MPS2
 from hexaid.io.vehicle import PID
-from hexaid.sim.px4_loop import Px4Params, Px4Plant
+from hexaid.sim.px4_loop import Px4Params, Px4Plant, rk4_step
 
 if TYPE_CHECKING:
     from hexaid.sim.realism import Realism
@@ -316,20 +316,7 @@ class _Plant:
                 ucd, ucdd, et, er, ep, ey]
 
     def step(self, dt: float, sp) -> None:
-        x = self.x
-        k1 = self.deriv(x, sp)
-        x2 = [a + 0.5 * dt * b for a, b in zip(x, k1)]
-        k2 = self.deriv(x2, sp)
-        x3 = [a + 0.5 * dt * b for a, b in zip(x, k2)]
-        k3 = self.deriv(x3, sp)
-        x4 = [a + dt * b for a, b in zip(x, k3)]
-        k4 = self.deriv(x4, sp)
-        x = [a + dt / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
-        n = math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
-        x[6] /= n
-        x[7] /= n
-        x[8] /= n
-        x[9] /= n
+        x = rk4_step(self.deriv, self.x, dt, sp)
         self.x = x
 
     def setpoint_jump(self, d_phi: float, d_theta: float, d_psi: float, d_u4: float) -> None:

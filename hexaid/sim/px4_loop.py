@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["RatePID", "Px4Params", "Px4Plant"]
+__all__ = ["RatePID", "Px4Params", "Px4Plant", "rk4_step"]
 
 _SQRT2 = math.sqrt(2.0)
 _I_FACTOR_RATE = math.radians(400.0)       # PX4 RateControl: integrator fades out at 400 °/s
@@ -268,20 +268,7 @@ class Px4Plant:
         return self.thrust_factor * self.x[13]
 
     def step(self, dt: float, sp) -> None:
-        x = self.x
-        k1 = self.deriv(x, sp)
-        x2 = [a + 0.5 * dt * b for a, b in zip(x, k1)]
-        k2 = self.deriv(x2, sp)
-        x3 = [a + 0.5 * dt * b for a, b in zip(x, k2)]
-        k3 = self.deriv(x3, sp)
-        x4 = [a + dt * b for a, b in zip(x, k3)]
-        k4 = self.deriv(x4, sp)
-        x = [a + dt / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
-        n = math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
-        x[6] /= n
-        x[7] /= n
-        x[8] /= n
-        x[9] /= n
+        x = rk4_step(self.deriv, self.x, dt, sp)
         for i, lim in enumerate(self.c.int_lim):
             x[27 + i] = lim if x[27 + i] > lim else (-lim if x[27 + i] < -lim else x[27 + i])
         self.x = x
@@ -296,3 +283,22 @@ class Px4Plant:
     def filtered_gyro(self) -> tuple[float, float, float]:
         """``vehicle_angular_velocity``: the gyro after the ``IMU_GYRO_CUTOFF`` low-pass [rad/s]."""
         return self.x[15], self.x[17], self.x[19]
+
+
+def rk4_step(deriv, x: list, dt: float, sp) -> list:
+    """One classical Runge-Kutta step of ``x' = deriv(x, sp)`` over ``dt`` [s], with the
+    attitude quaternion (state entries 6-9, ``[w, x, y, z]`` body to NED) renormalised."""
+    k1 = deriv(x, sp)
+    x2 = [a + 0.5 * dt * b for a, b in zip(x, k1)]
+    k2 = deriv(x2, sp)
+    x3 = [a + 0.5 * dt * b for a, b in zip(x, k2)]
+    k3 = deriv(x3, sp)
+    x4 = [a + dt * b for a, b in zip(x, k3)]
+    k4 = deriv(x4, sp)
+    x = [a + dt / 6.0 * (b + 2 * c + 2 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4)]
+    n = math.sqrt(x[6] ** 2 + x[7] ** 2 + x[8] ** 2 + x[9] ** 2)
+    x[6] /= n
+    x[7] /= n
+    x[8] /= n
+    x[9] /= n
+    return x
