@@ -33,7 +33,7 @@ import numpy as np
 
 from hexaid.dob.geometry import G_MPS2
 from hexaid.io.vehicle import PID
-from hexaid.sim.px4_loop import Px4Params, Px4Plant, rk4_step
+from hexaid.sim.px4_loop import Px4Params, Px4Plant, _quat_of, rk4_step
 
 if TYPE_CHECKING:
     from hexaid.sim.realism import Realism
@@ -247,14 +247,6 @@ def _euler_of(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float,
     theta = math.asin(1.0 if s > 1 else (-1.0 if s < -1 else s))
     psi = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
     return phi, theta, psi
-
-
-def _quat_of(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
-    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
-    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 class _Plant:
