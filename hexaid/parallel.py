@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import pickle
 import sys
+import warnings
 from typing import Any, Callable, Sequence
 
 __all__ = ["default_jobs", "run_tasks"]
@@ -88,7 +89,8 @@ def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None) -> li
 
 
 def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
-    """Fork a child that runs ``task`` and writes ``pickle((True, result))`` to a pipe."""
+    """Fork a child that runs ``task`` and writes ``pickle((True, result, warnings))`` to a
+    pipe (``warnings``: the task's ``(message, category, filename, lineno)``)."""
     sys.stdout.flush()
     sys.stderr.flush()
     r, w = os.pipe()
@@ -104,8 +106,12 @@ def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
             os.close(r)
             from hexaid.progress import disabled
 
-            with disabled():              # one progress bar: the parent's
-                data = pickle.dumps((True, task()), protocol=pickle.HIGHEST_PROTOCOL)
+            with disabled(), warnings.catch_warnings(record=True) as caught:
+                # one progress bar (the parent's); the task's warnings go back to the
+                # parent, which re-issues them: the same warnings as the serial run
+                result = task()
+            found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+            data = pickle.dumps((True, result, found), protocol=pickle.HIGHEST_PROTOCOL)
             with os.fdopen(w, "wb") as fh:
                 fh.write(data)
             code = 0
@@ -133,7 +139,8 @@ def _kill(child: tuple[int, int] | None) -> None:
 
 
 def _collect(child: tuple[int, int] | None) -> tuple[bool, Any]:
-    """The child's result, or ``(False, None)`` when it did not deliver one."""
+    """The child's result, or ``(False, None)`` when it did not deliver one; the warnings
+    the child's task issued are issued again here, in their order."""
     if child is None:
         return False, None
     pid, r = child
@@ -148,7 +155,9 @@ def _collect(child: tuple[int, int] | None) -> tuple[bool, Any]:
     if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0) or not chunks:
         return False, None
     try:
-        ok, value = pickle.loads(b"".join(chunks))
+        ok, value, found = pickle.loads(b"".join(chunks))
     except Exception:                     # noqa: BLE001
         return False, None
+    for message, category, filename, lineno in found:
+        warnings.warn_explicit(message, category, filename, lineno)
     return bool(ok), value

@@ -38,6 +38,33 @@ def test_a_failing_child_task_fails_as_in_the_serial_loop():
         run_tasks([lambda: 1 / 0, lambda: np.zeros(10**6)], jobs=2)
 
 
+def _warns(value):
+    def task():
+        np.log(np.array([value]))            # RuntimeWarning: divide by zero / invalid
+        import warnings
+
+        warnings.warn(f"task {value}", UserWarning, stacklevel=1)
+        return value
+    return task
+
+
+def test_warnings_of_child_tasks_are_the_serial_run_warnings():
+    import warnings
+
+    def run(jobs):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            got = run_tasks([_warns(0.0), _warns(-1.0), _warns(0.0)], jobs=jobs)
+        return got, [(w.category, str(w.message), Path(w.filename).name, w.lineno) for w in caught]
+
+    serial, parallel = run(1), run(2)
+    assert serial[0] == parallel[0] == [0.0, -1.0, 0.0]
+    assert [w[1] for w in serial[1]] == ["divide by zero encountered in log", "task 0.0",
+                                          "invalid value encountered in log", "task -1.0",
+                                          "divide by zero encountered in log", "task 0.0"]
+    assert parallel[1] == serial[1]          # same texts, categories, places and order
+
+
 def test_large_results_come_back_whole():
     x = np.random.default_rng(0).normal(size=(300_000, 3))    # 7 MB: many pipe buffers
     a, b = run_tasks([lambda: x.sum(), lambda: x * 2.0], jobs=2)

@@ -57,4 +57,25 @@ def test_outputs_are_byte_for_byte_identical_across_runs(tmp_path):
     second = _outputs(tmp_path)
     assert set(second) == set(first)
     differ = [k for k in first if first[k] != second[k]]
-    assert differ == [], differ
+    detail = {k: _json_differences(first[k], second[k]) for k in differ if k.endswith(".json")}
+    assert differ == [], (differ, detail)
+
+
+def _json_differences(a: bytes, b: bytes) -> list[str]:
+    """The JSON paths whose values differ between two runs (for the failure message)."""
+    import json
+
+    found: list[str] = []
+
+    def walk(x, y, path):
+        if isinstance(x, dict) and isinstance(y, dict):
+            for k in sorted(set(x) | set(y)):
+                walk(x.get(k), y.get(k), f"{path}/{k}")
+        elif isinstance(x, list) and isinstance(y, list) and len(x) == len(y):
+            for i, (u, v) in enumerate(zip(x, y)):
+                walk(u, v, f"{path}[{i}]")
+        elif x != y:
+            found.append(f"{path}: {x!r} != {y!r}")
+
+    walk(json.loads(a), json.loads(b), "")
+    return found[:20]
