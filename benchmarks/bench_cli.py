@@ -2,6 +2,7 @@
 
     nice -n 10 python benchmarks/make_long_flight.py       # once (under /tmp/hexaid-bench)
     python benchmarks/bench_cli.py [--repeats 3] [--flights ulog ulog_minimal] [--skip tlog]
+    python benchmarks/bench_cli.py --flights     # only the tlog import's peak memory
 
 For each flight (:mod:`make_long_flight`: ``ulog``, the high-rate benchmark flight, and
 ``ulog_minimal``, the same flight with only IMU, attitude, setpoints and local position)
@@ -106,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--minutes", type=float, default=60.0)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--flights", nargs="+", default=["ulog", "ulog_minimal"])
+    p.add_argument("--flights", nargs="*", default=["ulog", "ulog_minimal"],
+                   help="flights to time (none: only the tlog memory row)")
     p.add_argument("--skip", nargs="*", default=[], choices=["tlog", "importtime"])
     p.add_argument("--out", default=str(RESULTS / "cli.json"))
     a = p.parse_args(argv)

@@ -114,6 +114,43 @@ def test_simulated_tlog(tmp_path, monkeypatch):
     assert_flights_equal(read_mavlink(p), _reference(p, monkeypatch))
 
 
+def test_block_by_block_reading_equals_whole_arrays(tmp_path, monkeypatch):
+    """The memory-bounded paths (file regions, message blocks, key blocks, bin slices)
+    give the same scan and Flight as one block would."""
+    import functools
+
+    from hexaid.io.mavlink import _bin_minima
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import to_topic_log
+    from hexaid.sim.scenarios import tether
+    from hexaid.sim.writers import write_log
+
+    res = simulate(tether(seed=1, duration_s=2.0).config)
+    p = write_log(to_topic_log(res, 1), tmp_path / "sim.tlog", "tlog")
+    whole, fl = scan_tlog(p, _WANTED), read_mavlink(p)
+    with monkeypatch.context() as m:
+        m.setattr(ms, "_CHUNK", 4099)
+        m.setattr(ms, "_DECODE_BLOCK", 7)
+        m.setattr(ms, "_first_order", functools.partial(ms._first_order, block=5))
+        small = scan_tlog(p, _WANTED)
+        assert_flights_equal(read_mavlink(p), fl)
+    for a in ("rx", "msgid", "sysid", "compid", "time_boot_ms"):
+        np.testing.assert_array_equal(getattr(small, a), getattr(whole, a))
+    assert small.fields.keys() == whole.fields.keys()
+    for name, cols in whole.fields.items():
+        for f, col in cols.items():
+            assert small.fields[name][f].tolist() == col.tolist(), (name, f)
+    keys = np.array([3, 3, 1, 7, 1, 3, 9, 7], dtype=np.uint16)
+    for block in (1, 3, 100):
+        u, first = ms._first_order(keys, block=block)
+        assert u.tolist() == [3, 1, 7, 9] and first.tolist() == [0, 2, 3, 6]
+    rng = np.random.default_rng(0)
+    rx = np.sort(np.round(rng.uniform(0, 50, 2000), 1))      # repeated stamps too
+    d = rng.normal(size=rx.size)
+    for nbin in (1, 7, 20):
+        assert _bin_minima(rx, d, nbin, True) == _bin_minima(rx, d, nbin, False)
+
+
 # --------------------------------------------------------------------------- hand-made
 
 

@@ -69,6 +69,7 @@ import numpy as np
 from hexaid.dob.geometry import G_MPS2, euler_to_quat
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
+from hexaid.io.pages import trim_heap
 from hexaid.io.timecheck import utc_from_epoch
 
 __all__ = [
@@ -236,7 +237,10 @@ def _scan_tlog(path: Path) -> _Scan:
     sc = _Scan()
     fast = scan_tlog(path, _WANTED)  # vectorised; None -> pymavlink's loop below
     if fast is not None:
+        trim_heap()                      # the scan's temporaries
         fill_scan(fast, sc, _WANTED)
+        del fast
+        trim_heap()
         return sc
     conn = _open(path)
     from hexaid.progress import Progress
@@ -333,16 +337,20 @@ def _choose_source(sc: _Scan, path: Path, system: int | None, component: int | N
 
 
 def _pick(sc: _Scan, src: tuple[int, int], mtype: str, strict: bool) -> tuple[Any, str]:
-    """Rows of ``mtype`` from ``src`` (or the system's other busiest component)."""
+    """Rows of ``mtype`` from ``src`` (or the system's other busiest component), taken out
+    of ``sc.data`` for every source (each type is read once: its decoded messages are
+    freed as soon as its channels are built)."""
     from hexaid.io.mavlink_scan import Rows
 
     rows = sc.data.get(src, {}).get(mtype, Rows.empty(len(_WANTED[mtype])))
-    if rows or strict:
-        return rows, f"{src[0]}:{src[1]}"
-    best: tuple[Any, str] = (Rows.empty(len(_WANTED[mtype])), "")
-    for (s, c), per in sc.data.items():
-        if s == src[0] and mtype in per and len(per[mtype]) > len(best[0]):
-            best = (per[mtype], f"{s}:{c}")
+    best: tuple[Any, str] = (rows, f"{src[0]}:{src[1]}")
+    if not (rows or strict):
+        best = (Rows.empty(len(_WANTED[mtype])), "")
+        for (s, c), per in sc.data.items():
+            if s == src[0] and mtype in per and len(per[mtype]) > len(best[0]):
+                best = (per[mtype], f"{s}:{c}")
+    for per in sc.data.values():
+        per.pop(mtype, None)
     return best
 
 
@@ -414,27 +422,50 @@ class _BootClock:
         ok = np.isfinite(d)
         if ok.sum() < 2:
             return {}
-        rx, d = self.rx[ok], d[ok]
-        nbin = int(min(20, max(1, rx.size // 10)))
-        edges = np.linspace(rx.min(), rx.max(), nbin + 1)
-        idx = np.clip(np.searchsorted(edges, rx, side="right") - 1, 0, nbin - 1)
-        px, py = [], []
-        for k in range(nbin):
-            m = np.flatnonzero(idx == k)
-            if m.size:
-                j = m[np.argmin(d[m])]
-                px.append(rx[j])
-                py.append(d[j])
+        if ok.all():
+            rx = self.rx
+        else:
+            rx, d = self.rx[ok], d[ok]
+        del ok
+        px, py = _bin_minima(rx, d, int(min(20, max(1, rx.size // 10))))
         if len(px) >= 2 and np.ptp(px) > 0:
             slope, icpt = np.polyfit(np.asarray(px) - px[0], py, 1)
         else:
             slope, icpt = 0.0, float(np.min(d))
-        env = icpt + slope * (rx - (px[0] if px else 0.0))
-        lat = np.maximum(d - env, 0.0)
+        lat = icpt + slope * (rx - (px[0] if px else 0.0))      # the envelope, then
+        np.subtract(d, lat, out=lat)                             # d - envelope, in place
+        np.maximum(lat, 0.0, out=lat)
         return {"link_latency_s": float(np.median(lat)),
                 "link_latency_p95_s": float(np.percentile(lat, 95)),
                 "receive_minus_boot_s": float(np.median(d)),
                 "receive_clock_drift_ppm": float(slope * 1e6)}
+
+
+def _bin_minima(rx: np.ndarray, d: np.ndarray, nbin: int,
+                in_order: bool | None = None) -> tuple[list, list]:
+    """``(rx[j], d[j])`` of the first minimum of ``d`` in each of ``nbin`` equal bins of
+    ``rx`` [s] (empty bins skipped).  ``in_order``: ``rx`` is non-decreasing, so each bin
+    is a slice (found by a search, no per-sample bin index); None: check it."""
+    edges = np.linspace(rx.min(), rx.max(), nbin + 1)
+    if in_order is None:
+        in_order = bool(np.all(rx[1:] >= rx[:-1]))
+    px, py = [], []
+    if in_order:
+        cut = [0, *np.searchsorted(rx, edges[1:-1], side="left").tolist(), rx.size]
+        for a, b in zip(cut[:-1], cut[1:], strict=True):
+            if b > a:
+                j = a + int(np.argmin(d[a:b]))
+                px.append(rx[j])
+                py.append(d[j])
+        return px, py
+    idx = np.clip(np.searchsorted(edges, rx, side="right") - 1, 0, nbin - 1)
+    for k in range(nbin):
+        m = np.flatnonzero(idx == k)
+        if m.size:
+            j = m[np.argmin(d[m])]
+            px.append(rx[j])
+            py.append(d[j])
+    return px, py
 
 
 def _valid_rx(rx: np.ndarray) -> np.ndarray:
@@ -463,6 +494,30 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     src = _choose_source(sc, path, system, component, warnings)
     strict = component is not None
     clock = _BootClock(sc.boot.get(src[0], (np.zeros(0), np.zeros(0))), warnings)
+    sc.boot.clear()                  # the clock holds what it needs
+
+    # --- topics (first: the receive stamps are freed before the channels are built)
+    topics = {}
+    all_rx = []
+    for mtype, per in sc.counts.items():
+        rx = np.asarray(sc.rx[mtype], dtype=np.float64)
+        all_rx.append(rx)
+        topics[mtype] = TopicInfo(count=int(sum(per.values())), rate_hz=0.0,
+                                  instances=dict(sorted(per.items())))
+    rx_all = np.concatenate(all_rx) if all_rx else np.zeros(0)
+    del all_rx
+    ok_all = _valid_rx(rx_all)
+    lo, hi = (float(rx_all[ok_all].min()), float(rx_all[ok_all].max())) if ok_all.any() \
+        else (0.0, 0.0)
+    n_bad_rx = int((~ok_all).sum())
+    first_ok_rx = float(rx_all[ok_all][0]) if ok_all.any() else None
+    del rx_all, ok_all
+    for mtype in topics:
+        rx = np.asarray(sc.rx.pop(mtype), dtype=np.float64)
+        rx = rx[(rx >= lo) & (rx <= hi)]
+        topics[mtype] = TopicInfo(topics[mtype].count, topic_rate_hz(rx), topics[mtype].instances)
+        del rx
+    sc.rx.clear()
 
     ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
     autopilot = ap_rows[0][1] if ap_rows else None
@@ -495,112 +550,133 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
 
     def put(name: str, t: np.ndarray, v: np.ndarray, source: str, units: str) -> None:
         raw[name] = (t, v, source, units)
+        trim_heap()
 
-    # --- IMU
-    imu_done = False
-    rows, who = _pick(sc, src, "HIGHRES_IMU", strict)
-    if rows:
-        ids = rows.col(8, np.int64)
-        rows = rows.take(ids == ids.min())
-        fu = rows.col(7, np.int64)
-        f = rows.block(1, 7)
-        t = times(rows, "HIGHRES_IMU", "time_usec")
-        if np.all(fu == 0):
-            acc_ok = gyr_ok = np.ones(len(rows), dtype=bool)
-        else:
-            acc_ok, gyr_ok = (fu & 0b111) == 0b111, (fu & 0b111000) == 0b111000
-        put("accel", t[acc_ok], f[acc_ok, :3], f"HIGHRES_IMU[{ids.min()}].xacc..zacc", "m/s^2")
-        put("gyro", t[gyr_ok], f[gyr_ok, 3:], f"HIGHRES_IMU[{ids.min()}].xgyro..zgyro", "rad/s")
-        imu_done = True
-    for mtype in ("SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3"):
-        if imu_done:
-            break
-        rows, who = _pick(sc, src, mtype, strict)
+    # each message type's channels in a function of its own: its decoded rows and
+    # temporaries are freed on return, before the next type's are made
+    def _imu() -> None:
+        # --- IMU
+        imu_done = False
+        rows, who = _pick(sc, src, "HIGHRES_IMU", strict)
         if rows:
-            f = rows.block(1, 7)
-            t = times(rows, mtype, "time_boot_ms")
-            put("accel", t, f[:, :3] * _MG_TO_MPS2, f"{mtype}.xacc..zacc (mG)", "m/s^2")
-            put("gyro", t, f[:, 3:] * 1e-3, f"{mtype}.xgyro..zgyro (mrad/s)", "rad/s")
-            imu_done = True
-    if not imu_done:
-        rows, who = _pick(sc, src, "RAW_IMU", strict)
-        if rows and autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-            ids = rows.col(7, np.int64)
+            ids = rows.col(8, np.int64)
             rows = rows.take(ids == ids.min())
+            fu = rows.col(7, np.int64)
             f = rows.block(1, 7)
-            t = times(rows, "RAW_IMU", "time_usec")
-            put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
-            put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
-            warnings.append("accel/gyro from RAW_IMU, assuming ArduPilot's scaling (mG, mrad/s); "
-                            "no HIGHRES_IMU or SCALED_IMU in the log")
-        elif rows:
-            warnings.append("RAW_IMU skipped: raw sensor counts of a non-ArduPilot autopilot "
-                            "have no known scale; no accel/gyro channel")
+            t = times(rows, "HIGHRES_IMU", "time_usec")
+            if np.all(fu == 0):
+                acc_ok = gyr_ok = np.ones(len(rows), dtype=bool)
+            else:
+                acc_ok, gyr_ok = (fu & 0b111) == 0b111, (fu & 0b111000) == 0b111000
+            put("accel", t[acc_ok], f[acc_ok, :3], f"HIGHRES_IMU[{ids.min()}].xacc..zacc", "m/s^2")
+            put("gyro", t[gyr_ok], f[gyr_ok, 3:], f"HIGHRES_IMU[{ids.min()}].xgyro..zgyro", "rad/s")
+            imu_done = True
+        for mtype in ("SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3"):
+            if imu_done:
+                break
+            rows, who = _pick(sc, src, mtype, strict)
+            if rows:
+                f = rows.block(1, 7)
+                t = times(rows, mtype, "time_boot_ms")
+                put("accel", t, f[:, :3] * _MG_TO_MPS2, f"{mtype}.xacc..zacc (mG)", "m/s^2")
+                put("gyro", t, f[:, 3:] * 1e-3, f"{mtype}.xgyro..zgyro (mrad/s)", "rad/s")
+                imu_done = True
+        if not imu_done:
+            rows, who = _pick(sc, src, "RAW_IMU", strict)
+            if rows and autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+                ids = rows.col(7, np.int64)
+                rows = rows.take(ids == ids.min())
+                f = rows.block(1, 7)
+                t = times(rows, "RAW_IMU", "time_usec")
+                put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
+                put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
+                warnings.append("accel/gyro from RAW_IMU, assuming ArduPilot's scaling (mG, mrad/s); "
+                                "no HIGHRES_IMU or SCALED_IMU in the log")
+            elif rows:
+                warnings.append("RAW_IMU skipped: raw sensor counts of a non-ArduPilot autopilot "
+                                "have no known scale; no accel/gyro channel")
 
-    # --- attitude
-    rows, who = _pick(sc, src, "ATTITUDE_QUATERNION", strict)
-    if rows:
-        q = rows.block(1, 5)
-        put("attitude", times(rows, "ATTITUDE_QUATERNION", "time_boot_ms"), q,
-            "ATTITUDE_QUATERNION.q1..q4", "1")
-    else:
-        rows, who = _pick(sc, src, "ATTITUDE", strict)
+    def _attitude() -> None:
+        # --- attitude
+        rows, who = _pick(sc, src, "ATTITUDE_QUATERNION", strict)
         if rows:
-            e = rows.block(1, 4)
-            put("attitude", times(rows, "ATTITUDE", "time_boot_ms"), euler_to_quat(e),
-                "ATTITUDE.roll,pitch,yaw (ZYX Euler -> quaternion)", "1")
+            q = rows.block(1, 5)
+            put("attitude", times(rows, "ATTITUDE_QUATERNION", "time_boot_ms"), q,
+                "ATTITUDE_QUATERNION.q1..q4", "1")
+        else:
+            rows, who = _pick(sc, src, "ATTITUDE", strict)
+            if rows:
+                e = rows.block(1, 4)
+                put("attitude", times(rows, "ATTITUDE", "time_boot_ms"), euler_to_quat(e),
+                    "ATTITUDE.roll,pitch,yaw (ZYX Euler -> quaternion)", "1")
 
-    rows, who = _pick(sc, src, "ATTITUDE_TARGET", strict)
-    if rows:
-        t = times(rows, "ATTITUDE_TARGET", "time_boot_ms")
-        mask = rows.col(1, np.int64)
-        q = rows.col(2, np.float64).reshape(len(rows), -1)
-        thr = rows.col(3, np.float64)
-        a_ok = (mask & _AT_ATTITUDE_IGNORE) == 0
-        t_ok = (mask & _AT_THRUST_IGNORE) == 0
-        if a_ok.any():
-            put("attitude_sp", t[a_ok], q[a_ok], "ATTITUDE_TARGET.q", "1")
-        if t_ok.any():
-            put("thrust_sp", t[t_ok], thr[t_ok], "ATTITUDE_TARGET.thrust", "normalized")
+    def _attitude_target() -> None:
+        rows, who = _pick(sc, src, "ATTITUDE_TARGET", strict)
+        if rows:
+            t = times(rows, "ATTITUDE_TARGET", "time_boot_ms")
+            mask = rows.col(1, np.int64)
+            q = rows.col(2, np.float64).reshape(len(rows), -1)
+            thr = rows.col(3, np.float64)
+            a_ok = (mask & _AT_ATTITUDE_IGNORE) == 0
+            t_ok = (mask & _AT_THRUST_IGNORE) == 0
+            if a_ok.any():
+                put("attitude_sp", t[a_ok], q[a_ok], "ATTITUDE_TARGET.q", "1")
+            if t_ok.any():
+                put("thrust_sp", t[t_ok], thr[t_ok], "ATTITUDE_TARGET.thrust", "normalized")
 
-    rows, who = _pick(sc, src, "LOCAL_POSITION_NED", strict)
-    if rows:
-        t = times(rows, "LOCAL_POSITION_NED", "time_boot_ms")
-        f = rows.block(1, 7)
-        put("position", t, f[:, :3], "LOCAL_POSITION_NED.x,y,z", "m")
-        put("velocity", t, f[:, 3:], "LOCAL_POSITION_NED.vx,vy,vz", "m/s")
+    def _position() -> None:
+        rows, who = _pick(sc, src, "LOCAL_POSITION_NED", strict)
+        if rows:
+            t = times(rows, "LOCAL_POSITION_NED", "time_boot_ms")
+            f = rows.block(1, 7)
+            put("position", t, f[:, :3], "LOCAL_POSITION_NED.x,y,z", "m")
+            put("velocity", t, f[:, 3:], "LOCAL_POSITION_NED.vx,vy,vz", "m/s")
 
-    rows, who = _pick(sc, src, "POSITION_TARGET_LOCAL_NED", strict)
-    if rows:
-        t = times(rows, "POSITION_TARGET_LOCAL_NED", "time_boot_ms")
-        frame = rows.col(1, np.int64)
-        mask = rows.col(2, np.int64)
-        f = rows.block(3, 12)
-        ned = frame == MAV_FRAME_LOCAL_NED
-        if (~ned).any():
-            warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
-                            f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped")
-        for name, bits, cols, unit, extra in (
-                ("position_sp", _PT_POS_IGNORE, slice(0, 3), "m", 0),
-                ("velocity_sp", _PT_VEL_IGNORE, slice(3, 6), "m/s", 0),
-                ("accel_sp", _PT_ACC_IGNORE, slice(6, 9), "m/s^2", _PT_FORCE_SET)):
-            ok = ned & ((mask & (bits | extra)) == 0)
-            partial = ned & ((mask & bits) != 0) & ((mask & bits) != bits)
-            if partial.any():
-                warnings.append(f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
-                                "samples with only some axes set were skipped")
-            if ok.any():
-                lab = {"position_sp": "x,y,z", "velocity_sp": "vx,vy,vz",
-                       "accel_sp": "afx,afy,afz"}[name]
-                put(name, t[ok], f[ok, cols], f"POSITION_TARGET_LOCAL_NED.{lab}", unit)
+    def _position_target() -> None:
+        rows, who = _pick(sc, src, "POSITION_TARGET_LOCAL_NED", strict)
+        if rows:
+            t = times(rows, "POSITION_TARGET_LOCAL_NED", "time_boot_ms")
+            frame = rows.col(1, np.int64)
+            mask = rows.col(2, np.int64)
+            f = rows.block(3, 12)
+            ned = frame == MAV_FRAME_LOCAL_NED
+            if (~ned).any():
+                warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
+                                f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped")
+            for name, bits, cols, unit, extra in (
+                    ("position_sp", _PT_POS_IGNORE, slice(0, 3), "m", 0),
+                    ("velocity_sp", _PT_VEL_IGNORE, slice(3, 6), "m/s", 0),
+                    ("accel_sp", _PT_ACC_IGNORE, slice(6, 9), "m/s^2", _PT_FORCE_SET)):
+                ok = ned & ((mask & (bits | extra)) == 0)
+                partial = ned & ((mask & bits) != 0) & ((mask & bits) != bits)
+                if partial.any():
+                    warnings.append(f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
+                                    "samples with only some axes set were skipped")
+                if ok.any():
+                    lab = {"position_sp": "x,y,z", "velocity_sp": "vx,vy,vz",
+                           "accel_sp": "afx,afy,afz"}[name]
+                    put(name, t[ok], f[ok, cols], f"POSITION_TARGET_LOCAL_NED.{lab}", unit)
 
-    rows, who = _pick(sc, src, "DEBUG_VECT", strict)
-    vec_names = np.char.rstrip(np.asarray(rows.col(1), dtype=str), "\x00") if rows else None
-    for vec_name, ch in _DEBUG_VECT_CHANNELS.items():
-        sel = rows.take(vec_names == vec_name) if rows else rows
-        if sel:
-            put(ch, times(sel, "DEBUG_VECT", "time_usec"), sel.block(2, 5),
-                f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
+    def _debug_vect() -> None:
+        rows, who = _pick(sc, src, "DEBUG_VECT", strict)
+        vec_names = np.asarray(rows.col(1)) if rows else None     # str or object (few distinct)
+        labels = set(vec_names.tolist()) if rows else set()
+        for vec_name, ch in _DEBUG_VECT_CHANNELS.items():
+            hit = np.zeros(len(rows), dtype=bool)
+            for lab in labels:
+                if str(lab).rstrip("\x00") == vec_name:
+                    hit |= vec_names == lab
+            sel = rows.take(hit) if rows else rows
+            if sel:
+                put(ch, times(sel, "DEBUG_VECT", "time_usec"), sel.block(2, 5),
+                    f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
+
+    _imu()
+    _attitude()
+    _attitude_target()
+    _position()
+    _position_target()
+    _debug_vect()
 
     params: dict[str, float] = {}
     prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
@@ -614,6 +690,7 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     if clock.boot.size:
         t_all.append(clock.aligned)
     t0 = float(min(np.nanmin(t) for t in t_all)) if t_all else 0.0
+    del t_all
 
     channels: dict[str, Channel] = {}
     for name in list(raw):
@@ -627,28 +704,13 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
         ts, vs = clean_time_base(name, t - t0, v, warnings)
         find_gaps(name, ts, warnings)
         channels[name] = Channel(name, ts, vs, source=source, units=units)
+        del t, v, ts, vs
+        trim_heap()
 
-    # --- topics, params, info
-    topics = {}
-    all_rx = []
-    for mtype, per in sc.counts.items():
-        rx = np.asarray(sc.rx[mtype], dtype=np.float64)
-        all_rx.append(rx)
-        topics[mtype] = TopicInfo(count=int(sum(per.values())), rate_hz=0.0,
-                                  instances=dict(sorted(per.items())))
-    rx_all = np.concatenate(all_rx) if all_rx else np.zeros(0)
-    ok_all = _valid_rx(rx_all)
-    lo, hi = (float(rx_all[ok_all].min()), float(rx_all[ok_all].max())) if ok_all.any() \
-        else (0.0, 0.0)
-    n_bad_rx = int((~ok_all).sum())
+    # --- info
     if n_bad_rx:
         warnings.append(f"{n_bad_rx} receive timestamps implausible (over 3 days from the "
                         "median) and ignored for rates and duration")
-    for mtype in topics:
-        rx = np.asarray(sc.rx[mtype], dtype=np.float64)
-        rx = rx[(rx >= lo) & (rx <= hi)]
-        topics[mtype] = TopicInfo(topics[mtype].count, topic_rate_hz(rx), topics[mtype].instances)
-
     start = None
     info: dict[str, Any] = {
         "system": src[0], "component": src[1],
@@ -661,8 +723,8 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     }
     if ap_rows:
         info["mav_type"], info["autopilot"] = ap_rows[0]
-    if sc.first_rx is not None and math.isfinite(sc.first_rx) and ok_all.any():
-        first = float(rx_all[ok_all][0])
+    if sc.first_rx is not None and math.isfinite(sc.first_rx) and first_ok_rx is not None:
+        first = first_ok_rx
         info["receive_time_start_s"] = first
         start = utc_from_epoch(first)  # 2001-2100: a wall-clock stamp
         if start is not None:
@@ -828,6 +890,8 @@ def _read_dataflash(path: Path) -> Flight:
         ts, vs = clean_time_base(name, t, v, warnings)
         find_gaps(name, ts, warnings)
         channels[name] = Channel(name, ts, vs, source=source, units=units)
+        del t, v, ts, vs
+        trim_heap()
     if not channels:
         warnings.append("no canonical channel found in this DataFlash log (messages: "
                         f"{', '.join(sorted(counts))[:300]})")

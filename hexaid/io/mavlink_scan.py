@@ -37,12 +37,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from hexaid.io.pages import release_pages
+from hexaid.io.pages import release_pages, trim_heap
 from hexaid.progress import Progress
 
 __all__ = ["Rows", "TlogScan", "scan_tlog", "fill_scan", "crc_x25"]
 
 _CHUNK = 1 << 24
+_DECODE_BLOCK = 1 << 18      # messages decoded at once
 _V1, _V2 = 0xFE, 0xFD
 _NP = {"b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4", "q": "<i8",
        "Q": "<u8", "f": "<f4", "d": "<f8", "c": "S1"}
@@ -289,11 +290,22 @@ def _strided(buf, n: int, itemsize: int) -> np.ndarray:
 
 
 def _gather(mm, n: int, starts: np.ndarray, width: int) -> np.ndarray:
-    """(len(starts), width) uint8 rows ``buf[s:s+width]``."""
+    """(len(starts), width) uint8 rows ``buf[s:s+width]``, ``starts`` ascending.
+
+    Read a file region of about ``_CHUNK`` bytes at a time, whose pages are released after
+    it, so the resident set never holds the whole file (the rows of one message type are
+    spread over all of it)."""
+    out = np.empty((starts.size, width), dtype=np.uint8)
     if starts.size == 0 or width == 0:
-        return np.zeros((starts.size, width), dtype=np.uint8)
-    v = _strided(mm, n, width)[starts]
-    return v.view(np.uint8).reshape(starts.size, width)
+        return out
+    v = _strided(mm, n, width)
+    lo, hi = int(starts[0]), int(starts[-1])
+    edges = np.searchsorted(starts, np.arange(lo, hi + 1, _CHUNK)[1:]).tolist()
+    for a, b in zip([0] + edges, edges + [starts.size], strict=True):
+        if b > a:
+            out[a:b] = v[starts[a:b]].view(np.uint8).reshape(b - a, width)
+            release_pages(mm, int(starts[a]), int(starts[b - 1]) + width)
+    return out
 
 
 def scan_tlog(path: str | Path, wanted: dict[str, tuple[str, ...]]) -> TlogScan | None:
@@ -392,6 +404,7 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
     idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
     c, is2, plen, mid = c[idx], is2[idx], plen[idx], mid[idx]
     del idx
+    trim_heap()                          # the candidates' arrays are freed
     hdr = np.where(is2, 10, 6).astype(np.uint8)
 
     # checksums, per (id, version, length); few groups: one mask per group, no sort
@@ -413,14 +426,16 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
             raise _Fallback(f"bad checksum in message id {m_id}")
         done += sel.size
         bar.update(0.3 * n + 0.5 * n * done / max(key.size, 1))
-        release_pages(mm, 8, n)          # a group's frames are spread over the file
+        del sel, body, crc, got
     del key, dense
 
     stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
     rx = stamp.astype(np.float64) * 1.0e-6
-    sysid = np.where(is2, u8[c + 5], u8[c + 3])
-    compid = np.where(is2, u8[c + 6], u8[c + 4])
-    release_pages(mm, 0, n)              # those reads paged the whole file in again
+    del stamp
+    ids = _gather(mm, n, c + 3, 4)           # v1: sys, comp at +3, +4; v2: at +5, +6
+    sysid = np.where(is2, ids[:, 2], ids[:, 0])
+    compid = np.where(is2, ids[:, 3], ids[:, 1])
+    del ids
     out = TlogScan(rx=rx, msgid=mid, sysid=sysid, compid=compid, wire_version=version,
                    cut_tail_bytes=tail)
     tbm = np.full(c.size, -1, dtype=np.int64)
@@ -438,25 +453,25 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
         need = name in wanted or name in ("HEARTBEAT", "SYSTEM_TIME")
         if not (has_tb or need):
             continue
-        rec = _decode(mm, n, c[sel], hdr[sel], plen[sel], _layout(cls, version))
-        release_pages(mm, 8, n)
-        if has_tb:
-            tbm[sel] = rec["time_boot_ms"].astype(np.int64)
-        if need:
-            cols: dict[str, Any] = {}
-            fields = set(wanted.get(name, ())) | {"type", "autopilot", "time_unix_usec",
+        lay = _layout(cls, version)
+        names_here = set(wanted.get(name, ())) | {"type", "autopilot", "time_unix_usec",
                                                   "time_boot_ms"}
-            for f in fields:
-                if f not in rec.dtype.names:
-                    continue
-                if f in _layout(cls, version).chars:
-                    cols[f] = _strings(rec[f])
-                else:       # a copy: the records of the other fields are freed below
-                    cols[f] = np.ascontiguousarray(rec[f])
-            out.fields[name] = cols
-        del rec
+        keep = [f for f in lay.dtype.names if f in names_here] if need else []
+        cols: dict[str, Any] = {f: np.empty(sel.size, dtype=lay.dtype[f]) for f in keep}
+        # a block of messages at a time: the records' temporaries stay small
+        for a in range(0, sel.size, _DECODE_BLOCK):
+            s_ = sel[a:a + _DECODE_BLOCK]
+            rec = _decode(mm, n, c[s_], hdr[s_], plen[s_], lay)
+            if has_tb:
+                tbm[s_] = rec["time_boot_ms"]
+            for f in keep:
+                cols[f][a:a + s_.size] = rec[f]
+            del rec, s_
+        if need:
+            out.fields[name] = {f: (_strings(v) if f in lay.chars else v)
+                                for f, v in cols.items()}
+        del cols
     out.time_boot_ms = tbm
-    release_pages(mm, 0, n)
     return out
 
 
@@ -505,8 +520,10 @@ def _cut_tail(u8: np.ndarray, n: int, pos: int) -> int:
 def _decode(mm, n: int, starts: np.ndarray, hdr: np.ndarray, plen: np.ndarray,
             lay: _Layout) -> np.ndarray:
     """Structured records of one message type (payloads zero-extended to the layout)."""
-    out = np.zeros((starts.size, lay.size), dtype=np.uint8)
     pstart = starts + hdr
+    if plen.size and int(plen.min()) >= lay.size:       # no short payload: one gather
+        return _gather(mm, n, pstart, lay.size).view(lay.dtype).ravel()
+    out = np.zeros((starts.size, lay.size), dtype=np.uint8)
     for L in np.unique(plen).tolist():
         sel = np.flatnonzero(plen == L)
         w = min(L, lay.size)
@@ -519,14 +536,27 @@ def _strings(raw: np.ndarray) -> np.ndarray:
     """pymavlink's char-field strings: up to the first NUL, ASCII with replacement."""
     uniq, inv = np.unique(raw, return_inverse=True)
     dec = [bytes(u).split(b"\x00", 1)[0].decode("ascii", errors="replace") for u in uniq]
-    return np.array(dec, dtype=str)[inv.ravel()] if dec else np.zeros(0, dtype=str)
+    if not dec:
+        return np.zeros(0, dtype=str)
+    # an object array of the few distinct str objects: 8 bytes a message, where a str
+    # array would take 4 bytes per character of the longest name
+    labels = np.empty(len(dec), dtype=object)
+    labels[:] = dec
+    return labels[inv.ravel()]
 
 
-def _first_order(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique ``keys`` in order of first appearance, and each one's first index."""
-    u, first = np.unique(keys, return_index=True)
-    o = np.argsort(first, kind="stable")
-    return u[o], first[o]
+def _first_order(keys: np.ndarray, block: int = 1 << 20) -> tuple[np.ndarray, np.ndarray]:
+    """Unique ``keys`` in order of first appearance, and each one's first index (a block
+    of ``block`` keys at a time: the sort's temporaries stay small on millions of keys)."""
+    first: dict = {}
+    for a in range(0, keys.size, block):
+        u, i = np.unique(keys[a:a + block], return_index=True)
+        for v, j in zip(u.tolist(), i.tolist(), strict=True):
+            if v not in first:
+                first[v] = a + j
+    order = sorted(first, key=first.__getitem__)
+    return (np.array(order, dtype=keys.dtype),
+            np.array([first[v] for v in order], dtype=np.int64))
 
 
 def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None:
@@ -535,7 +565,8 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
     Parameters
     ----------
     fs : TlogScan
-        The vectorised scan.
+        The vectorised scan; consumed: its ``rx`` and ``time_boot_ms`` are emptied (the
+        importer's peak memory), the rest is left as it was.
     sc : hexaid.io.mavlink._Scan
         An empty scan record: ``counts``, ``rx``, ``heartbeats``, ``per_src``, ``data``
         (:class:`Rows`), ``boot`` (``(rx [s], time_boot_ms)`` arrays), ``system_time``,
@@ -549,17 +580,20 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
     n = int(fs.rx.size)
     sc.n_messages = n
     sc.first_rx = float(fs.rx[0]) if n else None
-    src_key = (fs.sysid.astype(np.int64) << 8) | fs.compid.astype(np.int64)
+    # (sysid << 8) | compid in 16 bits: the per-message arrays are the scan's bulk
+    src_key = (fs.sysid.astype(np.uint16) << 8) | fs.compid
     names = {m: fs.names[m] for m in fs.names}
     type_order, _ = _first_order(fs.msgid)
     for m_id in type_order.tolist():
         name = names[m_id]
         sel = fs.index[name]
-        vals, cnts = np.unique(src_key[sel], return_counts=True)
+        keys = src_key[sel]
+        vals, cnts = np.unique(keys, return_counts=True)
         count_of = dict(zip(vals.tolist(), cnts.tolist(), strict=True))
         sc.counts[name] = Counter({f"{k >> 8}:{k & 0xFF}": count_of[k]
-                                   for k in _first_order(src_key[sel])[0].tolist()})
+                                   for k in _first_order(keys)[0].tolist()})
         sc.rx[name] = fs.rx[sel]
+        del keys
     vals, cnts = np.unique(src_key, return_counts=True)
     tot = dict(zip(vals.tolist(), cnts.tolist(), strict=True))
     for k in _first_order(src_key)[0].tolist():
@@ -577,24 +611,36 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
             sc.system_time[s].append((int(f["time_unix_usec"][j]), int(f["time_boot_ms"][j])))
     has_tb = fs.time_boot_ms >= 0
     for s in _first_order(fs.sysid[has_tb])[0].tolist():
-        sel = has_tb & (fs.sysid == s)
+        sel = np.flatnonzero(has_tb & (fs.sysid == s))
         sc.boot[s] = (fs.rx[sel], fs.time_boot_ms[sel])
-    w_ids = [m for m, nm in names.items() if nm in wanted]
-    is_w = np.isin(fs.msgid, w_ids)
-    w_idx = np.flatnonzero(is_w)
-    pos_in_type = np.zeros(n, dtype=np.int64)
-    for m_id in w_ids:
-        sel = fs.index[names[m_id]]
-        pos_in_type[sel] = np.arange(sel.size)
-    for k in _first_order(src_key[w_idx])[0].tolist():
+        del sel
+    del has_tb
+    # consumed: sc holds what the importer needs of them (the scan's bulk)
+    fs.time_boot_ms, fs.rx = np.zeros(0, np.int64), np.zeros(0)
+    # the wanted types per source: sources in order of their first wanted message, types
+    # within a source in order of their first message from it (the message loop's dict
+    # orders), one type at a time (no per-message arrays over all wanted messages)
+    found = []                # (first file index, source key, name, positions or None)
+    for name in names.values():
+        if name not in wanted:
+            continue
+        sel = fs.index[name]
+        keys = src_key[sel]
+        u, first = _first_order(keys)
+        for k, j in zip(u.tolist(), first.tolist(), strict=True):
+            pos = None if u.size == 1 else np.flatnonzero(keys == k)
+            found.append((int(sel[j]), k, name, pos))
+        del keys
+    del src_key
+    src_first: dict[int, int] = {}
+    for g, k, _, _ in found:
+        src_first[k] = min(g, src_first.get(k, g))
+    found.sort(key=lambda x: (src_first[x[1]], x[0]))
+    for _, k, name, pos in found:
         src = (k >> 8, k & 0xFF)
-        from_src = w_idx[src_key[w_idx] == k]
-        for m_id in _first_order(fs.msgid[from_src])[0].tolist():
-            name = names[m_id]
-            glob = from_src[fs.msgid[from_src] == m_id]
-            rows = pos_in_type[glob]
-            dec = fs.fields.get(name, {})
-            every = rows.size == fs.index[name].size       # rows 0..n-1: no copy
-            cols = [(dec[f] if every else dec[f][rows]) if f in dec
-                    else np.zeros(rows.size, dtype=np.int64) for f in wanted[name]]
-            sc.data[src][name] = Rows(fs.rx[glob], cols)
+        dec = fs.fields.get(name, {})
+        size = fs.index[name].size if pos is None else pos.size
+        cols = [(dec[f] if pos is None else dec[f][pos]) if f in dec
+                else np.zeros(size, dtype=np.int64) for f in wanted[name]]
+        rx = sc.rx[name] if pos is None else sc.rx[name][pos]     # shared when all rows
+        sc.data[src][name] = Rows(rx, cols)
