@@ -102,7 +102,11 @@ def test_identification_result_api(results, folders):
     assert veh.T_th_s == res.thrust.T_th_s and veh.zeta == res.thrust.zeta
     assert veh.thrust_scale_n == res.thrust.K
     assert veh.delays_s == {ch: res.channels[ch].T_d for ch in CHANNELS}
-    assert res.traces["thrust"].to_pandas().shape[1] == 4
+    tr = res.traces["thrust"]
+    tdf = tr.to_pandas()                            # a time series: indexed by t_s [s]
+    assert list(tdf.columns) == ["command", "nominal", "predicted", "measured"]
+    assert tdf.index.name == "t_s" and np.array_equal(tdf.index.to_numpy(), tr.t_s)
+    assert np.array_equal(tdf["measured"].to_numpy(), tr.measured)
 
 
 def test_attitude_gains_fitted_without_a_pid(folders, truths):

@@ -92,6 +92,26 @@ def test_parquet_round_trip(tmp_path, sample_replay):
     assert not units_sidecar(out).exists()
 
 
+def test_to_pandas_is_indexed_by_t_s_like_every_time_series(sample_replay):
+    """``Replay.to_pandas`` as Flight/LoadCell/Trace: index ``t_s`` [s], no column ``t``
+    (the CSV keeps the contract's ``t``)."""
+    from hexaid.io.loadcell import read_loadcell
+
+    rep = sample_replay
+    df = rep.to_pandas()
+    assert df.index.name == "t_s" and "t" not in df.columns
+    np.testing.assert_array_equal(df.index.to_numpy(), rep.t_s)
+    assert list(df.columns)[:6] == ["d_n", "d_e", "d_d", "f_n", "f_e", "f_d"]
+    np.testing.assert_array_equal(df["d_e"].to_numpy(), rep.d_hat_mps2[0, :, 1])
+    np.testing.assert_array_equal(df["d_d@tau=0.1"].to_numpy(), rep.d_hat_mps2[1, :, 2])
+    np.testing.assert_allclose(df["f_n"].to_numpy(), 2.1 * rep.d_hat_mps2[0, :, 0], rtol=1e-12)
+    assert list(rep.table("contract"))[:4] == ["t", "d_n", "d_e", "d_d"]
+    fl = read_flight(SAMPLE / "flight.ulg")
+    assert fl.to_pandas(["accel"]).index.name == "t_s"
+    lc = read_loadcell(SAMPLE.parent / "tether" / "loadcell.csv")
+    assert lc.to_pandas().index.name == "t_s"
+
+
 def test_time_keeps_microseconds_after_an_hour(tmp_path):
     """``%.6g`` would print 3600.004 as 3600 (duplicate times); ``t`` keeps µs."""
     t = 3600.0 + 0.004 * np.arange(5)

@@ -195,11 +195,16 @@ class Replay:
         return cols
 
     def to_pandas(self):
-        """Table with ``t, d_n, d_e, d_d`` (first τ), ``f_n, f_e, f_d`` [N], the commands,
-        and ``d_n@tau=...`` columns for further τ."""
+        """The ``"all"`` table as a DataFrame indexed by ``t_s`` [s since the log's start],
+        as every ``to_pandas`` of hexaid's time series: columns ``d_n, d_e, d_d`` [m/s²]
+        (first τ), ``f_n, f_e, f_d`` [N], the commands ``cmd_*``, ``cmd_dob_*`` [m/s²] and
+        ``d_n@tau=...`` for further τ.  (The CSV of ``hexaid replay --out`` keeps the
+        contract's column ``t``: :meth:`table`.)"""
         import pandas as pd
 
-        return pd.DataFrame(self.table("all"))
+        cols = self.table("all")
+        t = cols.pop("t")
+        return pd.DataFrame(cols, index=pd.Index(t, name="t_s"))
 
 
 def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
