@@ -56,9 +56,10 @@ def _tn_sigma_factory(names: Sequence[str], values: Sequence[float], cov: np.nda
 def _trace(channel: str, sig: IdentSignals, segs: Segments, num, den, K: float, delay: float,
            offset: float, units: str) -> Trace:
     u = sig.command(channel, K)
-    nominal = simulate_runs(num, den, u, sig.fs_hz, [(0, u.size, [])])
+    nominal = simulate_runs(num, den, u, sig.fs_hz, [(0, u.size, [])]) + offset
     pred = simulate_runs(num, den, u, sig.fs_hz, segs.runs, max(delay, 0.0)) + offset
-    return Trace(channel, sig.t_s, u, nominal, pred, sig.response(channel), segs.ranges, units)
+    return Trace(channel, sig.t_s, u, nominal, pred, sig.response(channel), segs.ranges, units,
+                 offset=float(offset))
 
 
 def identify(flight: Flight, vehicle: Vehicle | None,

@@ -26,13 +26,17 @@ class Trace:
     t_s : ndarray (N,) [s]
     command : ndarray (N,) [rad, or N]
     nominal : ndarray (N,)
-        Λ_n's response to the command (no delay).
+        Λ_n's response to the command (no delay) plus the fitted offset (so that it sits
+        on the measured response as ``predicted`` does).
     predicted : ndarray (N,)
         ``e^{-s T_d_direct} Λ_n`` response plus the fitted offset.
     measured : ndarray (N,)
     ranges : list of (int, int)
-        The chosen segments (index ranges).
+        The segments the fit used (index ranges ``[a, b)``).
     units : str
+        ``rad``, ``rad/s``, ``N`` or ``m/s^2`` (thrust per unit mass).
+    offset : float
+        The fitted offset [units], in ``nominal`` and ``predicted``.
     """
 
     channel: str
@@ -43,6 +47,7 @@ class Trace:
     measured: np.ndarray
     ranges: list[tuple[int, int]]
     units: str
+    offset: float = 0.0
 
     @property
     def residual(self) -> np.ndarray:
