@@ -133,7 +133,7 @@ veh = ident.to_vehicle(vehicle)
 veh.save(folder / "vehicle_calibrated.toml")   # as `hexaid ident --save-vehicle` does
 T_d = max(float(c.T_d) for c in ident.channels.values())
 t = time.perf_counter()
-veh_r, _notes, _ = complete_vehicle(fl, veh, "dob")
+veh_r = complete_vehicle(fl, veh, "dob").vehicle
 rep = replay(fl, veh_r, mode="dob")
 stages["replay"] = time.perf_counter() - t
 t = time.perf_counter()

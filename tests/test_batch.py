@@ -153,7 +153,7 @@ def fleet(tmp_path_factory) -> Path:
 def _single(folder: Path) -> dict:
     """The single library calls on one flight folder (what hexaid ident/replay/tau/report
     compute), or the error each raises."""
-    from hexaid.analysis import tau_range
+    from hexaid.analysis import delay_for_tau, tau_range
     from hexaid.dob import complete_vehicle, replay
     from hexaid.ident import identify
     from hexaid.report import build_report
@@ -181,17 +181,11 @@ def _single(folder: Path) -> dict:
         c = ident.channels[ch]
         out[f"T_d_{ch}_s"] = c.T_d
         out[f"T_d_{ch}_lo_s"], out[f"T_d_{ch}_hi_s"] = c.ci95["T_d"]
-    rv, _, _ = complete_vehicle(flight, vehicle, "dob")          # what hexaid replay does
+    rv = complete_vehicle(flight, vehicle, "dob").vehicle          # what hexaid replay does
     d = replay(flight, rv, mode="dob").d_hat_mps2[0]
     out["d_hat_rms_mps2"] = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
-    if vehicle.delays_s:                                         # hexaid tau LOG's rule
-        T_d, ci = max(vehicle.delays_s.values()), None
-    else:
-        tds = {ch: ident.channels[ch].T_d for ch in ("roll", "pitch", "thrust")}
-        T_d = max(tds.values())
-        ci = (max(ident.channels[ch].ci95["T_d"][0] for ch in tds),
-              max(ident.channels[ch].ci95["T_d"][1] for ch in tds))
-    tr = tau_range(T_d, a=vehicle.q_a, T_d_ci95=ci, tau_s=vehicle.tau_s)
+    chosen = delay_for_tau(vehicle, ident)                       # what hexaid tau LOG uses
+    tr = tau_range(chosen.T_d_s, a=vehicle.q_a, T_d_ci95=chosen.ci95, tau_s=vehicle.tau_s)
     out.update(tau_s=vehicle.tau_s, T_d_tau_s=tr.T_d_s,
                tau_min_small_gain_s=tr.tau_min_small_gain_s,
                tau_min_exact_s=tr.tau_min_exact_s, tau_max_s=tr.tau_max_s)
@@ -315,7 +309,12 @@ def test_cli_jobs1_equals_single_runs(cli_jobs1, singles):
     assert doc["counts"]["error"] == len(BROKEN)
     assert doc["counts"] == {"pass": 2, "fail": 0, "inconclusive": 1, "ok": 7,
                              "error": len(BROKEN)}
-    _check_rows(_json_rows(doc), singles)
+    rows = _json_rows(doc)
+    _check_rows(rows, singles)
+    for name, (scen, *_rest) in GOOD.items():     # the calibrated files' largest delay: 0.1 s
+        if scen == "tether":
+            assert rows[name]["T_d_tau_s"] == pytest.approx(0.1, abs=1e-3), name
+            assert rows[name]["tau_source"].startswith("vehicle file [delays].")
 
 
 def test_summary_files(cli_jobs1, fleet):

@@ -25,7 +25,7 @@ def sample_replay():
     """The in-process replay the CLI must write: ``(rep, force replay)``."""
     fl = read_flight(SAMPLE / "flight.ulg")
     veh = Vehicle.load(SAMPLE / "vehicle.toml")
-    veh, _, _ = complete_vehicle(fl, veh, "dob")
+    veh = complete_vehicle(fl, veh, "dob").vehicle
     return replay(fl, veh, tau_s=list(TAUS), mode="dob")
 
 

@@ -155,22 +155,38 @@ def test_model_doubts_use_the_identifications_reliable_flags_and_fall_back():
 
 
 def test_tau_margin_uses_the_upper_95_bound_of_an_identified_T_d():
+    """The report's τ check takes its T_d by ``delay_for_tau`` (the vehicle file's
+    [delays] first, else the reliable identified channels); the margin is at the upper
+    95 % bound of an identified T_d, at T_d itself for the vehicle file's."""
     from types import SimpleNamespace
 
     from hexaid.analysis import tau_range
     from hexaid.io import Vehicle
     from hexaid.report.build import _tau
 
-    v = Vehicle(mass_kg=2.0, delays_s={"roll": 0.10, "pitch": 0.08, "thrust": 0.06}, tau_s=0.05)
-    ident = SimpleNamespace(channels={"roll": SimpleNamespace(ci95={"T_d": (0.09, 0.12)})})
-    d, _ = _tau(v, ident, 1.0, 0.5, file_delays={})
+    def chan(td, lo, hi, reliable=True):
+        return SimpleNamespace(T_d=td, T_d_direct=td, ci95={"T_d": (lo, hi)}, reliable=reliable)
+
+    # roll 0.10 [0.09, 0.12] is the largest reliable one; pitch 0.15 is unreliable
+    ident = SimpleNamespace(channels={"roll": chan(0.10, 0.09, 0.12),
+                                      "pitch": chan(0.15, -0.2, 0.5, reliable=False),
+                                      "thrust": chan(0.06, 0.05, 0.07)})
+    blank = Vehicle(mass_kg=2.0, tau_s=0.05)
+    d, why, chosen = _tau(blank, ident, blank, 1.0, 0.5)
     hi = tau_range(0.12).tau_min_small_gain_s
-    assert d["T_d_channel"] == "roll" and d["T_d_identified"] is True
+    assert why == "" and d["T_d"] == 0.10
+    assert d["T_d_channel"] == "roll" and d["T_d_identified"] is True and d["T_d_reliable"]
+    assert d["ci95"]["T_d"] == [0.09, 0.12]          # (max lo, max hi) over roll and thrust
+    assert "left out the unreliable delay pitch" in chosen.notes[0]
     assert d["tau_min_small_gain_upper95"] == pytest.approx(hi, rel=1e-6)
     assert d["tau_margin"] == pytest.approx(0.05 / hi, rel=1e-6)
     assert d["tau_margin"] < 1.0 < 0.05 / tau_range(0.10).tau_min_small_gain_s
-    # from the vehicle file: its T_d itself, no interval
-    d, _ = _tau(v, ident, 1.0, 0.5, file_delays=v.delays_s)
-    assert d["T_d_identified"] is False
-    assert d["tau_margin"] == pytest.approx(0.05 / tau_range(0.10).tau_min_small_gain_s,
+    # the vehicle file's [delays] win: their largest (0.11 pitch), no interval
+    v = Vehicle(mass_kg=2.0, delays_s={"roll": 0.08, "pitch": 0.11}, tau_s=0.05)
+    d, _, _ = _tau(v, ident, v, 1.0, 0.5)
+    assert d["T_d"] == 0.11 and d["T_d_channel"] == "pitch" and d["T_d_identified"] is False
+    assert d["tau_margin"] == pytest.approx(0.05 / tau_range(0.11).tau_min_small_gain_s,
                                             rel=1e-6)
+    # nothing known: no range, and why
+    d, why, _ = _tau(blank, None, blank, 1.0, 0.5)
+    assert d is None and "no [delays]" in why

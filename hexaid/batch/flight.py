@@ -385,18 +385,21 @@ def _process(spec: FlightSpec, opts: BatchOptions):
         docs["ident.json"] = _json(d)
 
     # replay (dob mode at the vehicle's tau), missing values from the identification
-    from hexaid.dob import missing_for_replay, replay
+    from hexaid.dob import complete_vehicle, missing_for_replay, replay
+
+    substituted: list[str] = []
 
     def do_replay():
-        missing = missing_for_replay(flight, vehicle, "dob")
         rv = vehicle
-        if missing:
+        if missing_for_replay(flight, vehicle, "dob"):
             if ident is None:      # the ident error is the cause; no second message
                 return None
-            rv = ident.to_vehicle(vehicle)
+            rv, _, _, subs = complete_vehicle(flight, vehicle, "dob", identification=ident)
+            substituted.extend(subs)
         return replay(flight, rv, mode="dob")
 
     rep = stage("replay", do_replay)
+    warns += [f"replay: {w}" for w in substituted]
     if rep is not None:
         row["d_hat_rms_mps2"] = d_hat_rms(rep)
         warns += [f"replay: {w}" for w in rep.warnings]

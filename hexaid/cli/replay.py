@@ -42,7 +42,7 @@ def run(args) -> int:
     paths = resolve_flight(args.log, vehicle=args.vehicle)
     vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
     flight = require_multirotor(read_flight(paths.log))
-    vehicle, notes, _ = complete_vehicle(flight, vehicle, args.mode)
+    vehicle, notes, _, substituted = complete_vehicle(flight, vehicle, args.mode)
     rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
                           discretisation=args.discretisation)
     written = []
@@ -73,13 +73,13 @@ def run(args) -> int:
         "d_hat_peak_mps2": {f"{tau:g}": abs(d[i]).max(axis=0).tolist()
                             for i, tau in enumerate(rep.tau_s)},
         "consistency": rep.consistency, "notes": notes + rep.notes,
-        "warnings": flight.warnings + rep.warnings, "out": args.out,
+        "warnings": flight.warnings + substituted + rep.warnings, "out": args.out,
     }
     emit_json(summary, args.json)
     if not is_quiet(args):
         for line in notes + rep.notes:
             print(f"note: {line}")
-        for line in rep.warnings:
+        for line in substituted + rep.warnings:
             print(f"warning: {line}")
         for i, tau in enumerate(rep.tau_s):
             pk = abs(d[i]).max(axis=0)

@@ -218,6 +218,8 @@ def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
     """Newtons per unit of normalised thrust setpoint, in DESIGN.md's order of sources.
 
     With an unknown mass: m/s² per unit (the replay then runs per unit mass, ``m = 1``).
+    The source says "vehicle file" unless :func:`hexaid.dob.complete_vehicle` identified
+    the scale (``vehicle.model_sources["thrust_scale"]``).
     """
     ch = flight.channel("thrust_sp")
     m = vehicle.mass_kg
@@ -226,10 +228,12 @@ def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
             raise InputError("the thrust setpoint is in newtons: the replay needs the mass "
                              "(--mass-kg KG)", path=flight.path)
         return 1.0, "setpoint already in newtons"
+    identified = vehicle.model_sources.get("thrust_scale")     # set by complete_vehicle
     if m is not None and vehicle.thrust_scale_n is not None:
-        return float(vehicle.thrust_scale_n), "vehicle file thrust.scale_N"
+        return float(vehicle.thrust_scale_n), identified or "vehicle file thrust.scale_N"
     if vehicle.thrust_scale_mps2 is not None:
-        return (m or 1.0) * float(vehicle.thrust_scale_mps2), "vehicle file thrust.scale_mps2"
+        return ((m or 1.0) * float(vehicle.thrust_scale_mps2),
+                identified or "vehicle file thrust.scale_mps2")
     if flight.has("hover_thrust"):
         h = float(np.median(flight.channel("hover_thrust").values))
         if 0.05 < h < 1.0:
@@ -358,7 +362,7 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
         base = inp.accel_sp
         cmd_dob = base[None, :, :] - d_hat
     unit = "N/unit" if vehicle.mass_kg is not None else "m/s² per unit (mass unknown)"
-    notes.append(f"thrust scale {inp.thrust_scale_n:.3f} {unit} from {inp.thrust_scale_source}")
+    notes.append(f"thrust scale {inp.thrust_scale_n:.3f} {unit} ({inp.thrust_scale_source})")
     return Replay(t_s=inp.t_s, tau_s=taus, mode=mode, discretisation=discretisation,
                   d_hat_mps2=d_hat, mass_kg=vehicle.mass_kg, accel_cmd_mps2=cmd, accel_cmd_dob_mps2=cmd_dob,
                   inputs=inp, consistency=consistency, notes=notes, warnings=warnings)

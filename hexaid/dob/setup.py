@@ -4,15 +4,15 @@ replay the airborne stretches of a flight."""
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from hexaid.io.flight import Flight
 from hexaid.io.vehicle import Vehicle
 
-__all__ = ["missing_for_replay", "complete_vehicle", "airborne_intervals", "replay_airborne",
-           "MIN_AIRBORNE_S"]
+__all__ = ["missing_for_replay", "complete_vehicle", "Completion", "substitution_warnings",
+           "identified_scale_source", "airborne_intervals", "replay_airborne", "MIN_AIRBORNE_S"]
 
 #: shortest airborne stretch replayed [s]
 MIN_AIRBORNE_S = 2.0
@@ -40,32 +40,139 @@ def missing_for_replay(flight: Flight, vehicle: Vehicle, mode: str = "dob") -> l
     return missing
 
 
-def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob"
-                     ) -> tuple[Vehicle, list[str], object | None]:
+class Completion(NamedTuple):
+    """What :func:`complete_vehicle` returns.
+
+    Attributes
+    ----------
+    vehicle : Vehicle
+        The vehicle file's values, with the gaps filled by identification.
+    notes : list of str
+        What was identified (one line).
+    identification : Identification or None
+        None when nothing was missing.
+    warnings : list of str
+        One per value identified from this log because the vehicle file lacks it: what,
+        the value used and how reliable it is (:func:`substitution_warnings`).
+    """
+
+    vehicle: Vehicle
+    notes: list[str]
+    identification: object | None
+    warnings: list[str]
+
+
+def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob",
+                     identification=None) -> Completion:
     """Fill the values :func:`missing_for_replay` lists by identification on ``flight``.
 
-    Returns ``(vehicle, notes, identification)``; ``identification`` is None when nothing
-    was missing.  Values the vehicle file gives are kept.  ``vehicle`` None: a blank one
-    (no mass: everything per unit mass).
+    Values the vehicle file gives are kept (its thrust model, scale and ``[delays]``; its
+    attitude gains or models); only the gaps are filled.  ``vehicle`` None: a blank one (no
+    mass: everything per unit mass).  ``identification``: this flight's
+    :class:`~hexaid.ident.Identification` when the caller has one (not recomputed).  An
+    identified thrust scale carries its source in
+    ``model_sources["thrust_scale"]`` (what :func:`hexaid.dob.replay.thrust_scale` reports
+    instead of "vehicle file").
+
+    Returns
+    -------
+    Completion
+        ``(vehicle, notes, identification, warnings)``; ``identification`` None and no notes
+        or warnings when nothing was missing.
     """
     vehicle = vehicle if vehicle is not None else Vehicle()
     missing = missing_for_replay(flight, vehicle, mode)
     if not missing:
-        return vehicle, [], None
-    from hexaid.ident import identify
+        return Completion(vehicle, [], None, [])
+    ident = identification
+    if ident is None:
+        from hexaid.ident import identify
 
-    ident = identify(flight, vehicle)
+        ident = identify(flight, vehicle)
     full = ident.to_vehicle(vehicle)
+    keep = {k: getattr(vehicle, k) for k in ("T_th_s", "zeta", "thrust_scale_n", "thrust_scale_mps2")
+            if getattr(vehicle, k) is not None}
+    sources = dict(full.model_sources)
+    if "T_th_s" in keep:
+        sources["thrust"] = vehicle.model_sources.get("thrust", "vehicle file")
+    if "thrust.scale_N" in missing or "thrust.scale_mps2" in missing:
+        sources["thrust_scale"] = identified_scale_source(ident)
+    full = full.replace(delays_s={**full.delays_s, **vehicle.delays_s}, model_sources=sources,
+                        **keep)
     notes = [f"identified from this log (not in the vehicle file): {', '.join(missing)}"]
-    for ax in ("roll", "pitch"):
-        if f"attitude.{ax}" in missing and full.model_sources.get(ax):
-            notes.append(f"{ax} nominal model: {full.model_sources[ax]}")
-    bad = [f"{k} ({c.why})" for k, c in ident.channels.items() if not c.reliable]
-    if not ident.thrust.reliable:
-        bad.insert(0, f"thrust model ({ident.thrust.why})")
-    if bad:
-        notes.append("identified and NOT reliable, the replay uses it anyway: " + "; ".join(bad))
-    return full, notes, ident
+    return Completion(full, notes, ident, substitution_warnings(ident, missing, full))
+
+
+def identified_scale_source(ident) -> str:
+    """Where an identified thrust scale came from: the hover estimate or the fitted K."""
+    from hexaid.ident.result import vehicle_thrust_scale_n
+
+    th = ident.thrust
+    K = vehicle_thrust_scale_n(th)
+    if th.K_hover_n is not None and K == th.K_hover_n:
+        k_fit = (f"{th.K:.3g} N" if ident.mass_kg is not None
+                 else f"{th.K_mps2:.3g} m/s² per unit")
+        return (f"identified from this log: m g / hover thrust ({th.hover_source}, "
+                f"{th.hover_thrust:.3f}), not the fitted K = {k_fit}")
+    return f"identified from this log: fitted K (fit {th.fit_percent:.0f} %)"
+
+
+def _trust(ok: bool, why: str) -> str:
+    return f"{'reliable' if ok else 'NOT reliable'}: {why}"
+
+
+def substitution_warnings(ident, missing: Sequence[str], full: Vehicle) -> list[str]:
+    """One warning per value identified from this log because the vehicle file lacks it.
+
+    Parameters
+    ----------
+    ident : Identification
+    missing : sequence of str
+        The vehicle-file keys that were missing (:func:`missing_for_replay`).
+    full : Vehicle
+        The completed vehicle (the values used).
+
+    Returns
+    -------
+    list of str
+        ``the vehicle file lacks thrust.T_th, thrust.zeta: identified from this log (T_th =
+        0.202 s, ζ = 1.53); NOT reliable: ...``, one per thrust model, scale, delay and
+        attitude model, with the identification's own reliability and reason.
+    """
+    th = ident.thrust
+    out = []
+    keys = [k for k in missing if k in ("thrust.T_th", "thrust.zeta")]
+    if keys:
+        out.append(f"the vehicle file lacks {', '.join(keys)}: identified from this log "
+                   f"(T_th = {full.T_th_s:.3g} s, ζ = {full.zeta:.3g}); "
+                   + _trust(th.reliable, th.why))
+    for key in ("thrust.scale_N", "thrust.scale_mps2"):
+        if key in missing:
+            value = (f"{full.thrust_scale_n:.4g} N/unit" if key == "thrust.scale_N"
+                     else f"{full.thrust_scale_mps2:.4g} m/s² per unit")
+            src = full.model_sources.get("thrust_scale", "identified from this log")
+            hover = th.K_hover_n is not None and src.startswith(
+                "identified from this log: m g / hover")
+            trust = ("reliable: the autopilot's hover-thrust estimate" if hover
+                     else _trust(th.reliable, th.why))
+            out.append(f"the vehicle file lacks {key}: {value} {src}; {trust}")
+    for key in missing:
+        kind, _, ch = key.partition(".")
+        if kind not in ("delays", "attitude"):
+            continue
+        c = ident.channels.get(ch)
+        if c is None:
+            out.append(f"the vehicle file lacks {key}: not identified")
+        elif kind == "delays":
+            td = full.delays_s.get(ch)
+            value = "not identified" if td is None else f"T_d = {1e3 * td:.1f} ms"
+            out.append(f"the vehicle file lacks {key}: identified from this log ({value}); "
+                       + _trust(c.reliable, c.why))
+        else:
+            src = full.model_sources.get(ch) or "not identified"
+            out.append(f"the vehicle file lacks {key}: nominal model {src}, from this log; "
+                       f"its {ch} fit {c.fit_percent:.0f} %, " + _trust(c.reliable, c.why))
+    return out
 
 
 def airborne_intervals(flight: Flight, vehicle: Vehicle | None = None,

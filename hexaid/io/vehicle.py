@@ -79,7 +79,9 @@ class Vehicle:
     attitude_models : dict[str, ModelTF]
         ``roll`` / ``pitch`` nominal models used when the axis has no eq. 14 PID.
     model_sources : dict[str, str]
-        Where each channel's nominal model came from (``roll``, ``pitch``, ``thrust``).
+        Where each channel's nominal model came from (``roll``, ``pitch``, ``thrust``);
+        ``thrust_scale`` where a scale identified for a run came from (not written to the
+        file).
     provenance : tuple of str
         Comment lines written at the top of the file (source log, date, intervals).
     delays_s : dict[str, float]

@@ -16,7 +16,8 @@ it into files.  The steps:
    (:func:`hexaid.dob.freqfilter.filter_exact`).
 5. Compare (:mod:`~hexaid.report.metrics`) the ``dob`` d̂ and the ``force`` estimate with Q·d
    along the tether (over the 3-D vector for a 3-axis cell) and per NED axis.
-6. The τ range of the identified T_d, with the band of the load-cell disturbance.
+6. The τ range of the T_d that :func:`hexaid.analysis.delay_for_tau` chooses (the rule of
+   ``hexaid tau LOG``), with the band of the load-cell disturbance.
 7. Apply the criteria and decide the verdict (:mod:`~hexaid.report.verdict`): ``pass``
    when every checked criterion passes and the report can be trusted, ``inconclusive`` when
    the models behind d̂ were identified from this log and are unreliable or the clock
@@ -26,7 +27,6 @@ it into files.  The steps:
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,64 +231,18 @@ def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
     return g, np.column_stack([np.interp(g, t, x[:, k]) for k in range(x.shape[1])]), 1.0 / dt
 
 
-def _identify(flight, vehicle) -> tuple[Any, list[str], Any]:
+def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
+    """The vehicle completed for the report's replays (:func:`hexaid.dob.complete_vehicle`):
+    ``(vehicle, notes, identification or None, substitution warnings)``."""
     from hexaid.dob import complete_vehicle, missing_for_replay
 
-    missing = missing_for_replay(flight, vehicle, "force")
-    if not missing:
-        return vehicle, [], None
     try:
-        full, notes, ident = complete_vehicle(flight, vehicle, "force")
+        return tuple(complete_vehicle(flight, vehicle, "force"))
     except ImportError:
+        missing = missing_for_replay(flight, vehicle, "force")
         raise InputError(f"the vehicle file lacks {', '.join(missing)} and identification "
                          "(hexaid.ident) is not available: add them to the vehicle file",
                          path=vehicle.source) from None
-    # what the vehicle file gives stays (identification fills only the gaps)
-    keep = {k: getattr(vehicle, k) for k in ("T_th_s", "zeta", "thrust_scale_n")
-            if getattr(vehicle, k) is not None}
-    full = full.replace(delays_s={**full.delays_s, **vehicle.delays_s}, **keep)
-    return full, notes, ident
-
-
-def _substitution_warnings(ident_d: dict | None, missing: list[str], used: dict) -> list[str]:
-    """One warning per value the report identified from this log because the vehicle file
-    lacks it: what, the value used and how reliable it is."""
-    from hexaid.report.verdict import channel_reliable, thrust_reliable
-
-    if ident_d is None or not missing:
-        return []
-    out = []
-    warns = ident_d.get("warnings") or []
-    th = [k for k in missing if k in ("thrust.T_th", "thrust.zeta")]
-    if th:
-        ok, why = thrust_reliable(ident_d.get("thrust") or {})
-        out.append(f"the vehicle file lacks {', '.join(th)}: identified from this log "
-                   f"(T_th = {used['T_th_s']:.3g} s, ζ = {used['zeta']:.3g}); "
-                   f"{'reliable' if ok else 'NOT reliable'}: {why}")
-    if "thrust.scale_N" in missing:
-        out.append(f"the vehicle file lacks thrust.scale_N: {used['thrust_scale_n']:.4g} N/unit "
-                   f"{used['thrust_scale_source']}")
-    for k in missing:
-        if k.startswith("delays."):
-            ch = k.split(".", 1)[1]
-            ok, why = channel_reliable(ch, (ident_d.get("channels") or {}).get(ch) or {}, warns)
-            td = used["delays_s"].get(ch)
-            out.append(f"the vehicle file lacks {k}: identified from this log (T_d = "
-                       f"{1e3 * td:.1f} ms); {'reliable' if ok else 'NOT reliable'}: {why}"
-                       if td is not None else f"the vehicle file lacks {k}: not identified")
-    return out
-
-
-def _identified_scale_source(ident) -> str:
-    """Where an identified ``scale_N`` came from (the hover estimate or the fitted K)."""
-    from hexaid.ident.result import vehicle_thrust_scale_n
-
-    th = ident.thrust
-    K = vehicle_thrust_scale_n(th)
-    if th.K_hover_n is not None and K == th.K_hover_n:
-        return (f"identified from this log: m g / hover thrust ({th.hover_source}, "
-                f"{th.hover_thrust:.3f}), not the fitted K = {th.K:.3g} N")
-    return f"identified from this log: fitted K (fit {th.fit_percent:.0f} %)"
 
 
 def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: float, Q
@@ -345,44 +299,56 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
             "segments": d.get("segments", [])}
 
 
-def _tau(vehicle, ident, band_hz: float | None, epsilon: float, file_delays: dict | None = None
-         ) -> tuple[dict | None, str]:
-    """The τ range of the largest known T_d, with ``tau_margin`` and ``T_d_channel``.
+def _tau(vehicle_file, ident, veh, band_hz: float | None, epsilon: float,
+         vehicle_path=None, log_name: str = "") -> tuple[dict | None, str, Any]:
+    """The τ range of the T_d :func:`hexaid.analysis.delay_for_tau` chooses (the rule of
+    ``hexaid tau LOG`` and ``hexaid batch``), with ``tau_margin`` and ``T_d_channel``.
 
-    ``tau_margin`` is the vehicle's τ over ``tau_min_small_gain`` at the upper 95 % bound of
-    T_d (at T_d itself when it has no interval, e.g. from the vehicle file).
+    Parameters
+    ----------
+    vehicle_file : Vehicle
+        The vehicle as given (its ``[delays]`` win over the identification).
+    ident : Identification or None
+        This log's identification (None when nothing was identified).
+    veh : Vehicle
+        The completed vehicle (its τ and Q-filter).
+    band_hz : float or None [Hz]
+    epsilon : float
+
+    Returns
+    -------
+    tau_range : dict or None
+        :meth:`~hexaid.analysis.TauRange.to_dict` plus ``T_d_source``, ``T_d_channel``,
+        ``T_d_identified``, ``T_d_reliable``, ``tau_min_small_gain_upper95`` [s] and
+        ``tau_margin``: the vehicle's τ over ``tau_min_small_gain`` at the upper 95 % bound
+        of T_d (at T_d itself when it has no interval, e.g. from the vehicle file).  None
+        when no delay is known.
+    why : str
+        Why there is no τ range ("" when there is).
+    chosen : TauDelay or None
+        The delay used, with its notes and warnings.
     """
-    from hexaid.analysis import DEFAULT_BAND_HZ, tau_range
+    from hexaid.analysis import DEFAULT_BAND_HZ, delay_for_tau, tau_range
 
-    delays = {k: v for k, v in vehicle.delays_s.items() if v is not None and math.isfinite(v)
-              and v > 0}
-    if not delays:
-        return None, "no positive delay T_d known (vehicle file or identification)"
-    ch = max(delays, key=lambda k: delays[k])
-    from_file = file_delays is not None and ch in file_delays
-    ci = None
-    src = f"{'vehicle file' if from_file or ident is None else 'identified'} T_d of {ch} " \
-          f"(max over {', '.join(sorted(delays))})"
-    if not from_file and ident is not None and ch in ident.channels:
-        c = ident.channels[ch].ci95.get("T_d") if hasattr(ident.channels[ch], "ci95") else None
-        if c is not None and all(math.isfinite(float(v)) for v in c):
-            lo, hi = float(c[0]), float(c[1])
-            if 0 <= lo <= hi:
-                ci = (lo, hi)
-    res = tau_range(delays[ch], a=vehicle.q_a, epsilon=epsilon,
+    try:
+        chosen = delay_for_tau(vehicle_file, ident, vehicle_path=vehicle_path, log_name=log_name)
+    except InputError as exc:
+        return None, f"no delay T_d known: {exc.one_line()}", None
+    res = tau_range(chosen.T_d_s, a=veh.q_a, epsilon=epsilon,
                     band_hz=band_hz if band_hz and band_hz > 0 else DEFAULT_BAND_HZ,
-                    T_d_ci95=ci, tau_s=vehicle.tau_s)
+                    T_d_ci95=chosen.ci95, tau_s=veh.tau_s)
     out = res.to_dict()
-    out["T_d_source"] = src
-    out["T_d_channel"] = ch
-    out["T_d_identified"] = not from_file and ident is not None
+    out["T_d_source"] = chosen.source
+    out["T_d_channel"] = chosen.channel
+    out["T_d_identified"] = not vehicle_file.delays_s
+    out["T_d_reliable"] = chosen.reliable
     out["band_source"] = ("disturbance_band_hz of the load-cell disturbance" if band_hz
                           else "default band (load-cell band unavailable)")
     sg_ci = (out.get("ci95") or {}).get("tau_min_small_gain")
     tau_min_hi = float(sg_ci[1]) if sg_ci else float(out["tau_min_small_gain"])
     out["tau_min_small_gain_upper95"] = tau_min_hi
-    out["tau_margin"] = vehicle.tau_s / tau_min_hi if tau_min_hi > 0 else None
-    return out, ""
+    out["tau_margin"] = veh.tau_s / tau_min_hi if tau_min_hi > 0 else None
+    return out, "", chosen
 
 
 # --------------------------------------------------------------------------- the report
@@ -452,7 +418,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     missing = missing_for_replay(flight, vehicle, "force")
     if missing:
         stage("identifying " + ", ".join(missing))
-    veh, notes, ident = _identify(flight, vehicle)
+    veh, notes, ident, substituted = _identify(flight, vehicle)
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [f"identification: {w}" for w in ident_d["warnings"]]
@@ -501,18 +467,13 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     cmd = rd.accel_cmd_mps2
     cmd_dob = None if rd.accel_cmd_dob_mps2 is None else rd.accel_cmd_dob_mps2[0]
     nan3 = np.full((t.size, 3), np.nan)
-    scale_src = inp.thrust_scale_source
-    if "thrust.scale_N" in missing and ident is not None:
-        scale_src = _identified_scale_source(ident)
-        notes = [n for n in notes if not n.startswith("thrust scale ")]
-        notes.append(f"thrust scale {inp.thrust_scale_n:.3f} N/unit {scale_src}")
     vehicle_used = {
         "T_th_s": veh.T_th_s, "zeta": veh.zeta, "thrust_scale_n": inp.thrust_scale_n,
-        "thrust_scale_source": scale_src, "delays_s": dict(veh.delays_s),
+        "thrust_scale_source": inp.thrust_scale_source, "delays_s": dict(veh.delays_s),
         "identified": missing, "tau_s": veh.tau_s, "q_a": list(veh.q_a), "mass_kg": m,
     }
     doubts = model_doubts(ident_d, missing)
-    warnings += _substitution_warnings(ident_d, missing, vehicle_used)
+    warnings += substituted
     values: dict[str, dict[str, Any]] = {"alignment": {
         "peak_correlation": al.peak_correlation, "peak_ratio": al.peak_ratio}}
     skipped: dict[str, str] = {}
@@ -590,16 +551,22 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         band = disturbance_band_hz(t[cov], along_d[cov])
     except InputError as exc:
         warnings.append(f"disturbance band: {exc.one_line()}")
-    tau_d, why = _tau(veh, ident, band, float(st.get("tau_epsilon", 0.5)), vehicle.delays_s)
+    tau_d, why, chosen = _tau(vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)),
+                              vehicle_path=vehicle_path or vehicle.source,
+                              log_name="" if flight.path is None else Path(flight.path).name)
     if tau_d is None:
         skipped["tau"] = why
     else:
+        notes += [f"τ range: {n}" for n in chosen.notes]
+        warnings += [f"τ range: {w}" for w in chosen.warnings]
         c = tau_d.get("check") or {}
         values["tau"] = {k: c.get(k) for k in ("small_gain_ok", "stable_exact", "rejection_ok")}
         values["tau"]["tau_margin"] = tau_d.get("tau_margin")
         if tau_d.get("T_d_identified"):
             doubts += [d for d in model_doubts(ident_d, [f"delays.{tau_d['T_d_channel']}"])
                        if d not in doubts]
+        elif not chosen.reliable:
+            doubts.append(f"the τ check's T_d is not usable: {'; '.join(chosen.warnings)}")
 
     # 7. criteria and verdict
     values["alignment"]["offset_ci95_s"] = al.offset_ci95_half_s
