@@ -10,8 +10,8 @@ worker, and returns a :class:`FlightResult` whose numbers are those of the singl
 - replay: :func:`hexaid.dob.replay` in ``dob`` mode at the vehicle's τ, with the values the
   vehicle file lacks filled in from that identification (what
   :func:`hexaid.dob.complete_vehicle` does; ``hexaid replay``);
-- τ bounds: :func:`hexaid.analysis.tau_range` of the largest T_d of the vehicle file's
-  ``[delays]``, else of the identified ones with their interval (``hexaid tau LOG``);
+- τ bounds: :func:`hexaid.analysis.tau_range` of the T_d that
+  :func:`hexaid.analysis.delay_for_tau` chooses (``hexaid tau LOG``, ``hexaid report``);
 - report, where a load cell exists: :func:`hexaid.report.build_report` (``hexaid report``).
 
 A stage that raises leaves its columns empty and its one-line message in ``errors``; the
