@@ -25,9 +25,11 @@ from contextlib import contextmanager
 from contextvars import ContextVar
 from typing import IO, Iterator
 
-__all__ = ["Progress", "disabled", "is_enabled", "eta_text", "Working", "working"]
+__all__ = ["Progress", "disabled", "is_enabled", "eta_text", "Working", "working", "DELAY_S"]
 
 _ENABLED: ContextVar[bool] = ContextVar("hexaid_progress_enabled", default=True)
+#: default time [s] a step runs before its bar or indicator appears (a test sets 0)
+DELAY_S = 1.0
 
 
 @contextmanager
@@ -85,8 +87,8 @@ class Progress:
         The amount that means done (bytes, messages...); ``update`` takes the same unit.
     stream : file, optional
         Where to draw; default ``sys.stderr`` at construction time.
-    delay_s : float [s]
-        Nothing is drawn before the step has run this long.
+    delay_s : float or None [s]
+        Nothing is drawn before the step has run this long (default :data:`DELAY_S`).
     width : int
         Bar width [characters].
     counter : bool
@@ -95,12 +97,12 @@ class Progress:
     """
 
     def __init__(self, label: str, total: float, *, stream: IO[str] | None = None,
-                 delay_s: float = 1.0, width: int = 30, counter: bool = False) -> None:
+                 delay_s: float | None = None, width: int = 30, counter: bool = False) -> None:
         self.counter = bool(counter)
         self.label = label
         self.total = float(total) if total and total > 0 else 1.0
         self.stream = stream if stream is not None else sys.stderr
-        self.delay_s = float(delay_s)
+        self.delay_s = float(DELAY_S if delay_s is None else delay_s)
         self.width = int(width)
         self.shown = False
         self._t0 = time.monotonic()
@@ -167,16 +169,18 @@ class Working:
     label : str
     stream : file, optional
         Default ``sys.stderr``.
-    delay_s : float [s]
+    delay_s : float or None [s]
+        Default :data:`DELAY_S`.
     """
 
-    def __init__(self, label: str, *, stream: IO[str] | None = None, delay_s: float = 1.0):
+    def __init__(self, label: str, *, stream: IO[str] | None = None,
+                 delay_s: float | None = None):
         import threading
 
         self.label = label
         self.stage = ""
         self.stream = stream if stream is not None else sys.stderr
-        self.delay_s = float(delay_s)
+        self.delay_s = float(DELAY_S if delay_s is None else delay_s)
         self.shown = False
         self._len = 0
         self._t0 = time.monotonic()

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import io
+import json
+import sys
+from pathlib import Path
 
 from hexaid.progress import Progress, disabled, is_enabled
 
@@ -101,3 +104,74 @@ def test_working_indicator_on_a_terminal_only():
     with disabled(), working("x", stream=s2, delay_s=0.0) as w:
         w.set_stage("y")
     assert s2.getvalue() == ""
+
+
+# --------------------------------------------------------------------------- the commands
+SAMPLES = Path(__file__).resolve().parents[1] / "data" / "samples"
+
+
+def _run_on(stream, monkeypatch, argv) -> int:
+    """``hexaid ARGV`` with stderr replaced by ``stream``, every indicator due at once."""
+    import hexaid.progress as progress
+    from hexaid.cli import main
+
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    monkeypatch.setattr(sys, "stderr", stream)
+    return main(argv)
+
+
+def test_ident_and_replay_show_their_stages_on_a_terminal(monkeypatch, capsys, tmp_path):
+    tty = _Tty()
+    assert _run_on(tty, monkeypatch, ["ident", str(SAMPLES / "ident"), "--interval", "1", "12",
+                                      "--plot", str(tmp_path / "p")]) == 0
+    text = tty.getvalue()
+    assert "\rhexaid ident: identifying the thrust model and the delays … " in text
+    assert f"\rhexaid ident: drawing the fit plots into {tmp_path / 'p'} … " in text
+    assert text.endswith("\r") and text.rstrip("\r").endswith(" ")      # erased at the end
+    tty = _Tty()
+    out = tmp_path / "d.csv"
+    assert _run_on(tty, monkeypatch, ["replay", str(SAMPLES / "circle"), "--out", str(out)]) == 0
+    text = tty.getvalue()
+    assert "\rhexaid replay: replaying the DOB … " in text
+    assert f"\rhexaid replay: writing {out} … " in text and text.endswith("\r")
+    assert "identifying" not in text          # the circle's vehicle file lacks nothing
+    assert "hexaid replay" not in capsys.readouterr().out     # never on stdout
+
+
+def test_commands_are_quiet_with_json_to_stdout_or_off_a_terminal(monkeypatch, capsys):
+    tty = _Tty()
+    assert _run_on(tty, monkeypatch, ["replay", str(SAMPLES / "circle"), "--json", "-"]) == 0
+    assert "hexaid replay" not in tty.getvalue()
+    assert json.loads(capsys.readouterr().out)["samples"] > 0    # stdout is the JSON only
+    pipe = io.StringIO()                                           # stderr not a terminal
+    assert _run_on(pipe, monkeypatch, ["ident", str(SAMPLES / "ident"), "--interval",
+                                       "1", "12"]) == 0
+    assert "hexaid ident" not in pipe.getvalue() and "\r" not in pipe.getvalue()
+
+
+def test_bin_and_mcap_imports_show_an_indicator(monkeypatch, tmp_path):
+    """The formats without a byte counter (DataFlash, MCAP) get an elapsed-time line."""
+    import time
+
+    import hexaid.io.mavlink as mavlink
+    import hexaid.io.mcap_log as mcap_log
+    import hexaid.progress as progress
+    from hexaid.io.read import _read
+
+    def slow(path, **_options):
+        time.sleep(0.05)
+        return path.name
+
+    monkeypatch.setattr(mavlink, "read_mavlink", slow)
+    monkeypatch.setattr(mcap_log, "read_mcap", slow)
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    for fmt in ("bin", "mcap"):
+        s = _Tty()
+        monkeypatch.setattr(sys, "stderr", s)
+        assert _read(tmp_path / f"x.{fmt}", fmt, {}) == f"x.{fmt}"
+        assert f"\rhexaid: reading x.{fmt} … " in s.getvalue() and s.getvalue().endswith("\r")
+    s = _Tty()
+    monkeypatch.setattr(sys, "stderr", s)
+    with disabled():
+        _read(tmp_path / "x.bin", "bin", {})
+    assert s.getvalue() == ""

@@ -94,7 +94,11 @@ def run(args) -> int:
             result = run_batch(flights, opts, jobs=args.jobs, dask=args.dask, on_result=tick)
         finally:
             bar.close()
-    paths = write_summary(result, args.out)
+    from hexaid.progress import working
+
+    with disabled(quiet), working("hexaid batch") as w:
+        w.set_stage(f"writing the summary into {args.out}")
+        paths = write_summary(result, args.out)
     out = result.to_dict()
     out["out"] = {k: str(v) for k, v in paths.items()}
     emit_json(out, args.json)

@@ -60,22 +60,26 @@ def run(args) -> int:
     from hexaid.io.airframe import require_multirotor
     from hexaid.io.folder import resolve_flight
     from hexaid.io.read import read_flight
+    from hexaid.progress import working
 
     intervals = parse_intervals(args.interval)
     paths = resolve_flight(args.log, vehicle=args.vehicle)
     vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
-    flight = require_multirotor(read_flight(paths.log))
-    ident = identify(flight, vehicle, intervals)
-    out = ident.to_dict()
-    out["vehicle"] = None if paths.vehicle is None else str(paths.vehicle)
-    if args.plot:
-        from hexaid.ident.plots import save_plots
+    flight = require_multirotor(read_flight(paths.log))     # the import draws its own bar
+    with working("hexaid ident") as w:
+        w.set_stage("identifying the thrust model and the delays")
+        ident = identify(flight, vehicle, intervals)
+        out = ident.to_dict()
+        out["vehicle"] = None if paths.vehicle is None else str(paths.vehicle)
+        if args.plot:
+            from hexaid.ident.plots import save_plots
 
-        try:
-            out["plots"] = [str(p) for p in save_plots(ident, args.plot)]
-        except OSError as exc:
-            raise InputError(f"cannot write the plots ({' '.join(str(exc).split())})",
-                             path=args.plot) from None
+            w.set_stage(f"drawing the fit plots into {args.plot}")
+            try:
+                out["plots"] = [str(p) for p in save_plots(ident, args.plot)]
+            except OSError as exc:
+                raise InputError(f"cannot write the plots ({' '.join(str(exc).split())})",
+                                 path=args.plot) from None
     if args.save_vehicle:
         try:
             ident.to_vehicle(vehicle).save(args.save_vehicle)

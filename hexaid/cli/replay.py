@@ -35,36 +35,44 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from hexaid.cli.common import vehicle_or_default
-    from hexaid.dob import complete_vehicle, replay_airborne
+    from hexaid.dob import complete_vehicle, missing_for_replay, replay_airborne
     from hexaid.io import read_flight, resolve_flight
     from hexaid.io.airframe import require_multirotor
+    from hexaid.progress import working
 
     paths = resolve_flight(args.log, vehicle=args.vehicle)
     vehicle = vehicle_or_default(paths.vehicle, getattr(args, "mass_kg", None))
-    flight = require_multirotor(read_flight(paths.log))
-    vehicle, notes, _, substituted = complete_vehicle(flight, vehicle, args.mode)
-    rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
-                          discretisation=args.discretisation)
-    written = []
-    if args.out:
-        from hexaid.dob.replay import column_unit
-        from hexaid.io.csvout import write_table
+    flight = require_multirotor(read_flight(paths.log))     # the import draws its own bar
+    with working("hexaid replay") as w:
+        missing = missing_for_replay(flight, vehicle, args.mode)
+        if missing:
+            w.set_stage("identifying " + ", ".join(missing))
+        vehicle, notes, _, substituted = complete_vehicle(flight, vehicle, args.mode)
+        w.set_stage("replaying the DOB")
+        rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
+                              discretisation=args.discretisation)
+        written = []
+        if args.out:
+            from hexaid.dob.replay import column_unit
+            from hexaid.io.csvout import write_table
 
-        cols = rep.table(args.columns)
-        meta = {"log": str(paths.log), "mode": rep.mode, "discretisation": rep.discretisation,
-                "tau_s": list(rep.tau_s), "rate_hz": rep.inputs.fs_hz, "frame": "NED"}
-        # t to the µs up to 9999 s (6 significant digits would be 10 ms after 1000 s)
-        written = write_table(args.out, cols, {n: column_unit(n) for n in cols}, meta,
-                              formats={"t": "%.10g"})
-    if args.plot:
-        from pathlib import Path
+            w.set_stage(f"writing {args.out}")
+            cols = rep.table(args.columns)
+            meta = {"log": str(paths.log), "mode": rep.mode, "discretisation": rep.discretisation,
+                    "tau_s": list(rep.tau_s), "rate_hz": rep.inputs.fs_hz, "frame": "NED"}
+            # t to the µs up to 9999 s (6 significant digits would be 10 ms after 1000 s)
+            written = write_table(args.out, cols, {n: column_unit(n) for n in cols}, meta,
+                                  formats={"t": "%.10g"})
+        if args.plot:
+            from pathlib import Path
 
-        from hexaid.dob.plots import plot_commands, plot_d_hat
+            from hexaid.dob.plots import plot_commands, plot_d_hat
 
-        out = Path(args.plot)
-        out.mkdir(parents=True, exist_ok=True)
-        _save(plot_d_hat(rep, flight=flight), out / "d_hat.png")
-        _save(plot_commands(rep), out / "commands.png")
+            w.set_stage(f"drawing the figures into {args.plot}")
+            out = Path(args.plot)
+            out.mkdir(parents=True, exist_ok=True)
+            _save(plot_d_hat(rep, flight=flight), out / "d_hat.png")
+            _save(plot_commands(rep), out / "commands.png")
     d = rep.d_hat_mps2
     summary = {
         "log": str(paths.log), "mode": rep.mode, "discretisation": rep.discretisation,

@@ -79,10 +79,18 @@ def _read(path: Path, fmt: str, options: dict) -> Flight:
         from hexaid.io.ulog import read_ulog
 
         return read_ulog(path, **options)
+    from hexaid.progress import working
+
     if fmt == "mcap":
         from hexaid.io.mcap_log import read_mcap
 
-        return read_mcap(path, **options)
+        with working("hexaid") as w:       # no byte counter here: an elapsed-time line
+            w.set_stage(f"reading {path.name}")
+            return read_mcap(path, **options)
     from hexaid.io.mavlink import read_mavlink
 
-    return read_mavlink(path, **options)
+    if fmt == "bin":
+        with working("hexaid") as w:
+            w.set_stage(f"reading {path.name}")
+            return read_mavlink(path, **options)
+    return read_mavlink(path, **options)           # a tlog draws its own bar
