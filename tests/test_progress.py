@@ -136,6 +136,9 @@ def test_ident_and_replay_show_their_stages_on_a_terminal(monkeypatch, capsys, t
     assert f"\rhexaid replay: writing {out} … " in text and text.endswith("\r")
     assert "identifying" not in text          # the circle's vehicle file lacks nothing
     assert "hexaid replay" not in capsys.readouterr().out     # never on stdout
+    tty = _Tty()                                    # tau LOG identifies when it has no delays
+    assert _run_on(tty, monkeypatch, ["tau", str(SAMPLES / "ident")]) == 0
+    assert "\rhexaid tau: identifying the delays of flight.ulg … " in tty.getvalue()
 
 
 def test_commands_are_quiet_with_json_to_stdout_or_off_a_terminal(monkeypatch, capsys):

@@ -66,8 +66,12 @@ def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = No
         from hexaid.ident import identify
         from hexaid.io.airframe import require_multirotor
         from hexaid.io.read import read_flight
+        from hexaid.progress import working
 
-        ident = identify(require_multirotor(read_flight(paths.log)), vehicle)
+        flight = require_multirotor(read_flight(paths.log))     # the import draws its own bar
+        with working("hexaid tau") as w:
+            w.set_stage(f"identifying the delays of {paths.log.name}")
+            ident = identify(flight, vehicle)
     chosen = delay_for_tau(vehicle, ident, vehicle_path=paths.vehicle,
                            log_name=paths.log.name)
     return chosen, (vehicle if paths.vehicle is not None else None)
