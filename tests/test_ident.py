@@ -303,6 +303,33 @@ def test_external_force_mask_marks_a_sustained_horizontal_force():
     assert not external_force_mask(sig, SegmentOptions(max_external_mps2=0.0)).any()
 
 
+def test_external_force_mask_holds_a_pull_on_top_of_a_steady_wind():
+    """A steady drag (wind) shifts the body-horizontal specific force; a pull is its
+    departure from that, and the limit (4x the median departure) is not lifted by the drag:
+    a 4x-the-median-magnitude rule would put the limit at 4 m/s², above this 3 m/s² pull."""
+    from hexaid.ident.segments import SegmentOptions, external_force_mask
+    from hexaid.ident.signals import IdentSignals
+
+    fs, n = 250.0, 250 * 60
+    t = np.arange(n) / fs
+    rng = np.random.default_rng(1)
+    xy = rng.normal(0.0, 0.05, (n, 2)) + [1.0, 0.3]   # steady drag of about 1 m/s²
+    xy[:, 0] += 0.2 * np.sin(2 * np.pi * t / 7.0)       # slow gusts
+    xy[(t >= 30) & (t < 36), 0] += 3.0
+    z = np.zeros(n)
+    sig = IdentSignals(t_s=t, fs_hz=fs, mass_kg=2.0, phi_d=None, theta_d=None, phi=None,
+                       theta=None, thrust_sp=z, thrust_units="normalized", u4_n=z,
+                       accel_norm_mps2=z + 9.8, position_z_m=None, hover_thrust=None,
+                       accel_xy_mps2=xy)
+    assert 4 * np.median(np.hypot(*xy.T)) > 4.0       # the magnitude rule's limit
+    m = external_force_mask(sig, SegmentOptions())
+    on = t[m]
+    assert on.min() == pytest.approx(29.5, abs=0.2) and on.max() == pytest.approx(36.5, abs=0.2)
+    assert m[(t >= 30) & (t < 36)].all() and not m[t < 29].any() and not m[t > 37].any()
+    air = t > 10                                        # the median over the air only
+    assert (external_force_mask(sig, SegmentOptions(), air) == m).all()
+
+
 def test_thrust_outlier_windows_and_range_arithmetic():
     from hexaid.ident.thrust import merge_ranges, outlier_windows, subtract_ranges
 

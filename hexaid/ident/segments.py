@@ -5,7 +5,8 @@
    95th percentile of the setpoint), above 0.3 m over the ground level where the log has
    a position and ground samples, away from impacts (0.25 s mean of the specific force
    beyond 2.5 g or below 0.3 g, ±0.5 s) and from external forces (0.25 s mean of the
-   body-horizontal specific force beyond 0.5 m/s² or 4× its median, ±0.5 s: a tether
+   body-horizontal specific force departing from its median vector by over 0.5 m/s² or
+   4× the median departure, ±0.5 s: a tether
    pull or contact, which also enters the measured thrust ``u4 = -m f_z``).  Each in-air
    interval loses ``trim_s`` (2 s; 0.5 s when the height gated it) at its ends (the
    ground effect, contact forces and the release of a pull are not in Λ_p).
@@ -60,9 +61,10 @@ class SegmentOptions:
         in time order (identification time grows with the data; 5 minutes of 250 Hz data
         pin the parameters far below their required accuracy).
     max_external_mps2 : float [m/s²]
-        Samples where the 0.25 s mean body-horizontal specific force exceeds this (or 4×
-        its median over the flight) are left out, ±0.5 s: an external force such as a
-        tether pull (:func:`external_force_mask`). 0 keeps them.
+        Samples where the 0.25 s mean body-horizontal specific force departs from its
+        median vector by more than this (or 4× the median departure, in the air) are left
+        out, ±0.5 s: an external force such as a tether pull (:func:`external_force_mask`).
+        0 keeps them.
     settle_s : float [s]
         A model is simulated from at most this long before a segment (from the start of
         its in-air interval when that is nearer): segments further apart than this are
@@ -179,13 +181,19 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,
     return air, gated
 
 
-def external_force_mask(sig: IdentSignals, opts: SegmentOptions) -> np.ndarray:
-    """Samples with an external force on the vehicle: the 0.25 s mean of the body-horizontal
-    specific force beyond ``max(opts.max_external_mps2, 4 × its median)``, ±0.5 s.
+def external_force_mask(sig: IdentSignals, opts: SegmentOptions,
+                        air: np.ndarray | None = None) -> np.ndarray:
+    """Samples with an external force on the vehicle, ±0.5 s: where the 0.25 s mean of the
+    body-horizontal specific force departs from its median vector by more than
+    ``max(opts.max_external_mps2, 4 × the median departure)``.
 
-    A multirotor's thrust is along body z, so ``hypot(f_x, f_y)`` is the external force's
-    body-horizontal part per unit mass (plus drag): a tether pull or contact shows there,
-    while it also enters ``u4 = -m f_z`` (eq. 9), which the thrust model does not hold.
+    A multirotor's thrust is along body z, so the body-horizontal specific force ``(f_x,
+    f_y)`` is the external force's body-horizontal part per unit mass plus drag: a tether
+    pull or contact shows there, while it also enters ``u4 = -m f_z`` (eq. 9), which the
+    thrust model does not hold.  The departure from the flight's median vector (over the
+    in-air samples ``air`` when given) is measured rather than the magnitude, so a steady
+    wind's drag, which shifts the median, does not lift the limit above the pulls; the
+    median departure is the robust spread the gusts and manoeuvres set.
     """
     if sig.accel_xy_mps2 is None or not opts.max_external_mps2 > 0:
         return np.zeros(sig.t_s.size, dtype=bool)
@@ -193,9 +201,10 @@ def external_force_mask(sig: IdentSignals, opts: SegmentOptions) -> np.ndarray:
 
     size = max(int(round(0.25 * sig.fs_hz)), 1) | 1
     m = uniform_filter1d(sig.accel_xy_mps2, size=size, axis=0)
-    xy = np.hypot(m[:, 0], m[:, 1])
-    lim = max(opts.max_external_mps2, 4.0 * float(np.median(xy)))
-    return _dilate(xy > lim, int(round(0.5 * sig.fs_hz)))
+    ref = air if air is not None and np.count_nonzero(air) >= size else np.ones(m.shape[0], bool)
+    departure = np.hypot(*(m - np.median(m[ref], axis=0)).T)
+    lim = max(opts.max_external_mps2, 4.0 * float(np.median(departure[ref])))
+    return _dilate(departure > lim, int(round(0.5 * sig.fs_hz)))
 
 
 def _excitation_std(sig: IdentSignals, ranges, hover: float | None) -> dict[str, float]:
@@ -266,12 +275,12 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     mask, gated = in_air_mask(sig, hover, opts)
     trim = int(round((opts.trim_height_s if gated else opts.trim_s) * fs))
     edge = int(round(opts.edge_s * fs))
-    ext = external_force_mask(sig, opts) & mask
+    ext = external_force_mask(sig, opts, mask) & mask
     air, all_windows = _air_windows(mask & ~ext, n, fs, trim, edge, opts)
     if ext.any() and air:
         notes.append(f"{ext.sum() / fs:.1f} s of in-air time left out: an external force "
                      "(0.25 s mean body-horizontal specific force over "
-                     f"{opts.max_external_mps2:g} m/s² or 4x its median; a tether pull or "
+                     f"{opts.max_external_mps2:g} m/s² or 4x its median from its median vector; a tether pull or "
                      "contact also enters u4 = -m f_z)")
     elif ext.any():
         air, all_windows = _air_windows(mask, n, fs, trim, edge, opts)
