@@ -211,3 +211,29 @@ def test_a_file_the_system_refuses_exits_2_naming_it(monkeypatch, capfd):
     rc, err = _run(["info", SAMPLES / "tether"], capfd)
     assert rc == 2
     _one_line(err, "/some/where/flight.ulg", "Permission denied")
+
+
+def test_numeric_warnings_of_a_report_reach_report_json(flight, tmp_path, monkeypatch, capfd):
+    """A numpy RuntimeWarning raised while the report is built is in report.json, the
+    --json result and on stderr, once each (issue 14: numeric warnings not only on stderr)."""
+    import json
+
+    import numpy as np
+
+    import hexaid.report as rep
+
+    real = rep.build_report
+
+    def build_with_a_warning(*a, **k):
+        np.log(np.zeros(1))                     # divide by zero encountered in log
+        return real(*a, **k)
+
+    monkeypatch.setattr(rep, "build_report", build_with_a_warning)
+    out, js = tmp_path / "rep", tmp_path / "r.json"
+    rc, err = _run(["report", flight, "--out", out, "--json", js], capfd)
+    assert rc == 0
+    wanted = [w for w in json.loads((out / "report.json").read_text())["warnings"]
+              if "divide by zero encountered in log" in w]
+    assert len(wanted) == 1 and wanted[0].startswith("numeric problem in the computation")
+    assert wanted == [w for w in json.loads(js.read_text())["warnings"] if "divide by zero" in w]
+    assert err.count("divide by zero encountered in log") == 1

@@ -11,7 +11,7 @@ from typing import Any
 
 __all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet",
            "add_mass_option", "vehicle_or_default", "OUTPUT_OPTIONS", "guard_paths",
-           "numeric_warnings", "check_options", "OPTION_RANGES"]
+           "numeric_warnings", "caught_warnings", "check_options", "OPTION_RANGES"]
 
 #: one-line numeric/library warnings of the running command (see numeric_warnings)
 _CAUGHT: list[str] = []
@@ -194,6 +194,12 @@ def numeric_warnings():
         warnings.simplefilter("default")
         warnings.showwarning = show
         yield _CAUGHT
+
+
+def caught_warnings() -> list[str]:
+    """The one-line warnings :func:`numeric_warnings` caught so far in this command (a copy),
+    for results written other than by :func:`emit_json` (the report's files)."""
+    return list(_CAUGHT)
 
 
 #: numeric options (attribute -> option, low, high, low inclusive); every value finite

@@ -62,6 +62,18 @@ def _read_inputs(paths, read_flight, read_loadcell):
     return flight, loadcell
 
 
+def _with_numeric_warnings(report):
+    """The report with the numeric and library warnings the command caught so far (numpy,
+    scipy; :func:`hexaid.cli.common.numeric_warnings`) added to its ``warnings``, so
+    report.json, the HTML and the console say what stderr says."""
+    import dataclasses
+
+    from hexaid.cli.common import caught_warnings
+
+    extra = [w for w in caught_warnings() if w not in report.warnings]
+    return dataclasses.replace(report, warnings=[*report.warnings, *extra]) if extra else report
+
+
 def run(args) -> int:
     from hexaid.cli.common import load_vehicle
     from hexaid.errors import InputError
@@ -89,6 +101,7 @@ def run(args) -> int:
         report = build_report(flight, vehicle, loadcell, criteria,
                               clock_offset_s=args.clock_offset, drift_ppm=args.drift_ppm,
                               vehicle_path=paths.vehicle, on_stage=w.set_stage)
+        report = _with_numeric_warnings(report)
         w.set_stage("writing the figures and files")
         out = write_report(report, args.out)
     if args.json is not None:

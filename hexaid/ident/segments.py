@@ -279,9 +279,9 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     air, all_windows = _air_windows(mask & ~ext, n, fs, trim, edge, opts)
     if ext.any() and air:
         notes.append(f"{ext.sum() / fs:.1f} s of in-air time left out: an external force "
-                     "(0.25 s mean body-horizontal specific force over "
-                     f"{opts.max_external_mps2:g} m/s² or 4x its median from its median vector; a tether pull or "
-                     "contact also enters u4 = -m f_z)")
+                     "(0.25 s mean body-horizontal specific force departing from its median "
+                     f"vector by over {opts.max_external_mps2:g} m/s² or 4x the median "
+                     "departure; a tether pull or contact also enters u4 = -m f_z)")
     elif ext.any():
         air, all_windows = _air_windows(mask, n, fs, trim, edge, opts)
         if air:
