@@ -77,7 +77,7 @@ _report(seconds=dt, base_rss_mb=r0)
 import numpy as np
 from hexaid.io import read_flight
 import hexaid.io.ulog, hexaid.io.mavlink, hexaid.io.ulog_scan, hexaid.io.mavlink_scan
-import pyulog, pymavlink.mavutil, pymavlink.dialects.v20.ardupilotmega, hexaid.dob.geometry
+import pyulog, pymavlink.mavutil, pymavlink.dialects.v20.ardupilotmega, hexaid.core.rotations
 r0 = _rss_mb()
 t = time.perf_counter(); fl = read_flight(PATH); dt = time.perf_counter() - t
 nbytes = sum(c.t_s.nbytes + c.values.nbytes for c in fl.channels.values())
@@ -88,7 +88,7 @@ _report(seconds=dt, base_rss_mb=r0, array_mb=nbytes / 2**20, channels=len(fl.cha
     "hexaid_tracemalloc": """
 import tracemalloc
 from hexaid.io import read_flight
-import hexaid.io.ulog, hexaid.io.ulog_scan, pyulog, hexaid.dob.geometry
+import hexaid.io.ulog, hexaid.io.ulog_scan, pyulog, hexaid.core.rotations
 tracemalloc.start()
 fl = read_flight(PATH)
 cur, peak = tracemalloc.get_traced_memory()
@@ -112,7 +112,7 @@ import tempfile
 from pathlib import Path
 from hexaid.io import read_flight, resolve_flight
 from hexaid.io.vehicle import Vehicle
-import hexaid.io.ulog, hexaid.io.ulog_scan, pyulog, hexaid.dob.geometry
+import hexaid.io.ulog, hexaid.io.ulog_scan, pyulog, hexaid.core.rotations
 # the libraries the stages use, imported before timing as for every measurement here
 t = time.perf_counter()
 import control, matplotlib, matplotlib.pyplot, scipy.optimize, scipy.signal, pandas

@@ -10,8 +10,9 @@ from ``$HEXAID_REAL_DATA``, default ``../shared/data/real``), and writes one sha
 output, per exit code and per console stream. ``--compare digest.json`` runs the same and
 lists every output whose digest differs (exit 1), or says that all are identical (exit 0).
 
-Each command runs in a fresh ``python -m hexaid`` process on the code under ``--root``
-(default: this checkout), so the digest of another checkout is taken by pointing ``--root``
+Each command runs in a fresh ``python -m hexaid`` process on a snapshot of the code and
+samples under ``--root`` (default: this checkout; copied first, so the checkout may change
+while the script runs), so the digest of another checkout is taken by pointing ``--root``
 at it. Text outputs are hashed with the checkout and work-folder paths replaced by
 ``<ROOT>``/``<WORK>`` and JUnit's ``timestamp``/``time`` attributes masked, so two
 checkouts of the same code give the same digest.
@@ -26,6 +27,7 @@ import hashlib
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -78,7 +80,7 @@ class Runner:
 
     def __init__(self, root: Path, work: Path, verbose: bool):
         self.root, self.work, self.verbose = root, work, verbose
-        self.masks = [(str(work).encode(), b"<WORK>"), (str(root).encode(), b"<ROOT>")]
+        self.masks = [(str(root).encode(), b"<ROOT>"), (str(work).encode(), b"<WORK>")]
         self.env = dict(os.environ, PYTHONPATH=str(root), MPLBACKEND="Agg", HEXAID_JOBS="1",
                         PYTHONHASHSEED="0")
         self.results: dict[str, dict] = {}
@@ -134,7 +136,15 @@ def collect(root: Path, real: Path | None, verbose: bool, jobs: int) -> dict:
     """Run every case on the code of ``root`` (``jobs`` flights at a time); return
     {command: {output: sha256}}."""
     with tempfile.TemporaryDirectory(prefix="hexaid-compare-") as tmp:
-        r = Runner(root, Path(tmp), verbose)
+        code = Path(tmp) / "code"       # a snapshot: the checkout may change while this runs
+        skip = shutil.ignore_patterns("__pycache__", "*.pyc")
+        shutil.copytree(root / "hexaid", code / "hexaid", ignore=skip)
+        shutil.copytree(root / "data" / "samples", code / "data" / "samples", ignore=skip)
+        for f in (code / "data").rglob("*"):   # the saved vehicle file names the log's date
+            os.utime(f, (1.7e9, 1.7e9))
+        root = code
+        r = Runner(root, Path(tmp) / "work", verbose)
+        r.work.mkdir()
         todo = [lambda: r.run("tau/td", ["tau", "--td", "0.1", "--td-ci95", "0.08", "0.12", "--json",
                                          str(r.work / "tau_td" / "tau.json")], r.work / "tau_td")]
         for folder in sorted((root / "data" / "samples").iterdir()):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from hexaid.analysis.delay import delay_for_tau
-from hexaid.dob.cascade import cascade_coeffs, rate_loop_coeffs
+from hexaid.core.cascade import cascade_coeffs, rate_loop_coeffs
 from hexaid.ident.autopilot import RateLoop, read_autopilot
 from hexaid.ident.delays import ChannelDelays
 from hexaid.ident.reliability import judge_channel

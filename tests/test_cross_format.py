@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hexaid.dob.geometry import euler_to_quat
+from hexaid.core.rotations import euler_to_quat
 from hexaid.io.read import read_flight
 from hexaid.sim.px4_topics import TopicLog, empty_topic
 from hexaid.sim.writers import write_log

@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from hexaid.core.pid import PID
 from hexaid.errors import InputError, LogFormatError, MissingSignalError
 from hexaid.io.flight import Channel, Flight, clean_time_base, find_gaps
-from hexaid.io.vehicle import PID, Vehicle
+from hexaid.io.vehicle import Vehicle
 
 
 def _flight(**channels) -> Flight:

@@ -5,19 +5,28 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hexaid.dob.geometry import (
+from hexaid.core.frames import (
     G_MPS2,
     accel_from_attitude_thrust,
     attitude_thrust_from_accel,
-    euler_to_quat,
     g_inverse,
     g_matrix,
+)
+from hexaid.core.rotations import (
+    body_z_of_quat,
+    euler_of_quat,
+    euler_to_quat,
+    quat_mul,
     quat_multiply,
+    quat_of_euler,
+    quat_of_rotvec,
     quat_to_body_z,
     quat_to_euler,
     quat_to_rotmat,
     rotate_body_to_earth,
+    rotmat_of_quat,
     rotmat_to_quat,
+    wrap_angle,
 )
 
 M = 2.1
@@ -92,3 +101,23 @@ def test_quaternion_helpers():
     ab = quat_multiply(q[:15], q[15:])
     np.testing.assert_allclose(quat_to_rotmat(ab), np.einsum("nij,njk->nik", R[:15], R[15:]),
                                atol=1e-12)
+
+
+def test_scalar_forms_agree_with_the_array_forms():
+    """The per-step scalar helpers (simulator, online DOB) give the array helpers' values."""
+    rng = np.random.default_rng(5)
+    eul = np.column_stack([rng.uniform(-1, 1, 20), rng.uniform(-1.2, 1.2, 20), rng.uniform(-3, 3, 20)])
+    q = euler_to_quat(eul)
+    for k in range(20):
+        qk = tuple(float(x) for x in q[k])
+        np.testing.assert_allclose(quat_of_euler(*eul[k]), q[k], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(euler_of_quat(*qk), eul[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rotmat_of_quat(qk), quat_to_rotmat(q[k]), rtol=0, atol=1e-14)
+        np.testing.assert_allclose(body_z_of_quat(*qk), quat_to_body_z(q[k]), rtol=0, atol=1e-14)
+        j = (k + 7) % 20
+        np.testing.assert_allclose(quat_mul(qk, tuple(q[j])), quat_multiply(q[k], q[j]), rtol=0, atol=1e-14)
+    # a rotation vector: angle 0.3 rad about z is the yaw quaternion of 0.3 rad
+    np.testing.assert_allclose(quat_of_rotvec((0.0, 0.0, 0.3)), euler_to_quat([0.0, 0.0, 0.3]), atol=1e-15)
+    assert quat_of_rotvec((0.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)
+    assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
+    assert wrap_angle(-3 * np.pi / 2) == pytest.approx(np.pi / 2)

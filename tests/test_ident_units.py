@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from hexaid.dob.geometry import G_MPS2
+from hexaid.core.frames import G_MPS2
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.ident import identify
 from hexaid.ident.fit import _weighted_lag_sum, coarse_ranges, fit_percent, hac_covariance

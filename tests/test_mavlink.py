@@ -18,7 +18,8 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as apm
 
 from hexaid.cli import main
-from hexaid.dob.geometry import G_MPS2, quat_to_euler
+from hexaid.core.frames import G_MPS2
+from hexaid.core.rotations import quat_to_euler
 from hexaid.errors import HexaidError, InputError, LogFormatError
 from hexaid.io.mavlink import read_mavlink
 from hexaid.io.read import read_flight

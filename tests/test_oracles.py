@@ -19,13 +19,9 @@ from oracle import (
 )
 from scipy.spatial.transform import Rotation
 
-from hexaid.dob import replay
-from hexaid.dob.geometry import (
-    accel_from_attitude_thrust,
-    attitude_thrust_from_accel,
+from hexaid.core.frames import accel_from_attitude_thrust, attitude_thrust_from_accel, g_inverse, g_matrix
+from hexaid.core.rotations import (
     euler_to_quat,
-    g_inverse,
-    g_matrix,
     quat_conjugate,
     quat_multiply,
     quat_to_body_z,
@@ -34,6 +30,7 @@ from hexaid.dob.geometry import (
     rotate_body_to_earth,
     rotmat_to_quat,
 )
+from hexaid.dob import replay
 from hexaid.io import read_flight
 from hexaid.sim.core import simulate
 from hexaid.sim.folder import sample_vehicle, write_flight_folder

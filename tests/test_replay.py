@@ -10,12 +10,12 @@ import oracle
 import pytest
 from scipy import signal
 
+from hexaid.core.pid import PID
 from hexaid.dob import replay
 from hexaid.dob.discrete import discretise
 from hexaid.dob.freqfilter import filter_exact
 from hexaid.errors import InputError
 from hexaid.io import Vehicle, read_flight
-from hexaid.io.vehicle import PID
 from hexaid.sim.core import SimConfig, simulate
 from hexaid.sim.folder import sample_vehicle, write_flight_folder
 from hexaid.sim.scenarios import circle, tether

@@ -11,7 +11,7 @@ import numpy as np
 import oracle
 import pytest
 
-from hexaid.dob.geometry import G_MPS2
+from hexaid.core.frames import G_MPS2
 from hexaid.sim.core import SensorNoise, SimConfig, SimVehicle, simulate
 from hexaid.sim.folder import simulate_folder
 from hexaid.sim.scenarios import circle

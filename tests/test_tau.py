@@ -21,7 +21,7 @@ from hexaid.analysis import (
     tau_min_small_gain,
     tau_range,
 )
-from hexaid.dob.models import qfilter
+from hexaid.core.models import qfilter
 from hexaid.errors import HexaidError, InputError
 from hexaid.jsonable import to_jsonable
 

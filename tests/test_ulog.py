@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from pyulog import ULog
 
 from hexaid.cli import main
-from hexaid.dob.geometry import euler_to_quat
+from hexaid.core.rotations import euler_to_quat
 from hexaid.errors import LogFormatError
 from hexaid.io.read import read_flight
 from hexaid.io.ulog import read_ulog

@@ -19,7 +19,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from pymavlink import mavutil
 
-from hexaid.dob.geometry import quat_to_euler
+from hexaid.core.rotations import quat_to_euler
 from hexaid.errors import InputError
 from hexaid.sim.px4_topics import OLD_ATTITUDE_SETPOINT, ROS2_TYPES, TOPICS, TopicLog, empty_topic
 from hexaid.sim.write_mcap import ros2_msgdef, write_mcap

@@ -1,7 +1,7 @@
 """The admissible range of the Q-filter time constant τ (section V of the paper).
 
 Three bounds on τ for the delay uncertainty ``Δ(s) = e^{-s T_d} - 1`` (eq. 22) and a
-Q-filter of eq. 11 (any order and coefficients, :func:`hexaid.dob.models.qfilter`):
+Q-filter of eq. 11 (any order and coefficients, :func:`hexaid.core.models.qfilter`):
 
 ``tau_min_small_gain``
     The least τ above which ``‖Q Δ‖∞ < 1`` (eq. 24), with ``‖Q Δ‖∞`` evaluated exactly:
@@ -82,7 +82,7 @@ class _NormQ:
 
 def _norm_q(a: Sequence[float], b: Sequence[float] | None) -> _NormQ:
     """Validate eq. 11's coefficients (through :func:`qfilter`) and require a stable Q."""
-    from hexaid.dob.models import qfilter_coeffs  # not qfilter: no python-control import
+    from hexaid.core.models import qfilter_coeffs
 
     try:
         a_f = [float(v) for v in a]
@@ -299,7 +299,7 @@ def hinf_q_delta(tau_s: float, T_d_s: float, a: Sequence[float] = (1.0, 2.0),
     T_d_s : float [s]
         Unmodelled delay T_d.
     a, b : sequence of float
-        Q-filter coefficients, as :func:`hexaid.dob.models.qfilter`.
+        Q-filter coefficients, as :func:`hexaid.core.models.qfilter`.
     tol : float [-]
         Target of the certified error bound (the search refines until no frequency
         interval can exceed the peak by more than ``tol``).

@@ -30,16 +30,15 @@ from hexaid.batch.flight import (
 )
 from hexaid.batch.runner import EXIT_CODES, BatchResult, default_jobs, run_batch
 from hexaid.batch.summary import (
-    COLUMNS,
     MIN_FIT_PERCENT,
     TREND_COLUMNS,
     fleet_junit_xml,
     plot_trends,
     render_html,
-    summary_table,
     trends,
     write_summary,
 )
+from hexaid.batch.table import COLUMNS, summary_table
 
 __all__ = [
     "FlightSpec", "discover_flights", "has_glob",

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hexaid.batch.discover import FlightSpec
+from hexaid.batch.table import COLUMNS
 
 __all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_line_error",
            "summary_row", "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
@@ -84,7 +85,7 @@ class FlightResult:
         Stage (``read``, ``vehicle``, ``ident``, ``replay``, ``tau``, ``loadcell``,
         ``report``) -> one-line message.
     row : dict[str, Any]
-        The flight's line of the summary table (:data:`hexaid.batch.summary.COLUMNS`).
+        The flight's line of the summary table (:data:`hexaid.batch.table.COLUMNS`).
     documents : dict[str, str]
         File name -> text of the per-flight outputs (``ident.json``, ``report.json``,
         ``junit.xml``, ``report.html`` with ``html_reports``).
@@ -147,11 +148,9 @@ def empty_row(spec: FlightSpec) -> dict[str, Any]:
     Returns
     -------
     dict
-        Every column of :data:`hexaid.batch.summary.COLUMNS`: NaN numbers, empty text,
+        Every column of :data:`hexaid.batch.table.COLUMNS`: NaN numbers, empty text,
         status ``"error"``, the flight's name and log.
     """
-    from hexaid.batch.summary import COLUMNS
-
     row: dict[str, Any] = {c: math.nan for c in COLUMNS}
     row.update(flight=spec.id, log=str(spec.log), vehicle="", format="", start_time_utc="",
                status="error", error="", report_pass=None, verdict="", verdict_reasons="",

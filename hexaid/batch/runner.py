@@ -99,8 +99,8 @@ class BatchResult:
         return 0
 
     def to_pandas(self):
-        """The summary table (:func:`hexaid.batch.summary.summary_table`)."""
-        from hexaid.batch.summary import summary_table
+        """The summary table (:func:`hexaid.batch.table.summary_table`)."""
+        from hexaid.batch.table import summary_table
 
         return summary_table(self.results)
 

@@ -1,6 +1,7 @@
 """The batch's summary across flights: one table (CSV, HTML), trends per vehicle, JUnit XML.
 
-:func:`summary_table` is one row per flight with the columns of :data:`COLUMNS` (units in
+:func:`~hexaid.batch.table.summary_table` is one row per flight with the columns of
+:data:`~hexaid.batch.table.COLUMNS` (units in
 the names), sorted by vehicle, log start time and flight name.  :func:`trends` orders each
 vehicle's processed flights by start time (or name, when a log has no start time) for the
 T_th, ζ and T_d trend (flights whose thrust model fits worse than
@@ -19,10 +20,8 @@ import io
 import math
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 from xml.sax.saxutils import escape, quoteattr
-
-from hexaid.batch.flight import FlightResult
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -30,59 +29,12 @@ if TYPE_CHECKING:  # pragma: no cover
 
     from hexaid.batch.runner import BatchResult
 
-__all__ = ["COLUMNS", "TREND_COLUMNS", "MIN_FIT_PERCENT", "summary_table", "trends",
+__all__ = ["TREND_COLUMNS", "MIN_FIT_PERCENT", "trends",
            "plot_trends", "render_html", "fleet_junit_xml", "flight_folder_name",
            "write_summary"]
 
-#: columns of the summary table, in order (units in the names; NaN/empty when not computed)
-COLUMNS = (
-    "flight", "vehicle", "status", "verdict", "verdict_reasons", "error", "format",
-    "start_time_utc", "duration_s",
-    "K_N", "T_th_s", "zeta", "thrust_fit_percent", "thrust_reliable",
-    "T_d_roll_s", "T_d_roll_lo_s", "T_d_roll_hi_s", "T_d_roll_reliable",
-    "T_d_pitch_s", "T_d_pitch_lo_s", "T_d_pitch_hi_s", "T_d_pitch_reliable",
-    "T_d_thrust_s", "T_d_thrust_lo_s", "T_d_thrust_hi_s", "T_d_thrust_reliable", "unreliable",
-    "tau_s", "T_d_tau_s", "tau_source", "tau_min_small_gain_s", "tau_min_exact_s", "tau_max_s",
-    "tau_small_gain_ok",
-    "d_hat_rms_mps2",
-    "report_pass", "dob_rmse_mps2", "dob_correlation", "dob_lag_s", "force_rmse_mps2",
-    "clock_offset_s", "failures",
-    "n_warnings", "elapsed_s", "log",
-)
-
 #: the identified quantities followed over a vehicle's flights
 TREND_COLUMNS = ("T_th_s", "zeta", "K_N", "T_d_roll_s", "T_d_pitch_s", "T_d_thrust_s")
-
-
-def summary_table(results: Iterable[FlightResult]) -> "pd.DataFrame":
-    """One row per flight (columns :data:`COLUMNS`), sorted by vehicle, start time, name.
-
-    Parameters
-    ----------
-    results : iterable of FlightResult
-
-    Returns
-    -------
-    pandas.DataFrame
-        Flights without a vehicle name sort last; ``start_time_utc`` is ISO 8601 text
-        (empty when the log has no absolute start).
-    """
-    import pandas as pd
-
-    rows = [{c: r.row.get(c) for c in COLUMNS} for r in results]
-    df = pd.DataFrame(rows, columns=list(COLUMNS))
-    if df.empty:
-        return df
-    key = pd.DataFrame({
-        "novehicle": df["vehicle"].fillna("").eq(""),
-        "vehicle": df["vehicle"].fillna(""),
-        "start": pd.to_datetime(df["start_time_utc"].fillna(""), utc=True, errors="coerce",
-                                format="ISO8601"),
-        "flight": df["flight"],
-    })
-    order = key.sort_values(["novehicle", "vehicle", "start", "flight"],
-                            na_position="last", kind="stable").index
-    return df.loc[order].reset_index(drop=True)
 
 
 #: flights whose thrust model fits worse than this [%] are no identification flights (a
@@ -97,7 +49,7 @@ def trends(table: "pd.DataFrame", min_fit_percent: float = MIN_FIT_PERCENT
     Parameters
     ----------
     table : pandas.DataFrame
-        :func:`summary_table` (already in vehicle, start time, name order).
+        :func:`~hexaid.batch.table.summary_table` (already in vehicle, start time, name order).
     min_fit_percent : float [%]
         Flights whose thrust model fits the measured thrust worse than this are left out
         (their identification did not have the excitation to mean anything).
@@ -223,7 +175,7 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
     ----------
     result : BatchResult
     table : pandas.DataFrame, optional
-        :func:`summary_table` of ``result`` (computed when not given).
+        :func:`~hexaid.batch.table.summary_table` of ``result`` (computed when not given).
     links : mapping flight -> relative URL, optional
         Where each flight's own files are (the flight name links there).
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexaid.dob.models import (
+from hexaid.core.models import (
     Coeffs,
     TFLike,
     check_q_lambda_proper,
@@ -27,6 +27,7 @@ from hexaid.dob.models import (
     nominal_thrust_coeffs,
     qfilter_coeffs,
 )
+from hexaid.core.rotations import euler_of_quat, rotmat_of_quat
 
 __all__ = ["DiscreteFilter", "discretise", "OnlineDob", "nominal_models", "nominal_model_coeffs",
            "q_over_lambda"]
@@ -131,7 +132,7 @@ class OnlineDob:
     """The online acceleration DOB of Fig. 4 in DESIGN.md's ``dob`` form.
 
     ``r̂ = G⁻¹(q̂, Q u4_d)(R(q̂) f̂)``, ``d̂ = G(q̂, Q u4_d)(Q Λ_n⁻¹ r̂ - Q r_d)`` with the
-    sign-corrected small-angle G of :mod:`hexaid.dob.geometry`.
+    sign-corrected small-angle G of :mod:`hexaid.core.frames`.
     """
 
     def __init__(self, f_inv: list[DiscreteFilter], f_cmd: list[DiscreteFilter], mass_kg: float):
@@ -160,16 +161,13 @@ class OnlineDob:
 
     def estimate(self, q_meas, f_meas) -> tuple[float, float, float]:
         """d̂ [m/s², NED] from the attitude estimate and IMU specific force of this step."""
-        w, x, y, z = q_meas
         # R(q) f  (= a - g Z_e)
         f0, f1, f2 = f_meas
-        a0 = (1 - 2 * (y * y + z * z)) * f0 + 2 * (x * y - w * z) * f1 + 2 * (x * z + w * y) * f2
-        a1 = 2 * (x * y + w * z) * f0 + (1 - 2 * (x * x + z * z)) * f1 + 2 * (y * z - w * x) * f2
-        a2 = 2 * (x * z - w * y) * f0 + 2 * (y * z + w * x) * f1 + (1 - 2 * (x * x + y * y)) * f2
-        phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-        s = 2 * (w * y - z * x)
-        theta = math.asin(1.0 if s > 1 else (-1.0 if s < -1 else s))
-        psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotmat_of_quat(q_meas)
+        a0 = r00 * f0 + r01 * f1 + r02 * f2
+        a1 = r10 * f0 + r11 * f1 + r12 * f2
+        a2 = r20 * f0 + r21 * f1 + r22 * f2
+        phi, theta, psi = euler_of_quat(*q_meas)
         cmd = [f.output() for f in self.f_cmd]          # Q r_d (strictly proper: past r_d)
         u = cmd[2]                                       # Q u4_d, G's thrust gain [N]
         m = self.m

@@ -18,7 +18,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from hexaid.dob.models import TFLike, coefficients
+from hexaid.core.models import TFLike, coefficients
 
 # numpy's FFT (pocketfft, as scipy.fft: the same values bit for bit), so that a replay
 # does not pay scipy's import (about 0.4-0.9 s) at start-up

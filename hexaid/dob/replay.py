@@ -5,7 +5,7 @@ Both estimates of DESIGN.md, in m/s² in the earth frame (NED); force = ``m d̂`
 ``dob`` (default)
     ``r̂ = G⁻¹(q, Q u4_d)(a - g Z_e)`` from the *measured* specific force and attitude
     (``a - g Z_e = R(q) f``), then ``d̂ = G(q, Q u4_d) (Q Λ_n⁻¹ r̂ - Q r_d)`` per channel
-    ``[φ, θ, u4]``, with the sign-corrected small-angle G of :mod:`hexaid.dob.geometry`
+    ``[φ, θ, u4]``, with the sign-corrected small-angle G of :mod:`hexaid.core.frames`
     (the paper's eq. 4/6/7 print the opposite lateral sign) and the Q-filtered thrust
     command as G's thrust gain.  This is what the online DOB of Fig. 4 computes,
     including its error ``G Q (e^{-sT_d} - 1) r_d`` from the unmodelled delay.
@@ -32,22 +32,16 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.dob.discrete import discretise, q_over_lambda
-from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
-from hexaid.dob.geometry import (
-    G_MPS2,
-    g_inverse,
-    g_matrix,
-    quat_to_body_z,
-    quat_to_euler,
-    rotate_body_to_earth,
-)
-from hexaid.dob.models import (
+from hexaid.core.frames import G_MPS2, g_inverse, g_matrix
+from hexaid.core.models import (
     check_q_lambda_proper,
     nominal_thrust_coeffs,
     qfilter_coeffs,
     vehicle_attitude_coeffs,
 )
+from hexaid.core.rotations import quat_to_body_z, quat_to_euler, rotate_body_to_earth
+from hexaid.dob.discrete import discretise, q_over_lambda
+from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index

@@ -23,7 +23,7 @@ REPLAY_MIN_HEIGHT_M = 0.1
 
 def missing_for_replay(flight: Flight, vehicle: Vehicle, mode: str = "dob") -> list[str]:
     """Vehicle-file values a replay in ``mode`` needs and the file does not give."""
-    from hexaid.dob.models import vehicle_attitude_coeffs
+    from hexaid.core.models import vehicle_attitude_coeffs
 
     missing = [k for k, v in (("attitude.roll", vehicle_attitude_coeffs(vehicle, "roll")),
                               ("attitude.pitch", vehicle_attitude_coeffs(vehicle, "pitch")),

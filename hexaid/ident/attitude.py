@@ -12,11 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hexaid.core.pid import PID
 from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, output_error_fit
 from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
-from hexaid.io.vehicle import PID, ModelTF
+from hexaid.io.vehicle import ModelTF
 
 __all__ = ["AttitudeModel", "attitude_tf", "fit_attitude_gains", "gains_ci", "ATTITUDE_AXES"]
 

@@ -1,7 +1,7 @@
 """One axis through the autopilot's own cascade: the control effectiveness, the delays.
 
 With the loop read from the log's parameters (:mod:`hexaid.ident.autopilot`), the
-nominal model of an axis is the cascade of :mod:`hexaid.dob.cascade` with one unknown,
+nominal model of an axis is the cascade of :mod:`hexaid.core.cascade` with one unknown,
 the control effectiveness ``b`` [rad/s² per unit normalised torque].  It is fitted by
 output error with the delay and an offset,
 
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexaid.dob.cascade import cascade_coeffs, rate_loop_coeffs
+from hexaid.core.cascade import cascade_coeffs, rate_loop_coeffs
 from hexaid.ident.delays import ChannelDelays, channel_delays
 from hexaid.ident.fit import COARSE_S, Z95, coarse_starts, fit_percent, output_error_fit
 from hexaid.ident.lti import packed_residuals

@@ -48,7 +48,7 @@ def excitation_problems(flight) -> list[str]:
     else:
         out.append("the log has no thrust command (thrust_sp)")
     if flight.has("attitude_sp"):
-        from hexaid.dob.geometry import quat_to_euler
+        from hexaid.core.rotations import quat_to_euler
 
         e = np.degrees(quat_to_euler(flight.channel("attitude_sp").values))
         for k, axis in enumerate(("roll", "pitch")):

@@ -14,7 +14,8 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.dob.cascade import rate_loop_coeffs
+from hexaid.core.cascade import rate_loop_coeffs
+from hexaid.core.pid import PID
 from hexaid.errors import HexaidError, InputError
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
@@ -29,7 +30,7 @@ from hexaid.ident.signals import IdentSignals, prepare_signals
 from hexaid.ident.thrust import fit_thrust, thrust_tf
 from hexaid.io.flight import Flight
 from hexaid.io.rates import MIN_RATE_HZ, rate_warnings
-from hexaid.io.vehicle import PID, Vehicle
+from hexaid.io.vehicle import Vehicle
 
 __all__ = ["identify"]
 

@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from hexaid.core.frames import G_MPS2
 from hexaid.errors import InputError
 from hexaid.ident.signals import IdentSignals, hover_level
 
@@ -171,7 +172,7 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,
         gated = True
     if not impacts:
         return air, gated
-    g = 9.80665
+    g = G_MPS2
     # impacts and free fall on the 0.25 s mean of |f| (single vibration spikes do not count)
     from scipy.ndimage import uniform_filter1d
 

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hexaid.dob.geometry import G_MPS2, quat_to_euler
+from hexaid.core.frames import G_MPS2
+from hexaid.core.rotations import quat_to_euler
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index

@@ -32,7 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hexaid.dob.geometry import G_MPS2
+from hexaid.core.frames import G_MPS2
+from hexaid.core.pid import PID
 from hexaid.errors import InputError
 from hexaid.ident.fit import (
     COARSE_S,
@@ -47,7 +48,6 @@ from hexaid.ident.lag import xcorr_lag_ranges_s
 from hexaid.ident.lti import packed_residuals, simulate_runs
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
-from hexaid.io.vehicle import PID
 
 __all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "outlier_windows",
            "subtract_ranges", "merge_ranges", "CI_METHOD"]
@@ -277,7 +277,7 @@ class ThrustModel:
 
     def transfer_function(self):
         """Λ_n,t as a :class:`control.TransferFunction` (eq. 15 / P2DU, unit input gain)."""
-        from hexaid.dob.models import nominal_thrust
+        from hexaid.core.models import nominal_thrust
 
         return nominal_thrust(self.T_th_s, self.zeta, self.pid)
 

@@ -9,7 +9,7 @@
 from hexaid.io.flight import CHANNELS, Channel, Flight, TopicInfo
 from hexaid.io.folder import FlightPaths, resolve_flight
 from hexaid.io.read import read_flight
-from hexaid.io.vehicle import PID, Vehicle
+from hexaid.io.vehicle import Vehicle
 
 __all__ = [
     "CHANNELS",
@@ -21,7 +21,6 @@ __all__ = [
     "read_flight",
     "read_loadcell",
     "LoadCell",
-    "PID",
     "Vehicle",
 ]
 

@@ -66,7 +66,8 @@ from typing import Any
 
 import numpy as np
 
-from hexaid.dob.geometry import G_MPS2, euler_to_quat
+from hexaid.core.frames import G_MPS2
+from hexaid.core.rotations import euler_to_quat
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
 from hexaid.io.pages import trim_heap

@@ -73,7 +73,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hexaid.dob.geometry import quat_multiply
+from hexaid.core.rotations import quat_multiply
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
 from hexaid.io.timecheck import utc_from_epoch

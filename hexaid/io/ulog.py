@@ -440,7 +440,7 @@ def _attitude_sp(ctx: _Ctx) -> None:
     d = ctx.topic("vehicle_attitude_setpoint")
     if d is None:
         return
-    from hexaid.dob.geometry import euler_to_quat
+    from hexaid.core.rotations import euler_to_quat
 
     t = _times(d, ctx.start_us, False)
     has_q = "q_d[0]" in d

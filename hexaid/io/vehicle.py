@@ -13,20 +13,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hexaid.core.pid import PID
 from hexaid.errors import InputError, LogFormatError
 
-__all__ = ["PID", "ModelTF", "Vehicle"]
+__all__ = ["ModelTF", "Vehicle"]
 
 CHANNEL_NAMES = ("roll", "pitch", "thrust")
-
-
-@dataclass(frozen=True)
-class PID:
-    """PID gains of one loop (eq. 14 / 15): ``C(s) = (D s² + P s + I) / s``."""
-
-    P: float
-    I: float = 0.0
-    D: float = 0.0
 
 
 @dataclass(frozen=True)

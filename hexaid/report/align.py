@@ -87,7 +87,7 @@ def implied_tension_n(accel_minus_g_mps2: np.ndarray, body_z_ned: np.ndarray,
     accel_minus_g_mps2 : ndarray (N, 3) [m/s², NED]
         ``a - g Z_e = R(q) f``, the rotated IMU specific force.
     body_z_ned : ndarray (N, 3)
-        The body z axis in earth axes (:func:`hexaid.dob.geometry.quat_to_body_z`).
+        The body z axis in earth axes (:func:`hexaid.core.rotations.quat_to_body_z`).
     direction_ned : ndarray (N, 3)
         Unit vectors of the tether force (vehicle towards the anchor).
     mass_kg : float [kg]

@@ -254,8 +254,8 @@ def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: f
     is clear of the thrust axis (sine of the angle >= ``MIN_TETHER_ANGLE_SIN`` at 95 % of
     the samples); otherwise the ``force`` estimate along the tether (or its 3-D vector).
     """
+    from hexaid.core.rotations import quat_to_body_z
     from hexaid.dob.freqfilter import filter_exact
-    from hexaid.dob.geometry import quat_to_body_z
 
     if u is not None:
         T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, mass_kg)
@@ -399,9 +399,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         raise InputError("the report compares the load cell's force [N] with d̂ [m/s²]: it needs "
                          "the vehicle's mass (--mass-kg KG or mass_kg in the vehicle file)",
                          path=vehicle.source)
+    from hexaid.core.models import qfilter_coeffs
     from hexaid.dob import missing_for_replay, prepare_inputs, replay
     from hexaid.dob.freqfilter import filter_exact
-    from hexaid.dob.models import qfilter_coeffs
     from hexaid.io.rates import rate_warnings
 
     crit = criteria or load_criteria()

@@ -10,7 +10,7 @@ the fast topics):
    ``r̂ = G⁻¹(q̂, Q u4_d)(â - g Z_e)``, ``d̂ = G (Q Λ_n⁻¹ r̂ - Q r_d)``, discretised with
    :mod:`hexaid.dob.discrete` (``Q Λ_n⁻¹`` by Tustin, ``Q r_d`` by ZOH so that the loop
    has no algebraic loop); when enabled the command becomes ``ẍ_d - d̂``;
-4. exact nonlinear inversion of eq. 2 (:func:`hexaid.dob.geometry.attitude_thrust_from_accel`)
+4. exact nonlinear inversion of eq. 2 (:func:`hexaid.core.frames.attitude_thrust_from_accel`)
    -> ``r_d = [φ_d, θ_d, u4_d]`` (+ optional excitation for identification);
 5. a transport delay ``T_d`` (own value for attitude and for thrust) between ``r_d`` and the
    inner loops, which see ``r_d`` as a zero-order hold of the logged samples.
@@ -31,9 +31,18 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from hexaid.dob.geometry import G_MPS2
-from hexaid.io.vehicle import PID
-from hexaid.sim.px4_loop import Px4Params, Px4Plant, _quat_of, rk4_step
+from hexaid.core.frames import G_MPS2
+from hexaid.core.pid import PID
+from hexaid.core.rotations import (
+    body_z_of_quat,
+    euler_of_quat,
+    quat_mul,
+    quat_of_euler,
+    quat_of_rotvec,
+    rotmat_of_quat,
+    wrap_angle,
+)
+from hexaid.sim.px4_loop import Px4Params, Px4Plant, rk4_step
 
 if TYPE_CHECKING:
     from hexaid.sim.realism import Realism
@@ -237,18 +246,6 @@ class SimResult:
     thrust_scale_true_n: float | None = None
 
 
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-def _euler_of(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
-    phi = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
-    s = 2 * (qw * qy - qz * qx)
-    theta = math.asin(1.0 if s > 1 else (-1.0 if s < -1 else s))
-    psi = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    return phi, theta, psi
-
-
 class _Plant:
     """Rigid body + inner loops, integrated with RK4 (scalar code: fast in CPython)."""
 
@@ -270,23 +267,20 @@ class _Plant:
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]
         wx, wy, wz = x[10], x[11], x[12]
         uc, ucd = x[13], x[14]
-        # rotation matrix third column (body z in earth axes)
-        r02 = 2 * (qx * qz + qw * qy)
-        r12 = 2 * (qy * qz - qw * qx)
-        r22 = 1 - 2 * (qx * qx + qy * qy)
+        r02, r12, r22 = body_z_of_quat(qw, qx, qy, qz)
         m = self.m
         Fx, Fy, Fz = self.F
         ax = (-r02 * uc + Fx) / m
         ay = (-r12 * uc + Fy) / m
         az = (-r22 * uc + Fz) / m + G_MPS2
-        phi, theta, psi = _euler_of(qw, qx, qy, qz)
+        phi, theta, psi = euler_of_quat(qw, qx, qy, qz)
         sphi, cphi = math.sin(phi), math.cos(phi)
         cth = math.cos(theta)
         tth = math.tan(theta)
         phid = wx + (wy * sphi + wz * cphi) * tth
         thed = wy * cphi - wz * sphi
         psid = (wy * sphi + wz * cphi) / cth
-        er, ep, ey = phi_d - phi, theta_d - theta, _wrap(psi_d - psi)
+        er, ep, ey = phi_d - phi, theta_d - theta, wrap_angle(psi_d - psi)
         tr = v.roll.P * er + v.roll.I * x[16] - v.roll.D * phid
         tp = v.pitch.P * ep + v.pitch.I * x[17] - v.pitch.D * thed
         ty = v.yaw.P * ey + v.yaw.I * x[18] - v.yaw.D * psid
@@ -426,7 +420,7 @@ def simulate(cfg: SimConfig) -> SimResult:
             new[0], new[1], new[2] = value
         else:
             new[3] = value
-        plant.setpoint_jump(new[0] - held[0], new[1] - held[1], _wrap(new[2] - held[2]),
+        plant.setpoint_jump(new[0] - held[0], new[1] - held[1], wrap_angle(new[2] - held[2]),
                             new[3] - held[3])
         held = new
 
@@ -442,7 +436,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         plant.F = (float(F[0]), float(F[1]), float(F[2]))
         a_true = plant.accel()
         # --- sensors ------------------------------------------------------------------
-        R = _rotmat(qt)
+        R = rotmat_of_quat(qt)
         sf = [a_true[0], a_true[1], a_true[2] - G_MPS2]                 # R f = a - g Z
         f_body = [R[0][i] * sf[0] + R[1][i] * sf[1] + R[2][i] * sf[2] for i in range(3)]
         w_true = [x[10], x[11], x[12]]
@@ -458,12 +452,12 @@ def simulate(cfg: SimConfig) -> SimResult:
             f_log, w_log = f_body, w_true
         f_meas = [f_log[i] + ab[i] + acc_noise[k, i] for i in range(3)]
         g_meas = [w_log[i] + gb[i] + gyr_noise[k, i] for i in range(3)]
-        dq = _small_rotation(att_noise[k])
+        dq = quat_of_rotvec(att_noise[k])
         if ekf_err is not None:
             q_est = qt if q_est is None else _lag_rotation(q_est, qt, 1.0 / fs_c, real.ekf_lag_s)
-            q_meas = _qmul(_qmul(q_est, _small_rotation(ekf_err[k])), dq)
+            q_meas = quat_mul(quat_mul(q_est, quat_of_rotvec(ekf_err[k])), dq)
         else:
-            q_meas = _qmul(qt, dq)
+            q_meas = quat_mul(qt, dq)
         p_meas = [x[i] + pos_noise[k, i] for i in range(3)]
         v_meas = [x[3 + i] + vel_noise[k, i] for i in range(3)]
         # --- position controller -------------------------------------------------------
@@ -490,7 +484,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         u4_d = min(max(u4_d, 0.1 * v.thrust_scale_n), 0.95 * v.thrust_scale_n)
         dob.update_command(phi_d, theta_d, u4_d)
         # --- record --------------------------------------------------------------------
-        eul = _euler_of(*qt)
+        eul = euler_of_quat(*qt)
         out["pos"][k] = (px, py, pz)
         out["vel"][k] = (vx, vy, vz)
         out["acc"][k] = a_true
@@ -508,7 +502,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         out["r_d"][k] = (phi_d, theta_d, u4_d)
         quat[k] = qt
         quat_meas[k] = q_meas
-        quat_sp[k] = _quat_of(phi_d, theta_d, psi_ref)
+        quat_sp[k] = quat_of_euler(phi_d, theta_d, psi_ref)
         thrust[k] = plant.thrust()
         yaw_sp[k] = psi_ref
         if px4:
@@ -571,48 +565,24 @@ def _true_thrust_scale(plant, v) -> float:
     return float(sum(k) * plant.omega_max ** 2)
 
 
-def _rotmat(q):
-    w, x, y, z = q
-    return [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ]
-
-
-def _qmul(a, b):
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
 def _lag_rotation(q_est, q_true, dt: float, lag_s: float):
     """One first-order step of an estimate towards the truth: rotate ``q_est`` by the
     fraction ``dt / (lag + dt)`` of the rotation from it to ``q_true``."""
     if lag_s <= 0:
         return q_true
-    w, x, y, z = _qmul((q_est[0], -q_est[1], -q_est[2], -q_est[3]), q_true)
+    w, x, y, z = quat_mul((q_est[0], -q_est[1], -q_est[2], -q_est[3]), q_true)
     if w < 0:
         w, x, y, z = -w, -x, -y, -z
     s = math.sqrt(x * x + y * y + z * z)
     if s == 0:
         return q_est
     angle = 2 * math.atan2(s, w) * dt / (lag_s + dt)
-    return _qmul(q_est, _small_rotation((x / s * angle, y / s * angle, z / s * angle)))
-
-
-def _small_rotation(rv):
-    a = math.sqrt(rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2)
-    if a == 0:
-        return (1.0, 0.0, 0.0, 0.0)
-    s = math.sin(a / 2) / a
-    return (math.cos(a / 2), rv[0] * s, rv[1] * s, rv[2] * s)
+    return quat_mul(q_est, quat_of_rotvec((x / s * angle, y / s * angle, z / s * angle)))
 
 
 def _invert(a_c, psi: float, m: float, max_tilt: float) -> tuple[float, float, float]:
     """Exact inversion of eq. 2 for a commanded earth acceleration (scalar form of
-    :func:`hexaid.dob.geometry.attitude_thrust_from_accel`), with a tilt limit."""
+    :func:`hexaid.core.frames.attitude_thrust_from_accel`), with a tilt limit."""
     fx, fy, fz = a_c[0], a_c[1], a_c[2] - G_MPS2
     if fz > -0.5:               # never command thrust downwards / to zero
         fz = -0.5

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexaid.dob.geometry import G_MPS2
+from hexaid.core.frames import G_MPS2
 from hexaid.io.atomic import atomic_dir
 from hexaid.io.vehicle import Vehicle
 from hexaid.sim.core import SimResult, simulate

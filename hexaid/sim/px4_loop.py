@@ -29,6 +29,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from hexaid.core.frames import G_MPS2
+from hexaid.core.rotations import body_z_of_quat, quat_of_euler
+
 __all__ = ["RatePID", "Px4Params", "Px4Plant", "rk4_step"]
 
 _SQRT2 = math.sqrt(2.0)
@@ -127,14 +130,6 @@ class Px4Params:
         }
 
 
-def _quat_of(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
-    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
-    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-
-
 class Px4Plant:
     """Rigid body + PX4 cascade + rotor lag, integrated with RK4 (scalar code).
 
@@ -179,7 +174,7 @@ class Px4Plant:
         key = (sp[0], sp[1], sp[2])
         if key != self._sp_key:
             self._sp_key = key
-            self._qd = _quat_of(*key)
+            self._qd = quat_of_euler(*key)
         return self._qd
 
     def rate_setpoint(self, x, sp) -> tuple[float, float, float]:
@@ -245,10 +240,11 @@ class Px4Plant:
         m = self.m
         Fx, Fy, Fz = self.F
         Jx, Jy, Jz = self.J
+        r02, r12, r22 = body_z_of_quat(qw, qx, qy, qz)
         return [x[3], x[4], x[5],
-                (-2 * (qx * qz + qw * qy) * thrust_n + Fx) / m,
-                (-2 * (qy * qz - qw * qx) * thrust_n + Fy) / m,
-                (-(1 - 2 * (qx * qx + qy * qy)) * thrust_n + Fz) / m + 9.80665,
+                (-r02 * thrust_n + Fx) / m,
+                (-r12 * thrust_n + Fy) / m,
+                (-r22 * thrust_n + Fz) / m + G_MPS2,
                 0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
                 0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
                 torque_acc[0] - (wy * Jz * wz - wz * Jy * wy) / Jx,

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexaid.core.frames import G_MPS2
+from hexaid.core.rotations import body_z_of_quat
 from hexaid.sim.px4_loop import Px4Plant
 
 __all__ = ["Realism", "MotorPx4Plant", "MotorPlant", "motor_layout", "Wind", "ekf_error", "ground_effect",
@@ -223,9 +225,10 @@ class MotorPlant(_Motors):
         m = b.m
         Fx, Fy, Fz = b.F
         Jx, Jy, Jz = b.J
-        d[3] = (-2 * (qx * qz + qw * qy) * total + Fx) / m
-        d[4] = (-2 * (qy * qz - qw * qx) * total + Fy) / m
-        d[5] = (-(1 - 2 * (qx * qx + qy * qy)) * total + Fz) / m + 9.80665
+        r02, r12, r22 = body_z_of_quat(qw, qx, qy, qz)
+        d[3] = (-r02 * total + Fx) / m
+        d[4] = (-r12 * total + Fy) / m
+        d[5] = (-r22 * total + Fz) / m + G_MPS2
         d[10] = (mr - (wy * Jz * wz - wz * Jy * wy)) / Jx
         d[11] = (mp - (wz * Jx * wx - wx * Jz * wz)) / Jy
         d[12] = (my - (wx * Jy * wy - wy * Jx * wx)) / Jz

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from hexaid.dob.geometry import euler_to_quat
+from hexaid.core.rotations import euler_to_quat
 from hexaid.errors import InputError
 from hexaid.io.atomic import atomic_write_bytes
 from hexaid.sim.px4_topics import TopicLog

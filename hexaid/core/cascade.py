@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from hexaid.dob.models import Coeffs
+from hexaid.core.models import Coeffs
 
 __all__ = ["rate_loop_coeffs", "cascade_coeffs", "lowpass"]
 

@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING, Sequence, Union
 
 import numpy as np
 
+from hexaid.core.pid import PID
 from hexaid.errors import InputError
-from hexaid.io.vehicle import PID
 
 if TYPE_CHECKING:
     import control

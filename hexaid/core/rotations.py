@@ -1,29 +1,24 @@
-"""Rotations and the acceleration map G of eq. 5-8, derived from eq. 2 in NED/FRD.
+"""Rotations between the body frame FRD and the earth frame NED (DESIGN.md conventions).
 
-Eq. 2: ``m ẍ = R(q) [0, 0, -u4]^T + m g Z_e`` with R body FRD -> earth NED and ZYX
-Euler angles (yaw ψ, pitch θ, roll φ).  The body z axis in earth axes is R's third column
-``[cφ sθ cψ + sφ sψ, cφ sθ sψ - sφ cψ, cφ cθ]``, so
+Quaternions are ``[w, x, y, z]``, body to earth, as PX4 logs them; Euler angles are ZYX
+``[φ, θ, ψ]`` (roll, pitch, yaw) [rad].  Two forms of the same formulas:
 
-    ẍ = -(u4/m)(cφ sθ cψ + sφ sψ),  ÿ = -(u4/m)(cφ sθ sψ - sφ cψ),  z̈ = -(u4/m) cφ cθ + g.
+- array functions (``quat_to_rotmat``, ``quat_to_euler``, ...) for recorded data: any
+  leading shape, time on the first axis;
+- scalar functions (``rotmat_of_quat``, ``euler_of_quat``, ...) on plain floats, one sample
+  at a time, for the per-step loops of the simulator and the online DOB (fast in CPython,
+  no array overhead).
 
-**Departure from the paper:** its eq. 4, 6 and 7 print these lateral rows with a ``+``
-sign; in NED/FRD a nose-up pitch (θ > 0) accelerates the vehicle towards -x, so the
-sign-corrected small-angle G used here is
-
-    G(q, u4) = [[-(u4/m) sψ, -(u4/m) cψ, 0],
-                [ (u4/m) cψ, -(u4/m) sψ, 0],
-                [ 0,          0,         -(1/m) cφ cθ]]
-
-with ``ẍ = G r + g Z_e`` and ``r = [φ, θ, u4]``.  ``tests/test_geometry.py`` checks it
-against the full rotation.
+``tests/test_geometry.py`` checks both against each other and against the full rotation.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
-    "G_MPS2",
     "quat_to_rotmat",
     "quat_to_body_z",
     "quat_to_euler",
@@ -31,15 +26,15 @@ __all__ = [
     "quat_multiply",
     "quat_conjugate",
     "rotate_body_to_earth",
-    "g_matrix",
-    "g_inverse",
-    "accel_from_attitude_thrust",
-    "attitude_thrust_from_accel",
     "rotmat_to_quat",
+    "rotmat_of_quat",
+    "body_z_of_quat",
+    "euler_of_quat",
+    "quat_of_euler",
+    "quat_mul",
+    "quat_of_rotvec",
+    "wrap_angle",
 ]
-
-#: standard gravity [m/s²] (DESIGN.md)
-G_MPS2 = 9.80665
 
 
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
@@ -131,76 +126,6 @@ def rotate_body_to_earth(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
                     axis=-1)
 
 
-def g_matrix(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
-    """The sign-corrected small-angle G of eq. 7 (module docstring), shape (N, 3, 3).
-
-    Parameters
-    ----------
-    euler : ndarray (N, 3) [rad]
-        ``[φ, θ, ψ]`` at which G is evaluated (ψ for the lateral rows, φ, θ for the z row).
-    u4_n : ndarray (N,) [N]
-        Collective thrust used as the lateral gain.
-    mass_kg : float [kg]
-    """
-    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
-    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), e.shape[:1])
-    k = u / mass_kg
-    sp, cp = np.sin(e[:, 2]), np.cos(e[:, 2])
-    G = np.zeros((e.shape[0], 3, 3))
-    G[:, 0, 0] = -k * sp
-    G[:, 0, 1] = -k * cp
-    G[:, 1, 0] = k * cp
-    G[:, 1, 1] = -k * sp
-    G[:, 2, 2] = -np.cos(e[:, 0]) * np.cos(e[:, 1]) / mass_kg
-    return G
-
-
-def g_inverse(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
-    """Inverse of :func:`g_matrix`, shape (N, 3, 3) (closed form, no matrix solve)."""
-    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
-    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), e.shape[:1])
-    k = mass_kg / u
-    sp, cp = np.sin(e[:, 2]), np.cos(e[:, 2])
-    Gi = np.zeros((e.shape[0], 3, 3))
-    Gi[:, 0, 0] = -k * sp
-    Gi[:, 0, 1] = k * cp
-    Gi[:, 1, 0] = -k * cp
-    Gi[:, 1, 1] = -k * sp
-    Gi[:, 2, 2] = -mass_kg / (np.cos(e[:, 0]) * np.cos(e[:, 1]))
-    return Gi
-
-
-def accel_from_attitude_thrust(q: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
-    """Exact eq. 2: earth acceleration ``R(q)[0,0,-u4]/m + g Z_e`` [m/s², NED], shape (N, 3)."""
-    a = -quat_to_body_z(q) * (np.asarray(u4_n, dtype=np.float64)[..., None] / mass_kg)
-    a[..., 2] += G_MPS2
-    return a
-
-
-def attitude_thrust_from_accel(
-    accel_ned: np.ndarray, yaw_rad: np.ndarray, mass_kg: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Exact inversion of eq. 2: roll, pitch and thrust that produce an earth acceleration.
-
-    Returns ``(q, u4_n)``: the attitude quaternions (N, 4) with the given yaw whose body
-    -z axis points along ``accel - g Z_e``, and the thrust magnitude [N].
-    """
-    a = np.atleast_2d(np.asarray(accel_ned, dtype=np.float64))
-    f = a.copy()
-    f[:, 2] -= G_MPS2                      # thrust acceleration, NED
-    u4 = mass_kg * np.linalg.norm(f, axis=1)
-    zb = -f / np.linalg.norm(f, axis=1, keepdims=True)   # body z in earth axes
-    psi = np.broadcast_to(np.asarray(yaw_rad, dtype=np.float64), a.shape[:1])
-    # ZYX Euler: body x lies in the vertical plane of the heading, i.e. it is orthogonal
-    # to the heading frame's y axis y_C = [-sin ψ, cos ψ, 0] (as PX4's bodyzToAttitude)
-    yc = np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=1)
-    xb = np.cross(yc, zb)
-    xb /= np.linalg.norm(xb, axis=1, keepdims=True)
-    yb = np.cross(zb, xb)
-    R = np.stack([xb, yb, zb], axis=2)
-    return rotmat_to_quat(R), u4
-
-
 def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
     """Quaternions ``[w, x, y, z]`` (w ≥ 0) from rotation matrices (N, 3, 3)."""
     R = np.asarray(R, dtype=np.float64)
@@ -232,3 +157,62 @@ def rotmat_to_quat(R: np.ndarray) -> np.ndarray:
                              (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s], -1)
     q *= np.where(q[..., :1] < 0, -1.0, 1.0)
     return q
+
+
+# --- scalar forms: one sample, plain floats ---------------------------------------------
+
+def rotmat_of_quat(q) -> list[list[float]]:
+    """Rotation matrix body -> earth of one unit quaternion ``(w, x, y, z)``, as nested lists
+    (rows); :func:`quat_to_rotmat` for one sample, without the normalisation."""
+    w, x, y, z = q
+    return [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+
+
+def body_z_of_quat(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
+    """The body z axis in earth axes (third column of :func:`rotmat_of_quat`) of one unit
+    quaternion."""
+    return 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
+
+
+def euler_of_quat(qw: float, qx: float, qy: float, qz: float) -> tuple[float, float, float]:
+    """ZYX Euler angles ``(φ, θ, ψ)`` [rad] of one unit quaternion (:func:`quat_to_euler`)."""
+    phi = math.atan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    s = 2 * (qw * qy - qz * qx)
+    theta = math.asin(1.0 if s > 1 else (-1.0 if s < -1 else s))
+    psi = math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    return phi, theta, psi
+
+
+def quat_of_euler(phi: float, theta: float, psi: float) -> tuple[float, float, float, float]:
+    """The quaternion ``(w, x, y, z)`` of ZYX Euler angles [rad] (:func:`euler_to_quat`)."""
+    cr, sr = math.cos(phi / 2), math.sin(phi / 2)
+    cp, sp = math.cos(theta / 2), math.sin(theta / 2)
+    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def quat_mul(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product ``a ⊗ b`` of two quaternions (:func:`quat_multiply`)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def quat_of_rotvec(rv) -> tuple[float, float, float, float]:
+    """The unit quaternion of a rotation vector ``rv`` [rad] (axis times angle)."""
+    a = math.sqrt(rv[0] ** 2 + rv[1] ** 2 + rv[2] ** 2)
+    if a == 0:
+        return (1.0, 0.0, 0.0, 0.0)
+    s = math.sin(a / 2) / a
+    return (math.cos(a / 2), rv[0] * s, rv[1] * s, rv[2] * s)
+
+
+def wrap_angle(a: float) -> float:
+    """An angle [rad] wrapped into ``[-π, π)``."""
+    return (a + math.pi) % (2 * math.pi) - math.pi

@@ -1,0 +1,106 @@
+"""Gravity and the acceleration map G of eq. 5-8, derived from eq. 2 in NED/FRD.
+
+Eq. 2: ``m ẍ = R(q) [0, 0, -u4]^T + m g Z_e`` with R body FRD -> earth NED and ZYX
+Euler angles (yaw ψ, pitch θ, roll φ).  The body z axis in earth axes is R's third column
+``[cφ sθ cψ + sφ sψ, cφ sθ sψ - sφ cψ, cφ cθ]``, so
+
+    ẍ = -(u4/m)(cφ sθ cψ + sφ sψ),  ÿ = -(u4/m)(cφ sθ sψ - sφ cψ),  z̈ = -(u4/m) cφ cθ + g.
+
+**Departure from the paper:** its eq. 4, 6 and 7 print these lateral rows with a ``+``
+sign; in NED/FRD a nose-up pitch (θ > 0) accelerates the vehicle towards -x, so the
+sign-corrected small-angle G used here is
+
+    G(q, u4) = [[-(u4/m) sψ, -(u4/m) cψ, 0],
+                [ (u4/m) cψ, -(u4/m) sψ, 0],
+                [ 0,          0,         -(1/m) cφ cθ]]
+
+with ``ẍ = G r + g Z_e`` and ``r = [φ, θ, u4]``.  ``tests/test_geometry.py`` checks it
+against the full rotation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hexaid.core.rotations import quat_to_body_z, rotmat_to_quat
+
+__all__ = [
+    "G_MPS2",
+    "g_matrix",
+    "g_inverse",
+    "accel_from_attitude_thrust",
+    "attitude_thrust_from_accel",
+]
+
+#: standard gravity [m/s²] (DESIGN.md)
+G_MPS2 = 9.80665
+
+
+def g_matrix(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
+    """The sign-corrected small-angle G of eq. 7 (module docstring), shape (N, 3, 3).
+
+    Parameters
+    ----------
+    euler : ndarray (N, 3) [rad]
+        ``[φ, θ, ψ]`` at which G is evaluated (ψ for the lateral rows, φ, θ for the z row).
+    u4_n : ndarray (N,) [N]
+        Collective thrust used as the lateral gain.
+    mass_kg : float [kg]
+    """
+    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
+    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), e.shape[:1])
+    k = u / mass_kg
+    sp, cp = np.sin(e[:, 2]), np.cos(e[:, 2])
+    G = np.zeros((e.shape[0], 3, 3))
+    G[:, 0, 0] = -k * sp
+    G[:, 0, 1] = -k * cp
+    G[:, 1, 0] = k * cp
+    G[:, 1, 1] = -k * sp
+    G[:, 2, 2] = -np.cos(e[:, 0]) * np.cos(e[:, 1]) / mass_kg
+    return G
+
+
+def g_inverse(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
+    """Inverse of :func:`g_matrix`, shape (N, 3, 3) (closed form, no matrix solve)."""
+    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
+    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), e.shape[:1])
+    k = mass_kg / u
+    sp, cp = np.sin(e[:, 2]), np.cos(e[:, 2])
+    Gi = np.zeros((e.shape[0], 3, 3))
+    Gi[:, 0, 0] = -k * sp
+    Gi[:, 0, 1] = k * cp
+    Gi[:, 1, 0] = -k * cp
+    Gi[:, 1, 1] = -k * sp
+    Gi[:, 2, 2] = -mass_kg / (np.cos(e[:, 0]) * np.cos(e[:, 1]))
+    return Gi
+
+
+def accel_from_attitude_thrust(q: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
+    """Exact eq. 2: earth acceleration ``R(q)[0,0,-u4]/m + g Z_e`` [m/s², NED], shape (N, 3)."""
+    a = -quat_to_body_z(q) * (np.asarray(u4_n, dtype=np.float64)[..., None] / mass_kg)
+    a[..., 2] += G_MPS2
+    return a
+
+
+def attitude_thrust_from_accel(
+    accel_ned: np.ndarray, yaw_rad: np.ndarray, mass_kg: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact inversion of eq. 2: roll, pitch and thrust that produce an earth acceleration.
+
+    Returns ``(q, u4_n)``: the attitude quaternions (N, 4) with the given yaw whose body
+    -z axis points along ``accel - g Z_e``, and the thrust magnitude [N].
+    """
+    a = np.atleast_2d(np.asarray(accel_ned, dtype=np.float64))
+    f = a.copy()
+    f[:, 2] -= G_MPS2                      # thrust acceleration, NED
+    u4 = mass_kg * np.linalg.norm(f, axis=1)
+    zb = -f / np.linalg.norm(f, axis=1, keepdims=True)   # body z in earth axes
+    psi = np.broadcast_to(np.asarray(yaw_rad, dtype=np.float64), a.shape[:1])
+    # ZYX Euler: body x lies in the vertical plane of the heading, i.e. it is orthogonal
+    # to the heading frame's y axis y_C = [-sin ψ, cos ψ, 0] (as PX4's bodyzToAttitude)
+    yc = np.stack([-np.sin(psi), np.cos(psi), np.zeros_like(psi)], axis=1)
+    xb = np.cross(yc, zb)
+    xb /= np.linalg.norm(xb, axis=1, keepdims=True)
+    yb = np.cross(zb, xb)
+    R = np.stack([xb, yb, zb], axis=2)
+    return rotmat_to_quat(R), u4
