@@ -2,13 +2,12 @@
 
 Parsing is pyulog's (``message_name_filter_list`` keeps only the topics the canonical
 channels need).  So that :attr:`Flight.topics` still lists *every* topic of the log with
-its message count per multi-instance, a cheap second pass (:func:`scan_topics`) walks the
-data section's message headers: ``A`` (add-logged) messages map ``msg_id`` to the topic
-and instance, ``D`` messages are counted and their ``timestamp`` read at the offset the
-topic's format gives.  The scan accepts only what pyulog would accept for a clean file
-(known message types, payload size equal to the format's size); on anything else
-(corruption, appended data sections, a reused ``msg_id``) the importer falls back to a
-full pyulog parse and takes the counts from it, so the counts are always pyulog's.
+its message count per multi-instance, the fast path :func:`hexaid.io.ulog_scan.scan_ulog`
+counts every topic as it decodes the needed ones; when it declines a file (pyulog parses
+it then), :func:`hexaid.io.ulog_scan.count_topics` walks the data section's message
+headers, and on anything it cannot interpret like pyulog (corruption, appended data
+sections, a reused ``msg_id``) the counts come from a full pyulog parse, so the counts are
+always pyulog's.
 
 Channel sources (first one present wins; each :class:`Channel` records its
 ``topic.field``):
@@ -50,8 +49,6 @@ from __future__ import annotations
 
 import contextlib
 import io
-import mmap
-import struct
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -60,10 +57,11 @@ from typing import Any, Callable
 import numpy as np
 
 from hexaid.errors import InputError, LogFormatError
-from hexaid.io.flight import CHANNELS, Channel, Flight, TopicInfo, clean_time_base, find_gaps
+from hexaid.io.flight import CHANNELS, Channel, Flight, clean_time_base, find_gaps
 from hexaid.io.ulog_guard import BoundedFile
+from hexaid.io.ulog_scan import TopicCounts, count_topics, stats_from_ulog, topic_infos
 
-__all__ = ["NEEDED_TOPICS", "read_ulog", "scan_topics", "TopicScan"]
+__all__ = ["NEEDED_TOPICS", "read_ulog"]
 
 #: the topics the canonical channels (and the start time) are read from
 NEEDED_TOPICS: tuple[str, ...] = (
@@ -87,180 +85,8 @@ NEEDED_TOPICS: tuple[str, ...] = (
 )
 
 _HEADER = b"ULog\x01\x12\x35"
-_TYPE_SIZES = {
-    "int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4, "uint32_t": 4,
-    "int64_t": 8, "uint64_t": 8, "float": 4, "double": 8, "bool": 1, "char": 1,
-}
-_DEF_TYPES = frozenset(b"BFIMPQ")                 # definitions section
-_DATA_SECTION_START = frozenset(b"ALC")           # first message of the data section
-_DATA_TYPES_SKIP = frozenset(b"IMPQLCSOR")        # data-section messages the scan skips
 _INVALID_REL_TS = 2147483647                      # sensor_combined: no accelerometer sample
 _US = 1e-6
-
-
-# --------------------------------------------------------------------------- topic scan
-
-
-@dataclass(frozen=True)
-class TopicScan:
-    """Message statistics of one topic instance from the data section.
-
-    Attributes
-    ----------
-    count : int
-        ``D`` messages.
-    first_us, last_us : int [µs since boot]
-        Smallest and largest ``timestamp``.
-    """
-
-    count: int
-    first_us: int
-    last_us: int
-
-
-@dataclass
-class _ScanResult:
-    stats: dict[tuple[str, int], TopicScan] = field(default_factory=dict)
-    truncated_at: int | None = None   # byte offset of a message that runs past the end
-    file_size: int = 0
-
-
-def _format_layout(name: str, formats: dict, depth: int = 0) -> tuple[int, int]:
-    """(payload size, offset of top-level ``timestamp``) of a flattened ULog format."""
-    if depth > 16:
-        raise KeyError(name)
-    fields = list(formats[name].fields)
-    if depth == 0:  # pyulog drops trailing top-level padding fields
-        while fields and fields[-1][2].startswith("_padding") and fields[-1][0] in _TYPE_SIZES:
-            fields.pop()
-    size, ts_off = 0, -1
-    for type_name, array_size, field_name in fields:
-        if field_name == "timestamp" and ts_off < 0:
-            ts_off = size
-        n = max(int(array_size), 1)
-        if type_name in _TYPE_SIZES:
-            size += _TYPE_SIZES[type_name] * n
-        else:
-            size += _format_layout(type_name, formats, depth + 1)[0] * n
-    return size, ts_off
-
-
-def scan_topics(path: str | Path, formats: dict) -> _ScanResult | None:
-    """Count the data messages of every topic instance by walking the message headers.
-
-    Parameters
-    ----------
-    path : str or Path
-        The ULog file.
-    formats : dict
-        ``pyulog.ULog.message_formats`` of the same file.
-
-    Returns
-    -------
-    _ScanResult or None
-        Per ``(topic, multi_id)`` :class:`TopicScan`, plus where the file is cut; None when
-        the file holds anything a clean-file walk cannot interpret like pyulog does
-        (unknown message types, unknown ids, size mismatches, reused ids): the caller then
-        takes the counts from a full pyulog parse.
-    """
-    try:
-        with open(path, "rb") as fh:
-            size = fh.seek(0, 2)
-            if size < 16:
-                return None
-            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
-                return _scan_buffer(buf, size, formats)
-    except (OSError, ValueError, KeyError, struct.error, OverflowError):
-        return None
-
-
-def _scan_buffer(buf, n: int, formats: dict) -> _ScanResult | None:
-    unpack_hdr = struct.Struct("<HB").unpack_from
-    unpack_h = struct.Struct("<H").unpack_from
-    unpack_q = struct.Struct("<Q").unpack_from
-    res = _ScanResult(file_size=n)
-    pos = 16
-    while pos + 3 <= n:  # definitions
-        size, typ = unpack_hdr(buf, pos)
-        if typ in _DATA_SECTION_START:
-            break
-        if typ not in _DEF_TYPES:
-            return None
-        if typ == 0x42 and pos + 3 + 24 <= n:  # flag bits: appended data -> full parse
-            appended = struct.unpack_from("<3Q", buf, pos + 3 + 16)
-            if any(appended):
-                return None
-        if pos + 3 + size > n:
-            res.truncated_at = pos
-            return res
-        pos += 3 + size
-    subs: dict[int, list] = {}          # msg_id -> [name, multi_id, size, ts_off, count, lo, hi]
-    seen_ids: set[int] = set()
-    while pos + 3 <= n:
-        size, typ = unpack_hdr(buf, pos)
-        end = pos + 3 + size
-        if end > n:
-            res.truncated_at = pos
-            break
-        if typ == 0x44:  # 'D'
-            if size < 2:
-                return None
-            sub = subs.get(unpack_h(buf, pos + 3)[0])
-            if sub is None or size - 2 != sub[2] or sub[3] < 0:
-                return None
-            ts = unpack_q(buf, pos + 5 + sub[3])[0]
-            sub[4] += 1
-            if ts < sub[5]:
-                sub[5] = ts
-            if ts > sub[6]:
-                sub[6] = ts
-        elif typ == 0x41:  # 'A'
-            if size < 4:
-                return None
-            multi_id = buf[pos + 3]
-            msg_id = unpack_h(buf, pos + 4)[0]
-            if msg_id in seen_ids:
-                return None
-            seen_ids.add(msg_id)
-            name = bytes(buf[pos + 6:end]).decode("utf-8", errors="strict")
-            psize, ts_off = _format_layout(name, formats)
-            subs[msg_id] = [name, multi_id, psize, ts_off, 0, 1 << 64, -1]
-        elif typ not in _DATA_TYPES_SKIP:
-            return None
-        pos = end
-    for name, multi_id, _s, _o, count, lo, hi in subs.values():
-        if count:
-            res.stats[(name, int(multi_id))] = TopicScan(count, int(lo), int(hi))
-    return res
-
-
-def _stats_from_ulog(ulog) -> dict[tuple[str, int], TopicScan]:
-    out = {}
-    for d in ulog.data_list:
-        ts = d.data.get("timestamp")
-        if ts is None:  # a damaged format without a timestamp field: count, no rate
-            n = len(next(iter(d.data.values()))) if d.data else 0
-            if n:
-                start = int(ulog.start_timestamp)
-                out[(d.name, int(d.multi_id))] = TopicScan(n, start, start)
-        elif ts.size:
-            out[(d.name, int(d.multi_id))] = TopicScan(int(ts.size), int(ts.min()), int(ts.max()))
-    return out
-
-
-def _topic_infos(stats: dict[tuple[str, int], TopicScan]) -> dict[str, TopicInfo]:
-    by_name: dict[str, dict[int, TopicScan]] = {}
-    for (name, mid), s in stats.items():
-        by_name.setdefault(name, {})[mid] = s
-    out = {}
-    for name in sorted(by_name):
-        inst = by_name[name]
-        count = sum(s.count for s in inst.values())
-        span_us = max(s.last_us for s in inst.values()) - min(s.first_us for s in inst.values())
-        rate = (count - 1) / (span_us * _US) if count > 1 and span_us > 0 else 0.0
-        out[name] = TopicInfo(count=count, rate_hz=float(rate),
-                              instances={str(k): inst[k].count for k in sorted(inst)})
-    return out
 
 
 # --------------------------------------------------------------------------- parsing
@@ -654,16 +480,15 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
     start_us = int(ulog.start_timestamp)
     scan = None
     if fast is not None:
-        scan = _ScanResult({k: TopicScan(*v) for k, v in fast.stats.items()},
-                           fast.truncated_at, fast.file_size)
+        scan = TopicCounts(fast.stats, fast.truncated_at, fast.file_size)
     elif not ulog.file_corruption:
-        scan = scan_topics(path, ulog.message_formats)
+        scan = count_topics(path, ulog.message_formats)
     if all_topics:
-        stats = _stats_from_ulog(ulog)
+        stats = stats_from_ulog(ulog)
     elif scan is not None:
         stats = scan.stats
     else:
-        stats = _stats_from_ulog(_parse(path, None, []))
+        stats = stats_from_ulog(_parse(path, None, []))
     if not stats:
         raise LogFormatError("ULog file holds no data messages (cut after the header?)",
                              path=path)
@@ -684,13 +509,13 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
     with np.errstate(all="ignore"):  # damaged values become non-finite rows, dropped with a note
         _extract(ctx, release=not all_topics)
 
-    last_us = max(max(s.last_us for s in stats.values()), start_us)
+    last_us = max(max(s[2] for s in stats.values()), start_us)
     duration_s = (last_us - start_us) * _US
     if ctx.channels:
         ch_end = max(float(c.t_s[-1]) for c in ctx.channels.values())
         if duration_s > 10.0 and ch_end < 0.5 * duration_s:
             late = sorted({n for (n, _m), s in stats.items()
-                           if (s.last_us - start_us) * _US > ch_end + 1.0})
+                           if (s[2] - start_us) * _US > ch_end + 1.0})
             warnings.append(f"the channels end at t={ch_end:.1f} s but the log's last timestamp "
                             f"is t={duration_s:.1f} s (outlying timestamps in: "
                             f"{', '.join(late)})")
@@ -727,7 +552,7 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
         path=path,
         format="ulog",
         channels=ctx.channels,
-        topics=_topic_infos(stats),
+        topics=topic_infos(stats),
         params={k: _plain(v) for k, v in ulog.initial_parameters.items()},
         info=info,
         start_time_utc=_start_time_utc(ulog, start_us),

@@ -24,6 +24,11 @@ pyulog's header parse marks corrupt, appended data sections (flag bits), unknown
 types in the data section (``R``, ``B``, garbage), ``D`` messages of unknown ids or odd
 sizes, a reused ``msg_id``, formats without a ``timestamp``, an exception from a pyulog
 message class.
+
+Beside it, for the files it declines: :func:`count_topics`, a walk of the message headers
+that only counts the messages of every topic (pyulog then decodes the needed ones), and
+:func:`stats_from_ulog` / :func:`topic_infos`, the per-topic counts and rates of
+``Flight.topics``.  The format sizes of both come from one table and one layout function.
 """
 
 from __future__ import annotations
@@ -37,19 +42,26 @@ from typing import Any, Iterable
 
 import numpy as np
 
+from hexaid.io.flight import TopicInfo
 from hexaid.io.pages import release_pages
 from hexaid.progress import Progress
 
-__all__ = ["ULogScan", "scan_ulog"]
+__all__ = ["ULogScan", "scan_ulog", "TopicCounts", "count_topics", "stats_from_ulog", "topic_infos"]
 
 _TYPE_SIZES = {
     "int8_t": 1, "uint8_t": 1, "int16_t": 2, "uint16_t": 2, "int32_t": 4, "uint32_t": 4,
     "int64_t": 8, "uint64_t": 8, "float": 4, "double": 8, "bool": 1, "char": 1,
 }
-_DEF_TYPES = frozenset(b"BFIMPQ")
-_DATA_START = frozenset(b"ALC")
+_DEF_TYPES = frozenset(b"BFIMPQ")               # definitions section
+_DATA_START = frozenset(b"ALC")                 # first message of the data section
+_DATA_TYPES_SKIP = frozenset(b"IMPQLCSOR")      # data-section messages count_topics skips
 _CHUNK = 1 << 24               # bytes per candidate-search chunk (bounds temporary memory)
 _D = 0x44
+
+
+#: ``(topic, multi_id)`` -> ``(count, first_us, last_us)``: ``D`` messages and the smallest /
+#: largest ``timestamp`` [µs since boot]
+Stats = dict[tuple[str, int], tuple[int, int, int]]
 
 
 @dataclass
@@ -65,7 +77,7 @@ class ULogScan:
         pyulog's dtype (``ulog.data_list[k].data[field]`` are views of it).
     stats : dict[(str, int), (int, int, int)]
         Every topic instance of the log with data: ``(count, first_us, last_us)``, message
-        count and smallest / largest ``timestamp`` [µs since boot].
+        count and smallest / largest ``timestamp`` [µs since boot] (:data:`Stats`).
     truncated_at : int or None [byte]
         Offset of a last message that runs past the end of the file (dropped).
     file_size : int [byte]
@@ -86,21 +98,25 @@ _ERRORS = (_Fallback, ValueError, KeyError, IndexError, TypeError, struct.error,
            OverflowError, UnicodeDecodeError, MemoryError)
 
 
-def _flat_size(name: str, formats: dict, top: bool, depth: int = 0) -> int:
+def _layout(name: str, formats: dict, top: bool, depth: int = 0) -> tuple[int, int]:
+    """(payload size [byte], offset of the top-level ``timestamp`` or -1) of a flattened ULog
+    format; ``top``: drop trailing padding fields, as pyulog does for a topic's format."""
     if depth > 16:
         raise _Fallback("format nesting too deep")
     fields = list(formats[name].fields)
     if top:  # pyulog drops trailing top-level padding fields
         while fields and fields[-1][2].startswith("_padding"):
             fields.pop()
-    size = 0
-    for type_name, array_size, _ in fields:
+    size, ts_off = 0, -1
+    for type_name, array_size, field_name in fields:
+        if field_name == "timestamp" and ts_off < 0:
+            ts_off = size
         n = max(int(array_size), 1)
         if type_name in _TYPE_SIZES:
             size += _TYPE_SIZES[type_name] * n
         else:
-            size += _flat_size(type_name, formats, False, depth + 1) * n
-    return size
+            size += _layout(type_name, formats, False, depth + 1)[0] * n
+    return size, ts_off
 
 
 def _candidate_sizes(formats: dict) -> np.ndarray:
@@ -109,7 +125,7 @@ def _candidate_sizes(formats: dict) -> np.ndarray:
     for name in formats:
         for top in (True, False):
             with contextlib.suppress(KeyError, _Fallback):
-                s = _flat_size(name, formats, top) + 2
+                s = _layout(name, formats, top)[0] + 2
                 if s < (1 << 16):
                     lut[s] = True
     return lut
@@ -386,3 +402,151 @@ def _timed_message(ulog, kind: str, data: bytes, t: int) -> None:
         ulog._changed_parameters.append((t, m.key, m.value))
     else:
         ulog._dropouts.append(ULog.MessageDropout(data, h, t))
+
+
+# --------------------------------------------------------------------------- header walk
+
+
+@dataclass
+class TopicCounts:
+    """Message counts of every topic instance (:data:`Stats`), and where the file is cut.
+
+    Attributes
+    ----------
+    stats : Stats
+    truncated_at : int or None [byte]
+        Offset of a last message that runs past the end of the file.
+    file_size : int [byte]
+    """
+
+    stats: Stats = field(default_factory=dict)
+    truncated_at: int | None = None
+    file_size: int = 0
+
+
+def count_topics(path: str | Path, formats: dict) -> TopicCounts | None:
+    """Count the data messages of every topic instance by walking the message headers.
+
+    The slow path beside :func:`scan_ulog`, for a file it declines (pyulog then parses the
+    needed topics): ``A`` (add-logged) messages map ``msg_id`` to the topic and instance,
+    ``D`` messages are counted and their ``timestamp`` read at the offset the topic's
+    format gives.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ULog file.
+    formats : dict
+        ``pyulog.ULog.message_formats`` of the same file.
+
+    Returns
+    -------
+    TopicCounts or None
+        None when the file holds anything a clean-file walk cannot interpret like pyulog
+        does (unknown message types, unknown ids, size mismatches, reused ids, appended
+        data): the caller then takes the counts from a full pyulog parse.
+    """
+    try:
+        with open(path, "rb") as fh:
+            size = fh.seek(0, 2)
+            if size < 16:
+                return None
+            with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+                return _walk_headers(buf, size, formats)
+    except (OSError, *_ERRORS):
+        return None
+
+
+def _walk_headers(buf, n: int, formats: dict) -> TopicCounts | None:
+    unpack_hdr = struct.Struct("<HB").unpack_from
+    unpack_h = struct.Struct("<H").unpack_from
+    unpack_q = struct.Struct("<Q").unpack_from
+    res = TopicCounts(file_size=n)
+    pos = 16
+    while pos + 3 <= n:  # definitions
+        size, typ = unpack_hdr(buf, pos)
+        if typ in _DATA_START:
+            break
+        if typ not in _DEF_TYPES:
+            return None
+        if typ == 0x42 and pos + 3 + 24 <= n:  # flag bits: appended data -> full parse
+            appended = struct.unpack_from("<3Q", buf, pos + 3 + 16)
+            if any(appended):
+                return None
+        if pos + 3 + size > n:
+            res.truncated_at = pos
+            return res
+        pos += 3 + size
+    subs: dict[int, list] = {}          # msg_id -> [name, multi_id, size, ts_off, count, lo, hi]
+    seen_ids: set[int] = set()
+    while pos + 3 <= n:
+        size, typ = unpack_hdr(buf, pos)
+        end = pos + 3 + size
+        if end > n:
+            res.truncated_at = pos
+            break
+        if typ == _D:
+            if size < 2:
+                return None
+            sub = subs.get(unpack_h(buf, pos + 3)[0])
+            if sub is None or size - 2 != sub[2] or sub[3] < 0:
+                return None
+            ts = unpack_q(buf, pos + 5 + sub[3])[0]
+            sub[4] += 1
+            if ts < sub[5]:
+                sub[5] = ts
+            if ts > sub[6]:
+                sub[6] = ts
+        elif typ == 0x41:  # 'A'
+            if size < 4:
+                return None
+            multi_id = buf[pos + 3]
+            msg_id = unpack_h(buf, pos + 4)[0]
+            if msg_id in seen_ids:
+                return None
+            seen_ids.add(msg_id)
+            name = bytes(buf[pos + 6:end]).decode("utf-8", errors="strict")
+            psize, ts_off = _layout(name, formats, True)
+            subs[msg_id] = [name, multi_id, psize, ts_off, 0, 1 << 64, -1]
+        elif typ not in _DATA_TYPES_SKIP:
+            return None
+        pos = end
+    for name, multi_id, _s, _o, count, lo, hi in subs.values():
+        if count:
+            res.stats[(name, int(multi_id))] = (count, int(lo), int(hi))
+    return res
+
+
+# --------------------------------------------------------------------------- statistics
+
+
+def stats_from_ulog(ulog) -> Stats:
+    """:data:`Stats` of a parsed :class:`pyulog.ULog` (every topic it decoded)."""
+    out = {}
+    for d in ulog.data_list:
+        ts = d.data.get("timestamp")
+        if ts is None:  # a damaged format without a timestamp field: count, no rate
+            n = len(next(iter(d.data.values()))) if d.data else 0
+            if n:
+                start = int(ulog.start_timestamp)
+                out[(d.name, int(d.multi_id))] = (n, start, start)
+        elif ts.size:
+            out[(d.name, int(d.multi_id))] = (int(ts.size), int(ts.min()), int(ts.max()))
+    return out
+
+
+def topic_infos(stats: Stats) -> dict[str, TopicInfo]:
+    """``Flight.topics``: per topic the message count over its instances, the rate [Hz]
+    over the span its instances cover and each instance's count."""
+    by_name: dict[str, dict[int, tuple[int, int, int]]] = {}
+    for (name, mid), s in stats.items():
+        by_name.setdefault(name, {})[mid] = s
+    out = {}
+    for name in sorted(by_name):
+        inst = by_name[name]
+        count = sum(s[0] for s in inst.values())
+        span_us = max(s[2] for s in inst.values()) - min(s[1] for s in inst.values())
+        rate = (count - 1) / (span_us * 1e-6) if count > 1 and span_us > 0 else 0.0
+        out[name] = TopicInfo(count=count, rate_hz=float(rate),
+                              instances={str(k): inst[k][0] for k in sorted(inst)})
+    return out
