@@ -15,6 +15,7 @@ so a delay can be fitted as a continuous parameter (sub-sample resolution).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -60,6 +61,18 @@ def _int_expm(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.nd
     return E[:n, :n], E[:n, n:]
 
 
+@functools.lru_cache(maxsize=64)
+def _zoh_parts(num: tuple, den: tuple, h: float) -> tuple:
+    """The delay-independent part of :func:`zoh_delay_filter`: ``(A, B, C, Φ, Γ, a)``
+    (a fit that steps only the delay, and its finite differences, reuse it; read-only)."""
+    A, B, C, _ = signal.tf2ss(np.asarray(num), np.asarray(den))
+    Phi, G_full = _int_expm(A, B, h)
+    a = np.real(np.poly(Phi))
+    for x in (A, B, C, Phi, G_full, a):
+        x.flags.writeable = False
+    return A, B, C, Phi, G_full, a
+
+
 def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
                      delay_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of ``e^{-s delay} num(s)/den(s)`` at ``fs_hz``.
@@ -97,15 +110,13 @@ def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
     eps = max(delay_s - d * h, 0.0)
     if eps > h * (1 - 1e-9):
         d, eps = d + 1, 0.0
-    A, B, C, _ = signal.tf2ss(num, den)
-    Phi, G_full = _int_expm(A, B, h)
+    A, B, C, Phi, G_full, a = _zoh_parts(tuple(num.tolist()), tuple(den.tolist()), h)
     if eps <= 0.0:
         G0, G1 = G_full, np.zeros_like(G_full)
     else:
         E_rest, G0 = _int_expm(A, B, h - eps)
         _, G_eps = _int_expm(A, B, eps)
         G1 = E_rest @ G_eps
-    a = np.real(np.poly(Phi))
     # numerator of C (zI - Φ)^-1 Γ = (det(zI-Φ-ΓC) - det(zI-Φ)) with D = 0 (ss2tf identity)
     b0 = np.real(np.poly(Phi - G0 @ C)) - a
     b1 = np.real(np.poly(Phi - G1 @ C)) - a if eps > 0 else np.zeros_like(a)
@@ -284,9 +295,13 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
     pk = PackedRuns.from_runs(runs, ranges)
     u_p, yr = pk.pack(u), np.asarray(y, dtype=np.float64)[pk.index]
     work = np.empty(pk.size)
+    last: list = [None, None]       # (num, den, delay) of the last simulation, its output
 
     def fun(x):
         num, den, delay, gain, offset = model(x)
-        pred = simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work)
-        return yr - (gain * pred[pk.pick] + offset)
+        key = (tuple(np.ravel(num).tolist()), tuple(np.ravel(den).tolist()), float(delay))
+        if key != last[0]:          # a step in gain or offset only (a finite-difference
+            pred = simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work)   # column)
+            last[0], last[1] = key, pred[pk.pick]      # reuses the same simulation
+        return yr - (gain * last[1] + offset)
     return fun, yr, list(pk.lengths)
