@@ -115,3 +115,25 @@ def test_report_cli_reads_the_load_cell_error_first(tmp_path):
     bad.write_text("time_s,tension_N\n")
     assert main(["report", str(SAMPLE), "--loadcell", str(bad), "--out",
                  str(tmp_path / "r")]) == 2
+
+
+def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inputs, monkeypatch):
+    """With a vehicle file lacking the thrust model and delays, the model-free clock
+    alignment runs beside the identification; the report is the one it gives when the
+    alignment is made after the replays (the serial run, alignment after, against the
+    parallel one, alignment beside)."""
+    import hexaid.report.build as rb
+    from hexaid.report import build_report
+    from hexaid.report.write import report_json_text
+
+    fl, veh, lc = sample_inputs
+    bare = dataclasses.replace(veh, T_th_s=None, zeta=None, delays_s={})
+    early = rb._early_alignment(fl, bare, lc, rb.tether_geometry(bare, lc.is_3axis),
+                                rb.load_criteria(), None, None)
+    assert early is not None and early[1][0].clock_offset_s is not None
+    par = build_report(fl, bare, lc, jobs=2)
+    with monkeypatch.context() as m:
+        m.setattr(rb, "_early_alignment", lambda *a: None)
+        after = build_report(fl, bare, lc, jobs=1)
+    assert report_json_text(par) == report_json_text(after)
+    assert par.identification is not None and par.alignment.clock_offset_s is not None

@@ -351,6 +351,65 @@ def _tau(vehicle_file, ident, veh, band_hz: float | None, epsilon: float,
     return out, "", chosen
 
 
+def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, drift_ppm):
+    """Steps 3 of :func:`build_report`: ``(Alignment, pulls on the cell's clock)``, or None
+    when ``d_force`` is None and the alignment would need it (no model-free record)."""
+    from hexaid.dob.freqfilter import filter_exact
+
+    st = crit.settings
+    if d_force is None and not _model_free_record(inp, u, m):
+        return None
+    raw = cell_force(loadcell)
+    tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
+    q_cell = filter_exact(raw_u, fs_cell, Q)
+    mag = np.linalg.norm(raw_u, axis=1) if raw_u.ndim == 2 else raw_u
+    pulls_cell = detect_pulls(tc, mag)
+    s_log, signal = _alignment_record(inp, d_force, u, m, Q)
+    al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],
+                      clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
+                      min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
+                      max_peak_ratio=float(crit.threshold("alignment", "peak_ratio", 0.9)),
+                      drift_min_span_s=float(st.get("drift_min_span_s", 60.0)))
+    return dataclasses.replace(al, signal=signal), pulls_cell
+
+
+def _model_free_record(inp, u, m) -> bool:
+    """The alignment's log record is the implied tension (:func:`_alignment_record`'s first
+    case), which needs neither the identified models nor a replay."""
+    from hexaid.dob.geometry import quat_to_body_z
+
+    if u is None:
+        return False
+    T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, m)
+    return bool(np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)))
+
+
+def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
+    """What the model-free alignment depends on besides the log and the load cell: the
+    replay grid, the mass and the Q-filter (equal keys, equal alignments)."""
+    return (float(t[0]), float(t[-1]), int(t.size), float(fs), float(m), float(veh.tau_s),
+            tuple(float(x) for x in veh.q_a))
+
+
+def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm):
+    """The clock alignment from the vehicle file alone, while the identification runs:
+    ``(key, (Alignment, pulls))``, or None when it would need a model (then it is made
+    after the replays, as without identification) or anything fails here."""
+    from hexaid.dob import prepare_inputs
+    from hexaid.dob.models import qfilter_coeffs
+
+    try:
+        inp = prepare_inputs(flight, vehicle)
+        t = inp.t_s
+        u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
+        Q = qfilter_coeffs(vehicle.tau_s, vehicle.q_a)
+        res = _clock_alignment(t, inp, None, u, vehicle.mass_kg, Q, loadcell, crit,
+                               clock_offset_s, drift_ppm)
+    except Exception:           # noqa: BLE001 - the report's own path then says what is wrong
+        return None
+    return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res)
+
+
 # --------------------------------------------------------------------------- the report
 def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
@@ -418,7 +477,15 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     missing = missing_for_replay(flight, vehicle, "force")
     if missing:
         stage("identifying " + ", ".join(missing))
-    veh, notes, ident, substituted = _identify(flight, vehicle)
+    early_args = (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm)
+    if missing:     # the model-free clock alignment beside the identification (2 processes)
+        from hexaid.parallel import run_tasks
+
+        (veh, notes, ident, substituted), early = run_tasks(
+            [lambda: _identify(flight, vehicle), lambda: _early_alignment(*early_args)], jobs)
+    else:
+        veh, notes, ident, substituted = _identify(flight, vehicle)
+        early = None
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [f"identification: {w}" for w in ident_d["warnings"]]
@@ -447,20 +514,13 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
     d_dob, d_force = rd.d_hat_mps2[0], rf.d_hat_mps2[0]
 
-    # 3. clock alignment
+    # 3. clock alignment (done beside the identification when it needs no model)
     stage("aligning the clocks")
-    raw = cell_force(loadcell)
-    tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
-    q_cell = filter_exact(raw_u, fs_cell, Q)
-    mag = np.linalg.norm(raw_u, axis=1) if raw_u.ndim == 2 else raw_u
-    pulls_cell = detect_pulls(tc, mag)
-    s_log, signal = _alignment_record(inp, d_force, u, m, Q)
-    al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],
-                      clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
-                      min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
-                      max_peak_ratio=float(crit.threshold("alignment", "peak_ratio", 0.9)),
-                      drift_min_span_s=float(st.get("drift_min_span_s", 60.0)))
-    al = dataclasses.replace(al, signal=signal)
+    if early is not None and early[0] == _alignment_key(t, fs, m, veh):
+        al, pulls_cell = early[1]
+    else:
+        al, pulls_cell = _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit,
+                                          clock_offset_s, drift_ppm)
     if not pulls_cell:
         warnings.append("the load cell shows no pull (its force never rises clearly above the "
                         "slack level): nothing to compare the estimates with")
@@ -529,16 +589,22 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     series = ReportSeries(t, d_dob, d_force, q_d, ld.accel_ned_mps2, u, cmd, cmd_dob, valid,
                           al.curve_offsets_s, al.curve_r)
     raw_along = None if u is None else np.where(valid, series.along(ld.accel_ned_mps2), np.nan)
-    mets = {}
-    axes: dict[str, dict[str, Metrics]] = {}
-    for name, est in (("dob", d_dob), ("force", d_force)):
-        mets[name] = compare(t, series.along(est), series.along(q_v), m, windows, cs,
-                             raw=raw_along)
-        axes[name] = {ax: compare(t, est[:, k], q_v[:, k], m, windows, cs)
-                      for k, ax in enumerate(AXIS_NAMES)}
-    vs_raw = compare(t, series.along(d_dob), series.along(np.where(valid[:, None],
-                                                                   ld.accel_ned_mps2, np.nan)),
-                     m, windows, cs)
+    def metrics_of(est, with_raw: bool):
+        """Along the tether, per axis (and the dob d̂ against the raw d): one process each."""
+        along = compare(t, series.along(est), series.along(q_v), m, windows, cs, raw=raw_along)
+        per_axis = {ax: compare(t, est[:, k], q_v[:, k], m, windows, cs)
+                    for k, ax in enumerate(AXIS_NAMES)}
+        raw_m = compare(t, series.along(est), series.along(
+            np.where(valid[:, None], ld.accel_ned_mps2, np.nan)), m, windows, cs) \
+            if with_raw else None
+        return along, per_axis, raw_m
+
+    from hexaid.parallel import run_tasks
+
+    (mets_d, axes_d, vs_raw), (mets_f, axes_f, _) = run_tasks(
+        [lambda: metrics_of(d_dob, True), lambda: metrics_of(d_force, False)], jobs)
+    mets = {"dob": mets_d, "force": mets_f}
+    axes: dict[str, dict[str, Metrics]] = {"dob": axes_d, "force": axes_f}
     for name in ("dob", "force"):
         values[name] = mets[name].to_dict()
 

@@ -112,11 +112,15 @@ def report_figures(report: Report, only: tuple[str, ...] | None = None) -> dict[
                 "commands": plot_commands_from_series}
     figs = {k: f(report) for k, f in builders.items() if only is None or k in only}
     if report.tau_range is not None and (only is None or "tau" in only):
-        from hexaid.analysis import plot_fig7, tau_range
+        from types import SimpleNamespace
+
+        from hexaid.analysis import plot_fig7
 
         tr = report.tau_range
-        res = tau_range(tr["T_d"], a=tr["a"], b=tr["b"], epsilon=tr["epsilon"],
-                        band_hz=tr["band_hz"])
+        # the bounds the report computed (those of tau_range(T_d, a, b)): not again
+        res = SimpleNamespace(T_d_s=tr["T_d"], a=tuple(tr["a"]), b=tuple(tr["b"]),
+                              tau_min_small_gain_s=tr["tau_min_small_gain"],
+                              tau_min_exact_s=tr["tau_min_exact"])
         flown = float(report.tau_s)
         tau_max = tr.get("tau_max")
         taus = sorted({0.05, 0.1, 0.5, flown} | ({float(tau_max)} if tau_max else set()))
