@@ -376,7 +376,7 @@ def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, d
 def _model_free_record(inp, u, m) -> bool:
     """The alignment's log record is the implied tension (:func:`_alignment_record`'s first
     case), which needs neither the identified models nor a replay."""
-    from hexaid.dob.geometry import quat_to_body_z
+    from hexaid.core.rotations import quat_to_body_z
 
     if u is None:
         return False
@@ -395,8 +395,8 @@ def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drif
     """The clock alignment from the vehicle file alone, while the identification runs:
     ``(key, (Alignment, pulls))``, or None when it would need a model (then it is made
     after the replays, as without identification) or anything fails here."""
+    from hexaid.core.models import qfilter_coeffs
     from hexaid.dob import prepare_inputs
-    from hexaid.dob.models import qfilter_coeffs
 
     try:
         inp = prepare_inputs(flight, vehicle)
@@ -405,6 +405,8 @@ def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drif
         Q = qfilter_coeffs(vehicle.tau_s, vehicle.q_a)
         res = _clock_alignment(t, inp, None, u, vehicle.mass_kg, Q, loadcell, crit,
                                clock_offset_s, drift_ppm)
+    except ImportError:         # a defect of hexaid, not of the data: never hidden
+        raise
     except Exception:           # noqa: BLE001 - the report's own path then says what is wrong
         return None
     return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res)
