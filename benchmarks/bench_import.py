@@ -76,7 +76,7 @@ _report(seconds=dt, base_rss_mb=r0)
     "hexaid_import": """
 import numpy as np
 from hexaid.io import read_flight
-import hexaid.io.ulog, hexaid.io.mavlink, hexaid.io.ulog_scan, hexaid.io.mavlink_scan
+import hexaid.io.ulog, hexaid.io.mavlink, hexaid.io.ulog_scan, hexaid.io.tlog_scan
 import pyulog, pymavlink.mavutil, pymavlink.dialects.v20.ardupilotmega, hexaid.core.rotations
 r0 = _rss_mb()
 t = time.perf_counter(); fl = read_flight(PATH); dt = time.perf_counter() - t
@@ -216,7 +216,7 @@ def importtime_top(args: list[str], k: int = 12) -> list[tuple[str, float]]:
 def _tlog_prefix(src: Path, minutes: float) -> tuple[Path, float]:
     """A copy of the first ``minutes`` of ``src`` cut at a record boundary, and the ratio
     of the whole file's message count to the prefix's."""
-    from hexaid.io.mavlink_scan import scan_tlog
+    from hexaid.io.tlog_scan import scan_tlog
 
     fs = scan_tlog(src, {})
     if fs is None:

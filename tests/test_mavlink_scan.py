@@ -18,9 +18,10 @@ from hypothesis import strategies as st
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-import hexaid.io.mavlink_scan as ms
-from hexaid.io.mavlink import _WANTED, read_mavlink
-from hexaid.io.mavlink_scan import crc_x25, scan_tlog
+import hexaid.io.tlog_scan as ms
+from hexaid.io.mavlink import read_mavlink
+from hexaid.io.tlog import _WANTED
+from hexaid.io.tlog_scan import crc_x25, scan_tlog
 
 #: files on which pymavlink reports bad data (garbage, bad CRC, a broken last packet)
 BAD_DATA = {"flight.tlog", "20211202-133659.tlog", "capture.mav2.battery_status.tlog"}
@@ -119,7 +120,7 @@ def test_block_by_block_reading_equals_whole_arrays(tmp_path, monkeypatch):
     give the same scan and Flight as one block would."""
     import functools
 
-    from hexaid.io.mavlink import _bin_minima
+    from hexaid.io.tlog_clock import bin_minima
     from hexaid.sim.core import simulate
     from hexaid.sim.folder import to_topic_log
     from hexaid.sim.scenarios import tether
@@ -148,7 +149,7 @@ def test_block_by_block_reading_equals_whole_arrays(tmp_path, monkeypatch):
     rx = np.sort(np.round(rng.uniform(0, 50, 2000), 1))      # repeated stamps too
     d = rng.normal(size=rx.size)
     for nbin in (1, 7, 20):
-        assert _bin_minima(rx, d, nbin, True) == _bin_minima(rx, d, nbin, False)
+        assert bin_minima(rx, d, nbin, True) == bin_minima(rx, d, nbin, False)
 
 
 # --------------------------------------------------------------------------- hand-made

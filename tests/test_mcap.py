@@ -18,7 +18,7 @@ from mcap_ros2.writer import Writer
 from hexaid.cli import main
 from hexaid.core.rotations import euler_to_quat, quat_to_euler, quat_to_rotmat
 from hexaid.errors import LogFormatError
-from hexaid.io.mcap_log import quat_enu_flu_to_ned_frd
+from hexaid.io.mcap_topics import quat_enu_flu_to_ned_frd
 from hexaid.io.read import read_flight
 from hexaid.sim.px4_topics import TOPICS
 

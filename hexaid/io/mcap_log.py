@@ -2,7 +2,8 @@
 
 The file is read with ``mcap`` (records, chunks) and decoded with ``mcap_ros2.decoder``
 from the schemas embedded in the file (no ROS install).  This module maps topics onto the
-canonical channels of :mod:`hexaid.io.flight`.
+canonical channels of :mod:`hexaid.io.flight`, through one small handler per message type
+(:mod:`hexaid.io.mcap_topics`).
 
 PX4 topics ``[<ns>]/fmu/out/<topic>[_v<N>]`` are NED/FRD already (field names of
 :mod:`hexaid.sim.px4_topics`):
@@ -73,69 +74,14 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hexaid.core.rotations import quat_multiply
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
+from hexaid.io.mcap_topics import PX4_HANDLERS, ROS_HANDLERS, Candidate, has_field
 from hexaid.io.timecheck import utc_from_epoch
 
-__all__ = ["read_mcap", "enu_to_ned", "flu_to_frd", "quat_enu_flu_to_ned_frd"]
+__all__ = ["read_mcap"]
 
-_S2 = np.sqrt(0.5)
-#: q(NED <- ENU): 180° about (x + y)/sqrt(2);  q(FLU <- FRD): 180° about x
-_Q_NED_ENU = np.array([0.0, _S2, _S2, 0.0])
-_Q_FLU_FRD = np.array([0.0, 1.0, 0.0, 0.0])
-_RELATIVE_TIMESTAMP_INVALID = 0x7FFFFFFF
 _PX4_RE = re.compile(r"(?:^|/)fmu/out/([a-z0-9_]+?)(?:_v\d+)?$")
-
-
-def enu_to_ned(v: np.ndarray) -> np.ndarray:
-    """Earth-frame vectors ENU -> NED: ``(x, y, z) -> (y, x, -z)``.
-
-    Parameters
-    ----------
-    v : ndarray (..., 3) [any unit, ENU]
-
-    Returns
-    -------
-    ndarray (..., 3) [same unit, NED]
-    """
-    v = np.asarray(v, dtype=np.float64)
-    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
-
-
-def flu_to_frd(v: np.ndarray) -> np.ndarray:
-    """Body-frame vectors FLU -> FRD: ``(x, y, z) -> (x, -y, -z)``.
-
-    Parameters
-    ----------
-    v : ndarray (..., 3) [any unit, body FLU]
-
-    Returns
-    -------
-    ndarray (..., 3) [same unit, body FRD]
-    """
-    v = np.asarray(v, dtype=np.float64)
-    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
-
-
-def quat_enu_flu_to_ned_frd(q: np.ndarray) -> np.ndarray:
-    """Attitude quaternions ``[w, x, y, z]`` FLU -> ENU into FRD -> NED, shape (N, 4).
-
-    ``q_ned_frd = q(NED<-ENU) ⊗ q_enu_flu ⊗ q(FLU<-FRD)``; e.g. a level vehicle with
-    ENU yaw 0 (nose east) has NED yaw +90°.
-
-    Parameters
-    ----------
-    q : ndarray (..., 4)
-        Attitude quaternions ``[w, x, y, z]``, body FLU to earth ENU (ROS convention).
-
-    Returns
-    -------
-    ndarray (..., 4)
-        The same attitudes, body FRD to earth NED.
-    """
-    q = np.asarray(q, dtype=np.float64)
-    return quat_multiply(quat_multiply(_Q_NED_ENU, q), _Q_FLU_FRD)
 
 
 # ------------------------------------------------------------------------ reading
@@ -237,51 +183,6 @@ def _decoder(topic: _Topic, schema, warnings: list[str]) -> Callable[[bytes], An
     return dec
 
 
-def _get(msg: Any, path: str) -> Any:
-    for part in path.split("."):
-        msg = getattr(msg, part)
-    return msg
-
-
-def _has(msg: Any, path: str) -> bool:
-    try:
-        _get(msg, path)
-        return True
-    except AttributeError:
-        return False
-
-
-def _vec(msgs: list, path: str, n: int) -> np.ndarray:
-    return np.array([list(_get(m, path))[:n] for m in msgs], dtype=np.float64).reshape(-1, n)
-
-
-def _scalar(msgs: list, path: str) -> np.ndarray:
-    return np.array([float(_get(m, path)) for m in msgs], dtype=np.float64)
-
-
-def _xyz(msgs: list, path: str) -> np.ndarray:
-    return np.array([[float(_get(m, f"{path}.{a}")) for a in "xyz"] for m in msgs],
-                    dtype=np.float64).reshape(-1, 3)
-
-
-def _quat_wxyz(msgs: list, path: str) -> np.ndarray:
-    return np.array([[float(_get(m, f"{path}.{a}")) for a in "wxyz"] for m in msgs],
-                    dtype=np.float64).reshape(-1, 4)
-
-
-@dataclass
-class _Candidate:
-    """One possible source of a canonical channel."""
-
-    priority: tuple
-    t_native_s: np.ndarray
-    base: str          # "px4" (boot clock) or "ros" (header stamp / log clock)
-    values: np.ndarray
-    source: str
-    units: str
-    log_s: np.ndarray
-
-
 def read_mcap(path: str | Path) -> Flight:
     """Read a ROS 2 MCAP recording into a :class:`Flight`.
 
@@ -323,7 +224,7 @@ def read_mcap(path: str | Path) -> Flight:
             tp.log_ns.append(log_ns)
             tp.data.append(data)
 
-    cands: dict[str, list[_Candidate]] = defaultdict(list)
+    cands: dict[str, list[Candidate]] = defaultdict(list)
     conversions: set[str] = set()
     px4_first_s: list[float] = []
     for tp in topics.values():
@@ -335,11 +236,11 @@ def read_mcap(path: str | Path) -> Flight:
             continue
         px4 = _PX4_RE.search(tp.name)
         handler = None
-        if px4 and px4.group(1) in _PX4_HANDLERS:
-            handler = _PX4_HANDLERS[px4.group(1)]
+        if px4 and px4.group(1) in PX4_HANDLERS:
+            handler = PX4_HANDLERS[px4.group(1)]
         else:
             short = tp.schema_name.replace("/msg/", "/")
-            handler = _ROS_HANDLERS.get(short)
+            handler = ROS_HANDLERS.get(short)
         if handler is None:
             continue
         decoded, log_s, failed = [], [], 0
@@ -355,7 +256,7 @@ def read_mcap(path: str | Path) -> Flight:
                             "decoded and were skipped")
         if not decoded:
             continue
-        if px4 and _has(decoded[0], "timestamp"):
+        if px4 and has_field(decoded[0], "timestamp"):
             px4_first_s.append(min(float(m.timestamp) for m in decoded) * 1e-6)
         try:
             handler(tp.name, decoded, np.asarray(log_s), cands, conversions)
@@ -365,7 +266,7 @@ def read_mcap(path: str | Path) -> Flight:
     for c in sorted(conversions):
         warnings.append(c)
 
-    chosen: dict[str, _Candidate] = {}
+    chosen: dict[str, Candidate] = {}
     for name, lst in cands.items():
         for cand in sorted(lst, key=lambda c: c.priority):
             v = cand.values
@@ -437,206 +338,3 @@ def read_mcap(path: str | Path) -> Flight:
         info["px4_info"] = metadata["px4_info"]
     return Flight(path=path, format="mcap", channels=out, topics=tinfo, params=params, info=info,
                   start_time_utc=start, duration_s=duration, warnings=warnings)
-
-
-# ----------------------------------------------------------------------- handlers
-
-_Cands = dict[str, list[_Candidate]]
-
-
-def _px4_time(msgs: list, with_sample: bool = True) -> np.ndarray:
-    ts = _scalar(msgs, "timestamp")
-    if with_sample and _has(msgs[0], "timestamp_sample"):
-        tss = _scalar(msgs, "timestamp_sample")
-        ts = np.where(tss > 0, tss, ts)
-    return ts * 1e-6
-
-
-def _add(cands: _Cands, name: str, prio: tuple, t: np.ndarray, base: str, v: np.ndarray,
-         source: str, units: str, log_s: np.ndarray) -> None:
-    cands[name].append(_Candidate(prio, t, base, v, source, units, log_s))
-
-
-def _h_sensor_combined(topic, msgs, log_s, cands, conv) -> None:
-    t = _scalar(msgs, "timestamp") * 1e-6
-    rel = _scalar(msgs, "accelerometer_timestamp_relative") \
-        if _has(msgs[0], "accelerometer_timestamp_relative") else np.zeros(len(msgs))
-    rel = np.where(rel == _RELATIVE_TIMESTAMP_INVALID, 0.0, rel) * 1e-6
-    _add(cands, "accel", (0,), t + rel, "px4", _vec(msgs, "accelerometer_m_s2", 3),
-         f"{topic}.accelerometer_m_s2[0..2]", "m/s^2", log_s)
-    _add(cands, "gyro", (0,), t, "px4", _vec(msgs, "gyro_rad", 3), f"{topic}.gyro_rad[0..2]",
-         "rad/s", log_s)
-
-
-def _h_vehicle_attitude(topic, msgs, log_s, cands, conv) -> None:
-    _add(cands, "attitude", (0,), _px4_time(msgs), "px4", _vec(msgs, "q", 4), f"{topic}.q",
-         "1", log_s)
-
-
-def _h_attitude_setpoint(topic, msgs, log_s, cands, conv) -> None:
-    t = _px4_time(msgs)
-    _add(cands, "attitude_sp", (0,), t, "px4", _vec(msgs, "q_d", 4), f"{topic}.q_d", "1", log_s)
-    if _has(msgs[0], "thrust_body"):
-        thr = -_vec(msgs, "thrust_body", 3)[:, 2]
-        src = f"{topic}.thrust_body[2] (negated: positive up)"
-    else:
-        thr, src = _scalar(msgs, "thrust"), f"{topic}.thrust"
-    _add(cands, "thrust_sp", (0,), t, "px4", thr, src, "normalized", log_s)
-
-
-def _h_thrust_setpoint(topic, msgs, log_s, cands, conv) -> None:
-    _add(cands, "thrust_cmd", (0,), _px4_time(msgs, with_sample=False), "px4",
-         -_vec(msgs, "xyz", 3)[:, 2],
-         f"{topic}.xyz[2] (negated: positive up)", "normalized", log_s)
-
-
-def _h_local_position(topic, msgs, log_s, cands, conv) -> None:
-    t = _px4_time(msgs)
-    pos = np.stack([_scalar(msgs, a) for a in ("x", "y", "z")], axis=1)
-    vel = np.stack([_scalar(msgs, a) for a in ("vx", "vy", "vz")], axis=1)
-    _add(cands, "position", (0,), t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
-    _add(cands, "velocity", (0,), t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
-
-
-def _h_local_position_setpoint(topic, msgs, log_s, cands, conv) -> None:
-    t = _px4_time(msgs)
-    pos = np.stack([_scalar(msgs, a) for a in ("x", "y", "z")], axis=1)
-    vel = np.stack([_scalar(msgs, a) for a in ("vx", "vy", "vz")], axis=1)
-    _add(cands, "position_sp", (1,), t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
-    _add(cands, "velocity_sp", (1,), t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
-    _add(cands, "accel_sp", (0,), t, "px4", _vec(msgs, "acceleration", 3),
-         f"{topic}.acceleration", "m/s^2", log_s)
-
-
-def _h_trajectory_setpoint(topic, msgs, log_s, cands, conv) -> None:
-    t = _px4_time(msgs)
-    _add(cands, "position_sp", (0,), t, "px4", _vec(msgs, "position", 3), f"{topic}.position",
-         "m", log_s)
-    _add(cands, "velocity_sp", (0,), t, "px4", _vec(msgs, "velocity", 3), f"{topic}.velocity",
-         "m/s", log_s)
-    _add(cands, "accel_sp", (1,), t, "px4", _vec(msgs, "acceleration", 3),
-         f"{topic}.acceleration", "m/s^2", log_s)
-
-
-def _h_hover_thrust(topic, msgs, log_s, cands, conv) -> None:
-    _add(cands, "hover_thrust", (0,), _px4_time(msgs), "px4", _scalar(msgs, "hover_thrust"),
-         f"{topic}.hover_thrust", "normalized", log_s)
-
-
-def _h_dob_status(topic, msgs, log_s, cands, conv) -> None:
-    t = _px4_time(msgs)
-    _add(cands, "dob_d_hat", (0,), t, "px4", _vec(msgs, "d_hat", 3), f"{topic}.d_hat", "m/s^2",
-         log_s)
-    _add(cands, "accel_sp_dob", (0,), t, "px4", _vec(msgs, "accel_sp_dob", 3),
-         f"{topic}.accel_sp_dob", "m/s^2", log_s)
-    if _has(msgs[0], "accel_sp"):
-        _add(cands, "accel_sp", (2,), t, "px4", _vec(msgs, "accel_sp", 3), f"{topic}.accel_sp",
-             "m/s^2", log_s)
-
-
-_PX4_HANDLERS = {
-    "sensor_combined": _h_sensor_combined,
-    "vehicle_attitude": _h_vehicle_attitude,
-    "vehicle_attitude_setpoint": _h_attitude_setpoint,
-    "vehicle_thrust_setpoint": _h_thrust_setpoint,
-    "vehicle_local_position": _h_local_position,
-    "vehicle_local_position_setpoint": _h_local_position_setpoint,
-    "trajectory_setpoint": _h_trajectory_setpoint,
-    "hover_thrust_estimate": _h_hover_thrust,
-    "dob_status": _h_dob_status,
-}
-
-
-def _header_time(msgs: list, log_s: np.ndarray, path: str = "header.stamp") -> np.ndarray:
-    sec = np.array([float(_get(m, f"{path}.sec")) for m in msgs])
-    nsec = np.array([float(_get(m, f"{path}.nanosec")) for m in msgs])
-    t = sec + nsec * 1e-9
-    return np.where(t > 0, t, log_s)
-
-
-def _name_rank(topic: str, preferred: tuple[str, ...]) -> int:
-    return 0 if any(topic.endswith(p) for p in preferred) else 1
-
-
-def _h_imu(topic, msgs, log_s, cands, conv) -> None:
-    t = _header_time(msgs, log_s)
-    prio = (3, _name_rank(topic, ("imu/data",)), -len(msgs), topic)
-    _add(cands, "accel", prio, t, "ros", flu_to_frd(_xyz(msgs, "linear_acceleration")),
-         f"{topic}.linear_acceleration (FLU -> FRD)", "m/s^2", log_s)
-    _add(cands, "gyro", prio, t, "ros", flu_to_frd(_xyz(msgs, "angular_velocity")),
-         f"{topic}.angular_velocity (FLU -> FRD)", "rad/s", log_s)
-    conv.add(f"{topic}: sensor_msgs/Imu converted FLU -> FRD (x, -y, -z)")
-    cov0 = np.array([float(list(m.orientation_covariance)[0]) for m in msgs])
-    ok = cov0 != -1.0
-    if ok.any():
-        q = quat_enu_flu_to_ned_frd(_quat_wxyz([m for m, k in zip(msgs, ok, strict=True) if k],
-                                               "orientation"))
-        _add(cands, "attitude", (3,) + prio[1:], t[ok], "ros", q,
-             f"{topic}.orientation (ENU/FLU -> NED/FRD)", "1", log_s[ok])
-        conv.add(f"{topic}: orientation converted ENU/FLU -> NED/FRD")
-
-
-def _h_pose(topic, msgs, log_s, cands, conv) -> None:
-    t = _header_time(msgs, log_s)
-    prio = (4, _name_rank(topic, ("local_position/pose", "pose")), -len(msgs), topic)
-    _add(cands, "position", prio, t, "ros", enu_to_ned(_xyz(msgs, "pose.position")),
-         f"{topic}.pose.position (ENU -> NED)", "m", log_s)
-    _add(cands, "attitude", prio, t, "ros",
-         quat_enu_flu_to_ned_frd(_quat_wxyz(msgs, "pose.orientation")),
-         f"{topic}.pose.orientation (ENU/FLU -> NED/FRD)", "1", log_s)
-    conv.add(f"{topic}: geometry_msgs/PoseStamped converted ENU -> NED (y, x, -z), "
-             "orientation ENU/FLU -> NED/FRD")
-
-
-def _h_twist(topic, msgs, log_s, cands, conv) -> None:
-    if "velocity_local" not in topic:  # body-frame twists are not the NED velocity
-        return
-    t = _header_time(msgs, log_s)
-    _add(cands, "velocity", (4, 0, -len(msgs), topic), t, "ros",
-         enu_to_ned(_xyz(msgs, "twist.linear")), f"{topic}.twist.linear (ENU -> NED)", "m/s",
-         log_s)
-    conv.add(f"{topic}: geometry_msgs/TwistStamped converted ENU -> NED (y, x, -z)")
-
-
-def _h_attitude_target(topic, msgs, log_s, cands, conv) -> None:
-    t = _header_time(msgs, log_s)
-    mask = np.array([int(m.type_mask) for m in msgs])
-    prio = (3, _name_rank(topic, ("target_attitude",)), -len(msgs), topic)
-    a_ok, t_ok = (mask & 128) == 0, (mask & 64) == 0
-    if a_ok.any():
-        q = quat_enu_flu_to_ned_frd(_quat_wxyz(msgs, "orientation"))[a_ok]
-        _add(cands, "attitude_sp", prio, t[a_ok], "ros", q,
-             f"{topic}.orientation (ENU/FLU -> NED/FRD)", "1", log_s[a_ok])
-    if t_ok.any():
-        _add(cands, "thrust_sp", prio, t[t_ok], "ros", _scalar(msgs, "thrust")[t_ok],
-             f"{topic}.thrust", "normalized", log_s[t_ok])
-    conv.add(f"{topic}: mavros_msgs/AttitudeTarget orientation converted ENU/FLU -> NED/FRD")
-
-
-def _h_position_target(topic, msgs, log_s, cands, conv) -> None:
-    t = _header_time(msgs, log_s)
-    mask = np.array([int(m.type_mask) for m in msgs])
-    frame = np.array([int(m.coordinate_frame) for m in msgs])
-    local = frame == 1
-    if (~local).any():
-        conv.add(f"{topic}: {int((~local).sum())} messages in frames "
-                 f"{sorted(set(frame[~local].tolist()))} (not FRAME_LOCAL_NED) skipped")
-    prio = (5, _name_rank(topic, ("target_local",)), -len(msgs), topic)
-    for name, bits, fld, unit, extra in (
-            ("position_sp", 7, "position", "m", 0),
-            ("velocity_sp", 56, "velocity", "m/s", 0),
-            ("accel_sp", 448, "acceleration_or_force", "m/s^2", 512)):
-        ok = local & ((mask & (bits | extra)) == 0)
-        if ok.any():
-            _add(cands, name, prio, t[ok], "ros", enu_to_ned(_xyz(msgs, fld))[ok],
-                 f"{topic}.{fld} (ENU -> NED)", unit, log_s[ok])
-    conv.add(f"{topic}: mavros_msgs/PositionTarget converted ENU -> NED (y, x, -z)")
-
-
-_ROS_HANDLERS = {
-    "sensor_msgs/Imu": _h_imu,
-    "geometry_msgs/PoseStamped": _h_pose,
-    "geometry_msgs/TwistStamped": _h_twist,
-    "mavros_msgs/AttitudeTarget": _h_attitude_target,
-    "mavros_msgs/PositionTarget": _h_position_target,
-}

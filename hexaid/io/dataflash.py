@@ -1,0 +1,184 @@
+"""ArduPilot DataFlash logs (``.bin``) -> :class:`Flight`, read through pymavlink.
+
+Channel sources: ``IMU`` (instance 0; AccX..Z [m/s²], GyrX..Z [rad/s]), ``ATT``
+(Roll/Pitch/Yaw and DesRoll/DesPitch/DesYaw [deg]), ``CTUN`` (``ThI`` -> ``thrust_sp``,
+``ThO`` -> ``thrust_cmd``, ``ThH`` -> ``hover_thrust``, all 0..1), ``XKF1``/``NKF1`` core 0
+(PN..PD [m], VN..VD [m/s]); time from ``TimeUS``; parameters from ``PARM``.
+ArduCopter before 3.3 stamps messages with ``TimeMS`` (ms) and names the throttle fields
+``ThrIn``/``ThrOut``; both are read (a warning says so).  Time is seconds since the
+earliest ``TimeUS`` in the log (vehicle clock); ``Flight.start_time_utc`` comes from the
+first message with a wall-clock stamp.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hexaid.core.rotations import euler_to_quat
+from hexaid.errors import LogFormatError
+from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
+from hexaid.io.mavconn import open_log, quiet
+from hexaid.io.pages import trim_heap
+from hexaid.io.timecheck import utc_from_epoch
+
+__all__ = ["read_dataflash"]
+
+
+def read_dataflash(path: str | Path) -> Flight:
+    """Read an ArduPilot DataFlash ``.bin`` into a :class:`Flight` (``format="bin"``;
+    channels in SI units, NED/FRD, ``t_s`` [s] since the earliest ``TimeUS``; ``topics``
+    counts every message type)."""
+    with quiet():                    # pymavlink prints every bad header it skips
+        return _read_dataflash(Path(path))
+
+
+def _first_field(msg, names: tuple[str, ...]) -> float:
+    """The first of ``names`` that the message has, as a float (NaN when none)."""
+    for name in names:
+        v = getattr(msg, name, None)
+        if v is not None:
+            return float(v)
+    return math.nan
+
+
+def _read_dataflash(path: Path) -> Flight:
+    conn = open_log(path)
+    warnings: list[str] = []
+    counts: dict[str, Counter] = defaultdict(Counter)
+    tus: dict[str, list[float]] = defaultdict(list)
+    rows: dict[str, list] = defaultdict(list)
+    params: dict[str, float] = {}
+    info: dict[str, Any] = {}
+    first_wall: tuple[float, float] | None = None
+    error = None
+    # fields per message, each with its older names (ArduCopter 3.2: ThrIn, ThrOut; no IMU
+    # instance or EKF core field); a field the log does not have is NaN
+    keep = {
+        "IMU": (("I",), ("AccX",), ("AccY",), ("AccZ",), ("GyrX",), ("GyrY",), ("GyrZ",)),
+        "ATT": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
+        "CTUN": (("ThI", "ThrIn"), ("ThO", "ThrOut"), ("ThH", "ThrHov")),
+        "RATE": (("RDes",), ("PDes",), ("YDes",)),
+        "XKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+        "NKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+        "EKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+    }
+    time_ms = 0
+    n = 0
+    try:
+        while True:
+            try:
+                msg = conn.recv_msg()
+            except Exception as exc:
+                error = f"{type(exc).__name__}: {exc}"
+                break
+            if msg is None:
+                break
+            mtype = msg.get_type()
+            n += 1
+            fmt = getattr(msg, "fmt", None)
+            inst_field = getattr(fmt, "instance_field", None)
+            inst = str(getattr(msg, inst_field, 0)) if inst_field else "0"
+            counts[mtype][inst] += 1
+            t_us = getattr(msg, "TimeUS", None)
+            if t_us is None and getattr(msg, "TimeMS", None) is not None:
+                t_us = float(msg.TimeMS) * 1e3     # ArduPilot before 3.3: milliseconds
+                time_ms += 1
+            if t_us is not None:
+                tus[mtype].append(float(t_us))
+                wall = float(getattr(msg, "_timestamp", math.nan))
+                if first_wall is None and math.isfinite(wall):
+                    first_wall = (wall, float(t_us))
+            if mtype == "PARM":
+                params[str(msg.Name)] = float(msg.Value)
+            elif mtype == "MSG" and "ver_sw" not in info and "Ardu" in str(msg.Message):
+                info["ver_sw"] = str(msg.Message)
+            elif mtype in keep and t_us is not None:
+                rows[mtype].append((float(t_us), tuple(_first_field(msg, names)
+                                                       for names in keep[mtype])))
+    finally:
+        with contextlib.suppress(Exception):
+            conn.close()
+    if n == 0:
+        extra = f" ({error})" if error else ""
+        raise LogFormatError(f"no DataFlash message found{extra}", path=path)
+    if error:
+        warnings.append(f"reading stopped early ({error}); data up to there imported")
+    if time_ms:
+        info["time_field"] = "TimeMS (ms)"
+        warnings.append(f"{time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
+                        "times at 1 ms resolution")
+
+    all_t = np.concatenate([np.asarray(v) for v in tus.values()]) if tus else np.zeros(0)
+    t0_us = float(all_t.min()) if all_t.size else 0.0
+    raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = {}
+
+    def arr(mtype: str) -> tuple[np.ndarray, np.ndarray]:
+        r = rows.get(mtype, [])
+        t = (np.array([a for a, _ in r], dtype=np.float64) - t0_us) * 1e-6
+        v = np.array([b for _, b in r], dtype=np.float64).reshape(len(r), -1)
+        return t, v
+
+    if rows.get("IMU"):
+        t, v = arr("IMU")
+        v[:, 0] = np.nan_to_num(v[:, 0], nan=0.0)   # no instance field: one IMU
+        sel = v[:, 0] == v[:, 0].min()
+        raw["accel"] = (t[sel], v[sel, 1:4], f"IMU[{int(v[:, 0].min())}].AccX..AccZ", "m/s^2")
+        raw["gyro"] = (t[sel], v[sel, 4:7], f"IMU[{int(v[:, 0].min())}].GyrX..GyrZ", "rad/s")
+    if rows.get("ATT"):
+        t, v = arr("ATT")
+        raw["attitude"] = (t, euler_to_quat(np.radians(v[:, 0:3])),
+                           "ATT.Roll,Pitch,Yaw (deg, ZYX -> quaternion)", "1")
+        raw["attitude_sp"] = (t, euler_to_quat(np.radians(v[:, 3:6])),
+                              "ATT.DesRoll,DesPitch,DesYaw (deg, ZYX -> quaternion)", "1")
+    if rows.get("RATE"):
+        t, v = arr("RATE")
+        raw["rates_sp"] = (t, np.radians(v), "RATE.RDes,PDes,YDes (deg/s)", "rad/s")
+    if rows.get("CTUN"):
+        t, v = arr("CTUN")
+        scale = 1e-3 if np.nanmax(np.abs(v[:, 0]), initial=0.0) > 2.0 else 1.0  # 3.2: 0..1000
+        for k, (name, fld) in enumerate((("thrust_sp", "ThI"), ("thrust_cmd", "ThO"),
+                                         ("hover_thrust", "ThH"))):
+            if not np.isnan(v[:, k]).all():
+                raw[name] = (t, v[:, k] * scale, f"CTUN.{fld}" + (" / 1000" if scale < 1 else ""),
+                             "normalized")
+    for ek in ("XKF1", "NKF1", "EKF1"):
+        if rows.get(ek):
+            t, v = arr(ek)
+            sel = (v[:, 0] == 0) | np.isnan(v[:, 0])
+            raw["position"] = (t[sel], v[sel, 1:4], f"{ek}[0].PN,PE,PD", "m")
+            raw["velocity"] = (t[sel], v[sel, 4:7], f"{ek}[0].VN,VE,VD", "m/s")
+            break
+
+    channels: dict[str, Channel] = {}
+    for name, (t, v, source, units) in raw.items():
+        ts, vs = clean_time_base(name, t, v, warnings)
+        find_gaps(name, ts, warnings)
+        channels[name] = Channel(name, ts, vs, source=source, units=units)
+        del t, v, ts, vs
+        trim_heap()
+    if not channels:
+        warnings.append("no canonical channel found in this DataFlash log (messages: "
+                        f"{', '.join(sorted(counts))[:300]})")
+
+    topics = {}
+    for mtype, per in counts.items():
+        t = np.asarray(tus.get(mtype, []), dtype=np.float64) * 1e-6
+        topics[mtype] = TopicInfo(int(sum(per.values())), topic_rate_hz(t),
+                                  dict(sorted(per.items())))
+    start = None
+    if first_wall is not None and first_wall[0] > 1e9:
+        start = utc_from_epoch(first_wall[0] - (first_wall[1] - t0_us) * 1e-6)
+        if start is not None:
+            info["start_time_utc"] = start.isoformat()
+    info["time_origin"] = "earliest TimeUS in the log (vehicle clock)"
+    info["boot_time_origin_s"] = t0_us * 1e-6
+    duration = float((all_t.max() - all_t.min()) * 1e-6) if all_t.size else 0.0
+    return Flight(path=path, format="bin", channels=channels, topics=topics, params=params,
+                  info=info, start_time_utc=start, duration_s=duration, warnings=warnings)
+
