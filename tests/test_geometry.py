@@ -9,6 +9,7 @@ from hexaid.core.frames import (
     G_MPS2,
     accel_from_attitude_thrust,
     attitude_thrust_from_accel,
+    attitude_thrust_of_accel,
     g_inverse,
     g_matrix,
 )
@@ -121,3 +122,19 @@ def test_scalar_forms_agree_with_the_array_forms():
     assert quat_of_rotvec((0.0, 0.0, 0.0)) == (1.0, 0.0, 0.0, 0.0)
     assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
     assert wrap_angle(-3 * np.pi / 2) == pytest.approx(np.pi / 2)
+
+
+def test_scalar_inversion_of_eq8_and_its_limits():
+    """The per-step inversion equals the array one inside its limits, and clamps outside."""
+    rng = np.random.default_rng(8)
+    a = np.column_stack([rng.uniform(-3, 3, 15), rng.uniform(-3, 3, 15), rng.uniform(-3, 3, 15)])
+    psi = rng.uniform(-3, 3, 15)
+    q, u4 = attitude_thrust_from_accel(a, psi, M)
+    eul = quat_to_euler(q)
+    for k in range(15):
+        phi, theta, u = attitude_thrust_of_accel(tuple(a[k]), float(psi[k]), M, max_tilt=1.2)
+        np.testing.assert_allclose((phi, theta, u), (eul[k, 0], eul[k, 1], u4[k]), rtol=0, atol=1e-12)
+    # a commanded free fall still thrusts 0.5 m/s² upwards; a tilt beyond the limit is cut to it
+    assert attitude_thrust_of_accel((0.0, 0.0, G_MPS2), 0.0, M, 0.5) == pytest.approx((0.0, 0.0, 0.5 * M))
+    phi, theta, _ = attitude_thrust_of_accel((-30.0, 0.0, 0.0), 0.0, M, 0.4)
+    assert theta == pytest.approx(0.4) and phi == pytest.approx(0.0)

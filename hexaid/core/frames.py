@@ -20,6 +20,8 @@ against the full rotation.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from hexaid.core.rotations import quat_to_body_z, rotmat_to_quat
@@ -30,6 +32,7 @@ __all__ = [
     "g_inverse",
     "accel_from_attitude_thrust",
     "attitude_thrust_from_accel",
+    "attitude_thrust_of_accel",
 ]
 
 #: standard gravity [m/s²] (DESIGN.md)
@@ -104,3 +107,44 @@ def attitude_thrust_from_accel(
     yb = np.cross(zb, xb)
     R = np.stack([xb, yb, zb], axis=2)
     return rotmat_to_quat(R), u4
+
+
+def attitude_thrust_of_accel(a_c, psi: float, m: float, max_tilt: float
+                             ) -> tuple[float, float, float]:
+    """Eq. 8 exactly, for one commanded earth acceleration: ``(φ_d, θ_d, u4_d)`` [rad, rad, N].
+
+    The scalar form of :func:`attitude_thrust_from_accel` (plain floats, for a per-step
+    controller), with two limits a controller needs: the vertical thrust acceleration is at
+    least 0.5 m/s² upwards, and the horizontal part is scaled down to a tilt of at most
+    ``max_tilt`` [rad].
+
+    Parameters
+    ----------
+    a_c : sequence of 3 float [m/s², NED]
+        Commanded earth acceleration.
+    psi : float [rad]
+        Yaw.
+    m : float [kg]
+    max_tilt : float [rad]
+    """
+    fx, fy, fz = a_c[0], a_c[1], a_c[2] - G_MPS2
+    if fz > -0.5:               # never command thrust downwards / to zero
+        fz = -0.5
+    # tilt limit: scale the horizontal part
+    h = math.hypot(fx, fy)
+    tmax = math.tan(max_tilt) * (-fz)
+    if h > tmax:
+        fx *= tmax / h
+        fy *= tmax / h
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    u4 = m * norm
+    zb = (-fx / norm, -fy / norm, -fz / norm)
+    # rotate into the yaw frame: body z components in the heading frame
+    c, s = math.cos(psi), math.sin(psi)
+    zx = c * zb[0] + s * zb[1]
+    zy = -s * zb[0] + c * zb[1]
+    zz = zb[2]
+    # R = Rz(psi) Ry(theta) Rx(phi): body z = [cφ sθ, -sφ, cφ cθ] in the heading frame
+    phi = math.asin(max(-1.0, min(1.0, -zy)))
+    theta = math.atan2(zx, zz)
+    return phi, theta, u4

@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from hexaid.core.frames import G_MPS2
+from hexaid.core.frames import G_MPS2, attitude_thrust_of_accel
 from hexaid.core.pid import PID
 from hexaid.core.rotations import (
     body_z_of_quat,
@@ -475,7 +475,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         else:
             a_c = list(a_cmd)
         # --- inversion of eq. 2 -> r_d -----------------------------------------------------
-        phi_d, theta_d, u4_d = _invert(a_c, psi_ref, m, cfg.max_tilt_rad)
+        phi_d, theta_d, u4_d = attitude_thrust_of_accel(a_c, psi_ref, m, cfg.max_tilt_rad)
         if cfg.excitation is not None:
             e_phi, e_theta, e_u4 = cfg.excitation(t)
             phi_d += e_phi
@@ -578,29 +578,3 @@ def _lag_rotation(q_est, q_true, dt: float, lag_s: float):
         return q_est
     angle = 2 * math.atan2(s, w) * dt / (lag_s + dt)
     return quat_mul(q_est, quat_of_rotvec((x / s * angle, y / s * angle, z / s * angle)))
-
-
-def _invert(a_c, psi: float, m: float, max_tilt: float) -> tuple[float, float, float]:
-    """Exact inversion of eq. 2 for a commanded earth acceleration (scalar form of
-    :func:`hexaid.core.frames.attitude_thrust_from_accel`), with a tilt limit."""
-    fx, fy, fz = a_c[0], a_c[1], a_c[2] - G_MPS2
-    if fz > -0.5:               # never command thrust downwards / to zero
-        fz = -0.5
-    # tilt limit: scale the horizontal part
-    h = math.hypot(fx, fy)
-    tmax = math.tan(max_tilt) * (-fz)
-    if h > tmax:
-        fx *= tmax / h
-        fy *= tmax / h
-    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-    u4 = m * norm
-    zb = (-fx / norm, -fy / norm, -fz / norm)
-    # rotate into the yaw frame: body z components in the heading frame
-    c, s = math.cos(psi), math.sin(psi)
-    zx = c * zb[0] + s * zb[1]
-    zy = -s * zb[0] + c * zb[1]
-    zz = zb[2]
-    # R = Rz(psi) Ry(theta) Rx(phi): body z = [cφ sθ, -sφ, cφ cθ] in the heading frame
-    phi = math.asin(max(-1.0, min(1.0, -zy)))
-    theta = math.atan2(zx, zz)
-    return phi, theta, u4
