@@ -58,6 +58,9 @@ GOOD = {
     "b/tether-13-mcap": ("tether", "mcap", 13, "hexa-b"),
 }
 
+#: identified from the log alone, per unit mass (issue 15: no vehicle file needed)
+NO_VEHICLE = "broken/no-vehicle"
+
 #: name -> the stage whose error the row must carry
 BROKEN = {
     "broken/truncated-ulog": "ident",     # header only: reads, then nothing to identify
@@ -67,7 +70,6 @@ BROKEN = {
     "broken/not-a-log-ulg": "read",
     "broken/not-a-log-mcap": "read",
     "broken/bad-csv-columns": "loadcell",
-    "broken/no-vehicle": "vehicle",
     "broken/bad-vehicle": "vehicle",      # not TOML
     "broken/negative-mass": "vehicle",
 }
@@ -165,10 +167,8 @@ def _single(folder: Path) -> dict:
     except HexaidError as exc:
         return {"error": {"read": exc.one_line()}}
     vpath = folder / "vehicle.toml"
-    if not vpath.exists():
-        return {"error": {"vehicle": "missing"}}
     try:
-        vehicle = Vehicle.load(vpath)
+        vehicle = Vehicle.load(vpath) if vpath.exists() else Vehicle()   # what the log answers
     except HexaidError as exc:
         return {"error": {"vehicle": exc.one_line()}}
     try:
@@ -176,7 +176,8 @@ def _single(folder: Path) -> dict:
     except HexaidError as exc:
         return {"error": {"ident": exc.one_line()}}
     th = ident.thrust
-    out.update(K_N=th.K, T_th_s=th.T_th_s, zeta=th.zeta, thrust_fit_percent=th.fit_percent)
+    out.update(K_N=math.nan if th.K_n is None else th.K_n, K_mps2=th.K_mps2, T_th_s=th.T_th_s,
+               zeta=th.zeta, thrust_fit_percent=th.fit_percent)
     for ch in ("roll", "pitch", "thrust"):
         c = ident.channels[ch]
         out[f"T_d_{ch}_s"] = c.T_d
@@ -223,7 +224,7 @@ def _pool(fn, items: list) -> list:
 
 @pytest.fixture(scope="session")
 def singles(fleet) -> dict[str, dict]:
-    names = [*GOOD, *BROKEN]
+    names = [*GOOD, *BROKEN, NO_VEHICLE]
     return dict(zip(names, _pool(_single, [fleet / n for n in names])))
 
 
@@ -238,7 +239,12 @@ def _same(a, b) -> bool:
 
 def _check_rows(rows: dict[str, dict], singles: dict[str, dict]) -> None:
     """Every flight's row against the single calls, value for value."""
-    assert set(rows) == set(GOOD) | set(BROKEN)
+    assert set(rows) == set(GOOD) | set(BROKEN) | {NO_VEHICLE}
+    row, ref = rows[NO_VEHICLE], singles[NO_VEHICLE]
+    assert row["status"] == "ok" and row["error"] == "" and row["vehicle"] == "", row
+    assert "error" not in ref and math.isnan(ref["K_N"]) and ref["K_mps2"] > 0
+    for key, val in ref.items():                 # per unit mass: K_mps2, delays, d̂, tau
+        assert _same(row[key], val), (NO_VEHICLE, key, row[key], val)
     for name in GOOD:
         row, ref = rows[name], singles[name]
         assert row["error"] == "", (name, row["error"])
@@ -255,10 +261,7 @@ def _check_rows(rows: dict[str, dict], singles: dict[str, dict]) -> None:
         assert row["status"] == "error", name
         assert "\n" not in row["error"] and "Traceback" not in row["error"]
         assert row["error"].startswith(f"{stage}: "), (name, row["error"])
-        if ref["error"].get(stage) == "missing":
-            assert "no vehicle file beside the log" in row["error"], name
-        else:
-            assert row["error"] == f"{stage}: {ref['error'][stage]}", name
+        assert row["error"] == f"{stage}: {ref['error'][stage]}", name
 
 
 def _json_rows(doc: dict) -> dict[str, dict]:
@@ -273,7 +276,7 @@ def _rows(result: BatchResult) -> dict[str, dict]:
 
 def test_discover_finds_every_flight_and_skips_hidden(fleet, tmp_path):
     specs = discover_flights(fleet, exclude=[fleet / "out"])
-    assert sorted(s.id for s in specs) == sorted([*GOOD, *BROKEN])
+    assert sorted(s.id for s in specs) == sorted([*GOOD, *BROKEN, NO_VEHICLE])
     assert [s.index for s in specs] == list(range(20))
     by = {s.id: s for s in specs}
     assert by["a/tether-16"].loadcell == fleet / "a/tether-16/loadcell.csv"
@@ -307,7 +310,7 @@ def test_cli_jobs1_equals_single_runs(cli_jobs1, singles):
     assert code == 2                                   # broken flights present
     assert doc["flights"] == 20 and doc["executor"] == "in-process"
     assert doc["counts"]["error"] == len(BROKEN)
-    assert doc["counts"] == {"pass": 2, "fail": 0, "inconclusive": 1, "ok": 7,
+    assert doc["counts"] == {"pass": 2, "fail": 0, "inconclusive": 1, "ok": 8,   # 1 no vehicle
                              "error": len(BROKEN)}
     rows = _json_rows(doc)
     _check_rows(rows, singles)
@@ -335,9 +338,9 @@ def test_summary_files(cli_jobs1, fleet):
     # sorted by vehicle (flights without one last), then start time, then name
     named = csv[csv["vehicle"].notna()]
     assert list(named["vehicle"]) == sorted(named["vehicle"])
-    assert csv["vehicle"].isna().sum() == 7    # unreadable logs and vehicle files
+    assert csv["vehicle"].isna().sum() == 7    # unreadable logs and vehicle files, no file
     page = (out / "summary.html").read_text()
-    for name in [*GOOD, *BROKEN]:
+    for name in [*GOOD, *BROKEN, NO_VEHICLE]:
         assert name in page
     assert page.count("<img") == 2             # one trend figure per vehicle
     # trends: identification flights only, in start-time-then-name order (tether flights out)
@@ -354,14 +357,14 @@ def test_summary_files(cli_jobs1, fleet):
 
     suite = ET.parse(out / "junit.xml").getroot().find("testsuite")
     assert suite.get("tests") == "20" and suite.get("errors") == str(len(BROKEN))
-    assert {c.get("name") for c in suite.iter("testcase")} == set(GOOD) | set(BROKEN)
+    assert {c.get("name") for c in suite.iter("testcase")} == set(GOOD) | set(BROKEN) | {NO_VEHICLE}
 
 
 def test_process_pool_equals_single_runs(fleet, singles, cli_jobs1):
     seen = []
     res = run_batch(discover_flights(fleet), jobs=2, on_result=lambda r: seen.append(r.spec.id))
     assert res.executor == "processes (2)"
-    assert sorted(seen) == sorted([*GOOD, *BROKEN])     # progress callback for each flight
+    assert sorted(seen) == sorted([*GOOD, *BROKEN, NO_VEHICLE])     # progress callback for each flight
     _check_rows(_rows(res), singles)
     assert res.exit_code == 2
     # and equal to the in-process batch, column for column

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import shutil
 import struct
 import time
@@ -325,3 +326,19 @@ def test_numeric_warnings_become_one_line_warnings(monkeypatch, capfd, tmp_path)
                                                    "computation (divide by zero")
     doc = json.loads((tmp_path / "i.json").read_text())
     assert any("numeric problem" in w for w in doc["warnings"])
+
+
+def test_batch_refuses_a_fixed_wing_flight_in_its_row(tmp_path):
+    """batch: a fixed-wing log among multirotor flights is that flight's error (stage
+    "read", the vehicle type named), not an identification of a plane."""
+    from hexaid.batch.discover import discover_flights
+    from hexaid.batch.flight import process_flight
+
+    d = tmp_path / "plane"
+    d.mkdir()
+    shutil.copy(real_file("UAVLogViewer/vtol.tlog"), d / "flight.tlog")
+    (spec,) = discover_flights(tmp_path)
+    res = process_flight(spec)
+    assert res.status == "error" and list(res.errors) == ["read"]
+    assert "not a multirotor (MAV_TYPE 1: fixed wing)" in res.errors["read"]
+    assert res.row["format"] == "tlog" and math.isnan(res.row["K_N"])

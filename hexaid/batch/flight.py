@@ -169,7 +169,8 @@ def ident_values(ident) -> dict[str, float]:
     Returns
     -------
     dict
-        ``K_N`` [N], ``T_th_s`` [s], ``zeta``, ``thrust_fit_percent`` [%],
+        ``K_N`` [N] (NaN without a mass), ``K_mps2`` [m/s² per unit of normalised
+        thrust], ``T_th_s`` [s], ``zeta``, ``thrust_fit_percent`` [%],
         ``thrust_reliable``, per channel ``T_d_<ch>_s`` with its 95 % interval
         ``T_d_<ch>_lo_s``, ``T_d_<ch>_hi_s`` [s] and ``T_d_<ch>_reliable``, and
         ``unreliable`` (what is not reliable and why, ``;``-separated).
@@ -180,7 +181,8 @@ def ident_values(ident) -> dict[str, float]:
     d = ident.to_dict()
     warns = list(d.get("warnings") or [])
     ok, why = thrust_reliable(d.get("thrust") or {})
-    out: dict[str, Any] = {"K_N": _f(th.K), "T_th_s": _f(th.T_th_s), "zeta": _f(th.zeta),
+    out: dict[str, Any] = {"K_N": _f(th.K_n), "K_mps2": _f(th.K_mps2), "T_th_s": _f(th.T_th_s),
+                           "zeta": _f(th.zeta),
                            "thrust_fit_percent": _f(th.fit_percent), "thrust_reliable": ok}
     bad = [] if ok else [f"thrust model: {why}"]
     for ch in CHANNELS:
@@ -353,23 +355,29 @@ def _process(spec: FlightSpec, opts: BatchOptions):
     row["duration_s"] = _f(flight.duration_s)
     row["start_time_utc"] = flight.start_time_utc.isoformat() if flight.start_time_utc else ""
     warns += [f"import: {w}" for w in flight.warnings]
+    from hexaid.io.airframe import require_multirotor
 
-    # vehicle
-    vehicle = None
+    if stage("read", lambda: require_multirotor(flight)) is None:     # fixed wing, rover...
+        return "error", errors, row, docs, warns
+
+    # vehicle: the file, else what the log itself answers (per unit mass, or --mass-kg)
+    from hexaid.io.vehicle import Vehicle
+
     vpath = Path(opts.vehicle) if opts.vehicle else spec.vehicle
     if vpath is None:
-        errors["vehicle"] = (f"{spec.log.parent / 'vehicle.toml'}: no vehicle file beside the "
-                             "log (the mass is needed for ident, replay and report; or "
-                             "give --vehicle)")
+        vehicle = Vehicle()
+        warns.append(f"vehicle: no vehicle file beside {spec.log.name}: the model is "
+                     "identified from the log"
+                     + (f" with the mass {opts.mass_kg:g} kg of --mass-kg"
+                        if opts.mass_kg is not None else
+                        ", per unit mass (give --mass-kg for newtons and the report)"))
     else:
-        from hexaid.io.vehicle import Vehicle
-
         vehicle = stage("vehicle", lambda: Vehicle.load(vpath))
     if vehicle is None:
         return "error", errors, row, docs, warns
     if opts.mass_kg is not None:
         vehicle = vehicle.replace(mass_kg=float(opts.mass_kg))
-    row["vehicle"] = vehicle.name
+    row["vehicle"] = vehicle.name if vpath is not None else ""    # no file: no vehicle name
     row["tau_s"] = _f(vehicle.tau_s)
 
     # ident
@@ -380,7 +388,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
         row.update(ident_values(ident))
         warns += [f"ident: {w}" for w in ident.warnings]
         d = ident.to_dict()
-        d["vehicle"] = str(vpath)
+        d["vehicle"] = None if vpath is None else str(vpath)
         docs["ident.json"] = _json(d)
 
     # replay (dob mode at the vehicle's tau), missing values from the identification

@@ -157,12 +157,12 @@ td.unreliable::after{content:" ?";font-weight:bold}
 """
 
 #: columns of the HTML table (the CSV has them all)
-_HTML_COLUMNS = ("flight", "vehicle", "status", "format", "start_time_utc", "K_N", "T_th_s",
-                 "zeta", "T_d_roll_s", "T_d_pitch_s", "T_d_thrust_s", "tau_s",
+_HTML_COLUMNS = ("flight", "vehicle", "status", "format", "start_time_utc", "K_N", "K_mps2",
+                 "T_th_s", "zeta", "T_d_roll_s", "T_d_pitch_s", "T_d_thrust_s", "tau_s",
                  "tau_min_small_gain_s", "tau_min_exact_s", "tau_max_s", "d_hat_rms_mps2",
                  "dob_rmse_mps2", "dob_correlation", "failures", "verdict_reasons", "error")
 #: HTML cells marked unreliable, by the summary column that says whether they are
-_RELIABLE_OF = {"K_N": "thrust_reliable", "T_th_s": "thrust_reliable",
+_RELIABLE_OF = {"K_N": "thrust_reliable", "K_mps2": "thrust_reliable", "T_th_s": "thrust_reliable",
                 "zeta": "thrust_reliable", "T_d_roll_s": "T_d_roll_reliable",
                 "T_d_pitch_s": "T_d_pitch_reliable", "T_d_thrust_s": "T_d_thrust_reliable"}
 

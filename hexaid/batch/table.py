@@ -18,7 +18,7 @@ __all__ = ["COLUMNS", "summary_table"]
 COLUMNS = (
     "flight", "vehicle", "status", "verdict", "verdict_reasons", "error", "format",
     "start_time_utc", "duration_s",
-    "K_N", "T_th_s", "zeta", "thrust_fit_percent", "thrust_reliable",
+    "K_N", "K_mps2", "T_th_s", "zeta", "thrust_fit_percent", "thrust_reliable",
     "T_d_roll_s", "T_d_roll_lo_s", "T_d_roll_hi_s", "T_d_roll_reliable",
     "T_d_pitch_s", "T_d_pitch_lo_s", "T_d_pitch_hi_s", "T_d_pitch_reliable",
     "T_d_thrust_s", "T_d_thrust_lo_s", "T_d_thrust_hi_s", "T_d_thrust_reliable", "unreliable",
