@@ -271,8 +271,205 @@ def _pick(sc: _Scan, src: tuple[int, int], mtype: str, strict: bool) -> tuple[An
 
 
 
+@dataclass
+class _Ctx:
+    """What the channel readers of one tlog share: the scan, the chosen source, its clock."""
+
+    sc: _Scan
+    src: tuple[int, int]
+    strict: bool
+    clock: BootClock
+    boot_epoch_s: float | None
+    autopilot: int | None
+    warnings: list[str]
+    raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = field(default_factory=dict)
+
+    def pick(self, mtype: str):
+        """The rows of ``mtype`` from the chosen source (:func:`_pick`)."""
+        return _pick(self.sc, self.src, mtype, self.strict)[0]
+
+    def times(self, rows, mtype: str, field_name: str) -> np.ndarray:
+        """The rows' times on the system's continuous boot clock [s]."""
+        clock, warnings, boot_epoch_s = self.clock, self.warnings, self.boot_epoch_s
+        rx, v = rows.rx, rows.col(0, np.float64)
+        if field_name == "time_boot_ms":
+            return clock.align(rx, v * 1e-3)
+        t = v * 1e-6
+        if np.nanmedian(v) > _UNIX_EPOCH_US:
+            if boot_epoch_s is not None:
+                warnings.append(f"{mtype}.time_usec is Unix time: converted to boot time "
+                                "with SYSTEM_TIME")
+                t = t - boot_epoch_s
+            else:
+                warnings.append(f"{mtype}.time_usec is Unix time and there is no SYSTEM_TIME: "
+                                "its samples are placed on the boot clock by the receive "
+                                "offset")
+                ok = valid_rx(rx)
+                t = t - float(np.median(t[ok] - rx[ok])) - float(np.median(clock.rx - clock.boot)
+                                                                 if clock.boot.size else 0.0)
+        return clock.align(rx, t)
+
+    def put(self, name: str, t: np.ndarray, v: np.ndarray, source: str, units: str) -> None:
+        """Keep a channel's raw samples (made a :class:`Channel` at the end)."""
+        self.raw[name] = (t, v, source, units)
+        trim_heap()
+
+
+# each message type's channels in a function of its own: its decoded rows and
+# temporaries are freed on return, before the next type's are made
+
+def _imu(ctx: _Ctx) -> None:
+    # --- IMU
+    imu_done = False
+    rows = ctx.pick("HIGHRES_IMU")
+    if rows:
+        ids = rows.col(8, np.int64)
+        rows = rows.take(ids == ids.min())
+        fu = rows.col(7, np.int64)
+        f = rows.block(1, 7)
+        t = ctx.times(rows, "HIGHRES_IMU", "time_usec")
+        if np.all(fu == 0):
+            acc_ok = gyr_ok = np.ones(len(rows), dtype=bool)
+        else:
+            acc_ok, gyr_ok = (fu & 0b111) == 0b111, (fu & 0b111000) == 0b111000
+        ctx.put("accel", t[acc_ok], f[acc_ok, :3], f"HIGHRES_IMU[{ids.min()}].xacc..zacc", "m/s^2")
+        ctx.put("gyro", t[gyr_ok], f[gyr_ok, 3:], f"HIGHRES_IMU[{ids.min()}].xgyro..zgyro", "rad/s")
+        imu_done = True
+    for mtype in ("SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3"):
+        if imu_done:
+            break
+        rows = ctx.pick(mtype)
+        if rows:
+            f = rows.block(1, 7)
+            t = ctx.times(rows, mtype, "time_boot_ms")
+            ctx.put("accel", t, f[:, :3] * _MG_TO_MPS2, f"{mtype}.xacc..zacc (mG)", "m/s^2")
+            ctx.put("gyro", t, f[:, 3:] * 1e-3, f"{mtype}.xgyro..zgyro (mrad/s)", "rad/s")
+            imu_done = True
+    if not imu_done:
+        rows = ctx.pick("RAW_IMU")
+        if rows and ctx.autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
+            ids = rows.col(7, np.int64)
+            rows = rows.take(ids == ids.min())
+            f = rows.block(1, 7)
+            t = ctx.times(rows, "RAW_IMU", "time_usec")
+            ctx.put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
+            ctx.put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
+            ctx.warnings.append("accel/gyro from RAW_IMU, assuming ArduPilot's scaling (mG, mrad/s); "
+                            "no HIGHRES_IMU or SCALED_IMU in the log")
+        elif rows:
+            ctx.warnings.append("RAW_IMU skipped: raw sensor counts of a non-ArduPilot ctx.autopilot "
+                            "have no known scale; no accel/gyro channel")
+
+def _attitude(ctx: _Ctx) -> None:
+    # --- attitude
+    rows = ctx.pick("ATTITUDE_QUATERNION")
+    if rows:
+        q = rows.block(1, 5)
+        ctx.put("attitude", ctx.times(rows, "ATTITUDE_QUATERNION", "time_boot_ms"), q,
+            "ATTITUDE_QUATERNION.q1..q4", "1")
+    else:
+        rows = ctx.pick("ATTITUDE")
+        if rows:
+            e = rows.block(1, 4)
+            ctx.put("attitude", ctx.times(rows, "ATTITUDE", "time_boot_ms"), euler_to_quat(e),
+                "ATTITUDE.roll,pitch,yaw (ZYX Euler -> quaternion)", "1")
+
+def _attitude_target(ctx: _Ctx) -> None:
+    rows = ctx.pick("ATTITUDE_TARGET")
+    if rows:
+        t = ctx.times(rows, "ATTITUDE_TARGET", "time_boot_ms")
+        mask = rows.col(1, np.int64)
+        q = rows.col(2, np.float64).reshape(len(rows), -1)
+        thr = rows.col(3, np.float64)
+        a_ok = (mask & _AT_ATTITUDE_IGNORE) == 0
+        t_ok = (mask & _AT_THRUST_IGNORE) == 0
+        if a_ok.any():
+            ctx.put("attitude_sp", t[a_ok], q[a_ok], "ATTITUDE_TARGET.q", "1")
+        if t_ok.any():
+            ctx.put("thrust_sp", t[t_ok], thr[t_ok], "ATTITUDE_TARGET.thrust", "normalized")
+
+def _position(ctx: _Ctx) -> None:
+    rows = ctx.pick("LOCAL_POSITION_NED")
+    if rows:
+        t = ctx.times(rows, "LOCAL_POSITION_NED", "time_boot_ms")
+        f = rows.block(1, 7)
+        ctx.put("position", t, f[:, :3], "LOCAL_POSITION_NED.x,y,z", "m")
+        ctx.put("velocity", t, f[:, 3:], "LOCAL_POSITION_NED.vx,vy,vz", "m/s")
+
+def _position_target(ctx: _Ctx) -> None:
+    rows = ctx.pick("POSITION_TARGET_LOCAL_NED")
+    if rows:
+        t = ctx.times(rows, "POSITION_TARGET_LOCAL_NED", "time_boot_ms")
+        frame = rows.col(1, np.int64)
+        mask = rows.col(2, np.int64)
+        f = rows.block(3, 12)
+        ned = frame == MAV_FRAME_LOCAL_NED
+        if (~ned).any():
+            ctx.warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
+                            f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped")
+        for name, bits, cols, unit, extra in (
+                ("position_sp", _PT_POS_IGNORE, slice(0, 3), "m", 0),
+                ("velocity_sp", _PT_VEL_IGNORE, slice(3, 6), "m/s", 0),
+                ("accel_sp", _PT_ACC_IGNORE, slice(6, 9), "m/s^2", _PT_FORCE_SET)):
+            ok = ned & ((mask & (bits | extra)) == 0)
+            partial = ned & ((mask & bits) != 0) & ((mask & bits) != bits)
+            if partial.any():
+                ctx.warnings.append(f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
+                                "samples with only some axes set were skipped")
+            if ok.any():
+                lab = {"position_sp": "x,y,z", "velocity_sp": "vx,vy,vz",
+                       "accel_sp": "afx,afy,afz"}[name]
+                ctx.put(name, t[ok], f[ok, cols], f"POSITION_TARGET_LOCAL_NED.{lab}", unit)
+
+def _debug_vect(ctx: _Ctx) -> None:
+    rows = ctx.pick("DEBUG_VECT")
+    vec_names = np.asarray(rows.col(1)) if rows else None     # str or object (few distinct)
+    labels = set(vec_names.tolist()) if rows else set()
+    for vec_name, ch in _DEBUG_VECT_CHANNELS.items():
+        hit = np.zeros(len(rows), dtype=bool)
+        for lab in labels:
+            if str(lab).rstrip("\x00") == vec_name:
+                hit |= vec_names == lab
+        sel = rows.take(hit) if rows else rows
+        if sel:
+            ctx.put(ch, ctx.times(sel, "DEBUG_VECT", "time_usec"), sel.block(2, 5),
+                f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
+
+#: the channel readers, in the order they run (their warnings come in this order)
+_CHANNEL_READERS = (_imu, _attitude, _attitude_target, _position, _position_target, _debug_vect)
+
+
 def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     sc = _scan_tlog(path)
+    warnings = _scan_warnings(sc, path)
+    src = _choose_source(sc, path, system, component, warnings)
+    strict = component is not None
+    clock = BootClock(sc.boot.get(src[0], (np.zeros(0), np.zeros(0))), warnings)
+    sc.boot.clear()                  # the clock holds what it needs
+    # topics first: the receive stamps are freed before the channels are built
+    topics, (lo, hi), n_bad_rx, first_ok_rx = _topics(sc)
+
+    ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
+    autopilot = ap_rows[0][1] if ap_rows else None
+    boot_epoch_s = _boot_epoch_s(sc, src[0])
+    ctx = _Ctx(sc, src, strict, clock, boot_epoch_s, autopilot, warnings)
+    for reader in _CHANNEL_READERS:
+        reader(ctx)
+
+    params: dict[str, float] = {}
+    prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
+    for pid, val, ptype in zip(prow.col(0).tolist(), prow.col(1).tolist(), prow.col(2).tolist(),
+                               strict=True):
+        params[str(pid).rstrip("\x00")] = _param_value(float(val), int(ptype), autopilot)
+    sc.data.clear()                  # the decoded messages: every channel has its copy now
+    channels, t0 = _channels(ctx.raw, clock, warnings)
+    info, start = _info(sc, src, clock, t0, n_bad_rx, first_ok_rx, boot_epoch_s, warnings)
+    return Flight(path=path, format="tlog", channels=channels, topics=topics, params=params,
+                  info=info, start_time_utc=start, duration_s=hi - lo, warnings=warnings)
+
+
+def _scan_warnings(sc: _Scan, path: Path) -> list[str]:
+    """The scan's own warnings (bad chunks, an early stop); no message at all is an error."""
     warnings: list[str] = []
     if sc.n_messages == 0:
         what = f"{sc.bad} bad chunks, " if sc.bad else ""
@@ -285,13 +482,12 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
                         f"packet: {top})")
     if sc.error:
         warnings.append(f"reading stopped early ({sc.error}); data up to there imported")
+    return warnings
 
-    src = _choose_source(sc, path, system, component, warnings)
-    strict = component is not None
-    clock = BootClock(sc.boot.get(src[0], (np.zeros(0), np.zeros(0))), warnings)
-    sc.boot.clear()                  # the clock holds what it needs
 
-    # --- topics (first: the receive stamps are freed before the channels are built)
+def _topics(sc: _Scan) -> tuple[dict[str, TopicInfo], tuple[float, float], int, float | None]:
+    """``Flight.topics``, the span of the plausible receive stamps [s], how many are not
+    plausible, and the first plausible one; the scan's receive stamps are freed."""
     topics = {}
     all_rx = []
     for mtype, per in sc.counts.items():
@@ -313,173 +509,22 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
         topics[mtype] = TopicInfo(topics[mtype].count, topic_rate_hz(rx), topics[mtype].instances)
         del rx
     sc.rx.clear()
+    return topics, (lo, hi), n_bad_rx, first_ok_rx
 
-    ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
-    autopilot = ap_rows[0][1] if ap_rows else None
+
+def _boot_epoch_s(sc: _Scan, system: int) -> float | None:
+    """The system's boot time [s since 1970] from its SYSTEM_TIME messages, or None."""
     boot_epoch_s = None
-    st = sc.system_time.get(src[0], [])
+    st = sc.system_time.get(system, [])
     st = [(u, b) for u, b in st if u > _UNIX_EPOCH_US]
     if st:
         boot_epoch_s = float(np.median([u * 1e-6 - b * 1e-3 for u, b in st]))
+    return boot_epoch_s
 
-    raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = {}
 
-    def times(rows, mtype: str, field_name: str) -> np.ndarray:
-        rx, v = rows.rx, rows.col(0, np.float64)
-        if field_name == "time_boot_ms":
-            return clock.align(rx, v * 1e-3)
-        t = v * 1e-6
-        if np.nanmedian(v) > _UNIX_EPOCH_US:
-            if boot_epoch_s is not None:
-                warnings.append(f"{mtype}.time_usec is Unix time: converted to boot time "
-                                "with SYSTEM_TIME")
-                t = t - boot_epoch_s
-            else:
-                warnings.append(f"{mtype}.time_usec is Unix time and there is no SYSTEM_TIME: "
-                                "its samples are placed on the boot clock by the receive "
-                                "offset")
-                ok = valid_rx(rx)
-                t = t - float(np.median(t[ok] - rx[ok])) - float(np.median(clock.rx - clock.boot)
-                                                                 if clock.boot.size else 0.0)
-        return clock.align(rx, t)
-
-    def put(name: str, t: np.ndarray, v: np.ndarray, source: str, units: str) -> None:
-        raw[name] = (t, v, source, units)
-        trim_heap()
-
-    # each message type's channels in a function of its own: its decoded rows and
-    # temporaries are freed on return, before the next type's are made
-    def _imu() -> None:
-        # --- IMU
-        imu_done = False
-        rows, who = _pick(sc, src, "HIGHRES_IMU", strict)
-        if rows:
-            ids = rows.col(8, np.int64)
-            rows = rows.take(ids == ids.min())
-            fu = rows.col(7, np.int64)
-            f = rows.block(1, 7)
-            t = times(rows, "HIGHRES_IMU", "time_usec")
-            if np.all(fu == 0):
-                acc_ok = gyr_ok = np.ones(len(rows), dtype=bool)
-            else:
-                acc_ok, gyr_ok = (fu & 0b111) == 0b111, (fu & 0b111000) == 0b111000
-            put("accel", t[acc_ok], f[acc_ok, :3], f"HIGHRES_IMU[{ids.min()}].xacc..zacc", "m/s^2")
-            put("gyro", t[gyr_ok], f[gyr_ok, 3:], f"HIGHRES_IMU[{ids.min()}].xgyro..zgyro", "rad/s")
-            imu_done = True
-        for mtype in ("SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3"):
-            if imu_done:
-                break
-            rows, who = _pick(sc, src, mtype, strict)
-            if rows:
-                f = rows.block(1, 7)
-                t = times(rows, mtype, "time_boot_ms")
-                put("accel", t, f[:, :3] * _MG_TO_MPS2, f"{mtype}.xacc..zacc (mG)", "m/s^2")
-                put("gyro", t, f[:, 3:] * 1e-3, f"{mtype}.xgyro..zgyro (mrad/s)", "rad/s")
-                imu_done = True
-        if not imu_done:
-            rows, who = _pick(sc, src, "RAW_IMU", strict)
-            if rows and autopilot == MAV_AUTOPILOT_ARDUPILOTMEGA:
-                ids = rows.col(7, np.int64)
-                rows = rows.take(ids == ids.min())
-                f = rows.block(1, 7)
-                t = times(rows, "RAW_IMU", "time_usec")
-                put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
-                put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
-                warnings.append("accel/gyro from RAW_IMU, assuming ArduPilot's scaling (mG, mrad/s); "
-                                "no HIGHRES_IMU or SCALED_IMU in the log")
-            elif rows:
-                warnings.append("RAW_IMU skipped: raw sensor counts of a non-ArduPilot autopilot "
-                                "have no known scale; no accel/gyro channel")
-
-    def _attitude() -> None:
-        # --- attitude
-        rows, who = _pick(sc, src, "ATTITUDE_QUATERNION", strict)
-        if rows:
-            q = rows.block(1, 5)
-            put("attitude", times(rows, "ATTITUDE_QUATERNION", "time_boot_ms"), q,
-                "ATTITUDE_QUATERNION.q1..q4", "1")
-        else:
-            rows, who = _pick(sc, src, "ATTITUDE", strict)
-            if rows:
-                e = rows.block(1, 4)
-                put("attitude", times(rows, "ATTITUDE", "time_boot_ms"), euler_to_quat(e),
-                    "ATTITUDE.roll,pitch,yaw (ZYX Euler -> quaternion)", "1")
-
-    def _attitude_target() -> None:
-        rows, who = _pick(sc, src, "ATTITUDE_TARGET", strict)
-        if rows:
-            t = times(rows, "ATTITUDE_TARGET", "time_boot_ms")
-            mask = rows.col(1, np.int64)
-            q = rows.col(2, np.float64).reshape(len(rows), -1)
-            thr = rows.col(3, np.float64)
-            a_ok = (mask & _AT_ATTITUDE_IGNORE) == 0
-            t_ok = (mask & _AT_THRUST_IGNORE) == 0
-            if a_ok.any():
-                put("attitude_sp", t[a_ok], q[a_ok], "ATTITUDE_TARGET.q", "1")
-            if t_ok.any():
-                put("thrust_sp", t[t_ok], thr[t_ok], "ATTITUDE_TARGET.thrust", "normalized")
-
-    def _position() -> None:
-        rows, who = _pick(sc, src, "LOCAL_POSITION_NED", strict)
-        if rows:
-            t = times(rows, "LOCAL_POSITION_NED", "time_boot_ms")
-            f = rows.block(1, 7)
-            put("position", t, f[:, :3], "LOCAL_POSITION_NED.x,y,z", "m")
-            put("velocity", t, f[:, 3:], "LOCAL_POSITION_NED.vx,vy,vz", "m/s")
-
-    def _position_target() -> None:
-        rows, who = _pick(sc, src, "POSITION_TARGET_LOCAL_NED", strict)
-        if rows:
-            t = times(rows, "POSITION_TARGET_LOCAL_NED", "time_boot_ms")
-            frame = rows.col(1, np.int64)
-            mask = rows.col(2, np.int64)
-            f = rows.block(3, 12)
-            ned = frame == MAV_FRAME_LOCAL_NED
-            if (~ned).any():
-                warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
-                                f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped")
-            for name, bits, cols, unit, extra in (
-                    ("position_sp", _PT_POS_IGNORE, slice(0, 3), "m", 0),
-                    ("velocity_sp", _PT_VEL_IGNORE, slice(3, 6), "m/s", 0),
-                    ("accel_sp", _PT_ACC_IGNORE, slice(6, 9), "m/s^2", _PT_FORCE_SET)):
-                ok = ned & ((mask & (bits | extra)) == 0)
-                partial = ned & ((mask & bits) != 0) & ((mask & bits) != bits)
-                if partial.any():
-                    warnings.append(f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
-                                    "samples with only some axes set were skipped")
-                if ok.any():
-                    lab = {"position_sp": "x,y,z", "velocity_sp": "vx,vy,vz",
-                           "accel_sp": "afx,afy,afz"}[name]
-                    put(name, t[ok], f[ok, cols], f"POSITION_TARGET_LOCAL_NED.{lab}", unit)
-
-    def _debug_vect() -> None:
-        rows, who = _pick(sc, src, "DEBUG_VECT", strict)
-        vec_names = np.asarray(rows.col(1)) if rows else None     # str or object (few distinct)
-        labels = set(vec_names.tolist()) if rows else set()
-        for vec_name, ch in _DEBUG_VECT_CHANNELS.items():
-            hit = np.zeros(len(rows), dtype=bool)
-            for lab in labels:
-                if str(lab).rstrip("\x00") == vec_name:
-                    hit |= vec_names == lab
-            sel = rows.take(hit) if rows else rows
-            if sel:
-                put(ch, times(sel, "DEBUG_VECT", "time_usec"), sel.block(2, 5),
-                    f"DEBUG_VECT[{vec_name}].x,y,z", "m/s^2")
-
-    _imu()
-    _attitude()
-    _attitude_target()
-    _position()
-    _position_target()
-    _debug_vect()
-
-    params: dict[str, float] = {}
-    prow, _ = _pick(sc, src, "PARAM_VALUE", strict)
-    for pid, val, ptype in zip(prow.col(0).tolist(), prow.col(1).tolist(), prow.col(2).tolist(),
-                               strict=True):
-        params[str(pid).rstrip("\x00")] = _param_value(float(val), int(ptype), autopilot)
-    sc.data.clear()                  # the decoded messages: every channel has its copy now
-
+def _channels(raw: dict, clock: BootClock, warnings: list[str]) -> tuple[dict[str, Channel], float]:
+    """The channels from the readers' raw samples (freed one by one), on a time origin at
+    the system's earliest boot time; and that origin [s on the boot clock]."""
     # --- time origin: earliest boot time of the system
     t_all = [v[0] for v in raw.values() if v[0].size]
     if clock.boot.size:
@@ -501,8 +546,14 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
         channels[name] = Channel(name, ts, vs, source=source, units=units)
         del t, v, ts, vs
         trim_heap()
+    return channels, t0
 
-    # --- info
+
+def _info(sc: _Scan, src: tuple[int, int], clock: BootClock, t0: float, n_bad_rx: int,
+          first_ok_rx: float | None, boot_epoch_s: float | None, warnings: list[str]
+          ) -> tuple[dict[str, Any], Any]:
+    """``Flight.info`` and the start time (UTC, from the first receive stamp, or None)."""
+    ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
     if n_bad_rx:
         warnings.append(f"{n_bad_rx} receive timestamps implausible (over 3 days from the "
                         "median) and ignored for rates and duration")
@@ -534,10 +585,7 @@ def _read_tlog(path: Path, system: int | None, component: int | None) -> Flight:
     elif boot_epoch_s is not None:
         warnings.append(f"the vehicle's boot time ({boot_epoch_s:.6g} s since 1970) is not a "
                         "plausible date (corrupt SYSTEM_TIME?); not used")
-
-    return Flight(path=path, format="tlog", channels=channels, topics=topics, params=params,
-                  info=info, start_time_utc=start, duration_s=hi - lo, warnings=warnings)
-
+    return info, start
 
 
 #: MAV_PARAM_TYPE (UINT8 .. INT32) -> struct format of the bytes PX4 copies into param_value
