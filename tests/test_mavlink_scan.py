@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 import hexaid.io.tlog_scan as ms
 from hexaid.io.mavlink import read_mavlink
-from hexaid.io.tlog import _WANTED
+from hexaid.io.tlog_channels import WANTED as _WANTED
 from hexaid.io.tlog_scan import crc_x25, scan_tlog
 
 #: files on which pymavlink reports bad data (garbage, bad CRC, a broken last packet)
