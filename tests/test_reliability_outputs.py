@@ -237,3 +237,19 @@ def test_numeric_warnings_of_a_report_reach_report_json(flight, tmp_path, monkey
     assert len(wanted) == 1 and wanted[0].startswith("numeric problem in the computation")
     assert wanted == [w for w in json.loads(js.read_text())["warnings"] if "divide by zero" in w]
     assert err.count("divide by zero encountered in log") == 1
+
+
+def test_numeric_warnings_leave_out_unclosed_files_of_others():
+    """An unclosed file collected during a command (a caller's, another test's) is no
+    warning about the command's numbers; a numpy RuntimeWarning is."""
+    import warnings
+
+    import numpy as np
+
+    from hexaid.cli.common import numeric_warnings
+
+    with numeric_warnings() as caught:
+        warnings.warn("unclosed file <_io.BufferedReader name='x.tlog'>", ResourceWarning,
+                      stacklevel=1)
+        np.log(np.zeros(1))
+    assert len(caught) == 1 and "divide by zero encountered in log" in caught[0]

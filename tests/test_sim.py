@@ -142,8 +142,11 @@ def test_logs_read_back_with_reference_libraries(tmp_path, fmt):
 
         conn = mavutil.mavlink_connection(str(folder / "flight.tlog"))
         rows = []
-        while (m := conn.recv_match(type="HIGHRES_IMU")) is not None:
-            rows.append((m.xacc, m.yacc, m.zacc))
+        try:
+            while (m := conn.recv_match(type="HIGHRES_IMU")) is not None:
+                rows.append((m.xacc, m.yacc, m.zacc))
+        finally:
+            conn.close()
         np.testing.assert_array_equal(np.array(rows, dtype=np.float32), f32)
     else:
         from mcap_ros2.reader import read_ros2_messages

@@ -192,6 +192,9 @@ def numeric_warnings():
 
     with warnings.catch_warnings():
         warnings.simplefilter("default")
+        # an unclosed file collected now may be anyone's (a caller's, in a notebook or a
+        # test); it says nothing about this command's numbers
+        warnings.simplefilter("ignore", ResourceWarning)
         warnings.showwarning = show
         yield _CAUGHT
 
