@@ -15,7 +15,7 @@ import hexaid
 from hexaid._layers import LAYERS, check_imports, import_graph, layer_of
 
 PACKAGE = Path(hexaid.__file__).resolve().parent
-DOCS = PACKAGE.parent / "docs" / "architecture.md"
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "architecture.md"   # the checkout's
 
 
 def test_the_package_holds_the_contract():

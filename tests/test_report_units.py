@@ -254,10 +254,13 @@ def test_default_criteria_file_and_overrides(tmp_path):
             "force.correlation", "alignment.peak_ratio", "tau.small_gain_ok"} <= names
     assert "tau.rejection_ok" not in names                 # false = not checked
     assert crit.sources == (DEFAULT_CRITERIA_PATH,)
+    # report.json names the built-in file the same wherever hexaid is installed
+    assert crit.to_dict()["sources"] == ["hexaid/report/default_criteria.toml (built in)"]
     user = tmp_path / "c.toml"
     user.write_text("[dob]\nmin_correlation = 0.99\nmax_rmse_n = 0.5\ngain = false\n"
                     "[settings]\nskip_start_s = 5\n")
     c2 = load_criteria(user)
+    assert c2.to_dict()["sources"][1:] == [str(user)]
     assert c2.threshold("dob", "correlation") == 0.99
     assert c2.threshold("dob", "rmse_n") == 0.5
     assert c2.threshold("dob", "gain") is None

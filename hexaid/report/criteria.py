@@ -134,7 +134,7 @@ class Criteria:
     def to_dict(self) -> dict:
         """JSON-ready dict: ``{"criteria": {name: requirement}, "settings", "sources"}``."""
         return {"criteria": {c.name: c.describe() for c in self.criteria},
-                "settings": dict(self.settings), "sources": [str(p) for p in self.sources]}
+                "settings": dict(self.settings), "sources": [_source_text(p) for p in self.sources]}
 
 
 @dataclass(frozen=True)
@@ -246,6 +246,14 @@ def _criterion(sec: str, key: str, val: Any, path: Path) -> Criterion | None:
             return Criterion(sec, key[len(prefix):], kind, float(val))
     raise InputError(f"{sec}.{key} = {val!r}: a single number needs a min_, max_ or max_abs_ "
                      "key (or give [lo, hi])", path=path)
+
+
+def _source_text(path: Path) -> str:
+    """A criteria file as report.json names it: the built-in defaults by their place in the
+    package (the same text wherever hexaid is installed), a user's file as given."""
+    if Path(path) == DEFAULT_CRITERIA_PATH:
+        return "hexaid/report/default_criteria.toml (built in)"
+    return str(path)
 
 
 def load_criteria(path: str | Path | None = None) -> Criteria:
