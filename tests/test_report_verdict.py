@@ -162,7 +162,7 @@ def test_tau_margin_uses_the_upper_95_bound_of_an_identified_T_d():
 
     from hexaid.analysis import tau_range
     from hexaid.io import Vehicle
-    from hexaid.report.build import _tau
+    from hexaid.report.tau_check import _tau
 
     def chan(td, lo, hi, reliable=True):
         return SimpleNamespace(T_d=td, T_d_direct=td, ci95={"T_d": (lo, hi)}, reliable=reliable)

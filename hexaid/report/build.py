@@ -34,17 +34,26 @@ from typing import Any
 import numpy as np
 
 from hexaid.errors import InputError
-from hexaid.report.align import MIN_TETHER_ANGLE_SIN, Alignment, align_clocks, implied_tension_n
-from hexaid.report.criteria import Criteria, Criterion, CriterionResult, evaluate, load_criteria
+from hexaid.report.align import Alignment
+from hexaid.report.criteria import Criteria, CriterionResult, load_criteria
+from hexaid.report.inputs import _alignment_step, _early_alignment
 from hexaid.report.loadcell_disturbance import (
     TetherGeometry,
-    cell_force,
-    loadcell_disturbance,
     tether_geometry,
     unit_vectors,
 )
-from hexaid.report.metrics import AXIS_NAMES, ConvergenceSettings, Metrics, compare
-from hexaid.report.pulls import Pull, detect_pulls
+from hexaid.report.metrics import Metrics
+from hexaid.report.pulls import Pull
+from hexaid.report.series import ReportSeries
+from hexaid.report.steps import (
+    _aligned_results,
+    _all_metrics,
+    _load_band,
+    _loadcell_q_d,
+    _pulls_on_log_clock,
+    _unaligned_results,
+)
+from hexaid.report.tau_check import _tau_step
 from hexaid.report.verdict import decide, model_doubts
 
 __all__ = ["ReportSeries", "Report", "build_report", "DEPARTURES"]
@@ -66,42 +75,6 @@ DEPARTURES = (
     "G's thrust gain is the Q-filtered thrust command Q u4_d, not eq. 9's -m f_z, which holds "
     "the body-z part of the tether force and would bias the lateral d̂ low under a pull.",
 )
-
-
-@dataclass(frozen=True)
-class ReportSeries:
-    """The aligned time series behind the figures (replay grid, log clock).
-
-    Attributes
-    ----------
-    t_s : ndarray (N,) [s]
-    d_dob_mps2, d_force_mps2 : ndarray (N, 3) [m/s², NED]
-    q_d_mps2 : ndarray (N, 3) [m/s², NED]  Q·d of the load cell (NaN where not covered)
-    d_mps2 : ndarray (N, 3) [m/s², NED]  the raw load-cell disturbance
-    direction_ned : ndarray (N, 3) or None  tether unit vector (None for a 3-axis cell)
-    accel_cmd_mps2 : ndarray (N, 3) or None  command before compensation
-    accel_cmd_dob_mps2 : ndarray (N, 3) or None  ẍ_d - d̂
-    valid : ndarray (N,) of bool  samples the metrics use
-    align_offsets_s, align_corr : ndarray or None  the coarse correlation curve
-    """
-
-    t_s: np.ndarray
-    d_dob_mps2: np.ndarray
-    d_force_mps2: np.ndarray
-    q_d_mps2: np.ndarray
-    d_mps2: np.ndarray
-    direction_ned: np.ndarray | None
-    accel_cmd_mps2: np.ndarray | None
-    accel_cmd_dob_mps2: np.ndarray | None
-    valid: np.ndarray
-    align_offsets_s: np.ndarray | None = None
-    align_corr: np.ndarray | None = None
-
-    def along(self, x: np.ndarray) -> np.ndarray:
-        """``x`` (N, 3) along the tether (N,), or ``x`` itself for a 3-axis cell."""
-        if self.direction_ned is None:
-            return x
-        return np.einsum("ni,ni->n", x, self.direction_ned)
 
 
 @dataclass(frozen=True)
@@ -219,18 +192,6 @@ class Report:
 
 
 # --------------------------------------------------------------------------- helpers
-def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """``x`` on a uniform grid at its median step (linear), with the rate [Hz]."""
-    dt = float(np.median(np.diff(t)))
-    if np.max(np.abs(np.diff(t) - dt)) <= 1e-6 * dt:
-        return t, x, 1.0 / dt
-    g = np.arange(t[0], t[-1] + 0.5 * dt, dt)
-    g = g[g <= t[-1]]
-    if x.ndim == 1:
-        return g, np.interp(g, t, x), 1.0 / dt
-    return g, np.column_stack([np.interp(g, t, x[:, k]) for k in range(x.shape[1])]), 1.0 / dt
-
-
 def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
     """The vehicle completed for the report's replays (:func:`hexaid.dob.complete_vehicle`):
     ``(vehicle, notes, identification or None, substitution warnings)``."""
@@ -243,29 +204,6 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
         raise InputError(f"the vehicle file lacks {', '.join(missing)} and identification "
                          "(hexaid.ident) is not available: add them to the vehicle file",
                          path=vehicle.source) from None
-
-
-def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: float, Q
-                      ) -> tuple[np.ndarray, str]:
-    """The log-side record of the clock alignment [N] and what it is.
-
-    For a tension cell, the tension the measured acceleration implies
-    (:func:`~hexaid.report.align.implied_tension_n`, no model) through Q, when the tether
-    is clear of the thrust axis (sine of the angle >= ``MIN_TETHER_ANGLE_SIN`` at 95 % of
-    the samples); otherwise the ``force`` estimate along the tether (or its 3-D vector).
-    """
-    from hexaid.core.rotations import quat_to_body_z
-    from hexaid.dob.freqfilter import filter_exact
-
-    if u is not None:
-        T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, mass_kg)
-        if np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)):
-            return filter_exact(T, inp.fs_hz, Q), ("the tension the measured acceleration "
-                                                   "implies (no model), through Q")
-        return mass_kg * np.einsum("ni,ni->n", d_force, u), (
-            "the force estimate along the tether (the tether is too close to the thrust axis "
-            "to separate the tension from the thrust)")
-    return mass_kg * d_force, "the force estimate (3-D vector)"
 
 
 def _check_reusable(rep, vehicle) -> None:
@@ -299,117 +237,107 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
             "segments": d.get("segments", [])}
 
 
-def _tau(vehicle_file, ident, veh, band_hz: float | None, epsilon: float,
-         vehicle_path=None, log_name: str = "") -> tuple[dict | None, str, Any]:
-    """The τ range of the T_d :func:`hexaid.analysis.delay_for_tau` chooses (the rule of
-    ``hexaid tau LOG`` and ``hexaid batch``), with ``tau_margin`` and ``T_d_channel``.
+def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: tuple
+             ) -> tuple[Any, list[str], Any, list[str], tuple | None]:
+    """Step 1: the vehicle completed by :func:`_identify`, with the model-free clock
+    alignment (:func:`_early_alignment` of ``early_args``) beside the identification on two
+    processes when something is ``missing``: ``(vehicle, notes, identification or None,
+    substitution warnings, early alignment or None)``."""
+    if missing:     # the model-free clock alignment beside the identification (2 processes)
+        from hexaid.parallel import run_tasks
 
-    Parameters
-    ----------
-    vehicle_file : Vehicle
-        The vehicle as given (its ``[delays]`` win over the identification).
-    ident : Identification or None
-        This log's identification (None when nothing was identified).
-    veh : Vehicle
-        The completed vehicle (its τ and Q-filter).
-    band_hz : float or None [Hz]
-    epsilon : float
+        (veh, notes, ident, substituted), early = run_tasks(
+            [lambda: _identify(flight, vehicle), lambda: _early_alignment(*early_args)], jobs)
+    else:
+        veh, notes, ident, substituted = _identify(flight, vehicle)
+        early = None
+    return veh, notes, ident, substituted, early
 
-    Returns
-    -------
-    tau_range : dict or None
-        :meth:`~hexaid.analysis.TauRange.to_dict` plus ``T_d_source``, ``T_d_channel``,
-        ``T_d_identified``, ``T_d_reliable``, ``tau_min_small_gain_upper95`` [s] and
-        ``tau_margin``: the vehicle's τ over ``tau_min_small_gain`` at the upper 95 % bound
-        of T_d (at T_d itself when it has no interval, e.g. from the vehicle file).  None
-        when no delay is known.
-    why : str
-        Why there is no τ range ("" when there is).
-    chosen : TauDelay or None
-        The delay used, with its notes and warnings.
+
+def _replays(flight, veh, dob_replay, jobs: int | None) -> tuple[Any, Any, Any]:
+    """Step 2: ``(resampled inputs, dob replay, force replay)`` on one grid (log clock).
+
+    ``dob_replay`` (checked by :func:`_check_reusable`) and its inputs are reused when given;
+    otherwise the two replays run on two processes (the same values as one after the other).
     """
-    from hexaid.analysis import DEFAULT_BAND_HZ, delay_for_tau, tau_range
+    from hexaid.dob import prepare_inputs, replay
 
-    try:
-        chosen = delay_for_tau(vehicle_file, ident, vehicle_path=vehicle_path, log_name=log_name)
-    except InputError as exc:
-        return None, f"no delay T_d known: {exc.one_line()}", None
-    res = tau_range(chosen.T_d_s, a=veh.q_a, epsilon=epsilon,
-                    band_hz=band_hz if band_hz and band_hz > 0 else DEFAULT_BAND_HZ,
-                    T_d_ci95=chosen.ci95, tau_s=veh.tau_s)
-    out = res.to_dict()
-    out["T_d_source"] = chosen.source
-    out["T_d_channel"] = chosen.channel
-    out["T_d_identified"] = not vehicle_file.delays_s
-    out["T_d_reliable"] = chosen.reliable
-    out["band_source"] = ("disturbance_band_hz of the load-cell disturbance" if band_hz
-                          else "default band (load-cell band unavailable)")
-    sg_ci = (out.get("ci95") or {}).get("tau_min_small_gain")
-    tau_min_hi = float(sg_ci[1]) if sg_ci else float(out["tau_min_small_gain"])
-    out["tau_min_small_gain_upper95"] = tau_min_hi
-    out["tau_margin"] = veh.tau_s / tau_min_hi if tau_min_hi > 0 else None
-    return out, "", chosen
+    if dob_replay is not None:
+        _check_reusable(dob_replay, veh)
+        inp = dob_replay.inputs
+        return inp, dob_replay, replay(flight, veh, mode="force", inputs=inp)
+    from hexaid.parallel import run_tasks
+
+    inp = prepare_inputs(flight, veh)
+
+    def one(mode):      # without the shared inputs, which need not come back
+        return lambda: dataclasses.replace(replay(flight, veh, mode=mode, inputs=inp),
+                                           inputs=None)
+
+    rd, rf = (dataclasses.replace(r, inputs=inp)
+              for r in run_tasks([one("dob"), one("force")], jobs))
+    return inp, rd, rf
 
 
-def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, drift_ppm):
-    """Steps 3 of :func:`build_report`: ``(Alignment, pulls on the cell's clock)``, or None
-    when ``d_force`` is None and the alignment would need it (no model-free record)."""
-    from hexaid.dob.freqfilter import filter_exact
-
-    st = crit.settings
-    if d_force is None and not _model_free_record(inp, u, m):
-        return None
-    raw = cell_force(loadcell)
-    tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
-    q_cell = filter_exact(raw_u, fs_cell, Q)
-    mag = np.linalg.norm(raw_u, axis=1) if raw_u.ndim == 2 else raw_u
-    pulls_cell = detect_pulls(tc, mag)
-    s_log, signal = _alignment_record(inp, d_force, u, m, Q)
-    al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],
-                      clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
-                      min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
-                      max_peak_ratio=float(crit.threshold("alignment", "peak_ratio", 0.9)),
-                      drift_min_span_s=float(st.get("drift_min_span_s", 60.0)))
-    return dataclasses.replace(al, signal=signal), pulls_cell
+def _vehicle_used(veh, inp, missing: list[str]) -> dict:
+    """The thrust model, scale [N], delays [s], Q-filter and mass [kg] the replays used."""
+    return {
+        "T_th_s": veh.T_th_s, "zeta": veh.zeta, "thrust_scale_n": inp.thrust_scale_n,
+        "thrust_scale_source": inp.thrust_scale_source, "delays_s": dict(veh.delays_s),
+        "identified": missing, "tau_s": veh.tau_s, "q_a": list(veh.q_a), "mass_kg": veh.mass_kg,
+    }
 
 
-def _model_free_record(inp, u, m) -> bool:
-    """The alignment's log record is the implied tension (:func:`_alignment_record`'s first
-    case), which needs neither the identified models nor a replay."""
-    from hexaid.core.rotations import quat_to_body_z
+def _input_warnings(flight, loadcell) -> list[str]:
+    """The log's warnings, its rate warnings and the load cell's (prefixed ``load cell:``)."""
+    from hexaid.io.rates import rate_warnings
 
-    if u is None:
-        return False
-    T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, m)
-    return bool(np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)))
+    return list(flight.warnings) + list(rate_warnings(flight)) + [
+        f"load cell: {w}" for w in loadcell.warnings]
 
 
-def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
-    """What the model-free alignment depends on besides the log and the load cell: the
-    replay grid, the mass and the Q-filter (equal keys, equal alignments)."""
-    return (float(t[0]), float(t[-1]), int(t.size), float(fs), float(m), float(veh.tau_s),
-            tuple(float(x) for x in veh.q_a))
+def _unaligned_report(common: dict, t: np.ndarray, est: tuple, crit: Criteria, values: dict,
+                      skipped: dict[str, str], doubts: list[str], warnings: list[str],
+                      notes: list[str]) -> Report:
+    """The report when the clock alignment failed (``common``'s alignment is ambiguous): no
+    metrics, no pulls, NaN for the load cell in the series, the verdict from
+    :func:`_unaligned_results`.  ``est`` is ``(d_dob, d_force, u, cmd, cmd_dob)`` on the
+    replay grid ``t`` [s] (:class:`ReportSeries`)."""
+    al = common["alignment"]
+    d_dob, d_force, u, cmd, cmd_dob = est
+    nan3 = np.full((t.size, 3), np.nan)
+    series = ReportSeries(t, d_dob, d_force, nan3, nan3.copy(), u, cmd, cmd_dob,
+                          np.zeros(t.size, bool), al.curve_offsets_s, al.curve_r)
+    results = _unaligned_results(crit, values, skipped, al)
+    verdict, reasons = decide(results, doubts)
+    return Report(passed=False, verdict=verdict, reasons=reasons, pulls=[], dob=None,
+                  force=None, dob_axes={}, force_axes={}, dob_vs_raw=None, tau_range=None,
+                  results=results, warnings=warnings + [f"clock alignment: {al.reason}"],
+                  notes=notes, series=series, **common)
 
 
-def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm):
-    """The clock alignment from the vehicle file alone, while the identification runs:
-    ``(key, (Alignment, pulls))``, or None when it would need a model (then it is made
-    after the replays, as without identification) or anything fails here."""
-    from hexaid.core.models import qfilter_coeffs
-    from hexaid.dob import prepare_inputs
+def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_cell: list[Pull],
+                  t: np.ndarray, est: tuple, m: float, Q, fs: float, st: dict,
+                  jobs: int | None, stage) -> tuple:
+    """Steps 4-5 of :func:`build_report`: the load cell on the replay grid ``t`` [s] through
+    Q (:func:`_loadcell_q_d`), its pulls on the log clock, the series and the metrics of the
+    estimates ``est`` = ``(d_dob, d_force, u, cmd, cmd_dob)`` (:func:`_all_metrics`).
 
-    try:
-        inp = prepare_inputs(flight, vehicle)
-        t = inp.t_s
-        u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
-        Q = qfilter_coeffs(vehicle.tau_s, vehicle.q_a)
-        res = _clock_alignment(t, inp, None, u, vehicle.mass_kg, Q, loadcell, crit,
-                               clock_offset_s, drift_ppm)
-    except ImportError:         # a defect of hexaid, not of the data: never hidden
-        raise
-    except Exception:           # noqa: BLE001 - the report's own path then says what is wrong
-        return None
-    return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res)
+    Returns ``(series, load-cell disturbance, pulls, metrics, per-axis metrics, dob_vs_raw,
+    warnings)``.
+    """
+    d_dob, d_force, u, cmd, cmd_dob = est
+    ld, q_d, warns = _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q)
+    valid = ld.covered & (t >= t[0] + float(st.get("skip_start_s", 2.0)))
+    q_v = np.where(valid[:, None], q_d, np.nan)
+    pulls = _pulls_on_log_clock(pulls_cell, al, t)
+    windows = [(p.onset_s, p.end_s) for p in pulls]
+
+    stage("comparing d̂ with the load cell")
+    series = ReportSeries(t, d_dob, d_force, q_d, ld.accel_ned_mps2, u, cmd, cmd_dob, valid,
+                          al.curve_offsets_s, al.curve_r)
+    mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st, jobs)
+    return series, ld, pulls, mets, axes, vs_raw, warns
 
 
 # --------------------------------------------------------------------------- the report
@@ -461,15 +389,12 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                          "the vehicle's mass (--mass-kg KG or mass_kg in the vehicle file)",
                          path=vehicle.source)
     from hexaid.core.models import qfilter_coeffs
-    from hexaid.dob import missing_for_replay, prepare_inputs, replay
-    from hexaid.dob.freqfilter import filter_exact
-    from hexaid.io.rates import rate_warnings
+    from hexaid.dob import missing_for_replay
 
     crit = criteria or load_criteria()
     st = crit.settings
     stage = on_stage or (lambda _name: None)
-    warnings: list[str] = list(flight.warnings) + list(rate_warnings(flight)) + [
-        f"load cell: {w}" for w in loadcell.warnings]
+    warnings = _input_warnings(flight, loadcell)
     if len(loadcell) < 16:
         raise InputError(f"the load cell has {len(loadcell)} samples; need at least 16",
                          path=loadcell.source)
@@ -479,185 +404,66 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     missing = missing_for_replay(flight, vehicle, "force")
     if missing:
         stage("identifying " + ", ".join(missing))
-    early_args = (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm)
-    if missing:     # the model-free clock alignment beside the identification (2 processes)
-        from hexaid.parallel import run_tasks
-
-        (veh, notes, ident, substituted), early = run_tasks(
-            [lambda: _identify(flight, vehicle), lambda: _early_alignment(*early_args)], jobs)
-    else:
-        veh, notes, ident, substituted = _identify(flight, vehicle)
-        early = None
+    veh, notes, ident, substituted, early = _vehicle(
+        flight, vehicle, missing, jobs, (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm))
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [f"identification: {w}" for w in ident_d["warnings"]]
     stage("replaying the DOB")
-    if dob_replay is not None and not missing:
-        _check_reusable(dob_replay, veh)
-        inp, rd = dob_replay.inputs, dob_replay
-        rf = replay(flight, veh, mode="force", inputs=inp)
-    else:       # the two replays are independent: on two processes (the same values)
-        from hexaid.parallel import run_tasks
-
-        inp = prepare_inputs(flight, veh)
-
-        def one(mode):      # without the shared inputs, which need not come back
-            return lambda: dataclasses.replace(replay(flight, veh, mode=mode, inputs=inp),
-                                               inputs=None)
-
-        rd, rf = (dataclasses.replace(r, inputs=inp)
-                  for r in run_tasks([one("dob"), one("force")], jobs))
+    inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, jobs)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
-    t = rd.t_s
-    fs = inp.fs_hz
-    m = veh.mass_kg
+    t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
     Q = qfilter_coeffs(veh.tau_s, veh.q_a)    # (num, den): no python-control import
     u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
     d_dob, d_force = rd.d_hat_mps2[0], rf.d_hat_mps2[0]
 
     # 3. clock alignment (done beside the identification when it needs no model)
     stage("aligning the clocks")
-    if early is not None and early[0] == _alignment_key(t, fs, m, veh):
-        al, pulls_cell = early[1]
-    else:
-        al, pulls_cell = _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit,
-                                          clock_offset_s, drift_ppm)
-    if not pulls_cell:
-        warnings.append("the load cell shows no pull (its force never rises clearly above the "
-                        "slack level): nothing to compare the estimates with")
-    cmd = rd.accel_cmd_mps2
+    al, pulls_cell, align_warnings = _alignment_step(early, t, inp, d_force, u, m, Q, veh, loadcell,
+                                                     crit, clock_offset_s, drift_ppm)
+    warnings += align_warnings
     cmd_dob = None if rd.accel_cmd_dob_mps2 is None else rd.accel_cmd_dob_mps2[0]
-    nan3 = np.full((t.size, 3), np.nan)
-    vehicle_used = {
-        "T_th_s": veh.T_th_s, "zeta": veh.zeta, "thrust_scale_n": inp.thrust_scale_n,
-        "thrust_scale_source": inp.thrust_scale_source, "delays_s": dict(veh.delays_s),
-        "identified": missing, "tau_s": veh.tau_s, "q_a": list(veh.q_a), "mass_kg": m,
-    }
+    est = (d_dob, d_force, u, rd.accel_cmd_mps2, cmd_dob)
     doubts = model_doubts(ident_d, missing)
     warnings += substituted
     values: dict[str, dict[str, Any]] = {"alignment": {
         "peak_correlation": al.peak_correlation, "peak_ratio": al.peak_ratio}}
-    skipped: dict[str, str] = {}
-    if al.method == "given":
-        skipped["alignment"] = "clock offset given"
+    skipped: dict[str, str] = {"alignment": "clock offset given"} if al.method == "given" else {}
+    common = dict(log=flight.path, loadcell_path=loadcell.source,
+                  vehicle_path=vehicle_path or vehicle.source, mass_kg=m, tau_s=veh.tau_s,
+                  alignment=al, geometry=geom, identification=ident_d,
+                  vehicle_used=_vehicle_used(veh, inp, missing), criteria=crit)
     if al.ambiguous:
-        for sec in ("dob", "force", "tau"):
-            skipped[sec] = "no clock alignment"
-        results = evaluate(crit, values, skipped)
-        found = Criterion("alignment", "clock_offset", "flag", True)
-        results.insert(0, CriterionResult(found, None, False, False,
-                                          f"alignment.clock_offset: not found — {al.reason}"))
-        series = ReportSeries(t, d_dob, d_force, nan3, nan3.copy(), u, cmd, cmd_dob,
-                              np.zeros(t.size, bool), al.curve_offsets_s, al.curve_r)
-        verdict, reasons = decide(results, doubts)
-        return Report(passed=False, verdict=verdict, reasons=reasons, log=flight.path,
-                      loadcell_path=loadcell.source,
-                      vehicle_path=vehicle_path or vehicle.source, mass_kg=m, tau_s=veh.tau_s,
-                      alignment=al, geometry=geom, pulls=[], dob=None, force=None, dob_axes={},
-                      force_axes={}, dob_vs_raw=None, tau_range=None, identification=ident_d,
-                      vehicle_used=vehicle_used, results=results, criteria=crit,
-                      warnings=warnings + [f"clock alignment: {al.reason}"], notes=notes,
-                      series=series)
+        return _unaligned_report(common, t, est, crit, values, skipped, doubts, warnings, notes)
 
-    # 4. the load cell on the replay grid, through Q
-    ld = loadcell_disturbance(loadcell, t, m, geom, al.clock_offset_s, al.drift_ppm, flight)
-    cov = ld.covered
-    if cov.sum() < max(int(5.0 * fs), 16):
-        raise InputError(f"at clock offset {al.clock_offset_s:.3f} s the load cell covers "
-                         f"{cov.sum() / fs:.1f} s of the flight; need at least 5 s",
-                         path=loadcell.source)
-    if cov.mean() < 0.9:
-        warnings.append(f"the load cell covers only {100 * cov.mean():.0f} % of the flight")
-    idx = np.flatnonzero(cov)
-    span = slice(idx[0], idx[-1] + 1)
-    q_d = nan3.copy()
-    q_d[span] = filter_exact(ld.accel_ned_mps2[span], fs, Q)
-    valid = cov & (t >= t[0] + float(st.get("skip_start_s", 2.0)))
-    q_v = np.where(valid[:, None], q_d, np.nan)
-    scale = 1.0 + al.drift_ppm * 1e-6
-    pulls = [Pull(onset_s=(p.onset_s - al.clock_offset_s) / scale,
-                  end_s=(p.end_s - al.clock_offset_s) / scale, peak_n=p.peak_n,
-                  peak_s=(p.peak_s - al.clock_offset_s) / scale) for p in pulls_cell]
-    pulls = [p for p in pulls if p.end_s > t[0] and p.onset_s < t[-1]]
-    windows = [(p.onset_s, p.end_s) for p in pulls]
-
-    # 5. metrics
-    stage("comparing d̂ with the load cell")
-    cs = ConvergenceSettings(band_fraction=float(st.get("band_fraction", 0.15)),
-                             band_floor_mps2=float(st.get("band_floor_mps2", 0.15)),
-                             hold_s=float(st.get("hold_s", 1.0)),
-                             rise_fraction=float(st.get("rise_fraction", 0.9)))
-    series = ReportSeries(t, d_dob, d_force, q_d, ld.accel_ned_mps2, u, cmd, cmd_dob, valid,
-                          al.curve_offsets_s, al.curve_r)
-    raw_along = None if u is None else np.where(valid, series.along(ld.accel_ned_mps2), np.nan)
-    def metrics_of(est, with_raw: bool):
-        """Along the tether, per axis (and the dob d̂ against the raw d): one process each."""
-        along = compare(t, series.along(est), series.along(q_v), m, windows, cs, raw=raw_along)
-        per_axis = {ax: compare(t, est[:, k], q_v[:, k], m, windows, cs)
-                    for k, ax in enumerate(AXIS_NAMES)}
-        raw_m = compare(t, series.along(est), series.along(
-            np.where(valid[:, None], ld.accel_ned_mps2, np.nan)), m, windows, cs) \
-            if with_raw else None
-        return along, per_axis, raw_m
-
-    from hexaid.parallel import run_tasks
-
-    (mets_d, axes_d, vs_raw), (mets_f, axes_f, _) = run_tasks(
-        [lambda: metrics_of(d_dob, True), lambda: metrics_of(d_force, False)], jobs)
-    mets = {"dob": mets_d, "force": mets_f}
-    axes: dict[str, dict[str, Metrics]] = {"dob": axes_d, "force": axes_f}
+    # 4-5. the load cell on the replay grid, through Q; the metrics
+    series, ld, pulls, mets, axes, vs_raw, cover_warnings = _compare_step(
+        loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, jobs, stage)
+    warnings += cover_warnings
     for name in ("dob", "force"):
         values[name] = mets[name].to_dict()
 
     # 6. tau range
-    band = None
-    try:
-        from hexaid.analysis import disturbance_band_hz
-
-        along_d = series.along(ld.accel_ned_mps2)
-        band = disturbance_band_hz(t[cov], along_d[cov])
-    except InputError as exc:
-        warnings.append(f"disturbance band: {exc.one_line()}")
-    tau_d, why, chosen = _tau(vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)),
-                              vehicle_path=vehicle_path or vehicle.source,
-                              log_name="" if flight.path is None else Path(flight.path).name)
+    band, band_warnings = _load_band(series, ld.accel_ned_mps2, ld.covered)
+    warnings += band_warnings
+    tau_d, why, tau_values, tau_notes, tau_warnings, tau_doubts = _tau_step(
+        vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)), ident_d, doubts,
+        vehicle_path=vehicle_path or vehicle.source,
+        log_name="" if flight.path is None else Path(flight.path).name)
     if tau_d is None:
         skipped["tau"] = why
     else:
-        notes += [f"τ range: {n}" for n in chosen.notes]
-        warnings += [f"τ range: {w}" for w in chosen.warnings]
-        c = tau_d.get("check") or {}
-        values["tau"] = {k: c.get(k) for k in ("small_gain_ok", "stable_exact", "rejection_ok")}
-        values["tau"]["tau_margin"] = tau_d.get("tau_margin")
-        if tau_d.get("T_d_identified"):
-            doubts += [d for d in model_doubts(ident_d, [f"delays.{tau_d['T_d_channel']}"])
-                       if d not in doubts]
-        elif not chosen.reliable:
-            doubts.append(f"the τ check's T_d is not usable: {'; '.join(chosen.warnings)}")
+        notes += tau_notes
+        warnings += tau_warnings
+        values["tau"] = tau_values
+        doubts += tau_doubts
 
     # 7. criteria and verdict
     values["alignment"]["offset_ci95_s"] = al.offset_ci95_half_s
-    why_missing = {"alignment.offset_ci95_s": (
-        f"{len(al.pull_offsets_s)} pull(s) aligned on their own"
-        + (f", {al.pulls_not_aligned} not" if al.pulls_not_aligned else "")
-        + f"; the interval needs {3 if al.drift_method == 'fitted' else 2}")}
-    results = evaluate(crit, values, skipped, why_missing)
-    found = Criterion("alignment", "clock_offset", "flag", True)
-    how = ("given" if al.method == "given" else
-           f"found by cross-correlation, r = {al.peak_correlation:.4f}")
-    results.insert(0, CriterionResult(found, al.clock_offset_s, True, False,
-                                      f"alignment.clock_offset = {al.clock_offset_s:.4f} s ({how})"))
-    if not pulls:
-        none = Criterion("dob", "pulls", "flag", True)
-        results.append(CriterionResult(none, 0, False, False,
-                                       "dob.pulls: the load cell shows no pull during the flight: "
-                                       "the estimate cannot be judged"))
+    results = _aligned_results(crit, values, skipped, al, pulls)
     verdict, reasons = decide(results, doubts)
-    return Report(passed=verdict == "pass", verdict=verdict, reasons=reasons, log=flight.path,
-                  loadcell_path=loadcell.source,
-                  vehicle_path=vehicle_path or vehicle.source, mass_kg=m, tau_s=veh.tau_s,
-                  alignment=al, geometry=geom, pulls=pulls, dob=mets["dob"], force=mets["force"],
-                  dob_axes=axes["dob"], force_axes=axes["force"], dob_vs_raw=vs_raw,
-                  tau_range=tau_d, identification=ident_d, vehicle_used=vehicle_used,
-                  results=results, criteria=crit, warnings=warnings, notes=notes, series=series)
+    return Report(passed=verdict == "pass", verdict=verdict, reasons=reasons, pulls=pulls,
+                  dob=mets["dob"], force=mets["force"], dob_axes=axes["dob"],
+                  force_axes=axes["force"], dob_vs_raw=vs_raw, tau_range=tau_d, results=results,
+                  warnings=warnings, notes=notes, series=series, **common)

@@ -1,0 +1,133 @@
+"""The clock alignment of the report: the load cell on a uniform grid, the log-side record
+and the alignment itself (step 3 of :func:`hexaid.report.build.build_report`).
+
+Everything here is on the replay grid (log clock, [s]) or the load cell's own clock [s];
+forces are in newtons along the tether (or a 3-D vector in NED for a 3-axis cell).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from hexaid.report.align import MIN_TETHER_ANGLE_SIN, align_clocks, implied_tension_n
+from hexaid.report.loadcell_disturbance import cell_force, unit_vectors
+from hexaid.report.pulls import detect_pulls
+
+
+def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """``x`` on a uniform grid at its median step (linear), with the rate [Hz]."""
+    dt = float(np.median(np.diff(t)))
+    if np.max(np.abs(np.diff(t) - dt)) <= 1e-6 * dt:
+        return t, x, 1.0 / dt
+    g = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    g = g[g <= t[-1]]
+    if x.ndim == 1:
+        return g, np.interp(g, t, x), 1.0 / dt
+    return g, np.column_stack([np.interp(g, t, x[:, k]) for k in range(x.shape[1])]), 1.0 / dt
+
+
+
+def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: float, Q
+                      ) -> tuple[np.ndarray, str]:
+    """The log-side record of the clock alignment [N] and what it is.
+
+    For a tension cell, the tension the measured acceleration implies
+    (:func:`~hexaid.report.align.implied_tension_n`, no model) through Q, when the tether
+    is clear of the thrust axis (sine of the angle >= ``MIN_TETHER_ANGLE_SIN`` at 95 % of
+    the samples); otherwise the ``force`` estimate along the tether (or its 3-D vector).
+    """
+    from hexaid.core.rotations import quat_to_body_z
+    from hexaid.dob.freqfilter import filter_exact
+
+    if u is not None:
+        T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, mass_kg)
+        if np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)):
+            return filter_exact(T, inp.fs_hz, Q), ("the tension the measured acceleration "
+                                                   "implies (no model), through Q")
+        return mass_kg * np.einsum("ni,ni->n", d_force, u), (
+            "the force estimate along the tether (the tether is too close to the thrust axis "
+            "to separate the tension from the thrust)")
+    return mass_kg * d_force, "the force estimate (3-D vector)"
+
+
+
+def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, drift_ppm):
+    """Steps 3 of :func:`build_report`: ``(Alignment, pulls on the cell's clock)``, or None
+    when ``d_force`` is None and the alignment would need it (no model-free record)."""
+    from hexaid.dob.freqfilter import filter_exact
+
+    st = crit.settings
+    if d_force is None and not _model_free_record(inp, u, m):
+        return None
+    raw = cell_force(loadcell)
+    tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
+    q_cell = filter_exact(raw_u, fs_cell, Q)
+    mag = np.linalg.norm(raw_u, axis=1) if raw_u.ndim == 2 else raw_u
+    pulls_cell = detect_pulls(tc, mag)
+    s_log, signal = _alignment_record(inp, d_force, u, m, Q)
+    al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],
+                      clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
+                      min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
+                      max_peak_ratio=float(crit.threshold("alignment", "peak_ratio", 0.9)),
+                      drift_min_span_s=float(st.get("drift_min_span_s", 60.0)))
+    return dataclasses.replace(al, signal=signal), pulls_cell
+
+
+def _model_free_record(inp, u, m) -> bool:
+    """The alignment's log record is the implied tension (:func:`_alignment_record`'s first
+    case), which needs neither the identified models nor a replay."""
+    from hexaid.core.rotations import quat_to_body_z
+
+    if u is None:
+        return False
+    T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, m)
+    return bool(np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)))
+
+
+def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
+    """What the model-free alignment depends on besides the log and the load cell: the
+    replay grid, the mass and the Q-filter (equal keys, equal alignments)."""
+    return (float(t[0]), float(t[-1]), int(t.size), float(fs), float(m), float(veh.tau_s),
+            tuple(float(x) for x in veh.q_a))
+
+
+def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm):
+    """The clock alignment from the vehicle file alone, while the identification runs:
+    ``(key, (Alignment, pulls))``, or None when it would need a model (then it is made
+    after the replays, as without identification) or anything fails here."""
+    from hexaid.core.models import qfilter_coeffs
+    from hexaid.dob import prepare_inputs
+
+    try:
+        inp = prepare_inputs(flight, vehicle)
+        t = inp.t_s
+        u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
+        Q = qfilter_coeffs(vehicle.tau_s, vehicle.q_a)
+        res = _clock_alignment(t, inp, None, u, vehicle.mass_kg, Q, loadcell, crit,
+                               clock_offset_s, drift_ppm)
+    except ImportError:         # a defect of hexaid, not of the data: never hidden
+        raise
+    except Exception:           # noqa: BLE001 - the report's own path then says what is wrong
+        return None
+    return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res)
+
+
+def _alignment_step(early: tuple | None, t: np.ndarray, inp, d_force: np.ndarray,
+                    u: np.ndarray | None, m: float, Q, veh, loadcell, crit, clock_offset_s,
+                    drift_ppm) -> tuple[Any, list, list[str]]:
+    """Step 3 of :func:`hexaid.report.build.build_report`: ``(Alignment, pulls on the cell's
+    clock, warnings)``; the ``early`` alignment (:func:`_early_alignment`) when it was made
+    for the same grid ``t`` [s], mass ``m`` [kg] and Q-filter, else :func:`_clock_alignment`
+    on the ``force`` estimate ``d_force`` [m/s², NED]."""
+    if early is not None and early[0] == _alignment_key(t, inp.fs_hz, m, veh):
+        al, pulls_cell = early[1]
+    else:
+        al, pulls_cell = _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit,
+                                          clock_offset_s, drift_ppm)
+    warns = [] if pulls_cell else [
+        "the load cell shows no pull (its force never rises clearly above the slack level): "
+        "nothing to compare the estimates with"]
+    return al, pulls_cell, warns

@@ -1,0 +1,45 @@
+"""The aligned time series behind the report's figures (:class:`ReportSeries`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["ReportSeries"]
+
+
+@dataclass(frozen=True)
+class ReportSeries:
+    """The aligned time series behind the figures (replay grid, log clock).
+
+    Attributes
+    ----------
+    t_s : ndarray (N,) [s]
+    d_dob_mps2, d_force_mps2 : ndarray (N, 3) [m/s², NED]
+    q_d_mps2 : ndarray (N, 3) [m/s², NED]  Q·d of the load cell (NaN where not covered)
+    d_mps2 : ndarray (N, 3) [m/s², NED]  the raw load-cell disturbance
+    direction_ned : ndarray (N, 3) or None  tether unit vector (None for a 3-axis cell)
+    accel_cmd_mps2 : ndarray (N, 3) or None  command before compensation
+    accel_cmd_dob_mps2 : ndarray (N, 3) or None  ẍ_d - d̂
+    valid : ndarray (N,) of bool  samples the metrics use
+    align_offsets_s, align_corr : ndarray or None  the coarse correlation curve
+    """
+
+    t_s: np.ndarray
+    d_dob_mps2: np.ndarray
+    d_force_mps2: np.ndarray
+    q_d_mps2: np.ndarray
+    d_mps2: np.ndarray
+    direction_ned: np.ndarray | None
+    accel_cmd_mps2: np.ndarray | None
+    accel_cmd_dob_mps2: np.ndarray | None
+    valid: np.ndarray
+    align_offsets_s: np.ndarray | None = None
+    align_corr: np.ndarray | None = None
+
+    def along(self, x: np.ndarray) -> np.ndarray:
+        """``x`` (N, 3) along the tether (N,), or ``x`` itself for a 3-axis cell."""
+        if self.direction_ned is None:
+            return x
+        return np.einsum("ni,ni->n", x, self.direction_ned)
