@@ -55,22 +55,32 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from scipy import fft as sfft
-from scipy import signal as _signal
-from scipy.interpolate import CubicSpline
-from scipy.optimize import minimize, minimize_scalar
 
 from hexaid.errors import InputError
+from hexaid.report.align_refine import (
+    _drift_stderr_ppm,
+    _final_offset,
+    _Objective,
+    _offset_interval,
+    _offsets_at0,
+    _pull_offsets,
+    _pull_windows,
+)
+from hexaid.report.align_search import (
+    _coarse_ncc,
+    _parabola_frac,
+    _peaks,
+    masked_ncc,
+    ncc_near_lags,
+)
 
-__all__ = ["Alignment", "masked_ncc", "align_clocks", "implied_tension_n", "DEFAULT_ALIGN_RATE_HZ",
-           "MIN_TETHER_ANGLE_SIN"]
+__all__ = ["Alignment", "masked_ncc", "ncc_near_lags", "align_clocks", "implied_tension_n",
+           "DEFAULT_ALIGN_RATE_HZ", "MIN_TETHER_ANGLE_SIN"]
 
 #: grid rate of the coarse cross-correlation [Hz] (the load cell's own rate when slower)
 DEFAULT_ALIGN_RATE_HZ = 100.0
 #: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
 MIN_TETHER_ANGLE_SIN = 0.3
-#: half-width of each pull's own offset search [s]
-_PULL_SEARCH_S = 0.05
 
 
 def implied_tension_n(accel_minus_g_mps2: np.ndarray, body_z_ned: np.ndarray,
@@ -213,248 +223,6 @@ class Alignment:
         }
 
 
-# --------------------------------------------------------------------------- coarse search
-def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """``c[p] = Σ_i a[i] b[i + p - (len(a) - 1)]`` for every overlap (FFT)."""
-    return _signal.fftconvolve(b, a[::-1], mode="full")
-
-
-def _as_columns(a: np.ndarray) -> np.ndarray:
-    """A record as float columns: (n,) -> (n, 1)."""
-    a = np.asarray(a, float)
-    return a[:, None] if a.ndim == 1 else a
-
-
-def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pearson correlation of ``x[i]`` with ``y[i + k]`` over their overlap, for every lag k.
-
-    Parameters
-    ----------
-    x : ndarray (n,) or (n, c)
-        First record (the log side); NaN marks missing samples.  Columns are pooled (the
-        correlation of the stacked vectors).
-    y : ndarray (m,) or (m, c)
-        Second record on the same grid step (the load-cell side), NaN = missing.
-    min_overlap : int
-        Lags with fewer valid overlapping samples get NaN.
-
-    Returns
-    -------
-    lags : ndarray (n + m - 1,) of int
-        ``k`` from ``-(n - 1)`` to ``m - 1``: ``y`` index minus ``x`` index.
-    r : ndarray [-]
-        The correlation at each lag (NaN where undefined).
-    coverage : ndarray [-]
-        ``sqrt`` of the share of ``x``'s variance (about its mean over the whole record)
-        that lies in the overlap: 1 when ``y`` covers all of ``x``'s variation.  ``r ·
-        coverage`` is the correlation with the part of ``x`` outside the overlap counted as
-        unexplained, so a lag that leaves pulls of the log out scores lower.
-    """
-    x, y = _as_columns(x), _as_columns(y)
-    if x.shape[1] != y.shape[1]:
-        raise InputError(f"records have {x.shape[1]} and {y.shape[1]} columns")
-    mx = np.all(np.isfinite(x), axis=1).astype(float)
-    my = np.all(np.isfinite(y), axis=1).astype(float)
-    # centre for numerical stability (the statistic does not depend on it)
-    x = np.where(mx[:, None] > 0, x - np.nanmean(x[mx > 0], axis=0), 0.0)
-    y = np.where(my[:, None] > 0, y - np.nanmean(y[my > 0], axis=0), 0.0)
-    cnt = np.rint(_xcorr_full(my, mx))
-    sxy = sum(_xcorr_full(y[:, c], x[:, c]) for c in range(x.shape[1]))
-    sx = [_xcorr_full(my, x[:, c]) for c in range(x.shape[1])]
-    sy = [_xcorr_full(y[:, c], mx) for c in range(x.shape[1])]
-    sxx = sum(_xcorr_full(my, x[:, c] ** 2) for c in range(x.shape[1]))
-    syy = sum(_xcorr_full(y[:, c] ** 2, mx) for c in range(x.shape[1]))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        n = np.maximum(cnt, 1.0)
-        cov = sxy - sum(a * b for a, b in zip(sx, sy)) / n
-        vx = sxx - sum(a * a for a in sx) / n
-        vy = syy - sum(b * b for b in sy) / n
-        r = cov / np.sqrt(vx * vy)
-    tol = 1e-9 * max(float(np.max(sxx, initial=0.0)), float(np.max(syy, initial=0.0)), 1e-300)
-    bad = (cnt < min_overlap) | (vx <= tol) | (vy <= tol)
-    r[bad] = np.nan
-    vx_total = float(np.sum((x[mx > 0] - x[mx > 0].mean(axis=0)) ** 2))
-    cover = np.sqrt(np.clip(vx / vx_total, 0.0, 1.0)) if vx_total > 0 else np.zeros_like(vx)
-    cover[bad] = np.nan
-    lags = np.arange(-(x.shape[0] - 1), y.shape[0])
-    return lags, np.clip(r, -1.0, 1.0), cover
-
-
-def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`masked_ncc` of two complete records of equal length at lags ``|k| <= max_lag``.
-
-    With no missing sample the overlap of lag ``k`` is ``n - |k|`` samples, so its sums of
-    ``x``, ``x²``, ``y``, ``y²`` are differences of prefix sums and only ``Σ x[i] y[i+k]``
-    needs a transform (one correlation per column, of length ``n + max_lag`` instead of
-    the ``2 n`` of every lag).
-
-    Parameters
-    ----------
-    x, y : ndarray (n,) or (n, c)
-        The records, finite, same grid; columns are pooled.
-    max_lag : int [samples]
-
-    Returns
-    -------
-    lags : ndarray (2 max_lag + 1,) of int
-        ``-max_lag .. max_lag`` (``y`` index minus ``x`` index).
-    r : ndarray
-        The correlation at each lag (NaN where a record does not vary over the overlap).
-    """
-    x, y = _as_columns(x), _as_columns(y)
-    if x.shape != y.shape:
-        raise InputError(f"records of shapes {x.shape} and {y.shape}")
-    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-        raise InputError("ncc_near_lags needs complete records (use masked_ncc)")
-    n = x.shape[0]
-    K = int(min(max_lag, n - 1))
-    # columns as contiguous rows (sums and transforms along a strided axis are slower)
-    xr = np.ascontiguousarray(x.T)
-    yr = np.ascontiguousarray(y.T)
-    xr -= xr.mean(axis=1, keepdims=True)
-    yr -= yr.mean(axis=1, keepdims=True)
-    xx, yy = xr * xr, yr * yr
-    k = np.arange(-K, K + 1)
-    # x over [max(0,-k), min(n, n-k)), y over [max(0,k), min(n, n+k)): every bound is
-    # within K of an end, so the prefix sums are needed there only
-    xa, xb = np.maximum(0, -k), np.minimum(n, n - k)
-    ya, yb = np.maximum(0, k), np.minimum(n, n + k)
-    sx = _prefix(xr, K, xb) - _prefix(xr, K, xa)                 # (c, 2K+1)
-    sy = _prefix(yr, K, yb) - _prefix(yr, K, ya)
-    sxx = (_prefix(xx, K, xb) - _prefix(xx, K, xa)).sum(axis=0)
-    syy = (_prefix(yy, K, yb) - _prefix(yy, K, ya)).sum(axis=0)
-    L = sfft.next_fast_len(n + K, real=True)
-    X = sfft.rfft(xr, L, axis=-1, workers=-1)
-    Y = sfft.rfft(yr, L, axis=-1, workers=-1)
-    c = sfft.irfft(np.conj(X) * Y, L, axis=-1, workers=-1).sum(axis=0)
-    sxy = c[k % L]                                   # Σ x[i] y[i+k]
-    cnt = (n - np.abs(k)).astype(float)
-    Pxx_total, Pyy_total = float(np.sum(xx)), float(np.sum(yy))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cov = sxy - np.sum(sx * sy, axis=0) / cnt
-        vx = sxx - np.sum(sx * sx, axis=0) / cnt
-        vy = syy - np.sum(sy * sy, axis=0) / cnt
-        r = cov / np.sqrt(vx * vy)
-    tol = 1e-9 * max(Pxx_total, Pyy_total, 1e-300)
-    r[(vx <= tol) | (vy <= tol)] = np.nan
-    return k, np.clip(r, -1.0, 1.0)
-
-
-def _prefix(a: np.ndarray, K: int, j: np.ndarray) -> np.ndarray:
-    """``Σ_{i<j} a[:, i]`` (each row) at indices ``j`` within ``K`` of either end, (rows, len(j))."""
-    n = a.shape[1]
-    zero = np.zeros((a.shape[0], 1))
-    head = np.hstack([zero, np.cumsum(a[:, :K], axis=1)])              # j = 0 .. K
-    tail = np.hstack([zero, np.cumsum(a[:, ::-1][:, :K], axis=1)])     # sums of the last m
-    total = a.sum(axis=1, keepdims=True)
-    return np.where(j <= K, head[:, np.minimum(j, K)], total - tail[:, np.clip(n - j, 0, K)])
-
-
-def _main_lobe(r: np.ndarray, i: int) -> tuple[int, int]:
-    """Indices [lo, hi] of the main lobe around the peak ``i``: until r rises again."""
-    rr = np.where(np.isfinite(r), r, -np.inf)
-    lo = i
-    while lo > 0 and rr[lo - 1] <= rr[lo] + 1e-9:
-        lo -= 1
-    hi = i
-    while hi < rr.size - 1 and rr[hi + 1] <= rr[hi] + 1e-9:
-        hi += 1
-    return lo, hi
-
-
-def _resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    x2 = x if x.ndim == 2 else x[:, None]
-    out = np.column_stack([np.interp(grid, t, x2[:, c], left=np.nan, right=np.nan)
-                           for c in range(x2.shape[1])])
-    return out
-
-
-# --------------------------------------------------------------------------- refinement
-class _Objective:
-    """Correlation of the log record with the spline of the cell record at mapped times."""
-
-    def __init__(self, t_log: np.ndarray, s_log: np.ndarray, t_cell: np.ndarray,
-                 s_cell: np.ndarray):
-        self.t = t_log
-        x = s_log if s_log.ndim == 2 else s_log[:, None]
-        self.x = x - x.mean(axis=0)           # r does not depend on it; the sums below do
-        zero = np.zeros((1, self.x.shape[1]))
-        self.px = np.vstack([zero, np.cumsum(self.x, axis=0)])              # Σ x before i
-        self.pxx = np.concatenate([[0.0], np.cumsum(np.sum(self.x ** 2, axis=1))])
-        self.cell_lo, self.cell_hi = float(t_cell[0]), float(t_cell[-1])
-        self.spline = CubicSpline(t_cell, s_cell if s_cell.ndim == 2 else s_cell[:, None],
-                                  axis=0, extrapolate=False)
-
-    def r(self, offset_s: float, drift: float, window: tuple[float, float] | None = None
-          ) -> float:
-        """Pearson correlation over the log samples (in ``window`` [s, log clock]) whose
-        mapped times ``offset + (1 + drift) t`` fall within the cell record."""
-        i0, i1 = 0, self.t.size
-        if window is not None:
-            i0 = int(np.searchsorted(self.t, window[0], side="left"))
-            i1 = int(np.searchsorted(self.t, window[1], side="right"))
-        tc = offset_s + (1.0 + drift) * self.t[i0:i1]          # increasing
-        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
-        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
-        a0, a1 = i0 + j0, i0 + j1
-        cnt = a1 - a0
-        if cnt < 16:
-            return -1.0
-        b = self.spline(tc[j0:j1])
-        b = b - b.mean(axis=0)
-        sx = self.px[a1] - self.px[a0]
-        saa = float(self.pxx[a1] - self.pxx[a0] - np.sum(sx * sx) / cnt)
-        sab = float(np.sum(self.x[a0:a1] * b))                # Σ (x - x̄) b with Σ b = 0
-        den = math.sqrt(max(saa, 0.0) * float(np.sum(b * b)))
-        return sab / den if den > 0 else -1.0
-
-
-    def shift_sigma(self, offset_s: float, drift: float, max_lag_s: float = 1.0) -> float:
-        """Standard error [s] of the offset from the residual of the two records.
-
-        Linearised, the least-squares shift of the cell record ``y`` onto the log record is
-        ``Σ ẏ e / Σ ẏ²`` (``e`` = residual of ``y`` against ``α + β x``), so its variance is
-        ``Σ_k γ_e(k) R_ẏ(k) / (Σ ẏ²)²`` with the residual's autocovariance ``γ_e`` and the
-        derivative's autocorrelation sum ``R_ẏ`` over lags up to ``max_lag_s`` (Bartlett
-        weights): the residual is coloured (both records went through Q).  NaN when the
-        records barely overlap.
-        """
-        tc = offset_s + (1.0 + drift) * self.t
-        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
-        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
-        if j1 - j0 < 64:
-            return float("nan")
-        x = self.x[j0:j1]
-        y = self.spline(tc[j0:j1])
-        dy = self.spline(tc[j0:j1], 1) * (1.0 + drift)
-        X = np.column_stack([np.ones(x.shape[0]), x.reshape(x.shape[0], -1)])
-        e = np.empty_like(y)
-        for c in range(y.shape[1]):
-            coef, *_ = np.linalg.lstsq(X, y[:, c], rcond=None)
-            e[:, c] = y[:, c] - X @ coef
-        dt = float(np.median(np.diff(self.t)))
-        L = int(min(max_lag_s / dt, (j1 - j0) // 4))
-        n = e.shape[0]
-        nfft = sfft.next_fast_len(n + L + 1, real=True)
-        E = sfft.rfft(e, nfft, axis=0)
-        D = sfft.rfft(dy, nfft, axis=0)
-        ge = sfft.irfft(np.abs(E) ** 2, nfft, axis=0)[:L + 1].sum(axis=1) / n
-        rd = sfft.irfft(np.abs(D) ** 2, nfft, axis=0)[:L + 1].sum(axis=1)
-        w = 1.0 - np.arange(L + 1) / (L + 1)
-        var = float(ge[0] * rd[0] + 2.0 * np.sum(w[1:] * ge[1:] * rd[1:]))
-        s2 = float(np.sum(dy * dy))
-        return math.sqrt(max(var, 0.0)) / s2 if s2 > 0 else float("nan")
-
-
-def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
-                   window: tuple[float, float] | None = None) -> tuple[float, float]:
-    res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
-                          bounds=(o0 - half_width_s, o0 + half_width_s),
-                          options={"xatol": 1e-6})
-    return float(res.x), float(-res.fun)
-
-
 def align_clocks(
     t_log_s: np.ndarray,
     s_log: np.ndarray,
@@ -512,32 +280,12 @@ def align_clocks(
     t_cell = np.asarray(t_cell_s, float)
     x = np.asarray(s_log, float)
     y = np.asarray(s_cell, float)
-    for name, t, v in (("log", t_log, x), ("load-cell", t_cell, y)):
-        if t.ndim != 1 or t.size < 16 or v.shape[0] != t.size:
-            raise InputError(f"the {name} record for clock alignment has {t.size} samples "
-                             f"(shape {v.shape}); need at least 16 with matching times")
-        if np.any(np.diff(t) <= 0):
-            raise InputError(f"the {name} record's times are not strictly increasing")
-    if drift_ppm is not None and not math.isfinite(drift_ppm):
-        raise InputError(f"drift_ppm={drift_ppm} must be finite")
+    _check_records(t_log, x, t_cell, y, drift_ppm)
     if clock_offset_s is not None:
-        if not math.isfinite(clock_offset_s):
-            raise InputError(f"clock_offset_s={clock_offset_s} must be finite")
-        obj = _Objective(t_log, x, t_cell, y)
-        d = 0.0 if drift_ppm is None else float(drift_ppm)
-        r = obj.r(float(clock_offset_s), d * 1e-6)
-        return Alignment(clock_offset_s=float(clock_offset_s), drift_ppm=d, method="given",
-                         drift_method="given" if drift_ppm is not None else "fixed at 0 (offset given)",
-                         peak_correlation=r if r > -1 else None)
+        return _given(t_log, x, t_cell, y, clock_offset_s, drift_ppm)
 
     # ---- coarse: masked NCC on a common grid
-    fs = float(min(rate_hz, 1.0 / np.median(np.diff(t_cell))))
-    gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
-    gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
-    xs, ys = _resample(t_log, x, gl), _resample(t_cell, y, gc)
-    min_ov = int(min_overlap_fraction * min(gl.size, gc.size))
-    lags, r_ov, cover = masked_ncc(xs, ys, min_overlap=max(min_ov, 16))
-    r = r_ov * cover
+    fs, gl, gc, lags, r = _coarse_ncc(t_log, x, t_cell, y, rate_hz, min_overlap_fraction)
 
     def off_of(k):
         return gc[0] - gl[0] + np.asarray(k, float) / fs
@@ -548,20 +296,9 @@ def align_clocks(
                           "to align on", fs, drift_ppm, curve=(off_of(lags), r))
     i = int(np.nanargmax(r))
     r_pk = float(r[i])
-
-    lo, hi = _main_lobe(r, i)
-    outside = np.concatenate([r[:lo], r[hi + 1:]])
-    second = float(np.nanmax(outside)) if np.any(np.isfinite(outside)) else float("nan")
-    peaks, _ = _signal.find_peaks(np.nan_to_num(r, nan=-1.0))
-    best = sorted(peaks, key=lambda p: -r[p])[:5]
-    cands = [(float(off_of(lags[p])), float(r[p])) for p in best]
+    second, cands = _peaks(r, i, off_of(lags))
     # ---- sub-sample: parabola, then continuous
-    frac = 0.0
-    if 0 < i < r.size - 1 and np.isfinite(r[i - 1]) and np.isfinite(r[i + 1]):
-        den = r[i - 1] - 2 * r[i] + r[i + 1]
-        if den < 0:
-            frac = float(np.clip(0.5 * (r[i - 1] - r[i + 1]) / den, -0.5, 0.5))
-    o_par = float(off_of(lags[i] + frac))
+    o_par = float(off_of(lags[i] + _parabola_frac(r, i)))
     obj = _Objective(t_log, x, t_cell, y)
     ratio = second / r_pk if np.isfinite(second) and r_pk > 0 else None
     if r_pk < min_peak:
@@ -578,95 +315,48 @@ def align_clocks(
     t_mid = 0.5 * (t_log[0] + t_log[-1])
     o0 = o_par - d_fixed * t_mid
     # ---- per-pull offsets (drift 0 within a pull)
-    windows = [(a - o_par, b - o_par) for a, b in pulls_cell_s]
-    windows = [(max(a, t_log[0]), min(b, t_log[-1])) for a, b in windows if b - a > 1.0]
-    if not windows:
-        edges = np.linspace(t_log[0], t_log[-1], 4)
-        windows = list(zip(edges[:-1], edges[1:]))
-    per: list[tuple[float, float]] = []
-    for w0, w1 in windows:
-        start = o0 + d_fixed * 0.5 * (w0 + w1)
-        o_k, r_k = _refine_offset(obj, start, 0.0, _PULL_SEARCH_S, (w0, w1))
-        if r_k > min_peak and abs(o_k - start) < 0.95 * _PULL_SEARCH_S:
-            per.append((0.5 * (w0 + w1), o_k))
-    not_aligned = len(windows) - len(per)
+    windows = _pull_windows(pulls_cell_s, o_par, t_log)
+    per = _pull_offsets(obj, windows, o0, d_fixed, min_peak)
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
-    stderr = None
-    if len(per) >= 3:
-        tk = np.array([p[0] for p in per])
-        ok_ = np.array([p[1] for p in per])
-        A = np.column_stack([np.ones_like(tk), tk])
-        coef, *_ = np.linalg.lstsq(A, ok_, rcond=None)
-        res = ok_ - A @ coef
-        s2 = float(res @ res) / (len(per) - 2) if len(per) > 2 else float("nan")
-        cov = s2 * np.linalg.inv(A.T @ A)
-        stderr = float(math.sqrt(max(cov[1, 1], 0.0)) * 1e6)
     fit_drift = drift_ppm is None and span >= drift_min_span_s
-    if not fit_drift:       # the offset alone, continuous (the fit below starts from o0)
-        o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs)
-    if drift_ppm is not None:
-        drift_method = "given"
-        o_fin, d_fin, r_fin = o_ref, d_fixed, r_ref
-    elif fit_drift:
-        def neg(p: np.ndarray) -> float:
-            return -obj.r(p[0] * 1e-3, p[1] * 1e-6)
-
-        # start from the line through the per-pull offsets (offset [ms], drift [ppm])
-        tk = np.array([p[0] for p in per])
-        slope, icpt = np.polyfit(tk, np.array([p[1] for p in per]), 1)
-        x0 = np.array([icpt * 1e3, slope * 1e6])
-        res = minimize(neg, x0=x0, method="Nelder-Mead",
-                       options={"xatol": 1e-2, "fatol": 1e-10, "initial_simplex":
-                                np.array([x0, x0 + [1.0, 0.0], x0 + [0.0, 5.0]]),
-                                "maxiter": 2000})
-        o_fin, d_fin, r_fin = float(res.x[0]) * 1e-3, float(res.x[1]) * 1e-6, float(-res.fun)
-        drift_method = "fitted"
-    else:
-        o_fin, d_fin, r_fin = o_ref, 0.0, r_ref
-        drift_method = (f"fixed at 0 (the pulls span {span:.0f} s < {drift_min_span_s:g} s: too "
-                        "short to resolve a drift)")
-    # each pull's own offset at log time 0 with the final drift: their scatter is the interval
-    at0 = []
-    for w0, w1 in windows:
-        o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1))
-        if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
-            at0.append(o_k)
-    ci = _offset_interval(at0, o_fin, with_drift=fit_drift,
-                          sigma_s=obj.shift_sigma(o_fin, d_fin))
+    o_fin, d_fin, r_fin, drift_method = _final_offset(obj, per, o0, d_fixed, drift_ppm, fit_drift,
+                                                      fs, span, drift_min_span_s)
+    ci = _offset_interval(_offsets_at0(obj, windows, o_fin, d_fin, min_peak), o_fin,
+                          with_drift=fit_drift, sigma_s=obj.shift_sigma(o_fin, d_fin))
     return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
                      drift_method=drift_method, peak_correlation=r_fin,
                      second_peak_correlation=second if np.isfinite(second) else None,
-                     peak_ratio=ratio, drift_stderr_ppm=stderr, pull_offsets_s=per,
+                     peak_ratio=ratio, drift_stderr_ppm=_drift_stderr_ppm(per), pull_offsets_s=per,
                      candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=curve[0],
-                     curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=not_aligned)
+                     curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=len(windows) - len(per))
 
 
-def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bool,
-                     sigma_s: float = float("nan")) -> tuple[float, float] | None:
-    """95 % interval of the offset: the wider of the per-pull and the residual intervals.
+def _check_records(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
+                   drift_ppm: float | None) -> None:
+    """Raise InputError unless both records have at least 16 samples at strictly increasing
+    times [s] and the given drift [ppm] is finite."""
+    for name, t, v in (("log", t_log, x), ("load-cell", t_cell, y)):
+        if t.ndim != 1 or t.size < 16 or v.shape[0] != t.size:
+            raise InputError(f"the {name} record for clock alignment has {t.size} samples "
+                             f"(shape {v.shape}); need at least 16 with matching times")
+        if np.any(np.diff(t) <= 0):
+            raise InputError(f"the {name} record's times are not strictly increasing")
+    if drift_ppm is not None and not math.isfinite(drift_ppm):
+        raise InputError(f"drift_ppm={drift_ppm} must be finite")
 
-    Each pull's offset at log time 0 (found with the final drift) is its own measurement
-    of the offset; their scatter ``s`` about their mean, with ``n - p`` degrees of freedom
-    (``p`` = 2 with a fitted drift, else 1), gives ``± t(0.975, n - p) s / √n``.  The
-    residual of the records gives ``± 1.96 sigma_s`` (:meth:`_Objective.shift_sigma`).  None
-    when neither is available.
-    """
-    from scipy.stats import t as student_t
 
-    halves = []
-    if math.isfinite(sigma_s):
-        halves.append(1.96 * sigma_s)
-    p = 2 if with_drift else 1
-    n = len(offsets_s)
-    if n >= p + 1:
-        ok = np.asarray(offsets_s, float)
-        res = ok - ok.mean()
-        s = math.sqrt(float(res @ res) / (n - p))
-        halves.append(float(student_t.ppf(0.975, n - p)) * s / math.sqrt(n))
-    if not halves:
-        return None
-    half = max(halves)
-    return (offset_s - half, offset_s + half)
+def _given(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
+           clock_offset_s: float, drift_ppm: float | None) -> Alignment:
+    """The alignment at a given offset [s] (and drift [ppm], else 0): no search, the
+    correlation there."""
+    if not math.isfinite(clock_offset_s):
+        raise InputError(f"clock_offset_s={clock_offset_s} must be finite")
+    obj = _Objective(t_log, x, t_cell, y)
+    d = 0.0 if drift_ppm is None else float(drift_ppm)
+    r = obj.r(float(clock_offset_s), d * 1e-6)
+    return Alignment(clock_offset_s=float(clock_offset_s), drift_ppm=d, method="given",
+                     drift_method="given" if drift_ppm is not None else "fixed at 0 (offset given)",
+                     peak_correlation=r if r > -1 else None)
 
 
 def _ambiguous(reason: str, fs: float, drift_ppm: float | None, r_pk: float | None = None,

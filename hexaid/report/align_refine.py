@@ -1,0 +1,217 @@
+"""The refinement of :func:`hexaid.report.align.align_clocks`: the continuous correlation of
+the log record with the spline of the cell record at mapped times, each pull's own offset,
+the drift fit and the offset's 95 % interval.
+
+Times are in seconds (log clock unless named otherwise), offsets are the load-cell time at
+log time 0 [s], drifts are fractions (1e-6 per ppm) unless named ``_ppm``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from scipy import fft as sfft
+from scipy.interpolate import CubicSpline
+from scipy.optimize import minimize, minimize_scalar
+
+#: half-width of each pull's own offset search [s]
+_PULL_SEARCH_S = 0.05
+
+
+class _Objective:
+    """Correlation of the log record with the spline of the cell record at mapped times."""
+
+    def __init__(self, t_log: np.ndarray, s_log: np.ndarray, t_cell: np.ndarray,
+                 s_cell: np.ndarray):
+        self.t = t_log
+        x = s_log if s_log.ndim == 2 else s_log[:, None]
+        self.x = x - x.mean(axis=0)           # r does not depend on it; the sums below do
+        zero = np.zeros((1, self.x.shape[1]))
+        self.px = np.vstack([zero, np.cumsum(self.x, axis=0)])              # Σ x before i
+        self.pxx = np.concatenate([[0.0], np.cumsum(np.sum(self.x ** 2, axis=1))])
+        self.cell_lo, self.cell_hi = float(t_cell[0]), float(t_cell[-1])
+        self.spline = CubicSpline(t_cell, s_cell if s_cell.ndim == 2 else s_cell[:, None],
+                                  axis=0, extrapolate=False)
+
+    def r(self, offset_s: float, drift: float, window: tuple[float, float] | None = None
+          ) -> float:
+        """Pearson correlation over the log samples (in ``window`` [s, log clock]) whose
+        mapped times ``offset + (1 + drift) t`` fall within the cell record."""
+        i0, i1 = 0, self.t.size
+        if window is not None:
+            i0 = int(np.searchsorted(self.t, window[0], side="left"))
+            i1 = int(np.searchsorted(self.t, window[1], side="right"))
+        tc = offset_s + (1.0 + drift) * self.t[i0:i1]          # increasing
+        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
+        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
+        a0, a1 = i0 + j0, i0 + j1
+        cnt = a1 - a0
+        if cnt < 16:
+            return -1.0
+        b = self.spline(tc[j0:j1])
+        b = b - b.mean(axis=0)
+        sx = self.px[a1] - self.px[a0]
+        saa = float(self.pxx[a1] - self.pxx[a0] - np.sum(sx * sx) / cnt)
+        sab = float(np.sum(self.x[a0:a1] * b))                # Σ (x - x̄) b with Σ b = 0
+        den = math.sqrt(max(saa, 0.0) * float(np.sum(b * b)))
+        return sab / den if den > 0 else -1.0
+
+
+    def shift_sigma(self, offset_s: float, drift: float, max_lag_s: float = 1.0) -> float:
+        """Standard error [s] of the offset from the residual of the two records.
+
+        Linearised, the least-squares shift of the cell record ``y`` onto the log record is
+        ``Σ ẏ e / Σ ẏ²`` (``e`` = residual of ``y`` against ``α + β x``), so its variance is
+        ``Σ_k γ_e(k) R_ẏ(k) / (Σ ẏ²)²`` with the residual's autocovariance ``γ_e`` and the
+        derivative's autocorrelation sum ``R_ẏ`` over lags up to ``max_lag_s`` (Bartlett
+        weights): the residual is coloured (both records went through Q).  NaN when the
+        records barely overlap.
+        """
+        tc = offset_s + (1.0 + drift) * self.t
+        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
+        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
+        if j1 - j0 < 64:
+            return float("nan")
+        x = self.x[j0:j1]
+        y = self.spline(tc[j0:j1])
+        dy = self.spline(tc[j0:j1], 1) * (1.0 + drift)
+        X = np.column_stack([np.ones(x.shape[0]), x.reshape(x.shape[0], -1)])
+        e = np.empty_like(y)
+        for c in range(y.shape[1]):
+            coef, *_ = np.linalg.lstsq(X, y[:, c], rcond=None)
+            e[:, c] = y[:, c] - X @ coef
+        dt = float(np.median(np.diff(self.t)))
+        L = int(min(max_lag_s / dt, (j1 - j0) // 4))
+        n = e.shape[0]
+        nfft = sfft.next_fast_len(n + L + 1, real=True)
+        E = sfft.rfft(e, nfft, axis=0)
+        D = sfft.rfft(dy, nfft, axis=0)
+        ge = sfft.irfft(np.abs(E) ** 2, nfft, axis=0)[:L + 1].sum(axis=1) / n
+        rd = sfft.irfft(np.abs(D) ** 2, nfft, axis=0)[:L + 1].sum(axis=1)
+        w = 1.0 - np.arange(L + 1) / (L + 1)
+        var = float(ge[0] * rd[0] + 2.0 * np.sum(w[1:] * ge[1:] * rd[1:]))
+        s2 = float(np.sum(dy * dy))
+        return math.sqrt(max(var, 0.0)) / s2 if s2 > 0 else float("nan")
+
+
+def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
+                   window: tuple[float, float] | None = None) -> tuple[float, float]:
+    res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
+                          bounds=(o0 - half_width_s, o0 + half_width_s),
+                          options={"xatol": 1e-6})
+    return float(res.x), float(-res.fun)
+
+
+def _pull_windows(pulls_cell_s: Sequence[tuple[float, float]], o_par: float,
+                  t_log: np.ndarray) -> list[tuple[float, float]]:
+    """The pulls' windows (cell clock) on the log clock [s] at the coarse offset ``o_par``
+    [s], clipped to the log record, those longer than 1 s; the record in thirds without."""
+    windows = [(a - o_par, b - o_par) for a, b in pulls_cell_s]
+    windows = [(max(a, t_log[0]), min(b, t_log[-1])) for a, b in windows if b - a > 1.0]
+    if not windows:
+        edges = np.linspace(t_log[0], t_log[-1], 4)
+        windows = list(zip(edges[:-1], edges[1:]))
+    return windows
+
+
+def _pull_offsets(obj: _Objective, windows: list[tuple[float, float]], o0: float,
+                  d_fixed: float, min_peak: float) -> list[tuple[float, float]]:
+    """Each window's own offset (drift 0 within it) as ``(middle [s], offset [s])``, for the
+    windows that correlate above ``min_peak`` within their ±``_PULL_SEARCH_S`` search."""
+    per: list[tuple[float, float]] = []
+    for w0, w1 in windows:
+        start = o0 + d_fixed * 0.5 * (w0 + w1)
+        o_k, r_k = _refine_offset(obj, start, 0.0, _PULL_SEARCH_S, (w0, w1))
+        if r_k > min_peak and abs(o_k - start) < 0.95 * _PULL_SEARCH_S:
+            per.append((0.5 * (w0 + w1), o_k))
+    return per
+
+
+def _drift_stderr_ppm(per: list[tuple[float, float]]) -> float | None:
+    """Standard error [ppm] of the slope of a line through the per-pull offsets (None with
+    fewer than three)."""
+    if len(per) < 3:
+        return None
+    tk = np.array([p[0] for p in per])
+    ok_ = np.array([p[1] for p in per])
+    A = np.column_stack([np.ones_like(tk), tk])
+    coef, *_ = np.linalg.lstsq(A, ok_, rcond=None)
+    res = ok_ - A @ coef
+    s2 = float(res @ res) / (len(per) - 2) if len(per) > 2 else float("nan")
+    cov = s2 * np.linalg.inv(A.T @ A)
+    return float(math.sqrt(max(cov[1, 1], 0.0)) * 1e6)
+
+
+def _fit_offset_drift(obj: _Objective, per: list[tuple[float, float]]
+                      ) -> tuple[float, float, float]:
+    """Offset [s] and drift [-] that maximise the correlation (Nelder-Mead from the line
+    through the per-pull offsets), with the correlation: ``(offset, drift, r)``."""
+    def neg(p: np.ndarray) -> float:
+        return -obj.r(p[0] * 1e-3, p[1] * 1e-6)
+
+    # start from the line through the per-pull offsets (offset [ms], drift [ppm])
+    tk = np.array([p[0] for p in per])
+    slope, icpt = np.polyfit(tk, np.array([p[1] for p in per]), 1)
+    x0 = np.array([icpt * 1e3, slope * 1e6])
+    res = minimize(neg, x0=x0, method="Nelder-Mead",
+                   options={"xatol": 1e-2, "fatol": 1e-10, "initial_simplex":
+                            np.array([x0, x0 + [1.0, 0.0], x0 + [0.0, 5.0]]),
+                            "maxiter": 2000})
+    return float(res.x[0]) * 1e-3, float(res.x[1]) * 1e-6, float(-res.fun)
+
+
+def _final_offset(obj: _Objective, per: list[tuple[float, float]], o0: float, d_fixed: float,
+                  drift_ppm: float | None, fit_drift: bool, fs: float, span: float,
+                  drift_min_span_s: float) -> tuple[float, float, float, str]:
+    """The final ``(offset [s], drift [-], r, drift_method)``: the drift given, fitted
+    (:func:`_fit_offset_drift`) or fixed at 0 when the pulls span too little."""
+    if not fit_drift:       # the offset alone, continuous (the fit below starts from o0)
+        o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs)
+    if drift_ppm is not None:
+        return o_ref, d_fixed, r_ref, "given"
+    if fit_drift:
+        return (*_fit_offset_drift(obj, per), "fitted")
+    return o_ref, 0.0, r_ref, (f"fixed at 0 (the pulls span {span:.0f} s < {drift_min_span_s:g} s: "
+                               "too short to resolve a drift)")
+
+
+def _offsets_at0(obj: _Objective, windows: list[tuple[float, float]], o_fin: float,
+                 d_fin: float, min_peak: float) -> list[float]:
+    """Each pull's own offset at log time 0 [s] with the final drift (their scatter is the
+    interval), for the pulls that correlate above ``min_peak`` within their search."""
+    at0 = []
+    for w0, w1 in windows:
+        o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1))
+        if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
+            at0.append(o_k)
+    return at0
+
+
+def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bool,
+                     sigma_s: float = float("nan")) -> tuple[float, float] | None:
+    """95 % interval of the offset: the wider of the per-pull and the residual intervals.
+
+    Each pull's offset at log time 0 (found with the final drift) is its own measurement
+    of the offset; their scatter ``s`` about their mean, with ``n - p`` degrees of freedom
+    (``p`` = 2 with a fitted drift, else 1), gives ``± t(0.975, n - p) s / √n``.  The
+    residual of the records gives ``± 1.96 sigma_s`` (:meth:`_Objective.shift_sigma`).  None
+    when neither is available.
+    """
+    from scipy.stats import t as student_t
+
+    halves = []
+    if math.isfinite(sigma_s):
+        halves.append(1.96 * sigma_s)
+    p = 2 if with_drift else 1
+    n = len(offsets_s)
+    if n >= p + 1:
+        ok = np.asarray(offsets_s, float)
+        res = ok - ok.mean()
+        s = math.sqrt(float(res @ res) / (n - p))
+        halves.append(float(student_t.ppf(0.975, n - p)) * s / math.sqrt(n))
+    if not halves:
+        return None
+    half = max(halves)
+    return (offset_s - half, offset_s + half)

@@ -1,0 +1,209 @@
+"""The coarse search of :func:`hexaid.report.align.align_clocks`: the masked normalised
+cross-correlation of two records on a common grid, its main lobe and peaks.
+
+Lags are in samples of the common grid; offsets in seconds (load-cell clock minus log
+clock); the records are forces [N] (one column, or three in NED).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import fft as sfft
+from scipy import signal as _signal
+
+from hexaid.errors import InputError
+
+__all__ = ["masked_ncc", "ncc_near_lags"]
+
+
+def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """``c[p] = Σ_i a[i] b[i + p - (len(a) - 1)]`` for every overlap (FFT)."""
+    return _signal.fftconvolve(b, a[::-1], mode="full")
+
+
+def _as_columns(a: np.ndarray) -> np.ndarray:
+    """A record as float columns: (n,) -> (n, 1)."""
+    a = np.asarray(a, float)
+    return a[:, None] if a.ndim == 1 else a
+
+
+def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pearson correlation of ``x[i]`` with ``y[i + k]`` over their overlap, for every lag k.
+
+    Parameters
+    ----------
+    x : ndarray (n,) or (n, c)
+        First record (the log side); NaN marks missing samples.  Columns are pooled (the
+        correlation of the stacked vectors).
+    y : ndarray (m,) or (m, c)
+        Second record on the same grid step (the load-cell side), NaN = missing.
+    min_overlap : int
+        Lags with fewer valid overlapping samples get NaN.
+
+    Returns
+    -------
+    lags : ndarray (n + m - 1,) of int
+        ``k`` from ``-(n - 1)`` to ``m - 1``: ``y`` index minus ``x`` index.
+    r : ndarray [-]
+        The correlation at each lag (NaN where undefined).
+    coverage : ndarray [-]
+        ``sqrt`` of the share of ``x``'s variance (about its mean over the whole record)
+        that lies in the overlap: 1 when ``y`` covers all of ``x``'s variation.  ``r ·
+        coverage`` is the correlation with the part of ``x`` outside the overlap counted as
+        unexplained, so a lag that leaves pulls of the log out scores lower.
+    """
+    x, y = _as_columns(x), _as_columns(y)
+    if x.shape[1] != y.shape[1]:
+        raise InputError(f"records have {x.shape[1]} and {y.shape[1]} columns")
+    mx = np.all(np.isfinite(x), axis=1).astype(float)
+    my = np.all(np.isfinite(y), axis=1).astype(float)
+    # centre for numerical stability (the statistic does not depend on it)
+    x = np.where(mx[:, None] > 0, x - np.nanmean(x[mx > 0], axis=0), 0.0)
+    y = np.where(my[:, None] > 0, y - np.nanmean(y[my > 0], axis=0), 0.0)
+    cnt = np.rint(_xcorr_full(my, mx))
+    sxy = sum(_xcorr_full(y[:, c], x[:, c]) for c in range(x.shape[1]))
+    sx = [_xcorr_full(my, x[:, c]) for c in range(x.shape[1])]
+    sy = [_xcorr_full(y[:, c], mx) for c in range(x.shape[1])]
+    sxx = sum(_xcorr_full(my, x[:, c] ** 2) for c in range(x.shape[1]))
+    syy = sum(_xcorr_full(y[:, c] ** 2, mx) for c in range(x.shape[1]))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.maximum(cnt, 1.0)
+        cov = sxy - sum(a * b for a, b in zip(sx, sy)) / n
+        vx = sxx - sum(a * a for a in sx) / n
+        vy = syy - sum(b * b for b in sy) / n
+        r = cov / np.sqrt(vx * vy)
+    tol = 1e-9 * max(float(np.max(sxx, initial=0.0)), float(np.max(syy, initial=0.0)), 1e-300)
+    bad = (cnt < min_overlap) | (vx <= tol) | (vy <= tol)
+    r[bad] = np.nan
+    vx_total = float(np.sum((x[mx > 0] - x[mx > 0].mean(axis=0)) ** 2))
+    cover = np.sqrt(np.clip(vx / vx_total, 0.0, 1.0)) if vx_total > 0 else np.zeros_like(vx)
+    cover[bad] = np.nan
+    lags = np.arange(-(x.shape[0] - 1), y.shape[0])
+    return lags, np.clip(r, -1.0, 1.0), cover
+
+
+def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`masked_ncc` of two complete records of equal length at lags ``|k| <= max_lag``.
+
+    With no missing sample the overlap of lag ``k`` is ``n - |k|`` samples, so its sums of
+    ``x``, ``x²``, ``y``, ``y²`` are differences of prefix sums and only ``Σ x[i] y[i+k]``
+    needs a transform (one correlation per column, of length ``n + max_lag`` instead of
+    the ``2 n`` of every lag).
+
+    Parameters
+    ----------
+    x, y : ndarray (n,) or (n, c)
+        The records, finite, same grid; columns are pooled.
+    max_lag : int [samples]
+
+    Returns
+    -------
+    lags : ndarray (2 max_lag + 1,) of int
+        ``-max_lag .. max_lag`` (``y`` index minus ``x`` index).
+    r : ndarray
+        The correlation at each lag (NaN where a record does not vary over the overlap).
+    """
+    x, y = _as_columns(x), _as_columns(y)
+    if x.shape != y.shape:
+        raise InputError(f"records of shapes {x.shape} and {y.shape}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise InputError("ncc_near_lags needs complete records (use masked_ncc)")
+    n = x.shape[0]
+    K = int(min(max_lag, n - 1))
+    # columns as contiguous rows (sums and transforms along a strided axis are slower)
+    xr = np.ascontiguousarray(x.T)
+    yr = np.ascontiguousarray(y.T)
+    xr -= xr.mean(axis=1, keepdims=True)
+    yr -= yr.mean(axis=1, keepdims=True)
+    xx, yy = xr * xr, yr * yr
+    k = np.arange(-K, K + 1)
+    # x over [max(0,-k), min(n, n-k)), y over [max(0,k), min(n, n+k)): every bound is
+    # within K of an end, so the prefix sums are needed there only
+    xa, xb = np.maximum(0, -k), np.minimum(n, n - k)
+    ya, yb = np.maximum(0, k), np.minimum(n, n + k)
+    sx = _prefix(xr, K, xb) - _prefix(xr, K, xa)                 # (c, 2K+1)
+    sy = _prefix(yr, K, yb) - _prefix(yr, K, ya)
+    sxx = (_prefix(xx, K, xb) - _prefix(xx, K, xa)).sum(axis=0)
+    syy = (_prefix(yy, K, yb) - _prefix(yy, K, ya)).sum(axis=0)
+    L = sfft.next_fast_len(n + K, real=True)
+    X = sfft.rfft(xr, L, axis=-1, workers=-1)
+    Y = sfft.rfft(yr, L, axis=-1, workers=-1)
+    c = sfft.irfft(np.conj(X) * Y, L, axis=-1, workers=-1).sum(axis=0)
+    sxy = c[k % L]                                   # Σ x[i] y[i+k]
+    cnt = (n - np.abs(k)).astype(float)
+    Pxx_total, Pyy_total = float(np.sum(xx)), float(np.sum(yy))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cov = sxy - np.sum(sx * sy, axis=0) / cnt
+        vx = sxx - np.sum(sx * sx, axis=0) / cnt
+        vy = syy - np.sum(sy * sy, axis=0) / cnt
+        r = cov / np.sqrt(vx * vy)
+    tol = 1e-9 * max(Pxx_total, Pyy_total, 1e-300)
+    r[(vx <= tol) | (vy <= tol)] = np.nan
+    return k, np.clip(r, -1.0, 1.0)
+
+
+def _prefix(a: np.ndarray, K: int, j: np.ndarray) -> np.ndarray:
+    """``Σ_{i<j} a[:, i]`` (each row) at indices ``j`` within ``K`` of either end, (rows, len(j))."""
+    n = a.shape[1]
+    zero = np.zeros((a.shape[0], 1))
+    head = np.hstack([zero, np.cumsum(a[:, :K], axis=1)])              # j = 0 .. K
+    tail = np.hstack([zero, np.cumsum(a[:, ::-1][:, :K], axis=1)])     # sums of the last m
+    total = a.sum(axis=1, keepdims=True)
+    return np.where(j <= K, head[:, np.minimum(j, K)], total - tail[:, np.clip(n - j, 0, K)])
+
+
+def _main_lobe(r: np.ndarray, i: int) -> tuple[int, int]:
+    """Indices [lo, hi] of the main lobe around the peak ``i``: until r rises again."""
+    rr = np.where(np.isfinite(r), r, -np.inf)
+    lo = i
+    while lo > 0 and rr[lo - 1] <= rr[lo] + 1e-9:
+        lo -= 1
+    hi = i
+    while hi < rr.size - 1 and rr[hi + 1] <= rr[hi] + 1e-9:
+        hi += 1
+    return lo, hi
+
+
+def _resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    x2 = x if x.ndim == 2 else x[:, None]
+    out = np.column_stack([np.interp(grid, t, x2[:, c], left=np.nan, right=np.nan)
+                           for c in range(x2.shape[1])])
+    return out
+
+
+def _coarse_ncc(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
+                rate_hz: float, min_overlap_fraction: float
+                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Both records on grids of rate ``fs`` [Hz] (``rate_hz``, at most the cell's rate) and
+    their masked NCC weighted by the overlap: ``(fs, log grid [s], cell grid [s], lags
+    [samples], r)``."""
+    fs = float(min(rate_hz, 1.0 / np.median(np.diff(t_cell))))
+    gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
+    gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
+    xs, ys = _resample(t_log, x, gl), _resample(t_cell, y, gc)
+    min_ov = int(min_overlap_fraction * min(gl.size, gc.size))
+    lags, r_ov, cover = masked_ncc(xs, ys, min_overlap=max(min_ov, 16))
+    return fs, gl, gc, lags, r_ov * cover
+
+
+def _peaks(r: np.ndarray, i: int, offsets_s: np.ndarray) -> tuple[float, list[tuple[float, float]]]:
+    """The best correlation outside the main lobe of the peak ``i`` of ``r`` (NaN when none)
+    and the five best peaks as ``(offset [s], r)``; ``offsets_s`` is the offset of each lag."""
+    lo, hi = _main_lobe(r, i)
+    outside = np.concatenate([r[:lo], r[hi + 1:]])
+    second = float(np.nanmax(outside)) if np.any(np.isfinite(outside)) else float("nan")
+    peaks, _ = _signal.find_peaks(np.nan_to_num(r, nan=-1.0))
+    best = sorted(peaks, key=lambda p: -r[p])[:5]
+    return second, [(float(offsets_s[p]), float(r[p])) for p in best]
+
+
+def _parabola_frac(r: np.ndarray, i: int) -> float:
+    """The sub-sample position of the peak ``i`` of ``r`` by a parabola through its
+    neighbours, in samples within ±0.5 (0 at an edge or without a maximum)."""
+    frac = 0.0
+    if 0 < i < r.size - 1 and np.isfinite(r[i - 1]) and np.isfinite(r[i + 1]):
+        den = r[i - 1] - 2 * r[i] + r[i + 1]
+        if den < 0:
+            frac = float(np.clip(0.5 * (r[i - 1] - r[i + 1]) / den, -0.5, 0.5))
+    return frac
