@@ -174,20 +174,23 @@ def _h_thrust_setpoint(topic, msgs, log_s, cands, conv) -> None:
          f"{topic}.xyz[2] (negated: positive up)", "normalized", log_s)
 
 
-def _h_local_position(topic, msgs, log_s, cands, conv) -> None:
+def _add_position_velocity(topic, msgs, log_s, cands, suffix: str, rank: tuple) -> np.ndarray:
+    """PX4's NED ``x, y, z`` [m] and ``vx, vy, vz`` [m/s] of ``msgs`` as the channels
+    ``position<suffix>`` and ``velocity<suffix>``; returns the message times [s]."""
     t = _px4_time(msgs)
     pos = np.stack([_scalar(msgs, a) for a in ("x", "y", "z")], axis=1)
     vel = np.stack([_scalar(msgs, a) for a in ("vx", "vy", "vz")], axis=1)
-    _add(cands, "position", (0,), t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
-    _add(cands, "velocity", (0,), t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
+    _add(cands, f"position{suffix}", rank, t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
+    _add(cands, f"velocity{suffix}", rank, t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
+    return t
+
+
+def _h_local_position(topic, msgs, log_s, cands, conv) -> None:
+    _add_position_velocity(topic, msgs, log_s, cands, "", (0,))
 
 
 def _h_local_position_setpoint(topic, msgs, log_s, cands, conv) -> None:
-    t = _px4_time(msgs)
-    pos = np.stack([_scalar(msgs, a) for a in ("x", "y", "z")], axis=1)
-    vel = np.stack([_scalar(msgs, a) for a in ("vx", "vy", "vz")], axis=1)
-    _add(cands, "position_sp", (1,), t, "px4", pos, f"{topic}.x,y,z", "m", log_s)
-    _add(cands, "velocity_sp", (1,), t, "px4", vel, f"{topic}.vx,vy,vz", "m/s", log_s)
+    t = _add_position_velocity(topic, msgs, log_s, cands, "_sp", (1,))
     _add(cands, "accel_sp", (0,), t, "px4", _vec(msgs, "acceleration", 3),
          f"{topic}.acceleration", "m/s^2", log_s)
 
