@@ -118,14 +118,25 @@ def _num(params: dict, key: str) -> float | None:
     return v if math.isfinite(v) else None
 
 
+def _required_gains(params: dict, names: dict[str, str]
+                    ) -> tuple[dict[str, float], dict[str, float]] | None:
+    """The angle P and rate P, I, D parameters ``names`` (role -> parameter name) from the
+    log: ``(by role, by parameter name)``, or None when one is missing or the angle P is not
+    positive."""
+    got = {k: _num(params, n) for k, n in names.items()}
+    if any(v is None for v in got.values()) or not got["angle_p"] > 0:
+        return None
+    return got, {n: got[k] for k, n in names.items()}
+
+
 def _px4(params: dict, axis: str) -> RateLoop | None:
     ax = axis.upper()
     names = {"angle_p": f"MC_{ax}_P", "P": f"MC_{ax}RATE_P", "I": f"MC_{ax}RATE_I",
              "D": f"MC_{ax}RATE_D"}
-    got = {k: _num(params, n) for k, n in names.items()}
-    if any(v is None for v in got.values()) or not got["angle_p"] > 0:
+    found = _required_gains(params, names)
+    if found is None:
         return None
-    used = {n: got[k] for k, n in names.items()}
+    got, used = found
     notes = []
     K = _num(params, f"MC_{ax}RATE_K")
     if K is None:
@@ -157,10 +168,10 @@ def _ardupilot(params: dict, axis: str) -> RateLoop | None:
     ax = {"roll": "RLL", "pitch": "PIT"}[axis]
     names = {"angle_p": f"ATC_ANG_{ax}_P", "P": f"ATC_RAT_{ax}_P", "I": f"ATC_RAT_{ax}_I",
              "D": f"ATC_RAT_{ax}_D"}
-    got = {k: _num(params, n) for k, n in names.items()}
-    if any(v is None for v in got.values()) or not got["angle_p"] > 0:
+    found = _required_gains(params, names)
+    if found is None:
         return None
-    used = {n: got[k] for k, n in names.items()}
+    got, used = found
     notes = []
     extra = {}
     for k, n in (("FF", f"ATC_RAT_{ax}_FF"), ("d_cutoff_hz", f"ATC_RAT_{ax}_FLTD"),
