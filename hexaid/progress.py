@@ -76,6 +76,14 @@ def eta_text(elapsed_s: float, done: float, total: float) -> str:
     return f"ETA {m}m{sec:02d}s" if m else f"ETA {sec}s"
 
 
+def _redraw(stream: IO[str], line: str, last_len: int) -> int:
+    """Draw ``line`` over the previous one (``last_len`` characters) at the start of the
+    terminal line; returns the new line's length."""
+    stream.write("\r" + line + " " * max(last_len - len(line), 0))
+    stream.flush()
+    return len(line)
+
+
 class Progress:
     """A one-line progress bar: ``label [#####.....]  42 %``.
 
@@ -136,10 +144,7 @@ class Progress:
         tail = (f"{int(done)}/{int(self.total)}, {eta_text(now - self._t0, done, self.total)}"
                 if self.counter else f"{100 * frac:3.0f} %")
         line = f"{self.label} [{'#' * k}{'.' * (self.width - k)}] {tail}"
-        pad = max(self._last_len - len(line), 0)
-        self._last_len = len(line)
-        self.stream.write("\r" + line + " " * pad)
-        self.stream.flush()
+        self._last_len = _redraw(self.stream, line, self._last_len)
         self.shown = True
 
     def close(self) -> None:
@@ -214,10 +219,7 @@ class Working:
             if self._stop.is_set():
                 return
             line = f"{self.label}{': ' + self.stage if self.stage else ''} … {el:.1f} s"
-            pad = max(self._len - len(line), 0)
-            self._len = len(line)
-            self.stream.write("\r" + line + " " * pad)
-            self.stream.flush()
+            self._len = _redraw(self.stream, line, self._len)
             self.shown = True
 
     def close(self) -> None:
