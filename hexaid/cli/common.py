@@ -11,7 +11,7 @@ from typing import Any
 
 __all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet",
            "add_mass_option", "vehicle_or_default", "OUTPUT_OPTIONS", "guard_paths",
-           "numeric_warnings", "caught_warnings", "check_options", "OPTION_RANGES"]
+           "numeric_warnings", "with_caught_warnings", "check_options", "OPTION_RANGES"]
 
 #: one-line numeric/library warnings of the running command (see numeric_warnings)
 _CAUGHT: list[str] = []
@@ -42,9 +42,7 @@ def emit_json(result: Any, dest: str | None) -> None:
     from hexaid.jsonable import to_jsonable  # numpy: not at CLI start-up
 
     if isinstance(result, dict) and _CAUGHT:
-        result = dict(result)
-        result["warnings"] = list(result.get("warnings") or []) + [
-            w for w in _CAUGHT if w not in (result.get("warnings") or [])]
+        result = dict(result, warnings=with_caught_warnings(result.get("warnings") or []))
     text = json.dumps(to_jsonable(result), indent=2, sort_keys=False) + "\n"
     if dest == "-":
         sys.stdout.write(text)
@@ -199,10 +197,10 @@ def numeric_warnings():
         yield _CAUGHT
 
 
-def caught_warnings() -> list[str]:
-    """The one-line warnings :func:`numeric_warnings` caught so far in this command (a copy),
-    for results written other than by :func:`emit_json` (the report's files)."""
-    return list(_CAUGHT)
+def with_caught_warnings(warnings_: list[str]) -> list[str]:
+    """``warnings_`` followed by the one-line warnings :func:`numeric_warnings` caught so far
+    in this command that it does not hold yet (for :func:`emit_json` and the report's files)."""
+    return [*warnings_, *(w for w in _CAUGHT if w not in warnings_)]
 
 
 #: numeric options (attribute -> option, low, high, low inclusive); every value finite

@@ -68,10 +68,10 @@ def _with_numeric_warnings(report):
     report.json, the HTML and the console say what stderr says."""
     import dataclasses
 
-    from hexaid.cli.common import caught_warnings
+    from hexaid.cli.common import with_caught_warnings
 
-    extra = [w for w in caught_warnings() if w not in report.warnings]
-    return dataclasses.replace(report, warnings=[*report.warnings, *extra]) if extra else report
+    merged = with_caught_warnings(list(report.warnings))
+    return report if len(merged) == len(report.warnings) else dataclasses.replace(report, warnings=merged)
 
 
 def run(args) -> int:
