@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 
 import control
 import numpy as np
@@ -225,3 +226,30 @@ def test_cli_replay_csv(circle_flight, tmp_path):
     np.testing.assert_allclose([float(x) for x in rows[200][1:4]], rep.d_hat_mps2[0, 199],
                                rtol=1e-4, atol=1e-5)
     assert (tmp_path / "p" / "d_hat.png").stat().st_size > 10_000
+
+
+def _inputs_equal(a, b) -> None:
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and np.array_equal(x, y), f.name
+        else:
+            assert x == y, f.name
+
+
+def test_inputs_resampled_once_equal_each_vehicles_own_resampling(circle_flight):
+    """The report resamples the log once (resample_inputs) for the clock alignment and the
+    replays: scaled for a vehicle, the inputs equal prepare_inputs' bit for bit, over the
+    whole log and over a stretch, for any thrust scale."""
+    from hexaid.dob.replay import prepare_inputs, resample_inputs
+
+    _, fl, veh = circle_flight
+    for kw in ({}, {"t0_s": 5.0, "t1_s": 20.0}):
+        base = resample_inputs(fl, **kw)
+        assert np.isnan(base.thrust_scale_n)
+        for v in (veh, veh.replace(thrust_scale_n=1.7 * veh.thrust_scale_n)):
+            own = prepare_inputs(fl, v, **kw)
+            _inputs_equal(prepare_inputs(fl, v, resampled=base, **kw), own)
+            assert own.r_d[:, 2].max() > 0 and own.thrust_scale_n == v.thrust_scale_n
+        with pytest.raises(ValueError):
+            prepare_inputs(fl, veh, resampled=own)     # scaled already: never scaled twice

@@ -27,6 +27,7 @@ Discretisation (``discretisation=``):
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -47,8 +48,8 @@ from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
 
-__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "replay", "MODES", "DISCRETISATIONS",
-           "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
+__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "resample_inputs", "replay", "MODES",
+           "DISCRETISATIONS", "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
 
 MODES = ("dob", "force")
 DISCRETISATIONS = ("exact", "online")
@@ -238,9 +239,17 @@ def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
         path=flight.path)
 
 
-def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = None,
-                   t0_s: float | None = None, t1_s: float | None = None) -> ReplayInputs:
-    """Resample the recorded signals onto a uniform grid at the IMU rate."""
+def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | None = None,
+                    t1_s: float | None = None) -> ReplayInputs:
+    """The part of :func:`prepare_inputs` that needs no vehicle: the recorded signals on the
+    uniform grid at the IMU rate, with the thrust command ``r_d[:, 2]`` the unscaled
+    setpoint (``thrust_scale_n`` NaN).
+
+    :func:`prepare_inputs` with ``resampled=`` this scales it by the vehicle's thrust scale:
+    the result equals ``prepare_inputs(flight, vehicle, rate_hz, t0_s, t1_s)`` bit for bit,
+    so one resampling can serve several vehicles (the report resamples once for the clock
+    alignment, which needs no vehicle, and the replays after the identification).
+    """
     acc = flight.channel("accel")
     att = flight.channel("attitude")
     asp = flight.channel("attitude_sp")
@@ -263,10 +272,8 @@ def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = Non
     a_minus_g = rotate_body_to_earth(q, f)
     q_sp = _hold(asp, t)
     q_sp = q_sp / np.linalg.norm(q_sp, axis=1, keepdims=True)
-    scale, src = thrust_scale(flight, vehicle)
-    u4_d = scale * _hold(tsp, t)
     e_sp = quat_to_euler(q_sp)
-    r_d = np.column_stack([e_sp[:, 0], e_sp[:, 1], u4_d])
+    r_d = np.column_stack([e_sp[:, 0], e_sp[:, 1], _hold(tsp, t)])
     accel_sp, acc_src = None, ""
     for name in ("accel_sp_dob", "accel_sp"):
         if flight.has(name):
@@ -275,7 +282,26 @@ def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = Non
             break
     return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=quat_to_euler(q),
                         accel_minus_g=a_minus_g, r_d=r_d, quat_sp=q_sp, accel_sp=accel_sp,
-                        accel_sp_source=acc_src, thrust_scale_n=scale, thrust_scale_source=src)
+                        accel_sp_source=acc_src, thrust_scale_n=float("nan"),
+                        thrust_scale_source="unscaled (resample_inputs)")
+
+
+def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = None,
+                   t0_s: float | None = None, t1_s: float | None = None,
+                   resampled: ReplayInputs | None = None) -> ReplayInputs:
+    """Resample the recorded signals onto a uniform grid at the IMU rate, the thrust
+    command in newtons (:func:`thrust_scale`).
+
+    ``resampled`` (:func:`resample_inputs` of this flight with these ``rate_hz``, ``t0_s``,
+    ``t1_s``) is reused instead of resampling again: only the thrust command is scaled.
+    """
+    base = resampled if resampled is not None else resample_inputs(flight, rate_hz, t0_s, t1_s)
+    if base.thrust_scale_n == base.thrust_scale_n:     # not NaN: already scaled
+        raise ValueError("prepare_inputs: resampled= must come from resample_inputs")
+    scale, src = thrust_scale(flight, vehicle)
+    r_d = base.r_d.copy()
+    r_d[:, 2] = scale * base.r_d[:, 2]
+    return dataclasses.replace(base, r_d=r_d, thrust_scale_n=scale, thrust_scale_source=src)
 
 
 def _vehicle_models(vehicle: Vehicle):

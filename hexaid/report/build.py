@@ -254,11 +254,13 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
     return veh, notes, ident, substituted, early
 
 
-def _replays(flight, veh, dob_replay, jobs: int | None) -> tuple[Any, Any, Any]:
+def _replays(flight, veh, dob_replay, jobs: int | None, resampled=None) -> tuple[Any, Any, Any]:
     """Step 2: ``(resampled inputs, dob replay, force replay)`` on one grid (log clock).
 
     ``dob_replay`` (checked by :func:`_check_reusable`) and its inputs are reused when given;
     otherwise the two replays run on two processes (the same values as one after the other).
+    ``resampled`` (:func:`hexaid.dob.replay.resample_inputs` of the flight) saves resampling
+    the log again.
     """
     from hexaid.dob import prepare_inputs, replay
 
@@ -268,7 +270,7 @@ def _replays(flight, veh, dob_replay, jobs: int | None) -> tuple[Any, Any, Any]:
         return inp, dob_replay, replay(flight, veh, mode="force", inputs=inp)
     from hexaid.parallel import run_tasks
 
-    inp = prepare_inputs(flight, veh)
+    inp = prepare_inputs(flight, veh, resampled=resampled)
 
     def one(mode):      # without the shared inputs, which need not come back
         return lambda: dataclasses.replace(replay(flight, veh, mode=mode, inputs=inp),
@@ -277,6 +279,18 @@ def _replays(flight, veh, dob_replay, jobs: int | None) -> tuple[Any, Any, Any]:
     rd, rf = (dataclasses.replace(r, inputs=inp)
               for r in run_tasks([one("dob"), one("force")], jobs))
     return inp, rd, rf
+
+
+def _resampled(flight):
+    """:func:`hexaid.dob.replay.resample_inputs` of ``flight``, or None when it fails (the
+    replays then resample the log themselves and say what is wrong, in their order)."""
+    from hexaid.dob.replay import resample_inputs
+    from hexaid.errors import HexaidError
+
+    try:
+        return resample_inputs(flight)
+    except HexaidError:
+        return None
 
 
 def _vehicle_used(veh, inp, missing: list[str]) -> dict:
@@ -404,13 +418,17 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     missing = missing_for_replay(flight, vehicle, "force")
     if missing:
         stage("identifying " + ", ".join(missing))
+    # the log on the replay grid, made once: for the clock alignment beside the identification
+    # (it needs no vehicle) and for the replays after it
+    resampled = _resampled(flight) if missing else None
     veh, notes, ident, substituted, early = _vehicle(
-        flight, vehicle, missing, jobs, (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm))
+        flight, vehicle, missing, jobs,
+        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm, resampled))
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [f"identification: {w}" for w in ident_d["warnings"]]
     stage("replaying the DOB")
-    inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, jobs)
+    inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, jobs, resampled)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg

@@ -94,15 +94,20 @@ def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
             tuple(float(x) for x in veh.q_a))
 
 
-def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm):
+def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm,
+                     resampled=None):
     """The clock alignment from the vehicle file alone, while the identification runs:
     ``(key, (Alignment, pulls))``, or None when it would need a model (then it is made
-    after the replays, as without identification) or anything fails here."""
+    after the replays, as without identification) or anything fails here.
+
+    ``resampled`` is :func:`hexaid.dob.replay.resample_inputs` of ``flight`` (made here
+    when None): the alignment's record uses no thrust command, so it needs no thrust scale.
+    """
     from hexaid.core.models import qfilter_coeffs
-    from hexaid.dob import prepare_inputs
+    from hexaid.dob.replay import resample_inputs
 
     try:
-        inp = prepare_inputs(flight, vehicle)
+        inp = resampled if resampled is not None else resample_inputs(flight)
         t = inp.t_s
         u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
         Q = qfilter_coeffs(vehicle.tau_s, vehicle.q_a)
