@@ -253,3 +253,44 @@ def test_inputs_resampled_once_equal_each_vehicles_own_resampling(circle_flight)
             assert own.r_d[:, 2].max() > 0 and own.thrust_scale_n == v.thrust_scale_n
         with pytest.raises(ValueError):
             prepare_inputs(fl, veh, resampled=own)     # scaled already: never scaled twice
+
+
+def _airborne_with_every_signal(flight, vehicle):
+    """airborne_intervals' in-air test on the full identification signals (with the
+    attitude), as it was made before it left the angles out."""
+    from hexaid.dob.setup import MIN_AIRBORNE_S, REPLAY_MIN_HEIGHT_M
+    from hexaid.ident.segments import SegmentOptions, _runs_of, in_air_mask
+    from hexaid.ident.signals import hover_level, prepare_signals
+
+    sig = prepare_signals(flight, vehicle.mass_kg)
+    scale = vehicle.thrust_scale_n if sig.mass_known else vehicle.thrust_scale_mps2
+    hover, _ = hover_level(sig, scale)
+    mask, _ = in_air_mask(sig, hover, SegmentOptions(min_height_m=REPLAY_MIN_HEIGHT_M),
+                          impacts=False)
+    t, fs = sig.t_s, sig.fs_hz
+    return ([(float(t[a]), float(t[b - 1] + 1.0 / fs)) for a, b in _runs_of(mask)
+             if (b - a) / fs >= MIN_AIRBORNE_S], float(t[-1] - t[0] + 1.0 / fs))
+
+
+@pytest.mark.parametrize("rel", [None, "toopazo/log_84_2019-5-30-14-41-30.ulg",
+                                 "pyulog/sample_px4_events.ulg"])
+def test_airborne_intervals_without_the_angles_are_the_same(circle_flight, rel):
+    """The replay's in-air test skips the Euler angles of the identification signals; its
+    stretches are those of the full signals, on a simulated flight and on real logs with
+    take-off and landing."""
+    from conftest import real_file
+
+    from hexaid.dob import airborne_intervals
+    from hexaid.ident.signals import prepare_signals
+
+    if rel is None:
+        _, fl, veh = circle_flight
+    else:
+        fl, veh = read_flight(real_file(rel)), Vehicle()
+    got = airborne_intervals(fl, veh)
+    assert got == _airborne_with_every_signal(fl, veh) and got[0]
+    lite, full = prepare_signals(fl, veh.mass_kg, attitude=False), prepare_signals(fl, veh.mass_kg)
+    assert lite.phi is None and full.phi is not None
+    for name in ("t_s", "thrust_sp", "u4_n", "accel_norm_mps2", "position_z_m", "hover_thrust"):
+        a, b = getattr(lite, name), getattr(full, name)
+        assert (a is None and b is None) or np.array_equal(a, b), name

@@ -194,7 +194,7 @@ def airborne_intervals(flight: Flight, vehicle: Vehicle | None = None,
     from hexaid.ident.signals import hover_level, prepare_signals
 
     vehicle = vehicle if vehicle is not None else Vehicle()
-    sig = prepare_signals(flight, vehicle.mass_kg)
+    sig = prepare_signals(flight, vehicle.mass_kg, attitude=False)    # the test needs no angles
     scale = vehicle.thrust_scale_n if sig.mass_known else vehicle.thrust_scale_mps2
     hover, _ = hover_level(sig, scale)
     mask, _ = in_air_mask(sig, hover, SegmentOptions(min_height_m=REPLAY_MIN_HEIGHT_M),

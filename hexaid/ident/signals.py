@@ -118,11 +118,14 @@ class IdentSignals:
         return {"roll": self.phi, "pitch": self.theta, "thrust": self.u4_n}[channel]
 
 
-def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = MAX_GRID_RATE_HZ
-                    ) -> IdentSignals:
+def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = MAX_GRID_RATE_HZ,
+                    attitude: bool = True) -> IdentSignals:
     """Build :class:`IdentSignals` from a :class:`Flight`.
 
     ``mass_kg`` None (unknown): the thrust is per unit mass, ``u4 = -f_z`` [m/s²].
+    ``attitude`` False leaves the attitude, its setpoint and the rates out (None; the
+    attitude channels still set the grid): the same grid and thrust signals, for the in-air
+    test alone (:func:`hexaid.dob.setup.airborne_intervals`), without the Euler angles.
 
     Raises
     ------
@@ -166,7 +169,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     thrust_sp = hold(thr.t_s, thr.values, t)
     units = "N" if thr.units == "N" else "normalized"
     phi_d = theta_d = phi = theta = None
-    if att is not None and asp is not None:
+    if att is not None and asp is not None and attitude:
         e_sp = quat_to_euler(asp.values)
         held = hold(asp.t_s, e_sp, t)
         phi_d, theta_d = held[:, 0].copy(), held[:, 1].copy()
@@ -182,7 +185,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
         h = flight.channel("hover_thrust")
         hover = hold(h.t_s, h.values, t)
     rates_sp = rates = None
-    if flight.has("rates_sp") and flight.has("gyro"):
+    if attitude and flight.has("rates_sp") and flight.has("gyro"):
         rs, gy = flight.channel("rates_sp"), flight.channel("gyro")
         if len(rs) >= 10 and rs.rate_hz > 0 and rs.t_s[0] < t[-1] and rs.t_s[-1] > t[0]:
             rates_sp = hold(rs.t_s, rs.values[:, :2], t)
