@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["envelope"]
+__all__ = ["envelope", "decade_label", "decade_labels"]
+
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def envelope(t_s: np.ndarray, y: np.ndarray, max_points: int = 4000
@@ -35,9 +37,37 @@ def envelope(t_s: np.ndarray, y: np.ndarray, max_points: int = 4000
         return t_s, y
     per = int(np.ceil(n / buckets))
     m = per * buckets
-    idx = np.minimum(np.arange(m), n - 1).reshape(buckets, per)
-    vals = y[idx]
-    lo = np.take_along_axis(idx, np.argmin(np.where(np.isnan(vals), np.inf, vals), axis=1)[:, None], 1)
-    hi = np.take_along_axis(idx, np.argmax(np.where(np.isnan(vals), -np.inf, vals), axis=1)[:, None], 1)
-    keep = np.unique(np.concatenate([lo[:, 0], hi[:, 0]]))
+    # the buckets as rows of a reshaped copy, the last one padded with the last sample
+    # (its repeats never win over the sample itself: argmin/argmax take the first)
+    vals = np.empty(m)
+    vals[:n] = y
+    vals[n:] = y[-1]
+    vals = vals.reshape(buckets, per)
+    nan = np.isnan(vals)
+    if nan.any():       # NaN never wins, unless a bucket holds nothing else (its first)
+        lo = np.argmin(np.where(nan, np.inf, vals), axis=1)
+        hi = np.argmax(np.where(nan, -np.inf, vals), axis=1)
+    else:
+        lo, hi = np.argmin(vals, axis=1), np.argmax(vals, axis=1)
+    start = np.arange(buckets) * per
+    keep = np.unique(np.minimum(np.concatenate([start + lo, start + hi]), n - 1))
     return t_s[keep], y[keep]
+
+
+def decade_label(x: float) -> str:
+    """A log axis' tick label: ``10ⁿ`` in Unicode superscripts at a power of ten, else the
+    number (``%g``)."""
+    if x > 0:
+        k = round(np.log10(x))
+        if x == 10.0 ** k:
+            return "10" + str(int(k)).translate(_SUPERSCRIPT)
+    return f"{x:g}"
+
+
+def decade_labels(axis) -> None:
+    """Label the major ticks of a log ``axis`` (an ``Axes.xaxis``/``yaxis``) ``10ⁿ`` as
+    text instead of matplotlib's mathtext ``$10^{n}$``: the same labels, without running
+    the mathtext parser (about a quarter of a Bode figure's drawing time)."""
+    from matplotlib.ticker import FuncFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda x, _pos: decade_label(x)))

@@ -24,3 +24,55 @@ def test_envelope_keeps_extremes_and_order():
     t2, y2 = envelope(t[:100], y[:100])
     assert t2 is t[:100] or np.array_equal(t2, t[:100])
     assert np.array_equal(y2, y[:100])
+
+
+def _envelope_by_index(t_s, y, max_points=4000):
+    """The envelope as first written (a gather through a clamped index array): the
+    reference the reshaped version must equal index for index."""
+    y = np.asarray(y, dtype=float)
+    n = y.shape[0]
+    buckets = max(max_points // 2, 1)
+    if n <= max_points:
+        return t_s, y
+    per = int(np.ceil(n / buckets))
+    idx = np.minimum(np.arange(per * buckets), n - 1).reshape(buckets, per)
+    vals = y[idx]
+    lo = np.take_along_axis(idx, np.argmin(np.where(np.isnan(vals), np.inf, vals), axis=1)[:, None], 1)
+    hi = np.take_along_axis(idx, np.argmax(np.where(np.isnan(vals), -np.inf, vals), axis=1)[:, None], 1)
+    keep = np.unique(np.concatenate([lo[:, 0], hi[:, 0]]))
+    return t_s[keep], y[keep]
+
+
+def test_envelope_equals_the_index_gather_it_replaced():
+    """Ties, NaN (single, runs, whole buckets, at the end), constant tails and lengths that
+    do not divide into the buckets: the same kept samples as the reference."""
+    rng = np.random.default_rng(1)
+    for n, mp in ((900_001, 4000), (10_007, 1000), (4_001, 4000), (12_345, 7), (5_000, 2)):
+        t = np.arange(n) / 250.0
+        for kind in range(5):
+            y = np.round(rng.standard_normal(n), 1)          # many ties
+            if kind == 1:
+                y[rng.integers(0, n, n // 50)] = np.nan
+            elif kind == 2:
+                y[n // 3:n // 2] = np.nan                     # whole buckets of NaN
+            elif kind == 3:
+                y[-(n // 7):] = np.nan                        # the padded last bucket NaN
+            elif kind == 4:
+                y[-(n // 5):] = 2.5                           # a constant tail
+            a, b = envelope(t, y, mp), _envelope_by_index(t, y, mp)
+            assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1], equal_nan=True), (n, kind)
+
+
+def test_decade_labels_are_the_powers_of_ten_as_text():
+    """The Bode figure's log axis says 10⁻¹ … 10³ without mathtext; other ticks say the number."""
+    from hexaid.analysis import plot_fig7
+    from hexaid.plotting import decade_label
+
+    assert [decade_label(x) for x in (0.1, 1.0, 10.0, 1000.0, 1e-5)] == [
+        "10⁻¹", "10⁰", "10¹", "10³", "10⁻⁵"]
+    assert decade_label(2.0) == "2" and decade_label(0.3) == "0.3" and decade_label(0.0) == "0"
+    fig = plot_fig7(0.1)
+    fig.canvas.draw()
+    shown = [t.get_text() for t in fig.axes[1].get_xticklabels() if t.get_visible()]
+    assert {"10⁻¹", "10⁰", "10¹", "10²", "10³"} <= set(shown)
+    assert not any("$" in s for s in shown)

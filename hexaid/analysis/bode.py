@@ -9,6 +9,7 @@ from matplotlib.figure import Figure
 
 from hexaid.analysis.tau import TauRange, tau_range
 from hexaid.errors import InputError
+from hexaid.plotting import decade_labels
 
 __all__ = ["plot_fig7"]
 
@@ -63,7 +64,7 @@ def plot_fig7(T_d_s: float, taus_s: Sequence[float] = (0.05, 0.1, 0.25, 0.5),
 
     fig = Figure(figsize=figsize_in, layout="constrained")
     ax, ax2 = fig.subplots(2, 1, sharex=True)
-    ax.semilogx(w, inv_db, color="tab:blue", lw=2.0, label=r"$|\Delta^{-1}|$")
+    ax.semilogx(w, inv_db, color="tab:blue", lw=2.0, label="|Δ⁻¹|")  # text, not mathtext (no parser)
     curves = [(float(t), f"τ = {t:g} s", "-") for t in taus_s]
     curves += [(result.tau_min_small_gain_s,
                 f"τ_min small gain = {result.tau_min_small_gain_s:.4g} s", "--"),
@@ -80,10 +81,11 @@ def plot_fig7(T_d_s: float, taus_s: Sequence[float] = (0.05, 0.1, 0.25, 0.5),
     ax.set_ylim(-60, 40)
     ax2.set_ylim(-60, 10)
     ax.set_ylabel("magnitude [dB]")
-    ax2.set_ylabel(r"$|Q\,\Delta|$ [dB]")
+    ax2.set_ylabel("|QΔ| [dB]")
     ax2.set_xlabel("ω [rad/s]")
     ax.set_title(f"Fig. 7 recomputed: T_d = {result.T_d_s:g} s, a = {list(a_c)}")
     ax.legend(fontsize=7, loc="lower left")
     for axis in (ax, ax2):
         axis.grid(True, which="both", alpha=0.3)
+    decade_labels(ax2.xaxis)        # shared with ax
     return fig
