@@ -69,6 +69,37 @@ def test_paper_loops_fly_through_motors_too():
     assert res.euler_rad[-1, 0] == pytest.approx(0.03, abs=3e-3)
 
 
+def test_paper_attitude_step_through_motors_is_eq14_with_the_motor_lag_in_the_loop():
+    """Every torque demand, the D term's kick at a setpoint step too, reaches the body
+    through the motors: the roll step response is that of the closed loop
+    ``(D s² + P s + I) / (J s³ (T_m s + 1) + D s² + P s + I)``, simulated by scipy, not
+    eq. 14's (the kick used to bypass the motors and make the response faster than
+    either)."""
+    from scipy import signal
+
+    v = _no_delay(dataclasses.replace(with_factors("motors", base=paper()),
+                                      realism=Realism(motors="hexa", motor_T_s=0.04,
+                                                      motor_spread=0.0)))
+    amp, t0 = 0.03, 0.2
+    res = simulate(SimConfig(duration_s=1.7, vehicle=v, noise=SensorNoise.none(),
+                             excitation=lambda t: (amp if t >= t0 else 0.0, 0.0, 0.0),
+                             position_gains=QUIET, dob_enabled=False))
+    sel = res.t_s >= t0
+    t = res.t_s[sel] - t0
+    y = res.euler_rad[sel, 0] - res.euler_rad[sel, 0][0]
+    pid, J, Tm = v.roll, v.inertia_kg_m2[0], 0.04
+    num = [pid.D, pid.P, pid.I]
+    with_lag = signal.step((num, np.polyadd(np.polymul([J, 0, 0, 0], [Tm, 1.0]), num)), T=t)[1]
+    eq14 = signal.step((num, np.polyadd([J, 0, 0, 0], num)), T=t)[1]
+    err = np.abs(y - amp * with_lag).max()
+    assert err < 0.005 * amp
+    assert np.abs(y - amp * eq14).max() > 4 * err
+    # truth.json's T_n comes from the simulator's linear model: the same closed loop
+    from hexaid.sim.linear import channel_models
+
+    np.testing.assert_allclose(signal.step(channel_models(v)["roll"], T=t)[1], with_lag, atol=1e-9)
+
+
 def test_vibration_reaches_the_log_through_the_imu_integrator():
     """The logged accelerometer holds the rotor-frequency vibration as the mean over each
     4 ms interval: amplitude A |sinc(f T)| at 108 Hz (aliased nowhere: below 125 Hz)."""

@@ -12,7 +12,10 @@ Linear models (small angles about hover, delay-free, continuous time), per chann
 - ``px4`` cascade: rate loop ``ω / ω_sp = B (C + FF) / (s + B C L_g + B K D s L_d)`` with
   ``C = K (P s + I) / s``, the gyro and D-term low-passes ``L_g``, ``L_d`` (second-order
   Butterworth), then the angle loop ``φ / φ_d = P_att H_r / (s + P_att H_r)``; thrust the
-  rotor lag alone (open loop).
+  rotor lag alone (open loop);
+- with per-motor dynamics (``realism.motors``) the rotor lag is the motors' first-order
+  ``1 / (T_m s + 1)`` (small signal), and it sits in the torque path too: the torques
+  reach the body through the same motors (``J s² φ = L τ``, or ``B L`` in the cascade).
 
 Lag definition (:func:`lag_s`): both signals on a 1 kHz grid (the command as the zero-order
 hold of its logged samples, the response computed exactly for that held input, or the
@@ -54,15 +57,18 @@ def _butter2(fc_hz: float) -> Tf:
     return np.array([w * w]), np.array([1.0, math.sqrt(2.0) * w, w * w])
 
 
-def _px4_angle(p_att: float, rate, B: float, gyro_hz: float, dgyro_hz: float) -> Tf:
+def _px4_angle(p_att: float, rate, B: float, gyro_hz: float, dgyro_hz: float,
+               torque_lag: Tf = (np.array([1.0]), np.array([1.0]))) -> Tf:
     Lg, Ld = _butter2(gyro_hz), _butter2(dgyro_hz)
     C = (np.array([rate.K * rate.P, rate.K * rate.I]), np.array([1.0, 0.0]))
     CF = _add(C, (np.array([rate.FF]), np.array([1.0])))
-    # s + B C Lg + B K D s Ld  (over a common denominator)
+    BL = _mul((np.array([B]), np.array([1.0])), torque_lag)          # rad/s² per unit torque
+    # s + B L C Lg + B L K D s Ld  (over a common denominator)
     s_ = (np.array([1.0, 0.0]), np.array([1.0]))
-    den = _add(_add(s_, _mul((np.array([B]), np.array([1.0])), _mul(C, Lg))),
-               _mul((np.array([B * rate.K * rate.D, 0.0]), np.array([1.0])), Ld))
-    H = (np.polymul(B * CF[0], den[1]), np.polymul(CF[1], den[0]))       # ω / ω_sp
+    den = _add(_add(s_, _mul(BL, _mul(C, Lg))),
+               _mul(_mul(BL, (np.array([rate.K * rate.D, 0.0]), np.array([1.0]))), Ld))
+    BCF = _mul(BL, CF)
+    H = (np.polymul(BCF[0], den[1]), np.polymul(BCF[1], den[0]))        # ω / ω_sp
     open_loop = (p_att * H[0], np.polymul(H[1], [1.0, 0.0]))            # P_att H / s
     num, dd = _feedback(open_loop)
     num, dd = _trim(num), _trim(dd)
@@ -86,18 +92,27 @@ def channel_models(v) -> dict[str, Tf]:
         ``roll``, ``pitch``, ``thrust`` -> ``(num, den)`` in ``s`` (unit DC gain).
     """
     lag = (np.array([1.0]), np.array([v.T_th_s ** 2, 2 * v.zeta * v.T_th_s, 1.0]))
+    one = (np.array([1.0]), np.array([1.0]))
+    torque_lag = one
+    if v.realism is not None and v.realism.motors:
+        lag = torque_lag = (np.array([1.0]), np.array([v.realism.motor_T_s, 1.0]))
     if v.px4 is not None:
         c = v.px4
         B = c.effectiveness_radps2
         return {
-            "roll": _px4_angle(c.roll_p, c.roll_rate, B[0], c.gyro_cutoff_hz, c.dgyro_cutoff_hz),
-            "pitch": _px4_angle(c.pitch_p, c.pitch_rate, B[1], c.gyro_cutoff_hz, c.dgyro_cutoff_hz),
+            "roll": _px4_angle(c.roll_p, c.roll_rate, B[0], c.gyro_cutoff_hz, c.dgyro_cutoff_hz,
+                               torque_lag),
+            "pitch": _px4_angle(c.pitch_p, c.pitch_rate, B[1], c.gyro_cutoff_hz, c.dgyro_cutoff_hz,
+                                torque_lag),
             "thrust": lag,
         }
     out = {}
     for name, pid, J in (("roll", v.roll, v.inertia_kg_m2[0]), ("pitch", v.pitch, v.inertia_kg_m2[1])):
         num = np.array([pid.D, pid.P, pid.I])
-        out[name] = (_trim(num), np.polyadd([J, 0.0, 0.0, 0.0], num))
+        # J s² φ = L τ, τ = (D s² + P s + I)/s (φ_d - φ): φ/φ_d = C L / (J s² + C L)
+        body = np.polymul([J, 0.0, 0.0, 0.0], torque_lag[1])
+        out[name] = (_trim(np.polymul(num, torque_lag[0])),
+                     np.polyadd(body, np.polymul(num, torque_lag[0])))
     tp = v.thrust_pid
     C = (np.array([tp.D, tp.P, tp.I]), np.array([1.0, 0.0]))
     num, den = _feedback(_mul(C, lag))

@@ -159,6 +159,23 @@ class _Motors:
         return (dmot, sum(T), sum(a * t for a, t in zip(A[1], T)),
                 sum(a * t for a, t in zip(A[2], T)), sum(a * t for a, t in zip(A[3], T)))
 
+    def _kick(self, areas) -> None:
+        """Pass an impulse of the demands through the motors: ``areas`` are the impulse
+        areas of ``[thrust (N s), roll, pitch, yaw torque (N m s)]`` (a derivative-on-error
+        term's kick when the held setpoint steps).  Each motor's command gets the impulse
+        of area ``a_i`` (the allocation of ``areas``); linearised about the motor's speed
+        ``ω_i``, its speed jumps by ``ω_max² a_i / (2 ω_i T_m,i)``, so its thrust decays
+        as ``t_max a_i / T_m,i e^{-t/T_m,i}``: the kick's force and torque arrive through
+        the rotor lag, with the kick's area, as the rest of the demands do."""
+        i0, w2 = self._i0, self.omega_max ** 2
+        x = list(self.x)
+        for i, (a, b, c, d) in enumerate(self._mix_rows):
+            area = a * areas[0] + b * areas[1] + c * areas[2] + d * areas[3]
+            w = x[i0 + i]
+            if w > 1e-6:
+                x[i0 + i] = max(w + w2 * area * self.inv_T[i] / (2.0 * w), 0.0)
+        self.x = x
+
     def thrust(self) -> float:
         f, i0 = self.thrust_factor, self._i0
         return sum(f * k * w * w for k, w in zip(self.k, self.x[i0:i0 + self.n]))
@@ -240,9 +257,13 @@ class MotorPlant(_Motors):
         self._base.x = self.x
 
     def setpoint_jump(self, d_phi, d_theta, d_psi, d_u4) -> None:
+        """The derivative-on-error kicks of a setpoint step go through the motors (they are
+        torque and thrust demands like the rest), not straight into the body rates as in
+        the lumped plant, whose torques have no rotor lag."""
+        v = self._base.v
+        self._kick((v.thrust_pid.D * d_u4, v.roll.D * d_phi, v.pitch.D * d_theta,
+                    v.yaw.D * d_psi))
         self._base.x = self.x
-        self._base.setpoint_jump(d_phi, d_theta, d_psi, 0.0)
-        self.x = self._base.x
 
     def accel(self):
         d = self.deriv(self.x, (0.0, 0.0, 0.0, 0.0))
