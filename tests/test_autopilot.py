@@ -90,6 +90,35 @@ def test_px4_cascade_against_its_loop_equations():
     assert np.allclose(_freq(num, den, w), want, rtol=1e-9)
 
 
+def test_cascade_and_eq14_through_a_rotor_lag_against_their_loop_equations():
+    """With a rotor lag L the torque reaches the body as ``ω = b L τ / s`` (cascade) or
+    ``J s² φ = L τ`` (eq. 14): the closed loops from the block equations at single
+    frequencies, and the loops without L are unchanged."""
+    from hexaid.core.models import nominal_attitude_coeffs, rotor_lag_coeffs
+    from hexaid.core.pid import PID
+
+    loop = read_autopilot(PX4)["roll"]
+    b, w = 110.0, np.array([1.0, 10.0, 60.0])
+    s = 1j * w
+    T, z = 0.03, 0.8
+    L = 1.0 / (T * T * s ** 2 + 2 * z * T * s + 1)
+    lp = lambda fc: (2 * math.pi * fc) ** 2 / (s ** 2 + math.sqrt(2) * 2 * math.pi * fc * s  # noqa: E731
+                                              + (2 * math.pi * fc) ** 2)
+    K, P, I, D = loop.K, loop.P, loop.I, loop.D
+    A = K * (P + I / s)
+    B = K * (P + I / s) * lp(40.0) + K * D * s * lp(30.0)
+    Tr = b * L * A / (s + b * L * B)
+    rotor = rotor_lag_coeffs(T, z)
+    assert np.allclose(_freq(*rate_loop_coeffs(loop, b, rotor), w), Tr, rtol=1e-9)
+    assert np.allclose(_freq(*cascade_coeffs(loop, b, rotor), w), Tr * 6.5 / (s + 6.5 * Tr),
+                       rtol=1e-9)
+    pid, J = PID(0.6, 0.2, 0.15), 0.03
+    C = (pid.D * s ** 2 + pid.P * s + pid.I) / s
+    got = _freq(*nominal_attitude_coeffs(pid, J, rotor), w)
+    assert np.allclose(got, C * L / (J * s ** 2 + C * L), rtol=1e-9)
+    assert np.allclose(_freq(*nominal_attitude_coeffs(pid, J), w), C / (J * s ** 2 + C), rtol=1e-9)
+
+
 def _cd(ch, td, lo, hi, tdd=None, fit=90.0, rate=250.0, exc=0.05):
     tdd = td if tdd is None else tdd
     return ChannelDelays(ch, 0.05, 0.05 + td, td, tdd,
@@ -176,6 +205,35 @@ def test_px4_profile_read_from_the_log(fmt, tmp_path):
     if fmt == "ulog":           # the rate loop too: its setpoint is after the injected delay
         for ax in ("roll", "pitch"):
             assert res.other_loops[ax].loop == "rate" and abs(res.other_loops[ax].T_d) < 0.002
+
+
+def test_px4_cascade_through_the_motors_rotor_lag(tmp_path):
+    """PX4's cascade flying through per-motor dynamics (first order, 40 ms): the cascade
+    through the thrust model's rotor lag gives the control effectiveness within 3 % of
+    the simulator's (without the lag the fit doubles it to absorb the lag) and the
+    attitude loop's T_d within 2 ms of the injected delay (the rate loop's, whose setpoint
+    comes after the delay, within 2 ms of 0)."""
+    import json
+
+    from hexaid.ident import identify
+    from hexaid.io import read_flight
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import write_flight_folder
+    from hexaid.sim.profiles import with_factors
+    from hexaid.sim.scenarios import ident
+
+    scen = ident(seed=5, duration_s=20.0, vehicle=with_factors("motors"))
+    d = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", 5)
+    truth = json.loads((d / "truth.json").read_text())
+    res = identify(read_flight(d / "flight.ulg"), None)
+    for k, ax in enumerate(("roll", "pitch")):
+        det = res.attitude_model.details[ax]
+        assert det["rotor_lag"] and "rotor lag" in res.attitude_model.sources[ax]
+        assert det["effectiveness_radps2"] == pytest.approx(
+            truth["vehicle"]["control_effectiveness_radps2"][k], rel=0.03)
+        loops = {c.loop: c for c in (res.channels[ax], res.other_loops[ax])}
+        assert abs(loops["attitude"].T_d - truth["delays_s"][ax]) < 0.002, ax
+        assert abs(loops["rate"].T_d) < 0.002, ax
 
 
 def test_report_needs_the_mass_and_takes_it_from_the_option(tmp_path, capsys):

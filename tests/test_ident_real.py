@@ -110,7 +110,10 @@ def test_no_vehicle_gives_the_same_model_per_unit_mass(generic_vehicle):
     # one sample period, in a flat cost): both must say so rather than agree by luck
     for x in (a, b):
         assert x.thrust.reliable is False and "logged at 21 Hz" in x.thrust.why
-    for ch in ("roll", "pitch"):      # the attitude channels do not involve the mass at all
+    # the attitude channels do not involve the mass; they use the thrust model's rotor lag
+    # only when the log resolves it, which this 21 Hz setpoint does not
+    for ch in ("roll", "pitch"):
+        assert "rotor lag" not in a.attitude_model.sources.get(ch, "")
         assert a.channels[ch].T_d == b.channels[ch].T_d
     # the thrust delay rests on that undetermined rotor lag: negative in both, never reliable
     for x in (a, b):

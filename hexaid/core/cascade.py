@@ -16,6 +16,10 @@ The rate loop ``T_r = ω / ω_sp = b A / (s + b B)`` (:func:`rate_loop_coeffs`) 
 angle loop ``φ / φ_d = T_r F_a / (s + P_a T_r)`` with ``F_a = P_a`` (+ ``s`` with
 ArduCopter's rate feed-forward) (:func:`cascade_coeffs`) are formed as polynomials with
 the integrator's ``s`` cancelled by hand, so that neither has a pole at 0.
+
+With a rotor lag ``L`` (``rotor``: the motors' thrust behind their command, e.g. the
+thrust model's ``1 / (T² s² + 2ζ T s + 1)``) the torque reaches the body through the
+motors, ``ω = (b L / s) τ``: ``b`` becomes ``b L`` in both loops.
 """
 
 from __future__ import annotations
@@ -58,8 +62,12 @@ S = np.array([1.0, 0.0])          # s
 S2 = np.array([1.0, 0.0, 0.0])    # s²
 
 
-def _rate_loop(loop, b: float) -> tuple[np.ndarray, np.ndarray]:
+def _rate_loop(loop, b: float, rotor: Coeffs | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rate loop as ``(num, den)``; with ``rotor = (n_L, d_L)`` the plant is
+    ``b n_L / (s d_L)``: every term with ``b`` gets ``n_L``, the others ``d_L``."""
     b = float(b)
+    n_l, d_l = ((np.asarray(c, dtype=np.float64) for c in rotor) if rotor is not None
+                else (np.array([1.0]), np.array([1.0])))
     ng, dg = lowpass(loop.gyro_cutoff_hz, 2)
     if loop.autopilot == "px4":
         nd, dd = lowpass(loop.d_cutoff_hz if loop.D else 0.0, 2)
@@ -67,16 +75,17 @@ def _rate_loop(loop, b: float) -> tuple[np.ndarray, np.ndarray]:
             nd, dd = np.polymul(nd, ng), np.polymul(dd, dg)
         K = loop.K
         pi = np.array([K * loop.P, K * loop.I])                  # K P s + K I
-        num = b * _mul(_add(pi, [loop.FF, 0.0]), dg, dd)
-        den = _add(_mul(S2, dg, dd), b * _mul(pi, ng, dd), b * K * loop.D * _mul(S2, nd, dg))
+        num = b * _mul(_add(pi, [loop.FF, 0.0]), dg, dd, n_l)
+        den = _add(_mul(S2, dg, dd, d_l), b * _mul(pi, ng, dd, n_l),
+                   b * K * loop.D * _mul(S2, nd, dg, n_l))
         return num, den
     nt, dt = lowpass(loop.target_cutoff_hz, 1)
     ne, de = lowpass(loop.error_cutoff_hz, 1)
     nd, dd = lowpass(loop.d_cutoff_hz if loop.D else 0.0, 1)
     cd = np.polymul(de, dd)
     cn = _add(loop.P * _mul(ne, dd, S), loop.I * cd, loop.D * _mul(S2, ne, nd))
-    num = b * _mul(_add(cn, loop.FF * np.polymul(S, cd)), nt, dg)
-    den = np.polymul(dt, _add(_mul(S2, cd, dg), b * np.polymul(cn, ng)))
+    num = b * _mul(_add(cn, loop.FF * np.polymul(S, cd)), nt, dg, n_l)
+    den = np.polymul(dt, _add(_mul(S2, cd, dg, d_l), b * _mul(cn, ng, n_l)))
     return num, den
 
 
@@ -86,15 +95,17 @@ def _normalised(num: np.ndarray, den: np.ndarray) -> Coeffs:
     return (num if num.size else np.zeros(1)) / den[0], den / den[0]
 
 
-def rate_loop_coeffs(loop, effectiveness_radps2: float) -> Coeffs:
+def rate_loop_coeffs(loop, effectiveness_radps2: float, rotor: Coeffs | None = None) -> Coeffs:
     """``(num, den)`` of the closed rate loop ``ω / ω_sp`` (the body rate, before the gyro
-    low-pass) for control effectiveness ``b`` [rad/s² per unit torque]."""
-    return _normalised(*_rate_loop(loop, effectiveness_radps2))
+    low-pass) for control effectiveness ``b`` [rad/s² per unit torque], through the
+    rotor lag ``rotor`` when given (module docstring)."""
+    return _normalised(*_rate_loop(loop, effectiveness_radps2, rotor))
 
 
-def cascade_coeffs(loop, effectiveness_radps2: float) -> Coeffs:
+def cascade_coeffs(loop, effectiveness_radps2: float, rotor: Coeffs | None = None) -> Coeffs:
     """``(num, den)`` of the closed angle loop ``φ / φ_d`` of the cascade (module
-    docstring) for control effectiveness ``b`` [rad/s² per unit torque]."""
-    nr, dr = _rate_loop(loop, effectiveness_radps2)
+    docstring) for control effectiveness ``b`` [rad/s² per unit torque], through the
+    rotor lag ``rotor`` when given."""
+    nr, dr = _rate_loop(loop, effectiveness_radps2, rotor)
     fa = np.array([loop.rate_ff, loop.angle_p]) if loop.rate_ff else np.array([loop.angle_p])
     return _normalised(np.polymul(nr, fa), _add(np.polymul(S, dr), loop.angle_p * nr))

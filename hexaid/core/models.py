@@ -29,6 +29,7 @@ __all__ = [
     "nominal_attitude_coeffs",
     "nominal_thrust",
     "nominal_thrust_coeffs",
+    "rotor_lag_coeffs",
     "relative_degree",
     "check_q_lambda_proper",
     "vehicle_attitude_coeffs",
@@ -103,17 +104,35 @@ def qfilter(tau_s: float, a: Sequence[float] = (1.0, 2.0), b: Sequence[float] | 
     return _tf(qfilter_coeffs(tau_s, a, b))
 
 
-def nominal_attitude_coeffs(pid: PID, inertia_kg_m2: float) -> Coeffs:
+def rotor_lag_coeffs(T_th_s: float, zeta: float) -> Coeffs:
+    """The rotor lag of eq. 15, ``1 / (T² s² + 2ζ T s + 1)``, as ``(num, den)``: the lag of
+    the motors' thrust behind their command (:func:`nominal_thrust` without a PID)."""
+    return nominal_thrust_coeffs(T_th_s, zeta)
+
+
+def nominal_attitude_coeffs(pid: PID, inertia_kg_m2: float, rotor: Coeffs | None = None
+                            ) -> Coeffs:
     """:func:`nominal_attitude` as ``(num, den)``."""
     if inertia_kg_m2 <= 0:
         raise InputError(f"inertia {inertia_kg_m2} must be positive")
-    return coefficients((np.array([pid.D, pid.P, pid.I]),
-                         np.array([inertia_kg_m2, pid.D, pid.P, pid.I])))
+    num = np.array([pid.D, pid.P, pid.I])
+    if rotor is None:
+        return coefficients((num, np.array([inertia_kg_m2, pid.D, pid.P, pid.I])))
+    nr, dr = coefficients(rotor)
+    cl = np.polymul(num, nr)                                   # C L s
+    return coefficients((cl, np.polyadd(np.polymul([inertia_kg_m2, 0.0, 0.0, 0.0], dr), cl)))
 
 
-def nominal_attitude(pid: PID, inertia_kg_m2: float) -> "control.TransferFunction":
-    """Λ_n,a of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)`` (angle -> angle)."""
-    return _tf(nominal_attitude_coeffs(pid, inertia_kg_m2))
+def nominal_attitude(pid: PID, inertia_kg_m2: float, rotor: Coeffs | None = None
+                     ) -> "control.TransferFunction":
+    """Λ_n,a of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)`` (angle -> angle).
+
+    With ``rotor`` (``(num, den)`` of a rotor lag ``L``, e.g. :func:`rotor_lag_coeffs`) the
+    torque reaches the body through the motors, ``J s² φ = L τ``:
+    ``C L / (J s² + C L)`` with ``C = (D s² + P s + I) / s``.  Eq. 14 (the paper's model,
+    and the replay's) has no rotor lag.
+    """
+    return _tf(nominal_attitude_coeffs(pid, inertia_kg_m2, rotor))
 
 
 def nominal_thrust_coeffs(T_th_s: float, zeta: float, pid: PID | None = None,

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from hexaid.core.models import nominal_attitude_coeffs
 from hexaid.core.pid import PID
 from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, output_error_fit
 from hexaid.ident.lti import packed_residuals
@@ -24,8 +25,13 @@ __all__ = ["AttitudeModel", "attitude_tf", "fit_attitude_gains", "gains_ci", "AT
 ATTITUDE_AXES = {"roll": 0, "pitch": 1}
 
 
-def attitude_tf(pid: PID, inertia_kg_m2: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(num, den)`` of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)``."""
+def attitude_tf(pid: PID, inertia_kg_m2: float, rotor: tuple | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """``(num, den)`` of eq. 14: ``(D s² + P s + I) / (J s³ + D s² + P s + I)``; with
+    ``rotor`` the torque goes through that rotor lag
+    (:func:`hexaid.core.models.nominal_attitude_coeffs`)."""
+    if rotor is not None:
+        return nominal_attitude_coeffs(pid, inertia_kg_m2, rotor)
     num = np.trim_zeros(np.array([pid.D, pid.P, pid.I], dtype=np.float64), "f")
     den = np.array([inertia_kg_m2, pid.D, pid.P, pid.I], dtype=np.float64)
     return (num if num.size else np.array([0.0])), den

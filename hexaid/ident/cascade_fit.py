@@ -47,6 +47,12 @@ class CascadeAxis:
         The angle loop (angle setpoint -> angle) with this effectiveness.
     at_bound : bool
         The effectiveness sits at a bound of its search.
+    nominal : (ndarray, ndarray)
+        ``(num, den)`` of the loop the delays were found with (the ``kind`` loop, through
+        the rotor lag when one was given).
+    rotor_lag : bool
+        The torque path holds the rotor lag (``model`` never does: it is the replay's
+        Λ_n, whose relative degree the Q-filter must cover).
     """
 
     delays: ChannelDelays
@@ -54,16 +60,19 @@ class CascadeAxis:
     effectiveness_ci95: tuple[float, float]
     model: ModelTF
     at_bound: bool
+    nominal: tuple = ()
+    rotor_lag: bool = False
 
     def to_dict(self) -> dict:
         return {"effectiveness_radps2": self.effectiveness_radps2,
                 "effectiveness_ci95": list(self.effectiveness_ci95),
-                "effectiveness_at_bound": self.at_bound, "loop": self.delays.loop}
+                "effectiveness_at_bound": self.at_bound, "loop": self.delays.loop,
+                "rotor_lag": self.rotor_lag}
 
 
 def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: str,
-                     rate_hz: float, max_lag_s: float = 1.0, tn_sigma_factory=None
-                     ) -> CascadeAxis:
+                     rate_hz: float, max_lag_s: float = 1.0, tn_sigma_factory=None,
+                     rotor: tuple | None = None) -> CascadeAxis:
     """Fit the effectiveness and the delays of ``axis`` on the ``kind`` loop.
 
     Parameters
@@ -78,9 +87,14 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
     max_lag_s : float [s]
     tn_sigma_factory : callable, optional
         ``(names, values, cov, tf_of) -> sigma(tn)`` (see :mod:`hexaid.ident.identify`).
+    rotor : (ndarray, ndarray), optional
+        A rotor lag in the torque path (:func:`hexaid.core.models.rotor_lag_coeffs`).
     """
     channel = axis if kind == "attitude" else f"{axis}_rate"
-    build = cascade_coeffs if kind == "attitude" else rate_loop_coeffs
+    loop_of = cascade_coeffs if kind == "attitude" else rate_loop_coeffs
+
+    def build(loop_, b_):
+        return loop_of(loop_, b_, rotor)
     u, y = sig.command(channel), sig.response(channel)
     fs = sig.fs_hz
 
@@ -133,4 +147,5 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
            f"{', '.join(sorted(loop.params))}); effectiveness {b:.4g} rad/s^2 per unit torque "
            f"fitted on the {kind} loop")
     mt = ModelTF(tuple(float(v) for v in an), tuple(float(v) for v in ad), src, loop.structure)
-    return CascadeAxis(cd, b, (b - Z95 * sd_b, b + Z95 * sd_b), mt, at_bound)
+    return CascadeAxis(cd, b, (b - Z95 * sd_b, b + Z95 * sd_b), mt, at_bound,
+                       (np.asarray(num), np.asarray(den)), rotor is not None)

@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.core.cascade import rate_loop_coeffs
+from hexaid.core.models import rotor_lag_coeffs
 from hexaid.core.pid import PID
 from hexaid.errors import HexaidError, InputError
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
@@ -23,7 +23,7 @@ from hexaid.ident.cascade_fit import fit_cascade_axis
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend
 from hexaid.ident.lti import simulate_runs
-from hexaid.ident.reliability import judge_channel, judge_thrust
+from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
@@ -191,6 +191,9 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                                                        and loops else ""))
     rate_att = min(sig.rates_hz.get("attitude_sp", sig.fs_hz), sig.rates_hz.get("attitude", sig.fs_hz))
     rate_rate = min(sig.rates_hz.get("rates_sp", sig.fs_hz), sig.rates_hz.get("gyro", sig.fs_hz))
+    # the torques come from the same motors as the thrust: the identified rotor lag is in
+    # the torque path too (docs/method.md, "The rotor lag in the attitude model")
+    rotor = _attitude_rotor_lag(thrust, rate_sp)
     for ax in ATTITUDE_AXES:
         pid = vehicle.attitude_pid[ax]
         vmodel = vehicle.attitude_models.get(ax)
@@ -198,28 +201,33 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         pids[ax], fitted[ax] = pid, False
         loop = loops.get(ax) if pid is None and vmodel is None else None
         if loop is not None and (sig.has_attitude or sig.has_rates):
-            cands = []
+            cands, plain = [], {}
             for kind, ok, rate in (("attitude", sig.has_attitude, rate_att),
                                    ("rate", sig.has_rates, rate_rate)):
                 if ok:
-                    cands.append(fit_cascade_axis(sig, segs, ax, loop, kind, rate, max_lag_s,
-                                                  _tn_sigma_factory))
+                    fits = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, max_lag_s,
+                                             _tn_sigma_factory, rotor=r)
+                            for r in ((None, rotor) if rotor is not None else (None,))]
+                    plain[kind] = fits[0]
+                    cands.append(max(fits, key=lambda c: _fit_or_nan(c.delays)))
             best = min(cands, key=lambda c: _loop_rank(c, opts))
             for c in cands:
                 if c is not best:
                     other_loops[ax] = c.delays
             cd = best.delays
-            models[ax] = best.model
-            sources[ax] = best.model.source
+            # the replay's Λ_n: the cascade without the rotor lag (its relative degree
+            # stays within the Q-filter's), with the effectiveness fitted without it
+            models[ax] = plain[cd.loop].model
+            sources[ax] = models[ax].source + (ROTOR_NOTE if best.rotor_lag else "")
             details[ax] = {**loop.to_dict(), **best.to_dict(),
-                           "loops_tried": [c.delays.loop for c in cands]}
+                           "loops_tried": [c.delays.loop for c in cands],
+                           **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)}
             warnings += [f"{ax}: {n}" for n in loop.notes]
             if best.at_bound:
                 warnings.append(f"{ax}: the control effectiveness "
                                 f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its search")
             ch = ax if cd.loop == "attitude" else f"{ax}_rate"
-            num, den = (best.model.num, best.model.den) if cd.loop == "attitude" else \
-                rate_loop_coeffs(loop, best.effectiveness_radps2)
+            num, den = best.nominal
             channels[ax] = cd
             traces[ax] = _trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0,
                                 cd.T_d_direct, cd.offset, "rad" if cd.loop == "attitude" else "rad/s")
@@ -237,6 +245,15 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                 num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
             cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate_att, max_lag_s=max_lag_s,
                                 delay0_s=td0.get(ax))
+            if pid is not None and rotor is not None:
+                num_r, den_r = attitude_tf(pid, J, rotor)
+                cd_r = channel_delays(ax, sig, segs, num_r, den_r, rate_hz=rate_att,
+                                      max_lag_s=max_lag_s, delay0_s=td0.get(ax))
+                lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
+                details[ax] = _rotor_details(lagged, cd, cd_r, thrust)
+                if lagged:
+                    cd, num, den = cd_r, num_r, den_r
+                    sources[ax] += ROTOR_NOTE
         else:
             pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
             pids[ax], fitted[ax] = pid_f, True
@@ -296,6 +313,42 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         warnings=warnings, grid_rate_hz=sig.fs_hz,
         mass_kg=sig.mass_kg if sig.mass_known else None,
         log=flight.path, traces=traces, other_loops=other_loops)
+
+
+def _attitude_rotor_lag(thrust, rate_sp_hz: float):
+    """The thrust model's rotor lag ``(num, den)`` for the attitude models, or None when the
+    thrust fit does not determine it: a fit below :data:`MIN_FIT_PERCENT`, or a thrust
+    setpoint logged slower than the lag's mean ``2 ζ T_th`` (one sample period longer
+    than the lag: the log cannot resolve it).  T_th and ζ need not be separately
+    determined (a first-order rotor gives ζ at its bound and a well-determined ``2 ζ T``),
+    so the thrust model's ``reliable`` is not the rule."""
+    T, z = float(thrust.T_th_s), float(thrust.zeta)
+    if not (np.isfinite(T) and np.isfinite(z) and T > 0 and z > 0):
+        return None
+    if not (np.isfinite(thrust.fit_percent) and thrust.fit_percent >= MIN_FIT_PERCENT):
+        return None
+    if not (rate_sp_hz > 0 and 1.0 / rate_sp_hz < 2.0 * z * T):
+        return None
+    return rotor_lag_coeffs(T, z)
+
+
+ROTOR_NOTE = "; torque through the thrust model's rotor lag (T_th, zeta) for the delays"
+
+
+def _fit_or_nan(c: ChannelDelays) -> float:
+    """The direct fit % of a channel, -inf when it has none (for choosing between models)."""
+    return float(c.fit_percent) if np.isfinite(c.fit_percent) else -np.inf
+
+
+def _rotor_details(lagged: bool, plain: ChannelDelays, with_lag: ChannelDelays, thrust) -> dict:
+    """What the choice of the attitude model's torque path rests on (identification JSON,
+    ``attitude_model.axes.<axis>.model.rotor_lag_choice``)."""
+    return {"rotor_lag_choice": {
+        "used": bool(lagged), "T_th": float(thrust.T_th_s), "zeta": float(thrust.zeta),
+        "rule": "the torque path holds the thrust model's rotor lag when the direct fit "
+                "of e^{-s T_d} Λ_n to the response is better with it than without",
+        "fit_percent": {"without": float(plain.fit_percent), "with": float(with_lag.fit_percent)},
+        "T_d": {"without": float(plain.T_d), "with": float(with_lag.T_d)}}}
 
 
 def _judge(c: ChannelDelays, opts: SegmentOptions) -> tuple[bool, str]:

@@ -58,7 +58,9 @@ def _butter2(fc_hz: float) -> Tf:
 
 
 def _px4_angle(p_att: float, rate, B: float, gyro_hz: float, dgyro_hz: float,
-               torque_lag: Tf = (np.array([1.0]), np.array([1.0]))) -> Tf:
+               torque_lag: Tf | None = None) -> Tf:
+    if torque_lag is None:
+        torque_lag = (np.array([1.0]), np.array([1.0]))
     Lg, Ld = _butter2(gyro_hz), _butter2(dgyro_hz)
     C = (np.array([rate.K * rate.P, rate.K * rate.I]), np.array([1.0, 0.0]))
     CF = _add(C, (np.array([rate.FF]), np.array([1.0])))
