@@ -342,3 +342,76 @@ def test_batch_refuses_a_fixed_wing_flight_in_its_row(tmp_path):
     assert res.status == "error" and list(res.errors) == ["read"]
     assert "not a multirotor (MAV_TYPE 1: fixed wing)" in res.errors["read"]
     assert res.row["format"] == "tlog" and math.isnan(res.row["K_N"])
+
+
+# --------------------------------------------------------------------------- sample values
+def test_physically_impossible_values_are_dropped_with_a_warning():
+    from hexaid.io.valuecheck import drop_value_outliers
+
+    t = np.arange(0.0, 20.0, 0.004)
+    thrust = np.full(t.size, 0.46)
+    thrust[[100, 2000]] = [1.6e38, np.inf]                      # exponent bit flips
+    accel = np.tile([0.0, 0.0, -9.81], (t.size, 1))
+    accel[300, 1] = -3e31
+    f = _flight({"thrust_sp": (t, thrust), "accel": (t, accel)}, duration_s=20.0)
+    g = drop_value_outliers(f)
+    assert len(g.channels["thrust_sp"]) == t.size - 2 and len(g.channels["accel"]) == t.size - 1
+    assert np.all(g.channels["thrust_sp"].values == 0.46)
+    np.testing.assert_array_equal(g.channels["accel"].t_s, np.delete(t, 300))
+    assert any(w.startswith("thrust_sp: dropped 2 samples with physically impossible values "
+                            "(up to 1.6e+38; the limit is 10 normalized; first at t=0.40 s")
+               for w in g.warnings)
+    assert any(w.startswith("accel: dropped 1 samples") and "limit is 1000" in w for w in g.warnings)
+    assert drop_value_outliers(g) is g                           # nothing more to drop
+
+
+@pytest.mark.parametrize("rel", ["impulse-response/log1.ulg", "pyulog/sample_px4_events.ulg",
+                                 "mavlink-logs/20211202-132614.tlog",
+                                 "methodic-configurator/backend_log_80k.bin"])
+def test_real_logs_lose_no_sample_to_the_value_limits(rel):
+    """The limits sit far beyond any sensor's range: real flights are untouched."""
+    from hexaid.io.read import _read, sniff_format
+    from hexaid.io.valuecheck import drop_value_outliers
+
+    path = real_file(rel)
+    raw = drop_time_outliers(_read(path, sniff_format(path), {}))
+    assert drop_value_outliers(raw) is raw
+
+
+def test_one_corrupt_thrust_sample_does_not_wreck_the_identification(tmp_path, capsys):
+    """A bit flip turning one logged thrust setpoint into 1.6e38 (a fuzz case that cost a
+    hopeless, 8454-simulation thrust fit) is dropped; the fit is that of the clean log."""
+    from pyulog import ULog
+
+    src = SAMPLES / "ident" / "flight.ulg"
+    raw = bytearray(src.read_bytes())
+    v = ULog(str(src), ["vehicle_attitude_setpoint"]).get_dataset(
+        "vehicle_attitude_setpoint").data["thrust_body[2]"]
+    i = next(i for i in range(4000, v.size) if raw.count(np.float32(v[i]).tobytes()) == 1)
+    at = raw.find(np.float32(v[i]).tobytes())
+    raw[at:at + 4] = np.float32(-1.6e38).tobytes()
+    bad = tmp_path / "flight.ulg"
+    bad.write_bytes(bytes(raw))
+    shutil.copy(SAMPLES / "ident" / "vehicle.toml", tmp_path / "vehicle.toml")
+    assert main(["ident", str(tmp_path), "--json", str(tmp_path / "bad.json")]) == 0
+    assert main(["ident", str(SAMPLES / "ident"), "--json", str(tmp_path / "good.json")]) == 0
+    capsys.readouterr()
+    bad_j = json.loads((tmp_path / "bad.json").read_text())
+    good_j = json.loads((tmp_path / "good.json").read_text())
+    assert any("thrust_sp: dropped 1 samples with physically impossible values" in w
+               for w in bad_j["warnings"])
+    assert bad_j["thrust"]["reliable"] and good_j["thrust"]["reliable"]
+    for key in ("K_mps2", "T_th", "zeta"):
+        assert bad_j["thrust"][key] == pytest.approx(good_j["thrust"][key], rel=0.01)
+
+
+@pytest.mark.parametrize("command", ["ident", "tau"])
+def test_ident_and_tau_list_the_logs_own_truncation_warning(tmp_path, capsys, command):
+    cut = tmp_path / "flight.ulg"
+    cut.write_bytes((SAMPLES / "ident" / "flight.ulg").read_bytes()[:2_000_000])
+    shutil.copy(SAMPLES / "ident" / "vehicle.toml", tmp_path / "vehicle.toml")
+    assert main([command, str(cut), "--json", str(tmp_path / "o.json")]) == 0
+    out = capsys.readouterr().out
+    warns = json.loads((tmp_path / "o.json").read_text())["warnings"]
+    assert warns[0].startswith("file is truncated: the message at byte 1999976 runs past the end")
+    assert "warning: file is truncated" in out

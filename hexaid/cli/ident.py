@@ -70,6 +70,7 @@ def run(args) -> int:
         w.set_stage("identifying the thrust model and the delays")
         ident = identify(flight, vehicle, intervals)
         out = ident.to_dict()
+        out["warnings"] = list(flight.warnings) + out["warnings"]   # the log's own first
         out["vehicle"] = None if paths.vehicle is None else str(paths.vehicle)
         if args.plot:
             from hexaid.ident.plots import save_plots

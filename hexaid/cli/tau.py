@@ -50,7 +50,8 @@ def register(subparsers) -> None:
 
 
 def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = None):
-    """The :class:`hexaid.analysis.TauDelay` for ``log`` and the vehicle (or None).
+    """The :class:`hexaid.analysis.TauDelay` for ``log``, the vehicle (or None) and the
+    log's own import warnings (empty when the log was not read).
 
     The vehicle file's ``[delays]`` when it has any, else the identification of the log
     (no vehicle file or mass needed), by :func:`hexaid.analysis.delay_for_tau`.
@@ -61,7 +62,7 @@ def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = No
 
     paths = resolve_flight(log, vehicle=vehicle_path)
     vehicle = vehicle_or_default(paths.vehicle, mass_kg)
-    ident = None
+    ident, import_warnings = None, []
     if not vehicle.delays_s:
         from hexaid.ident import identify
         from hexaid.io.airframe import require_multirotor
@@ -69,12 +70,13 @@ def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = No
         from hexaid.progress import working
 
         flight = require_multirotor(read_flight(paths.log))     # the import draws its own bar
+        import_warnings = list(flight.warnings)
         with working("hexaid tau") as w:
             w.set_stage(f"identifying the delays of {paths.log.name}")
             ident = identify(flight, vehicle)
     chosen = delay_for_tau(vehicle, ident, vehicle_path=paths.vehicle,
                            log_name=paths.log.name)
-    return chosen, (vehicle if paths.vehicle is not None else None)
+    return chosen, (vehicle if paths.vehicle is not None else None), import_warnings
 
 
 def run(args) -> int:
@@ -88,9 +90,10 @@ def run(args) -> int:
         if args.td_ci95 is not None:
             raise InputError("--td-ci95 goes with --td; with LOG the interval comes from "
                              "identification")
-        chosen, vehicle = resolve_delay(args.log, args.vehicle, getattr(args, "mass_kg", None))
+        chosen, vehicle, import_warnings = resolve_delay(args.log, args.vehicle,
+                                                         getattr(args, "mass_kg", None))
         T_d, ci, source = chosen.T_d_s, chosen.ci95, chosen.source
-        notes, warns, reliable = chosen.notes, chosen.warnings, chosen.reliable
+        notes, warns, reliable = chosen.notes, import_warnings + chosen.warnings, chosen.reliable
     else:
         vehicle = load_vehicle(args.vehicle)
         T_d, ci, source = args.td, args.td_ci95, "--td"

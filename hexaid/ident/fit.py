@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize
 
-__all__ = ["FitResult", "output_error_fit", "hac_covariance", "fit_percent", "Z95",
+__all__ = ["FitResult", "EvalBudget", "output_error_fit", "hac_covariance", "fit_percent", "Z95",
            "coarse_ranges", "coarse_starts", "COARSE_S"]
 
 #: two-sided 95 % normal quantile
@@ -173,6 +173,38 @@ class FitResult:
     nfev: int
 
 
+@dataclass
+class EvalBudget:
+    """The model evaluations the fits of one estimate may spend, shared by those fits.
+
+    On data no model explains (a corrupt log, a channel of noise) a least-squares search
+    wanders until its iteration cap, and the finite-difference Jacobians it needs are not
+    counted toward :func:`scipy.optimize.least_squares`' ``max_nfev``: eleven such fits of
+    the thrust model once made 8454 simulations.  A budget counts every evaluation
+    (Jacobian columns included) and stops the search when it is spent; the fit then
+    returns the best point it evaluated, with ``success`` False.
+
+    Attributes
+    ----------
+    limit : int
+        Evaluations allowed in all.
+    used : int
+        Evaluations made so far.
+    """
+
+    limit: int
+    used: int = 0
+
+    @property
+    def spent(self) -> bool:
+        """True when no evaluation is left."""
+        return self.used >= self.limit
+
+
+class _BudgetSpent(Exception):
+    """Raised inside the optimiser's residual when the :class:`EvalBudget` is spent."""
+
+
 def _jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, steps: np.ndarray,
               lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Central differences (one-sided at a bound)."""
@@ -186,10 +218,68 @@ def _jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray, steps: np.
     return np.stack(cols, axis=1)
 
 
+@dataclass
+class _Optimum:
+    """The best point of a multi-start search: its parameters, residuals and cost."""
+
+    x: np.ndarray
+    fun: np.ndarray
+    cost: float
+    success: bool
+    nfev: int
+
+
+def _counted(fun: Callable[[np.ndarray], np.ndarray], budget: EvalBudget, seen: list):
+    """``fun`` charged to ``budget``, remembering the best point evaluated in ``seen``."""
+
+    def counted(x: np.ndarray) -> np.ndarray:
+        if budget.spent:
+            raise _BudgetSpent
+        budget.used += 1
+        r = fun(x)
+        cost = 0.5 * float(r @ r)
+        if not seen or cost < seen[0].cost:
+            seen[:] = [_Optimum(np.array(x, dtype=np.float64), r, cost, False, budget.used)]
+        return r
+
+    return counted
+
+
+def _search(fun, x0s, lo, hi, sc, max_nfev: int, budget: EvalBudget | None) -> _Optimum:
+    """The best least-squares optimum over the starts ``x0s`` (within ``budget``)."""
+    best: _Optimum | None = None
+    seen: list[_Optimum] = []
+    target = fun if budget is None else _counted(fun, budget, seen)
+    starts = [np.clip(np.asarray(x0, dtype=np.float64), lo + 1e-12 * sc, hi - 1e-12 * sc)
+              for x0 in x0s]
+    for x0 in starts:
+        try:
+            res = optimize.least_squares(target, x0, bounds=(lo, hi), x_scale=sc, method="trf",
+                                         max_nfev=max_nfev, xtol=1e-10, ftol=1e-10,
+                                         diff_step=1e-4)
+        except ValueError:
+            continue
+        except _BudgetSpent:
+            if seen and (best is None or seen[0].cost < best.cost):
+                best = seen[0]
+            break
+        if best is None or res.cost < best.cost:
+            best = _Optimum(res.x, np.asarray(res.fun), float(res.cost), bool(res.success),
+                            int(res.nfev))
+    if best is None and budget is not None and budget.spent and starts:
+        # spent before this fit began: the best start as it is, not searched
+        evaluated = [(x0, fun(x0)) for x0 in starts]
+        x0, r = min(evaluated, key=lambda e: float(e[1] @ e[1]))
+        best = _Optimum(x0, r, 0.5 * float(r @ r), False, 0)
+    if best is None:
+        raise ValueError("output-error fit failed from every start")
+    return best
+
+
 def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequence[float]],
                      lower: Sequence[float], upper: Sequence[float], x_scale: Sequence[float],
                      lengths: Sequence[int], max_nfev: int = 200,
-                     covariance: bool = True) -> FitResult:
+                     covariance: bool = True, budget: EvalBudget | None = None) -> FitResult:
     """Least squares from several starts; the best optimum with its HAC covariance.
 
     Parameters
@@ -208,50 +298,42 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
     covariance : bool
         False: only the optimum (``cov`` and ``std`` NaN, ``residuals`` those of the
         optimiser), for a fit whose result is only a start of another.
+    budget : EvalBudget, optional
+        Evaluations the search may spend (shared with other fits); when it runs out the
+        best point evaluated is returned with ``success`` False.  The covariance's own
+        ``2p + 1`` evaluations are not charged.
     """
     lo = np.asarray(lower, dtype=np.float64)
     hi = np.asarray(upper, dtype=np.float64)
     sc = np.asarray(x_scale, dtype=np.float64)
-    best = None
-    for x0 in x0s:
-        x0 = np.clip(np.asarray(x0, dtype=np.float64), lo + 1e-12 * sc, hi - 1e-12 * sc)
-        try:
-            res = optimize.least_squares(fun, x0, bounds=(lo, hi), x_scale=sc, method="trf",
-                                         max_nfev=max_nfev, xtol=1e-10, ftol=1e-10,
-                                         diff_step=1e-4)
-        except ValueError:
-            continue
-        if best is None or res.cost < best.cost:
-            best = res
-    if best is None:
-        raise ValueError("output-error fit failed from every start")
+    best = _search(fun, x0s, lo, hi, sc, max_nfev, budget)
     x = best.x
     if not covariance:
         nan = np.full((x.size, x.size), np.nan)
-        r = np.asarray(best.fun)
-        return FitResult(x=x, cov=nan, std=np.diag(nan).copy(), residuals=r,
-                         lengths=tuple(int(n) for n in lengths), cost=float(best.cost), lag=0,
-                         success=bool(best.success), nfev=int(best.nfev))
+        return FitResult(x=x, cov=nan, std=np.diag(nan).copy(), residuals=best.fun,
+                         lengths=tuple(int(n) for n in lengths), cost=best.cost, lag=0,
+                         success=best.success, nfev=best.nfev)
     J = _jacobian(fun, x, 1e-4 * sc, lo, hi)
     r = fun(x)
     cov, L = hac_covariance(J, r, lengths)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     return FitResult(x=x, cov=cov, std=std, residuals=r, lengths=tuple(int(n) for n in lengths),
-                     cost=float(0.5 * r @ r), lag=L, success=bool(best.success),
-                     nfev=int(best.nfev))
+                     cost=float(0.5 * r @ r), lag=L, success=best.success, nfev=best.nfev)
 
 
 def coarse_starts(make_fun: Callable, x0s: Sequence[Sequence[float]], lower, upper, x_scale,
-                  ranges: list[tuple[int, int]], n_max: int) -> list[list[float]]:
+                  ranges: list[tuple[int, int]], n_max: int,
+                  budget: EvalBudget | None = None) -> list[list[float]]:
     """The starts of a fit on ``ranges``: ``x0s`` as they are, or, when the ranges hold
     more than ``n_max`` samples, the one optimum of ``x0s`` on a spread subset of them
     (:func:`coarse_ranges`), to be polished on all the data.
 
-    ``make_fun(ranges) -> (fun, lengths)`` builds the residual of a set of ranges.
+    ``make_fun(ranges) -> (fun, lengths)`` builds the residual of a set of ranges;
+    ``budget`` is passed to :func:`output_error_fit`.
     """
     coarse = coarse_ranges(ranges, n_max)
     if coarse is None:
         return [list(x) for x in x0s]
     fun, lengths = make_fun(coarse)
     return [list(output_error_fit(fun, x0s, lower, upper, x_scale, lengths,
-                                  covariance=False).x)]
+                                  covariance=False, budget=budget).x)]

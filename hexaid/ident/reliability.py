@@ -67,6 +67,9 @@ def judge_thrust(th, rate_hz: float, excitation: float, min_excitation: float
     """
     bad: list[str] = []
     T, z = float(th.T_th_s), float(th.zeta)
+    if not th.converged:
+        bad.append("the fit stopped at its work budget before converging (the values are the "
+                   "best point found)")
     if not _finite(th.fit_percent) or th.fit_percent < MIN_FIT_PERCENT:
         bad.append(f"the model fits the measured thrust poorly ({th.fit_percent:.0f} %)")
     if _finite(th.fit_percent_holdout) and th.fit_percent_holdout < MIN_HOLDOUT_PERCENT:

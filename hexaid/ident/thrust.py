@@ -38,6 +38,7 @@ from hexaid.errors import InputError
 from hexaid.ident.fit import (
     COARSE_S,
     Z95,
+    EvalBudget,
     FitResult,
     coarse_ranges,
     coarse_starts,
@@ -94,6 +95,9 @@ def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: i
 OUTLIER_WINDOW_S = 5.0
 OUTLIER_FACTOR = 3.0
 OUTLIER_ROUNDS = 3
+#: model simulations the whole thrust fit may spend (every start, the holdout fit and the
+#: outlier refits together; a clean flight needs 100-600)
+FIT_BUDGET = 3000
 
 
 def outlier_windows(residuals: np.ndarray, ranges: list[tuple[int, int]], window: int,
@@ -221,6 +225,10 @@ class ThrustModel:
     K_trend : dict or None
         K per time window and its linear trend (:mod:`hexaid.ident.drift`); None when
         the data are too short.
+    converged : bool
+        False when the fit stopped at its work budget (:data:`FIT_BUDGET` simulations)
+        or at the optimiser's iteration cap: the values are the best point found, not an
+        optimum.
     """
 
     K: float
@@ -249,6 +257,7 @@ class ThrustModel:
     mass_kg: float | None = None
     reliable: bool = False
     why: str = ""
+    converged: bool = True
 
     @property
     def K_n(self) -> float | None:
@@ -427,24 +436,27 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         if searched:
             # a long log: the starts are searched on a spread subset, the fits below polish
             starts = coarse_starts(make_fun, starts, lo, hi, scale, est or rr,
-                                   int(COARSE_S * fs))
+                                   int(COARSE_S * fs), budget)
         pct_hold = float("nan")
         if hold:
             fun_e, len_e = make_fun(est)
-            fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e)
+            fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e, budget=budget)
             fun_h, _ = make_fun(hold)
             idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
             pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
             starts = [list(fe.x)] + (starts[:1] if search and not searched else [])
         fun, lens = make_fun(rr)
-        return output_error_fit(fun, starts, lo, hi, scale, lens), pct_hold
+        return output_error_fit(fun, starts, lo, hi, scale, lens, budget=budget), pct_hold
 
+    budget = EvalBudget(FIT_BUDGET)
     fr, fit_pct_hold = run(ranges, starts, True)
     # windows the model cannot explain (an external force on the vehicle: u4 = -m f_z then
     # holds it too) are left out and the model refitted, a few rounds at most
     window = max(int(round(OUTLIER_WINDOW_S * fs)), 8)
     excluded: list[tuple[int, int]] = []
     for _round in range(OUTLIER_ROUNDS):
+        if budget.spent:
+            break
         bad = outlier_windows(fr.residuals, ranges, window)
         kept = subtract_ranges(ranges, bad)
         if not bad or sum(b - a for a, b in kept) < 3 * fs:
@@ -473,5 +485,6 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         excluded_s=[(float(sig.t_s[a]), float(sig.t_s[b - 1] + 1.0 / fs))
                     for a, b in merge_ranges(excluded)],
         ranges=tuple(ranges), mass_kg=sig.mass_kg if sig.mass_known else None,
+        converged=bool(fr.success),
     )
     return model, fr

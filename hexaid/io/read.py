@@ -70,8 +70,9 @@ def read_flight(path: str | Path, **options) -> Flight:
 
         path = resolve_flight(path).log
     from hexaid.io.timecheck import drop_time_outliers
+    from hexaid.io.valuecheck import drop_value_outliers
 
-    return drop_time_outliers(_read(path, sniff_format(path), options))
+    return drop_value_outliers(drop_time_outliers(_read(path, sniff_format(path), options)))
 
 
 def _read(path: Path, fmt: str, options: dict) -> Flight:
