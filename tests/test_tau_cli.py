@@ -88,8 +88,11 @@ def test_log_identified(tmp_path, capsys, monkeypatch):
     def chan(td, lo, hi):
         return types.SimpleNamespace(T_d=td, ci95={"T_d": (lo, hi)})
 
+    flight_read = types.SimpleNamespace(warnings=["file is truncated: the log's own warning"],
+                                        info={}, params={}, channels={})
+
     def identify(flight, vehicle):
-        assert flight == "FLIGHT" and vehicle.mass_kg == 2.0
+        assert flight is flight_read and vehicle.mass_kg == 2.0
         return types.SimpleNamespace(channels={"roll": chan(0.09, 0.07, 0.11),
                                                "pitch": chan(0.1, 0.08, 0.13),
                                                "thrust": chan(0.04, 0.03, 0.05)})
@@ -97,10 +100,11 @@ def test_log_identified(tmp_path, capsys, monkeypatch):
     fake = types.ModuleType("hexaid.ident")
     fake.identify = identify
     monkeypatch.setitem(sys.modules, "hexaid.ident", fake)
-    monkeypatch.setattr("hexaid.io.read.read_flight", lambda path: "FLIGHT")
+    monkeypatch.setattr("hexaid.io.read.read_flight", lambda path: flight_read)
     rc, d, err = run_json(["tau", str(tmp_path)], capsys)
     assert rc == 0, err
     assert d["T_d"] == 0.1 and "pitch" in d["T_d_source"]
+    assert d["warnings"][0] == "file is truncated: the log's own warning"
     assert d["ci95"]["T_d"] == [0.08, 0.13]
     assert d["ci95"]["tau_min_exact"] == pytest.approx(
         [exact_closed_form(0.08), exact_closed_form(0.13)], rel=1e-9)
