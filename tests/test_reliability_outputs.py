@@ -253,3 +253,42 @@ def test_numeric_warnings_leave_out_unclosed_files_of_others():
                       stacklevel=1)
         np.log(np.zeros(1))
     assert len(caught) == 1 and "divide by zero encountered in log" in caught[0]
+
+
+def _unwritable_folder() -> Path | None:
+    """An existing folder this process cannot create files in, even as root (sysfs)."""
+    import tempfile
+
+    for cand in (Path("/sys/fs"), Path("/sys"), Path("/proc/sys")):
+        if not cand.is_dir():
+            continue
+        try:
+            fd, tmp = tempfile.mkstemp(dir=cand)
+        except OSError:
+            return cand
+        os.close(fd)
+        os.unlink(tmp)
+    return None
+
+
+@pytest.mark.parametrize("argv", [
+    ["info", "{S}/tether", "--json", "{RO}/i.json"],
+    ["ident", "{S}/ident", "--json", "{RO}/i.json"],
+    ["ident", "{S}/ident", "--save-vehicle", "{RO}/v.toml"],
+    ["replay", "{S}/tether", "--out", "{RO}/d.csv"],
+    ["tau", "--td", "0.05", "--plot", "{RO}/fig7.png"],
+    ["report", "{S}/tether", "--out", "{RO}/rep"],
+], ids=lambda a: " ".join(a[:1] + a[2:3]))
+def test_a_destination_the_system_refuses_exits_2_naming_it(argv, capfd):
+    """A real unwritable destination (tests run as root, where chmod does not stop a
+    write; sysfs refuses every process): exit 2, one line naming the path, nothing made."""
+    ro = _unwritable_folder()
+    if ro is None:
+        pytest.skip("no folder on this machine refuses file creation to this process")
+    before = sorted(p.name for p in ro.iterdir())
+    args = [a.replace("{S}", str(SAMPLES)).replace("{RO}", str(ro)) for a in argv]
+    rc, err = _run(args, capfd)
+    assert rc == 2
+    line = _one_line(err, str(ro))
+    assert "denied" in line.lower() or "read-only" in line.lower() or "cannot" in line.lower()
+    assert sorted(p.name for p in ro.iterdir()) == before
