@@ -10,7 +10,13 @@ from hexaid.core.models import (
 )
 from hexaid.dob.discrete import OnlineDob, discretise, nominal_models
 from hexaid.dob.replay import DISCRETISATIONS, MODES, Replay, ReplayInputs, prepare_inputs, replay
-from hexaid.dob.setup import airborne_intervals, complete_vehicle, missing_for_replay, replay_airborne
+from hexaid.dob.setup import (
+    Completion,
+    airborne_intervals,
+    complete_vehicle,
+    missing_for_replay,
+    replay_airborne,
+)
 
 __all__ = [
     "qfilter",
@@ -28,6 +34,7 @@ __all__ = [
     "MODES",
     "DISCRETISATIONS",
     "complete_vehicle",
+    "Completion",
     "airborne_intervals",
     "replay_airborne",
     "missing_for_replay",
