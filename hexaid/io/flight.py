@@ -31,6 +31,7 @@ name                shape      meaning [unit, frame]
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -105,9 +106,10 @@ class Channel:
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
 
-    @property
+    @functools.cached_property
     def rate_hz(self) -> float:
-        """Median sample rate [Hz] (0 when fewer than two samples)."""
+        """Median sample rate [Hz] (0 when fewer than two samples); computed once (the
+        channel's arrays are never changed in place)."""
         if len(self) < 2:
             return 0.0
         dt = np.diff(self.t_s)
