@@ -339,7 +339,10 @@ def clean_time_base(
         ok &= np.all(np.isfinite(values), axis=1)
     if not ok.all():
         warnings.append(f"{name}: dropped {int((~ok).sum())} samples with non-finite values")
-    t_s, values = t_s[ok], values[ok]
+    if not ok.all() or t_s.base is not None or values.base is not None:
+        # compact copies; arrays that own their memory and need no cleaning are kept (a
+        # channel never holds a view into a larger buffer)
+        t_s, values = t_s[ok], values[ok]
     if t_s.size > 1 and np.any(np.diff(t_s) <= 0):
         order = np.argsort(t_s, kind="stable")
         t_s, values = t_s[order], values[order]
