@@ -138,3 +138,26 @@ def test_scalar_inversion_of_eq8_and_its_limits():
     assert attitude_thrust_of_accel((0.0, 0.0, G_MPS2), 0.0, M, 0.5) == pytest.approx((0.0, 0.0, 0.5 * M))
     phi, theta, _ = attitude_thrust_of_accel((-30.0, 0.0, 0.0), 0.0, M, 0.4)
     assert theta == pytest.approx(0.4) and phi == pytest.approx(0.0)
+
+
+def test_norm_last_is_numpys_norm_bit_for_bit():
+    """The column-by-column norm of the hot paths (quaternions, vectors) equals
+    np.linalg.norm(axis=-1) bit for bit: NaN, inf, -0, huge and tiny values, views, one
+    vector, and 1 to 4 components."""
+    from hexaid.core.rotations import norm_last
+
+    rng = np.random.default_rng(7)
+    with np.errstate(over="ignore"):
+        for k in (1, 2, 3, 4):
+            x = rng.standard_normal((50_001, k)) * 10.0 ** rng.uniform(-200, 200, (50_001, 1))
+            x[rng.integers(0, x.shape[0], 40), rng.integers(0, k, 40)] = np.nan
+            x[rng.integers(0, x.shape[0], 40), rng.integers(0, k, 40)] = -np.inf
+            x[rng.integers(0, x.shape[0], 40)] = -0.0
+            for arr in (x, np.asfortranarray(x), np.hstack([x, x])[:, :k], x[::3]):
+                for keep in (False, True):
+                    a = np.linalg.norm(arr, axis=-1, keepdims=keep)
+                    b = norm_last(arr, keepdims=keep)
+                    assert a.shape == b.shape and np.array_equal(a.view(np.int64), b.view(np.int64))
+    q = np.array([0.3, -0.1, 0.2, 0.9])
+    assert norm_last(q) == np.linalg.norm(q, axis=-1)
+    assert np.array_equal(norm_last(q, keepdims=True), np.linalg.norm(q, axis=-1, keepdims=True))

@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 __all__ = [
+    "norm_last",
     "quat_to_rotmat",
     "quat_to_body_z",
     "quat_to_euler",
@@ -37,10 +38,28 @@ __all__ = [
 ]
 
 
+def norm_last(x: np.ndarray, keepdims: bool = False) -> np.ndarray:
+    """``np.linalg.norm(x, axis=-1, keepdims=keepdims)`` of float64 ``x`` with a short last
+    axis (vectors, quaternions), the same values bit for bit, 2-3× faster.
+
+    numpy's norm reduces along the last axis in order from -0.0, ``((x0² + x1²) + x2²)``;
+    this adds the same squares in the same order column by column, without the slow
+    reduction over a length-3 or 4 axis (tests/test_geometry.py checks it against numpy).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 0 or x.shape[-1] == 0:
+        return np.linalg.norm(x, axis=-1, keepdims=keepdims)
+    s = x[..., 0] * x[..., 0]
+    for k in range(1, x.shape[-1]):
+        s += x[..., k] * x[..., k]
+    out = np.sqrt(s)
+    return out[..., None] if keepdims else out
+
+
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Rotation matrices body -> earth from quaternions ``[w, x, y, z]``, shape (..., 3, 3)."""
     q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     R = np.empty(q.shape[:-1] + (3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -59,7 +78,7 @@ def quat_to_body_z(q: np.ndarray) -> np.ndarray:
     """The body z axis in earth axes (third column of :func:`quat_to_rotmat`), shape
     (..., 3), without the other eight entries."""
     q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)],
                     axis=-1)
@@ -68,7 +87,7 @@ def quat_to_body_z(q: np.ndarray) -> np.ndarray:
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles ``[φ, θ, ψ]`` [rad] (roll, pitch, yaw) of quaternions ``[w,x,y,z]``."""
     q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
@@ -115,7 +134,7 @@ def rotate_body_to_earth(q: np.ndarray, v_body: np.ndarray) -> np.ndarray:
     the rotation matrices."""
     q = np.asarray(q, dtype=np.float64)
     v = np.asarray(v_body, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / norm_last(q, keepdims=True)
     w = q[..., 0]
     u = [q[..., 1], q[..., 2], q[..., 3]]
     vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]

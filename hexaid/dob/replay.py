@@ -40,7 +40,7 @@ from hexaid.core.models import (
     qfilter_coeffs,
     vehicle_attitude_coeffs,
 )
-from hexaid.core.rotations import quat_to_body_z, quat_to_euler, rotate_body_to_earth
+from hexaid.core.rotations import norm_last, quat_to_body_z, quat_to_euler, rotate_body_to_earth
 from hexaid.dob.discrete import discretise, q_over_lambda
 from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
 from hexaid.errors import InputError, MissingSignalError
@@ -271,7 +271,7 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
     q = att.interp(t)
     a_minus_g = rotate_body_to_earth(q, f)
     q_sp = _hold(asp, t)
-    q_sp = q_sp / np.linalg.norm(q_sp, axis=1, keepdims=True)
+    q_sp = q_sp / norm_last(q_sp, keepdims=True)
     e_sp = quat_to_euler(q_sp)
     r_d = np.column_stack([e_sp[:, 0], e_sp[:, 1], _hold(tsp, t)])
     accel_sp, acc_src = None, ""

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexaid.core.frames import G_MPS2
-from hexaid.core.rotations import quat_to_euler
+from hexaid.core.rotations import norm_last, quat_to_euler
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
@@ -199,7 +199,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     return IdentSignals(
         t_s=t, fs_hz=float(fs), mass_kg=float(mass_kg), phi_d=phi_d, theta_d=theta_d,
         phi=phi, theta=theta, thrust_sp=thrust_sp, thrust_units=units, u4_n=u4,
-        accel_norm_mps2=np.linalg.norm(f, axis=1), accel_xy_mps2=f[:, :2].copy(),
+        accel_norm_mps2=norm_last(f), accel_xy_mps2=f[:, :2].copy(),
         position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),
         rates_hz=rates_hz, sources={c.name: c.source for c in used}, mass_known=mass_known,

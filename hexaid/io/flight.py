@@ -39,6 +39,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from hexaid.core.rotations import norm_last
 from hexaid.errors import InputError, MissingSignalError
 
 __all__ = [
@@ -139,7 +140,7 @@ class Channel:
         for k in range(v.shape[1]):
             out[:, k] = np.interp(t_s, self.t_s, v[:, k])
         if v.shape[1] == 4 and self.units == "1":
-            out /= np.linalg.norm(out, axis=1, keepdims=True)
+            out /= norm_last(out, keepdims=True)
         return out
 
 

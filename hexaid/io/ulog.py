@@ -56,6 +56,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from hexaid.core.rotations import norm_last
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import CHANNELS, Channel, Flight, clean_time_base, find_gaps
 from hexaid.io.ulog_guard import BoundedFile
@@ -274,7 +275,7 @@ def _attitude_sp(ctx: _Ctx) -> None:
     q = _vec(d, "q_d", 4) if has_q else np.full((t.size, 4), np.nan)
     ok = np.zeros(t.size, bool)
     if has_q:
-        ok = np.abs(np.linalg.norm(q, axis=1) - 1.0) < 0.1
+        ok = np.abs(norm_last(q) - 1.0) < 0.1
         if "q_d_valid" in d:
             ok &= d["q_d_valid"].astype(bool)
     if has_e and not ok.all():
@@ -353,7 +354,7 @@ def _attitude(ctx: _Ctx) -> None:
     d = ctx.topic("vehicle_attitude")
     if d is not None and "q[0]" in d:
         q = _vec(d, "q", 4)
-        ok = np.abs(np.linalg.norm(q, axis=1) - 1.0) < 0.1
+        ok = np.abs(norm_last(q) - 1.0) < 0.1
         if not ok.all():
             ctx.warnings.append(f"attitude: dropped {int((~ok).sum())} non-unit quaternions")
         ctx.add("attitude", _times(d, ctx.start_us, True)[ok], q[ok], "vehicle_attitude.q[0..3]")

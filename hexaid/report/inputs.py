@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from hexaid.core.rotations import norm_last
 from hexaid.report.align import MIN_TETHER_ANGLE_SIN, align_clocks, implied_tension_n
 from hexaid.report.loadcell_disturbance import cell_force, unit_vectors
 from hexaid.report.pulls import detect_pulls
@@ -65,7 +66,7 @@ def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, d
     raw = cell_force(loadcell)
     tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
     q_cell = filter_exact(raw_u, fs_cell, Q)
-    mag = np.linalg.norm(raw_u, axis=1) if raw_u.ndim == 2 else raw_u
+    mag = norm_last(raw_u) if raw_u.ndim == 2 else raw_u
     pulls_cell = detect_pulls(tc, mag)
     s_log, signal = _alignment_record(inp, d_force, u, m, Q)
     al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],

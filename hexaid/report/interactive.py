@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from hexaid.core.rotations import norm_last
 from hexaid.plotting import envelope
 
 __all__ = ["interactive_disturbance", "figure_data"]
@@ -54,7 +55,7 @@ def figure_data(report, max_points: int = 6000) -> dict | None:
     lo, hi = math.inf, -math.inf
     for label, attr, color, dash, width in _SERIES:
         x = getattr(s, attr)
-        y = s.along(x) if along else np.linalg.norm(x, axis=1)
+        y = s.along(x) if along else norm_last(x)
         t, y = envelope(s.t_s, y, max_points)
         if np.any(np.isfinite(y)):
             lo, hi = min(lo, float(np.nanmin(y))), max(hi, float(np.nanmax(y)))

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexaid.core.rotations import norm_last
 from hexaid.errors import InputError, MissingSignalError
 
 __all__ = ["TetherGeometry", "tether_geometry", "unit_vectors", "LoadCellDisturbance",
@@ -84,7 +85,7 @@ def unit_vectors(geom: TetherGeometry, t_s: np.ndarray, flight=None) -> np.ndarr
                 path=None if flight is None else flight.path)
         p = flight.channel("position").interp(t_s)
         v = np.asarray(geom.anchor_ned_m, float)[None, :] - p
-        n = np.linalg.norm(v, axis=1, keepdims=True)
+        n = norm_last(v, keepdims=True)
         if np.any(n < 0.05):
             raise InputError("the vehicle's logged position comes within 5 cm of the tether "
                              f"anchor {list(geom.anchor_ned_m)}: the tether direction is "

@@ -39,6 +39,8 @@ from typing import Sequence
 
 import numpy as np
 
+from hexaid.core.rotations import norm_last
+
 __all__ = ["ConvergenceSettings", "Metrics", "compare", "lag_s", "AXIS_NAMES"]
 
 AXIS_NAMES = ("north", "east", "down")
@@ -236,7 +238,7 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
                        nan, int(ok.sum()))
     xs, ys, ts = x2[ok], y2[ok], t[ok]
     e = xs - ys
-    en = np.linalg.norm(e, axis=1)
+    en = norm_last(e)
     rmse = float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
     yc = ys - ys.mean(axis=0)
     xc = xs - xs.mean(axis=0)
@@ -250,7 +252,7 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     bias = float(np.linalg.norm(mean_e)) if vec else float(mean_e[0])
     fs = 1.0 / float(np.median(np.diff(t)))
     lag = lag_s(xs, ys, fs, max_lag_s) if syy > 0 else nan
-    ref_scalar = np.linalg.norm(ys, axis=1) if vec else ys[:, 0]
+    ref_scalar = norm_last(ys) if vec else ys[:, 0]
     conv = _convergence(ts, en, ref_scalar, pulls_s, convergence)
     rise: list[float] = []
     if raw is not None and not vec:
