@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -304,3 +305,44 @@ def test_criteria_not_toml_or_missing(tmp_path):
 def test_find_sample_prefers_the_current_folder(tmp_path):
     (tmp_path / "data" / "samples" / "tether").mkdir(parents=True)
     assert find_sample(tmp_path) == tmp_path / "data" / "samples" / "tether"
+
+
+def test_alignment_search_arithmetic_is_scipy_signals_bit_for_bit():
+    """The alignment's cross-correlation and peak list equal scipy.signal.fftconvolve and
+    find_peaks (which it no longer imports), and its Student-t quantile scipy.stats' t.ppf."""
+    from scipy import signal, special, stats
+
+    from hexaid.report.align_search import _xcorr_full, local_maxima
+
+    rng = np.random.default_rng(3)
+    for n, m in ((1, 5), (5, 1), (2, 2), (999, 1000), (4097, 33), (120_001, 30_011)):
+        b, a = rng.standard_normal(n), rng.standard_normal(m)
+        for bb in (b, (b > 0).astype(float)):
+            want = signal.fftconvolve(bb, a[::-1], mode="full")
+            got = _xcorr_full(bb, a)
+            assert want.shape == got.shape and np.array_equal(want.view(np.int64), got.view(np.int64))
+    for size in (0, 1, 2, 3, 10, 500, 5000):
+        for decimals in (0, 1, 3):
+            x = np.round(rng.standard_normal(size), decimals)     # plateaus and ties
+            if size > 6:
+                x[: size // 3] = x[0]
+                x[-(size // 4):] = x[-1]
+            assert np.array_equal(local_maxima(x), signal.find_peaks(x)[0])
+    assert all(float(special.stdtrit(d, 0.975)) == float(stats.t.ppf(0.975, d)) for d in range(1, 60))
+
+
+def test_report_without_identification_imports_no_scipy_signal(tmp_path):
+    """The sample report (its vehicle file complete: nothing identified) runs without
+    importing scipy.signal or scipy.stats (about 1 s of start-up that only the
+    identification needs)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from hexaid.cli import main; "
+            f"rc = main(['report', '--out', {str(tmp_path / 'r')!r}]); "
+            "bad = sorted(m for m in sys.modules if m.startswith(('scipy.signal', 'scipy.stats'))); "
+            "print(rc, bad[:3])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**os.environ, "MPLBACKEND": "Agg"}, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "0 []", out.stdout

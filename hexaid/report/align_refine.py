@@ -199,7 +199,7 @@ def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bo
     residual of the records gives ``± 1.96 sigma_s`` (:meth:`_Objective.shift_sigma`).  None
     when neither is available.
     """
-    from scipy.stats import t as student_t
+    from scipy.special import stdtrit  # scipy.stats' t.ppf, without importing scipy.stats
 
     halves = []
     if math.isfinite(sigma_s):
@@ -210,7 +210,7 @@ def _offset_interval(offsets_s: Sequence[float], offset_s: float, with_drift: bo
         ok = np.asarray(offsets_s, float)
         res = ok - ok.mean()
         s = math.sqrt(float(res @ res) / (n - p))
-        halves.append(float(student_t.ppf(0.975, n - p)) * s / math.sqrt(n))
+        halves.append(float(stdtrit(n - p, 0.975)) * s / math.sqrt(n))
     if not halves:
         return None
     half = max(halves)

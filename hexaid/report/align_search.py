@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import fft as sfft
-from scipy import signal as _signal
 
 from hexaid.errors import InputError
 
@@ -17,8 +16,37 @@ __all__ = ["masked_ncc", "ncc_near_lags"]
 
 
 def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """``c[p] = Σ_i a[i] b[i + p - (len(a) - 1)]`` for every overlap (FFT)."""
-    return _signal.fftconvolve(b, a[::-1], mode="full")
+    """``c[p] = Σ_i a[i] b[i + p - (len(a) - 1)]`` for every overlap (FFT).
+
+    The arithmetic of ``scipy.signal.fftconvolve(b, a[::-1], mode="full")`` for 1-D real
+    records (the same values bit for bit), without importing scipy.signal (about 1 s at
+    start-up, most of it scipy.stats, which a report without identification needs nowhere
+    else).
+    """
+    a = np.asarray(a, dtype=np.float64)[::-1]
+    b = np.asarray(b, dtype=np.float64)
+    if a.size == 0 or b.size == 0:
+        return np.zeros(0)
+    if a.size == 1 or b.size == 1:      # fftconvolve multiplies directly then
+        return b * a
+    n = b.size + a.size - 1
+    L = [sfft.next_fast_len(n, True)]
+    return sfft.irfftn(sfft.rfftn(b, L, axes=[0]) * sfft.rfftn(a, L, axes=[0]), L,
+                       axes=[0])[:n].copy()
+
+
+def local_maxima(x: np.ndarray) -> np.ndarray:
+    """Indices of the local maxima of the finite 1-D ``x``, a plateau by its middle
+    (``scipy.signal.find_peaks(x)[0]`` without further conditions: the same indices)."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.size < 3:
+        return np.zeros(0, dtype=np.intp)
+    up, down = x[1:] > x[:-1], x[1:] < x[:-1]
+    j = np.flatnonzero(up | down)           # x[j] != x[j + 1]: the ends of the flat runs
+    rise = up[j]
+    k = np.flatnonzero(rise[:-1] & ~rise[1:])   # a rise into the run, a fall out of it
+    left, right = j[k] + 1, j[k + 1]
+    return ((left + right) // 2).astype(np.intp)
 
 
 def _as_columns(a: np.ndarray) -> np.ndarray:
@@ -193,7 +221,7 @@ def _peaks(r: np.ndarray, i: int, offsets_s: np.ndarray) -> tuple[float, list[tu
     lo, hi = _main_lobe(r, i)
     outside = np.concatenate([r[:lo], r[hi + 1:]])
     second = float(np.nanmax(outside)) if np.any(np.isfinite(outside)) else float("nan")
-    peaks, _ = _signal.find_peaks(np.nan_to_num(r, nan=-1.0))
+    peaks = local_maxima(np.nan_to_num(r, nan=-1.0))
     best = sorted(peaks, key=lambda p: -r[p])[:5]
     return second, [(float(offsets_s[p]), float(r[p])) for p in best]
 
