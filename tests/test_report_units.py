@@ -346,3 +346,30 @@ def test_report_without_identification_imports_no_scipy_signal(tmp_path):
                          env={**os.environ, "MPLBACKEND": "Agg"}, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "0 []", out.stdout
+
+
+@pytest.mark.parametrize("seed", [0, 2, 4])
+def test_align_is_not_moved_by_a_slow_disturbance_in_one_record(seed):
+    """A slow random disturbance on the log side only (gusts of wind: their drag is in the
+    implied tension, not in the cell; 2 s correlation, std 1/7 of the pulls' peaks) moves
+    the plain correlation's peak (by 44, 3 and 8 ms on these seeds; 35 ms RMS over seeds
+    0-7, against 18 ms on the derivatives); the alignment then works on the time
+    derivatives, and its interval holds the truth."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    fs = 100.0
+    t_log = np.arange(0.0, 90.0, 1 / fs)
+    starts, peaks = [8.0, 31.0, 52.0, 74.0], [6.0, 8.0, 7.0, 6.5]
+    a = np.exp(-1 / (2.0 * fs))                                   # 2 s correlation
+    gust = lfilter([np.sqrt(1 - a * a)], [1, -a], rng.standard_normal(t_log.size + 2000))[2000:]
+    a_q = np.exp(-1 / (0.1 * fs))                                 # both through a 0.1 s lag
+    x = lfilter([1 - a_q], [1, -a_q], _pulses(t_log, starts, peaks) + 1.0 * gust)
+    offset_s = 12.345
+    t_cell = np.arange(0.0, offset_s + 95.0, 1 / fs)
+    y = lfilter([1 - a_q], [1, -a_q], _pulses(t_cell - offset_s, starts, peaks))
+    al = align_clocks(t_log, x, t_cell, y)
+    assert not al.ambiguous and al.refined_on == "time derivatives"
+    assert abs(al.clock_offset_s - offset_s) < 0.025
+    lo, hi = al.offset_ci95_s
+    assert lo < offset_s < hi

@@ -32,7 +32,12 @@ Steps
    and carries no offset rather than a guess.
 3. Sub-sample refinement: a parabola through the three samples at the peak, then a
    continuous maximisation of the correlation with the load-cell record interpolated by a
-   cubic spline at ``offset + (1 + drift) t_log``.
+   cubic spline at ``offset + (1 + drift) t_log``.  This and the steps below run on the
+   records or on their time derivatives (prewhitened), whichever gives the offset the
+   smaller standard error (5b): gusts of wind put a slow drag into the implied tension
+   that the load cell does not see, and moved the plain peak by 68-104 ms on simulated
+   flights with 3 m/s wind and 1 m/s gusts, where the derivatives give 8-11 ms.  The
+   acceptance thresholds and the reported peak stay those of the plain correlation.
 4. Drift: when the pulls of the record span at least ``drift_min_span_s``, offset and drift
    are maximised together; the offset of each pull on its own is found as well and the
    straight line through them gives the drift's standard error.  Over a shorter span the
@@ -79,6 +84,10 @@ __all__ = ["Alignment", "masked_ncc", "ncc_near_lags", "align_clocks", "implied_
 
 #: grid rate of the coarse cross-correlation [Hz] (the load cell's own rate when slower)
 DEFAULT_ALIGN_RATE_HZ = 100.0
+#: half-width [s] of the search of the prewhitened (time-derivative) correlation around the
+#: coarse peak: a low-frequency disturbance in one record only (gusts of wind in the implied
+#: tension, 2 s correlation) moves the plain correlation's peak by up to about 0.1 s
+PREWHITEN_SEARCH_S = 0.3
 #: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
 MIN_TETHER_ANGLE_SIN = 0.3
 
@@ -170,6 +179,10 @@ class Alignment:
         Pulls whose own offset search failed (left out of the interval).
     signal : str
         The log-side record the alignment used.
+    refined_on : str
+        ``"records"`` or ``"time derivatives"``: what the offset was found on, whichever
+        gave the smaller standard error (a slow disturbance in one record only, such as
+        gusts of wind, biases the plain correlation; see :func:`_precise_records`).
     """
 
     clock_offset_s: float | None
@@ -191,6 +204,7 @@ class Alignment:
     offset_ci95_s: tuple[float, float] | None = None
     pulls_not_aligned: int = 0
     signal: str = ""
+    refined_on: str = "records"
 
     @property
     def offset_ci95_half_s(self) -> float | None:
@@ -220,6 +234,7 @@ class Alignment:
             "offset_ci95_s": None if self.offset_ci95_s is None else list(self.offset_ci95_s),
             "offset_ci95_half_s": self.offset_ci95_half_s,
             "pulls_not_aligned": self.pulls_not_aligned, "signal": self.signal,
+            "refined_on": self.refined_on,
         }
 
 
@@ -313,22 +328,62 @@ def align_clocks(
     d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
     # a mapped offset at log time 0: the coarse search measured it at the record's middle
     t_mid = 0.5 * (t_log[0] + t_log[-1])
+    # ---- the records, or their time derivatives: whichever gives the offset more precisely
+    obj_a, o_par, judge = _precise_records(obj, t_log, x, t_cell, y, o_par, d_fixed, t_mid, fs)
     o0 = o_par - d_fixed * t_mid
     # ---- per-pull offsets (drift 0 within a pull)
     windows = _pull_windows(pulls_cell_s, o_par, t_log)
-    per = _pull_offsets(obj, windows, o0, d_fixed, min_peak)
+    per = _pull_offsets(obj_a, windows, o0, d_fixed, min_peak, judge=judge)
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
     fit_drift = drift_ppm is None and span >= drift_min_span_s
-    o_fin, d_fin, r_fin, drift_method = _final_offset(obj, per, o0, d_fixed, drift_ppm, fit_drift,
-                                                      fs, span, drift_min_span_s)
-    ci = _offset_interval(_offsets_at0(obj, windows, o_fin, d_fin, min_peak), o_fin,
-                          with_drift=fit_drift, sigma_s=obj.shift_sigma(o_fin, d_fin))
+    o_fin, d_fin, r_fin, drift_method = _final_offset(obj_a, per, o0, d_fixed, drift_ppm,
+                                                      fit_drift, fs, span, drift_min_span_s)
+    if judge is not None:
+        r_fin = obj.r(o_fin, d_fin)
+    ci = _offset_interval(_offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge),
+                          o_fin, with_drift=fit_drift, sigma_s=obj_a.shift_sigma(o_fin, d_fin))
     return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
                      drift_method=drift_method, peak_correlation=r_fin,
                      second_peak_correlation=second if np.isfinite(second) else None,
                      peak_ratio=ratio, drift_stderr_ppm=_drift_stderr_ppm(per), pull_offsets_s=per,
                      candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=curve[0],
-                     curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=len(windows) - len(per))
+                     curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=len(windows) - len(per),
+                     refined_on="records" if judge is None else "time derivatives")
+
+
+def _precise_records(obj: _Objective, t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray,
+                     y: np.ndarray, o_par: float, d_fixed: float, t_mid: float, fs: float):
+    """The objective to find the offset on: ``(objective, coarse offset [s], judge)``.
+
+    A disturbance in one record only that varies slowly (gusts of wind in the implied
+    tension: their drag is in the IMU's acceleration, not in the cell) moves the plain
+    correlation's peak by up to about 0.1 s; the records' time derivatives (prewhitened:
+    the slow part weighs little) do not have that error, but amplify fast noise (a record
+    without the Q-filter).  Each gives its own standard error of the offset
+    (:meth:`_Objective.shift_sigma`, from the residual's colour); the smaller wins.  With
+    the derivatives, ``judge`` is the plain objective, whose correlation the acceptance
+    thresholds and the reported peak use; None otherwise.
+    """
+    obj_w = _Objective(t_log, np.gradient(x, t_log, axis=0), t_cell,
+                       np.gradient(y, t_cell, axis=0))
+    o_w = _prewhitened_peak(obj_w, o_par, d_fixed, t_mid, fs)
+    sig_plain = obj.shift_sigma(o_par - d_fixed * t_mid, d_fixed)
+    sig_w = obj_w.shift_sigma(o_w - d_fixed * t_mid, d_fixed)
+    if math.isfinite(sig_w) and not sig_w >= sig_plain:    # also when sig_plain is NaN
+        return obj_w, o_w, obj
+    return obj, o_par, None
+
+
+def _prewhitened_peak(obj_w: _Objective, o_par: float, d_fixed: float, t_mid: float,
+                      fs: float, half_width_s: float = PREWHITEN_SEARCH_S) -> float:
+    """The offset [s, at the record's middle] within ``±half_width_s`` of the coarse peak
+    ``o_par`` where the records' time derivatives correlate best (a scan at the coarse
+    grid's step ``1/fs`` [Hz], then a parabola through the best three)."""
+    steps = np.arange(-half_width_s, half_width_s + 0.5 / fs, 1.0 / fs)
+    r = np.array([obj_w.r(o_par + s - d_fixed * t_mid, d_fixed) for s in steps])
+    i = int(np.argmax(r))
+    frac = _parabola_frac(r, i) if 0 < i < r.size - 1 else 0.0
+    return float(o_par + (steps[i] + frac / fs))
 
 
 def _check_records(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,

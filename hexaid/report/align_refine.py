@@ -117,13 +117,17 @@ def _pull_windows(pulls_cell_s: Sequence[tuple[float, float]], o_par: float,
 
 
 def _pull_offsets(obj: _Objective, windows: list[tuple[float, float]], o0: float,
-                  d_fixed: float, min_peak: float) -> list[tuple[float, float]]:
+                  d_fixed: float, min_peak: float, judge: _Objective | None = None
+                  ) -> list[tuple[float, float]]:
     """Each window's own offset (drift 0 within it) as ``(middle [s], offset [s])``, for the
-    windows that correlate above ``min_peak`` within their ±``_PULL_SEARCH_S`` search."""
+    windows that correlate above ``min_peak`` within their ±``_PULL_SEARCH_S`` search (the
+    correlation of ``judge`` at that offset when given, else of ``obj``)."""
     per: list[tuple[float, float]] = []
     for w0, w1 in windows:
         start = o0 + d_fixed * 0.5 * (w0 + w1)
         o_k, r_k = _refine_offset(obj, start, 0.0, _PULL_SEARCH_S, (w0, w1))
+        if judge is not None:
+            r_k = judge.r(o_k, 0.0, (w0, w1))
         if r_k > min_peak and abs(o_k - start) < 0.95 * _PULL_SEARCH_S:
             per.append((0.5 * (w0 + w1), o_k))
     return per
@@ -178,12 +182,15 @@ def _final_offset(obj: _Objective, per: list[tuple[float, float]], o0: float, d_
 
 
 def _offsets_at0(obj: _Objective, windows: list[tuple[float, float]], o_fin: float,
-                 d_fin: float, min_peak: float) -> list[float]:
+                 d_fin: float, min_peak: float, judge: _Objective | None = None) -> list[float]:
     """Each pull's own offset at log time 0 [s] with the final drift (their scatter is the
-    interval), for the pulls that correlate above ``min_peak`` within their search."""
+    interval), for the pulls that correlate above ``min_peak`` within their search (the
+    correlation of ``judge`` at that offset when given, else of ``obj``)."""
     at0 = []
     for w0, w1 in windows:
         o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1))
+        if judge is not None:
+            r_k = judge.r(o_k, d_fin, (w0, w1))
         if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
             at0.append(o_k)
     return at0
