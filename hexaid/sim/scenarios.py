@@ -215,7 +215,8 @@ def tether_ident(seed: int = 0, duration_s: float = 120.0, vehicle: SimVehicle |
     between the first and the second pull, DOB on.  One log then has both what
     identification needs and the pulls the report compares with the load cell (and the
     pulls are what identification must leave out: an external force enters the measured
-    thrust ``u4 = -m f_z``).  Needs about 20 s between the pulls (``duration_s`` >= 100).
+    thrust ``u4 = -m f_z``).  Needs 20 s between the first two pulls, whose times are
+    random per seed: 120 s (the default) is enough for seeds 0-99, 100 s for about one in four.
     """
     plain = tether(seed=seed, duration_s=duration_s, vehicle=vehicle, **overrides)
     starts, holds = plain.extra["pull_starts_s"], plain.extra["pull_holds_s"]
@@ -224,8 +225,10 @@ def tether_ident(seed: int = 0, duration_s: float = 120.0, vehicle: SimVehicle |
     if t_off - t_on < 20.0:
         from hexaid.errors import InputError
 
-        raise InputError(f"tether_ident needs a duration of 100 s or more (got {duration_s:g} "
-                         f"s: {max(t_off - t_on, 0.0):.0f} s between the pulls)")
+        raise InputError(f"tether_ident needs 20 s between its first two pulls for the "
+                         f"identification part; with seed {seed} and {duration_s:g} s there are "
+                         f"{max(t_off - t_on, 0.0):.1f} s (the pull times are random per seed "
+                         f"and scale with the duration): give a longer duration")
     # the ident excitation is quiet for its first 3 s: start it 3 s early
     shaped = ident(seed=seed, duration_s=t_off - t_on + 3.0, vehicle=vehicle).config.excitation
 
