@@ -107,8 +107,9 @@ def run_row(row: str, seed: int, duration_s: float, work: Path) -> dict:
         out["force_rmse_pct_peak"] = 100 * float(np.sqrt(np.mean(err ** 2))) / peak
         lc = read_loadcell(folder / "loadcell.csv")
         report = build_report(flight, ident_veh, lc)
-        out["clock_offset_err_ms"] = 1e3 * (report.alignment.clock_offset_s
-                                            - truth["loadcell"]["clock_offset_s"])
+        off = report.alignment.clock_offset_s     # None: the report found no alignment
+        out["clock_offset_err_ms"] = (float("nan") if off is None else
+                                      1e3 * (off - truth["loadcell"]["clock_offset_s"]))
         out["report_pass"] = bool(report.passed)
         out["report_warnings"] = [w for w in report.warnings if not w.startswith("identification:")]
     out["cpu_s"] = time.perf_counter() - t_start
