@@ -237,6 +237,248 @@ def _is_number(s: str) -> bool:
     return True
 
 
+def _header(text: str, path: Path) -> tuple[list[str], bool, dict]:
+    """The first line's fields, whether it is data (no header), and the pandas read options.
+
+    Parameters
+    ----------
+    text : str
+        The whole CSV text.
+    path : Path
+        The file, for error messages.
+
+    Returns
+    -------
+    first : list of str
+        The first non-comment line split into fields.
+    headerless : bool
+        True when every field of that line is a number.
+    read_kw : dict
+        Keyword arguments for ``pandas.read_csv`` (separator, header row, engine).
+    """
+    line0 = next((ln for ln in _lines(text) if ln.strip() and not ln.lstrip().startswith("#")),
+                 None)
+    if line0 is None:
+        raise LogFormatError("empty load-cell file", path=path)
+    sep = _delimiter(line0)
+    first = [f.strip().strip('"') for f in (line0.split(sep) if sep else line0.split())]
+    headerless = all(_is_number(f) for f in first if f != "")
+    read_kw = dict(sep=sep if sep else r"\s+", header=None if headerless else 0, comment="#",
+                   skipinitialspace=True, engine="python" if not sep else "c",
+                   skip_blank_lines=True, keep_default_na=False)
+    return first, headerless, read_kw
+
+
+def _text_frame(text: str, read_kw: dict, first: list[str], path: Path, nrows: int | None = None):
+    """The CSV as a DataFrame of strings (``nrows`` rows, or all); an unreadable file is a
+    :class:`LogFormatError` naming the first line."""
+    import pandas as pd
+
+    try:
+        return pd.read_csv(io.StringIO(text), dtype=str, nrows=nrows, **read_kw)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
+        msg = " ".join(str(exc).split())
+        raise LogFormatError(f"not a readable CSV ({msg}; first line: {_seen(first)})",
+                             path=path) from None
+
+
+def _resolve(col: str | int, role: str, columns: list[str], path: Path) -> str:
+    """The column named (exactly, then case-insensitively) or indexed by ``col``."""
+    if isinstance(col, (int, np.integer)) and not isinstance(col, bool):
+        if not 0 <= int(col) < len(columns):
+            raise InputError(f"{role} column index {col} out of range; columns: "
+                             f"{_seen(columns)}", path=path)
+        return columns[int(col)]
+    if col in columns:
+        return str(col)
+    low = {c.lower(): c for c in columns}
+    if str(col).lower() in low:
+        return low[str(col).lower()]
+    raise InputError(f"no {role} column '{col}'; columns: {_seen(columns)}", path=path)
+
+
+def _time_column(columns: list[str], parsed: dict, time_col, headerless: bool, path: Path) -> str:
+    """The time column: given, the first of a headerless file, or the first time-like name."""
+    if time_col is not None:
+        return _resolve(time_col, "time", columns, path)
+    if headerless:
+        return columns[0]
+    cands = [c for c in columns if parsed[c][0] in _TIME_NAMES
+             or parsed[c][0].startswith("time")]
+    if not cands:
+        raise LogFormatError(f"cannot find a time column (columns: {_seen(columns)}); "
+                             "pass time_col / --time-col", path=path)
+    return cands[0]
+
+
+def _named_force_columns(columns: list[str], rest: list[str], parsed: dict, path: Path) -> list[str]:
+    """The force columns found by header name: three NED axes, else one tension column."""
+    bases = {parsed[c][0]: c for c in rest}
+    for axes in _AXES:
+        if all(a in bases for a in axes):
+            return [bases[a] for a in axes]
+    one = [c for c in rest if parsed[c][0] in _TENSION_NAMES
+           or parsed[c][0].startswith(("force", "tension"))]
+    if len(one) > 1:
+        raise LogFormatError(f"several force columns ({_seen(one)}); pass force_cols "
+                             f"(columns: {_seen(columns)})", path=path)
+    if not one:
+        raise LogFormatError(f"cannot find a force column: expected tension/force or "
+                             f"Fx, Fy, Fz (columns: {_seen(columns)}); pass force_cols / "
+                             "--force-col", path=path)
+    return one
+
+
+def _force_columns(columns: list[str], parsed: dict, tcol: str, force_cols, headerless: bool,
+                   path: Path) -> list[str]:
+    """The tension column or the ``Fx, Fy, Fz`` columns: given, the rest of a headerless
+    file, or found by name."""
+    rest = [c for c in columns if c != tcol]
+    if force_cols is not None:
+        fl = [force_cols] if isinstance(force_cols, (str, int, np.integer)) else list(force_cols)
+        if len(fl) not in (1, 3):
+            raise InputError(f"force_cols needs 1 (tension) or 3 (Fx, Fy, Fz) columns, got "
+                             f"{len(fl)}", path=path)
+        return [_resolve(c, "force", columns, path) for c in fl]
+    if headerless:
+        if len(rest) in (1, 3):
+            return rest
+        raise LogFormatError(f"headerless CSV with {len(columns)} columns: pass time_col and "
+                             "force_cols", path=path)
+    return _named_force_columns(columns, rest, parsed, path)
+
+
+def _units(columns: list[str], parsed: dict, tcol: str, fcols: list[str], time_unit, force_unit,
+           headerless: bool, path: Path, warnings: list[str]) -> tuple[str, bool, str]:
+    """The time and force units (given, else from the header, else SI with a warning).
+
+    Returns
+    -------
+    t_unit : str
+        Time unit name.
+    t_assumed : bool
+        True when seconds were assumed for want of a unit.
+    f_unit : str
+        Force unit name.
+    """
+    if headerless and (time_unit is None or force_unit is None):
+        missing = " and ".join(n for n, v in (("time_unit", time_unit),
+                                              ("force_unit", force_unit)) if v is None)
+        raise InputError(f"CSV has no header row ({len(columns)} unnamed columns), so its units "
+                         f"are unknown: pass {missing} (e.g. time_unit='s', force_unit='kgf')",
+                         path=path)
+    t_unit = time_unit or parsed[tcol][1]
+    t_assumed = t_unit is None
+    if t_assumed:
+        t_unit = "s"
+        warnings.append(f"time column '{tcol}' has no unit: assumed seconds")
+    f_units = {parsed[c][1] for c in fcols}
+    if force_unit is not None:
+        f_unit = force_unit
+    elif len(f_units - {None}) > 1:
+        raise LogFormatError(f"force columns have different units ({_seen(fcols)})", path=path)
+    elif f_units == {None}:
+        f_unit = "N"
+        warnings.append(f"force column(s) {_seen(fcols)} have no unit: assumed newtons")
+    else:
+        f_unit = next(u for u in f_units if u is not None)
+    return t_unit, t_assumed, f_unit
+
+
+def _numbers(text: str, read_kw: dict, first: list[str], columns: list[str], used: list[str],
+             headerless: bool, path: Path) -> dict[str, np.ndarray]:
+    """The ``used`` columns as float64 (NaN where a cell is not a number).
+
+    One typed read of the used columns; any odd cell or row (text, empty, ragged) falls back
+    to the text read, which names the problem or lets the caller drop the rows it cannot use.
+    """
+    import pandas as pd
+
+    num = _float_columns(text, read_kw, [columns.index(c) for c in used], used)
+    if num is None:
+        df = _text_frame(text, read_kw, first, path)
+        df.columns = [str(i) for i in range(df.shape[1])] if headerless else \
+            [str(c).strip() for c in df.columns]
+        num = {c: pd.to_numeric(df[c].str.strip(), errors="coerce").to_numpy(np.float64)
+               for c in used}
+    return num
+
+
+def _numeric_rows(num: dict[str, np.ndarray], tcol: str, fcols: list[str], path: Path,
+                  warnings: list[str]) -> np.ndarray:
+    """Mask of the rows whose time and force cells are all finite; too many bad rows is an error."""
+    ok = np.isfinite(num[tcol])
+    for c in fcols:
+        ok &= np.isfinite(num[c])
+    n_bad = int((~ok).sum())
+    if n_bad:
+        if n_bad > _MAX_BAD_FRACTION * ok.size or ok.sum() < 2:
+            raise LogFormatError(f"{n_bad} of {ok.size} rows are not numeric in columns "
+                                 f"{_seen([tcol] + fcols)}", path=path)
+        first_bad = int(np.flatnonzero(~ok)[0])
+        warnings.append(f"dropped {n_bad} rows with non-numeric or missing values (first at "
+                        f"data row {first_bad + 1})")
+    return ok
+
+
+def _clean_time(t: np.ndarray, f: np.ndarray, tcol: str, t_assumed: bool, path: Path,
+                warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Samples sorted, repeated times dropped and cut to the longest stretch without a jump.
+
+    Parameters
+    ----------
+    t : ndarray (N,) [s]
+        Sample times as read.
+    f : ndarray (N, 1 or 3) [N]
+        Forces as read.
+    tcol : str
+        Time column name, for messages.
+    t_assumed : bool
+        True when the time unit was assumed (steps over 1 s are then refused).
+    path : Path
+        The file, for error messages.
+    warnings : list of str
+        Appended to: what was sorted, dropped or cut, and the gaps left.
+
+    Returns
+    -------
+    t, f : ndarray
+        Strictly increasing times [s] and their forces [N].
+    """
+    if t.size < 2:
+        raise LogFormatError("fewer than two numeric rows", path=path)
+    dt = np.diff(t)
+    if t_assumed and np.median(np.abs(dt)) > 1.0:
+        raise InputError(f"time column '{tcol}' has no unit and its steps (median "
+                         f"{np.median(np.abs(dt)):.4g}) do not look like seconds: pass time_unit "
+                         "(s, ms, us, ns)", path=path)
+    back = int((dt < 0).sum())
+    if back:
+        if back > max(_MAX_BACKWARD_FRACTION * t.size, 1):
+            raise LogFormatError(f"time column '{tcol}' runs backwards {back} times (a clock "
+                                 "reset or concatenated records?)", path=path)
+        order = np.argsort(t, kind="stable")
+        t, f = t[order], f[order]
+        warnings.append(f"time column '{tcol}' ran backwards {back} times: samples sorted")
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    if not keep.all():
+        warnings.append(f"dropped {int((~keep).sum())} rows with repeated timestamps")
+        t, f = t[keep], f[keep]
+    jumps = breaks(t)
+    if jumps.size:   # never grid the load cell across a jump of its clock
+        a, z = longest_run(t)
+        gap = float(np.max(np.diff(t)[jumps]))
+        warnings.append(f"time column '{tcol}' jumps {jumps.size} time(s) (largest {gap:.6g} s): "
+                        f"kept the longest stretch without a jump, {t[a]:.3f}-{t[z - 1]:.3f} s "
+                        f"({z - a} of {t.size} samples)")
+        t, f = t[a:z], f[a:z]
+        if t.size < 2:
+            raise LogFormatError(f"time column '{tcol}' has no two samples without a jump",
+                                 path=path)
+    find_gaps("load cell", t, warnings)
+    return t, f
+
+
 def read_loadcell(
     path: str | Path,
     time_col: str | int | None = None,
@@ -278,178 +520,30 @@ def read_loadcell(
     >>> lc.tension_n[:2]                                                         # doctest: +SKIP
     array([9.80665, 19.6133])
     """
-    import pandas as pd
-
     path = Path(path)
     text = _read_text(path)
-    line0 = next((ln for ln in _lines(text) if ln.strip() and not ln.lstrip().startswith("#")),
-                 None)
-    if line0 is None:
-        raise LogFormatError("empty load-cell file", path=path)
-    sep = _delimiter(line0)
-    first = [f.strip().strip('"') for f in (line0.split(sep) if sep else line0.split())]
-    headerless = all(_is_number(f) for f in first if f != "")
+    first, headerless, read_kw = _header(text, path)
     warnings: list[str] = []
-    read_kw = dict(sep=sep if sep else r"\s+", header=None if headerless else 0, comment="#",
-                   skipinitialspace=True, engine="python" if not sep else "c",
-                   skip_blank_lines=True, keep_default_na=False)
-
-    def read_text_frame(nrows: int | None = None):
-        try:
-            return pd.read_csv(io.StringIO(text), dtype=str, nrows=nrows, **read_kw)
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, ValueError) as exc:
-            msg = " ".join(str(exc).split())
-            raise LogFormatError(f"not a readable CSV ({msg}; first line: {_seen(first)})",
-                                 path=path) from None
-
     # the header and a few rows first (columns and units); the numbers below
-    df = read_text_frame(nrows=64)
+    df = _text_frame(text, read_kw, first, path, nrows=64)
     if headerless:
         df.columns = [str(i) for i in range(df.shape[1])]
     columns = [str(c).strip() for c in df.columns]
-    df.columns = columns
     if df.shape[0] == 0:
         raise LogFormatError(f"no data rows (columns: {_seen(columns)})", path=path)
-
-    def resolve(col: str | int, role: str) -> str:
-        if isinstance(col, (int, np.integer)) and not isinstance(col, bool):
-            if not 0 <= int(col) < len(columns):
-                raise InputError(f"{role} column index {col} out of range; columns: "
-                                 f"{_seen(columns)}", path=path)
-            return columns[int(col)]
-        if col in columns:
-            return str(col)
-        low = {c.lower(): c for c in columns}
-        if str(col).lower() in low:
-            return low[str(col).lower()]
-        raise InputError(f"no {role} column '{col}'; columns: {_seen(columns)}", path=path)
-
     parsed = {c: _split_header(c) for c in columns}
-
-    # ---- which columns
-    if time_col is not None:
-        tcol = resolve(time_col, "time")
-    elif headerless:
-        tcol = columns[0]
-    else:
-        cands = [c for c in columns if parsed[c][0] in _TIME_NAMES
-                 or parsed[c][0].startswith("time")]
-        if not cands:
-            raise LogFormatError(f"cannot find a time column (columns: {_seen(columns)}); "
-                                 "pass time_col / --time-col", path=path)
-        tcol = cands[0]
-    rest = [c for c in columns if c != tcol]
-    if force_cols is not None:
-        fl = [force_cols] if isinstance(force_cols, (str, int, np.integer)) else list(force_cols)
-        if len(fl) not in (1, 3):
-            raise InputError(f"force_cols needs 1 (tension) or 3 (Fx, Fy, Fz) columns, got "
-                             f"{len(fl)}", path=path)
-        fcols = [resolve(c, "force") for c in fl]
-    elif headerless:
-        if len(rest) in (1, 3):
-            fcols = rest
-        else:
-            raise LogFormatError(f"headerless CSV with {len(columns)} columns: pass time_col and "
-                                 "force_cols", path=path)
-    else:
-        fcols = []
-        bases = {parsed[c][0]: c for c in rest}
-        for axes in _AXES:
-            if all(a in bases for a in axes):
-                fcols = [bases[a] for a in axes]
-                break
-        if not fcols:
-            one = [c for c in rest if parsed[c][0] in _TENSION_NAMES
-                   or parsed[c][0].startswith(("force", "tension"))]
-            if len(one) == 1:
-                fcols = one
-            elif len(one) > 1:
-                raise LogFormatError(f"several force columns ({_seen(one)}); pass force_cols "
-                                     f"(columns: {_seen(columns)})", path=path)
-        if not fcols:
-            raise LogFormatError(f"cannot find a force column: expected tension/force or "
-                                 f"Fx, Fy, Fz (columns: {_seen(columns)}); pass force_cols / "
-                                 "--force-col", path=path)
-
-    # ---- which units
-    if headerless and (time_unit is None or force_unit is None):
-        missing = " and ".join(n for n, v in (("time_unit", time_unit),
-                                              ("force_unit", force_unit)) if v is None)
-        raise InputError(f"CSV has no header row ({len(columns)} unnamed columns), so its units "
-                         f"are unknown: pass {missing} (e.g. time_unit='s', force_unit='kgf')",
-                         path=path)
-    t_unit = time_unit or parsed[tcol][1]
-    t_assumed = t_unit is None
-    if t_assumed:
-        t_unit = "s"
-        warnings.append(f"time column '{tcol}' has no unit: assumed seconds")
-    f_units = {parsed[c][1] for c in fcols}
-    if force_unit is not None:
-        f_unit = force_unit
-    elif len(f_units - {None}) > 1:
-        raise LogFormatError(f"force columns have different units ({_seen(fcols)})", path=path)
-    elif f_units == {None}:
-        f_unit = "N"
-        warnings.append(f"force column(s) {_seen(fcols)} have no unit: assumed newtons")
-    else:
-        f_unit = next(u for u in f_units if u is not None)
+    tcol = _time_column(columns, parsed, time_col, headerless, path)
+    fcols = _force_columns(columns, parsed, tcol, force_cols, headerless, path)
+    t_unit, t_assumed, f_unit = _units(columns, parsed, tcol, fcols, time_unit, force_unit,
+                                       headerless, path, warnings)
     t_scale = _scale(t_unit, TIME_UNITS_S, "time", path)
     f_scale = _scale(f_unit, FORCE_UNITS_N, "force", path)
 
-    # ---- numbers: one typed read of the used columns; any odd cell or row (text, empty,
-    # ragged) -> the text read, which names the problem or drops the rows it cannot use
-    used = [tcol] + fcols
-    num = _float_columns(text, read_kw, [columns.index(c) for c in used], used)
-    if num is None:
-        df = read_text_frame()
-        df.columns = [str(i) for i in range(df.shape[1])] if headerless else \
-            [str(c).strip() for c in df.columns]
-        num = {c: pd.to_numeric(df[c].str.strip(), errors="coerce").to_numpy(np.float64)
-               for c in used}
-    ok = np.isfinite(num[tcol])
-    for c in fcols:
-        ok &= np.isfinite(num[c])
-    n_bad = int((~ok).sum())
-    if n_bad:
-        if n_bad > _MAX_BAD_FRACTION * ok.size or ok.sum() < 2:
-            raise LogFormatError(f"{n_bad} of {ok.size} rows are not numeric in columns "
-                                 f"{_seen([tcol] + fcols)}", path=path)
-        first_bad = int(np.flatnonzero(~ok)[0])
-        warnings.append(f"dropped {n_bad} rows with non-numeric or missing values (first at "
-                        f"data row {first_bad + 1})")
+    num = _numbers(text, read_kw, first, columns, [tcol] + fcols, headerless, path)
+    ok = _numeric_rows(num, tcol, fcols, path, warnings)
     t = num[tcol][ok] * t_scale
     f = np.stack([num[c][ok] for c in fcols], axis=1) * f_scale
-    if t.size < 2:
-        raise LogFormatError("fewer than two numeric rows", path=path)
-    dt = np.diff(t)
-    if t_assumed and np.median(np.abs(dt)) > 1.0:
-        raise InputError(f"time column '{tcol}' has no unit and its steps (median "
-                         f"{np.median(np.abs(dt)):.4g}) do not look like seconds: pass time_unit "
-                         "(s, ms, us, ns)", path=path)
-    back = int((dt < 0).sum())
-    if back:
-        if back > max(_MAX_BACKWARD_FRACTION * t.size, 1):
-            raise LogFormatError(f"time column '{tcol}' runs backwards {back} times (a clock "
-                                 "reset or concatenated records?)", path=path)
-        order = np.argsort(t, kind="stable")
-        t, f = t[order], f[order]
-        warnings.append(f"time column '{tcol}' ran backwards {back} times: samples sorted")
-    keep = np.concatenate([[True], np.diff(t) > 0])
-    if not keep.all():
-        warnings.append(f"dropped {int((~keep).sum())} rows with repeated timestamps")
-        t, f = t[keep], f[keep]
-    jumps = breaks(t)
-    if jumps.size:   # never grid the load cell across a jump of its clock
-        a, z = longest_run(t)
-        gap = float(np.max(np.diff(t)[jumps]))
-        warnings.append(f"time column '{tcol}' jumps {jumps.size} time(s) (largest {gap:.6g} s): "
-                        f"kept the longest stretch without a jump, {t[a]:.3f}-{t[z - 1]:.3f} s "
-                        f"({z - a} of {t.size} samples)")
-        t, f = t[a:z], f[a:z]
-        if t.size < 2:
-            raise LogFormatError(f"time column '{tcol}' has no two samples without a jump",
-                                 path=path)
-    find_gaps("load cell", t, warnings)
+    t, f = _clean_time(t, f, tcol, t_assumed, path, warnings)
 
     roles = {"time": tcol}
     if len(fcols) == 3:
@@ -465,4 +559,3 @@ def read_loadcell(
         units={"time": t_unit, "force": f_unit},
         warnings=warnings,
     )
-
