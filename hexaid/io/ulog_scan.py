@@ -235,26 +235,66 @@ def scan_ulog(path: str | Path, topics: Iterable[str] | None = None) -> ULogScan
         return None
 
 
+@dataclass
+class _Walk:
+    """Internal: what the walk of the data section found besides the ``D`` runs."""
+
+    runs: list[tuple[int, int]] = field(default_factory=list)   # (first, last) candidate index
+    subs: dict[int, Any] = field(default_factory=dict)          # msg_id -> _MessageAddLogged
+    filtered: set[int] = field(default_factory=set)
+    added_at: dict[int, int] = field(default_factory=dict)      # msg_id -> offset of its 'A'
+    layouts: dict[int, Any] = field(default_factory=dict)       # msg_id -> _MessageAddLogged (all)
+    timed: list[tuple[int, str, Any]] = field(default_factory=list)  # (offset, 'P'|'O', payload)
+
+
 def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
+    """The data section of the mapped file ``mm`` (``n`` bytes) decoded into ``ulog``
+    (pyulog's header-only parse, filled in here) and into the arrays of the topics in
+    ``names`` (None: all); raises :class:`_Fallback` (or one of ``_ERRORS``) when pyulog
+    is needed."""
+    start = _data_start(mm, n)
+    u8 = np.frombuffer(mm, dtype=np.uint8)
+    cand, size, mid_all = _candidates(u8, start, n, _candidate_sizes(ulog.message_formats), bar, mm)
+    del u8
+    res = ULogScan(ulog=ulog, file_size=n)
+    walk = _walk(ulog, mm, n, start, cand, size, names, res)
+    if walk.runs:
+        idx = np.concatenate([np.arange(a, b + 1) for a, b in walk.runs])
+    else:
+        idx = np.zeros(0, np.int64)
+    pos_d, size_d, mid = cand[idx], size[idx].astype(np.int32), mid_all[idx]
+    del idx, cand, size, mid_all
+    pos_of, ts_of = _check_data(pos_d, size_d, mid, walk)
+    del pos_d, size_d, mid
+    _gather(mm, n, start, pos_of, ts_of, walk, bar)
+    for msg_id, ts in ts_of.items():
+        sub = walk.layouts[msg_id]
+        res.stats[(sub.message_name, int(sub.multi_id))] = (int(ts.size), int(ts.min()),
+                                                             int(ts.max()))
+    ulog._last_timestamp = _replay_timed(ulog, walk, pos_of, ts_of)
+    ulog._filtered_message_ids = walk.filtered
+    _attach_data(ulog, res, walk.subs, ts_of)
+    return res
+
+
+def _walk(ulog, mm, n: int, start: int, cand: np.ndarray, size: np.ndarray,
+          names: list[str] | None, res: ULogScan) -> _Walk:
+    """Follow the message chain from ``start``: runs of ``D`` candidates are skipped whole,
+    the other messages are read one by one with pyulog's classes (into ``ulog``).
+
+    Sets ``res.truncated_at`` when the last message runs past the end of the file.
+    """
     from pyulog import ULog
 
     formats = ulog.message_formats
-    start = _data_start(mm, n)
-    u8 = np.frombuffer(mm, dtype=np.uint8)
-    cand, size, mid_all = _candidates(u8, start, n, _candidate_sizes(formats), bar, mm)
     nxt = cand + 3 + size
     breaks = np.flatnonzero(nxt[:-1] != cand[1:])     # run k ends at index breaks[...]
     last = cand.size - 1
     n_breaks = breaks.size
-
     unpack = struct.Struct("<HB").unpack_from
-    runs: list[tuple[int, int]] = []                  # (first, last) candidate indices
-    subs: dict[int, Any] = {}                         # msg_id -> _MessageAddLogged
-    filtered: set[int] = set()
-    added_at: dict[int, int] = {}                     # msg_id -> offset of its 'A'
-    layouts: dict[int, Any] = {}                      # msg_id -> _MessageAddLogged (all)
-    timed: list[tuple[int, str, Any]] = []            # ('P'|'O', offset, payload) in order
-    res = ULogScan(ulog=ulog, file_size=n)
+    w = _Walk()
+    runs, subs, filtered, added_at, layouts, timed = (w.runs, w.subs, w.filtered, w.added_at,
+                                                      w.layouts, w.timed)
     hdr = ULog._MessageHeader()
     pos = start
     while pos < n:
@@ -304,16 +344,14 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
         else:              # 'D' of an odd size, 'R', 'B', unknown: pyulog's own handling
             raise _Fallback(f"message type {typ} at {pos}")
         pos = end
+    return w
 
-    # --- the D messages: check each as pyulog's _MessageData.initialize would
-    if runs:
-        idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
-    else:
-        idx = np.zeros(0, np.int64)
-    pos_d = cand[idx]
-    size_d = size[idx].astype(np.int32)
-    mid = mid_all[idx]
-    del idx, cand, size, nxt, breaks, mid_all
+
+def _check_data(pos_d: np.ndarray, size_d: np.ndarray, mid: np.ndarray, walk: _Walk
+                ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """Check the ``D`` messages as pyulog's ``_MessageData.initialize`` would, per msg_id;
+    returns msg_id -> sorted offsets [byte] and msg_id -> an empty uint64 array for the
+    timestamps [µs]; the subscribed topics get an empty record buffer of that length."""
     order = np.argsort(mid, kind="stable")   # radix sort on uint16
     ids, first = np.unique(mid[order], return_index=True)
     bounds = np.append(first, order.size)
@@ -322,9 +360,9 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
     for q, msg_id in enumerate(ids.tolist()):
         sel = order[bounds[q]:bounds[q + 1]]
         p = pos_d[sel]
-        if msg_id not in added_at or int(p[0]) < added_at[msg_id]:
+        if msg_id not in walk.added_at or int(p[0]) < walk.added_at[msg_id]:
             raise _Fallback(f"D message of unknown msg_id {msg_id}")
-        sub = layouts[msg_id]   # filtered topics too: their layout gives the timestamp
+        sub = walk.layouts[msg_id]   # filtered topics too: their layout gives the timestamp
         lo, hi = sub.dtype.itemsize, sub.max_data_size
         sz = size_d[sel] - 2
         if sz.min() < lo or sz.max() > hi:
@@ -333,11 +371,16 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
             raise _Fallback(f"msg_id {msg_id}: no timestamp")
         pos_of[msg_id] = p
         ts_of[msg_id] = np.empty(p.size, dtype="<u8")
-        if msg_id in subs:
+        if msg_id in walk.subs:
             sub.buffer = np.empty(p.size, dtype=np.dtype((np.void, lo)))
-    del pos_d, size_d, mid, order
-    # gather region by region, releasing each region's file pages once read (keeps the
-    # resident set near the size of the arrays rather than arrays + file)
+    return pos_of, ts_of
+
+
+def _gather(mm, n: int, start: int, pos_of: dict, ts_of: dict, walk: _Walk, bar: Progress) -> None:
+    """Fill ``ts_of`` and the subscribed buffers, region by region, releasing each region's
+    file pages once read (keeps the resident set near the size of the arrays rather than
+    arrays + file)."""
+    subs, layouts = walk.subs, walk.layouts
     u64 = _strided(mm, n, np.dtype("<u8"))
     recs = {m: _strided(mm, n, np.dtype((np.void, subs[m].dtype.itemsize)))
             for m in pos_of if m in subs}
@@ -352,33 +395,34 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
                     subs[msg_id].buffer[k0:k1] = recs[msg_id][pk]
         release_pages(mm, r0, r1)
         bar.update(0.6 * n + 0.4 * r1)
-    del recs, u64
-    for msg_id, ts in ts_of.items():
-        sub = layouts[msg_id]
-        res.stats[(sub.message_name, int(sub.multi_id))] = (int(ts.size), int(ts.min()),
-                                                             int(ts.max()))
 
-    # --- running last timestamp (subscribed topics only) for 'P' and 'O' and the end
+
+def _replay_timed(ulog, walk: _Walk, pos_of: dict, ts_of: dict) -> int:
+    """Apply the 'P' and 'O' messages with pyulog's running last timestamp (of the
+    subscribed topics only); returns the final last timestamp [µs]."""
     last_ts = int(ulog._start_timestamp)
-    sub_ids = [m for m in ts_of if m in subs]
-    if sub_ids:
-        all_ts = np.concatenate([ts_of[m] for m in sub_ids])
-        final = int(all_ts.max())
-        if timed:
-            all_pos = np.concatenate([pos_of[m] for m in sub_ids])
-            o = np.argsort(all_pos, kind="stable")
-            run_max = np.maximum.accumulate(all_ts[o])
-            sorted_pos = all_pos[o]
-            for p0, kind, data in timed:
-                k = int(np.searchsorted(sorted_pos, p0))
-                t = max(last_ts, int(run_max[k - 1])) if k else last_ts
-                _timed_message(ulog, kind, data, t)
-        last_ts = max(last_ts, final)
-    else:
-        for _p0, kind, data in timed:
+    sub_ids = [m for m in ts_of if m in walk.subs]
+    if not sub_ids:
+        for _p0, kind, data in walk.timed:
             _timed_message(ulog, kind, data, last_ts)
-    ulog._last_timestamp = last_ts
-    ulog._filtered_message_ids = filtered
+        return last_ts
+    all_ts = np.concatenate([ts_of[m] for m in sub_ids])
+    final = int(all_ts.max())
+    if walk.timed:
+        all_pos = np.concatenate([pos_of[m] for m in sub_ids])
+        o = np.argsort(all_pos, kind="stable")
+        run_max = np.maximum.accumulate(all_ts[o])
+        sorted_pos = all_pos[o]
+        for p0, kind, data in walk.timed:
+            k = int(np.searchsorted(sorted_pos, p0))
+            t = max(last_ts, int(run_max[k - 1])) if k else last_ts
+            _timed_message(ulog, kind, data, t)
+    return max(last_ts, final)
+
+
+def _attach_data(ulog, res: ULogScan, subs: dict, ts_of: dict) -> None:
+    """``ulog.data_list`` and ``res.arrays`` from the filled buffers (sorted as pyulog)."""
+    from pyulog import ULog
 
     data_list = []
     for msg_id, sub in subs.items():
@@ -389,7 +433,6 @@ def _scan(ulog, mm, n: int, names: list[str] | None, bar: Progress) -> ULogScan:
         sub.buffer = bytearray()
     data_list.sort(key=lambda ds: (ds.name, ds.multi_id))
     ulog._data_list = data_list
-    return res
 
 
 def _timed_message(ulog, kind: str, data: bytes, t: int) -> None:
