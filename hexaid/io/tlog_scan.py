@@ -232,12 +232,40 @@ def scan_tlog(path: str | Path, wanted: dict[str, tuple[str, ...]]) -> TlogScan 
 
 
 def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> TlogScan:
+    """The messages of the mapped tlog ``mm`` (``n`` bytes), the ``wanted`` types decoded;
+    raises :class:`_Fallback` (or a numpy error) when pymavlink is needed."""
     u8 = np.frombuffer(mm, dtype=np.uint8)
     if u8[8] not in (_V1, _V2):
         raise _Fallback("no frame at offset 8")
     mod, version = _dialect(int(u8[8]))
     mmap_ = mod.mavlink_map
     max_id = max(max(mmap_) + 1, 256)
+    c, is2, plen, mid, nxt = _frame_candidates(u8, mm, n, mmap_, max_id, bar)
+    runs, tail = _follow_chain(u8, n, c, nxt)
+    del nxt
+    idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
+    c, is2, plen, mid = c[idx], is2[idx], plen[idx], mid[idx]
+    del idx
+    trim_heap()                          # the candidates' arrays are freed
+    _check_crcs(mm, n, c, is2, plen, mid, mmap_, max_id, bar)
+    stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
+    rx = stamp.astype(np.float64) * 1.0e-6
+    del stamp
+    ids = _gather(mm, n, c + 3, 4)           # v1: sys, comp at +3, +4; v2: at +5, +6
+    sysid = np.where(is2, ids[:, 2], ids[:, 0])
+    compid = np.where(is2, ids[:, 3], ids[:, 1])
+    del ids
+    out = TlogScan(rx=rx, msgid=mid, sysid=sysid, compid=compid, wire_version=version,
+                   cut_tail_bytes=tail)
+    hdr = np.where(is2, 10, 6).astype(np.uint8)
+    out.time_boot_ms = _decode_types(mm, n, c, hdr, plen, mid, mmap_, version, wanted, out)
+    return out
+
+
+def _frame_candidates(u8: np.ndarray, mm, n: int, mmap_: dict, max_id: int, bar: Progress
+                      ) -> tuple[np.ndarray, ...]:
+    """Plausible frame starts of the whole file, pruned of those whose successor is not a
+    candidate (nor the end of file): (offset, is v2, payload length, msgid, next start)."""
     known_id = np.zeros(max_id, dtype=bool)
     known_id[list(mmap_)] = True
     parts = []
@@ -253,7 +281,6 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
     del parts
     nxt = c + flen + 8                      # next frame start
     del flen
-    # prune candidates whose successor is not a candidate (nor the end of file)
     for _ in range(4):
         j = np.minimum(np.searchsorted(c, nxt), c.size - 1)
         keep = (c[j] == nxt) | (nxt + 8 + 280 > n)   # successor, or near a cut end
@@ -263,7 +290,13 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
         del j, keep
     if c.size == 0:
         raise _Fallback("no frames")
-    # follow the chain from the first record: runs of consecutive links are jumped over
+    return c, is2, plen, mid, nxt
+
+
+def _follow_chain(u8: np.ndarray, n: int, c: np.ndarray, nxt: np.ndarray
+                  ) -> tuple[list[tuple[int, int]], int]:
+    """Follow the record chain from the first record, jumping over runs of consecutive
+    links: the runs ``(first, last)`` candidate index, and the bytes of a cut last record."""
     succ = np.searchsorted(c, nxt)
     link = succ < c.size
     link[link] = c[succ[link]] == nxt[link]
@@ -287,16 +320,15 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
             if pos != n + 8:
                 tail = _cut_tail(u8, n, pos)
             break
-    del succ, link, run_end, nxt
     if not runs:
         raise _Fallback("no frames")
-    idx = np.concatenate([np.arange(a, b + 1) for a, b in runs])
-    c, is2, plen, mid = c[idx], is2[idx], plen[idx], mid[idx]
-    del idx
-    trim_heap()                          # the candidates' arrays are freed
-    hdr = np.where(is2, 10, 6).astype(np.uint8)
+    return runs, tail
 
-    # checksums, per (id, version, length); few groups: one mask per group, no sort
+
+def _check_crcs(mm, n: int, c: np.ndarray, is2: np.ndarray, plen: np.ndarray, mid: np.ndarray,
+                mmap_: dict, max_id: int, bar: Progress) -> None:
+    """Check every frame's X.25 checksum, per (id, version, length); few groups: one mask
+    per group, no sort.  A bad one raises :class:`_Fallback`."""
     dense = np.full(max_id, -1, dtype=np.int64)
     ids_here = np.flatnonzero(np.bincount(mid, minlength=max_id))
     dense[ids_here] = np.arange(ids_here.size)
@@ -316,21 +348,16 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
         done += sel.size
         bar.update(0.3 * n + 0.5 * n * done / max(key.size, 1))
         del sel, body, crc, got
-    del key, dense
 
-    stamp = _gather(mm, n, c - 8, 8).view(">u8").ravel()
-    rx = stamp.astype(np.float64) * 1.0e-6
-    del stamp
-    ids = _gather(mm, n, c + 3, 4)           # v1: sys, comp at +3, +4; v2: at +5, +6
-    sysid = np.where(is2, ids[:, 2], ids[:, 0])
-    compid = np.where(is2, ids[:, 3], ids[:, 1])
-    del ids
-    out = TlogScan(rx=rx, msgid=mid, sysid=sysid, compid=compid, wire_version=version,
-                   cut_tail_bytes=tail)
+
+def _decode_types(mm, n: int, c: np.ndarray, hdr: np.ndarray, plen: np.ndarray, mid: np.ndarray,
+                  mmap_: dict, version: int, wanted: dict[str, tuple[str, ...]], out: TlogScan
+                  ) -> np.ndarray:
+    """Fill ``out.names``, ``out.index`` and ``out.fields`` (the wanted types, HEARTBEAT and
+    SYSTEM_TIME); returns every message's ``time_boot_ms`` (-1 where it has none)."""
     tbm = np.full(c.size, -1, dtype=np.int64)
-    ids_present = np.unique(mid)
     by_name = {}
-    for m_id in ids_present.tolist():
+    for m_id in np.unique(mid).tolist():
         cls = mmap_[m_id]
         name = cls.msgname
         out.names[m_id] = name
@@ -360,8 +387,7 @@ def _scan(mm, n: int, wanted: dict[str, tuple[str, ...]], bar: Progress) -> Tlog
             out.fields[name] = {f: (_strings(v) if f in lay.chars else v)
                                 for f, v in cols.items()}
         del cols
-    out.time_boot_ms = tbm
-    return out
+    return tbm
 
 
 def _chunk_candidates(u8: np.ndarray, lo: int, hi: int, n: int, known_id: np.ndarray):
@@ -464,14 +490,32 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
     wanted : dict[str, tuple[str, ...]]
         Message type -> fields, as passed to :func:`scan_tlog`.
     """
-    from collections import Counter
-
     n = int(fs.rx.size)
     sc.n_messages = n
     sc.first_rx = float(fs.rx[0]) if n else None
     # (sysid << 8) | compid in 16 bits: the per-message arrays are the scan's bulk
     src_key = (fs.sysid.astype(np.uint16) << 8) | fs.compid
     names = {m: fs.names[m] for m in fs.names}
+    _fill_counts(fs, sc, src_key, names)
+    _fill_sources(fs, sc, src_key)
+    # consumed: sc holds what the importer needs of them (the scan's bulk)
+    fs.time_boot_ms, fs.rx = np.zeros(0, np.int64), np.zeros(0)
+    found = _wanted_blocks(fs, src_key, names, wanted)
+    del src_key
+    for _, k, name, pos in found:
+        src = (k >> 8, k & 0xFF)
+        dec = fs.fields.get(name, {})
+        size = fs.index[name].size if pos is None else pos.size
+        cols = [(dec[f] if pos is None else dec[f][pos]) if f in dec
+                else np.zeros(size, dtype=np.int64) for f in wanted[name]]
+        rx = sc.rx[name] if pos is None else sc.rx[name][pos]     # shared when all rows
+        sc.data[src][name] = Rows(rx, cols)
+
+
+def _fill_counts(fs: TlogScan, sc: Any, src_key: np.ndarray, names: dict[int, str]) -> None:
+    """``sc.counts`` and ``sc.rx`` per type and ``sc.per_src``, in first-appearance order."""
+    from collections import Counter
+
     type_order, _ = _first_order(fs.msgid)
     for m_id in type_order.tolist():
         name = names[m_id]
@@ -487,6 +531,11 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
     tot = dict(zip(vals.tolist(), cnts.tolist(), strict=True))
     for k in _first_order(src_key)[0].tolist():
         sc.per_src[(k >> 8, k & 0xFF)] = tot[k]
+
+
+def _fill_sources(fs: TlogScan, sc: Any, src_key: np.ndarray) -> None:
+    """``sc.heartbeats`` (last type and autopilot per source), ``sc.system_time`` and
+    ``sc.boot`` (receive times and ``time_boot_ms`` per system)."""
     hb = fs.index.get("HEARTBEAT")
     if hb is not None and hb.size:
         f = fs.fields["HEARTBEAT"]
@@ -503,13 +552,14 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
         sel = np.flatnonzero(has_tb & (fs.sysid == s))
         sc.boot[s] = (fs.rx[sel], fs.time_boot_ms[sel])
         del sel
-    del has_tb
-    # consumed: sc holds what the importer needs of them (the scan's bulk)
-    fs.time_boot_ms, fs.rx = np.zeros(0, np.int64), np.zeros(0)
-    # the wanted types per source: sources in order of their first wanted message, types
-    # within a source in order of their first message from it (the message loop's dict
-    # orders), one type at a time (no per-message arrays over all wanted messages)
-    found = []                # (first file index, source key, name, positions or None)
+
+
+def _wanted_blocks(fs: TlogScan, src_key: np.ndarray, names: dict[int, str],
+                   wanted: dict[str, tuple[str, ...]]) -> list[tuple]:
+    """The wanted types per source: ``(first file index, source key, name, positions or
+    None)``, sources in order of their first wanted message, types within a source in order
+    of their first message from it (the message loop's dict orders)."""
+    found = []
     for name in names.values():
         if name not in wanted:
             continue
@@ -520,16 +570,8 @@ def fill_scan(fs: TlogScan, sc: Any, wanted: dict[str, tuple[str, ...]]) -> None
             pos = None if u.size == 1 else np.flatnonzero(keys == k)
             found.append((int(sel[j]), k, name, pos))
         del keys
-    del src_key
     src_first: dict[int, int] = {}
     for g, k, _, _ in found:
         src_first[k] = min(g, src_first.get(k, g))
     found.sort(key=lambda x: (src_first[x[1]], x[0]))
-    for _, k, name, pos in found:
-        src = (k >> 8, k & 0xFF)
-        dec = fs.fields.get(name, {})
-        size = fs.index[name].size if pos is None else pos.size
-        cols = [(dec[f] if pos is None else dec[f][pos]) if f in dec
-                else np.zeros(size, dtype=np.int64) for f in wanted[name]]
-        rx = sc.rx[name] if pos is None else sc.rx[name][pos]     # shared when all rows
-        sc.data[src][name] = Rows(rx, cols)
+    return found
