@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections import Counter, defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -47,40 +48,69 @@ def _first_field(msg, names: tuple[str, ...]) -> float:
     return math.nan
 
 
-def _read_dataflash(path: Path) -> Flight:
-    conn = open_log(path)
-    warnings: list[str] = []
-    counts: dict[str, Counter] = defaultdict(Counter)
-    tus: dict[str, list[float]] = defaultdict(list)
-    rows: dict[str, list] = defaultdict(list)
-    params: dict[str, float] = {}
-    info: dict[str, Any] = {}
+# fields per message, each with its older names (ArduCopter 3.2: ThrIn, ThrOut; no IMU
+# instance or EKF core field); a field the log does not have is NaN
+_KEEP = {
+    "IMU": (("I",), ("AccX",), ("AccY",), ("AccZ",), ("GyrX",), ("GyrY",), ("GyrZ",)),
+    "ATT": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
+    "CTUN": (("ThI", "ThrIn"), ("ThO", "ThrOut"), ("ThH", "ThrHov")),
+    "RATE": (("RDes",), ("PDes",), ("YDes",)),
+    "XKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+    "NKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+    "EKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
+}
+
+
+@dataclass
+class _Messages:
+    """What one pass over a DataFlash log collected.
+
+    Attributes
+    ----------
+    counts : dict[str, Counter]
+        Message type -> instance -> message count.
+    tus : dict[str, list of float]
+        Message type -> ``TimeUS`` of each message [µs since boot].
+    rows : dict[str, list]
+        Message type of :data:`_KEEP` -> ``(TimeUS [µs], field values)`` per message.
+    params, info : dict
+        ``PARM`` values and log facts (``ver_sw``).
+    first_wall : (float, float) or None
+        ``(wall clock [s since epoch], TimeUS [µs])`` of the first stamped message.
+    error : str or None
+        Why reading stopped early.
+    time_ms : int
+        Messages stamped in ``TimeMS`` (before ArduPilot 3.3).
+    n : int
+        Messages read.
+    """
+
+    counts: dict[str, Counter] = field(default_factory=lambda: defaultdict(Counter))
+    tus: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    rows: dict[str, list] = field(default_factory=lambda: defaultdict(list))
+    params: dict[str, float] = field(default_factory=dict)
+    info: dict[str, Any] = field(default_factory=dict)
     first_wall: tuple[float, float] | None = None
-    error = None
-    # fields per message, each with its older names (ArduCopter 3.2: ThrIn, ThrOut; no IMU
-    # instance or EKF core field); a field the log does not have is NaN
-    keep = {
-        "IMU": (("I",), ("AccX",), ("AccY",), ("AccZ",), ("GyrX",), ("GyrY",), ("GyrZ",)),
-        "ATT": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
-        "CTUN": (("ThI", "ThrIn"), ("ThO", "ThrOut"), ("ThH", "ThrHov")),
-        "RATE": (("RDes",), ("PDes",), ("YDes",)),
-        "XKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
-        "NKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
-        "EKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
-    }
-    time_ms = 0
-    n = 0
+    error: str | None = None
+    time_ms: int = 0
+    n: int = 0
+
+
+def _read_messages(conn) -> _Messages:
+    """One pass of pymavlink's reader over the log (closed at the end)."""
+    m = _Messages()
+    counts, tus, rows, params, info = m.counts, m.tus, m.rows, m.params, m.info
     try:
         while True:
             try:
                 msg = conn.recv_msg()
             except Exception as exc:
-                error = f"{type(exc).__name__}: {exc}"
+                m.error = f"{type(exc).__name__}: {exc}"
                 break
             if msg is None:
                 break
             mtype = msg.get_type()
-            n += 1
+            m.n += 1
             fmt = getattr(msg, "fmt", None)
             inst_field = getattr(fmt, "instance_field", None)
             inst = str(getattr(msg, inst_field, 0)) if inst_field else "0"
@@ -88,34 +118,29 @@ def _read_dataflash(path: Path) -> Flight:
             t_us = getattr(msg, "TimeUS", None)
             if t_us is None and getattr(msg, "TimeMS", None) is not None:
                 t_us = float(msg.TimeMS) * 1e3     # ArduPilot before 3.3: milliseconds
-                time_ms += 1
+                m.time_ms += 1
             if t_us is not None:
                 tus[mtype].append(float(t_us))
                 wall = float(getattr(msg, "_timestamp", math.nan))
-                if first_wall is None and math.isfinite(wall):
-                    first_wall = (wall, float(t_us))
+                if m.first_wall is None and math.isfinite(wall):
+                    m.first_wall = (wall, float(t_us))
             if mtype == "PARM":
                 params[str(msg.Name)] = float(msg.Value)
             elif mtype == "MSG" and "ver_sw" not in info and "Ardu" in str(msg.Message):
                 info["ver_sw"] = str(msg.Message)
-            elif mtype in keep and t_us is not None:
+            elif mtype in _KEEP and t_us is not None:
                 rows[mtype].append((float(t_us), tuple(_first_field(msg, names)
-                                                       for names in keep[mtype])))
+                                                       for names in _KEEP[mtype])))
     finally:
         with contextlib.suppress(Exception):
             conn.close()
-    if n == 0:
-        extra = f" ({error})" if error else ""
-        raise LogFormatError(f"no DataFlash message found{extra}", path=path)
-    if error:
-        warnings.append(f"reading stopped early ({error}); data up to there imported")
-    if time_ms:
-        info["time_field"] = "TimeMS (ms)"
-        warnings.append(f"{time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
-                        "times at 1 ms resolution")
+    return m
 
-    all_t = np.concatenate([np.asarray(v) for v in tus.values()]) if tus else np.zeros(0)
-    t0_us = float(all_t.min()) if all_t.size else 0.0
+
+def _raw_channels(rows: dict[str, list], t0_us: float
+                  ) -> dict[str, tuple[np.ndarray, np.ndarray, str, str]]:
+    """Canonical channel name -> ``(t [s since t0_us], values in SI, source, units)`` from
+    the kept rows (IMU instance 0, EKF core 0, angles in radians, throttle 0..1)."""
     raw: dict[str, tuple[np.ndarray, np.ndarray, str, str]] = {}
 
     def arr(mtype: str) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +179,26 @@ def _read_dataflash(path: Path) -> Flight:
             raw["position"] = (t[sel], v[sel, 1:4], f"{ek}[0].PN,PE,PD", "m")
             raw["velocity"] = (t[sel], v[sel, 4:7], f"{ek}[0].VN,VE,VD", "m/s")
             break
+    return raw
 
+
+def _read_dataflash(path: Path) -> Flight:
+    m = _read_messages(open_log(path))
+    warnings: list[str] = []
+    info = m.info
+    if m.n == 0:
+        extra = f" ({m.error})" if m.error else ""
+        raise LogFormatError(f"no DataFlash message found{extra}", path=path)
+    if m.error:
+        warnings.append(f"reading stopped early ({m.error}); data up to there imported")
+    if m.time_ms:
+        info["time_field"] = "TimeMS (ms)"
+        warnings.append(f"{m.time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
+                        "times at 1 ms resolution")
+
+    all_t = np.concatenate([np.asarray(v) for v in m.tus.values()]) if m.tus else np.zeros(0)
+    t0_us = float(all_t.min()) if all_t.size else 0.0
+    raw = _raw_channels(m.rows, t0_us)
     channels: dict[str, Channel] = {}
     for name, (t, v, source, units) in raw.items():
         ts, vs = clean_time_base(name, t, v, warnings)
@@ -164,21 +208,20 @@ def _read_dataflash(path: Path) -> Flight:
         trim_heap()
     if not channels:
         warnings.append("no canonical channel found in this DataFlash log (messages: "
-                        f"{', '.join(sorted(counts))[:300]})")
+                        f"{', '.join(sorted(m.counts))[:300]})")
 
     topics = {}
-    for mtype, per in counts.items():
-        t = np.asarray(tus.get(mtype, []), dtype=np.float64) * 1e-6
+    for mtype, per in m.counts.items():
+        t = np.asarray(m.tus.get(mtype, []), dtype=np.float64) * 1e-6
         topics[mtype] = TopicInfo(int(sum(per.values())), topic_rate_hz(t),
                                   dict(sorted(per.items())))
     start = None
-    if first_wall is not None and first_wall[0] > 1e9:
-        start = utc_from_epoch(first_wall[0] - (first_wall[1] - t0_us) * 1e-6)
+    if m.first_wall is not None and m.first_wall[0] > 1e9:
+        start = utc_from_epoch(m.first_wall[0] - (m.first_wall[1] - t0_us) * 1e-6)
         if start is not None:
             info["start_time_utc"] = start.isoformat()
     info["time_origin"] = "earliest TimeUS in the log (vehicle clock)"
     info["boot_time_origin_s"] = t0_us * 1e-6
     duration = float((all_t.max() - all_t.min()) * 1e-6) if all_t.size else 0.0
-    return Flight(path=path, format="bin", channels=channels, topics=topics, params=params,
+    return Flight(path=path, format="bin", channels=channels, topics=topics, params=m.params,
                   info=info, start_time_utc=start, duration_s=duration, warnings=warnings)
-
