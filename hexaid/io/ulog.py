@@ -60,7 +60,7 @@ from hexaid.core.rotations import norm_last
 from hexaid.errors import InputError, LogFormatError
 from hexaid.io.flight import CHANNELS, Channel, Flight, clean_time_base, find_gaps
 from hexaid.io.ulog_guard import BoundedFile
-from hexaid.io.ulog_scan import TopicCounts, count_topics, stats_from_ulog, topic_infos
+from hexaid.io.ulog_scan import Stats, TopicCounts, count_topics, stats_from_ulog, topic_infos
 
 __all__ = ["NEEDED_TOPICS", "read_ulog"]
 
@@ -479,20 +479,7 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
     fast = _fast_parse(path, names, warnings)  # vectorised; None -> pyulog's own parse
     ulog = fast.ulog if fast is not None else _parse(path, names, warnings)
     start_us = int(ulog.start_timestamp)
-    scan = None
-    if fast is not None:
-        scan = TopicCounts(fast.stats, fast.truncated_at, fast.file_size)
-    elif not ulog.file_corruption:
-        scan = count_topics(path, ulog.message_formats)
-    if all_topics:
-        stats = stats_from_ulog(ulog)
-    elif scan is not None:
-        stats = scan.stats
-    else:
-        stats = stats_from_ulog(_parse(path, None, []))
-    if not stats:
-        raise LogFormatError("ULog file holds no data messages (cut after the header?)",
-                             path=path)
+    scan, stats = _topic_stats(path, ulog, fast, all_topics)
     have = sorted({int(m) for (_n, m) in stats})
     if int(instance) not in have:
         raise InputError(f"instance {instance} does not exist in this log (its multi-instance "
@@ -512,35 +499,8 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
 
     last_us = max(max(s[2] for s in stats.values()), start_us)
     duration_s = (last_us - start_us) * _US
-    if ctx.channels:
-        ch_end = max(float(c.t_s[-1]) for c in ctx.channels.values())
-        if duration_s > 10.0 and ch_end < 0.5 * duration_s:
-            late = sorted({n for (n, _m), s in stats.items()
-                           if (s[2] - start_us) * _US > ch_end + 1.0})
-            warnings.append(f"the channels end at t={ch_end:.1f} s but the log's last timestamp "
-                            f"is t={duration_s:.1f} s (outlying timestamps in: "
-                            f"{', '.join(late)})")
-    else:
-        warnings.append("no canonical channel found in this log (topics: "
-                        f"{', '.join(sorted({n for n, _ in stats}))})")
-
-    drops = [((int(d.timestamp) - start_us) * _US, d.duration * 1e-3) for d in ulog.dropouts]
-    if drops:
-        total = sum(d for _t, d in drops)
-        worst = max(drops, key=lambda x: x[1])
-        warnings.append(f"logger dropouts: {len(drops)} totalling {total * 1e3:.0f} ms "
-                        f"(longest {worst[1] * 1e3:.0f} ms at t={worst[0]:.2f} s)")
-
-    info: dict[str, Any] = {k: _plain(v) for k, v in ulog.msg_info_dict.items()}
-    info.setdefault("sys_name", None)
-    info.setdefault("ver_sw", None)
-    info["start_timestamp_us"] = start_us
-    info["dropouts"] = drops
-    info["changed_parameters"] = [((int(t) - start_us) * _US, k, _plain(v))
-                                  for t, k, v in ulog.changed_parameters]
-    info["logged_messages"] = [((int(m.timestamp) - start_us) * _US, m.log_level_str(),
-                                m.message) for m in ulog.logged_messages]
-    info["instances_used"] = dict(ctx.used)
+    _coverage_warning(ctx, stats, start_us, duration_s)
+    info = _ulog_info(ulog, start_us, ctx)
     info["topic_counts_from"] = ("pyulog" if (all_topics or scan is None) else
                                  "vectorised scan" if fast is not None else "header scan")
     if all_topics:
@@ -560,3 +520,63 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
         duration_s=float(duration_s),
         warnings=warnings,
     )
+
+
+def _topic_stats(path: Path, ulog, fast, all_topics: bool) -> tuple[TopicCounts | None, Stats]:
+    """The header counts (from the fast scan, else a header walk; None for a corrupt file)
+    and the per-topic :data:`Stats` (from pyulog when every topic was parsed or the walk
+    declined); no data message at all is a :class:`LogFormatError`."""
+    scan = None
+    if fast is not None:
+        scan = TopicCounts(fast.stats, fast.truncated_at, fast.file_size)
+    elif not ulog.file_corruption:
+        scan = count_topics(path, ulog.message_formats)
+    if all_topics:
+        stats = stats_from_ulog(ulog)
+    elif scan is not None:
+        stats = scan.stats
+    else:
+        stats = stats_from_ulog(_parse(path, None, []))
+    if not stats:
+        raise LogFormatError("ULog file holds no data messages (cut after the header?)",
+                             path=path)
+    return scan, stats
+
+
+def _coverage_warning(ctx: _Ctx, stats: Stats, start_us: int, duration_s: float) -> None:
+    """Warn (in ``ctx.warnings``) when the channels end long before the log's last
+    timestamp [s], or when no canonical channel was found."""
+    if ctx.channels:
+        ch_end = max(float(c.t_s[-1]) for c in ctx.channels.values())
+        if duration_s > 10.0 and ch_end < 0.5 * duration_s:
+            late = sorted({n for (n, _m), s in stats.items()
+                           if (s[2] - start_us) * _US > ch_end + 1.0})
+            ctx.warnings.append(f"the channels end at t={ch_end:.1f} s but the log's last "
+                                f"timestamp is t={duration_s:.1f} s (outlying timestamps in: "
+                                f"{', '.join(late)})")
+    else:
+        ctx.warnings.append("no canonical channel found in this log (topics: "
+                            f"{', '.join(sorted({n for n, _ in stats}))})")
+
+
+def _ulog_info(ulog, start_us: int, ctx: _Ctx) -> dict[str, Any]:
+    """``Flight.info``: pyulog's ``msg_info_dict`` plus the start [µs], dropouts,
+    changed parameters and logged messages (times [s since the start]) and the instances
+    used; a warning (in ``ctx.warnings``) sums the logger dropouts."""
+    drops = [((int(d.timestamp) - start_us) * _US, d.duration * 1e-3) for d in ulog.dropouts]
+    if drops:
+        total = sum(d for _t, d in drops)
+        worst = max(drops, key=lambda x: x[1])
+        ctx.warnings.append(f"logger dropouts: {len(drops)} totalling {total * 1e3:.0f} ms "
+                            f"(longest {worst[1] * 1e3:.0f} ms at t={worst[0]:.2f} s)")
+    info: dict[str, Any] = {k: _plain(v) for k, v in ulog.msg_info_dict.items()}
+    info.setdefault("sys_name", None)
+    info.setdefault("ver_sw", None)
+    info["start_timestamp_us"] = start_us
+    info["dropouts"] = drops
+    info["changed_parameters"] = [((int(t) - start_us) * _US, k, _plain(v))
+                                  for t, k, v in ulog.changed_parameters]
+    info["logged_messages"] = [((int(m.timestamp) - start_us) * _US, m.log_level_str(),
+                                m.message) for m in ulog.logged_messages]
+    info["instances_used"] = dict(ctx.used)
+    return info
