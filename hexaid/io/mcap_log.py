@@ -210,97 +210,12 @@ def read_mcap(path: str | Path) -> Flight:
     schemas, channels, msgs, profile, metadata = _scan(path, warnings)
     if not channels:
         raise LogFormatError("MCAP file holds no channels", path=path)
-
-    topics: dict[str, _Topic] = {}
-    for cid, ch in sorted(channels.items()):
-        sch = schemas.get(ch.schema_id)
-        tp = topics.get(ch.topic)
-        if tp is None:
-            tp = topics[ch.topic] = _Topic(ch.topic, sch.name if sch else "",
-                                           sch.encoding if sch else "", ch.message_encoding)
-        tp.channel_ids.append(cid)
-        tp.per_channel[cid] = len(msgs.get(cid, []))
-        for log_ns, data in msgs.get(cid, []):
-            tp.log_ns.append(log_ns)
-            tp.data.append(data)
-
-    cands: dict[str, list[Candidate]] = defaultdict(list)
-    conversions: set[str] = set()
-    px4_first_s: list[float] = []
-    for tp in topics.values():
-        if not tp.data:
-            continue
-        sch = schemas.get(channels[tp.channel_ids[0]].schema_id)
-        dec = _decoder(tp, sch, warnings)
-        if dec is None:
-            continue
-        px4 = _PX4_RE.search(tp.name)
-        handler = None
-        if px4 and px4.group(1) in PX4_HANDLERS:
-            handler = PX4_HANDLERS[px4.group(1)]
-        else:
-            short = tp.schema_name.replace("/msg/", "/")
-            handler = ROS_HANDLERS.get(short)
-        if handler is None:
-            continue
-        decoded, log_s, failed = [], [], 0
-        order = np.argsort(np.asarray(tp.log_ns), kind="stable")
-        for i in order:
-            try:
-                decoded.append(dec(tp.data[i]))
-                log_s.append(tp.log_ns[i] * 1e-9)
-            except Exception:
-                failed += 1
-        if failed:
-            warnings.append(f"{tp.name}: {failed} of {len(tp.data)} messages could not be "
-                            "decoded and were skipped")
-        if not decoded:
-            continue
-        if px4 and has_field(decoded[0], "timestamp"):
-            px4_first_s.append(min(float(m.timestamp) for m in decoded) * 1e-6)
-        try:
-            handler(tp.name, decoded, np.asarray(log_s), cands, conversions)
-        except (AttributeError, TypeError, ValueError) as exc:
-            warnings.append(f"{tp.name}: {tp.schema_name} lacks the expected fields "
-                            f"({type(exc).__name__}: {exc}); topic not imported")
+    topics = _group_topics(schemas, channels, msgs)
+    cands, conversions, px4_first_s = _decode_topics(topics, schemas, channels, warnings)
     for c in sorted(conversions):
         warnings.append(c)
-
-    chosen: dict[str, Candidate] = {}
-    for name, lst in cands.items():
-        for cand in sorted(lst, key=lambda c: c.priority):
-            v = cand.values
-            fin = np.isfinite(v) if v.ndim == 1 else np.all(np.isfinite(v), axis=1)
-            if fin.any():
-                chosen[name] = cand
-                break
-
-    # --- one clock for all channels
-    bases = {c.base for c in chosen.values()}
-    offset_s = 0.0
-    if bases == {"px4", "ros"}:
-        d = np.concatenate([c.log_s - c.t_native_s for c in chosen.values() if c.base == "px4"])
-        offset_s = float(np.median(d))
-        warnings.append("PX4 boot-clock and ROS-clock topics are mixed: PX4 timestamps moved "
-                        f"onto the log clock by the median offset {offset_s:.6f} s")
-    t_abs = {n: c.t_native_s + (offset_s if c.base == "px4" and "ros" in bases else 0.0)
-             for n, c in chosen.items()}
-    t0 = min((float(np.nanmin(t)) for t in t_abs.values() if t.size), default=0.0)
-    if bases == {"px4"} and px4_first_s:
-        t0 = min(px4_first_s)   # as a ULog's start: the earliest ``timestamp``
-
-    start = None
-    if chosen:
-        if "ros" in bases:
-            wall0 = t0
-        else:
-            d = np.concatenate([c.log_s - c.t_native_s for c in chosen.values()])
-            wall0 = t0 + float(np.median(d))
-        start = utc_from_epoch(wall0)
-    else:
-        first = min((min(tp.log_ns) for tp in topics.values() if tp.log_ns), default=0) * 1e-9
-        start = utc_from_epoch(first)
-
+    chosen = _choose(cands)
+    bases, t_abs, t0, start = _one_clock(chosen, topics, px4_first_s, warnings)
     out: dict[str, Channel] = {}
     for name, c in chosen.items():
         v = c.values
@@ -338,3 +253,134 @@ def read_mcap(path: str | Path) -> Flight:
         info["px4_info"] = metadata["px4_info"]
     return Flight(path=path, format="mcap", channels=out, topics=tinfo, params=params, info=info,
                   start_time_utc=start, duration_s=duration, warnings=warnings)
+
+
+def _group_topics(schemas: dict, channels: dict, msgs: dict) -> dict[str, _Topic]:
+    """The MCAP channels grouped by topic name (channel id order), with their messages'
+    log times [ns] and raw payloads."""
+    topics: dict[str, _Topic] = {}
+    for cid, ch in sorted(channels.items()):
+        sch = schemas.get(ch.schema_id)
+        tp = topics.get(ch.topic)
+        if tp is None:
+            tp = topics[ch.topic] = _Topic(ch.topic, sch.name if sch else "",
+                                           sch.encoding if sch else "", ch.message_encoding)
+        tp.channel_ids.append(cid)
+        tp.per_channel[cid] = len(msgs.get(cid, []))
+        for log_ns, data in msgs.get(cid, []):
+            tp.log_ns.append(log_ns)
+            tp.data.append(data)
+    return topics
+
+
+def _decode_topics(topics: dict[str, _Topic], schemas: dict, channels: dict, warnings: list[str]
+                   ) -> tuple[dict[str, list[Candidate]], set[str], list[float]]:
+    """Decode every topic a handler knows (PX4 uORB bridge names, then ROS schemas).
+
+    Returns
+    -------
+    cands : dict[str, list of Candidate]
+        Canonical channel -> the candidates the handlers offered.
+    conversions : set of str
+        Notes on the unit or frame conversions made.
+    px4_first_s : list of float [s]
+        Earliest PX4 ``timestamp`` of each PX4 topic (boot clock).
+    """
+    cands: dict[str, list[Candidate]] = defaultdict(list)
+    conversions: set[str] = set()
+    px4_first_s: list[float] = []
+    for tp in topics.values():
+        if not tp.data:
+            continue
+        dec = _decoder(tp, schemas.get(channels[tp.channel_ids[0]].schema_id), warnings)
+        if dec is None:
+            continue
+        px4 = _PX4_RE.search(tp.name)
+        if px4 and px4.group(1) in PX4_HANDLERS:
+            handler = PX4_HANDLERS[px4.group(1)]
+        else:
+            handler = ROS_HANDLERS.get(tp.schema_name.replace("/msg/", "/"))
+        if handler is None:
+            continue
+        decoded, log_s = _decode_messages(tp, dec, warnings)
+        if not decoded:
+            continue
+        if px4 and has_field(decoded[0], "timestamp"):
+            px4_first_s.append(min(float(m.timestamp) for m in decoded) * 1e-6)
+        try:
+            handler(tp.name, decoded, np.asarray(log_s), cands, conversions)
+        except (AttributeError, TypeError, ValueError) as exc:
+            warnings.append(f"{tp.name}: {tp.schema_name} lacks the expected fields "
+                            f"({type(exc).__name__}: {exc}); topic not imported")
+    return cands, conversions, px4_first_s
+
+
+def _decode_messages(tp: _Topic, dec: Callable, warnings: list[str]) -> tuple[list, list[float]]:
+    """The topic's messages decoded in log-time order, and their log times [s]; the
+    messages that fail to decode are skipped with a warning."""
+    decoded, log_s, failed = [], [], 0
+    order = np.argsort(np.asarray(tp.log_ns), kind="stable")
+    for i in order:
+        try:
+            decoded.append(dec(tp.data[i]))
+            log_s.append(tp.log_ns[i] * 1e-9)
+        except Exception:
+            failed += 1
+    if failed:
+        warnings.append(f"{tp.name}: {failed} of {len(tp.data)} messages could not be "
+                        "decoded and were skipped")
+    return decoded, log_s
+
+
+def _choose(cands: dict[str, list[Candidate]]) -> dict[str, Candidate]:
+    """Per channel the candidate of best (lowest) priority with a finite value."""
+    chosen: dict[str, Candidate] = {}
+    for name, lst in cands.items():
+        for cand in sorted(lst, key=lambda c: c.priority):
+            v = cand.values
+            fin = np.isfinite(v) if v.ndim == 1 else np.all(np.isfinite(v), axis=1)
+            if fin.any():
+                chosen[name] = cand
+                break
+    return chosen
+
+
+def _one_clock(chosen: dict[str, Candidate], topics: dict[str, _Topic], px4_first_s: list[float],
+               warnings: list[str]) -> tuple[set[str], dict[str, np.ndarray], float, Any]:
+    """One clock for all channels.
+
+    Returns
+    -------
+    bases : set of str
+        The clocks of the chosen channels (``px4`` boot clock, ``ros`` log clock).
+    t_abs : dict[str, ndarray] [s]
+        Channel -> sample times on the common clock (PX4 moved onto the log clock by the
+        median offset when both are present, with a warning).
+    t0 : float [s]
+        The origin: the earliest sample (for a PX4-only file the earliest ``timestamp``).
+    start : datetime or None
+        The start in UTC.
+    """
+    bases = {c.base for c in chosen.values()}
+    offset_s = 0.0
+    if bases == {"px4", "ros"}:
+        d = np.concatenate([c.log_s - c.t_native_s for c in chosen.values() if c.base == "px4"])
+        offset_s = float(np.median(d))
+        warnings.append("PX4 boot-clock and ROS-clock topics are mixed: PX4 timestamps moved "
+                        f"onto the log clock by the median offset {offset_s:.6f} s")
+    t_abs = {n: c.t_native_s + (offset_s if c.base == "px4" and "ros" in bases else 0.0)
+             for n, c in chosen.items()}
+    t0 = min((float(np.nanmin(t)) for t in t_abs.values() if t.size), default=0.0)
+    if bases == {"px4"} and px4_first_s:
+        t0 = min(px4_first_s)   # as a ULog's start: the earliest ``timestamp``
+    if chosen:
+        if "ros" in bases:
+            wall0 = t0
+        else:
+            d = np.concatenate([c.log_s - c.t_native_s for c in chosen.values()])
+            wall0 = t0 + float(np.median(d))
+        start = utc_from_epoch(wall0)
+    else:
+        first = min((min(tp.log_ns) for tp in topics.values() if tp.log_ns), default=0) * 1e-9
+        start = utc_from_epoch(first)
+    return bases, t_abs, t0, start
