@@ -54,6 +54,43 @@ def stable_q_denominator(a: list[float]) -> bool:
     return bool(np.all(roots.real < 0))
 
 
+def _fail(where: str | None, key: str, value: Any, problem: str) -> None:
+    """Raise the one-line :class:`InputError` ``key = value problem``."""
+    raise InputError(f"{key} = {value!r} {problem}", path=where)
+
+
+def _number(where: str | None, key: str, value: Any, rng: str | None) -> float:
+    """``value`` as a finite float inside the :data:`RANGES` entry ``rng`` (None: any)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(where, key, value, "is not a number" + (f" (allowed {_range_text(rng)})" if rng else ""))
+    v = float(value)
+    if not math.isfinite(v):
+        _fail(where, key, value, "is not finite" + (f" (allowed {_range_text(rng)})" if rng else ""))
+    if rng is not None:
+        lo, hi, lo_in, hi_in, _ = RANGES[rng]
+        ok = (v >= lo if lo_in else v > lo) and (v <= hi if hi_in else v < hi)
+        if not ok:
+            _fail(where, key, value, f"is out of range (allowed {_range_text(rng)})")
+    return v
+
+
+def _vector(where: str | None, key: str, value: Any, n: int, rng: str) -> list[float]:
+    """``value`` as a list of ``n`` numbers, each checked by :func:`_number`."""
+    if not isinstance(value, list) or len(value) != n:
+        _fail(where, key, value, f"must be a list of {n} numbers")
+    return [_number(where, key, x, rng) for x in value]
+
+
+def _section(where: str | None, doc: dict, name: str) -> dict:
+    """The table ``[name]`` of ``doc`` ({} when absent)."""
+    sec = doc.get(name, {})
+    if sec is None:
+        return {}
+    if not isinstance(sec, dict):
+        _fail(where, name, sec, "must be a table ([" + name + "])")
+    return sec
+
+
 def check_vehicle_doc(doc: dict[str, Any], where: str | None) -> None:
     """Refuse a vehicle document with a value of the wrong type, not finite or out of range.
 
@@ -69,74 +106,47 @@ def check_vehicle_doc(doc: dict[str, Any], where: str | None) -> None:
     InputError
         ``vehicle.toml: thrust.T_th = 1000000000.0 is out of range (allowed [0.001, 1] s)``.
     """
-
-    def fail(key: str, value: Any, problem: str) -> None:
-        raise InputError(f"{key} = {value!r} {problem}", path=where)
-
-    def number(key: str, value: Any, rng: str | None) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            fail(key, value, "is not a number" + (f" (allowed {_range_text(rng)})" if rng else ""))
-        v = float(value)
-        if not math.isfinite(v):
-            fail(key, value, "is not finite" + (f" (allowed {_range_text(rng)})" if rng else ""))
-        if rng is not None:
-            lo, hi, lo_in, hi_in, _ = RANGES[rng]
-            ok = (v >= lo if lo_in else v > lo) and (v <= hi if hi_in else v < hi)
-            if not ok:
-                fail(key, value, f"is out of range (allowed {_range_text(rng)})")
-        return v
-
-    def vector(key: str, value: Any, n: int, rng: str) -> list[float]:
-        if not isinstance(value, list) or len(value) != n:
-            fail(key, value, f"must be a list of {n} numbers")
-        return [number(key, x, rng) for x in value]
-
-    def section(name: str) -> dict:
-        sec = doc.get(name, {})
-        if sec is None:
-            return {}
-        if not isinstance(sec, dict):
-            fail(name, sec, "must be a table ([" + name + "])")
-        return sec
-
     if "name" in doc and not isinstance(doc["name"], str):
-        fail("name", doc["name"], "is not a string")
+        _fail(where, "name", doc["name"], "is not a string")
     if "mass_kg" in doc:
-        number("mass_kg", doc["mass_kg"], "mass_kg")
+        _number(where, "mass_kg", doc["mass_kg"], "mass_kg")
     if "inertia_kg_m2" in doc:
-        vector("inertia_kg_m2", doc["inertia_kg_m2"], 3, "inertia_kg_m2")
-    att = section("attitude")
-    for ax, sec in att.items():
+        _vector(where, "inertia_kg_m2", doc["inertia_kg_m2"], 3, "inertia_kg_m2")
+    for ax, sec in _section(where, doc, "attitude").items():
         if not isinstance(sec, dict):
-            fail(f"attitude.{ax}", sec, "must be a table")
+            _fail(where, f"attitude.{ax}", sec, "must be a table")
         for k in ("P", "I", "D"):
             if k in sec:
-                number(f"attitude.{ax}.{k}", sec[k], f"attitude.*.{k}")
-    thr = section("thrust")
+                _number(where, f"attitude.{ax}.{k}", sec[k], f"attitude.*.{k}")
+    thr = _section(where, doc, "thrust")
     for k in ("P", "I", "D", "T_th", "zeta", "scale_N"):
         if k in thr:
-            number(f"thrust.{k}", thr[k], f"thrust.{k}")
-    for k, v in section("delays").items():
-        number(f"delays.{k}", v, "delays.*")
-    dob = section("dob")
+            _number(where, f"thrust.{k}", thr[k], f"thrust.{k}")
+    for k, v in _section(where, doc, "delays").items():
+        _number(where, f"delays.{k}", v, "delays.*")
+    _check_dob(where, _section(where, doc, "dob"))
+    teth = _section(where, doc, "tether")
+    if "anchor_ned_m" in teth:
+        _vector(where, "tether.anchor_ned_m", teth["anchor_ned_m"], 3, "tether.anchor_ned_m")
+    if "direction_ned" in teth:
+        d = _vector(where, "tether.direction_ned", teth["direction_ned"], 3, "tether.direction_ned")
+        if not any(d):
+            _fail(where, "tether.direction_ned", teth["direction_ned"], "must not be zero")
+    _finite_everywhere(doc, "", lambda key, value, problem: _fail(where, key, value, problem))
+
+
+def _check_dob(where: str | None, dob: dict) -> None:
+    """The ``[dob]`` table: ``tau`` in range, ``a`` a stable Q-filter denominator."""
     if "tau" in dob:
-        number("dob.tau", dob["tau"], "dob.tau")
+        _number(where, "dob.tau", dob["tau"], "dob.tau")
     if "a" in dob:
         a = dob["a"]
         if not isinstance(a, list) or not a:
-            fail("dob.a", a, "must be a list of numbers a0, a1, ...")
-        coeffs = [number("dob.a", x, None) for x in a]
+            _fail(where, "dob.a", a, "must be a list of numbers a0, a1, ...")
+        coeffs = [_number(where, "dob.a", x, None) for x in a]
         if not stable_q_denominator(coeffs):
-            fail("dob.a", a, "is not a stable Q-filter denominator (a0 > 0 and every root of "
-                 "(τs)^l + ... + a1 τs + a0 in the left half-plane; e.g. [1.0, 2.0])")
-    teth = section("tether")
-    if "anchor_ned_m" in teth:
-        vector("tether.anchor_ned_m", teth["anchor_ned_m"], 3, "tether.anchor_ned_m")
-    if "direction_ned" in teth:
-        d = vector("tether.direction_ned", teth["direction_ned"], 3, "tether.direction_ned")
-        if not any(d):
-            fail("tether.direction_ned", teth["direction_ned"], "must not be zero")
-    _finite_everywhere(doc, "", fail)
+            _fail(where, "dob.a", a, "is not a stable Q-filter denominator (a0 > 0 and every "
+                  "root of (τs)^l + ... + a1 τs + a0 in the left half-plane; e.g. [1.0, 2.0])")
 
 
 def _finite_everywhere(node: Any, prefix: str, fail: Callable[[str, Any, str], None]) -> None:
