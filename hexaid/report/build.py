@@ -310,6 +310,35 @@ def _input_warnings(flight, loadcell) -> list[str]:
         f"load cell: {w}" for w in loadcell.warnings]
 
 
+def _checked_inputs(flight, vehicle, loadcell) -> list[str]:
+    """The input warnings (:func:`_input_warnings`); a vehicle without a mass or a load cell
+    of fewer than 16 samples is an :class:`InputError`."""
+    if vehicle.mass_kg is None:       # the load cell's newtons -> m/s² need it
+        raise InputError("the report compares the load cell's force [N] with d̂ [m/s²]: it needs "
+                         "the vehicle's mass (--mass-kg KG or mass_kg in the vehicle file)",
+                         path=vehicle.source)
+    warnings = _input_warnings(flight, loadcell)
+    if len(loadcell) < 16:
+        raise InputError(f"the load cell has {len(loadcell)} samples; need at least 16",
+                         path=loadcell.source)
+    return warnings
+
+
+def _tau_section(step: tuple, values: dict, skipped: dict[str, str], notes: list[str],
+                 warnings: list[str], doubts: list[str]):
+    """Enter the result of :func:`_tau_step` into the report's lists: its values, notes,
+    warnings and doubts, or why τ was skipped; returns the τ range (or None)."""
+    tau_d, why, tau_values, tau_notes, tau_warnings, tau_doubts = step
+    if tau_d is None:
+        skipped["tau"] = why
+    else:
+        notes += tau_notes
+        warnings += tau_warnings
+        values["tau"] = tau_values
+        doubts += tau_doubts
+    return tau_d
+
+
 def _unaligned_report(common: dict, t: np.ndarray, est: tuple, crit: Criteria, values: dict,
                       skipped: dict[str, str], doubts: list[str], warnings: list[str],
                       notes: list[str]) -> Report:
@@ -398,20 +427,13 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         No usable data: the log lacks the replay's signals, the load cell has too few
         samples or does not overlap the flight at the given offset, no tether geometry.
     """
-    if vehicle.mass_kg is None:       # the load cell's newtons -> m/s² need it
-        raise InputError("the report compares the load cell's force [N] with d̂ [m/s²]: it needs "
-                         "the vehicle's mass (--mass-kg KG or mass_kg in the vehicle file)",
-                         path=vehicle.source)
     from hexaid.core.models import qfilter_coeffs
     from hexaid.dob import missing_for_replay
 
+    warnings = _checked_inputs(flight, vehicle, loadcell)
     crit = criteria or load_criteria()
     st = crit.settings
     stage = on_stage or (lambda _name: None)
-    warnings = _input_warnings(flight, loadcell)
-    if len(loadcell) < 16:
-        raise InputError(f"the load cell has {len(loadcell)} samples; need at least 16",
-                         path=loadcell.source)
     geom = tether_geometry(vehicle, loadcell.is_3axis)
 
     # 1-2. vehicle and replays
@@ -465,17 +487,11 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     # 6. tau range
     band, band_warnings = _load_band(series, ld.accel_ned_mps2, ld.covered)
     warnings += band_warnings
-    tau_d, why, tau_values, tau_notes, tau_warnings, tau_doubts = _tau_step(
+    tau_d = _tau_section(_tau_step(
         vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)), ident_d, doubts,
         vehicle_path=vehicle_path or vehicle.source,
-        log_name="" if flight.path is None else Path(flight.path).name)
-    if tau_d is None:
-        skipped["tau"] = why
-    else:
-        notes += tau_notes
-        warnings += tau_warnings
-        values["tau"] = tau_values
-        doubts += tau_doubts
+        log_name="" if flight.path is None else Path(flight.path).name),
+        values, skipped, notes, warnings, doubts)
 
     # 7. criteria and verdict
     values["alignment"]["offset_ci95_s"] = al.offset_ci95_half_s
