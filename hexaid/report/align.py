@@ -316,22 +316,40 @@ def align_clocks(
     o_par = float(off_of(lags[i] + _parabola_frac(r, i)))
     obj = _Objective(t_log, x, t_cell, y)
     ratio = second / r_pk if np.isfinite(second) and r_pk > 0 else None
+    why = _ambiguity(r_pk, second, ratio, cands, min_peak, max_peak_ratio)
+    if why is not None:
+        return _ambiguous(why, fs, drift_ppm, r_pk, second, ratio, cands, curve)
+    return _fine(obj, t_log, pulls_cell_s, o_par, drift_ppm, min_peak, drift_min_span_s, fs,
+                 second, ratio, cands, curve)
+
+
+def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min_peak: float,
+               max_peak_ratio: float) -> str | None:
+    """Why the coarse peak ``r_pk`` does not fix the offset (too low, or a second peak
+    ``second`` too close to it), or None when it does."""
     if r_pk < min_peak:
-        return _ambiguous(f"the best correlation of the load cell with the force estimate is "
-                          f"{r_pk:.2f} (< {min_peak:g}): no common pull to align on", fs,
-                          drift_ppm, r_pk, second, ratio, cands, curve)
+        return (f"the best correlation of the load cell with the force estimate is "
+                f"{r_pk:.2f} (< {min_peak:g}): no common pull to align on")
     if ratio is not None and ratio > max_peak_ratio:
-        return _ambiguous(f"two offsets fit almost equally well ({cands[0][0]:.3f} s: "
-                          f"r={r_pk:.3f}; second peak r={second:.3f}, ratio {ratio:.2f} > "
-                          f"{max_peak_ratio:g}): periodic or repeated pulls", fs, drift_ppm,
-                          r_pk, second, ratio, cands, curve)
+        return (f"two offsets fit almost equally well ({cands[0][0]:.3f} s: "
+                f"r={r_pk:.3f}; second peak r={second:.3f}, ratio {ratio:.2f} > "
+                f"{max_peak_ratio:g}): periodic or repeated pulls")
+    return None
+
+
+def _fine(obj: _Objective, t_log: np.ndarray, pulls_cell_s, o_par: float, drift_ppm: float | None,
+          min_peak: float, drift_min_span_s: float, fs: float, second: float,
+          ratio: float | None, cands: list, curve: tuple) -> Alignment:
+    """The alignment from the coarse offset ``o_par`` [s, at the log record's middle]:
+    per-pull offsets (drift 0 within a pull), the final offset and drift (fitted when the
+    pulls span ``drift_min_span_s`` [s] and no drift is given) and the offset's 95 %
+    interval; the other arguments are carried into the :class:`Alignment`."""
     d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
     # a mapped offset at log time 0: the coarse search measured it at the record's middle
     t_mid = 0.5 * (t_log[0] + t_log[-1])
     # ---- the records, or their time derivatives: whichever gives the offset more precisely
     obj_a, o_par, judge = _precise_records(obj, t_log, x, t_cell, y, o_par, d_fixed, t_mid, fs)
     o0 = o_par - d_fixed * t_mid
-    # ---- per-pull offsets (drift 0 within a pull)
     windows = _pull_windows(pulls_cell_s, o_par, t_log)
     per = _pull_offsets(obj_a, windows, o0, d_fixed, min_peak, judge=judge)
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0

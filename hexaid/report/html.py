@@ -206,25 +206,11 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
     al = report.alignment
     label = report.verdict.upper()
     verdict = f'<span class="verdict {_e(report.verdict)}" id="verdict">{_e(label)}</span>'
-    fails = report.failures
-    if report.verdict == "pass":
-        summary = "<p>every criterion met</p>"
-    elif report.verdict == "fail":
-        summary = ('<div class="reasons fail" id="reasons"><p>Failed criteria:</p><ul>'
-                   + "".join(f"<li>{_e(r.message)}</li>" for r in fails) + "</ul></div>")
-    else:
-        summary = ('<div class="reasons" id="reasons"><p>Inconclusive: the comparison cannot be '
-                   "trusted, whatever the criteria say, because</p><ul>"
-                   + "".join(f"<li>{_e(r)}</li>" for r in report.reasons) + "</ul>"
-                   + ("<p>Failed criteria besides: " + _e(", ".join(r.name for r in fails
-                                                                     if r.criterion.section
-                                                                     != "alignment"))
-                      + "</p>" if any(r.criterion.section != "alignment" for r in fails) else "")
-                   + "</div>")
     off = "not found" if al.clock_offset_s is None else f"{al.clock_offset_s:.4f} s"
     half = al.offset_ci95_half_s
     ci = "" if half is None else f" ± {1e3 * half:.1f} ms (95 %)"
-    body = [f'<div id="verdict-block"><h1>hexaid acceptance report {verdict}</h1>{summary}</div>',
+    body = [f'<div id="verdict-block"><h1>hexaid acceptance report {verdict}</h1>'
+            f'{_summary_html(report)}</div>',
             "<table>"
             f"<tr><td>log</td><td>{_e(report.log)}</td></tr>"
             f"<tr><td>load cell</td><td>{_e(report.loadcell_path)}</td></tr>"
@@ -235,47 +221,8 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
             "</table>",
             "<h2>Criteria</h2>", _criteria_table(report),
             "<h2>Clock alignment</h2>"]
-    if al.method == "given":
-        body.append(f"<p>Offset given on the command line ({_e(off)}); drift "
-                    f"{_n(al.drift_ppm)} ppm ({_e(al.drift_method)}).</p>")
-    else:
-        body.append(f"<p>Found by cross-correlating the load cell (through Q) with the "
-                    f"log's record of the tether force: {_e(al.signal or 'the force estimate')}. "
-                    f"Peak correlation {_n(al.peak_correlation)}, "
-                    f"second-best peak {_n(al.second_peak_correlation)} (ratio "
-                    f"{_n(al.peak_ratio)}), drift standard error from the per-pull offsets "
-                    f"{_n(al.drift_stderr_ppm)} ppm; offset 95 % interval from "
-                    f"{len(al.pull_offsets_s)} per-pull offsets: "
-                    f"{_e(ci.strip() or 'unknown (too few pulls aligned on their own)')}.</p>")
-        if al.ambiguous:
-            body.append(f"<p><b>Ambiguous: {_e(al.reason)}.</b> No offset is assumed; pass "
-                        "<code>--clock-offset S</code> if you know it.</p>")
-    if "alignment" in figs:
-        body.append(_img(figs["alignment"], "clock alignment",
-                         "correlation (× coverage of the log) against the clock offset"))
-    body.append("<h2>Estimated disturbance against the load cell</h2>")
-    if report.dob is not None:
-        where = ("along the tether" if report.geometry.kind != "3-axis" else "over the 3-D vector")
-        body.append(f"<p>{len(report.pulls)} pull(s) found in the load cell. Metrics {where}, "
-                    "on the replay grid after the first "
-                    f"{_n(report.criteria.settings.get('skip_start_s', 2.0))} s:</p>")
-        body.append(_metrics_table({"dob d̂ vs Q·d": report.dob, "force vs Q·d": report.force,
-                                    "dob d̂ vs raw d": report.dob_vs_raw}))
-        body.append("<p>Per NED axis (an axis the tether barely loads has little signal: see "
-                    "its spread):</p>")
-        cols: dict[str, Metrics | None] = {}
-        for ax in report.dob_axes:
-            cols[f"dob {ax}"] = report.dob_axes[ax]
-        for ax in report.force_axes:
-            cols[f"force {ax}"] = report.force_axes[ax]
-        body.append(_metrics_table(cols))
-    from hexaid.report.interactive import interactive_disturbance
-
-    body.append(interactive_disturbance(report))
-    if "disturbance" in figs:
-        body.append(_img(figs["disturbance"], "disturbance against the load cell",
-                         "d̂ of the dob and force estimates, Q·d and raw d of the load cell "
-                         "(dotted: pull onsets)"))
+    body += _alignment_html(report, figs, off, ci)
+    body += _disturbance_html(report, figs)
     body.append("<h2>Command before and after compensation</h2>")
     if "commands" in figs:
         body.append(_img(figs["commands"], "acceleration command",
@@ -297,3 +244,77 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{_e(title)}</title><style>{_CSS}</style></head>"
             f"<body data-images=\"pending\">{''.join(body)}{_SCRIPT}</body></html>\n")
+
+
+def _summary_html(report: Report) -> str:
+    """The verdict's explanation: every criterion met, the failed criteria, or why the
+    comparison is inconclusive."""
+    fails = report.failures
+    if report.verdict == "pass":
+        return "<p>every criterion met</p>"
+    if report.verdict == "fail":
+        return ('<div class="reasons fail" id="reasons"><p>Failed criteria:</p><ul>'
+                + "".join(f"<li>{_e(r.message)}</li>" for r in fails) + "</ul></div>")
+    return ('<div class="reasons" id="reasons"><p>Inconclusive: the comparison cannot be '
+            "trusted, whatever the criteria say, because</p><ul>"
+            + "".join(f"<li>{_e(r)}</li>" for r in report.reasons) + "</ul>"
+            + ("<p>Failed criteria besides: " + _e(", ".join(r.name for r in fails
+                                                              if r.criterion.section
+                                                              != "alignment"))
+               + "</p>" if any(r.criterion.section != "alignment" for r in fails) else "")
+            + "</div>")
+
+
+def _alignment_html(report: Report, figs: Mapping[str, bytes], off: str, ci: str) -> list[str]:
+    """The clock-alignment section: how the offset ``off`` (± ``ci``) was found, and its
+    figure."""
+    al = report.alignment
+    body = []
+    if al.method == "given":
+        body.append(f"<p>Offset given on the command line ({_e(off)}); drift "
+                    f"{_n(al.drift_ppm)} ppm ({_e(al.drift_method)}).</p>")
+    else:
+        body.append(f"<p>Found by cross-correlating the load cell (through Q) with the "
+                    f"log's record of the tether force: {_e(al.signal or 'the force estimate')}. "
+                    f"Peak correlation {_n(al.peak_correlation)}, "
+                    f"second-best peak {_n(al.second_peak_correlation)} (ratio "
+                    f"{_n(al.peak_ratio)}), drift standard error from the per-pull offsets "
+                    f"{_n(al.drift_stderr_ppm)} ppm; offset 95 % interval from "
+                    f"{len(al.pull_offsets_s)} per-pull offsets: "
+                    f"{_e(ci.strip() or 'unknown (too few pulls aligned on their own)')}.</p>")
+        if al.ambiguous:
+            body.append(f"<p><b>Ambiguous: {_e(al.reason)}.</b> No offset is assumed; pass "
+                        "<code>--clock-offset S</code> if you know it.</p>")
+    if "alignment" in figs:
+        body.append(_img(figs["alignment"], "clock alignment",
+                         "correlation (× coverage of the log) against the clock offset"))
+    return body
+
+
+def _disturbance_html(report: Report, figs: Mapping[str, bytes]) -> list[str]:
+    """The section comparing d̂ with the load cell: the metrics tables, the interactive
+    plot and the figure."""
+    from hexaid.report.interactive import interactive_disturbance
+
+    body = ["<h2>Estimated disturbance against the load cell</h2>"]
+    if report.dob is not None:
+        where = ("along the tether" if report.geometry.kind != "3-axis" else "over the 3-D vector")
+        body.append(f"<p>{len(report.pulls)} pull(s) found in the load cell. Metrics {where}, "
+                    "on the replay grid after the first "
+                    f"{_n(report.criteria.settings.get('skip_start_s', 2.0))} s:</p>")
+        body.append(_metrics_table({"dob d̂ vs Q·d": report.dob, "force vs Q·d": report.force,
+                                    "dob d̂ vs raw d": report.dob_vs_raw}))
+        body.append("<p>Per NED axis (an axis the tether barely loads has little signal: see "
+                    "its spread):</p>")
+        cols: dict[str, Metrics | None] = {}
+        for ax in report.dob_axes:
+            cols[f"dob {ax}"] = report.dob_axes[ax]
+        for ax in report.force_axes:
+            cols[f"force {ax}"] = report.force_axes[ax]
+        body.append(_metrics_table(cols))
+    body.append(interactive_disturbance(report))
+    if "disturbance" in figs:
+        body.append(_img(figs["disturbance"], "disturbance against the load cell",
+                         "d̂ of the dob and force estimates, Q·d and raw d of the load cell "
+                         "(dotted: pull onsets)"))
+    return body

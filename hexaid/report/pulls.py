@@ -113,7 +113,28 @@ def detect_pulls(t_s: np.ndarray, force_n: np.ndarray, min_height_n: float = 0.5
     level = base + max(noise_factor * noise, level_fraction * rise, 0.5 * min_height_n)
     release = base + max(0.5 * noise_factor * noise, release_fraction * rise,
                          0.25 * min_height_n)
-    # hysteresis: a pull starts above `level` and ends when the force falls below `release`
+    pulls: list[Pull] = []
+    for a, b in _segments(t, fs, level, release, merge_gap_s):
+        if t[b - 1] - t[a] < min_duration_s:
+            continue
+        p = _pull(t, fl, a, b, pulls[-1].end_s if pulls else -np.inf, onset_fraction,
+                  max_onset_search_s, min_height_n)
+        if p is not None:
+            pulls.append(p)
+    if pulls:
+        top = max(p.peak_n for p in pulls)
+        pulls = [p for p in pulls if p.peak_n >= min_relative_height * top]
+    return pulls
+
+
+def _segments(t: np.ndarray, fs: np.ndarray, level: float, release: float, merge_gap_s: float
+              ) -> list[list[int]]:
+    """Index ranges ``[a, b)`` of the pulls in the smoothed force ``fs`` [N].
+
+    Hysteresis: a pull starts above ``level`` [N] and ends when the force falls below
+    ``release`` [N]; a release shorter than ``merge_gap_s`` [s] is an oscillation of the
+    tether, not a new pull, and joins its neighbours.
+    """
     merged: list[list[int]] = []
     inside = False
     for i, v in enumerate(fs):
@@ -125,38 +146,37 @@ def detect_pulls(t_s: np.ndarray, force_n: np.ndarray, min_height_n: float = 0.5
                 inside = False
             else:
                 merged[-1][1] = i + 1
-    # a release shorter than merge_gap_s is an oscillation of the tether, not a new pull
     joined: list[list[int]] = []
     for a, b in merged:
         if joined and (t[a] - t[joined[-1][1] - 1]) < merge_gap_s:
             joined[-1][1] = b
         else:
             joined.append([a, b])
-    merged = joined
-    pulls: list[Pull] = []
-    for a, b in merged:
-        if t[b - 1] - t[a] < min_duration_s:
-            continue
-        seg = fl[a:b]
-        k = int(np.argmax(seg))
-        # the onset: the last time before the rise that the force was still within
-        # onset_fraction of the pull's height above the lowest point before it (bounded by
-        # the previous pull's end: the tether need not go slack between pulls)
-        prev_end = pulls[-1].end_s if pulls else -np.inf
-        win = (t >= max(t[a] - max_onset_search_s, prev_end)) & (t <= t[a])
-        idx = np.flatnonzero(win)
-        if idx.size == 0:
-            idx = np.array([a])
-        trough = float(fl[idx].min())
-        height = float(seg[k] - trough)
-        if height < min_height_n:
-            continue
-        thr = trough + onset_fraction * height
-        low_idx = idx[fl[idx] <= thr]
-        onset = int(low_idx[-1]) if low_idx.size else int(idx[0])
-        pulls.append(Pull(onset_s=float(t[onset]), end_s=float(t[b - 1]), peak_n=height,
-                          peak_s=float(t[a + k])))
-    if pulls:
-        top = max(p.peak_n for p in pulls)
-        pulls = [p for p in pulls if p.peak_n >= min_relative_height * top]
-    return pulls
+    return joined
+
+
+def _pull(t: np.ndarray, fl: np.ndarray, a: int, b: int, prev_end: float, onset_fraction: float,
+          max_onset_search_s: float, min_height_n: float) -> Pull | None:
+    """The pull of the range ``[a, b)`` of the lightly smoothed force ``fl`` [N], or None
+    when it is lower than ``min_height_n`` [N].
+
+    The onset is the last time before the rise that the force was still within
+    ``onset_fraction`` of the pull's height above the lowest point before it, searched at
+    most ``max_onset_search_s`` [s] back and not before ``prev_end`` [s], the previous
+    pull's end (the tether need not go slack between pulls).
+    """
+    seg = fl[a:b]
+    k = int(np.argmax(seg))
+    win = (t >= max(t[a] - max_onset_search_s, prev_end)) & (t <= t[a])
+    idx = np.flatnonzero(win)
+    if idx.size == 0:
+        idx = np.array([a])
+    trough = float(fl[idx].min())
+    height = float(seg[k] - trough)
+    if height < min_height_n:
+        return None
+    thr = trough + onset_fraction * height
+    low_idx = idx[fl[idx] <= thr]
+    onset = int(low_idx[-1]) if low_idx.size else int(idx[0])
+    return Pull(onset_s=float(t[onset]), end_s=float(t[b - 1]), peak_n=height,
+                peak_s=float(t[a + k]))
