@@ -332,66 +332,105 @@ def process_flight(spec: FlightSpec, options: BatchOptions | None = None) -> Fli
                         documents=docs, warnings=warns, elapsed_s=res.elapsed_s)
 
 
-def _process(spec: FlightSpec, opts: BatchOptions):
-    errors: dict[str, str] = {}
-    docs: dict[str, str] = {}
-    warns: list[str] = []
-    row = empty_row(spec)
+@dataclass
+class _Run:
+    """The state of one flight's processing: per-stage errors, output documents, warnings
+    and the summary row."""
 
-    def stage(name: str, fn):
+    row: dict[str, Any]
+    errors: dict[str, str] = field(default_factory=dict)
+    docs: dict[str, str] = field(default_factory=dict)
+    warns: list[str] = field(default_factory=list)
+
+    def stage(self, name: str, fn):
+        """``fn()``, or None with its error recorded under ``name``."""
         try:
             return fn()
         except Exception as exc:  # noqa: BLE001 - a flight's failure is a row, not the end
-            errors[name] = one_line_error(exc)
+            self.errors[name] = one_line_error(exc)
             return None
 
-    # read
-    from hexaid.io import read_flight
+    def result(self, status: str | None = None):
+        """``(status, errors, row, docs, warnings)``; the status from the row by default."""
+        if status is None:
+            if self.errors:
+                status = "error"
+            elif self.row.get("report_pass") is None:
+                status = "ok"
+            else:
+                status = self.row["verdict"] or ("pass" if self.row["report_pass"] else "fail")
+        return status, self.errors, self.row, self.docs, self.warns
 
-    flight = stage("read", lambda: read_flight(spec.log))
+
+def _process(spec: FlightSpec, opts: BatchOptions):
+    """Read, identify, replay, bound τ and (with a load cell) report one flight; each stage's
+    failure is recorded and the stages that need its result are skipped."""
+    run = _Run(row=empty_row(spec))
+    flight = _read_stage(spec, run)
     if flight is None:
-        return "error", errors, row, docs, warns
-    row["format"] = flight.format
-    row["duration_s"] = _f(flight.duration_s)
-    row["start_time_utc"] = flight.start_time_utc.isoformat() if flight.start_time_utc else ""
-    warns += [f"import: {w}" for w in flight.warnings]
-    from hexaid.io.airframe import require_multirotor
-
-    if stage("read", lambda: require_multirotor(flight)) is None:     # fixed wing, rover...
-        return "error", errors, row, docs, warns
-
-    # vehicle: the file, else what the log itself answers (per unit mass, or --mass-kg)
-    from hexaid.io.vehicle import Vehicle
-
+        return run.result("error")
     vpath = Path(opts.vehicle) if opts.vehicle else spec.vehicle
-    if vpath is None:
-        vehicle = Vehicle()
-        warns.append(f"vehicle: no vehicle file beside {spec.log.name}: the model is "
-                     "identified from the log"
-                     + (f" with the mass {opts.mass_kg:g} kg of --mass-kg"
-                        if opts.mass_kg is not None else
-                        ", per unit mass (give --mass-kg for newtons and the report)"))
-    else:
-        vehicle = stage("vehicle", lambda: Vehicle.load(vpath))
+    vehicle = _vehicle_stage(spec, opts, vpath, run)
     if vehicle is None:
-        return "error", errors, row, docs, warns
-    if opts.mass_kg is not None:
-        vehicle = vehicle.replace(mass_kg=float(opts.mass_kg))
-    row["vehicle"] = vehicle.name if vpath is not None else ""    # no file: no vehicle name
-    row["tau_s"] = _f(vehicle.tau_s)
-
-    # ident
+        return run.result("error")
     from hexaid.ident import identify
 
-    ident = stage("ident", lambda: identify(flight, vehicle))
+    ident = run.stage("ident", lambda: identify(flight, vehicle))
     if ident is not None:
-        row.update(ident_values(ident))
-        warns += [f"ident: {w}" for w in ident.warnings]
+        run.row.update(ident_values(ident))
+        run.warns += [f"ident: {w}" for w in ident.warnings]
         d = ident.to_dict()
         d["vehicle"] = None if vpath is None else str(vpath)
-        docs["ident.json"] = _json(d)
+        run.docs["ident.json"] = _json(d)
+    _replay_stage(flight, vehicle, ident, run)
+    _tau_stage(vehicle, ident, run)
+    if spec.loadcell is not None:
+        _report_stage(spec, opts, flight, vehicle, vpath, run)
+    return run.result()
 
-    # replay (dob mode at the vehicle's tau), missing values from the identification
+
+def _read_stage(spec: FlightSpec, run: _Run):
+    """The flight's log, or None (a read error, or not a multirotor)."""
+    from hexaid.io import read_flight
+    from hexaid.io.airframe import require_multirotor
+
+    flight = run.stage("read", lambda: read_flight(spec.log))
+    if flight is None:
+        return None
+    run.row["format"] = flight.format
+    run.row["duration_s"] = _f(flight.duration_s)
+    run.row["start_time_utc"] = flight.start_time_utc.isoformat() if flight.start_time_utc else ""
+    run.warns += [f"import: {w}" for w in flight.warnings]
+    if run.stage("read", lambda: require_multirotor(flight)) is None:     # fixed wing, rover...
+        return None
+    return flight
+
+
+def _vehicle_stage(spec: FlightSpec, opts: BatchOptions, vpath: Path | None, run: _Run):
+    """The vehicle: the file, else what the log itself answers (per unit mass, or
+    ``--mass-kg``); None when the file cannot be read."""
+    from hexaid.io.vehicle import Vehicle
+
+    if vpath is None:
+        vehicle = Vehicle()
+        run.warns.append(f"vehicle: no vehicle file beside {spec.log.name}: the model is "
+                         "identified from the log"
+                         + (f" with the mass {opts.mass_kg:g} kg of --mass-kg"
+                            if opts.mass_kg is not None else
+                            ", per unit mass (give --mass-kg for newtons and the report)"))
+    else:
+        vehicle = run.stage("vehicle", lambda: Vehicle.load(vpath))
+    if vehicle is None:
+        return None
+    if opts.mass_kg is not None:
+        vehicle = vehicle.replace(mass_kg=float(opts.mass_kg))
+    run.row["vehicle"] = vehicle.name if vpath is not None else ""    # no file: no vehicle name
+    run.row["tau_s"] = _f(vehicle.tau_s)
+    return vehicle
+
+
+def _replay_stage(flight, vehicle, ident, run: _Run) -> None:
+    """The dob-mode replay at the vehicle's τ, missing values from the identification."""
     from hexaid.dob import complete_vehicle, missing_for_replay, replay
 
     substituted: list[str] = []
@@ -405,13 +444,15 @@ def _process(spec: FlightSpec, opts: BatchOptions):
             substituted.extend(subs)
         return replay(flight, rv, mode="dob")
 
-    rep = stage("replay", do_replay)
-    warns += [f"replay: {w}" for w in substituted]
+    rep = run.stage("replay", do_replay)
+    run.warns += [f"replay: {w}" for w in substituted]
     if rep is not None:
-        row["d_hat_rms_mps2"] = d_hat_rms(rep)
-        warns += [f"replay: {w}" for w in rep.warnings]
+        run.row["d_hat_rms_mps2"] = d_hat_rms(rep)
+        run.warns += [f"replay: {w}" for w in rep.warnings]
 
-    # tau bounds
+
+def _tau_stage(vehicle, ident, run: _Run) -> None:
+    """The τ bounds from the vehicle's or the identified delays."""
     def do_tau():
         from hexaid.analysis import tau_range
 
@@ -420,33 +461,28 @@ def _process(spec: FlightSpec, opts: BatchOptions):
         T_d, ci, src = tau_delay(vehicle, ident)
         return tau_range(T_d, a=vehicle.q_a, T_d_ci95=ci, tau_s=vehicle.tau_s), src
 
-    tr = stage("tau", do_tau)
+    tr = run.stage("tau", do_tau)
     if tr is not None:
-        row.update(tau_values(tr[0]))
-        row["tau_source"] = tr[1]
+        run.row.update(tau_values(tr[0]))
+        run.row["tau_source"] = tr[1]
 
-    # report, where a load cell exists
-    if spec.loadcell is not None:
-        from hexaid.io.loadcell import read_loadcell
-        from hexaid.report import build_report, load_criteria
 
-        loadcell = stage("loadcell", lambda: read_loadcell(spec.loadcell))
-        if loadcell is not None:
-            report = stage("report", lambda: build_report(
-                flight, vehicle, loadcell, load_criteria(opts.criteria),
-                vehicle_path=vpath, jobs=1))    # flights side by side, not stages
-            if report is not None:
-                row.update(report_values(report))
-                warns += [f"report: {w}" for w in report.warnings]
-                stage("report", lambda: docs.update(_report_documents(report, opts)))
+def _report_stage(spec: FlightSpec, opts: BatchOptions, flight, vehicle, vpath: Path | None,
+                  run: _Run) -> None:
+    """The acceptance report against the flight's load cell, and its documents."""
+    from hexaid.io.loadcell import read_loadcell
+    from hexaid.report import build_report, load_criteria
 
-    if errors:
-        status = "error"
-    elif row.get("report_pass") is None:
-        status = "ok"
-    else:
-        status = row["verdict"] or ("pass" if row["report_pass"] else "fail")
-    return status, errors, row, docs, warns
+    loadcell = run.stage("loadcell", lambda: read_loadcell(spec.loadcell))
+    if loadcell is None:
+        return
+    report = run.stage("report", lambda: build_report(
+        flight, vehicle, loadcell, load_criteria(opts.criteria),
+        vehicle_path=vpath, jobs=1))    # flights side by side, not stages
+    if report is not None:
+        run.row.update(report_values(report))
+        run.warns += [f"report: {w}" for w in report.warnings]
+        run.stage("report", lambda: run.docs.update(_report_documents(report, opts)))
 
 
 def _report_documents(report, opts: BatchOptions) -> dict[str, str]:

@@ -184,8 +184,6 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
     str
         A self-contained HTML page (figures embedded as PNG).
     """
-    import numpy as np
-
     tab = result.to_pandas() if table is None else table
     links = links or {}
     c = result.counts
@@ -209,27 +207,7 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
             f"<th class='{'t' if col in ('flight', 'vehicle', 'error') else ''}'>"
             f"{html.escape(col)}</th>" for col in _HTML_COLUMNS) + "</tr>",
     ]
-    for _, r in tab.iterrows():
-        cells = []
-        for col in _HTML_COLUMNS:
-            v = r.get(col)
-            text = html.escape(_fmt(v, col))
-            if col == "error" and len(str(v or "")) > 60:
-                text = (f"<span title='{html.escape(str(v))}'>"
-                        f"{html.escape(str(v)[:57])}…</span>")
-            cls = {"flight": "t", "vehicle": "t", "error": "err", "status": "s",
-                   "verdict_reasons": "err"}.get(col, "")
-            if col == "verdict_reasons" and len(str(v or "")) > 60:
-                text = (f"<span title='{html.escape(str(v))}'>"
-                        f"{html.escape(str(v)[:57])}…</span>")
-            rel = r.get(_RELIABLE_OF.get(col, ""), None)
-            if isinstance(rel, (bool, np.bool_)) and not rel and text:
-                cls = "unreliable"
-                text = f"<span title='{html.escape(str(r.get('unreliable') or ''))}'>{text}</span>"
-            if col == "flight" and str(v) in links:
-                text = f"<a href='{html.escape(links[str(v)])}'>{text}</a>"
-            cells.append(f"<td class='{cls}'>{text}</td>")
-        parts.append(f"<tr class='{html.escape(str(r['status']))}'>" + "".join(cells) + "</tr>")
+    parts += [_row_html(r, links) for _, r in tab.iterrows()]
     parts.append("</table>")
     errs = [(r["flight"], r["error"]) for _, r in tab.iterrows() if r["error"]]
     if errs:
@@ -237,11 +215,45 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
         parts += [f"<li><b>{html.escape(str(f))}</b>: {html.escape(str(e))}</li>"
                   for f, e in errs]
         parts.append("</ul>")
+    parts += _trends_html(tab)
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
+
+
+def _row_html(r, links: Mapping[str, str]) -> str:
+    """One flight's row of the summary table (long texts cut, with the whole text as a
+    tooltip; unreliable estimates marked; the flight name linked to its files)."""
+    import numpy as np
+
+    cells = []
+    for col in _HTML_COLUMNS:
+        v = r.get(col)
+        text = html.escape(_fmt(v, col))
+        if col == "error" and len(str(v or "")) > 60:
+            text = (f"<span title='{html.escape(str(v))}'>"
+                    f"{html.escape(str(v)[:57])}…</span>")
+        cls = {"flight": "t", "vehicle": "t", "error": "err", "status": "s",
+               "verdict_reasons": "err"}.get(col, "")
+        if col == "verdict_reasons" and len(str(v or "")) > 60:
+            text = (f"<span title='{html.escape(str(v))}'>"
+                    f"{html.escape(str(v)[:57])}…</span>")
+        rel = r.get(_RELIABLE_OF.get(col, ""), None)
+        if isinstance(rel, (bool, np.bool_)) and not rel and text:
+            cls = "unreliable"
+            text = f"<span title='{html.escape(str(r.get('unreliable') or ''))}'>{text}</span>"
+        if col == "flight" and str(v) in links:
+            text = f"<a href='{html.escape(links[str(v)])}'>{text}</a>"
+        cells.append(f"<td class='{cls}'>{text}</td>")
+    return f"<tr class='{html.escape(str(r['status']))}'>" + "".join(cells) + "</tr>"
+
+
+def _trends_html(tab) -> list[str]:
+    """The trends section: per vehicle a figure and a table of its identified flights."""
     tr = trends(tab)
-    parts.append("<h2>Trends per vehicle</h2>")
-    parts.append(f"<p>Identified flights only (thrust model fit ≥ {MIN_FIT_PERCENT:g} %; a "
-                 "hover without excitation, such as a tether test, identifies nothing). "
-                 "Flights in order of log start time, then name.</p>")
+    parts = ["<h2>Trends per vehicle</h2>",
+             f"<p>Identified flights only (thrust model fit ≥ {MIN_FIT_PERCENT:g} %; a "
+             "hover without excitation, such as a tether test, identifies nothing). "
+             "Flights in order of log start time, then name.</p>"]
     if not tr:
         parts.append("<p>No vehicle has an identified flight.</p>")
     for name, t in tr.items():
@@ -257,8 +269,7 @@ def render_html(result: "BatchResult", table: "pd.DataFrame | None" = None,
                 f"{html.escape(_fmt(r[col], col))}</td>"
                 for col in ("flight", "start_time_utc", *TREND_COLUMNS)) + "</tr>")
         parts.append("</table>")
-    parts.append("</body></html>")
-    return "\n".join(parts) + "\n"
+    return parts
 
 
 def fleet_junit_xml(result: "BatchResult", suite_name: str = "hexaid.batch") -> str:
