@@ -1,11 +1,21 @@
-"""One exception root for hexaid, and the data-quality warning category.
+"""One exception root for hexaid, and data-quality warnings as data.
 
 Every error that bad *input* can cause is a :class:`HexaidError`; the CLI catches it once,
 prints its one-line message and exits 2.  Each subclass also inherits the matching builtin
 so that library users can catch ``ValueError`` / ``KeyError`` as usual.
+
+A data-quality warning is a :class:`Notice`: its text, a stable ``code`` (:data:`CODES`),
+and where it applies (``channel``, ``seconds``).  :func:`notice` makes one and issues it
+through ``warnings.warn`` as a :class:`DataQualityWarning`, so that API users can filter
+or record them; the results carry the same notices in their ``warnings`` lists, and the
+JSON outputs list them beside the text under ``warning_records`` (:func:`notice_records`).
+Tests match the code, not the wording.
 """
 
 from __future__ import annotations
+
+import warnings as _warnings
+from typing import Any, Iterable
 
 __all__ = [
     "HexaidError",
@@ -13,6 +23,11 @@ __all__ = [
     "MissingSignalError",
     "InputError",
     "DataQualityWarning",
+    "Notice",
+    "CODES",
+    "notice",
+    "prefixed",
+    "notice_records",
 ]
 
 
@@ -44,4 +59,142 @@ class InputError(HexaidError, ValueError):
 
 
 class DataQualityWarning(UserWarning):
-    """The data can be used but a result may be degraded (dropouts, low rates, clipping)."""
+    """The data can be used but a result may be degraded (dropouts, low rates, clipping).
+
+    Issued by :func:`notice`; its ``notice`` is the :class:`Notice` (code, channel, seconds).
+    """
+
+    @property
+    def notice(self) -> "Notice | None":
+        """The :class:`Notice` this warning carries (None when issued with plain text)."""
+        return self.args[0] if self.args and isinstance(self.args[0], Notice) else None
+
+
+#: code -> what it means; every :class:`Notice` has one of these codes
+CODES: dict[str, str] = {
+    "file-truncated": "the log ends inside a message; the data before it is imported",
+    "file-corrupt": "the log has unreadable bytes that were skipped",
+    "reading-stopped": "reading stopped early at an unreadable message",
+    "gap": "a channel (or the load cell) has gaps longer than its sampling allows",
+    "time-jump": "a clock jumps; only the longest stretch without a jump is kept",
+    "time-backwards": "timestamps ran backwards and were sorted",
+    "samples-dropped": "samples without finite values or with repeated timestamps were dropped",
+    "unit-assumed": "a load-cell column has no unit; SI was assumed",
+    "logger-dropouts": "the logger lost messages",
+    "no-channel": "no canonical channel was found in the log",
+    "rate-too-low": "a channel is logged too slowly to resolve its delay finely",
+    "low-excitation": "the command varies too little for its delay to be well determined",
+    "interval-missing": "an estimate has no 95 % interval (too few data blocks)",
+    "poorly-determined": "an estimate's 95 % interval is wide",
+    "negative-delay": "an identified delay is negative: the nominal model lags the response",
+    "delays-disagree": "the eq. 25 and direct delays disagree beyond their intervals",
+    "external-force-left-out": "parts of the flight with an external force are left out of a fit",
+    "thrust-fit-poor": "the thrust model fits the measured thrust poorly",
+    "thrust-gain-drift": "the thrust per unit command is not stationary during the flight",
+    "thrust-gain-mismatch": "the fitted thrust gain differs from g / hover thrust",
+    "tau-delay-unreliable": "no identified delay is reliable: the τ bounds come from elsewhere",
+    "loadcell-coverage": "the load cell covers only part of the flight",
+    "no-pull": "the load cell shows no pull: nothing to compare the estimates with",
+}
+
+
+class Notice(str):
+    """A data-quality warning: its text, with a code and where it applies.
+
+    A :class:`str` subclass, so that it goes wherever a warning's text went (the results'
+    ``warnings`` lists, DESIGN's JSON ``"warnings": [...]``, ``", ".join``) while the code
+    travels with it.  Immutable, like the string it is.
+
+    Attributes
+    ----------
+    code : str
+        One of :data:`CODES`; stable across releases, unlike the wording.
+    message : str
+        The text (the string itself).
+    channel : str or None
+        The channel or topic it concerns (``accel``, ``load cell``, ``thrust``...).
+    seconds : float or None [s]
+        A time it refers to (an onset, a cut), on the log's clock unless said otherwise.
+    """
+
+    code: str
+    channel: str | None
+    seconds: float | None
+
+    def __new__(cls, code: str, message: str, channel: str | None = None,
+                seconds: float | None = None) -> "Notice":
+        if code not in CODES:
+            raise ValueError(f"unknown warning code {code!r} (known: {', '.join(CODES)})")
+        self = super().__new__(cls, message)
+        object.__setattr__(self, "code", code)
+        object.__setattr__(self, "channel", channel)
+        object.__setattr__(self, "seconds", None if seconds is None else float(seconds))
+        return self
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("a Notice is immutable")
+
+    def __delattr__(self, name: str) -> None:
+        raise AttributeError("a Notice is immutable")
+
+    def __reduce__(self):
+        return (Notice, (self.code, str(self), self.channel, self.seconds))
+
+    def __repr__(self) -> str:
+        return f"Notice({self.code!r}, {str(self)!r})"
+
+    @property
+    def message(self) -> str:
+        """The text, as a plain :class:`str`."""
+        return str.__str__(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``{"code", "message", "channel", "seconds"}``."""
+        return {"code": self.code, "message": self.message, "channel": self.channel,
+                "seconds": self.seconds}
+
+
+def notice(code: str, message: str, channel: str | None = None, seconds: float | None = None,
+           stacklevel: int = 3) -> Notice:
+    """A :class:`Notice`, also issued as a :class:`DataQualityWarning` (``warnings.warn``).
+
+    Parameters
+    ----------
+    code : str
+        One of :data:`CODES`.
+    message : str
+        The one-line text.
+    channel : str, optional
+        The channel or topic it concerns.
+    seconds : float, optional [s]
+        A time it refers to.
+    stacklevel : int
+        Passed to ``warnings.warn`` (3: the caller of the function that made the notice).
+
+    Returns
+    -------
+    Notice
+        To be added to the result's ``warnings`` list.
+    """
+    n = Notice(code, message, channel, seconds)
+    _warnings.warn(DataQualityWarning(n), stacklevel=stacklevel)
+    return n
+
+
+def prefixed(prefix: str, warning: str) -> str:
+    """``prefix + warning``, keeping a :class:`Notice`'s code, channel and seconds."""
+    if isinstance(warning, Notice):
+        return Notice(warning.code, prefix + warning.message, warning.channel, warning.seconds)
+    return prefix + warning
+
+
+def notice_records(warnings: Iterable[str]) -> list[dict[str, Any]]:
+    """The JSON ``warning_records``: one ``{"code", "message", "channel", "seconds"}`` per
+    warning, in the order of ``warnings`` (``code`` null for a warning not yet coded)."""
+    out = []
+    for w in warnings:
+        if isinstance(w, Notice):
+            out.append(w.to_dict())
+        else:
+            out.append({"code": None, "message": str(w), "channel": None, "seconds": None})
+    return out

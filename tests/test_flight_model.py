@@ -88,7 +88,7 @@ def test_clean_time_base_and_gaps():
     t, v = clean_time_base("x", np.array([0.0, 2.0, 1.0, 1.0, np.nan, 3.0]),
                            np.array([0.0, 2.0, 1.0, 9.0, 5.0, np.inf]), w)
     assert t.tolist() == [0.0, 1.0, 2.0] and v.tolist() == [0.0, 1.0, 2.0]
-    assert any("non-finite" in x for x in w) and any("repeated" in x for x in w)
+    assert [(x.code, x.channel) for x in w] == [("samples-dropped", "x")] * 2   # non-finite, repeated
     gaps: list[str] = []
     find_gaps("y", np.r_[np.arange(0, 1, 0.01), np.arange(2, 3, 0.01)], gaps)
     assert len(gaps) == 1 and "1 dropouts" in gaps[0] and "t=0.99 s" in gaps[0]

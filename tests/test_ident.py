@@ -179,7 +179,7 @@ def test_low_rate_log_widens_the_intervals_and_warns(results):
             assert lo < true < hi
         assert slow.channels[ch].T_d == pytest.approx(true, abs=0.005)
         assert any(w.startswith(f"{ch}: command/response logged at 50 Hz") for w in slow.warnings)
-    assert any("logged below 100 Hz" in w for w in slow.warnings)
+    assert any(getattr(w, "code", None) == "rate-too-low" and w.channel is None for w in slow.warnings)
 
 
 def _flight_of(res, scen):

@@ -54,6 +54,6 @@ def test_battery_sag_is_flagged_with_its_trend(sag_flight):
     lo, hi = (x / tr["K_start"] for x in tr["slope_ci95"])
     true_slope = (tv["K_end"] / tv["K"] - 1) / truth["duration_s"]
     assert lo < true_slope < hi < 0
-    warn = [w for w in idn.warnings if "not stationary" in w]
-    assert len(warn) == 1 and "battery sag" in warn[0]
+    warn = [w for w in idn.warnings if getattr(w, "code", None) == "thrust-gain-drift"]
+    assert len(warn) == 1 and warn[0].channel == "thrust"
     assert "K_trend" in idn.to_dict()["thrust"]

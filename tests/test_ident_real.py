@@ -42,7 +42,7 @@ def test_px4_events_thrust_gain_against_hover_estimate(generic_vehicle):
     # the log holds PX4's gains: the attitude model is the cascade, not fitted eq. 14 gains
     assert res.attitude_model.fitted == {"roll": False, "pitch": False}
     assert all(s.startswith("log parameters (PX4") for s in res.attitude_model.sources.values())
-    assert any("logged below 100 Hz" in w for w in res.warnings)
+    assert any(getattr(w, "code", None) == "rate-too-low" and w.channel is None for w in res.warnings)
     # 21 Hz setpoints cannot resolve the 11 ms rotor lag: said, not trusted
     assert not th.reliable and "21 Hz" in th.why
     for ch in ("roll", "pitch", "thrust"):

@@ -73,7 +73,8 @@ def test_table_on_terminal_and_json_to_file(tmp_path):
     assert "telemetry_status" in out and "0:31 1:31 2:31 3:31" in out
     assert "-vehicle_attitude_setpoint.thrust_body[2]" in out
     # attitude at ~21 Hz: the rate check names SDLOG_PROFILE bits 3 and 4 and this log's value
-    (w,) = [w for w in doc["warnings"] if w.startswith("logged below 100 Hz")]
+    assert [r["message"] for r in doc["warning_records"]] == doc["warnings"]
+    (w,) = [r["message"] for r in doc["warning_records"] if r["code"] == "rate-too-low"]
     assert "attitude 20.8 Hz" in w and "SDLOG_PROFILE=131, use 155" in w
     assert "accel " not in w  # sensor_combined at 250 Hz is fast enough
 

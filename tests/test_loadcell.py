@@ -92,8 +92,8 @@ def test_no_unit_assumes_si_with_warning_and_refuses_implausible_seconds(tmp_pat
     rows = [[_fmt(t), _fmt(f)] for t, f in zip(T_S, F_N)]
     lc = read_loadcell(_write(tmp_path / "plain.csv", ["time", "tension"], rows))
     np.testing.assert_allclose(lc.tension_n, F_N)
-    assert any("assumed seconds" in w for w in lc.warnings)
-    assert any("assumed newtons" in w for w in lc.warnings)
+    assert [(w.code, w.channel) for w in lc.warnings] == [("unit-assumed", "load cell")] * 2
+    assert lc.units == {"time": "s", "force": "N"}
     rows_us = [[str(int(t * 1e6)), _fmt(f)] for t, f in zip(T_S, F_N)]
     with pytest.raises(InputError, match="do not look like seconds"):
         read_loadcell(_write(tmp_path / "us.csv", ["timestamp", "tension"], rows_us))

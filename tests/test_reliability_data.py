@@ -131,13 +131,15 @@ def test_load_cell_with_a_clock_jump_keeps_the_longest_stretch(tmp_path):
     lc = read_loadcell(p)
     assert len(lc) == k
     assert lc.t_s[-1] - lc.t_s[0] < 100.0
-    assert any("jumps 1 time(s) (largest 3e+06 s)" in w for w in lc.warnings)
+    (jump,) = [w for w in lc.warnings if getattr(w, "code", None) == "time-jump"]
+    assert "(largest 3e+06 s)" in jump and jump.seconds == pytest.approx(lc.t_s[0])
     gap = [text[0]] + rows[:k] + [f"1e9,{rows[k].split(',')[1]}"] + rows[k:]
     p.write_text("\n".join(gap) + "\n")
     lc = read_loadcell(p)
     assert abs(lc.rate_hz - 100.0) < 1.0 and len(lc) == len(rows)
     summary = lc.summary()
-    assert summary["duration_s"] < 100.0 and any("jumps" in w for w in summary["warnings"])
+    assert summary["duration_s"] < 100.0
+    assert any(getattr(w, "code", None) == "time-jump" for w in summary["warnings"])
 
 
 def test_report_with_a_load_cell_clock_jump_stays_small(tmp_path, capfd):
@@ -156,7 +158,8 @@ def test_report_with_a_load_cell_clock_jump_stays_small(tmp_path, capfd):
     assert rc in (0, 1)
     assert grew_mb < 1000
     rj = json.loads((tmp_path / "r" / "report.json").read_text())
-    assert any("jumps 1 time(s)" in w for w in rj["warnings"])
+    assert any(r["code"] == "time-jump" and r["channel"] == "load cell" and "jumps 1 time(s)" in r["message"]
+               for r in rj["warning_records"])
 
 
 # --------------------------------------------------------------------------- pathological files

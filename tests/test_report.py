@@ -263,7 +263,7 @@ def test_ambiguous_alignment_flat_load_cell_fails(flights, tmp_path):
     assert rj["verdict"] == "inconclusive" and rj["verdict_reasons"]
     assert rj["alignment"]["ambiguous"] is True
     assert "alignment.clock_offset" in rj["failures"]
-    assert any("no pull" in w for w in rj["warnings"])
+    assert "no-pull" in [r["code"] for r in rj["warning_records"]]
 
 
 def test_three_axis_load_cell_and_fixed_direction(flights, tmp_path):

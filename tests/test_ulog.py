@@ -268,7 +268,7 @@ def test_truncated_at_ten_offsets(tmp_path, cache):
             assert str(cut) in str(exc) and "\n" not in str(exc)
             continue
         n_partial += 1
-        assert any("truncated" in w for w in fl.warnings)
+        assert any(getattr(w, "code", None) == "file-truncated" for w in fl.warnings)
         for name, info in fl.topics.items():
             assert info.count <= full.topics[name].count
         for name, ch in fl.channels.items():  # a prefix of the full file's samples
@@ -280,7 +280,7 @@ def test_truncated_at_ten_offsets(tmp_path, cache):
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             rc = main(["info", str(cut), "--json", "-"])
         assert rc == 0 and err.getvalue() == ""
-        assert any("truncated" in w for w in json.loads(out.getvalue())["warnings"])
+        assert "file-truncated" in [r["code"] for r in json.loads(out.getvalue())["warning_records"]]
     assert n_partial >= 7  # offsets past the ~50 kB header give partial data
 
 

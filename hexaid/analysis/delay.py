@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from hexaid.errors import InputError
+from hexaid.errors import InputError, notice
 
 __all__ = ["TauDelay", "delay_for_tau", "CHANNELS", "MIN_TAU_DELAY_S"]
 
@@ -110,8 +110,9 @@ def delay_for_tau(vehicle=None, ident=None, vehicle_path=None, log_name: str = "
     reliable = bool(use)
     if not use:
         use = found
-        warnings.append(f"no identified delay is reliable ({', '.join(found)}): the bounds come "
-                        "from unreliable delays; see ident's 'why'")
+        warnings.append(notice("tau-delay-unreliable", f"no identified delay is reliable "
+                               f"({', '.join(found)}): the bounds come from unreliable delays; "
+                               "see ident's 'why'"))
     elif len(use) < len(found):
         left = sorted(set(found) - set(use))
         notes.append(f"left out the unreliable delay{'s' if len(left) > 1 else ''} {', '.join(left)}")
@@ -124,9 +125,9 @@ def delay_for_tau(vehicle=None, ident=None, vehicle_path=None, log_name: str = "
     if td <= 0:
         hi = ci[1] if ci is not None else float("nan")
         new = max(hi, MIN_TAU_DELAY_S) if _finite(hi) else MIN_TAU_DELAY_S
-        warnings.append(f"T_d = {td * 1e3:.1f} ms ({ch}) is not positive: the bounds are those "
-                        f"of {new * 1e3:.1f} ms (its 95 % upper bound, at least "
-                        f"{MIN_TAU_DELAY_S * 1e3:g} ms)")
+        warnings.append(notice("negative-delay", f"T_d = {td * 1e3:.1f} ms ({ch}) is not positive: "
+                               f"the bounds are those of {new * 1e3:.1f} ms (its 95 % upper "
+                               f"bound, at least {MIN_TAU_DELAY_S * 1e3:g} ms)", channel=ch))
         td, reliable = new, False
     if ci is not None:
         lo, hi = ci

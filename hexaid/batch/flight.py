@@ -34,6 +34,7 @@ import numpy as np
 
 from hexaid.batch.discover import FlightSpec
 from hexaid.batch.table import COLUMNS
+from hexaid.errors import DataQualityWarning, prefixed
 
 __all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_line_error",
            "summary_row", "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
@@ -323,7 +324,8 @@ def process_flight(spec: FlightSpec, options: BatchOptions | None = None) -> Fli
     with disabled(), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         status, errors, row, docs, warns = _process(spec, opts)
-    warns = warns + [" ".join(str(w.message).split()) for w in caught]
+    warns = warns + [" ".join(str(w.message).split()) for w in caught
+                     if not issubclass(w.category, DataQualityWarning)]   # in warns already
     # de-duplicate, keep order
     warns = list(dict.fromkeys(warns))
     res = FlightResult(spec=spec, status=status, errors=errors, row=row, documents=docs,
@@ -378,7 +380,7 @@ def _process(spec: FlightSpec, opts: BatchOptions):
     ident = run.stage("ident", lambda: identify(flight, vehicle))
     if ident is not None:
         run.row.update(ident_values(ident))
-        run.warns += [f"ident: {w}" for w in ident.warnings]
+        run.warns += [prefixed("ident: ", w) for w in ident.warnings]
         d = ident.to_dict()
         d["vehicle"] = None if vpath is None else str(vpath)
         run.docs["ident.json"] = _json(d)
@@ -400,7 +402,7 @@ def _read_stage(spec: FlightSpec, run: _Run):
     run.row["format"] = flight.format
     run.row["duration_s"] = _f(flight.duration_s)
     run.row["start_time_utc"] = flight.start_time_utc.isoformat() if flight.start_time_utc else ""
-    run.warns += [f"import: {w}" for w in flight.warnings]
+    run.warns += [prefixed("import: ", w) for w in flight.warnings]
     if run.stage("read", lambda: require_multirotor(flight)) is None:     # fixed wing, rover...
         return None
     return flight
@@ -445,10 +447,10 @@ def _replay_stage(flight, vehicle, ident, run: _Run) -> None:
         return replay(flight, rv, mode="dob")
 
     rep = run.stage("replay", do_replay)
-    run.warns += [f"replay: {w}" for w in substituted]
+    run.warns += [prefixed("replay: ", w) for w in substituted]
     if rep is not None:
         run.row["d_hat_rms_mps2"] = d_hat_rms(rep)
-        run.warns += [f"replay: {w}" for w in rep.warnings]
+        run.warns += [prefixed("replay: ", w) for w in rep.warnings]
 
 
 def _tau_stage(vehicle, ident, run: _Run) -> None:
@@ -481,7 +483,7 @@ def _report_stage(spec: FlightSpec, opts: BatchOptions, flight, vehicle, vpath: 
         vehicle_path=vpath, jobs=1))    # flights side by side, not stages
     if report is not None:
         run.row.update(report_values(report))
-        run.warns += [f"report: {w}" for w in report.warnings]
+        run.warns += [prefixed("report: ", w) for w in report.warnings]
         run.stage("report", lambda: run.docs.update(_report_documents(report, opts)))
 
 

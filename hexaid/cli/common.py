@@ -9,6 +9,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
+from hexaid.errors import DataQualityWarning
+
 __all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet",
            "add_mass_option", "vehicle_or_default", "OUTPUT_OPTIONS", "guard_paths",
            "numeric_warnings", "with_caught_warnings", "check_options", "OPTION_RANGES"]
@@ -43,6 +45,10 @@ def emit_json(result: Any, dest: str | None) -> None:
 
     if isinstance(result, dict) and _CAUGHT:
         result = dict(result, warnings=with_caught_warnings(result.get("warnings") or []))
+    if isinstance(result, dict) and isinstance(result.get("warnings"), list):
+        from hexaid.errors import notice_records
+
+        result = dict(result, warning_records=notice_records(result["warnings"]))
     text = json.dumps(to_jsonable(result), indent=2, sort_keys=False) + "\n"
     if dest == "-":
         sys.stdout.write(text)
@@ -179,6 +185,8 @@ def numeric_warnings():
     _CAUGHT.clear()
 
     def show(message, category, filename, lineno, file=None, line=None) -> None:
+        if issubclass(category, DataQualityWarning):
+            return          # the results hold these already (their warnings lists)
         where = Path(str(filename)).name
         if issubclass(category, RuntimeWarning):
             text = (f"numeric problem in the computation ({' '.join(str(message).split())}, "

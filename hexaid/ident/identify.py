@@ -16,7 +16,7 @@ import numpy as np
 
 from hexaid.core.models import rotor_lag_coeffs
 from hexaid.core.pid import PID
-from hexaid.errors import HexaidError, InputError
+from hexaid.errors import HexaidError, InputError, notice
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis
@@ -144,31 +144,35 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                            opts.min_std["thrust"])
     thrust = dataclasses.replace(thrust, reliable=ok, why=why)
     if thrust.K_hover_mps2 is not None and abs(thrust.K_mps2 / thrust.K_hover_mps2 - 1) > 0.05:
-        warnings.append(f"thrust gain K_mps2 = {thrust.K_mps2:.2f} m/s² differs by "
-                        f"{100 * (thrust.K_mps2 / thrust.K_hover_mps2 - 1):+.0f} % from g / hover "
-                        f"thrust = {thrust.K_hover_mps2:.2f} m/s² ({thrust.hover_source} "
-                        f"{thrust.hover_thrust:.3f})")
+        warnings.append(notice("thrust-gain-mismatch",
+                               f"thrust gain K_mps2 = {thrust.K_mps2:.2f} m/s² differs by "
+                               f"{100 * (thrust.K_mps2 / thrust.K_hover_mps2 - 1):+.0f} % from g / hover "
+                               f"thrust = {thrust.K_hover_mps2:.2f} m/s² ({thrust.hover_source} "
+                               f"{thrust.hover_thrust:.3f})", channel="thrust"))
     if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
-        warnings.append(f"thrust model fits the measured thrust poorly ({thrust.fit_percent:.0f} %)")
+        warnings.append(notice("thrust-fit-poor", f"thrust model fits the measured thrust poorly "
+                               f"({thrust.fit_percent:.0f} %)", channel="thrust"))
     if thrust.excluded_s:
         span = sum(b - a for a, b in thrust.excluded_s)
         where = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in thrust.excluded_s[:4])
         more = f" and {len(thrust.excluded_s) - 4} more" if len(thrust.excluded_s) > 4 else ""
-        warnings.append(f"thrust: {span:.0f} s of the segments left out of the thrust fit "
-                        f"({where}{more}): the measured thrust there departs from the model "
-                        "by over 3x the typical residual (an external force such as a tether "
-                        "pull or contact enters u4 = -m f_z)")
+        warnings.append(notice("external-force-left-out",
+                               f"thrust: {span:.0f} s of the segments left out of the thrust fit "
+                               f"({where}{more}): the measured thrust there departs from the model "
+                               "by over 3x the typical residual (an external force such as a tether "
+                               "pull or contact enters u4 = -m f_z)", channel="thrust",
+                               seconds=thrust.excluded_s[0][0]))
     trend = gain_trend(sig.t_s, sig.thrust_sp, sig.u4_n, sig.fs_hz, segs.runs,
                        list(thrust.ranges), *thrust.tf(), thrust.T_d_s, thrust.offset_n)
     if trend is not None:
         thrust = dataclasses.replace(thrust, K_trend=trend.to_dict())
         if not trend.stationary:
-            warnings.append(
-                f"thrust: the thrust per unit command is not stationary: K drifts by "
+            warnings.append(notice(
+                "thrust-gain-drift", f"thrust: the thrust per unit command is not stationary: K drifts by "
                 f"{trend.change_percent:+.1f} % over the flight ({trend.K_start:.4g} -> "
                 f"{trend.K_end:.4g}; slope 95 % interval {trend.slope_ci95[0]:.3g} to "
                 f"{trend.slope_ci95[1]:.3g} per s), e.g. battery sag: the single K and its interval "
-                f"assume a constant gain and do not hold")
+                f"assume a constant gain and do not hold", channel="thrust"))
     if vehicle_thrust_scale_n(thrust) != float(thrust.K):
         warnings.append(f"the vehicle file's thrust scale is taken from g / hover thrust "
                         f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit")
@@ -395,30 +399,35 @@ def _delay_warnings(channels: dict[str, ChannelDelays], segs: Segments,
         if not c.available:
             continue
         if c.rate_hz < MIN_RATE_HZ * (1 - 1e-3):
-            out.append(f"{name}: command/response logged at {c.rate_hz:.0f} Hz "
-                       f"({1e3 / c.rate_hz:.0f} ms period) cannot resolve a delay finer than "
-                       f"about +-{1e3 * 0.5 / c.rate_hz:.0f} ms; the 95 % intervals include "
-                       f"+-{1e3 * c.timing_s:.1f} ms for it")
+            out.append(notice("rate-too-low", f"{name}: command/response logged at {c.rate_hz:.0f} Hz "
+                              f"({1e3 / c.rate_hz:.0f} ms period) cannot resolve a delay finer than "
+                              f"about +-{1e3 * 0.5 / c.rate_hz:.0f} ms; the 95 % intervals include "
+                              f"+-{1e3 * c.timing_s:.1f} ms for it", channel=name))
         exc = c.excitation
         lim = opts.min_std[name]
         if np.isfinite(exc) and exc < lim:
             unit = "rad" if name != "thrust" else "of hover thrust"
-            out.append(f"{name}: the command varies little over the segments (std {exc:.3g} "
-                       f"{unit}, want >= {lim:g}): low excitation, the delay is poorly determined")
+            out.append(notice("low-excitation", f"{name}: the command varies little over the segments "
+                              f"(std {exc:.3g} {unit}, want >= {lim:g}): low excitation, the "
+                              "delay is poorly determined", channel=name))
         for key in ("T_d", "T_d_direct"):
             lo, hi = c.ci95[key]
             if not (np.isfinite(lo) and np.isfinite(hi)):
-                out.append(f"{name}: no 95 % interval for {key} (too few data blocks)")
+                out.append(notice("interval-missing", f"{name}: no 95 % interval for {key} (too "
+                                  "few data blocks)", channel=name))
             elif 0.5 * (hi - lo) > WIDE_CI_S:
-                out.append(f"{name}: {key} is poorly determined (95 % {lo * 1e3:.0f}..{hi * 1e3:.0f} ms)")
+                out.append(notice("poorly-determined", f"{name}: {key} is poorly determined "
+                                  f"(95 % {lo * 1e3:.0f}..{hi * 1e3:.0f} ms)", channel=name))
         if np.isfinite(c.T_d) and c.T_d < -c.timing_s:
-            out.append(f"{name}: negative T_d = {c.T_d * 1e3:.1f} ms: the nominal model lags "
-                       "the measured response (check the vehicle's gains)")
+            out.append(notice("negative-delay", f"{name}: negative T_d = {c.T_d * 1e3:.1f} ms: the "
+                              "nominal model lags the measured response (check the vehicle's "
+                              "gains)", channel=name))
         if np.isfinite(c.T_d) and np.isfinite(c.T_d_direct):
             lo1, hi1 = c.ci95["T_d"]
             lo2, hi2 = c.ci95["T_d_direct"]
             if hi1 < lo2 or hi2 < lo1:
-                out.append(f"{name}: T_d (eq. 25) = {c.T_d * 1e3:.1f} ms and the direct fit "
-                           f"(eq. 17) = {c.T_d_direct * 1e3:.1f} ms disagree beyond their "
-                           "intervals: Λ_p is not a pure delay of Λ_n here")
+                out.append(notice("delays-disagree", f"{name}: T_d (eq. 25) = {c.T_d * 1e3:.1f} ms "
+                                  f"and the direct fit (eq. 17) = {c.T_d_direct * 1e3:.1f} ms "
+                                  "disagree beyond their intervals: Λ_p is not a pure delay of "
+                                  "Λ_n here", channel=name))
     return out

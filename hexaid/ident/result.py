@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexaid.errors import notice_records
 from hexaid.ident.attitude import AttitudeModel
 from hexaid.ident.delays import ChannelDelays
 from hexaid.ident.segments import Segments
@@ -113,6 +114,7 @@ class Identification:
             "selection": self.selection.to_dict(),
             "attitude_model": self.attitude_model.to_dict(),
             "warnings": list(self.warnings),
+            "warning_records": notice_records(self.warnings),
             "grid_rate_hz": self.grid_rate_hz,
             "mass_kg": self.mass_kg,
             "log": None if self.log is None else str(self.log),

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from hexaid.core.rotations import euler_to_quat
-from hexaid.errors import LogFormatError
+from hexaid.errors import LogFormatError, notice
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
 from hexaid.io.mavconn import open_log, quiet
 from hexaid.io.pages import trim_heap
@@ -190,7 +190,8 @@ def _read_dataflash(path: Path) -> Flight:
         extra = f" ({m.error})" if m.error else ""
         raise LogFormatError(f"no DataFlash message found{extra}", path=path)
     if m.error:
-        warnings.append(f"reading stopped early ({m.error}); data up to there imported")
+        warnings.append(notice("reading-stopped", f"reading stopped early ({m.error}); data "
+                               "up to there imported"))
     if m.time_ms:
         info["time_field"] = "TimeMS (ms)"
         warnings.append(f"{m.time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
@@ -207,8 +208,8 @@ def _read_dataflash(path: Path) -> Flight:
         del t, v, ts, vs
         trim_heap()
     if not channels:
-        warnings.append("no canonical channel found in this DataFlash log (messages: "
-                        f"{', '.join(sorted(m.counts))[:300]})")
+        warnings.append(notice("no-channel", "no canonical channel found in this DataFlash log "
+                               f"(messages: {', '.join(sorted(m.counts))[:300]})"))
 
     topics = {}
     for mtype, per in m.counts.items():

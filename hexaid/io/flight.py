@@ -40,7 +40,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 
 from hexaid.core.rotations import norm_last
-from hexaid.errors import InputError, MissingSignalError
+from hexaid.errors import InputError, MissingSignalError, notice
 
 __all__ = [
     "CHANNELS",
@@ -339,7 +339,8 @@ def clean_time_base(
     else:
         ok &= np.all(np.isfinite(values), axis=1)
     if not ok.all():
-        warnings.append(f"{name}: dropped {int((~ok).sum())} samples with non-finite values")
+        warnings.append(notice("samples-dropped", f"{name}: dropped {int((~ok).sum())} samples "
+                               "with non-finite values", channel=name))
     if not ok.all() or t_s.base is not None or values.base is not None:
         # compact copies; arrays that own their memory and need no cleaning are kept (a
         # channel never holds a view into a larger buffer)
@@ -349,7 +350,8 @@ def clean_time_base(
         t_s, values = t_s[order], values[order]
         keep = np.concatenate([[True], np.diff(t_s) > 0])
         if not keep.all():
-            warnings.append(f"{name}: dropped {int((~keep).sum())} samples with repeated timestamps")
+            warnings.append(notice("samples-dropped", f"{name}: dropped {int((~keep).sum())} "
+                                   "samples with repeated timestamps", channel=name))
         t_s, values = t_s[keep], values[keep]
     return t_s, values
 
@@ -366,7 +368,6 @@ def find_gaps(name: str, t_s: np.ndarray, warnings: list[str], factor: float = 5
     if gaps.any():
         worst = float(dt[gaps].max())
         at = float(t_s[:-1][gaps][np.argmax(dt[gaps])])
-        warnings.append(
-            f"{name}: {int(gaps.sum())} dropouts (gaps over {factor:g}x the median "
-            f"{med * 1e3:.1f} ms; longest {worst:.3f} s at t={at:.2f} s)"
-        )
+        warnings.append(notice(
+            "gap", f"{name}: {int(gaps.sum())} dropouts (gaps over {factor:g}x the median "
+            f"{med * 1e3:.1f} ms; longest {worst:.3f} s at t={at:.2f} s)", channel=name, seconds=at))

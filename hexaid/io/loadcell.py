@@ -29,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.errors import InputError, LogFormatError
+from hexaid.errors import InputError, LogFormatError, notice
 from hexaid.io.flight import find_gaps
 from hexaid.io.timecheck import breaks, longest_run
 
@@ -371,7 +371,8 @@ def _units(columns: list[str], parsed: dict, tcol: str, fcols: list[str], time_u
     t_assumed = t_unit is None
     if t_assumed:
         t_unit = "s"
-        warnings.append(f"time column '{tcol}' has no unit: assumed seconds")
+        warnings.append(notice("unit-assumed", f"time column '{tcol}' has no unit: assumed "
+                               "seconds", channel="load cell"))
     f_units = {parsed[c][1] for c in fcols}
     if force_unit is not None:
         f_unit = force_unit
@@ -379,7 +380,8 @@ def _units(columns: list[str], parsed: dict, tcol: str, fcols: list[str], time_u
         raise LogFormatError(f"force columns have different units ({_seen(fcols)})", path=path)
     elif f_units == {None}:
         f_unit = "N"
-        warnings.append(f"force column(s) {_seen(fcols)} have no unit: assumed newtons")
+        warnings.append(notice("unit-assumed", f"force column(s) {_seen(fcols)} have no unit: "
+                               "assumed newtons", channel="load cell"))
     else:
         f_unit = next(u for u in f_units if u is not None)
     return t_unit, t_assumed, f_unit
@@ -416,8 +418,9 @@ def _numeric_rows(num: dict[str, np.ndarray], tcol: str, fcols: list[str], path:
             raise LogFormatError(f"{n_bad} of {ok.size} rows are not numeric in columns "
                                  f"{_seen([tcol] + fcols)}", path=path)
         first_bad = int(np.flatnonzero(~ok)[0])
-        warnings.append(f"dropped {n_bad} rows with non-numeric or missing values (first at "
-                        f"data row {first_bad + 1})")
+        warnings.append(notice("samples-dropped", f"dropped {n_bad} rows with non-numeric or "
+                               f"missing values (first at data row {first_bad + 1})",
+                               channel="load cell"))
     return ok
 
 
@@ -459,18 +462,21 @@ def _clean_time(t: np.ndarray, f: np.ndarray, tcol: str, t_assumed: bool, path: 
                                  "reset or concatenated records?)", path=path)
         order = np.argsort(t, kind="stable")
         t, f = t[order], f[order]
-        warnings.append(f"time column '{tcol}' ran backwards {back} times: samples sorted")
+        warnings.append(notice("time-backwards", f"time column '{tcol}' ran backwards {back} "
+                               "times: samples sorted", channel="load cell"))
     keep = np.concatenate([[True], np.diff(t) > 0])
     if not keep.all():
-        warnings.append(f"dropped {int((~keep).sum())} rows with repeated timestamps")
+        warnings.append(notice("samples-dropped", f"dropped {int((~keep).sum())} rows with "
+                               "repeated timestamps", channel="load cell"))
         t, f = t[keep], f[keep]
     jumps = breaks(t)
     if jumps.size:   # never grid the load cell across a jump of its clock
         a, z = longest_run(t)
         gap = float(np.max(np.diff(t)[jumps]))
-        warnings.append(f"time column '{tcol}' jumps {jumps.size} time(s) (largest {gap:.6g} s): "
-                        f"kept the longest stretch without a jump, {t[a]:.3f}-{t[z - 1]:.3f} s "
-                        f"({z - a} of {t.size} samples)")
+        warnings.append(notice("time-jump", f"time column '{tcol}' jumps {jumps.size} time(s) "
+                               f"(largest {gap:.6g} s): kept the longest stretch without a "
+                               f"jump, {t[a]:.3f}-{t[z - 1]:.3f} s ({z - a} of {t.size} samples)",
+                               channel="load cell", seconds=float(t[a])))
         t, f = t[a:z], f[a:z]
         if t.size < 2:
             raise LogFormatError(f"time column '{tcol}' has no two samples without a jump",

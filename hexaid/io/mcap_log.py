@@ -74,7 +74,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from hexaid.errors import InputError, LogFormatError
+from hexaid.errors import InputError, LogFormatError, notice
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
 from hexaid.io.mcap_topics import PX4_HANDLERS, ROS_HANDLERS, Candidate, has_field
 from hexaid.io.timecheck import utc_from_epoch
@@ -148,8 +148,9 @@ def _scan(path: Path, warnings: list[str]) -> tuple[dict, dict, dict, str, dict]
             if not channels:
                 raise LogFormatError(f"not a readable MCAP file ({type(exc).__name__}: "
                                      f"{exc})", path=path) from None
-            warnings.append(f"file damaged or cut short ({type(exc).__name__}: {exc}); "
-                            f"{n} messages read before that were imported")
+            warnings.append(notice("reading-stopped", f"file damaged or cut short "
+                                   f"({type(exc).__name__}: {exc}); {n} messages read before "
+                                   "that were imported"))
     if bad_chunks > 3:
         warnings.append(f"{bad_chunks} damaged chunks skipped in total")
     return schemas, channels, msgs, profile, metadata

@@ -12,6 +12,7 @@ from typing import Iterable
 
 import numpy as np
 
+from hexaid.errors import notice
 from hexaid.io.flight import Flight
 
 __all__ = ["MIN_RATE_HZ", "RATE_CHANNELS", "SDLOG_SYSID_BIT", "SDLOG_HIGH_RATE_BIT",
@@ -100,5 +101,6 @@ def rate_warnings(flight: Flight, min_rate_hz: float = MIN_RATE_HZ,
     if not slow:
         return []
     names = ", ".join(f"{n} {r:.1f} Hz" for n, r in slow)
-    return [f"logged below {min_rate_hz:g} Hz: {names}; too slow to resolve the ~10 ms delays "
-            f"hexaid identifies: {faster_logging_hint(flight.format, flight.params)}"]
+    return [notice("rate-too-low", f"logged below {min_rate_hz:g} Hz: {names}; too slow to "
+                   "resolve the ~10 ms delays hexaid identifies: "
+                   f"{faster_logging_hint(flight.format, flight.params)}")]

@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from hexaid.errors import InputError, LogFormatError
+from hexaid.errors import InputError, LogFormatError, notice
 from hexaid.io.flight import Channel, Flight, TopicInfo, clean_time_base, find_gaps, topic_rate_hz
 from hexaid.io.mavconn import open_log, quiet
 from hexaid.io.pages import trim_heap
@@ -261,7 +261,8 @@ def _scan_warnings(sc: _Scan, path: Path) -> list[str]:
         warnings.append(f"{sc.bad} bad chunks skipped (bad CRC, garbage bytes or a partial "
                         f"packet: {top})")
     if sc.error:
-        warnings.append(f"reading stopped early ({sc.error}); data up to there imported")
+        warnings.append(notice("reading-stopped", f"reading stopped early ({sc.error}); data "
+                               "up to there imported"))
     return warnings
 
 

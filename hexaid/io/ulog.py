@@ -57,7 +57,7 @@ from typing import Any, Callable
 import numpy as np
 
 from hexaid.core.rotations import norm_last
-from hexaid.errors import InputError, LogFormatError
+from hexaid.errors import InputError, LogFormatError, notice
 from hexaid.io.flight import CHANNELS, Channel, Flight, clean_time_base, find_gaps
 from hexaid.io.ulog_guard import BoundedFile
 from hexaid.io.ulog_scan import Stats, TopicCounts, count_topics, stats_from_ulog, topic_infos
@@ -485,11 +485,12 @@ def read_ulog(path: str | Path, instance: int = 0, all_topics: bool = False) -> 
         raise InputError(f"instance {instance} does not exist in this log (its multi-instance "
                          f"topics have instance(s) {', '.join(map(str, have))})", path=path)
     if ulog.file_corruption:
-        warnings.insert(0, "file is corrupt: pyulog skipped unreadable bytes; samples and "
-                        "counts may be incomplete")
+        warnings.insert(0, notice("file-corrupt", "file is corrupt: pyulog skipped unreadable "
+                                  "bytes; samples and counts may be incomplete"))
     if scan is not None and scan.truncated_at is not None:
-        warnings.insert(0, f"file is truncated: the message at byte {scan.truncated_at} runs "
-                        f"past the end ({scan.file_size} bytes); data before it imported")
+        warnings.insert(0, notice("file-truncated", f"file is truncated: the message at byte "
+                                  f"{scan.truncated_at} runs past the end ({scan.file_size} "
+                                  "bytes); data before it imported"))
 
     if fast is not None:
         fast.arrays.clear()          # views of the records: they are freed topic by topic
@@ -555,8 +556,8 @@ def _coverage_warning(ctx: _Ctx, stats: Stats, start_us: int, duration_s: float)
                                 f"timestamp is t={duration_s:.1f} s (outlying timestamps in: "
                                 f"{', '.join(late)})")
     else:
-        ctx.warnings.append("no canonical channel found in this log (topics: "
-                            f"{', '.join(sorted({n for n, _ in stats}))})")
+        ctx.warnings.append(notice("no-channel", "no canonical channel found in this log (topics: "
+                                   f"{', '.join(sorted({n for n, _ in stats}))})"))
 
 
 def _ulog_info(ulog, start_us: int, ctx: _Ctx) -> dict[str, Any]:
@@ -567,8 +568,9 @@ def _ulog_info(ulog, start_us: int, ctx: _Ctx) -> dict[str, Any]:
     if drops:
         total = sum(d for _t, d in drops)
         worst = max(drops, key=lambda x: x[1])
-        ctx.warnings.append(f"logger dropouts: {len(drops)} totalling {total * 1e3:.0f} ms "
-                            f"(longest {worst[1] * 1e3:.0f} ms at t={worst[0]:.2f} s)")
+        ctx.warnings.append(notice("logger-dropouts", f"logger dropouts: {len(drops)} totalling "
+                                   f"{total * 1e3:.0f} ms (longest {worst[1] * 1e3:.0f} ms at "
+                                   f"t={worst[0]:.2f} s)", seconds=worst[0]))
     info: dict[str, Any] = {k: _plain(v) for k, v in ulog.msg_info_dict.items()}
     info.setdefault("sys_name", None)
     info.setdefault("ver_sw", None)

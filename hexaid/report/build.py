@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from hexaid.errors import InputError
+from hexaid.errors import InputError, notice_records, prefixed
 from hexaid.report.align import Alignment
 from hexaid.report.criteria import Criteria, CriterionResult, load_criteria
 from hexaid.report.inputs import _alignment_step, _early_alignment
@@ -186,6 +186,7 @@ class Report:
             "vehicle": None if self.vehicle_path is None else str(self.vehicle_path),
             "criteria_settings": self.criteria.to_dict(),
             "warnings": list(self.warnings),
+            "warning_records": notice_records(self.warnings),
             "notes": list(self.notes),
             "departures_from_paper": list(DEPARTURES),
         }
@@ -307,7 +308,7 @@ def _input_warnings(flight, loadcell) -> list[str]:
     from hexaid.io.rates import rate_warnings
 
     return list(flight.warnings) + list(rate_warnings(flight)) + [
-        f"load cell: {w}" for w in loadcell.warnings]
+        prefixed("load cell: ", w) for w in loadcell.warnings]
 
 
 def _checked_inputs(flight, vehicle, loadcell) -> list[str]:
@@ -448,7 +449,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm, resampled))
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
-        warnings += [f"identification: {w}" for w in ident_d["warnings"]]
+        warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]
     stage("replaying the DOB")
     inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, jobs, resampled)
     warnings += rd.warnings

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hexaid.core.rotations import norm_last
+from hexaid.errors import notice
 from hexaid.report.align import MIN_TETHER_ANGLE_SIN, align_clocks, implied_tension_n
 from hexaid.report.loadcell_disturbance import cell_force, unit_vectors
 from hexaid.report.pulls import detect_pulls
@@ -133,7 +134,7 @@ def _alignment_step(early: tuple | None, t: np.ndarray, inp, d_force: np.ndarray
     else:
         al, pulls_cell = _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit,
                                           clock_offset_s, drift_ppm)
-    warns = [] if pulls_cell else [
-        "the load cell shows no pull (its force never rises clearly above the slack level): "
-        "nothing to compare the estimates with"]
+    warns = [] if pulls_cell else [notice(
+        "no-pull", "the load cell shows no pull (its force never rises clearly above the slack "
+        "level): nothing to compare the estimates with", channel="load cell")]
     return al, pulls_cell, warns

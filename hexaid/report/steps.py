@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from hexaid.errors import InputError
+from hexaid.errors import InputError, notice
 from hexaid.report.align import Alignment
 from hexaid.report.criteria import Criteria, Criterion, CriterionResult, evaluate
 from hexaid.report.loadcell_disturbance import TetherGeometry, loadcell_disturbance
@@ -49,7 +49,8 @@ def _loadcell_q_d(loadcell, t: np.ndarray, fs: float, m: float, geom: TetherGeom
                          path=loadcell.source)
     warns = []
     if cov.mean() < 0.9:
-        warns.append(f"the load cell covers only {100 * cov.mean():.0f} % of the flight")
+        warns.append(notice("loadcell-coverage", f"the load cell covers only "
+                            f"{100 * cov.mean():.0f} % of the flight", channel="load cell"))
     idx = np.flatnonzero(cov)
     span = slice(idx[0], idx[-1] + 1)
     q_d = np.full((t.size, 3), np.nan)
