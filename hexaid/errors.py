@@ -94,6 +94,8 @@ CODES: dict[str, str] = {
     "thrust-gain-mismatch": "the fitted thrust gain differs from g / hover thrust",
     "tau-delay-unreliable": "no identified delay is reliable: the τ bounds come from elsewhere",
     "loadcell-coverage": "the load cell covers only part of the flight",
+    "bad-chunks": "damaged parts of the file (bad CRC, garbage) were skipped",
+    "setpoints-inconsistent": "the acceleration setpoint disagrees with the attitude and thrust setpoints",
     "no-pull": "the load cell shows no pull: nothing to compare the estimates with",
 }
 

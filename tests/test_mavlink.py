@@ -108,7 +108,7 @@ def test_tlog_counts_equal_pymavlink(path):
     for k, v in f.topics.items():
         assert v.instances == dict(ref["inst"][k])
         assert sum(v.instances.values()) == v.count
-    bad_warn = [w for w in f.warnings if "bad chunks skipped" in w]
+    bad_warn = [w for w in f.warnings if getattr(w, "code", None) == "bad-chunks"]
     if ref["bad"]:
         assert bad_warn and bad_warn[0].startswith(f"{ref['bad']} bad chunks skipped")
     else:
@@ -165,8 +165,8 @@ def test_dronekit_reboot_is_joined_and_reported():
     path = real_file("dronekit-python/flight.tlog")
     f, ref = _ours(path), _ref(path)
     assert f.info["boot_segments"] == 2
-    assert any("went backwards (reboot?) at boot time 279.402 s -> 18.950 s" in w
-               for w in f.warnings)
+    (jump,) = [w for w in f.warnings if getattr(w, "code", None) == "time-jump"]
+    assert jump.seconds == pytest.approx(279.402, abs=5e-4) and "went backwards (reboot?)" in jump
     assert f.info["system"] == 1 and "51:68" in f.topics["RADIO_STATUS"].instances
     att = f.channel("attitude")
     assert np.all(np.diff(att.t_s) > 0)
@@ -412,7 +412,7 @@ def test_flipped_bytes_and_truncation_give_warnings_not_tracebacks(tmp_path):
     p = tmp_path / "flipped.tlog"
     p.write_bytes(flipped)
     f = read_flight(p)
-    assert any("bad chunks skipped" in w for w in f.warnings)
+    assert any(getattr(w, "code", None) == "bad-chunks" for w in f.warnings)
     assert 0.9 * n_ref < sum(t.count for t in f.topics.values()) < n_ref
     rc, out, err = _info(p)
     assert rc == 0 and "bad chunks skipped" in out and "Traceback" not in err

@@ -309,7 +309,7 @@ def test_flipped_chunk_is_skipped_and_the_rest_imported(tmp_path):
     bad = tmp_path / "flipped.mcap"
     bad.write_bytes(data)
     f = read_flight(bad)
-    assert any("chunk" in w and "skipped" in w and "CRC" in w for w in f.warnings)
+    assert any(getattr(w, "code", None) == "bad-chunks" and "CRC" in w for w in f.warnings)
     total = sum(t.count for t in f.topics.values())
     assert 0 < total < 8 * truth["n"] + 1
     assert len(f.channel("accel")) < truth["n"]
@@ -329,7 +329,7 @@ def test_truncated_mcap_keeps_what_was_read_or_exits_2(tmp_path, frac):
     except LogFormatError as exc:
         assert "cut.mcap" in str(exc) and frac < 0.1
     else:
-        assert any("cut short" in w for w in f.warnings)
+        assert any(getattr(w, "code", None) == "reading-stopped" for w in f.warnings)
         assert 0 < len(f.channel("accel")) <= truth["n"]
     rc, out, err = _info(cut)
     assert rc in (0, 2) and "Traceback" not in err

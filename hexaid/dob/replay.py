@@ -43,7 +43,7 @@ from hexaid.core.models import (
 from hexaid.core.rotations import norm_last, quat_to_body_z, quat_to_euler, rotate_body_to_earth
 from hexaid.dob.discrete import discretise, q_over_lambda
 from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
-from hexaid.errors import InputError, MissingSignalError
+from hexaid.errors import InputError, MissingSignalError, notice
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
@@ -372,10 +372,11 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
         notes.append("force mode is always filtered exactly in the frequency domain")
     consistency = _consistency(inp, m)
     if consistency and consistency["rms_mps2"] > 0.5:
-        warnings.append(
+        warnings.append(notice(
+            "setpoints-inconsistent",
             f"the acceleration setpoint ({inp.accel_sp_source}) differs from the one implied by "
             f"the attitude and thrust setpoints by {consistency['rms_mps2']:.2f} m/s² RMS "
-            "(excitation injected after the position controller, or another frame/convention)")
+            "(excitation injected after the position controller, or another frame/convention)"))
     cmd = inp.accel_sp
     cmd_dob = None
     if cmd is not None:

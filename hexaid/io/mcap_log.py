@@ -135,9 +135,10 @@ def _scan(path: Path, warnings: list[str]) -> tuple[dict, dict, dict, str, dict]
                     except Exception as exc:
                         bad_chunks += 1
                         if bad_chunks <= 3:
-                            warnings.append(f"a chunk ({rec.message_start_time * 1e-9:.3f}-"
-                                            f"{rec.message_end_time * 1e-9:.3f} s log time) "
-                                            f"skipped: {type(exc).__name__}: {exc}")
+                            warnings.append(notice(
+                                "bad-chunks", f"a chunk ({rec.message_start_time * 1e-9:.3f}-"
+                                f"{rec.message_end_time * 1e-9:.3f} s log time) "
+                                f"skipped: {type(exc).__name__}: {exc}"))
                         continue
                     for part in parts:
                         take(part)
@@ -152,7 +153,7 @@ def _scan(path: Path, warnings: list[str]) -> tuple[dict, dict, dict, str, dict]
                                    f"({type(exc).__name__}: {exc}); {n} messages read before "
                                    "that were imported"))
     if bad_chunks > 3:
-        warnings.append(f"{bad_chunks} damaged chunks skipped in total")
+        warnings.append(notice("bad-chunks", f"{bad_chunks} damaged chunks skipped in total"))
     return schemas, channels, msgs, profile, metadata
 
 

@@ -258,8 +258,8 @@ def _scan_warnings(sc: _Scan, path: Path) -> list[str]:
                              f"{path.stat().st_size} B){extra}", path=path)
     if sc.bad:
         top = ", ".join(f"{r} ×{n}" for r, n in sc.bad_reasons.most_common(2))
-        warnings.append(f"{sc.bad} bad chunks skipped (bad CRC, garbage bytes or a partial "
-                        f"packet: {top})")
+        warnings.append(notice("bad-chunks", f"{sc.bad} bad chunks skipped (bad CRC, garbage "
+                               f"bytes or a partial packet: {top})"))
     if sc.error:
         warnings.append(notice("reading-stopped", f"reading stopped early ({sc.error}); data "
                                "up to there imported"))

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hexaid.errors import notice
+
 __all__ = ["BootClock", "bin_minima", "valid_rx"]
 
 _REBOOT_JUMP_S = 1.0
@@ -65,9 +67,10 @@ class BootClock:
             prev_top = float(np.max(boot[breaks[k - 1]:breaks[k]]))
             kind = ("time_boot_ms wrapped (uint32 ms)" if prev_top > 4294967.296 - 60.0
                     else "vehicle clock went backwards (reboot?)")
-            warnings.append(
-                f"{kind} at boot time {prev_top:.3f} s -> {boot[breaks[k]]:.3f} s; the boot "
-                f"segments are joined on the receive clock (shift {self.shift_s[k]:.3f} s)")
+            warnings.append(notice(
+                "time-jump", f"{kind} at boot time {prev_top:.3f} s -> {boot[breaks[k]]:.3f} s; "
+                f"the boot segments are joined on the receive clock (shift {self.shift_s[k]:.3f} s)",
+                seconds=prev_top))
 
     def align(self, rx: np.ndarray, boot_s: np.ndarray) -> np.ndarray:
         """Boot times [s] of samples received at ``rx`` [s] onto the continuous clock."""
