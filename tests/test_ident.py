@@ -123,7 +123,8 @@ def test_attitude_gains_fitted_without_a_pid(folders, truths):
         assert pid.D == pytest.approx(true_pid["D"], rel=0.05)
         assert res.channels[ax].T_d == pytest.approx(0.1, abs=0.002)
         assert res.channels[ax].T_d_direct == pytest.approx(0.1, abs=0.002)
-    assert sum("fitted from the data" in w for w in res.warnings) == 2
+    fitted = [w.channel for w in res.warnings if getattr(w, "code", None) == "gains-fitted"]
+    assert sorted(fitted) == ["pitch", "roll"]
 
 
 def test_ci_coverage_over_20_seeds(tmp_path):

@@ -77,7 +77,7 @@ def test_rate_commanded_log_without_attitude_uses_the_rate_loop():
         assert not c.reliable and "bound of its search" in c.why
     assert res.thrust.K_n is None and np.isfinite(res.thrust.K_mps2)
     assert not res.thrust.reliable and "fits the measured thrust poorly" in res.thrust.why
-    assert any("no attitude" in w for w in res.warnings)
+    assert any(getattr(w, "code", None) == "no-attitude" for w in res.warnings)
 
 
 @pytest.mark.parametrize("rel, why", [

@@ -169,7 +169,7 @@ def test_p2du_thrust_model_on_a_synthetic_flight():
     assert th.fit_percent > 80 and th.fit_percent_holdout > 80
     # no attitude in the log: roll and pitch are NaN, with a warning
     assert np.isnan(ident.channels["roll"].T_d)
-    assert any("no attitude" in w for w in ident.warnings)
+    assert any(getattr(w, "code", None) == "no-attitude" for w in ident.warnings)
     d = ident.to_dict()
     assert set(d["thrust"]) >= {"K", "T_th", "zeta", "fit_percent", "ci95"}
     assert set(d["channels"]) == {"roll", "pitch", "thrust"}

@@ -42,9 +42,9 @@ def test_isolated_corrupt_timestamps_are_dropped_with_a_warning():
     assert len(g.channels["thrust_sp"]) == t.size and len(g.channels["accel"]) == t.size
     np.testing.assert_array_equal(g.channels["thrust_sp"].t_s, t)
     assert g.duration_s == pytest.approx(t[-1])
-    assert any("thrust_sp: dropped 2 samples with implausible timestamps" in w
-               and "t=5e+12 s" in w for w in g.warnings)
-    assert any("duration taken from the channels: 59.996 s" in w for w in g.warnings)
+    dropped = [w for w in g.warnings if getattr(w, "code", None) == "implausible-timestamps"]
+    assert [(w.channel, w.seconds) for w in dropped] == [("thrust_sp", 5e12), (None, None)]
+    assert "dropped 2 samples" in dropped[0] and "channels: 59.996 s" in dropped[1]
     assert drop_time_outliers(g) is g                            # nothing more to drop
 
 
@@ -86,12 +86,12 @@ def test_dataflash_with_flipped_bytes_reports_no_absurd_duration(tmp_path):
     assert raw.duration_s > 1e9                     # what the importer alone reads (years)
     f = read_flight(tmp_path / "m.bin")
     assert f.duration_s < 1.0                       # the 0.41 s of the log's channels
-    assert any("implausible timestamps" in w for w in f.warnings)
+    assert any(getattr(w, "code", None) == "implausible-timestamps" for w in f.warnings)
     rc = main(["info", str(tmp_path / "m.bin"), "--json", str(tmp_path / "i.json")])
     assert rc == 0
     info = json.loads((tmp_path / "i.json").read_text())
     assert info["duration_s"] < 1.0
-    assert any("implausible timestamps" in w for w in info["warnings"])
+    assert "implausible-timestamps" in [r["code"] for r in info["warning_records"]]
 
 
 def test_ulog_with_corrupt_timestamps_identifies_without_huge_allocation(tmp_path):

@@ -190,9 +190,9 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     details: dict = {}
     other_loops: dict[str, ChannelDelays] = {}
     if not sig.has_attitude:
-        warnings.append("no attitude or attitude setpoint in the log: roll and pitch attitude "
-                        "delays are not identified" + (" (the rate loop is)" if sig.has_rates
-                                                       and loops else ""))
+        warnings.append(notice("no-attitude", "no attitude or attitude setpoint in the log: roll "
+                               "and pitch attitude delays are not identified"
+                               + (" (the rate loop is)" if sig.has_rates and loops else "")))
     rate_att = min(sig.rates_hz.get("attitude_sp", sig.fs_hz), sig.rates_hz.get("attitude", sig.fs_hz))
     rate_rate = min(sig.rates_hz.get("rates_sp", sig.fs_hz), sig.rates_hz.get("gyro", sig.fs_hz))
     # the torques come from the same motors as the thrust: the identified rotor lag is in
@@ -264,9 +264,10 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
             sources[ax] = "fitted (effective eq. 14 gains)"
             gci[ax] = gains_ci(fr, J)
             num, den = attitude_tf(pid_f, J)
-            warnings.append(f"{ax}: no attitude PID gains in the vehicle file; effective gains "
-                            f"fitted from the data (P={pid_f.P:.3g}, I={pid_f.I:.3g}, "
-                            f"D={pid_f.D:.3g} with J={J:g} kg m^2); T_n depends on them")
+            warnings.append(notice("gains-fitted", f"{ax}: no attitude PID gains in the vehicle "
+                                   f"file; effective gains fitted from the data (P={pid_f.P:.3g}, "
+                                   f"I={pid_f.I:.3g}, D={pid_f.D:.3g} with J={J:g} kg m^2); T_n "
+                                   "depends on them", channel=ax))
 
             def tf_of(v, J=J):
                 return attitude_tf(PID(v[0] * J, v[1] * J, v[2] * J), J)

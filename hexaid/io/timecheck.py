@@ -23,6 +23,8 @@ from datetime import datetime, timezone
 
 import numpy as np
 
+from hexaid.errors import notice
+
 __all__ = ["BREAK_MIN_S", "BREAK_FACTOR", "breaks", "drop_time_outliers", "longest_run",
            "utc_from_epoch"]
 
@@ -117,18 +119,20 @@ def drop_time_outliers(flight):
         n_bad = int(keep.size - np.count_nonzero(keep))
         if n_bad:
             first = float(ch.t_s[~keep][0])
-            warnings.append(
+            warnings.append(notice(
+                "implausible-timestamps",
                 f"{name}: dropped {n_bad} samples with implausible timestamps far outside the "
                 f"flight (first at t={first:.6g} s; the flight's data lie in {lo:.1f}-{hi:.1f} s; "
-                "corrupt records?)")
+                "corrupt records?)", channel=name, seconds=first))
             channels[name] = dataclasses.replace(ch, t_s=ch.t_s[keep],
                                                         values=ch.values[keep])
     data_span = hi - min(lo, 0.0)
     dur = flight.duration_s
     if not (math.isfinite(dur) and dur <= data_span + max(BREAK_MIN_S, data_span)):
-        warnings.append(
+        warnings.append(notice(
+            "implausible-timestamps",
             f"the log's own time span ({dur:.6g} s) comes from implausible timestamps "
-            f"(corrupt records?); duration taken from the channels: {data_span:.3f} s")
+            f"(corrupt records?); duration taken from the channels: {data_span:.3f} s"))
         dur = float(data_span)
     if len(warnings) == len(flight.warnings):
         return flight
