@@ -99,6 +99,7 @@ CODES: dict[str, str] = {
     "loadcell-coverage": "the load cell covers only part of the flight",
     "bad-chunks": "damaged parts of the file (bad CRC, garbage) were skipped",
     "setpoints-inconsistent": "the acceleration setpoint disagrees with the attitude and thrust setpoints",
+    "numeric-problem": "a numeric problem (overflow, division by zero) arose in a computation",
     "no-pull": "the load cell shows no pull: nothing to compare the estimates with",
 }
 

@@ -328,7 +328,7 @@ def test_numeric_warnings_become_one_line_warnings(monkeypatch, capfd, tmp_path)
     assert len(lines) == 1 and lines[0].startswith("hexaid: warning: numeric problem in the "
                                                    "computation (divide by zero")
     doc = json.loads((tmp_path / "i.json").read_text())
-    assert any("numeric problem" in w for w in doc["warnings"])
+    assert "numeric-problem" in [r["code"] for r in doc["warning_records"]]
 
 
 def test_batch_refuses_a_fixed_wing_flight_in_its_row(tmp_path):

@@ -9,7 +9,7 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from hexaid.errors import DataQualityWarning
+from hexaid.errors import DataQualityWarning, Notice
 
 __all__ = ["add_json_option", "add_vehicle_option", "emit_json", "load_vehicle", "is_quiet",
            "add_mass_option", "vehicle_or_default", "OUTPUT_OPTIONS", "guard_paths",
@@ -189,8 +189,9 @@ def numeric_warnings():
             return          # the results hold these already (their warnings lists)
         where = Path(str(filename)).name
         if issubclass(category, RuntimeWarning):
-            text = (f"numeric problem in the computation ({' '.join(str(message).split())}, "
-                    f"{where}:{lineno}); results may be degraded")
+            text = Notice("numeric-problem", f"numeric problem in the computation "
+                          f"({' '.join(str(message).split())}, {where}:{lineno}); results may "
+                          "be degraded")
         else:
             text = " ".join(str(message).split())
         if text not in _CAUGHT:
