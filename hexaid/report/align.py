@@ -319,8 +319,8 @@ def align_clocks(
     why = _ambiguity(r_pk, second, ratio, cands, min_peak, max_peak_ratio)
     if why is not None:
         return _ambiguous(why, fs, drift_ppm, r_pk, second, ratio, cands, curve)
-    return _fine(obj, t_log, pulls_cell_s, o_par, drift_ppm, min_peak, drift_min_span_s, fs,
-                 second, ratio, cands, curve)
+    return _fine(obj, (t_log, x, t_cell, y), pulls_cell_s, o_par, drift_ppm, min_peak,
+                 drift_min_span_s, fs, second, ratio, cands, curve)
 
 
 def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min_peak: float,
@@ -337,13 +337,15 @@ def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min
     return None
 
 
-def _fine(obj: _Objective, t_log: np.ndarray, pulls_cell_s, o_par: float, drift_ppm: float | None,
+def _fine(obj: _Objective, records: tuple, pulls_cell_s, o_par: float, drift_ppm: float | None,
           min_peak: float, drift_min_span_s: float, fs: float, second: float,
           ratio: float | None, cands: list, curve: tuple) -> Alignment:
-    """The alignment from the coarse offset ``o_par`` [s, at the log record's middle]:
-    per-pull offsets (drift 0 within a pull), the final offset and drift (fitted when the
-    pulls span ``drift_min_span_s`` [s] and no drift is given) and the offset's 95 %
-    interval; the other arguments are carried into the :class:`Alignment`."""
+    """The alignment from the coarse offset ``o_par`` [s, at the log record's middle]: on
+    the ``records`` ``(t_log, x, t_cell, y)`` or their time derivatives, per-pull offsets
+    (drift 0 within a pull), the final offset and drift (fitted when the pulls span
+    ``drift_min_span_s`` [s] and no drift is given) and the offset's 95 % interval; the
+    other arguments are carried into the :class:`Alignment`."""
+    t_log, x, t_cell, y = records
     d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
     # a mapped offset at log time 0: the coarse search measured it at the record's middle
     t_mid = 0.5 * (t_log[0] + t_log[-1])
