@@ -338,3 +338,28 @@ def test_long_log_grid_holds_each_setpoint_at_its_own_instant():
     np.testing.assert_array_equal(sig.thrust_sp[-1000:], sp[-1000:])
     grid = t[0] + np.arange(n) / fs                              # the replay's grid
     np.testing.assert_array_equal(_hold(ch["thrust_sp"], grid)[-1000:], sp[-1000:])
+
+
+@pytest.mark.parametrize("log", ["pyulog/sample_px4_events.ulg", "impulse-response/log1.ulg"])
+def test_the_thrust_model_does_not_depend_on_whether_the_mass_is_known(log):
+    """The thrust fit runs per unit mass either way: the same flight gives the same T_th,
+    zeta and T_d with no mass and with one, and K in N is the mass times K per unit mass
+    (sample_px4_events gave T_th 11.1 ms without a mass and 4.2 ms with 1.5 kg)."""
+    from conftest import real_file
+
+    from hexaid.cli.common import vehicle_or_default
+    from hexaid.io.read import read_flight
+
+    flight = read_flight(real_file(log))
+    per_kg = identify(flight, vehicle_or_default(None, None)).thrust
+    in_n = identify(flight, vehicle_or_default(None, 1.5)).thrust
+    assert per_kg.mass_kg is None and in_n.mass_kg == 1.5
+    for key in ("T_th_s", "zeta", "T_d_s", "fit_percent"):
+        assert getattr(in_n, key) == getattr(per_kg, key), key
+    assert in_n.K_mps2 == pytest.approx(per_kg.K_mps2, rel=1e-14)
+    assert in_n.K_n == pytest.approx(1.5 * per_kg.K_mps2, rel=1e-14)
+    assert in_n.offset_n == pytest.approx(1.5 * per_kg.offset_n, rel=1e-12)
+    assert in_n.ci95["T_th"] == per_kg.ci95["T_th"]
+    lo, hi = in_n.ci95["K"]
+    assert (lo, hi) == pytest.approx((1.5 * per_kg.ci95["K"][0], 1.5 * per_kg.ci95["K"][1]),
+                                     rel=1e-12)

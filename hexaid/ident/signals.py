@@ -67,6 +67,9 @@ class IdentSignals:
     sources : dict[str, str]
     mass_known : bool
         False when ``mass_kg`` is a stand-in 1 and ``u4_n`` is ``-f_z`` [m/s²].
+    specific_thrust_mps2 : ndarray (N,) or None [m/s²]
+        ``-f_z``, the measured thrust per unit mass, as measured (``u4_n / mass_kg`` is
+        not bit for bit the same); None: :attr:`u4_per_kg_mps2` divides.
     rates_sp, rates : ndarray (N, 2) or None [rad/s, body FRD]
         Roll and pitch rate setpoint (held) and measured rate (gyro), where the log has
         a rate setpoint (channels ``roll_rate``, ``pitch_rate``).
@@ -88,6 +91,7 @@ class IdentSignals:
     param_hover_thrust: float | None = None
     accel_xy_mps2: np.ndarray | None = None
     rates_hz: dict[str, float] = field(default_factory=dict)
+    specific_thrust_mps2: np.ndarray | None = field(default=None, repr=False)
     sources: dict[str, str] = field(default_factory=dict)
     mass_known: bool = True
     rates_sp: np.ndarray | None = None
@@ -110,6 +114,13 @@ class IdentSignals:
         if channel in _RATE_COLS:
             return None if self.rates_sp is None else self.rates_sp[:, _RATE_COLS[channel]]
         return self.thrust_sp if K == 1.0 else K * self.thrust_sp
+
+    @property
+    def u4_per_kg_mps2(self) -> np.ndarray:
+        """The measured thrust per unit mass ``-f_z`` [m/s²], whatever the mass."""
+        if self.specific_thrust_mps2 is not None:
+            return self.specific_thrust_mps2
+        return self.u4_n / self.mass_kg
 
     def response(self, channel: str) -> np.ndarray:
         """Measured response of ``channel`` [rad, rad/s, or N]."""
@@ -199,6 +210,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     return IdentSignals(
         t_s=t, fs_hz=float(fs), mass_kg=float(mass_kg), phi_d=phi_d, theta_d=theta_d,
         phi=phi, theta=theta, thrust_sp=thrust_sp, thrust_units=units, u4_n=u4,
+        specific_thrust_mps2=-f[:, 2],
         accel_norm_mps2=norm_last(f), accel_xy_mps2=f[:, :2].copy(),
         position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),

@@ -28,6 +28,7 @@ reported in :attr:`ThrustModel.excluded_s`).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -351,13 +352,26 @@ class ThrustModel:
         }
 
 
-def _initial_K(sig: IdentSignals, segs: Segments) -> float:
+def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
+    """The start of K per unit mass [m/s² per unit]: g / hover thrust, else the median
+    ratio of the measured thrust to the setpoint."""
     rr = segs.ranges
-    u = np.concatenate([sig.thrust_sp[a:b] for a, b in rr])
-    y = np.concatenate([sig.u4_n[a:b] for a, b in rr])
     if segs.hover_thrust:
-        return sig.mass_kg * G_MPS2 / segs.hover_thrust
+        return G_MPS2 / segs.hover_thrust
+    u = np.concatenate([sig.thrust_sp[a:b] for a, b in rr])
+    y = np.concatenate([sig.u4_per_kg_mps2[a:b] for a, b in rr])
     return float(np.median(y) / max(np.median(u), 1e-6))
+
+
+def _per_unit_mass_undone(fr: FitResult, m: float, fixed_K: bool) -> FitResult:
+    """``fr`` of a fit on ``u4 / m`` in the units of ``u4``: the gain and the offset (first
+    and last parameters of a fitted K), their covariance and the residuals times ``m``."""
+    if m == 1.0 or fixed_K:
+        return fr
+    d = np.ones(fr.x.size)
+    d[0] = d[-1] = m
+    return dataclasses.replace(fr, x=fr.x * d, cov=fr.cov * np.outer(d, d), std=fr.std * d,
+                               residuals=fr.residuals * m, cost=fr.cost * m * m)
 
 
 def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
@@ -389,7 +403,11 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     """
     fs = sig.fs_hz
     fixed_K = sig.thrust_units == "N" and sig.mass_known
-    y = sig.u4_n
+    # a fitted K runs per unit mass whatever the mass, then is scaled back: the optimiser's
+    # steps are not scale-free, and the same flight gave T_th 11 ms without a mass and 4 ms
+    # with one (sample_px4_events); now both give the same T_th, zeta and T_d
+    m_fit = 1.0 if fixed_K else float(sig.mass_kg)
+    y = sig.u4_n if fixed_K else sig.u4_per_kg_mps2
     ranges = segs.ranges
     if segs.n_samples < 3 * fs:
         raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
@@ -409,7 +427,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         fun, _, lengths = packed_residuals(u_sp, y, fs, segs.runs, rr, prediction)
         return fun, lengths
 
-    K0 = 1.0 if fixed_K else _initial_K(sig, segs)
+    K0 = 1.0 if fixed_K else _initial_K_per_kg(sig, segs)
     # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
     num0, den0 = thrust_tf(0.05, 0.8, pid)
     nom0 = simulate_runs(num0, den0, sig.thrust_sp, fs, [(0, y.size, [])])
@@ -426,7 +444,8 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         starts.append(x if fixed_K else [K0] + x)
     lo = [1e-3, 0.05, 0.0, -np.inf]
     hi = [1.0, 5.0, 0.5, np.inf]
-    scale = [0.05, 0.5, 0.05, max(0.01 * sig.mass_kg * G_MPS2, 1e-3)]
+    offset_scale = max(0.01 * (sig.mass_kg if fixed_K else 1.0) * G_MPS2, 1e-3)
+    scale = [0.05, 0.5, 0.05, offset_scale]
     if not fixed_K:
         lo, hi, scale = [1e-6] + lo, [np.inf] + hi, [max(K0, 1e-3) * 0.1] + scale
     def run(rr, starts, search: bool):
@@ -465,6 +484,8 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         ranges = kept
         fr, fit_pct_hold = run(ranges, [list(fr.x)], False)
     idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    fit_pct = fit_percent(y[idx], y[idx] - fr.residuals)
+    fr = _per_unit_mass_undone(fr, m_fit, fixed_K)
     K, T, z, Td, b = unpack(fr.x)
     names = ("T_th", "zeta", "T_d", "offset") if fixed_K else ("K", "T_th", "zeta", "T_d", "offset")
     ci = {n: (float(v - Z95 * s), float(v + Z95 * s)) for n, v, s in zip(names, fr.x, fr.std)}
@@ -476,7 +497,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         K_hover = sig.mass_kg * G_MPS2 / hover
     model = ThrustModel(
         K=float(K), T_th_s=float(T), zeta=float(z), T_d_s=float(Td), offset_n=float(b),
-        fit_percent=fit_percent(y[idx], y[idx] - fr.residuals),
+        fit_percent=fit_pct,
         fit_percent_holdout=fit_pct_hold, ci95=ci, ci_method=CI_METHOD,
         structure="p2du" if pid is None else "eq15", pid=pid, K_fitted=not fixed_K,
         K_hover_n=K_hover, hover_thrust=hover, hover_source=segs.hover_source if hover else "",
