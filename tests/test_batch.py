@@ -554,3 +554,22 @@ def test_vehicle_and_mass_options_verdict_column_and_unreliable_marks(fleet, tmp
     assert main(["batch", str(one), "--mass-kg", "-1"]) == 2
     err = capsys.readouterr().err
     assert "--mass-kg -1" in err and "> 0" in err
+
+
+def test_a_flights_row_keeps_why_its_tau_delay_is_in_doubt():
+    """The τ stage lists delay_for_tau's own warnings (what ``hexaid tau LOG`` prints), as
+    "tau: ..." with their codes; they used to be dropped from the row."""
+    from conftest import real_file
+
+    from hexaid.analysis.delay import delay_for_tau
+    from hexaid.batch import process_flight
+    from hexaid.batch.discover import FlightSpec
+    from hexaid.ident import identify
+
+    log = real_file("pyulog/sample_px4_events.ulg")
+    chosen = delay_for_tau(Vehicle(), identify(read_flight(log), Vehicle()))
+    assert chosen.warnings                     # 21 Hz setpoints: no reliable delay
+    result = process_flight(FlightSpec("events", log, None, None))
+    tau_warns = [w for w in result.warnings if w.startswith("tau: ")]
+    assert tau_warns == ["tau: " + w for w in chosen.warnings]
+    assert [w.code for w in tau_warns] == [w.code for w in chosen.warnings]

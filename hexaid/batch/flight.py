@@ -454,19 +454,23 @@ def _replay_stage(flight, vehicle, ident, run: _Run) -> None:
 
 
 def _tau_stage(vehicle, ident, run: _Run) -> None:
-    """The τ bounds from the vehicle's or the identified delays."""
+    """The τ bounds from the vehicle's or the identified delays (and why that T_d is in
+    doubt, as ``hexaid tau LOG`` says)."""
     def do_tau():
         from hexaid.analysis import tau_range
+        from hexaid.analysis.delay import delay_for_tau
 
         if not vehicle.delays_s and ident is None:
             return None            # the ident error is the cause; no second message
-        T_d, ci, src = tau_delay(vehicle, ident)
-        return tau_range(T_d, a=vehicle.q_a, T_d_ci95=ci, tau_s=vehicle.tau_s), src
+        chosen = delay_for_tau(vehicle, ident)
+        return tau_range(chosen.T_d_s, a=vehicle.q_a, T_d_ci95=chosen.ci95,
+                         tau_s=vehicle.tau_s), chosen
 
     tr = run.stage("tau", do_tau)
     if tr is not None:
         run.row.update(tau_values(tr[0]))
-        run.row["tau_source"] = tr[1]
+        run.row["tau_source"] = tr[1].source
+        run.warns += [prefixed("tau: ", w) for w in tr[1].warnings]
 
 
 def _report_stage(spec: FlightSpec, opts: BatchOptions, flight, vehicle, vpath: Path | None,
