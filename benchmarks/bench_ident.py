@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     print(f"identify:                   {t_ident:.2f} s   ({t_ident / t_import:.1f} x the import time)")
     th = res.thrust
     print(f"  K = {th.K:.3f} N, T_th = {th.T_th_s * 1e3:.2f} ms, zeta = {th.zeta:.4f}; "
-          + ", ".join(f"T_d[{k}] = {c.T_d * 1e3:.2f} ms" for k, c in res.channels.items()))
+          + ", ".join(f"T_d[{k}] = {c.T_d_s * 1e3:.2f} ms" for k, c in res.channels.items()))
     return 0
 
 

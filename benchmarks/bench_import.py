@@ -131,7 +131,7 @@ stages = {}
 t = time.perf_counter(); ident = identify(fl, vehicle); stages["ident"] = time.perf_counter() - t
 veh = ident.to_vehicle(vehicle)
 veh.save(folder / "vehicle_calibrated.toml")   # as `hexaid ident --save-vehicle` does
-T_d = max(float(c.T_d) for c in ident.channels.values())
+T_d = max(float(c.T_d_s) for c in ident.channels.values())
 t = time.perf_counter()
 veh_r = complete_vehicle(fl, veh, "dob").vehicle
 rep = replay(fl, veh_r, mode="dob")
@@ -151,7 +151,7 @@ _report(import_seconds=t_import, stages=stages, report_write_seconds=time.perf_c
         report_failures=[str(getattr(r, "message", r)) for r in report.failures],
         clock_offset_s=report.alignment.clock_offset_s,
         ident={"K": ident.thrust.K, "T_th": ident.thrust.T_th_s, "zeta": ident.thrust.zeta,
-               "T_d": {k: c.T_d for k, c in ident.channels.items()}})
+               "T_d": {k: c.T_d_s for k, c in ident.channels.items()}})
 """,
 }
 

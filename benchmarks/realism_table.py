@@ -93,7 +93,7 @@ def run_row(row: str, seed: int, duration_s: float, work: Path) -> dict:
     for ch in ("roll", "pitch", "thrust"):
         if ch != "thrust" and not attitude_ok:
             continue
-        out[f"T_d_{ch}_err_ms"] = 1e3 * (idn.channels[ch].T_d - truth["delays_s"][ch])
+        out[f"T_d_{ch}_err_ms"] = 1e3 * (idn.channels[ch].T_d_s - truth["delays_s"][ch])
     out["ident_warnings"] = list(idn.warnings)
     if attitude_ok:
         ident_veh = idn.to_vehicle(veh)

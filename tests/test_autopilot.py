@@ -199,12 +199,12 @@ def test_px4_profile_read_from_the_log(fmt, tmp_path):
     for ch in ("roll", "pitch", "thrust"):
         c = res.channels[ch]
         assert c.loop == "attitude" and c.reliable, c.why
-        assert abs(c.T_d - truth["channels"][ch]["T_d"]) < 0.002
+        assert abs(c.T_d_s - truth["channels"][ch]["T_d"]) < 0.002
         lo, hi = c.ci95["T_d"]
         assert lo <= truth["channels"][ch]["T_d"] <= hi
     if fmt == "ulog":           # the rate loop too: its setpoint is after the injected delay
         for ax in ("roll", "pitch"):
-            assert res.other_loops[ax].loop == "rate" and abs(res.other_loops[ax].T_d) < 0.002
+            assert res.other_loops[ax].loop == "rate" and abs(res.other_loops[ax].T_d_s) < 0.002
 
 
 def test_px4_cascade_through_the_motors_rotor_lag(tmp_path):
@@ -232,8 +232,8 @@ def test_px4_cascade_through_the_motors_rotor_lag(tmp_path):
         assert det["effectiveness_radps2"] == pytest.approx(
             truth["vehicle"]["control_effectiveness_radps2"][k], rel=0.03)
         loops = {c.loop: c for c in (res.channels[ax], res.other_loops[ax])}
-        assert abs(loops["attitude"].T_d - truth["delays_s"][ax]) < 0.002, ax
-        assert abs(loops["rate"].T_d) < 0.002, ax
+        assert abs(loops["attitude"].T_d_s - truth["delays_s"][ax]) < 0.002, ax
+        assert abs(loops["rate"].T_d_s) < 0.002, ax
 
 
 def test_report_needs_the_mass_and_takes_it_from_the_option(tmp_path, capsys):

@@ -180,7 +180,7 @@ def _single(folder: Path) -> dict:
                zeta=th.zeta, thrust_fit_percent=th.fit_percent)
     for ch in ("roll", "pitch", "thrust"):
         c = ident.channels[ch]
-        out[f"T_d_{ch}_s"] = c.T_d
+        out[f"T_d_{ch}_s"] = c.T_d_s
         out[f"T_d_{ch}_lo_s"], out[f"T_d_{ch}_hi_s"] = c.ci95["T_d"]
     rv = complete_vehicle(flight, vehicle, "dob").vehicle          # what hexaid replay does
     d = replay(flight, rv, mode="dob").d_hat_mps2[0]

@@ -70,17 +70,17 @@ def test_delays_match_truth(fmt, results, truths):
     for ch in CHANNELS:
         c = res.channels[ch]
         true_td = tr["delays_s"][ch]
-        assert c.T_d == pytest.approx(true_td, abs=0.002), ch
-        assert c.T_d_direct == pytest.approx(true_td, abs=0.002), ch
-        assert c.T_p - c.T_n == pytest.approx(c.T_d, abs=1e-12)
+        assert c.T_d_s == pytest.approx(true_td, abs=0.002), ch
+        assert c.T_d_direct_s == pytest.approx(true_td, abs=0.002), ch
+        assert c.T_p_s - c.T_n_s == pytest.approx(c.T_d_s, abs=1e-12)
         for key in ("T_d", "T_d_direct"):
             lo, hi = c.ci95[key]
             assert lo < true_td < hi, (ch, key)
             assert hi - lo < 0.01
         # T_n and T_p are excitation-dependent; over the chosen segments they stay close to
         # truth.json's whole-flight values
-        assert c.T_n == pytest.approx(tr["channels"][ch]["T_n"], abs=0.01)
-        assert c.T_n > 0 and c.fit_percent > 85
+        assert c.T_n_s == pytest.approx(tr["channels"][ch]["T_n"], abs=0.01)
+        assert c.T_n_s > 0 and c.fit_percent > 85
     assert res.warnings == []
     (t0, t1), = res.segments                       # all in the air: one segment
     assert t0 <= 1.0 and t1 >= DURATION_S - 1.0
@@ -97,11 +97,11 @@ def test_identification_result_api(results, folders):
     assert not d["attitude_model"]["axes"]["roll"]["fitted"]
     df = res.to_pandas()
     assert list(df.index) == list(CHANNELS)
-    assert df.loc["roll", "T_d"] == res.channels["roll"].T_d
+    assert df.loc["roll", "T_d"] == res.channels["roll"].T_d_s
     veh = res.to_vehicle(Vehicle.load(folders["ulog"] / "vehicle.toml"))
     assert veh.T_th_s == res.thrust.T_th_s and veh.zeta == res.thrust.zeta
     assert veh.thrust_scale_n == res.thrust.K
-    assert veh.delays_s == {ch: res.channels[ch].T_d for ch in CHANNELS}
+    assert veh.delays_s == {ch: res.channels[ch].T_d_s for ch in CHANNELS}
     tr = res.traces["thrust"]
     tdf = tr.to_pandas()                            # a time series: indexed by t_s [s]
     assert list(tdf.columns) == ["command", "nominal", "predicted", "measured"]
@@ -121,8 +121,8 @@ def test_attitude_gains_fitted_without_a_pid(folders, truths):
         pid = am.pids[ax]
         assert pid.P == pytest.approx(true_pid["P"], rel=0.05)
         assert pid.D == pytest.approx(true_pid["D"], rel=0.05)
-        assert res.channels[ax].T_d == pytest.approx(0.1, abs=0.002)
-        assert res.channels[ax].T_d_direct == pytest.approx(0.1, abs=0.002)
+        assert res.channels[ax].T_d_s == pytest.approx(0.1, abs=0.002)
+        assert res.channels[ax].T_d_direct_s == pytest.approx(0.1, abs=0.002)
     fitted = [w.channel for w in res.warnings if getattr(w, "code", None) == "gains-fitted"]
     assert sorted(fitted) == ["pitch", "roll"]
 
@@ -153,8 +153,8 @@ def test_ci_coverage_over_20_seeds(tmp_path):
         for ch in CHANNELS:
             true = v.T_d_thrust_s if ch == "thrust" else v.T_d_attitude_s
             c = r.channels[ch]
-            pairs[f"{ch}.T_d"] = (c.T_d, c.ci95["T_d"], true)
-            pairs[f"{ch}.T_d_direct"] = (c.T_d_direct, c.ci95["T_d_direct"], true)
+            pairs[f"{ch}.T_d"] = (c.T_d_s, c.ci95["T_d"], true)
+            pairs[f"{ch}.T_d_direct"] = (c.T_d_direct_s, c.ci95["T_d_direct"], true)
         for name, (est, (lo, hi), true) in pairs.items():
             hits[name] += lo <= true <= hi
             worst[name] = max(worst[name], abs(est - true) / (true if name in ("K", "T_th", "zeta") else 1))
@@ -178,7 +178,7 @@ def test_low_rate_log_widens_the_intervals_and_warns(results):
             flo, fhi = fast.channels[ch].ci95[key]
             assert hi - lo > 3 * (fhi - flo), (ch, key)
             assert lo < true < hi
-        assert slow.channels[ch].T_d == pytest.approx(true, abs=0.005)
+        assert slow.channels[ch].T_d_s == pytest.approx(true, abs=0.005)
         assert any(w.startswith(f"{ch}: command/response logged at 50 Hz") for w in slow.warnings)
     assert any(getattr(w, "code", None) == "rate-too-low" and w.channel is None for w in slow.warnings)
 
@@ -274,7 +274,7 @@ def test_identification_leaves_out_the_tether_pulls(tether_ident_result):
     assert idn.thrust.T_th_s == pytest.approx(tv["T_th_s"], rel=0.03)
     assert idn.thrust.zeta == pytest.approx(tv["zeta"], rel=0.03)
     for ch in CHANNELS:
-        assert idn.channels[ch].T_d == pytest.approx(truth["channels"][ch]["T_d"], abs=1.5e-3)
+        assert idn.channels[ch].T_d_s == pytest.approx(truth["channels"][ch]["T_d"], abs=1.5e-3)
     assert any("external force" in w for w in idn.warnings)
     pulls = [(s, s + 1.0 + h + 1.0) for s, h in zip(truth["tether"]["pull_starts_s"],
                                                    truth["tether"]["pull_holds_s"])]

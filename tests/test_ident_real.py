@@ -73,7 +73,7 @@ def test_rate_commanded_log_without_attitude_uses_the_rate_loop():
     res = identify(read_flight(path), None)
     for ax in ("roll", "pitch"):
         c = res.channels[ax]
-        assert c.loop == "rate" and 0.0 < c.T_d < 0.02
+        assert c.loop == "rate" and 0.0 < c.T_d_s < 0.02
         assert not c.reliable and "bound of its search" in c.why
     assert res.thrust.K_n is None and np.isfinite(res.thrust.K_mps2)
     assert not res.thrust.reliable and "fits the measured thrust poorly" in res.thrust.why
@@ -114,7 +114,7 @@ def test_no_vehicle_gives_the_same_model_per_unit_mass(generic_vehicle):
     # only when the log resolves it, which this 21 Hz setpoint does not
     for ch in ("roll", "pitch"):
         assert "rotor lag" not in a.attitude_model.sources.get(ch, "")
-        assert a.channels[ch].T_d == b.channels[ch].T_d
+        assert a.channels[ch].T_d_s == b.channels[ch].T_d_s
     # the thrust delay rests on that undetermined rotor lag: negative in both, never reliable
     for x in (a, b):
-        assert x.channels["thrust"].T_d < 0 and x.channels["thrust"].reliable is False
+        assert x.channels["thrust"].T_d_s < 0 and x.channels["thrust"].reliable is False

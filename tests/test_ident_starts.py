@@ -40,7 +40,7 @@ def test_in_class_fit_from_far_starts(tmp_path):
     assert th.T_th_s == pytest.approx(tv["T_th_s"], rel=0.05)
     assert th.zeta == pytest.approx(tv["zeta"], rel=0.05)
     for ch in ("roll", "pitch", "thrust"):
-        assert idn.channels[ch].T_d_direct == pytest.approx(truth["delays_s"][ch], abs=0.002), ch
+        assert idn.channels[ch].T_d_direct_s == pytest.approx(truth["delays_s"][ch], abs=0.002), ch
 
 
 def test_out_of_class_rotors_from_far_starts(tmp_path):
@@ -54,11 +54,11 @@ def test_out_of_class_rotors_from_far_starts(tmp_path):
     th = idn.thrust
     assert th.K == pytest.approx(truth["vehicle"]["K"], rel=0.03)
     assert 2 * th.zeta * th.T_th_s == pytest.approx(v.realism.motor_T_s, rel=0.15)
-    assert idn.channels["thrust"].T_d_direct == pytest.approx(truth["delays_s"]["thrust"], abs=0.003)
+    assert idn.channels["thrust"].T_d_direct_s == pytest.approx(truth["delays_s"]["thrust"], abs=0.003)
     # the torques come through the same motors: with the thrust model's rotor lag in the
     # attitude model the attitude T_d is the injected delay (without it, about +20 ms)
     for ax in ("roll", "pitch"):
         choice = idn.attitude_model.details[ax]["rotor_lag_choice"]
         assert choice["used"] and "rotor lag" in idn.attitude_model.sources[ax]
-        assert idn.channels[ax].T_d == pytest.approx(truth["delays_s"][ax], abs=0.003), ax
+        assert idn.channels[ax].T_d_s == pytest.approx(truth["delays_s"][ax], abs=0.003), ax
         assert choice["T_d"]["without"] - truth["delays_s"][ax] > 0.01

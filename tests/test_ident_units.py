@@ -164,11 +164,11 @@ def test_p2du_thrust_model_on_a_synthetic_flight():
         lo, hi = th.ci95[key]
         assert lo < true < hi
     c = ident.channels["thrust"]
-    assert c.T_d_direct == pytest.approx(0.03, abs=0.002)
-    assert c.T_d == pytest.approx(0.03, abs=0.002)
+    assert c.T_d_direct_s == pytest.approx(0.03, abs=0.002)
+    assert c.T_d_s == pytest.approx(0.03, abs=0.002)
     assert th.fit_percent > 80 and th.fit_percent_holdout > 80
     # no attitude in the log: roll and pitch are NaN, with a warning
-    assert np.isnan(ident.channels["roll"].T_d)
+    assert np.isnan(ident.channels["roll"].T_d_s)
     assert any(getattr(w, "code", None) == "no-attitude" for w in ident.warnings)
     d = ident.to_dict()
     assert set(d["thrust"]) >= {"K", "T_th", "zeta", "fit_percent", "ci95"}
@@ -363,3 +363,15 @@ def test_the_thrust_model_does_not_depend_on_whether_the_mass_is_known(log):
     lo, hi = in_n.ci95["K"]
     assert (lo, hi) == pytest.approx((1.5 * per_kg.ci95["K"][0], 1.5 * per_kg.ci95["K"][1]),
                                      rel=1e-12)
+
+
+def test_channel_delays_carry_their_unit_and_keep_the_earlier_names():
+    from hexaid.ident.delays import ChannelDelays
+
+    c = ChannelDelays("roll", 0.14, 0.24, 0.1, 0.099, {}, 97.0, 0.0, 250.0, 0.002, 0.01, 5)
+    assert (c.T_n_s, c.T_p_s, c.T_d_s, c.T_d_direct_s) == (0.14, 0.24, 0.1, 0.099)
+    assert (c.T_n, c.T_p, c.T_d, c.T_d_direct) == (0.14, 0.24, 0.1, 0.099)   # aliases
+    d = c.to_dict()                                   # DESIGN's JSON keys are unchanged
+    assert (d["T_n"], d["T_p"], d["T_d"], d["T_d_direct"]) == (0.14, 0.24, 0.1, 0.099)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        c.T_d_s = 0.2

@@ -117,7 +117,7 @@ def test_ulog_with_corrupt_timestamps_identifies_without_huge_allocation(tmp_pat
     tracemalloc.stop()
     assert peak < 1.5e9
     truth = json.loads((src / "truth.json").read_text())
-    assert ident.channels["roll"].T_d == pytest.approx(truth["delays_s"]["roll"], abs=0.004)
+    assert ident.channels["roll"].T_d_s == pytest.approx(truth["delays_s"]["roll"], abs=0.004)
 
 
 def test_load_cell_with_a_clock_jump_keeps_the_longest_stretch(tmp_path):

@@ -165,7 +165,7 @@ def test_tau_margin_uses_the_upper_95_bound_of_an_identified_T_d():
     from hexaid.report.tau_check import _tau
 
     def chan(td, lo, hi, reliable=True):
-        return SimpleNamespace(T_d=td, T_d_direct=td, ci95={"T_d": (lo, hi)}, reliable=reliable)
+        return SimpleNamespace(T_d_s=td, T_d_direct_s=td, ci95={"T_d": (lo, hi)}, reliable=reliable)
 
     # roll 0.10 [0.09, 0.12] is the largest reliable one; pitch 0.15 is unreliable
     ident = SimpleNamespace(channels={"roll": chan(0.10, 0.09, 0.12),

@@ -86,7 +86,7 @@ def test_log_identified(tmp_path, capsys, monkeypatch):
     (tmp_path / "vehicle.toml").write_text('name = "t"\nmass_kg = 2.0\n')
 
     def chan(td, lo, hi):
-        return types.SimpleNamespace(T_d=td, ci95={"T_d": (lo, hi)})
+        return types.SimpleNamespace(T_d_s=td, ci95={"T_d": (lo, hi)})
 
     flight_read = types.SimpleNamespace(warnings=["file is truncated: the log's own warning"],
                                         info={}, params={}, channels={})

@@ -96,9 +96,9 @@ def delay_for_tau(vehicle=None, ident=None, vehicle_path=None, log_name: str = "
         if c is None:
             continue
         ci = (c.ci95 or {}).get("T_d")
-        td = c.T_d
+        td = c.T_d_s
         if not _finite(td):
-            td, ci = c.T_d_direct, (c.ci95 or {}).get("T_d_direct")
+            td, ci = c.T_d_direct_s, (c.ci95 or {}).get("T_d_direct")
         if _finite(td):
             ci = tuple(float(v) for v in ci) if ci is not None and all(map(_finite, ci)) else None
             found[name] = (float(td), ci, bool(getattr(c, "reliable", True)))

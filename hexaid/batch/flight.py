@@ -188,7 +188,7 @@ def ident_values(ident) -> dict[str, float]:
     bad = [] if ok else [f"thrust model: {why}"]
     for ch in CHANNELS:
         c = ident.channels.get(ch)
-        out[f"T_d_{ch}_s"] = _f(getattr(c, "T_d", None))
+        out[f"T_d_{ch}_s"] = _f(getattr(c, "T_d_s", None))
         ci = (getattr(c, "ci95", None) or {}).get("T_d") if c is not None else None
         out[f"T_d_{ch}_lo_s"] = _f(ci[0]) if ci is not None else math.nan
         out[f"T_d_{ch}_hi_s"] = _f(ci[1]) if ci is not None else math.nan

@@ -57,16 +57,16 @@ class XcorrDelays:
 
     Attributes
     ----------
-    T_n, T_p, T_d : float [s]
+    T_n_s, T_p_s, T_d_s : float [s]
     boot_T_n, boot_T_p, boot_T_d : ndarray [s]
         Bootstrap replicates (NaN-free).
     n_blocks : int
     block_s : float [s]
     """
 
-    T_n: float
-    T_p: float
-    T_d: float
+    T_n_s: float
+    T_p_s: float
+    T_d_s: float
     boot_T_n: np.ndarray
     boot_T_p: np.ndarray
     boot_T_d: np.ndarray
@@ -169,14 +169,17 @@ class ChannelDelays:
     Attributes
     ----------
     channel : str
-    T_n : float [s]
+    T_n_s : float [s]
         Lag of the nominal model's response behind the command.
-    T_p : float [s]
+    T_p_s : float [s]
         Lag of the measured response behind the command.
-    T_d : float [s]
+    T_d_s : float [s]
         ``T_p - T_n`` (eq. 25).
-    T_d_direct : float [s]
+    T_d_direct_s : float [s]
         Delay of the direct fit of ``Λ_p = e^{-s T_d} Λ_n`` (eq. 17).
+    T_n, T_p, T_d, T_d_direct : float [s]
+        The same, by their earlier names (read-only aliases, kept for existing code; the
+        JSON keys keep these names, as DESIGN.md fixes them).
     ci95 : dict[str, tuple[float, float]]
         95 % intervals [s] of ``T_d``, ``T_d_direct``, ``T_n``, ``T_p``.
     fit_percent : float [%]
@@ -201,10 +204,10 @@ class ChannelDelays:
     """
 
     channel: str
-    T_n: float
-    T_p: float
-    T_d: float
-    T_d_direct: float
+    T_n_s: float
+    T_p_s: float
+    T_d_s: float
+    T_d_direct_s: float
     ci95: dict[str, tuple[float, float]]
     fit_percent: float
     offset: float
@@ -218,12 +221,32 @@ class ChannelDelays:
     why: str = ""
 
     @property
+    def T_n(self) -> float:
+        """:attr:`T_n_s` [s] (earlier name)."""
+        return self.T_n_s
+
+    @property
+    def T_p(self) -> float:
+        """:attr:`T_p_s` [s] (earlier name)."""
+        return self.T_p_s
+
+    @property
+    def T_d(self) -> float:
+        """:attr:`T_d_s` [s] (earlier name)."""
+        return self.T_d_s
+
+    @property
+    def T_d_direct(self) -> float:
+        """:attr:`T_d_direct_s` [s] (earlier name)."""
+        return self.T_d_direct_s
+
+    @property
     def available(self) -> bool:
-        return bool(np.isfinite(self.T_d) or np.isfinite(self.T_d_direct))
+        return bool(np.isfinite(self.T_d_s) or np.isfinite(self.T_d_direct_s))
 
     def to_dict(self) -> dict:
-        return {"T_n": self.T_n, "T_p": self.T_p, "T_d": self.T_d,
-                "T_d_direct": self.T_d_direct,
+        return {"T_n": self.T_n_s, "T_p": self.T_p_s, "T_d": self.T_d_s,
+                "T_d_direct": self.T_d_direct_s,
                 "ci95": {k: list(v) for k, v in self.ci95.items()},
                 "fit_percent": self.fit_percent, "offset": self.offset,
                 "rate_hz": self.rate_hz, "timing_s": self.timing_s,
@@ -302,21 +325,22 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
         sig_tn = float(T_n_sigma(tn))
     if direct is None:
         scale = float(np.std(y[np.concatenate([np.arange(a, b) for a, b in ranges])])) or 1.0
-        d0 = xd.T_d if delay0_s is None else delay0_s
+        d0 = xd.T_d_s if delay0_s is None else delay0_s
         Td_dir, off, fpct, fr = fit_delay(sig, segs, u, y, num, den, d0, 0.1 * scale,
                                           only_start=delay0_s is not None)
         sd_dir = float(fr.std[0])
     else:
         Td_dir, sd_dir, fpct, off = direct
     ci = {
-        "T_d": _interval(xd.T_d, xd.boot_T_d, [timing, Z95 * sig_tn]),
-        "T_n": _interval(xd.T_n, xd.boot_T_n, [Z95 * sig_tn]),
-        "T_p": _interval(xd.T_p, xd.boot_T_p, [timing]),
+        "T_d": _interval(xd.T_d_s, xd.boot_T_d, [timing, Z95 * sig_tn]),
+        "T_n": _interval(xd.T_n_s, xd.boot_T_n, [Z95 * sig_tn]),
+        "T_p": _interval(xd.T_p_s, xd.boot_T_p, [timing]),
         "T_d_direct": (float(Td_dir - np.hypot(Z95 * sd_dir, timing)),
                        float(Td_dir + np.hypot(Z95 * sd_dir, timing))),
     }
     return ChannelDelays(
-        channel=channel, T_n=xd.T_n, T_p=xd.T_p, T_d=xd.T_d, T_d_direct=float(Td_dir), ci95=ci,
+        channel=channel, T_n_s=xd.T_n_s, T_p_s=xd.T_p_s, T_d_s=xd.T_d_s, T_d_direct_s=float(Td_dir),
+        ci95=ci,
         fit_percent=float(fpct), offset=float(off), rate_hz=rate, timing_s=timing,
         excitation=float(segs.excitation.get(channel, float("nan"))), n_blocks=xd.n_blocks,
     )

@@ -107,7 +107,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     --------
     >>> from hexaid.io import read_flight, Vehicle          # doctest: +SKIP
     >>> ident = identify(read_flight("flight.ulg"), Vehicle.load("vehicle.toml"))  # doctest: +SKIP
-    >>> ident.channels["roll"].T_d, ident.thrust.K           # doctest: +SKIP
+    >>> ident.channels["roll"].T_d_s, ident.thrust.K           # doctest: +SKIP
     """
     path = str(flight.path) if flight.path else None
     try:
@@ -234,7 +234,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
             num, den = best.nominal
             channels[ax] = cd
             traces[ax] = _trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0,
-                                cd.T_d_direct, cd.offset, "rad" if cd.loop == "attitude" else "rad/s")
+                                cd.T_d_direct_s, cd.offset, "rad" if cd.loop == "attitude" else "rad/s")
             continue
         if not sig.has_attitude:
             channels[ax] = unavailable(ax)
@@ -277,7 +277,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                                 _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
                                 T_n_sigma=sig_fn, rate_hz=rate_att, max_lag_s=max_lag_s)
         channels[ax] = cd
-        traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct, cd.offset, "rad")
+        traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, "rad")
     att_model = AttitudeModel(pids, inertia, fitted, gci,
                               source=" / ".join(dict.fromkeys(
                                   v.split(" (")[0].split(";")[0] for v in sources.values())) or "none",
@@ -353,7 +353,7 @@ def _rotor_details(lagged: bool, plain: ChannelDelays, with_lag: ChannelDelays, 
         "rule": "the torque path holds the thrust model's rotor lag when the direct fit "
                 "of e^{-s T_d} Λ_n to the response is better with it than without",
         "fit_percent": {"without": float(plain.fit_percent), "with": float(with_lag.fit_percent)},
-        "T_d": {"without": float(plain.T_d), "with": float(with_lag.T_d)}}}
+        "T_d": {"without": float(plain.T_d_s), "with": float(with_lag.T_d_s)}}}
 
 
 def _judge(c: ChannelDelays, opts: SegmentOptions) -> tuple[bool, str]:
@@ -419,16 +419,16 @@ def _delay_warnings(channels: dict[str, ChannelDelays], segs: Segments,
             elif 0.5 * (hi - lo) > WIDE_CI_S:
                 out.append(notice("poorly-determined", f"{name}: {key} is poorly determined "
                                   f"(95 % {lo * 1e3:.0f}..{hi * 1e3:.0f} ms)", channel=name))
-        if np.isfinite(c.T_d) and c.T_d < -c.timing_s:
-            out.append(notice("negative-delay", f"{name}: negative T_d = {c.T_d * 1e3:.1f} ms: the "
+        if np.isfinite(c.T_d_s) and c.T_d_s < -c.timing_s:
+            out.append(notice("negative-delay", f"{name}: negative T_d = {c.T_d_s * 1e3:.1f} ms: the "
                               "nominal model lags the measured response (check the vehicle's "
                               "gains)", channel=name))
-        if np.isfinite(c.T_d) and np.isfinite(c.T_d_direct):
+        if np.isfinite(c.T_d_s) and np.isfinite(c.T_d_direct_s):
             lo1, hi1 = c.ci95["T_d"]
             lo2, hi2 = c.ci95["T_d_direct"]
             if hi1 < lo2 or hi2 < lo1:
-                out.append(notice("delays-disagree", f"{name}: T_d (eq. 25) = {c.T_d * 1e3:.1f} ms "
-                                  f"and the direct fit (eq. 17) = {c.T_d_direct * 1e3:.1f} ms "
+                out.append(notice("delays-disagree", f"{name}: T_d (eq. 25) = {c.T_d_s * 1e3:.1f} ms "
+                                  f"and the direct fit (eq. 17) = {c.T_d_direct_s * 1e3:.1f} ms "
                                   "disagree beyond their intervals: Λ_p is not a pure delay of "
                                   "Λ_n here", channel=name))
     return out

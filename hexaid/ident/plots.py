@@ -87,11 +87,11 @@ def plot_channel(ident: Identification, channel: str, max_s: float = 20.0) -> Fi
     off = f", offset {tr.offset * scale:+.3g} {unit}" if tr.offset else ""
     ax1.step(t, tr.command[sl] * scale, where="post", color="0.5", lw=1, label="command r_d (ZOH)")
     ax1.plot(t, tr.nominal[sl] * scale, lw=1.2,
-             label=f"nominal Λ_n (T_n = {c.T_n * 1e3:.1f} ms{off})")
+             label=f"nominal Λ_n (T_n = {c.T_n_s * 1e3:.1f} ms{off})")
     ax1.plot(t, tr.predicted[sl] * scale, lw=1.2, ls="--",
-             label=f"e^(-s T_d) Λ_n, T_d = {c.T_d_direct * 1e3:.1f} ms (fit {c.fit_percent:.1f} %)")
+             label=f"e^(-s T_d) Λ_n, T_d = {c.T_d_direct_s * 1e3:.1f} ms (fit {c.fit_percent:.1f} %)")
     ax1.plot(t, tr.measured[sl] * scale, lw=0.8, alpha=0.8,
-             label=f"measured (T_p = {c.T_p * 1e3:.1f} ms)")
+             label=f"measured (T_p = {c.T_p_s * 1e3:.1f} ms)")
     for k, (a, b) in enumerate(fitted_spans_s(tr)):
         if b >= t[0] and a <= t[-1]:
             for ax in (ax1, ax2):
@@ -99,7 +99,7 @@ def plot_channel(ident: Identification, channel: str, max_s: float = 20.0) -> Fi
                            label="fitted segment" if ax is ax1 and k == 0 else None)
     ax1.set_xlim(t[0], t[-1])
     ax1.set_ylabel(f"{channel} [{unit}]")
-    ax1.set_title(f"{channel}: T_d = T_p - T_n = {c.T_d * 1e3:.1f} ms "
+    ax1.set_title(f"{channel}: T_d = T_p - T_n = {c.T_d_s * 1e3:.1f} ms "
                   f"(95 % {c.ci95['T_d'][0] * 1e3:.1f}..{c.ci95['T_d'][1] * 1e3:.1f} ms)\n"
                   f"{window_text(tr, sl)}", fontsize=10)
     ax1.legend(loc="best", fontsize=8)

@@ -121,7 +121,7 @@ def judge_channel(c: ChannelDelays, min_excitation: float, unit: str = "rad") ->
     if not c.available:
         return False, "not identified (the log lacks this channel's command or response)"
     bad: list[str] = []
-    td, tdd = c.T_d, c.T_d_direct
+    td, tdd = c.T_d_s, c.T_d_direct_s
     lo_p, hi_p = PLAUSIBLE["T_d"]
     if _finite(td) and td < lo_p:
         bad.append(f"negative T_d = {_ms(td)}: the nominal model lags the measured response "

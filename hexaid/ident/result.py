@@ -127,8 +127,8 @@ class Identification:
 
         rows = []
         for name, c in self.channels.items():
-            row = {"channel": name, "T_n": c.T_n, "T_p": c.T_p, "T_d": c.T_d,
-                   "T_d_direct": c.T_d_direct, "fit_percent": c.fit_percent}
+            row = {"channel": name, "T_n": c.T_n_s, "T_p": c.T_p_s, "T_d": c.T_d_s,
+                   "T_d_direct": c.T_d_direct_s, "fit_percent": c.fit_percent}
             for k, (lo, hi) in c.ci95.items():
                 row[f"{k}_lo"], row[f"{k}_hi"] = lo, hi
             rows.append(row)
@@ -147,10 +147,10 @@ class Identification:
         vehicle = vehicle if vehicle is not None else Vehicle()
         delays = dict(vehicle.delays_s)
         for name, c in self.channels.items():
-            if np.isfinite(c.T_d):
-                delays[name] = max(float(c.T_d), 0.0)
-            elif np.isfinite(c.T_d_direct):
-                delays[name] = max(float(c.T_d_direct), 0.0)
+            if np.isfinite(c.T_d_s):
+                delays[name] = max(float(c.T_d_s), 0.0)
+            elif np.isfinite(c.T_d_direct_s):
+                delays[name] = max(float(c.T_d_direct_s), 0.0)
         scale = float(vehicle_thrust_scale_n(self.thrust))      # units of the fit
         m = self.mass_kg
         scale_mps2 = scale / (m or 1.0)
@@ -203,7 +203,7 @@ class Identification:
         out.append(f"thrust model {'reliable' if th.reliable else 'NOT reliable'}: {th.why}")
         for name, c in self.channels.items():
             lo, hi = c.ci95.get("T_d", (np.nan, np.nan))
-            out.append(f"{name} ({c.loop} loop): T_d = {c.T_d:.4g} s [{lo:.4g} .. {hi:.4g}] (95 %), "
+            out.append(f"{name} ({c.loop} loop): T_d = {c.T_d_s:.4g} s [{lo:.4g} .. {hi:.4g}] (95 %), "
                        f"{'reliable' if c.reliable else 'NOT reliable'}: {c.why}")
         am = self.attitude_model
         for ax in ("roll", "pitch"):
