@@ -25,7 +25,6 @@ from hexaid.batch.flight import (
     one_line_error,
     process_flight,
     report_values,
-    tau_delay,
     tau_values,
 )
 from hexaid.batch.runner import EXIT_CODES, BatchResult, default_jobs, run_batch
@@ -43,7 +42,7 @@ from hexaid.batch.table import COLUMNS, summary_table
 __all__ = [
     "FlightSpec", "discover_flights", "has_glob",
     "STATUSES", "BatchOptions", "FlightResult", "process_flight", "one_line_error",
-    "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
+    "ident_values", "tau_values", "d_hat_rms", "report_values",
     "EXIT_CODES", "BatchResult", "default_jobs", "run_batch",
     "COLUMNS", "TREND_COLUMNS", "MIN_FIT_PERCENT", "summary_table", "trends", "plot_trends", "render_html",
     "fleet_junit_xml", "write_summary",

@@ -37,7 +37,7 @@ from hexaid.batch.table import COLUMNS
 from hexaid.errors import DataQualityWarning, prefixed
 
 __all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_line_error",
-           "summary_row", "ident_values", "tau_delay", "tau_values", "d_hat_rms", "report_values",
+           "summary_row", "ident_values", "tau_values", "d_hat_rms", "report_values",
            "write_documents", "empty_row"]
 
 #: a flight's status: the report's verdict (pass, fail, inconclusive), processed without a
@@ -198,21 +198,6 @@ def ident_values(ident) -> dict[str, float]:
             bad.append(f"T_d {ch}: {why}")
     out["unreliable"] = "; ".join(bad)
     return out
-
-
-def tau_delay(vehicle, ident) -> tuple[float, tuple[float, float] | None, str]:
-    """T_d for the τ bounds by ``hexaid tau LOG``'s rule
-    (:func:`hexaid.analysis.delay_for_tau`): ``(T_d_s [s], ci95 [s] or None, source)``.
-
-    Raises
-    ------
-    InputError
-        Neither the vehicle file nor the identification gives a delay.
-    """
-    from hexaid.analysis.delay import delay_for_tau
-
-    chosen = delay_for_tau(vehicle, ident)
-    return chosen.T_d_s, chosen.ci95, chosen.source
 
 
 def tau_values(res) -> dict[str, Any]:
