@@ -1,9 +1,11 @@
-"""``hexaid simulate SCENARIO [--profile paper|px4] --format ulog|tlog|mcap --out DIR
-[--json PATH|-]``: a
+"""``hexaid simulate SCENARIO [--profile paper|px4|ardupilot|realistic]
+--format ulog|tlog|mcap|bin [--log-rates fast|default] --out DIR [--json PATH|-]``: a
 closed-loop flight with known truth (``truth.json``) beside the log, its vehicle file and its
 load-cell CSV.  ``--profile`` picks the inner loops the vehicle flies: ``paper`` (eq. 14/15,
 the default), ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
-the log) or ``realistic`` (``px4`` with per-motor dynamics, vibration, an EKF-like attitude
+the log), ``ardupilot`` (ArduCopter's input shaping -> angle P + rate feed-forward -> rate
+PID cascade, written as a DataFlash ``.bin`` with its ``PARM`` parameters; ``--log-rates``
+picks ATTITUDE_FAST logging or ArduCopter's default rates) or ``realistic`` (``px4`` with per-motor dynamics, vibration, an EKF-like attitude
 estimate, gusty wind, battery sag and ground effect at take-off)."""
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from hexaid.cli.common import add_json_option, emit_json, is_quiet
 __all__ = ["register"]
 
 SCENARIO_NAMES = ("ident", "tether", "circle", "tether_ident")
-PROFILE_NAMES = ("paper", "px4", "realistic")
+PROFILE_NAMES = ("paper", "px4", "ardupilot", "realistic")
 
 
 def register(sub) -> None:
@@ -24,10 +26,15 @@ def register(sub) -> None:
                    "hover while an elastic tether is pulled (the acceptance test); circle: "
                    "circular flight; tether_ident: identification part between tether pulls")
     p.add_argument("--profile", choices=PROFILE_NAMES, default="paper",
-                   help="vehicle profile: the paper's loops, PX4's cascade, or PX4's with every "
-                        "realism factor on (default paper)")
-    p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap"), default="ulog",
-                   help="log format")
+                   help="vehicle profile: the paper's loops, PX4's cascade, ArduCopter's "
+                        "cascade (with --format bin), or PX4's with every realism factor on "
+                        "(default paper)")
+    p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap", "bin"), default=None,
+                   help="log format (default ulog; bin, ArduPilot DataFlash, for --profile "
+                        "ardupilot, its default)")
+    p.add_argument("--log-rates", choices=("fast", "default"), default="fast",
+                   help="bin: ATT/RATE/IMU at the 400 Hz loop rate (LOG_BITMASK ATTITUDE_FAST, "
+                        "IMU_FAST; the default) or at ArduCopter's default rates (10/25 Hz)")
     p.add_argument("--out", required=True, metavar="DIR", help="flight folder to write")
     p.add_argument("--seed", type=int, default=0,
                    help="random seed of the noise and the manoeuvres")
@@ -53,6 +60,10 @@ def run(args) -> int:
     if args.duration is not None and not args.duration > 1.0:
         raise InputError(f"--duration {args.duration} must be more than 1 s")
     kwargs = {}
+    if args.fmt is None:
+        args.fmt = "bin" if args.profile == "ardupilot" else "ulog"
+    if args.fmt == "bin":
+        kwargs["log_rates"] = args.log_rates
     if args.dob is not None:
         if args.scenario == "ident":
             raise InputError("--dob applies to the tether and circle scenarios")

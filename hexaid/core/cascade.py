@@ -10,9 +10,13 @@ PX4
     ``B = K (P + I/s) F_g + K D s F_D`` (``F_g`` the gyro low-pass, ``F_D`` the D
     term's: the D low-pass on the gyro, or after ``F_g`` on older PX4).
 ArduCopter
-    ``τ = (C + FF) F_T ω_t - C F_g ω`` with ``C = P F_E + I/s + D s F_E F_Dd``.
+    ``τ = (C + FF) F_T ω_t - C F_g ω`` with ``C = F_E (P + I/s + D s F_Dd)``
+    (``AC_PID::update_all``: the error through ``FLTE`` feeds all three terms, the
+    integrator too; FF acts on the ``FLTT``-filtered target).
 
-The rate loop ``T_r = ω / ω_sp = b A / (s + b B)`` (:func:`rate_loop_coeffs`) and the
+The rate loop ``T_r = ω / ω_sp = b A / (s + b B)`` (:func:`rate_loop_coeffs`, which
+returns ``F_g T_r`` for a loop whose logged gyro is the filtered one: ArduCopter's
+``IMU.Gyr*`` and ``RATE.R/P`` are after ``INS_GYRO_FILTER``) and the
 angle loop ``φ / φ_d = T_r F_a / (s + P_a T_r)`` with ``F_a = P_a`` (+ ``s`` with
 ArduCopter's rate feed-forward) (:func:`cascade_coeffs`) are formed as polynomials with
 the integrator's ``s`` cancelled by hand, so that neither has a pole at 0.
@@ -83,7 +87,7 @@ def _rate_loop(loop, b: float, rotor: Coeffs | None = None) -> tuple[np.ndarray,
     ne, de = lowpass(loop.error_cutoff_hz, 1)
     nd, dd = lowpass(loop.d_cutoff_hz if loop.D else 0.0, 1)
     cd = np.polymul(de, dd)
-    cn = _add(loop.P * _mul(ne, dd, S), loop.I * cd, loop.D * _mul(S2, ne, nd))
+    cn = np.polymul(ne, _add(loop.P * np.polymul(dd, S), loop.I * dd, loop.D * np.polymul(S2, nd)))
     num = b * _mul(_add(cn, loop.FF * np.polymul(S, cd)), nt, dg, n_l)
     den = np.polymul(dt, _add(_mul(S2, cd, dg, d_l), b * _mul(cn, ng, n_l)))
     return num, den
@@ -96,10 +100,15 @@ def _normalised(num: np.ndarray, den: np.ndarray) -> Coeffs:
 
 
 def rate_loop_coeffs(loop, effectiveness_radps2: float, rotor: Coeffs | None = None) -> Coeffs:
-    """``(num, den)`` of the closed rate loop ``ω / ω_sp`` (the body rate, before the gyro
-    low-pass) for control effectiveness ``b`` [rad/s² per unit torque], through the
-    rotor lag ``rotor`` when given (module docstring)."""
-    return _normalised(*_rate_loop(loop, effectiveness_radps2, rotor))
+    """``(num, den)`` of the closed rate loop ``ω / ω_sp`` for control effectiveness ``b``
+    [rad/s² per unit torque], through the rotor lag ``rotor`` when given (module
+    docstring): the body rate before the gyro low-pass, or after it where the log's gyro is
+    the filtered one (``loop.logged_gyro_filtered``, ArduCopter)."""
+    num, den = _rate_loop(loop, effectiveness_radps2, rotor)
+    if getattr(loop, "logged_gyro_filtered", False):
+        ng, dg = lowpass(loop.gyro_cutoff_hz, 2)
+        num, den = np.polymul(num, ng), np.polymul(den, dg)
+    return _normalised(num, den)
 
 
 def cascade_coeffs(loop, effectiveness_radps2: float, rotor: Coeffs | None = None) -> Coeffs:

@@ -64,6 +64,9 @@ class RateLoop:
     rate_ff : float
         ArduCopter ``ATC_RATE_FF_ENAB``: 1 adds the target's rate ``s φ_d`` to the rate
         target.
+    logged_gyro_filtered : bool
+        The log's gyro is after the gyro low-pass (ArduCopter), so the rate loop's
+        response is compared through it.
     params : dict[str, float]
         The log parameters read.
     notes : list of str
@@ -86,6 +89,7 @@ class RateLoop:
     error_cutoff_hz: float = 0.0
     target_cutoff_hz: float = 0.0
     rate_ff: float = 0.0
+    logged_gyro_filtered: bool = False
     params: dict[str, float] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -191,7 +195,7 @@ def _ardupilot(params: dict, axis: str) -> RateLoop | None:
     return RateLoop("ardupilot", axis, got["angle_p"], got["P"], got["I"], got["D"],
                     extra["FF"], 1.0, False, extra["gyro_cutoff_hz"], extra["d_cutoff_hz"], False,
                     1, extra["error_cutoff_hz"], extra["target_cutoff_hz"],
-                    1.0 if extra["rate_ff"] > 0 else 0.0, params=used, notes=notes)
+                    1.0 if extra["rate_ff"] > 0 else 0.0, True, params=used, notes=notes)
 
 
 def read_autopilot(params: dict) -> dict[str, RateLoop]:

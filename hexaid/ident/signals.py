@@ -1,7 +1,13 @@
 """The three channels of the gray box Λ_p on one uniform grid (DESIGN.md, Fig. 4).
 
 ``r_d = [φ_d, θ_d, u4_d]`` is taken from the attitude and thrust setpoints and held
-between its samples (the inner loops see a zero-order hold of the logged setpoint);
+between its samples (the inner loops see a zero-order hold of the logged setpoint) --
+except where the log samples a setpoint that the flight controller updates much faster
+than it logs it (:func:`sampled_setpoint`: an ArduPilot DataFlash log writes ATT, RATE
+and CTUN at 10 Hz from a 400 Hz loop by default): holding such samples would lag the
+setpoint the loops really saw by half a log period (50 ms at 10 Hz), and the model
+driven by it would lead the vehicle by that much (a negative T_d); those setpoints are
+interpolated linearly between their samples instead, which has no lag;
 ``r = [φ, θ, u4]`` is the measured response: ZYX Euler angles of the attitude estimate and
 ``u4 = -m f_z`` (eq. 9, ``f`` the IMU specific force, body FRD), linearly interpolated.
 """
@@ -18,7 +24,12 @@ from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 
-__all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level"]
+__all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level",
+           "sampled_setpoint", "SAMPLED_FRACTION"]
+
+#: a setpoint logged at less than this fraction of the loop rate is a sample of a faster
+#: signal (interpolated, not held)
+SAMPLED_FRACTION = 0.5
 
 _RATE_COLS = {"roll_rate": 0, "pitch_rate": 1}
 
@@ -31,6 +42,37 @@ def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.nda
     before the first sample)."""
     dt = np.median(np.diff(channel_t_s)) if channel_t_s.size > 1 else 1.0
     return values[held_index(channel_t_s, t_s, HOLD_TOLERANCE * dt)]
+
+
+def sampled_setpoint(flight: Flight, channel: Channel) -> bool:
+    """True when ``channel`` (a setpoint) is logged well below the rate the flight
+    controller updates it at, so that its samples are points of a faster signal rather than
+    the values the loops held: an ArduPilot DataFlash log (the loop rate is
+    ``SCHED_LOOP_RATE``, 400 Hz by default) logging it at less than
+    :data:`SAMPLED_FRACTION` of the loop rate.  PX4 logs and tlogs: False (their setpoint
+    topics are published, and held, at about their logged rate)."""
+    if flight.format != "bin" or not channel.rate_hz > 0:
+        return False
+    try:
+        loop = float(flight.params.get("SCHED_LOOP_RATE", 400.0))
+    except (TypeError, ValueError):
+        loop = 400.0
+    loop = loop if loop > 0 else 400.0
+    return channel.rate_hz < SAMPLED_FRACTION * loop
+
+
+def _on_grid(flight: Flight, channel: Channel, values: np.ndarray, t_s: np.ndarray,
+             sources: dict) -> np.ndarray:
+    """A setpoint's ``values`` on the grid ``t_s``: held, or interpolated linearly where
+    :func:`sampled_setpoint` (noted in ``sources``)."""
+    if not sampled_setpoint(flight, channel):
+        return hold(channel.t_s, values, t_s)
+    sources[channel.name] = (f"{channel.source} (logged at {channel.rate_hz:.3g} Hz from a faster "
+                             "loop: interpolated linearly, not held)")
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim == 1:
+        return np.interp(t_s, channel.t_s, v)
+    return np.column_stack([np.interp(t_s, channel.t_s, v[:, i]) for i in range(v.shape[1])])
 
 
 @dataclass(frozen=True)
@@ -177,12 +219,14 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     mass_kg = float(mass_kg) if mass_known else 1.0
     f = acc.interp(t)
     u4 = -mass_kg * f[:, 2]
-    thrust_sp = hold(thr.t_s, thr.values, t)
+    sources = {c.name: c.source for c in used}
+    thrust_sp = _on_grid(flight, thr, thr.values, t, sources)
     units = "N" if thr.units == "N" else "normalized"
     phi_d = theta_d = phi = theta = None
     if att is not None and asp is not None and attitude:
         e_sp = quat_to_euler(asp.values)
-        held = hold(asp.t_s, e_sp, t)
+        e_sp[:, 2] = np.unwrap(e_sp[:, 2])
+        held = _on_grid(flight, asp, e_sp, t, sources)
         phi_d, theta_d = held[:, 0].copy(), held[:, 1].copy()
         e = quat_to_euler(att.values)
         phi = np.interp(t, att.t_s, e[:, 0])
@@ -199,7 +243,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     if attitude and flight.has("rates_sp") and flight.has("gyro"):
         rs, gy = flight.channel("rates_sp"), flight.channel("gyro")
         if len(rs) >= 10 and rs.rate_hz > 0 and rs.t_s[0] < t[-1] and rs.t_s[-1] > t[0]:
-            rates_sp = hold(rs.t_s, rs.values[:, :2], t)
+            rates_sp = _on_grid(flight, rs, rs.values[:, :2], t, sources)
             rates = gy.interp(t)[:, :2]
             rates_hz["rates_sp"], rates_hz["gyro"] = rs.rate_hz, gy.rate_hz
             if not (np.all(np.isfinite(rates_sp)) and np.all(np.isfinite(rates))):
@@ -214,7 +258,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
         accel_norm_mps2=norm_last(f), accel_xy_mps2=f[:, :2].copy(),
         position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),
-        rates_hz=rates_hz, sources={c.name: c.source for c in used}, mass_known=mass_known,
+        rates_hz=rates_hz, sources=sources, mass_known=mass_known,
         rates_sp=rates_sp, rates=rates,
     )
 

@@ -1,11 +1,23 @@
 """ArduPilot DataFlash logs (``.bin``) -> :class:`Flight`, read through pymavlink.
 
 Channel sources: ``IMU`` (instance 0; AccX..Z [m/s²], GyrX..Z [rad/s]), ``ATT``
-(Roll/Pitch/Yaw and DesRoll/DesPitch/DesYaw [deg]), ``CTUN`` (``ThI`` -> ``thrust_sp``,
-``ThO`` -> ``thrust_cmd``, ``ThH`` -> ``hover_thrust``, all 0..1), ``XKF1``/``NKF1`` core 0
-(PN..PD [m], VN..VD [m/s]); time from ``TimeUS``; parameters from ``PARM``.
+(Roll/Pitch/Yaw and DesRoll/DesPitch/DesYaw [deg]; ArduCopter 4.6+ logs them in ``ANG``,
+read where ``ATT`` lacks them), ``RATE`` (RDes/PDes/YDes [deg/s] -> ``rates_sp``),
+``XKF1``/``NKF1`` core 0 (PN..PD [m], VN..VD [m/s]); time from ``TimeUS``; parameters
+from ``PARM``.
+
+The thrust command (``thrust_sp`` and ``thrust_cmd``) is ArduCopter's throttle out,
+``motors->get_throttle()``: ``RATE.AOut`` where RATE is logged faster than CTUN (fast
+attitude logging: the loop rate), else ``CTUN.ThO``.  The throttle out is what the
+mixer gets: after the angle boost (``1 / cos tilt``) and the motors' throttle filter (2 Hz
+in the altitude-holding modes), before each motor's thrust linearisation
+(``MOT_THST_EXPO``, which makes thrust proportional to it) and with the battery
+compensation that keeps it so.  ``CTUN.ThI``, the throttle in before both, is read only
+when the log has no throttle out: a model driven by it would lead the vehicle by the
+throttle filter's lag and see the boost as a gain.  ``CTUN.ThH`` -> ``hover_thrust``
+(the learned throttle out at hover), all 0..1.
 ArduCopter before 3.3 stamps messages with ``TimeMS`` (ms) and names the throttle fields
-``ThrIn``/``ThrOut``; both are read (a warning says so).  Time is seconds since the
+``ThrIn``/``ThrOut`` (0..1000); both are read (a warning says so).  Time is seconds since the
 earliest ``TimeUS`` in the log (vehicle clock); ``Flight.start_time_utc`` comes from the
 first message with a wall-clock stamp.
 """
@@ -54,7 +66,8 @@ _KEEP = {
     "IMU": (("I",), ("AccX",), ("AccY",), ("AccZ",), ("GyrX",), ("GyrY",), ("GyrZ",)),
     "ATT": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
     "CTUN": (("ThI", "ThrIn"), ("ThO", "ThrOut"), ("ThH", "ThrHov")),
-    "RATE": (("RDes",), ("PDes",), ("YDes",)),
+    "RATE": (("RDes",), ("PDes",), ("YDes",), ("AOut",)),
+    "ANG": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
     "XKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
     "NKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
     "EKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
@@ -155,23 +168,29 @@ def _raw_channels(rows: dict[str, list], t0_us: float
         sel = v[:, 0] == v[:, 0].min()
         raw["accel"] = (t[sel], v[sel, 1:4], f"IMU[{int(v[:, 0].min())}].AccX..AccZ", "m/s^2")
         raw["gyro"] = (t[sel], v[sel, 4:7], f"IMU[{int(v[:, 0].min())}].GyrX..GyrZ", "rad/s")
-    if rows.get("ATT"):
-        t, v = arr("ATT")
-        raw["attitude"] = (t, euler_to_quat(np.radians(v[:, 0:3])),
-                           "ATT.Roll,Pitch,Yaw (deg, ZYX -> quaternion)", "1")
-        raw["attitude_sp"] = (t, euler_to_quat(np.radians(v[:, 3:6])),
-                              "ATT.DesRoll,DesPitch,DesYaw (deg, ZYX -> quaternion)", "1")
+    for mt in ("ATT", "ANG"):
+        if not rows.get(mt):
+            continue
+        t, v = arr(mt)
+        if "attitude" not in raw and np.isfinite(v[:, 0:3]).all():
+            raw["attitude"] = (t, euler_to_quat(np.radians(v[:, 0:3])),
+                               f"{mt}.Roll,Pitch,Yaw (deg, ZYX -> quaternion)", "1")
+        if "attitude_sp" not in raw and np.isfinite(v[:, 3:6]).all():
+            raw["attitude_sp"] = (t, euler_to_quat(np.radians(v[:, 3:6])),
+                                  f"{mt}.DesRoll,DesPitch,DesYaw (deg, ZYX -> quaternion; the "
+                                  "target after ATC_INPUT_TC shaping)", "1")
     if rows.get("RATE"):
         t, v = arr("RATE")
-        raw["rates_sp"] = (t, np.radians(v), "RATE.RDes,PDes,YDes (deg/s)", "rad/s")
+        raw["rates_sp"] = (t, np.radians(v[:, :3]), "RATE.RDes,PDes,YDes (deg/s)", "rad/s")
     if rows.get("CTUN"):
         t, v = arr("CTUN")
-        scale = 1e-3 if np.nanmax(np.abs(v[:, 0]), initial=0.0) > 2.0 else 1.0  # 3.2: 0..1000
-        for k, (name, fld) in enumerate((("thrust_sp", "ThI"), ("thrust_cmd", "ThO"),
+        for k, (name, fld) in enumerate((("thrust_in", "ThI"), ("thrust_cmd", "ThO"),
                                          ("hover_thrust", "ThH"))):
             if not np.isnan(v[:, k]).all():
+                scale = 1e-3 if np.nanmax(np.abs(v[:, k]), initial=0.0) > 2.0 else 1.0  # 3.2: 0..1000
                 raw[name] = (t, v[:, k] * scale, f"CTUN.{fld}" + (" / 1000" if scale < 1 else ""),
                              "normalized")
+    _throttle_out(rows, raw, arr)
     for ek in ("XKF1", "NKF1", "EKF1"):
         if rows.get(ek):
             t, v = arr(ek)
@@ -180,6 +199,25 @@ def _raw_channels(rows: dict[str, list], t0_us: float
             raw["velocity"] = (t[sel], v[sel, 4:7], f"{ek}[0].VN,VE,VD", "m/s")
             break
     return raw
+
+
+def _throttle_out(rows, raw, arr) -> None:
+    """``thrust_sp`` and ``thrust_cmd``: the throttle out, from ``RATE.AOut`` when RATE is
+    logged faster than CTUN, else ``CTUN.ThO``; ``CTUN.ThI`` only without either (module
+    docstring).  ``thrust_in`` (ThI) is not a channel: it is dropped here."""
+    thr_in = raw.pop("thrust_in", None)
+    out = raw.get("thrust_cmd")
+    if rows.get("RATE"):
+        t, v = arr("RATE")
+        aout = v[:, 3]
+        if np.isfinite(aout).all() and (out is None or len(t) > 1.5 * len(out[0])):
+            out = (t, aout, "RATE.AOut (throttle out)", "normalized")
+    if out is not None:
+        raw["thrust_cmd"] = out
+        raw["thrust_sp"] = (out[0], out[1], out[2] + " = motors throttle out", out[3])
+    elif thr_in is not None:
+        raw["thrust_sp"] = (thr_in[0], thr_in[1], thr_in[2] + " (throttle in: the log has no "
+                            "throttle out)", thr_in[3])
 
 
 def _read_dataflash(path: Path) -> Flight:

@@ -45,6 +45,9 @@ from hexaid.core.rotations import (
 from hexaid.sim.px4_loop import Px4Params, Px4Plant, rk4_step
 
 if TYPE_CHECKING:
+    from hexaid.sim.ardu_loop import ArduParams
+
+if TYPE_CHECKING:
     from hexaid.sim.realism import Realism
 
 __all__ = ["SimVehicle", "SensorNoise", "SimConfig", "SimResult", "simulate", "Reference", "hover_reference"]
@@ -80,6 +83,11 @@ class SimVehicle:
         ``thrust_pid`` are then unused.
     realism : Realism or None
         Realism factors (:mod:`hexaid.sim.realism`).
+    ardupilot : ArduParams or None
+        Given: ArduCopter's cascade (:mod:`hexaid.sim.ardu_loop`: input shaping -> angle P
+        + rate feed-forward -> rate PID -> normalised torque -> control effectiveness), the
+        motors' throttle filter and an open-loop thrust path; ``r_d`` is then the shaped
+        target and the throttle out.
     """
 
     name: str = "sim-hexa"
@@ -96,6 +104,7 @@ class SimVehicle:
     T_d_thrust_s: float = 0.060
     px4: Px4Params | None = None
     realism: "Realism | None" = None
+    ardupilot: "ArduParams | None" = None
 
 
 @dataclass(frozen=True)
@@ -217,6 +226,9 @@ class SimResult:
         ``px4`` profile: the gyro after the ``IMU_GYRO_CUTOFF`` low-pass [rad/s, FRD].
     thrust_scale_true_n : float or None [N]
         Static thrust per unit normalised command at the start (with the motors' spread).
+    throttle_in : (N,) or None
+        ``ardupilot`` profile: the throttle before the angle boost and the throttle filter
+        (``CTUN.ThI``, normalised); ``r_d[:, 2]`` is then the throttle out in newtons.
     """
 
     t_s: np.ndarray
@@ -244,6 +256,7 @@ class SimResult:
     rate_sp: np.ndarray | None = None
     gyro_filtered: np.ndarray | None = None
     thrust_scale_true_n: float | None = None
+    throttle_in: np.ndarray | None = None
 
 
 class _Plant:
@@ -343,7 +356,17 @@ def simulate(cfg: SimConfig) -> SimResult:
     m = v.mass_kg
     u4_hover = m * G_MPS2
     real = v.realism
-    if real is not None and real.motors:
+    ardu = v.ardupilot is not None
+    if ardu:
+        from hexaid.sim.ardu_loop import ArduPlant, InputShaper, ThrottleFilter
+
+        if real is not None and real.motors:
+            raise ValueError("the ardupilot profile does not simulate per-motor dynamics")
+        plant = ArduPlant(v, cfg.start_position_ned_m, u4_hover)
+        shaper = InputShaper(v.ardupilot, 1.0 / fs_c)
+        thr_filter = ThrottleFilter(v.ardupilot.throttle_filter_hz, 1.0 / fs_c, u4_hover)
+        thr_in = np.zeros(n)
+    elif real is not None and real.motors:
         from hexaid.sim.realism import MotorPlant, MotorPx4Plant
 
         if v.px4 is not None:
@@ -403,11 +426,12 @@ def simulate(cfg: SimConfig) -> SimResult:
     integ = [0.0, 0.0, 0.0]
     # the inner loops see a zero-order hold of the logged setpoints, each sample arriving
     # exactly T_d after it was logged (between physics steps when T_d is not a multiple)
-    pending_att: deque[tuple[float, tuple[float, float, float]]] = deque()
+    pending_att: deque[tuple[float, tuple[float, ...]]] = deque()
     pending_thr: deque[tuple[float, float]] = deque()
-    held = [0.0, 0.0, float(cfg.reference(0.0)[3]), u4_hover]
+    # (φ_d, θ_d, ψ_d, u4_d) and, for the ardupilot profile, the target's rates (φ̇_t, θ̇_t)
+    held = [0.0, 0.0, float(cfg.reference(0.0)[3]), u4_hover] + ([0.0, 0.0] if ardu else [])
     eps = 1e-9 / fs_p
-    px4 = v.px4 is not None
+    px4 = v.px4 is not None or ardu      # a cascade: rate setpoint, filtered gyro, fast noise
     if px4:
         rng_g = np.random.default_rng(50_000 + cfg.seed)
         gyr_fast = (rng_g.normal(0.0, noise.gyro_radps * math.sqrt(sub), (n * sub, 3))
@@ -417,7 +441,9 @@ def simulate(cfg: SimConfig) -> SimResult:
         nonlocal held
         new = list(held)
         if kind == "att":
-            new[0], new[1], new[2] = value
+            new[0], new[1], new[2] = value[:3]
+            if ardu:
+                new[4], new[5] = value[3:]
         else:
             new[3] = value
         plant.setpoint_jump(new[0] - held[0], new[1] - held[1], wrap_angle(new[2] - held[2]),
@@ -482,6 +508,12 @@ def simulate(cfg: SimConfig) -> SimResult:
             theta_d += e_theta
             u4_d += e_u4
         u4_d = min(max(u4_d, 0.1 * v.thrust_scale_n), 0.95 * v.thrust_scale_n)
+        if ardu:
+            # ATC_INPUT_TC shaping -> the logged target; angle boost and throttle filter
+            # -> the throttle out (u4_d is the boosted demand)
+            (phi_d, theta_d), rate_t = shaper.step((phi_d, theta_d))
+            thr_in[k] = u4_d * math.cos(phi_d) * math.cos(theta_d) / v.thrust_scale_n
+            u4_d = thr_filter.step(u4_d)
         dob.update_command(phi_d, theta_d, u4_d)
         # --- record --------------------------------------------------------------------
         eul = euler_of_quat(*qt)
@@ -508,7 +540,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         if px4:
             rate_sp[k] = plant.rate_setpoint(plant.x, tuple(held))
             gyro_filt[k] = plant.filtered_gyro()
-        pending_att.append((t + v.T_d_attitude_s, (phi_d, theta_d, psi_ref)))
+        pending_att.append((t + v.T_d_attitude_s, (phi_d, theta_d, psi_ref) + (rate_t if ardu else ())))
         pending_thr.append((t + v.T_d_thrust_s, u4_d))
         # --- physics until the next control instant ---------------------------------------
         for j in range(sub):
@@ -553,6 +585,7 @@ def simulate(cfg: SimConfig) -> SimResult:
         r_d=out["r_d"], yaw_sp=yaw_sp, quat_sp=quat_sp, config=cfg,
         rate_sp=rate_sp if px4 else None, gyro_filtered=gyro_filt if px4 else None,
         thrust_scale_true_n=_true_thrust_scale(plant, v),
+        throttle_in=thr_in if ardu else None,
     )
 
 

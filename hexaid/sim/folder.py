@@ -171,7 +171,8 @@ def loadcell_samples(scenario: Scenario, res: SimResult, seed: int = 0
 def sample_vehicle(res: SimResult, scenario: Scenario) -> Vehicle:
     """The vehicle file a user would have before identification: mass, inertia, gains."""
     v, cfg = res.config.vehicle, res.config
-    if v.px4 is not None:       # PX4: the gains are in the log; the thrust path is open loop
+    if v.px4 is not None or v.ardupilot is not None:
+        # PX4 / ArduCopter: the gains are in the log; the thrust path is open loop
         return Vehicle(name=v.name, mass_kg=v.mass_kg, inertia_kg_m2=v.inertia_kg_m2,
                        tau_s=cfg.tau_s, q_a=tuple(cfg.q_a),
                        tether_anchor_ned_m=scenario.anchor_ned_m)
@@ -216,13 +217,25 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
             "K_end": _true_scale(res) * float(_sag(res, cfg.duration_s)),
             "K_mean": _true_scale(res) * float(np.mean(_sag(res, res.t_s))),
             "hover_thrust": v.mass_kg * G_MPS2 / _true_scale(res),
-            "profile": "px4" if v.px4 is not None else "paper",
+            "profile": _profile_name(v),
             **({"px4": v.px4.as_dict(),
                 "control_effectiveness_radps2": list(v.px4.effectiveness_radps2),
                 "thrust_path": "open loop: normalised thrust -> rotor lag (T_th_s, zeta) -> "
                                "thrust_scale_n"} if v.px4 is not None else {}),
+            **({"ardupilot": v.ardupilot.as_dict(),
+                "control_effectiveness_radps2": list(v.ardupilot.effectiveness_radps2),
+                "thrust_path": "open loop: throttle out (CTUN.ThO, after the angle boost and "
+                               "the motors' throttle filter) -> rotor lag (T_th_s, zeta) -> "
+                               "thrust_scale_n; CTUN.ThI is the throttle before both",
+                "attitude_setpoint": "ATT.DesRoll/DesPitch: the target after ATC_INPUT_TC "
+                                     "shaping (the input of the delay and the cascade)"}
+               if v.ardupilot is not None else {}),
         },
         "delays_s": T_d,
+        **({"rate_loop_delays_s": {"roll": 0.0, "pitch": 0.0},
+            "rate_loop_note": "the rate setpoint (RATE.RDes) is computed after the injected "
+                              "delay: the rate loop RDes -> gyro has no transport delay"}
+           if v.ardupilot is not None or v.px4 is not None else {}),
         "realism": _realism_dict(v),
         "channels": channels,
         "lag_definition": "T_d: the transport delay the simulator injected between the logged "
@@ -257,6 +270,12 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
     return out
 
 
+def _profile_name(v) -> str:
+    if v.ardupilot is not None:
+        return "ardupilot"
+    return "px4" if v.px4 is not None else "paper"
+
+
 def _realism_dict(v) -> dict | None:
     r = v.realism
     if r is None:
@@ -272,15 +291,25 @@ def _realism_dict(v) -> dict | None:
 
 
 def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: str | Path,
-                        seed: int = 0, vehicle: Vehicle | None = None) -> Path:
+                        seed: int = 0, vehicle: Vehicle | None = None,
+                        log_rates: str = "fast") -> Path:
     """Write the flight folder atomically: ``flight<ext>``, ``loadcell.csv`` (when the
-    scenario has a load cell), ``vehicle.toml``, ``truth.json``."""
+    scenario has a load cell), ``vehicle.toml``, ``truth.json``.  ``log_rates`` (DataFlash
+    only): ``"fast"`` logs ATT/RATE/IMU at the loop rate (LOG_BITMASK ATTITUDE_FAST and
+    IMU_FAST), ``"default"`` at ArduCopter's default rates (ATT/RATE/CTUN 10 Hz, IMU 25 Hz)."""
     from hexaid.sim.writers import LOG_EXTENSIONS, write_log
 
     out_dir = Path(out_dir)
-    log = to_topic_log(res, seed)
     truth = truth_dict(scenario, res, fmt, seed)
     veh = vehicle or sample_vehicle(res, scenario)
+    if fmt == "bin":
+        from hexaid.sim.ardu_log import dataflash_log
+
+        log = dataflash_log(res, seed, fast=log_rates != "default")
+        truth["log_rates_hz"] = log.rates_hz
+        truth["log_bitmask"] = log.params.get("LOG_BITMASK")
+    else:
+        log = to_topic_log(res, seed)
     with atomic_dir(out_dir) as tmp:
         write_log(log, tmp / f"flight{LOG_EXTENSIONS[fmt]}", fmt)
         if scenario.loadcell is not None:
@@ -293,10 +322,21 @@ def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: s
 
 
 def simulate_folder(name: str, fmt: str, out_dir: str | Path, seed: int = 0,
-                    duration_s: float | None = None, profile: str = "paper", **kwargs) -> Path:
+                    duration_s: float | None = None, profile: str = "paper",
+                    log_rates: str = "fast", **kwargs) -> Path:
     """Run scenario ``name`` with the vehicle of ``profile``
-    (:data:`hexaid.sim.profiles.PROFILES`) and write its flight folder; returns the folder."""
-    from hexaid.sim.profiles import profile_vehicle
+    (:data:`hexaid.sim.profiles.PROFILES`) and write its flight folder; returns the folder.
+    ``log_rates``: see :func:`write_flight_folder`."""
+    from hexaid.sim.profiles import PROFILE_RATES_HZ, profile_vehicle
+
+    if (fmt == "bin") != (profile == "ardupilot"):
+        from hexaid.errors import InputError
+
+        raise InputError(f"--format bin (ArduPilot DataFlash) goes with --profile ardupilot "
+                         f"and only with it (got --format {fmt}, --profile {profile})")
+    if profile in PROFILE_RATES_HZ:
+        kwargs.setdefault("control_rate_hz", PROFILE_RATES_HZ[profile][0])
+        kwargs.setdefault("physics_rate_hz", PROFILE_RATES_HZ[profile][1])
 
     if name not in SCENARIOS:
         from hexaid.errors import InputError
@@ -307,4 +347,4 @@ def simulate_folder(name: str, fmt: str, out_dir: str | Path, seed: int = 0,
     kwargs["vehicle"] = profile_vehicle(profile)
     scen = SCENARIOS[name](seed=seed, **kwargs)
     res = simulate(scen.config)
-    return write_flight_folder(scen, res, fmt, out_dir, seed)
+    return write_flight_folder(scen, res, fmt, out_dir, seed, log_rates=log_rates)

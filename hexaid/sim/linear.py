@@ -13,6 +13,12 @@ Linear models (small angles about hover, delay-free, continuous time), per chann
   ``C = K (P s + I) / s``, the gyro and D-term low-passes ``L_g``, ``L_d`` (second-order
   Butterworth), then the angle loop ``φ / φ_d = P_att H_r / (s + P_att H_r)``; thrust the
   rotor lag alone (open loop);
+- ``ardupilot`` cascade (:mod:`hexaid.sim.ardu_loop`): ``ω = (B / s) τ`` with
+  ``τ = C e_f + FF L_T ω_t``, ``e_f = L_E (L_T ω_t - L_g ω)``, ``C = P + I / s + D s L_D``
+  (``L_T``, ``L_E``, ``L_D`` first-order ``FLTT``, ``FLTE``, ``FLTD``; ``L_g`` the
+  second-order ``INS_GYRO_FILTER``), the rate target ``ω_t = P_a (φ_t - φ) + s φ_t`` with
+  the rate feed-forward (``P_a (φ_t - φ)`` without it), from the shaped target ``φ_t``;
+  thrust the rotor lag alone (from the throttle out);
 - with per-motor dynamics (``realism.motors``) the rotor lag is the motors' first-order
   ``1 / (T_m s + 1)`` (small signal), and it sits in the torque path too: the torques
   reach the body through the same motors (``J s² φ = L τ``, or ``B L`` in the cascade).
@@ -79,6 +85,37 @@ def _px4_angle(p_att: float, rate, B: float, gyro_hz: float, dgyro_hz: float,
     return num, dd
 
 
+def _lp1(fc_hz: float) -> Tf:
+    if not fc_hz > 0:
+        return np.array([1.0]), np.array([1.0])
+    w = 2 * math.pi * fc_hz
+    return np.array([w]), np.array([1.0, w])
+
+
+def _ardu_angle(p_att: float, pid, B: float, gyro_hz: float, rate_ff: bool) -> Tf:
+    """``φ / φ_t`` of the ardupilot profile (module docstring), by block algebra."""
+    s_ = (np.array([1.0, 0.0]), np.array([1.0]))
+    LT, LE, LD, Lg = _lp1(pid.FLTT), _lp1(pid.FLTE), _lp1(pid.FLTD), _butter2(gyro_hz)
+    C = _add(_add((np.array([pid.P]), np.array([1.0])), (np.array([pid.I]), np.array([1.0, 0.0]))),
+             _mul((np.array([pid.D, 0.0]), np.array([1.0])), LD))
+    CE = _mul(C, LE)
+    plant = (np.array([B]), np.array([1.0, 0.0]))                      # ω = B/s τ
+    # ω = plant [ (CE + FF) L_T ω_t - CE L_g ω ]  ->  ω / ω_t = plant A / (1 + plant CE L_g)
+    A = _mul(_add(CE, (np.array([pid.FF]), np.array([1.0]))), LT)
+    loop = _mul(plant, _mul(CE, Lg))
+    one_plus = (np.polyadd(loop[1], loop[0]), loop[1])
+    H = _mul(_mul(plant, A), (one_plus[1], one_plus[0]))                # ω / ω_t
+    # φ = H/s ω_t, ω_t = F_a φ_t - P_a φ, F_a = P_a (+ s): φ/φ_t = H F_a / (s + P_a H)
+    Fa = (np.array([1.0, p_att]) if rate_ff else np.array([p_att]), np.array([1.0]))
+    num = _mul(H, Fa)
+    den = _add(s_, _mul((np.array([p_att]), np.array([1.0])), H))
+    n_, d_ = np.polymul(num[0], den[1]), np.polymul(num[1], den[0])
+    n_, d_ = _trim(n_), _trim(d_)
+    while abs(n_[-1]) <= 1e-12 * np.abs(n_).max() and abs(d_[-1]) <= 1e-12 * np.abs(d_).max():
+        n_, d_ = n_[:-1], d_[:-1]          # a common factor s
+    return n_ / d_[0], d_ / d_[0]
+
+
 def _trim(p: np.ndarray) -> np.ndarray:
     p = np.atleast_1d(np.asarray(p, dtype=float))
     nz = np.flatnonzero(np.abs(p) > 1e-12 * np.abs(p).max())
@@ -98,6 +135,12 @@ def channel_models(v) -> dict[str, Tf]:
     torque_lag = one
     if v.realism is not None and v.realism.motors:
         lag = torque_lag = (np.array([1.0]), np.array([v.realism.motor_T_s, 1.0]))
+    if getattr(v, "ardupilot", None) is not None:
+        c = v.ardupilot
+        B = c.effectiveness_radps2
+        return {"roll": _ardu_angle(c.ang_p[0], c.roll_rate, B[0], c.gyro_filter_hz, c.rate_ff),
+                "pitch": _ardu_angle(c.ang_p[1], c.pitch_rate, B[1], c.gyro_filter_hz, c.rate_ff),
+                "thrust": lag}
     if v.px4 is not None:
         c = v.px4
         B = c.effectiveness_radps2

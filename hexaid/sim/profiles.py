@@ -8,6 +8,14 @@
   delays that are not multiples of the 1 ms physics step (attitude 43.7 ms, thrust
   28.1 ms).
 
+- ``ardupilot``: ArduCopter 4.x's cascade (:mod:`hexaid.sim.ardu_loop`: ATC_INPUT_TC
+  input shaping -> angle P + rate feed-forward -> AC_PID rate loop with FLTT/FLTE/FLTD and
+  INS_GYRO_FILTER) with ArduCopter's default gains, a control effectiveness of 130/125/12
+  rad/s² per unit torque, the motors' 2 Hz throttle filter, an open-loop thrust path
+  (throttle out -> rotor lag 35 ms, ζ 0.8, 45 N at full throttle), a 400 Hz loop and
+  delays off the 1/1200 s physics grid (attitude 21.7 ms, thrust 27.3 ms); written as a
+  DataFlash ``.bin`` (``--format bin``).
+
 - ``realistic``: the ``px4`` vehicle with every realism factor of
   :mod:`hexaid.sim.realism` on: six motors (T_m 40 ms, 3 % spread, thrust k ω²,
   saturation) through PX4's mixer, vibration at 108 Hz (accelerometer 2 m/s², gyro
@@ -24,12 +32,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
+from hexaid.sim.ardu_loop import ArduParams
 from hexaid.sim.core import SimVehicle
 from hexaid.sim.px4_loop import Px4Params
 from hexaid.sim.realism import Realism
 
-__all__ = ["PROFILES", "REALISTIC", "FACTORS", "paper", "px4", "realistic", "with_factors",
-           "profile_vehicle"]
+__all__ = ["PROFILES", "REALISTIC", "FACTORS", "paper", "px4", "ardupilot", "realistic",
+           "with_factors", "profile_vehicle", "PROFILE_RATES_HZ"]
 
 
 def paper() -> SimVehicle:
@@ -41,6 +50,17 @@ def px4() -> SimVehicle:
     """A hexarotor flying PX4's attitude -> rate cascade with PX4's default gains."""
     return SimVehicle(name="sim-hexa-px4", px4=Px4Params(), T_th_s=0.035, zeta=0.8,
                       T_d_attitude_s=0.0437, T_d_thrust_s=0.0281)
+
+
+def ardupilot() -> SimVehicle:
+    """A hexarotor flying ArduCopter's attitude cascade with ArduCopter's default gains."""
+    return SimVehicle(name="sim-hexa-ardupilot", ardupilot=ArduParams(), T_th_s=0.035, zeta=0.8,
+                      T_d_attitude_s=0.0217, T_d_thrust_s=0.0273)
+
+
+#: profile -> (control, physics) rates [Hz] the scenarios use unless told (ArduCopter's
+#: 400 Hz loop; the others the simulator's defaults)
+PROFILE_RATES_HZ: dict[str, tuple[float, float]] = {"ardupilot": (400.0, 1200.0)}
 
 
 #: every realism factor on, at the sizes of the ``realistic`` profile
@@ -78,7 +98,7 @@ def realistic() -> SimVehicle:
 
 #: profile name -> function returning its SimVehicle
 PROFILES: dict[str, Callable[[], SimVehicle]] = {"paper": paper, "px4": px4,
-                                                 "realistic": realistic}
+                                                 "ardupilot": ardupilot, "realistic": realistic}
 
 
 def profile_vehicle(name: str) -> SimVehicle:
