@@ -239,7 +239,12 @@ def test_bin_counts_and_values_equal_pymavlink(path):
     assert np.max(np.abs((e_sp - e_sp_ref + 180) % 360 - 180)) < 1e-9
     ctun = rows[((0, 0), "CTUN")]
     np.testing.assert_array_equal(f.channel("hover_thrust").values, [r["ThH"] for r in ctun])
-    np.testing.assert_array_equal(f.channel("thrust_sp").values, [r["ThI"] for r in ctun])
+    # the thrust command is the throttle out (RATE.AOut where RATE is logged faster, else ThO)
+    rate = rows.get(((0, 0), "RATE"), [])
+    if len(rate) > 1.5 * len(ctun) and all("AOut" in r for r in rate):
+        np.testing.assert_array_equal(f.channel("thrust_sp").values, [r["AOut"] for r in rate])
+    else:
+        np.testing.assert_array_equal(f.channel("thrust_sp").values, [r["ThO"] for r in ctun])
     xkf = [r for r in rows[((0, 0), "XKF1")] if r["C"] == 0]
     np.testing.assert_array_equal(f.channel("position").values,
                                   [[r["PN"], r["PE"], r["PD"]] for r in xkf])

@@ -212,7 +212,7 @@ def _dataflash_timems(path: Path, n: int = 200) -> dict:
     out += fmt(129, "IMU", "Iffffff", "TimeMS,GyrX,GyrY,GyrZ,AccX,AccY,AccZ")
     out += fmt(130, "ATT", "Iffffff", "TimeMS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw")
     out += fmt(131, "CTUN", "Iff", "TimeMS,ThrIn,ThrOut")
-    truth = {"t_ms": [], "gyr_x": [], "thr_in": []}
+    truth = {"t_ms": [], "gyr_x": [], "thr_in": [], "thr_out": []}
     for k in range(n):
         t = 1000 + 20 * k
         out += b"\xa3\x95\x81" + struct.pack("<Iffffff", t, 0.01 * k, 0, 0, 0.1, 0, -9.81)
@@ -220,8 +220,9 @@ def _dataflash_timems(path: Path, n: int = 200) -> dict:
         truth["gyr_x"].append(np.float32(0.01 * k))
         if k % 2 == 0:
             out += b"\xa3\x95\x82" + struct.pack("<Iffffff", t, 1.0, 2.0, 0.0, 0.5, 10.0, 11.0)
-            out += b"\xa3\x95\x83" + struct.pack("<Iff", t, 500.0 + k, 520.0)
+            out += b"\xa3\x95\x83" + struct.pack("<Iff", t, 500.0 + k, 520.0 + k)
             truth["thr_in"].append(500.0 + k)
+            truth["thr_out"].append(520.0 + k)
     path.write_bytes(bytes(out))
     return truth
 
@@ -233,8 +234,9 @@ def test_arducopter_timems_dataflash_is_read(tmp_path):
     t_ms = np.array(truth["t_ms"], dtype=float)
     np.testing.assert_allclose(f.channels["gyro"].t_s, (t_ms - t_ms[0]) * 1e-3, atol=1e-12)
     np.testing.assert_array_equal(f.channels["gyro"].values[:, 0], truth["gyr_x"])
-    np.testing.assert_allclose(f.channels["thrust_sp"].values, np.array(truth["thr_in"]) / 1e3)
-    assert f.channels["thrust_sp"].source == "CTUN.ThI / 1000"
+    # the thrust command is the throttle out (ThrOut in 3.2), 0..1000 -> 0..1
+    np.testing.assert_allclose(f.channels["thrust_sp"].values, np.array(truth["thr_out"]) / 1e3)
+    assert f.channels["thrust_sp"].source.startswith("CTUN.ThO / 1000")
     assert "hover_thrust" not in f.channels                  # 3.2 logs have no ThH
     assert f.duration_s == pytest.approx((t_ms[-1] - t_ms[0]) * 1e-3)
     assert any("TimeMS" in w for w in f.warnings)

@@ -383,7 +383,10 @@ def test_ros2_msgdef_types():
 # ----------------------------------------------------------------------------- dispatcher
 
 
-@pytest.mark.parametrize("fmt", list(LOG_EXTENSIONS))
+PX4_FORMATS = ("ulog", "tlog", "mcap")      # the writers of TopicLog; bin takes a DataFlashLog
+
+
+@pytest.mark.parametrize("fmt", PX4_FORMATS)
 def test_writers_reject_decreasing_timestamps(tmp_path, fmt):
     fields = empty_topic("dob_status", 3)
     fields["timestamp"][:] = [1000, 3000, 2000]
@@ -392,11 +395,26 @@ def test_writers_reject_decreasing_timestamps(tmp_path, fmt):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_dataflash_writer_rejects_bad_input_and_leaves_nothing(tmp_path):
+    from hexaid.sim.write_dataflash import DataFlashLog
+
+    t = np.array([1000, 3000, 2000], dtype=np.uint64)
+    bad = DataFlashLog({"ATT": ("Qf", ["TimeUS", "Roll"])}, {"ATT": {"TimeUS": t, "Roll": np.zeros(3)}})
+    with pytest.raises(InputError, match="ATT: TimeUS decreases"):
+        write_log(bad, tmp_path / "x.bin", "bin")
+    with pytest.raises(InputError, match="column 'Roll' is missing"):
+        write_log(DataFlashLog(bad.formats, {"ATT": {"TimeUS": np.sort(t)}}), tmp_path / "x.bin", "bin")
+    with pytest.raises(InputError, match="takes a DataFlashLog"):
+        write_log(TopicLog({}), tmp_path / "x.bin", "bin")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_write_log_dispatches(tmp_path, log):
     small = TopicLog({t: log.topics[t] for t in ("sensor_combined", "dob_status")},
                      params=PARAMS, info=INFO)
     heads = {"ulog": ULOG_MAGIC, "tlog": None, "mcap": b"\x89MCAP0\r\n"}
-    for fmt, ext in LOG_EXTENSIONS.items():
+    for fmt in PX4_FORMATS:
+        ext = LOG_EXTENSIONS[fmt]
         path = write_log(small, tmp_path / f"f{ext}", fmt)
         assert path == tmp_path / f"f{ext}"
         raw = path.read_bytes()
@@ -404,7 +422,7 @@ def test_write_log_dispatches(tmp_path, log):
             assert raw.startswith(heads[fmt])
         else:
             assert raw[8] == 0xFD
-    assert LOG_EXTENSIONS == {"ulog": ".ulg", "tlog": ".tlog", "mcap": ".mcap"}
+    assert LOG_EXTENSIONS == {"ulog": ".ulg", "tlog": ".tlog", "mcap": ".mcap", "bin": ".bin"}
     with pytest.raises(InputError, match="fmt='csv'"):
         write_log(small, tmp_path / "f.csv", "csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap", "f.tlog", "f.ulg"]

@@ -5,8 +5,9 @@ load-cell CSV.  ``--profile`` picks the inner loops the vehicle flies: ``paper``
 the default), ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
 the log), ``ardupilot`` (ArduCopter's input shaping -> angle P + rate feed-forward -> rate
 PID cascade, written as a DataFlash ``.bin`` with its ``PARM`` parameters; ``--log-rates``
-picks ATTITUDE_FAST logging or ArduCopter's default rates) or ``realistic`` (``px4`` with per-motor dynamics, vibration, an EKF-like attitude
-estimate, gusty wind, battery sag and ground effect at take-off)."""
+picks ATTITUDE_FAST logging or ArduCopter's default rates) or ``realistic`` (``px4`` with
+per-motor dynamics, vibration, an EKF-like attitude estimate, gusty wind, battery sag and
+ground effect at take-off)."""
 
 from __future__ import annotations
 

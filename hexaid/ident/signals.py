@@ -7,7 +7,10 @@ than it logs it (:func:`sampled_setpoint`: an ArduPilot DataFlash log writes ATT
 and CTUN at 10 Hz from a 400 Hz loop by default): holding such samples would lag the
 setpoint the loops really saw by half a log period (50 ms at 10 Hz), and the model
 driven by it would lead the vehicle by that much (a negative T_d); those setpoints are
-interpolated linearly between their samples instead, which has no lag;
+interpolated linearly between their samples instead, which has no lag, at the middle of
+each grid interval (``t + h/2``): the models take the grid samples as held over the
+interval, and that hold lags them by ``h/2`` (20 ms on a 25 Hz grid) unless the samples
+are taken half an interval ahead;
 ``r = [φ, θ, u4]`` is the measured response: ZYX Euler angles of the attitude estimate and
 ``u4 = -m f_z`` (eq. 9, ``f`` the IMU specific force, body FRD), linearly interpolated.
 """
@@ -68,11 +71,12 @@ def _on_grid(flight: Flight, channel: Channel, values: np.ndarray, t_s: np.ndarr
     if not sampled_setpoint(flight, channel):
         return hold(channel.t_s, values, t_s)
     sources[channel.name] = (f"{channel.source} (logged at {channel.rate_hz:.3g} Hz from a faster "
-                             "loop: interpolated linearly, not held)")
+                             "loop: interpolated linearly at mid-interval, not held)")
     v = np.asarray(values, dtype=np.float64)
+    tm = t_s + 0.5 * (t_s[1] - t_s[0]) if t_s.size > 1 else t_s
     if v.ndim == 1:
-        return np.interp(t_s, channel.t_s, v)
-    return np.column_stack([np.interp(t_s, channel.t_s, v[:, i]) for i in range(v.shape[1])])
+        return np.interp(tm, channel.t_s, v)
+    return np.column_stack([np.interp(tm, channel.t_s, v[:, i]) for i in range(v.shape[1])])
 
 
 @dataclass(frozen=True)

@@ -78,7 +78,6 @@ def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
     if c is None:
         raise ValueError("dataflash_log needs a flight of the ardupilot profile")
     fs = float(cfg.control_rate_hz)
-    n = res.t_s.size
     tus = (_BOOT_US + np.round(res.t_s * 1e6)).astype(np.uint64)
     K = float(res.thrust_scale_true_n or v.thrust_scale_n)
     hover = float(v.mass_kg * G_MPS2 / K)

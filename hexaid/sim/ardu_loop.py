@@ -269,7 +269,7 @@ class ArduPlant(Px4Plant):
         the 18 controller states."""
         wt = self.rate_setpoint(x, sp)
         o = self.gyro_offset
-        wg, wg2, kg = self._wg, self._wg * self._wg, _SQRT2 * self._wg
+        wg2, kg = self._wg * self._wg, _SQRT2 * self._wg
         torques, dgyro, dctrl = [], [], [[], [], [], []]
         for i in range(3):
             pid = self._pids[i]

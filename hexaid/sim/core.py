@@ -537,11 +537,17 @@ def simulate(cfg: SimConfig) -> SimResult:
         quat_sp[k] = quat_of_euler(phi_d, theta_d, psi_ref)
         thrust[k] = plant.thrust()
         yaw_sp[k] = psi_ref
-        if px4:
-            rate_sp[k] = plant.rate_setpoint(plant.x, tuple(held))
-            gyro_filt[k] = plant.filtered_gyro()
         pending_att.append((t + v.T_d_attitude_s, (phi_d, theta_d, psi_ref) + (rate_t if ardu else ())))
         pending_thr.append((t + v.T_d_thrust_s, u4_d))
+        if px4:
+            sp_now = list(held)
+            if ardu:    # ArduCopter's RATE logs the rate target of this loop: the target due now
+                for ta, val in pending_att:
+                    if ta > t + eps:
+                        break
+                    sp_now[0:3], sp_now[4:6] = val[:3], val[3:]
+            rate_sp[k] = plant.rate_setpoint(plant.x, tuple(sp_now))
+            gyro_filt[k] = plant.filtered_gyro()
         # --- physics until the next control instant ---------------------------------------
         for j in range(sub):
             if px4:

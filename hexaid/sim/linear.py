@@ -110,8 +110,10 @@ def _ardu_angle(p_att: float, pid, B: float, gyro_hz: float, rate_ff: bool) -> T
     num = _mul(H, Fa)
     den = _add(s_, _mul((np.array([p_att]), np.array([1.0])), H))
     n_, d_ = np.polymul(num[0], den[1]), np.polymul(num[1], den[0])
-    n_, d_ = _trim(n_), _trim(d_)
-    while abs(n_[-1]) <= 1e-12 * np.abs(n_).max() and abs(d_[-1]) <= 1e-12 * np.abs(d_).max():
+    # the coefficients span 11 orders of magnitude: trim exact zeros only (the factors s of
+    # the integrators are exact zeros of the products)
+    n_, d_ = np.trim_zeros(n_, "f"), np.trim_zeros(d_, "f")
+    while n_[-1] == 0.0 and d_[-1] == 0.0:
         n_, d_ = n_[:-1], d_[:-1]          # a common factor s
     return n_ / d_[0], d_ / d_[0]
 

@@ -47,5 +47,9 @@ def write_log(topic_log: TopicLog, path: str | Path, fmt: str) -> Path:
     """
     if fmt not in _WRITERS:
         raise InputError(f"log format fmt={fmt!r} is not one of {sorted(_WRITERS)}")
+    if (fmt == "bin") == isinstance(topic_log, TopicLog):
+        raise InputError(f"log format fmt={fmt!r} takes a "
+                         f"{'DataFlashLog' if fmt == 'bin' else 'TopicLog'}, not a "
+                         f"{type(topic_log).__name__}")
     writer = getattr(importlib.import_module(f"hexaid.sim.{_WRITERS[fmt]}"), _WRITERS[fmt])
     return writer(topic_log, path)
