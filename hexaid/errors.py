@@ -79,7 +79,8 @@ CODES: dict[str, str] = {
     "time-jump": "a clock jumps; only the longest stretch without a jump is kept",
     "time-backwards": "timestamps ran backwards and were sorted",
     "samples-dropped": "samples without finite values or with repeated timestamps were dropped",
-    "unit-assumed": "a load-cell column has no unit; SI was assumed",
+    "unit-assumed": "a unit or scale was assumed (a load-cell column without a unit: SI; "
+                    "RAW_IMU: ArduPilot's)",
     "implausible-timestamps": "samples stamped far outside the flight were dropped",
     "no-attitude": "the log has no attitude or attitude setpoint: no attitude delays",
     "gains-fitted": "the vehicle file has no attitude gains: effective gains were fitted",
@@ -101,6 +102,23 @@ CODES: dict[str, str] = {
     "setpoints-inconsistent": "the acceleration setpoint disagrees with the attitude and thrust setpoints",
     "numeric-problem": "a numeric problem (overflow, division by zero) arose in a computation",
     "no-pull": "the load cell shows no pull: nothing to compare the estimates with",
+    "reader-message": "the log reader (pyulog) reported a problem with the file",
+    "channel-omitted": "a topic or channel holds nothing usable and is left out",
+    "source-chosen": "the log has several instances or systems of a source: one was chosen",
+    "no-wall-clock": "the log's clock is not wall-clock time: no start time in UTC",
+    "clock-converted": "timestamps were moved from one clock onto the log's clock",
+    "topic-undecodable": "a topic's messages cannot be decoded and are not imported",
+    "old-log-format": "an older log format was read (e.g. ArduPilot before 3.3, TimeMS stamps)",
+    "implausible-values": "sample values no sensor or controller can produce were dropped",
+    "parameter-missing": "a controller parameter is not in the log: a default was assumed",
+    "fit-at-bound": "a fitted parameter is at a bound of its search",
+    "thrust-scale-from-hover": "the thrust scale comes from g / hover thrust, not from the fit",
+    "external-force-used": "an external force acts and could not be left out of the fit",
+    "data-subset-used": "a long flight: only its most excited windows are used",
+    "no-vehicle-file": "no vehicle file: the model is identified from the log",
+    "identified-from-log": "a value the vehicle file lacks was identified from this log",
+    "replay-channels-missing": "the log lacks a channel that the DOB replay and the report need",
+    "disturbance-band-unknown": "the disturbance band could not be found from the data",
 }
 
 

@@ -351,8 +351,16 @@ def test_the_thrust_model_does_not_depend_on_whether_the_mass_is_known(log):
     from hexaid.io.read import read_flight
 
     flight = read_flight(real_file(log))
-    per_kg = identify(flight, vehicle_or_default(None, None)).thrust
-    in_n = identify(flight, vehicle_or_default(None, 1.5)).thrust
+    ident_kg = identify(flight, vehicle_or_default(None, None))
+    ident_n = identify(flight, vehicle_or_default(None, 1.5))
+    per_kg, in_n = ident_kg.thrust, ident_n.thrust
+    # the thrust channel's delay-fit offset is in the unit of its response, and says which
+    assert (ident_kg.channels["thrust"].offset_unit, ident_n.channels["thrust"].offset_unit) == (
+        "m/s^2", "N")
+    for ch in ("roll", "pitch"):
+        c = ident_n.channels[ch]
+        assert c.offset_unit == {"attitude": "rad", "rate": "rad/s"}[c.loop]
+        assert c.to_dict()["offset_unit"] == c.offset_unit
     assert per_kg.mass_kg is None and in_n.mass_kg == 1.5
     for key in ("T_th_s", "zeta", "T_d_s", "fit_percent"):
         assert getattr(in_n, key) == getattr(per_kg, key), key

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import real_file
 
 from hexaid.cli import main
 from hexaid.errors import CODES, DataQualityWarning, Notice, notice, notice_records, prefixed
@@ -82,3 +83,41 @@ def test_every_code_in_the_package_is_a_known_one():
                 used.add(node.args[0].value)
     assert used and used <= set(CODES), used - set(CODES)
     assert len(used) >= 20
+
+
+def _plain_text_warnings(tree: ast.AST) -> list[int]:
+    """Lines where a string (not a Notice) is appended to a list named ``warnings`` or ``warns``."""
+    def named(node) -> str:
+        return node.attr if isinstance(node, ast.Attribute) else getattr(node, "id", "")
+
+    bad = []
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                and node.func.attr == "append" and named(node.func.value) in ("warnings", "warns")
+                and node.args and isinstance(node.args[0], (ast.JoinedStr, ast.Constant, ast.BinOp))):
+            bad.append(node.lineno)
+    return bad
+
+
+def test_no_warning_is_produced_as_plain_text():
+    assert _plain_text_warnings(ast.parse('warnings.append(f"x {1}")\nctx.warns.append("y")\n'
+                                          'warnings.append(notice("gap", "z"))')) == [1, 2]
+    found = {str(f.relative_to(PACKAGE)): lines for f in PACKAGE.rglob("*.py")
+             if (lines := _plain_text_warnings(ast.parse(f.read_text())))}
+    assert not found, found
+
+
+@pytest.mark.parametrize("rel", ["pj-official-plugins/test_bad_schema.mcap", "mavlink-logs",
+                                 "toopazo/log_84_2019-5-30-14-41-30.ulg"])
+def test_every_warning_of_a_real_log_has_a_code(rel):
+    path = real_file(rel)
+    if path.is_dir():
+        path = sorted(path.glob("*.tlog"))[0]
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DataQualityWarning)
+        rc = main(["info", str(path), "--json", "-"])
+    assert rc == 0
+    records = json.loads(out.getvalue())["warning_records"]
+    assert records, "these logs all have warnings"
+    assert [r["message"] for r in records if r["code"] is None] == []

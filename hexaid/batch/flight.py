@@ -34,7 +34,7 @@ import numpy as np
 
 from hexaid.batch.discover import FlightSpec
 from hexaid.batch.table import COLUMNS
-from hexaid.errors import DataQualityWarning, prefixed
+from hexaid.errors import DataQualityWarning, notice, prefixed
 
 __all__ = ["BatchOptions", "FlightResult", "STATUSES", "process_flight", "one_line_error",
            "summary_row", "ident_values", "tau_values", "d_hat_rms", "report_values",
@@ -400,11 +400,12 @@ def _vehicle_stage(spec: FlightSpec, opts: BatchOptions, vpath: Path | None, run
 
     if vpath is None:
         vehicle = Vehicle()
-        run.warns.append(f"vehicle: no vehicle file beside {spec.log.name}: the model is "
-                         "identified from the log"
-                         + (f" with the mass {opts.mass_kg:g} kg of --mass-kg"
-                            if opts.mass_kg is not None else
-                            ", per unit mass (give --mass-kg for newtons and the report)"))
+        run.warns.append(notice("no-vehicle-file",
+                                f"vehicle: no vehicle file beside {spec.log.name}: the model is "
+                                "identified from the log"
+                                + (f" with the mass {opts.mass_kg:g} kg of --mass-kg"
+                                   if opts.mass_kg is not None else
+                                   ", per unit mass (give --mass-kg for newtons and the report)")))
     else:
         vehicle = run.stage("vehicle", lambda: Vehicle.load(vpath))
     if vehicle is None:

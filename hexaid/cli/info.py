@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from hexaid.cli.common import add_json_option, emit_json, is_quiet
+from hexaid.errors import notice
 
 __all__ = ["register", "run", "format_table", "format_loadcell"]
 
@@ -104,13 +105,15 @@ def usable_warnings(flight) -> list[str]:
     """
     present = [n for n in flight.channels if flight.has(n) and len(flight.channel(n)) > 0]
     if not present:
-        return [f"no usable channel: hexaid found none of its signals (IMU, attitude, setpoints, "
-                f"position) in this {flight.format} log's {len(flight.topics)} topics; ident, "
-                "replay and report cannot run on it"]
+        return [notice("no-channel",
+                       f"no usable channel: hexaid found none of its signals (IMU, attitude, setpoints, "
+                       f"position) in this {flight.format} log's {len(flight.topics)} topics; ident, "
+                       "replay and report cannot run on it")]
     lack = [n for n in REPLAY_CHANNELS if n not in present]
     if lack:
-        return [f"no {', '.join(lack)} channel: the DOB replay and the report need "
-                f"{', '.join(REPLAY_CHANNELS)}"]
+        return [notice("replay-channels-missing",
+                       f"no {', '.join(lack)} channel: the DOB replay and the report need "
+                       f"{', '.join(REPLAY_CHANNELS)}")]
     return []
 
 

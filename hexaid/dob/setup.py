@@ -8,6 +8,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
+from hexaid.errors import notice
 from hexaid.io.flight import Flight
 from hexaid.io.vehicle import Vehicle
 
@@ -143,9 +144,10 @@ def substitution_warnings(ident, missing: Sequence[str], full: Vehicle) -> list[
     out = []
     keys = [k for k in missing if k in ("thrust.T_th", "thrust.zeta")]
     if keys:
-        out.append(f"the vehicle file lacks {', '.join(keys)}: identified from this log "
-                   f"(T_th = {full.T_th_s:.3g} s, ζ = {full.zeta:.3g}); "
-                   + _trust(th.reliable, th.why))
+        out.append(notice("identified-from-log",
+                          f"the vehicle file lacks {', '.join(keys)}: identified from this log "
+                          f"(T_th = {full.T_th_s:.3g} s, ζ = {full.zeta:.3g}); "
+                          + _trust(th.reliable, th.why)))
     for key in ("thrust.scale_N", "thrust.scale_mps2"):
         if key in missing:
             value = (f"{full.thrust_scale_n:.4g} N/unit" if key == "thrust.scale_N"
@@ -155,23 +157,26 @@ def substitution_warnings(ident, missing: Sequence[str], full: Vehicle) -> list[
                 "identified from this log: m g / hover")
             trust = ("reliable: the autopilot's hover-thrust estimate" if hover
                      else _trust(th.reliable, th.why))
-            out.append(f"the vehicle file lacks {key}: {value} {src}; {trust}")
+            out.append(notice("identified-from-log",
+                              f"the vehicle file lacks {key}: {value} {src}; {trust}"))
     for key in missing:
         kind, _, ch = key.partition(".")
         if kind not in ("delays", "attitude"):
             continue
         c = ident.channels.get(ch)
         if c is None:
-            out.append(f"the vehicle file lacks {key}: not identified")
+            out.append(notice("identified-from-log", f"the vehicle file lacks {key}: not identified"))
         elif kind == "delays":
             td = full.delays_s.get(ch)
             value = "not identified" if td is None else f"T_d = {1e3 * td:.1f} ms"
-            out.append(f"the vehicle file lacks {key}: identified from this log ({value}); "
-                       + _trust(c.reliable, c.why))
+            out.append(notice("identified-from-log",
+                              f"the vehicle file lacks {key}: identified from this log ({value}); "
+                              + _trust(c.reliable, c.why)))
         else:
             src = full.model_sources.get(ch) or "not identified"
-            out.append(f"the vehicle file lacks {key}: nominal model {src}, from this log; "
-                       f"its {ch} fit {c.fit_percent:.0f} %, " + _trust(c.reliable, c.why))
+            out.append(notice("identified-from-log",
+                              f"the vehicle file lacks {key}: nominal model {src}, from this log; "
+                              f"its {ch} fit {c.fit_percent:.0f} %, " + _trust(c.reliable, c.why)))
     return out
 
 

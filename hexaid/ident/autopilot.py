@@ -29,6 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from hexaid.errors import notice
+
 __all__ = ["RateLoop", "read_autopilot", "AXES"]
 
 AXES = ("roll", "pitch")
@@ -145,7 +147,7 @@ def _px4(params: dict, axis: str) -> RateLoop | None:
     K = _num(params, f"MC_{ax}RATE_K")
     if K is None:
         K = 1.0
-        notes.append(f"MC_{ax}RATE_K not in the log (PX4 before 1.10): K = 1")
+        notes.append(notice("parameter-missing", f"MC_{ax}RATE_K not in the log (PX4 before 1.10): K = 1"))
     else:
         used[f"MC_{ax}RATE_K"] = K
     FF = _num(params, f"MC_{ax}RATE_FF") or 0.0
@@ -153,7 +155,8 @@ def _px4(params: dict, axis: str) -> RateLoop | None:
     gyro = _num(params, "IMU_GYRO_CUTOFF")
     if gyro is None:
         gyro = 0.0
-        notes.append("IMU_GYRO_CUTOFF not in the log: no gyro low-pass modelled")
+        notes.append(notice("parameter-missing",
+                            "IMU_GYRO_CUTOFF not in the log: no gyro low-pass modelled"))
     else:
         used["IMU_GYRO_CUTOFF"] = gyro
     dg = _num(params, "IMU_DGYRO_CUTOFF")
@@ -185,7 +188,7 @@ def _ardupilot(params: dict, axis: str) -> RateLoop | None:
         if v is None:
             v = 1.0 if k == "rate_ff" else 0.0
             if k in ("rate_ff", "gyro_cutoff_hz", "d_cutoff_hz"):
-                notes.append(f"{n} not in the log: {v:g} assumed")
+                notes.append(notice("parameter-missing", f"{n} not in the log: {v:g} assumed"))
         else:
             used[n] = v
         extra[k] = max(v, 0.0)

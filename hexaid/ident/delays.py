@@ -184,8 +184,9 @@ class ChannelDelays:
         95 % intervals [s] of ``T_d``, ``T_d_direct``, ``T_n``, ``T_p``.
     fit_percent : float [%]
         Fit of ``e^{-s T_d_direct} Λ_n`` to the measured response.
-    offset : float [rad or N]
-        Offset of the direct fit.
+    offset : float [offset_unit]
+        Offset of the direct fit, in the unit of the channel's response (so its name
+        cannot carry one; :attr:`offset_unit` says which).
     rate_hz : float [Hz]
         Slower of the command's and the response's log rates.
     timing_s : float [s]
@@ -201,6 +202,9 @@ class ChannelDelays:
         Whether the delays can be trusted (:mod:`hexaid.ident.reliability`).
     why : str
         The evidence, one line.
+    offset_unit : str
+        Unit of :attr:`offset`: ``"rad"`` (attitude loop), ``"rad/s"`` (rate loop), ``"N"``
+        (thrust, mass known) or ``"m/s^2"`` (thrust per unit mass).
     """
 
     channel: str
@@ -219,6 +223,7 @@ class ChannelDelays:
     loop: str = "attitude"
     reliable: bool = False
     why: str = ""
+    offset_unit: str = ""
 
     @property
     def T_n(self) -> float:
@@ -248,7 +253,7 @@ class ChannelDelays:
         return {"T_n": self.T_n_s, "T_p": self.T_p_s, "T_d": self.T_d_s,
                 "T_d_direct": self.T_d_direct_s,
                 "ci95": {k: list(v) for k, v in self.ci95.items()},
-                "fit_percent": self.fit_percent, "offset": self.offset,
+                "fit_percent": self.fit_percent, "offset": self.offset, "offset_unit": self.offset_unit,
                 "rate_hz": self.rate_hz, "timing_s": self.timing_s,
                 "excitation": self.excitation, "n_blocks": self.n_blocks,
                 "ci_method": dict(self.ci_method), "loop": self.loop,
@@ -343,4 +348,12 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
         ci95=ci,
         fit_percent=float(fpct), offset=float(off), rate_hz=rate, timing_s=timing,
         excitation=float(segs.excitation.get(channel, float("nan"))), n_blocks=xd.n_blocks,
+        offset_unit=response_unit(sig, channel),
     )
+
+
+def response_unit(sig: IdentSignals, channel: str) -> str:
+    """Unit of ``sig.response(channel)``: rad (angles), rad/s (rates), N or m/s² (thrust)."""
+    if channel == "thrust":
+        return "N" if sig.mass_known else "m/s^2"
+    return "rad" if channel in ("roll", "pitch") else "rad/s"

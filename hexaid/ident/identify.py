@@ -16,7 +16,7 @@ import numpy as np
 
 from hexaid.core.models import rotor_lag_coeffs
 from hexaid.core.pid import PID
-from hexaid.errors import HexaidError, InputError, notice
+from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis
@@ -174,8 +174,9 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                 f"{trend.slope_ci95[1]:.3g} per s), e.g. battery sag: the single K and its interval "
                 f"assume a constant gain and do not hold", channel="thrust"))
     if vehicle_thrust_scale_n(thrust) != float(thrust.K):
-        warnings.append(f"the vehicle file's thrust scale is taken from g / hover thrust "
-                        f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit")
+        warnings.append(notice("thrust-scale-from-hover",
+                               f"the vehicle file's thrust scale is taken from g / hover thrust "
+                               f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit"))
 
     # ---- attitude model ----------------------------------------------------------------
     pids: dict = {}
@@ -226,15 +227,16 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
             details[ax] = {**loop.to_dict(), **best.to_dict(),
                            "loops_tried": [c.delays.loop for c in cands],
                            **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)}
-            warnings += [f"{ax}: {n}" for n in loop.notes]
+            warnings += [prefixed(f"{ax}: ", n) for n in loop.notes]
             if best.at_bound:
-                warnings.append(f"{ax}: the control effectiveness "
-                                f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its search")
+                warnings.append(notice("fit-at-bound", f"{ax}: the control effectiveness "
+                                       f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its "
+                                       "search", channel=ax))
             ch = ax if cd.loop == "attitude" else f"{ax}_rate"
             num, den = best.nominal
             channels[ax] = cd
             traces[ax] = _trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0,
-                                cd.T_d_direct_s, cd.offset, "rad" if cd.loop == "attitude" else "rad/s")
+                                cd.T_d_direct_s, cd.offset, cd.offset_unit)
             continue
         if not sig.has_attitude:
             channels[ax] = unavailable(ax)
@@ -277,7 +279,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                                 _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
                                 T_n_sigma=sig_fn, rate_hz=rate_att, max_lag_s=max_lag_s)
         channels[ax] = cd
-        traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, "rad")
+        traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, cd.offset_unit)
     att_model = AttitudeModel(pids, inertia, fitted, gci,
                               source=" / ".join(dict.fromkeys(
                                   v.split(" (")[0].split(";")[0] for v in sources.values())) or "none",

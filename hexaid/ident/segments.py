@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 
 from hexaid.core.frames import G_MPS2
-from hexaid.errors import InputError
+from hexaid.errors import InputError, notice
 from hexaid.ident.signals import IdentSignals, hover_level
 
 __all__ = ["SegmentOptions", "Segments", "select_segments", "external_force_mask", "CHANNELS"]
@@ -254,24 +254,7 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     hover, hover_src = hover_level(sig, scale_n)
     notes: list[str] = []
     if intervals:
-        runs = []
-        chosen, air = [], []
-        for t0, t1 in sorted((float(a), float(b)) for a, b in intervals):
-            if not t1 > t0:
-                raise InputError(f"interval {t0:g}..{t1:g} s is empty", path=path)
-            if t0 < t[0] - 1e-9 or t1 > t[-1] + 1.0 / fs + 1e-9:
-                raise InputError(f"interval {t0:g}..{t1:g} s is outside the log's common span "
-                                 f"{t[0]:.3f}..{t[-1]:.3f} s", path=path)
-            a = int(np.searchsorted(t, t0 - 1e-9))
-            b = int(np.searchsorted(t, t1 - 1e-9))
-            if b - a < max(int(2 * fs), 20):
-                raise InputError(f"interval {t0:g}..{t1:g} s is too short (under 2 s)", path=path)
-            i0 = int(np.searchsorted(t, t0 - 5.0))          # 5 s to settle the models if there
-            runs.append((i0, b, [(a, b)]))
-            chosen.append((float(t[a]), float(t[b - 1] + 1.0 / fs)))
-            air.append((float(t[i0]), float(t[b - 1] + 1.0 / fs)))
-        exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
-        return Segments(chosen, air, runs, True, exc, hover, hover_src, notes)
+        return _user_segments(sig, intervals, hover, hover_src, path)
 
     mask, gated = in_air_mask(sig, hover, opts)
     trim = int(round((opts.trim_height_s if gated else opts.trim_s) * fs))
@@ -279,55 +262,26 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     ext = external_force_mask(sig, opts, mask) & mask
     air, all_windows = _air_windows(mask & ~ext, n, fs, trim, edge, opts)
     if ext.any() and air:
-        notes.append(f"{ext.sum() / fs:.1f} s of in-air time left out: an external force "
-                     "(0.25 s mean body-horizontal specific force departing from its median "
-                     f"vector by over {opts.max_external_mps2:g} m/s² or 4x the median "
-                     "departure; a tether pull or contact also enters u4 = -m f_z)")
+        notes.append(notice("external-force-left-out",
+                            f"{ext.sum() / fs:.1f} s of in-air time left out: an external force "
+                            "(0.25 s mean body-horizontal specific force departing from its median "
+                            f"vector by over {opts.max_external_mps2:g} m/s² or 4x the median "
+                            "departure; a tether pull or contact also enters u4 = -m f_z)"))
     elif ext.any():
         air, all_windows = _air_windows(mask, n, fs, trim, edge, opts)
         if air:
-            notes.append(f"an external force acts for {ext.sum() / fs:.1f} s of the in-air "
-                         "time and no interval free of it is long enough: it is used anyway, "
-                         "so the thrust model (u4 = -m f_z holds the force too) and the "
-                         "delays are unreliable; identify on a flight without it")
+            notes.append(notice("external-force-used",
+                                f"an external force acts for {ext.sum() / fs:.1f} s of the in-air "
+                                "time and no interval free of it is long enough: it is used anyway, "
+                                "so the thrust model (u4 = -m f_z holds the force too) and the "
+                                "delays are unreliable; identify on a flight without it"))
     runs, chosen = [], []
     if not air:
         raise InputError("cannot identify: no in-air interval of at least "
                          f"{opts.min_air_s:g} s (thrust setpoint never above half the hover "
                          "thrust, or always near the ground)", path=path)
 
-    def excited(a: int, b: int) -> bool:
-        for ch in CHANNELS:
-            u = sig.command(ch)
-            if u is None:
-                continue
-            s = float(np.std(u[a:b]))
-            lim = opts.min_std[ch] * (hover if ch == "thrust" and hover else 1.0)
-            if ch == "thrust" and not hover:
-                lim = opts.min_std[ch] * float(np.median(sig.thrust_sp[a:b]))
-            if s >= lim:
-                return True
-        return False
-
-    keep = [(k, a, b) for k, a, b in all_windows if excited(a, b)]
-    if not keep:
-        notes.append("no window of the in-air time has a command varying enough "
-                     "(low excitation): all in-air time is used")
-        keep = all_windows
-    total = sum(b - a for _k, a, b in keep) / fs
-    if total > opts.max_total_s:
-        score = [_window_score(sig, a, b, hover) for _k, a, b in keep]
-        order = np.argsort(score)[::-1]
-        budget, picked = int(opts.max_total_s * fs), []
-        for i in order:
-            k, a, b = keep[i]
-            if budget <= 0:
-                break
-            picked.append(i)
-            budget -= b - a
-        keep = [keep[i] for i in sorted(picked)]
-        notes.append(f"{total:.0f} s of excited flight: the {len(keep)} most excited "
-                     f"{opts.window_s:g} s windows ({opts.max_total_s:g} s) are used")
+    keep = _excited_windows(sig, all_windows, hover, opts, notes)
     by_air: dict[int, list[tuple[int, int]]] = {}
     for k, a, b in keep:
         rr = by_air.setdefault(k, [])
@@ -344,6 +298,74 @@ def select_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]] 
     air_s = [(float(t[i0]), float(t[i1 - 1] + 1.0 / fs)) for i0, i1 in air]
     exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
     return Segments(chosen, air_s, runs, False, exc, hover, hover_src, notes)
+
+
+def _user_segments(sig: IdentSignals, intervals: Sequence[tuple[float, float]], hover: float | None,
+                   hover_src: str, path: str | None) -> Segments:
+    """:class:`Segments` of the user's ``intervals`` [s] (each checked to lie in the log and
+    to span at least 2 s; simulated from 5 s before it where the log has them)."""
+    fs, t = sig.fs_hz, sig.t_s
+    runs, chosen, air = [], [], []
+    for t0, t1 in sorted((float(a), float(b)) for a, b in intervals):
+        if not t1 > t0:
+            raise InputError(f"interval {t0:g}..{t1:g} s is empty", path=path)
+        if t0 < t[0] - 1e-9 or t1 > t[-1] + 1.0 / fs + 1e-9:
+            raise InputError(f"interval {t0:g}..{t1:g} s is outside the log's common span "
+                             f"{t[0]:.3f}..{t[-1]:.3f} s", path=path)
+        a = int(np.searchsorted(t, t0 - 1e-9))
+        b = int(np.searchsorted(t, t1 - 1e-9))
+        if b - a < max(int(2 * fs), 20):
+            raise InputError(f"interval {t0:g}..{t1:g} s is too short (under 2 s)", path=path)
+        i0 = int(np.searchsorted(t, t0 - 5.0))          # 5 s to settle the models if there
+        runs.append((i0, b, [(a, b)]))
+        chosen.append((float(t[a]), float(t[b - 1] + 1.0 / fs)))
+        air.append((float(t[i0]), float(t[b - 1] + 1.0 / fs)))
+    exc = _excitation_std(sig, [r for _, _, rr in runs for r in rr], hover)
+    return Segments(chosen, air, runs, True, exc, hover, hover_src, [])
+
+
+def _excited_windows(sig: IdentSignals, windows: list[tuple[int, int, int]], hover: float | None,
+                     opts: SegmentOptions, notes: list[str]) -> list[tuple[int, int, int]]:
+    """The windows ``(air index, start, end)`` in which some command varies enough
+    (``opts.min_std``), at most ``opts.max_total_s`` of them, the most excited first chosen;
+    all windows (with a note) when none is excited."""
+    fs = sig.fs_hz
+
+    def excited(a: int, b: int) -> bool:
+        for ch in CHANNELS:
+            u = sig.command(ch)
+            if u is None:
+                continue
+            s = float(np.std(u[a:b]))
+            lim = opts.min_std[ch] * (hover if ch == "thrust" and hover else 1.0)
+            if ch == "thrust" and not hover:
+                lim = opts.min_std[ch] * float(np.median(sig.thrust_sp[a:b]))
+            if s >= lim:
+                return True
+        return False
+
+    keep = [(k, a, b) for k, a, b in windows if excited(a, b)]
+    if not keep:
+        notes.append(notice("low-excitation",
+                            "no window of the in-air time has a command varying enough "
+                            "(low excitation): all in-air time is used"))
+        keep = windows
+    total = sum(b - a for _k, a, b in keep) / fs
+    if total > opts.max_total_s:
+        score = [_window_score(sig, a, b, hover) for _k, a, b in keep]
+        order = np.argsort(score)[::-1]
+        budget, picked = int(opts.max_total_s * fs), []
+        for i in order:
+            k, a, b = keep[i]
+            if budget <= 0:
+                break
+            picked.append(i)
+            budget -= b - a
+        keep = [keep[i] for i in sorted(picked)]
+        notes.append(notice("data-subset-used",
+                            f"{total:.0f} s of excited flight: the {len(keep)} most excited "
+                            f"{opts.window_s:g} s windows ({opts.max_total_s:g} s) are used"))
+    return keep
 
 
 def _split_runs(ranges: list[tuple[int, int]], i0: int, settle: int

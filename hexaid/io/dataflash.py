@@ -232,8 +232,9 @@ def _read_dataflash(path: Path) -> Flight:
                                "up to there imported"))
     if m.time_ms:
         info["time_field"] = "TimeMS (ms)"
-        warnings.append(f"{m.time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
-                        "times at 1 ms resolution")
+        warnings.append(notice("old-log-format",
+                               f"{m.time_ms} messages carry TimeMS (an ArduPilot log before 3.3): "
+                               "times at 1 ms resolution"))
 
     all_t = np.concatenate([np.asarray(v) for v in m.tus.values()]) if m.tus else np.zeros(0)
     t0_us = float(all_t.min()) if all_t.size else 0.0

@@ -163,9 +163,10 @@ def _decoder(topic: _Topic, schema, warnings: list[str]) -> Callable[[bytes], An
     if topic.message_encoding != "cdr" or schema is None or schema.encoding != "ros2msg":
         enc = topic.message_encoding
         senc = schema.encoding if schema is not None else "none"
-        warnings.append(f"{topic.name}: message encoding '{enc}' with schema encoding "
-                        f"'{senc}' ({topic.schema_name or 'no schema'}) cannot be decoded "
-                        "(only ros2msg/CDR); topic not imported")
+        warnings.append(notice("topic-undecodable",
+                               f"{topic.name}: message encoding '{enc}' with schema encoding "
+                               f"'{senc}' ({topic.schema_name or 'no schema'}) cannot be decoded "
+                               "(only ros2msg/CDR); topic not imported"))
         return None
     try:
         with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
@@ -179,8 +180,9 @@ def _decoder(topic: _Topic, schema, warnings: list[str]) -> Callable[[bytes], An
             t = re.search(rf"^\s*(\S+)\s+{re.escape(m.group(1))}\b", schema.data.decode(
                 errors="replace"), flags=re.MULTILINE)
             msg = msg.replace("{ftype.type}", t.group(1) if t else "?")
-        warnings.append(f"{topic.name}: schema {topic.schema_name} cannot be decoded "
-                        f"({type(exc).__name__}: {msg}); topic not imported")
+        warnings.append(notice("topic-undecodable",
+                               f"{topic.name}: schema {topic.schema_name} cannot be decoded "
+                               f"({type(exc).__name__}: {msg}); topic not imported"))
         return None
     return dec
 
@@ -312,8 +314,9 @@ def _decode_topics(topics: dict[str, _Topic], schemas: dict, channels: dict, war
         try:
             handler(tp.name, decoded, np.asarray(log_s), cands, conversions)
         except (AttributeError, TypeError, ValueError) as exc:
-            warnings.append(f"{tp.name}: {tp.schema_name} lacks the expected fields "
-                            f"({type(exc).__name__}: {exc}); topic not imported")
+            warnings.append(notice("topic-undecodable",
+                                   f"{tp.name}: {tp.schema_name} lacks the expected fields "
+                                   f"({type(exc).__name__}: {exc}); topic not imported"))
     return cands, conversions, px4_first_s
 
 
@@ -329,8 +332,9 @@ def _decode_messages(tp: _Topic, dec: Callable, warnings: list[str]) -> tuple[li
         except Exception:
             failed += 1
     if failed:
-        warnings.append(f"{tp.name}: {failed} of {len(tp.data)} messages could not be "
-                        "decoded and were skipped")
+        warnings.append(notice("samples-dropped",
+                               f"{tp.name}: {failed} of {len(tp.data)} messages could not be "
+                               "decoded and were skipped"))
     return decoded, log_s
 
 
@@ -368,8 +372,9 @@ def _one_clock(chosen: dict[str, Candidate], topics: dict[str, _Topic], px4_firs
     if bases == {"px4", "ros"}:
         d = np.concatenate([c.log_s - c.t_native_s for c in chosen.values() if c.base == "px4"])
         offset_s = float(np.median(d))
-        warnings.append("PX4 boot-clock and ROS-clock topics are mixed: PX4 timestamps moved "
-                        f"onto the log clock by the median offset {offset_s:.6f} s")
+        warnings.append(notice("clock-converted",
+                               "PX4 boot-clock and ROS-clock topics are mixed: PX4 timestamps moved "
+                               f"onto the log clock by the median offset {offset_s:.6f} s"))
     t_abs = {n: c.t_native_s + (offset_s if c.base == "px4" and "ros" in bases else 0.0)
              for n, c in chosen.items()}
     t0 = min((float(np.nanmin(t)) for t in t_abs.values() if t.size), default=0.0)

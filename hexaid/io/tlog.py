@@ -194,8 +194,9 @@ def _choose_source(sc: _Scan, path: Path, system: int | None, component: int | N
             system = ap_systems[0]
             if len(ap_systems) > 1:
                 warnings.append(
-                    f"several autopilot systems ({', '.join(map(str, ap_systems))}): using "
-                    f"system {system}, the one with most messages (choose with system=)")
+                    notice("source-chosen",
+                           f"several autopilot systems ({', '.join(map(str, ap_systems))}): using "
+                           f"system {system}, the one with most messages (choose with system=)"))
             cands = [src for src in autopilots if src[0] == system]
         else:
             gcs = {s for (s, _), (typ, ap) in sc.heartbeats.items()
@@ -205,8 +206,9 @@ def _choose_source(sc: _Scan, path: Path, system: int | None, component: int | N
                 pool = Counter(sc.per_src)
             system = pool.most_common(1)[0][0][0]
             cands = []
-            warnings.append(f"no autopilot HEARTBEAT in the log: using system {system}, "
-                            "the one with most messages")
+            warnings.append(notice("source-chosen",
+                                   f"no autopilot HEARTBEAT in the log: using system {system}, "
+                                   "the one with most messages"))
         comps = Counter({c: n for (s, c), n in sc.per_src.items() if s == system})
     if component is not None:
         if component not in comps:
@@ -319,7 +321,7 @@ def _channels(raw: dict, clock: BootClock, warnings: list[str]) -> tuple[dict[st
         if v.ndim == 2 and v.shape[1] == 4:
             v, dropped = _normalise_quaternions(v)
             if dropped:
-                warnings.append(f"{name}: {dropped} zero quaternions dropped")
+                warnings.append(notice("samples-dropped", f"{name}: {dropped} zero quaternions dropped"))
             t = t[np.isfinite(v[:, 0])] if dropped else t
             v = v[np.isfinite(v[:, 0])] if dropped else v
         ts, vs = clean_time_base(name, t - t0, v, warnings)
@@ -336,8 +338,9 @@ def _info(sc: _Scan, src: tuple[int, int], clock: BootClock, t0: float, n_bad_rx
     """``Flight.info`` and the start time (UTC, from the first receive stamp, or None)."""
     ap_rows = [v for (s, c), v in sc.heartbeats.items() if (s, c) == src]
     if n_bad_rx:
-        warnings.append(f"{n_bad_rx} receive timestamps implausible (over 3 days from the "
-                        "median) and ignored for rates and duration")
+        warnings.append(notice("implausible-timestamps",
+                               f"{n_bad_rx} receive timestamps implausible (over 3 days from the "
+                               "median) and ignored for rates and duration"))
     start = None
     info: dict[str, Any] = {
         "system": src[0], "component": src[1],
@@ -357,15 +360,17 @@ def _info(sc: _Scan, src: tuple[int, int], clock: BootClock, t0: float, n_bad_rx
         if start is not None:
             info["start_time_utc"] = start.isoformat()
         else:
-            warnings.append(f"receive stamps are not wall-clock times (first {first:.3f} s "
-                            "since the epoch): no start_time_utc")
+            warnings.append(notice("no-wall-clock",
+                                   f"receive stamps are not wall-clock times (first {first:.3f} s "
+                                   "since the epoch): no start_time_utc"))
     info.update(clock.latency())
     boot_utc = utc_from_epoch(boot_epoch_s)
     if boot_utc is not None:
         info["vehicle_boot_time_utc"] = boot_utc.isoformat()
     elif boot_epoch_s is not None:
-        warnings.append(f"the vehicle's boot time ({boot_epoch_s:.6g} s since 1970) is not a "
-                        "plausible date (corrupt SYSTEM_TIME?); not used")
+        warnings.append(notice("no-wall-clock",
+                               f"the vehicle's boot time ({boot_epoch_s:.6g} s since 1970) is not a "
+                               "plausible date (corrupt SYSTEM_TIME?); not used"))
     return info, start
 
 

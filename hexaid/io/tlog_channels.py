@@ -16,6 +16,7 @@ import numpy as np
 
 from hexaid.core.frames import G_MPS2
 from hexaid.core.rotations import euler_to_quat
+from hexaid.errors import notice
 from hexaid.io.pages import trim_heap
 from hexaid.io.tlog_clock import BootClock, valid_rx
 
@@ -104,13 +105,15 @@ class ChannelContext:
         t = v * 1e-6
         if np.nanmedian(v) > _UNIX_EPOCH_US:
             if boot_epoch_s is not None:
-                warnings.append(f"{mtype}.time_usec is Unix time: converted to boot time "
-                                "with SYSTEM_TIME")
+                warnings.append(notice("clock-converted",
+                                       f"{mtype}.time_usec is Unix time: converted to boot time "
+                                       "with SYSTEM_TIME"))
                 t = t - boot_epoch_s
             else:
-                warnings.append(f"{mtype}.time_usec is Unix time and there is no SYSTEM_TIME: "
-                                "its samples are placed on the boot clock by the receive "
-                                "offset")
+                warnings.append(notice("clock-converted",
+                                       f"{mtype}.time_usec is Unix time and there is no SYSTEM_TIME: "
+                                       "its samples are placed on the boot clock by the receive "
+                                       "offset"))
                 ok = valid_rx(rx)
                 t = t - float(np.median(t[ok] - rx[ok])) - float(np.median(clock.rx - clock.boot)
                                                                  if clock.boot.size else 0.0)
@@ -161,11 +164,11 @@ def _imu(ctx: ChannelContext) -> None:
             t = ctx.times(rows, "RAW_IMU", "time_usec")
             ctx.put("accel", t, f[:, :3] * _MG_TO_MPS2, "RAW_IMU.xacc..zacc (ArduPilot mG)", "m/s^2")
             ctx.put("gyro", t, f[:, 3:] * 1e-3, "RAW_IMU.xgyro..zgyro (ArduPilot mrad/s)", "rad/s")
-            ctx.warnings.append("accel/gyro from RAW_IMU, assuming ArduPilot's scaling (mG, mrad/s); "
-                            "no HIGHRES_IMU or SCALED_IMU in the log")
+            ctx.warnings.append(notice("unit-assumed", "accel/gyro from RAW_IMU, assuming ArduPilot's "
+                                       "scaling (mG, mrad/s); no HIGHRES_IMU or SCALED_IMU in the log"))
         elif rows:
-            ctx.warnings.append("RAW_IMU skipped: raw sensor counts of a non-ArduPilot ctx.autopilot "
-                            "have no known scale; no accel/gyro channel")
+            ctx.warnings.append(notice("channel-omitted", "RAW_IMU skipped: raw sensor counts of a "
+                                       "non-ArduPilot autopilot have no known scale; no accel/gyro channel"))
 
 def _attitude(ctx: ChannelContext) -> None:
     # --- attitude
@@ -212,8 +215,9 @@ def _position_target(ctx: ChannelContext) -> None:
         f = rows.block(3, 12)
         ned = frame == MAV_FRAME_LOCAL_NED
         if (~ned).any():
-            ctx.warnings.append(f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
-                            f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped")
+            ctx.warnings.append(notice("samples-dropped",
+                                       f"POSITION_TARGET_LOCAL_NED: {int((~ned).sum())} messages in "
+                                       f"frames {sorted(set(frame[~ned].tolist()))} (not LOCAL_NED) skipped"))
         for name, bits, cols, unit, extra in (
                 ("position_sp", _PT_POS_IGNORE, slice(0, 3), "m", 0),
                 ("velocity_sp", _PT_VEL_IGNORE, slice(3, 6), "m/s", 0),
@@ -221,8 +225,9 @@ def _position_target(ctx: ChannelContext) -> None:
             ok = ned & ((mask & (bits | extra)) == 0)
             partial = ned & ((mask & bits) != 0) & ((mask & bits) != bits)
             if partial.any():
-                ctx.warnings.append(f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
-                                "samples with only some axes set were skipped")
+                ctx.warnings.append(notice("samples-dropped",
+                                           f"POSITION_TARGET_LOCAL_NED: {int(partial.sum())} {name} "
+                                           "samples with only some axes set were skipped"))
             if ok.any():
                 lab = {"position_sp": "x,y,z", "velocity_sp": "vx,vy,vz",
                        "accel_sp": "afx,afy,afz"}[name]

@@ -111,7 +111,7 @@ def _parse(path: Path, names: list[str] | None, warnings: list[str]):
         raise LogFormatError(f"corrupt ULog file ({msg})", path=path) from None
     for line in dict.fromkeys(out.getvalue().splitlines()):
         if line.strip():
-            warnings.append(f"pyulog: {line.strip()}")
+            warnings.append(notice("reader-message", f"pyulog: {line.strip()}"))
     return ulog
 
 
@@ -128,7 +128,7 @@ def _fast_parse(path: Path, names: list[str] | None, warnings: list[str]):
     if fast is not None:
         for line in dict.fromkeys(out.getvalue().splitlines()):
             if line.strip():
-                warnings.append(f"pyulog: {line.strip()}")
+                warnings.append(notice("reader-message", f"pyulog: {line.strip()}"))
     return fast
 
 
@@ -138,7 +138,8 @@ def _pick(ulog, name: str, instance: int, warnings: list[str], used: dict) -> di
     if not sets:
         return None
     if any("timestamp" not in d.data for d in sets.values()):
-        warnings.append(f"{name}: its format has no timestamp field (damaged file?); not used")
+        warnings.append(notice("channel-omitted",
+                               f"{name}: its format has no timestamp field (damaged file?); not used"))
         return None
     if len(sets) == 1:
         mid = next(iter(sets))
@@ -146,11 +147,12 @@ def _pick(ulog, name: str, instance: int, warnings: list[str], used: dict) -> di
         mid = instance
     else:
         mid = min(sets)
-        warnings.append(f"{name}: no instance {instance}; used instance {mid}")
+        warnings.append(notice("source-chosen", f"{name}: no instance {instance}; used instance {mid}"))
     if len(sets) > 1 and name not in used:
         others = ", ".join(str(k) for k in sorted(sets) if k != mid)
-        warnings.append(f"{name}: used instance {mid}; the log also has instance(s) {others} "
-                        f"(instance=N / --instance N selects another)")
+        warnings.append(notice("source-chosen",
+                               f"{name}: used instance {mid}; the log also has instance(s) {others} "
+                               f"(instance=N / --instance N selects another)"))
     used[name] = mid
     return sets[mid].data
 
@@ -190,7 +192,8 @@ class _Ctx:
     def add(self, name: str, t_s: np.ndarray, values: np.ndarray, source: str) -> bool:
         t_s, values = clean_time_base(name, t_s, values, self.warnings)
         if t_s.size == 0:
-            self.warnings.append(f"{name}: {source} holds no valid samples; channel omitted")
+            self.warnings.append(notice("channel-omitted",
+                                        f"{name}: {source} holds no valid samples; channel omitted"))
             return False
         find_gaps(name, t_s, self.warnings)
         self.channels[name] = Channel(name, t_s, values, source, CHANNELS[name][1])
@@ -234,8 +237,9 @@ def _imu(ctx: _Ctx, channel: str) -> None:
             rel = sc["accelerometer_timestamp_relative"].astype(np.int64)
             ok = rel != _INVALID_REL_TS
             if not ok.all():
-                ctx.warnings.append(f"accel: {int((~ok).sum())} sensor_combined rows without "
-                                    "an accelerometer sample dropped")
+                ctx.warnings.append(notice("samples-dropped",
+                                           f"accel: {int((~ok).sum())} sensor_combined rows without "
+                                           "an accelerometer sample dropped"))
             t, v = t[ok] + rel[ok] * _US, v[ok]
             src = f"sensor_combined.{fld}[0..2] @ timestamp+accelerometer_timestamp_relative"
         else:
@@ -356,7 +360,8 @@ def _attitude(ctx: _Ctx) -> None:
         q = _vec(d, "q", 4)
         ok = np.abs(norm_last(q) - 1.0) < 0.1
         if not ok.all():
-            ctx.warnings.append(f"attitude: dropped {int((~ok).sum())} non-unit quaternions")
+            ctx.warnings.append(notice("samples-dropped",
+                                       f"attitude: dropped {int((~ok).sum())} non-unit quaternions"))
         ctx.add("attitude", _times(d, ctx.start_us, True)[ok], q[ok], "vehicle_attitude.q[0..3]")
 
 
@@ -552,9 +557,10 @@ def _coverage_warning(ctx: _Ctx, stats: Stats, start_us: int, duration_s: float)
         if duration_s > 10.0 and ch_end < 0.5 * duration_s:
             late = sorted({n for (n, _m), s in stats.items()
                            if (s[2] - start_us) * _US > ch_end + 1.0})
-            ctx.warnings.append(f"the channels end at t={ch_end:.1f} s but the log's last "
-                                f"timestamp is t={duration_s:.1f} s (outlying timestamps in: "
-                                f"{', '.join(late)})")
+            ctx.warnings.append(notice("implausible-timestamps",
+                                       f"the channels end at t={ch_end:.1f} s but the log's last "
+                                       f"timestamp is t={duration_s:.1f} s (outlying timestamps in: "
+                                       f"{', '.join(late)})"))
     else:
         ctx.warnings.append(notice("no-channel", "no canonical channel found in this log (topics: "
                                    f"{', '.join(sorted({n for n, _ in stats}))})"))

@@ -20,6 +20,8 @@ import dataclasses
 
 import numpy as np
 
+from hexaid.errors import notice
+
 __all__ = ["LIMITS", "drop_value_outliers", "value_limit"]
 
 #: channel -> largest plausible magnitude of any component, in the channel's SI unit.
@@ -83,8 +85,9 @@ def drop_value_outliers(flight):
         worst = f"up to {float(finite.max()):.3g}" if finite.size else "non-finite"
         unit = ch.units or "normalized"
         warnings.append(
-            f"{name}: dropped {n_bad} samples with physically impossible values ({worst}; "
-            f"the limit is {limit:g} {unit}; first at t={first:.2f} s; corrupt records?)")
+            notice("implausible-values",
+                   f"{name}: dropped {n_bad} samples with physically impossible values ({worst}; "
+                   f"the limit is {limit:g} {unit}; first at t={first:.2f} s; corrupt records?)"))
         keep = ~bad
         channels[name] = dataclasses.replace(ch, t_s=ch.t_s[keep], values=ch.values[keep])
     if len(warnings) == len(flight.warnings):

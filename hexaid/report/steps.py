@@ -114,7 +114,7 @@ def _load_band(series: ReportSeries, d_raw: np.ndarray, cov: np.ndarray
         along_d = series.along(d_raw)
         return disturbance_band_hz(series.t_s[cov], along_d[cov]), []
     except InputError as exc:
-        return None, [f"disturbance band: {exc.one_line()}"]
+        return None, [notice("disturbance-band-unknown", f"disturbance band: {exc.one_line()}")]
 
 
 def _aligned_results(crit: Criteria, values: dict, skipped: dict[str, str], al: Alignment,
