@@ -70,6 +70,8 @@ def test_fast_logged_flight_delays_and_gain(flights, fast_ident):
     assert res.thrust.K_hover_mps2 == pytest.approx(K_true, rel=0.01)
     assert res.thrust.reliable, res.thrust.why
     assert res.thrust.T_th_s == pytest.approx(tv["T_th_s"], rel=0.1)
+    # the logged accelerometer is after INS_ACCEL_FILTER: in the model of the measured thrust
+    assert res.thrust.accel_filter_hz == tv["ardupilot"]["INS_ACCEL_FILTER"] == 20.0
     for k, ax in enumerate(("roll", "pitch")):
         assert res.attitude_model.sources[ax].startswith("log parameters (ArduCopter")
         b = res.attitude_model.details[ax]["effectiveness_radps2"]

@@ -263,6 +263,13 @@ def test_simulated_bin_read_by_dfreader_and_hexaid(ardu_flight, rates):
     np.testing.assert_array_equal(thr.values, [r["AOut" if fast else "ThO"] for r in want])
     assert thr.source.startswith("RATE.AOut" if fast else "CTUN.ThO")
     np.testing.assert_array_equal(f.channel("gyro").values[:, 0], [r["GyrX"] for r in rows["IMU"]])
+    # the accelerometer is logged after INS_ACCEL_FILTER (20 Hz Butterworth, from steady state)
+    from scipy import signal
+
+    b, a = signal.butter(2, par["INS_ACCEL_FILTER"], fs=400.0)
+    fz = res.specific_force_meas[:, 2]
+    want_z = signal.lfilter(b, a, fz, zi=signal.lfilter_zi(b, a) * fz[0])[0][::1 if fast else 16]
+    np.testing.assert_allclose([r["AccZ"] for r in rows["IMU"]], want_z, rtol=1e-6)
     assert {k: v.count for k, v in f.topics.items()}["ATT"] == len(att)
 
 

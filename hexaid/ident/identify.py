@@ -291,7 +291,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     iT, iz = names.index("T_th"), names.index("zeta")
     cov2 = thrust.cov[np.ix_([iT, iz], [iT, iz])]
     sig_fn = _tn_sigma_factory(("T_th", "zeta"), [thrust.T_th_s, thrust.zeta], cov2,
-                               lambda v: thrust_tf(v[0], v[1], thrust.pid))
+                               lambda v: thrust_tf(v[0], v[1], thrust.pid, thrust.accel_filter_hz))
     sd_td = float(np.sqrt(thrust.cov[names.index("T_d"), names.index("T_d")]))
     rate_t = min(sig.rates_hz.get("thrust_sp", sig.fs_hz), sig.rates_hz.get("accel", sig.fs_hz))
     segs_t = _restricted(segs, thrust.ranges) if thrust.excluded_s else segs

@@ -119,6 +119,9 @@ class IdentSignals:
     rates_sp, rates : ndarray (N, 2) or None [rad/s, body FRD]
         Roll and pitch rate setpoint (held) and measured rate (gyro), where the log has
         a rate setpoint (channels ``roll_rate``, ``pitch_rate``).
+    accel_filter_hz : float [Hz]
+        Cut-off of the second-order low-pass the logged specific force went through
+        (ArduCopter logs the accelerometer after ``INS_ACCEL_FILTER``); 0: unfiltered.
     """
 
     t_s: np.ndarray
@@ -142,6 +145,7 @@ class IdentSignals:
     mass_known: bool = True
     rates_sp: np.ndarray | None = None
     rates: np.ndarray | None = None
+    accel_filter_hz: float = 0.0
 
     @property
     def has_attitude(self) -> bool:
@@ -263,8 +267,21 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
         position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),
         rates_hz=rates_hz, sources=sources, mass_known=mass_known,
-        rates_sp=rates_sp, rates=rates,
+        rates_sp=rates_sp, rates=rates, accel_filter_hz=_accel_filter_hz(flight),
     )
+
+
+def _accel_filter_hz(flight: Flight) -> float:
+    """The logged accelerometer's low-pass cut-off [Hz]: ArduPilot DataFlash logs write
+    ``IMU.Acc*`` after ``INS_ACCEL_FILTER`` (second order, 20 Hz by default: its group
+    delay, about 11 ms, would otherwise count as thrust delay); 0 for other logs."""
+    if flight.format != "bin":
+        return 0.0
+    try:
+        v = float(flight.params.get("INS_ACCEL_FILTER", 0.0))
+    except (TypeError, ValueError):
+        return 0.0
+    return v if np.isfinite(v) and v > 0 else 0.0
 
 
 def _param_hover(params: dict) -> float | None:

@@ -58,14 +58,24 @@ CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covar
              "the output-error least-squares Jacobian; 95 % = +-1.96 sigma")
 
 
-def thrust_tf(T_th_s: float, zeta: float, pid: PID | None) -> tuple[np.ndarray, np.ndarray]:
-    """``(num, den)`` of Λ_n,t (eq. 15) with ``pid``, or the P2DU rotor lag without."""
+def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: float = 0.0
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``(num, den)`` of Λ_n,t (eq. 15) with ``pid``, or the P2DU rotor lag without; with
+    ``accel_filter_hz`` > 0 followed by the second-order low-pass the logged accelerometer
+    went through (ArduCopter's ``INS_ACCEL_FILTER``): the model of the *measured* thrust."""
     T = float(T_th_s)
     if pid is None:
-        return np.array([1.0]), np.array([T * T, 2.0 * zeta * T, 1.0])
-    num = np.trim_zeros(np.array([pid.D, pid.P, pid.I], dtype=np.float64), "f")
-    den = np.array([T * T, 2.0 * zeta * T + pid.D, pid.P + 1.0, pid.I])
-    return (num if num.size else np.array([0.0])), den
+        num, den = np.array([1.0]), np.array([T * T, 2.0 * zeta * T, 1.0])
+    else:
+        num = np.trim_zeros(np.array([pid.D, pid.P, pid.I], dtype=np.float64), "f")
+        num = num if num.size else np.array([0.0])
+        den = np.array([T * T, 2.0 * zeta * T + pid.D, pid.P + 1.0, pid.I])
+    if accel_filter_hz > 0:
+        from hexaid.core.cascade import lowpass
+
+        nf, df = lowpass(accel_filter_hz, 2)
+        num, den = np.polymul(num, nf), np.polymul(den, df)
+    return num, den
 
 
 def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: int
@@ -230,6 +240,10 @@ class ThrustModel:
         False when the fit stopped at its work budget (:data:`FIT_BUDGET` simulations)
         or at the optimiser's iteration cap: the values are the best point found, not an
         optimum.
+    accel_filter_hz : float [Hz]
+        The low-pass the log's accelerometer went through (ArduCopter ``INS_ACCEL_FILTER``;
+        0: none), in the fitted model of the measured thrust and in :meth:`tf` (T_n), not
+        in T_th, ζ or :meth:`transfer_function` (the vehicle's own thrust path).
     """
 
     K: float
@@ -259,6 +273,7 @@ class ThrustModel:
     reliable: bool = False
     why: str = ""
     converged: bool = True
+    accel_filter_hz: float = 0.0
 
     @property
     def K_n(self) -> float | None:
@@ -282,8 +297,9 @@ class ThrustModel:
         return self.offset_n
 
     def tf(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(num, den)`` of the nominal Λ_n,t (without K and the delay)."""
-        return thrust_tf(self.T_th_s, self.zeta, self.pid)
+        """``(num, den)`` of the nominal Λ_n,t (without K and the delay) as the log measures
+        it: through the accelerometer's low-pass where the log's is filtered."""
+        return thrust_tf(self.T_th_s, self.zeta, self.pid, self.accel_filter_hz)
 
     def transfer_function(self):
         """Λ_n,t as a :class:`control.TransferFunction` (eq. 15 / P2DU, unit input gain)."""
@@ -348,7 +364,7 @@ class ThrustModel:
             "n_samples": self.n_samples, "mass_kg": self.mass_kg,
             "excluded_s": [list(x) for x in self.excluded_s],
             "reliable": bool(self.reliable), "why": self.why,
-            "K_trend": self.K_trend,
+            "K_trend": self.K_trend, "accel_filter_hz": self.accel_filter_hz,
         }
 
 
@@ -412,6 +428,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     if segs.n_samples < 3 * fs:
         raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
     u_sp = sig.thrust_sp
+    f_acc = float(getattr(sig, "accel_filter_hz", 0.0) or 0.0)
 
     def unpack(x):
         if fixed_K:
@@ -420,7 +437,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
 
     def prediction(x):
         K, T, z, Td, b = unpack(x)
-        num, den = thrust_tf(T, z, pid)
+        num, den = thrust_tf(T, z, pid, f_acc)
         return num, den, Td, K, b
 
     def make_fun(rr):
@@ -429,7 +446,7 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
 
     K0 = 1.0 if fixed_K else _initial_K_per_kg(sig, segs)
     # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
-    num0, den0 = thrust_tf(0.05, 0.8, pid)
+    num0, den0 = thrust_tf(0.05, 0.8, pid, f_acc)
     nom0 = simulate_runs(num0, den0, sig.thrust_sp, fs, [(0, y.size, [])])
     Td0 = xcorr_lag_ranges_s(sig.thrust_sp, y, fs, ranges) - \
         xcorr_lag_ranges_s(sig.thrust_sp, nom0, fs, ranges)
@@ -506,6 +523,6 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         excluded_s=[(float(sig.t_s[a]), float(sig.t_s[b - 1] + 1.0 / fs))
                     for a, b in merge_ranges(excluded)],
         ranges=tuple(ranges), mass_kg=sig.mass_kg if sig.mass_known else None,
-        converged=bool(fr.success),
+        converged=bool(fr.success), accel_filter_hz=f_acc,
     )
     return model, fr

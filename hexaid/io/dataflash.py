@@ -2,7 +2,9 @@
 
 Channel sources: ``IMU`` (instance 0; AccX..Z [m/s²], GyrX..Z [rad/s]), ``ATT``
 (Roll/Pitch/Yaw and DesRoll/DesPitch/DesYaw [deg]; ArduCopter 4.6+ logs them in ``ANG``,
-read where ``ATT`` lacks them), ``RATE`` (RDes/PDes/YDes [deg/s] -> ``rates_sp``),
+read where ``ATT`` lacks them), ``RATE`` (RDes/PDes/YDes [deg/s] -> ``rates_sp``; R/P/Y ->
+``gyro`` where RATE is logged faster than IMU, as with ATTITUDE_FAST but not IMU_FAST:
+the same INS_GYRO_FILTER gyro),
 ``XKF1``/``NKF1`` core 0 (PN..PD [m], VN..VD [m/s]); time from ``TimeUS``; parameters
 from ``PARM``.
 
@@ -66,7 +68,7 @@ _KEEP = {
     "IMU": (("I",), ("AccX",), ("AccY",), ("AccZ",), ("GyrX",), ("GyrY",), ("GyrZ",)),
     "ATT": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
     "CTUN": (("ThI", "ThrIn"), ("ThO", "ThrOut"), ("ThH", "ThrHov")),
-    "RATE": (("RDes",), ("PDes",), ("YDes",), ("AOut",)),
+    "RATE": (("RDes",), ("PDes",), ("YDes",), ("AOut",), ("R",), ("P",), ("Y",)),
     "ANG": (("Roll",), ("Pitch",), ("Yaw",), ("DesRoll",), ("DesPitch",), ("DesYaw",)),
     "XKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
     "NKF1": (("C",), ("PN",), ("PE",), ("PD",), ("VN",), ("VE",), ("VD",)),
@@ -182,6 +184,12 @@ def _raw_channels(rows: dict[str, list], t0_us: float
     if rows.get("RATE"):
         t, v = arr("RATE")
         raw["rates_sp"] = (t, np.radians(v[:, :3]), "RATE.RDes,PDes,YDes (deg/s)", "rad/s")
+        gyro = raw.get("gyro")
+        if np.isfinite(v[:, 4:7]).all() and (gyro is None or len(t) > 1.5 * len(gyro[0])):
+            # fast attitude logging without IMU_FAST: RATE holds the same (INS_GYRO_FILTER)
+            # gyro as IMU, at the loop rate, beside its setpoint
+            raw["gyro"] = (t, np.radians(v[:, 4:7]), "RATE.R,P,Y (deg/s; the filtered gyro "
+                           "the rate loop used)", "rad/s")
     if rows.get("CTUN"):
         t, v = arr("CTUN")
         for k, (name, fld) in enumerate((("thrust_in", "ThI"), ("thrust_cmd", "ThO"),

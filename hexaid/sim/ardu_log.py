@@ -21,7 +21,10 @@ target after ``ATC_INPUT_TC`` shaping, ``Roll/Pitch/Yaw`` the estimate [deg];
 demanded and measured vertical acceleration [cm/s², up], ``AOut`` the throttle out;
 ``CTUN.ThI`` the throttle in (before the angle boost and the throttle filter), ``ThO``
 the throttle out (= ``RATE.AOut``, what the motors get), ``ThH`` the hover throttle;
-``IMU.GyrX..Z`` [rad/s, after ``INS_GYRO_FILTER``], ``AccX..Z`` [m/s², FRD];
+``IMU.GyrX..Z`` [rad/s, after ``INS_GYRO_FILTER``], ``AccX..Z`` [m/s², FRD, after
+``INS_ACCEL_FILTER``: a second-order Butterworth at the loop rate, bilinear with
+pre-warping as ArduPilot's ``LowPassFilter2p``, which runs it at the sensor's rate; the
+group delay at low frequency, ``√2 / (2π f_c)``, is the same];
 ``XKF1.PN..PD`` [m], ``VN..VD`` [m/s] (NED).  ``PARM`` holds
 :meth:`~hexaid.sim.ardu_loop.ArduParams.log_params`.
 """
@@ -120,7 +123,7 @@ def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
                     "CRt": np.round(-100.0 * res.velocity_meas[s, 2])}
     s = sl("IMU")
     m = tus[s].size
-    g, f = res.gyro_filtered[s], res.specific_force_meas[s]
+    g, f = res.gyro_filtered[s], _accel_filtered(res.specific_force_meas, c.accel_filter_hz, fs)[s]
     msgs["IMU"] = {"TimeUS": tus[s], "I": np.zeros(m), "GyrX": g[:, 0], "GyrY": g[:, 1],
                    "GyrZ": g[:, 2], "AccX": f[:, 0], "AccY": f[:, 1], "AccZ": f[:, 2],
                    "EG": np.zeros(m), "EA": np.zeros(m), "T": np.full(m, 45.0), "GH": np.ones(m),
@@ -136,6 +139,18 @@ def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
     params = c.log_params(hover, LOG_BITMASK_FAST if fast else LOG_BITMASK_DEFAULT)
     return DataFlashLog(formats=dict(FORMATS), messages=msgs, params=params,
                         rates_hz={k: float(r) for k, r in rates.items()})
+
+
+def _accel_filtered(f: np.ndarray, cutoff_hz: float, fs_hz: float) -> np.ndarray:
+    """The specific force [m/s², (N, 3)] through ``INS_ACCEL_FILTER``, started in its steady
+    state of the first sample (module docstring); unchanged for a cut-off of 0."""
+    if not cutoff_hz > 0:
+        return f
+    from scipy import signal
+
+    b, a = signal.butter(2, cutoff_hz, fs=fs_hz)
+    zi = signal.lfilter_zi(b, a)
+    return np.column_stack([signal.lfilter(b, a, f[:, i], zi=zi * f[0, i])[0] for i in range(3)])
 
 
 def _euler(q: np.ndarray) -> np.ndarray:

@@ -32,8 +32,8 @@ What ArduCopter 4.x runs per axis (``AC_AttitudeControl`` + ``AC_PID``), as simu
 The cascade is simulated in continuous time with the loop (RK4, :func:`rk4_step`), the
 target ``(φ_t, θ_t, ψ_t, φ̇_t, θ̇_t)`` held between the 400 Hz loop instants and arriving a
 transport delay after it was logged (any delay, off the physics grid).  Not simulated:
-the harmonic notch, ``ATC_RAT_*_SMAX`` slew limiting, ``MOT_THST_EXPO`` curvature,
-``INS_ACCEL_FILTER`` (the logged accelerometer is unfiltered: ``INS_ACCEL_FILTER = 0``).
+the harmonic notch, ``ATC_RAT_*_SMAX`` slew limiting, ``MOT_THST_EXPO`` curvature.
+The logged accelerometer goes through ``INS_ACCEL_FILTER`` (:mod:`hexaid.sim.ardu_log`).
 """
 
 from __future__ import annotations
@@ -86,6 +86,8 @@ class ArduParams:
     ang_p : tuple  ``ATC_ANG_RLL_P``, ``ATC_ANG_PIT_P``, ``ATC_ANG_YAW_P`` [1/s]
     roll_rate, pitch_rate, yaw_rate : AcRatePID
     gyro_filter_hz : float [Hz]  ``INS_GYRO_FILTER`` (second order)
+    accel_filter_hz : float [Hz]  ``INS_ACCEL_FILTER`` (second order, on the logged
+        accelerometer; the loops here do not use it)
     input_tc_s : float [s]  ``ATC_INPUT_TC``
     accel_max_cdss : tuple [cdeg/s²]  ``ATC_ACCEL_R_MAX``, ``ATC_ACCEL_P_MAX``
     rate_ff : bool  ``ATC_RATE_FF_ENAB``
@@ -101,6 +103,7 @@ class ArduParams:
     pitch_rate: AcRatePID = AcRatePID(0.135, 0.135, 0.0036)
     yaw_rate: AcRatePID = AcRatePID(0.18, 0.018, 0.0, FLTE=2.5, FLTD=0.0)
     gyro_filter_hz: float = 20.0
+    accel_filter_hz: float = 20.0
     input_tc_s: float = 0.15
     accel_max_cdss: tuple[float, float] = (110000.0, 110000.0)
     rate_ff: bool = True
@@ -131,7 +134,7 @@ class ArduParams:
         out.update({
             "ATC_ACCEL_R_MAX": self.accel_max_cdss[0], "ATC_ACCEL_P_MAX": self.accel_max_cdss[1],
             "ATC_INPUT_TC": self.input_tc_s, "ATC_RATE_FF_ENAB": 1.0 if self.rate_ff else 0.0,
-            "INS_GYRO_FILTER": self.gyro_filter_hz, "INS_ACCEL_FILTER": 0.0,
+            "INS_GYRO_FILTER": self.gyro_filter_hz, "INS_ACCEL_FILTER": self.accel_filter_hz,
             "SCHED_LOOP_RATE": float(self.loop_rate_hz), "MOT_THST_HOVER": hover_throttle,
             "MOT_HOVER_LEARN": 2.0, "MOT_THST_EXPO": 0.0, "LOG_BITMASK": float(log_bitmask),
             "FRAME_CLASS": 2.0,     # hexa
@@ -142,7 +145,8 @@ class ArduParams:
         """Plain-data form (``truth.json``)."""
         return {"ang_p": list(self.ang_p), "roll_rate": vars(self.roll_rate),
                 "pitch_rate": vars(self.pitch_rate), "yaw_rate": vars(self.yaw_rate),
-                "INS_GYRO_FILTER": self.gyro_filter_hz, "ATC_INPUT_TC": self.input_tc_s,
+                "INS_GYRO_FILTER": self.gyro_filter_hz, "INS_ACCEL_FILTER": self.accel_filter_hz,
+                "ATC_INPUT_TC": self.input_tc_s,
                 "ATC_ACCEL_MAX_cdss": list(self.accel_max_cdss),
                 "ATC_RATE_FF_ENAB": int(self.rate_ff), "SCHED_LOOP_RATE": self.loop_rate_hz,
                 "throttle_filter_hz": self.throttle_filter_hz,
