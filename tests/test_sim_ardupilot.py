@@ -216,12 +216,12 @@ def ardu_flight(tmp_path_factory):
     root = tmp_path_factory.mktemp("ardu")
     scen = ident(seed=2, duration_s=12.0, vehicle=ardupilot(), **RATES)
     res = simulate(scen.config)
-    for lr in ("fast", "default"):
+    for lr in ("fast", "attitude", "default"):
         write_flight_folder(scen, res, "bin", root / lr, 2, log_rates=lr)
     return root, res
 
 
-@pytest.mark.parametrize("rates", ["fast", "default"])
+@pytest.mark.parametrize("rates", ["fast", "attitude", "default"])
 def test_simulated_bin_read_by_dfreader_and_hexaid(ardu_flight, rates):
     """The simulated .bin at ArduCopter's rates: DFReader reads ATT/RATE at 400 Hz (fast) or
     10 Hz (default), IMU at 400/25 Hz, CTUN at 10 Hz, the PARM parameters; hexaid's reader
@@ -232,10 +232,11 @@ def test_simulated_bin_read_by_dfreader_and_hexaid(ardu_flight, rates):
     root, res = ardu_flight
     p = root / rates / "flight.bin"
     rows = _df_rows(p, ["ATT", "RATE", "CTUN", "IMU", "PARM", "XKF1"])
-    fast = rates == "fast"
+    fast = rates != "default"             # ATT and RATE at the loop rate
+    imu_fast = rates == "fast"
     dur = res.t_s[-1] - res.t_s[0]
     for name, hz in (("ATT", 400 if fast else 10), ("RATE", 400 if fast else 10),
-                     ("IMU", 400 if fast else 25), ("CTUN", 10)):
+                     ("IMU", 400 if imu_fast else 25), ("CTUN", 10)):
         ts = np.array([r["TimeUS"] for r in rows[name]]) * 1e-6
         assert np.median(np.diff(ts)) == pytest.approx(1 / hz, rel=1e-3), name
         assert len(ts) == pytest.approx(dur * hz, abs=1.5), name
@@ -244,7 +245,7 @@ def test_simulated_bin_read_by_dfreader_and_hexaid(ardu_flight, rates):
     assert par["ATC_ANG_RLL_P"] == pytest.approx(c.ang_p[0]) and par["ATC_RATE_FF_ENAB"] == 1
     assert par["ATC_RAT_PIT_D"] == pytest.approx(c.pitch_rate.D, rel=1e-6)
     assert par["INS_GYRO_FILTER"] == c.gyro_filter_hz and par["SCHED_LOOP_RATE"] == 400
-    assert par["LOG_BITMASK"] == (438271 if fast else 176126)
+    assert par["LOG_BITMASK"] == {"fast": 438271, "attitude": 176127, "default": 176126}[rates]
     # the values: ATT.DesRoll is the shaped target, RATE.AOut the throttle out
     k = 1 if fast else 40
     att = rows["ATT"]
@@ -262,13 +263,19 @@ def test_simulated_bin_read_by_dfreader_and_hexaid(ardu_flight, rates):
     want = rows["RATE"] if fast else rows["CTUN"]
     np.testing.assert_array_equal(thr.values, [r["AOut" if fast else "ThO"] for r in want])
     assert thr.source.startswith("RATE.AOut" if fast else "CTUN.ThO")
-    np.testing.assert_array_equal(f.channel("gyro").values[:, 0], [r["GyrX"] for r in rows["IMU"]])
+    gyro = f.channel("gyro")
+    if rates == "attitude":      # RATE logs the same filtered gyro 16 times as often as IMU
+        np.testing.assert_allclose(np.degrees(gyro.values[:, 0]), [r["R"] for r in rows["RATE"]],
+                                   rtol=1e-12)
+        assert gyro.source.startswith("RATE.R,P,Y")
+    else:
+        np.testing.assert_array_equal(gyro.values[:, 0], [r["GyrX"] for r in rows["IMU"]])
     # the accelerometer is logged after INS_ACCEL_FILTER (20 Hz Butterworth, from steady state)
     from scipy import signal
 
     b, a = signal.butter(2, par["INS_ACCEL_FILTER"], fs=400.0)
     fz = res.specific_force_meas[:, 2]
-    want_z = signal.lfilter(b, a, fz, zi=signal.lfilter_zi(b, a) * fz[0])[0][::1 if fast else 16]
+    want_z = signal.lfilter(b, a, fz, zi=signal.lfilter_zi(b, a) * fz[0])[0][::1 if imu_fast else 16]
     np.testing.assert_allclose([r["AccZ"] for r in rows["IMU"]], want_z, rtol=1e-6)
     assert {k: v.count for k, v in f.topics.items()}["ATT"] == len(att)
 

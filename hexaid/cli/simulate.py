@@ -1,5 +1,5 @@
 """``hexaid simulate SCENARIO [--profile paper|px4|ardupilot|realistic]
---format ulog|tlog|mcap|bin [--log-rates fast|default] --out DIR [--json PATH|-]``: a
+--format ulog|tlog|mcap|bin [--log-rates fast|attitude|default] --out DIR [--json PATH|-]``: a
 closed-loop flight with known truth (``truth.json``) beside the log, its vehicle file and its
 load-cell CSV.  ``--profile`` picks the inner loops the vehicle flies: ``paper`` (eq. 14/15,
 the default), ``px4`` (PX4's attitude P -> rate PID cascade, its parameters written into
@@ -33,9 +33,10 @@ def register(sub) -> None:
     p.add_argument("--format", dest="fmt", choices=("ulog", "tlog", "mcap", "bin"), default=None,
                    help="log format (default ulog; bin, ArduPilot DataFlash, for --profile "
                         "ardupilot, its default)")
-    p.add_argument("--log-rates", choices=("fast", "default"), default="fast",
+    p.add_argument("--log-rates", choices=("fast", "attitude", "default"), default="fast",
                    help="bin: ATT/RATE/IMU at the 400 Hz loop rate (LOG_BITMASK ATTITUDE_FAST, "
-                        "IMU_FAST; the default) or at ArduCopter's default rates (10/25 Hz)")
+                        "IMU_FAST; the default), ATT/RATE only (ATTITUDE_FAST; IMU 25 Hz), or "
+                        "ArduCopter's default rates (ATT/RATE/CTUN 10 Hz, IMU 25 Hz)")
     p.add_argument("--out", required=True, metavar="DIR", help="flight folder to write")
     p.add_argument("--seed", type=int, default=0,
                    help="random seed of the noise and the manoeuvres")

@@ -4,15 +4,15 @@ profile (:func:`dataflash_log`).
 Rates, as ArduCopter's scheduler writes them (``Copter::fourhundred_hz_logging``,
 ``ten_hz_logging_loop``, ``twentyfive_hz_logging``, ``update_altitude``):
 
-=========  ===========================  =================================
-message    ``fast`` (ATTITUDE_FAST,     ``default`` (LOG_BITMASK 176126:
-           IMU_FAST)                    ATTITUDE_MED, IMU, CTUN ...)
-=========  ===========================  =================================
-ATT, RATE  loop rate (400 Hz)           10 Hz
-IMU        loop rate (400 Hz)           25 Hz
-CTUN       10 Hz                        10 Hz
-XKF1       25 Hz                        10 Hz
-=========  ===========================  =================================
+=========  ====================  ====================  ===========================
+message    ``fast`` (ATTITUDE_   ``attitude``          ``default`` (LOG_BITMASK
+           FAST, IMU_FAST)       (ATTITUDE_FAST)       176126: ATTITUDE_MED, IMU ...)
+=========  ====================  ====================  ===========================
+ATT, RATE  loop rate (400 Hz)    loop rate (400 Hz)    10 Hz
+IMU        loop rate (400 Hz)    25 Hz                 25 Hz
+CTUN       10 Hz                 10 Hz                 10 Hz
+XKF1       25 Hz                 25 Hz                 10 Hz
+=========  ====================  ====================  ===========================
 
 Fields (units as ArduCopter logs them): ``ATT.DesRoll/DesPitch/DesYaw`` the attitude
 target after ``ATC_INPUT_TC`` shaping, ``Roll/Pitch/Yaw`` the estimate [deg];
@@ -36,13 +36,20 @@ import numpy as np
 from hexaid.core.frames import G_MPS2
 from hexaid.sim.write_dataflash import DataFlashLog
 
-__all__ = ["dataflash_log", "LOG_BITMASK_DEFAULT", "LOG_BITMASK_FAST", "FORMATS"]
+__all__ = ["dataflash_log", "LOG_BITMASK_DEFAULT", "LOG_BITMASK_FAST", "LOG_RATES", "FORMATS"]
 
 #: ArduCopter's default LOG_BITMASK (ATTITUDE_MED, GPS, PM, CTUN, NTUN, RCIN, IMU, CMD,
 #: CURRENT, RCOUT, OPTFLOW, COMPASS, CAMERA, MOTBATT ...; not ATTITUDE_FAST, bit 0)
 LOG_BITMASK_DEFAULT = 176126
 #: the default with ATTITUDE_FAST (bit 0) and IMU_FAST (bit 18)
 LOG_BITMASK_FAST = LOG_BITMASK_DEFAULT | 1 | (1 << 18)
+
+#: log-rate choice -> (LOG_BITMASK, 400 Hz-loop dividers of ATT/RATE, IMU, CTUN, XKF1)
+LOG_RATES: dict[str, tuple[int, dict[str, int]]] = {
+    "fast": (LOG_BITMASK_FAST, {"ATT": 1, "IMU": 1, "CTUN": 40, "XKF1": 16}),
+    "attitude": (LOG_BITMASK_DEFAULT | 1, {"ATT": 1, "IMU": 16, "CTUN": 40, "XKF1": 16}),
+    "default": (LOG_BITMASK_DEFAULT, {"ATT": 40, "IMU": 16, "CTUN": 40, "XKF1": 40}),
+}
 
 #: message -> (format, columns), ArduCopter 4.x
 FORMATS: dict[str, tuple[str, list[str]]] = {
@@ -63,7 +70,7 @@ FORMATS: dict[str, tuple[str, list[str]]] = {
 _BOOT_US = 5_000_000      # the log starts 5 s after boot
 
 
-def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
+def dataflash_log(res, seed: int = 0, rates: str = "fast") -> DataFlashLog:
     """The DataFlash log of a simulated ``ardupilot``-profile flight.
 
     Parameters
@@ -72,9 +79,8 @@ def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
         A flight of a vehicle with ``ardupilot`` set, simulated at the loop rate.
     seed : int
         Seed of the hover-throttle learning noise.
-    fast : bool
-        ATT/RATE/IMU at the loop rate (True) or ArduCopter's default rates (module
-        docstring).
+    rates : {"fast", "attitude", "default"}
+        Which messages are logged at the loop rate (module docstring, :data:`LOG_RATES`).
     """
     cfg, v = res.config, res.config.vehicle
     c = v.ardupilot
@@ -84,8 +90,9 @@ def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
     tus = (_BOOT_US + np.round(res.t_s * 1e6)).astype(np.uint64)
     K = float(res.thrust_scale_true_n or v.thrust_scale_n)
     hover = float(v.mass_kg * G_MPS2 / K)
-    div = {"ATT": 1, "IMU": 1, "CTUN": 40, "XKF1": 16} if fast else \
-        {"ATT": 40, "IMU": 16, "CTUN": 40, "XKF1": 40}
+    if rates not in LOG_RATES:
+        raise ValueError(f"rates={rates!r} is not one of {sorted(LOG_RATES)}")
+    bitmask, div = LOG_RATES[rates]
     div = {k: max(1, int(round(d * fs / 400.0))) for k, d in div.items()}
     rates = {"ATT": fs / div["ATT"], "RATE": fs / div["ATT"], "IMU": fs / div["IMU"],
              "CTUN": fs / div["CTUN"], "XKF1": fs / div["XKF1"]}
@@ -136,7 +143,7 @@ def dataflash_log(res, seed: int = 0, fast: bool = True) -> DataFlashLog:
                     "VN": vel[:, 0], "VE": vel[:, 1], "VD": vel[:, 2], "dPD": vel[:, 2],
                     "PN": p[:, 0], "PE": p[:, 1], "PD": p[:, 2], "GX": np.zeros(m),
                     "GY": np.zeros(m), "GZ": np.zeros(m), "OH": np.zeros(m)}
-    params = c.log_params(hover, LOG_BITMASK_FAST if fast else LOG_BITMASK_DEFAULT)
+    params = c.log_params(hover, bitmask)
     return DataFlashLog(formats=dict(FORMATS), messages=msgs, params=params,
                         rates_hz={k: float(r) for k, r in rates.items()})
 

@@ -296,7 +296,9 @@ def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: s
     """Write the flight folder atomically: ``flight<ext>``, ``loadcell.csv`` (when the
     scenario has a load cell), ``vehicle.toml``, ``truth.json``.  ``log_rates`` (DataFlash
     only): ``"fast"`` logs ATT/RATE/IMU at the loop rate (LOG_BITMASK ATTITUDE_FAST and
-    IMU_FAST), ``"default"`` at ArduCopter's default rates (ATT/RATE/CTUN 10 Hz, IMU 25 Hz)."""
+    IMU_FAST), ``"attitude"`` ATT/RATE only (ATTITUDE_FAST; IMU 25 Hz), ``"default"`` at
+    ArduCopter's default rates (ATT/RATE/CTUN 10 Hz, IMU 25 Hz)
+    (:data:`hexaid.sim.ardu_log.LOG_RATES`)."""
     from hexaid.sim.writers import LOG_EXTENSIONS, write_log
 
     out_dir = Path(out_dir)
@@ -305,7 +307,7 @@ def write_flight_folder(scenario: Scenario, res: SimResult, fmt: str, out_dir: s
     if fmt == "bin":
         from hexaid.sim.ardu_log import dataflash_log
 
-        log = dataflash_log(res, seed, fast=log_rates != "default")
+        log = dataflash_log(res, seed, rates=log_rates)
         truth["log_rates_hz"] = log.rates_hz
         truth["log_bitmask"] = log.params.get("LOG_BITMASK")
     else:
