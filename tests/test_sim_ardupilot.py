@@ -286,3 +286,33 @@ def test_bin_format_goes_with_the_ardupilot_profile(tmp_path, capsys):
     assert main(["simulate", "ident", "--profile", "px4", "--format", "bin", "--out",
                  str(tmp_path / "x")]) == 2
     assert "goes with --profile ardupilot" in capsys.readouterr().err
+
+
+def test_ang_message_of_arducopter_46_is_read(tmp_path):
+    """ArduCopter 4.6+ logs the attitude target in ANG (ATT then lacks DesRoll): hexaid reads
+    ANG.DesRoll/DesPitch/DesYaw as the attitude setpoint; the throttle out is CTUN.ThO
+    (RATE logged no faster than CTUN), not ThI."""
+    from hexaid.core.rotations import quat_to_euler
+    from hexaid.io import read_flight
+    from hexaid.sim.write_dataflash import DataFlashLog, write_dataflash
+
+    n = 50
+    t = 1_000_000 + 100_000 * np.arange(n, dtype=np.uint64)
+    ramp = np.linspace(-5.0, 5.0, n)
+    z = np.zeros(n)
+    log = DataFlashLog(
+        {"ATT": ("QffffB", ["TimeUS", "Roll", "Pitch", "Yaw", "ErrRP", "AEKF"]),
+         "ANG": ("Qfffffff", ["TimeUS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw", "Dt"]),
+         "CTUN": ("Qffff", ["TimeUS", "ThI", "ABst", "ThO", "ThH"])},
+        {"ATT": {"TimeUS": t, "Roll": ramp, "Pitch": z, "Yaw": z + 10, "ErrRP": z, "AEKF": z + 3},
+         "ANG": {"TimeUS": t, "DesRoll": ramp + 1, "Roll": ramp, "DesPitch": -ramp, "Pitch": z,
+                 "DesYaw": z + 10, "Yaw": z + 10, "Dt": z + 0.0025},
+         "CTUN": {"TimeUS": t, "ThI": z + 0.40, "ABst": z + 0.02, "ThO": z + 0.42, "ThH": z + 0.41}})
+    f = read_flight(write_dataflash(log, tmp_path / "ang.bin"))
+    e = np.degrees(quat_to_euler(f.channel("attitude_sp").values))
+    np.testing.assert_allclose(e[:, 0], ramp + 1, atol=1e-4)
+    np.testing.assert_allclose(e[:, 1], -ramp, atol=1e-4)
+    assert f.channel("attitude_sp").source.startswith("ANG.DesRoll")
+    assert f.channel("attitude").source.startswith("ATT.Roll")
+    np.testing.assert_allclose(f.channel("thrust_sp").values, 0.42, rtol=1e-6)
+    assert f.channel("thrust_sp").source.startswith("CTUN.ThO")
