@@ -141,3 +141,30 @@ def test_chain_exits_0_on_the_bin(flights, rates, tau, tmp_path):
     assert main(["tau", str(path), "--json", str(js)]) == 0
     tau = json.loads(js.read_text())
     assert tau["tau_min_small_gain"] > 0 and tau["tau_max"] > 0
+
+
+def test_without_rate_feedforward(tmp_path):
+    """ATC_RATE_FF_ENAB = 0: ArduCopter neither shapes the target nor feeds its rate forward
+    (ATT.DesRoll is the demand itself); the model read from PARM has no feed-forward and
+    roll/pitch T_d still come out within 2 ms of the injected delay (a short flight)."""
+    import dataclasses
+
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import write_flight_folder
+    from hexaid.sim.profiles import PROFILE_RATES_HZ, ardupilot
+    from hexaid.sim.scenarios import ident
+
+    v = ardupilot()
+    v = dataclasses.replace(v, ardupilot=dataclasses.replace(v.ardupilot, rate_ff=False))
+    fs_c, fs_p = PROFILE_RATES_HZ["ardupilot"]
+    scen = ident(seed=4, duration_s=12.0, vehicle=v, control_rate_hz=fs_c, physics_rate_hz=fs_p)
+    d = write_flight_folder(scen, simulate(scen.config), "bin", tmp_path / "f", 4)
+    truth = json.loads((d / "truth.json").read_text())
+    assert truth["vehicle"]["ardupilot"]["ATC_RATE_FF_ENAB"] == 0
+    bare = tmp_path / "bare.bin"
+    shutil.copy(d / "flight.bin", bare)
+    res = _identify(bare)
+    for ax in ("roll", "pitch"):
+        assert "(rate FF 0)" in res.attitude_model.details[ax]["structure"]
+        c = res.channels[ax]
+        assert abs(c.T_d_s - truth["delays_s"][ax]) < 0.002, (ax, c.T_d_s)

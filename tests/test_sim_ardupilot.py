@@ -316,3 +316,23 @@ def test_ang_message_of_arducopter_46_is_read(tmp_path):
     assert f.channel("attitude").source.startswith("ATT.Roll")
     np.testing.assert_allclose(f.channel("thrust_sp").values, 0.42, rtol=1e-6)
     assert f.channel("thrust_sp").source.startswith("CTUN.ThO")
+
+
+def test_simulate_cli_writes_the_bin(tmp_path):
+    """``hexaid simulate ident --profile ardupilot`` writes a .bin by default (the profile's
+    format) with the chosen log rates, and truth.json says which."""
+    import json
+
+    from hexaid.cli import main
+    from hexaid.io import read_flight
+
+    out = tmp_path / "f"
+    assert main(["simulate", "ident", "--profile", "ardupilot", "--duration", "2", "--log-rates",
+                 "default", "--out", str(out), "--json", str(tmp_path / "s.json")]) == 0
+    js = json.loads((tmp_path / "s.json").read_text())
+    assert js["format"] == "bin" and "flight.bin" in js["files"]
+    truth = json.loads((out / "truth.json").read_text())
+    assert truth["log_rates_hz"]["ATT"] == 10.0 and truth["log_rates_hz"]["IMU"] == 25.0
+    assert truth["log_bitmask"] == 176126 and truth["vehicle"]["profile"] == "ardupilot"
+    f = read_flight(out / "flight.bin")
+    assert f.channel("attitude_sp").rate_hz == pytest.approx(10.0, rel=1e-3)
