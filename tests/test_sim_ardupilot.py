@@ -334,5 +334,7 @@ def test_simulate_cli_writes_the_bin(tmp_path):
     truth = json.loads((out / "truth.json").read_text())
     assert truth["log_rates_hz"]["ATT"] == 10.0 and truth["log_rates_hz"]["IMU"] == 25.0
     assert truth["log_bitmask"] == 176126 and truth["vehicle"]["profile"] == "ardupilot"
+    assert "roll" not in truth["vehicle"] and "thrust_pid" not in truth["vehicle"]   # unused
+    assert truth["vehicle"]["ardupilot"]["ang_p"] == [4.5, 4.5, 4.5]
     f = read_flight(out / "flight.bin")
     assert f.channel("attitude_sp").rate_hz == pytest.approx(10.0, rel=1e-3)

@@ -211,7 +211,7 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
         "vehicle": {
             "mass_kg": v.mass_kg, "inertia_kg_m2": list(v.inertia_kg_m2),
             **({"roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
-                "thrust_pid": vars(v.thrust_pid)} if v.px4 is None else {}),
+                "thrust_pid": vars(v.thrust_pid)} if v.px4 is None and v.ardupilot is None else {}),
             "T_th_s": v.T_th_s, "zeta": v.zeta,
             "thrust_scale_n": v.thrust_scale_n, "K": _true_scale(res),
             "K_end": _true_scale(res) * float(_sag(res, cfg.duration_s)),
