@@ -75,6 +75,7 @@ from hexaid.report.align_search import (
     _coarse_ncc,
     _parabola_frac,
     _peaks,
+    _resample,
     masked_ncc,
     ncc_near_lags,
 )
@@ -384,9 +385,9 @@ def _precise_records(obj: _Objective, t_log: np.ndarray, x: np.ndarray, t_cell: 
     the derivatives, ``judge`` is the plain objective, whose correlation the acceptance
     thresholds and the reported peak use; None otherwise.
     """
-    obj_w = _Objective(t_log, np.gradient(x, t_log, axis=0), t_cell,
-                       np.gradient(y, t_cell, axis=0))
-    o_w = _prewhitened_peak(obj_w, o_par, d_fixed, t_mid, fs)
+    dx, dy = np.gradient(x, t_log, axis=0), np.gradient(y, t_cell, axis=0)
+    obj_w = _Objective(t_log, dx, t_cell, dy)
+    o_w = _prewhitened_peak(t_log, dx, t_cell, dy, o_par, fs)
     sig_plain = obj.shift_sigma(o_par - d_fixed * t_mid, d_fixed)
     sig_w = obj_w.shift_sigma(o_w - d_fixed * t_mid, d_fixed)
     if math.isfinite(sig_w) and not sig_w >= sig_plain:    # also when sig_plain is NaN
@@ -394,16 +395,25 @@ def _precise_records(obj: _Objective, t_log: np.ndarray, x: np.ndarray, t_cell: 
     return obj, o_par, None
 
 
-def _prewhitened_peak(obj_w: _Objective, o_par: float, d_fixed: float, t_mid: float,
-                      fs: float, half_width_s: float = PREWHITEN_SEARCH_S) -> float:
+def _prewhitened_peak(t_log: np.ndarray, dx: np.ndarray, t_cell: np.ndarray, dy: np.ndarray,
+                      o_par: float, fs: float, half_width_s: float = PREWHITEN_SEARCH_S) -> float:
     """The offset [s, at the record's middle] within ``±half_width_s`` of the coarse peak
-    ``o_par`` where the records' time derivatives correlate best (a scan at the coarse
-    grid's step ``1/fs`` [Hz], then a parabola through the best three)."""
-    steps = np.arange(-half_width_s, half_width_s + 0.5 / fs, 1.0 / fs)
-    r = np.array([obj_w.r(o_par + s - d_fixed * t_mid, d_fixed) for s in steps])
-    i = int(np.argmax(r))
-    frac = _parabola_frac(r, i) if 0 < i < r.size - 1 else 0.0
-    return float(o_par + (steps[i] + frac / fs))
+    ``o_par`` where the time derivatives ``dx`` (log, at ``t_log``) and ``dy`` (cell, at
+    ``t_cell``) correlate best: their :func:`masked_ncc` on the coarse search's grids of
+    rate ``fs`` [Hz], then a parabola through the best three lags (the continuous
+    refinement of :func:`_fine` finishes it).  ``o_par`` when no lag of the window has a
+    correlation."""
+    gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
+    gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
+    lags, r, _ = masked_ncc(_resample(t_log, dx, gl), _resample(t_cell, dy, gc), min_overlap=16)
+    off = gc[0] - gl[0] + lags / fs
+    sel = np.flatnonzero(np.abs(off - o_par) <= half_width_s + 1e-9)
+    r_sel = r[sel]
+    if sel.size == 0 or not np.any(np.isfinite(r_sel)):
+        return float(o_par)
+    i = int(np.nanargmax(r_sel))
+    frac = _parabola_frac(r_sel, i)
+    return float(off[sel[i]] + frac / fs)
 
 
 def _check_records(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
