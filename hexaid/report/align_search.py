@@ -35,6 +35,32 @@ def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
                        axes=[0])[:n].copy()
 
 
+class _Correlator:
+    """:func:`_xcorr_full` of records of lengths ``n_a`` and ``n_b`` with each record's
+    transform computed once: ``xc(xc.b(b), xc.a(a))`` is ``_xcorr_full(b, a)``, bit for bit
+    (the same transforms of the same length, multiplied in the same order)."""
+
+    def __init__(self, n_a: int, n_b: int):
+        self.n = n_a + n_b - 1
+        self.direct = n_a <= 1 or n_b <= 1      # _xcorr_full multiplies directly then
+        self.L = [sfft.next_fast_len(self.n, True)]
+
+    def a(self, a: np.ndarray) -> np.ndarray:
+        """The transform of the record ``a`` (reversed), or ``a`` itself when direct."""
+        a = np.asarray(a, dtype=np.float64)
+        return a if self.direct else sfft.rfftn(a[::-1], self.L, axes=[0])
+
+    def b(self, b: np.ndarray) -> np.ndarray:
+        """The transform of the record ``b``, or ``b`` itself when direct."""
+        b = np.asarray(b, dtype=np.float64)
+        return b if self.direct else sfft.rfftn(b, self.L, axes=[0])
+
+    def __call__(self, B: np.ndarray, A: np.ndarray) -> np.ndarray:
+        if self.direct:
+            return _xcorr_full(B, A)
+        return sfft.irfftn(B * A, self.L, axes=[0])[:self.n].copy()
+
+
 def local_maxima(x: np.ndarray) -> np.ndarray:
     """Indices of the local maxima of the finite 1-D ``x``, a plateau by its middle
     (``scipy.signal.find_peaks(x)[0]`` without further conditions: the same indices)."""
@@ -89,12 +115,16 @@ def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
     # centre for numerical stability (the statistic does not depend on it)
     x = np.where(mx[:, None] > 0, x - np.nanmean(x[mx > 0], axis=0), 0.0)
     y = np.where(my[:, None] > 0, y - np.nanmean(y[my > 0], axis=0), 0.0)
-    cnt = np.rint(_xcorr_full(my, mx))
-    sxy = sum(_xcorr_full(y[:, c], x[:, c]) for c in range(x.shape[1]))
-    sx = [_xcorr_full(my, x[:, c]) for c in range(x.shape[1])]
-    sy = [_xcorr_full(y[:, c], mx) for c in range(x.shape[1])]
-    sxx = sum(_xcorr_full(my, x[:, c] ** 2) for c in range(x.shape[1]))
-    syy = sum(_xcorr_full(y[:, c] ** 2, mx) for c in range(x.shape[1]))
+    xc = _Correlator(x.shape[0], y.shape[0])
+    Mx, My = xc.a(mx), xc.b(my)           # each record's transform once (used twice or more)
+    cols = range(x.shape[1])
+    X, Y = [xc.a(x[:, c]) for c in cols], [xc.b(y[:, c]) for c in cols]
+    cnt = np.rint(xc(My, Mx))
+    sxy = sum(xc(Y[c], X[c]) for c in cols)
+    sx = [xc(My, X[c]) for c in cols]
+    sy = [xc(Y[c], Mx) for c in cols]
+    sxx = sum(xc(My, xc.a(x[:, c] ** 2)) for c in cols)
+    syy = sum(xc(xc.b(y[:, c] ** 2), Mx) for c in cols)
     with np.errstate(invalid="ignore", divide="ignore"):
         n = np.maximum(cnt, 1.0)
         cov = sxy - sum(a * b for a, b in zip(sx, sy)) / n
