@@ -137,3 +137,39 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
         after = build_report(fl, bare, lc, jobs=1)
     assert report_json_text(par) == report_json_text(after)
     assert par.identification is not None and par.alignment.clock_offset_s is not None
+
+
+def test_identification_on_two_processes_equals_the_serial_one(sample_inputs, monkeypatch):
+    """The roll axis here, the pitch axis and the thrust delays in a child: the same
+    identification (every value, trace and warning) as one after the other, and the child
+    delivered it (no serial re-run)."""
+    import json
+
+    import hexaid.parallel as par
+    from hexaid.ident import identify
+    from hexaid.jsonable import to_jsonable
+
+    fl, veh, _ = sample_inputs
+    bare = dataclasses.replace(veh, T_th_s=None, zeta=None, delays_s={})
+    monkeypatch.setenv("HEXAID_JOBS", "1")
+    serial = identify(fl, bare)
+    delivered = []
+
+    def collect(child):
+        ok, value = collect0(child)
+        delivered.append(ok)
+        return ok, value
+
+    collect0 = par._collect
+    monkeypatch.setattr(par, "_collect", collect)
+    monkeypatch.setenv("HEXAID_JOBS", "2")
+    both = identify(fl, bare)
+    assert delivered == [True]
+    assert json.dumps(to_jsonable(both.to_dict())) == json.dumps(to_jsonable(serial.to_dict()))
+    assert list(both.traces) == list(serial.traces) == ["roll", "pitch", "thrust"]
+    for k, tr in serial.traces.items():
+        for f in ("command", "nominal", "predicted", "measured"):
+            np.testing.assert_array_equal(getattr(both.traces[k], f), getattr(tr, f))
+    a, b = both.attitude_model, serial.attitude_model
+    assert (a.sources, a.details, a.fitted, a.source) == (b.sources, b.details, b.fitted, b.source)
+    assert both.warnings == serial.warnings

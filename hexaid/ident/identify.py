@@ -10,7 +10,7 @@ segments (:mod:`~hexaid.ident.segments`), the thrust model by output error
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -31,6 +31,7 @@ from hexaid.ident.thrust import fit_thrust, thrust_tf
 from hexaid.io.flight import Flight
 from hexaid.io.rates import MIN_RATE_HZ, rate_warnings
 from hexaid.io.vehicle import Vehicle
+from hexaid.parallel import run_tasks
 
 __all__ = ["identify"]
 
@@ -178,18 +179,11 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                                f"the vehicle file's thrust scale is taken from g / hover thrust "
                                f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit"))
 
-    # ---- attitude model ----------------------------------------------------------------
-    pids: dict = {}
-    fitted: dict[str, bool] = {}
-    gci: dict = {}
-    sources: dict[str, str] = {}
+    # ---- attitude model and delays: given the thrust model, each axis and the thrust delays
+    # are independent: the first axis here, the rest beside it (hexaid.parallel: the same
+    # values and warnings, in the same order, as one after the other)
     inertia = {"roll": vehicle.inertia_kg_m2[0], "pitch": vehicle.inertia_kg_m2[1]}
-    channels: dict[str, ChannelDelays] = {}
-    traces: dict[str, Trace] = {}
     loops = read_autopilot(flight.params)
-    models: dict = {}
-    details: dict = {}
-    other_loops: dict[str, ChannelDelays] = {}
     if not sig.has_attitude:
         warnings.append(notice("no-attitude", "no attitude or attitude setpoint in the log: roll "
                                "and pitch attitude delays are not identified"
@@ -198,110 +192,37 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     rate_rate = min(sig.rates_hz.get("rates_sp", sig.fs_hz), sig.rates_hz.get("gyro", sig.fs_hz))
     # the torques come from the same motors as the thrust: the identified rotor lag is in
     # the torque path too (docs/method.md, "The rotor lag in the attitude model")
-    rotor = _attitude_rotor_lag(thrust, rate_sp)
-    for ax in ATTITUDE_AXES:
-        pid = vehicle.attitude_pid[ax]
-        vmodel = vehicle.attitude_models.get(ax)
-        J = inertia[ax]
-        pids[ax], fitted[ax] = pid, False
-        loop = loops.get(ax) if pid is None and vmodel is None else None
-        if loop is not None and (sig.has_attitude or sig.has_rates):
-            cands, plain = [], {}
-            for kind, ok, rate in (("attitude", sig.has_attitude, rate_att),
-                                   ("rate", sig.has_rates, rate_rate)):
-                if ok:
-                    fits = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, max_lag_s,
-                                             _tn_sigma_factory, rotor=r)
-                            for r in ((None, rotor) if rotor is not None else (None,))]
-                    plain[kind] = fits[0]
-                    cands.append(max(fits, key=lambda c: _fit_or_nan(c.delays)))
-            best = min(cands, key=lambda c: _loop_rank(c, opts))
-            for c in cands:
-                if c is not best:
-                    other_loops[ax] = c.delays
-            cd = best.delays
-            # the replay's Λ_n: the cascade without the rotor lag (its relative degree
-            # stays within the Q-filter's), with the effectiveness fitted without it
-            models[ax] = plain[cd.loop].model
-            sources[ax] = models[ax].source + (ROTOR_NOTE if best.rotor_lag else "")
-            details[ax] = {**loop.to_dict(), **best.to_dict(),
-                           "loops_tried": [c.delays.loop for c in cands],
-                           **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)}
-            warnings += [prefixed(f"{ax}: ", n) for n in loop.notes]
-            if best.at_bound:
-                warnings.append(notice("fit-at-bound", f"{ax}: the control effectiveness "
-                                       f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its "
-                                       "search", channel=ax))
-            ch = ax if cd.loop == "attitude" else f"{ax}_rate"
-            num, den = best.nominal
-            channels[ax] = cd
-            traces[ax] = _trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0,
-                                cd.T_d_direct_s, cd.offset, cd.offset_unit)
-            continue
-        if not sig.has_attitude:
-            channels[ax] = unavailable(ax)
-            continue
-        if pid is not None or vmodel is not None:
-            if pid is not None:
-                sources[ax] = "vehicle file (eq. 14 angle PID)"
-                num, den = attitude_tf(pid, J)
-            else:
-                sources[ax] = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
-                                                if vehicle.model_sources.get(ax) else "")
-                num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
-            cd = channel_delays(ax, sig, segs, num, den, rate_hz=rate_att, max_lag_s=max_lag_s,
-                                delay0_s=td0.get(ax))
-            if pid is not None and rotor is not None:
-                num_r, den_r = attitude_tf(pid, J, rotor)
-                cd_r = channel_delays(ax, sig, segs, num_r, den_r, rate_hz=rate_att,
-                                      max_lag_s=max_lag_s, delay0_s=td0.get(ax))
-                lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
-                details[ax] = _rotor_details(lagged, cd, cd_r, thrust)
-                if lagged:
-                    cd, num, den = cd_r, num_r, den_r
-                    sources[ax] += ROTOR_NOTE
-        else:
-            pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
-            pids[ax], fitted[ax] = pid_f, True
-            sources[ax] = "fitted (effective eq. 14 gains)"
-            gci[ax] = gains_ci(fr, J)
-            num, den = attitude_tf(pid_f, J)
-            warnings.append(notice("gains-fitted", f"{ax}: no attitude PID gains in the vehicle "
-                                   f"file; effective gains fitted from the data (P={pid_f.P:.3g}, "
-                                   f"I={pid_f.I:.3g}, D={pid_f.D:.3g} with J={J:g} kg m^2); T_n "
-                                   "depends on them", channel=ax))
-
-            def tf_of(v, J=J):
-                return attitude_tf(PID(v[0] * J, v[1] * J, v[2] * J), J)
-
-            sig_fn = _tn_sigma_factory(("P", "I", "D"), list(fr.x[:3]), fr.cov[:3, :3], tf_of)
-            cd = channel_delays(ax, sig, segs, num, den, direct=(Td, float(fr.std[3]),
-                                _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
-                                T_n_sigma=sig_fn, rate_hz=rate_att, max_lag_s=max_lag_s)
-        channels[ax] = cd
-        traces[ax] = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, cd.offset_unit)
+    ctx = _AxisContext(sig, segs, vehicle, loops, inertia, _attitude_rotor_lag(thrust, rate_sp),
+                       rate_att, rate_rate, max_lag_s, opts, td0, thrust)
+    axes = list(ATTITUDE_AXES)
+    first, (others, thrust_cd) = run_tasks([
+        lambda: _attitude_axis(axes[0], ctx),
+        lambda: ([_attitude_axis(ax, ctx) for ax in axes[1:]],
+                 _thrust_delays(sig, segs, thrust, max_lag_s))])
+    pids: dict = {}
+    fitted: dict[str, bool] = {}
+    gci: dict = {}
+    sources: dict[str, str] = {}
+    channels: dict[str, ChannelDelays] = {}
+    traces: dict[str, Trace] = {}
+    models: dict = {}
+    details: dict = {}
+    other_loops: dict[str, ChannelDelays] = {}
+    for ax, res in zip(axes, [first, *others]):
+        pids[ax], fitted[ax] = res.pid, res.fitted
+        for store, value in ((gci, res.gci), (sources, res.source), (models, res.model),
+                             (details, res.details), (other_loops, res.other_loop)):
+            if value is not None:
+                store[ax] = value
+        channels[ax] = res.delays
+        if res.trace is not None:
+            traces[ax] = res.trace
+        warnings += res.warnings
     att_model = AttitudeModel(pids, inertia, fitted, gci,
                               source=" / ".join(dict.fromkeys(
                                   v.split(" (")[0].split(";")[0] for v in sources.values())) or "none",
                               sources=sources, models=models, details=details)
-
-    # ---- thrust delays -----------------------------------------------------------------
-    num_t, den_t = thrust.tf()
-    names = thrust.param_names
-    iT, iz = names.index("T_th"), names.index("zeta")
-    cov2 = thrust.cov[np.ix_([iT, iz], [iT, iz])]
-    sig_fn = _tn_sigma_factory(("T_th", "zeta"), [thrust.T_th_s, thrust.zeta], cov2,
-                               lambda v: thrust_tf(v[0], v[1], thrust.pid, thrust.accel_filter_hz))
-    sd_td = float(np.sqrt(thrust.cov[names.index("T_d"), names.index("T_d")]))
-    rate_t = min(sig.rates_hz.get("thrust_sp", sig.fs_hz), sig.rates_hz.get("accel", sig.fs_hz))
-    segs_t = _restricted(segs, thrust.ranges) if thrust.excluded_s else segs
-    channels["thrust"] = channel_delays(
-        "thrust", sig, segs_t, num_t, den_t, K=thrust.K,
-        direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
-        T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s)
-    traces["thrust"] = _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,
-                              thrust.offset_n, "N" if sig.mass_known else "m/s^2")
-
+    channels["thrust"], traces["thrust"] = thrust_cd
     warnings += _delay_warnings(channels, segs, opts)
     for name, c in channels.items():
         ok, why = _judge(c, opts)
@@ -320,6 +241,143 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         warnings=warnings, grid_rate_hz=sig.fs_hz,
         mass_kg=sig.mass_kg if sig.mass_known else None,
         log=flight.path, traces=traces, other_loops=other_loops)
+
+
+class _AxisContext(NamedTuple):
+    """What every attitude axis's identification reads (:func:`_attitude_axis`)."""
+
+    sig: IdentSignals
+    segs: Segments
+    vehicle: Vehicle
+    loops: dict
+    inertia: dict
+    rotor: tuple | None
+    rate_att: float
+    rate_rate: float
+    max_lag_s: float
+    opts: SegmentOptions
+    td0: dict
+    thrust: object
+
+
+@dataclasses.dataclass
+class _AxisResult:
+    """One attitude axis's share of the identification (None: the axis sets no entry)."""
+
+    pid: PID | None
+    fitted: bool
+    delays: ChannelDelays
+    warnings: list = dataclasses.field(default_factory=list)
+    gci: dict | None = None
+    source: str | None = None
+    model: object = None
+    details: dict | None = None
+    other_loop: ChannelDelays | None = None
+    trace: Trace | None = None
+
+
+def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
+    """The attitude model and delays of the axis ``ax``: the cascade read from the
+    autopilot's parameters, the vehicle file's model, or gains fitted from the data."""
+    sig, segs, vehicle, thrust, rotor = c.sig, c.segs, c.vehicle, c.thrust, c.rotor
+    pid = vehicle.attitude_pid[ax]
+    vmodel = vehicle.attitude_models.get(ax)
+    J = c.inertia[ax]
+    loop = c.loops.get(ax) if pid is None and vmodel is None else None
+    if loop is not None and (sig.has_attitude or sig.has_rates):
+        cands, plain = [], {}
+        for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
+                               ("rate", sig.has_rates, c.rate_rate)):
+            if ok:
+                fits = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, c.max_lag_s,
+                                         _tn_sigma_factory, rotor=r)
+                        for r in ((None, rotor) if rotor is not None else (None,))]
+                plain[kind] = fits[0]
+                cands.append(max(fits, key=lambda f: _fit_or_nan(f.delays)))
+        best = min(cands, key=lambda f: _loop_rank(f, c.opts))
+        other = None
+        for f in cands:
+            if f is not best:
+                other = f.delays
+        cd = best.delays
+        # the replay's Λ_n: the cascade without the rotor lag (its relative degree
+        # stays within the Q-filter's), with the effectiveness fitted without it
+        model = plain[cd.loop].model
+        warns = [prefixed(f"{ax}: ", n) for n in loop.notes]
+        if best.at_bound:
+            warns.append(notice("fit-at-bound", f"{ax}: the control effectiveness "
+                                f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its "
+                                "search", channel=ax))
+        ch = ax if cd.loop == "attitude" else f"{ax}_rate"
+        num, den = best.nominal
+        return _AxisResult(
+            pid, False, cd, warns, source=model.source + (ROTOR_NOTE if best.rotor_lag else ""),
+            model=model, other_loop=other,
+            details={**loop.to_dict(), **best.to_dict(), "loops_tried": [f.delays.loop for f in cands],
+                     **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)},
+            trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
+                         cd.offset, cd.offset_unit))
+    if not sig.has_attitude:
+        return _AxisResult(pid, False, unavailable(ax))
+    if pid is not None or vmodel is not None:
+        res = _AxisResult(pid, False, None)    # type: ignore[arg-type] - set below
+        if pid is not None:
+            res.source = "vehicle file (eq. 14 angle PID)"
+            num, den = attitude_tf(pid, J)
+        else:
+            res.source = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
+                                           if vehicle.model_sources.get(ax) else "")
+            num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
+        cd = channel_delays(ax, sig, segs, num, den, rate_hz=c.rate_att, max_lag_s=c.max_lag_s,
+                            delay0_s=c.td0.get(ax))
+        if pid is not None and rotor is not None:
+            num_r, den_r = attitude_tf(pid, J, rotor)
+            cd_r = channel_delays(ax, sig, segs, num_r, den_r, rate_hz=c.rate_att,
+                                  max_lag_s=c.max_lag_s, delay0_s=c.td0.get(ax))
+            lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
+            res.details = _rotor_details(lagged, cd, cd_r, thrust)
+            if lagged:
+                cd, num, den = cd_r, num_r, den_r
+                res.source += ROTOR_NOTE
+    else:
+        pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
+        res = _AxisResult(pid_f, True, None, source="fitted (effective eq. 14 gains)",  # type: ignore[arg-type]
+                          gci=gains_ci(fr, J))
+        num, den = attitude_tf(pid_f, J)
+        res.warnings.append(notice("gains-fitted", f"{ax}: no attitude PID gains in the vehicle "
+                                   f"file; effective gains fitted from the data (P={pid_f.P:.3g}, "
+                                   f"I={pid_f.I:.3g}, D={pid_f.D:.3g} with J={J:g} kg m^2); T_n "
+                                   "depends on them", channel=ax))
+
+        def tf_of(v, J=J):
+            return attitude_tf(PID(v[0] * J, v[1] * J, v[2] * J), J)
+
+        sig_fn = _tn_sigma_factory(("P", "I", "D"), list(fr.x[:3]), fr.cov[:3, :3], tf_of)
+        cd = channel_delays(ax, sig, segs, num, den, direct=(Td, float(fr.std[3]),
+                            _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
+                            T_n_sigma=sig_fn, rate_hz=c.rate_att, max_lag_s=c.max_lag_s)
+    res.delays = cd
+    res.trace = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, cd.offset_unit)
+    return res
+
+
+def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float
+                   ) -> tuple[ChannelDelays, Trace]:
+    """The thrust channel's delays and trace, on the segments the thrust fit kept."""
+    num_t, den_t = thrust.tf()
+    names = thrust.param_names
+    iT, iz = names.index("T_th"), names.index("zeta")
+    cov2 = thrust.cov[np.ix_([iT, iz], [iT, iz])]
+    sig_fn = _tn_sigma_factory(("T_th", "zeta"), [thrust.T_th_s, thrust.zeta], cov2,
+                               lambda v: thrust_tf(v[0], v[1], thrust.pid, thrust.accel_filter_hz))
+    sd_td = float(np.sqrt(thrust.cov[names.index("T_d"), names.index("T_d")]))
+    rate_t = min(sig.rates_hz.get("thrust_sp", sig.fs_hz), sig.rates_hz.get("accel", sig.fs_hz))
+    segs_t = _restricted(segs, thrust.ranges) if thrust.excluded_s else segs
+    cd = channel_delays("thrust", sig, segs_t, num_t, den_t, K=thrust.K,
+                        direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
+                        T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s)
+    return cd, _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,
+                      thrust.offset_n, "N" if sig.mass_known else "m/s^2")
 
 
 def _attitude_rotor_lag(thrust, rate_sp_hz: float):
