@@ -49,43 +49,88 @@ def _can_fork() -> bool:
     return sys.platform.startswith("linux") and hasattr(os, "fork")
 
 
-def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None) -> list[Any]:
+def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None,
+              here: int = 0) -> list[Any]:
     """Call every task and return their results in order.
 
     Parameters
     ----------
     tasks : sequence of callables without arguments
-        Independent of each other (none may need another's side effects).  The first runs
-        in this process, the others in forked children, at most ``jobs - 1`` at a time.
+        Independent of each other (none may need another's side effects).  The task
+        ``here`` runs in this process, the others in forked children, at most ``jobs - 1``
+        at a time.
     jobs : int, optional
         Processes at once, this one included (default :func:`default_jobs`).
+    here : int
+        The task this process runs (default the first): a short one whose process then
+        stays free for other work (the report imports its figure modules there), or one
+        whose side effects in this process are wanted.
 
     Returns
     -------
     list
         ``[task() for task in tasks]``; an exception of a task is raised here as the
-        serial loop would raise it.
+        serial loop would raise it, and the tasks' warnings are issued here in the serial
+        loop's order.
     """
     tasks = list(tasks)
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    if not 0 <= here < max(len(tasks), 1):
+        raise ValueError(f"here={here} is not the index of a task (of {len(tasks)})")
     if len(tasks) <= 1 or jobs <= 1 or not _can_fork():
         return [t() for t in tasks]
     results: list[Any] = [None] * len(tasks)
-    rest = list(range(1, len(tasks)))
+    rest = [i for i in range(len(tasks)) if i != here]
+    mine: tuple | None = None       # (warnings, exception) of task ``here`` not yet issued
+    first = True
     while rest:
         batch, rest = rest[:jobs - 1], rest[jobs - 1:]
         children = [_spawn(tasks[i]) for i in batch]
-        if batch[0] == 1:
-            try:
-                results[0] = tasks[0]()  # this process's share, while the children run
-            except BaseException:
-                for child in children:
-                    _kill(child)
-                raise
-        for i, child in zip(batch, children):
+        if first:
+            first = False
+            if here == 0:
+                try:
+                    results[0] = tasks[0]()  # this process's share, while the children run
+                except BaseException:
+                    for child in children:
+                        _kill(child)
+                    raise
+            else:
+                mine = _run_recorded(tasks[here], results, here)
+        for n, (i, child) in enumerate(zip(batch, children)):
+            if mine is not None and i > here:
+                if mine[1] is not None:     # the serial loop stops at task ``here``
+                    for later in children[n:]:
+                        _kill(later)
+                _issue(mine)
+                mine = None
             ok, value = _collect(child)
             results[i] = value if ok else tasks[i]()
+        if mine is not None and not rest:
+            _issue(mine)
+            mine = None
     return results
+
+
+def _run_recorded(task: Callable[[], Any], results: list, i: int) -> tuple:
+    """Run ``task`` here into ``results[i]`` with its warnings recorded (issued later, in
+    the serial order, by :func:`_issue`): ``(warnings, exception or None)``."""
+    exc = None
+    with warnings.catch_warnings(record=True) as caught:   # the filters stay (as in a child)
+        try:
+            results[i] = task()
+        except BaseException as e:          # noqa: BLE001 - raised in the serial order
+            exc = e
+    return [(str(w.message), w.category, w.filename, w.lineno) for w in caught], exc
+
+
+def _issue(recorded: tuple) -> None:
+    """Issue the warnings :func:`_run_recorded` recorded, then raise its exception."""
+    found, exc = recorded
+    for message, category, filename, lineno in found:
+        warnings.warn_explicit(message, category, filename, lineno)
+    if exc is not None:
+        raise exc
 
 
 def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:

@@ -65,6 +65,42 @@ def test_warnings_of_child_tasks_are_the_serial_run_warnings():
     assert parallel[1] == serial[1]          # same texts, categories, places and order
 
 
+def test_the_task_run_here_may_be_any_keeping_the_serial_order():
+    """``here=1``: the second task in this process, the others in children; results,
+    warnings and the first exception as in the serial loop."""
+    import warnings
+
+    me = os.getpid()
+    got = run_tasks([os.getpid, os.getpid, os.getpid], jobs=2, here=1)
+    assert got[1] == me and got[0] != me and got[2] != me
+
+    def run(jobs, tasks):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            got = run_tasks(tasks, jobs=jobs, here=1 if jobs > 1 else 0)
+        return got, [(w.category, str(w.message), Path(w.filename).name, w.lineno) for w in caught]
+
+    tasks = [_warns(0.0), _warns(-1.0), _warns(0.0)]
+    serial, parallel = run(1, tasks), run(2, tasks)
+    assert serial[0] == parallel[0] == [0.0, -1.0, 0.0]
+    assert parallel[1] == serial[1]
+    with pytest.raises(ValueError, match="here=3"):
+        run_tasks(tasks, jobs=2, here=3)
+
+    def bad(exc):
+        def task():
+            raise exc
+        return task
+
+    # the exception the serial loop meets first: task 0's, although task 1 runs here
+    with pytest.raises(InputError, match="first"):
+        run_tasks([bad(InputError("first")), bad(ZeroDivisionError()), lambda: 3], jobs=2, here=1)
+    with pytest.raises(ZeroDivisionError):
+        run_tasks([lambda: 1, bad(ZeroDivisionError()), bad(InputError("later"))], jobs=2, here=1)
+    with pytest.raises(ZeroDivisionError):
+        run_tasks([lambda: 1, bad(ZeroDivisionError()), bad(InputError("later"))], jobs=3, here=1)
+
+
 def test_large_results_come_back_whole():
     x = np.random.default_rng(0).normal(size=(300_000, 3))    # 7 MB: many pipe buffers
     a, b = run_tasks([lambda: x.sum(), lambda: x * 2.0], jobs=2)
@@ -131,7 +167,14 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
     early = rb._early_alignment(fl, bare, lc, rb.tether_geometry(bare, lc.is_3axis),
                                 rb.load_criteria(), None, None)
     assert early is not None and early[1][0].clock_offset_s is not None
-    par = build_report(fl, bare, lc, jobs=2)
+    import hexaid.parallel as hp
+
+    delivered, collect0 = [], hp._collect
+    with monkeypatch.context() as m:     # every child delivers (no serial re-run here)
+        m.setattr(hp, "_collect", lambda child: delivered.append(collect0(child)) or delivered[-1])
+        idle = []
+        par = build_report(fl, bare, lc, jobs=2, while_identifying=lambda: idle.append(os.getpid()))
+    assert delivered and all(ok for ok, _ in delivered) and idle == [os.getpid()]
     with monkeypatch.context() as m:
         m.setattr(rb, "_early_alignment", lambda *a: None)
         after = build_report(fl, bare, lc, jobs=1)

@@ -62,6 +62,15 @@ def _read_inputs(paths, read_flight, read_loadcell):
     return flight, loadcell
 
 
+def _import_figure_modules() -> None:
+    """Import what the report's figures and page need (matplotlib, about 1 s), in the
+    process that waits for the identification (:func:`hexaid.report.build_report`)."""
+    import matplotlib.backends.backend_agg  # noqa: F401 - the PNG writer savefig loads
+
+    import hexaid.report.figures  # noqa: F401
+    import hexaid.report.html  # noqa: F401
+
+
 def _with_numeric_warnings(report):
     """The report with the numeric and library warnings the command caught so far (numpy,
     scipy; :func:`hexaid.cli.common.numeric_warnings`) added to its ``warnings``, so
@@ -100,7 +109,8 @@ def run(args) -> int:
     with working("hexaid report") as w:
         report = build_report(flight, vehicle, loadcell, criteria,
                               clock_offset_s=args.clock_offset, drift_ppm=args.drift_ppm,
-                              vehicle_path=paths.vehicle, on_stage=w.set_stage)
+                              vehicle_path=paths.vehicle, on_stage=w.set_stage,
+                              while_identifying=_import_figure_modules)
         report = _with_numeric_warnings(report)
         w.set_stage("writing the figures and files")
         out = write_report(report, args.out)

@@ -238,17 +238,25 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
             "segments": d.get("segments", [])}
 
 
-def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: tuple
-             ) -> tuple[Any, list[str], Any, list[str], tuple | None]:
+def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: tuple,
+             while_identifying=None) -> tuple[Any, list[str], Any, list[str], tuple | None]:
     """Step 1: the vehicle completed by :func:`_identify`, with the model-free clock
     alignment (:func:`_early_alignment` of ``early_args``) beside the identification on two
     processes when something is ``missing``: ``(vehicle, notes, identification or None,
-    substitution warnings, early alignment or None)``."""
+    substitution warnings, early alignment or None)``.  The identification runs in the
+    second process; this one makes the (shorter) alignment, then calls
+    ``while_identifying`` (no arguments, its result unused) while it waits."""
     if missing:     # the model-free clock alignment beside the identification (2 processes)
         from hexaid.parallel import run_tasks
 
+        def beside():
+            early = _early_alignment(*early_args)
+            if while_identifying is not None:
+                while_identifying()
+            return early
+
         (veh, notes, ident, substituted), early = run_tasks(
-            [lambda: _identify(flight, vehicle), lambda: _early_alignment(*early_args)], jobs)
+            [lambda: _identify(flight, vehicle), beside], jobs, here=1)
     else:
         veh, notes, ident, substituted = _identify(flight, vehicle)
         early = None
@@ -388,7 +396,7 @@ def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_c
 def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
                  vehicle_path: Path | None = None, dob_replay=None,
-                 jobs: int | None = None, on_stage=None) -> Report:
+                 jobs: int | None = None, on_stage=None, while_identifying=None) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -417,6 +425,11 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         the available cores; the report is the same with any number).
     on_stage : callable, optional
         Called with the name of each stage as it starts (a progress indicator).
+    while_identifying : callable, optional
+        Called without arguments in this process while the identification runs in another
+        (after it with ``jobs=1``; not at all when the vehicle has every identified value):
+        work for the waiting process that is not part of the report, such as importing the
+        modules that draw its figures.
 
     Returns
     -------
@@ -446,7 +459,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     resampled = _resampled(flight) if missing else None
     veh, notes, ident, substituted, early = _vehicle(
         flight, vehicle, missing, jobs,
-        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm, resampled))
+        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm, resampled),
+        while_identifying)
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]

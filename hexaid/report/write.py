@@ -21,8 +21,10 @@ def report_json_text(report: Report) -> str:
     return json.dumps(to_jsonable(report.to_dict()), indent=2, ensure_ascii=False) + "\n"
 
 
-#: the figures drawn by each process (about equal drawing times; the first group here)
-FIGURE_GROUPS = (("disturbance", "alignment"), ("commands", "tau"))
+#: the figures drawn by each process (about equal drawing times; the first group here).  On
+#: the 60-minute benchmark flight (CPU s): disturbance 0.71, commands 0.61, alignment 0.20,
+#: tau 0.96 (its log axes' minor ticks)
+FIGURE_GROUPS = (("disturbance", "commands"), ("alignment", "tau"))
 
 
 def figure_pngs(report: Report, jobs: int | None = None) -> dict[str, bytes]:
