@@ -4,7 +4,8 @@
 between its samples (the inner loops see a zero-order hold of the logged setpoint) --
 except where the log samples a setpoint that the flight controller updates much faster
 than it logs it (:func:`sampled_setpoint`: an ArduPilot DataFlash log writes ATT, RATE
-and CTUN at 10 Hz from a 400 Hz loop by default): holding such samples would lag the
+and CTUN at 10 Hz from a 400 Hz loop by default; PX4's logger writes a topic at most once
+per logging interval, 10-20 Hz for the attitude setpoint by default): holding such samples would lag the
 setpoint the loops really saw by half a log period (50 ms at 10 Hz), and the model
 driven by it would lead the vehicle by that much (a negative T_d); those setpoints are
 interpolated linearly between their samples instead, which has no lag, at the middle of
@@ -28,11 +29,19 @@ from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 
 __all__ = ["IdentSignals", "prepare_signals", "MAX_GRID_RATE_HZ", "hold", "hover_level",
-           "sampled_setpoint", "SAMPLED_FRACTION"]
+           "sampled_setpoint", "SAMPLED_FRACTION", "SAMPLED_SPREAD_S", "SAMPLED_SPREAD_FRACTION",
+           "SAMPLED_BELOW_HZ"]
 
 #: a setpoint logged at less than this fraction of the loop rate is a sample of a faster
 #: signal (interpolated, not held)
 SAMPLED_FRACTION = 0.5
+#: a setpoint of a log other than DataFlash recorded below this rate [Hz] is a sample
+SAMPLED_BELOW_HZ = 50.0
+#: the spread of a setpoint's sampling intervals (10th to 90th percentile) above which its
+#: samples are points of a faster publisher: at least this [s] ...
+SAMPLED_SPREAD_S = 0.002
+#: ... and this fraction of the median interval
+SAMPLED_SPREAD_FRACTION = 0.02
 
 _RATE_COLS = {"roll_rate": 0, "pitch_rate": 1}
 
@@ -50,18 +59,41 @@ def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.nda
 def sampled_setpoint(flight: Flight, channel: Channel) -> bool:
     """True when ``channel`` (a setpoint) is logged well below the rate the flight
     controller updates it at, so that its samples are points of a faster signal rather than
-    the values the loops held: an ArduPilot DataFlash log (the loop rate is
-    ``SCHED_LOOP_RATE``, 400 Hz by default) logging it at less than
-    :data:`SAMPLED_FRACTION` of the loop rate.  PX4 logs and tlogs: False (their setpoint
-    topics are published, and held, at about their logged rate)."""
-    if flight.format != "bin" or not channel.rate_hz > 0:
+    the values the loops held.
+
+    Three kinds of evidence, any suffices:
+
+    - an ArduPilot DataFlash log (the loop rate is ``SCHED_LOOP_RATE``, 400 Hz by default)
+      logging it at less than :data:`SAMPLED_FRACTION` of the loop rate;
+    - another log (PX4 ULog, MAVLink telemetry, MCAP) logging it below
+      :data:`SAMPLED_BELOW_HZ`: PX4 computes its attitude and thrust setpoints at 50 Hz or
+      more in every flight mode (the position controller, or the attitude controller from
+      the sticks) and ArduPilot at its loop rate, and a ground station streams the
+      autopilot's current target, so a slower record is a sample;
+    - the sample times jitter by whole periods of a faster publisher: PX4's logger writes a
+      topic at most once per logging interval, the latest message at that moment, so the
+      logged stamps are spread over a publication period (the middle 80 % of the intervals
+      spans at least :data:`SAMPLED_SPREAD_S` and :data:`SAMPLED_SPREAD_FRACTION` of the
+      median interval: 40/48/56 ms at 21 Hz in pyulog's SITL sample, 99.5-104 ms at 10 Hz
+      on a real octocopter).  A topic logged at every publication has evenly spaced stamps
+      (the simulator's logs: 4.000 ms) and is held.
+    """
+    if not channel.rate_hz > 0:
         return False
-    try:
-        loop = float(flight.params.get("SCHED_LOOP_RATE", 400.0))
-    except (TypeError, ValueError):
-        loop = 400.0
-    loop = loop if loop > 0 else 400.0
-    return channel.rate_hz < SAMPLED_FRACTION * loop
+    if flight.format == "bin":
+        try:
+            loop = float(flight.params.get("SCHED_LOOP_RATE", 400.0))
+        except (TypeError, ValueError):
+            loop = 400.0
+        loop = loop if loop > 0 else 400.0
+        if channel.rate_hz < SAMPLED_FRACTION * loop:
+            return True
+    elif channel.rate_hz < SAMPLED_BELOW_HZ:
+        return True
+    if channel.t_s.size < 20:
+        return False
+    p10, p50, p90 = np.percentile(np.diff(channel.t_s), [10.0, 50.0, 90.0])
+    return bool(p90 - p10 >= max(SAMPLED_SPREAD_S, SAMPLED_SPREAD_FRACTION * p50))
 
 
 def _on_grid(flight: Flight, channel: Channel, values: np.ndarray, t_s: np.ndarray,
