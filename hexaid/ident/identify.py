@@ -136,48 +136,10 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
 
     # ---- thrust model ------------------------------------------------------------------
     td0 = start.get("T_d", {})
-    thrust_start = {k: v for k, v in (("T_th", start.get("T_th")), ("zeta", start.get("zeta")),
-                                      ("T_d", td0.get("thrust"))) if v is not None}
-    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, scale, holdout_fraction, path,
-                           start=thrust_start or None)
+    thrust, thrust_warnings = _thrust_model(sig, segs, vehicle, scale, holdout_fraction, path,
+                                            start, opts)
+    warnings += thrust_warnings
     rate_sp = sig.rates_hz.get("thrust_sp", sig.fs_hz)
-    ok, why = judge_thrust(thrust, rate_sp, segs.excitation.get("thrust", float("nan")),
-                           opts.min_std["thrust"])
-    thrust = dataclasses.replace(thrust, reliable=ok, why=why)
-    if thrust.K_hover_mps2 is not None and abs(thrust.K_mps2 / thrust.K_hover_mps2 - 1) > 0.05:
-        warnings.append(notice("thrust-gain-mismatch",
-                               f"thrust gain K_mps2 = {thrust.K_mps2:.2f} m/s² differs by "
-                               f"{100 * (thrust.K_mps2 / thrust.K_hover_mps2 - 1):+.0f} % from g / hover "
-                               f"thrust = {thrust.K_hover_mps2:.2f} m/s² ({thrust.hover_source} "
-                               f"{thrust.hover_thrust:.3f})", channel="thrust"))
-    if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
-        warnings.append(notice("thrust-fit-poor", f"thrust model fits the measured thrust poorly "
-                               f"({thrust.fit_percent:.0f} %)", channel="thrust"))
-    if thrust.excluded_s:
-        span = sum(b - a for a, b in thrust.excluded_s)
-        where = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in thrust.excluded_s[:4])
-        more = f" and {len(thrust.excluded_s) - 4} more" if len(thrust.excluded_s) > 4 else ""
-        warnings.append(notice("external-force-left-out",
-                               f"thrust: {span:.0f} s of the segments left out of the thrust fit "
-                               f"({where}{more}): the measured thrust there departs from the model "
-                               "by over 3x the typical residual (an external force such as a tether "
-                               "pull or contact enters u4 = -m f_z)", channel="thrust",
-                               seconds=thrust.excluded_s[0][0]))
-    trend = gain_trend(sig.t_s, sig.thrust_sp, sig.u4_n, sig.fs_hz, segs.runs,
-                       list(thrust.ranges), *thrust.tf(), thrust.T_d_s, thrust.offset_n)
-    if trend is not None:
-        thrust = dataclasses.replace(thrust, K_trend=trend.to_dict())
-        if not trend.stationary:
-            warnings.append(notice(
-                "thrust-gain-drift", f"thrust: the thrust per unit command is not stationary: K drifts by "
-                f"{trend.change_percent:+.1f} % over the flight ({trend.K_start:.4g} -> "
-                f"{trend.K_end:.4g}; slope 95 % interval {trend.slope_ci95[0]:.3g} to "
-                f"{trend.slope_ci95[1]:.3g} per s), e.g. battery sag: the single K and its interval "
-                f"assume a constant gain and do not hold", channel="thrust"))
-    if vehicle_thrust_scale_n(thrust) != float(thrust.K):
-        warnings.append(notice("thrust-scale-from-hover",
-                               f"the vehicle file's thrust scale is taken from g / hover thrust "
-                               f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit"))
 
     # ---- attitude model and delays: given the thrust model, each axis and the thrust delays
     # are independent: the first axis here, the rest beside it (hexaid.parallel: the same
@@ -224,23 +186,80 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                               sources=sources, models=models, details=details)
     channels["thrust"], traces["thrust"] = thrust_cd
     warnings += _delay_warnings(channels, segs, opts)
-    for name, c in channels.items():
-        ok, why = _judge(c, opts)
-        if details.get(name, {}).get("effectiveness_at_bound"):
-            b = details[name]["effectiveness_radps2"]
-            reason = (f"the control effectiveness {b:.3g} rad/s^2 per unit torque is at a bound "
-                      "of its search (the cascade read from the parameters does not explain "
-                      "the response)")
-            ok, why = False, reason + ("" if ok else "; " + why)
-        channels[name] = dataclasses.replace(c, reliable=ok, why=why)
-    other_loops = {k: dataclasses.replace(c, reliable=_judge(c, opts)[0], why=_judge(c, opts)[1])
-                   for k, c in other_loops.items()}
+    channels = {name: _judged(c, opts, details.get(name, {})) for name, c in channels.items()}
+    other_loops = {k: _judged(c, opts, {}) for k, c in other_loops.items()}
     return Identification(
         thrust=thrust, channels={k: channels[k] for k in ("roll", "pitch", "thrust")},
         segments=list(segs.intervals_s), selection=segs, attitude_model=att_model,
         warnings=warnings, grid_rate_hz=sig.fs_hz,
         mass_kg=sig.mass_kg if sig.mass_known else None,
         log=flight.path, traces=traces, other_loops=other_loops)
+
+
+def _thrust_model(sig: IdentSignals, segs: Segments, vehicle: Vehicle, scale: float | None,
+                  holdout_fraction: float, path: str | None, start: dict,
+                  opts: SegmentOptions) -> tuple:
+    """The thrust model fitted (eq. 15), judged, with its K trend, and the warnings about
+    it: gain against g / hover thrust, a poor fit, segments left out, a drifting gain."""
+    td0 = start.get("T_d", {})
+    warnings: list[str] = []
+    thrust_start = {k: v for k, v in (("T_th", start.get("T_th")), ("zeta", start.get("zeta")),
+                                      ("T_d", td0.get("thrust"))) if v is not None}
+    thrust, _ = fit_thrust(sig, segs, vehicle.thrust_pid, scale, holdout_fraction, path,
+                           start=thrust_start or None)
+    rate_sp = sig.rates_hz.get("thrust_sp", sig.fs_hz)
+    ok, why = judge_thrust(thrust, rate_sp, segs.excitation.get("thrust", float("nan")),
+                           opts.min_std["thrust"])
+    thrust = dataclasses.replace(thrust, reliable=ok, why=why)
+    if thrust.K_hover_mps2 is not None and abs(thrust.K_mps2 / thrust.K_hover_mps2 - 1) > 0.05:
+        warnings.append(notice("thrust-gain-mismatch",
+                               f"thrust gain K_mps2 = {thrust.K_mps2:.2f} m/s² differs by "
+                               f"{100 * (thrust.K_mps2 / thrust.K_hover_mps2 - 1):+.0f} % from g / hover "
+                               f"thrust = {thrust.K_hover_mps2:.2f} m/s² ({thrust.hover_source} "
+                               f"{thrust.hover_thrust:.3f})", channel="thrust"))
+    if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
+        warnings.append(notice("thrust-fit-poor", f"thrust model fits the measured thrust poorly "
+                               f"({thrust.fit_percent:.0f} %)", channel="thrust"))
+    if thrust.excluded_s:
+        span = sum(b - a for a, b in thrust.excluded_s)
+        where = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in thrust.excluded_s[:4])
+        more = f" and {len(thrust.excluded_s) - 4} more" if len(thrust.excluded_s) > 4 else ""
+        warnings.append(notice("external-force-left-out",
+                               f"thrust: {span:.0f} s of the segments left out of the thrust fit "
+                               f"({where}{more}): the measured thrust there departs from the model "
+                               "by over 3x the typical residual (an external force such as a tether "
+                               "pull or contact enters u4 = -m f_z)", channel="thrust",
+                               seconds=thrust.excluded_s[0][0]))
+    trend = gain_trend(sig.t_s, sig.thrust_sp, sig.u4_n, sig.fs_hz, segs.runs,
+                       list(thrust.ranges), *thrust.tf(), thrust.T_d_s, thrust.offset_n)
+    if trend is not None:
+        thrust = dataclasses.replace(thrust, K_trend=trend.to_dict())
+        if not trend.stationary:
+            warnings.append(notice(
+                "thrust-gain-drift", f"thrust: the thrust per unit command is not stationary: K drifts by "
+                f"{trend.change_percent:+.1f} % over the flight ({trend.K_start:.4g} -> "
+                f"{trend.K_end:.4g}; slope 95 % interval {trend.slope_ci95[0]:.3g} to "
+                f"{trend.slope_ci95[1]:.3g} per s), e.g. battery sag: the single K and its interval "
+                f"assume a constant gain and do not hold", channel="thrust"))
+    if vehicle_thrust_scale_n(thrust) != float(thrust.K):
+        warnings.append(notice("thrust-scale-from-hover",
+                               f"the vehicle file's thrust scale is taken from g / hover thrust "
+                               f"({thrust.K_hover_mps2:.2f} m/s²), not from the poorly supported fit"))
+
+    return thrust, warnings
+
+
+def _judged(c: ChannelDelays, opts: SegmentOptions, details: dict) -> ChannelDelays:
+    """``c`` with ``reliable`` and ``why`` (:func:`_judge`; never reliable when the control
+    effectiveness of its cascade is at a bound of its search)."""
+    ok, why = _judge(c, opts)
+    if details.get("effectiveness_at_bound"):
+        b = details["effectiveness_radps2"]
+        reason = (f"the control effectiveness {b:.3g} rad/s^2 per unit torque is at a bound "
+                  "of its search (the cascade read from the parameters does not explain "
+                  "the response)")
+        ok, why = False, reason + ("" if ok else "; " + why)
+    return dataclasses.replace(c, reliable=ok, why=why)
 
 
 class _AxisContext(NamedTuple):
@@ -276,6 +295,45 @@ class _AxisResult:
     trace: Trace | None = None
 
 
+def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResult:
+    """The axis ``ax`` through the autopilot's cascade ``loop`` read from the log: its
+    effectiveness fitted on the attitude loop and on the rate loop (where the log has
+    them), with and without the rotor lag; the loop the log resolves best is kept."""
+    sig, segs, thrust, rotor = c.sig, c.segs, c.thrust, c.rotor
+    cands, plain = [], {}
+    for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
+                           ("rate", sig.has_rates, c.rate_rate)):
+        if ok:
+            fits = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, c.max_lag_s,
+                                     _tn_sigma_factory, rotor=r)
+                    for r in ((None, rotor) if rotor is not None else (None,))]
+            plain[kind] = fits[0]
+            cands.append(max(fits, key=lambda f: _fit_or_nan(f.delays)))
+    best = min(cands, key=lambda f: _loop_rank(f, c.opts))
+    other = None
+    for f in cands:
+        if f is not best:
+            other = f.delays
+    cd = best.delays
+    # the replay's Λ_n: the cascade without the rotor lag (its relative degree
+    # stays within the Q-filter's), with the effectiveness fitted without it
+    model = plain[cd.loop].model
+    warns = [prefixed(f"{ax}: ", n) for n in loop.notes]
+    if best.at_bound:
+        warns.append(notice("fit-at-bound", f"{ax}: the control effectiveness "
+                            f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its "
+                            "search", channel=ax))
+    ch = ax if cd.loop == "attitude" else f"{ax}_rate"
+    num, den = best.nominal
+    return _AxisResult(
+        pid, False, cd, warns, source=model.source + (ROTOR_NOTE if best.rotor_lag else ""),
+        model=model, other_loop=other,
+        details={**loop.to_dict(), **best.to_dict(), "loops_tried": [f.delays.loop for f in cands],
+                 **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)},
+        trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
+                     cd.offset, cd.offset_unit))
+
+
 def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
     """The attitude model and delays of the axis ``ax``: the cascade read from the
     autopilot's parameters, the vehicle file's model, or gains fitted from the data."""
@@ -285,38 +343,7 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
     J = c.inertia[ax]
     loop = c.loops.get(ax) if pid is None and vmodel is None else None
     if loop is not None and (sig.has_attitude or sig.has_rates):
-        cands, plain = [], {}
-        for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
-                               ("rate", sig.has_rates, c.rate_rate)):
-            if ok:
-                fits = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, c.max_lag_s,
-                                         _tn_sigma_factory, rotor=r)
-                        for r in ((None, rotor) if rotor is not None else (None,))]
-                plain[kind] = fits[0]
-                cands.append(max(fits, key=lambda f: _fit_or_nan(f.delays)))
-        best = min(cands, key=lambda f: _loop_rank(f, c.opts))
-        other = None
-        for f in cands:
-            if f is not best:
-                other = f.delays
-        cd = best.delays
-        # the replay's Λ_n: the cascade without the rotor lag (its relative degree
-        # stays within the Q-filter's), with the effectiveness fitted without it
-        model = plain[cd.loop].model
-        warns = [prefixed(f"{ax}: ", n) for n in loop.notes]
-        if best.at_bound:
-            warns.append(notice("fit-at-bound", f"{ax}: the control effectiveness "
-                                f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its "
-                                "search", channel=ax))
-        ch = ax if cd.loop == "attitude" else f"{ax}_rate"
-        num, den = best.nominal
-        return _AxisResult(
-            pid, False, cd, warns, source=model.source + (ROTOR_NOTE if best.rotor_lag else ""),
-            model=model, other_loop=other,
-            details={**loop.to_dict(), **best.to_dict(), "loops_tried": [f.delays.loop for f in cands],
-                     **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)},
-            trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
-                         cd.offset, cd.offset_unit))
+        return _cascade_axis(ax, c, loop, pid)
     if not sig.has_attitude:
         return _AxisResult(pid, False, unavailable(ax))
     if pid is not None or vmodel is not None:
