@@ -8,8 +8,11 @@ Each seed simulates a short ``ident`` flight (ULog), identifies it from its vehi
 and counts whether each 95 % interval (K, T_th, ζ, and each channel's T_d and
 T_d_direct) holds the truth of ``truth.json``.  It prints the coverage per parameter
 (target 90-98 %) and the spread of the errors over the stated σ (1 for honest intervals).
-With per-motor dynamics (``--factors motors``) the thrust model is out of its class: T_th
-and ζ then have no truth and are left out; K is the static thrust per unit command.
+With per-motor dynamics (``--factors motors``, and the ``realistic`` profile) the thrust
+model is out of its class: T_th and ζ then have no truth and are left out, and the
+second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval) is compared
+with the motors' T_m; K is the static thrust per unit command (with battery sag the
+flight's mean K, ``K_mean``).
 """
 
 from __future__ import annotations
@@ -39,10 +42,20 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
     truth = json.loads((folder / "truth.json").read_text())
     idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"))
     th, tv = idn.thrust, truth["vehicle"]
-    want = {"K": (th.K, tv["K"], th.ci95["K"])}
+    # with battery sag the one K is compared with the flight's mean K (as in realism_table)
+    want = {"K": (th.K, tv.get("K_mean", tv["K"]), th.ci95["K"])}
     if v.realism is None or not v.realism.motors:
         want["T_th"] = (th.T_th_s, tv["T_th_s"], th.ci95["T_th"])
         want["zeta"] = (th.zeta, tv["zeta"], th.ci95["zeta"])
+    else:
+        # first-order motors: T_th and ζ have no truth; the second-order model's mean lag
+        # 2ζT_th has one, the motors' T_m (delta-method interval from the fit's covariance)
+        names = list(th.param_names)
+        i, j = names.index("T_th"), names.index("zeta")
+        grad = np.array([2 * th.zeta, 2 * th.T_th_s])
+        sd = float(np.sqrt(grad @ np.asarray(th.cov)[np.ix_([i, j], [i, j])] @ grad))
+        lag = 2 * th.zeta * th.T_th_s
+        want["mean_lag_2zT"] = (lag, v.realism.motor_T_s, (lag - 1.959964 * sd, lag + 1.959964 * sd))
     for ch, c in idn.channels.items():
         for key in ("T_d", "T_d_direct"):
             want[f"{ch}.{key}"] = (getattr(c, key), truth["delays_s"][ch], c.ci95[key])

@@ -95,6 +95,8 @@ CODES: dict[str, str] = {
     "external-force-left-out": "parts of the flight with an external force are left out of a fit",
     "thrust-fit-poor": "the thrust model fits the measured thrust poorly",
     "thrust-gain-drift": "the thrust per unit command is not stationary during the flight",
+    "torque-scaled": "the attitude model's torque per unit demand is scaled by the log's hover "
+                     "thrust estimate (battery sag)",
     "thrust-gain-mismatch": "the fitted thrust gain differs from g / hover thrust",
     "tau-delay-unreliable": "no identified delay is reliable: the τ bounds come from elsewhere",
     "loadcell-coverage": "the load cell covers only part of the flight",

@@ -3,6 +3,7 @@ silently (hexaid.ident.drift); a steady flight is not."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -13,7 +14,7 @@ from hexaid.io import Vehicle, read_flight
 from hexaid.sim.core import SimConfig, simulate
 from hexaid.sim.folder import write_flight_folder
 from hexaid.sim.profiles import paper, with_factors
-from hexaid.sim.scenarios import Scenario, hover_reference
+from hexaid.sim.scenarios import Scenario, hover_reference, ident
 
 
 def _thrust_multisine(t: float):
@@ -57,3 +58,41 @@ def test_battery_sag_is_flagged_with_its_trend(sag_flight):
     warn = [w for w in idn.warnings if getattr(w, "code", None) == "thrust-gain-drift"]
     assert len(warn) == 1 and warn[0].channel == "thrust"
     assert "K_trend" in idn.to_dict()["thrust"]
+
+
+def test_torque_scale_weighs_the_hover_estimate_by_the_axis_excitation():
+    """Closed form: a hover estimate rising as 1 / (1 - 0.1 t / T) (10 % sag) and an axis
+    excited only in the second half: the scale is the mean of 1 - 0.1 t / T over that half
+    (0.925), relative to the start; a steady estimate gives none."""
+    import numpy as np
+
+    from hexaid.ident.drift import torque_scale
+
+    n, T = 10_000, 100.0
+    t = np.linspace(0.0, T, n, endpoint=False)
+    sag = 1.0 - 0.1 * t / T
+    y = np.where(t >= 50.0, 0.05 * np.sin(2 * np.pi * 1.3 * t), 0.0)
+    ts = torque_scale(0.45 / sag, [(0, n)], y, ref_fraction=0.001)
+    assert ts["scale"] == pytest.approx(float(np.mean(sag[t >= 50.0])), abs=5e-4)
+    assert ts["min"] == pytest.approx(sag[-1], rel=1e-3)
+    assert torque_scale(np.full(n, 0.45), [(0, n)], y) is None
+
+
+def test_battery_sag_scales_the_eq14_torque_for_the_attitude_delays(tmp_path):
+    """Per-motor dynamics and a 10 % battery sag, paper loops (eq. 14 torques through the
+    mixer, eq. 15's thrust PID hiding the sag from the thrust): the hover estimate's rise
+    scales eq. 14's torque, and roll/pitch T_d come within 3 / 5 ms of the injected delay
+    (measured -2.3 / +4.4 ms; with eq. 14's torque as in the file, +6.1 / +14.9 ms)."""
+    seed = 3
+    base = dataclasses.replace(paper(), T_d_attitude_s=0.0937, T_d_thrust_s=0.0581)
+    scen = ident(seed=seed, duration_s=30.0, vehicle=with_factors("motors", "battery_sag", base=base))
+    folder = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", seed)
+    truth = json.loads((folder / "truth.json").read_text())
+    idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"))
+    for ax, tol in (("roll", 0.003), ("pitch", 0.005)):
+        ts = idn.attitude_model.details[ax]["torque_scale"]
+        # the true thrust per unit command relative to the start falls from 1 to 0.9
+        assert 0.9 < ts["scale"] < 0.98 and ts["min"] == pytest.approx(0.9, abs=0.01)
+        assert "torque scaled" in idn.attitude_model.sources[ax]
+        assert idn.channels[ax].T_d_s == pytest.approx(truth["delays_s"][ax], abs=tol), ax
+    assert sum(getattr(w, "code", "") == "torque-scaled" for w in idn.warnings) == 2

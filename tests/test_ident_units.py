@@ -159,8 +159,12 @@ def test_p2du_thrust_model_on_a_synthetic_flight():
     assert th.K == pytest.approx(40.0, rel=0.01)
     assert th.T_th_s == pytest.approx(0.04, rel=0.03)
     assert th.zeta == pytest.approx(0.8, rel=0.03)
-    assert th.offset_n == pytest.approx(-1.8 * 0.05, abs=0.02)
-    for key, true in (("K", 40.0), ("T_th", 0.04), ("zeta", 0.8)):
+    # the band fit (1-20 Hz) takes K from the thrust's variations and the offset as the mean
+    # residual after: the offset carries K's error times the mean setpoint (the hover), and
+    # its interval says so
+    hover = 1.8 * 9.80665 / 40.0
+    assert th.offset_n == pytest.approx(-1.8 * 0.05 - (th.K - 40.0) * hover, abs=0.01)
+    for key, true in (("K", 40.0), ("T_th", 0.04), ("zeta", 0.8), ("offset", -1.8 * 0.05)):
         lo, hi = th.ci95[key]
         assert lo < true < hi
     c = ident.channels["thrust"]
@@ -184,11 +188,12 @@ def test_setpoint_in_newtons_has_unit_gain():
 
 def test_a_large_imu_bias_goes_into_the_offset():
     """A 0.3 m/s² z bias is recovered as the offset -m b (within its interval) and leaves
-    K, T_th and ζ where they are."""
+    K, T_th and ζ where they are.  The interval (0.24 N wide) holds K's error times the
+    hover setpoint: the band fit takes K from the variations only."""
     fl = _thrust_flight(bias_mps2=0.3, seed=2)
     th = identify(fl, Vehicle(mass_kg=1.8)).thrust
     lo, hi = th.ci95["offset"]
-    assert th.offset_n == pytest.approx(-1.8 * 0.3, abs=0.1) and hi - lo < 0.2
+    assert th.offset_n == pytest.approx(-1.8 * 0.3, abs=0.1) and lo < -1.8 * 0.3 < hi and hi - lo < 0.3
     assert th.zeta == pytest.approx(0.8, rel=0.03)
     assert th.T_th_s == pytest.approx(0.04, rel=0.03)
     assert th.K == pytest.approx(40.0, rel=0.01)

@@ -285,7 +285,8 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
                    den: np.ndarray, K: float = 1.0, direct: tuple[float, float, float, float] | None = None,
                    T_n_sigma: Callable[[Callable[[np.ndarray, np.ndarray], float]], float] | None = None,
                    rate_hz: float | None = None, max_lag_s: float = 1.0,
-                   delay0_s: float | None = None) -> ChannelDelays:
+                   delay0_s: float | None = None, band_hz: tuple[float, float] | None = None
+                   ) -> ChannelDelays:
     """Delays of one channel.
 
     Parameters
@@ -308,6 +309,11 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     max_lag_s : float [s]
     delay0_s : float, optional [s]
         Starting value of the direct delay fit (default eq. 25's cross-correlation delay).
+    band_hz : (float, float), optional [Hz]
+        The band the model was fitted in (the thrust model's ``band_hz``): the command,
+        the response and the nominal response are band-passed alike (zero phase) before
+        the cross-correlations, so T_p and T_n weigh the same frequencies and
+        ``T_p - T_n`` stays the delay of an exact model.
     """
     fs = sig.fs_hz
     u = sig.command(channel, K)
@@ -315,7 +321,15 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     ranges = segs.ranges
     whole = [(0, u.size, [])]
     y_nom = simulate_runs(num, den, u, fs, whole)
-    xd = xcorr_delays(u, y, y_nom, fs, ranges, max_lag_s)
+
+    def banded(x):
+        if band_hz is None or not band_hz[0] > 0:
+            return x
+        from hexaid.ident.thrust import lowpass_packed
+
+        return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0])
+    u_b = banded(u)
+    xd = xcorr_delays(u_b, banded(y), banded(y_nom), fs, ranges, max_lag_s)
     rate = float(rate_hz or fs)
     timing = timing_halfwidth_s(rate)
     kmax = int(round(max_lag_s * fs))
@@ -324,8 +338,8 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     sig_tn = 0.0
     if T_n_sigma is not None:
         def tn(n_, d_):
-            yn = simulate_runs(n_, d_, u, fs, whole)
-            c = correlation_blocks(u, yn, blocks_all, kmax).sum(axis=0)
+            yn = banded(simulate_runs(n_, d_, u, fs, whole))
+            c = correlation_blocks(u_b, yn, blocks_all, kmax).sum(axis=0)
             return float(peak_lag_s(c, kmax, fs)[0])
         sig_tn = float(T_n_sigma(tn))
     if direct is None:

@@ -22,7 +22,7 @@ import numpy as np
 from hexaid.ident.fit import Z95
 from hexaid.ident.lti import simulate_runs
 
-__all__ = ["GainTrend", "gain_trend", "DRIFT_LIMIT"]
+__all__ = ["GainTrend", "gain_trend", "torque_scale", "DRIFT_LIMIT"]
 
 #: a change of K over the flight above this fraction, with a slope whose 95 % interval
 #: excludes zero, makes the flight non-stationary
@@ -122,3 +122,55 @@ def gain_trend(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float, runs
     drifting = (ci[0] > 0 or ci[1] < 0) and abs(change) > 100 * DRIFT_LIMIT
     return GainTrend(t_s=t, K=K, K_std=S, slope_per_s=slope, slope_ci95=ci, K_start=k0,
                      K_end=k1, change_percent=change, stationary=not drifting)
+
+
+def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
+                 ref_fraction: float = 0.05) -> dict | None:
+    """The motors' thrust (and torque) per unit command while an attitude axis is
+    excited, relative to the start of the flight, from the log's hover thrust estimate;
+    None when the log has none or when it moves by no more than :data:`DRIFT_LIMIT`.
+
+    The hover thrust estimate ``h(t)`` [normalised command] is the command that holds the
+    vehicle up: the thrust per unit command is ``g / h(t)``.  The torques come from the
+    same motors and battery, so a sagging battery lowers the torque per unit demand as
+    it lowers the thrust, while a thrust PID (eq. 15) hides the sag from the thrust
+    setpoint.  Eq. 14's fixed inertia and gains describe the vehicle at the start (the
+    reference is the median estimate over the first ``ref_fraction`` of the chosen
+    samples); the attitude model's torque is then ``s τ``, ``s`` the mean of
+    ``h_ref / h(t)`` weighted as the delay fit weighs the samples: by the squared rate of
+    the axis's response (the output error's sensitivity to the delay is ``-ẏ``), so an
+    axis excited late in the flight gets the late, lower torque.  The model stays
+    linear time-invariant: a drift within the flight is averaged, and its range reported.
+
+    Parameters
+    ----------
+    hover : ndarray (N,) or None [normalised]
+        The hover thrust estimate on the grid.
+    ranges : list of (int, int)
+        The chosen samples.
+    response : ndarray (N,) [rad]
+        The axis's measured attitude on the grid.
+    ref_fraction : float
+        Share of the chosen samples, from the first, that gives the reference.
+
+    Returns
+    -------
+    dict or None
+        ``scale`` (the weighted mean of ``h_ref / h``), ``min``, ``max``, ``h_ref``.
+    """
+    if hover is None or not ranges:
+        return None
+    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    h = np.asarray(hover, dtype=np.float64)[idx]
+    y = np.asarray(response, dtype=np.float64)
+    w = np.concatenate([np.diff(y[a:b], prepend=y[a]) ** 2 for a, b in ranges])
+    ok = np.isfinite(h) & (h > 0.02) & np.isfinite(w)
+    if ok.sum() < 0.5 * idx.size:
+        return None
+    h_ref = float(np.median(h[ok][: max(int(ref_fraction * ok.sum()), 1)]))
+    ratio = h_ref / h[ok]
+    w = w[ok]
+    s = float(np.average(ratio, weights=w)) if w.sum() > 0 else float(np.mean(ratio))
+    if abs(s - 1.0) <= DRIFT_LIMIT:
+        return None
+    return {"scale": s, "min": float(np.min(ratio)), "max": float(np.max(ratio)), "h_ref": h_ref}

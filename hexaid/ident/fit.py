@@ -17,8 +17,8 @@ from typing import Callable, Sequence
 import numpy as np
 from scipy import optimize
 
-__all__ = ["FitResult", "EvalBudget", "output_error_fit", "hac_covariance", "fit_percent", "Z95",
-           "coarse_ranges", "coarse_starts", "COARSE_S"]
+__all__ = ["FitResult", "EvalBudget", "output_error_fit", "hac_covariance", "filtered_covariance",
+           "fit_percent", "Z95", "coarse_ranges", "coarse_starts", "COARSE_S"]
 
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
@@ -105,7 +105,7 @@ def _weighted_lag_sum(g: np.ndarray, lengths: Sequence[int], L: int) -> np.ndarr
 
 
 def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
-                   lag: int | None = None) -> tuple[np.ndarray, int]:
+                   lag: int | None = None, W: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """Newey-West sandwich covariance of least-squares parameters.
 
     Parameters
@@ -118,6 +118,12 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
         Lengths of the contiguous segments making up ``r`` (no lag crosses a boundary).
     lag : int, optional
         Bartlett window ``L``; default from the residual autocorrelation.
+    W : ndarray (n, p), optional
+        The weights of the estimating equations ``Σ_t W_t r_t = 0`` the optimum solves
+        (default ``J``, plain least squares).  A fit of the filtered residual ``H r``
+        solves them with ``W = Hᵀ H J`` (:func:`filtered_covariance`): the sandwich is
+        then ``(WᵀJ)⁻¹ S (JᵀW)⁻¹`` with ``S`` the long-run covariance of ``W_t r_t``,
+        whose correlation is that of the unfiltered residual, not of the filter's memory.
 
     Returns
     -------
@@ -126,15 +132,17 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
     """
     J = np.asarray(J, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
+    W = J if W is None else np.asarray(W, dtype=np.float64)
     L = _bartlett_lag(r, lengths) if lag is None else int(lag)
-    g = J * r[:, None]
+    g = W * r[:, None]
     S = g.T @ g + _weighted_lag_sum(g, lengths, L)
-    A = J.T @ J
+    A = W.T @ J
+    A = 0.5 * (A + A.T)
     Ainv = np.linalg.pinv(A)
     cov = Ainv @ S @ Ainv
     # never narrower than the white-noise covariance
     dof = max(r.size - J.shape[1], 1)
-    cov_white = Ainv * float(r @ r) / dof
+    cov_white = Ainv @ (W.T @ W) @ Ainv * float(r @ r) / dof
     if np.all(np.diag(cov) < np.diag(cov_white)):
         cov = cov_white
     return cov, L
@@ -319,6 +327,54 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     return FitResult(x=x, cov=cov, std=std, residuals=r, lengths=tuple(int(n) for n in lengths),
                      cost=float(0.5 * r @ r), lag=L, success=best.success, nfev=best.nfev)
+
+
+def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
+                        filt: Callable[[np.ndarray], np.ndarray], lengths: Sequence[int],
+                        x_scale, lower, upper, free: Sequence[int]
+                        ) -> tuple[np.ndarray, int, np.ndarray]:
+    """HAC covariance of the parameters ``free`` of a fit that minimised ``‖filt(raw(x))‖²``.
+
+    ``filt`` is a linear, zero-phase (symmetric) filter of the packed residual, such as
+    :func:`hexaid.ident.thrust.lowpass_packed`.  The optimum solves ``Σ_t W_t r_t = 0``
+    with ``r = raw(x)`` the unfiltered residual and ``W = filt(filt(J))``; the covariance
+    is :func:`hac_covariance` of those equations, its Bartlett window taken from the
+    unfiltered residual.  The plain Newey-West estimate on the filtered residual is too
+    narrow: the filter's memory (a 1 Hz high-pass: about a second) is longer than the
+    window that residual's autocorrelation gives.
+
+    Parameters
+    ----------
+    raw : callable
+        ``x -> residuals`` before the filter (concatenated segments).
+    x : ndarray (p,)
+        The optimum.
+    filt : callable
+        The filter of a packed residual vector.
+    lengths : sequence of int
+        Segment lengths of the residual.
+    x_scale, lower, upper : sequence of float
+        As in :func:`output_error_fit` (difference steps ``1e-4 x_scale``, bounds).
+    free : sequence of int
+        The parameters the filtered residual determines (a band without the mean leaves
+        out an additive offset).
+
+    Returns
+    -------
+    cov : ndarray (k, k)
+        For the parameters ``free``, in that order.
+    lag : int
+        Bartlett window used [samples].
+    J : ndarray (n, k)
+        The unfiltered residual's Jacobian in the parameters ``free``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    sc = np.asarray(x_scale, dtype=np.float64)
+    J = _jacobian(raw, x, 1e-4 * sc, np.asarray(lower, dtype=np.float64),
+                  np.asarray(upper, dtype=np.float64))[:, list(free)]
+    W = np.stack([filt(filt(J[:, i])) for i in range(J.shape[1])], axis=1)
+    cov, lag = hac_covariance(J, raw(x), lengths, W=W)
+    return cov, lag, J
 
 
 def coarse_starts(make_fun: Callable, x0s: Sequence[Sequence[float]], lower, upper, x_scale,

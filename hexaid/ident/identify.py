@@ -21,7 +21,7 @@ from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
-from hexaid.ident.drift import gain_trend
+from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
@@ -350,6 +350,18 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
         res = _AxisResult(pid, False, None)    # type: ignore[arg-type] - set below
         if pid is not None:
             res.source = "vehicle file (eq. 14 angle PID)"
+            # the torques come from the same battery as the thrust: the hover thrust
+            # estimate's drift scales eq. 14's torque (hexaid.ident.drift.torque_scale)
+            tscale = torque_scale(sig.hover_thrust, segs.ranges, sig.response(ax))
+            if tscale is not None:
+                J = J / tscale["scale"]
+                res.source += TORQUE_NOTE
+                res.details = {"torque_scale": {**tscale, "rule": TORQUE_RULE}}
+                res.warnings.append(notice(
+                    "torque-scaled", f"{ax}: the hover thrust estimate rises over the flight "
+                    f"(thrust per unit command {100 * (tscale['min'] - 1):+.1f} % by the end): eq. 14's "
+                    f"torque is scaled by {tscale['scale']:.3f}, its mean over the segments, for the "
+                    "delays", channel=ax))
             num, den = attitude_tf(pid, J)
         else:
             res.source = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
@@ -362,7 +374,7 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             cd_r = channel_delays(ax, sig, segs, num_r, den_r, rate_hz=c.rate_att,
                                   max_lag_s=c.max_lag_s, delay0_s=c.td0.get(ax))
             lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
-            res.details = _rotor_details(lagged, cd, cd_r, thrust)
+            res.details = {**(res.details or {}), **_rotor_details(lagged, cd, cd_r, thrust)}
             if lagged:
                 cd, num, den = cd_r, num_r, den_r
                 res.source += ROTOR_NOTE
@@ -402,7 +414,8 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float
     segs_t = _restricted(segs, thrust.ranges) if thrust.excluded_s else segs
     cd = channel_delays("thrust", sig, segs_t, num_t, den_t, K=thrust.K,
                         direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
-                        T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s)
+                        T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s,
+                        band_hz=thrust.band_hz)
     return cd, _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,
                       thrust.offset_n, "N" if sig.mass_known else "m/s^2")
 
@@ -425,6 +438,10 @@ def _attitude_rotor_lag(thrust, rate_sp_hz: float):
 
 
 ROTOR_NOTE = "; torque through the thrust model's rotor lag (T_th, zeta) for the delays"
+TORQUE_NOTE = "; torque scaled by the hover thrust estimate's drift for the delays"
+TORQUE_RULE = ("eq. 14's torque times the mean over the segments of h_ref / h(t), h the log's hover "
+               "thrust estimate and h_ref its value at the start, when that mean departs from 1 "
+               "by more than the thrust-gain drift limit (2 %)")
 
 
 def _fit_or_nan(c: ChannelDelays) -> float:

@@ -18,6 +18,29 @@ The fit % (MATLAB ``compare``) is reported on all chosen data and on a held-out 
 the last ``holdout_fraction`` of the chosen samples, predicted by the model fitted
 without them.  The reported parameters are then refitted on all chosen data.
 
+The measured thrust ``u4 = -m f_z`` holds more than the rotors' thrust, outside the
+band where the thrust model lives:
+
+- above it, the rotors' vibration and the accelerometer's noise: on a vehicle with
+  vibration at the rotor frequency they are most of ``u4``'s power and fill the residual;
+- below it, the slow effects of the air and the position loop: the drag of the
+  vehicle's vertical motion through the air (with a 3 m/s wind about 0.4 N per m/s,
+  which makes ``u4`` lead the thrust by about 100 ms at 0.2 Hz), vertical gusts, and the
+  position controller's answer to them, which correlates them with the command.  On the
+  simulator's wind flights these biased K by -9..-13 %, the mean rotor lag by up to +150 % and
+  the delay by -8..-30 ms (docs/method.md, "Realism").
+
+The output error is therefore compared in the band :data:`HIGHPASS_HZ` -
+:data:`LOWPASS_HZ` (1-20 Hz), started from a fit below 20 Hz (the band alone has local
+minima far from the answer, such as a long delay with a small K): the residual of each
+range goes through a zero-phase (forward-backward) Butterworth band-pass, which is the
+same filter on the measured and on the model's thrust, so it adds neither a lag nor a
+gain error.  The rotor lag (T_th 5-300 ms: corners 0.5-32 Hz), the delay and K (the
+model's in-band gain) are determined there; the band has no mean, so the offset is the
+mean residual of the fitted model afterwards.
+The fit % is that of the band-passed thrust.  Logs too slow to hold anything above the
+band (grid rate under 3x 20 Hz) are fitted unfiltered.
+
 Eq. 9 holds only without an external force: one acting on the vehicle (a tether pull,
 contact) enters ``f`` and so ``u4``.  The segments already leave out what the
 body-horizontal specific force shows (:func:`hexaid.ident.segments.external_force_mask`);
@@ -43,6 +66,7 @@ from hexaid.ident.fit import (
     FitResult,
     coarse_ranges,
     coarse_starts,
+    filtered_covariance,
     fit_percent,
     output_error_fit,
 )
@@ -52,10 +76,23 @@ from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
 __all__ = ["ThrustModel", "fit_thrust", "thrust_tf", "split_holdout", "outlier_windows",
-           "subtract_ranges", "merge_ranges", "CI_METHOD"]
+           "subtract_ranges", "merge_ranges", "lowpass_packed", "CI_METHOD", "LOWPASS_HZ"]
+
+#: [Hz] the thrust fit compares the measured and the model's thrust below this (module
+#: docstring): above the bandwidth of any rotor lag the fit accepts as plausible
+#: (T_th >= 5 ms: 32 Hz corner, second order) the thrust model carries little, and below
+#: the rotor frequencies of multirotors at hover (50-200 Hz)
+LOWPASS_HZ = 20.0
+#: order of the Butterworth filter run forward and backward (twice this in magnitude,
+#: -6 dB at the cut-off, no phase)
+LOWPASS_ORDER = 2
+#: [Hz] lower edge of the band the thrust fit compares in (module docstring): above the
+#: slow effects of the air and of the position loop
+HIGHPASS_HZ = 1.0
 
 CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covariance of "
-             "the output-error least-squares Jacobian; 95 % = +-1.96 sigma")
+             "the output-error fit's estimating equations on the unfiltered residual (the "
+             "band-passed fit's weights H'H J); 95 % = +-1.96 sigma")
 
 
 def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: float = 0.0
@@ -76,6 +113,31 @@ def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: floa
         nf, df = lowpass(accel_filter_hz, 2)
         num, den = np.polymul(num, nf), np.polymul(den, df)
     return num, den
+
+
+def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
+                   highpass_hz: float | None = None) -> np.ndarray:
+    """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
+    backward) of each range of the packed ``x`` on its own, or band-pass from
+    ``highpass_hz``; ranges too short to pad are left as they are.  ``x`` unchanged when
+    ``fs_hz < 3 cutoff_hz``."""
+    if not fs_hz >= 3.0 * cutoff_hz:
+        return x
+    from scipy.signal import butter, sosfiltfilt
+
+    if highpass_hz:
+        sos = butter(LOWPASS_ORDER, [highpass_hz, cutoff_hz], btype="band", fs=fs_hz, output="sos")
+        pad = int(3 * fs_hz / highpass_hz)
+    else:
+        sos = butter(LOWPASS_ORDER, cutoff_hz, fs=fs_hz, output="sos")
+        pad = 3 * (2 * sos.shape[0] + 1)
+    out = np.array(x, dtype=np.float64, copy=True)
+    pos = 0
+    for n in lengths:
+        if n > 3 * (2 * sos.shape[0] + 1):
+            out[pos:pos + n] = sosfiltfilt(sos, out[pos:pos + n], padlen=min(pad, n - 1))
+        pos += n
+    return out
 
 
 def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: int
@@ -244,6 +306,11 @@ class ThrustModel:
         The low-pass the log's accelerometer went through (ArduCopter ``INS_ACCEL_FILTER``;
         0: none), in the fitted model of the measured thrust and in :meth:`tf` (T_n), not
         in T_th, ζ or :meth:`transfer_function` (the vehicle's own thrust path).
+    band_hz : (float, float) [Hz]
+        The band the measured and the model's thrust were compared in (module
+        docstring): ``(1, 20)``, the upper edge lowered to the thrust setpoint's Nyquist
+        frequency when it is logged under 40 Hz; ``(0, top)`` (low-pass only) when the fit
+        in the band was not run, ``(0, fs/2)`` on logs too slow to filter.
     """
 
     K: float
@@ -274,6 +341,7 @@ class ThrustModel:
     why: str = ""
     converged: bool = True
     accel_filter_hz: float = 0.0
+    band_hz: tuple[float, float] = (HIGHPASS_HZ, LOWPASS_HZ)
 
     @property
     def K_n(self) -> float | None:
@@ -365,6 +433,7 @@ class ThrustModel:
             "excluded_s": [list(x) for x in self.excluded_s],
             "reliable": bool(self.reliable), "why": self.why,
             "K_trend": self.K_trend, "accel_filter_hz": self.accel_filter_hz,
+            "band_hz": list(self.band_hz),
         }
 
 
@@ -377,6 +446,35 @@ def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
     u = np.concatenate([sig.thrust_sp[a:b] for a, b in rr])
     y = np.concatenate([sig.u4_per_kg_mps2[a:b] for a, b in rr])
     return float(np.median(y) / max(np.median(u), 1e-6))
+
+
+def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
+                     banded: bool) -> FitResult:
+    """``fr`` of a fit of the filtered residual ``filt(raw(x))`` with the covariance of
+    :func:`hexaid.ident.fit.filtered_covariance`.  ``banded`` (a band without the mean):
+    the offset (last parameter) is set to the mean unfiltered residual of the fitted
+    model; its variance is that of a mean of samples correlated over the covariance's
+    Bartlett window plus the band parameters' errors through it (the offset then carries
+    K's error times the mean command: the band does not separate them)."""
+    x = np.array(fr.x, dtype=np.float64)
+    p = x.size
+    free = list(range(p - 1)) if banded else list(range(p))
+    if banded:
+        x[-1] = 0.0
+        x[-1] = float(np.mean(raw(x)))
+    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free)
+    cov = np.zeros((p, p))
+    cov[np.ix_(free, free)] = cov_f
+    if banded:
+        # the offset is the mean residual of the fitted model: the mean of correlated noise,
+        # and the errors of the band's parameters through it (a K error times the mean
+        # command, mostly), d offset / d x = mean(J)
+        r0 = raw(x)
+        g = J.mean(axis=0)
+        cov[-1, free] = cov[free, -1] = cov_f @ g
+        cov[-1, -1] = float(np.var(r0)) * max(lag, 1) / r0.size + float(g @ cov_f @ g)
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return dataclasses.replace(fr, x=x, cov=cov, std=std, lag=int(lag))
 
 
 def _per_unit_mass_undone(fr: FitResult, m: float, fixed_K: bool) -> FitResult:
@@ -440,9 +538,27 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         num, den = thrust_tf(T, z, pid, f_acc)
         return num, den, Td, K, b
 
+    # the compared band's lower edge [Hz]: the slow band holds what the rotor model does
+    # not (module docstring); none on logs too slow to filter
+    hp = None                   # first below 20 Hz, then in the band (below)
+    # the upper edge: 20 Hz, or the setpoint's Nyquist frequency when it is logged slower
+    # (above it the held setpoint carries only its own sampling images)
+    top = min(LOWPASS_HZ, 0.5 * float(sig.rates_hz.get("thrust_sp", fs)))
+    # a grid under 3x 20 Hz (slow IMU logs) is fitted unfiltered
+    filtered = fs >= 3.0 * LOWPASS_HZ
+
+    def band(x, lengths, edge):
+        """``x`` (packed ``lengths``) filtered as the residual is compared."""
+        return lowpass_packed(x, lengths, fs, top, highpass_hz=edge) if filtered else x
+
     def make_fun(rr):
         fun, _, lengths = packed_residuals(u_sp, y, fs, segs.runs, rr, prediction)
-        return fun, lengths
+        edge = hp
+        return (lambda x: band(fun(x), lengths, edge)), lengths
+
+    def measured(rr):
+        """The measured thrust on ``rr``, filtered as the residual is."""
+        return band(np.concatenate([y[a:b] for a, b in rr]), [b - a for a, b in rr], hp)
 
     K0 = 1.0 if fixed_K else _initial_K_per_kg(sig, segs)
     # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
@@ -478,8 +594,8 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
             fun_e, len_e = make_fun(est)
             fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e, budget=budget)
             fun_h, _ = make_fun(hold)
-            idx_h = np.concatenate([np.arange(a, b) for a, b in hold])
-            pct_hold = fit_percent(y[idx_h], y[idx_h] - fun_h(fe.x))
+            y_h = measured(hold)
+            pct_hold = fit_percent(y_h, y_h - fun_h(fe.x))
             starts = [list(fe.x)] + (starts[:1] if search and not searched else [])
         fun, lens = make_fun(rr)
         return output_error_fit(fun, starts, lo, hi, scale, lens, budget=budget), pct_hold
@@ -500,8 +616,23 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
         excluded += bad
         ranges = kept
         fr, fit_pct_hold = run(ranges, [list(fr.x)], False)
+    if filtered and top >= 3.0 * HIGHPASS_HZ and not budget.spent:
+        # the fit below 20 Hz anchors K and the lag (the band alone has local minima far
+        # from the answer, e.g. a large delay with a small K); from it, the fit in the band
+        hp = HIGHPASS_HZ
+        fr, fit_pct_hold = run(ranges, [list(fr.x)], False)
     idx = np.concatenate([np.arange(a, b) for a, b in ranges])
-    fit_pct = fit_percent(y[idx], y[idx] - fr.residuals)
+    y_f = measured(ranges)
+    fit_pct = fit_percent(y_f, y_f - fr.residuals)
+    if filtered:
+        # the intervals of the filtered fit (module docstring): its estimating equations
+        # on the unfiltered residual, not Newey-West on the filtered one
+        raw, _, lens = packed_residuals(u_sp, y, fs, segs.runs, ranges, prediction)
+        edge = hp
+
+        def filt(v):
+            return band(v, lens, edge)
+        fr = _filtered_result(fr, raw, filt, lens, scale, lo, hi, banded=hp is not None)
     fr = _per_unit_mass_undone(fr, m_fit, fixed_K)
     K, T, z, Td, b = unpack(fr.x)
     names = ("T_th", "zeta", "T_d", "offset") if fixed_K else ("K", "T_th", "zeta", "T_d", "offset")
@@ -524,5 +655,6 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
                     for a, b in merge_ranges(excluded)],
         ranges=tuple(ranges), mass_kg=sig.mass_kg if sig.mass_known else None,
         converged=bool(fr.success), accel_filter_hz=f_acc,
+        band_hz=(hp, top) if hp is not None else ((0.0, top) if filtered else (0.0, fs / 2.0)),
     )
     return model, fr
