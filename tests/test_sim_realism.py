@@ -183,3 +183,31 @@ def test_realistic_profile_has_every_factor():
     assert v.realism == REALISTIC and v.px4 is not None
     assert len(REALISTIC.factors()) == 6
     assert (v.T_d_attitude_s * 1000) % 1 and (v.T_d_thrust_s * 1000) % 1
+
+
+def test_the_hover_estimate_sags_only_where_the_plant_does(tmp_path):
+    """The log's hover thrust estimate and truth.json's K_end follow the sag the plant
+    applies: through the motors (1 / 0.9 by the end) but not on the paper loops' lumped
+    plant, whose eq. 15 demand becomes thrust through the lumped lag alone (its hover
+    thrust at the end equals its start)."""
+    import json
+
+    from hexaid.io import read_flight
+    from hexaid.sim.folder import write_flight_folder
+
+    for names, end in ((("battery_sag",), 1.0), (("motors", "battery_sag"), 0.9)):
+        scen = ident(seed=0, duration_s=3.0, vehicle=with_factors(*names, base=paper()),
+                     noise=SensorNoise.none())
+        res = simulate(scen.config)
+        folder = write_flight_folder(scen, res, "ulog", tmp_path / "_".join(names), 0)
+        truth = json.loads((folder / "truth.json").read_text())
+        h = read_flight(folder / "flight.ulg").channel("hover_thrust")
+        t_end = float(h.t_s[-1])
+        assert h.values[0] / h.values[-1] == pytest.approx(1 - (1 - end) * t_end / 3.0, abs=0.005), names
+        assert truth["vehicle"]["K_end"] / truth["vehicle"]["K"] == pytest.approx(end, abs=1e-9), names
+    # the lumped plant itself flies the same with and without the sag switch
+    cfg = ident(seed=0, duration_s=3.0, vehicle=paper(), noise=SensorNoise.none()).config
+    plain = simulate(cfg)
+    sagged = simulate(dataclasses.replace(cfg, vehicle=with_factors("battery_sag", base=paper())))
+    np.testing.assert_allclose(sagged.thrust_n, plain.thrust_n, rtol=1e-12)
+    np.testing.assert_allclose(sagged.r_d, plain.r_d, rtol=1e-12, atol=1e-12)

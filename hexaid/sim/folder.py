@@ -140,9 +140,15 @@ def _true_scale(res: SimResult) -> float:
 
 
 def _sag(res: SimResult, t_s: np.ndarray) -> np.ndarray:
-    """Thrust per unit command relative to the start at ``t_s`` (battery sag)."""
-    r = res.config.vehicle.realism
-    sag = r.battery_sag if r is not None else 0.0
+    """Thrust per unit command relative to the start at ``t_s`` (battery sag), as the
+    plant applies it: through the per-motor dynamics or PX4's thrust path; the paper
+    loops' lumped plant has no thrust per unit command to sag (its eq. 15 demand becomes
+    thrust through the lumped lag alone), so there it stays 1 and the log's hover
+    estimate stays flat."""
+    v = res.config.vehicle
+    r = v.realism
+    applied = r is not None and (bool(r.motors) or v.px4 is not None)
+    sag = r.battery_sag if applied else 0.0
     return 1.0 - sag * np.asarray(t_s) / res.config.duration_s
 
 
