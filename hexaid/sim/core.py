@@ -18,7 +18,9 @@ the fast topics):
 Inner loops and physics run at ``physics_rate_hz`` (default 1 kHz, RK4): angle PID ->
 torque with inertia J (eq. 14 structure, derivative on the error), thrust PID through the
 second-order rotor lag ``T_th``, ``ζ`` (eq. 15 structure), the nonlinear rigid body of
-eq. 2 (full rotation, NED/FRD) with an external force on the translational dynamics.
+eq. 2 (full rotation, NED/FRD) with an external force on the translational dynamics
+(:mod:`hexaid.sim.paper_loop`; PX4's and ArduCopter's cascades instead:
+:mod:`hexaid.sim.px4_loop`, :mod:`hexaid.sim.ardu_loop`).
 So the true gray box is exactly ``exp(-s T_d) Λ_n`` (eq. 17) for a ZOH input.
 """
 
@@ -34,7 +36,6 @@ import numpy as np
 from hexaid.core.frames import G_MPS2, attitude_thrust_of_accel
 from hexaid.core.pid import PID
 from hexaid.core.rotations import (
-    body_z_of_quat,
     euler_of_quat,
     quat_mul,
     quat_of_euler,
@@ -42,12 +43,11 @@ from hexaid.core.rotations import (
     rotmat_of_quat,
     wrap_angle,
 )
-from hexaid.sim.px4_loop import Px4Params, Px4Plant, rk4_step
+from hexaid.sim.paper_loop import PaperPlant
+from hexaid.sim.px4_loop import Px4Params, Px4Plant
 
 if TYPE_CHECKING:
     from hexaid.sim.ardu_loop import ArduParams
-
-if TYPE_CHECKING:
     from hexaid.sim.realism import Realism
 
 __all__ = ["SimVehicle", "SensorNoise", "SimConfig", "SimResult", "simulate", "Reference", "hover_reference"]
@@ -259,82 +259,6 @@ class SimResult:
     throttle_in: np.ndarray | None = None
 
 
-class _Plant:
-    """Rigid body + inner loops, integrated with RK4 (scalar code: fast in CPython)."""
-
-    def __init__(self, v: SimVehicle, p0, u4_hover: float):
-        self.v = v
-        self.m = v.mass_kg
-        self.J = v.inertia_kg_m2
-        # state: p(3) v(3) q(4) w(3) uc ucd int_t int_r int_p int_y
-        self.x = [p0[0], p0[1], p0[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                  u4_hover, 0.0, 0.0, 0.0, 0.0, 0.0]
-        # integral states chosen for trim: thrust PID output must equal u4_hover
-        if v.thrust_pid.I != 0:
-            self.x[15] = u4_hover / v.thrust_pid.I
-        self.F = (0.0, 0.0, 0.0)
-
-    def deriv(self, x, sp):
-        v = self.v
-        phi_d, theta_d, psi_d, u4d = sp
-        qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-        wx, wy, wz = x[10], x[11], x[12]
-        uc, ucd = x[13], x[14]
-        r02, r12, r22 = body_z_of_quat(qw, qx, qy, qz)
-        m = self.m
-        Fx, Fy, Fz = self.F
-        ax = (-r02 * uc + Fx) / m
-        ay = (-r12 * uc + Fy) / m
-        az = (-r22 * uc + Fz) / m + G_MPS2
-        phi, theta, psi = euler_of_quat(qw, qx, qy, qz)
-        sphi, cphi = math.sin(phi), math.cos(phi)
-        cth = math.cos(theta)
-        tth = math.tan(theta)
-        phid = wx + (wy * sphi + wz * cphi) * tth
-        thed = wy * cphi - wz * sphi
-        psid = (wy * sphi + wz * cphi) / cth
-        er, ep, ey = phi_d - phi, theta_d - theta, wrap_angle(psi_d - psi)
-        tr = v.roll.P * er + v.roll.I * x[16] - v.roll.D * phid
-        tp = v.pitch.P * ep + v.pitch.I * x[17] - v.pitch.D * thed
-        ty = v.yaw.P * ey + v.yaw.I * x[18] - v.yaw.D * psid
-        Jx, Jy, Jz = self.J
-        dwx = (tr - (wy * Jz * wz - wz * Jy * wy)) / Jx
-        dwy = (tp - (wz * Jx * wx - wx * Jz * wz)) / Jy
-        dwz = (ty - (wx * Jy * wy - wy * Jx * wx)) / Jz
-        dqw = 0.5 * (-qx * wx - qy * wy - qz * wz)
-        dqx = 0.5 * (qw * wx + qy * wz - qz * wy)
-        dqy = 0.5 * (qw * wy - qx * wz + qz * wx)
-        dqz = 0.5 * (qw * wz + qx * wy - qy * wx)
-        et = u4d - uc
-        tp_ = v.thrust_pid
-        cmd = tp_.P * et + tp_.I * x[15] - tp_.D * ucd
-        T = v.T_th_s
-        ucdd = (cmd - 2 * v.zeta * T * ucd - uc) / (T * T)
-        self.last_demands = (tr, tp, ty, cmd)
-        return [x[3], x[4], x[5], ax, ay, az, dqw, dqx, dqy, dqz, dwx, dwy, dwz,
-                ucd, ucdd, et, er, ep, ey]
-
-    def step(self, dt: float, sp) -> None:
-        x = rk4_step(self.deriv, self.x, dt, sp)
-        self.x = x
-
-    def setpoint_jump(self, d_phi: float, d_theta: float, d_psi: float, d_u4: float) -> None:
-        """Impulse of the derivative-on-error terms when the held setpoint steps."""
-        v, x = self.v, self.x
-        x[10] += v.roll.D * d_phi / self.J[0]
-        x[11] += v.pitch.D * d_theta / self.J[1]
-        x[12] += v.yaw.D * d_psi / self.J[2]
-        x[14] += v.thrust_pid.D * d_u4 / (v.T_th_s ** 2)
-
-    def accel(self) -> tuple[float, float, float]:
-        d = self.deriv(self.x, (0.0, 0.0, 0.0, 0.0))
-        return d[3], d[4], d[5]
-
-    def thrust(self) -> float:
-        """The rotors' total thrust [N]."""
-        return self.x[13]
-
-
 def simulate(cfg: SimConfig) -> SimResult:
     """Run one closed-loop flight; deterministic for a given ``cfg.seed``.
 
@@ -372,10 +296,10 @@ def simulate(cfg: SimConfig) -> SimResult:
         if v.px4 is not None:
             plant = MotorPx4Plant(v, cfg.start_position_ned_m, u4_hover, seed=cfg.seed)
         else:
-            plant = MotorPlant(_Plant(v, cfg.start_position_ned_m, u4_hover), v, u4_hover,
+            plant = MotorPlant(PaperPlant(v, cfg.start_position_ned_m, u4_hover), v, u4_hover,
                                seed=cfg.seed)
     else:
-        plant = (Px4Plant if v.px4 is not None else _Plant)(v, cfg.start_position_ned_m, u4_hover)
+        plant = (Px4Plant if v.px4 is not None else PaperPlant)(v, cfg.start_position_ned_m, u4_hover)
     if v.T_d_attitude_s < 0 or v.T_d_thrust_s < 0:
         raise ValueError("T_d values must not be negative")
     dob = OnlineDob.create(v, cfg.tau_s, cfg.q_a, fs_c, u4_hover)

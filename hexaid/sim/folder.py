@@ -23,13 +23,46 @@ HOVER_DIVIDER = 25        # hover_thrust_estimate at 10 Hz
 
 
 def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
-    """PX4 topics of a simulated flight (µs timestamps since boot = since the start)."""
-    cfg, v = res.config, res.config.vehicle
-    n = res.t_s.size
-    ts = np.round(res.t_s * 1e6).astype(np.uint64)
-    K = v.thrust_scale_n
-    topics: dict[str, dict[str, np.ndarray]] = {}
+    """PX4 topics of a simulated flight (µs timestamps since boot = since the start).
 
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+    seed : int
+        Seed of the hover thrust estimate's noise.
+
+    Returns
+    -------
+    TopicLog
+        The topics in the order the writers lay them out, the parameters and the info.
+    """
+    ts = np.round(res.t_s * 1e6).astype(np.uint64)
+    topics = {**_attitude_topics(res, ts), **_rate_loop_topics(res, ts), **_dob_topic(res, ts),
+              **_position_topics(res, ts), **_hover_thrust_topic(res, ts, seed)}
+    info = {"sys_name": "hexaid-sim", "ver_sw": "hexaid-sim-0.1", "ver_hw": "SITL",
+            "sys_mav_type": "13"}
+    return TopicLog(topics=topics, params=_log_params(res), info=info)
+
+
+def _attitude_topics(res: SimResult, ts: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """The IMU, the attitude estimate and the attitude setpoint at the control rate.
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+    ts : (N,) uint64 [µs]
+        The control instants since the start.
+
+    Returns
+    -------
+    dict
+        ``sensor_combined`` (specific force [m/s², FRD], gyro [rad/s]), ``vehicle_attitude``
+        (the estimate) and ``vehicle_attitude_setpoint`` (``q_d``, normalised thrust [-, FRD]).
+    """
+    cfg = res.config
+    n = ts.size
     sc = empty_topic("sensor_combined", n)
     sc["timestamp"][:] = ts
     sc["gyro_rad"][:] = res.gyro_meas
@@ -37,42 +70,98 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     dt_us = int(round(1e6 / cfg.control_rate_hz))
     sc["gyro_integral_dt"][:] = dt_us
     sc["accelerometer_integral_dt"][:] = dt_us
-    topics["sensor_combined"] = sc
 
     va = empty_topic("vehicle_attitude", n)
     va["timestamp"][:] = ts
     va["timestamp_sample"][:] = ts
     va["q"][:] = res.quat_meas
-    topics["vehicle_attitude"] = va
 
     sp = empty_topic("vehicle_attitude_setpoint", n)
     sp["timestamp"][:] = ts
     sp["q_d"][:] = res.quat_sp
-    sp["thrust_body"][:, 2] = -res.r_d[:, 2] / K
-    topics["vehicle_attitude_setpoint"] = sp
+    sp["thrust_body"][:, 2] = -res.r_d[:, 2] / cfg.vehicle.thrust_scale_n
+    return {"sensor_combined": sc, "vehicle_attitude": va, "vehicle_attitude_setpoint": sp}
 
-    if res.rate_sp is not None:           # px4 profile: the rate loop's input and feedback
-        rs = empty_topic("vehicle_rates_setpoint", n)
-        rs["timestamp"][:] = ts
-        rs["roll"][:], rs["pitch"][:], rs["yaw"][:] = res.rate_sp.T
-        rs["thrust_body"][:, 2] = -res.r_d[:, 2] / K
-        topics["vehicle_rates_setpoint"] = rs
-        av = empty_topic("vehicle_angular_velocity", n)
-        av["timestamp"][:] = ts
-        av["timestamp_sample"][:] = ts
-        av["xyz"][:] = res.gyro_filtered
-        av["xyz_derivative"][1:] = np.diff(res.gyro_filtered, axis=0) * cfg.control_rate_hz
-        topics["vehicle_angular_velocity"] = av
 
-    dob = empty_topic("dob_status", n)
+def _rate_loop_topics(res: SimResult, ts: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """The rate loop's input and feedback, for a cascade profile (none for the paper's loops).
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+    ts : (N,) uint64 [µs]
+        The control instants since the start.
+
+    Returns
+    -------
+    dict
+        ``vehicle_rates_setpoint`` (body rates [rad/s, FRD], normalised thrust) and
+        ``vehicle_angular_velocity`` (the filtered gyro [rad/s] and its derivative
+        [rad/s²]); empty when the flight has no rate setpoint.
+    """
+    if res.rate_sp is None:
+        return {}
+    cfg = res.config
+    n = ts.size
+    rs = empty_topic("vehicle_rates_setpoint", n)
+    rs["timestamp"][:] = ts
+    rs["roll"][:], rs["pitch"][:], rs["yaw"][:] = res.rate_sp.T
+    rs["thrust_body"][:, 2] = -res.r_d[:, 2] / cfg.vehicle.thrust_scale_n
+    av = empty_topic("vehicle_angular_velocity", n)
+    av["timestamp"][:] = ts
+    av["timestamp_sample"][:] = ts
+    av["xyz"][:] = res.gyro_filtered
+    av["xyz_derivative"][1:] = np.diff(res.gyro_filtered, axis=0) * cfg.control_rate_hz
+    return {"vehicle_rates_setpoint": rs, "vehicle_angular_velocity": av}
+
+
+def _dob_topic(res: SimResult, ts: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """The online DOB's status at the control rate.
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+    ts : (N,) uint64 [µs]
+        The control instants since the start.
+
+    Returns
+    -------
+    dict
+        ``dob_status``: d̂, the acceleration command before and after the compensation
+        [m/s², NED], the Q-filter τ [s] and whether d̂ was fed back.
+    """
+    cfg = res.config
+    dob = empty_topic("dob_status", ts.size)
     dob["timestamp"][:] = ts
     dob["d_hat"][:] = res.d_hat
     dob["accel_sp"][:] = res.accel_cmd
     dob["accel_sp_dob"][:] = res.accel_cmd_dob
     dob["tau"][:] = cfg.tau_s
     dob["enabled"][:] = cfg.dob_enabled
-    topics["dob_status"] = dob
+    return {"dob_status": dob}
 
+
+def _position_topics(res: SimResult, ts: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """The position estimate, its setpoint and the trajectory setpoint, every
+    :data:`SLOW_DIVIDER`-th control instant.
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+    ts : (N,) uint64 [µs]
+        The control instants since the start.
+
+    Returns
+    -------
+    dict
+        ``vehicle_local_position`` (measured position [m] and velocity [m/s], true
+        acceleration [m/s²], NED; heading [rad]), ``vehicle_local_position_setpoint``
+        (reference, acceleration command, normalised thrust, yaw) and
+        ``trajectory_setpoint`` (the reference, no feed-forward).
+    """
     sl = slice(None, None, SLOW_DIVIDER)
     m = ts[sl].size
     lp = empty_topic("vehicle_local_position", m)
@@ -84,16 +173,14 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     lp["heading"][:] = res.euler_rad[sl, 2]
     for f in ("xy_valid", "z_valid", "v_xy_valid", "v_z_valid"):
         lp[f][:] = True
-    topics["vehicle_local_position"] = lp
 
     lsp = empty_topic("vehicle_local_position_setpoint", m)
     lsp["timestamp"][:] = ts[sl]
     lsp["x"][:], lsp["y"][:], lsp["z"][:] = res.position_sp[sl].T
     lsp["vx"][:], lsp["vy"][:], lsp["vz"][:] = res.velocity_sp[sl].T
     lsp["acceleration"][:] = res.accel_cmd[sl]
-    lsp["thrust"][:, 2] = -res.r_d[sl, 2] / K
+    lsp["thrust"][:, 2] = -res.r_d[sl, 2] / res.config.vehicle.thrust_scale_n
     lsp["yaw"][:] = res.yaw_sp[sl]
-    topics["vehicle_local_position_setpoint"] = lsp
 
     tr = empty_topic("trajectory_setpoint", m)
     tr["timestamp"][:] = ts[sl]
@@ -103,8 +190,30 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
     tr["jerk"][:] = np.nan
     tr["yaw"][:] = res.yaw_sp[sl]
     tr["yawspeed"][:] = np.nan
-    topics["trajectory_setpoint"] = tr
+    return {"vehicle_local_position": lp, "vehicle_local_position_setpoint": lsp,
+            "trajectory_setpoint": tr}
 
+
+def _hover_thrust_topic(res: SimResult, ts: np.ndarray, seed: int
+                        ) -> dict[str, dict[str, np.ndarray]]:
+    """PX4's hover thrust estimate every :data:`HOVER_DIVIDER`-th control instant.
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+    ts : (N,) uint64 [µs]
+        The control instants since the start.
+    seed : int
+        Seed of the estimate's noise (1-sigma 0.001).
+
+    Returns
+    -------
+    dict
+        ``hover_thrust_estimate``: the true hover thrust (normalised, battery sag
+        included) plus noise.
+    """
+    v = res.config.vehicle
     hs = slice(None, None, HOVER_DIVIDER)
     h = ts[hs].size
     rng = np.random.default_rng(30_000 + seed)
@@ -115,23 +224,35 @@ def to_topic_log(res: SimResult, seed: int = 0) -> TopicLog:
                              + rng.normal(0, 0.001, h))
     ht["hover_thrust_var"][:] = 1e-6
     ht["valid"][:] = True
-    topics["hover_thrust_estimate"] = ht
+    return {"hover_thrust_estimate": ht}
 
+
+def _log_params(res: SimResult) -> dict[str, float | int]:
+    """The parameters written into the log.
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+
+    Returns
+    -------
+    dict
+        ``px4`` profile: PX4's own (:meth:`hexaid.sim.px4_loop.Px4Params.log_params`); otherwise the hover
+        thrust (normalised), the logger profile, the gyro rate [Hz] and the angle P gains.
+    """
+    cfg, v = res.config, res.config.vehicle
     hover = float(v.mass_kg * G_MPS2 / _true_scale(res))
     if v.px4 is not None:
-        params = {**v.px4.log_params(hover, int(round(cfg.physics_rate_hz))),
-                  "SDLOG_PROFILE": 1 + 8 + 16}
-    else:
-        params = {
-            "MPC_THR_HOVER": hover,
-            "SDLOG_PROFILE": 1 + 8 + 16,     # default + system identification + high rate
-            "IMU_GYRO_RATEMAX": 1000,
-            "MC_ROLL_P": float(v.roll.P),
-            "MC_PITCH_P": float(v.pitch.P),
-        }
-    info = {"sys_name": "hexaid-sim", "ver_sw": "hexaid-sim-0.1", "ver_hw": "SITL",
-            "sys_mav_type": "13"}
-    return TopicLog(topics=topics, params=params, info=info)
+        return {**v.px4.log_params(hover, int(round(cfg.physics_rate_hz))),
+                "SDLOG_PROFILE": 1 + 8 + 16}
+    return {
+        "MPC_THR_HOVER": hover,
+        "SDLOG_PROFILE": 1 + 8 + 16,     # default + system identification + high rate
+        "IMU_GYRO_RATEMAX": 1000,
+        "MC_ROLL_P": float(v.roll.P),
+        "MC_PITCH_P": float(v.pitch.P),
+    }
 
 
 def _true_scale(res: SimResult) -> float:
