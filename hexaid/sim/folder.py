@@ -335,29 +335,7 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
         "format": fmt,
         "seed": seed,
         "duration_s": float(cfg.duration_s),
-        "vehicle": {
-            "mass_kg": v.mass_kg, "inertia_kg_m2": list(v.inertia_kg_m2),
-            **({"roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
-                "thrust_pid": vars(v.thrust_pid)} if v.px4 is None and v.ardupilot is None else {}),
-            "T_th_s": v.T_th_s, "zeta": v.zeta,
-            "thrust_scale_n": v.thrust_scale_n, "K": _true_scale(res),
-            "K_end": _true_scale(res) * float(_sag(res, cfg.duration_s)),
-            "K_mean": _true_scale(res) * float(np.mean(_sag(res, res.t_s))),
-            "hover_thrust": v.mass_kg * G_MPS2 / _true_scale(res),
-            "profile": _profile_name(v),
-            **({"px4": v.px4.as_dict(),
-                "control_effectiveness_radps2": list(v.px4.effectiveness_radps2),
-                "thrust_path": "open loop: normalised thrust -> rotor lag (T_th_s, zeta) -> "
-                               "thrust_scale_n"} if v.px4 is not None else {}),
-            **({"ardupilot": v.ardupilot.as_dict(),
-                "control_effectiveness_radps2": list(v.ardupilot.effectiveness_radps2),
-                "thrust_path": "open loop: throttle out (CTUN.ThO, after the angle boost and "
-                               "the motors' throttle filter) -> rotor lag (T_th_s, zeta) -> "
-                               "thrust_scale_n; CTUN.ThI is the throttle before both",
-                "attitude_setpoint": "ATT.DesRoll/DesPitch: the target after ATC_INPUT_TC "
-                                     "shaping (the input of the delay and the cascade)"}
-               if v.ardupilot is not None else {}),
-        },
+        "vehicle": _vehicle_truth(res),
         "delays_s": T_d,
         **({"rate_loop_delays_s": {"roll": 0.0, "pitch": 0.0},
             "rate_loop_note": "the rate setpoint (RATE.RDes) is computed after the injected "
@@ -395,6 +373,48 @@ def truth_dict(scenario: Scenario, res: SimResult, fmt: str, seed: int) -> dict:
                            "definition": "t_cell = clock_offset_s + (1 + drift) * t_log"}
         out["tether"] = {"anchor_ned_m": list(scenario.anchor_ned_m), **scenario.extra}
     return out
+
+
+def _vehicle_truth(res: SimResult) -> dict:
+    """The true vehicle of ``truth.json``.
+
+    Parameters
+    ----------
+    res : SimResult
+        The simulated flight.
+
+    Returns
+    -------
+    dict
+        Mass [kg], inertia [kg m²], the paper profile's PIDs, the rotor lag ``T_th_s`` [s]
+        and ``zeta``, the thrust per unit command ``K`` [N] at the start, at the end and on
+        average (battery sag), the hover thrust (normalised), the profile and, for a
+        cascade, its parameters and what its thrust path and setpoints are.
+    """
+    cfg, v = res.config, res.config.vehicle
+    return {
+        "mass_kg": v.mass_kg, "inertia_kg_m2": list(v.inertia_kg_m2),
+        **({"roll": vars(v.roll), "pitch": vars(v.pitch), "yaw": vars(v.yaw),
+            "thrust_pid": vars(v.thrust_pid)} if v.px4 is None and v.ardupilot is None else {}),
+        "T_th_s": v.T_th_s, "zeta": v.zeta,
+        "thrust_scale_n": v.thrust_scale_n, "K": _true_scale(res),
+        "K_end": _true_scale(res) * float(_sag(res, cfg.duration_s)),
+        "K_mean": _true_scale(res) * float(np.mean(_sag(res, res.t_s))),
+        "hover_thrust": v.mass_kg * G_MPS2 / _true_scale(res),
+        "profile": _profile_name(v),
+        **({"px4": v.px4.as_dict(),
+            "control_effectiveness_radps2": list(v.px4.effectiveness_radps2),
+            "thrust_path": "open loop: normalised thrust -> rotor lag (T_th_s, zeta) -> "
+                           "thrust_scale_n"} if v.px4 is not None else {}),
+        **({"ardupilot": v.ardupilot.as_dict(),
+            "control_effectiveness_radps2": list(v.ardupilot.effectiveness_radps2),
+            "thrust_path": "open loop: throttle out (CTUN.ThO, after the angle boost and "
+                           "the motors' throttle filter) -> rotor lag (T_th_s, zeta) -> "
+                           "thrust_scale_n; CTUN.ThI is the throttle before both",
+            "attitude_setpoint": "ATT.DesRoll/DesPitch: the target after ATC_INPUT_TC "
+                                 "shaping (the input of the delay and the cascade)"}
+           if v.ardupilot is not None else {}),
+    }
 
 
 def _profile_name(v) -> str:
