@@ -1,10 +1,11 @@
 """The paper's inner loops as the simulator flies them (the ``paper`` profile).
 
 Per axis, the angle PID -> torque with inertia J (eq. 14 structure, derivative on the
-measured angle rate, so a setpoint step acts through :meth:`PaperPlant.setpoint_jump`),
-and the thrust PID through the second-order rotor lag ``T_th``, ``ζ`` (eq. 15 structure),
-on the nonlinear rigid body of eq. 2 (full rotation, NED/FRD) with an external force on
-the translational dynamics; integrated with RK4 at the physics rate.
+error: on the measured angle rate while the held setpoint is constant, plus the impulse
+of :meth:`PaperPlant.setpoint_jump` when it steps), and the thrust PID through the
+second-order rotor lag ``T_th``, ``ζ`` (eq. 15 structure), on the nonlinear rigid body of
+eq. 2 (full rotation, NED/FRD) with an external force on the translational dynamics;
+integrated with RK4 at the physics rate.
 """
 
 from __future__ import annotations
