@@ -332,7 +332,7 @@ def test_external_force_mask_holds_a_pull_on_top_of_a_steady_wind():
 
 
 def test_thrust_outlier_windows_and_range_arithmetic():
-    from hexaid.ident.thrust import merge_ranges, outlier_windows, subtract_ranges
+    from hexaid.ident.ranges import merge_ranges, outlier_windows, subtract_ranges
 
     ranges = [(0, 5000), (8000, 10000)]
     r = np.full(7000, 0.2)

@@ -15,7 +15,7 @@ from hexaid.ident import identify
 from hexaid.ident.fit import _weighted_lag_sum, coarse_ranges, fit_percent, hac_covariance
 from hexaid.ident.lag import correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
 from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs, zoh_delay_filter, zoh_response
-from hexaid.ident.thrust import split_holdout
+from hexaid.ident.ranges import split_holdout
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.vehicle import Vehicle
 

@@ -18,7 +18,7 @@ _WHERE = {
     "zoh_response": "lti", "Identification": "result", "Trace": "result",
     "SegmentOptions": "segments", "Segments": "segments", "select_segments": "segments",
     "IdentSignals": "signals", "prepare_signals": "signals", "ThrustModel": "thrust",
-    "fit_thrust": "thrust", "thrust_tf": "thrust",
+    "fit_thrust": "thrust_fit", "thrust_tf": "thrust",
 }
 
 

@@ -27,7 +27,8 @@ from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrus
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
-from hexaid.ident.thrust import fit_thrust, thrust_tf
+from hexaid.ident.thrust import thrust_tf
+from hexaid.ident.thrust_fit import fit_thrust
 from hexaid.io.flight import Flight
 from hexaid.io.rates import MIN_RATE_HZ, rate_warnings
 from hexaid.io.vehicle import Vehicle

@@ -1,0 +1,318 @@
+"""The thrust model's fit (eq. 15 by output error, :func:`fit_thrust`): the starts, the fit
+below 20 Hz then in the 1-20 Hz band, the held-out fit, the windows an external force
+spoils left out, and the intervals of the filtered fit (:mod:`hexaid.ident.thrust` holds
+the model, :class:`~hexaid.ident.thrust.ThrustModel`, and the method's description)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from hexaid.core.frames import G_MPS2
+from hexaid.core.pid import PID
+from hexaid.errors import InputError
+from hexaid.ident.fit import (
+    COARSE_S,
+    Z95,
+    EvalBudget,
+    FitResult,
+    coarse_ranges,
+    coarse_starts,
+    filtered_covariance,
+    fit_percent,
+    output_error_fit,
+)
+from hexaid.ident.lag import xcorr_lag_ranges_s
+from hexaid.ident.lti import packed_residuals, simulate_runs
+from hexaid.ident.ranges import (
+    OUTLIER_ROUNDS,
+    OUTLIER_WINDOW_S,
+    merge_ranges,
+    outlier_windows,
+    split_holdout,
+    subtract_ranges,
+)
+from hexaid.ident.segments import Segments
+from hexaid.ident.signals import IdentSignals
+from hexaid.ident.thrust import (
+    CI_METHOD,
+    FIT_BUDGET,
+    HIGHPASS_HZ,
+    LOWPASS_HZ,
+    ThrustModel,
+    lowpass_packed,
+    thrust_tf,
+)
+
+__all__ = ["fit_thrust"]
+
+
+def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
+    """The start of K per unit mass [m/s² per unit]: g / hover thrust, else the median
+    ratio of the measured thrust to the setpoint."""
+    rr = segs.ranges
+    if segs.hover_thrust:
+        return G_MPS2 / segs.hover_thrust
+    u = np.concatenate([sig.thrust_sp[a:b] for a, b in rr])
+    y = np.concatenate([sig.u4_per_kg_mps2[a:b] for a, b in rr])
+    return float(np.median(y) / max(np.median(u), 1e-6))
+
+
+def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
+                     banded: bool) -> FitResult:
+    """``fr`` of a fit of the filtered residual ``filt(raw(x))`` with the covariance of
+    :func:`hexaid.ident.fit.filtered_covariance`.  ``banded`` (a band without the mean):
+    the offset (last parameter) is set to the mean unfiltered residual of the fitted
+    model; its variance is that of a mean of samples correlated over the covariance's
+    Bartlett window plus the band parameters' errors through it (the offset then carries
+    K's error times the mean command: the band does not separate them)."""
+    x = np.array(fr.x, dtype=np.float64)
+    p = x.size
+    free = list(range(p - 1)) if banded else list(range(p))
+    if banded:
+        x[-1] = 0.0
+        x[-1] = float(np.mean(raw(x)))
+    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free)
+    cov = np.zeros((p, p))
+    cov[np.ix_(free, free)] = cov_f
+    if banded:
+        # the offset is the mean residual of the fitted model: the mean of correlated noise,
+        # and the errors of the band's parameters through it (a K error times the mean
+        # command, mostly), d offset / d x = mean(J)
+        r0 = raw(x)
+        g = J.mean(axis=0)
+        cov[-1, free] = cov[free, -1] = cov_f @ g
+        cov[-1, -1] = float(np.var(r0)) * max(lag, 1) / r0.size + float(g @ cov_f @ g)
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return dataclasses.replace(fr, x=x, cov=cov, std=std, lag=int(lag))
+
+
+def _per_unit_mass_undone(fr: FitResult, m: float, fixed_K: bool) -> FitResult:
+    """``fr`` of a fit on ``u4 / m`` in the units of ``u4``: the gain and the offset (first
+    and last parameters of a fitted K), their covariance and the residuals times ``m``."""
+    if m == 1.0 or fixed_K:
+        return fr
+    d = np.ones(fr.x.size)
+    d[0] = d[-1] = m
+    return dataclasses.replace(fr, x=fr.x * d, cov=fr.cov * np.outer(d, d), std=fr.std * d,
+                               residuals=fr.residuals * m, cost=fr.cost * m * m)
+
+
+def _thrust_starts(sig: IdentSignals, segs: Segments, pid: PID | None, f_acc: float,
+                   fixed_K: bool, start: dict | None) -> tuple[list, list, list, list]:
+    """The thrust fit's starting points, bounds and parameter scales ``(starts, lo, hi,
+    scale)`` over ``[K,] T_th, ζ, T_d, offset`` (K left out when ``fixed_K``): the given
+    ``start``, else three (T_th, ζ) pairs with eq. 25's delay of a 50 ms, ζ 0.8 model."""
+    fs, y, ranges = sig.fs_hz, (sig.u4_n if fixed_K else sig.u4_per_kg_mps2), segs.ranges
+    K0 = 1.0 if fixed_K else _initial_K_per_kg(sig, segs)
+    # delay start: eq. 25 with a 50 ms, ζ = 0.8 model
+    num0, den0 = thrust_tf(0.05, 0.8, pid, f_acc)
+    nom0 = simulate_runs(num0, den0, sig.thrust_sp, fs, [(0, y.size, [])])
+    Td0 = xcorr_lag_ranges_s(sig.thrust_sp, y, fs, ranges) - \
+        xcorr_lag_ranges_s(sig.thrust_sp, nom0, fs, ranges)
+    Td0 = float(np.clip(Td0 if np.isfinite(Td0) else 0.05, 0.0, 0.4))
+    starts = []
+    pairs = ((0.05, 0.8), (0.02, 0.6), (0.1, 1.2))
+    if start:
+        pairs = ((start.get("T_th", 0.05), start.get("zeta", 0.8)),)
+        Td0 = float(start.get("T_d", Td0))
+    for T0, z0 in pairs:
+        x = [T0, z0, Td0, 0.0]
+        starts.append(x if fixed_K else [K0] + x)
+    lo = [1e-3, 0.05, 0.0, -np.inf]
+    hi = [1.0, 5.0, 0.5, np.inf]
+    offset_scale = max(0.01 * (sig.mass_kg if fixed_K else 1.0) * G_MPS2, 1e-3)
+    scale = [0.05, 0.5, 0.05, offset_scale]
+    if not fixed_K:
+        lo, hi, scale = [1e-6] + lo, [np.inf] + hi, [max(K0, 1e-3) * 0.1] + scale
+    return starts, lo, hi, scale
+
+
+def _thrust_result(sig: IdentSignals, segs: Segments, fr: FitResult, values: tuple, fixed_K: bool,
+                   pid: PID | None, K_vehicle_n: float | None, fit_pct: float, fit_pct_hold: float,
+                   n_samples: int, excluded: list, ranges: list, f_acc: float,
+                   band_hz: tuple[float, float]) -> ThrustModel:
+    """The :class:`ThrustModel` of the final fit ``fr`` (``values``: K, T_th, ζ, T_d,
+    offset in the units of the measured thrust), with its 95 % intervals and the hover
+    thrust's gain."""
+    K, T, z, Td, b = values
+    fs = sig.fs_hz
+    names = ("T_th", "zeta", "T_d", "offset") if fixed_K else ("K", "T_th", "zeta", "T_d", "offset")
+    ci = {n: (float(v - Z95 * s), float(v + Z95 * s)) for n, v, s in zip(names, fr.x, fr.std)}
+    if fixed_K:
+        ci["K"] = (1.0, 1.0)
+    K_hover = None
+    hover = segs.hover_thrust if sig.thrust_units != "N" and segs.hover_source != "m g" else None
+    if hover:
+        K_hover = sig.mass_kg * G_MPS2 / hover
+    model = ThrustModel(
+        K=float(K), T_th_s=float(T), zeta=float(z), T_d_s=float(Td), offset_n=float(b),
+        fit_percent=fit_pct,
+        fit_percent_holdout=fit_pct_hold, ci95=ci, ci_method=CI_METHOD,
+        structure="p2du" if pid is None else "eq15", pid=pid, K_fitted=not fixed_K,
+        K_hover_n=K_hover, hover_thrust=hover, hover_source=segs.hover_source if hover else "",
+        K_vehicle_n=K_vehicle_n, residual_rms_n=float(np.sqrt(np.mean(fr.residuals ** 2))),
+        n_samples=int(n_samples), lag_samples=fr.lag, param_names=names, cov=fr.cov,
+        excluded_s=[(float(sig.t_s[a]), float(sig.t_s[b - 1] + 1.0 / fs))
+                    for a, b in merge_ranges(excluded)],
+        ranges=tuple(ranges), mass_kg=sig.mass_kg if sig.mass_known else None,
+        converged=bool(fr.success), accel_filter_hz=f_acc,
+        band_hz=band_hz,
+    )
+    return model
+
+
+class _ThrustFit:
+    """The thrust fit's problem: the measured thrust (N, or per unit mass), the model's
+    prediction, the band the residual is compared in, and the fits on sets of ranges, all
+    sharing one :class:`~hexaid.ident.fit.EvalBudget`.
+
+    ``hp`` is the band's lower edge [Hz] (None: none yet, the fit below ``top``); ``lo``,
+    ``hi`` and ``scale`` (bounds and parameter scales) are set before :meth:`run`.
+    """
+
+    def __init__(self, sig: IdentSignals, segs: Segments, pid: PID | None, holdout_fraction: float):
+        self.sig, self.segs, self.pid, self.holdout_fraction = sig, segs, pid, holdout_fraction
+        self.fs = fs = sig.fs_hz
+        self.fixed_K = sig.thrust_units == "N" and sig.mass_known
+        # a fitted K runs per unit mass whatever the mass, then is scaled back: the
+        # optimiser's steps are not scale-free, and the same flight gave T_th 11 ms without
+        # a mass and 4 ms with one (sample_px4_events); now both give the same T_th, ζ, T_d
+        self.m_fit = 1.0 if self.fixed_K else float(sig.mass_kg)
+        self.y = sig.u4_n if self.fixed_K else sig.u4_per_kg_mps2
+        self.u_sp = sig.thrust_sp
+        self.f_acc = float(getattr(sig, "accel_filter_hz", 0.0) or 0.0)
+        # the compared band's lower edge [Hz]: the slow band holds what the rotor model does
+        # not (module docstring); none on logs too slow to filter
+        self.hp: float | None = None          # first below 20 Hz, then in the band
+        # the upper edge: 20 Hz, or the setpoint's Nyquist frequency when it is logged
+        # slower (above it the held setpoint carries only its own sampling images)
+        self.top = min(LOWPASS_HZ, 0.5 * float(sig.rates_hz.get("thrust_sp", fs)))
+        # a grid under 3x 20 Hz (slow IMU logs) is fitted unfiltered
+        self.filtered = fs >= 3.0 * LOWPASS_HZ
+        self.budget = EvalBudget(FIT_BUDGET)
+        self.lo = self.hi = self.scale = None
+
+    def unpack(self, x):
+        """``(K, T_th, ζ, T_d, offset)`` of the parameter vector ``x``."""
+        if self.fixed_K:
+            return 1.0, x[0], x[1], x[2], x[3]
+        return x[0], x[1], x[2], x[3], x[4]
+
+    def prediction(self, x):
+        K, T, z, Td, b = self.unpack(x)
+        num, den = thrust_tf(T, z, self.pid, self.f_acc)
+        return num, den, Td, K, b
+
+    def band(self, x, lengths, edge):
+        """``x`` (packed ``lengths``) filtered as the residual is compared."""
+        return lowpass_packed(x, lengths, self.fs, self.top, highpass_hz=edge) if self.filtered else x
+
+    def make_fun(self, rr):
+        fun, _, lengths = packed_residuals(self.u_sp, self.y, self.fs, self.segs.runs, rr,
+                                           self.prediction)
+        edge = self.hp
+        return (lambda x: self.band(fun(x), lengths, edge)), lengths
+
+    def measured(self, rr):
+        """The measured thrust on ``rr``, filtered as the residual is."""
+        return self.band(np.concatenate([self.y[a:b] for a, b in rr]), [b - a for a, b in rr],
+                         self.hp)
+
+    def run(self, rr, starts, search: bool):
+        """The holdout fit and the fit on all of ``rr``: (fit, holdout fit %)."""
+        fs, lo, hi, scale, budget = self.fs, self.lo, self.hi, self.scale, self.budget
+        est, hold = split_holdout(rr, self.holdout_fraction, int(1.0 * fs))
+        searched = search and coarse_ranges(est or rr, int(COARSE_S * fs)) is not None
+        if searched:
+            # a long log: the starts are searched on a spread subset, the fits below polish
+            starts = coarse_starts(self.make_fun, starts, lo, hi, scale, est or rr,
+                                   int(COARSE_S * fs), budget)
+        pct_hold = float("nan")
+        if hold:
+            fun_e, len_e = self.make_fun(est)
+            fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e, budget=budget)
+            fun_h, _ = self.make_fun(hold)
+            y_h = self.measured(hold)
+            pct_hold = fit_percent(y_h, y_h - fun_h(fe.x))
+            starts = [list(fe.x)] + (starts[:1] if search and not searched else [])
+        fun, lens = self.make_fun(rr)
+        return output_error_fit(fun, starts, lo, hi, scale, lens, budget=budget), pct_hold
+
+    def without_outliers(self, ranges, fr, fit_pct_hold):
+        """Windows the model cannot explain (an external force on the vehicle: u4 = -m f_z
+        then holds it too) left out and the model refitted, a few rounds at most:
+        ``(ranges, excluded, fit, holdout fit %)``."""
+        window = max(int(round(OUTLIER_WINDOW_S * self.fs)), 8)
+        excluded: list[tuple[int, int]] = []
+        for _round in range(OUTLIER_ROUNDS):
+            if self.budget.spent:
+                break
+            bad = outlier_windows(fr.residuals, ranges, window)
+            kept = subtract_ranges(ranges, bad)
+            if not bad or sum(b - a for a, b in kept) < 3 * self.fs:
+                break
+            excluded += bad
+            ranges = kept
+            fr, fit_pct_hold = self.run(ranges, [list(fr.x)], False)
+        return ranges, excluded, fr, fit_pct_hold
+
+
+def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
+               K_vehicle_n: float | None = None, holdout_fraction: float = 0.2,
+               path: str | None = None, start: dict | None = None
+               ) -> tuple[ThrustModel, FitResult]:
+    """Fit the thrust model on the chosen segments.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    segs : Segments
+    pid : PID or None
+        The vehicle's thrust PID (eq. 15), or None for the open-loop P2DU model.
+    K_vehicle_n : float, optional [N]
+        The vehicle file's scale, reported beside the fitted K.
+    holdout_fraction : float
+        Share of the chosen samples held out for ``fit_percent_holdout``.
+    path : str, optional
+        Log named in errors.
+    start : dict, optional
+        The only starting values: ``T_th`` [s], ``zeta``, ``T_d`` [s] (any may be
+        missing); default several starts (50 ms / 0.8, 20 ms / 0.6, 100 ms / 1.2) and the
+        cross-correlation delay.
+
+    Returns
+    -------
+    ThrustModel, FitResult
+    """
+    fs = sig.fs_hz
+    if segs.n_samples < 3 * fs:
+        raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
+    f = _ThrustFit(sig, segs, pid, holdout_fraction)
+    starts, f.lo, f.hi, f.scale = _thrust_starts(sig, segs, pid, f.f_acc, f.fixed_K, start)
+    fr, fit_pct_hold = f.run(segs.ranges, starts, True)
+    ranges, excluded, fr, fit_pct_hold = f.without_outliers(segs.ranges, fr, fit_pct_hold)
+    if f.filtered and f.top >= 3.0 * HIGHPASS_HZ and not f.budget.spent:
+        # the fit below 20 Hz anchors K and the lag (the band alone has local minima far
+        # from the answer, e.g. a large delay with a small K); from it, the fit in the band
+        f.hp = HIGHPASS_HZ
+        fr, fit_pct_hold = f.run(ranges, [list(fr.x)], False)
+    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    y_f = f.measured(ranges)
+    fit_pct = fit_percent(y_f, y_f - fr.residuals)
+    if f.filtered:
+        # the intervals of the filtered fit (module docstring): its estimating equations
+        # on the unfiltered residual, not Newey-West on the filtered one
+        raw, _, lens = packed_residuals(f.u_sp, f.y, fs, segs.runs, ranges, f.prediction)
+        edge = f.hp
+
+        def filt(v):
+            return f.band(v, lens, edge)
+        fr = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None)
+    fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
+    band_hz = ((f.hp, f.top) if f.hp is not None
+               else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
+    model = _thrust_result(sig, segs, fr, f.unpack(fr.x), f.fixed_K, pid, K_vehicle_n, fit_pct,
+                           fit_pct_hold, idx.size, excluded, ranges, f.f_acc, band_hz)
+    return model, fr
