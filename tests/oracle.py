@@ -115,3 +115,18 @@ def exact_dob(t_quat, f_body, r_d, m, tau, lams, fs):
     r_hat = np.einsum("nij,nj->ni", np.linalg.inv(g_small_angle(eul, u, m)), a)
     y = np.column_stack([lsim_fine(q_over_lambda(Q, lams[k]), r_hat[:, k], fs) for k in range(3)])
     return np.einsum("nij,nj->ni", g_small_angle(eul, u, m), y - q_rd)
+
+
+#: position gains that leave the attitude loops alone (no outer loop), for step tests
+QUIET = {"xy": (0.0, 0.0, 0.0), "z": (0.0, 0.0, 0.0)}
+
+
+def step_excitation(axis: int, amp: float, t_step: float):
+    """An excitation of the simulator: ``amp`` [rad] on ``axis`` (0 roll, 1 pitch, 2 yaw)
+    from ``t_step`` [s] on."""
+    def exc(t):
+        e = [0.0, 0.0, 0.0]
+        if t >= t_step:
+            e[axis] = amp
+        return tuple(e)
+    return exc

@@ -10,22 +10,13 @@ import math
 
 import numpy as np
 import pytest
+from oracle import QUIET, step_excitation
 
 from hexaid.sim.ardu_loop import ArduParams, InputShaper, sqrt_controller
 from hexaid.sim.core import SensorNoise, SimConfig, simulate
 from hexaid.sim.profiles import ardupilot
 
-QUIET = {"xy": (0.0, 0.0, 0.0), "z": (0.0, 0.0, 0.0)}
 RATES = {"control_rate_hz": 400.0, "physics_rate_hz": 1200.0}
-
-
-def _step(axis: int, amp: float, t_step: float):
-    def exc(t):
-        e = [0.0, 0.0, 0.0]
-        if t >= t_step:
-            e[axis] = amp
-        return tuple(e)
-    return exc
 
 
 def _forward(c: ArduParams, axis: int):
@@ -61,7 +52,7 @@ def test_ardupilot_attitude_follows_the_closed_loop(axis):
     veh = dataclasses.replace(ardupilot(), T_d_attitude_s=0.0, T_d_thrust_s=0.0)
     c = veh.ardupilot
     amp, t_step = 0.03, 0.3
-    res = simulate(SimConfig(duration_s=1.5, vehicle=veh, excitation=_step(axis, amp, t_step),
+    res = simulate(SimConfig(duration_s=1.5, vehicle=veh, excitation=step_excitation(axis, amp, t_step),
                              noise=SensorNoise.none(), position_gains=QUIET, dob_enabled=False,
                              **RATES))
     # the shaper's output, reproduced from its equations: φ_t(k+1) = φ_t(k) + φ̇_t(k) dt

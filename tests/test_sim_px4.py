@@ -10,23 +10,13 @@ import struct
 
 import numpy as np
 import pytest
+from oracle import QUIET, step_excitation
 from scipy import signal
 
 from hexaid.cli import main
 from hexaid.sim.core import SensorNoise, SimConfig, simulate
 from hexaid.sim.profiles import px4
 from hexaid.sim.scenarios import ident
-
-QUIET = {"xy": (0.0, 0.0, 0.0), "z": (0.0, 0.0, 0.0)}
-
-
-def _step(axis: int, amp: float, t_step: float):
-    def exc(t):
-        e = [0.0, 0.0, 0.0]
-        if t >= t_step:
-            e[axis] = amp
-        return tuple(e)
-    return exc
 
 
 def _cascade_tf(c, axis: int):
@@ -56,7 +46,7 @@ def test_px4_attitude_step_matches_cascade(axis):
 
     veh = dataclasses.replace(px4(), T_d_attitude_s=0.0, T_d_thrust_s=0.0)
     amp, t_step = 0.03, 0.5
-    cfg = SimConfig(duration_s=2.5, vehicle=veh, excitation=_step(axis, amp, t_step),
+    cfg = SimConfig(duration_s=2.5, vehicle=veh, excitation=step_excitation(axis, amp, t_step),
                     noise=SensorNoise.none(), position_gains=QUIET, dob_enabled=False)
     res = simulate(cfg)
     sel = res.t_s >= t_step

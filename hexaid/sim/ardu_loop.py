@@ -223,16 +223,8 @@ class ArduPlant(Px4Plant):
     """
 
     def __init__(self, v, p0, u4_hover: float):
-        self.v = v
-        self.c: ArduParams = v.ardupilot
-        self.m = v.mass_kg
-        self.J = v.inertia_kg_m2
-        self.x = [p0[0], p0[1], p0[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                  u4_hover, 0.0] + [0.0] * 18
-        self.F = (0.0, 0.0, 0.0)
-        self.gyro_offset = (0.0, 0.0, 0.0)
-        self.thrust_factor = 1.0
-        c = self.c
+        self._init_body(v, v.ardupilot, p0, u4_hover, 18)
+        c: ArduParams = self.c
         self._pids = (c.roll_rate, c.pitch_rate, c.yaw_rate)
         for pid in self._pids:
             if not pid.FLTT > 0:

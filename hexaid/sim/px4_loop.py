@@ -149,15 +149,7 @@ class Px4Plant:
     """
 
     def __init__(self, v, p0, u4_hover: float):
-        self.v = v
-        self.c: Px4Params = v.px4
-        self.m = v.mass_kg
-        self.J = v.inertia_kg_m2
-        self.x = [p0[0], p0[1], p0[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                  u4_hover, 0.0] + [0.0] * 15
-        self.F = (0.0, 0.0, 0.0)
-        self.gyro_offset = (0.0, 0.0, 0.0)
-        self.thrust_factor = 1.0
+        self._init_body(v, v.px4, p0, u4_hover, 15)
         c = self.c
         self._wg = 2 * math.pi * c.gyro_cutoff_hz
         self._wd = 2 * math.pi * c.dgyro_cutoff_hz
@@ -169,6 +161,20 @@ class Px4Plant:
         self._pid_arrays = tuple((p.K * p.P, p.K * p.I, p.K * p.D, p.FF) for p in self._pids)
         self._T_th, self._zeta = v.T_th_s, v.zeta
         self._qd = (1.0, 0.0, 0.0, 0.0)
+
+    def _init_body(self, v, params, p0, u4_hover: float, n_loop_states: int) -> None:
+        """The state a cascade plant starts from: at rest at ``p0`` [m, NED], level, the
+        thrust at ``u4_hover`` [N], then ``n_loop_states`` zeros (the loop's filters and
+        integrators); no external force, gyro offset or thrust change yet."""
+        self.v = v
+        self.c = params
+        self.m = v.mass_kg
+        self.J = v.inertia_kg_m2
+        self.x = [p0[0], p0[1], p0[2], 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                  u4_hover, 0.0] + [0.0] * n_loop_states
+        self.F = (0.0, 0.0, 0.0)
+        self.gyro_offset = (0.0, 0.0, 0.0)
+        self.thrust_factor = 1.0
 
     def _q_setpoint(self, sp) -> tuple[float, float, float, float]:
         key = (sp[0], sp[1], sp[2])
