@@ -52,7 +52,9 @@ def trends(table: "pd.DataFrame", min_fit_percent: float = MIN_FIT_PERCENT
         :func:`~hexaid.batch.table.summary_table` (already in vehicle, start time, name order).
     min_fit_percent : float [%]
         Flights whose thrust model fits the measured thrust worse than this are left out
-        (their identification did not have the excitation to mean anything).
+        (their identification did not have the excitation to mean anything), and so are
+        flights whose thrust model is not reliable (``thrust_reliable``: e.g. a tether
+        flight, whose pulls enter the measured thrust).
 
     Returns
     -------
@@ -69,7 +71,10 @@ def trends(table: "pd.DataFrame", min_fit_percent: float = MIN_FIT_PERCENT
         if not name:
             continue
         fit = grp["thrust_fit_percent"].astype(float)
-        g = grp[grp["T_th_s"].astype(float).notna() & (fit >= min_fit_percent)]
+        keep = grp["T_th_s"].astype(float).notna() & (fit >= min_fit_percent)
+        if "thrust_reliable" in grp:       # a model the flight cannot support is no trend point
+            keep &= grp["thrust_reliable"].fillna(True).astype(bool)
+        g = grp[keep]
         if g.empty:
             continue
         out[str(name)] = g[cols].reset_index(drop=True)
