@@ -168,11 +168,12 @@ class _ThrustFit:
     prediction, the band the residual is compared in, and the fits on sets of ranges, all
     sharing one :class:`~hexaid.ident.fit.EvalBudget`.
 
-    ``hp`` is the band's lower edge [Hz] (None: none yet, the fit below ``top``); ``lo``,
-    ``hi`` and ``scale`` (bounds and parameter scales) are set before :meth:`run`.
+    ``hp`` is the band's lower edge [Hz] (None: none yet, the fit below ``top``);
+    ``starts``, ``lo``, ``hi`` and ``scale`` are :func:`_thrust_starts`'s.
     """
 
-    def __init__(self, sig: IdentSignals, segs: Segments, pid: PID | None, holdout_fraction: float):
+    def __init__(self, sig: IdentSignals, segs: Segments, pid: PID | None, holdout_fraction: float,
+                 start: dict | None):
         self.sig, self.segs, self.pid, self.holdout_fraction = sig, segs, pid, holdout_fraction
         self.fs = fs = sig.fs_hz
         self.fixed_K = sig.thrust_units == "N" and sig.mass_known
@@ -192,7 +193,8 @@ class _ThrustFit:
         # a grid under 3x 20 Hz (slow IMU logs) is fitted unfiltered
         self.filtered = fs >= 3.0 * LOWPASS_HZ
         self.budget = EvalBudget(FIT_BUDGET)
-        self.lo = self.hi = self.scale = None
+        self.starts, self.lo, self.hi, self.scale = _thrust_starts(sig, segs, pid, self.f_acc,
+                                                                   self.fixed_K, start)
 
     def unpack(self, x):
         """``(K, T_th, ζ, T_d, offset)`` of the parameter vector ``x``."""
@@ -289,9 +291,8 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     fs = sig.fs_hz
     if segs.n_samples < 3 * fs:
         raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
-    f = _ThrustFit(sig, segs, pid, holdout_fraction)
-    starts, f.lo, f.hi, f.scale = _thrust_starts(sig, segs, pid, f.f_acc, f.fixed_K, start)
-    fr, fit_pct_hold = f.run(segs.ranges, starts, True)
+    f = _ThrustFit(sig, segs, pid, holdout_fraction, start)
+    fr, fit_pct_hold = f.run(segs.ranges, f.starts, True)
     ranges, excluded, fr, fit_pct_hold = f.without_outliers(segs.ranges, fr, fit_pct_hold)
     if f.filtered and f.top >= 3.0 * HIGHPASS_HZ and not f.budget.spent:
         # the fit below 20 Hz anchors K and the lag (the band alone has local minima far
