@@ -22,7 +22,31 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["default_jobs", "run_tasks"]
+__all__ = ["default_jobs", "run_tasks", "single_threaded_blas"]
+
+
+#: the variables that set the BLAS libraries' threads (one set by the user is left alone)
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                    "BLIS_NUM_THREADS")
+
+
+def single_threaded_blas() -> bool:
+    """Make numpy's and scipy's BLAS (OpenBLAS) run on one thread, in this process and
+    the processes it starts, unless the user chose a number (:data:`BLAS_THREAD_VARS`) or
+    numpy is imported already (the setting is read when the library loads); returns
+    whether it did.
+
+    hexaid uses the cores by processes (:func:`run_tasks`); its linear algebra is on long
+    thin arrays (dot products of 10⁵-10⁶ samples, n × 5 Jacobians), which OpenBLAS splits
+    over threads that cost far more to start and wait for than the work: on the 2-core
+    benchmark machine ``r @ r`` of 76 000 samples took 7.7 ms of CPU on its threads
+    against 0.025 ms on one, and the identification of the 60-minute benchmark flight 10.5
+    against 3.4 CPU-s.  The command line calls it first (:func:`hexaid.cli.main`).
+    """
+    if "numpy" in sys.modules or any(os.environ.get(v) for v in BLAS_THREAD_VARS):
+        return False
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    return True
 
 
 def default_jobs() -> int:

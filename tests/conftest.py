@@ -10,8 +10,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import numpy as np
-import pytest
+from hexaid.parallel import single_threaded_blas
+
+# OpenBLAS on one thread, as the command line runs it (issue 18: its threads cost far more
+# than hexaid's thin linear algebra; one test went from 50 s to 9 s); before numpy loads
+single_threaded_blas()
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 #: ../shared/data/real beside the checkout, or $HEXAID_REAL_DATA (e.g. from a git worktree)
 REAL = Path(os.environ.get("HEXAID_REAL_DATA")

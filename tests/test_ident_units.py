@@ -388,3 +388,25 @@ def test_channel_delays_carry_their_unit_and_keep_the_earlier_names():
     assert (d["T_n"], d["T_p"], d["T_d"], d["T_d_direct"]) == (0.14, 0.24, 0.1, 0.099)
     with pytest.raises(dataclasses.FrozenInstanceError):
         c.T_d_s = 0.2
+
+
+@pytest.mark.parametrize("fs, highpass", [(250.0, None), (250.0, 1.0), (100.0, 1.0), (400.0, 0.5)])
+def test_lowpass_packed_is_scipys_sosfiltfilt_bit_for_bit(fs, highpass):
+    # the thrust fit's band filter runs scipy's kernel itself (issue 18): the values of
+    # sosfiltfilt on each range, ranges too short to pad left as they are
+    from hexaid.ident.thrust import LOWPASS_ORDER, lowpass_packed
+
+    lengths = [17, 3000, 12, 200, 9000, 751, 752, 1500, 16, 15, 14, 10, 9]
+    x = np.random.default_rng(3).standard_normal(sum(lengths)) * 3 + 7
+    band = [highpass, 20.0] if highpass else 20.0
+    sos = signal.butter(LOWPASS_ORDER, band, btype="band" if highpass else "low", fs=fs, output="sos")
+    short = 3 * (2 * sos.shape[0] + 1)
+    pad = int(3 * fs / highpass) if highpass else short
+    want, pos = x.copy(), 0
+    for n in lengths:
+        if n > short:
+            want[pos:pos + n] = signal.sosfiltfilt(sos, x[pos:pos + n], padlen=min(pad, n - 1))
+        pos += n
+    got = lowpass_packed(x, lengths, fs, 20.0, highpass_hz=highpass)
+    assert got.tobytes() == want.tobytes()
+    assert lowpass_packed(x, lengths, 50.0, 20.0) is x          # too slow to filter

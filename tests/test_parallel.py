@@ -216,3 +216,21 @@ def test_identification_on_two_processes_equals_the_serial_one(sample_inputs, mo
     a, b = both.attitude_model, serial.attitude_model
     assert (a.sources, a.details, a.fitted, a.source) == (b.sources, b.details, b.fitted, b.source)
     assert both.warnings == serial.warnings
+
+
+def test_the_command_line_runs_blas_on_one_thread_unless_told():
+    # issue 18: OpenBLAS's threads cost more than hexaid's thin linear algebra; a user's
+    # own setting is kept, and so is a numpy already loaded
+    import subprocess
+    import sys
+
+    code = ("import os, sys; from hexaid.parallel import single_threaded_blas as s; "
+            "print(s(), os.environ.get('OPENBLAS_NUM_THREADS'), 'numpy' in sys.modules)")
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                              "GOTO_NUM_THREADS", "MKL_NUM_THREADS",
+                                                              "BLIS_NUM_THREADS")}
+    run = lambda c, **e: subprocess.run([sys.executable, "-c", c], capture_output=True, text=True,  # noqa: E731
+                                        env=dict(env, **e), check=True).stdout.split()
+    assert run(code) == ["True", "1", "False"]
+    assert run(code, OMP_NUM_THREADS="2") == ["False", "None", "False"]
+    assert run("import numpy; " + code) == ["False", "None", "True"]

@@ -51,6 +51,7 @@ reported in :attr:`ThrustModel.excluded_s`).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -97,15 +98,12 @@ def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: floa
     return num, den
 
 
-def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
-                   highpass_hz: float | None = None) -> np.ndarray:
-    """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
-    backward) of each range of the packed ``x`` on its own, or band-pass from
-    ``highpass_hz``; ranges too short to pad are left as they are.  ``x`` unchanged when
-    ``fs_hz < 3 cutoff_hz``."""
-    if not fs_hz >= 3.0 * cutoff_hz:
-        return x
-    from scipy.signal import butter, sosfiltfilt
+@functools.lru_cache(maxsize=16)
+def _band_filter(fs_hz: float, cutoff_hz: float, highpass_hz: float | None) -> tuple:
+    """``(sos, padlen, zi)`` of :func:`lowpass_packed`'s filter: the Butterworth sections
+    (writeable, as scipy's kernel takes them; not to be changed), the odd-extension length
+    and :func:`scipy.signal.sosfilt_zi` (read-only)."""
+    from scipy.signal import butter, sosfilt_zi
 
     if highpass_hz:
         sos = butter(LOWPASS_ORDER, [highpass_hz, cutoff_hz], btype="band", fs=fs_hz, output="sos")
@@ -113,11 +111,55 @@ def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWP
     else:
         sos = butter(LOWPASS_ORDER, cutoff_hz, fs=fs_hz, output="sos")
         pad = 3 * (2 * sos.shape[0] + 1)
+    zi = sosfilt_zi(sos)
+    zi.flags.writeable = False
+    return sos, pad, zi
+
+
+def _sosfiltfilt_kernel():
+    """scipy's second-order-sections kernel (what :func:`scipy.signal.sosfilt` runs on a
+    C-ordered ``(signals, samples)`` copy), or None when this scipy has none by that name."""
+    try:
+        from scipy.signal._sosfilt import _sosfilt
+    except ImportError:         # pragma: no cover - a scipy without the private kernel
+        return None
+    return _sosfilt
+
+
+def _filtfilt(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, padlen: int, kernel) -> np.ndarray:
+    """:func:`scipy.signal.sosfiltfilt` (``padtype="odd"``, ``padlen``) of the 1-D ``x``
+    with its own steps on scipy's kernel, without its per-call checks: the same values
+    bit for bit (tests/test_ident_units.py), about 4x faster on the thrust fit's ranges."""
+    p = padlen
+    ext = np.concatenate((2 * x[:1] - x[p:0:-1], x, 2 * x[-1:] - x[-2:-(p + 2):-1]))
+    y = ext.reshape(1, -1)                      # a new array: filtered in place
+    kernel(sos, y, np.ascontiguousarray((zi * ext[:1]).reshape(1, -1, 2)))
+    r = np.array(y[:, ::-1], order="C")
+    kernel(sos, r, np.ascontiguousarray((zi * r[0, :1]).reshape(1, -1, 2)))
+    return r[0, ::-1][p:p + x.size]
+
+
+def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
+                   highpass_hz: float | None = None) -> np.ndarray:
+    """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
+    backward: :func:`scipy.signal.sosfiltfilt`) of each range of the packed ``x`` on its
+    own, or band-pass from ``highpass_hz``; ranges too short to pad are left as they are.
+    ``x`` unchanged when ``fs_hz < 3 cutoff_hz``."""
+    if not fs_hz >= 3.0 * cutoff_hz:
+        return x
+    sos, pad, zi = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)
+    kernel = _sosfiltfilt_kernel()
     out = np.array(x, dtype=np.float64, copy=True)
     pos = 0
     for n in lengths:
         if n > 3 * (2 * sos.shape[0] + 1):
-            out[pos:pos + n] = sosfiltfilt(sos, out[pos:pos + n], padlen=min(pad, n - 1))
+            seg = out[pos:pos + n]
+            if kernel is None:      # pragma: no cover
+                from scipy.signal import sosfiltfilt
+
+                out[pos:pos + n] = sosfiltfilt(sos, seg, padlen=min(pad, n - 1))
+            else:
+                out[pos:pos + n] = _filtfilt(sos, zi, seg, min(pad, n - 1), kernel)
         pos += n
     return out
 
