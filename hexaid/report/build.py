@@ -239,28 +239,32 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
 
 
 def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: tuple,
-             while_identifying=None) -> tuple[Any, list[str], Any, list[str], tuple | None]:
-    """Step 1: the vehicle completed by :func:`_identify`, with the model-free clock
-    alignment (:func:`_early_alignment` of ``early_args``) beside the identification on two
-    processes when something is ``missing``: ``(vehicle, notes, identification or None,
-    substitution warnings, early alignment or None)``.  The identification runs in the
-    second process; this one makes the (shorter) alignment, then calls
+             while_identifying=None) -> tuple[Any, list[str], Any, list[str], tuple | None, Any]:
+    """Step 1: the vehicle completed by :func:`_identify`, with the log on the replay grid
+    (:func:`_resampled`) and the model-free clock alignment (:func:`_early_alignment` of
+    ``early_args`` and the resampled log) beside the identification on two processes when
+    something is ``missing``: ``(vehicle, notes, identification or None, substitution
+    warnings, early alignment or None, resampled log or None)``.  The identification runs
+    in the second process; this one resamples and aligns (the shorter work), then calls
     ``while_identifying`` (no arguments, its result unused) while it waits."""
     if missing:     # the model-free clock alignment beside the identification (2 processes)
         from hexaid.parallel import run_tasks
 
         def beside():
-            early = _early_alignment(*early_args)
+            # the log on the replay grid, made once: for the clock alignment here (it needs
+            # no vehicle) and for the replays after the identification
+            resampled = _resampled(flight)
+            early = _early_alignment(*early_args, resampled)
             if while_identifying is not None:
                 while_identifying()
-            return early
+            return early, resampled
 
-        (veh, notes, ident, substituted), early = run_tasks(
+        (veh, notes, ident, substituted), (early, resampled) = run_tasks(
             [lambda: _identify(flight, vehicle), beside], jobs, here=1)
     else:
         veh, notes, ident, substituted = _identify(flight, vehicle)
-        early = None
-    return veh, notes, ident, substituted, early
+        early = resampled = None
+    return veh, notes, ident, substituted, early, resampled
 
 
 def _replays(flight, veh, dob_replay, jobs: int | None, resampled=None) -> tuple[Any, Any, Any]:
@@ -454,13 +458,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     missing = missing_for_replay(flight, vehicle, "force")
     if missing:
         stage("identifying " + ", ".join(missing))
-    # the log on the replay grid, made once: for the clock alignment beside the identification
-    # (it needs no vehicle) and for the replays after it
-    resampled = _resampled(flight) if missing else None
-    veh, notes, ident, substituted, early = _vehicle(
+    veh, notes, ident, substituted, early, resampled = _vehicle(
         flight, vehicle, missing, jobs,
-        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm, resampled),
-        while_identifying)
+        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm), while_identifying)
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]
