@@ -195,16 +195,23 @@ class Report:
 # --------------------------------------------------------------------------- helpers
 def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
     """The vehicle completed for the report's replays (:func:`hexaid.dob.complete_vehicle`):
-    ``(vehicle, notes, identification or None, substitution warnings)``."""
+    ``(vehicle, notes, identification or None, substitution warnings)``; the identification
+    without its ``traces``."""
     from hexaid.dob import complete_vehicle, missing_for_replay
 
     try:
-        return tuple(complete_vehicle(flight, vehicle, "force"))
+        veh, notes, ident, substituted = complete_vehicle(flight, vehicle, "force")
     except ImportError:
         missing = missing_for_replay(flight, vehicle, "force")
         raise InputError(f"the vehicle file lacks {', '.join(missing)} and identification "
                          "(hexaid.ident) is not available: add them to the vehicle file",
                          path=vehicle.source) from None
+    if ident is not None and ident.traces:
+        # the report never reads the fits' time series (ident --plot does): without them the
+        # identification made in a second process comes back without about 100 MB of arrays
+        # on an hour's flight (issue 18)
+        ident = dataclasses.replace(ident, traces={})
+    return veh, notes, ident, substituted
 
 
 def _check_reusable(rep, vehicle) -> None:
