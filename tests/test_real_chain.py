@@ -22,6 +22,10 @@ def _run(capsys, *argv) -> tuple[int, str]:
     return rc, err
 
 
+def _never(*args, **kwargs):
+    raise AssertionError("identified, although the replay cannot run on this log")
+
+
 def _check_plausible(ident: dict) -> None:
     """Every estimate marked reliable is physically plausible (issue 15)."""
     th = ident["thrust"]
@@ -48,7 +52,8 @@ AIRBORNE = [
 
 
 @pytest.mark.parametrize("rel, span, replayable", AIRBORNE, ids=[a[0] for a in AIRBORNE])
-def test_airborne_flight_chain_without_a_vehicle_file(rel, span, replayable, tmp_path, capsys):
+def test_airborne_flight_chain_without_a_vehicle_file(rel, span, replayable, tmp_path, capsys,
+                                                     monkeypatch):
     log = real_file(rel)
     rc, err = _run(capsys, "ident", log, "--json", tmp_path / "i.json",
                    "--save-vehicle", tmp_path / "v.toml")
@@ -59,7 +64,13 @@ def test_airborne_flight_chain_without_a_vehicle_file(rel, span, replayable, tmp
     saved = (tmp_path / "v.toml").read_text()
     assert saved.startswith("# written by hexaid ident from") and "95 %" in saved
     assert "[delays]" in saved and "scale_mps2" in saved
+    if not replayable:      # refused before anything is identified (nothing it could use)
+        import hexaid.ident
+
+        monkeypatch.setattr(hexaid.ident, "identify", _never)
     rc, err = _run(capsys, "replay", log, "--out", tmp_path / "d.csv")
+    if not replayable:
+        monkeypatch.undo()
     if replayable:
         assert rc == 0, err
         rows = list(csv.reader(open(tmp_path / "d.csv")))

@@ -87,8 +87,6 @@ def _read_loadcell(path, args):
                          time_unit=args.time_unit, force_unit=args.force_unit)
 
 
-#: the channels the DOB replay (and so the report) needs
-REPLAY_CHANNELS = ("accel", "attitude", "attitude_sp", "thrust_sp")
 
 
 def usable_warnings(flight) -> list[str]:
@@ -101,8 +99,10 @@ def usable_warnings(flight) -> list[str]:
     Returns
     -------
     list of str
-        Empty when every channel of :data:`REPLAY_CHANNELS` is there.
+        Empty when every channel of :data:`hexaid.dob.setup.REPLAY_CHANNELS` is there.
     """
+    from hexaid.dob.setup import REPLAY_CHANNELS
+
     present = [n for n in flight.channels if flight.has(n) and len(flight.channel(n)) > 0]
     if not present:
         return [notice("no-channel",

@@ -12,7 +12,8 @@ from hexaid.errors import notice
 from hexaid.io.flight import Flight
 from hexaid.io.vehicle import Vehicle
 
-__all__ = ["missing_for_replay", "complete_vehicle", "Completion", "substitution_warnings",
+__all__ = ["REPLAY_CHANNELS", "require_replay_channels",
+           "missing_for_replay", "complete_vehicle", "Completion", "substitution_warnings",
            "identified_scale_source", "airborne_intervals", "replay_airborne", "MIN_AIRBORNE_S"]
 
 #: shortest airborne stretch replayed [s]
@@ -20,6 +21,17 @@ MIN_AIRBORNE_S = 2.0
 #: height above the ground level [m] from which a replay counts the vehicle airborne (lower
 #: than identification's 0.3 m: the ground effect is a disturbance the DOB should show)
 REPLAY_MIN_HEIGHT_M = 0.1
+
+
+#: the channels the DOB replay (and so the report) needs
+REPLAY_CHANNELS = ("accel", "attitude", "attitude_sp", "thrust_sp")
+
+
+def require_replay_channels(flight: Flight) -> None:
+    """:class:`~hexaid.errors.MissingSignalError` (naming the file) when ``flight`` lacks a
+    channel of :data:`REPLAY_CHANNELS`: checked before anything is identified for a replay."""
+    for name in REPLAY_CHANNELS:
+        flight.channel(name)
 
 
 def missing_for_replay(flight: Flight, vehicle: Vehicle, mode: str = "dob") -> list[str]:
@@ -82,6 +94,7 @@ def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob",
         or warnings when nothing was missing.
     """
     vehicle = vehicle if vehicle is not None else Vehicle()
+    require_replay_channels(flight)          # before an identification the replay cannot use
     missing = missing_for_replay(flight, vehicle, mode)
     if not missing:
         return Completion(vehicle, [], None, [])
