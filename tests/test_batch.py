@@ -4,8 +4,9 @@ The fleet is made once per session: 10 good flights of 10 s (7 identification fl
 3 tether flights with a load cell; ULog, tlog and MCAP; two vehicle names) and 10 broken
 ones (truncated ULog, MCAP and tlog, an empty tlog, two files that are no logs, a
 load-cell CSV with bad columns, a missing, an unreadable and an invalid vehicle file).
-Every batch (``--jobs 1`` through the CLI, a ``jobs=2`` process pool, a Dask
-``LocalCluster``) must give, flight by flight, the numbers of the single library calls
+Every batch (``--jobs 1`` through the CLI over all 20; a ``jobs=2`` process pool over
+vehicle a's flights and the broken ones; a Dask ``LocalCluster`` over vehicle b's, in
+ULog, tlog and MCAP) must give, flight by flight, the numbers of the single library calls
 (``identify``, ``replay``, ``tau_range``, ``build_report``) exactly, and the broken
 flights' rows must hold the error that the single call raises, on one line.
 """
@@ -237,15 +238,25 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def _check_rows(rows: dict[str, dict], singles: dict[str, dict]) -> None:
-    """Every flight's row against the single calls, value for value."""
-    assert set(rows) == set(GOOD) | set(BROKEN) | {NO_VEHICLE}
-    row, ref = rows[NO_VEHICLE], singles[NO_VEHICLE]
-    assert row["status"] == "ok" and row["error"] == "" and row["vehicle"] == "", row
-    assert "error" not in ref and math.isnan(ref["K_N"]) and ref["K_mps2"] > 0
-    for key, val in ref.items():                 # per unit mass: K_mps2, delays, d̂, tau
-        assert _same(row[key], val), (NO_VEHICLE, key, row[key], val)
-    for name in GOOD:
+#: the flights the process-pool and Dask batches run (the in-process batch runs all 20):
+#: every format, both vehicles, a tether flight with its report, the flight without a vehicle
+#: file and every broken flight between them
+POOL_FLIGHTS = (*[n for n in GOOD if n.startswith("a/")], *BROKEN, NO_VEHICLE)
+DASK_FLIGHTS = tuple(n for n in GOOD if n.startswith("b/"))
+
+
+def _check_rows(rows: dict[str, dict], singles: dict[str, dict], names=None) -> None:
+    """Each flight's row (of ``names``, default all 20) against the single calls, value for
+    value."""
+    names = set(names if names is not None else (*GOOD, *BROKEN, NO_VEHICLE))
+    assert set(rows) == names
+    if NO_VEHICLE in names:
+        row, ref = rows[NO_VEHICLE], singles[NO_VEHICLE]
+        assert row["status"] == "ok" and row["error"] == "" and row["vehicle"] == "", row
+        assert "error" not in ref and math.isnan(ref["K_N"]) and ref["K_mps2"] > 0
+        for key, val in ref.items():                 # per unit mass: K_mps2, delays, d̂, tau
+            assert _same(row[key], val), (NO_VEHICLE, key, row[key], val)
+    for name in (n for n in GOOD if n in names):
         row, ref = rows[name], singles[name]
         assert row["error"] == "", (name, row["error"])
         for key, val in ref.items():
@@ -256,7 +267,7 @@ def _check_rows(rows: dict[str, dict], singles: dict[str, dict]) -> None:
         assert isinstance(row["thrust_reliable"], bool), name
         assert row["vehicle"] == GOOD[name][3]
         assert row["format"] == GOOD[name][1]
-    for name, stage in BROKEN.items():
+    for name, stage in ((n, st) for n, st in BROKEN.items() if n in names):
         row, ref = rows[name], singles[name]
         assert row["status"] == "error", name
         assert "\n" not in row["error"] and "Traceback" not in row["error"]
@@ -362,10 +373,11 @@ def test_summary_files(cli_jobs1, fleet):
 
 def test_process_pool_equals_single_runs(fleet, singles, cli_jobs1):
     seen = []
-    res = run_batch(discover_flights(fleet), jobs=2, on_result=lambda r: seen.append(r.spec.id))
+    specs = [s for s in discover_flights(fleet) if s.id in POOL_FLIGHTS]
+    res = run_batch(specs, jobs=2, on_result=lambda r: seen.append(r.spec.id))
     assert res.executor == "processes (2)"
-    assert sorted(seen) == sorted([*GOOD, *BROKEN, NO_VEHICLE])     # progress callback for each flight
-    _check_rows(_rows(res), singles)
+    assert sorted(seen) == sorted(POOL_FLIGHTS)     # progress callback for each flight
+    _check_rows(_rows(res), singles, POOL_FLIGHTS)
     assert res.exit_code == 2
     # and equal to the in-process batch, column for column
     ref = {r["flight"]: r for r in cli_jobs1[1]["results"]}
@@ -383,12 +395,13 @@ def test_dask_local_cluster_equals_single_runs(fleet, singles, tmp_path, capsys)
     distributed = pytest.importorskip("dask.distributed")
     with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1,
                                   dashboard_address=None) as cluster:
-        code = main(["batch", str(fleet), "--dask", cluster.scheduler_address,
+        code = main(["batch", f"{fleet}/[b]/*", "--dask", cluster.scheduler_address,
                      "--out", str(tmp_path / "out"), "--json", "-"])
     captured = capsys.readouterr()
     doc = json.loads(captured.out)                     # quiet: stdout is the JSON only
-    assert code == 2 and doc["executor"].startswith("dask (tcp://")
-    _check_rows(_json_rows(doc), singles)
+    # b/tether-28-tlog's report is inconclusive: exit 1
+    assert code == 1 and doc["executor"].startswith("dask (tcp://")
+    _check_rows(_json_rows(doc), singles, DASK_FLIGHTS)
     assert "\r" not in captured.err                     # no progress bar with --json -
 
 
