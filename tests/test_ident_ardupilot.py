@@ -56,6 +56,11 @@ def fast_ident(flights):
     return _identify(flights["fast"][0])
 
 
+@pytest.fixture(scope="module")
+def default_ident(flights):
+    return _identify(flights["default"][0])
+
+
 def test_fast_logged_flight_delays_and_gain(flights, fast_ident):
     """ATTITUDE_FAST: T_d within 2 ms of the injected delays on roll, pitch and thrust
     (attitude loop, inside their 95 % intervals), K_mps2 within 1 % of the truth and of
@@ -91,12 +96,12 @@ def test_fast_logged_flight_delays_and_gain(flights, fast_ident):
         assert abs(other.T_d_s - truth["rate_loop_delays_s"][ax]) < 0.002, (ax, other.T_d_s)
 
 
-def test_default_rate_flight_is_honest(flights):
+def test_default_rate_flight_is_honest(flights, default_ident):
     """ArduCopter's default logging (ATT, RATE, CTUN 10 Hz, IMU 25 Hz): the delays and the
     rotor lag cannot be resolved and say so (unreliable, naming the 10 Hz rate); the
     intervals hold the truth; K_mps2 still within 3 %."""
-    path, truth = flights["default"]
-    res = _identify(path)
+    truth = flights["default"][1]
+    res = default_ident
     assert not res.thrust.reliable and "10 Hz" in res.thrust.why
     K_true = truth["vehicle"]["K"] / truth["vehicle"]["mass_kg"]
     assert res.thrust.K_mps2 == pytest.approx(K_true, rel=0.03)
@@ -107,7 +112,7 @@ def test_default_rate_flight_is_honest(flights):
         assert lo <= truth["delays_s"][ch] <= hi, ch
 
 
-def test_holding_10hz_samples_gives_the_negative_delays(flights, monkeypatch):
+def test_holding_10hz_samples_gives_the_negative_delays(flights, default_ident, monkeypatch):
     """The cause of the negative roll/pitch delays on real ArduCopter logs: ATT.DesRoll at
     10 Hz is a sample of the 400 Hz loop's target, and holding it lags the target the loop
     saw by half a log period (and the model driven by it leads the vehicle by that much).
@@ -116,7 +121,7 @@ def test_holding_10hz_samples_gives_the_negative_delays(flights, monkeypatch):
     import hexaid.ident.signals as signals
 
     path, truth = flights["default"]
-    interp = _identify(path)
+    interp = default_ident
     monkeypatch.setattr(signals, "sampled_setpoint", lambda flight, channel: False)
     held = _identify(path)
     for ax in ("roll", "pitch"):
