@@ -66,3 +66,24 @@ def test_a_spent_budget_stops_the_search_at_the_best_point_seen(problem):
                            [1.0, 0.05], [u.size], budget=budget)
     assert len(calls) - n == 2 + 5 and not fr2.success
     np.testing.assert_array_equal(fr2.x, [3.0, 0.1])     # the better of the two starts
+
+
+def test_a_start_without_finite_residuals_is_skipped_and_a_bug_propagates(problem):
+    """A start whose residuals are not finite is skipped (the fit goes on from the next
+    one, to the truth 2.0 / 0.05); a ValueError from inside the model is a bug and is not
+    turned into 'the data cannot be fitted'."""
+    u, y, dt = problem
+    good = _first_order_residuals(y, u, dt)
+
+    def nan_at_first_start(x):
+        return np.full(u.size, np.nan) if x[0] == 1.0 else good(x)
+
+    fr = output_error_fit(nan_at_first_start, [[1.0, 0.2], [0.5, 0.05]], [1e-3, 1e-3],
+                          [10.0, 1.0], [1.0, 0.05], [u.size])
+    np.testing.assert_allclose(fr.x, [2.0, 0.05], rtol=1e-6)
+
+    def broken(x):
+        raise ValueError("buffer source array is read-only")
+
+    with pytest.raises(ValueError, match="read-only"):
+        output_error_fit(broken, [[1.0, 0.2]], [1e-3, 1e-3], [10.0, 1.0], [1.0, 0.05], [u.size])

@@ -253,6 +253,10 @@ def _counted(fun: Callable[[np.ndarray], np.ndarray], budget: EvalBudget, seen: 
     return counted
 
 
+#: scipy.optimize.least_squares's messages for a start it cannot begin from
+_START_REFUSED = ("not finite in the initial point", "outside of provided bounds")
+
+
 def _search(fun, x0s, lo, hi, sc, max_nfev: int, budget: EvalBudget | None) -> _Optimum:
     """The best least-squares optimum over the starts ``x0s`` (within ``budget``)."""
     best: _Optimum | None = None
@@ -265,7 +269,11 @@ def _search(fun, x0s, lo, hi, sc, max_nfev: int, budget: EvalBudget | None) -> _
             res = optimize.least_squares(target, x0, bounds=(lo, hi), x_scale=sc, method="trf",
                                          max_nfev=max_nfev, xtol=1e-10, ftol=1e-10,
                                          diff_step=1e-4)
-        except ValueError:
+        except ValueError as exc:
+            # a start scipy refuses (its residuals not finite); any other ValueError is a
+            # bug, not data that cannot be fitted, and propagates
+            if not any(m in str(exc) for m in _START_REFUSED):
+                raise
             continue
         except _BudgetSpent:
             if seen and (best is None or seen[0].cost < best.cost):
