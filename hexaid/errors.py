@@ -92,6 +92,8 @@ CODES: dict[str, str] = {
     "poorly-determined": "an estimate's 95 % interval is wide",
     "negative-delay": "an identified delay is negative: the nominal model lags the response",
     "delays-disagree": "the eq. 25 and direct delays disagree beyond their intervals",
+    "loops-disagree": "an axis's rate-loop delay exceeds its attitude-loop delay beyond their "
+                      "intervals (the rate loop is inside the attitude loop)",
     "external-force-left-out": "parts of the flight with an external force are left out of a fit",
     "thrust-fit-poor": "the thrust model fits the measured thrust poorly",
     "thrust-gain-drift": "the thrust per unit command is not stationary during the flight",

@@ -252,8 +252,15 @@ def _thrust_model(sig: IdentSignals, segs: Segments, vehicle: Vehicle, scale: fl
 
 def _judged(c: ChannelDelays, opts: SegmentOptions, details: dict) -> ChannelDelays:
     """``c`` with ``reliable`` and ``why`` (:func:`_judge`; never reliable when the control
-    effectiveness of its cascade is at a bound of its search)."""
+    effectiveness of its cascade is at a bound of its search, or when its axis's loops
+    disagree, :func:`_choose_loop`)."""
     ok, why = _judge(c, opts)
+    choice = details.get("loop_choice", {})
+    if choice.get("consistent") is False:
+        ok, why = False, choice["disagreement"] + ("" if ok else "; " + why)
+    if ok and c.loop == "rate" and "attitude" in choice:
+        why += ("; the rate loop (the attitude loop is not reliable): the delay after the rate "
+                "setpoint only, a lower bound of the attitude channel's")
     if details.get("effectiveness_at_bound"):
         b = details["effectiveness_radps2"]
         reason = (f"the control effectiveness {b:.3g} rad/s^2 per unit torque is at a bound "
@@ -299,22 +306,19 @@ class _AxisResult:
 def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResult:
     """The axis ``ax`` through the autopilot's cascade ``loop`` read from the log: its
     effectiveness fitted on the attitude loop and on the rate loop (where the log has
-    them), with and without the rotor lag; the loop the log resolves best is kept."""
+    them), with and without the rotor lag; the loop is chosen by :func:`_choose_loop`."""
     sig, segs, thrust, rotor = c.sig, c.segs, c.thrust, c.rotor
-    cands, plain = [], {}
+    cands, plain, fits = {}, {}, {}
     for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
                            ("rate", sig.has_rates, c.rate_rate)):
         if ok:
-            fits = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, c.max_lag_s,
-                                     _tn_sigma_factory, rotor=r)
-                    for r in ((None, rotor) if rotor is not None else (None,))]
-            plain[kind] = fits[0]
-            cands.append(max(fits, key=lambda f: _fit_or_nan(f.delays)))
-    best = min(cands, key=lambda f: _loop_rank(f, c.opts))
-    other = None
-    for f in cands:
-        if f is not best:
-            other = f.delays
+            fits[kind] = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, c.max_lag_s,
+                                           _tn_sigma_factory, rotor=r)
+                          for r in ((None, rotor) if rotor is not None else (None,))]
+            plain[kind] = fits[kind][0]
+            cands[kind] = max(fits[kind], key=lambda f: _fit_or_nan(f.delays))
+    best, choice = _choose_loop(cands, fits, c.opts)
+    other = next((f.delays for f in cands.values() if f is not best), None)
     cd = best.delays
     # the replay's Λ_n: the cascade without the rotor lag (its relative degree
     # stays within the Q-filter's), with the effectiveness fitted without it
@@ -324,15 +328,78 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
         warns.append(notice("fit-at-bound", f"{ax}: the control effectiveness "
                             f"{best.effectiveness_radps2:.3g} rad/s^2 is at a bound of its "
                             "search", channel=ax))
+    if choice.get("consistent") is False:
+        warns.append(notice("loops-disagree", f"{ax}: {choice['disagreement']}", channel=ax))
     ch = ax if cd.loop == "attitude" else f"{ax}_rate"
     num, den = best.nominal
     return _AxisResult(
         pid, False, cd, warns, source=model.source + (ROTOR_NOTE if best.rotor_lag else ""),
         model=model, other_loop=other,
-        details={**loop.to_dict(), **best.to_dict(), "loops_tried": [f.delays.loop for f in cands],
+        details={**loop.to_dict(), **best.to_dict(), "loops_tried": list(cands),
+                 "loop_choice": choice,
                  **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)},
         trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
                      cd.offset, cd.offset_unit))
+
+
+LOOP_RULE = ("the attitude loop (attitude setpoint -> attitude, the channel's Λ_p, which the DOB "
+             "uses) unless it is not reliable and the rate loop is; the rate loop (rate setpoint -> "
+             "gyro) holds only the delay after the rate setpoint, so its T_d is a lower bound of the "
+             "attitude channel's. The loops disagree when the rate loop's T_d exceeds the attitude "
+             "loop's beyond their 95 % intervals (same torque path, both reliable): the rate loop is "
+             "inside the attitude loop, so its delay cannot be longer; the attitude loop is then "
+             "not reliable")
+
+
+def _choose_loop(cands: dict, fits: dict, opts: SegmentOptions) -> tuple:
+    """The loop an axis reports, and what the choice rests on (:data:`LOOP_RULE`).
+
+    Parameters
+    ----------
+    cands : dict[str, CascadeAxis]
+        The better-fitting torque path of each loop the log has (``"attitude"``, ``"rate"``).
+    fits : dict[str, list of CascadeAxis]
+        Every fit of each loop: ``[without rotor lag, with it]`` (or only the first).
+    opts : SegmentOptions
+
+    Returns
+    -------
+    best : CascadeAxis
+    choice : dict
+        ``chosen``, ``rule``, each loop's ``T_d`` [s], ``ci95`` [s] and ``reliable``; with
+        both loops ``upstream_delay`` [s] (attitude minus rate T_d on the attitude loop's
+        torque path: the delay before the rate setpoint) with its interval, ``consistent``
+        (None unless both loops are reliable) and, when False, ``disagreement`` (one line).
+    """
+    judged = {k: _judge(f.delays, opts)[0] and not f.at_bound for k, f in cands.items()}
+    att, rate = cands.get("attitude"), cands.get("rate")
+    best = att if att is not None and (judged["attitude"] or not judged.get("rate")) else rate
+    choice: dict = {"chosen": best.delays.loop, "rule": LOOP_RULE}
+    for k, f in cands.items():
+        choice[k] = {"T_d": float(f.delays.T_d_s), "ci95": list(f.delays.ci95["T_d"]),
+                     "reliable": bool(judged[k]), "rotor_lag": bool(f.rotor_lag)}
+    if att is None or rate is None:
+        return best, choice
+    # the rate loop on the same torque path as the attitude loop's
+    same = next((f for f in fits["rate"] if f.rotor_lag == att.rotor_lag), rate)
+    a, r = att.delays, same.delays
+    (alo, ahi), (rlo, rhi) = a.ci95["T_d"], r.ci95["T_d"]
+    up = float(a.T_d_s - r.T_d_s)
+    half = float(np.hypot(0.5 * (ahi - alo), 0.5 * (rhi - rlo)))
+    choice["upstream_delay"] = up
+    choice["upstream_delay_ci95"] = [up - half, up + half]
+    if not (judged["attitude"] and judged["rate"]):
+        choice["consistent"] = None     # an unreliable loop says nothing about the other
+        return best, choice
+    ok = not (np.isfinite(rlo) and np.isfinite(ahi) and rlo > ahi)
+    choice["consistent"] = bool(ok)
+    if not ok:
+        choice["disagreement"] = (
+            f"the rate loop's T_d {r.T_d_s * 1e3:.1f} ms [{rlo * 1e3:.1f} .. {rhi * 1e3:.1f}] exceeds "
+            f"the attitude loop's {a.T_d_s * 1e3:.1f} ms [{alo * 1e3:.1f} .. {ahi * 1e3:.1f}] beyond "
+            "their intervals, though the rate loop is inside the attitude loop: one of the two "
+            "models does not hold")
+    return best, choice
 
 
 def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
@@ -467,15 +534,6 @@ def _judge(c: ChannelDelays, opts: SegmentOptions) -> tuple[bool, str]:
         return judge_channel(c, 0.0, "rad/s")
     unit = "rad" if c.channel != "thrust" else "of hover thrust"
     return judge_channel(c, opts.min_std.get(c.channel, 0.0), unit)
-
-
-def _loop_rank(cand, opts: SegmentOptions) -> tuple:
-    """Sort key of the loops of one axis: reliable first, then the narrower T_d interval."""
-    c = cand.delays
-    ok, _ = _judge(c, opts)
-    lo, hi = c.ci95.get("T_d", (np.nan, np.nan))
-    width = hi - lo if np.isfinite(lo) and np.isfinite(hi) else np.inf
-    return (not ok, width)
 
 
 def _restricted(segs: Segments, ranges) -> Segments:
