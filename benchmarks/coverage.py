@@ -3,6 +3,7 @@ niced, in the background; not run for the figures yet).
 
     nice python benchmarks/coverage.py [--seeds 80] [--first-seed 100] [--duration 20]
                                        [--profile paper] [--factors motors,...] [--json out.json]
+                                       [--keep DIR]
 
 Each seed simulates a short ``ident`` flight (ULog), identifies it from its vehicle file
 and counts whether each 95 % interval (K, T_th, ζ, and each channel's T_d and
@@ -13,6 +14,16 @@ model is out of its class: T_th and ζ then have no truth and are left out, and 
 second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval) is compared
 with the motors' T_m; K is the static thrust per unit command (with battery sag the
 flight's mean K, ``K_mean``).
+
+Each attitude channel is compared with the truth of the loop it reports: the injected
+delay on the attitude loop, ``truth.json``'s ``rate_loop_delays_s`` (0: the simulator's
+rate setpoint comes after the injected delay) on the rate loop.  With the EKF factor on,
+the attitude loop's T_d is also compared with the injected delay plus the attitude
+estimate's lag (``<axis>.T_d+ekf``): the delay from the logged setpoint to the logged
+attitude, which is what the log holds (the true attitude is not logged).  ``--keep DIR`` simulates
+into ``DIR/<seed>`` and reuses a flight already there (the same seed, duration, profile
+and factors give the same flight), so that a change of the identification is measured on
+the same flights without simulating them again.
 """
 
 from __future__ import annotations
@@ -26,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 
-def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], work: Path) -> dict:
+def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], work: Path,
+             reuse: bool = False) -> dict:
     from hexaid.ident import identify
     from hexaid.io import Vehicle, read_flight
     from hexaid.sim.core import simulate
@@ -37,8 +49,10 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
     v = profile_vehicle(profile)
     if factors:
         v = with_factors(*factors, base=v)
-    scen = ident(seed=seed, duration_s=duration_s, vehicle=v)
-    folder = write_flight_folder(scen, simulate(scen.config), "ulog", work / str(seed), seed)
+    folder = work / str(seed)
+    if not (reuse and all((folder / f).exists() for f in ("flight.ulg", "vehicle.toml", "truth.json"))):
+        scen = ident(seed=seed, duration_s=duration_s, vehicle=v)
+        folder = write_flight_folder(scen, simulate(scen.config), "ulog", folder, seed)
     truth = json.loads((folder / "truth.json").read_text())
     idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"))
     th, tv = idn.thrust, truth["vehicle"]
@@ -56,10 +70,20 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
         sd = float(np.sqrt(grad @ np.asarray(th.cov)[np.ix_([i, j], [i, j])] @ grad))
         lag = 2 * th.zeta * th.T_th_s
         want["mean_lag_2zT"] = (lag, v.realism.motor_T_s, (lag - 1.959964 * sd, lag + 1.959964 * sd))
+    loops = {}
     for ch, c in idn.channels.items():
+        # the truth of the loop the channel reports (the rate loop's setpoint is after the delay)
+        true = truth["rate_loop_delays_s"][ch] if c.loop == "rate" else truth["delays_s"][ch]
+        loops[ch] = c.loop
         for key in ("T_d", "T_d_direct"):
-            want[f"{ch}.{key}"] = (getattr(c, key), truth["delays_s"][ch], c.ci95[key])
-    return {k: {"est": e, "true": t, "lo": lo, "hi": hi} for k, (e, t, (lo, hi)) in want.items()}
+            want[f"{ch}.{key}"] = (getattr(c, key), true, c.ci95[key])
+        ekf = float((truth.get("realism") or {}).get("ekf_lag_s", 0.0))
+        if ch != "thrust" and c.loop == "attitude" and ekf > 0:
+            # the delay from the logged setpoint to the logged attitude: the injected delay
+            # and the attitude estimate's lag, which the log cannot tell apart
+            want[f"{ch}.T_d+ekf"] = (c.T_d, true + ekf, c.ci95["T_d"])
+    out = {k: {"est": e, "true": t, "lo": lo, "hi": hi} for k, (e, t, (lo, hi)) in want.items()}
+    return {**out, "loops": loops}
 
 
 def main(argv=None) -> int:
@@ -70,25 +94,48 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", default="paper")
     ap.add_argument("--factors", default="")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="simulate into DIR/<seed> and reuse the flights already there")
     args = ap.parse_args(argv)
     factors = [f for f in args.factors.split(",") if f]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        work = args.keep if args.keep is not None else Path(tmp)
         for s in range(args.first_seed, args.first_seed + args.seeds):
             try:
-                rows.append(one_seed(s, args.duration, args.profile, factors, Path(tmp)))
+                rows.append(one_seed(s, args.duration, args.profile, factors, work,
+                                     reuse=args.keep is not None))
             except Exception as exc:  # noqa: BLE001 - a failed seed is counted, not fatal
                 print(f"seed {s}: {exc}", file=sys.stderr)
             if args.json:
                 args.json.write_text(json.dumps(rows, indent=1) + "\n")
     print(f"{len(rows)} seeds, profile {args.profile} {'+'.join(factors)}")
-    for key in rows[0] if rows else []:
+    print(summary(rows))
+    return 0
+
+
+def summary(rows: list[dict]) -> str:
+    """Coverage and error spread per parameter; each attitude channel also per loop."""
+    lines = []
+    keys = [k for k in dict.fromkeys(k for x in rows for k in x) if k != "loops"]
+    for key in keys:
         r = [x[key] for x in rows if key in x]
         cover = sum(x["lo"] <= x["true"] <= x["hi"] for x in r)
         z = [(x["est"] - x["true"]) / ((x["hi"] - x["lo"]) / 3.92) for x in r if x["hi"] > x["lo"]]
-        print(f"{key:18s} coverage {cover}/{len(r)} = {100 * cover / len(r):.0f} %   "
-              f"spread of error / sigma {np.std(z):.2f}")
-    return 0
+        err = np.median([x["est"] - x["true"] for x in r])
+        half = np.median([0.5 * (x["hi"] - x["lo"]) for x in r])
+        lines.append(f"{key:18s} coverage {cover}/{len(r)} = {100 * cover / len(r):.0f} %   "
+                     f"spread of error / sigma {np.std(z):.2f}   median error {err:.4g}   "
+                     f"median half-width {half:.4g}")
+    for ch in ("roll", "pitch"):
+        n = {}
+        for x in rows:
+            loop = x.get("loops", {}).get(ch, "?")
+            n.setdefault(loop, [0, 0])
+            n[loop][0] += 1
+            n[loop][1] += x[f"{ch}.T_d"]["lo"] <= x[f"{ch}.T_d"]["true"] <= x[f"{ch}.T_d"]["hi"]
+        lines.append(f"{ch} loops: " + ", ".join(f"{k} {v[0]} (covered {v[1]})" for k, v in n.items()))
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -13,8 +13,10 @@ of Λ_p = e^{-s T_d} Λ_n (eq. 17), each with a 95 % interval.
 Intervals
 ---------
 * eq. 25: block bootstrap over the segments (blocks of 2-10 s, 400 resamples, percentile
-  interval of T_p - T_n), plus the nominal model's parameter uncertainty propagated onto
-  T_n (thrust; fitted attitude gains).
+  interval of T_p - T_n, its distances widened for the few blocks a flight has:
+  :func:`few_blocks_factor`), plus the nominal model's parameter uncertainty propagated
+  onto T_n (thrust: T_th and ζ; fitted attitude gains; the cascade's effectiveness), on
+  the blocks eq. 25 uses.
 * direct: ``±1.96 σ`` of the Newey-West covariance of the fit.
 * both: a **timing term** in quadrature, ``0.95 h / 2`` with ``h`` the slower sample period
   of the command and the response: a log cannot say where within one sample period the
@@ -36,11 +38,12 @@ from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
 __all__ = ["ChannelDelays", "XcorrDelays", "xcorr_delays", "fit_delay", "channel_delays",
-           "timing_halfwidth_s", "CI_METHODS", "unavailable"]
+           "timing_halfwidth_s", "CI_METHODS", "unavailable", "bootstrap_blocks", "few_blocks_factor"]
 
 CI_METHODS = {
-    "T_d": "block bootstrap over segments of T_p - T_n (percentile), nominal-model "
-           "parameter uncertainty on T_n, timing term 0.95 h/2, in quadrature",
+    "T_d": "block bootstrap over segments of T_p - T_n (percentile, widened by "
+           "t_{0.975,n-1}/z_{0.975} sqrt(n/(n-1)) for n blocks), nominal-model parameter "
+           "uncertainty on T_n, timing term 0.95 h/2, in quadrature",
     "T_d_direct": "Newey-West sandwich covariance of the output-error fit (+-1.96 sigma), "
                   "timing term 0.95 h/2, in quadrature",
 }
@@ -86,6 +89,16 @@ def _blocks(ranges: list[tuple[int, int]], n: int, kmax: int, block: int) -> lis
     return out
 
 
+def bootstrap_blocks(ranges: list[tuple[int, int]], n: int, fs_hz: float, kmax: int
+                     ) -> tuple[list[tuple[int, int]], int]:
+    """The blocks eq. 25's cross-correlations are summed and resampled over: the segments
+    (clipped by ``kmax`` samples at the ends of the record) cut into blocks of about a
+    tenth of their total length, 2-10 s.  Returns the blocks and the block length [samples]."""
+    total = sum(b - a for a, b in ranges)
+    block = int(np.clip(total / 10.0, 2.0 * fs_hz, 10.0 * fs_hz))
+    return _blocks(ranges, n, kmax, block), block
+
+
 def xcorr_delays(u: np.ndarray, y: np.ndarray, y_nom: np.ndarray, fs_hz: float,
                  ranges: list[tuple[int, int]], max_lag_s: float = 1.0, n_boot: int = 400,
                  seed: int = 0) -> XcorrDelays:
@@ -105,9 +118,7 @@ def xcorr_delays(u: np.ndarray, y: np.ndarray, y_nom: np.ndarray, fs_hz: float,
         Seed of the resampling (results are reproducible).
     """
     kmax = int(round(max_lag_s * fs_hz))
-    total = sum(b - a for a, b in ranges)
-    block = int(np.clip(total / 10.0, 2.0 * fs_hz, 10.0 * fs_hz))
-    blocks = _blocks(ranges, u.size, kmax, block)
+    blocks, block = bootstrap_blocks(ranges, u.size, fs_hz, kmax)
     nan = float("nan")
     if not blocks:
         e = np.array([])
@@ -268,11 +279,40 @@ def unavailable(channel: str) -> ChannelDelays:
                          nan, nan, nan, nan, nan, 0)
 
 
-def _interval(est: float, boot: np.ndarray, extra: list[float]) -> tuple[float, float]:
-    """Percentile distances of ``boot`` around ``est``, widened in quadrature by ``extra``."""
+#: Student's t 97.5 % quantiles for 1-30 degrees of freedom
+_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
+
+
+def few_blocks_factor(n_blocks: int) -> float:
+    """Widening of a block bootstrap's percentile distances for ``n_blocks`` blocks.
+
+    The bootstrap's spread of a statistic that sums ``n`` independent blocks is the
+    plug-in one, ``(n - 1) / n`` of the variance, and a 95 % interval from ``n`` blocks
+    should use Student's t with ``n - 1`` degrees of freedom, not the normal quantile:
+    ``t_{0.975, n-1} / z_{0.975} · sqrt(n / (n - 1))`` (1.25 for 9 blocks, 1.02 for 400).
+    """
+    n = int(n_blocks)
+    if n < 2:
+        return float("inf")
+    df = n - 1
+    if df <= len(_T975):
+        t = _T975[df - 1]
+    else:                                   # Cornish-Fisher expansion of t about z
+        z = Z95
+        t = z + (z ** 3 + z) / (4 * df) + (5 * z ** 5 + 16 * z ** 3 + 3 * z) / (96 * df ** 2)
+    return float(t / Z95 * np.sqrt(n / df))
+
+
+def _interval(est: float, boot: np.ndarray, extra: list[float], n_blocks: int = 0
+              ) -> tuple[float, float]:
+    """Percentile distances of ``boot`` around ``est`` (times :func:`few_blocks_factor` of
+    ``n_blocks`` when given), widened in quadrature by ``extra``."""
     if boot.size >= 10:
-        lo_d = max(est - float(np.percentile(boot, 2.5)), 0.0)
-        hi_d = max(float(np.percentile(boot, 97.5)) - est, 0.0)
+        f = few_blocks_factor(n_blocks) if n_blocks else 1.0
+        lo_d = f * max(est - float(np.percentile(boot, 2.5)), 0.0)
+        hi_d = f * max(float(np.percentile(boot, 97.5)) - est, 0.0)
     elif np.isfinite(est):
         lo_d = hi_d = float("inf")
     else:
@@ -333,7 +373,8 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     rate = float(rate_hz or fs)
     timing = timing_halfwidth_s(rate)
     kmax = int(round(max_lag_s * fs))
-    blocks_all = _blocks(ranges, u.size, kmax, 10 ** 9)
+    # T_n of a perturbed nominal model on the blocks eq. 25's T_n is found on
+    blocks_all, _ = bootstrap_blocks(ranges, u.size, fs, kmax)
 
     sig_tn = 0.0
     if T_n_sigma is not None:
@@ -351,9 +392,9 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     else:
         Td_dir, sd_dir, fpct, off = direct
     ci = {
-        "T_d": _interval(xd.T_d_s, xd.boot_T_d, [timing, Z95 * sig_tn]),
-        "T_n": _interval(xd.T_n_s, xd.boot_T_n, [Z95 * sig_tn]),
-        "T_p": _interval(xd.T_p_s, xd.boot_T_p, [timing]),
+        "T_d": _interval(xd.T_d_s, xd.boot_T_d, [timing, Z95 * sig_tn], xd.n_blocks),
+        "T_n": _interval(xd.T_n_s, xd.boot_T_n, [Z95 * sig_tn], xd.n_blocks),
+        "T_p": _interval(xd.T_p_s, xd.boot_T_p, [timing], xd.n_blocks),
         "T_d_direct": (float(Td_dir - np.hypot(Z95 * sd_dir, timing)),
                        float(Td_dir + np.hypot(Z95 * sd_dir, timing))),
     }
