@@ -234,6 +234,14 @@ def test_px4_cascade_through_the_motors_rotor_lag(tmp_path):
         loops = {c.loop: c for c in (res.channels[ax], res.other_loops[ax])}
         assert abs(loops["attitude"].T_d_s - truth["delays_s"][ax]) < 0.002, ax
         assert abs(loops["rate"].T_d_s) < 0.002, ax
+        # the channel is the attitude loop (its delay is the channel's), the rate loop is
+        # consistent with it, and their difference is the delay before the rate setpoint
+        choice = det["loop_choice"]
+        assert res.channels[ax].loop == "attitude" and choice["chosen"] == "attitude"
+        assert choice["consistent"] is True
+        lo, hi = choice["upstream_delay_ci95"]
+        assert lo <= truth["delays_s"][ax] - truth["rate_loop_delays_s"][ax] <= hi
+        assert abs(choice["upstream_delay"] - truth["delays_s"][ax]) < 0.003
 
 
 def test_report_needs_the_mass_and_takes_it_from_the_option(tmp_path, capsys):

@@ -81,6 +81,12 @@ def test_delays_match_truth(fmt, results, truths):
         # truth.json's whole-flight values
         assert c.T_n_s == pytest.approx(tr["channels"][ch]["T_n"], abs=0.01)
         assert c.T_n_s > 0 and c.fit_percent > 85
+    # the thrust model's T_th and zeta uncertainty reaches T_n (it was 0: the perturbed
+    # T_n was found on no blocks) and is in its interval
+    c = res.channels["thrust"]
+    lo, hi = c.ci95["T_n"]
+    assert 0 < c.T_n_sigma_s < 0.002
+    assert min(c.T_n_s - lo, hi - c.T_n_s) >= 1.959 * c.T_n_sigma_s
     assert res.warnings == []
     (t0, t1), = res.segments                       # all in the air: one segment
     assert t0 <= 1.0 and t1 >= DURATION_S - 1.0

@@ -116,10 +116,11 @@ def test_no_vehicle_gives_the_same_model_per_unit_mass(generic_vehicle):
         assert "rotor lag" not in a.attitude_model.sources.get(ch, "")
         assert a.channels[ch].T_d_s == b.channels[ch].T_d_s
     # the thrust delay rests on that undetermined rotor lag and a 21 Hz setpoint: never
-    # reliable, for the setpoint's timing (±h/2) (it was negative while the 21 Hz samples
-    # were held: tests/test_ident_sampled.py)
+    # reliable; its interval holds the setpoint's timing (±h/2) and the rotor lag's
+    # uncertainty carried onto T_n, so it is wider than the timing alone (it was negative
+    # while the 21 Hz samples were held: tests/test_ident_sampled.py)
     for x in (a, b):
         c = x.channels["thrust"]
         lo, hi = c.ci95["T_d"]
-        assert c.reliable is False and "logged at 21 Hz" in c.why
-        assert lo < c.T_d_s < hi and hi - lo >= 2 * c.timing_s - 1e-3
+        assert c.reliable is False and "T_d is poorly determined" in c.why
+        assert lo < c.T_d_s < hi and hi - lo > 2 * c.timing_s + 0.01

@@ -216,6 +216,9 @@ class ChannelDelays:
     offset_unit : str
         Unit of :attr:`offset`: ``"rad"`` (attitude loop), ``"rad/s"`` (rate loop), ``"N"``
         (thrust, mass known) or ``"m/s^2"`` (thrust per unit mass).
+    T_n_sigma_s : float [s]
+        Standard deviation of T_n from the nominal model's parameter uncertainty (0 when
+        the model has none: a vehicle file's PIDs), in the T_n and T_d intervals.
     """
 
     channel: str
@@ -235,6 +238,7 @@ class ChannelDelays:
     reliable: bool = False
     why: str = ""
     offset_unit: str = ""
+    T_n_sigma_s: float = 0.0
 
     @property
     def T_n(self) -> float:
@@ -268,7 +272,7 @@ class ChannelDelays:
                 "rate_hz": self.rate_hz, "timing_s": self.timing_s,
                 "excitation": self.excitation, "n_blocks": self.n_blocks,
                 "ci_method": dict(self.ci_method), "loop": self.loop,
-                "reliable": bool(self.reliable), "why": self.why}
+                "reliable": bool(self.reliable), "why": self.why, "T_n_sigma": self.T_n_sigma_s}
 
 
 def unavailable(channel: str) -> ChannelDelays:
@@ -403,7 +407,7 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
         ci95=ci,
         fit_percent=float(fpct), offset=float(off), rate_hz=rate, timing_s=timing,
         excitation=float(segs.excitation.get(channel, float("nan"))), n_blocks=xd.n_blocks,
-        offset_unit=response_unit(sig, channel),
+        offset_unit=response_unit(sig, channel), T_n_sigma_s=sig_tn,
     )
 
 
