@@ -239,21 +239,15 @@ def replay_airborne(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[fl
     """
     from hexaid.dob.replay import prepare_inputs, replay
     from hexaid.errors import MissingSignalError
-    from hexaid.parallel import run_tasks
 
-    # the in-air test in a second process while this one resamples the whole log, which the
-    # replay of a flight airborne over all of it needs (issue 18); an error of the resampling
-    # is raised where the replay would raise it (it resamples again)
-    (intervals, span), (whole, _) = run_tasks(
-        [lambda: airborne_intervals(flight, vehicle), lambda: _whole_log_inputs(flight, vehicle)],
-        here=1)
+    intervals, span = airborne_intervals(flight, vehicle)
     if not intervals:
         raise MissingSignalError(f"never airborne for {MIN_AIRBORNE_S:g} s (thrust setpoint "
                                  "never above half the hover thrust away from the ground): "
                                  "nothing to replay", path=flight.path)
     air = sum(b - a for a, b in intervals)
     if len(intervals) == 1 and air >= span - 1.0:
-        rep = replay(flight, vehicle, tau_s, mode, discretisation, inputs=whole)
+        rep = replay(flight, vehicle, tau_s, mode, discretisation)
         return dataclasses.replace(rep, notes=rep.notes + [
             f"airborne over the whole log ({intervals[0][0]:.1f}-{intervals[0][1]:.1f} s): "
             "replayed whole"])
@@ -266,17 +260,6 @@ def replay_airborne(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[fl
     return dataclasses.replace(rep, notes=rep.notes + [
         f"replayed the {len(intervals)} airborne stretch{'es' if len(intervals) > 1 else ''} "
         f"{where} ({air:.1f} s of {span:.1f} s; {100 * air / span:.0f} % of the log)"])
-
-
-def _whole_log_inputs(flight: Flight, vehicle: Vehicle):
-    """``(prepare_inputs(flight, vehicle), None)``, or ``(None, the exception)`` it raised
-    (:func:`replay_airborne` then lets :func:`hexaid.dob.replay` raise it in its order)."""
-    from hexaid.dob.replay import prepare_inputs
-
-    try:
-        return prepare_inputs(flight, vehicle), None
-    except Exception as exc:        # noqa: BLE001 - raised again by replay, in its order
-        return None, exc
 
 
 def _join(reps: list):
