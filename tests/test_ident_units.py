@@ -424,3 +424,41 @@ def test_few_blocks_factor_is_students_t_over_the_normal_quantile():
         want = stats.t.ppf(0.975, n - 1) / z * np.sqrt(n / (n - 1))
         assert few_blocks_factor(n) == pytest.approx(want, rel=2e-4), n
     assert few_blocks_factor(1) == float("inf")
+
+
+def test_loop_choice_prefers_the_attitude_loop_and_flags_an_impossible_rate_loop():
+    """The axis reports the attitude loop when it is reliable, the rate loop (said to be a
+    lower bound) only when the attitude loop is not; with both reliable, a rate-loop delay
+    beyond the attitude loop's interval is impossible (the rate loop is inside it): the
+    choice says so and the attitude channel is not reliable."""
+    from hexaid.ident.cascade_fit import CascadeAxis
+    from hexaid.ident.delays import ChannelDelays
+    from hexaid.ident.identify import _choose_loop, _judged
+    from hexaid.ident.segments import SegmentOptions
+
+    def axis(loop, td, half, fit=90.0, rotor=False):
+        ci = {"T_d": (td - half, td + half), "T_d_direct": (td - half, td + half),
+              "T_n": (0.1, 0.2), "T_p": (0.1, 0.2)}
+        c = ChannelDelays("roll", 0.15, 0.15 + td, td, td, ci, fit, 0.0, 250.0, 0.0019, 0.1, 9,
+                          loop=loop)
+        return CascadeAxis(c, 100.0, (90.0, 110.0), None, False, (), rotor)
+
+    opts = SegmentOptions()
+    att, rate = axis("attitude", 0.045, 0.005), axis("rate", 0.001, 0.003)
+    best, choice = _choose_loop({"attitude": att, "rate": rate}, {"rate": [rate]}, opts)
+    assert best is att and choice["consistent"] is True
+    assert choice["upstream_delay"] == pytest.approx(0.044)
+    assert choice["upstream_delay_ci95"] == pytest.approx([0.044 - np.hypot(0.005, 0.003),
+                                                            0.044 + np.hypot(0.005, 0.003)])
+    # the attitude loop unreliable (fit 20 %): the rate loop, whose why says what it holds
+    poor = axis("attitude", 0.045, 0.005, fit=20.0)
+    best, choice = _choose_loop({"attitude": poor, "rate": rate}, {"rate": [rate]}, opts)
+    assert best is rate and choice["consistent"] is None
+    judged = _judged(best.delays, opts, {"loop_choice": choice})
+    assert judged.reliable and "lower bound" in judged.why
+    # both reliable, the rate loop 30 ms longer than the attitude loop: impossible
+    late = axis("rate", 0.075, 0.003)
+    best, choice = _choose_loop({"attitude": att, "rate": late}, {"rate": [late]}, opts)
+    assert best is att and choice["consistent"] is False and "exceeds" in choice["disagreement"]
+    judged = _judged(best.delays, opts, {"loop_choice": choice})
+    assert not judged.reliable and judged.why.startswith("the rate loop's T_d 75.0 ms")
