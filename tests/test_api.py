@@ -39,6 +39,35 @@ def test_entry_points_are_the_library_functions():
     assert hexaid.tau_range(0.1).tau_min_small_gain_s == pytest.approx(0.0418218, rel=1e-5)
 
 
+def test_no_public_name_is_also_a_submodule_name():
+    """A lazily imported public name that is also one of its package's modules' names is
+    replaced by that module as soon as the module is imported (a notebook's ``import hexaid.ident.identify``
+    made ``hexaid.ident.identify`` the module, and the report then failed with "'module'
+    object is not callable"); the identification's module is ``identification``."""
+    import importlib
+    import pkgutil
+
+    clashes = []
+    for pkg in ("hexaid", "hexaid.io", "hexaid.ident", "hexaid.dob", "hexaid.analysis",
+                "hexaid.report", "hexaid.sim", "hexaid.core", "hexaid.batch", "hexaid.cli"):
+        p = importlib.import_module(pkg)
+        subs = {m.name for m in pkgutil.iter_modules(p.__path__)}
+        clashes += [(pkg, n) for n in getattr(p, "__all__", ()) if n in subs]
+    # a package that imports the name eagerly (hexaid.dob's replay) rebinds it after its
+    # module: harmless; one that imports it lazily (PEP 562) must not have the clash
+    shadowed = []
+    for pkg, n in clashes:
+        code = f"import types, {pkg}.{n}, {pkg}; print(isinstance({pkg}.{n}, types.ModuleType))"
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+        if out.stdout.strip() != "False":
+            shadowed.append(f"{pkg}.{n}")
+    assert shadowed == []
+    code = ("import hexaid.ident.identification, hexaid.ident, hexaid; "
+            "print(callable(hexaid.ident.identify) and hexaid.identify is hexaid.ident.identify)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"
+
+
 def test_nominal_models_accepts_a_vehicle():
     import control
 

@@ -433,7 +433,7 @@ def test_loop_choice_prefers_the_attitude_loop_and_flags_an_impossible_rate_loop
     choice says so and the attitude channel is not reliable."""
     from hexaid.ident.cascade_fit import CascadeAxis
     from hexaid.ident.delays import ChannelDelays
-    from hexaid.ident.identify import _choose_loop, _judged
+    from hexaid.ident.identification import _choose_loop, _judged
     from hexaid.ident.segments import SegmentOptions
 
     def axis(loop, td, half, fit=90.0, rotor=False):

@@ -288,7 +288,7 @@ def test_a_singular_fit_names_what_is_missing(monkeypatch):
 
     from hexaid.io.vehicle import Vehicle
 
-    idm = importlib.import_module("hexaid.ident.identify")   # the module, not the function
+    idm = importlib.import_module("hexaid.ident.identification")
 
     rng = np.random.default_rng(0)
     t = np.arange(0.0, 40.0, 0.004)

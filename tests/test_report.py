@@ -306,11 +306,6 @@ def test_drift_fitted_on_a_long_flight(tmp_path):
 
 
 def test_vehicle_without_identified_values_is_identified_and_says_how_well(flights, tmp_path):
-    pytest.importorskip("hexaid.ident", reason="identification not built")
-    from hexaid import ident
-
-    if not hasattr(ident, "identify"):
-        pytest.skip("hexaid.ident.identify not available")
     folder = flights["ulog"]
     raw = Vehicle.load(folder / "vehicle.toml").replace(T_th_s=None, zeta=None,
                                                         thrust_scale_n=None, delays_s={})

@@ -13,7 +13,7 @@ _WHERE = {
     "AttitudeModel": "attitude", "attitude_tf": "attitude", "fit_attitude_gains": "attitude",
     "ChannelDelays": "delays", "channel_delays": "delays", "xcorr_delays": "delays",
     "FitResult": "fit", "fit_percent": "fit", "hac_covariance": "fit",
-    "output_error_fit": "fit", "identify": "identify", "xcorr_lag_ranges_s": "lag",
+    "output_error_fit": "fit", "identify": "identification", "xcorr_lag_ranges_s": "lag",
     "xcorr_lag_s": "lag", "simulate_runs": "lti", "zoh_delay_filter": "lti",
     "zoh_response": "lti", "Identification": "result", "Trace": "result",
     "SegmentOptions": "segments", "Segments": "segments", "select_segments": "segments",

@@ -86,7 +86,7 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
         Slower log rate of the command and the response.
     max_lag_s : float [s]
     tn_sigma_factory : callable, optional
-        ``(names, values, cov, tf_of) -> sigma(tn)`` (see :mod:`hexaid.ident.identify`).
+        ``(names, values, cov, tf_of) -> sigma(tn)`` (see :mod:`hexaid.ident.identification`).
     rotor : (ndarray, ndarray), optional
         A rotor lag in the torque path (:func:`hexaid.core.models.rotor_lag_coeffs`).
     """
