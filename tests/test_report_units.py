@@ -369,7 +369,7 @@ def test_align_is_not_moved_by_a_slow_disturbance_in_one_record(seed):
     t_cell = np.arange(0.0, offset_s + 95.0, 1 / fs)
     y = lfilter([1 - a_q], [1, -a_q], _pulses(t_cell - offset_s, starts, peaks))
     al = align_clocks(t_log, x, t_cell, y)
-    assert not al.ambiguous and al.refined_on == "time derivatives"
+    assert not al.ambiguous and al.refined_on == "whitened records"
     assert abs(al.clock_offset_s - offset_s) < 0.025
     lo, hi = al.offset_ci95_s
     assert lo < offset_s < hi

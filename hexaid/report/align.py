@@ -70,25 +70,31 @@ from hexaid.report.align_refine import (
     _offsets_at0,
     _pull_offsets,
     _pull_windows,
+    _refine_offset,
 )
 from hexaid.report.align_search import (
     _coarse_ncc,
+    _main_lobe,
     _parabola_frac,
     _peaks,
-    _resample,
     masked_ncc,
     ncc_near_lags,
 )
+from hexaid.report.align_whiten import ar_order, whitened_search
 
 __all__ = ["Alignment", "masked_ncc", "ncc_near_lags", "align_clocks", "implied_tension_n",
            "DEFAULT_ALIGN_RATE_HZ", "MIN_TETHER_ANGLE_SIN"]
 
 #: grid rate of the coarse cross-correlation [Hz] (the load cell's own rate when slower)
 DEFAULT_ALIGN_RATE_HZ = 100.0
-#: half-width [s] of the search of the prewhitened (time-derivative) correlation around the
-#: coarse peak: a low-frequency disturbance in one record only (gusts of wind in the implied
-#: tension, 2 s correlation) moves the plain correlation's peak by up to about 0.1 s
-PREWHITEN_SEARCH_S = 0.3
+#: a peak within ``max_peak_ratio`` of the best is a side lobe, not a competing offset, when
+#: the fit at the best offset is better than at it by this many standard errors
+#: (:meth:`_Objective.separation`): the vehicle's ringing on an elastic tether repeats the
+#: pull's shape about 1.1 s later, and periodic pulls whose shapes differ in nothing but
+#: noise give z near 0
+SIDE_LOBE_Z = 5.0
+#: side lobes tested at most (periodic pulls: one per period)
+MAX_SIDE_LOBES = 8
 #: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
 MIN_TETHER_ANGLE_SIN = 0.3
 
@@ -206,6 +212,8 @@ class Alignment:
     pulls_not_aligned: int = 0
     signal: str = ""
     refined_on: str = "records"
+    whitening_order: int = 0
+    side_lobes_s: list[tuple[float, float, float]] = field(default_factory=list)
 
     @property
     def offset_ci95_half_s(self) -> float | None:
@@ -235,7 +243,8 @@ class Alignment:
             "offset_ci95_s": None if self.offset_ci95_s is None else list(self.offset_ci95_s),
             "offset_ci95_half_s": self.offset_ci95_half_s,
             "pulls_not_aligned": self.pulls_not_aligned, "signal": self.signal,
-            "refined_on": self.refined_on,
+            "refined_on": self.refined_on, "whitening_order": self.whitening_order,
+            "side_lobes_s": [list(p) for p in self.side_lobes_s],
         }
 
 
@@ -312,108 +321,202 @@ def align_clocks(
                           "to align on", fs, drift_ppm, curve=(off_of(lags), r))
     i = int(np.nanargmax(r))
     r_pk = float(r[i])
-    second, cands = _peaks(r, i, off_of(lags))
-    # ---- sub-sample: parabola, then continuous
+    if r_pk < min_peak:
+        second, cands = _peaks(r, i, off_of(lags))
+        ratio = second / r_pk if np.isfinite(second) and r_pk > 0 else None
+        return _ambiguous(_ambiguity(r_pk, second, ratio, cands, min_peak, max_peak_ratio),
+                          fs, drift_ppm, r_pk, second, ratio, cands, curve)
+    # ---- the records and the whitened records: whichever gives the narrower interval
     o_par = float(off_of(lags[i] + _parabola_frac(r, i)))
     obj = _Objective(t_log, x, t_cell, y)
-    ratio = second / r_pk if np.isfinite(second) and r_pk > 0 else None
-    why = _ambiguity(r_pk, second, ratio, cands, min_peak, max_peak_ratio)
+    plain = _Search(obj, None, off_of(lags), r, i, o_par, 0)
+    searches = [plain] + _whitened(obj, (t_log, x, t_cell, y), fs, o_par, min_overlap_fraction)
+    rules = _Rules(pulls_cell_s, drift_ppm, min_peak, max_peak_ratio, drift_min_span_s, fs,
+                   t_log)
+    return _narrowest([_aligned(s, plain, rules) for s in searches])
+
+
+@dataclass(frozen=True)
+class _Search:
+    """One correlation search: the objective the offset is refined on, the plain
+    objective that judges it (None when that is the objective), the curve (offsets [s],
+    coverage-weighted r), its best lag, offset [s] and the whitening filter's order (0:
+    the records themselves)."""
+
+    objective: _Objective
+    judge: _Objective | None
+    offsets_s: np.ndarray
+    r: np.ndarray
+    i: int
+    offset_s: float
+    order: int
+
+
+@dataclass(frozen=True)
+class _Rules:
+    """What :func:`_aligned` takes from :func:`align_clocks`' arguments (same names) and its
+    grid (rate ``fs`` [Hz], log times ``t_log`` [s])."""
+
+    pulls_cell_s: Sequence[tuple[float, float]]
+    drift_ppm: float | None
+    min_peak: float
+    max_peak_ratio: float
+    drift_min_span_s: float
+    fs: float
+    t_log: np.ndarray
+
+
+def _whitened(obj: _Objective, records: tuple, fs: float, o_par: float,
+              min_overlap_fraction: float) -> list[_Search]:
+    """The searches on the whitened records (:func:`~hexaid.report.align_whiten.whitened_search`
+    from the plain peak ``o_par`` [s]): with a one-lag noise model (close to the time
+    derivatives) and with :func:`~hexaid.report.align_whiten.ar_order` lags."""
+    t_log, x, t_cell, y = records
+    out = []
+    for order in sorted({1, ar_order(fs)}):
+        w = whitened_search(t_log, x, t_cell, y, fs, o_par, min_overlap_fraction, order=order)
+        if w is not None:
+            out.append(_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), obj, w.offsets_s,
+                               w.r, w.i, w.offset_s, order))
+    return out
+
+
+def _narrowest(results: list[Alignment]) -> Alignment:
+    """The unambiguous alignment with the narrowest 95 % interval (the first of equals:
+    the records before the whitened records); the first (the records') when all are
+    ambiguous."""
+    found = [a for a in results if not a.ambiguous]
+    if not found:
+        return results[0]
+    return min(found, key=lambda a: (a.offset_ci95_half_s is None,
+                                     a.offset_ci95_half_s or 0.0))
+
+
+def _aligned(s: _Search, plain: _Search, rules: _Rules) -> Alignment:
+    """The alignment on the search ``s``: its ambiguity (the plain correlation at its peak
+    against ``min_peak``; its curve's second peak, side lobes passed over, against
+    ``max_peak_ratio``), else :func:`_fine`."""
+    d_fixed = 0.0 if rules.drift_ppm is None else float(rules.drift_ppm) * 1e-6
+    t_mid = 0.5 * (rules.t_log[0] + rules.t_log[-1])
+    r_best = float(s.r[s.i])
+
+    def side_lobe(o2: float, r2: float) -> float | None:
+        """z of the fit test when the peak at ``o2`` is within ``max_peak_ratio`` and the
+        fit rules it out; None when it competes (or is low enough not to matter)."""
+        if not r2 > rules.max_peak_ratio * r_best:
+            return None
+        # each offset at its own best fit (the coarse lags are 1/fs apart)
+        o1 = _refine_offset(s.objective, s.offset_s - d_fixed * t_mid, d_fixed, 1.5 / rules.fs)[0]
+        o2 = _refine_offset(s.objective, o2 - d_fixed * t_mid, d_fixed, 1.5 / rules.fs)[0]
+        z = s.objective.separation(o1, o2, d_fixed)
+        return z if z >= SIDE_LOBE_Z else None
+
+    main = None if s.judge is None else _lobe_s(plain.r, plain.offsets_s, s.offset_s)
+    second, side = _competing_peak(s.r, s.i, s.offsets_s, side_lobe, main)
+    cands = _peaks(s.r, s.i, s.offsets_s)[1]
+    ratio = second / r_best if np.isfinite(second) and r_best > 0 else None
+    # the plain correlation at the searched peak: the acceptance threshold's measure
+    r_pk = r_best if s.judge is None else float(
+        np.interp(s.offset_s, plain.offsets_s, np.nan_to_num(plain.r, nan=-1.0)))
+    why = _ambiguity(r_pk, second, ratio, cands, rules.min_peak, rules.max_peak_ratio, r_best)
+    curve = (s.offsets_s, s.r)
     if why is not None:
-        return _ambiguous(why, fs, drift_ppm, r_pk, second, ratio, cands, curve)
-    return _fine(obj, (t_log, x, t_cell, y), pulls_cell_s, o_par, drift_ppm, min_peak,
-                 drift_min_span_s, fs, second, ratio, cands, curve)
+        return _ambiguous(why, rules.fs, rules.drift_ppm, r_pk, second, ratio, cands, curve, side)
+    return _fine(s, rules, second, ratio, cands, side)
+
+
+def _lobe_s(r: np.ndarray, offsets_s: np.ndarray, o_s: float) -> tuple[float, float]:
+    """The offsets [s] spanned by the lobe of the curve ``r`` (at ``offsets_s``) that holds
+    the offset ``o_s`` [s]: from the nearest lag up to the lobe's peak, then its
+    :func:`_main_lobe`."""
+    rr = np.where(np.isfinite(r), r, -np.inf)
+    j = int(np.clip(np.searchsorted(offsets_s, o_s), 0, r.size - 1))
+    while True:
+        up = [k for k in (j - 1, j + 1) if 0 <= k < r.size and rr[k] > rr[j]]
+        if not up:
+            break
+        j = max(up, key=lambda k: rr[k])
+    lo, hi = _main_lobe(r, j)
+    return float(offsets_s[lo]), float(offsets_s[hi])
+
+
+def _competing_peak(r: np.ndarray, i: int, offsets_s: np.ndarray, side_lobe,
+                    main_s: tuple[float, float] | None = None
+                    ) -> tuple[float, list[tuple[float, float, float]]]:
+    """The best correlation outside the main lobe of the peak ``i`` of the curve ``r``
+    that competes with it, and the side lobes passed over on the way.
+
+    The highest value outside the main lobe (and outside ``main_s``, the offsets [s] of the
+    plain correlation's lobe when ``r`` is the whitened one: its ripples within that lobe
+    are the precision of one offset, not other offsets; and outside the lobes passed over)
+    is the candidate; ``side_lobe(offset [s], r)`` returns the fit test's z when the fit
+    rules it out (then its lobe is passed over, as ``(offset [s], r, z)``, and the next is
+    tried), else None (it is the second peak).  NaN when nothing outside the lobes remains.
+    """
+    keep = np.isfinite(r)
+    lo, hi = _main_lobe(r, i)
+    keep[lo:hi + 1] = False
+    if main_s is not None:
+        keep &= (offsets_s < main_s[0]) | (offsets_s > main_s[1])
+    side: list[tuple[float, float, float]] = []
+    while np.any(keep):
+        j = int(np.argmax(np.where(keep, r, -np.inf)))
+        o2 = float(offsets_s[j] + _parabola_frac(r, j) * (offsets_s[1] - offsets_s[0]))
+        z = side_lobe(o2, float(r[j])) if len(side) < MAX_SIDE_LOBES else None
+        if z is None:
+            return float(r[j]), side
+        side.append((o2, float(r[j]), float(z)))
+        lo, hi = _main_lobe(r, j)
+        keep[lo:hi + 1] = False
+    return float("nan"), side
 
 
 def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min_peak: float,
-               max_peak_ratio: float) -> str | None:
-    """Why the coarse peak ``r_pk`` does not fix the offset (too low, or a second peak
-    ``second`` too close to it), or None when it does."""
+               max_peak_ratio: float, r_best: float | None = None) -> str | None:
+    """Why the peak does not fix the offset, or None when it does: its plain correlation
+    ``r_pk`` is too low, or the second peak ``second`` of the searched curve is too close
+    to that curve's best ``r_best`` (default ``r_pk``)."""
     if r_pk < min_peak:
         return (f"the best correlation of the load cell with the force estimate is "
                 f"{r_pk:.2f} (< {min_peak:g}): no common pull to align on")
     if ratio is not None and ratio > max_peak_ratio:
         return (f"two offsets fit almost equally well ({cands[0][0]:.3f} s: "
-                f"r={r_pk:.3f}; second peak r={second:.3f}, ratio {ratio:.2f} > "
-                f"{max_peak_ratio:g}): periodic or repeated pulls")
+                f"r={r_pk if r_best is None else r_best:.3f}; second peak r={second:.3f}, "
+                f"ratio {ratio:.2f} > {max_peak_ratio:g}): periodic or repeated pulls")
     return None
 
 
-def _fine(obj: _Objective, records: tuple, pulls_cell_s, o_par: float, drift_ppm: float | None,
-          min_peak: float, drift_min_span_s: float, fs: float, second: float,
-          ratio: float | None, cands: list, curve: tuple) -> Alignment:
-    """The alignment from the coarse offset ``o_par`` [s, at the log record's middle]: on
-    the ``records`` ``(t_log, x, t_cell, y)`` or their time derivatives, per-pull offsets
-    (drift 0 within a pull), the final offset and drift (fitted when the pulls span
-    ``drift_min_span_s`` [s] and no drift is given) and the offset's 95 % interval; the
-    other arguments are carried into the :class:`Alignment`."""
-    t_log, x, t_cell, y = records
+def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: list,
+          side: list) -> Alignment:
+    """The alignment from the search ``s`` (its offset [s] at drift 0, its objective and
+    judge): per-pull offsets (drift 0 within a pull), the final offset and drift (fitted
+    when the pulls span ``drift_min_span_s`` [s] and no drift is given) and the offset's
+    95 % interval.  The judge's correlation, when there is one, is the one the thresholds
+    and the report use.  The other arguments are carried into the :class:`Alignment`."""
+    t_log, fs, drift_ppm = rules.t_log, rules.fs, rules.drift_ppm
+    obj_a, judge, min_peak = s.objective, s.judge, rules.min_peak
     d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
-    # a mapped offset at log time 0: the coarse search measured it at the record's middle
+    # a mapped offset at log time 0: the search measured it at the record's middle
     t_mid = 0.5 * (t_log[0] + t_log[-1])
-    # ---- the records, or their time derivatives: whichever gives the offset more precisely
-    obj_a, o_par, judge = _precise_records(obj, t_log, x, t_cell, y, o_par, d_fixed, t_mid, fs)
-    o0 = o_par - d_fixed * t_mid
-    windows = _pull_windows(pulls_cell_s, o_par, t_log)
+    o0 = s.offset_s - d_fixed * t_mid
+    windows = _pull_windows(rules.pulls_cell_s, s.offset_s, t_log)
     per = _pull_offsets(obj_a, windows, o0, d_fixed, min_peak, judge=judge)
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
-    fit_drift = drift_ppm is None and span >= drift_min_span_s
+    fit_drift = drift_ppm is None and span >= rules.drift_min_span_s
     o_fin, d_fin, r_fin, drift_method = _final_offset(obj_a, per, o0, d_fixed, drift_ppm,
-                                                      fit_drift, fs, span, drift_min_span_s)
+                                                      fit_drift, fs, span, rules.drift_min_span_s)
     if judge is not None:
-        r_fin = obj.r(o_fin, d_fin)
+        r_fin = judge.r(o_fin, d_fin)
     ci = _offset_interval(_offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge),
                           o_fin, with_drift=fit_drift, sigma_s=obj_a.shift_sigma(o_fin, d_fin))
     return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
                      drift_method=drift_method, peak_correlation=r_fin,
                      second_peak_correlation=second if np.isfinite(second) else None,
                      peak_ratio=ratio, drift_stderr_ppm=_drift_stderr_ppm(per), pull_offsets_s=per,
-                     candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=curve[0],
-                     curve_r=curve[1], offset_ci95_s=ci, pulls_not_aligned=len(windows) - len(per),
-                     refined_on="records" if judge is None else "time derivatives")
-
-
-def _precise_records(obj: _Objective, t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray,
-                     y: np.ndarray, o_par: float, d_fixed: float, t_mid: float, fs: float):
-    """The objective to find the offset on: ``(objective, coarse offset [s], judge)``.
-
-    A disturbance in one record only that varies slowly (gusts of wind in the implied
-    tension: their drag is in the IMU's acceleration, not in the cell) moves the plain
-    correlation's peak by up to about 0.1 s; the records' time derivatives (prewhitened:
-    the slow part weighs little) do not have that error, but amplify fast noise (a record
-    without the Q-filter).  Each gives its own standard error of the offset
-    (:meth:`_Objective.shift_sigma`, from the residual's colour); the smaller wins.  With
-    the derivatives, ``judge`` is the plain objective, whose correlation the acceptance
-    thresholds and the reported peak use; None otherwise.
-    """
-    dx, dy = np.gradient(x, t_log, axis=0), np.gradient(y, t_cell, axis=0)
-    obj_w = _Objective(t_log, dx, t_cell, dy)
-    o_w = _prewhitened_peak(t_log, dx, t_cell, dy, o_par, fs)
-    sig_plain = obj.shift_sigma(o_par - d_fixed * t_mid, d_fixed)
-    sig_w = obj_w.shift_sigma(o_w - d_fixed * t_mid, d_fixed)
-    if math.isfinite(sig_w) and not sig_w >= sig_plain:    # also when sig_plain is NaN
-        return obj_w, o_w, obj
-    return obj, o_par, None
-
-
-def _prewhitened_peak(t_log: np.ndarray, dx: np.ndarray, t_cell: np.ndarray, dy: np.ndarray,
-                      o_par: float, fs: float, half_width_s: float = PREWHITEN_SEARCH_S) -> float:
-    """The offset [s, at the record's middle] within ``±half_width_s`` of the coarse peak
-    ``o_par`` where the time derivatives ``dx`` (log, at ``t_log``) and ``dy`` (cell, at
-    ``t_cell``) correlate best: their :func:`masked_ncc` on the coarse search's grids of
-    rate ``fs`` [Hz], then a parabola through the best three lags (the continuous
-    refinement of :func:`_fine` finishes it).  ``o_par`` when no lag of the window has a
-    correlation."""
-    gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
-    gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
-    lags, r, _ = masked_ncc(_resample(t_log, dx, gl), _resample(t_cell, dy, gc), min_overlap=16)
-    off = gc[0] - gl[0] + lags / fs
-    sel = np.flatnonzero(np.abs(off - o_par) <= half_width_s + 1e-9)
-    r_sel = r[sel]
-    if sel.size == 0 or not np.any(np.isfinite(r_sel)):
-        return float(o_par)
-    i = int(np.nanargmax(r_sel))
-    frac = _parabola_frac(r_sel, i)
-    return float(off[sel[i]] + frac / fs)
+                     candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=s.offsets_s,
+                     curve_r=s.r, offset_ci95_s=ci, pulls_not_aligned=len(windows) - len(per),
+                     refined_on="records" if judge is None else "whitened records",
+                     whitening_order=s.order, side_lobes_s=side)
 
 
 def _check_records(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
@@ -446,7 +549,7 @@ def _given(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
 
 def _ambiguous(reason: str, fs: float, drift_ppm: float | None, r_pk: float | None = None,
                second: float | None = None, ratio: float | None = None,
-               cands: list | None = None, curve=None) -> Alignment:
+               cands: list | None = None, curve=None, side: list | None = None) -> Alignment:
     return Alignment(clock_offset_s=None, drift_ppm=0.0 if drift_ppm is None else drift_ppm,
                      method="cross-correlation", drift_method="not found",
                      peak_correlation=r_pk,
@@ -454,4 +557,4 @@ def _ambiguous(reason: str, fs: float, drift_ppm: float | None, r_pk: float | No
                      else None, peak_ratio=ratio, ambiguous=True, reason=reason,
                      candidates_s=cands or [], rate_hz=fs,
                      curve_offsets_s=None if curve is None else curve[0],
-                     curve_r=None if curve is None else curve[1])
+                     curve_r=None if curve is None else curve[1], side_lobes_s=side or [])

@@ -18,6 +18,10 @@ from scipy.optimize import minimize, minimize_scalar
 
 #: half-width of each pull's own offset search [s]
 _PULL_SEARCH_S = 0.05
+#: least residual of :meth:`_Objective.separation`, as a share of the log record's rms
+_SEPARATION_FLOOR = 0.01
+#: grid step of the wider offset searches [s] (:func:`_refine_offset`)
+_GRID_STEP_S = 0.0025
 
 
 class _Objective:
@@ -82,25 +86,86 @@ class _Objective:
         for c in range(y.shape[1]):
             coef, *_ = np.linalg.lstsq(X, y[:, c], rcond=None)
             e[:, c] = y[:, c] - X @ coef
-        dt = float(np.median(np.diff(self.t)))
-        L = int(min(max_lag_s / dt, (j1 - j0) // 4))
-        n = e.shape[0]
-        nfft = sfft.next_fast_len(n + L + 1, real=True)
-        E = sfft.rfft(e, nfft, axis=0)
-        D = sfft.rfft(dy, nfft, axis=0)
-        ge = sfft.irfft(np.abs(E) ** 2, nfft, axis=0)[:L + 1].sum(axis=1) / n
-        rd = sfft.irfft(np.abs(D) ** 2, nfft, axis=0)[:L + 1].sum(axis=1)
-        w = 1.0 - np.arange(L + 1) / (L + 1)
-        var = float(ge[0] * rd[0] + 2.0 * np.sum(w[1:] * ge[1:] * rd[1:]))
+        var = _coloured_var(e, dy, self._lags(max_lag_s, j1 - j0))
         s2 = float(np.sum(dy * dy))
         return math.sqrt(max(var, 0.0)) / s2 if s2 > 0 else float("nan")
+
+    def _lags(self, max_lag_s: float, n: int) -> int:
+        """Lags [samples] of a coloured variance: ``max_lag_s`` [s], at most a quarter of
+        the ``n`` samples."""
+        dt = float(np.median(np.diff(self.t)))
+        return int(min(max_lag_s / dt, n // 4))
+
+    def separation(self, o_best: float, o_other: float, drift: float = 0.0,
+                   max_lag_s: float = 1.0) -> float:
+        """How many standard errors the fit at ``o_best`` is better than at ``o_other``.
+
+        Over the log samples whose mapped times at both offsets [s] fall in the cell
+        record, the log record ``x`` is fitted by ``α + β y`` at each offset; ``Obs =
+        SSR_other - SSR_best``.  Were ``o_best`` the truth, ``x = f_best + e`` and ``Obs =
+        |Δ|² + 2 e·Δ`` with ``Δ = f_best - f_other``, so ``Obs`` has the standard error
+        ``2 √(Σ_k γ_e(k) R_Δ(k))`` (the residual's autocovariance against ``Δ``'s
+        autocorrelation sum, Bartlett weights up to ``max_lag_s`` [s]).  The result is
+        ``Obs`` over that standard error (the residual taken as at least
+        ``_SEPARATION_FLOOR`` of the log record's rms, white): near 0 when both offsets fit equally (periodic
+        pulls, whose difference ``Δ`` is small), large when the second is a side lobe that
+        fits clearly worse.  NaN when the records barely overlap at both or fit exactly.
+        """
+        t1 = o_best + (1.0 + drift) * self.t
+        t2 = o_other + (1.0 + drift) * self.t
+        lo, hi = self.cell_lo, self.cell_hi
+        ok = np.flatnonzero((t1 >= lo) & (t1 <= hi) & (t2 >= lo) & (t2 <= hi))
+        if ok.size < 64:
+            return float("nan")
+        x = self.x[ok]
+        fits, ssr = [], []
+        for tc in (t1[ok], t2[ok]):
+            y = self.spline(tc)
+            f = np.empty_like(x)
+            for c in range(x.shape[1]):
+                A = np.column_stack([np.ones(ok.size), y[:, c]])
+                coef, *_ = np.linalg.lstsq(A, x[:, c], rcond=None)
+                f[:, c] = A @ coef
+            fits.append(f)
+            ssr.append(float(np.sum((x - f) ** 2)))
+        d = fits[0] - fits[1]
+        var = _coloured_var(x - fits[0], d, self._lags(max_lag_s, ok.size))
+        # a residual of at least 1 % of the record's rms (model error): noise-free records
+        # would make any difference infinitely significant
+        var += _SEPARATION_FLOOR ** 2 * float(np.mean(x * x)) * float(np.sum(d * d))
+        if not var > 0:
+            return float("nan")
+        return (ssr[1] - ssr[0]) / (2.0 * math.sqrt(var))
+
+
+def _coloured_var(e: np.ndarray, d: np.ndarray, L: int) -> float:
+    """``Σ_k w_k γ_e(k) R_d(k)`` over lags ``|k| <= L`` (Bartlett weights ``w_k``): the
+    variance of ``Σ e d`` for a residual ``e`` (n, c) of autocovariance ``γ_e`` and a
+    record ``d`` (n, c) of autocorrelation sum ``R_d``, columns pooled."""
+    n = e.shape[0]
+    nfft = sfft.next_fast_len(n + L + 1, real=True)
+    E = sfft.rfft(e, nfft, axis=0)
+    D = sfft.rfft(d, nfft, axis=0)
+    ge = sfft.irfft(np.abs(E) ** 2, nfft, axis=0)[:L + 1].sum(axis=1) / n
+    rd = sfft.irfft(np.abs(D) ** 2, nfft, axis=0)[:L + 1].sum(axis=1)
+    w = 1.0 - np.arange(L + 1) / (L + 1)
+    return float(ge[0] * rd[0] + 2.0 * np.sum(w[1:] * ge[1:] * rd[1:]))
 
 
 def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
                    window: tuple[float, float] | None = None) -> tuple[float, float]:
+    """The offset [s] within ``o0 ± half_width_s`` where ``obj`` correlates best (drift
+    ``drift`` [-], over ``window`` [s, log clock]), with that correlation.  A search wider
+    than ``_GRID_STEP_S`` first takes the best of a grid of that step (the whitened records'
+    correlation has ripples a bounded scalar search can stop on), then refines around it."""
+    lo, hi = o0 - half_width_s, o0 + half_width_s
+    if half_width_s > _GRID_STEP_S:
+        grid = np.linspace(lo, hi, int(np.ceil(2 * half_width_s / _GRID_STEP_S)) + 1)
+        k = int(np.argmax([obj.r(o, drift, window) for o in grid]))
+        step = grid[1] - grid[0]
+        lo, hi = max(lo, grid[k] - step), min(hi, grid[k] + step)
     res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
-                          bounds=(o0 - half_width_s, o0 + half_width_s),
-                          options={"xatol": 1e-6})
+                          bounds=(lo, hi), options={"xatol": 1e-6})
     return float(res.x), float(-res.fun)
 
 
