@@ -261,6 +261,7 @@ def align_clocks(
     max_peak_ratio: float = 0.9,
     drift_min_span_s: float = 60.0,
     min_overlap_fraction: float = 0.5,
+    max_ci95_half_s: float = 0.01,
 ) -> Alignment:
     """Find the load cell's clock offset (and drift) to the log.
 
@@ -291,6 +292,9 @@ def align_clocks(
         Shortest span of the pulls over which the drift is fitted.
     min_overlap_fraction : float [-]
         Least overlap of the records, as a fraction of the shorter one.
+    max_ci95_half_s : float [s]
+        The half-width of the offset's 95 % interval the report asks for: a noise model of
+        more lags is tried only when the simple ones give a wider interval.
 
     Returns
     -------
@@ -330,10 +334,19 @@ def align_clocks(
     o_par = float(off_of(lags[i] + _parabola_frac(r, i)))
     obj = _Objective(t_log, x, t_cell, y)
     plain = _Search(obj, None, off_of(lags), r, i, o_par, 0)
-    searches = [plain] + _whitened(obj, (t_log, x, t_cell, y), fs, o_par, min_overlap_fraction)
     rules = _Rules(pulls_cell_s, drift_ppm, min_peak, max_peak_ratio, drift_min_span_s, fs,
-                   t_log)
-    return _narrowest([_aligned(s, plain, rules) for s in searches])
+                   t_log, (t_log, x, t_cell, y), min_overlap_fraction)
+    # the simplest noise model first: the records, and one lag (about the time derivatives)
+    results = [_aligned(s, plain, rules) for s in [plain] + _whitened(obj, rules, o_par, 1)]
+    best = _narrowest(results)
+    half = best.offset_ci95_half_s
+    if best.ambiguous or half is None or not half <= max_ci95_half_s:
+        # a slow disturbance in one record (wind): the noise model of ar_order lags
+        order = ar_order(fs)
+        if order > 1:
+            results += [_aligned(s, plain, rules) for s in _whitened(obj, rules, o_par, order)]
+            best = _narrowest(results)
+    return best
 
 
 @dataclass(frozen=True)
@@ -354,8 +367,9 @@ class _Search:
 
 @dataclass(frozen=True)
 class _Rules:
-    """What :func:`_aligned` takes from :func:`align_clocks`' arguments (same names) and its
-    grid (rate ``fs`` [Hz], log times ``t_log`` [s])."""
+    """What :func:`_aligned` takes from :func:`align_clocks`' arguments (same names), its
+    grid (rate ``fs`` [Hz], log times ``t_log`` [s]) and the records ``(t_log, x, t_cell,
+    y)``."""
 
     pulls_cell_s: Sequence[tuple[float, float]]
     drift_ppm: float | None
@@ -364,21 +378,22 @@ class _Rules:
     drift_min_span_s: float
     fs: float
     t_log: np.ndarray
+    records: tuple
+    min_overlap_fraction: float
 
 
-def _whitened(obj: _Objective, records: tuple, fs: float, o_par: float,
-              min_overlap_fraction: float) -> list[_Search]:
-    """The searches on the whitened records (:func:`~hexaid.report.align_whiten.whitened_search`
-    from the plain peak ``o_par`` [s]): with a one-lag noise model (close to the time
-    derivatives) and with :func:`~hexaid.report.align_whiten.ar_order` lags."""
-    t_log, x, t_cell, y = records
-    out = []
-    for order in sorted({1, ar_order(fs)}):
-        w = whitened_search(t_log, x, t_cell, y, fs, o_par, min_overlap_fraction, order=order)
-        if w is not None:
-            out.append(_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), obj, w.offsets_s,
-                               w.r, w.i, w.offset_s, order))
-    return out
+def _whitened(obj: _Objective, rules: _Rules, o_par: float, order: int) -> list[_Search]:
+    """The search on the records whitened by a noise model of ``order`` lags
+    (:func:`~hexaid.report.align_whiten.whitened_search` from the plain peak ``o_par`` [s]),
+    judged by the plain objective ``obj``; empty when the whitened records do not
+    correlate."""
+    t_log, x, t_cell, y = rules.records
+    w = whitened_search(t_log, x, t_cell, y, rules.fs, o_par, rules.min_overlap_fraction,
+                        order=order)
+    if w is None:
+        return []
+    return [_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), obj, w.offsets_s, w.r, w.i,
+                    w.offset_s, order)]
 
 
 def _narrowest(results: list[Alignment]) -> Alignment:
@@ -392,10 +407,16 @@ def _narrowest(results: list[Alignment]) -> Alignment:
                                      a.offset_ci95_half_s or 0.0))
 
 
-def _aligned(s: _Search, plain: _Search, rules: _Rules) -> Alignment:
+def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
+             d_window: float = 0.0) -> Alignment:
     """The alignment on the search ``s``: its ambiguity (the plain correlation at its peak
     against ``min_peak``; its curve's second peak, side lobes passed over, against
-    ``max_peak_ratio``), else :func:`_fine`."""
+    ``max_peak_ratio``), else :func:`_fine`.
+
+    A whitened search's noise model comes from the residual at drift 0: with a drift found
+    (or given) the residual held the misregistration it causes (16 ms at the ends of an
+    80 s flight at 400 ppm), so the search is made ``again`` from the residual at the
+    found offset and drift, and aligned once more."""
     d_fixed = 0.0 if rules.drift_ppm is None else float(rules.drift_ppm) * 1e-6
     t_mid = 0.5 * (rules.t_log[0] + rules.t_log[-1])
     r_best = float(s.r[s.i])
@@ -422,7 +443,17 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules) -> Alignment:
     curve = (s.offsets_s, s.r)
     if why is not None:
         return _ambiguous(why, rules.fs, rules.drift_ppm, r_pk, second, ratio, cands, curve, side)
-    return _fine(s, rules, second, ratio, cands, side)
+    al = _fine(s, rules, second, ratio, cands, side, d_window)
+    if not (again and s.order and al.drift_ppm):
+        return al
+    t_log, x, t_cell, y = rules.records
+    d = al.drift_ppm * 1e-6
+    w = whitened_search(t_log, x, t_cell, y, rules.fs, al.clock_offset_s + d * t_mid,
+                        rules.min_overlap_fraction, order=s.order, drift=d)
+    if w is None:
+        return al
+    return _aligned(_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), s.judge, w.offsets_s,
+                            w.r, w.i, w.offset_s, s.order), plain, rules, again=False, d_window=d)
 
 
 def _lobe_s(r: np.ndarray, offsets_s: np.ndarray, o_s: float) -> tuple[float, float]:
@@ -487,7 +518,7 @@ def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min
 
 
 def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: list,
-          side: list) -> Alignment:
+          side: list, d_window: float = 0.0) -> Alignment:
     """The alignment from the search ``s`` (its offset [s] at drift 0, its objective and
     judge): per-pull offsets (drift 0 within a pull), the final offset and drift (fitted
     when the pulls span ``drift_min_span_s`` [s] and no drift is given) and the offset's
@@ -500,7 +531,7 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
     t_mid = 0.5 * (t_log[0] + t_log[-1])
     o0 = s.offset_s - d_fixed * t_mid
     windows = _pull_windows(rules.pulls_cell_s, s.offset_s, t_log)
-    per = _pull_offsets(obj_a, windows, o0, d_fixed, min_peak, judge=judge)
+    per = _pull_offsets(obj_a, windows, o0, d_fixed, min_peak, judge=judge, d_window=d_window)
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
     fit_drift = drift_ppm is None and span >= rules.drift_min_span_s
     o_fin, d_fin, r_fin, drift_method = _final_offset(obj_a, per, o0, d_fixed, drift_ppm,

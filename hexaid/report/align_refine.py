@@ -182,19 +182,22 @@ def _pull_windows(pulls_cell_s: Sequence[tuple[float, float]], o_par: float,
 
 
 def _pull_offsets(obj: _Objective, windows: list[tuple[float, float]], o0: float,
-                  d_fixed: float, min_peak: float, judge: _Objective | None = None
-                  ) -> list[tuple[float, float]]:
-    """Each window's own offset (drift 0 within it) as ``(middle [s], offset [s])``, for the
-    windows that correlate above ``min_peak`` within their ±``_PULL_SEARCH_S`` search (the
-    correlation of ``judge`` at that offset when given, else of ``obj``)."""
+                  d_fixed: float, min_peak: float, judge: _Objective | None = None,
+                  d_window: float = 0.0) -> list[tuple[float, float]]:
+    """Each window's own offset as ``(middle [s], offset [s])`` (the offset of drift 0 that
+    maps the middle alike), for the windows that correlate above ``min_peak`` within their
+    ±``_PULL_SEARCH_S`` search (the correlation of ``judge`` at that offset when given, else
+    of ``obj``).  Within a window the drift is ``d_window`` [-] (0 until a drift is known)."""
     per: list[tuple[float, float]] = []
     for w0, w1 in windows:
-        start = o0 + d_fixed * 0.5 * (w0 + w1)
-        o_k, r_k = _refine_offset(obj, start, 0.0, _PULL_SEARCH_S, (w0, w1))
+        tm = 0.5 * (w0 + w1)
+        start = o0 + d_fixed * tm
+        o_k, r_k = _refine_offset(obj, start - d_window * tm, d_window, _PULL_SEARCH_S, (w0, w1))
         if judge is not None:
-            r_k = judge.r(o_k, 0.0, (w0, w1))
+            r_k = judge.r(o_k, d_window, (w0, w1))
+        o_k += d_window * tm
         if r_k > min_peak and abs(o_k - start) < 0.95 * _PULL_SEARCH_S:
-            per.append((0.5 * (w0 + w1), o_k))
+            per.append((tm, o_k))
     return per
 
 

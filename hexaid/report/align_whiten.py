@@ -115,14 +115,16 @@ def whiten(x: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 
 def grid_residual(g_log: np.ndarray, xs: np.ndarray, g_cell: np.ndarray, ys: np.ndarray,
-                  offset_s: float) -> np.ndarray:
+                  offset_s: float, drift: float = 0.0) -> np.ndarray:
     """The residual of the log record ``xs`` (on the grid ``g_log`` [s]) against
     ``α + β y`` of the cell record ``ys`` (grid ``g_cell`` [s, cell clock]) read at
-    ``g_log + offset_s``, each column with its own ``α, β``, over the samples where both are
-    known: (k, c), empty when they barely overlap."""
+    ``g + offset_s + drift (g - g_mid)`` (``offset_s`` [s] the offset at the middle
+    ``g_mid`` of the log grid, ``drift`` [-]), each column with its own ``α, β``, over the
+    samples where both are known: (k, c), empty when they barely overlap."""
     xs2 = xs[:, None] if xs.ndim == 1 else xs
     ys2 = ys[:, None] if ys.ndim == 1 else ys
-    yo = np.column_stack([np.interp(g_log + offset_s, g_cell, ys2[:, c], left=np.nan, right=np.nan)
+    tc = g_log + offset_s + drift * (g_log - 0.5 * (g_log[0] + g_log[-1]))
+    yo = np.column_stack([np.interp(tc, g_cell, ys2[:, c], left=np.nan, right=np.nan)
                           for c in range(ys2.shape[1])])
     ok = np.all(np.isfinite(yo), axis=1) & np.all(np.isfinite(xs2), axis=1)
     idx = np.flatnonzero(ok)
@@ -163,11 +165,12 @@ class WhitenedSearch:
 
 def whitened_search(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
                     fs: float, offset_s: float, min_overlap_fraction: float, iters: int = 2,
-                    order: int | None = None) -> WhitenedSearch | None:
+                    order: int | None = None, drift: float = 0.0) -> WhitenedSearch | None:
     """The masked NCC of the two records whitened by the colour of their residual.
 
     Both records go on grids of rate ``fs`` [Hz] (log clock, cell clock).  The residual of
-    the log record against the cell record at ``offset_s`` [s] (:func:`grid_residual`)
+    the log record against the cell record at ``offset_s`` [s] (at the log grid's middle)
+    and ``drift`` [-] (:func:`grid_residual`)
     gives the prediction-error filter (:func:`prediction_error_filter`, of ``order`` lags,
     default :func:`ar_order`); both records through it are correlated at every lag (the coverage
     weighting of the plain search) and the best lag gives the next offset; ``iters``
@@ -181,7 +184,7 @@ def whitened_search(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.
     o = float(offset_s)
     found = None
     for _ in range(iters):
-        a = prediction_error_filter(grid_residual(gl, xs, gc, ys, o), order)
+        a = prediction_error_filter(grid_residual(gl, xs, gc, ys, o, drift), order)
         xw, yw = whiten(xs, a), whiten(ys, a)
         lags, r, cover = masked_ncc(xw, yw, min_overlap=min_ov)
         rc = r * cover

@@ -74,7 +74,8 @@ def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, d
                       clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
                       min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
                       max_peak_ratio=float(crit.threshold("alignment", "peak_ratio", 0.9)),
-                      drift_min_span_s=float(st.get("drift_min_span_s", 60.0)))
+                      drift_min_span_s=float(st.get("drift_min_span_s", 60.0)),
+                      max_ci95_half_s=float(crit.threshold("alignment", "offset_ci95_s", 0.01)))
     return dataclasses.replace(al, signal=signal), pulls_cell
 
 
