@@ -321,7 +321,7 @@ def test_cli_jobs1_equals_single_runs(cli_jobs1, singles):
     assert code == 2                                   # broken flights present
     assert doc["flights"] == 20 and doc["executor"] == "in-process"
     assert doc["counts"]["error"] == len(BROKEN)
-    assert doc["counts"] == {"pass": 2, "fail": 0, "inconclusive": 1, "ok": 8,   # 1 no vehicle
+    assert doc["counts"] == {"pass": 3, "fail": 0, "inconclusive": 0, "ok": 8,   # 1 no vehicle
                              "error": len(BROKEN)}
     rows = _json_rows(doc)
     _check_rows(rows, singles)
@@ -428,11 +428,15 @@ def test_progress_bar_on_a_terminal_only(fleet, tmp_path, monkeypatch, capsys):
 
 
 def test_exit_1_for_an_inconclusive_report_0_without_failures(fleet, tmp_path, capsys, singles):
-    # 10 s with one pull in a periodic pattern: the clocks cannot be aligned -> inconclusive
-    assert singles["b/tether-28-tlog"]["verdict"] == "inconclusive"
-    assert main(["batch", str(fleet / "b/tether-28-tlog"), "--jobs", "1",
+    # 10 s with one pull: the vehicle's ringing on the tether repeats its shape 1.1 s later
+    # (a second peak within 2 % of the best), a side lobe the fit rules out: aligned, pass
+    assert singles["b/tether-28-tlog"]["verdict"] == "pass"
+    # asked for an offset interval of 0.1 ms, which one pull cannot give: inconclusive
+    crit = tmp_path / "c.toml"
+    crit.write_text("[alignment]\nmax_offset_ci95_s = 0.0001\n")
+    assert main(["batch", str(fleet / "b/tether-28-tlog"), "--jobs", "1", "--criteria", str(crit),
                  "--out", str(tmp_path / "o1")]) == 1
-    assert ("INCONCLUSIVE tether-28-tlog  inconclusive: alignment.clock_offset"
+    assert ("INCONCLUSIVE tether-28-tlog  inconclusive: alignment.offset_ci95_s"
             in capsys.readouterr().out)
     assert main(["batch", str(fleet / "a/ident-2"), "--out", str(tmp_path / "o2")]) == 0
     assert "OK           ident-2" in capsys.readouterr().out

@@ -97,7 +97,7 @@ class _Objective:
         return int(min(max_lag_s / dt, n // 4))
 
     def separation(self, o_best: float, o_other: float, drift: float = 0.0,
-                   max_lag_s: float = 1.0) -> float:
+                   max_lag_s: float = 3.0) -> float:
         """How many standard errors the fit at ``o_best`` is better than at ``o_other``.
 
         Over the log samples whose mapped times at both offsets [s] fall in the cell
@@ -105,7 +105,8 @@ class _Objective:
         SSR_other - SSR_best``.  Were ``o_best`` the truth, ``x = f_best + e`` and ``Obs =
         |Δ|² + 2 e·Δ`` with ``Δ = f_best - f_other``, so ``Obs`` has the standard error
         ``2 √(Σ_k γ_e(k) R_Δ(k))`` (the residual's autocovariance against ``Δ``'s
-        autocorrelation sum, Bartlett weights up to ``max_lag_s`` [s]).  The result is
+        autocorrelation sum, Bartlett weights up to ``max_lag_s`` [s]: longer than the 1 s of
+        :meth:`shift_sigma`, for a residual of gusts with seconds of correlation).  The result is
         ``Obs`` over that standard error (the residual taken as at least
         ``_SEPARATION_FLOOR`` of the log record's rms, white): near 0 when both offsets fit equally (periodic
         pulls, whose difference ``Δ`` is small), large when the second is a side lobe that
