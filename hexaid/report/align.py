@@ -29,15 +29,23 @@ Steps
 2. Confidence: the height of the best peak, and the ratio of the best correlation outside the
    main lobe (the second-best peak) to it.  A low peak (no common pull, a flat record) or a
    ratio near 1 (periodic pulls, several equally good lags) is *ambiguous*: the result says so
-   and carries no offset rather than a guess.
+   and carries no offset rather than a guess.  A second peak within the ratio is first put
+   to a fit test (:meth:`_Objective.separation`): when the fit at the best offset is better
+   by :data:`SIDE_LOBE_Z` standard errors it is a side lobe of the same pull pattern (the
+   vehicle's ringing on an elastic tether repeats each pull's shape about 1.1 s later), it
+   is listed in ``side_lobes_s`` and the next peak is tried.
 3. Sub-sample refinement: a parabola through the three samples at the peak, then a
    continuous maximisation of the correlation with the load-cell record interpolated by a
    cubic spline at ``offset + (1 + drift) t_log``.  This and the steps below run on the
-   records or on their time derivatives (prewhitened), whichever gives the offset the
-   smaller standard error (5b): gusts of wind put a slow drag into the implied tension
-   that the load cell does not see, and moved the plain peak by 68-104 ms on simulated
-   flights with 3 m/s wind and 1 m/s gusts, where the derivatives give 8-11 ms.  The
-   acceptance thresholds and the reported peak stay those of the plain correlation.
+   records or on the records whitened by the colour of their residual
+   (:mod:`hexaid.report.align_whiten`: an autoregressive noise model, i.e. generalised least
+   squares), whichever gives the narrower 95 % interval (5): the records and a one-lag model
+   first, a model of :func:`~hexaid.report.align_whiten.ar_order` lags only when neither
+   meets ``max_ci95_half_s``.  Gusts of wind put a slow drag into the implied tension that
+   the load cell does not see: it moved the plain peak by -105 to +80 ms on simulated
+   flights with 3 m/s wind and 1 m/s gusts, where the 16-lag model gives -4.4 to +0.6 ms.
+   The acceptance thresholds and the reported peak correlation stay those of the plain
+   correlation (at the offset found); the ratio is that of the curve searched.
 4. Drift: when the pulls of the record span at least ``drift_min_span_s``, offset and drift
    are maximised together; the offset of each pull on its own is found as well and the
    straight line through them gives the drift's standard error.  Over a shorter span the
@@ -74,7 +82,8 @@ from hexaid.report.align_refine import (
 )
 from hexaid.report.align_search import (
     _coarse_ncc,
-    _main_lobe,
+    _competing_peak,
+    _lobe_s,
     _parabola_frac,
     _peaks,
     masked_ncc,
@@ -93,8 +102,6 @@ DEFAULT_ALIGN_RATE_HZ = 100.0
 #: pull's shape about 1.1 s later, and periodic pulls whose shapes differ in nothing but
 #: noise give z near 0
 SIDE_LOBE_Z = 5.0
-#: side lobes tested at most (periodic pulls: one per period)
-MAX_SIDE_LOBES = 8
 #: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
 MIN_TETHER_ANGLE_SIN = 0.3
 
@@ -160,7 +167,8 @@ class Alignment:
     peak_correlation : float or None [-]
         Correlation at the refined offset (1 = identical shapes).
     second_peak_correlation : float or None [-]
-        Best correlation outside the main lobe.
+        Best correlation outside the main lobe (and outside the side lobes), on the curve
+        searched.
     peak_ratio : float or None [-]
         ``second_peak_correlation / peak_correlation`` (small = unambiguous).
     ambiguous : bool
@@ -178,7 +186,8 @@ class Alignment:
     rate_hz : float [Hz]
         Grid rate of the coarse search.
     curve_offsets_s, curve_r : ndarray or None
-        The coarse search: offset [s] and coverage-weighted correlation [-] at each lag.
+        The search the offset was found on (the records' or the whitened records'): offset
+        [s] and coverage-weighted correlation [-] at each lag.
     offset_ci95_s : (float, float) or None [s]
         95 % interval of ``clock_offset_s`` from the scatter of the per-pull offsets (None
         when fewer pulls than needed aligned on their own, or the offset was given).
@@ -187,9 +196,14 @@ class Alignment:
     signal : str
         The log-side record the alignment used.
     refined_on : str
-        ``"records"`` or ``"time derivatives"``: what the offset was found on, whichever
-        gave the smaller standard error (a slow disturbance in one record only, such as
-        gusts of wind, biases the plain correlation; see :func:`_precise_records`).
+        ``"records"`` or ``"whitened records"``: what the offset was found on, whichever
+        gave the narrower interval (a slow disturbance in one record only, such as gusts of
+        wind, biases the plain correlation; see :mod:`hexaid.report.align_whiten`).
+    whitening_order : int
+        Lags of the noise model the records were whitened by (0: the records themselves).
+    side_lobes_s : list of (offset_s, r, z)
+        Peaks within ``max_peak_ratio`` of the best that the fit test ruled out by ``z``
+        standard errors (:meth:`_Objective.separation`): side lobes, not competing offsets.
     """
 
     clock_offset_s: float | None
@@ -454,52 +468,6 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
         return al
     return _aligned(_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), s.judge, w.offsets_s,
                             w.r, w.i, w.offset_s, s.order), plain, rules, again=False, d_window=d)
-
-
-def _lobe_s(r: np.ndarray, offsets_s: np.ndarray, o_s: float) -> tuple[float, float]:
-    """The offsets [s] spanned by the lobe of the curve ``r`` (at ``offsets_s``) that holds
-    the offset ``o_s`` [s]: from the nearest lag up to the lobe's peak, then its
-    :func:`_main_lobe`."""
-    rr = np.where(np.isfinite(r), r, -np.inf)
-    j = int(np.clip(np.searchsorted(offsets_s, o_s), 0, r.size - 1))
-    while True:
-        up = [k for k in (j - 1, j + 1) if 0 <= k < r.size and rr[k] > rr[j]]
-        if not up:
-            break
-        j = max(up, key=lambda k: rr[k])
-    lo, hi = _main_lobe(r, j)
-    return float(offsets_s[lo]), float(offsets_s[hi])
-
-
-def _competing_peak(r: np.ndarray, i: int, offsets_s: np.ndarray, side_lobe,
-                    main_s: tuple[float, float] | None = None
-                    ) -> tuple[float, list[tuple[float, float, float]]]:
-    """The best correlation outside the main lobe of the peak ``i`` of the curve ``r``
-    that competes with it, and the side lobes passed over on the way.
-
-    The highest value outside the main lobe (and outside ``main_s``, the offsets [s] of the
-    plain correlation's lobe when ``r`` is the whitened one: its ripples within that lobe
-    are the precision of one offset, not other offsets; and outside the lobes passed over)
-    is the candidate; ``side_lobe(offset [s], r)`` returns the fit test's z when the fit
-    rules it out (then its lobe is passed over, as ``(offset [s], r, z)``, and the next is
-    tried), else None (it is the second peak).  NaN when nothing outside the lobes remains.
-    """
-    keep = np.isfinite(r)
-    lo, hi = _main_lobe(r, i)
-    keep[lo:hi + 1] = False
-    if main_s is not None:
-        keep &= (offsets_s < main_s[0]) | (offsets_s > main_s[1])
-    side: list[tuple[float, float, float]] = []
-    while np.any(keep):
-        j = int(np.argmax(np.where(keep, r, -np.inf)))
-        o2 = float(offsets_s[j] + _parabola_frac(r, j) * (offsets_s[1] - offsets_s[0]))
-        z = side_lobe(o2, float(r[j])) if len(side) < MAX_SIDE_LOBES else None
-        if z is None:
-            return float(r[j]), side
-        side.append((o2, float(r[j]), float(z)))
-        lo, hi = _main_lobe(r, j)
-        keep[lo:hi + 1] = False
-    return float("nan"), side
 
 
 def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min_peak: float,

@@ -14,6 +14,9 @@ from hexaid.errors import InputError
 
 __all__ = ["masked_ncc", "ncc_near_lags"]
 
+#: side lobes tested at most by :func:`_competing_peak` (periodic pulls: one per period)
+MAX_SIDE_LOBES = 8
+
 
 def _xcorr_full(b: np.ndarray, a: np.ndarray) -> np.ndarray:
     """``c[p] = Σ_i a[i] b[i + p - (len(a) - 1)]`` for every overlap (FFT).
@@ -265,3 +268,49 @@ def _parabola_frac(r: np.ndarray, i: int) -> float:
         if den < 0:
             frac = float(np.clip(0.5 * (r[i - 1] - r[i + 1]) / den, -0.5, 0.5))
     return frac
+
+
+def _lobe_s(r: np.ndarray, offsets_s: np.ndarray, o_s: float) -> tuple[float, float]:
+    """The offsets [s] spanned by the lobe of the curve ``r`` (at ``offsets_s``) that holds
+    the offset ``o_s`` [s]: from the nearest lag up to the lobe's peak, then its
+    :func:`_main_lobe`."""
+    rr = np.where(np.isfinite(r), r, -np.inf)
+    j = int(np.clip(np.searchsorted(offsets_s, o_s), 0, r.size - 1))
+    while True:
+        up = [k for k in (j - 1, j + 1) if 0 <= k < r.size and rr[k] > rr[j]]
+        if not up:
+            break
+        j = max(up, key=lambda k: rr[k])
+    lo, hi = _main_lobe(r, j)
+    return float(offsets_s[lo]), float(offsets_s[hi])
+
+
+def _competing_peak(r: np.ndarray, i: int, offsets_s: np.ndarray, side_lobe,
+                    main_s: tuple[float, float] | None = None
+                    ) -> tuple[float, list[tuple[float, float, float]]]:
+    """The best correlation outside the main lobe of the peak ``i`` of the curve ``r``
+    that competes with it, and the side lobes passed over on the way.
+
+    The highest value outside the main lobe (and outside ``main_s``, the offsets [s] of the
+    plain correlation's lobe when ``r`` is the whitened one: its ripples within that lobe
+    are the precision of one offset, not other offsets; and outside the lobes passed over)
+    is the candidate; ``side_lobe(offset [s], r)`` returns the fit test's z when the fit
+    rules it out (then its lobe is passed over, as ``(offset [s], r, z)``, and the next is
+    tried), else None (it is the second peak).  NaN when nothing outside the lobes remains.
+    """
+    keep = np.isfinite(r)
+    lo, hi = _main_lobe(r, i)
+    keep[lo:hi + 1] = False
+    if main_s is not None:
+        keep &= (offsets_s < main_s[0]) | (offsets_s > main_s[1])
+    side: list[tuple[float, float, float]] = []
+    while np.any(keep):
+        j = int(np.argmax(np.where(keep, r, -np.inf)))
+        o2 = float(offsets_s[j] + _parabola_frac(r, j) * (offsets_s[1] - offsets_s[0]))
+        z = side_lobe(o2, float(r[j])) if len(side) < MAX_SIDE_LOBES else None
+        if z is None:
+            return float(r[j]), side
+        side.append((o2, float(r[j]), float(z)))
+        lo, hi = _main_lobe(r, j)
+        keep[lo:hi + 1] = False
+    return float("nan"), side

@@ -10,8 +10,8 @@ it moved the peak by 15-200 ms, and the vehicle's ringing on the elastic tether 
 residual is efficient only after the residual is whitened: an autoregressive model of the
 residual at the coarse offset gives the prediction-error filter ``a`` (``e[n] - Σ a_k
 e[n-k]`` is white), and the same filter applied to both records turns the correlation
-into the generalised-least-squares fit.  The side lobes of the ringing drop to about 0.2-0.4
-of the peak there, and the peak moves to within 5 ms of the truth.
+into the generalised-least-squares fit.  The side lobes of the ringing drop to 0.3-0.5 of
+the peak there, and the offsets to within 4.5 ms of the truth (docs/method.md).
 
 Records are on uniform grids of one rate [Hz]; forces in newtons; offsets [s] are load-cell
 time minus log time.
@@ -32,9 +32,6 @@ __all__ = ["WHITEN_SPAN_S", "ar_order", "prediction_error_filter", "whiten", "gr
 #: follow the low-pass Q and the drag's colour (a longer model changes the offsets of the
 #: simulated windy flights by under 1 ms)
 WHITEN_SPAN_S = 0.16
-#: share of the residual's variance added as white noise to the noise model
-#: (:func:`prediction_error_filter`)
-WHITE_FLOOR = 0.0
 
 
 def ar_order(fs_hz: float, span_s: float = WHITEN_SPAN_S) -> int:
@@ -43,14 +40,13 @@ def ar_order(fs_hz: float, span_s: float = WHITEN_SPAN_S) -> int:
     return int(np.clip(round(span_s * fs_hz), 1, 32))
 
 
-def prediction_error_filter(e: np.ndarray, order: int, floor: float = None) -> np.ndarray:
-    """The autoregressive prediction-error filter of a residual, with a white floor.
+def prediction_error_filter(e: np.ndarray, order: int) -> np.ndarray:
+    """The least-squares autoregressive prediction-error filter of a residual.
 
-    The least-squares prediction of each sample of the residual from its ``p`` before
-    (columns pooled), for the residual plus white noise of ``floor`` times its variance:
-    the filter then never amplifies a band where the residual happens to be tiny by more
-    than about ``1 / √floor`` (a deterministic misfit, or the stop band of Q, would
-    otherwise dominate the whitened records).
+    Each sample of the residual is predicted from the ``order`` before it (columns pooled)
+    by least squares (the covariance method: sharper than Yule-Walker for the near-unit-root
+    colour of a slow disturbance, which a Yule-Walker model of the same order whitened too
+    little: +20 ms on the simulated windy flights against -1 ms).
 
     Parameters
     ----------
@@ -58,8 +54,6 @@ def prediction_error_filter(e: np.ndarray, order: int, floor: float = None) -> n
         The residual on a uniform grid (finite); columns share one model.
     order : int
         Number of lags ``p``.
-    floor : float, optional
-        The white floor's share of the residual's variance (default :data:`WHITE_FLOOR`).
 
     Returns
     -------
@@ -74,28 +68,22 @@ def prediction_error_filter(e: np.ndarray, order: int, floor: float = None) -> n
     >>> e = np.zeros_like(w)
     >>> for n in range(1, w.size):
     ...     e[n] = 0.9 * e[n - 1] + w[n]
-    >>> np.round(prediction_error_filter(e, 1, floor=0.0), 2)
+    >>> np.round(prediction_error_filter(e, 1), 2)
     array([ 1. , -0.9])
     """
-    floor = WHITE_FLOOR if floor is None else float(floor)
     e = np.asarray(e, float)
     e = e[:, None] if e.ndim == 1 else e
     n = e.shape[0]
     if n <= 4 * order + 4:
         return np.array([1.0])
     e = e - e.mean(axis=0)
-    # rows: e[n-1..n-p] -> e[n], every column stacked (the covariance method: sharper than
-    # Yule-Walker for the near-unit-root colour of a slow disturbance)
+    # rows: e[n-1..n-p] -> e[n], every column stacked
     X = np.concatenate([np.column_stack([e[order - k - 1:n - k - 1, c] for k in range(order)])
                         for c in range(e.shape[1])])
     target = np.concatenate([e[order:, c] for c in range(e.shape[1])])
-    var = float(np.mean(target * target))
-    if not var > 0:
+    if not np.any(target):
         return np.array([1.0])
-    # white noise of variance floor * var added to the residual adds that much to the
-    # diagonal of X'X per row, and nothing to X'target
-    G = X.T @ X + floor * var * X.shape[0] * np.eye(order)
-    coef = np.linalg.solve(G, X.T @ target)
+    coef, *_ = np.linalg.lstsq(X, target, rcond=None)
     return np.concatenate([[1.0], -coef])
 
 
