@@ -399,8 +399,8 @@ def test_dask_local_cluster_equals_single_runs(fleet, singles, tmp_path, capsys)
                      "--out", str(tmp_path / "out"), "--json", "-"])
     captured = capsys.readouterr()
     doc = json.loads(captured.out)                     # quiet: stdout is the JSON only
-    # b/tether-28-tlog's report is inconclusive: exit 1
-    assert code == 1 and doc["executor"].startswith("dask (tcp://")
+    # every report passes (b/tether-28-tlog's single pull: its ringing side lobe is ruled out)
+    assert code == 0 and doc["executor"].startswith("dask (tcp://")
     _check_rows(_json_rows(doc), singles, DASK_FLIGHTS)
     assert "\r" not in captured.err                     # no progress bar with --json -
 
