@@ -101,6 +101,8 @@ CODES: dict[str, str] = {
                      "thrust estimate (battery sag)",
     "thrust-gain-mismatch": "the fitted thrust gain differs from g / hover thrust",
     "tau-delay-unreliable": "no identified delay is reliable: the τ bounds come from elsewhere",
+    "tau-delay-lower-bound": "the τ bounds use a rate loop's delay, a lower bound of the channel's "
+                             "(the safe τ may be larger)",
     "loadcell-coverage": "the load cell covers only part of the flight",
     "bad-chunks": "damaged parts of the file (bad CRC, garbage) were skipped",
     "setpoints-inconsistent": "the acceleration setpoint disagrees with the attitude and thrust setpoints",

@@ -172,6 +172,18 @@ def test_delay_for_tau_rule():
     v = Vehicle(delays_s={"roll": 0.08, "thrust": 0.05})
     d = delay_for_tau(v, _Ident(chans))
     assert d.T_d_s == 0.08 and d.ci95 is None and "vehicle file" in d.source
+    # the largest reliable delay is a rate loop's (the attitude loop unreliable): the delay
+    # after the rate setpoint only, a lower bound; the bounds from it are not reliable
+    import dataclasses
+
+    rate = {"roll": dataclasses.replace(_rel(_cd("roll", 0.090, 0.080, 0.100), True), loop="rate"),
+            "thrust": _rel(_cd("thrust", 0.020, 0.015, 0.025), True)}
+    d = delay_for_tau(None, _Ident(rate))
+    assert d.T_d_s == 0.090 and d.channel == "roll" and not d.reliable
+    assert [w.code for w in d.warnings] == ["tau-delay-lower-bound"]
+    rate["roll"] = dataclasses.replace(rate["roll"], loop="attitude")
+    d = delay_for_tau(None, _Ident(rate))
+    assert d.T_d_s == 0.090 and d.reliable and not d.warnings
 
 
 @pytest.mark.parametrize("fmt", ["ulog", "tlog"])

@@ -6,7 +6,10 @@
 2. Otherwise the identified T_d (eq. 25; the direct fit where eq. 25 gave none) of the
    channels marked reliable, the largest, with the interval ``(max lo, max hi)`` over them.
    When no channel is reliable, the same over all identified channels, with a warning
-   that the bounds come from unreliable delays (never a refusal).
+   that the bounds come from unreliable delays (never a refusal).  A channel identified on
+   its rate loop (the attitude loop unreliable) holds only the delay after the rate
+   setpoint: its T_d is a lower bound, so the bounds from it are marked not reliable, with a
+   warning (``tau-delay-lower-bound``).
 3. The interval's lower bound below 0 is clamped at 0 (a delay is not negative), with a
    note.  A T_d at or below 0 gives the bounds of its 95 % upper bound (at least 1 ms),
    with a warning.
@@ -38,7 +41,8 @@ class TauDelay:
         Where it came from (vehicle file, or the identified channel).
     channel : str
     reliable : bool
-        False when it comes from delays the identification marked unreliable.
+        False when it comes from delays the identification marked unreliable, or from a
+        rate loop's delay (a lower bound of the channel's).
     notes, warnings : list of str
     """
 
@@ -122,6 +126,16 @@ def delay_for_tau(vehicle=None, ident=None, vehicle_path=None, log_name: str = "
     if len(cis) == len(use):
         ci = (max(c[0] for c in cis), max(c[1] for c in cis))
     td = use[ch][0]
+    chan = ident.channels[ch]
+    if getattr(chan, "loop", "attitude") == "rate":
+        # the rate setpoint comes after the attitude controller: the rate loop holds only the
+        # delay after it, so T_d and the lower bounds on τ derived from it are too small
+        warnings.append(notice(
+            "tau-delay-lower-bound",
+            f"T_d = {td * 1e3:.1f} ms ({ch}) is its rate loop's (the attitude loop could not be "
+            "identified): the delay after the rate setpoint only, a lower bound of the channel's; "
+            "tau_min is then a lower bound too, and the safe tau may be larger", channel=ch))
+        reliable = False
     if td <= 0:
         hi = ci[1] if ci is not None else float("nan")
         new = max(hi, MIN_TAU_DELAY_S) if _finite(hi) else MIN_TAU_DELAY_S

@@ -66,8 +66,12 @@ def _tau_doubts(tau_d: dict, chosen, ident_d: dict | None, doubts: list[str]) ->
     """The doubts the τ check adds to ``doubts``: those of an identified T_d's channel, or
     that the chosen T_d is not usable."""
     if tau_d.get("T_d_identified"):
-        return [d for d in model_doubts(ident_d, [f"delays.{tau_d['T_d_channel']}"])
-                if d not in doubts]
+        found = [d for d in model_doubts(ident_d, [f"delays.{tau_d['T_d_channel']}"])
+                 if d not in doubts]
+        # a rate loop's delay is only a lower bound of the channel's: so is the τ bound
+        found += [f"the τ check's T_d is a lower bound: {w}" for w in chosen.warnings
+                  if getattr(w, "code", None) == "tau-delay-lower-bound"]
+        return found
     if not chosen.reliable:
         return [f"the τ check's T_d is not usable: {'; '.join(chosen.warnings)}"]
     return []
