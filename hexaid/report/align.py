@@ -434,6 +434,7 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
     d_fixed = 0.0 if rules.drift_ppm is None else float(rules.drift_ppm) * 1e-6
     t_mid = 0.5 * (rules.t_log[0] + rules.t_log[-1])
     r_best = float(s.r[s.i])
+    best_fit: list[float] = []      # the best offset at its own best fit, refined once
 
     def side_lobe(o2: float, r2: float) -> float | None:
         """z of the fit test when the peak at ``o2`` is within ``max_peak_ratio`` and the
@@ -441,9 +442,11 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
         if not r2 > rules.max_peak_ratio * r_best:
             return None
         # each offset at its own best fit (the coarse lags are 1/fs apart)
-        o1 = _refine_offset(s.objective, s.offset_s - d_fixed * t_mid, d_fixed, 1.5 / rules.fs)[0]
+        if not best_fit:
+            best_fit.append(_refine_offset(s.objective, s.offset_s - d_fixed * t_mid, d_fixed,
+                                           1.5 / rules.fs)[0])
         o2 = _refine_offset(s.objective, o2 - d_fixed * t_mid, d_fixed, 1.5 / rules.fs)[0]
-        z = s.objective.separation(o1, o2, d_fixed)
+        z = s.objective.separation(best_fit[0], o2, d_fixed)
         return z if z >= SIDE_LOBE_Z else None
 
     main = None if s.judge is None else _lobe_s(plain.r, plain.offsets_s, s.offset_s)
