@@ -414,7 +414,7 @@ def test_lowpass_packed_is_scipys_sosfiltfilt_bit_for_bit(fs, highpass):
 
 def test_few_blocks_factor_is_students_t_over_the_normal_quantile():
     """The bootstrap's widening for n blocks: t_{0.975, n-1} / z_{0.975} * sqrt(n / (n-1)),
-    against scipy.stats (the table to 30 degrees of freedom, the expansion beyond)."""
+    against scipy.stats' quantiles."""
     from scipy import stats
 
     from hexaid.ident.delays import few_blocks_factor
@@ -422,7 +422,7 @@ def test_few_blocks_factor_is_students_t_over_the_normal_quantile():
     z = stats.norm.ppf(0.975)
     for n in (2, 3, 6, 9, 10, 31, 32, 45, 100, 400):
         want = stats.t.ppf(0.975, n - 1) / z * np.sqrt(n / (n - 1))
-        assert few_blocks_factor(n) == pytest.approx(want, rel=2e-4), n
+        assert few_blocks_factor(n) == pytest.approx(want, rel=1e-6), n
     assert few_blocks_factor(1) == float("inf")
 
 

@@ -283,12 +283,6 @@ def unavailable(channel: str) -> ChannelDelays:
                          nan, nan, nan, nan, nan, 0)
 
 
-#: Student's t 97.5 % quantiles for 1-30 degrees of freedom
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-         2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-         2.060, 2.056, 2.052, 2.048, 2.045, 2.042)
-
-
 def few_blocks_factor(n_blocks: int) -> float:
     """Widening of a block bootstrap's percentile distances for ``n_blocks`` blocks.
 
@@ -297,16 +291,13 @@ def few_blocks_factor(n_blocks: int) -> float:
     should use Student's t with ``n - 1`` degrees of freedom, not the normal quantile:
     ``t_{0.975, n-1} / z_{0.975} · sqrt(n / (n - 1))`` (1.25 for 9 blocks, 1.02 for 400).
     """
+    from scipy.stats import t as student_t  # loaded with scipy.signal already
+
     n = int(n_blocks)
     if n < 2:
         return float("inf")
     df = n - 1
-    if df <= len(_T975):
-        t = _T975[df - 1]
-    else:                                   # Cornish-Fisher expansion of t about z
-        z = Z95
-        t = z + (z ** 3 + z) / (4 * df) + (5 * z ** 5 + 16 * z ** 3 + 3 * z) / (96 * df ** 2)
-    return float(t / Z95 * np.sqrt(n / df))
+    return float(student_t.ppf(0.975, df) / Z95 * np.sqrt(n / df))
 
 
 def _interval(est: float, boot: np.ndarray, extra: list[float], n_blocks: int = 0
