@@ -312,6 +312,37 @@ def test_a_singular_fit_names_what_is_missing(monkeypatch):
     assert "the roll setpoint varies by 0.00 deg" in msg
 
 
+@pytest.mark.parametrize("error", [ValueError("operands could not be broadcast"),
+                                   np.linalg.LinAlgError("Singular matrix")])
+def test_a_fit_error_on_excited_data_is_a_bug_unless_numerical(monkeypatch, error):
+    """On a flight that is excited, a ValueError inside a fit propagates (exit 3, a bug);
+    a singular matrix is still degenerate data (exit 2, one line)."""
+    import importlib
+
+    from hexaid.ident.excitation import excitation_problems
+    from hexaid.io import read_flight
+    from hexaid.io.vehicle import Vehicle
+
+    idm = importlib.import_module("hexaid.ident.identification")
+    flight = read_flight(SAMPLES / "ident" / "flight.ulg")
+    assert excitation_problems(flight) == []
+
+    def failing(*a, **k):
+        raise error
+
+    monkeypatch.setattr(idm, "fit_thrust", failing)
+    vehicle = Vehicle.load(SAMPLES / "ident" / "vehicle.toml")
+    if not isinstance(error, np.linalg.LinAlgError):        # LinAlgError is a ValueError
+        with pytest.raises(ValueError, match="broadcast"):
+            idm.identify(flight, vehicle)
+    else:
+        with pytest.raises(InputError) as info:
+            idm.identify(flight, vehicle)
+        msg = info.value.one_line()
+        assert "flight.ulg: cannot identify this flight: the in-air data do not determine" in msg
+        assert "Singular" not in msg
+
+
 def test_numeric_warnings_become_one_line_warnings(monkeypatch, capfd, tmp_path):
     import hexaid.cli.info as info
 

@@ -103,7 +103,9 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     MissingSignalError
         The log lacks the thrust setpoint or the IMU.
     InputError
-        Bad intervals, or no usable in-air data.
+        Bad intervals, or no usable in-air data; a fit that fails numerically (a singular
+        matrix, a non-finite value) names what the data lack.  A ``ValueError`` inside a fit
+        on a flight whose commands and response do vary is a bug and propagates.
 
     Examples
     --------
@@ -118,9 +120,15 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     except HexaidError:
         raise
     except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
-        from hexaid.ident.excitation import degenerate_fit_message  # never "Singular matrix"
+        from hexaid.ident.excitation import degenerate_fit_message, excitation_problems
 
-        raise InputError(degenerate_fit_message(flight), path=path) from exc
+        # A singular matrix or a non-finite value on data that vary is degenerate data (too
+        # few independent samples); another ValueError (LinAlgError is one) on data that
+        # vary is a bug, not bad input.
+        numerical = isinstance(exc, (np.linalg.LinAlgError, FloatingPointError))
+        if not numerical and not excitation_problems(flight):
+            raise
+        raise InputError(degenerate_fit_message(flight), path=path) from exc  # never "Singular matrix"
 
 
 def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fraction: float,
