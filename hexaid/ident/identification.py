@@ -25,6 +25,7 @@ from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
+from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
 from hexaid.ident.thrust import thrust_tf
@@ -454,6 +455,22 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             if lagged:
                 cd, num, den = cd_r, num_r, den_r
                 res.source += ROTOR_NOTE
+        elif pid is not None:
+            # the thrust fit does not determine the lag: the attitude data may (rotor_joint)
+            jl = joint_rotor_lag(sig, segs, ax, lambda r, J=J: attitude_tf(pid, J, r),
+                                 cd.T_d_direct_s)
+            cd_r = cd
+            if jl.accepted:
+                num_r, den_r = attitude_tf(pid, J, jl.rotor)
+                sig_fn = _tn_sigma_factory(("T_m",), [jl.T_m_s], jl.cov[1:, 1:],
+                                           lambda v, J=J: attitude_tf(pid, J, first_order_lag(v[0])))
+                cd_r = channel_delays(ax, sig, segs, num_r, den_r,
+                                      direct=(jl.T_d_s, jl.T_d_sigma_s, jl.fit_percent, jl.offset),
+                                      T_n_sigma=sig_fn, rate_hz=c.rate_att, max_lag_s=c.max_lag_s)
+            res.details = {**(res.details or {}), **_rotor_details(jl.accepted, cd, cd_r, thrust, jl)}
+            if jl.accepted:
+                cd, num, den = cd_r, num_r, den_r
+                res.source += JOINT_NOTE.format(1e3 * jl.T_m_s)
     else:
         pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
         res = _AxisResult(pid_f, True, None, source="fitted (effective eq. 14 gains)",  # type: ignore[arg-type]
@@ -514,6 +531,8 @@ def _attitude_rotor_lag(thrust, rate_sp_hz: float):
 
 
 ROTOR_NOTE = "; torque through the thrust model's rotor lag (T_th, zeta) for the delays"
+JOINT_NOTE = ("; torque through a first-order rotor lag of {:.0f} ms fitted with the delay from the "
+              "attitude response (the thrust fit does not determine it)")
 TORQUE_NOTE = "; torque scaled by the hover thrust estimate's drift for the delays"
 TORQUE_RULE = ("eq. 14's torque times the mean over the segments of h_ref / h(t), h the log's hover "
                "thrust estimate and h_ref its value at the start, when that mean departs from 1 "
@@ -525,15 +544,26 @@ def _fit_or_nan(c: ChannelDelays) -> float:
     return float(c.fit_percent) if np.isfinite(c.fit_percent) else -np.inf
 
 
-def _rotor_details(lagged: bool, plain: ChannelDelays, with_lag: ChannelDelays, thrust) -> dict:
+def _rotor_details(lagged: bool, plain: ChannelDelays, with_lag: ChannelDelays, thrust,
+                   joint: JointLag | None = None) -> dict:
     """What the choice of the attitude model's torque path rests on (identification JSON,
-    ``attitude_model.axes.<axis>.model.rotor_lag_choice``)."""
-    return {"rotor_lag_choice": {
-        "used": bool(lagged), "T_th": float(thrust.T_th_s), "zeta": float(thrust.zeta),
-        "rule": "the torque path holds the thrust model's rotor lag when the direct fit "
-                "of e^{-s T_d} Λ_n to the response is better with it than without",
-        "fit_percent": {"without": float(plain.fit_percent), "with": float(with_lag.fit_percent)},
-        "T_d": {"without": float(plain.T_d_s), "with": float(with_lag.T_d_s)}}}
+    ``attitude_model.axes.<axis>.model.rotor_lag_choice``): the thrust model's rotor lag
+    (``source`` ``"thrust model"``), or, when the thrust fit does not determine it, the lag
+    fitted jointly with the delay from the attitude response (``source`` ``"attitude
+    response"``, with the fit's evidence under ``joint``: :class:`JointLag`)."""
+    out = {"used": bool(lagged), "T_th": float(thrust.T_th_s), "zeta": float(thrust.zeta),
+           "source": "thrust model" if joint is None else "attitude response",
+           "rule": "the torque path holds the thrust model's rotor lag when the direct fit "
+                   "of e^{-s T_d} Λ_n to the response is better with it than without"
+                   if joint is None else JOINT_RULE,
+           "fit_percent": {"without": float(plain.fit_percent), "with": float(with_lag.fit_percent)},
+           "T_d": {"without": float(plain.T_d_s), "with": float(with_lag.T_d_s)}}
+    if joint is not None:
+        out["joint"] = joint.to_dict()
+        if not lagged:      # the lag was not used: "with" is the joint direct fit's
+            out["fit_percent"]["with"] = float(joint.fit_percent)
+            out["T_d"]["with"] = float(joint.T_d_s)
+    return {"rotor_lag_choice": out}
 
 
 def _judge(c: ChannelDelays, opts: SegmentOptions) -> tuple[bool, str]:

@@ -1,0 +1,192 @@
+"""A rotor lag located by the attitude data alone, jointly with the attitude delay.
+
+The torques come from the same motors as the thrust, so the attitude channel's torque path
+holds the motors' lag (docs/method.md, "The rotor lag in the attitude model").  When the
+thrust fit does not determine that lag (it explains under half the thrust,
+:func:`hexaid.ident.identification._attitude_rotor_lag`), the attitude response itself can:
+the direct fit of eq. 14 through a first-order lag ``L = 1 / (T_m s + 1)``,
+
+    ``φ(t) = e^{-s T_d} Λ_n(T_m) φ_d(t) + c``,
+
+is profiled over a grid of ``T_m`` (:data:`GRID_S`; ``T_d`` and ``c`` fitted at each), then
+``T_d``, ``T_m`` and ``c`` are fitted together from the best grid point (output error,
+Newey-West covariance).  The lag is kept only when the data support it
+(:data:`JOINT_RULE`): the profile's optimum is interior (not at 0 nor at the grid's end),
+the joint fit's ``T_m`` interval excludes 0, and the fit is better than without a lag by
+at least :data:`MIN_GAIN_PERCENT` points.  On the simulator's lumped plant (no lag in the
+torque path) the profile's optimum is at 0 and the lag is rejected.
+
+First order is the motors' own small-signal form (speed ``ω̇ = (ω_c - ω) / T_m``, thrust
+``k ω²``); the attitude data cannot tell it from a second-order lag of the same mean (the
+fits differ by under 0.3 points on the realism flights).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from hexaid.ident.fit import Z95, fit_percent, output_error_fit
+from hexaid.ident.lti import packed_residuals
+from hexaid.ident.segments import Segments
+from hexaid.ident.signals import IdentSignals
+
+__all__ = ["JointLag", "joint_rotor_lag", "first_order_lag", "GRID_S", "MIN_GAIN_PERCENT",
+           "JOINT_RULE"]
+
+#: the grid of rotor lags T_m [s] the direct fit is profiled over
+GRID_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.10, 0.12)
+#: the least gain of the direct fit's % over the fit without a lag for the lag to be kept
+MIN_GAIN_PERCENT = 2.0
+#: the smallest lag [s] of the joint fit (its model's order drops at 0)
+_T_MIN_S = 1e-3
+
+JOINT_RULE = ("when the thrust fit does not determine the rotor lag, a first-order lag 1/(T_m s + 1) "
+              "in the torque path is fitted with T_d and the offset from the attitude response "
+              "(the direct fit profiled over T_m = 0-120 ms, then the three fitted together); it is "
+              f"kept when the profile's optimum is interior, the lag's 95 % interval excludes 0 "
+              f"and the direct fit is better than without a lag by at least {MIN_GAIN_PERCENT:g} "
+              "points")
+
+
+def first_order_lag(T_m_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(num, den)`` of ``1 / (T_m s + 1)``, None for ``T_m <= 0`` (no lag)."""
+    if not T_m_s > 0:
+        return None
+    return np.array([1.0]), np.array([float(T_m_s), 1.0])
+
+
+@dataclass(frozen=True)
+class JointLag:
+    """The joint fit of a rotor lag and the delay of one attitude channel.
+
+    Attributes
+    ----------
+    accepted : bool
+        The data support the lag (:data:`JOINT_RULE`).
+    why : str
+        The evidence, one line.
+    T_m_s : float [s]
+        The joint fit's lag (the grid's best when the joint fit failed).
+    T_m_ci95 : (float, float) [s]
+    T_d_s, T_d_sigma_s : float [s]
+        The joint fit's delay and its standard deviation (Newey-West, with the lag's
+        correlation in it).
+    offset : float [rad]
+    fit_percent : float [%]
+        The joint fit's.
+    fit_without : float [%]
+        The direct fit without a lag (the grid's first point).
+    grid_s, grid_fit_percent : tuple of float
+        The profile: the direct fit % at each lag of the grid.
+    cov : ndarray (2, 2)
+        Covariance of ``(T_d, T_m)`` [s²].
+    """
+
+    accepted: bool
+    why: str
+    T_m_s: float
+    T_m_ci95: tuple[float, float]
+    T_d_s: float
+    T_d_sigma_s: float
+    offset: float
+    fit_percent: float
+    fit_without: float
+    grid_s: tuple
+    grid_fit_percent: tuple
+    cov: np.ndarray
+
+    @property
+    def rotor(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The lag's ``(num, den)``."""
+        return first_order_lag(self.T_m_s)
+
+    def to_dict(self) -> dict:
+        return {"accepted": bool(self.accepted), "why": self.why, "form": "1/(T_m s + 1)",
+                "T_m": float(self.T_m_s), "T_m_ci95": [float(v) for v in self.T_m_ci95],
+                "T_d_direct": float(self.T_d_s), "fit_percent": float(self.fit_percent),
+                "fit_percent_without": float(self.fit_without),
+                "grid_T_m": [float(v) for v in self.grid_s],
+                "grid_fit_percent": [float(v) for v in self.grid_fit_percent]}
+
+
+def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
+                    tf_of: Callable[[tuple | None], tuple[np.ndarray, np.ndarray]],
+                    delay0_s: float = 0.05, grid_s=GRID_S) -> JointLag:
+    """Profile the direct fit over the rotor lag, fit lag and delay together, judge.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    segs : Segments
+    channel : {"roll", "pitch"}
+        The attitude channel (setpoint -> logged angle).
+    tf_of : callable
+        ``rotor -> (num, den)`` of the channel's nominal model with that rotor lag in its
+        torque path (None: without), e.g. ``lambda r: attitude_tf(pid, J, r)``.
+    delay0_s : float [s]
+        Start of the delay at the grid's first point (then each point starts at the last).
+    grid_s : sequence of float [s]
+        Lags of the profile, ascending, the first 0.
+
+    Returns
+    -------
+    JointLag
+    """
+    u, y = sig.command(channel), sig.response(channel)
+    fs = sig.fs_hz
+    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    yscale = float(np.std(y[idx])) or 1.0
+    c0 = float(np.median(y[idx] - u[idx]))
+    fits, x = [], np.array([float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45)), c0])
+    for T in grid_s:
+        num, den = tf_of(first_order_lag(T))
+
+        def model(p, num=num, den=den):
+            return num, den, p[0], 1.0, p[1]
+        fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, model)
+        fr = output_error_fit(fun, [x], [0.0, -np.inf], [0.5, np.inf], [0.02, 0.1 * yscale],
+                              lengths, covariance=False)
+        x = fr.x
+        fits.append((fit_percent(yr, yr - fr.residuals), fr.x))
+    pct = np.array([f for f, _ in fits])
+    i = int(np.nanargmax(pct)) if np.isfinite(pct).any() else 0
+    without = float(pct[0])
+
+    interior = 0 < i < len(grid_s) - 1
+    where = ("interior" if interior else "no lag" if i == 0 else "the end of the grid")
+    nan = float("nan")
+    if not interior:        # nothing to refine: the data do not locate a lag
+        td_i, c_i = (float(v) for v in fits[i][1])
+        return JointLag(False, f"rejected: the profile's best lag is {1e3 * grid_s[i]:.0f} ms "
+                        f"({where}; fit {pct[i]:.1f} % against {without:.1f} % without a lag)",
+                        float(grid_s[i]), (nan, nan), td_i, nan, c_i, float(pct[i]), without,
+                        tuple(float(g) for g in grid_s), tuple(float(p) for p in pct),
+                        np.full((2, 2), np.nan))
+
+    def joint_model(p):
+        num, den = tf_of(first_order_lag(p[1]))
+        return num, den, p[0], 1.0, p[2]
+    fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, joint_model)
+    td_i, c_i = fits[i][1]
+    T_hi = 1.5 * float(grid_s[-1])
+    with np.errstate(over="ignore", invalid="ignore"):
+        fr = output_error_fit(fun, [[td_i, float(grid_s[i]), c_i]], [0.0, _T_MIN_S, -np.inf],
+                              [0.5, T_hi, np.inf], [0.02, 0.02, 0.1 * yscale], lengths, max_nfev=60)
+    Td, Tm, off = (float(v) for v in fr.x)
+    sd_td, sd_tm = float(fr.std[0]), float(fr.std[1])
+    joint_pct = fit_percent(yr, yr - fr.residuals)
+    ci = (Tm - Z95 * sd_tm, Tm + Z95 * sd_tm)
+    gain = joint_pct - without
+    checks = [(True, f"the profile's best lag is {1e3 * grid_s[i]:.0f} ms (interior)"),
+              (bool(np.isfinite(ci[0]) and ci[0] > 0 and Tm < 0.999 * T_hi),
+               f"T_m {1e3 * Tm:.1f} ms [{1e3 * ci[0]:.1f} .. {1e3 * ci[1]:.1f}]"),
+              (bool(np.isfinite(gain) and gain >= MIN_GAIN_PERCENT),
+               f"fit {joint_pct:.1f} % against {without:.1f} % without a lag")]
+    ok = all(c for c, _ in checks)
+    failed = [w for c, w in checks if not c]
+    why = "; ".join(w for _, w in checks) + (f" (rejected: {'; '.join(failed)})" if failed else "")
+    return JointLag(ok, why, Tm, ci, Td, sd_td, off, joint_pct, without, tuple(float(g) for g in grid_s),
+                    tuple(float(p) for p in pct), np.asarray(fr.cov)[:2, :2])
