@@ -1,0 +1,71 @@
+"""The rotor lag located by the attitude data when the thrust fit does not determine it
+(hexaid.ident.rotor_joint): recovered on a flight whose torques come through first-order
+motors, rejected on the simulator's lumped plant (no lag in its torque path)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+import hexaid.ident.identification as identification
+from hexaid.ident import identify
+from hexaid.io import Vehicle, read_flight
+from hexaid.sim.core import simulate
+from hexaid.sim.folder import write_flight_folder
+from hexaid.sim.profiles import paper, with_factors
+from hexaid.sim.scenarios import ident
+
+
+def _identified_without_thrust_lag(vehicle, tmp_path, seed, monkeypatch):
+    """A 12 s ``ident`` flight identified as if its thrust fit did not determine the rotor
+    lag (as on the realism table's "all" flight, whose thrust fit explains 44 %)."""
+    scen = ident(seed=seed, duration_s=12.0, vehicle=vehicle)
+    folder = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", seed)
+    truth = json.loads((folder / "truth.json").read_text())
+    monkeypatch.setattr(identification, "_attitude_rotor_lag", lambda thrust, rate: None)
+    idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"))
+    return idn, truth
+
+
+def test_joint_fit_recovers_the_motors_lag_and_the_delay(tmp_path, monkeypatch):
+    """First-order motors of T_m = 40 ms (no motor-to-motor spread, so that the torque per
+    unit demand is the vehicle file's): the lag from the attitude response is within its
+    interval of 40 ms and within 3 ms of it, and T_d within 3 ms of the injected delay
+    (without the lag: about +20 ms)."""
+    base = dataclasses.replace(paper(), T_d_attitude_s=0.0937)
+    v = with_factors("motors", base=base)
+    v = dataclasses.replace(v, realism=dataclasses.replace(v.realism, motor_spread=0.0))
+    idn, truth = _identified_without_thrust_lag(v, tmp_path, 3, monkeypatch)
+    T_m = v.realism.motor_T_s
+    for ax in ("roll", "pitch"):
+        choice = idn.attitude_model.details[ax]["rotor_lag_choice"]
+        joint = choice["joint"]
+        assert choice["used"] and choice["source"] == "attitude response", joint["why"]
+        assert "rotor lag" in idn.attitude_model.sources[ax]
+        lo, hi = joint["T_m_ci95"]
+        assert lo <= T_m <= hi and joint["T_m"] == pytest.approx(T_m, abs=0.003), ax
+        c = idn.channels[ax]
+        true = truth["delays_s"][ax]
+        assert c.T_d_s == pytest.approx(true, abs=0.003), ax
+        assert c.T_d_direct_s == pytest.approx(true, abs=0.003), ax
+        assert c.ci95["T_d"][0] <= true <= c.ci95["T_d"][1], ax
+        # the lag's uncertainty is on T_n, so in the interval of T_d
+        assert c.T_n_sigma_s > 0
+        assert choice["T_d"]["without"] - true > 0.01
+
+
+def test_joint_fit_is_rejected_on_the_lumped_plant(tmp_path, monkeypatch):
+    """In class (the paper profile: no lag in the torque path) the profile's best lag is 0:
+    rejected, and the delays are those of eq. 14 as filed (within 2 ms of the truth)."""
+    idn, truth = _identified_without_thrust_lag(paper(), tmp_path, 21, monkeypatch)
+    for ax in ("roll", "pitch"):
+        choice = idn.attitude_model.details[ax]["rotor_lag_choice"]
+        assert choice["source"] == "attitude response"
+        assert not choice["used"] and not choice["joint"]["accepted"], choice["joint"]["why"]
+        assert choice["joint"]["grid_fit_percent"][0] == max(choice["joint"]["grid_fit_percent"])
+        assert "rotor lag" not in idn.attitude_model.sources[ax]
+        c = idn.channels[ax]
+        assert c.T_d_s == choice["T_d"]["without"]
+        assert c.T_d_s == pytest.approx(truth["delays_s"][ax], abs=0.002), ax
