@@ -333,17 +333,22 @@ def clean_time_base(
     """Sort by time and drop duplicate or non-finite stamps, noting what was dropped."""
     t_s = np.asarray(t_s, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
-    ok = np.isfinite(t_s)
-    if values.ndim == 1:
-        ok &= np.isfinite(values)
+    # a finite sum of all stamps and values says all are finite (NaN and inf propagate;
+    # a sum that overflows only sends the check to the per-sample test)
+    if np.isfinite(np.sum(t_s)) and np.isfinite(np.sum(values)):
+        if t_s.base is not None or values.base is not None:
+            # compact copies; arrays that own their memory and need no cleaning are kept
+            # (a channel never holds a view into a larger buffer)
+            t_s, values = t_s.copy(), values.copy()
     else:
-        ok &= np.all(np.isfinite(values), axis=1)
-    if not ok.all():
-        warnings.append(notice("samples-dropped", f"{name}: dropped {int((~ok).sum())} samples "
-                               "with non-finite values", channel=name))
-    if not ok.all() or t_s.base is not None or values.base is not None:
-        # compact copies; arrays that own their memory and need no cleaning are kept (a
-        # channel never holds a view into a larger buffer)
+        ok = np.isfinite(t_s)
+        if values.ndim == 1:
+            ok &= np.isfinite(values)
+        else:
+            ok &= np.all(np.isfinite(values), axis=1)
+        if not ok.all():
+            warnings.append(notice("samples-dropped", f"{name}: dropped {int((~ok).sum())} "
+                                   "samples with non-finite values", channel=name))
         t_s, values = t_s[ok], values[ok]
     if t_s.size > 1 and np.any(np.diff(t_s) <= 0):
         order = np.argsort(t_s, kind="stable")

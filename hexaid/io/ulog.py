@@ -162,11 +162,16 @@ def _has(d: dict, *names: str) -> bool:
 
 
 def _vec(d: dict, base: str, k: int) -> np.ndarray:
-    return np.stack([d[f"{base}[{i}]"].astype(np.float64) for i in range(k)], axis=1)
+    return _cols(d, tuple(f"{base}[{i}]" for i in range(k)))
 
 
 def _cols(d: dict, names: tuple[str, ...]) -> np.ndarray:
-    return np.stack([d[n].astype(np.float64) for n in names], axis=1)
+    """The fields ``names`` of ``d`` as the columns of one float64 array (each converted
+    straight into its column: the values of ``np.stack([d[n].astype(float)...], 1)``)."""
+    out = np.empty((len(d[names[0]]), len(names)))
+    for i, n in enumerate(names):
+        out[:, i] = d[n]
+    return out
 
 
 def _times(d: dict, start_us: int, sample: bool) -> np.ndarray:

@@ -75,7 +75,12 @@ def drop_value_outliers(flight):
         limit = value_limit(name, ch.units)
         if limit is None or not len(ch):
             continue
-        mag = np.abs(ch.values) if ch.values.ndim == 1 else np.max(np.abs(ch.values), axis=1)
+        v = ch.values
+        # one pass over the whole array first: the extremes within the limit (a NaN
+        # anywhere makes them NaN) leave every sample in
+        if -limit <= np.min(v) and np.max(v) <= limit:
+            continue
+        mag = np.abs(v) if v.ndim == 1 else np.max(np.abs(v), axis=1)
         bad = ~(mag <= limit)   # NaN is bad too
         n_bad = int(np.count_nonzero(bad))
         if not n_bad:
