@@ -5,7 +5,11 @@ the load cell beside the log, the figures) run in forked child processes while t
 process runs the first one.  A forked child starts with this process's memory (no inputs
 are copied or pickled) and runs the same code on the same data, so its result is the one
 this process would compute, bit for bit; only the result comes back (pickled through a
-pipe).  Threads would not help: the stages are Python-heavy and hold the GIL.
+pipe).  Threads would not help there: the stages are Python-heavy and hold the GIL.
+
+Whole-array numpy work (the replay's resampling and FFTs over an hour's 900 000 samples)
+releases the GIL in its loops: :func:`in_thread` runs such a task in a thread beside this
+one, on the same arrays (nothing copied), with the same result as the serial call.
 
 Where ``fork`` is unavailable (not Linux), with ``jobs=1``, or with ``HEXAID_JOBS=1`` in
 the environment, the tasks run one after the other here.  A child that fails in any way
@@ -22,7 +26,7 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["default_jobs", "run_tasks", "single_threaded_blas"]
+__all__ = ["default_jobs", "in_thread", "run_tasks", "single_threaded_blas"]
 
 
 #: the variables that set the BLAS libraries' threads (one set by the user is left alone)
@@ -71,6 +75,44 @@ def default_jobs() -> int:
 
 def _can_fork() -> bool:
     return sys.platform.startswith("linux") and hasattr(os, "fork")
+
+
+def in_thread(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], Any]:
+    """Start ``task()`` in a thread; returns a callable that waits for it and returns its
+    result (or raises its exception).
+
+    For whole-array numpy work, which releases the GIL in its loops (module docstring):
+    the task must not depend on what this thread does meanwhile, and should issue no
+    warnings (their filters are the process's).  With ``jobs`` (default
+    :func:`default_jobs`) 1 the task runs here at once, and the callable returns its result.
+    """
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    box: list = []
+
+    def run() -> None:
+        try:
+            box.append((True, task()))
+        except BaseException as exc:        # noqa: BLE001 - raised by the caller's wait
+            box.append((False, exc))
+
+    if jobs <= 1:
+        run()
+        thread = None
+    else:
+        import threading
+
+        thread = threading.Thread(target=run, name="hexaid-array-task", daemon=True)
+        thread.start()
+
+    def wait() -> Any:
+        if thread is not None:
+            thread.join()
+        ok, value = box[0]
+        if not ok:
+            raise value
+        return value
+
+    return wait
 
 
 def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None,

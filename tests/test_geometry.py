@@ -12,6 +12,8 @@ from hexaid.core.frames import (
     attitude_thrust_of_accel,
     g_inverse,
     g_matrix,
+    g_terms,
+    g_times,
 )
 from hexaid.core.rotations import (
     body_z_of_quat,
@@ -23,6 +25,7 @@ from hexaid.core.rotations import (
     quat_of_rotvec,
     quat_to_body_z,
     quat_to_euler,
+    quat_to_roll_pitch,
     quat_to_rotmat,
     rotate_body_to_earth,
     rotmat_of_quat,
@@ -161,3 +164,31 @@ def test_norm_last_is_numpys_norm_bit_for_bit():
     q = np.array([0.3, -0.1, 0.2, 0.9])
     assert norm_last(q) == np.linalg.norm(q, axis=-1)
     assert np.array_equal(norm_last(q, keepdims=True), np.linalg.norm(q, axis=-1, keepdims=True))
+
+
+def test_g_times_is_the_matrix_product_bit_for_bit():
+    """The replay's G v / G⁻¹ v without the (N, 3, 3) matrices: einsum's values, signed
+    zeros, NaN and infinite components included."""
+    rng = np.random.default_rng(5)
+    n = 5000
+    eul = rng.normal(0.0, 1.0, (n, 3))
+    u4 = rng.uniform(5.0, 40.0, n)
+    v = rng.normal(0.0, 3.0, (n, 3))
+    v[:50] = 0.0
+    v[50:100] = -0.0
+    v[100:110, 2] = np.inf
+    v[110:120, 0] = np.nan
+    v[120:130, 1] = -np.inf
+    eul[130:140] = -0.0
+    terms = g_terms(eul)
+    with np.errstate(all="ignore"):
+        for inverse, mat in ((False, g_matrix), (True, g_inverse)):
+            want = np.einsum("nij,nj->ni", mat(eul, u4, M), v)
+            got = g_times(terms, u4, M, v, inverse=inverse)
+            assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
+def test_roll_pitch_are_the_euler_angles():
+    q = euler_to_quat(np.random.default_rng(6).normal(0.0, 1.0, (500, 3))) * 1.3
+    e = quat_to_euler(q)
+    assert np.array_equal(quat_to_roll_pitch(q), e[:, :2])

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hexaid.errors import InputError
-from hexaid.parallel import run_tasks
+from hexaid.parallel import in_thread, run_tasks
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
 
@@ -23,6 +23,21 @@ def test_tasks_run_in_other_processes_in_order():
     assert got[0] == me and got[1] != me            # the second one ran in a child
     np.testing.assert_array_equal(got[2], [0, 1, 4, 9, 16])
     assert run_tasks([os.getpid, os.getpid], jobs=1) == [me, me]
+
+
+def test_a_task_in_a_thread_returns_its_result_or_raises_its_error():
+    import threading
+
+    me = threading.get_ident()
+    x = np.arange(10.0)
+    for jobs in (1, 2):
+        wait = in_thread(lambda: (threading.get_ident(), x * 2.0), jobs=jobs)
+        ident, y = wait()
+        assert (ident == me) == (jobs == 1)        # one job: run here at once
+        np.testing.assert_array_equal(y, 2.0 * x)
+        wait = in_thread(lambda: 1 / 0, jobs=jobs)
+        with pytest.raises(ZeroDivisionError):
+            wait()
 
 
 def test_a_failing_child_task_fails_as_in_the_serial_loop():

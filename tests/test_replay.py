@@ -294,3 +294,25 @@ def test_airborne_intervals_without_the_angles_are_the_same(circle_flight, rel):
     for name in ("t_s", "thrust_sp", "u4_n", "accel_norm_mps2", "position_z_m", "hover_thrust"):
         a, b = getattr(lite, name), getattr(full, name)
         assert (a is None and b is None) or np.array_equal(a, b), name
+
+
+def test_threads_give_the_serial_replay_bit_for_bit(circle_flight, monkeypatch):
+    """The resampling, the column-by-column filters and the consistency check run in
+    threads beside each other: d̂ and every input equal the one-job run's, and the
+    column-by-column filter equals the filter of the whole (N, 3) spectrum."""
+    from hexaid.dob.freqfilter import FrequencyGrid, tf_response
+    from hexaid.dob.replay import _by_columns
+
+    _, fl, veh = circle_flight
+    two = replay(fl, veh, tau_s=[TAU, 0.1])
+    monkeypatch.setenv("HEXAID_JOBS", "1")
+    one = replay(fl, veh, tau_s=[TAU, 0.1])
+    assert np.array_equal(two.d_hat_mps2, one.d_hat_mps2)
+    _inputs_equal(two.inputs, one.inputs)
+    assert two.consistency == one.consistency
+    x = two.inputs.accel_minus_g
+    grid = FrequencyGrid(x.shape[0], two.inputs.fs_hz, 3.0)
+    H = [tf_response(([1.0], [0.05 * (k + 1), 1.0]), grid.omega) for k in range(3)]
+    whole = grid.inverse(grid.forward(x) * np.stack(H, axis=1))
+    monkeypatch.delenv("HEXAID_JOBS")
+    assert np.array_equal(_by_columns(grid, x, H), whole)

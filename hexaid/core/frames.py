@@ -30,6 +30,8 @@ __all__ = [
     "G_MPS2",
     "g_matrix",
     "g_inverse",
+    "g_terms",
+    "g_times",
     "accel_from_attitude_thrust",
     "attitude_thrust_from_accel",
     "attitude_thrust_of_accel",
@@ -76,6 +78,55 @@ def g_inverse(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray
     Gi[:, 1, 1] = -k * sp
     Gi[:, 2, 2] = -mass_kg / (np.cos(e[:, 0]) * np.cos(e[:, 1]))
     return Gi
+
+
+def g_terms(euler: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The attitude terms of :func:`g_matrix` and :func:`g_inverse`: ``(sin ψ, cos ψ,
+    cos φ cos θ)``, each (N,), for :func:`g_times` (computed once for both)."""
+    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
+    return np.sin(e[:, 2]), np.cos(e[:, 2]), np.cos(e[:, 0]) * np.cos(e[:, 1])
+
+
+def g_times(terms: tuple[np.ndarray, np.ndarray, np.ndarray], u4_n: np.ndarray,
+            mass_kg: float, v: np.ndarray, inverse: bool = False) -> np.ndarray:
+    """``G v`` (or ``G⁻¹ v``) per sample, shape (N, 3), without forming the matrices.
+
+    The values of ``np.einsum("nij,nj->ni", g_matrix(euler, u4_n, mass_kg), v)`` (or of
+    :func:`g_inverse`) bit for bit: the same products, summed in einsum's order from 0
+    over a row's three columns, G's zeros included (``0 * v`` keeps a NaN or infinite
+    component of ``v`` in the sum as the matrix product does; tests/test_geometry.py).
+
+    Parameters
+    ----------
+    terms : tuple of (N,) arrays
+        :func:`g_terms` of the Euler angles [φ, θ, ψ] [rad].
+    u4_n : (N,) array [N]
+        Collective thrust (the lateral gain).
+    mass_kg : float [kg]
+    v : (N, 3) array
+        ``[φ, θ, u4]``-like input for ``G`` [rad, rad, N]; NED acceleration for ``G⁻¹``
+        [m/s²].
+    inverse : bool
+        ``G⁻¹ v`` instead of ``G v``.
+    """
+    sp, cp, cc = terms
+    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), sp.shape)
+    v = np.asarray(v, dtype=np.float64)
+    v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
+    out = np.empty((sp.shape[0], 3))
+    if inverse:     # g_inverse's entries: k = m/u; [[-k sψ, k cψ], [-k cψ, -k sψ]], -m/(cφ cθ)
+        k = mass_kg / u
+        a00, a01, a10, a11 = -k * sp, k * cp, -k * cp, -k * sp
+        a22 = -mass_kg / cc
+    else:           # g_matrix's: k = u/m; [[-k sψ, -k cψ], [k cψ, -k sψ]], -cφ cθ / m
+        k = u / mass_kg
+        a00, a01, a10, a11 = -k * sp, -k * cp, k * cp, -k * sp
+        a22 = -cc / mass_kg
+    z2 = 0.0 * v2
+    out[:, 0] = 0.0 + a00 * v0 + a01 * v1 + z2
+    out[:, 1] = 0.0 + a10 * v0 + a11 * v1 + z2
+    out[:, 2] = 0.0 + 0.0 * v0 + 0.0 * v1 + a22 * v2
+    return out
 
 
 def accel_from_attitude_thrust(q: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:

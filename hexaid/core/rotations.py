@@ -23,6 +23,7 @@ __all__ = [
     "quat_to_rotmat",
     "quat_to_body_z",
     "quat_to_euler",
+    "quat_to_roll_pitch",
     "euler_to_quat",
     "quat_multiply",
     "quat_conjugate",
@@ -86,13 +87,24 @@ def quat_to_body_z(q: np.ndarray) -> np.ndarray:
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles ``[φ, θ, ψ]`` [rad] (roll, pitch, yaw) of quaternions ``[w,x,y,z]``."""
+    return _euler(q, 3)
+
+
+def quat_to_roll_pitch(q: np.ndarray) -> np.ndarray:
+    """``[φ, θ]`` [rad] of :func:`quat_to_euler` (the same values), without the yaw."""
+    return _euler(q, 2)
+
+
+def _euler(q: np.ndarray, k: int) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([phi, theta, psi], axis=-1)
+    out = np.empty(q.shape[:-1] + (k,))
+    out[..., 0] = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    out[..., 1] = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    if k == 3:
+        out[..., 2] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return out
 
 
 def euler_to_quat(euler: np.ndarray) -> np.ndarray:

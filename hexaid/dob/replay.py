@@ -33,20 +33,27 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.core.frames import G_MPS2, g_inverse, g_matrix
+from hexaid.core.frames import G_MPS2, g_terms, g_times
 from hexaid.core.models import (
     check_q_lambda_proper,
     nominal_thrust_coeffs,
     qfilter_coeffs,
     vehicle_attitude_coeffs,
 )
-from hexaid.core.rotations import norm_last, quat_to_body_z, quat_to_euler, rotate_body_to_earth
+from hexaid.core.rotations import (
+    norm_last,
+    quat_to_body_z,
+    quat_to_euler,
+    quat_to_roll_pitch,
+    rotate_body_to_earth,
+)
 from hexaid.dob.discrete import discretise, q_over_lambda
 from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
 from hexaid.errors import InputError, MissingSignalError, notice
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
+from hexaid.parallel import in_thread
 
 __all__ = ["ReplayInputs", "Replay", "prepare_inputs", "resample_inputs", "replay", "MODES",
            "DISCRETISATIONS", "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
@@ -267,20 +274,26 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
             f"the IMU, attitude and setpoint channels overlap for only {max(hi - lo, 0):.2f} s",
             path=flight.path)
     t = lo + np.arange(n) / fs
+
+    def setpoints():
+        q_sp = _hold(asp, t)
+        q_sp = q_sp / norm_last(q_sp, keepdims=True)
+        r_d = np.empty((n, 3))
+        r_d[:, :2] = quat_to_roll_pitch(q_sp)
+        r_d[:, 2] = _hold(tsp, t)
+        for name in ("accel_sp_dob", "accel_sp"):
+            if flight.has(name):
+                return q_sp, r_d, flight.channel(name).interp(t), flight.channel(name).source
+        return q_sp, r_d, None, ""
+
+    # the setpoints beside the measurements (numpy's loops release the GIL): the same arrays
+    wait = in_thread(setpoints)
     f = acc.interp(t)
     q = att.interp(t)
     a_minus_g = rotate_body_to_earth(q, f)
-    q_sp = _hold(asp, t)
-    q_sp = q_sp / norm_last(q_sp, keepdims=True)
-    e_sp = quat_to_euler(q_sp)
-    r_d = np.column_stack([e_sp[:, 0], e_sp[:, 1], _hold(tsp, t)])
-    accel_sp, acc_src = None, ""
-    for name in ("accel_sp_dob", "accel_sp"):
-        if flight.has(name):
-            accel_sp = flight.channel(name).interp(t)
-            acc_src = flight.channel(name).source
-            break
-    return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=quat_to_euler(q),
+    euler = quat_to_euler(q)
+    q_sp, r_d, accel_sp, acc_src = wait()
+    return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=euler,
                         accel_minus_g=a_minus_g, r_d=r_d, quat_sp=q_sp, accel_sp=accel_sp,
                         accel_sp_source=acc_src, thrust_scale_n=float("nan"),
                         thrust_scale_source="unscaled (resample_inputs)")
@@ -359,6 +372,7 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
         pad = settling_time_s([*lam, *((den, num) for num, den in lam),
                                *(qfilter_coeffs(tau, vehicle.q_a) for tau in taus)])
         grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, pad)
+    consistency = in_thread(lambda: _consistency(inp, m))      # beside the filters
     for i, tau in enumerate(taus):
         Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
@@ -370,7 +384,7 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
             d_hat[i] = _force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid)
     if mode == "force" and discretisation == "online":
         notes.append("force mode is always filtered exactly in the frequency domain")
-    consistency = _consistency(inp, m)
+    consistency = consistency()
     if consistency and consistency["rms_mps2"] > 0.5:
         warnings.append(notice(
             "setpoints-inconsistent",
@@ -391,15 +405,30 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
 
 def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.ndarray:
     Hq = tf_response(Q, grid.omega)
-    rd_spec = grid.forward(inp.r_d)
-    q_rd = grid.apply(rd_spec, Hq)                      # Q r_d, (N, 3)
+    terms = in_thread(lambda: g_terms(inp.euler_rad))
+    q_rd = _by_columns(grid, inp.r_d, [Hq] * 3)         # Q r_d, (N, 3)
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
-    r_hat = np.einsum("nij,nj->ni", g_inverse(inp.euler_rad, u_gain, m), inp.accel_minus_g)
-    r_spec = grid.forward(r_hat)
-    H = np.stack([Hq / tf_response(lam[k], grid.omega) for k in range(3)], axis=1)
-    y1 = grid.inverse(r_spec * H)                       # Q Λ_n⁻¹ r̂ per axis
-    return np.einsum("nij,nj->ni", g_matrix(inp.euler_rad, u_gain, m), y1 - q_rd)
+    terms = terms()
+    r_hat = g_times(terms, u_gain, m, inp.accel_minus_g, inverse=True)
+    y1 = _by_columns(grid, r_hat, [Hq / tf_response(lam[k], grid.omega) for k in range(3)])
+    return g_times(terms, u_gain, m, y1 - q_rd)         # y1: Q Λ_n⁻¹ r̂ per axis
+
+
+def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray]) -> np.ndarray:
+    """``grid.apply(grid.forward(x), np.stack(H, axis=1))`` of a (N, 3) record, column by
+    column (the last one in a thread: numpy's FFT releases the GIL); the same values (each
+    column is transformed on its own there too)."""
+    out = np.empty((grid.n, x.shape[1]))
+
+    def column(k: int) -> None:
+        out[:, k] = grid.apply(grid.forward(x[:, k]), H[k])
+
+    last = in_thread(lambda: column(x.shape[1] - 1))
+    for k in range(x.shape[1] - 1):
+        column(k)
+    last()
+    return out
 
 
 def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
@@ -417,14 +446,14 @@ def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
     q_rd = np.vstack([q_rd[:1], q_rd[:-1]])
     u_gain = q_rd[:, 2]
     _check_gain(u_gain)
-    r_hat = np.einsum("nij,nj->ni", g_inverse(inp.euler_rad, u_gain, m), inp.accel_minus_g)
+    r_hat = g_times(g_terms(inp.euler_rad), u_gain, m, inp.accel_minus_g, inverse=True)
     y1 = np.empty_like(r_hat)
     for k in range(3):
         zf = discretise(q_over_lambda(Q, lam[k]), fs, "bilinear")
         b, a = signal.ss2tf(zf.A, zf.B[:, None], zf.C[None, :], np.array([[zf.D]]))
         zi = signal.lfilter_zi(b[0], a) * r_hat[0, k]
         y1[:, k] = signal.lfilter(b[0], a, r_hat[:, k], zi=zi)[0]
-    return np.einsum("nij,nj->ni", g_matrix(inp.euler_rad, u_gain, m), y1 - q_rd)
+    return g_times(g_terms(inp.euler_rad), u_gain, m, y1 - q_rd)
 
 
 def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGrid | None
