@@ -2,9 +2,11 @@
 
 ``DataFrame.to_csv(float_format="%.6g")`` calls a Python formatter per value (about 5 µs
 each: 60 s for a 60-minute d̂ table of 900 000 rows × 13 columns).  :func:`columns_to_csv`
-formats a block of rows per ``%`` operation instead (about 6× faster) and gives the same
-text; :func:`frame_to_csv` sends any frame it cannot reproduce exactly (non-float columns,
-names that need quoting) to pandas itself.
+gives the same text faster: ``%.Pg`` columns (the replay's) are formatted by whole-array
+operations (:func:`hexaid.io.gformat.g_chars`, Python's characters; about 4× less CPU than
+``%``) on two threads, other formats a block of rows per ``%`` operation (about 6× faster
+than pandas) on two processes; :func:`frame_to_csv` sends any frame it cannot reproduce
+exactly (non-float columns, names that need quoting) to pandas itself.
 
 :func:`write_table` writes named columns as CSV (with the units in a JSON sidecar, so the
 CSV itself stays a plain table that every reader parses) or as Parquet (the units in the
@@ -13,7 +15,9 @@ schema's field metadata), chosen by the file name.
 
 from __future__ import annotations
 
+import functools
 import json
+import re
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -24,6 +28,8 @@ __all__ = ["frame_to_csv", "columns_to_csv", "write_table", "units_sidecar"]
 _SPECIAL = set(',"\n\r')
 _BLOCK_ROWS = 20_000        # rows per % operation (bounds the temporary tuple)
 _PARALLEL_ROWS = 200_000    # from this many rows, two processes format half each
+_VECTOR_ROWS = 16_384       # rows per whole-array block (its temporaries stay in the cache)
+_G_FORMAT = re.compile(r"%\.([0-9]+)g\Z")
 
 
 def frame_to_csv(df: Any, float_format: str = "%.6g") -> str:
@@ -67,7 +73,8 @@ def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%
     formats : str or list of str
         printf-style format of each float, one for all columns or one per column.
     jobs : int, optional
-        Processes for long tables (:func:`hexaid.parallel.run_tasks`; the same text).
+        Threads (``%.Pg`` formats: :func:`hexaid.parallel.in_thread`) or processes (other
+        formats: :func:`hexaid.parallel.run_tasks`) for long tables; the same text.
 
     Returns
     -------
@@ -76,9 +83,76 @@ def columns_to_csv(names: list[str], columns: Any, formats: str | list[str] = "%
         for a single format (one line per row, ``\\n`` line ends; NaN as an empty field);
         None when a name needs quoting or there are no columns.
     """
+    data = _csv_bytes(names, columns, formats, jobs)
+    return None if data is None else data.decode("utf-8")
+
+
+def _csv_bytes(names: list[str], columns: Any, formats: str | list[str] = "%.6g",
+               jobs: int | None = None) -> bytes | None:
+    """:func:`columns_to_csv` as UTF-8 bytes (what :func:`write_table` writes)."""
     if not names or any(_SPECIAL & set(n) for n in names):
         return None
     fmts = [formats] * len(names) if isinstance(formats, str) else list(formats)
+    from hexaid.io.gformat import MAX_PRECISION
+
+    precs = [int(m.group(1)) if (m := _G_FORMAT.match(f)) else 0 for f in fmts]
+    if all(1 <= p <= MAX_PRECISION for p in precs):
+        return _g_csv(names, columns, fmts, precs, jobs)
+    return _percent_csv(names, columns, fmts, jobs).encode("utf-8")
+
+
+def _g_csv(names: list[str], columns: Any, fmts: list[str], precs: list[int],
+           jobs: int | None) -> bytes:
+    """The CSV of ``%.Pg`` columns by whole-array blocks, the second half of a long table
+    in a thread (numpy's loops release the GIL)."""
+    from hexaid.io.gformat import g_chars, g_width
+    from hexaid.parallel import in_thread
+
+    cols = [np.ascontiguousarray(c, dtype=np.float64) for c in columns]
+    n = cols[0].shape[0] if cols else 0
+    widths = [g_width(p) for p in precs]
+    starts = np.cumsum([0] + [w + 1 for w in widths])       # each column, then , or \n
+    total = int(starts[-1])
+
+    def rows(a: int, b: int) -> bytes:
+        out = []
+        for s in range(a, b, _VECTOR_ROWS):
+            e = min(s + _VECTOR_ROWS, b)
+            text = np.empty((e - s, total), dtype=np.uint8)
+            keep = np.empty((e - s, total), dtype=bool)
+            for k, (c, p, w) in enumerate(zip(cols, precs, widths)):
+                o = int(starts[k])
+                block = text[:, o:o + w]
+                _, lo, hi, fb = g_chars(c[s:e], p, out=block)
+                for i in np.flatnonzero(fb):        # exponent notation, inf: Python's %
+                    b_ = (fmts[k] % float(c[s + i])).encode("ascii")
+                    block[i, :len(b_)] = np.frombuffer(b_, dtype=np.uint8)
+                    lo[i], hi[i] = 0, len(b_)
+                keep[:, o:o + w] = _spans(w)[lo * (w + 1) + hi]
+                text[:, o + w] = ord(",") if k < len(cols) - 1 else ord("\n")
+                keep[:, o + w] = True
+            out.append(np.compress(keep.ravel(), text.ravel()).tobytes())
+        return b"".join(out)
+
+    head = (",".join(names) + "\n").encode("utf-8")
+    if n >= _PARALLEL_ROWS:
+        second = in_thread(lambda: rows(n // 2, n), jobs)
+        first = rows(0, n // 2)
+        return head + first + second()
+    return head + rows(0, n)
+
+
+@functools.lru_cache(maxsize=None)
+def _spans(w: int) -> np.ndarray:
+    """``[lo * (w + 1) + hi, c]``: whether column ``c`` lies in ``[lo, hi)``, for
+    ``0 <= lo, hi <= w`` (the characters a field keeps of its block)."""
+    lo, hi = np.divmod(np.arange((w + 1) ** 2), w + 1)
+    c = np.arange(w)
+    return (c >= lo[:, None]) & (c < hi[:, None])
+
+
+def _percent_csv(names: list[str], columns: Any, fmts: list[str], jobs: int | None) -> str:
+    """The CSV of any printf formats, a block of rows per ``%`` operation."""
     arr = np.column_stack([np.asarray(c, dtype=np.float64) for c in columns])
     has_nan = bool(np.isnan(arr).any())
     # one % operation per block of rows (the format string repeated row by row)
@@ -163,10 +237,10 @@ def write_table(path: str | Path, columns: Mapping[str, np.ndarray],
         atomic_write_bytes(path, buf.getvalue().to_pybytes())
         return [path]
     fmts = [(formats or {}).get(n, "%.6g") for n in names]
-    text = columns_to_csv(names, [columns[n] for n in names], fmts)
-    if text is None:
+    data = _csv_bytes(names, [columns[n] for n in names], fmts)
+    if data is None:
         raise ValueError(f"column names that need quoting in a CSV: {names}")
-    atomic_write_text(path, text)
+    atomic_write_bytes(path, data)
     side = units_sidecar(path)
     doc = {"table": path.name, "columns": {n: {"unit": units[n][0], "description": units[n][1]}
                                            for n in names}, **meta}
