@@ -58,6 +58,24 @@ def test_masked_ncc_equals_brute_force():
         assert cover[idx] == pytest.approx(min(cov_want, 1.0), abs=1e-9)
 
 
+@pytest.mark.parametrize("n, m, c", [(40, 55, 2), (300, 200, 1), (50, 30, 3)])
+def test_masked_ncc_of_records_missing_only_at_their_ends(n, m, c, monkeypatch):
+    """Records whose valid samples are one unbroken run (resampled or whitened on a wider
+    grid) take the prefix-sum path; it equals the masked sums lag for lag."""
+    import hexaid.report.align_search as search
+
+    rng = np.random.default_rng(n + m)
+    x = np.cumsum(rng.standard_normal((n, c)), axis=0)
+    y = np.cumsum(rng.standard_normal((m, c)), axis=0)
+    x[:3], x[-5:], y[:7] = np.nan, np.nan, np.nan
+    lags, r, cover = masked_ncc(x, y, min_overlap=5)
+    monkeypatch.setattr(search, "_valid_span", lambda mask: None)     # the masked sums
+    lags2, r2, cover2 = masked_ncc(x, y, min_overlap=5)
+    assert np.array_equal(lags, lags2) and np.array_equal(np.isnan(r), np.isnan(r2))
+    np.testing.assert_allclose(r, r2, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(cover, cover2, rtol=0, atol=1e-11)
+
+
 @pytest.mark.parametrize("n, c, K", [(400, 1, 60), (300, 3, 120), (30, 2, 29), (7, 1, 6)])
 def test_ncc_near_lags_equals_masked_ncc_on_complete_records(n, c, K):
     """The prefix-sum / one-correlation path equals masked_ncc lag for lag (|k| <= K)."""
@@ -133,6 +151,46 @@ def test_align_fits_drift_and_honours_given_values():
     fixed = align_clocks(t_log, x, t_cell, y, drift_ppm=300.0)
     assert fixed.drift_method == "given"
     assert fixed.clock_offset_s == pytest.approx(10.0, abs=5e-4)
+
+
+@pytest.mark.parametrize("columns", [1, 3])
+def test_alignment_newton_steps_match_the_derivative_free_searches(columns):
+    """The closed-form derivatives of the correlation equal its finite differences, and
+    Newton's maxima equal the bounded scalar search (offset) and Nelder-Mead (offset and
+    drift) they replace, to those searches' tolerances (1 µs; 10 µs and 0.01 ppm)."""
+    from scipy.optimize import minimize, minimize_scalar
+
+    from hexaid.report.align_refine import _fit_offset_drift, _Objective, _refine_offset
+
+    rng = np.random.default_rng(columns)
+    t_log = np.arange(0.0, 200.0, 1 / 250)
+    starts, peaks = [5.0, 60.0, 120.0, 170.0], [5, 8, 6, 7]
+    gains = np.arange(1.0, columns + 1.0)
+    x = _pulses(t_log, starts, peaks)[:, None] * gains + 0.05 * rng.standard_normal((t_log.size, columns))
+    t_cell = np.arange(0.0, 215.0, 1 / 100)
+    y = _pulses((t_cell - 10.0) / (1 + 300e-6), starts, peaks)[:, None] * gains
+    obj = _Objective(t_log, x, t_cell, y)
+    o, d, ts = 10.003, 290e-6, obj.t_scale
+    r, g, h = obj.derivatives(o, d, with_drift=True)
+    assert r == pytest.approx(obj.r(o, d), abs=1e-12)
+    e = 1e-6
+    for j, (do, dd) in enumerate([(e, 0.0), (0.0, e / ts)]):
+        rp, gp, _ = obj.derivatives(o + do, d + dd, with_drift=True)
+        rm, gm, _ = obj.derivatives(o - do, d - dd, with_drift=True)
+        assert g[j] == pytest.approx((rp - rm) / (2 * e), rel=1e-5)
+        np.testing.assert_allclose(h[:, j], (gp - gm) / (2 * e), rtol=1e-4)
+    win = (55.0, 75.0)
+    o1, r1 = _refine_offset(obj, 10.02, 300e-6, 0.05, win)
+    ref = minimize_scalar(lambda v: -obj.r(v, 300e-6, win), method="bounded",
+                          bounds=(o1 - 0.0025, o1 + 0.0025), options={"xatol": 1e-6})
+    assert abs(o1 - ref.x) < 1e-6 and r1 >= -ref.fun - 1e-12
+    per = [(s + 10.0, 10.0 + 300e-6 * (s + 10.0)) for s in starts]
+    o2, d2, r2 = _fit_offset_drift(obj, per)
+    nm = minimize(lambda p: -obj.r(p[0] * 1e-3, p[1] * 1e-6), x0=[o2 * 1e3 + 0.5, d2 * 1e6 + 3],
+                  method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-12})
+    assert abs(o2 - nm.x[0] * 1e-3) < 1e-5 and abs(d2 * 1e6 - nm.x[1]) < 1e-2
+    assert r2 >= -nm.fun - 1e-12
+    assert o2 == pytest.approx(10.0, abs=1e-3) and d2 * 1e6 == pytest.approx(300.0, abs=5.0)
 
 
 def test_align_periodic_pulls_is_ambiguous():

@@ -16,12 +16,20 @@ from scipy import fft as sfft
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize, minimize_scalar
 
+from hexaid.report.align_newton import SplineDerivatives, correlation_derivatives, newton_maximum
+
 #: half-width of each pull's own offset search [s]
 _PULL_SEARCH_S = 0.05
 #: least residual of :meth:`_Objective.separation`, as a share of the log record's rms
 _SEPARATION_FLOOR = 0.01
 #: grid step of the wider offset searches [s] (:func:`_refine_offset`)
 _GRID_STEP_S = 0.0025
+#: Newton's steps stop when the offset (and the drift times the record's time scale) move
+#: by less than this [s]
+_NEWTON_TOL_S = 1e-9
+#: spline points evaluated at once by :meth:`_Objective.r_many` (about 8 bytes each per
+#: temporary array)
+_BATCH_POINTS = 2_000_000
 
 
 class _Objective:
@@ -38,30 +46,88 @@ class _Objective:
         self.cell_lo, self.cell_hi = float(t_cell[0]), float(t_cell[-1])
         self.spline = CubicSpline(t_cell, s_cell if s_cell.ndim == 2 else s_cell[:, None],
                                   axis=0, extrapolate=False)
+        self.spline_d = SplineDerivatives(self.spline.x, self.spline.c)
+        #: time scale of the drift in :meth:`derivatives` [s]
+        self.t_scale = max(float(np.max(np.abs(t_log))), 1.0)
+
+    def _window(self, window: tuple[float, float] | None) -> tuple[int, int]:
+        """Indices ``[i0, i1)`` of the log samples in ``window`` [s, log clock] (all without)."""
+        if window is None:
+            return 0, self.t.size
+        return (int(np.searchsorted(self.t, window[0], side="left")),
+                int(np.searchsorted(self.t, window[1], side="right")))
+
+    def _overlap(self, offset_s: float, drift: float, window: tuple[float, float] | None
+                 ) -> tuple[int, int, np.ndarray]:
+        """``(a0, a1, tc)``: the log samples ``[a0, a1)`` (in ``window``) whose mapped times
+        ``tc`` = ``offset + (1 + drift) t`` fall within the cell record."""
+        i0, i1 = self._window(window)
+        tc = offset_s + (1.0 + drift) * self.t[i0:i1]          # increasing
+        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
+        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
+        return i0 + j0, i0 + j1, tc[j0:j1]
+
+    def _saa(self, a0: int, a1: int) -> tuple[np.ndarray, float]:
+        """The log record's column sums and ``Σ (x - x̄)²`` over the samples ``[a0, a1)``."""
+        sx = self.px[a1] - self.px[a0]
+        return sx, float(self.pxx[a1] - self.pxx[a0] - np.sum(sx * sx) / (a1 - a0))
 
     def r(self, offset_s: float, drift: float, window: tuple[float, float] | None = None
           ) -> float:
         """Pearson correlation over the log samples (in ``window`` [s, log clock]) whose
         mapped times ``offset + (1 + drift) t`` fall within the cell record."""
-        i0, i1 = 0, self.t.size
-        if window is not None:
-            i0 = int(np.searchsorted(self.t, window[0], side="left"))
-            i1 = int(np.searchsorted(self.t, window[1], side="right"))
-        tc = offset_s + (1.0 + drift) * self.t[i0:i1]          # increasing
-        j0 = int(np.searchsorted(tc, self.cell_lo, side="left"))
-        j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
-        a0, a1 = i0 + j0, i0 + j1
+        a0, a1, tc = self._overlap(offset_s, drift, window)
         cnt = a1 - a0
         if cnt < 16:
             return -1.0
-        b = self.spline(tc[j0:j1])
+        b = self.spline(tc)
         b = b - b.mean(axis=0)
-        sx = self.px[a1] - self.px[a0]
-        saa = float(self.pxx[a1] - self.pxx[a0] - np.sum(sx * sx) / cnt)
+        saa = self._saa(a0, a1)[1]
         sab = float(np.sum(self.x[a0:a1] * b))                # Σ (x - x̄) b with Σ b = 0
         den = math.sqrt(max(saa, 0.0) * float(np.sum(b * b)))
         return sab / den if den > 0 else -1.0
 
+    def r_many(self, offsets_s: np.ndarray, drift: float,
+               window: tuple[float, float] | None = None) -> np.ndarray:
+        """:meth:`r` at each of the offsets [s] (increasing): one spline evaluation for all
+        of them when every offset maps the whole window into the cell record and the
+        points are few enough (:data:`_BATCH_POINTS`), else one offset at a time."""
+        offsets_s = np.asarray(offsets_s, float)
+        i0, i1 = self._window(window)
+        ts = (1.0 + drift) * self.t[i0:i1]
+        n = i1 - i0
+        if (n < 16 or n * offsets_s.size > _BATCH_POINTS or offsets_s[0] + ts[0] < self.cell_lo
+                or offsets_s[-1] + ts[-1] > self.cell_hi):
+            return np.array([self.r(float(o), drift, window) for o in offsets_s])
+        tc = offsets_s[:, None] + ts[None, :]                 # the times r maps, each row
+        b = self.spline(tc.ravel()).reshape(offsets_s.size, n, -1)
+        b -= b.mean(axis=1, keepdims=True)
+        saa = self._saa(i0, i1)[1]
+        sab = np.einsum("gkc,kc->g", b, self.x[i0:i1])
+        den = np.sqrt(max(saa, 0.0) * np.einsum("gkc,gkc->g", b, b))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(den > 0, sab / den, -1.0)
+
+    def derivatives(self, offset_s: float, drift: float,
+                    window: tuple[float, float] | None = None, with_drift: bool = False
+                    ) -> tuple[float, np.ndarray, np.ndarray]:
+        """:meth:`r` with its gradient and Hessian in the offset [s], and with
+        ``with_drift`` in the drift times :attr:`t_scale` [s] as well
+        (:func:`~hexaid.report.align_newton.correlation_derivatives`); NaN with fewer than
+        16 samples."""
+        a0, a1, tc = self._overlap(offset_s, drift, window)
+        p = 2 if with_drift else 1
+        if a1 - a0 < 16:
+            return float("nan"), np.full(p, np.nan), np.full((p, p), np.nan)
+        sx, saa = self._saa(a0, a1)
+        xc = self.x[a0:a1] - sx / (a1 - a0)
+        b, b1, b2 = self.spline_d(tc)
+        if not with_drift:
+            return correlation_derivatives(xc, saa, b, [b1], {(0, 0): b2})
+        s = (self.t[a0:a1] / self.t_scale)[:, None]         # ∂tc/∂(drift t_scale)
+        sb1, sb2 = s * b1, s * b2
+        return correlation_derivatives(xc, saa, b, [b1, sb1],
+                                       {(0, 0): b2, (0, 1): sb2, (1, 1): s * sb2})
 
     def shift_sigma(self, offset_s: float, drift: float, max_lag_s: float = 1.0) -> float:
         """Standard error [s] of the offset from the residual of the two records.
@@ -160,11 +226,20 @@ def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float
     than ``_GRID_STEP_S`` first takes the best of a grid of that step (the whitened records'
     correlation has ripples a bounded scalar search can stop on), then refines around it."""
     lo, hi = o0 - half_width_s, o0 + half_width_s
+    start = o0
     if half_width_s > _GRID_STEP_S:
         grid = np.linspace(lo, hi, int(np.ceil(2 * half_width_s / _GRID_STEP_S)) + 1)
-        k = int(np.argmax([obj.r(o, drift, window) for o in grid]))
+        k = int(np.argmax(obj.r_many(grid, drift, window)))
         step = grid[1] - grid[0]
         lo, hi = max(lo, grid[k] - step), min(hi, grid[k] + step)
+        start = float(grid[k])
+    # Newton's steps from the best of the grid (the same maximum as the bounded search,
+    # to rounding instead of to its xatol of 1 µs), the bounded search when they fail
+    found = newton_maximum(lambda p: obj.derivatives(float(p[0]), drift, window),
+                           [start], [lo], [hi], [_NEWTON_TOL_S])
+    if found is not None:
+        o = float(found[0])
+        return o, obj.r(o, drift, window)
     res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
                           bounds=(lo, hi), options={"xatol": 1e-6})
     return float(res.x), float(-res.fun)
@@ -219,14 +294,28 @@ def _drift_stderr_ppm(per: list[tuple[float, float]]) -> float | None:
 
 def _fit_offset_drift(obj: _Objective, per: list[tuple[float, float]]
                       ) -> tuple[float, float, float]:
-    """Offset [s] and drift [-] that maximise the correlation (Nelder-Mead from the line
-    through the per-pull offsets), with the correlation: ``(offset, drift, r)``."""
+    """Offset [s] and drift [-] that maximise the correlation, with the correlation:
+    ``(offset, drift, r)``.
+
+    From the line through the per-pull offsets, by Newton's steps on the closed-form
+    derivatives (:meth:`_Objective.derivatives`: about 4 evaluations of the spline over the
+    record); by Nelder-Mead (about 130) when they do not settle within ``_PULL_SEARCH_S`` of the
+    line (the offset, or the drift times :attr:`_Objective.t_scale`)."""
+    tk = np.array([p[0] for p in per])
+    slope, icpt = np.polyfit(tk, np.array([p[1] for p in per]), 1)
+    ts = obj.t_scale
+    found = newton_maximum(lambda p: obj.derivatives(float(p[0]), float(p[1]) / ts,
+                                                     with_drift=True),
+                           [icpt, slope * ts], [-np.inf, -np.inf], [np.inf, np.inf],
+                           [_NEWTON_TOL_S, _NEWTON_TOL_S], max_move=_PULL_SEARCH_S)
+    if found is not None:
+        o, d = float(found[0]), float(found[1]) / ts
+        return o, d, obj.r(o, d)
+
     def neg(p: np.ndarray) -> float:
         return -obj.r(p[0] * 1e-3, p[1] * 1e-6)
 
     # start from the line through the per-pull offsets (offset [ms], drift [ppm])
-    tk = np.array([p[0] for p in per])
-    slope, icpt = np.polyfit(tk, np.array([p[1] for p in per]), 1)
     x0 = np.array([icpt * 1e3, slope * 1e6])
     res = minimize(neg, x0=x0, method="Nelder-Mead",
                    options={"xatol": 1e-2, "fatol": 1e-10, "initial_simplex":

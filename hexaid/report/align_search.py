@@ -118,6 +118,9 @@ def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
     # centre for numerical stability (the statistic does not depend on it)
     x = np.where(mx[:, None] > 0, x - np.nanmean(x[mx > 0], axis=0), 0.0)
     y = np.where(my[:, None] > 0, y - np.nanmean(y[my > 0], axis=0), 0.0)
+    span_x, span_y = _valid_span(mx), _valid_span(my)
+    if span_x is not None and span_y is not None:
+        return _ncc_of_spans(x, y, span_x, span_y, min_overlap)
     xc = _Correlator(x.shape[0], y.shape[0])
     Mx, My = xc.a(mx), xc.b(my)           # each record's transform once (used twice or more)
     cols = range(x.shape[1])
@@ -141,6 +144,72 @@ def masked_ncc(x: np.ndarray, y: np.ndarray, min_overlap: int = 2
     cover = np.sqrt(np.clip(vx / vx_total, 0.0, 1.0)) if vx_total > 0 else np.zeros_like(vx)
     cover[bad] = np.nan
     lags = np.arange(-(x.shape[0] - 1), y.shape[0])
+    return lags, np.clip(r, -1.0, 1.0), cover
+
+
+def _valid_span(mask: np.ndarray) -> tuple[int, int] | None:
+    """``(start, stop)`` when the valid samples (``mask > 0``) are one unbroken run of at
+    least 2, else None."""
+    idx = np.flatnonzero(mask > 0)
+    if idx.size < 2 or idx[-1] - idx[0] + 1 != idx.size:
+        return None
+    return int(idx[0]), int(idx[-1]) + 1
+
+
+def _cumsum0(a: np.ndarray) -> np.ndarray:
+    """``Σ_{i<j} a[i]`` for ``j = 0 .. len(a)``."""
+    out = np.empty(a.size + 1)
+    out[0] = 0.0
+    np.cumsum(a, out=out[1:])
+    return out
+
+
+def _ncc_of_spans(x: np.ndarray, y: np.ndarray, span_x: tuple[int, int],
+                  span_y: tuple[int, int], min_overlap: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`masked_ncc` of the centred records ``x`` (n, c) and ``y`` (m, c) (zero where
+    missing) whose valid samples are the unbroken runs ``span_x`` and ``span_y``, such as
+    a record resampled or whitened on a grid wider than itself.
+
+    Every overlap is then an unbroken run of both records, so its count and its sums of
+    ``x``, ``x²``, ``y``, ``y²`` are differences of prefix sums, and only ``Σ x[i] y[i+k]``
+    needs a transform: 3 transforms per column instead of the 12 of the masked sums (the
+    same values to rounding).
+    """
+    (ax, bx), (ay, by) = span_x, span_y
+    n, m = x.shape[0], y.shape[0]
+    xs, ys = x[ax:bx], y[ay:by]
+    n1, m1 = xs.shape[0], ys.shape[0]
+    k1 = np.arange(-(n1 - 1), m1)                      # lags of the valid runs
+    lo, hi = np.maximum(0, -k1), np.minimum(n1, m1 - k1)  # x indices of each overlap
+    ylo, yhi = lo + k1, hi + k1                        # y indices of each overlap
+    cnt = (hi - lo).astype(float)
+    nn = np.maximum(cnt, 1.0)
+    xc = _Correlator(n1, m1)
+    cov = vx = vy = sxx = syy = 0.0
+    for c in range(x.shape[1]):        # one column at a time: every array is (n + m - 1,)
+        a, b = xs[:, c], ys[:, c]
+        cov = cov + xc(xc.b(b), xc.a(a))
+        pa, pb = _cumsum0(a), _cumsum0(b)
+        sx, sy = pa[hi] - pa[lo], pb[yhi] - pb[ylo]
+        pa, pb = _cumsum0(a * a), _cumsum0(b * b)
+        sxx_c, syy_c = pa[hi] - pa[lo], pb[yhi] - pb[ylo]
+        sxx, syy = sxx + sxx_c, syy + syy_c
+        cov = cov - sx * sy / nn
+        vx = vx + (sxx_c - sx * sx / nn)
+        vy = vy + (syy_c - sy * sy / nn)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r1 = cov / np.sqrt(vx * vy)
+    tol = 1e-9 * max(float(np.max(sxx, initial=0.0)), float(np.max(syy, initial=0.0)), 1e-300)
+    bad = (cnt < min_overlap) | (vx <= tol) | (vy <= tol)
+    r1[bad] = np.nan
+    vx_total = float(np.sum((xs - xs.mean(axis=0)) ** 2))
+    cover1 = np.sqrt(np.clip(vx / vx_total, 0.0, 1.0)) if vx_total > 0 else np.zeros_like(vx)
+    cover1[bad] = np.nan
+    lags = np.arange(-(n - 1), m)
+    at = k1 + (ay - ax) + (n - 1)                      # the same lags of the whole records
+    r, cover = np.full(lags.size, np.nan), np.full(lags.size, np.nan)
+    r[at], cover[at] = r1, cover1
     return lags, np.clip(r, -1.0, 1.0), cover
 
 

@@ -1,0 +1,155 @@
+"""Newton steps for the clock alignment's refinement: the correlation of the log record
+with the cell record's cubic spline, and its first and second derivatives in the offset
+(and the drift), in closed form.
+
+The correlation at mapped times ``tc = offset + (1 + drift) t`` is
+
+    r = A / √(S C),   A = Σ x̃ b,   C = Σ (b - b̄)²,   S = Σ x̃²
+
+over the log samples whose mapped times fall in the cell record (``x̃`` the log record
+about its mean there, ``b`` the spline at ``tc``, columns pooled).  The spline's own
+derivatives give ``∂b/∂offset = b'`` and ``∂b/∂drift = t b'`` (and ``b''``, ``t b''``,
+``t² b''`` for the second), so a Newton step needs one evaluation of the spline and its
+two derivatives where a derivative-free search (Brent, Nelder-Mead) evaluates the
+correlation 15-130 times.  Newton's maximum is the same local maximum, found to rounding
+instead of to the search's tolerance (1 µs for Brent's ``xatol``, 10 µs and 0.01 ppm for the
+Nelder-Mead simplex).
+
+Times are in seconds, drifts are fractions (1e-6 per ppm), forces in newtons.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+__all__ = ["SplineDerivatives", "correlation_derivatives", "newton_maximum"]
+
+
+class SplineDerivatives:
+    """A cubic spline's value and first two derivatives at many points at once.
+
+    Parameters
+    ----------
+    breaks : ndarray (k + 1,) [s]
+        The spline's breakpoints, increasing (``scipy.interpolate.CubicSpline.x``).
+    coefs : ndarray (4, k, c)
+        Its local power-basis coefficients, highest power first (``CubicSpline.c``).
+    """
+
+    def __init__(self, breaks: np.ndarray, coefs: np.ndarray):
+        self.x = np.asarray(breaks, float)
+        k, c = coefs.shape[1], coefs.shape[2]
+        # one row per interval (its 4 c coefficients together): a gather of rows
+        self.rows = np.ascontiguousarray(np.transpose(coefs, (1, 0, 2)).reshape(k, 4 * c))
+        self.c = c
+        h = np.diff(self.x)
+        self.h = float(np.median(h))
+        # breakpoints at one step (to rounding): the interval by arithmetic, not by search
+        self.uniform = bool(np.max(np.abs(h - self.h)) <= 1e-9 * self.h)
+
+    def interval(self, tc: np.ndarray) -> np.ndarray:
+        """Index of the interval holding each of the times ``tc`` [s] (within the breaks)."""
+        k = self.x.size - 2
+        if self.uniform:
+            i = np.floor((tc - self.x[0]) * (1.0 / self.h)).astype(np.intp)
+            np.clip(i, 0, k, out=i)
+            # a time within rounding of a break may land in the neighbouring interval; the
+            # cubic pieces meet there with equal value and two derivatives, so it is exact
+            # to rounding either way
+            return i
+        return np.clip(np.searchsorted(self.x, tc, side="right") - 1, 0, k)
+
+    def __call__(self, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(b, b', b'')`` at the times ``tc`` (n,) [s], each (n, c)."""
+        i = self.interval(tc)
+        dx = (tc - self.x[i])[:, None]
+        co = self.rows[i]
+        c = self.c
+        c0, c1, c2, c3 = co[:, :c], co[:, c:2 * c], co[:, 2 * c:3 * c], co[:, 3 * c:]
+        b = ((c0 * dx + c1) * dx + c2) * dx + c3
+        b1 = (3.0 * c0 * dx + 2.0 * c1) * dx + c2
+        b2 = 6.0 * c0 * dx + 2.0 * c1
+        return b, b1, b2
+
+
+def correlation_derivatives(xc: np.ndarray, saa: float, b: np.ndarray, d1: list[np.ndarray],
+                            d2: dict[tuple[int, int], np.ndarray]
+                            ) -> tuple[float, np.ndarray, np.ndarray]:
+    """The correlation ``r = Σ xc b / √(saa Σ (b - b̄)²)`` with its gradient and Hessian.
+
+    Parameters
+    ----------
+    xc : ndarray (n, c)
+        The log record about its mean over the samples used.
+    saa : float
+        ``Σ xc²``.
+    b : ndarray (n, c)
+        The cell record's spline at the mapped times.
+    d1 : list of ndarray (n, c)
+        ``∂b/∂p_j`` for each parameter ``p_j``.
+    d2 : dict of ndarray (n, c)
+        ``∂²b/∂p_j∂p_k`` for ``j <= k``.
+
+    Returns
+    -------
+    r : float
+    grad : ndarray (p,)
+    hess : ndarray (p, p)
+        NaN when the records do not vary.
+    """
+    p = len(d1)
+    bc = b - b.mean(axis=0)
+    A = float(np.sum(xc * b))
+    C = float(np.sum(bc * bc))
+    if not (C > 0 and saa > 0):
+        return float("nan"), np.full(p, np.nan), np.full((p, p), np.nan)
+    Aj = np.array([float(np.sum(xc * d)) for d in d1])
+    Cj = np.array([2.0 * float(np.sum(bc * d)) for d in d1])
+    dc = [d - d.mean(axis=0) for d in d1]
+    g = 1.0 / math.sqrt(saa * C)                 # r = A g; g' = -g/(2C), g'' = 3g/(4C²)
+    r = A * g
+    grad = g * (Aj - 0.5 * A * Cj / C)
+    hess = np.empty((p, p))
+    for j in range(p):
+        for k in range(j, p):
+            Ajk = float(np.sum(xc * d2[j, k]))
+            Cjk = 2.0 * float(np.sum(dc[j] * d1[k])) + 2.0 * float(np.sum(bc * d2[j, k]))
+            hess[j, k] = hess[k, j] = g * (Ajk - 0.5 * (Aj[j] * Cj[k] + Aj[k] * Cj[j]) / C
+                                           + A * (0.75 * Cj[j] * Cj[k] / C ** 2 - 0.5 * Cjk / C))
+    return r, grad, hess
+
+
+def newton_maximum(derivs: Callable[[np.ndarray], tuple[float, np.ndarray, np.ndarray]],
+                   p0, lo, hi, tol, max_move=np.inf, max_iter: int = 30) -> np.ndarray | None:
+    """The local maximum of a smooth function from ``p0`` by Newton's steps in the box
+    ``[lo, hi]``, or None when the steps do not settle (a Hessian not negative definite,
+    ``max_iter`` steps, a non-finite value, a point farther than ``max_move`` from
+    ``p0`` in any component): the caller then searches as before.
+
+    ``derivs(p)`` gives ``(f, grad, hess)``; the steps stop when every component moves by
+    less than ``tol`` (same units as ``p``).  A step that would leave the box is cut at its
+    edge; a maximum on the edge (the gradient still pointing out after the cut) is
+    returned there.
+    """
+    p0 = np.array(p0, float)
+    p = p0.copy()
+    for _ in range(max_iter):
+        f, grad, hess = derivs(p)
+        if not (np.isfinite(f) and np.all(np.isfinite(grad)) and np.all(np.isfinite(hess))):
+            return None
+        try:
+            np.linalg.cholesky(-hess)
+        except np.linalg.LinAlgError:
+            return None
+        step = -np.linalg.solve(hess, grad)
+        new = np.clip(p + step, lo, hi)
+        moved = np.abs(new - p)
+        p = new
+        if np.any(np.abs(p - p0) > max_move):
+            return None
+        if np.all(moved < tol):
+            return p
+    return None
