@@ -173,31 +173,42 @@ def _ncc_of_spans(x: np.ndarray, y: np.ndarray, span_x: tuple[int, int],
 
     Every overlap is then an unbroken run of both records, so its count and its sums of
     ``x``, ``x²``, ``y``, ``y²`` are differences of prefix sums, and only ``Σ x[i] y[i+k]``
-    needs a transform: 3 transforms per column instead of the 12 of the masked sums (the
-    same values to rounding).
+    needs a transform: 3 transforms per column instead of the 12 of the masked sums, and
+    only of the lags that overlap by ``min_overlap`` samples or more (the same values to
+    rounding).
     """
     (ax, bx), (ay, by) = span_x, span_y
     n, m = x.shape[0], y.shape[0]
+    lags = np.arange(-(n - 1), m)
+    r, cover = np.full(lags.size, np.nan), np.full(lags.size, np.nan)
     xs, ys = x[ax:bx], y[ay:by]
     n1, m1 = xs.shape[0], ys.shape[0]
-    k1 = np.arange(-(n1 - 1), m1)                      # lags of the valid runs
+    # the lags of the valid runs that overlap by min_overlap samples or more (NaN elsewhere)
+    kl, kh = max(-(n1 - 1), min_overlap - n1), min(m1 - 1, m1 - min_overlap)
+    if kl > kh:
+        return lags, r, cover
+    k1 = np.arange(kl, kh + 1)
     lo, hi = np.maximum(0, -k1), np.minimum(n1, m1 - k1)  # x indices of each overlap
     ylo, yhi = lo + k1, hi + k1                        # y indices of each overlap
     cnt = (hi - lo).astype(float)
     nn = np.maximum(cnt, 1.0)
-    xc = _Correlator(n1, m1)
-    cov = vx = vy = sxx = syy = 0.0
-    for c in range(x.shape[1]):        # one column at a time: every array is (n + m - 1,)
+    # a circular correlation of this length holds those lags without wrapping
+    L = sfft.next_fast_len(max(m1 - kl, kh + n1), real=True)
+    spec = 0.0
+    vx = vy = sxx = syy = 0.0
+    sxsy = 0.0
+    for c in range(x.shape[1]):        # one column at a time: every array is one per lag
         a, b = xs[:, c], ys[:, c]
-        cov = cov + xc(xc.b(b), xc.a(a))
+        spec = spec + np.conj(sfft.rfft(a, L)) * sfft.rfft(b, L)
         pa, pb = _cumsum0(a), _cumsum0(b)
         sx, sy = pa[hi] - pa[lo], pb[yhi] - pb[ylo]
         pa, pb = _cumsum0(a * a), _cumsum0(b * b)
         sxx_c, syy_c = pa[hi] - pa[lo], pb[yhi] - pb[ylo]
         sxx, syy = sxx + sxx_c, syy + syy_c
-        cov = cov - sx * sy / nn
+        sxsy = sxsy + sx * sy / nn
         vx = vx + (sxx_c - sx * sx / nn)
         vy = vy + (syy_c - sy * sy / nn)
+    cov = sfft.irfft(spec, L)[k1 % L] - sxsy           # Σ x[i] y[i+k] - Σx Σy / n
     with np.errstate(invalid="ignore", divide="ignore"):
         r1 = cov / np.sqrt(vx * vy)
     tol = 1e-9 * max(float(np.max(sxx, initial=0.0)), float(np.max(syy, initial=0.0)), 1e-300)
@@ -206,10 +217,8 @@ def _ncc_of_spans(x: np.ndarray, y: np.ndarray, span_x: tuple[int, int],
     vx_total = float(np.sum((xs - xs.mean(axis=0)) ** 2))
     cover1 = np.sqrt(np.clip(vx / vx_total, 0.0, 1.0)) if vx_total > 0 else np.zeros_like(vx)
     cover1[bad] = np.nan
-    lags = np.arange(-(n - 1), m)
-    at = k1 + (ay - ax) + (n - 1)                      # the same lags of the whole records
-    r, cover = np.full(lags.size, np.nan), np.full(lags.size, np.nan)
-    r[at], cover[at] = r1, cover1
+    at = kl + (ay - ax) + (n - 1)                      # the same lags of the whole records
+    r[at:at + k1.size], cover[at:at + k1.size] = r1, cover1
     return lags, np.clip(r, -1.0, 1.0), cover
 
 

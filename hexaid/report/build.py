@@ -257,6 +257,8 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
     if missing:     # the model-free clock alignment beside the identification (2 processes)
         from hexaid.parallel import run_tasks
 
+        _import_identification()
+
         def beside():
             # the log on the replay grid, made once: for the clock alignment here (it needs
             # no vehicle) and for the replays after the identification
@@ -272,6 +274,18 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
         veh, notes, ident, substituted = _identify(flight, vehicle)
         early = resampled = None
     return veh, notes, ident, substituted, early, resampled
+
+
+def _import_identification() -> None:
+    """Import the identification's modules in this process, before it forks the process
+    that identifies: that process needs them, and this one needs them to read the result
+    back (unpickling its classes imports their modules: scipy.signal and scipy.stats, 0.5
+    CPU-s, which came after the alignment, on the report's critical path).  Nothing when
+    hexaid.ident is not available (:func:`_identify` then says so)."""
+    try:
+        import hexaid.ident.identification  # noqa: F401
+    except ImportError:
+        pass
 
 
 def _replays(flight, veh, dob_replay, jobs: int | None, resampled=None) -> tuple[Any, Any, Any]:
