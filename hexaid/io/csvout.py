@@ -114,7 +114,7 @@ def _g_csv(names: list[str], columns: Any, fmts: list[str], precs: list[int],
     starts = np.cumsum([0] + [w + 1 for w in widths])       # each column, then , or \n
     total = int(starts[-1])
 
-    def rows(a: int, b: int) -> bytes:
+    def rows(a: int, b: int) -> list[bytes]:
         out = []
         for s in range(a, b, _VECTOR_ROWS):
             e = min(s + _VECTOR_ROWS, b)
@@ -132,14 +132,14 @@ def _g_csv(names: list[str], columns: Any, fmts: list[str], precs: list[int],
                 text[:, o + w] = ord(",") if k < len(cols) - 1 else ord("\n")
                 keep[:, o + w] = True
             out.append(np.compress(keep.ravel(), text.ravel()).tobytes())
-        return b"".join(out)
+        return out
 
-    head = (",".join(names) + "\n").encode("utf-8")
+    head = [(",".join(names) + "\n").encode("utf-8")]
     if n >= _PARALLEL_ROWS:
         second = in_thread(lambda: rows(n // 2, n), jobs)
         first = rows(0, n // 2)
-        return head + first + second()
-    return head + rows(0, n)
+        return b"".join(head + first + second())
+    return b"".join(head + rows(0, n))
 
 
 @functools.lru_cache(maxsize=None)

@@ -100,7 +100,8 @@ def g_chars(x: np.ndarray, precision: int, out: np.ndarray | None = None
             e[off] = ee
             s[off] = np.where(kk >= 0, ax[off] * _POW10[np.abs(kk)], ax[off] / _POW10[np.abs(kk)])
         m = np.rint(s)
-        close = np.abs(s - np.floor(s) - 0.5) <= 2.0 * np.spacing(s)   # rounding not certain
+        # the rounding is not certain within an ulp of s (< 10^p) of a half-integer
+        close = np.abs(s - np.floor(s) - 0.5) <= 2.0 * np.spacing(hi_m)
     up = m >= hi_m                             # 9.99..95 -> 10.0..0
     m[up] = lo_m
     e[up] += 1
@@ -109,38 +110,44 @@ def g_chars(x: np.ndarray, precision: int, out: np.ndarray | None = None
     use = ok & ~fallback
     e = np.where(use, e, 0)
     digits = _digits(np.where(use, m, 0.0), p)     # zero, NaN and fallback: digits 0
-    nz = np.ones(n, dtype=np.intp)                 # significant digits up to the last non-0
+    nz = np.ones(n, dtype=np.int8)                 # significant digits up to the last non-0
     for j in range(1, p):
-        nz = np.where(digits[j] != _ZERO, j + 1, nz)
+        nz[digits[j] != _ZERO] = j + 1
     # fixed notation, unsigned, in columns 1..: X >= 0: d_0..d_X '.' d_X+1..d_p-1;
     # X < 0: '0' '.' (-X-1 zeros) d_0..d_p-1 (columns past the text are left as they fall)
+    # (selections by uint8 arithmetic, b + (a - b) * mask, wrapping modulo 256: 4x faster
+    # than np.where here)
     e8 = e.astype(np.int8)
-    small = bool((e8 < 0).any())
+    is_x = {v: (e8 == v).view(np.uint8) for v in range(-4, p)}
+    small = (e8 < 0).view(np.uint8)
+    any_small = bool(small.any())
     chars = np.empty((n, g_width(p)), dtype=np.uint8) if out is None else out
     chars[:, 0] = _MINUS
     for j in range(p + 5):
         if j == 0:
             col = digits[0]
         elif j < p:
-            col = np.where(e8 >= j, digits[j], np.where(e8 == j - 1, _DOT, digits[j - 1]))
+            a, b = digits[j], digits[j - 1]
+            col = b + (a - b) * (e8 >= j).view(np.uint8) + (_DOT - b) * is_x[j - 1]
         elif j == p:
-            col = np.where(e8 == p - 1, _DOT, digits[p - 1])
+            b = digits[p - 1]
+            col = b + (_DOT - b) * is_x[p - 1]
         else:
             col = None
-        if small:
-            fill = _DOT if j == 1 else _ZERO
-            col = np.full(n, fill, np.uint8) if col is None else np.where(e8 < 0, fill, col)
+        if any_small:
+            fill = np.full(n, _DOT if j == 1 else _ZERO, np.uint8)
             for v in range(-4, 0):
                 d = j - 1 + v
                 if j >= 2 and 0 <= d < p:
-                    col = np.where(e8 == v, digits[d], col)
+                    fill += (digits[d] - fill) * is_x[v]
+            col = fill if col is None else col + (fill - col) * small
         if col is not None:
             chars[:, j + 1] = col
-    pos = e >= 0
-    length = np.where(pos, np.where(nz <= e + 1, e + 1, nz + 1), 1 - e + nz)
+    e1 = e8 + np.int8(1)
+    length = np.where(e8 >= 0, np.where(nz <= e1, e1, nz + np.int8(1)), np.int8(1) - e8 + nz)
     neg = np.signbit(x)
     lo = (~neg).astype(np.intp)
-    hi = 1 + length
+    hi = length.astype(np.intp) + 1
     nan = np.isnan(x)
     if nan.any():
         lo[nan] = hi[nan] = 0
