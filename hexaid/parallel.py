@@ -63,9 +63,10 @@ def default_jobs() -> int:
             return max(1, int(env))
         except ValueError:
             pass
-    import multiprocessing
-
-    if multiprocessing.parent_process() is not None:
+    # a process that multiprocessing started has it imported (a fork inherits it, a spawned
+    # child's bootstrap imports it): no need to import it (6 ms) to ask
+    mp = sys.modules.get("multiprocessing")
+    if mp is not None and mp.parent_process() is not None:
         return 1
     try:
         return max(1, len(os.sched_getaffinity(0)))

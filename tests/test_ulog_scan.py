@@ -203,6 +203,25 @@ def test_simulated_log_equal_pyulog(tmp_path):
         assert ("vehicle_attitude", 0) in out.stats
 
 
+def test_chunks_on_two_threads_equal_pyulog(tmp_path, monkeypatch):
+    """The candidate search and the gather run chunk by chunk, half the chunks in a
+    thread: with chunks of 1 kB (some 190 of them) the parse is still pyulog's, on two
+    threads and on one."""
+    from hexaid.io import ulog_scan
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import to_topic_log
+    from hexaid.sim.scenarios import tether
+    from hexaid.sim.writers import write_log
+
+    res = simulate(tether(seed=4, duration_s=3.0).config)
+    p = write_log(to_topic_log(res, 4), tmp_path / "sim.ulg", "ulog")
+    monkeypatch.setattr(ulog_scan, "_CHUNK", 1024)
+    assert p.stat().st_size > 100 * 1024
+    for jobs in ("2", "1"):
+        monkeypatch.setenv("HEXAID_JOBS", jobs)
+        _check_same(p, list(NEEDED_TOPICS))
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(pos=st.integers(min_value=0, max_value=10_000), byte=st.integers(0, 255),
        cut=st.integers(min_value=0, max_value=300))

@@ -137,8 +137,7 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
     whole message inside the buffer (sorted, int64), with the message size and the
     ``msg_id`` read there (uint16 each): read while the chunk is resident, so that the
     file is not paged in again for them."""
-    out, sizes, mids = [], [], []
-    for lo in range(start, end, _CHUNK):
+    def chunk(lo: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         hi = min(lo + _CHUNK, end)
         seg = u8[lo + 2:min(hi + 2, u8.size)]
         i = np.flatnonzero(seg == _D).astype(np.int64) + lo
@@ -146,16 +145,34 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
         size = u8[i].astype(np.int64) | (u8[i + 1].astype(np.int64) << 8)
         keep = lut[size] & (i + 3 + size <= u8.size)
         i = i[keep]
-        out.append(i)
-        sizes.append(size[keep].astype(np.uint16))
-        mids.append(u8[i + 3].astype(np.uint16) | (u8[i + 4].astype(np.uint16) << 8))
+        mid = u8[i + 3].astype(np.uint16) | (u8[i + 4].astype(np.uint16) << 8)
         if mm is not None:
             release_pages(mm, lo, hi)
-        if bar is not None:
-            bar.update(0.6 * hi)
-    if not out:
+        return i, size[keep].astype(np.uint16), mid
+
+    los = list(range(start, end, _CHUNK))
+    parts = _two_threads(los, chunk, bar, lambda lo: 0.6 * min(lo + _CHUNK, end))
+    if not parts:
         return np.zeros(0, np.int64), np.zeros(0, np.uint16), np.zeros(0, np.uint16)
-    return np.concatenate(out), np.concatenate(sizes), np.concatenate(mids)
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(3))
+
+
+def _two_threads(items: list, work, bar=None, done=None) -> list:
+    """``[work(x) for x in items]``, the second half in a thread (numpy's loops release
+    the GIL; each item's work is independent); the progress bar follows the first half."""
+    from hexaid.parallel import in_thread
+
+    half = (len(items) + 1) // 2 if len(items) > 1 else len(items)
+    wait = in_thread(lambda: [work(x) for x in items[half:]])
+    first = []
+    for x in items[:half]:
+        first.append(work(x))
+        if bar is not None:
+            bar.update(done(x) / 2)
+    rest = wait()
+    if bar is not None and items:
+        bar.update(done(items[-1]))
+    return first + rest
 
 
 def _data_start(buf, n: int) -> int:
@@ -384,7 +401,7 @@ def _gather(mm, n: int, start: int, pos_of: dict, ts_of: dict, walk: _Walk, bar:
     u64 = _strided(mm, n, np.dtype("<u8"))
     recs = {m: _strided(mm, n, np.dtype((np.void, subs[m].dtype.itemsize)))
             for m in pos_of if m in subs}
-    for r0 in range(start, n, _CHUNK):
+    def region(r0: int) -> None:       # the messages starting in [r0, r1): disjoint slices
         r1 = min(r0 + _CHUNK, n)
         for msg_id, p in pos_of.items():
             k0, k1 = np.searchsorted(p, (r0, r1))
@@ -394,7 +411,20 @@ def _gather(mm, n: int, start: int, pos_of: dict, ts_of: dict, walk: _Walk, bar:
                 if msg_id in recs:
                     subs[msg_id].buffer[k0:k1] = recs[msg_id][pk]
         release_pages(mm, r0, r1)
-        bar.update(0.6 * n + 0.4 * r1)
+
+    bar.update(0.6 * n)
+    _two_threads(list(range(start, n, _CHUNK)), region, _Offset(bar, 0.6 * n, 0.4),
+                 lambda r0: min(r0 + _CHUNK, n))
+
+
+class _Offset:
+    """A progress bar seen through ``offset + scale * done``."""
+
+    def __init__(self, bar: Progress, offset: float, scale: float):
+        self.bar, self.offset, self.scale = bar, offset, scale
+
+    def update(self, done: float) -> None:
+        self.bar.update(self.offset + self.scale * done)
 
 
 def _replay_timed(ulog, walk: _Walk, pos_of: dict, ts_of: dict) -> int:
