@@ -76,6 +76,22 @@ def test_masked_ncc_of_records_missing_only_at_their_ends(n, m, c, monkeypatch):
     np.testing.assert_allclose(cover, cover2, rtol=0, atol=1e-11)
 
 
+@pytest.mark.parametrize("n, c, K", [(30_000, 1, 50), (9_999, 3, 7)])
+def test_near_lag_products_by_blocks_equal_the_direct_sums(n, c, K, monkeypatch):
+    """A long record's Σ x[i] y[i+k] taken block by block (short transforms) equals the
+    direct sums at every lag |k| <= K."""
+    import hexaid.report.align_search as search
+
+    rng = np.random.default_rng(n)
+    x, y = rng.standard_normal((c, n)), rng.standard_normal((c, n))
+    want = [sum(float(x[r, max(0, -k):n - max(0, k)] @ y[r, max(0, k):n - max(0, -k)])
+                for r in range(c)) for k in range(-K, K + 1)]
+    monkeypatch.setattr(search, "_BLOCK", 16)     # blocks of max(16, 8 K): n >= 64 blocks
+    np.testing.assert_allclose(search._near_products(x, y, K), want, rtol=0, atol=1e-9)
+    monkeypatch.setattr(search, "_BLOCK", 10 ** 9)      # one transform
+    np.testing.assert_allclose(search._near_products(x, y, K), want, rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("n, c, K", [(400, 1, 60), (300, 3, 120), (30, 2, 29), (7, 1, 6)])
 def test_ncc_near_lags_equals_masked_ncc_on_complete_records(n, c, K):
     """The prefix-sum / one-correlation path equals masked_ncc lag for lag (|k| <= K)."""
