@@ -12,11 +12,11 @@ import math
 from typing import Sequence
 
 import numpy as np
-from scipy import fft as sfft
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize, minimize_scalar
 
 from hexaid.report.align_newton import SplineDerivatives, correlation_derivatives, newton_maximum
+from hexaid.report.align_search import _near_products
 
 #: half-width of each pull's own offset search [s]
 _PULL_SEARCH_S = 0.05
@@ -145,8 +145,8 @@ class _Objective:
         if j1 - j0 < 64:
             return float("nan")
         x = self.x[j0:j1]
-        y = self.spline(tc[j0:j1])
-        dy = self.spline(tc[j0:j1], 1) * (1.0 + drift)
+        y, dy, _ = self.spline_d(tc[j0:j1])     # the spline and its slope at once
+        dy = dy * (1.0 + drift)
         X = np.column_stack([np.ones(x.shape[0]), x.reshape(x.shape[0], -1)])
         e = np.empty_like(y)
         for c in range(y.shape[1]):
@@ -208,13 +208,12 @@ class _Objective:
 def _coloured_var(e: np.ndarray, d: np.ndarray, L: int) -> float:
     """``Σ_k w_k γ_e(k) R_d(k)`` over lags ``|k| <= L`` (Bartlett weights ``w_k``): the
     variance of ``Σ e d`` for a residual ``e`` (n, c) of autocovariance ``γ_e`` and a
-    record ``d`` (n, c) of autocorrelation sum ``R_d``, columns pooled."""
+    record ``d`` (n, c) of autocorrelation sum ``R_d``, columns pooled (the lagged products
+    by :func:`~hexaid.report.align_search._near_products`)."""
     n = e.shape[0]
-    nfft = sfft.next_fast_len(n + L + 1, real=True)
-    E = sfft.rfft(e, nfft, axis=0)
-    D = sfft.rfft(d, nfft, axis=0)
-    ge = sfft.irfft(np.abs(E) ** 2, nfft, axis=0)[:L + 1].sum(axis=1) / n
-    rd = sfft.irfft(np.abs(D) ** 2, nfft, axis=0)[:L + 1].sum(axis=1)
+    er, dr = np.ascontiguousarray(e.T), np.ascontiguousarray(d.T)
+    ge = _near_products(er, er, L)[L:] / n
+    rd = _near_products(dr, dr, L)[L:]
     w = 1.0 - np.arange(L + 1) / (L + 1)
     return float(ge[0] * rd[0] + 2.0 * np.sum(w[1:] * ge[1:] * rd[1:]))
 
