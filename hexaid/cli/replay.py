@@ -74,12 +74,12 @@ def run(args) -> int:
             _save(plot_d_hat(rep, flight=flight), out / "d_hat.png")
             _save(plot_commands(rep), out / "commands.png")
     d = rep.d_hat_mps2
+    peaks = [abs(d[i]).max(axis=0) for i in range(len(rep.tau_s))]
     summary = {
         "log": str(paths.log), "mode": rep.mode, "discretisation": rep.discretisation,
         "tau_s": list(rep.tau_s), "samples": int(rep.t_s.size), "rate_hz": rep.inputs.fs_hz,
         "d_hat_rms_mps2": {f"{tau:g}": d[i].std(axis=0).tolist() for i, tau in enumerate(rep.tau_s)},
-        "d_hat_peak_mps2": {f"{tau:g}": abs(d[i]).max(axis=0).tolist()
-                            for i, tau in enumerate(rep.tau_s)},
+        "d_hat_peak_mps2": {f"{tau:g}": peaks[i].tolist() for i, tau in enumerate(rep.tau_s)},
         "consistency": rep.consistency, "notes": notes + rep.notes,
         "warnings": flight.warnings + substituted + rep.warnings, "out": args.out,
     }
@@ -90,7 +90,7 @@ def run(args) -> int:
         for line in substituted + rep.warnings:
             print(f"warning: {line}")
         for i, tau in enumerate(rep.tau_s):
-            pk = abs(d[i]).max(axis=0)
+            pk = peaks[i]
             print(f"tau {tau:g} s: peak |d̂| N {pk[0]:.3f}  E {pk[1]:.3f}  D {pk[2]:.3f} m/s² "
                   f"({rep.t_s.size} samples at {rep.inputs.fs_hz:.0f} Hz, mode {rep.mode})")
         if written:

@@ -114,17 +114,22 @@ def g_times(terms: tuple[np.ndarray, np.ndarray, np.ndarray], u4_n: np.ndarray,
     v = np.asarray(v, dtype=np.float64)
     v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
     out = np.empty((sp.shape[0], 3))
+    # (-k) x = -(k x) exactly: each entry's magnitude is computed once
     if inverse:     # g_inverse's entries: k = m/u; [[-k sψ, k cψ], [-k cψ, -k sψ]], -m/(cφ cθ)
         k = mass_kg / u
-        a00, a01, a10, a11 = -k * sp, k * cp, -k * cp, -k * sp
+        a00 = -(k * sp)
+        a01 = k * cp
+        a10 = -a01
         a22 = -mass_kg / cc
     else:           # g_matrix's: k = u/m; [[-k sψ, -k cψ], [k cψ, -k sψ]], -cφ cθ / m
         k = u / mass_kg
-        a00, a01, a10, a11 = -k * sp, -k * cp, k * cp, -k * sp
+        a00 = -(k * sp)
+        a10 = k * cp
+        a01 = -a10
         a22 = -cc / mass_kg
     z2 = 0.0 * v2
     out[:, 0] = 0.0 + a00 * v0 + a01 * v1 + z2
-    out[:, 1] = 0.0 + a10 * v0 + a11 * v1 + z2
+    out[:, 1] = 0.0 + a10 * v0 + a00 * v1 + z2
     out[:, 2] = 0.0 + 0.0 * v0 + 0.0 * v1 + a22 * v2
     return out
 

@@ -209,11 +209,16 @@ class Replay:
         return pd.DataFrame(cols, index=pd.Index(t, name="t_s"))
 
 
-def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
-    """Zero-order hold of a setpoint channel onto ``t_s`` (the last sample at or before t,
-    within :data:`~hexaid.io.rates.HOLD_TOLERANCE` of the grid period)."""
+def _held(ch: Channel, t_s: np.ndarray) -> np.ndarray:
+    """Zero-order hold of a setpoint channel onto ``t_s``: the index of the last sample at
+    or before t, within :data:`~hexaid.io.rates.HOLD_TOLERANCE` of the grid period."""
     dt = float(t_s[1] - t_s[0]) if t_s.size > 1 else 0.0
-    return ch.values[held_index(ch.t_s, t_s, max(HOLD_TOLERANCE * dt, 1e-9))]
+    return held_index(ch.t_s, t_s, max(HOLD_TOLERANCE * dt, 1e-9))
+
+
+def _hold(ch: Channel, t_s: np.ndarray) -> np.ndarray:
+    """The channel's values held onto ``t_s`` (:func:`_held`)."""
+    return ch.values[_held(ch, t_s)]
 
 
 def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
@@ -276,11 +281,14 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
     t = lo + np.arange(n) / fs
 
     def setpoints():
-        q_sp = _hold(asp, t)
+        at = _held(asp, t)
+        q_sp = asp.values[at]
         q_sp = q_sp / norm_last(q_sp, keepdims=True)
         r_d = np.empty((n, 3))
         r_d[:, :2] = quat_to_roll_pitch(q_sp)
-        r_d[:, 2] = _hold(tsp, t)
+        # the thrust setpoint usually comes with the attitude setpoint (the same stamps)
+        same = tsp.t_s.shape == asp.t_s.shape and np.array_equal(tsp.t_s, asp.t_s)
+        r_d[:, 2] = tsp.values[at if same else _held(tsp, t)]
         for name in ("accel_sp_dob", "accel_sp"):
             if flight.has(name):
                 return q_sp, r_d, flight.channel(name).interp(t), flight.channel(name).source
