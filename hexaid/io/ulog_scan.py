@@ -55,7 +55,7 @@ _TYPE_SIZES = {
 _DEF_TYPES = frozenset(b"BFIMPQ")               # definitions section
 _DATA_START = frozenset(b"ALC")                 # first message of the data section
 _DATA_TYPES_SKIP = frozenset(b"IMPQLCSOR")      # data-section messages count_topics skips
-_CHUNK = 1 << 24               # bytes per candidate-search chunk (bounds temporary memory)
+_CHUNK = 1 << 23               # bytes per chunk (bounds temporary memory; two at a time)
 _D = 0x44
 
 
