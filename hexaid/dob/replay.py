@@ -53,7 +53,7 @@ from hexaid.errors import InputError, MissingSignalError, notice
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
-from hexaid.parallel import in_thread
+from hexaid.parallel import by_halves, in_thread
 
 __all__ = ["ReplayInputs", "Replay", "prepare_inputs", "resample_inputs", "replay", "MODES",
            "DISCRETISATIONS", "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
@@ -298,8 +298,8 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
     wait = in_thread(setpoints)
     f = acc.interp(t)
     q = att.interp(t)
-    a_minus_g = rotate_body_to_earth(q, f)
-    euler = quat_to_euler(q)
+    a_minus_g = by_halves(rotate_body_to_earth, q, f)
+    euler = by_halves(quat_to_euler, q)
     q_sp, r_d, accel_sp, acc_src = wait()
     return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=euler,
                         accel_minus_g=a_minus_g, r_d=r_d, quat_sp=q_sp, accel_sp=accel_sp,
@@ -418,9 +418,11 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.n
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
     terms = terms()
-    r_hat = g_times(terms, u_gain, m, inp.accel_minus_g, inverse=True)
+    r_hat = by_halves(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
+                      *terms, u_gain, inp.accel_minus_g)
     y1 = _by_columns(grid, r_hat, [Hq / tf_response(lam[k], grid.omega) for k in range(3)])
-    return g_times(terms, u_gain, m, y1 - q_rd)         # y1: Q Λ_n⁻¹ r̂ per axis
+    return by_halves(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
+                     *terms, u_gain, y1 - q_rd)       # y1: Q Λ_n⁻¹ r̂ per axis
 
 
 def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray]) -> np.ndarray:
