@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hexaid.errors import InputError
-from hexaid.parallel import by_halves, in_thread, run_tasks
+from hexaid.parallel import by_rows, in_thread, run_tasks
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
 
@@ -40,15 +40,15 @@ def test_a_task_in_a_thread_returns_its_result_or_raises_its_error():
             wait()
 
 
-def test_row_wise_work_by_halves_is_the_whole_call_bit_for_bit():
+def test_row_wise_work_by_rows_is_the_whole_call_bit_for_bit():
     from hexaid.core.rotations import quat_to_euler, rotate_body_to_earth
 
     rng = np.random.default_rng(8)
     q, v = rng.normal(size=(1001, 4)), rng.normal(size=(1001, 3))
     for jobs in (1, 2):
-        got = by_halves(rotate_body_to_earth, q, v, jobs=jobs, min_rows=10)
+        got = by_rows(rotate_body_to_earth, q, v, jobs=jobs, block=100)
         assert np.array_equal(got, rotate_body_to_earth(q, v))
-        assert np.array_equal(by_halves(quat_to_euler, q, jobs=jobs, min_rows=10), quat_to_euler(q))
+        assert np.array_equal(by_rows(quat_to_euler, q, jobs=jobs, block=100), quat_to_euler(q))
 
 
 def test_a_failing_child_task_fails_as_in_the_serial_loop():

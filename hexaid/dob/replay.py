@@ -53,7 +53,7 @@ from hexaid.errors import InputError, MissingSignalError, notice
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
-from hexaid.parallel import by_halves, in_thread
+from hexaid.parallel import by_rows, in_thread
 
 __all__ = ["ReplayInputs", "Replay", "prepare_inputs", "resample_inputs", "replay", "MODES",
            "DISCRETISATIONS", "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
@@ -282,10 +282,9 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
 
     def setpoints():
         at = _held(asp, t)
-        q_sp = asp.values[at]
-        q_sp = q_sp / norm_last(q_sp, keepdims=True)
+        q_sp = by_rows(lambda q: q / norm_last(q, keepdims=True), asp.values[at], jobs=1)
         r_d = np.empty((n, 3))
-        r_d[:, :2] = quat_to_roll_pitch(q_sp)
+        r_d[:, :2] = by_rows(quat_to_roll_pitch, q_sp, jobs=1)
         # the thrust setpoint usually comes with the attitude setpoint (the same stamps)
         same = tsp.t_s.shape == asp.t_s.shape and np.array_equal(tsp.t_s, asp.t_s)
         r_d[:, 2] = tsp.values[at if same else _held(tsp, t)]
@@ -298,8 +297,8 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
     wait = in_thread(setpoints)
     f = acc.interp(t)
     q = att.interp(t)
-    a_minus_g = by_halves(rotate_body_to_earth, q, f)
-    euler = by_halves(quat_to_euler, q)
+    a_minus_g = by_rows(rotate_body_to_earth, q, f)
+    euler = by_rows(quat_to_euler, q)
     q_sp, r_d, accel_sp, acc_src = wait()
     return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=euler,
                         accel_minus_g=a_minus_g, r_d=r_d, quat_sp=q_sp, accel_sp=accel_sp,
@@ -418,10 +417,10 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.n
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
     terms = terms()
-    r_hat = by_halves(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
+    r_hat = by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
                       *terms, u_gain, inp.accel_minus_g)
     y1 = _by_columns(grid, r_hat, [Hq / tf_response(lam[k], grid.omega) for k in range(3)])
-    return by_halves(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
+    return by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
                      *terms, u_gain, y1 - q_rd)       # y1: Q Λ_n⁻¹ r̂ per axis
 
 
@@ -487,12 +486,19 @@ def _consistency(inp: ReplayInputs, m: float) -> dict:
     """The acceleration setpoint against ``R(q_d)[0,0,-u4_d]/m + g Z_e``."""
     if inp.accel_sp is None:
         return {}
-    implied = -quat_to_body_z(inp.quat_sp) * (inp.r_d[:, 2] / m)[:, None]
-    implied[:, 2] += G_MPS2
-    diff = inp.accel_sp - implied
-    ok = np.all(np.isfinite(diff), axis=1)
-    if not ok.any():
-        return {}
-    rms_axes = np.sqrt(np.mean(diff[ok] ** 2, axis=0))
+
+    def difference(q_sp, u4, accel_sp):         # row by row (by_rows: in cache-sized blocks)
+        implied = -quat_to_body_z(q_sp) * (u4 / m)[:, None]
+        implied[:, 2] += G_MPS2
+        return accel_sp - implied
+
+    diff = by_rows(difference, inp.quat_sp, inp.r_d[:, 2], inp.accel_sp, jobs=1)
+    if np.isfinite(np.sum(diff)):               # all finite (NaN and inf propagate)
+        rms_axes = np.sqrt(np.mean(diff ** 2, axis=0))
+    else:
+        ok = np.all(np.isfinite(diff), axis=1)
+        if not ok.any():
+            return {}
+        rms_axes = np.sqrt(np.mean(diff[ok] ** 2, axis=0))
     return {"source": inp.accel_sp_source, "rms_mps2": float(np.sqrt(np.sum(rms_axes ** 2))),
             "rms_axes_mps2": rms_axes.tolist()}
