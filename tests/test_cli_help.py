@@ -74,3 +74,34 @@ def test_simulate_takes_json(tmp_path):
     assert doc["files"] == ["flight.ulg", "truth.json", "vehicle.toml"]
     truth = json.loads((tmp_path / "f" / "truth.json").read_text())
     assert truth["duration_s"] == doc["duration_s"]
+
+
+def test_the_console_script_ends_at_once_with_its_output_whole(tmp_path):
+    """``python -m hexaid`` leaves by ``os._exit`` when nothing else runs: the exit code is
+    the command's and its output, piped (block-buffered), arrives whole."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import threading
+    from pathlib import Path
+
+    from hexaid.cli import _nothing_running
+
+    sample = Path(__file__).resolve().parents[1] / "data" / "samples" / "ident" / "flight.ulg"
+    run = [sys.executable, "-m", "hexaid", "info", str(sample), "--json", "-"]
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    out = subprocess.run(run, capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout)["topics"]
+    bad = subprocess.run(run[:4] + [str(tmp_path / "none.ulg")], capture_output=True, text=True,
+                         env=env, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("hexaid: error:")
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait)
+    worker.start()
+    try:
+        assert not _nothing_running()       # a thread still runs: the normal exit
+    finally:
+        stop.set()
+        worker.join()

@@ -138,5 +138,28 @@ def _internal(exc: BaseException) -> int:
 
 
 def console_main() -> None:
-    """Entry point of the ``hexaid`` console script."""
-    sys.exit(main())
+    """Entry point of the ``hexaid`` console script (and ``python -m hexaid``).
+
+    When the command has returned and left nothing running (:func:`_nothing_running`), the
+    process ends at once (``os._exit`` after flushing stdout and stderr): the interpreter's
+    own teardown, freeing every array and module one by one, took 0.2-0.3 s after the
+    report of the 60-minute benchmark flight had written its last file.  Its files are
+    closed by then (written through ``with`` blocks, :mod:`hexaid.io.atomic`).
+    """
+    code = main()
+    if _nothing_running():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
+def _nothing_running() -> bool:
+    """No other thread, no child process of :mod:`multiprocessing` and no Dask client
+    (their shutdown belongs to the interpreter's exit, which ``os._exit`` skips)."""
+    import threading
+
+    if threading.active_count() > 1 or any(m in sys.modules for m in ("distributed", "dask")):
+        return False
+    mp = sys.modules.get("multiprocessing")
+    return mp is None or not mp.active_children()
