@@ -32,6 +32,12 @@ too: on a shared machine they say how much of a wall time was waiting for a core
 ``tlog``: the tlog import's peak RSS above the interpreter's after its imports, against
 the bytes of the Flight's channel arrays (``bench_import.run_child("hexaid_import")``).
 
+hexaid's bytecode is compiled first (``compileall``, into its ``__pycache__`` folders), as
+a pip-installed package has it and as pyulog's is in site-packages: with
+``PYTHONDONTWRITEBYTECODE=1`` in the environment (as here) and an editable checkout, every
+command would otherwise compile some 60 modules from source (about 0.1 s); ``--no-compile``
+measures that too.
+
 Results: ``benchmarks/results/cli.json`` and a table on stdout, with the load average.
 """
 
@@ -111,12 +117,21 @@ def main(argv: list[str] | None = None) -> int:
                    help="flights to time (none: only the tlog memory row)")
     p.add_argument("--skip", nargs="*", default=[], choices=["tlog", "importtime"])
     p.add_argument("--out", default=str(RESULTS / "cli.json"))
+    p.add_argument("--no-compile", action="store_true",
+                   help="do not compile hexaid's bytecode first (see the module docstring)")
     a = p.parse_args(argv)
+    if not a.no_compile:
+        import compileall
+
+        import hexaid
+
+        compileall.compile_dir(str(Path(hexaid.__file__).parent), quiet=1)
     fmts = tuple(a.flights) + (() if "tlog" in a.skip else ("tlog",))
     make_long_flight(a.minutes, 5.0, fmts)
     env = dict(os.environ, MPLBACKEND="Agg")
     env.pop("MAVLINK20", None)
-    res: dict = {"load_before": os.getloadavg(), "cores": os.cpu_count(), "flights": {}}
+    res: dict = {"load_before": os.getloadavg(), "cores": os.cpu_count(), "flights": {},
+                 "bytecode_compiled": not a.no_compile}
     for fl in a.flights:
         folder = flight_dir(a.minutes, fl)
         rounds = [_round(folder, env) for _ in range(a.repeats)]
