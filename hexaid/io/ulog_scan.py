@@ -370,8 +370,9 @@ def _check_data(pos_d: np.ndarray, size_d: np.ndarray, mid: np.ndarray, walk: _W
     returns msg_id -> sorted offsets [byte] and msg_id -> an empty uint64 array for the
     timestamps [µs]; the subscribed topics get an empty record buffer of that length."""
     order = np.argsort(mid, kind="stable")   # radix sort on uint16
-    ids, first = np.unique(mid[order], return_index=True)
-    bounds = np.append(first, order.size)
+    counts = np.bincount(mid)                # the ids in order, and where each one's run ends
+    ids = np.flatnonzero(counts)
+    bounds = np.concatenate([[0], np.cumsum(counts[ids])])
     ts_of: dict[int, np.ndarray] = {}
     pos_of: dict[int, np.ndarray] = {}
     for q, msg_id in enumerate(ids.tolist()):
