@@ -366,6 +366,9 @@ def find_gaps(name: str, t_s: np.ndarray, warnings: list[str], factor: float = 5
     if t_s.size < 3:
         return
     dt = np.diff(t_s)
+    lo = float(np.min(dt))
+    if lo > 0 and float(np.max(dt)) <= factor * lo:
+        return      # no interval beyond factor x the shortest, so none beyond factor x the median
     med = float(np.median(dt))
     if med <= 0:
         return

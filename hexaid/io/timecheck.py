@@ -53,6 +53,10 @@ def breaks(t_s: np.ndarray, min_gap_s: float = BREAK_MIN_S,
     if t.size < 2:
         return np.zeros(0, dtype=np.int64)
     dt = np.diff(t)
+    # no interval beyond min_gap_s / factor: the median cannot lift the limit over
+    # min_gap_s, and no interval reaches it (a NaN takes the full test)
+    if factor >= 1.0 and factor * np.max(dt) <= min_gap_s:
+        return np.zeros(0, dtype=np.int64)
     med = float(np.median(dt)) if dt.size else 0.0
     limit = max(min_gap_s, factor * med) if math.isfinite(med) else min_gap_s
     return np.flatnonzero(~(dt <= limit))   # NaN gaps are breaks too
