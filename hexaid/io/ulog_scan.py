@@ -137,18 +137,24 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
     whole message inside the buffer (sorted, int64), with the message size and the
     ``msg_id`` read there (uint16 each): read while the chunk is resident, so that the
     file is not paged in again for them."""
+    # little-endian u16 at every byte offset (a view): the size at i, the msg_id at i + 3
+    u16 = np.ndarray((max(u8.size - 1, 0),), dtype="<u2", buffer=u8, strides=(1,))
+
     def chunk(lo: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         hi = min(lo + _CHUNK, end)
         seg = u8[lo + 2:min(hi + 2, u8.size)]
-        i = np.flatnonzero(seg == _D).astype(np.int64) + lo
-        i = i[i + 5 <= u8.size]
-        size = u8[i].astype(np.int64) | (u8[i + 1].astype(np.int64) << 8)
-        keep = lut[size] & (i + 3 + size <= u8.size)
+        i = np.flatnonzero(seg == _D).astype(np.int64, copy=False) + lo
+        if hi + 4 >= u8.size:                  # (else every i < hi has its 5 header bytes)
+            i = i[i + 5 <= u8.size]
+        size = u16[i]
+        keep = lut[size]
+        if hi + 3 + 0xFFFF > u8.size:          # (else every message fits in the file)
+            keep &= i + 3 + size.astype(np.int64) <= u8.size
         i = i[keep]
-        mid = u8[i + 3].astype(np.uint16) | (u8[i + 4].astype(np.uint16) << 8)
+        mid = u16[i + 3]
         if mm is not None:
             release_pages(mm, lo, hi)
-        return i, size[keep].astype(np.uint16), mid
+        return i, size[keep], mid
 
     los = list(range(start, end, _CHUNK))
     parts = _two_threads(los, chunk, bar, lambda lo: 0.6 * min(lo + _CHUNK, end))
