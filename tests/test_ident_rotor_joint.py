@@ -14,7 +14,7 @@ from hexaid.ident import identify
 from hexaid.io import Vehicle, read_flight
 from hexaid.sim.core import simulate
 from hexaid.sim.folder import write_flight_folder
-from hexaid.sim.profiles import paper, with_factors
+from hexaid.sim.profiles import paper, px4, with_factors
 from hexaid.sim.scenarios import ident
 
 
@@ -29,12 +29,15 @@ def _identified_without_thrust_lag(vehicle, tmp_path, seed, monkeypatch):
     return idn, truth
 
 
-def test_joint_fit_recovers_the_motors_lag_and_the_delay(tmp_path, monkeypatch):
+@pytest.mark.parametrize("profile", ["paper", "px4"])
+def test_joint_fit_recovers_the_motors_lag_and_the_delay(tmp_path, monkeypatch, profile):
     """First-order motors of T_m = 40 ms (no motor-to-motor spread, so that the torque per
     unit demand is the vehicle file's): the lag from the attitude response is within its
     interval of 40 ms and within 3 ms of it, and T_d within 3 ms of the injected delay
-    (without the lag: about +20 ms)."""
-    base = dataclasses.replace(paper(), T_d_attitude_s=0.0937)
+    (without the lag 10-20 ms off).  ``paper``: eq. 14 with the vehicle file's gains;
+    ``px4``: the cascade read from the log, its effectiveness fitted with the lag."""
+    base = (dataclasses.replace(paper(), T_d_attitude_s=0.0937) if profile == "paper"
+            else px4())
     v = with_factors("motors", base=base)
     v = dataclasses.replace(v, realism=dataclasses.replace(v.realism, motor_spread=0.0))
     idn, truth = _identified_without_thrust_lag(v, tmp_path, 3, monkeypatch)
@@ -53,7 +56,7 @@ def test_joint_fit_recovers_the_motors_lag_and_the_delay(tmp_path, monkeypatch):
         assert c.ci95["T_d"][0] <= true <= c.ci95["T_d"][1], ax
         # the lag's uncertainty is on T_n, so in the interval of T_d
         assert c.T_n_sigma_s > 0
-        assert choice["T_d"]["without"] - true > 0.01
+        assert abs(choice["T_d"]["without"] - true) > 0.01
 
 
 def test_joint_fit_is_rejected_on_the_lumped_plant(tmp_path, monkeypatch):

@@ -23,11 +23,12 @@ from hexaid.core.cascade import cascade_coeffs, rate_loop_coeffs
 from hexaid.ident.delays import ChannelDelays, channel_delays
 from hexaid.ident.fit import COARSE_S, Z95, coarse_starts, fit_percent, output_error_fit
 from hexaid.ident.lti import packed_residuals
+from hexaid.ident.rotor_joint import JointLag, first_order_lag, joint_rotor_lag
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.vehicle import ModelTF
 
-__all__ = ["CascadeAxis", "fit_cascade_axis", "B_BOUNDS"]
+__all__ = ["CascadeAxis", "fit_cascade_axis", "fit_cascade_joint_lag", "B_BOUNDS"]
 
 #: search bounds of the control effectiveness [rad/s² per unit torque]
 B_BOUNDS = (1.0, 1e4)
@@ -149,3 +150,57 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
     mt = ModelTF(tuple(float(v) for v in an), tuple(float(v) for v in ad), src, loop.structure)
     return CascadeAxis(cd, b, (b - Z95 * sd_b, b + Z95 * sd_b), mt, at_bound,
                        (np.asarray(num), np.asarray(den)), rotor is not None)
+
+
+def fit_cascade_joint_lag(sig: IdentSignals, segs: Segments, axis: str, loop, kind: str,
+                          rate_hz: float, plain: CascadeAxis, max_lag_s: float = 1.0,
+                          tn_sigma_factory=None) -> tuple[CascadeAxis | None, JointLag]:
+    """The ``kind`` loop of ``axis`` through a first-order rotor lag located by its own
+    response (:func:`hexaid.ident.rotor_joint.joint_rotor_lag`, the effectiveness fitted
+    with the lag and the delay), for when the thrust fit does not determine the lag.
+
+    Parameters
+    ----------
+    plain : CascadeAxis
+        The loop's fit without a rotor lag (its effectiveness and delay start the profile).
+    Others as :func:`fit_cascade_axis`.
+
+    Returns
+    -------
+    fit : CascadeAxis or None
+        The loop through the lag when the joint fit is accepted, else None; T_n's interval
+        holds the effectiveness's and the lag's uncertainty.
+    joint : JointLag
+    """
+    channel = axis if kind == "attitude" else f"{axis}_rate"
+    loop_of = cascade_coeffs if kind == "attitude" else rate_loop_coeffs
+    jl = joint_rotor_lag(sig, segs, channel, lambda r, b: loop_of(loop, b, r),
+                         plain.delays.T_d_direct_s,
+                         extra=([plain.effectiveness_radps2], [B_BOUNDS[0]], [B_BOUNDS[1]], [50.0]))
+    if not jl.accepted:
+        return None, jl
+    b = float(jl.extra[0])
+    rotor = jl.rotor
+    num, den = loop_of(loop, b, rotor)
+    sigma = None
+    if tn_sigma_factory is not None:
+        # (T_m, b) from the joint fit's covariance of (T_d, T_m, b)
+        sigma = tn_sigma_factory(("T_m", "b"), [jl.T_m_s, b], jl.cov[1:, 1:],
+                                 lambda v: loop_of(loop, v[1], first_order_lag(v[0])))
+    cd = channel_delays(channel, sig, segs, num, den,
+                        direct=(jl.T_d_s, jl.T_d_sigma_s, jl.fit_percent, jl.offset),
+                        T_n_sigma=sigma, rate_hz=rate_hz, max_lag_s=max_lag_s)
+    import dataclasses
+
+    cd = dataclasses.replace(cd, channel=axis, loop=kind)
+    an, ad = cascade_coeffs(loop, b)
+    sd_b = float(np.sqrt(jl.cov[2, 2])) if np.isfinite(jl.cov[2, 2]) else float("nan")
+    at_bound = bool(b <= B_BOUNDS[0] * 1.001 or b >= B_BOUNDS[1] * 0.999)
+    mt = dataclasses.replace(plain.model, num=tuple(float(v) for v in an),
+                             den=tuple(float(v) for v in ad),
+                             source=plain.model.source.replace(
+                                 f"fitted on the {kind} loop",
+                                 f"fitted on the {kind} loop with a rotor lag of "
+                                 f"{1e3 * jl.T_m_s:.0f} ms"))
+    return CascadeAxis(cd, b, (b - Z95 * sd_b, b + Z95 * sd_b), mt, at_bound,
+                       (np.asarray(num), np.asarray(den)), True), jl

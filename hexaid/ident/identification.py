@@ -19,7 +19,7 @@ from hexaid.core.pid import PID
 from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
-from hexaid.ident.cascade_fit import fit_cascade_axis
+from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.lti import simulate_runs
@@ -317,7 +317,7 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
     effectiveness fitted on the attitude loop and on the rate loop (where the log has
     them), with and without the rotor lag; the loop is chosen by :func:`_choose_loop`."""
     sig, segs, thrust, rotor = c.sig, c.segs, c.thrust, c.rotor
-    cands, plain, fits = {}, {}, {}
+    cands, plain, fits, joints = {}, {}, {}, {}
     for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
                            ("rate", sig.has_rates, c.rate_rate)):
         if ok:
@@ -325,6 +325,12 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
                                            _tn_sigma_factory, rotor=r)
                           for r in ((None, rotor) if rotor is not None else (None,))]
             plain[kind] = fits[kind][0]
+            if rotor is None and kind == "attitude":
+                # the thrust fit does not determine the lag: the attitude response may
+                fit_j, joints[kind] = fit_cascade_joint_lag(sig, segs, ax, loop, kind, rate, plain[kind],
+                                                            c.max_lag_s, _tn_sigma_factory)
+                if fit_j is not None:
+                    fits[kind].append(fit_j)
             cands[kind] = max(fits[kind], key=lambda f: _fit_or_nan(f.delays))
     best, choice = _choose_loop(cands, fits, c.opts)
     other = next((f.delays for f in cands.values() if f is not best), None)
@@ -342,11 +348,14 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
     ch = ax if cd.loop == "attitude" else f"{ax}_rate"
     num, den = best.nominal
     return _AxisResult(
-        pid, False, cd, warns, source=model.source + (ROTOR_NOTE if best.rotor_lag else ""),
+        pid, False, cd, warns, source=model.source + (
+            "" if not best.rotor_lag else ROTOR_NOTE if cd.loop not in joints
+            else JOINT_NOTE.format(1e3 * joints[cd.loop].T_m_s)),
         model=model, other_loop=other,
         details={**loop.to_dict(), **best.to_dict(), "loops_tried": list(cands),
                  "loop_choice": choice,
-                 **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust)},
+                 **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust,
+                                  joints.get(cd.loop))},
         trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
                      cd.offset, cd.offset_unit))
 

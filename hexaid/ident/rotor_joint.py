@@ -81,8 +81,10 @@ class JointLag:
         The direct fit without a lag (the grid's first point).
     grid_s, grid_fit_percent : tuple of float
         The profile: the direct fit % at each lag of the grid.
-    cov : ndarray (2, 2)
-        Covariance of ``(T_d, T_m)`` [s²].
+    cov : ndarray (2 + n, 2 + n)
+        Covariance of ``(T_d, T_m, *extra)``.
+    extra : tuple of float
+        The further parameters fitted (``extra`` of :func:`joint_rotor_lag`).
     """
 
     accepted: bool
@@ -97,6 +99,7 @@ class JointLag:
     grid_s: tuple
     grid_fit_percent: tuple
     cov: np.ndarray
+    extra: tuple = ()
 
     @property
     def rotor(self) -> tuple[np.ndarray, np.ndarray] | None:
@@ -113,8 +116,8 @@ class JointLag:
 
 
 def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
-                    tf_of: Callable[[tuple | None], tuple[np.ndarray, np.ndarray]],
-                    delay0_s: float = 0.05, grid_s=GRID_S) -> JointLag:
+                    tf_of: Callable[..., tuple[np.ndarray, np.ndarray]],
+                    delay0_s: float = 0.05, grid_s=GRID_S, extra: tuple | None = None) -> JointLag:
     """Profile the direct fit over the rotor lag, fit lag and delay together, judge.
 
     Parameters
@@ -124,12 +127,16 @@ def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
     channel : {"roll", "pitch"}
         The attitude channel (setpoint -> logged angle).
     tf_of : callable
-        ``rotor -> (num, den)`` of the channel's nominal model with that rotor lag in its
-        torque path (None: without), e.g. ``lambda r: attitude_tf(pid, J, r)``.
+        ``(rotor, *extra) -> (num, den)`` of the channel's nominal model with that rotor lag
+        in its torque path (None: without), e.g. ``lambda r: attitude_tf(pid, J, r)``.
     delay0_s : float [s]
         Start of the delay at the grid's first point (then each point starts at the last).
     grid_s : sequence of float [s]
         Lags of the profile, ascending, the first 0.
+    extra : (starts, lower, upper, scales), optional
+        Further parameters of the model (the cascade's control effectiveness), each a
+        sequence: their start, bounds and scale.  The profile holds them at their starts;
+        the joint fit frees them.
 
     Returns
     -------
@@ -140,42 +147,60 @@ def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
     idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
     yscale = float(np.std(y[idx])) or 1.0
     c0 = float(np.median(y[idx] - u[idx]))
-    fits, x = [], np.array([float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45)), c0])
-    for T in grid_s:
-        num, den = tf_of(first_order_lag(T))
+    e0, elo, ehi, esc = ([list(map(float, v)) for v in extra] if extra is not None
+                         else ([], [], [], []))
+    ne = len(e0)
+    d0 = float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45))
+    fits, x = [], np.array([d0, c0])
+    for T in grid_s:      # the extra parameters held at their starts (one cheap fit each)
+        rotor = first_order_lag(T)
 
-        def model(p, num=num, den=den):
-            return num, den, p[0], 1.0, p[1]
+        def model(p, rotor=rotor):
+            return (*tf_of(rotor, *e0), p[0], 1.0, p[1])
         fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, model)
-        fr = output_error_fit(fun, [x], [0.0, -np.inf], [0.5, np.inf], [0.02, 0.1 * yscale],
-                              lengths, covariance=False)
+        try:        # a lag the loop cannot hold (unstable at these gains) is no optimum
+            with np.errstate(over="ignore", invalid="ignore"):
+                fr = output_error_fit(fun, [x], [0.0, -np.inf], [0.5, np.inf],
+                                      [0.02, 0.1 * yscale], lengths, covariance=False)
+        except (ValueError, np.linalg.LinAlgError):
+            fits.append((float("nan"), np.array([*x, *e0])))
+            continue
         x = fr.x
-        fits.append((fit_percent(yr, yr - fr.residuals), fr.x))
+        fits.append((fit_percent(yr, yr - fr.residuals), np.array([*fr.x, *e0])))
     pct = np.array([f for f, _ in fits])
     i = int(np.nanargmax(pct)) if np.isfinite(pct).any() else 0
     without = float(pct[0])
 
-    interior = 0 < i < len(grid_s) - 1
-    where = ("interior" if interior else "no lag" if i == 0 else "the end of the grid")
+    # interior: both neighbours evaluated and worse (a lag the loop cannot hold is no bound)
+    interior = 0 < i < len(grid_s) - 1 and bool(np.isfinite(pct[i - 1]) and np.isfinite(pct[i + 1]))
+    where = ("interior" if interior else "no lag" if i == 0 else "the end of the grid"
+             if i == len(grid_s) - 1 else "next to a lag the loop cannot hold")
     nan = float("nan")
     if not interior:        # nothing to refine: the data do not locate a lag
-        td_i, c_i = (float(v) for v in fits[i][1])
+        td_i, c_i = (float(v) for v in fits[i][1][:2])
         return JointLag(False, f"rejected: the profile's best lag is {1e3 * grid_s[i]:.0f} ms "
                         f"({where}; fit {pct[i]:.1f} % against {without:.1f} % without a lag)",
                         float(grid_s[i]), (nan, nan), td_i, nan, c_i, float(pct[i]), without,
                         tuple(float(g) for g in grid_s), tuple(float(p) for p in pct),
-                        np.full((2, 2), np.nan))
+                        np.full((2 + ne, 2 + ne), np.nan), tuple(float(v) for v in fits[i][1][2:]))
 
     def joint_model(p):
-        num, den = tf_of(first_order_lag(p[1]))
-        return num, den, p[0], 1.0, p[2]
+        return (*tf_of(first_order_lag(p[1]), *p[3:]), p[0], 1.0, p[2])
     fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, joint_model)
-    td_i, c_i = fits[i][1]
+    td_i, c_i, *e_i = fits[i][1]
     T_hi = 1.5 * float(grid_s[-1])
-    with np.errstate(over="ignore", invalid="ignore"):
-        fr = output_error_fit(fun, [[td_i, float(grid_s[i]), c_i]], [0.0, _T_MIN_S, -np.inf],
-                              [0.5, T_hi, np.inf], [0.02, 0.02, 0.1 * yscale], lengths, max_nfev=60)
-    Td, Tm, off = (float(v) for v in fr.x)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            fr = output_error_fit(fun, [[td_i, float(grid_s[i]), c_i, *e_i]],
+                                  [0.0, _T_MIN_S, -np.inf, *elo], [0.5, T_hi, np.inf, *ehi],
+                                  [0.02, 0.02, 0.1 * yscale, *esc], lengths, max_nfev=60 + 30 * ne)
+    except (ValueError, np.linalg.LinAlgError):
+        return JointLag(False, f"rejected: the joint fit from the profile's best lag "
+                        f"({1e3 * grid_s[i]:.0f} ms) failed", float(grid_s[i]), (nan, nan),
+                        float(td_i), nan, float(c_i), float(pct[i]), without,
+                        tuple(float(g) for g in grid_s), tuple(float(p) for p in pct),
+                        np.full((2 + ne, 2 + ne), np.nan), tuple(float(v) for v in e_i))
+    Td, Tm, off = (float(v) for v in fr.x[:3])
     sd_td, sd_tm = float(fr.std[0]), float(fr.std[1])
     joint_pct = fit_percent(yr, yr - fr.residuals)
     ci = (Tm - Z95 * sd_tm, Tm + Z95 * sd_tm)
@@ -189,4 +214,12 @@ def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
     failed = [w for c, w in checks if not c]
     why = "; ".join(w for _, w in checks) + (f" (rejected: {'; '.join(failed)})" if failed else "")
     return JointLag(ok, why, Tm, ci, Td, sd_td, off, joint_pct, without, tuple(float(g) for g in grid_s),
-                    tuple(float(p) for p in pct), np.asarray(fr.cov)[:2, :2])
+                    tuple(float(p) for p in pct), _reordered(np.asarray(fr.cov)),
+                    tuple(float(v) for v in fr.x[3:]))
+
+
+def _reordered(cov: np.ndarray) -> np.ndarray:
+    """The joint fit's covariance of ``(T_d, T_m, c, *extra)`` as that of
+    ``(T_d, T_m, *extra)`` (the offset left out)."""
+    keep = [0, 1, *range(3, cov.shape[0])]
+    return cov[np.ix_(keep, keep)]
