@@ -8,7 +8,8 @@ the direct fit of eq. 14 through a first-order lag ``L = 1 / (T_m s + 1)``,
 
     ``φ(t) = e^{-s T_d} Λ_n(T_m) φ_d(t) + c``,
 
-is profiled over a grid of ``T_m`` (:data:`GRID_S`; ``T_d`` and ``c`` fitted at each), then
+is profiled over a grid of ``T_m`` (:data:`GRID_S`; ``T_d`` and ``c`` fitted at each, up to
+two lags past the best), then
 ``T_d``, ``T_m`` and ``c`` are fitted together from the best grid point (output error,
 Newey-West covariance).  The lag is kept only when the data support it
 (:data:`JOINT_RULE`): the profile's optimum is interior (not at 0 nor at the grid's end),
@@ -167,6 +168,11 @@ def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
             continue
         x = fr.x
         fits.append((fit_percent(yr, yr - fr.residuals), np.array([*fr.x, *e0])))
+        done = np.array([f for f, _ in fits])
+        if np.isfinite(done).any() and len(done) - 1 - int(np.nanargmax(done)) >= 2:
+            break       # two lags past the best, both worse: the rest of the grid is not needed
+    T_hi = 1.5 * float(grid_s[-1])      # the joint fit's bound: beyond the whole grid
+    grid_s = tuple(grid_s)[:len(fits)]
     pct = np.array([f for f, _ in fits])
     i = int(np.nanargmax(pct)) if np.isfinite(pct).any() else 0
     without = float(pct[0])
@@ -188,7 +194,6 @@ def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
         return (*tf_of(first_order_lag(p[1]), *p[3:]), p[0], 1.0, p[2])
     fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, joint_model)
     td_i, c_i, *e_i = fits[i][1]
-    T_hi = 1.5 * float(grid_s[-1])
     try:
         with np.errstate(over="ignore", invalid="ignore"):
             fr = output_error_fit(fun, [[td_i, float(grid_s[i]), c_i, *e_i]],
