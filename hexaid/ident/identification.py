@@ -315,7 +315,10 @@ class _AxisResult:
 def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResult:
     """The axis ``ax`` through the autopilot's cascade ``loop`` read from the log: its
     effectiveness fitted on the attitude loop and on the rate loop (where the log has
-    them), with and without the rotor lag; the loop is chosen by :func:`_choose_loop`."""
+    them), with and without the rotor lag (the thrust model's, or when the thrust fit does
+    not determine it, on the attitude loop, one fitted from the attitude response:
+    :func:`hexaid.ident.cascade_fit.fit_cascade_joint_lag`); the loop is chosen by
+    :func:`_choose_loop`."""
     sig, segs, thrust, rotor = c.sig, c.segs, c.thrust, c.rotor
     cands, plain, fits, joints = {}, {}, {}, {}
     for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
