@@ -140,15 +140,20 @@ class Channel:
         for k in range(v.shape[1]):
             out[:, k] = np.interp(t_s, self.t_s, v[:, k])
         if v.shape[1] == 4 and self.units == "1":
-            out /= norm_last(out, keepdims=True)
+            for a in range(0, out.shape[0], 65_536):     # in blocks that stay in the cache
+                block = out[a:a + 65_536]
+                block /= norm_last(block, keepdims=True)
         return out
 
 
 def _continuous_quaternions(q: np.ndarray) -> np.ndarray:
     """Flip signs so that consecutive quaternions have a positive dot product."""
-    q = q.copy()
     dots = np.einsum("ij,ij->i", q[1:], q[:-1])
-    flips = np.cumsum(dots < 0) % 2
+    turn = dots < 0
+    if not turn.any():
+        return q            # continuous already (q itself; the caller only reads it)
+    q = q.copy()
+    flips = np.cumsum(turn) % 2
     q[1:][flips == 1] *= -1
     return q
 

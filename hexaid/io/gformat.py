@@ -101,7 +101,8 @@ def g_chars(x: np.ndarray, precision: int, out: np.ndarray | None = None
             s[off] = np.where(kk >= 0, ax[off] * _POW10[np.abs(kk)], ax[off] / _POW10[np.abs(kk)])
         m = np.rint(s)
         # the rounding is not certain within an ulp of s (< 10^p) of a half-integer
-        close = np.abs(s - np.floor(s) - 0.5) <= 2.0 * np.spacing(hi_m)
+        # (|s - rint(s)| is exact, and 0.5 at a half-integer)
+        close = np.abs(s - m) >= 0.5 - 2.0 * np.spacing(hi_m)
     up = m >= hi_m                             # 9.99..95 -> 10.0..0
     m[up] = lo_m
     e[up] += 1
