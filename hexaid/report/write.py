@@ -22,8 +22,8 @@ def report_json_text(report: Report) -> str:
 
 
 #: the figures drawn by each process (about equal drawing times; the first group here).  On
-#: the 60-minute benchmark flight (CPU s): disturbance 0.71, commands 0.61, alignment 0.20,
-#: tau 0.96 (its log axes' minor ticks)
+#: the 60-minute benchmark flight (CPU s, sixth session): disturbance 0.58, commands 0.36,
+#: alignment 0.20, tau 0.58 (its log axes' minor ticks): 0.94 and 0.77, the best split
 FIGURE_GROUPS = (("disturbance", "commands"), ("alignment", "tau"))
 
 
