@@ -316,3 +316,15 @@ def test_threads_give_the_serial_replay_bit_for_bit(circle_flight, monkeypatch):
     whole = grid.inverse(grid.forward(x) * np.stack(H, axis=1))
     monkeypatch.delenv("HEXAID_JOBS")
     assert np.array_equal(_by_columns(grid, x, H), whole)
+
+
+def test_frequency_response_by_blocks_is_the_whole_one():
+    """tf_response evaluates long frequency grids in cache-sized blocks: the same values as
+    numpy's polyval over the whole grid."""
+    from hexaid.core.models import coefficients
+    from hexaid.dob.freqfilter import _BLOCK, tf_response
+
+    w = np.linspace(0.0, 2 * np.pi * 125.0, 3 * _BLOCK + 17)
+    sys = ([0.3, 2.0, 5.0], [0.01, 0.2, 1.5, 5.0])
+    num, den = coefficients(sys)
+    assert np.array_equal(tf_response(sys, w), np.polyval(num, 1j * w) / np.polyval(den, 1j * w))

@@ -23,6 +23,8 @@ from hexaid.core.models import TFLike, coefficients
 # numpy's FFT (pocketfft, as scipy.fft: the same values bit for bit), so that a replay
 # does not pay scipy's import (about 0.4-0.9 s) at start-up
 
+_BLOCK = 65_536      # frequencies per block of tf_response (a long record has some 500 000)
+
 __all__ = ["tf_response", "settling_time_s", "filter_exact", "FrequencyGrid", "next_fast_len"]
 
 
@@ -54,7 +56,13 @@ def tf_response(sys: TFLike, omega_rad_s: np.ndarray) -> np.ndarray:
     """``sys(jω)`` for a SISO transfer function or ``(num, den)``, vectorised (Horner)."""
     num, den = coefficients(sys)
     s = 1j * np.asarray(omega_rad_s, dtype=float)
-    return np.polyval(num, s) / np.polyval(den, s)
+    if s.ndim != 1 or s.size <= _BLOCK:
+        return np.polyval(num, s) / np.polyval(den, s)
+    out = np.empty(s.shape, dtype=complex)
+    for a in range(0, s.size, _BLOCK):     # in blocks that stay in the cache: the same values
+        b = s[a:a + _BLOCK]
+        out[a:a + _BLOCK] = np.polyval(num, b) / np.polyval(den, b)
+    return out
 
 
 def settling_time_s(systems: Sequence[TFLike], decades: float = 7.0,

@@ -412,16 +412,18 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
 
 def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.ndarray:
     Hq = tf_response(Q, grid.omega)
-    terms = in_thread(lambda: g_terms(inp.euler_rad))
+    # G's attitude terms and the filters Q Λ_n⁻¹ beside the filtering of the commands
+    later = in_thread(lambda: (g_terms(inp.euler_rad),
+                               [Hq / tf_response(lam[k], grid.omega) for k in range(3)]))
     q_rd = _by_columns(grid, inp.r_d, [Hq] * 3)         # Q r_d, (N, 3)
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
-    terms = terms()
+    terms, H = later()
     r_hat = by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
-                      *terms, u_gain, inp.accel_minus_g)
-    y1 = _by_columns(grid, r_hat, [Hq / tf_response(lam[k], grid.omega) for k in range(3)])
+                    *terms, u_gain, inp.accel_minus_g)
+    y1 = _by_columns(grid, r_hat, H)                    # Q Λ_n⁻¹ r̂ per axis
     return by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
-                     *terms, u_gain, y1 - q_rd)       # y1: Q Λ_n⁻¹ r̂ per axis
+                   *terms, u_gain, y1 - q_rd)
 
 
 def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray]) -> np.ndarray:
