@@ -364,10 +364,12 @@ def _attitude(ctx: _Ctx) -> None:
     if d is not None and "q[0]" in d:
         q = _vec(d, "q", 4)
         ok = np.abs(norm_last(q) - 1.0) < 0.1
+        t = _times(d, ctx.start_us, True)
         if not ok.all():
             ctx.warnings.append(notice("samples-dropped",
                                        f"attitude: dropped {int((~ok).sum())} non-unit quaternions"))
-        ctx.add("attitude", _times(d, ctx.start_us, True)[ok], q[ok], "vehicle_attitude.q[0..3]")
+            t, q = t[ok], q[ok]     # (else the arrays as they are: the same values)
+        ctx.add("attitude", t, q, "vehicle_attitude.q[0..3]")
 
 
 #: the channel extractors in order, each with the topics it may read
