@@ -358,7 +358,7 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
         details={**loop.to_dict(), **best.to_dict(), "loops_tried": list(cands),
                  "loop_choice": choice,
                  **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust,
-                                  joints.get(cd.loop))},
+                                  joints.get(cd.loop), rotor is not None)},
         trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
                      cd.offset, cd.offset_unit))
 
@@ -557,14 +557,17 @@ def _fit_or_nan(c: ChannelDelays) -> float:
 
 
 def _rotor_details(lagged: bool, plain: ChannelDelays, with_lag: ChannelDelays, thrust,
-                   joint: JointLag | None = None) -> dict:
+                   joint: JointLag | None = None, thrust_lag: bool = True) -> dict:
     """What the choice of the attitude model's torque path rests on (identification JSON,
     ``attitude_model.axes.<axis>.model.rotor_lag_choice``): the thrust model's rotor lag
     (``source`` ``"thrust model"``), or, when the thrust fit does not determine it, the lag
     fitted jointly with the delay from the attitude response (``source`` ``"attitude
-    response"``, with the fit's evidence under ``joint``: :class:`JointLag`)."""
+    response"``, with the fit's evidence under ``joint``: :class:`JointLag`); ``"none"`` when
+    neither was tried (``thrust_lag`` False: the thrust fit gives no lag, and the loop
+    reported is not one the joint fit runs on)."""
+    source = "attitude response" if joint is not None else "thrust model" if thrust_lag else "none"
     out = {"used": bool(lagged), "T_th": float(thrust.T_th_s), "zeta": float(thrust.zeta),
-           "source": "thrust model" if joint is None else "attitude response",
+           "source": source,
            "rule": "the torque path holds the thrust model's rotor lag when the direct fit "
                    "of e^{-s T_d} Λ_n to the response is better with it than without"
                    if joint is None else JOINT_RULE,
