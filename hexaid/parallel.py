@@ -26,7 +26,7 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["by_rows", "default_jobs", "in_thread", "run_tasks", "single_threaded_blas"]
+__all__ = ["by_rows", "default_jobs", "in_child", "in_thread", "run_tasks", "single_threaded_blas"]
 
 
 #: the variables that set the BLAS libraries' threads (one set by the user is left alone)
@@ -112,6 +112,37 @@ def in_thread(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], 
         if not ok:
             raise value
         return value
+
+    return wait
+
+
+def in_child(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], Any]:
+    """Start ``task()`` in a forked child; returns a callable that waits for it and returns
+    its result (or raises its exception).
+
+    :func:`run_tasks` for one task that may run while this process goes on with other work
+    (the report draws figures that need only the series while the metrics and τ are
+    computed here).  The task must not depend on what this process does meanwhile.  As in
+    :func:`run_tasks`, a child that fails in any way is not trusted: the task is run again
+    here when waited for, and the task's warnings are issued here when it is waited for.
+    With ``jobs`` (default :func:`default_jobs`) 1, or without ``fork``, the task runs here
+    at once and the callable returns its result.
+    """
+    jobs = default_jobs() if jobs is None else max(1, int(jobs))
+    if jobs <= 1 or not _can_fork():
+        box: list = [None]
+        recorded = _run_recorded(task, box, 0)
+
+        def done() -> Any:
+            _issue(recorded)
+            return box[0]
+
+        return done
+    child = _spawn(task)
+
+    def wait() -> Any:
+        ok, value = _collect(child)
+        return value if ok else task()
 
     return wait
 

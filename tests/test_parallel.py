@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hexaid.errors import InputError
-from hexaid.parallel import by_rows, in_thread, run_tasks
+from hexaid.parallel import by_rows, in_child, in_thread, run_tasks
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
 
@@ -36,6 +36,18 @@ def test_a_task_in_a_thread_returns_its_result_or_raises_its_error():
         assert (ident == me) == (jobs == 1)        # one job: run here at once
         np.testing.assert_array_equal(y, 2.0 * x)
         wait = in_thread(lambda: 1 / 0, jobs=jobs)
+        with pytest.raises(ZeroDivisionError):
+            wait()
+
+
+def test_a_task_in_a_child_returns_its_result_or_raises_its_error():
+    me = os.getpid()
+    for jobs in (1, 2):
+        wait = in_child(lambda: (os.getpid(), np.arange(4) * 3), jobs=jobs)
+        pid, y = wait()
+        assert (pid == me) == (jobs == 1)          # one job: run here at once
+        np.testing.assert_array_equal(y, [0, 3, 6, 9])
+        wait = in_child(lambda: 1 / 0, jobs=jobs)   # the child fails: run again here, raised
         with pytest.raises(ZeroDivisionError):
             wait()
 
@@ -158,13 +170,24 @@ def test_report_on_two_processes_equals_the_serial_report(sample_inputs, tmp_pat
             assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
         else:
             assert a == b, f.name
+    # as the command line does: the figures that need no metrics drawn in a child beside them
+    import hexaid.parallel as hp
+    from hexaid.report.write import early_figures
+
+    drawn, delivered, collect0 = [], [], hp._collect
+    with pytest.MonkeyPatch.context() as m:     # the child delivers (no serial re-run)
+        m.setattr(hp, "_collect", lambda child: delivered.append(collect0(child)) or delivered[-1])
+        early = build_report(fl, veh, lc, jobs=2,
+                             on_series=lambda d: drawn.append(early_figures(d, jobs=2)))
+        write_report(early, tmp_path / "early", jobs=2, drawn=drawn[0])
+    assert len(drawn) == 1 and delivered and all(ok for ok, _ in delivered)
     write_report(serial, tmp_path / "serial", jobs=1)
     write_report(par, tmp_path / "par", jobs=2)
     for name in REPORT_FILES:     # the same bytes, figures included (not the JUnit time stamp)
-        a, b = ((tmp_path / d / name).read_bytes() for d in ("par", "serial"))
+        a, b, c = ((tmp_path / d / name).read_bytes() for d in ("par", "serial", "early"))
         if name == "junit.xml":
-            a, b = (re.sub(rb'timestamp="[^"]*"', b"", x) for x in (a, b))
-        assert a == b, name
+            a, b, c = (re.sub(rb'timestamp="[^"]*"', b"", x) for x in (a, b, c))
+        assert a == b == c, name
     assert serial.passed
 
 

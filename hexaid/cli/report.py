@@ -91,7 +91,7 @@ def run(args) -> int:
     from hexaid.io.loadcell import read_loadcell
     from hexaid.progress import working
     from hexaid.report import build_report, find_sample, load_criteria
-    from hexaid.report.write import report_json_text, write_report
+    from hexaid.report.write import early_figures, report_json_text, write_report
 
     log = args.log if args.log is not None else find_sample()
     paths = resolve_flight(log, loadcell=args.loadcell, vehicle=args.vehicle)
@@ -106,14 +106,16 @@ def run(args) -> int:
     criteria = load_criteria(args.criteria)
     flight, loadcell = _read_inputs(paths, read_flight, read_loadcell)
     require_multirotor(flight)
+    drawn = []      # the figures that need no metrics, drawn beside them (issue 18)
     with working("hexaid report") as w:
         report = build_report(flight, vehicle, loadcell, criteria,
                               clock_offset_s=args.clock_offset, drift_ppm=args.drift_ppm,
                               vehicle_path=paths.vehicle, on_stage=w.set_stage,
-                              while_identifying=_import_figure_modules)
+                              while_identifying=_import_figure_modules,
+                              on_series=lambda draft: drawn.append(early_figures(draft)))
         report = _with_numeric_warnings(report)
         w.set_stage("writing the figures and files")
-        out = write_report(report, args.out)
+        out = write_report(report, args.out, drawn=drawn[0] if drawn else None)
     if args.json is not None:
         if args.json == "-":
             sys.stdout.write(report_json_text(report))

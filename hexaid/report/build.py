@@ -395,10 +395,12 @@ def _unaligned_report(common: dict, t: np.ndarray, est: tuple, crit: Criteria, v
 
 def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_cell: list[Pull],
                   t: np.ndarray, est: tuple, m: float, Q, fs: float, st: dict,
-                  jobs: int | None, stage) -> tuple:
+                  jobs: int | None, stage, on_series=None, tau_s: float = 0.0) -> tuple:
     """Steps 4-5 of :func:`build_report`: the load cell on the replay grid ``t`` [s] through
     Q (:func:`_loadcell_q_d`), its pulls on the log clock, the series and the metrics of the
     estimates ``est`` = ``(d_dob, d_force, u, cmd, cmd_dob)`` (:func:`_all_metrics`).
+    ``on_series`` (optional) is called with the draft of :func:`build_report` (``tau_s``
+    [s] the replay's τ) before the metrics.
 
     Returns ``(series, load-cell disturbance, pulls, metrics, per-axis metrics, dob_vs_raw,
     warnings)``.
@@ -413,6 +415,11 @@ def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_c
     stage("comparing d̂ with the load cell")
     series = ReportSeries(t, d_dob, d_force, q_d, ld.accel_ned_mps2, u, cmd, cmd_dob, valid,
                           al.curve_offsets_s, al.curve_r)
+    if on_series is not None:
+        from types import SimpleNamespace
+
+        on_series(SimpleNamespace(series=series, pulls=pulls, alignment=al, tau_s=tau_s,
+                                  tau_range=None))
     mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st, jobs)
     return series, ld, pulls, mets, axes, vs_raw, warns
 
@@ -421,7 +428,8 @@ def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_c
 def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
                  vehicle_path: Path | None = None, dob_replay=None,
-                 jobs: int | None = None, on_stage=None, while_identifying=None) -> Report:
+                 jobs: int | None = None, on_stage=None, while_identifying=None,
+                 on_series=None) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -455,6 +463,13 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         (after it with ``jobs=1``; not at all when the vehicle has every identified value):
         work for the waiting process that is not part of the report, such as importing the
         modules that draw its figures.
+    on_series : callable, optional
+        Called once, when the series and the pulls are known and before the metrics, with a
+        draft of the report: an object with the :class:`Report`'s ``series``, ``pulls``,
+        ``alignment`` and ``tau_s`` (and ``tau_range`` None), for work that needs only
+        those, such as starting to draw the figures
+        (:func:`hexaid.report.write.early_figures`).  Not called when the clock alignment
+        failed.
 
     Returns
     -------
@@ -515,7 +530,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
 
     # 4-5. the load cell on the replay grid, through Q; the metrics
     series, ld, pulls, mets, axes, vs_raw, cover_warnings = _compare_step(
-        loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, jobs, stage)
+        loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, jobs, stage, on_series,
+        veh.tau_s)
     warnings += cover_warnings
     for name in ("dob", "force"):
         values[name] = mets[name].to_dict()
