@@ -224,6 +224,12 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
         idle = []
         par = build_report(fl, bare, lc, jobs=2, while_identifying=lambda: idle.append(os.getpid()))
     assert delivered and all(ok for ok, _ in delivered) and idle == [os.getpid()]
+    # the identification came back in plain types: reading it imports none of hexaid.ident
+    import pickle
+
+    back = [v for _, v in delivered if isinstance(v, tuple) and len(v) == 4]
+    assert len(back) == 1 and back[0][2].channels["roll"].T_d_s > 0
+    assert b"hexaid.ident" not in pickle.dumps(back[0])
     with monkeypatch.context() as m:
         m.setattr(rb, "_early_alignment", lambda *a: None)
         after = build_report(fl, bare, lc, jobs=1)

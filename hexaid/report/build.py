@@ -211,7 +211,32 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
         # identification made in a second process comes back without about 100 MB of arrays
         # on an hour's flight (issue 18)
         ident = dataclasses.replace(ident, traces={})
+    if ident is not None:
+        ident = _IdentView.of(ident)
     return veh, notes, ident, substituted
+
+
+@dataclass(frozen=True)
+class _IdentView:
+    """What the report reads of an :class:`~hexaid.ident.Identification`: its ``to_dict()``
+    and its ``channels`` (each a namespace of the :class:`~hexaid.ident.ChannelDelays`
+    fields, for :func:`hexaid.analysis.delay_for_tau`), in plain types: reading it back
+    from the process that identified imports none of :mod:`hexaid.ident` (scipy.signal and
+    scipy.stats, 0.55 CPU-s that this process would spend before forking it, issue 18)."""
+
+    summary: dict
+    channels: dict
+
+    @classmethod
+    def of(cls, ident) -> "_IdentView":
+        from types import SimpleNamespace
+
+        return cls(ident.to_dict(), {
+            k: SimpleNamespace(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
+            for k, c in ident.channels.items()})
+
+    def to_dict(self) -> dict:
+        return self.summary
 
 
 def _check_reusable(rep, vehicle) -> None:
@@ -252,12 +277,11 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
     ``early_args`` and the resampled log) beside the identification on two processes when
     something is ``missing``: ``(vehicle, notes, identification or None, substitution
     warnings, early alignment or None, resampled log or None)``.  The identification runs
-    in the second process; this one resamples and aligns (the shorter work), then calls
-    ``while_identifying`` (no arguments, its result unused) while it waits."""
+    in the second process, which imports its modules itself (its result comes back as an
+    :class:`_IdentView`, which needs none of them here); this one resamples and aligns,
+    then calls ``while_identifying`` (no arguments, its result unused) while it waits."""
     if missing:     # the model-free clock alignment beside the identification (2 processes)
         from hexaid.parallel import run_tasks
-
-        _import_identification()
 
         def beside():
             # the log on the replay grid, made once: for the clock alignment here (it needs
@@ -274,18 +298,6 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
         veh, notes, ident, substituted = _identify(flight, vehicle)
         early = resampled = None
     return veh, notes, ident, substituted, early, resampled
-
-
-def _import_identification() -> None:
-    """Import the identification's modules in this process, before it forks the process
-    that identifies: that process needs them, and this one needs them to read the result
-    back (unpickling its classes imports their modules: scipy.signal and scipy.stats, 0.5
-    CPU-s, which came after the alignment, on the report's critical path).  Nothing when
-    hexaid.ident is not available (:func:`_identify` then says so)."""
-    try:
-        import hexaid.ident.identification  # noqa: F401
-    except ImportError:
-        pass
 
 
 def _replays(flight, veh, dob_replay, jobs: int | None, resampled=None) -> tuple[Any, Any, Any]:
