@@ -97,6 +97,17 @@ def _ulog_message_at(data: bytes, start: int, target: int) -> int:
     return start
 
 
+def _ulog_data_payloads(data: bytes, start: int) -> list[tuple[int, int]]:
+    """(first byte after the msg_id, end) of every ``D`` message's payload from ``start``."""
+    out, pos = [], start
+    while pos + 3 <= len(data):
+        size, typ = struct.unpack_from("<HB", data, pos)
+        if typ == ord("D") and size > 2 and pos + 3 + size <= len(data):
+            out.append((pos + 5, pos + 3 + size))
+        pos += 3 + size
+    return out
+
+
 def corruptions(path: Path, fmt: str) -> dict[str, bytes]:
     """Named corrupted copies of the log at ``path``."""
     data = path.read_bytes()
@@ -136,6 +147,23 @@ def corruptions(path: Path, fmt: str) -> dict[str, bytes]:
         pos = _ulog_message_at(data, d0, d0 + span // 3)
         b[pos: pos + 2] = b"\x00\x00"
         out["size-0"] = bytes(b)
+        # damage inside data payloads only (the framing intact: the fast scan's own path):
+        # bit flips (timestamps included), and 4 x 0xFF (a float32 NaN) in many messages
+        pay = _ulog_data_payloads(data, d0)
+        if pay:
+            rng = random.Random(7)
+            b = bytearray(data)
+            for _ in range(300):
+                a, e = pay[rng.randrange(len(pay))]
+                b[rng.randrange(a, e)] ^= 1 << rng.randrange(8)
+            out["payload-flip"] = bytes(b)
+            b = bytearray(data)
+            for _ in range(300):
+                a, e = pay[rng.randrange(len(pay))]
+                if e - a >= 12:
+                    i = rng.randrange(a + 8, e - 3)
+                    b[i: i + 4] = b"\xff\xff\xff\xff"
+            out["payload-nan"] = bytes(b)
     return out
 
 
@@ -160,14 +188,15 @@ def run_one(root: str, path: Path, timeout_s: float, chunk: int = 0) -> dict:
     return res
 
 
-def run_cli(root: str, path: Path, timeout_s: float) -> dict:
+def run_cli(root: str, path: Path, timeout_s: float, vehicle: Path | None = None) -> dict:
     """``hexaid info`` and ``hexaid replay --out`` on ``path`` with the hexaid under ``root``:
     exit codes, whether stderr holds a traceback, the output texts and the CSV's hash."""
     env = dict(os.environ, PYTHONPATH=str(Path(root).resolve()), MPLBACKEND="Agg")
     res = {}
     csv = Path("/tmp/hexaid-fuzz-cli.csv")
     for cmd, argv in (("info", ["info", str(path)]),
-                      ("replay", ["replay", str(path), "--out", str(csv)])):
+                      ("replay", ["replay", str(path), "--out", str(csv),
+                                  *(["--vehicle", str(vehicle)] if vehicle else [])])):
         csv.unlink(missing_ok=True)
         try:
             p = subprocess.run([sys.executable, "-m", "hexaid", *argv], env=env, capture_output=True,
@@ -252,7 +281,10 @@ def main(argv=None) -> int:
             f = args.scratch / f"{stem}.{kind}{log.suffix}"
             f.write_bytes(blob)
             if args.cli:
-                old, new = run_cli(args.old, f, args.timeout), run_cli(args.new, f, args.timeout)
+                veh = log.parent / "vehicle.toml"
+                veh = veh if veh.exists() else None
+                old = run_cli(args.old, f, args.timeout, veh)
+                new = run_cli(args.new, f, args.timeout, veh)
                 row = {"log": str(log), "format": fmt, "kind": kind, "old": old, "new": new,
                        "diff": compare_cli(old, new)}
                 rows.append(row)
