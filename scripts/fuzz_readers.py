@@ -209,7 +209,8 @@ def run_cli(root: str, path: Path, timeout_s: float, vehicle: Path | None = None
              "out": p.stdout, "err": p.stderr[-2000:]}
         r["cls"] = f"rc={p.returncode}" + (" traceback" if r["traceback"] else "")
         if p.returncode == 2:
-            r["cls"] += f" ({len([x for x in err_lines if x.startswith('error')])} error line)"
+            n_err = sum('error:' in x for x in err_lines)
+            r["cls"] += f" ({n_err} error line)"
         if cmd == "replay" and csv.exists():
             r["csv"] = hashlib.sha256(csv.read_bytes()).hexdigest()[:16]
         res[cmd] = r
