@@ -170,3 +170,20 @@ def test_value_check_shortcut_equals_definition(rows):
     assert out.channels["gyro"].t_s.tobytes() == t[keep].tobytes()
     assert len(out.warnings) == (0 if keep.all() else 1)
     assert (out is fl) == bool(keep.all())
+
+
+def test_a_channel_cut_to_one_sample_is_named_as_such():
+    """A log cut short can leave a channel with one sample: the error says so (it used to
+    say 'no attitude channel' while listing 'attitude' among the channels found)."""
+    from hexaid.errors import MissingSignalError
+
+    t = np.arange(3.0)
+    fl = Flight(path=Path("cut.bin"), format="bin", channels={
+        "attitude": Channel("attitude", t[:1], np.array([[1.0, 0, 0, 0]]), "q", "1"),
+        "accel": Channel("accel", t, np.zeros((3, 3)), "a", "m/s^2")})
+    assert not fl.has("attitude") and fl.has("accel")
+    with pytest.raises(MissingSignalError, match=r"cut.bin: the 'attitude' channel of this bin log "
+                       r"has 1 sample \(at least 2 needed"):
+        fl.channel("attitude")
+    with pytest.raises(MissingSignalError, match="no 'gyro' channel.*found: accel, attitude"):
+        fl.channel("gyro")

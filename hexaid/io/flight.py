@@ -221,6 +221,13 @@ class Flight:
     def channel(self, name: str) -> Channel:
         """The channel ``name``; :class:`MissingSignalError` naming the file when absent."""
         if not self.has(name):
+            if name in self.channels:   # present, but too short to use (a cut log)
+                n = len(self.channels[name])
+                raise MissingSignalError(
+                    f"the '{name}' channel of this {self.format} log has {n} sample"
+                    f"{'' if n == 1 else 's'} (at least 2 needed; cut short or corrupt?)",
+                    path=self.path,
+                )
             have = ", ".join(sorted(self.channels)) or "none"
             raise MissingSignalError(
                 f"no '{name}' channel in this {self.format} log (channels found: {have})",
