@@ -267,3 +267,25 @@ def test_importer_fast_path_equals_pyulog_path(path, all_topics, monkeypatch):
     assert ref.info["topic_counts_from"] in ("header scan", "pyulog")
     assert fast.info["topic_counts_from"] in (
         ("pyulog",) if all_topics else ("vectorised scan", ref.info["topic_counts_from"]))
+
+
+def test_two_threads_waits_for_its_thread_when_the_first_half_fails():
+    """A failure in this thread's half must not leave the other half reading the file's
+    map after the scan has returned (the map is closed then)."""
+    import threading
+    import time
+
+    from hexaid.io.ulog_scan import _two_threads
+
+    finished = threading.Event()
+
+    def work(x):
+        if x == 0:
+            raise ValueError("damaged chunk")
+        time.sleep(0.2)
+        finished.set()
+        return x
+
+    with pytest.raises(ValueError, match="damaged chunk"):
+        _two_threads([0, 1], work)
+    assert finished.is_set()

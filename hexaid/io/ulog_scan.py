@@ -171,11 +171,13 @@ def _two_threads(items: list, work, bar=None, done=None) -> list:
     half = (len(items) + 1) // 2 if len(items) > 1 else len(items)
     wait = in_thread(lambda: [work(x) for x in items[half:]])
     first = []
-    for x in items[:half]:
-        first.append(work(x))
-        if bar is not None:
-            bar.update(done(x) / 2)
-    rest = wait()
+    try:
+        for x in items[:half]:
+            first.append(work(x))
+            if bar is not None:
+                bar.update(done(x) / 2)
+    finally:
+        rest = wait()   # never leave the thread reading the map after a failure here
     if bar is not None and items:
         bar.update(done(items[-1]))
     return first + rest
