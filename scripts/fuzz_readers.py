@@ -286,26 +286,30 @@ def main(argv=None) -> int:
                 veh = veh if veh.exists() else None
                 old = run_cli(args.old, f, args.timeout, veh)
                 new = run_cli(args.new, f, args.timeout, veh)
-                row = {"log": str(log), "format": fmt, "kind": kind, "old": old, "new": new,
-                       "diff": compare_cli(old, new)}
-                rows.append(row)
-                print(f"{fmt:5s} {stem:40s} {kind:14s} info {old['info']['cls']:>8s} / "
+                diff = compare_cli(old, new)
+                _keep(rows, {"log": str(log), "format": fmt, "kind": kind, "old": old,
+                             "new": new, "diff": diff},
+                      f"{fmt:5s} {stem:40s} {kind:14s} info {old['info']['cls']:>8s} / "
                       f"{new['info']['cls']:8s} replay {old['replay']['cls']:>8s} / "
-                      f"{new['replay']['cls']:8s} {row['diff']}", flush=True)
-                f.unlink()
-                args.out.write_text(json.dumps(rows, indent=1))
+                      f"{new['replay']['cls']:8s} {diff}", f, args.out)
                 continue
             old = run_one(args.old, f, args.timeout)
             new = run_one(args.new, f, args.timeout, args.new_chunk)
-            row = {"log": str(log), "format": fmt, "kind": kind, "file": str(f),
-                   "old": old, "new": new, "diff": compare(old, new)}
-            rows.append(row)
-            print(f"{fmt:5s} {stem:50s} {kind:14s} {old['cls']:18s} {new['cls']:18s} "
-                  f"{old['wall_s']:6.2f} {new['wall_s']:6.2f} {','.join(new.get('fast', []))[:20]:20s} "
-                  f"{row['diff']}", flush=True)
-            f.unlink()
-            args.out.write_text(json.dumps(rows, indent=1))
+            diff = compare(old, new)
+            _keep(rows, {"log": str(log), "format": fmt, "kind": kind, "file": str(f),
+                         "old": old, "new": new, "diff": diff},
+                  f"{fmt:5s} {stem:50s} {kind:14s} {old['cls']:18s} {new['cls']:18s} "
+                  f"{old['wall_s']:6.2f} {new['wall_s']:6.2f} "
+                  f"{','.join(new.get('fast', []))[:20]:20s} {diff}", f, args.out)
     return 0
+
+
+def _keep(rows: list, row: dict, line: str, damaged: Path, out: Path) -> None:
+    """Record one comparison: print its line, delete the damaged copy, rewrite the JSON."""
+    rows.append(row)
+    print(line, flush=True)
+    damaged.unlink()
+    out.write_text(json.dumps(rows, indent=1))
 
 
 if __name__ == "__main__":
