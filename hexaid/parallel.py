@@ -116,6 +116,34 @@ def in_thread(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], 
     return wait
 
 
+def in_two_halves(items: Sequence[Any], work: Callable[[Any], Any], jobs: int | None = None,
+                  each: Callable[[Any], None] | None = None) -> list[Any]:
+    """``[work(x) for x in items]``, the second half of ``items`` in a thread
+    (:func:`in_thread`) while this one works through the first.
+
+    Each item's work must be independent of the others' (whole-array numpy work on
+    disjoint slices): the list is then the serial one, in order.  ``each(x)`` is called
+    after each item done here (a progress bar).  When this half fails, the thread is waited
+    for before the failure is passed on, so that it never outlives the caller's resources
+    (a file's memory map).
+    """
+    half = (len(items) + 1) // 2
+    wait = in_thread(lambda: [work(x) for x in items[half:]], jobs)
+    first = []
+    try:
+        for x in items[:half]:
+            first.append(work(x))
+            if each is not None:
+                each(x)
+    except BaseException:
+        try:
+            wait()
+        except BaseException:       # noqa: BLE001 - this half's failure is the one raised
+            pass
+        raise
+    return first + wait()
+
+
 def in_child(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], Any]:
     """Start ``task()`` in a forked child; returns a callable that waits for it and returns
     its result (or raises its exception).
@@ -163,15 +191,8 @@ def by_rows(fn: Callable[..., Any], *rows: Any, jobs: int | None = None,
         return fn(*rows)
     import numpy as np
 
-    starts = list(range(0, n, block))
-
-    def part(bounds: list[int]) -> list:
-        return [fn(*(r[a:a + block] for r in rows)) for a in bounds]
-
-    half = len(starts) // 2
-    second = in_thread(lambda: part(starts[half:]), jobs)
-    first = part(starts[:half])
-    return np.concatenate(first + second())
+    return np.concatenate(in_two_halves(range(0, n, block),
+                                        lambda a: fn(*(r[a:a + block] for r in rows)), jobs))
 
 
 def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None,

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hexaid.errors import InputError
-from hexaid.parallel import by_rows, in_child, in_thread, run_tasks
+from hexaid.parallel import by_rows, in_child, in_thread, in_two_halves, run_tasks
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
 
@@ -289,3 +289,12 @@ def test_the_command_line_runs_blas_on_one_thread_unless_told():
     assert run(code) == ["True", "1", "False"]
     assert run(code, OMP_NUM_THREADS="2") == ["False", "None", "False"]
     assert run("import numpy; " + code) == ["False", "None", "True"]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+@pytest.mark.parametrize("n", [0, 1, 2, 7])
+def test_in_two_halves_is_the_serial_list_in_order(jobs, n):
+    done_here = []
+    got = in_two_halves(range(n), lambda x: x * x, jobs, each=done_here.append)
+    assert got == [x * x for x in range(n)]
+    assert done_here == list(range((n + 1) // 2))       # the first half, done here

@@ -106,7 +106,7 @@ def _g_csv(names: list[str], columns: Any, fmts: list[str], precs: list[int],
     """The CSV of ``%.Pg`` columns by whole-array blocks, the second half of a long table
     in a thread (numpy's loops release the GIL)."""
     from hexaid.io.gformat import g_chars, g_width
-    from hexaid.parallel import in_thread
+    from hexaid.parallel import in_two_halves
 
     cols = [np.ascontiguousarray(c, dtype=np.float64) for c in columns]
     n = cols[0].shape[0] if cols else 0
@@ -114,32 +114,28 @@ def _g_csv(names: list[str], columns: Any, fmts: list[str], precs: list[int],
     starts = np.cumsum([0] + [w + 1 for w in widths])       # each column, then , or \n
     total = int(starts[-1])
 
-    def rows(a: int, b: int) -> list[bytes]:
-        out = []
-        for s in range(a, b, _VECTOR_ROWS):
-            e = min(s + _VECTOR_ROWS, b)
-            text = np.empty((e - s, total), dtype=np.uint8)
-            keep = np.empty((e - s, total), dtype=bool)
-            for k, (c, p, w) in enumerate(zip(cols, precs, widths)):
-                o = int(starts[k])
-                block = text[:, o:o + w]
-                _, lo, hi, fb = g_chars(c[s:e], p, out=block)
-                for i in np.flatnonzero(fb):        # exponent notation, inf: Python's %
-                    b_ = (fmts[k] % float(c[s + i])).encode("ascii")
-                    block[i, :len(b_)] = np.frombuffer(b_, dtype=np.uint8)
-                    lo[i], hi[i] = 0, len(b_)
-                keep[:, o:o + w] = _spans(w)[lo * (w + 1) + hi]
-                text[:, o + w] = ord(",") if k < len(cols) - 1 else ord("\n")
-                keep[:, o + w] = True
-            out.append(np.compress(keep.ravel(), text.ravel()).tobytes())
-        return out
+    def rows(s: int) -> bytes:          # the CSV text of rows [s, s + _VECTOR_ROWS)
+        e = min(s + _VECTOR_ROWS, n)
+        text = np.empty((e - s, total), dtype=np.uint8)
+        keep = np.empty((e - s, total), dtype=bool)
+        for k, (c, p, w) in enumerate(zip(cols, precs, widths)):
+            o = int(starts[k])
+            block = text[:, o:o + w]
+            _, lo, hi, fb = g_chars(c[s:e], p, out=block)
+            for i in np.flatnonzero(fb):        # exponent notation, inf: Python's %
+                b_ = (fmts[k] % float(c[s + i])).encode("ascii")
+                block[i, :len(b_)] = np.frombuffer(b_, dtype=np.uint8)
+                lo[i], hi[i] = 0, len(b_)
+            keep[:, o:o + w] = _spans(w)[lo * (w + 1) + hi]
+            text[:, o + w] = ord(",") if k < len(cols) - 1 else ord("\n")
+            keep[:, o + w] = True
+        return np.compress(keep.ravel(), text.ravel()).tobytes()
 
     head = [(",".join(names) + "\n").encode("utf-8")]
+    blocks = range(0, n, _VECTOR_ROWS)
     if n >= _PARALLEL_ROWS:
-        second = in_thread(lambda: rows(n // 2, n), jobs)
-        first = rows(0, n // 2)
-        return b"".join(head + first + second())
-    return b"".join(head + rows(0, n))
+        return b"".join(head + in_two_halves(blocks, rows, jobs))
+    return b"".join(head + [rows(s) for s in blocks])
 
 
 @functools.lru_cache(maxsize=None)

@@ -164,23 +164,16 @@ def _candidates(u8: np.ndarray, start: int, end: int, lut: np.ndarray, bar=None,
 
 
 def _two_threads(items: list, work, bar=None, done=None) -> list:
-    """``[work(x) for x in items]``, the second half in a thread (numpy's loops release
-    the GIL; each item's work is independent); the progress bar follows the first half."""
-    from hexaid.parallel import in_thread
+    """``[work(x) for x in items]``, the second half in a thread
+    (:func:`hexaid.parallel.in_two_halves`: numpy's loops release the GIL; each item's work
+    is independent); the progress bar follows the first half."""
+    from hexaid.parallel import in_two_halves
 
-    half = (len(items) + 1) // 2 if len(items) > 1 else len(items)
-    wait = in_thread(lambda: [work(x) for x in items[half:]])
-    first = []
-    try:
-        for x in items[:half]:
-            first.append(work(x))
-            if bar is not None:
-                bar.update(done(x) / 2)
-    finally:
-        rest = wait()   # never leave the thread reading the map after a failure here
+    each = None if bar is None else (lambda x: bar.update(done(x) / 2))
+    out = in_two_halves(items, work, each=each)
     if bar is not None and items:
         bar.update(done(items[-1]))
-    return first + rest
+    return out
 
 
 def _data_start(buf, n: int) -> int:
