@@ -52,32 +52,41 @@ def g_matrix(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
         Collective thrust used as the lateral gain.
     mass_kg : float [kg]
     """
-    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
-    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), e.shape[:1])
-    k = u / mass_kg
-    sp, cp = np.sin(e[:, 2]), np.cos(e[:, 2])
-    G = np.zeros((e.shape[0], 3, 3))
-    G[:, 0, 0] = -k * sp
-    G[:, 0, 1] = -k * cp
-    G[:, 1, 0] = k * cp
-    G[:, 1, 1] = -k * sp
-    G[:, 2, 2] = -np.cos(e[:, 0]) * np.cos(e[:, 1]) / mass_kg
-    return G
+    return _g_filled(_g_entries(g_terms(euler), u4_n, mass_kg, inverse=False))
 
 
 def g_inverse(euler: np.ndarray, u4_n: np.ndarray, mass_kg: float) -> np.ndarray:
     """Inverse of :func:`g_matrix`, shape (N, 3, 3) (closed form, no matrix solve)."""
-    e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
-    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), e.shape[:1])
-    k = mass_kg / u
-    sp, cp = np.sin(e[:, 2]), np.cos(e[:, 2])
-    Gi = np.zeros((e.shape[0], 3, 3))
-    Gi[:, 0, 0] = -k * sp
-    Gi[:, 0, 1] = k * cp
-    Gi[:, 1, 0] = -k * cp
-    Gi[:, 1, 1] = -k * sp
-    Gi[:, 2, 2] = -mass_kg / (np.cos(e[:, 0]) * np.cos(e[:, 1]))
-    return Gi
+    return _g_filled(_g_entries(g_terms(euler), u4_n, mass_kg, inverse=True))
+
+
+def _g_entries(terms: tuple[np.ndarray, np.ndarray, np.ndarray], u4_n: np.ndarray,
+               mass_kg: float, inverse: bool) -> tuple[np.ndarray, ...]:
+    """G's (or G⁻¹'s) non-zero entries ``(a00, a01, a10, a22)``, each (N,); ``a11 = a00``.
+
+    G: ``k = u/m``, ``[[-k sψ, -k cψ], [k cψ, -k sψ]]``, ``-cφ cθ / m``;
+    G⁻¹: ``k = m/u``, ``[[-k sψ, k cψ], [-k cψ, -k sψ]]``, ``-m / (cφ cθ)``.
+    ``(-k) x = -(k x)`` exactly, so each entry's magnitude is computed once.
+    """
+    sp, cp, cc = terms
+    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), sp.shape)
+    k = mass_kg / u if inverse else u / mass_kg
+    a00 = -(k * sp)
+    kc = k * cp
+    if inverse:
+        return a00, kc, -kc, -mass_kg / cc
+    return a00, -kc, kc, -cc / mass_kg
+
+
+def _g_filled(entries: tuple[np.ndarray, ...]) -> np.ndarray:
+    """The (N, 3, 3) matrices of :func:`_g_entries`."""
+    a00, a01, a10, a22 = entries
+    G = np.zeros((a00.shape[0], 3, 3))
+    G[:, 0, 0] = G[:, 1, 1] = a00
+    G[:, 0, 1] = a01
+    G[:, 1, 0] = a10
+    G[:, 2, 2] = a22
+    return G
 
 
 def g_terms(euler: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -109,24 +118,10 @@ def g_times(terms: tuple[np.ndarray, np.ndarray, np.ndarray], u4_n: np.ndarray,
     inverse : bool
         ``G⁻¹ v`` instead of ``G v``.
     """
-    sp, cp, cc = terms
-    u = np.broadcast_to(np.asarray(u4_n, dtype=np.float64), sp.shape)
+    a00, a01, a10, a22 = _g_entries(terms, u4_n, mass_kg, inverse)
     v = np.asarray(v, dtype=np.float64)
     v0, v1, v2 = v[:, 0], v[:, 1], v[:, 2]
-    out = np.empty((sp.shape[0], 3))
-    # (-k) x = -(k x) exactly: each entry's magnitude is computed once
-    if inverse:     # g_inverse's entries: k = m/u; [[-k sψ, k cψ], [-k cψ, -k sψ]], -m/(cφ cθ)
-        k = mass_kg / u
-        a00 = -(k * sp)
-        a01 = k * cp
-        a10 = -a01
-        a22 = -mass_kg / cc
-    else:           # g_matrix's: k = u/m; [[-k sψ, -k cψ], [k cψ, -k sψ]], -cφ cθ / m
-        k = u / mass_kg
-        a00 = -(k * sp)
-        a10 = k * cp
-        a01 = -a10
-        a22 = -cc / mass_kg
+    out = np.empty((a00.shape[0], 3))
     z2 = 0.0 * v2
     out[:, 0] = 0.0 + a00 * v0 + a01 * v1 + z2
     out[:, 1] = 0.0 + a10 * v0 + a00 * v1 + z2
