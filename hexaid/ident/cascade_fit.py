@@ -15,6 +15,7 @@ uncertainty propagated onto T_n.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,20 +137,31 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
     sigma = None
     if tn_sigma_factory is not None:
         sigma = tn_sigma_factory(("b",), [b], fr.cov[:1, :1], lambda v: build(loop, v[0]))
-    cd = channel_delays(channel, sig, segs, num, den,
-                        direct=(Td, float(fr.std[1]), fit_percent(yr, yr - fr.residuals), off),
-                        T_n_sigma=sigma, rate_hz=rate_hz, max_lag_s=max_lag_s)
-    import dataclasses
+    direct = (Td, float(fr.std[1]), fit_percent(yr, yr - fr.residuals), off)
+    return _cascade_axis(sig, segs, axis, kind, loop, b, sd_b, (num, den), direct, sigma,
+                         rate_hz, max_lag_s, "", rotor is not None)
 
+
+def _cascade_axis(sig: IdentSignals, segs: Segments, axis: str, kind: str, loop, b: float,
+                  sd_b: float, coeffs, direct: tuple, sigma, rate_hz: float, max_lag_s: float,
+                  lag_note: str, through_rotor: bool) -> CascadeAxis:
+    """The :class:`CascadeAxis` of a fitted effectiveness ``b`` [rad/s² per unit torque]
+    (σ ``sd_b``): the delays of the identified loop ``coeffs`` = (num, den) with the direct
+    fit's ``direct`` = (T_d, σ, fit %, offset), and the replay's model, the cascade at
+    ``b`` without the rotor lag; ``lag_note`` is added to its source."""
+    num, den = coeffs
+    channel = axis if kind == "attitude" else f"{axis}_rate"
+    cd = channel_delays(channel, sig, segs, num, den, direct=direct, T_n_sigma=sigma,
+                        rate_hz=rate_hz, max_lag_s=max_lag_s)
     cd = dataclasses.replace(cd, channel=axis, loop=kind)
     an, ad = cascade_coeffs(loop, b)
     at_bound = bool(b <= B_BOUNDS[0] * 1.001 or b >= B_BOUNDS[1] * 0.999)
     src = (f"log parameters ({loop.autopilot.upper() if loop.autopilot == 'px4' else 'ArduCopter'} "
            f"{', '.join(sorted(loop.params))}); effectiveness {b:.4g} rad/s^2 per unit torque "
-           f"fitted on the {kind} loop")
+           f"fitted on the {kind} loop{lag_note}")
     mt = ModelTF(tuple(float(v) for v in an), tuple(float(v) for v in ad), src, loop.structure)
     return CascadeAxis(cd, b, (b - Z95 * sd_b, b + Z95 * sd_b), mt, at_bound,
-                       (np.asarray(num), np.asarray(den)), rotor is not None)
+                       (np.asarray(num), np.asarray(den)), through_rotor)
 
 
 def fit_cascade_joint_lag(sig: IdentSignals, segs: Segments, axis: str, loop, kind: str,
@@ -187,20 +199,7 @@ def fit_cascade_joint_lag(sig: IdentSignals, segs: Segments, axis: str, loop, ki
         # (T_m, b) from the joint fit's covariance of (T_d, T_m, b)
         sigma = tn_sigma_factory(("T_m", "b"), [jl.T_m_s, b], jl.cov[1:, 1:],
                                  lambda v: loop_of(loop, v[1], first_order_lag(v[0])))
-    cd = channel_delays(channel, sig, segs, num, den,
-                        direct=(jl.T_d_s, jl.T_d_sigma_s, jl.fit_percent, jl.offset),
-                        T_n_sigma=sigma, rate_hz=rate_hz, max_lag_s=max_lag_s)
-    import dataclasses
-
-    cd = dataclasses.replace(cd, channel=axis, loop=kind)
-    an, ad = cascade_coeffs(loop, b)
     sd_b = float(np.sqrt(jl.cov[2, 2])) if np.isfinite(jl.cov[2, 2]) else float("nan")
-    at_bound = bool(b <= B_BOUNDS[0] * 1.001 or b >= B_BOUNDS[1] * 0.999)
-    mt = dataclasses.replace(plain.model, num=tuple(float(v) for v in an),
-                             den=tuple(float(v) for v in ad),
-                             source=plain.model.source.replace(
-                                 f"fitted on the {kind} loop",
-                                 f"fitted on the {kind} loop with a rotor lag of "
-                                 f"{1e3 * jl.T_m_s:.0f} ms"))
-    return CascadeAxis(cd, b, (b - Z95 * sd_b, b + Z95 * sd_b), mt, at_bound,
-                       (np.asarray(num), np.asarray(den)), True), jl
+    return _cascade_axis(sig, segs, axis, kind, loop, b, sd_b, (num, den),
+                         (jl.T_d_s, jl.T_d_sigma_s, jl.fit_percent, jl.offset), sigma, rate_hz,
+                         max_lag_s, f" with a rotor lag of {1e3 * jl.T_m_s:.0f} ms", True), jl
