@@ -169,6 +169,60 @@ def test_align_fits_drift_and_honours_given_values():
     assert fixed.clock_offset_s == pytest.approx(10.0, abs=5e-4)
 
 
+@pytest.mark.parametrize("uniform", [True, False])
+def test_spline_derivatives_are_scipys_cubic_spline_value_for_value(uniform):
+    """align_newton.SplineDerivatives (one gather for b, b', b'') against
+    scipy.interpolate.CubicSpline and its first and second derivatives, 2 columns, on
+    uniform breaks (the interval by arithmetic) and uneven ones (by search)."""
+    from scipy.interpolate import CubicSpline
+
+    from hexaid.report.align_newton import SplineDerivatives
+
+    rng = np.random.default_rng(3)
+    x = np.arange(0.0, 20.0, 0.02) if uniform else np.cumsum(rng.uniform(0.01, 0.03, 800))
+    cs = CubicSpline(x, np.column_stack([np.sin(3 * x), rng.standard_normal(x.size)]))
+    t = np.concatenate([rng.uniform(x[0], x[-1], 5000), x[1:-1:97]])   # breaks included
+    b, b1, b2 = SplineDerivatives(cs.x, cs.c)(t)
+    for got, nu in ((b, 0), (b1, 1), (b2, 2)):
+        want = cs(t, nu)
+        assert np.allclose(got, want, rtol=1e-12, atol=1e-9 * np.max(np.abs(want))), nu
+
+
+def test_correlation_derivatives_against_finite_differences():
+    """align_newton.correlation_derivatives' gradient and Hessian of r(offset, drift)
+    against central differences of r itself."""
+    from scipy.interpolate import CubicSpline
+
+    from hexaid.report.align_newton import SplineDerivatives, correlation_derivatives
+
+    rng = np.random.default_rng(4)
+    tc_grid = np.arange(-1.0, 31.0, 0.01)
+    cell = np.convolve(rng.standard_normal(tc_grid.size), np.ones(25) / 25, "same")
+    spl = SplineDerivatives(*(lambda c: (c.x, c.c))(CubicSpline(tc_grid, cell[:, None])))
+    t = np.arange(0.0, 29.0, 0.004)
+    x = np.interp(0.13 + t, tc_grid, cell)[:, None] + 0.1 * rng.standard_normal((t.size, 1))
+    xc = x - x.mean(axis=0)
+    saa = float(np.sum(xc * xc))
+    T = t[:, None]
+
+    def derivs(p):
+        b, b1, b2 = spl(p[0] + (1 + p[1]) * t)
+        return correlation_derivatives(xc, saa, b, [b1, T * b1],
+                                       {(0, 0): b2, (0, 1): T * b2, (1, 1): T * T * b2})
+
+    p = np.array([0.12, 2e-4])
+    r, grad, hess = derivs(p)
+    steps = np.array([1e-5, 1e-7])
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = steps[j]
+        (rp, gp, _), (rm, gm, _) = derivs(p + e), derivs(p - e)
+        assert (rp - rm) / (2 * steps[j]) == pytest.approx(grad[j], rel=1e-5, abs=1e-6)
+        assert np.allclose((gp - gm) / (2 * steps[j]), hess[:, j], rtol=1e-4,
+                           atol=1e-4 * np.max(np.abs(hess)))
+    assert 0 < r < 1
+
+
 @pytest.mark.parametrize("columns", [1, 3])
 def test_alignment_newton_steps_match_the_derivative_free_searches(columns):
     """The closed-form derivatives of the correlation equal its finite differences, and
