@@ -33,7 +33,7 @@ from typing import Sequence
 
 import numpy as np
 
-from hexaid.core.frames import G_MPS2, g_terms, g_times
+from hexaid.core.frames import G_MPS2, accel_from_attitude_thrust, g_terms, g_times
 from hexaid.core.models import (
     check_q_lambda_proper,
     nominal_thrust_coeffs,
@@ -457,14 +457,15 @@ def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
     q_rd = np.vstack([q_rd[:1], q_rd[:-1]])
     u_gain = q_rd[:, 2]
     _check_gain(u_gain)
-    r_hat = g_times(g_terms(inp.euler_rad), u_gain, m, inp.accel_minus_g, inverse=True)
+    terms = g_terms(inp.euler_rad)
+    r_hat = g_times(terms, u_gain, m, inp.accel_minus_g, inverse=True)
     y1 = np.empty_like(r_hat)
     for k in range(3):
         zf = discretise(q_over_lambda(Q, lam[k]), fs, "bilinear")
         b, a = signal.ss2tf(zf.A, zf.B[:, None], zf.C[None, :], np.array([[zf.D]]))
         zi = signal.lfilter_zi(b[0], a) * r_hat[0, k]
         y1[:, k] = signal.lfilter(b[0], a, r_hat[:, k], zi=zi)[0]
-    return g_times(g_terms(inp.euler_rad), u_gain, m, y1 - q_rd)
+    return g_times(terms, u_gain, m, y1 - q_rd)
 
 
 def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGrid | None
@@ -490,9 +491,7 @@ def _consistency(inp: ReplayInputs, m: float) -> dict:
         return {}
 
     def difference(q_sp, u4, accel_sp):         # row by row (by_rows: in cache-sized blocks)
-        implied = -quat_to_body_z(q_sp) * (u4 / m)[:, None]
-        implied[:, 2] += G_MPS2
-        return accel_sp - implied
+        return accel_sp - accel_from_attitude_thrust(q_sp, u4, m)
 
     diff = by_rows(difference, inp.quat_sp, inp.r_d[:, 2], inp.accel_sp, jobs=1)
     if np.isfinite(np.sum(diff)):               # all finite (NaN and inf propagate)
