@@ -196,7 +196,7 @@ class Report:
 def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
     """The vehicle completed for the report's replays (:func:`hexaid.dob.complete_vehicle`):
     ``(vehicle, notes, identification or None, substitution warnings)``; the identification
-    without its ``traces``."""
+    as an :class:`_IdentView` (without its ``traces``)."""
     from hexaid.dob import complete_vehicle, missing_for_replay
 
     try:
@@ -206,12 +206,9 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
         raise InputError(f"the vehicle file lacks {', '.join(missing)} and identification "
                          "(hexaid.ident) is not available: add them to the vehicle file",
                          path=vehicle.source) from None
-    if ident is not None and ident.traces:
-        # the report never reads the fits' time series (ident --plot does): without them the
-        # identification made in a second process comes back without about 100 MB of arrays
-        # on an hour's flight (issue 18)
-        ident = dataclasses.replace(ident, traces={})
     if ident is not None:
+        # the report never reads the fits' time series (ident --plot does): the view leaves
+        # them (about 100 MB on an hour's flight) in the process that identified (issue 18)
         ident = _IdentView.of(ident)
     return veh, notes, ident, substituted
 
