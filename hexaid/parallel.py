@@ -26,7 +26,8 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["by_rows", "default_jobs", "in_child", "in_thread", "run_tasks", "single_threaded_blas"]
+__all__ = ["by_rows", "default_jobs", "in_child", "in_thread", "reuse_freed_memory", "run_tasks",
+           "single_threaded_blas"]
 
 
 #: the variables that set the BLAS libraries' threads (one set by the user is left alone)
@@ -51,6 +52,44 @@ def single_threaded_blas() -> bool:
         return False
     os.environ["OPENBLAS_NUM_THREADS"] = "1"
     return True
+
+
+#: the environment variables of glibc's malloc settings (one set by the user is left alone)
+MALLOC_VARS = ("GLIBC_TUNABLES", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_", "MALLOC_TOP_PAD_",
+               "MALLOC_MMAP_MAX_")
+#: ``mallopt`` parameters (glibc's malloc.h) and the values :func:`reuse_freed_memory` sets:
+#: blocks up to 32 MiB (glibc's largest mmap threshold) from the heap, which keeps up to 1 GiB
+#: of freed memory
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_BYTES, _TRIM_THRESHOLD_BYTES = 32 << 20, 1 << 30
+
+
+def reuse_freed_memory() -> bool:
+    """Make glibc's malloc keep freed blocks for reuse instead of returning them to the
+    system, unless the user set its variables (:data:`MALLOC_VARS`); returns whether it did
+    (False off glibc).
+
+    By default glibc gives each block of more than 128 KiB its own fresh ``mmap`` and
+    returns it on ``free`` (raising that threshold only as large blocks are freed): every
+    new array of an hour's flight (900 000 samples, 7 MB a column) then costs one page fault
+    per 4 KiB page touched, and the report's arrays are made and freed many times over.
+    Blocks up to 32 MiB from the heap, kept after ``free``, are reused without faults: on
+    the 60-minute benchmark flight the serial report's page faults fell from 302 000 to
+    159 000 and its system time from 2.0 to 0.9 CPU-s.  The results are the same (only
+    where the memory comes from changes).  The command line calls it first
+    (:func:`hexaid.cli.main`).
+    """
+    if not sys.platform.startswith("linux") or any(os.environ.get(v) for v in MALLOC_VARS):
+        return False
+    try:
+        import ctypes
+
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
 
 
 def default_jobs() -> int:
@@ -302,9 +341,10 @@ def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
                 # parent, which re-issues them: the same warnings as the serial run
                 result = task()
             found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
-            data = pickle.dumps((True, result, found), protocol=pickle.HIGHEST_PROTOCOL)
+            # pickled straight into the pipe: the arrays' bytes are written from their own
+            # memory (protocol 5), not first copied into one bytes object (issue 18)
             with os.fdopen(w, "wb") as fh:
-                fh.write(data)
+                pickle.dump((True, result, found), fh, protocol=pickle.HIGHEST_PROTOCOL)
             code = 0
         except BaseException:             # noqa: BLE001 - the parent re-runs the task
             pass
@@ -335,19 +375,17 @@ def _collect(child: tuple[int, int] | None) -> tuple[bool, Any]:
     if child is None:
         return False, None
     pid, r = child
-    chunks = []
     with os.fdopen(r, "rb") as fh:
-        while True:
-            b = fh.read(1 << 22)
-            if not b:
-                break
-            chunks.append(b)
+        # unpickled as it arrives: each array read once, into its own memory (issue 18)
+        try:
+            ok, value, found = pickle.load(fh)
+            loaded = True
+        except Exception:                 # noqa: BLE001 - a child that failed, half-written
+            loaded = False
+        while fh.read(1 << 22):           # the rest (none after a whole pickle): the child
+            pass                          # may be blocked writing it
     _, status = os.waitpid(pid, 0)
-    if not (os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0) or not chunks:
-        return False, None
-    try:
-        ok, value, found = pickle.loads(b"".join(chunks))
-    except Exception:                     # noqa: BLE001
+    if not (loaded and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
         return False, None
     for message, category, filename, lineno in found:
         warnings.warn_explicit(message, category, filename, lineno)

@@ -67,9 +67,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 failed acceptance check, 2 bad input,
     3 internal error)."""
-    from hexaid.parallel import single_threaded_blas
+    from hexaid.parallel import reuse_freed_memory, single_threaded_blas
 
     single_threaded_blas()      # before numpy loads (hexaid.parallel: BLAS threads cost more)
+    reuse_freed_memory()        # freed arrays reused, not returned (hexaid.parallel: page faults)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
