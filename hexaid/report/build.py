@@ -36,12 +36,8 @@ import numpy as np
 from hexaid.errors import InputError, notice_records, prefixed
 from hexaid.report.align import Alignment
 from hexaid.report.criteria import Criteria, CriterionResult, load_criteria
-from hexaid.report.inputs import _alignment_step, _early_alignment
-from hexaid.report.loadcell_disturbance import (
-    TetherGeometry,
-    tether_geometry,
-    unit_vectors,
-)
+from hexaid.report.inputs import _alignment_step, _early_alignment, tether_units
+from hexaid.report.loadcell_disturbance import TetherGeometry, tether_geometry
 from hexaid.report.metrics import Metrics
 from hexaid.report.pulls import Pull
 from hexaid.report.series import ReportSeries
@@ -415,7 +411,7 @@ def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_c
     warnings)``.
     """
     d_dob, d_force, u, cmd, cmd_dob = est
-    ld, q_d, warns = _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q)
+    ld, q_d, warns = _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q, u)
     valid = ld.covered & (t >= t[0] + float(st.get("skip_start_s", 2.0)))
     q_v = np.where(valid[:, None], q_d, np.nan)
     pulls = _pulls_on_log_clock(pulls_cell, al, t)
@@ -515,7 +511,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     notes += [n for n in rd.notes if n not in notes]
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
     Q = qfilter_coeffs(veh.tau_s, veh.q_a)    # (num, den): no python-control import
-    u = None if geom.kind == "3-axis" else unit_vectors(geom, t, flight)
+    u = tether_units(early, geom, t, flight)
     d_dob, d_force = rd.d_hat_mps2[0], rf.d_hat_mps2[0]
 
     # 3. clock alignment (done beside the identification when it needs no model)

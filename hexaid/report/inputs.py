@@ -32,23 +32,32 @@ def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
 
 
 
-def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: float, Q
-                      ) -> tuple[np.ndarray, str]:
+def _implied(inp, u: np.ndarray | None, m: float) -> np.ndarray | None:
+    """The tension [N] the measured acceleration implies
+    (:func:`~hexaid.report.align.implied_tension_n`, no model) on the replay grid when the
+    tether is clear of the thrust axis (sine of the angle >= ``MIN_TETHER_ANGLE_SIN`` at 95 %
+    of the samples) and it is finite; None otherwise (and for a 3-axis cell, ``u`` None)."""
+    from hexaid.core.rotations import quat_to_body_z
+
+    if u is None:
+        return None
+    T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, m)
+    return T if np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)) else None
+
+
+def _alignment_record(inp, d_force: np.ndarray, u: np.ndarray | None, mass_kg: float, Q,
+                      implied: np.ndarray | None) -> tuple[np.ndarray, str]:
     """The log-side record of the clock alignment [N] and what it is.
 
-    For a tension cell, the tension the measured acceleration implies
-    (:func:`~hexaid.report.align.implied_tension_n`, no model) through Q, when the tether
-    is clear of the thrust axis (sine of the angle >= ``MIN_TETHER_ANGLE_SIN`` at 95 % of
-    the samples); otherwise the ``force`` estimate along the tether (or its 3-D vector).
+    For a tension cell, the ``implied`` tension (:func:`_implied`) through Q, when there is
+    one; otherwise the ``force`` estimate along the tether (or its 3-D vector).
     """
-    from hexaid.core.rotations import quat_to_body_z
     from hexaid.dob.freqfilter import filter_exact
 
     if u is not None:
-        T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, mass_kg)
-        if np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)):
-            return filter_exact(T, inp.fs_hz, Q), ("the tension the measured acceleration "
-                                                   "implies (no model), through Q")
+        if implied is not None:
+            return filter_exact(implied, inp.fs_hz, Q), ("the tension the measured acceleration "
+                                                         "implies (no model), through Q")
         return mass_kg * np.einsum("ni,ni->n", d_force, u), (
             "the force estimate along the tether (the tether is too close to the thrust axis "
             "to separate the tension from the thrust)")
@@ -62,14 +71,15 @@ def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, d
     from hexaid.dob.freqfilter import filter_exact
 
     st = crit.settings
-    if d_force is None and not _model_free_record(inp, u, m):
+    implied = _implied(inp, u, m)
+    if d_force is None and implied is None:     # no model-free record
         return None
     raw = cell_force(loadcell)
     tc, raw_u, fs_cell = _uniform(loadcell.t_s, raw)
     q_cell = filter_exact(raw_u, fs_cell, Q)
     mag = norm_last(raw_u) if raw_u.ndim == 2 else raw_u
     pulls_cell = detect_pulls(tc, mag)
-    s_log, signal = _alignment_record(inp, d_force, u, m, Q)
+    s_log, signal = _alignment_record(inp, d_force, u, m, Q, implied)
     al = align_clocks(t, s_log, tc, q_cell, [(p.onset_s - 2.0, p.end_s + 2.0) for p in pulls_cell],
                       clock_offset_s=clock_offset_s, drift_ppm=drift_ppm,
                       min_peak=float(crit.threshold("alignment", "peak_correlation", 0.8)),
@@ -77,17 +87,6 @@ def _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit, clock_offset_s, d
                       drift_min_span_s=float(st.get("drift_min_span_s", 60.0)),
                       max_ci95_half_s=float(crit.threshold("alignment", "offset_ci95_s", 0.01)))
     return dataclasses.replace(al, signal=signal), pulls_cell
-
-
-def _model_free_record(inp, u, m) -> bool:
-    """The alignment's log record is the implied tension (:func:`_alignment_record`'s first
-    case), which needs neither the identified models nor a replay."""
-    from hexaid.core.rotations import quat_to_body_z
-
-    if u is None:
-        return False
-    T, sin_a = implied_tension_n(inp.accel_minus_g, quat_to_body_z(inp.quat), u, m)
-    return bool(np.mean(sin_a >= MIN_TETHER_ANGLE_SIN) >= 0.95 and np.all(np.isfinite(T)))
 
 
 def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
@@ -100,8 +99,10 @@ def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
 def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm,
                      resampled=None):
     """The clock alignment from the vehicle file alone, while the identification runs:
-    ``(key, (Alignment, pulls))``, or None when it would need a model (then it is made
-    after the replays, as without identification) or anything fails here.
+    ``(key, (Alignment, pulls), (t, u))`` with the replay grid ``t`` [s] and the tether's
+    unit vectors ``u`` on it (:func:`tether_units` reuses them), or None when it would need
+    a model (then it is made after the replays, as without identification) or anything
+    fails here.
 
     ``resampled`` is :func:`hexaid.dob.replay.resample_inputs` of ``flight`` (made here
     when None): the alignment's record uses no thrust command, so it needs no thrust scale.
@@ -120,7 +121,20 @@ def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drif
         raise
     except Exception:           # noqa: BLE001 - the report's own path then says what is wrong
         return None
-    return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res)
+    return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res,
+                                     (t, u))
+
+
+def tether_units(early: tuple | None, geom, t: np.ndarray, flight) -> np.ndarray | None:
+    """The tether's unit vectors (N, 3) on the replay grid ``t`` [s]
+    (:func:`~hexaid.report.loadcell_disturbance.unit_vectors`; None for a 3-axis cell),
+    those the ``early`` alignment (:func:`_early_alignment`) made when it was on the same
+    grid."""
+    if geom.kind == "3-axis":
+        return None
+    if early is not None and np.array_equal(early[2][0], t):
+        return early[2][1]
+    return unit_vectors(geom, t, flight)
 
 
 def _alignment_step(early: tuple | None, t: np.ndarray, inp, d_force: np.ndarray,

@@ -125,7 +125,8 @@ class LoadCellDisturbance:
 
 def loadcell_disturbance(loadcell, t_s: np.ndarray, mass_kg: float, geom: TetherGeometry,
                          clock_offset_s: float, drift_ppm: float = 0.0,
-                         flight=None) -> LoadCellDisturbance:
+                         flight=None, direction_ned: np.ndarray | None = None
+                         ) -> LoadCellDisturbance:
     """Map the load cell onto the log's grid ``t_s`` and into an NED acceleration.
 
     Parameters
@@ -142,6 +143,9 @@ def loadcell_disturbance(loadcell, t_s: np.ndarray, mass_kg: float, geom: Tether
         ``t_cell = clock_offset_s + (1 + drift_ppm·1e-6) t_log``.
     flight : Flight, optional
         For the logged position (anchor geometry).
+    direction_ned : ndarray (N, 3), optional
+        The tether's unit vectors at ``t_s`` when known (:func:`unit_vectors` of ``geom``,
+        ``t_s`` and ``flight``), for a tension cell.
 
     Returns
     -------
@@ -155,7 +159,7 @@ def loadcell_disturbance(loadcell, t_s: np.ndarray, mass_kg: float, geom: Tether
     raw = cell_force(loadcell)
     if raw.ndim == 1:
         tension = np.interp(t_s, t_cell_on_log, raw)
-        u = unit_vectors(geom, t_s, flight)
+        u = unit_vectors(geom, t_s, flight) if direction_ned is None else direction_ned
         force = tension[:, None] * u
     else:
         force = np.column_stack([np.interp(t_s, t_cell_on_log, raw[:, k]) for k in range(3)])

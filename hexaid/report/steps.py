@@ -33,15 +33,18 @@ def _unaligned_results(crit: Criteria, values: dict, skipped: dict[str, str],
 
 
 def _loadcell_q_d(loadcell, t: np.ndarray, fs: float, m: float, geom: TetherGeometry,
-                  al: Alignment, flight, Q) -> tuple[Any, np.ndarray, list[str]]:
+                  al: Alignment, flight, Q, u: np.ndarray | None = None
+                  ) -> tuple[Any, np.ndarray, list[str]]:
     """Step 4: the load-cell disturbance on the replay grid ``t`` [s, log clock] and Q·d of
-    it [m/s², NED] (NaN outside the span the cell covers), with a coverage warning.
+    it [m/s², NED] (NaN outside the span the cell covers), with a coverage warning; ``u``
+    the tether's unit vectors on ``t`` when known.
 
     Raises InputError when the cell covers less than 5 s of the flight at ``al``'s offset.
     """
     from hexaid.dob.freqfilter import filter_exact
 
-    ld = loadcell_disturbance(loadcell, t, m, geom, al.clock_offset_s, al.drift_ppm, flight)
+    ld = loadcell_disturbance(loadcell, t, m, geom, al.clock_offset_s, al.drift_ppm, flight,
+                              direction_ned=u)
     cov = ld.covered
     if cov.sum() < max(int(5.0 * fs), 16):
         raise InputError(f"at clock offset {al.clock_offset_s:.3f} s the load cell covers "
