@@ -293,13 +293,15 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
     return veh, notes, ident, substituted, early, resampled
 
 
-def _replays(flight, veh, dob_replay, jobs: int | None, resampled=None) -> tuple[Any, Any, Any]:
+def _replays(flight, veh, dob_replay, resampled=None) -> tuple[Any, Any, Any]:
     """Step 2: ``(resampled inputs, dob replay, force replay)`` on one grid (log clock).
 
-    ``dob_replay`` (checked by :func:`_check_reusable`) and its inputs are reused when given;
-    otherwise the two replays run on two processes (the same values as one after the other).
+    ``dob_replay`` (checked by :func:`_check_reusable`) and its inputs are reused when given.
     ``resampled`` (:func:`hexaid.dob.replay.resample_inputs` of the flight) saves resampling
-    the log again.
+    the log again.  The replays run one after the other in this process (each on two
+    threads, :func:`hexaid.parallel.by_rows`): the ``force`` replay in a forked child took
+    twice its CPU there (page faults on the memory it shared with this process, the result
+    through a pipe) and ended later than here (issue 18).
     """
     from hexaid.dob import prepare_inputs, replay
 
@@ -307,17 +309,9 @@ def _replays(flight, veh, dob_replay, jobs: int | None, resampled=None) -> tuple
         _check_reusable(dob_replay, veh)
         inp = dob_replay.inputs
         return inp, dob_replay, replay(flight, veh, mode="force", inputs=inp)
-    from hexaid.parallel import run_tasks
-
     inp = prepare_inputs(flight, veh, resampled=resampled)
-
-    def one(mode):      # without the shared inputs, which need not come back
-        return lambda: dataclasses.replace(replay(flight, veh, mode=mode, inputs=inp),
-                                           inputs=None)
-
-    rd, rf = (dataclasses.replace(r, inputs=inp)
-              for r in run_tasks([one("dob"), one("force")], jobs))
-    return inp, rd, rf
+    return (inp, replay(flight, veh, mode="dob", inputs=inp),
+            replay(flight, veh, mode="force", inputs=inp))
 
 
 def _resampled(flight):
@@ -459,8 +453,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         inputs are reused instead of recomputed.  Ignored when the vehicle lacks
         identified values (the report identifies them and replays with the result).
     jobs : int, optional
-        Processes for the independent replays (:func:`hexaid.parallel.run_tasks`; default
-        the available cores; the report is the same with any number).
+        Processes for the independent stages (the identification beside the clock
+        alignment, the metrics of the two estimates; :func:`hexaid.parallel.run_tasks`;
+        default the available cores; the report is the same with any number).
     on_stage : callable, optional
         Called with the name of each stage as it starts (a progress indicator).
     while_identifying : callable, optional
@@ -506,7 +501,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     if ident_d is not None:
         warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]
     stage("replaying the DOB")
-    inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, jobs, resampled)
+    inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, resampled)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
