@@ -113,6 +113,11 @@ def test_identification_result_api(results, folders):
     assert list(tdf.columns) == ["command", "nominal", "predicted", "measured"]
     assert tdf.index.name == "t_s" and np.array_equal(tdf.index.to_numpy(), tr.t_s)
     assert np.array_equal(tdf["measured"].to_numpy(), tr.measured)
+    # without the traces (the report, replay and tau): the same values, no time series
+    d0 = folders["ulog"]
+    bare = identify(read_flight(_log(d0)), Vehicle.load(d0 / "vehicle.toml"), traces=False)
+    assert bare.traces == {} and set(res.traces) == {"roll", "pitch", "thrust"}
+    assert json.dumps(bare.to_dict(), default=str) == json.dumps(d, default=str)
 
 
 def test_attitude_gains_fitted_without_a_pid(folders, truths):

@@ -14,7 +14,15 @@ from hexaid.errors import InputError, MissingSignalError
 from hexaid.ident import identify
 from hexaid.ident.fit import _weighted_lag_sum, coarse_ranges, fit_percent, hac_covariance
 from hexaid.ident.lag import correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
-from hexaid.ident.lti import PackedRuns, simulate_packed, simulate_runs, zoh_delay_filter, zoh_response
+from hexaid.ident.lti import (
+    DelayBasis,
+    PackedRuns,
+    packed_residuals,
+    simulate_packed,
+    simulate_runs,
+    zoh_delay_filter,
+    zoh_response,
+)
 from hexaid.ident.ranges import split_holdout
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.vehicle import Vehicle
@@ -179,6 +187,48 @@ def test_p2du_thrust_model_on_a_synthetic_flight():
     assert set(d["channels"]) == {"roll", "pitch", "thrust"}
 
 
+def test_a_long_log_searches_on_the_coarse_grid_and_reports_the_grids_optimum(monkeypatch):
+    """Over 60 s of chosen data the thrust fit's fits below 20 Hz run on every 4th sample
+    (62.5 Hz from 250 Hz) and are polished on the grid, where the fits in the band run: the
+    same optimum as all on the grid (to the optimiser's tolerance), the truth within its
+    intervals."""
+    from hexaid.ident import thrust_fit
+
+    fl = _thrust_flight(seconds=75.0, seed=4)
+    coarse = identify(fl, Vehicle(mass_kg=1.8)).thrust
+    assert thrust_fit._coarse_factor(250.0, 20.0, coarse.n_samples) == 4
+    monkeypatch.setattr(thrust_fit, "_coarse_factor", lambda *a: 1)
+    grid = identify(fl, Vehicle(mass_kg=1.8)).thrust
+    for key, true in (("K", 40.0), ("T_th_s", 0.04), ("zeta", 0.8), ("T_d_s", 0.03)):
+        a, b = getattr(coarse, key), getattr(grid, key)
+        assert a == pytest.approx(b, rel=1e-6, abs=1e-9)
+        lo, hi = coarse.ci95[key.removesuffix("_s")]
+        assert lo < true < hi
+    assert coarse.ci95["T_d"] == pytest.approx(grid.ci95["T_d"], rel=1e-5)
+    assert coarse.fit_percent == pytest.approx(grid.fit_percent, abs=1e-6)
+    assert coarse.fit_percent_holdout == pytest.approx(grid.fit_percent_holdout, abs=1e-4)
+
+
+def test_the_coarse_grid_holds_the_commands_integral_and_folds_no_vibration():
+    """Each coarse period holds the mean of its grid samples (the same integral) of the
+    band-limited command; the response is sampled at the coarse instants; a 100 Hz
+    vibration, which would fold to 37.5 Hz - and a 112.5 Hz one to 12.5 Hz - is gone; the
+    ranges keep the samples they hold."""
+    from hexaid.ident.decimate import coarse_grid
+
+    fs, q = 250.0, 4
+    t = np.arange(5000) / fs
+    slow = np.sin(2 * np.pi * 2.0 * t) + 0.5 * np.cos(2 * np.pi * 7.0 * t)
+    vib = np.sin(2 * np.pi * 100.0 * t) + np.sin(2 * np.pi * 112.5 * t)
+    c = coarse_grid(slow, slow + vib, fs, q)
+    assert c.fs_hz == 62.5 and c.u.size == c.y.size == 1250
+    inner = slice(100, -100)                    # away from the record's ends
+    np.testing.assert_allclose(c.u[inner], slow.reshape(-1, q).mean(axis=1)[inner], atol=2e-3)
+    np.testing.assert_allclose(c.y[inner], slow[::q][inner], atol=2e-3)
+    assert c.ranges([(0, 4), (5, 9), (1, 2)]) == [(0, 1), (2, 3)]
+    assert c.runs([(1, 10, [(5, 9)])]) == [(1, 3, [(2, 3)])]
+
+
 def test_setpoint_in_newtons_has_unit_gain():
     fl = _thrust_flight(units="N", seconds=20.0, seed=1)
     th = identify(fl, Vehicle(mass_kg=1.8)).thrust
@@ -290,6 +340,48 @@ def test_packed_runs_simulate_as_the_whole_grid():
     np.testing.assert_allclose(ys[sub.pick], ref[sub.index], rtol=0, atol=1e-12)
     with pytest.raises(ValueError):
         PackedRuns.from_runs(runs, [(7000, 7100)])
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.02, 0.0337, 0.1])
+def test_delay_basis_is_the_exact_zoh_response(delay_s):
+    """One run from its steady state: the basis's sum equals the oversampled exact ZOH
+    simulation (as zoh_response does)."""
+    u = np.random.default_rng(0).normal(size=150)
+    pk = PackedRuns.from_runs([(0, 150, [(0, 150)])])
+    y = DelayBasis(*ROLL, pk.pack(u), 50.0, pk).response(delay_s)
+    ref = _reference(*ROLL, u, 50.0, delay_s)
+    assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
+
+
+def test_delay_basis_equals_simulate_packed_on_packed_runs():
+    """Several runs, each from its own steady state, any delay up to its reach: the values
+    of simulate_packed (to rounding), on all packed samples or the residual's; a
+    fifth-order model too (eq. 14 through a rotor lag); the residual of a fit of the delay
+    alone (packed_residuals answers from a basis after three delays) unchanged.  The
+    polynomials at 250 Hz round to about 1e-9 (eq. 14) and 1e-7 (fifth order) of the
+    response in either form (fifth order against a long-double state recursion:
+    simulate_packed 1.6e-7, the basis 3e-8), hence the tolerances."""
+    rng = np.random.default_rng(11)
+    fs = 250.0
+    u = np.cumsum(rng.standard_normal(20000)) * 0.01
+    runs = [(100, 6000, [(1350, 3000), (3100, 5000)]), (8000, 9000, [(8500, 9000)]),
+            (12000, 19990, [(13250, 19000)])]
+    pk = PackedRuns.from_runs(runs)
+    up = pk.pack(u)
+    lagged = (np.polymul(ROLL[0], [1.0]), np.polymul(ROLL[1], [0.02 ** 2, 2 * 0.8 * 0.02, 1.0]))
+    for num, den in (ROLL, lagged):
+        basis = DelayBasis(num, den, up, fs, pk)
+        for delay in (0.0, 0.004, 0.0371, 0.2, 0.5):
+            ref = simulate_packed(num, den, up, fs, pk, delay_s=delay)
+            tol = (2e-9 if den is ROLL[1] else 2e-7) * np.max(np.abs(ref))
+            np.testing.assert_allclose(basis.response(delay), ref, rtol=0, atol=tol)
+            np.testing.assert_allclose(basis.response(delay, at=pk.pick), ref[pk.pick], rtol=0, atol=tol)
+    assert basis.holds(0.6) and not basis.holds(0.61) and not basis.holds(-0.001)
+    y = rng.standard_normal(u.size)
+    fun, yr, _ = packed_residuals(u, y, fs, runs, None, lambda x: (*ROLL, x[0], 1.0, x[1]))
+    for delay in (0.03, 0.031, 0.05, 0.0371, 0.7):          # the last beyond the basis's reach
+        ref = yr - (simulate_packed(*ROLL, up, fs, pk, delay_s=delay)[pk.pick] + 0.1)
+        np.testing.assert_allclose(fun([delay, 0.1]), ref, rtol=0, atol=2e-9 * np.max(np.abs(ref)))
 
 
 def test_coarse_ranges_spread_whole_ranges():

@@ -91,8 +91,9 @@ def test_log_identified(tmp_path, capsys, monkeypatch):
     flight_read = types.SimpleNamespace(warnings=["file is truncated: the log's own warning"],
                                         info={}, params={}, channels={})
 
-    def identify(flight, vehicle):
+    def identify(flight, vehicle, traces=True):
         assert flight is flight_read and vehicle.mass_kg == 2.0
+        assert traces is False                  # tau reads values only: no fit traces
         return types.SimpleNamespace(channels={"roll": chan(0.09, 0.07, 0.11),
                                                "pitch": chan(0.1, 0.08, 0.13),
                                                "thrust": chan(0.04, 0.03, 0.05)})

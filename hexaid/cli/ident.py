@@ -68,7 +68,7 @@ def run(args) -> int:
     flight = require_multirotor(read_flight(paths.log))     # the import draws its own bar
     with working("hexaid ident") as w:
         w.set_stage("identifying the thrust model and the delays")
-        ident = identify(flight, vehicle, intervals)
+        ident = identify(flight, vehicle, intervals, traces=bool(args.plot))
         out = ident.to_dict()
         out["warnings"] = list(flight.warnings) + out["warnings"]   # the log's own first
         out["vehicle"] = None if paths.vehicle is None else str(paths.vehicle)

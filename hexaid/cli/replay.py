@@ -47,7 +47,7 @@ def run(args) -> int:
         missing = missing_for_replay(flight, vehicle, args.mode)
         if missing:
             w.set_stage("identifying " + ", ".join(missing))
-        vehicle, notes, _, substituted = complete_vehicle(flight, vehicle, args.mode)
+        vehicle, notes, _, substituted = complete_vehicle(flight, vehicle, args.mode, traces=False)
         w.set_stage("replaying the DOB")
         rep = replay_airborne(flight, vehicle, tau_s=args.tau, mode=args.mode,
                               discretisation=args.discretisation)

@@ -73,7 +73,7 @@ def resolve_delay(log: str, vehicle_path: str | None, mass_kg: float | None = No
         import_warnings = list(flight.warnings)
         with working("hexaid tau") as w:
             w.set_stage(f"identifying the delays of {paths.log.name}")
-            ident = identify(flight, vehicle)
+            ident = identify(flight, vehicle, traces=False)
     chosen = delay_for_tau(vehicle, ident, vehicle_path=paths.vehicle,
                            log_name=paths.log.name)
     return chosen, (vehicle if paths.vehicle is not None else None), import_warnings

@@ -76,7 +76,7 @@ class Completion(NamedTuple):
 
 
 def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob",
-                     identification=None) -> Completion:
+                     identification=None, traces: bool = True) -> Completion:
     """Fill the values :func:`missing_for_replay` lists by identification on ``flight``.
 
     Values the vehicle file gives are kept (its thrust model, scale and ``[delays]``; its
@@ -85,7 +85,9 @@ def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob",
     :class:`~hexaid.ident.Identification` when the caller has one (not recomputed).  An
     identified thrust scale carries its source in
     ``model_sources["thrust_scale"]`` (what :func:`hexaid.dob.replay.thrust_scale` reports
-    instead of "vehicle file").
+    instead of "vehicle file").  ``traces`` False: an identification made here has no
+    fit traces (:func:`hexaid.ident.identify`'s ``traces``), for a caller that does not draw
+    them.
 
     Returns
     -------
@@ -102,7 +104,7 @@ def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob",
     if ident is None:
         from hexaid.ident import identify
 
-        ident = identify(flight, vehicle)
+        ident = identify(flight, vehicle, traces=traces)
     full = ident.to_vehicle(vehicle)
     keep = {k: getattr(vehicle, k) for k in ("T_th_s", "zeta", "thrust_scale_n", "thrust_scale_mps2")
             if getattr(vehicle, k) is not None}

@@ -70,7 +70,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
              intervals: Sequence[tuple[float, float]] | None = None, *,
              holdout_fraction: float = 0.2, max_lag_s: float = 1.0,
              segment_options: SegmentOptions | None = None,
-             start: dict | None = None) -> Identification:
+             start: dict | None = None, traces: bool = True) -> Identification:
     """Identify the thrust model and the delays of a flight (pure function).
 
     Parameters
@@ -94,6 +94,10 @@ def identify(flight: Flight, vehicle: Vehicle | None,
         Starting values of the fits instead of the defaults: ``T_th`` [s] and ``zeta`` of
         the thrust model, ``T_d`` = ``{"roll": s, "pitch": s, "thrust": s}`` of the delay
         fits (any may be missing).
+    traces : bool
+        False: no :attr:`Identification.traces` (the fits' time series on the whole grid,
+        for :mod:`hexaid.ident.plots`; about 100 MB on an hour's flight), for a caller that
+        only reads the values.
 
     Returns
     -------
@@ -117,7 +121,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
     path = str(flight.path) if flight.path else None
     try:
         return _identify(flight, vehicle, intervals, holdout_fraction, max_lag_s,
-                         segment_options, path, start or {})
+                         segment_options, path, start or {}, traces)
     except HexaidError:
         raise
     except (ValueError, np.linalg.LinAlgError, FloatingPointError) as exc:
@@ -134,7 +138,7 @@ def identify(flight: Flight, vehicle: Vehicle | None,
 
 def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fraction: float,
               max_lag_s: float, segment_options: SegmentOptions | None,
-              path: str | None, start: dict) -> Identification:
+              path: str | None, start: dict, with_traces: bool = True) -> Identification:
     vehicle = vehicle if vehicle is not None else Vehicle()
     warnings: list[str] = list(rate_warnings(flight))
     sig = prepare_signals(flight, vehicle.mass_kg)
@@ -165,12 +169,12 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     # the torques come from the same motors as the thrust: the identified rotor lag is in
     # the torque path too (docs/method.md, "The rotor lag in the attitude model")
     ctx = _AxisContext(sig, segs, vehicle, loops, inertia, _attitude_rotor_lag(thrust, rate_sp),
-                       rate_att, rate_rate, max_lag_s, opts, td0, thrust)
+                       rate_att, rate_rate, max_lag_s, opts, td0, thrust, with_traces)
     axes = list(ATTITUDE_AXES)
     first, (others, thrust_cd) = run_tasks([
         lambda: _attitude_axis(axes[0], ctx),
         lambda: ([_attitude_axis(ax, ctx) for ax in axes[1:]],
-                 _thrust_delays(sig, segs, thrust, max_lag_s))])
+                 _thrust_delays(sig, segs, thrust, max_lag_s, with_traces))])
     pids: dict = {}
     fitted: dict[str, bool] = {}
     gci: dict = {}
@@ -194,7 +198,9 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                               source=" / ".join(dict.fromkeys(
                                   v.split(" (")[0].split(";")[0] for v in sources.values())) or "none",
                               sources=sources, models=models, details=details)
-    channels["thrust"], traces["thrust"] = thrust_cd
+    channels["thrust"], thrust_trace = thrust_cd
+    if thrust_trace is not None:
+        traces["thrust"] = thrust_trace
     warnings += _delay_warnings(channels, segs, opts)
     channels = {name: _judged(c, opts, details.get(name, {})) for name, c in channels.items()}
     other_loops = {k: _judged(c, opts, {}) for k, c in other_loops.items()}
@@ -294,6 +300,7 @@ class _AxisContext(NamedTuple):
     opts: SegmentOptions
     td0: dict
     thrust: object
+    traces: bool = True
 
 
 @dataclasses.dataclass
@@ -360,7 +367,7 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
                  **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust,
                                   joints.get(cd.loop), rotor is not None)},
         trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
-                     cd.offset, cd.offset_unit))
+                     cd.offset, cd.offset_unit) if c.traces else None)
 
 
 LOOP_RULE = ("the attitude loop (attitude setpoint -> attitude, the channel's Λ_p, which the DOB "
@@ -501,13 +508,15 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
                             _fit_pct(sig, segs, ax, num, den, 1.0, Td, off), off),
                             T_n_sigma=sig_fn, rate_hz=c.rate_att, max_lag_s=c.max_lag_s)
     res.delays = cd
-    res.trace = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, cd.offset_unit)
+    if c.traces:
+        res.trace = _trace(ax, sig, segs, num, den, 1.0, cd.T_d_direct_s, cd.offset, cd.offset_unit)
     return res
 
 
-def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float
-                   ) -> tuple[ChannelDelays, Trace]:
-    """The thrust channel's delays and trace, on the segments the thrust fit kept."""
+def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float, trace: bool = True
+                   ) -> tuple[ChannelDelays, Trace | None]:
+    """The thrust channel's delays and trace (None unless ``trace``), on the segments the
+    thrust fit kept."""
     num_t, den_t = thrust.tf()
     names = thrust.param_names
     iT, iz = names.index("T_th"), names.index("zeta")
@@ -521,6 +530,8 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float
                         direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
                         T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s,
                         band_hz=thrust.band_hz)
+    if not trace:
+        return cd, None
     return cd, _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,
                       thrust.offset_n, "N" if sig.mass_known else "m/s^2")
 

@@ -23,7 +23,7 @@ import numpy as np
 from scipy import linalg, signal
 
 __all__ = ["zoh_delay_filter", "zoh_response", "tf_coefficients", "simulate_runs",
-           "PackedRuns", "simulate_packed", "packed_residuals"]
+           "PackedRuns", "simulate_packed", "DelayBasis", "packed_residuals"]
 
 
 def tf_coefficients(sys) -> tuple[np.ndarray, np.ndarray]:
@@ -73,6 +73,25 @@ def _zoh_parts(num: tuple, den: tuple, h: float) -> tuple:
     return A, B, C, Phi, G_full, a
 
 
+def _split_delay(delay_s: float, h: float) -> tuple[int, float]:
+    """``(d, ε)`` with ``delay_s = d h + ε``, ``0 <= ε < h`` (module docstring)."""
+    d = int(np.floor(delay_s / h + 1e-9))
+    eps = max(delay_s - d * h, 0.0)
+    if eps > h * (1 - 1e-9):
+        d, eps = d + 1, 0.0
+    return d, eps
+
+
+def _delay_gammas(A: np.ndarray, B: np.ndarray, G_full: np.ndarray, h: float, eps: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``(Γ0, Γ1)`` of the module docstring for the fractional part ``ε`` of a delay."""
+    if eps <= 0.0:
+        return G_full, np.zeros_like(G_full)
+    E_rest, G0 = _int_expm(A, B, h - eps)
+    _, G_eps = _int_expm(A, B, eps)
+    return G0, E_rest @ G_eps
+
+
 def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
                      delay_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of ``e^{-s delay} num(s)/den(s)`` at ``fs_hz``.
@@ -106,17 +125,9 @@ def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
     if num.size >= den.size:
         raise ValueError("zoh_delay_filter needs a strictly proper transfer function")
     h = 1.0 / fs_hz
-    d = int(np.floor(delay_s / h + 1e-9))
-    eps = max(delay_s - d * h, 0.0)
-    if eps > h * (1 - 1e-9):
-        d, eps = d + 1, 0.0
+    d, eps = _split_delay(delay_s, h)
     A, B, C, Phi, G_full, a = _zoh_parts(tuple(num.tolist()), tuple(den.tolist()), h)
-    if eps <= 0.0:
-        G0, G1 = G_full, np.zeros_like(G_full)
-    else:
-        E_rest, G0 = _int_expm(A, B, h - eps)
-        _, G_eps = _int_expm(A, B, eps)
-        G1 = E_rest @ G_eps
+    G0, G1 = _delay_gammas(A, B, G_full, h, eps)
     # numerator of C (zI - Φ)^-1 Γ = (det(zI-Φ-ΓC) - det(zI-Φ)) with D = 0 (ss2tf identity)
     b0 = np.real(np.poly(Phi - G0 @ C)) - a
     b1 = np.real(np.poly(Phi - G1 @ C)) - a if eps > 0 else np.zeros_like(a)
@@ -266,6 +277,80 @@ def simulate_packed(num: Sequence[float], den: Sequence[float], u_packed: np.nda
     return y
 
 
+#: [s] the longest input delay a :class:`DelayBasis` holds (the fits search up to 0.5 s)
+BASIS_MAX_DELAY_S = 0.6
+
+
+class DelayBasis:
+    """The response of one model ``num/den`` on packed runs for any input delay, by sums of
+    responses simulated once instead of a simulation per delay.
+
+    With ``T = d h + ε`` the state obeys ``x[k+1] = Φ x[k] + Γ0 u[k-d] + Γ1 u[k-d-1]``
+    (module docstring), linear in ``Γ0`` and ``Γ1``.  With ``s_i`` the response of
+    ``C (zI - Φ)⁻¹ e_i`` to ``u`` (from the steady state of the run's first sample, which
+    the run also holds before its start, as :func:`simulate_packed`)::
+
+        y[k] = Σ_i Γ0_i s_i[k - d] + Γ1_i s_i[k - d - 1]
+
+    so the ``n`` responses ``s_i`` (``n`` the model's order) are simulated once and each
+    delay costs two ``n``-row sums: a fit of the delay alone (the model fixed) needs one
+    simulation per state instead of one per evaluation.  The same values as
+    :func:`simulate_packed` up to rounding (tests/test_ident_units.py).
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Strictly proper continuous model (descending powers of ``s``).
+    u_packed : ndarray (M,)
+        ``packed.pack(u)``.
+    fs_hz : float [Hz]
+    packed : PackedRuns
+    max_delay_s : float [s]
+        Longest delay held (:meth:`holds`).
+    """
+
+    def __init__(self, num: Sequence[float], den: Sequence[float], u_packed: np.ndarray,
+                 fs_hz: float, packed: PackedRuns, max_delay_s: float = BASIS_MAX_DELAY_S):
+        num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=np.float64)), "f")
+        den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=np.float64)), "f")
+        if num.size >= den.size:
+            raise ValueError("DelayBasis needs a strictly proper transfer function")
+        self.h = h = 1.0 / fs_hz
+        self._A, self._B, C, Phi, self._G, a = _zoh_parts(tuple(num.tolist()), tuple(den.tolist()), h)
+        n = Phi.shape[0]
+        # each run preceded by `pad` samples of its steady state: every delay held reads
+        # within its own run's span
+        self.pad = pad = int(np.ceil(max_delay_s * fs_hz)) + 2
+        self._S = S = np.empty((n, u_packed.size + pad * len(packed.bounds)))
+        starts = [s + pad * (r + 1) for r, (s, _) in enumerate(packed.bounds)]
+        for i in range(n):
+            e = np.zeros((n, 1))
+            e[i, 0] = 1.0
+            b = np.real(np.poly(Phi - e @ C)) - a       # as zoh_delay_filter's numerator
+            zi = signal.lfilter_zi(b, a)
+            for p0, (s, e_) in zip(starts, packed.bounds):
+                seg = u_packed[s:e_]
+                S[i, p0:p0 + seg.size], _ = signal.lfilter(b, a, seg, zi=zi * seg[0])
+                S[i, p0 - pad:p0] = S[i, p0]            # the steady output before the run
+        self._real = np.concatenate([np.arange(p0, p0 + e_ - s)
+                                     for p0, (s, e_) in zip(starts, packed.bounds)])
+
+    def holds(self, delay_s: float) -> bool:
+        """Whether ``delay_s`` [s] is within the basis's reach (``0 <= delay <= max_delay_s``)."""
+        return bool(delay_s >= 0) and _split_delay(float(delay_s), self.h)[0] + 2 <= self.pad
+
+    def response(self, delay_s: float, at: np.ndarray | None = None) -> np.ndarray:
+        """The response with the input delayed by ``delay_s`` [s] (:meth:`holds`) on the
+        packed samples, or at the packed positions ``at``."""
+        d, eps = _split_delay(float(delay_s), self.h)
+        G0, G1 = _delay_gammas(self._A, self._B, self._G, self.h, eps)
+        z = G0[:, 0] @ self._S
+        if eps > 0.0:
+            z[1:] += G1[:, 0] @ self._S[:, :-1]
+        where = self._real if at is None else self._real[at]
+        return z[where - d]
+
+
 def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
                      ranges: Sequence[tuple[int, int]] | None, model):
     """The output-error residual of a model simulated on packed runs.
@@ -295,13 +380,33 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
     pk = PackedRuns.from_runs(runs, ranges)
     u_p, yr = pk.pack(u), np.asarray(y, dtype=np.float64)[pk.index]
     work = np.empty(pk.size)
-    last: list = [None, None]       # (num, den, delay) of the last simulation, its output
+    # the last two responses by (num, den, delay): a step in gain or offset only (a
+    # finite-difference column) reuses a simulation, also after another column's
+    recent: dict = {}
+    # the delays seen with the current (num, den): from the third a DelayBasis answers
+    # (a fit of the delay alone, the model fixed)
+    same: dict = {"model": None, "delays": set(), "basis": None}
+
+    def response(num, den, model_key, delay):
+        if same["model"] != model_key:
+            same.update(model=model_key, delays=set(), basis=None)
+        same["delays"].add(delay)
+        if same["basis"] is None and len(same["delays"]) >= 3:
+            same["basis"] = DelayBasis(num, den, u_p, fs_hz, pk)
+        basis = same["basis"]
+        if basis is not None and basis.holds(delay):
+            return basis.response(delay, at=pk.pick)
+        return simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work)[pk.pick]
 
     def fun(x):
         num, den, delay, gain, offset = model(x)
-        key = (tuple(np.ravel(num).tolist()), tuple(np.ravel(den).tolist()), float(delay))
-        if key != last[0]:          # a step in gain or offset only (a finite-difference
-            pred = simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work)   # column)
-            last[0], last[1] = key, pred[pk.pick]      # reuses the same simulation
-        return yr - (gain * last[1] + offset)
+        model_key = (tuple(np.ravel(num).tolist()), tuple(np.ravel(den).tolist()))
+        key = (model_key, float(delay))
+        pred = recent.get(key)
+        if pred is None:
+            pred = response(num, den, model_key, float(delay))
+            if len(recent) >= 2:
+                del recent[next(iter(recent))]
+            recent[key] = pred
+        return yr - (gain * pred + offset)
     return fun, yr, list(pk.lengths)

@@ -12,6 +12,7 @@ import numpy as np
 from hexaid.core.frames import G_MPS2
 from hexaid.core.pid import PID
 from hexaid.errors import InputError
+from hexaid.ident.decimate import coarse_grid
 from hexaid.ident.fit import (
     COARSE_S,
     Z95,
@@ -163,6 +164,21 @@ def _thrust_result(sig: IdentSignals, segs: Segments, fr: FitResult, values: tup
     return model
 
 
+def _coarse_factor(fs_hz: float, top_hz: float, n_samples: int) -> int:
+    """Grid samples per sample of the coarse grid the searches of a long log run on
+    (:class:`_ThrustFit`): the most that leave the coarse rate at least
+    :data:`COARSE_RATE_FACTOR` times the band's top; 1 (no coarse grid) on logs of up to
+    :data:`~hexaid.ident.fit.COARSE_S` of chosen data, whose fits are cheap."""
+    if n_samples <= COARSE_S * fs_hz or not top_hz > 0:
+        return 1
+    return max(1, int(fs_hz // (COARSE_RATE_FACTOR * top_hz)))
+
+
+#: the coarse grid's rate over the band's top (the band filter's own least ratio,
+#: :func:`~hexaid.ident.thrust.lowpass_packed`)
+COARSE_RATE_FACTOR = 3.0
+
+
 class _ThrustFit:
     """The thrust fit's problem: the measured thrust (N, or per unit mass), the model's
     prediction, the band the residual is compared in, and the fits on sets of ranges, all
@@ -170,6 +186,16 @@ class _ThrustFit:
 
     ``hp`` is the band's lower edge [Hz] (None: none yet, the fit below ``top``);
     ``starts``, ``lo``, ``hi`` and ``scale`` are :func:`_thrust_starts`'s.
+
+    On a long log (over :data:`~hexaid.ident.fit.COARSE_S` of chosen data) the fits below
+    20 Hz (the search of the starts, the holdout fit and the fit before the outlier check)
+    run on a coarse grid of every ``q``-th sample (:mod:`hexaid.ident.decimate`, about 62 Hz
+    from 250 Hz: three times the band's top), where an evaluation costs ``1/q`` of one on
+    the grid, and their last fit is polished on the grid: the fits in the band start from
+    the grid's optimum below 20 Hz, as without the coarse grid, and run on the grid (the
+    band's answer can lie in a long flat valley of T_th and ζ, where a start off by the
+    coarse grid's error would stop elsewhere).  The delay stays a continuous parameter on
+    both grids.
     """
 
     def __init__(self, sig: IdentSignals, segs: Segments, pid: PID | None, holdout_fraction: float,
@@ -195,6 +221,8 @@ class _ThrustFit:
         self.budget = EvalBudget(FIT_BUDGET)
         self.starts, self.lo, self.hi, self.scale = _thrust_starts(sig, segs, pid, self.f_acc,
                                                                    self.fixed_K, start)
+        q = _coarse_factor(fs, self.top, segs.n_samples) if self.filtered else 1
+        self.coarse = coarse_grid(self.u_sp, self.y, fs, q) if q > 1 else None
 
     def unpack(self, x):
         """``(K, T_th, ζ, T_d, offset)`` of the parameter vector ``x``."""
@@ -207,15 +235,30 @@ class _ThrustFit:
         num, den = thrust_tf(T, z, self.pid, self.f_acc)
         return num, den, Td, K, b
 
-    def band(self, x, lengths, edge):
-        """``x`` (packed ``lengths``) filtered as the residual is compared."""
-        return lowpass_packed(x, lengths, self.fs, self.top, highpass_hz=edge) if self.filtered else x
+    def band(self, x, lengths, edge, fs=None):
+        """``x`` (packed ``lengths``, on a grid at ``fs``, default the grid's) filtered as
+        the residual is compared."""
+        if not self.filtered:
+            return x
+        return lowpass_packed(x, lengths, fs or self.fs, self.top, highpass_hz=edge)
 
     def make_fun(self, rr):
+        """The filtered residual on the grid ranges ``rr``, and its lengths."""
         fun, _, lengths = packed_residuals(self.u_sp, self.y, self.fs, self.segs.runs, rr,
                                            self.prediction)
         edge = self.hp
         return (lambda x: self.band(fun(x), lengths, edge)), lengths
+
+    def make_search_fun(self, rr):
+        """:meth:`make_fun` on the coarse grid for the fits below 20 Hz when there is one
+        (class docstring)."""
+        c = self.coarse
+        if c is None or self.hp is not None:
+            return self.make_fun(rr)
+        fun, _, lengths = packed_residuals(c.u, c.y, c.fs_hz, c.runs(self.segs.runs), c.ranges(rr),
+                                           self.prediction)
+        edge = self.hp
+        return (lambda x: self.band(fun(x), lengths, edge, c.fs_hz)), lengths
 
     def measured(self, rr):
         """The measured thrust on ``rr``, filtered as the residual is."""
@@ -223,24 +266,35 @@ class _ThrustFit:
                          self.hp)
 
     def run(self, rr, starts, search: bool):
-        """The holdout fit and the fit on all of ``rr``: (fit, holdout fit %)."""
+        """The holdout fit and the fit on all of ``rr``: (fit, holdout fit %).  A filtered
+        fit's covariance is not computed (the reported one is :func:`_filtered_result`'s).
+        Below 20 Hz on a coarse grid (class docstring) the fit on all of ``rr`` is then
+        polished on the grid."""
         fs, lo, hi, scale, budget = self.fs, self.lo, self.hi, self.scale, self.budget
         est, hold = split_holdout(rr, self.holdout_fraction, int(1.0 * fs))
         searched = search and coarse_ranges(est or rr, int(COARSE_S * fs)) is not None
         if searched:
             # a long log: the starts are searched on a spread subset, the fits below polish
-            starts = coarse_starts(self.make_fun, starts, lo, hi, scale, est or rr,
+            starts = coarse_starts(self.make_search_fun, starts, lo, hi, scale, est or rr,
                                    int(COARSE_S * fs), budget)
         pct_hold = float("nan")
         if hold:
-            fun_e, len_e = self.make_fun(est)
-            fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e, budget=budget)
+            fun_e, len_e = self.make_search_fun(est)
+            fe = output_error_fit(fun_e, starts, lo, hi, scale, len_e, covariance=False,
+                                  budget=budget)
             fun_h, _ = self.make_fun(hold)
             y_h = self.measured(hold)
             pct_hold = fit_percent(y_h, y_h - fun_h(fe.x))
             starts = [list(fe.x)] + (starts[:1] if search and not searched else [])
-        fun, lens = self.make_fun(rr)
-        return output_error_fit(fun, starts, lo, hi, scale, lens, budget=budget), pct_hold
+        fun, lens = self.make_search_fun(rr)
+        # an unfiltered fit (slow logs, never on a coarse grid) reports its own covariance
+        fr = output_error_fit(fun, starts, lo, hi, scale, lens, covariance=not self.filtered,
+                              budget=budget)
+        if self.coarse is not None and self.hp is None:
+            fun, lens = self.make_fun(rr)
+            fr = output_error_fit(fun, [list(fr.x)], lo, hi, scale, lens, covariance=False,
+                                  budget=budget)
+        return fr, pct_hold
 
     def without_outliers(self, ranges, fr, fit_pct_hold):
         """Windows the model cannot explain (an external force on the vehicle: u4 = -m f_z

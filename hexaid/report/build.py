@@ -196,15 +196,16 @@ def _identify(flight, vehicle) -> tuple[Any, list[str], Any, list[str]]:
     from hexaid.dob import complete_vehicle, missing_for_replay
 
     try:
-        veh, notes, ident, substituted = complete_vehicle(flight, vehicle, "force")
+        veh, notes, ident, substituted = complete_vehicle(flight, vehicle, "force", traces=False)
     except ImportError:
         missing = missing_for_replay(flight, vehicle, "force")
         raise InputError(f"the vehicle file lacks {', '.join(missing)} and identification "
                          "(hexaid.ident) is not available: add them to the vehicle file",
                          path=vehicle.source) from None
     if ident is not None:
-        # the report never reads the fits' time series (ident --plot does): the view leaves
-        # them (about 100 MB on an hour's flight) in the process that identified (issue 18)
+        # the report never reads the fits' time series (ident --plot does): they are not
+        # made (about 100 MB on an hour's flight, piped back from the identification's own
+        # second process, issue 18), and the view holds plain data
         ident = _IdentView.of(ident)
     return veh, notes, ident, substituted
 
