@@ -44,22 +44,27 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def _read_inputs(paths, read_flight, read_loadcell):
+def _read_inputs(paths, read_flight, read_loadcell, first=None):
     """The log and the load cell, read on two processes; the load cell's error first, as
-    when they are read one after the other."""
+    when they are read one after the other.  ``first`` (no arguments; its result is
+    returned first) is called here before the log is read, while the load cell is read in
+    the other process: the report's own imports (about 0.6 s, issue 18), which the second
+    core would otherwise wait through before the load cell's read began.  Its exception
+    is raised before any reading's."""
     from hexaid.errors import HexaidError
     from hexaid.parallel import run_tasks
 
     def log():
+        before = None if first is None else first()
         try:
-            return read_flight(paths.log), None
+            return before, read_flight(paths.log), None
         except HexaidError as exc:
-            return None, exc
+            return before, None, exc
 
-    (flight, err), loadcell = run_tasks([log, lambda: read_loadcell(paths.loadcell)])
+    (before, flight, err), loadcell = run_tasks([log, lambda: read_loadcell(paths.loadcell)])
     if err is not None:
         raise err
-    return flight, loadcell
+    return before, flight, loadcell
 
 
 def _import_figure_modules() -> None:
@@ -90,10 +95,13 @@ def run(args) -> int:
     from hexaid.io.airframe import require_multirotor
     from hexaid.io.loadcell import read_loadcell
     from hexaid.progress import working
-    from hexaid.report import build_report, find_sample, load_criteria
-    from hexaid.report.write import early_figures, report_json_text, write_report
 
-    log = args.log if args.log is not None else find_sample()
+    if args.log is not None:
+        log = args.log
+    else:
+        from hexaid.report.sample import find_sample
+
+        log = find_sample()
     paths = resolve_flight(log, loadcell=args.loadcell, vehicle=args.vehicle)
     if paths.loadcell is None:
         raise InputError("no load cell: pass --loadcell CSV or put loadcell.csv in the flight "
@@ -103,8 +111,17 @@ def run(args) -> int:
         from hexaid.cli.common import vehicle_or_default
 
         vehicle = vehicle_or_default(paths.vehicle, args.mass_kg)
-    criteria = load_criteria(args.criteria)
-    flight, loadcell = _read_inputs(paths, read_flight, read_loadcell)
+
+    def criteria_first():
+        # hexaid.report (scipy) imported while the other process reads the load cell
+        from hexaid.report import load_criteria
+
+        return load_criteria(args.criteria)
+
+    criteria, flight, loadcell = _read_inputs(paths, read_flight, read_loadcell, criteria_first)
+    from hexaid.report import build_report
+    from hexaid.report.write import early_figures, report_json_text, write_report
+
     require_multirotor(flight)
     drawn = []      # the figures that need no metrics, drawn beside them (issue 18)
     with working("hexaid report") as w:
