@@ -395,7 +395,7 @@ def _unaligned_report(common: dict, t: np.ndarray, est: tuple, crit: Criteria, v
 
 def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_cell: list[Pull],
                   t: np.ndarray, est: tuple, m: float, Q, fs: float, st: dict,
-                  jobs: int | None, stage, on_series=None, tau_s: float = 0.0) -> tuple:
+                  stage, on_series=None, tau_s: float = 0.0) -> tuple:
     """Steps 4-5 of :func:`build_report`: the load cell on the replay grid ``t`` [s] through
     Q (:func:`_loadcell_q_d`), its pulls on the log clock, the series and the metrics of the
     estimates ``est`` = ``(d_dob, d_force, u, cmd, cmd_dob)`` (:func:`_all_metrics`).
@@ -420,7 +420,7 @@ def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_c
 
         on_series(SimpleNamespace(series=series, pulls=pulls, alignment=al, tau_s=tau_s,
                                   tau_range=None))
-    mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st, jobs)
+    mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st)
     return series, ld, pulls, mets, axes, vs_raw, warns
 
 
@@ -454,9 +454,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         inputs are reused instead of recomputed.  Ignored when the vehicle lacks
         identified values (the report identifies them and replays with the result).
     jobs : int, optional
-        Processes for the independent stages (the identification beside the clock
-        alignment, the metrics of the two estimates; :func:`hexaid.parallel.run_tasks`;
-        default the available cores; the report is the same with any number).
+        Processes for the identification beside the clock alignment
+        (:func:`hexaid.parallel.run_tasks`; default the available cores; the report is the
+        same with any number).
     on_stage : callable, optional
         Called with the name of each stage as it starts (a progress indicator).
     while_identifying : callable, optional
@@ -531,7 +531,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
 
     # 4-5. the load cell on the replay grid, through Q; the metrics
     series, ld, pulls, mets, axes, vs_raw, cover_warnings = _compare_step(
-        loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, jobs, stage, on_series,
+        loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, stage, on_series,
         veh.tau_s)
     warnings += cover_warnings
     for name in ("dob", "force"):

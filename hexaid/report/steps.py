@@ -72,11 +72,16 @@ def _pulls_on_log_clock(pulls_cell: list[Pull], al: Alignment, t: np.ndarray) ->
 
 
 def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: float,
-                 windows: list[tuple[float, float]], st: dict, jobs: int | None
+                 windows: list[tuple[float, float]], st: dict
                  ) -> tuple[dict[str, Metrics], dict[str, dict[str, Metrics]], Metrics]:
     """Step 5: the ``dob`` and ``force`` estimates of ``series`` against Q·d ``q_v``
     [m/s², NED, NaN where not valid] along the tether and per NED axis, and the dob d̂
-    against the raw load-cell d ``d_raw`` [m/s², NED]: one process per estimate.
+    against the raw load-cell d ``d_raw`` [m/s², NED].
+
+    Both in this process: the report draws its figures in a second process meanwhile
+    (:func:`hexaid.report.write.early_figures`), and a third process for one estimate's
+    metrics shared the two cores with it, ending no sooner and costing more CPU (issue 18:
+    on the 60-minute flight 3.05-4.20 against 2.91-3.21 CPU-s for the metrics and figures).
 
     Returns ``({"dob", "force"}: Metrics, {"dob", "force"}: {axis: Metrics}, dob_vs_raw)``.
     """
@@ -89,7 +94,7 @@ def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: fl
                                                                    np.nan)
 
     def metrics_of(est, with_raw: bool):
-        """Along the tether, per axis (and the dob d̂ against the raw d): one process each."""
+        """Along the tether, per axis (and the dob d̂ against the raw d)."""
         along = compare(t, series.along(est), series.along(q_v), m, windows, cs, raw=raw_along)
         per_axis = {ax: compare(t, est[:, k], q_v[:, k], m, windows, cs)
                     for k, ax in enumerate(AXIS_NAMES)}
@@ -98,11 +103,8 @@ def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: fl
             if with_raw else None
         return along, per_axis, raw_m
 
-    from hexaid.parallel import run_tasks
-
-    (mets_d, axes_d, vs_raw), (mets_f, axes_f, _) = run_tasks(
-        [lambda: metrics_of(series.d_dob_mps2, True),
-         lambda: metrics_of(series.d_force_mps2, False)], jobs)
+    mets_d, axes_d, vs_raw = metrics_of(series.d_dob_mps2, True)
+    mets_f, axes_f, _ = metrics_of(series.d_force_mps2, False)
     return {"dob": mets_d, "force": mets_f}, {"dob": axes_d, "force": axes_f}, vs_raw
 
 
