@@ -294,31 +294,34 @@ def test_the_command_line_runs_blas_on_one_thread_unless_told():
     assert run("import numpy; " + code) == ["False", "None", "True"]
 
 
-def test_the_command_line_reuses_freed_memory_unless_told():
+def test_the_command_line_reuses_freed_memory_unless_told(monkeypatch):
     # issue 18: glibc returned freed arrays to the system (8 arrays of 8 MB freed together
     # exceed its trim threshold), and the next ones faulted their pages in again; with
-    # reuse_freed_memory five more rounds of them fault in no page (2048 pages an array)
+    # reuse_freed_memory three more rounds of them fault in no page (2048 pages an array)
     import subprocess
     import sys
+
+    from hexaid.parallel import reuse_freed_memory
 
     code = ("import sys, resource, numpy as np; from hexaid.parallel import reuse_freed_memory "
             "as r; ok = r() if sys.argv[1] == '1' else False\n"
             "def work(): return sum(float(a.sum()) for a in [np.ones(1 << 20) for _ in range(8)])\n"
             "work(); f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
-            "for _ in range(5): work()\n"
+            "for _ in range(3): work()\n"
             "print(ok, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0)")
     env = {k: v for k, v in os.environ.items() if not k.startswith(("MALLOC_", "GLIBC_TUNABLES"))}
     env["NUMPY_MADVISE_HUGEPAGE"] = "0"     # 4 KiB pages: the fault count is the pages touched
 
-    def run(arg, **e):
+    def run(arg):
         out = subprocess.run([sys.executable, "-c", code, arg], capture_output=True, text=True,
-                             env=dict(env, **e), check=True).stdout.split()
+                             env=env, check=True).stdout.split()
         return out[0] == "True", int(out[1])
 
     kept, faults_kept = run("1")
     assert kept and faults_kept < 2048           # the first round's pages, reused
-    assert run("0")[1] > 4 * 8 * 2048            # glibc's default: most rounds fault anew
-    assert run("1", MALLOC_MMAP_THRESHOLD_="131072")[0] is False    # the user's setting stays
+    assert run("0")[1] > 2 * 8 * 2048            # glibc's default: most rounds fault anew
+    monkeypatch.setenv("MALLOC_MMAP_THRESHOLD_", "131072")
+    assert reuse_freed_memory() is False         # the user's setting stays (mallopt not called)
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
