@@ -78,10 +78,18 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
         for key in ("T_d", "T_d_direct"):
             want[f"{ch}.{key}"] = (getattr(c, key), true, c.ci95[key])
         ekf = float((truth.get("realism") or {}).get("ekf_lag_s", 0.0))
+        el = c.components.get("estimator_lag", {})
         if ch != "thrust" and c.loop == "attitude" and ekf > 0:
             # the delay from the logged setpoint to the logged attitude: the injected delay
-            # and the attitude estimate's lag, which the log cannot tell apart
-            want[f"{ch}.T_d+ekf"] = (c.T_d, true + ekf, c.ci95["T_d"])
+            # and the attitude estimate's lag (before hexaid.ident.estimator_lag subtracts it)
+            logged = (el["T_d_logged"], tuple(el["ci95_logged"]["T_d"])) if el.get("subtracted") \
+                else (c.T_d, c.ci95["T_d"])
+            want[f"{ch}.T_d+ekf"] = (logged[0], true + ekf, logged[1])
+        if el.get("subtracted") and "estimator_lag" not in want:
+            # the estimate's lag measured from the gyro (hexaid.ident.estimator_lag) against
+            # the simulator's (0 without the EKF factor; the paper profile's gyro is not the
+            # integrator's mean, so its 0 is only nearly what the h/2 rule assumes)
+            want["estimator_lag"] = (el["lag_s"], ekf, tuple(el["ci95"]))
     out = {k: {"est": e, "true": t, "lo": lo, "hi": hi} for k, (e, t, (lo, hi)) in want.items()}
     return {**out, "loops": loops}
 

@@ -219,6 +219,11 @@ class ChannelDelays:
     T_n_sigma_s : float [s]
         Standard deviation of T_n from the nominal model's parameter uncertainty (0 when
         the model has none: a vehicle file's PIDs), in the T_n and T_d intervals.
+    components : dict
+        What the intervals are made of beyond the statistical one, and corrections made to
+        the delays (JSON ``ci95_components``; empty when none): ``"T_d"`` ->
+        ``{"statistical": [lo, hi], ...}`` (:mod:`hexaid.ident.model_error`,
+        :mod:`hexaid.ident.estimator_lag`).
     """
 
     channel: str
@@ -239,6 +244,7 @@ class ChannelDelays:
     why: str = ""
     offset_unit: str = ""
     T_n_sigma_s: float = 0.0
+    components: dict = field(default_factory=dict)
 
     @property
     def T_n(self) -> float:
@@ -272,7 +278,8 @@ class ChannelDelays:
                 "rate_hz": self.rate_hz, "timing_s": self.timing_s,
                 "excitation": self.excitation, "n_blocks": self.n_blocks,
                 "ci_method": dict(self.ci_method), "loop": self.loop,
-                "reliable": bool(self.reliable), "why": self.why, "T_n_sigma": self.T_n_sigma_s}
+                "reliable": bool(self.reliable), "why": self.why, "T_n_sigma": self.T_n_sigma_s,
+                **({"ci95_components": self.components} if self.components else {})}
 
 
 def unavailable(channel: str) -> ChannelDelays:

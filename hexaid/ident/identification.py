@@ -22,6 +22,7 @@ from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
+from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
@@ -201,6 +202,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     channels["thrust"], thrust_trace = thrust_cd
     if thrust_trace is not None:
         traces["thrust"] = thrust_trace
+    channels, other_loops = _less_estimator_lag(flight, sig, segs, channels, other_loops)
     warnings += _delay_warnings(channels, segs, opts)
     channels = {name: _judged(c, opts, details.get(name, {})) for name, c in channels.items()}
     other_loops = {k: _judged(c, opts, {}) for k, c in other_loops.items()}
@@ -210,6 +212,18 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         warnings=warnings, grid_rate_hz=sig.fs_hz,
         mass_kg=sig.mass_kg if sig.mass_known else None,
         log=flight.path, traces=traces, other_loops=other_loops)
+
+
+def _less_estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, channels: dict,
+                        other_loops: dict) -> tuple[dict, dict]:
+    """The attitude loops' delays against the vehicle's attitude rather than the logged
+    estimate, where the log measures the estimate's lag behind the gyro
+    (:mod:`hexaid.ident.estimator_lag`; docs/method.md, "The attitude estimate's lag")."""
+    if not sig.has_attitude:
+        return channels, other_loops
+    lag = estimator_lag(flight, sig, segs)
+    return ({k: less_estimator_lag(c, lag) for k, c in channels.items()},
+            {k: less_estimator_lag(c, lag) for k, c in other_loops.items()})
 
 
 def _thrust_model(sig: IdentSignals, segs: Segments, vehicle: Vehicle, scale: float | None,
