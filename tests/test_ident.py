@@ -138,6 +138,29 @@ def test_attitude_gains_fitted_without_a_pid(folders, truths):
     assert sorted(fitted) == ["pitch", "roll"]
 
 
+def test_a_misfiled_torque_gain_widens_the_delay_intervals_to_the_truth(folders, truths):
+    """The vehicle file's roll and pitch inertia 5 % too large (so eq. 14's torque per unit
+    demand 1/1.05 of the vehicle's): T_d comes out several ms short and its statistical
+    interval misses the injected delay; the torque gain fitted with the delay finds the
+    1.05 within its interval, and the model-error term (hexaid.ident.model_error) widens
+    T_d's interval to hold the injected delay."""
+    d = folders["ulog"]
+    veh = Vehicle.load(d / "vehicle.toml")
+    J = veh.inertia_kg_m2
+    res = identify(read_flight(_log(d)), veh.replace(inertia_kg_m2=(1.05 * J[0], 1.05 * J[1], J[2])))
+    for ax in ("roll", "pitch"):
+        c = res.channels[ax]
+        true = truths["ulog"]["delays_s"][ax]
+        comp = c.components
+        lo_s, hi_s = comp["T_d"]["statistical"]
+        assert c.T_d_s < true - 0.004 and hi_s < true, ax             # biased, not covered
+        g_lo, g_hi = comp["torque_gain"]["gain_ci95"]
+        assert g_lo <= 1.05 <= g_hi, ax
+        lo, hi = c.ci95["T_d"]
+        assert lo <= true <= hi and comp["T_d"]["model_error_s"][1] > 0.004, ax
+        assert c.ci95["T_d_direct"][0] <= true <= c.ci95["T_d_direct"][1], ax
+
+
 def test_ci_coverage_over_20_seeds(tmp_path):
     """95 % intervals cover the truth in >= 16 of 20 seeds (20 s flights, physics at the
     250 Hz control rate to keep it quick; each goes through a ULog file).

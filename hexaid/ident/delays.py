@@ -38,7 +38,8 @@ from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
 __all__ = ["ChannelDelays", "XcorrDelays", "xcorr_delays", "fit_delay", "channel_delays",
-           "timing_halfwidth_s", "CI_METHODS", "unavailable", "bootstrap_blocks", "few_blocks_factor"]
+           "timing_halfwidth_s", "CI_METHODS", "unavailable", "bootstrap_blocks", "few_blocks_factor",
+           "nominal_lag"]
 
 CI_METHODS = {
     "T_d": "block bootstrap over segments of T_p - T_n (percentile, widened by "
@@ -365,26 +366,15 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     y_nom = simulate_runs(num, den, u, fs, whole)
 
     def banded(x):
-        if band_hz is None or not band_hz[0] > 0:
-            return x
-        from hexaid.ident.thrust import lowpass_packed
-
-        return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0])
+        return _banded(x, fs, band_hz)
     u_b = banded(u)
     xd = xcorr_delays(u_b, banded(y), banded(y_nom), fs, ranges, max_lag_s)
     rate = float(rate_hz or fs)
     timing = timing_halfwidth_s(rate)
-    kmax = int(round(max_lag_s * fs))
-    # T_n of a perturbed nominal model on the blocks eq. 25's T_n is found on
-    blocks_all, _ = bootstrap_blocks(ranges, u.size, fs, kmax)
 
     sig_tn = 0.0
     if T_n_sigma is not None:
-        def tn(n_, d_):
-            yn = banded(simulate_runs(n_, d_, u, fs, whole))
-            c = correlation_blocks(u_b, yn, blocks_all, kmax).sum(axis=0)
-            return float(peak_lag_s(c, kmax, fs)[0])
-        sig_tn = float(T_n_sigma(tn))
+        sig_tn = float(T_n_sigma(nominal_lag(sig, segs, channel, K, max_lag_s, band_hz)))
     if direct is None:
         scale = float(np.std(y[np.concatenate([np.arange(a, b) for a, b in ranges])])) or 1.0
         d0 = xd.T_d_s if delay0_s is None else delay0_s
@@ -407,6 +397,35 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
         excitation=float(segs.excitation.get(channel, float("nan"))), n_blocks=xd.n_blocks,
         offset_unit=response_unit(sig, channel), T_n_sigma_s=sig_tn,
     )
+
+
+def _banded(x: np.ndarray, fs: float, band_hz: tuple[float, float] | None) -> np.ndarray:
+    """``x`` band-passed (zero phase) in ``band_hz``, or as it is when there is no band."""
+    if band_hz is None or not band_hz[0] > 0:
+        return x
+    from hexaid.ident.thrust import lowpass_packed
+
+    return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0])
+
+
+def nominal_lag(sig: IdentSignals, segs: Segments, channel: str, K: float = 1.0,
+                max_lag_s: float = 1.0, band_hz: tuple[float, float] | None = None
+                ) -> Callable[[np.ndarray, np.ndarray], float]:
+    """``tn(num, den) -> T_n`` [s]: eq. 25's T_n of a nominal model ``num/den`` of ``channel``,
+    on the blocks (and in the band) :func:`channel_delays` finds T_n on, for the effect of a
+    change of the model on T_n (and so on ``T_d = T_p - T_n``)."""
+    fs = sig.fs_hz
+    u = sig.command(channel, K)
+    whole = [(0, u.size, [])]
+    kmax = int(round(max_lag_s * fs))
+    blocks_all, _ = bootstrap_blocks(segs.ranges, u.size, fs, kmax)
+    u_b = _banded(u, fs, band_hz)
+
+    def tn(n_, d_):
+        yn = _banded(simulate_runs(n_, d_, u, fs, whole), fs, band_hz)
+        c = correlation_blocks(u_b, yn, blocks_all, kmax).sum(axis=0)
+        return float(peak_lag_s(c, kmax, fs)[0])
+    return tn
 
 
 def response_unit(sig: IdentSignals, channel: str) -> str:

@@ -263,4 +263,9 @@ def less_estimator_lag(cd, lag: EstimatorLag):
                 T_p_logged=float(cd.T_p_s),
                 ci95_logged={k: [float(v) for v in cd.ci95[k]] for k in ("T_d", "T_d_direct", "T_p")})
     comp = {**cd.components, "estimator_lag": info}
+    for k in ("T_d", "T_d_direct"):     # the statistical part follows the estimate
+        if "statistical" in comp.get(k, {}):
+            part = comp[k]
+            comp[k] = {**part, "statistical": [float(v - lag.lag_s) for v in part["statistical"]],
+                       "estimator_lag_s": [float(lag.sigma_halfwidths[1]), float(lag.sigma_halfwidths[0])]}
     return dataclasses.replace(cd, T_p_s=T_p, T_d_s=T_d, T_d_direct_s=T_dd, ci95=ci, components=comp)

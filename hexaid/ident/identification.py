@@ -24,6 +24,7 @@ from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
+from hexaid.ident.model_error import torque_gain_term, with_components
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
@@ -219,6 +220,8 @@ def _less_estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, chann
     """The attitude loops' delays against the vehicle's attitude rather than the logged
     estimate, where the log measures the estimate's lag behind the gyro
     (:mod:`hexaid.ident.estimator_lag`; docs/method.md, "The attitude estimate's lag")."""
+    channels = {k: with_components(c) for k, c in channels.items()}
+    other_loops = {k: with_components(c) for k, c in other_loops.items()}
     if not sig.has_attitude:
         return channels, other_loops
     lag = estimator_lag(flight, sig, segs)
@@ -473,6 +476,7 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
                     f"torque is scaled by {tscale['scale']:.3f}, its mean over the segments, for the "
                     "delays", channel=ax))
             num, den = attitude_tf(pid, J)
+            used_rotor = None
         else:
             res.source = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
                                            if vehicle.model_sources.get(ax) else "")
@@ -486,7 +490,7 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
             res.details = {**(res.details or {}), **_rotor_details(lagged, cd, cd_r, thrust)}
             if lagged:
-                cd, num, den = cd_r, num_r, den_r
+                cd, num, den, used_rotor = cd_r, num_r, den_r, rotor
                 res.source += ROTOR_NOTE
         elif pid is not None:
             # the thrust fit does not determine the lag: the attitude data may (rotor_joint)
@@ -502,8 +506,12 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
                                       T_n_sigma=sig_fn, rate_hz=c.rate_att, max_lag_s=c.max_lag_s)
             res.details = {**(res.details or {}), **_rotor_details(jl.accepted, cd, cd_r, thrust, jl)}
             if jl.accepted:
-                cd, num, den = cd_r, num_r, den_r
+                cd, num, den, used_rotor = cd_r, num_r, den_r, jl.rotor
                 res.source += JOINT_NOTE.format(1e3 * jl.T_m_s)
+        if pid is not None:
+            # the filed torque gain's error (hexaid.ident.model_error)
+            cd = torque_gain_term(sig, segs, cd, lambda g, J=J, r=used_rotor: attitude_tf(pid, J / g, r),
+                                  c.max_lag_s)
     else:
         pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
         res = _AxisResult(pid_f, True, None, source="fitted (effective eq. 14 gains)",  # type: ignore[arg-type]

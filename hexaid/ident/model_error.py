@@ -1,0 +1,151 @@
+"""A model-error term for the attitude delays of a model whose torque gain is fixed (issue 16).
+
+Eq. 14 with the vehicle file's PIDs and inertia fixes the torque per unit demand.  A real
+vehicle's differs: the motors' thrust constants spread (the mixer inverts the nominal
+layout, so a 3 % spread leaves one axis 1-2 % short), the battery sags, the props wear.  The
+closed-loop attitude response cannot tell a few % of torque gain from a few ms of delay
+(docs/method.md, "The rotor lag in the attitude model"), so a delay found with the filed
+gain carries the gain's error, and the statistical interval (the bootstrap, the timing term)
+does not hold it.
+
+The data bound the gain themselves: an output-error fit of ``g`` (eq. 14's torque times
+``g``, i.e. ``J / g``) with the delay and an offset, ``y = e^{-s T_d} Λ_n(g) u + c``, gives
+``ĝ`` and its Newey-West interval ``ĝ ± 1.96 σ_g``.  That interval, with the filed gain 1, is
+the plausible range ``[g_lo, g_hi]``; the delays are recomputed at its ends:
+
+* eq. 25: ``T_d(g) = T_p - T_n(g)``, ``T_n`` of the model at ``g`` on eq. 25's blocks;
+* direct: ``T_d,direct(g) = T̂_d + s (g - ĝ)``, with ``T̂_d`` the joint fit's delay and
+  ``s = cov(T_d, g) / var(g)`` of the fit (the delay the fit trades for the gain).
+
+The model-error distances are how far those fall below and above the estimate (at the
+filed gain).  The interval is the union of the statistical interval moved over that range:
+its lower end lowered by the distance below, its upper end raised by the distance above (the
+gain's error is a bias anywhere in the range, not a noise independent of the fit's, so the
+two add, not in quadrature).  The estimate itself stays the filed model's (DESIGN.md: eq. 14
+with the vehicle file's PIDs).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from hexaid.ident.delays import ChannelDelays, nominal_lag
+from hexaid.ident.fit import Z95, output_error_fit
+from hexaid.ident.lti import packed_residuals
+from hexaid.ident.segments import Segments
+from hexaid.ident.signals import IdentSignals
+
+__all__ = ["torque_gain_term", "with_components", "GAIN_BOUNDS", "RULE", "NO_TERM"]
+
+#: search bounds of the torque gain (relative to the filed one)
+GAIN_BOUNDS = (0.5, 2.0)
+RULE = ("model error of the filed torque gain: g (eq. 14's torque times g) fitted with the delay "
+        "and an offset by output error, its plausible range the fit's 95 % interval with g = 1; "
+        "T_d (eq. 25: T_p - T_n(g)) and the direct delay (its covariance slope on g) at the ends "
+        "of that range; the interval is the statistical one moved over that range (its ends "
+        "lowered / raised by the distances below / above the estimate)")
+
+#: why a channel's interval has no model-error term
+NO_TERM = ("no model-error term: the model's gain is fitted (the cascade's effectiveness, fitted "
+           "eq. 14 gains, the thrust model's K), and its uncertainty is in T_n's")
+
+
+def with_components(cd: ChannelDelays) -> ChannelDelays:
+    """``cd`` with ``components`` stating its T_d and T_d_direct intervals' statistical part
+    (the whole interval, model error 0, :data:`NO_TERM`) unless a term is there already."""
+    if not cd.available or "T_d" in cd.components:
+        return cd
+    comp = {**cd.components, "model_error": NO_TERM}
+    for k in ("T_d", "T_d_direct"):
+        comp[k] = {"statistical": [float(v) for v in cd.ci95[k]], "model_error_s": [0.0, 0.0]}
+    return dataclasses.replace(cd, components=comp)
+
+
+def _fit_gain(sig: IdentSignals, segs: Segments, channel: str, build: Callable[[float], tuple],
+              T_d0: float, offset0: float):
+    """Output-error fit of ``[g, T_d, c]`` for ``y = e^{-s T_d} Λ_n(g) u + c``."""
+    u, y = sig.command(channel), sig.response(channel)
+    fs = sig.fs_hz
+
+    def model(x):
+        num, den = build(x[0])
+        return num, den, x[1], 1.0, x[2]
+    fun, _, lengths = packed_residuals(u, y, fs, segs.runs, None, model)
+    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    yscale = float(np.std(y[idx])) or 1.0
+    lo = [GAIN_BOUNDS[0], 0.0, -np.inf]
+    hi = [GAIN_BOUNDS[1], 0.5, np.inf]
+    d0 = float(np.clip(T_d0 if np.isfinite(T_d0) else 0.05, 0.0, 0.45))
+    start = [[1.0, d0, float(offset0) if np.isfinite(offset0) else 0.0]]
+    with np.errstate(over="ignore", invalid="ignore"):
+        return output_error_fit(fun, start, lo, hi, [0.05, 0.02, 0.1 * yscale], lengths, max_nfev=60)
+
+
+def _spread(base: float, values) -> tuple[float, float]:
+    """How far ``values`` fall below and above ``base`` (0 when none do)."""
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=np.float64)
+    if not np.isfinite(base) or v.size == 0:
+        return 0.0, 0.0
+    return float(max(0.0, base - v.min())), float(max(0.0, v.max() - base))
+
+
+def _widen(ci: tuple[float, float], down: float, up: float) -> tuple[float, float]:
+    """The union of the statistical interval ``ci`` moved over the model-error range: its
+    lower end ``down`` lower, its upper end ``up`` higher."""
+    lo, hi = ci
+    return (float(lo - down), float(hi + up))
+
+
+def torque_gain_term(sig: IdentSignals, segs: Segments, cd: ChannelDelays,
+                     build: Callable[[float], tuple], max_lag_s: float = 1.0) -> ChannelDelays:
+    """``cd`` (found with the filed torque gain, ``build(1.0)``) with its T_d and T_d_direct
+    intervals widened by the torque gain's model error (module docstring), and the
+    components in ``cd.components``.
+
+    Parameters
+    ----------
+    sig, segs : the identification's signals and segments
+    cd : ChannelDelays
+        The axis's delays with the model ``build(1.0)``.
+    build : callable
+        ``g -> (num, den)``: the axis's nominal model with its torque times ``g``.
+    max_lag_s : float [s]
+    """
+    ch = cd.channel
+    if not (np.isfinite(cd.T_d_s) or np.isfinite(cd.T_d_direct_s)):
+        return cd
+    try:
+        fr = _fit_gain(sig, segs, ch, build, cd.T_d_direct_s, cd.offset)
+    except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+        return cd
+    g, sd_g = float(fr.x[0]), float(fr.std[0])
+    if not (np.isfinite(g) and np.isfinite(sd_g)):
+        return cd
+    g_lo = max(min(g - Z95 * sd_g, 1.0), GAIN_BOUNDS[0])
+    g_hi = min(max(g + Z95 * sd_g, 1.0), GAIN_BOUNDS[1])
+    tn = nominal_lag(sig, segs, ch, 1.0, max_lag_s)
+    T_p = cd.T_p_s
+    td_ends = [T_p - tn(*build(v)) for v in (g_lo, g_hi)]
+    down, up = _spread(cd.T_d_s, td_ends)
+    slope = float(fr.cov[0, 1] / fr.cov[0, 0]) if fr.cov[0, 0] > 0 else 0.0
+    # the direct delay refitted at the range's ends: the joint fit's, moved along its slope
+    dd_ends = [float(fr.x[1]) + slope * (v - g) for v in (g_lo, g_hi)]
+    ddown, dup = _spread(cd.T_d_direct_s, dd_ends)
+    ci = dict(cd.ci95)
+    ci["T_d"] = _widen(cd.ci95["T_d"], down, up)
+    ci["T_d_direct"] = _widen(cd.ci95["T_d_direct"], ddown, dup)
+    term = {"gain": g, "gain_ci95": [g - Z95 * sd_g, g + Z95 * sd_g], "range": [g_lo, g_hi],
+            "T_d_at_range": [float(v) for v in td_ends],
+            "T_d_direct_at_range": [float(v) for v in dd_ends],
+            "T_d_direct_fitted_gain": float(fr.x[1]), "rule": RULE}
+    comp = {**cd.components,
+            "T_d": {**cd.components.get("T_d", {}), "statistical": [float(v) for v in cd.ci95["T_d"]],
+                    "model_error_s": [down, up]},
+            "T_d_direct": {**cd.components.get("T_d_direct", {}),
+                           "statistical": [float(v) for v in cd.ci95["T_d_direct"]],
+                           "model_error_s": [ddown, dup]},
+            "torque_gain": term}
+    return dataclasses.replace(cd, ci95=ci, components=comp)
