@@ -10,11 +10,12 @@ step), is the gyro's rate delayed by the estimator's lag:
     ``ω_q(t) = c · ω_gyro(t - τ)``,  ``τ = L_est - L_gyro``,
 
 with ``c`` near 1 and ``L_gyro`` the logged gyro's own lag behind the vehicle's rate. PX4's
-``sensor_combined.gyro_rad`` is the IMU integrator's mean over each logging interval,
-stamped at its end, so ``L_gyro = h / 2`` with ``h`` the gyro's sample period (its
-``gyro_integral_dt``); other gyro records (a filtered ``vehicle_angular_velocity``, an
-ArduPilot IMU after ``INS_GYRO_FILTER``) have a lag the log does not state, and no estimator
-lag is measured from them.
+``sensor_combined.gyro_rad`` is the IMU integrator's mean over each interval of
+``gyro_integral_dt`` (logged beside it; ``Flight.info["gyro_integral_dt_s"]``), stamped at its
+end, so ``L_gyro = gyro_integral_dt / 2`` (0 for a point sample, ``gyro_integral_dt`` 0); other
+gyro records (a filtered ``vehicle_angular_velocity``, an ArduPilot IMU after
+``INS_GYRO_FILTER``) have a lag the log does not state, and no estimator lag is measured from
+them.
 
 ``τ`` is fitted by least squares on ``ω_q ≈ c ω_gyro - (c τ) ω̇_gyro`` (iterated with the gyro
 shifted by the running ``τ``, an exact fractional shift) over the identification's segments,
@@ -23,7 +24,10 @@ pitch are pooled (one quaternion, one estimator).  The interval is a block boots
 segments (the blocks of eq. 25's, :func:`hexaid.ident.delays.bootstrap_blocks`), widened for
 few blocks (:func:`hexaid.ident.delays.few_blocks_factor`).  The lag is *measured* (used) when
 the fit explains at least :data:`MIN_R2` of ``ω_q``, the gyro is logged at least
-:data:`MIN_GYRO_HZ` and its interval's half-width is at most :data:`MAX_HALFWIDTH_S`.
+:data:`MIN_GYRO_HZ`, its interval's half-width is at most :data:`MAX_HALFWIDTH_S` and the
+interval lies above 0: an estimate cannot lead the vehicle, so a lag consistent with 0 (or
+below it: the gyro lagging more than the log states, e.g. a point-sampled rate that jumps
+between samples) is not one.
 """
 
 from __future__ import annotations
@@ -38,8 +42,8 @@ from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.flight import Flight
 
-__all__ = ["EstimatorLag", "estimator_lag", "less_estimator_lag", "body_rate_of_quat", "MIN_R2", "MIN_GYRO_HZ",
-           "MAX_HALFWIDTH_S", "INTEGRATED_GYRO", "RULE"]
+__all__ = ["EstimatorLag", "estimator_lag", "less_estimator_lag", "body_rate_of_quat", "MIN_R2",
+           "MIN_GYRO_HZ", "MAX_HALFWIDTH_S", "INTEGRATED_GYRO", "RULE"]
 
 #: the pooled fit must explain this share of the attitude-implied body rate
 MIN_R2 = 0.8
@@ -52,9 +56,9 @@ INTEGRATED_GYRO = ("sensor_combined.gyro_rad",)
 RULE = ("the attitude estimate's lag behind the gyro: the body rate the logged quaternion "
         "implies against the logged gyro (lag fitted by least squares in 0.5 Hz .. min(10 Hz, "
         "f_att/5), roll and pitch pooled, block bootstrap over the segments) plus the integrated "
-        "gyro's own lag h/2; subtracted from T_p, T_d and T_d_direct of the attitude loop, its "
-        "interval in quadrature, when measured (fit explains >= 80 %, gyro >= 50 Hz from "
-        "sensor_combined, 95 % half-width <= 2 ms)")
+        "gyro's own lag gyro_integral_dt/2; subtracted from T_p, T_d and T_d_direct of the attitude "
+        "loop, its interval in quadrature, when measured (fit explains >= 80 %, gyro >= 50 Hz from "
+        "sensor_combined with its integral dt, 95 % half-width <= 2 ms, interval above 0)")
 _N_BOOT = 400
 _ITER = 4
 
@@ -163,11 +167,12 @@ def estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, seed: int =
         return _none("the log has no attitude or no gyro")
     att, gy = flight.channel("attitude"), flight.channel("gyro")
     src = str(gy.source).split("[")[0]
-    if src not in INTEGRATED_GYRO:
+    dt_int = flight.info.get("gyro_integral_dt_s")
+    if src not in INTEGRATED_GYRO or dt_int is None or not np.isfinite(dt_int):
         return _none(f"the gyro record ({gy.source}) does not state its own lag")
     if not gy.rate_hz >= MIN_GYRO_HZ or len(att) < 20 or len(gy) < 20:
         return _none(f"the gyro is logged at {gy.rate_hz:.3g} Hz (want >= {MIN_GYRO_HZ:g})")
-    gyro_lag = 0.5 / float(gy.rate_hz)
+    gyro_lag = 0.5 * float(dt_int)
     fs = sig.fs_hz
     hi = min(10.0, 0.2 * float(att.rate_hz), 0.3 * fs)
     lo = 0.5
@@ -221,11 +226,18 @@ def estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, seed: int =
         why = f"the fit explains {100 * r2:.0f} % of the attitude-implied rate (want >= {100 * MIN_R2:.0f} %)"
         ok = False
     elif 0.5 * (lo_d + hi_d) > MAX_HALFWIDTH_S:
-        why = f"the lag's 95 % interval is +-{0.5e3 * (lo_d + hi_d):.1f} ms (want <= {1e3 * MAX_HALFWIDTH_S:g})"
+        why = (f"the lag's 95 % interval is +-{0.5e3 * (lo_d + hi_d):.1f} ms "
+               f"(want <= {1e3 * MAX_HALFWIDTH_S:g})")
+        ok = False
+    elif not ci[0] > 0:
+        why = (f"no lag: {1e3 * lag:+.2f} ms, its 95 % interval {1e3 * ci[0]:+.2f} .. {1e3 * ci[1]:+.2f} ms "
+               "does not lie above 0 (an estimate cannot lead the vehicle: a negative value is the "
+               "gyro's own lag, longer than the log states)")
         ok = False
     else:
         why = (f"the attitude-implied rate lags the gyro by {1e3 * est:+.2f} ms (fit {100 * r2:.0f} %, "
-               f"{nb} blocks) and the integrated gyro lags the vehicle by {1e3 * gyro_lag:.2f} ms")
+               f"{nb} blocks) and the gyro, the mean over the IMU integrator's {1e3 * dt_int:.1f} ms, "
+               f"lags the vehicle by {1e3 * gyro_lag:.2f} ms")
         ok = True
     return EstimatorLag(float(lag), (float(ci[0]), float(ci[1])), float(est), gyro_lag, float(c),
                         r2, nb, ok, why)

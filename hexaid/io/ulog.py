@@ -190,6 +190,8 @@ class _Ctx:
     warnings: list[str]
     channels: dict[str, Channel] = field(default_factory=dict)
     used: dict[str, int] = field(default_factory=dict)
+    #: entries for ``Flight.info`` found while reading the channels
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def topic(self, name: str) -> dict | None:
         return _pick(self.ulog, name, self.instance, self.warnings, self.used)
@@ -250,6 +252,10 @@ def _imu(ctx: _Ctx, channel: str) -> None:
         else:
             src = f"sensor_combined.{fld}[0..2]"
         if ctx.add(channel, t, v, src):
+            if channel == "gyro" and "gyro_integral_dt" in sc:
+                # the IMU integrator's interval: the logged gyro is the mean over it, stamped
+                # at its end (0: not integrated, a point sample)
+                ctx.extra["gyro_integral_dt_s"] = float(np.median(sc["gyro_integral_dt"])) * 1e-6
             return
     candidates: list[tuple[int, Callable[[], bool]]] = []
     raw = ctx.topic(raw_topic)
@@ -594,4 +600,5 @@ def _ulog_info(ulog, start_us: int, ctx: _Ctx) -> dict[str, Any]:
     info["logged_messages"] = [((int(m.timestamp) - start_us) * _US, m.log_level_str(),
                                 m.message) for m in ulog.logged_messages]
     info["instances_used"] = dict(ctx.used)
+    info.update(ctx.extra)
     return info

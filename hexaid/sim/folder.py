@@ -67,7 +67,9 @@ def _attitude_topics(res: SimResult, ts: np.ndarray) -> dict[str, dict[str, np.n
     sc["timestamp"][:] = ts
     sc["gyro_rad"][:] = res.gyro_meas
     sc["accelerometer_m_s2"][:] = res.specific_force_meas
-    dt_us = int(round(1e6 / cfg.control_rate_hz))
+    # the IMU integrator's interval where the simulator logs the mean over it (any realism
+    # factor on: hexaid.sim.core); 0 where it logs point samples
+    dt_us = int(round(1e6 / cfg.control_rate_hz)) if cfg.vehicle.realism is not None else 0
     sc["gyro_integral_dt"][:] = dt_us
     sc["accelerometer_integral_dt"][:] = dt_us
 
