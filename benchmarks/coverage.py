@@ -20,7 +20,10 @@ delay on the attitude loop, ``truth.json``'s ``rate_loop_delays_s`` (0: the simu
 rate setpoint comes after the injected delay) on the rate loop.  With the EKF factor on,
 the attitude loop's T_d is also compared with the injected delay plus the attitude
 estimate's lag (``<axis>.T_d+ekf``): the delay from the logged setpoint to the logged
-attitude, which is what the log holds (the true attitude is not logged).  ``--keep DIR`` simulates
+attitude, which is what the log holds (the true attitude is not logged); where
+:mod:`hexaid.ident.estimator_lag` measured and subtracted the estimate's lag, that row takes the
+delay to the logged attitude from ``ci95_components.estimator_lag`` (``T_d_logged``), and the row
+``estimator_lag`` compares the measured lag with the simulator's.  ``--keep DIR`` simulates
 into ``DIR/<seed>`` and reuses a flight already there (the same seed, duration, profile
 and factors give the same flight), so that a change of the identification is measured on
 the same flights without simulating them again.

@@ -254,8 +254,10 @@ def _imu(ctx: _Ctx, channel: str) -> None:
         if ctx.add(channel, t, v, src):
             if channel == "gyro" and "gyro_integral_dt" in sc:
                 # the IMU integrator's interval: the logged gyro is the mean over it, stamped
-                # at its end (0: not integrated, a point sample)
-                ctx.extra["gyro_integral_dt_s"] = float(np.median(sc["gyro_integral_dt"])) * 1e-6
+                # at its end (0: not integrated, a point sample); µs (uint32), or s in the
+                # float field of older PX4 versions
+                dt = float(np.median(sc["gyro_integral_dt"]))
+                ctx.extra["gyro_integral_dt_s"] = dt if dt < 1.0 else dt * 1e-6
             return
     candidates: list[tuple[int, Callable[[], bool]]] = []
     raw = ctx.topic(raw_topic)
