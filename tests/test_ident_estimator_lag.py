@@ -53,6 +53,15 @@ def test_a_real_px4_estimate_has_almost_no_lag():
     assert not slow.measured and "gyro is logged at" in slow.why
 
 
+def test_the_gyro_integral_interval_in_both_units():
+    """``sensor_combined.gyro_integral_dt``: µs (uint32) on log_84, float seconds on the old PX4
+    of pyulog's sample.ulg; both integrate the 250 Hz gyro over 4 ms."""
+    for rel in ("toopazo/log_84_2019-5-30-14-41-30.ulg", "pyulog/sample.ulg"):
+        fl = read_flight(real_file(rel))
+        assert fl.info["gyro_integral_dt_s"] == pytest.approx(0.004, rel=1e-3), rel
+        assert fl.channel("gyro").rate_hz == pytest.approx(250.0, rel=0.01), rel
+
+
 def test_body_rate_of_quat_is_the_constant_rate():
     """A constant body rate (0.3, -0.2, 0.5) rad/s from a tilted start: recovered exactly."""
     from scipy.spatial.transform import Rotation
