@@ -9,7 +9,9 @@ gain carries the gain's error, and the statistical interval (the bootstrap, the 
 does not hold it.
 
 The data bound the gain themselves: an output-error fit of ``g`` (eq. 14's torque times
-``g``, i.e. ``J / g``) with the delay and an offset, ``y = e^{-s T_d} Λ_n(g) u + c``, gives
+``g``, i.e. ``J / g``; on a log with over :data:`MAX_FIT_S` of segments, on a spread subset of
+that much, whose wider interval is conservative) with the delay and an offset,
+``y = e^{-s T_d} Λ_n(g) u + c``, gives
 ``ĝ`` and its Newey-West interval ``ĝ ± 1.96 σ_g``.  That interval, with the filed gain 1, is
 the plausible range ``[g_lo, g_hi]``; the delays are recomputed at its ends:
 
@@ -33,15 +35,17 @@ from typing import Callable
 import numpy as np
 
 from hexaid.ident.delays import ChannelDelays, nominal_lag
-from hexaid.ident.fit import Z95, output_error_fit
+from hexaid.ident.fit import Z95, coarse_ranges, output_error_fit
 from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
-__all__ = ["torque_gain_term", "with_components", "GAIN_BOUNDS", "RULE", "NO_TERM"]
+__all__ = ["torque_gain_term", "with_components", "GAIN_BOUNDS", "MAX_FIT_S", "RULE", "NO_TERM"]
 
 #: search bounds of the torque gain (relative to the filed one)
 GAIN_BOUNDS = (0.5, 2.0)
+#: [s] most chosen data the gain is fitted on (a spread subset of whole segments beyond it)
+MAX_FIT_S = 120.0
 RULE = ("model error of the filed torque gain: g (eq. 14's torque times g) fitted with the delay "
         "and an offset by output error, its plausible range the fit's 95 % interval with g = 1; "
         "T_d (eq. 25: T_p - T_n(g)) and the direct delay (its covariance slope on g) at the ends "
@@ -73,7 +77,10 @@ def _fit_gain(sig: IdentSignals, segs: Segments, channel: str, build: Callable[[
     def model(x):
         num, den = build(x[0])
         return num, den, x[1], 1.0, x[2]
-    fun, _, lengths = packed_residuals(u, y, fs, segs.runs, None, model)
+    # a long log: the gain's range from a spread subset of MAX_FIT_S of whole segments (a wider,
+    # so conservative, range; the cost stays that of a short flight)
+    subset = coarse_ranges(segs.ranges, int(MAX_FIT_S * fs))
+    fun, _, lengths = packed_residuals(u, y, fs, segs.runs, subset, model)
     idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
     yscale = float(np.std(y[idx])) or 1.0
     lo = [GAIN_BOUNDS[0], 0.0, -np.inf]
