@@ -92,3 +92,13 @@ def test_the_lag_is_subtracted_from_the_attitude_loop_only():
     assert less_estimator_lag(rate, el) is rate
     unmeasured = less_estimator_lag(cd, dataclasses.replace(el, measured=False))
     assert unmeasured.T_d_s == cd.T_d_s and not unmeasured.components["estimator_lag"]["subtracted"]
+
+
+def test_a_long_record_is_worked_on_windows_around_its_blocks():
+    """The whole record unless the padded blocks cover under half of it; then the merged
+    padded blocks (clipped to the record)."""
+    from hexaid.ident.estimator_lag import _windows
+
+    assert _windows([(100, 600), (600, 1100)], 1200, 50) == [(0, 1200)]
+    blocks = [(100, 200), (230, 330), (5000, 5100), (9950, 10000)]
+    assert _windows(blocks, 10_000, 50) == [(50, 380), (4950, 5150), (9900, 10000)]

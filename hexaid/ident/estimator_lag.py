@@ -61,6 +61,8 @@ RULE = ("the attitude estimate's lag behind the gyro: the body rate the logged q
         "sensor_combined with its integral dt, 95 % half-width <= 2 ms, interval above 0)")
 _N_BOOT = 400
 _ITER = 4
+#: [s] each window's margin around its blocks on a long log (the band-pass's settling)
+_PAD_S = 4.0
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,21 @@ def body_rate_of_quat(t_s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.nd
     return 0.5 * (t_s[1:] + t_s[:-1]), w
 
 
+def _windows(blocks, n: int, pad: int) -> list[tuple[int, int]]:
+    """``[(0, n)]``, or on a long record (the blocks, each padded by ``pad`` samples, cover
+    less than half of it) the merged padded blocks."""
+    out: list[list[int]] = []
+    for a, b in blocks:
+        w0, w1 = max(a - pad, 0), min(b + pad, n)
+        if out and w0 <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], w1)
+        else:
+            out.append([w0, w1])
+    if sum(w1 - w0 for w0, w1 in out) >= 0.5 * n:
+        return [(0, n)]
+    return [(w0, w1) for w0, w1 in out]
+
+
 def _none(why: str, gyro_lag: float = float("nan")) -> EstimatorLag:
     nan = float("nan")
     return EstimatorLag(nan, (nan, nan), nan, gyro_lag, nan, nan, 0, False, why)
@@ -180,25 +197,37 @@ def estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, seed: int =
         return _none(f"the attitude is logged at {att.rate_hz:.3g} Hz: too slow", gyro_lag)
     from hexaid.ident.thrust import lowpass_packed
 
-    tm, wq = body_rate_of_quat(att.t_s, att.values)
     t = sig.t_s
     n = t.size
     margin = int(round(0.5 * fs))
     blocks, _ = bootstrap_blocks(segs.ranges, n, fs, margin)
     if len(blocks) < 2:
         return _none("too few segment blocks", gyro_lag)
-    f = np.fft.rfftfreq(n, 1.0 / fs)
-    A, G = [], []
-    for i in range(2):          # roll, pitch
-        A.append(lowpass_packed(np.interp(t, tm, wq[:, i]), [n], fs, hi, lo))
-        G.append(np.fft.rfft(lowpass_packed(gy.interp(t)[:, i], [n], fs, hi, lo)))
+    # the records on windows around the blocks (the whole record unless the blocks cover
+    # less than half of it: a long log), each band-passed and shifted on its own
+    wins = _windows(blocks, n, int(round(_PAD_S * fs)))
+    parts = []
+    for w0, w1 in wins:
+        tw = t[w0:w1]
+        k0 = max(int(np.searchsorted(att.t_s, tw[0])) - 2, 0)
+        k1 = min(int(np.searchsorted(att.t_s, tw[-1])) + 2, len(att))
+        tm, wq = body_rate_of_quat(att.t_s[k0:k1], att.values[k0:k1])
+        f = np.fft.rfftfreq(tw.size, 1.0 / fs)
+        A = [lowpass_packed(np.interp(tw, tm, wq[:, i]), [tw.size], fs, hi, lo) for i in range(2)]
+        G = [np.fft.rfft(lowpass_packed(gy.interp(tw)[:, i], [tw.size], fs, hi, lo)) for i in range(2)]
+        parts.append((f, A, G, [(a - w0, b - w0) for a, b in blocks if w0 <= a and b <= w1]))
     tau = 0.0
     for _ in range(_ITER):
-        S = 0.0
-        for a, Gf in zip(A, G):
-            g = np.fft.irfft(Gf * np.exp(-2j * np.pi * f * tau), n)
-            gd = np.fft.irfft(Gf * np.exp(-2j * np.pi * f * tau) * (2j * np.pi * f), n)
-            S = S + _block_sums(a, g, gd, blocks)
+        rows = []
+        for f, A, G, bw in parts:
+            Sw = 0.0
+            for a, Gf in zip(A, G):
+                sh = Gf * np.exp(-2j * np.pi * f * tau)
+                g = np.fft.irfft(sh, a.size)
+                gd = np.fft.irfft(sh * (2j * np.pi * f), a.size)
+                Sw = Sw + _block_sums(a, g, gd, bw)
+            rows.append(Sw)
+        S = np.concatenate(rows, axis=0)
         c, ct, r2 = _solve(S.sum(axis=0))
         step = float(ct / c) if c else float("nan")
         if not np.isfinite(step):
