@@ -182,12 +182,34 @@ def simulate_runs(num: Sequence[float], den: Sequence[float], u: np.ndarray, fs_
     """
     u = np.asarray(u, dtype=np.float64)
     y = np.full(u.size, np.nan) if out is None else out
-    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
-    zi0 = signal.lfilter_zi(b, a)
-    for i0, i1, _ in runs:
-        seg = u[i0:i1]
-        y[i0:i1], _ = signal.lfilter(b, a, seg, zi=zi0 * seg[0])
+    _simulate_spans(num, den, fs_hz, delay_s, u, [(i0, i1) for i0, i1, _ in runs], y, False)
     return y
+
+
+def _simulate_spans(num, den, fs_hz: float, delay_s: float, u: np.ndarray, spans, out: np.ndarray,
+                    shift: bool) -> None:
+    """:func:`zoh_delay_filter`'s response on each span ``[s, e)`` of ``u`` into ``out``,
+    each from the steady state of its first sample (held before it, over the delay too).
+
+    ``shift``: the delay's whole samples ``k`` (the filter's leading zeros) are a shift: the
+    filter without them runs on the span's first ``e - s - k`` samples and its output lands
+    ``k`` later, after ``k`` samples of the steady output.  The same values as the filter
+    with its zeros to rounding (not bit for bit), whose ``k`` extra states lfilter would
+    otherwise carry through every sample (a 60 ms delay at 250 Hz: 15 more than the
+    model's 3-5)."""
+    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
+    k = int(np.flatnonzero(b)[0]) if shift and np.any(b) else 0
+    if k:
+        b, a = b[k:], np.trim_zeros(a, "b")
+    zi0 = signal.lfilter_zi(b, a)
+    for s, e in spans:
+        seg = u[s:e]
+        if seg.size == 0:
+            continue
+        y0, _ = signal.lfilter(b, a, seg[:max(seg.size - k, 1)], zi=zi0 * seg[0])
+        m = min(k, seg.size)
+        out[s:s + m] = y0[0]                # the steady output, before the delayed input
+        out[s + m:e] = y0[:seg.size - m]
 
 
 @dataclass(frozen=True)
@@ -259,9 +281,10 @@ class PackedRuns:
 
 def simulate_packed(num: Sequence[float], den: Sequence[float], u_packed: np.ndarray,
                     fs_hz: float, packed: PackedRuns, delay_s: float = 0.0,
-                    out: np.ndarray | None = None) -> np.ndarray:
+                    out: np.ndarray | None = None, shift: bool = False) -> np.ndarray:
     """:func:`simulate_runs` on packed runs: each run from the steady state of its first
-    input sample, on ``u_packed = packed.pack(u)``.
+    input sample, on ``u_packed = packed.pack(u)``.  ``shift``: the delay's whole samples
+    as a shift of a shorter filter (faster; the same values to rounding, not bit for bit).
 
     Returns
     -------
@@ -269,11 +292,7 @@ def simulate_packed(num: Sequence[float], den: Sequence[float], u_packed: np.nda
         The response on the packed samples (``[packed.pick]`` gives the residual's).
     """
     y = np.empty(u_packed.size) if out is None else out
-    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
-    zi0 = signal.lfilter_zi(b, a)
-    for s, e in packed.bounds:
-        seg = u_packed[s:e]
-        y[s:e], _ = signal.lfilter(b, a, seg, zi=zi0 * seg[0])
+    _simulate_spans(num, den, fs_hz, delay_s, u_packed, packed.bounds, y, shift)
     return y
 
 
@@ -321,7 +340,7 @@ class DelayBasis:
         # each run preceded by `pad` samples of its steady state: every delay held reads
         # within its own run's span
         self.pad = pad = int(np.ceil(max_delay_s * fs_hz)) + 2
-        self._S = S = np.empty((n, u_packed.size + pad * len(packed.bounds)))
+        S = np.empty((n, u_packed.size + pad * len(packed.bounds)))
         starts = [s + pad * (r + 1) for r, (s, _) in enumerate(packed.bounds)]
         for i in range(n):
             e = np.zeros((n, 1))
@@ -334,6 +353,12 @@ class DelayBasis:
                 S[i, p0 - pad:p0] = S[i, p0]            # the steady output before the run
         self._real = np.concatenate([np.arange(p0, p0 + e_ - s)
                                      for p0, (s, e_) in zip(starts, packed.bounds)])
+        # [s_i[k]; s_i[k - 1]]: Γ0 and Γ1 in one product
+        self._S2 = np.empty((2 * n, S.shape[1]))
+        self._S2[:n] = S
+        self._S2[n:, 1:] = S[:, :-1]
+        self._S2[n:, 0] = S[:, 0]
+        self._at: tuple = (None, None)      # the last positions asked for, in the layout
 
     def holds(self, delay_s: float) -> bool:
         """Whether ``delay_s`` [s] is within the basis's reach (``0 <= delay <= max_delay_s``)."""
@@ -344,15 +369,20 @@ class DelayBasis:
         packed samples, or at the packed positions ``at``."""
         d, eps = _split_delay(float(delay_s), self.h)
         G0, G1 = _delay_gammas(self._A, self._B, self._G, self.h, eps)
-        z = G0[:, 0] @ self._S
-        if eps > 0.0:
-            z[1:] += G1[:, 0] @ self._S[:, :-1]
-        where = self._real if at is None else self._real[at]
+        z = np.concatenate([G0[:, 0], G1[:, 0]]) @ self._S2
+        if at is None:
+            where = self._real
+        elif self._at[0] is at:
+            where = self._at[1]
+        else:
+            where = self._real[at]
+            self._at = (at, where)
         return z[where - d]
 
 
 def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
-                     ranges: Sequence[tuple[int, int]] | None, model):
+                     ranges: Sequence[tuple[int, int]] | None, model, filt=None,
+                     shift: bool = False):
     """The output-error residual of a model simulated on packed runs.
 
     Parameters
@@ -367,11 +397,21 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
     model : callable
         ``x -> (num, den, delay_s, gain, offset)``: the prediction is
         ``gain · e^{-s delay} num/den u + offset``.
+    filt : callable, optional
+        ``(x, lengths) -> filtered x``, a linear filter of a packed residual (each range on
+        its own, such as :func:`hexaid.ident.thrust.lowpass_packed`): ``fun`` then returns
+        the filtered residual, as ``filt(y) - gain filt(response) - offset filt(1)`` with
+        the first and last filtered once, so that a step in gain or offset only costs no
+        filtering (the same values as ``filt(y - prediction)`` to rounding).
+    shift : bool
+        :func:`simulate_packed`'s ``shift``.  Both it and ``filt`` change the residual at
+        the rounding level only, but an ill-determined fit (a thrust fit of a few %) can
+        stop elsewhere on it: the fits of short logs keep the exact arithmetic they had.
 
     Returns
     -------
     fun : callable
-        ``x -> y - prediction`` on the residual's samples.
+        ``x -> y - prediction`` (filtered by ``filt``) on the residual's samples.
     measured : ndarray
         ``y`` on those samples.
     lengths : list of int
@@ -380,9 +420,12 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
     pk = PackedRuns.from_runs(runs, ranges)
     u_p, yr = pk.pack(u), np.asarray(y, dtype=np.float64)[pk.index]
     work = np.empty(pk.size)
-    # the last two responses by (num, den, delay): a step in gain or offset only (a
-    # finite-difference column) reuses a simulation, also after another column's
+    lengths = list(pk.lengths)
+    # the last two responses by (num, den, delay), filtered by filt: a step in gain or
+    # offset only (a finite-difference column) reuses a simulation, also after another
+    # column's
     recent: dict = {}
+    y_f, one_f = (yr, 1.0) if filt is None else (filt(yr, lengths), filt(np.ones(yr.size), lengths))
     # the delays seen with the current (num, den): from the third a DelayBasis answers
     # (a fit of the delay alone, the model fixed)
     same: dict = {"model": None, "delays": set(), "basis": None}
@@ -396,7 +439,7 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
         basis = same["basis"]
         if basis is not None and basis.holds(delay):
             return basis.response(delay, at=pk.pick)
-        return simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work)[pk.pick]
+        return simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work, shift=shift)[pk.pick]
 
     def fun(x):
         num, den, delay, gain, offset = model(x)
@@ -405,8 +448,12 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
         pred = recent.get(key)
         if pred is None:
             pred = response(num, den, model_key, float(delay))
+            if filt is not None:
+                pred = filt(pred, lengths)
             if len(recent) >= 2:
                 del recent[next(iter(recent))]
             recent[key] = pred
-        return yr - (gain * pred + offset)
-    return fun, yr, list(pk.lengths)
+        if filt is None:
+            return yr - (gain * pred + offset)
+        return y_f - (gain * pred + offset * one_f)
+    return fun, yr, lengths

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexaid.core.frames import G_MPS2
-from hexaid.core.rotations import norm_last, quat_to_euler
+from hexaid.core.rotations import norm_last, quat_to_roll_pitch
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
@@ -264,11 +264,10 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     units = "N" if thr.units == "N" else "normalized"
     phi_d = theta_d = phi = theta = None
     if att is not None and asp is not None and attitude:
-        e_sp = quat_to_euler(asp.values)
-        e_sp[:, 2] = np.unwrap(e_sp[:, 2])
-        held = _on_grid(flight, asp, e_sp, t, sources)
+        # roll and pitch only (the yaw is not identified): quat_to_euler's values
+        held = _on_grid(flight, asp, quat_to_roll_pitch(asp.values), t, sources)
         phi_d, theta_d = held[:, 0].copy(), held[:, 1].copy()
-        e = quat_to_euler(att.values)
+        e = quat_to_roll_pitch(att.values)
         phi = np.interp(t, att.t_s, e[:, 0])
         theta = np.interp(t, att.t_s, e[:, 1])
     pos_z = None

@@ -244,10 +244,15 @@ class _ThrustFit:
 
     def make_fun(self, rr):
         """The filtered residual on the grid ranges ``rr``, and its lengths."""
-        fun, _, lengths = packed_residuals(self.u_sp, self.y, self.fs, self.segs.runs, rr,
-                                           self.prediction)
         edge = self.hp
-        return (lambda x: self.band(fun(x), lengths, edge)), lengths
+        if self.coarse is None:     # a short log: the arithmetic of before (packed_residuals)
+            fun, _, lengths = packed_residuals(self.u_sp, self.y, self.fs, self.segs.runs, rr,
+                                               self.prediction)
+            return (lambda x: self.band(fun(x), lengths, edge)), lengths
+        fun, _, lengths = packed_residuals(self.u_sp, self.y, self.fs, self.segs.runs, rr,
+                                           self.prediction, lambda v, lens: self.band(v, lens, edge),
+                                           shift=True)
+        return fun, lengths
 
     def make_search_fun(self, rr):
         """:meth:`make_fun` on the coarse grid for the fits below 20 Hz when there is one
@@ -255,10 +260,12 @@ class _ThrustFit:
         c = self.coarse
         if c is None or self.hp is not None:
             return self.make_fun(rr)
-        fun, _, lengths = packed_residuals(c.u, c.y, c.fs_hz, c.runs(self.segs.runs), c.ranges(rr),
-                                           self.prediction)
         edge = self.hp
-        return (lambda x: self.band(fun(x), lengths, edge, c.fs_hz)), lengths
+        fun, _, lengths = packed_residuals(c.u, c.y, c.fs_hz, c.runs(self.segs.runs), c.ranges(rr),
+                                           self.prediction,
+                                           lambda v, lens: self.band(v, lens, edge, c.fs_hz),
+                                           shift=True)
+        return fun, lengths
 
     def measured(self, rr):
         """The measured thrust on ``rr``, filtered as the residual is."""
