@@ -362,13 +362,12 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     u = sig.command(channel, K)
     y = sig.response(channel)
     ranges = segs.ranges
-    whole = [(0, u.size, [])]
-    y_nom = simulate_runs(num, den, u, fs, whole)
-
-    def banded(x):
-        return _banded(x, fs, band_hz)
-    u_b = banded(u)
-    xd = xcorr_delays(u_b, banded(y), banded(y_nom), fs, ranges, max_lag_s)
+    # the signals only where eq. 25's correlations read them (_read_spans)
+    kmax = int(round(max_lag_s * fs))
+    blocks, _ = bootstrap_blocks(ranges, u.size, fs, kmax)
+    read = _read_spans(blocks, kmax, u.size, fs, band_hz, None)
+    xd = xcorr_delays(_banded(u, fs, band_hz, read), _banded(y, fs, band_hz, read),
+                      _nominal(num, den, u, fs, band_hz, blocks, kmax), fs, ranges, max_lag_s)
     rate = float(rate_hz or fs)
     timing = timing_halfwidth_s(rate)
 
@@ -399,13 +398,72 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     )
 
 
-def _banded(x: np.ndarray, fs: float, band_hz: tuple[float, float] | None) -> np.ndarray:
-    """``x`` band-passed (zero phase) in ``band_hz``, or as it is when there is no band."""
+def _banded(x: np.ndarray, fs: float, band_hz: tuple[float, float] | None,
+            where: list[tuple[int, int]] | None = None) -> np.ndarray:
+    """``x`` band-passed (zero phase) in ``band_hz``, or as it is when there is no band;
+    with ``where`` (spans ``[s, e)``, :func:`_read_spans`) each span on its own and NaN
+    elsewhere."""
     if band_hz is None or not band_hz[0] > 0:
         return x
     from hexaid.ident.thrust import lowpass_packed
 
-    return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0])
+    if where is None or where == [(0, x.size)]:
+        return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0])
+    part = lowpass_packed(np.concatenate([x[a:b] for a, b in where]), [b - a for a, b in where],
+                          fs, band_hz[1], band_hz[0])
+    out = np.full(x.size, np.nan)
+    pos = 0
+    for a, b in where:
+        out[a:b] = part[pos:pos + b - a]
+        pos += b - a
+    return out
+
+
+def _nominal(num, den, u: np.ndarray, fs: float, band_hz, blocks, kmax: int) -> np.ndarray:
+    """The nominal response ``num/den`` to ``u``, band-passed like the measured one, where
+    the correlations over ``blocks`` read it (:func:`_read_spans`; NaN elsewhere)."""
+    where = _read_spans(blocks, kmax, u.size, fs, band_hz, den)
+    return _banded(simulate_runs(num, den, u, fs, [(a, b, []) for a, b in where]), fs, band_hz, where)
+
+
+def _memory_s(den) -> float | None:
+    """[s] How long a model with denominator ``den`` takes to forget its starting state,
+    e^-40 of its slowest pole; None when a pole is not stable."""
+    poles = np.roots(np.trim_zeros(np.asarray(den, dtype=np.float64), "f"))
+    if poles.size == 0:
+        return 0.0
+    rate = -poles.real
+    if not np.all(rate > 0):
+        return None
+    return float(40.0 / rate.min())
+
+
+def _read_spans(blocks, kmax: int, n: int, fs: float, band_hz, den) -> list[tuple[int, int]]:
+    """The spans ``[s, e)`` of the record that eq. 25's correlations over ``blocks`` need
+    (the response ``kmax`` samples around each block: :func:`correlation_blocks`),
+    widened on both sides by the time the band filter takes to forget a span's ends (its
+    high-pass's slowest mode to e^-40: 9 s at 1 Hz), and before by the time a model
+    ``den`` takes to forget its start (:func:`_memory_s`; None: measured signals), merged.
+    A simulation and filter on them give the values of those over the whole record to
+    about e^-40 (1e-13 s in the delays, checked on the 60-minute benchmark flight) at a
+    fraction of the cost on a long log.  The whole record when a pole is not stable or the
+    spans would cover most of it (the values then are those of before, bit for bit)."""
+    band = 0.0 if band_hz is None or not band_hz[0] > 0 else 40.0 / (2 * np.pi * band_hz[0] / np.sqrt(2))
+    memory = 0.0 if den is None else _memory_s(den)
+    if memory is None or not blocks:
+        return [(0, n)]
+    before = int(np.ceil((band + memory) * fs)) + kmax
+    after = int(np.ceil(band * fs)) + kmax
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(blocks):
+        lo, hi = max(0, a - before), min(n, b + after)
+        if out and lo <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], hi))
+        else:
+            out.append((lo, hi))
+    if sum(hi - lo for lo, hi in out) > 0.8 * n:
+        return [(0, n)]
+    return out
 
 
 def nominal_lag(sig: IdentSignals, segs: Segments, channel: str, K: float = 1.0,
@@ -416,13 +474,12 @@ def nominal_lag(sig: IdentSignals, segs: Segments, channel: str, K: float = 1.0,
     change of the model on T_n (and so on ``T_d = T_p - T_n``)."""
     fs = sig.fs_hz
     u = sig.command(channel, K)
-    whole = [(0, u.size, [])]
     kmax = int(round(max_lag_s * fs))
     blocks_all, _ = bootstrap_blocks(segs.ranges, u.size, fs, kmax)
-    u_b = _banded(u, fs, band_hz)
+    u_b = _banded(u, fs, band_hz, _read_spans(blocks_all, kmax, u.size, fs, band_hz, None))
 
     def tn(n_, d_):
-        yn = _banded(simulate_runs(n_, d_, u, fs, whole), fs, band_hz)
+        yn = _nominal(n_, d_, u, fs, band_hz, blocks_all, kmax)
         c = correlation_blocks(u_b, yn, blocks_all, kmax).sum(axis=0)
         return float(peak_lag_s(c, kmax, fs)[0])
     return tn
