@@ -277,3 +277,30 @@ def test_report_needs_the_mass_and_takes_it_from_the_option(tmp_path, capsys):
     assert len(err) == 1 and "mass" in err[0] and "vehicle.toml" in err[0]
     assert main(["report", str(d), "--mass-kg", "2.1", "--out", str(tmp_path / "o")]) in (0, 1)
     assert (tmp_path / "o" / "report.json").exists()
+
+
+def test_report_without_vehicle_models_runs_on_the_mass_option(tmp_path, capsys):
+    """No PIDs, no thrust model, no mass in the vehicle file (only the tether's anchor, which
+    a tension-only cell needs): ``--mass-kg`` is enough, the models come from the log, and the
+    load cell's clock is found as with the full vehicle file (truth: 12.345 s); with no vehicle
+    file at all the tension cell is refused in one line naming what it lacks."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    from hexaid.cli import main
+
+    src = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
+    truth = json.loads((src / "truth.json").read_text())
+    d = tmp_path / "f"
+    d.mkdir()
+    for f in ("flight.ulg", "loadcell.csv"):
+        shutil.copy(src / f, d / f)
+    assert main(["report", str(d), "--mass-kg", "2.1", "--out", str(tmp_path / "o0")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tether" in err[0]
+    (d / "vehicle.toml").write_text("[tether]\nanchor_ned_m = [6.0, 0.0, 0.0]\n")
+    code = main(["report", str(d), "--mass-kg", "2.1", "--out", str(tmp_path / "o")])
+    rep = json.loads((tmp_path / "o" / "report.json").read_text())
+    assert code == {"pass": 0}.get(rep["verdict"], 1)
+    assert rep["clock_offset_s"] == pytest.approx(truth["loadcell"]["clock_offset_s"], abs=0.005)

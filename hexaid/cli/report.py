@@ -106,11 +106,14 @@ def run(args) -> int:
     if paths.loadcell is None:
         raise InputError("no load cell: pass --loadcell CSV or put loadcell.csv in the flight "
                          "folder", path=paths.log)
-    vehicle = load_vehicle(paths.vehicle, required=True)
     if getattr(args, "mass_kg", None) is not None:
         from hexaid.cli.common import vehicle_or_default
 
+        # the mass is what comparing with a load cell in newtons needs; the models
+        # come from the log when no vehicle file gives them
         vehicle = vehicle_or_default(paths.vehicle, args.mass_kg)
+    else:
+        vehicle = load_vehicle(paths.vehicle, required=True)
 
     def criteria_first():
         # hexaid.report (scipy) imported while the other process reads the load cell
