@@ -102,3 +102,17 @@ def test_a_long_record_is_worked_on_windows_around_its_blocks():
     assert _windows([(100, 600), (600, 1100)], 1200, 50) == [(0, 1200)]
     blocks = [(100, 200), (230, 330), (5000, 5100), (9950, 10000)]
     assert _windows(blocks, 10_000, 50) == [(50, 380), (4950, 5150), (9900, 10000)]
+
+
+def test_an_implausible_integration_interval_is_not_used():
+    """A stated integration interval the 250 Hz record cannot have (negative, or 1000 s from a
+    damaged field) is not taken as the gyro's lag: no lag is measured, and log_84's own
+    4 ms gives its lag of under 1 ms (the test above)."""
+    fl = read_flight(real_file("toopazo/log_84_2019-5-30-14-41-30.ulg"))
+    sig = prepare_signals(fl, None)
+    segs = select_segments(sig, None, None, None, None)
+    for bad in (-0.004, 1000.0, 0.02):
+        damaged = dataclasses.replace(fl, info={**fl.info, "gyro_integral_dt_s": bad})
+        el = estimator_lag(damaged, sig, segs)
+        assert not el.measured and "integration interval" in el.why, bad
+    assert estimator_lag(fl, sig, segs).measured

@@ -51,6 +51,9 @@ MIN_R2 = 0.8
 MIN_GYRO_HZ = 50.0
 #: [s] widest 95 % half-width of a lag that is used
 MAX_HALFWIDTH_S = 0.002
+#: the longest integration interval taken as stated, in the logged gyro's sample intervals
+#: (the logger may keep every n-th of the integrator's outputs: n <= this)
+MAX_INTERVALS = 4.0
 #: the gyro records whose own lag the log states: the IMU integrator's mean of each interval
 INTEGRATED_GYRO = ("sensor_combined.gyro_rad",)
 RULE = ("the attitude estimate's lag behind the gyro: the body rate the logged quaternion "
@@ -189,6 +192,12 @@ def estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, seed: int =
         return _none(f"the gyro record ({gy.source}) does not state its own lag")
     if not gy.rate_hz >= MIN_GYRO_HZ or len(att) < 20 or len(gy) < 20:
         return _none(f"the gyro is logged at {gy.rate_hz:.3g} Hz (want >= {MIN_GYRO_HZ:g})")
+    if not 0.0 <= dt_int <= MAX_INTERVALS / gy.rate_hz:
+        # an interval the record cannot have (negative, or longer than the samples are
+        # apart, once the logger's own subsampling is allowed for): a damaged or misread
+        # field, not a lag to subtract
+        return _none(f"the gyro's stated integration interval ({1e3 * dt_int:.4g} ms) does not "
+                     f"fit its {gy.rate_hz:.3g} Hz record")
     gyro_lag = 0.5 * float(dt_int)
     fs = sig.fs_hz
     hi = min(10.0, 0.2 * float(att.rate_hz), 0.3 * fs)
