@@ -34,6 +34,7 @@ import numpy as np
 from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, fit_percent, output_error_fit
 from hexaid.ident.lag import correlation_blocks, peak_lag_s
 from hexaid.ident.lti import packed_residuals, simulate_runs
+from hexaid.ident.ranges import padded_ranges
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
@@ -454,13 +455,7 @@ def _read_spans(blocks, kmax: int, n: int, fs: float, band_hz, den) -> list[tupl
         return [(0, n)]
     before = int(np.ceil((band + memory) * fs)) + kmax
     after = int(np.ceil(band * fs)) + kmax
-    out: list[tuple[int, int]] = []
-    for a, b in sorted(blocks):
-        lo, hi = max(0, a - before), min(n, b + after)
-        if out and lo <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], hi))
-        else:
-            out.append((lo, hi))
+    out = padded_ranges(blocks, n, before, after)
     if sum(hi - lo for lo, hi in out) > 0.8 * n:
         return [(0, n)]
     return out

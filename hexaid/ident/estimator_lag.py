@@ -38,6 +38,7 @@ import numpy as np
 
 from hexaid.core.rotations import quat_conjugate, quat_multiply
 from hexaid.ident.delays import bootstrap_blocks, few_blocks_factor
+from hexaid.ident.ranges import padded_ranges
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.io.flight import Flight
@@ -132,16 +133,10 @@ def body_rate_of_quat(t_s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.nd
 def _windows(blocks, n: int, pad: int) -> list[tuple[int, int]]:
     """``[(0, n)]``, or on a long record (the blocks, each padded by ``pad`` samples, cover
     less than half of it) the merged padded blocks."""
-    out: list[list[int]] = []
-    for a, b in blocks:
-        w0, w1 = max(a - pad, 0), min(b + pad, n)
-        if out and w0 <= out[-1][1]:
-            out[-1][1] = max(out[-1][1], w1)
-        else:
-            out.append([w0, w1])
+    out = padded_ranges(blocks, n, pad, pad)
     if sum(w1 - w0 for w0, w1 in out) >= 0.5 * n:
         return [(0, n)]
-    return [(w0, w1) for w0, w1 in out]
+    return out
 
 
 def _none(why: str, gyro_lag: float = float("nan")) -> EstimatorLag:
@@ -279,7 +274,6 @@ def estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, seed: int =
         ok = True
     return EstimatorLag(float(lag), (float(ci[0]), float(ci[1])), float(est), gyro_lag, float(c),
                         r2, nb, ok, why)
-
 
 
 def _less_lag(est: float, ci: tuple[float, float], lag: EstimatorLag) -> tuple[float, tuple[float, float]]:

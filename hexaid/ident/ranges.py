@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["split_holdout", "outlier_windows", "subtract_ranges", "merge_ranges",
+__all__ = ["split_holdout", "outlier_windows", "subtract_ranges", "merge_ranges", "padded_ranges",
            "OUTLIER_WINDOW_S", "OUTLIER_FACTOR", "OUTLIER_ROUNDS"]
 
 
@@ -105,3 +105,11 @@ def merge_ranges(ranges: list[tuple[int, int]]) -> list[tuple[int, int]]:
         else:
             out.append((a, b))
     return out
+
+
+def padded_ranges(ranges: list[tuple[int, int]], n: int, before: int, after: int
+                  ) -> list[tuple[int, int]]:
+    """``ranges`` each widened by ``before`` / ``after`` samples, clipped to ``[0, n)`` and
+    merged (:func:`merge_ranges`): the stretches of a record of ``n`` samples that work on
+    the ranges with those margins reads."""
+    return merge_ranges([(max(0, a - before), min(n, b + after)) for a, b in ranges])
