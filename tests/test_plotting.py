@@ -76,3 +76,33 @@ def test_decade_labels_are_the_powers_of_ten_as_text():
     shown = [t.get_text() for t in fig.axes[1].get_xticklabels() if t.get_visible()]
     assert {"10⁻¹", "10⁰", "10¹", "10²", "10³"} <= set(shown)
     assert not any("$" in s for s in shown)
+
+
+def test_fixed_margins_place_the_axes_and_make_room_for_an_outside_legend():
+    """The grid of axes sits at the margins given in inches; a legend right of its axes
+    (its width measured) ends inside the figure, and one inside needs no room."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from hexaid.plotting import fixed_margins
+
+    for outside in (False, True):
+        fig = Figure(figsize=(8.0, 5.0), dpi=100, layout=fixed_margins(
+            left_in=0.8, right_in=0.2, top_in=0.5, bottom_in=0.6, gap_in=0.3))
+        axs = fig.subplots(2, 1, sharex=True)
+        axs[0].plot([0, 1], [0, 1], label="a rather long legend entry, 40 chars")
+        if outside:
+            leg = axs[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+        else:
+            leg = axs[0].legend(loc="lower right")
+        FigureCanvasAgg(fig).draw()
+        top, bottom = (ax.get_position() for ax in axs)
+        assert np.isclose(top.x0 * 8.0, 0.8) and np.isclose(bottom.y0 * 5.0, 0.6)
+        assert np.isclose((1.0 - top.y1) * 5.0, 0.5)
+        assert np.isclose((top.y0 - bottom.y1) * 5.0, 0.3)       # the gap between rows
+        box = leg.get_window_extent()
+        if outside:
+            assert box.x0 > top.x1 * 800 and abs(box.x1 - (800 - 20)) < 0.5  # 0.2 in from the edge
+            assert (1.0 - top.x1) * 8.0 > 0.2 + box.width / 100
+        else:
+            assert np.isclose((1.0 - top.x1) * 8.0, 0.2)

@@ -9,7 +9,7 @@ from matplotlib.figure import Figure
 
 from hexaid.analysis.tau import TauRange, tau_range
 from hexaid.errors import InputError
-from hexaid.plotting import decade_labels
+from hexaid.plotting import decade_labels, fixed_margins
 
 __all__ = ["plot_fig7"]
 
@@ -62,7 +62,7 @@ def plot_fig7(T_d_s: float, taus_s: Sequence[float] = (0.05, 0.1, 0.25, 0.5),
     with np.errstate(divide="ignore"):
         inv_db = np.clip(-20 * np.log10(delta), None, 60.0)
 
-    fig = Figure(figsize=figsize_in, layout="constrained")
+    fig = Figure(figsize=figsize_in, layout=fixed_margins(left_in=0.75, top_in=0.32))
     ax, ax2 = fig.subplots(2, 1, sharex=True)
     ax.semilogx(w, inv_db, color="tab:blue", lw=2.0, label="|Δ⁻¹|")  # text, not mathtext (no parser)
     curves = [(float(t), f"τ = {t:g} s", "-") for t in taus_s]

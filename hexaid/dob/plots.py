@@ -7,7 +7,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hexaid.dob.replay import Replay
-from hexaid.plotting import envelope
+from hexaid.plotting import envelope, fixed_margins
 
 __all__ = ["plot_d_hat", "plot_commands", "plot_command_pair"]
 
@@ -53,7 +53,7 @@ def plot_command_pair(t_s: np.ndarray, before: np.ndarray | None, after: np.ndar
     ``before`` and ``after`` are (N, 3) [m/s²]; None draws a note that the log has no
     acceleration setpoint.  Shared by the replay and report figures.
     """
-    fig = Figure(figsize=(9.5, 6.0), constrained_layout=True)
+    fig = Figure(figsize=(9.5, 6.0), layout=fixed_margins(top_in=0.62, gap_in=0.12))
     axs = fig.subplots(3, 1, sharex=True)
     if before is None or after is None:
         axs[0].text(0.5, 0.5, "the log has no acceleration setpoint", ha="center",

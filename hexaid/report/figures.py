@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from hexaid.plotting import envelope
+from hexaid.plotting import envelope, fixed_margins
 from hexaid.report.build import Report
 from hexaid.report.metrics import AXIS_NAMES
 
@@ -36,7 +36,8 @@ def plot_disturbance(report: Report) -> Figure:
     s = report.series
     along = s.direction_ned is not None
     rows = 4 if along else 3
-    fig = Figure(figsize=(9.5, 2.1 * rows + 0.6), constrained_layout=True)
+    # the suptitle and the legend above the first panel: 0.62 in
+    fig = Figure(figsize=(9.5, 2.1 * rows + 0.6), layout=fixed_margins(top_in=0.62, gap_in=0.12))
     axs = fig.subplots(rows, 1, sharex=True)
     curves = [("d̂ dob (paper's DOB)", s.d_dob_mps2, dict(lw=1.1, color="C0")),
               ("d̂ force (residual)", s.d_force_mps2, dict(lw=0.9, color="C2")),
@@ -64,7 +65,7 @@ def plot_disturbance(report: Report) -> Figure:
 def plot_alignment(report: Report) -> Figure:
     """Correlation of the load cell with the log's tether-force record against the offset."""
     al = report.alignment
-    fig = Figure(figsize=(9.5, 3.2), constrained_layout=True)
+    fig = Figure(figsize=(9.5, 3.2), layout=fixed_margins(top_in=0.35))
     ax = fig.subplots()
     if al.curve_offsets_s is None:
         ax.text(0.5, 0.5, "clock offset given (no search)", ha="center", va="center",
