@@ -207,9 +207,9 @@ def test_report_cli_reads_the_load_cell_error_first(tmp_path):
 
 def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inputs, monkeypatch):
     """With a vehicle file lacking the thrust model and delays, the model-free clock
-    alignment runs beside the identification; the report is the one it gives when the
-    alignment is made after the replays (the serial run, alignment after, against the
-    parallel one, alignment beside)."""
+    alignment (and the load cell through Q at it) runs beside the identification; the
+    report is the one it gives when the alignment is made after the replays (the serial
+    run, alignment after, against the parallel one, alignment beside)."""
     import hexaid.report.build as rb
     from hexaid.report import build_report
     from hexaid.report.write import report_json_text
@@ -238,6 +238,11 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
         after = build_report(fl, bare, lc, jobs=1)
     assert report_json_text(par) == report_json_text(after)
     assert par.identification is not None and par.alignment.clock_offset_s is not None
+    # the load cell through Q was made beside the identification too, and is the one used
+    ld, q_d, _ = early[3]
+    assert np.array_equal(par.series.q_d_mps2, q_d, equal_nan=True)
+    assert np.array_equal(after.series.q_d_mps2, q_d, equal_nan=True)
+    assert 0.9 < np.mean(ld.covered) <= 1.0
 
 
 def test_identification_on_two_processes_equals_the_serial_one(sample_inputs, monkeypatch):

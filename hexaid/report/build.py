@@ -36,7 +36,7 @@ import numpy as np
 from hexaid.errors import InputError, notice_records, prefixed
 from hexaid.report.align import Alignment
 from hexaid.report.criteria import Criteria, CriterionResult, load_criteria
-from hexaid.report.inputs import _alignment_step, _early_alignment, tether_units
+from hexaid.report.inputs import _alignment_step, _early_alignment, early_loadcell, tether_units
 from hexaid.report.loadcell_disturbance import TetherGeometry, tether_geometry
 from hexaid.report.metrics import Metrics
 from hexaid.report.pulls import Pull
@@ -395,18 +395,20 @@ def _unaligned_report(common: dict, t: np.ndarray, est: tuple, crit: Criteria, v
 
 def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_cell: list[Pull],
                   t: np.ndarray, est: tuple, m: float, Q, fs: float, st: dict,
-                  stage, on_series=None, tau_s: float = 0.0) -> tuple:
+                  stage, on_series=None, tau_s: float = 0.0, loadcell_q_d=None) -> tuple:
     """Steps 4-5 of :func:`build_report`: the load cell on the replay grid ``t`` [s] through
-    Q (:func:`_loadcell_q_d`), its pulls on the log clock, the series and the metrics of the
-    estimates ``est`` = ``(d_dob, d_force, u, cmd, cmd_dob)`` (:func:`_all_metrics`).
-    ``on_series`` (optional) is called with the draft of :func:`build_report` (``tau_s``
-    [s] the replay's τ) before the metrics.
+    Q (:func:`_loadcell_q_d`, or ``loadcell_q_d``, its result made beside the
+    identification: :func:`~hexaid.report.inputs.early_loadcell`), its pulls on the log
+    clock, the series and the metrics of the estimates ``est`` = ``(d_dob, d_force, u, cmd,
+    cmd_dob)`` (:func:`_all_metrics`).  ``on_series`` (optional) is called with the draft of
+    :func:`build_report` (``tau_s`` [s] the replay's τ) before the metrics.
 
     Returns ``(series, load-cell disturbance, pulls, metrics, per-axis metrics, dob_vs_raw,
     warnings)``.
     """
     d_dob, d_force, u, cmd, cmd_dob = est
-    ld, q_d, warns = _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q, u)
+    ld, q_d, warns = loadcell_q_d or _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q, u)
+    warns = list(warns)
     valid = ld.covered & (t >= t[0] + float(st.get("skip_start_s", 2.0)))
     q_v = np.where(valid[:, None], q_d, np.nan)
     pulls = _pulls_on_log_clock(pulls_cell, al, t)
@@ -532,7 +534,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     # 4-5. the load cell on the replay grid, through Q; the metrics
     series, ld, pulls, mets, axes, vs_raw, cover_warnings = _compare_step(
         loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, stage, on_series,
-        veh.tau_s)
+        veh.tau_s, early_loadcell(early, t, inp, m, veh))
     warnings += cover_warnings
     for name in ("dob", "force"):
         values[name] = mets[name].to_dict()
