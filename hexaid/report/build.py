@@ -282,6 +282,7 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
             # no vehicle) and for the replays after the identification
             resampled = _resampled(flight)
             early = _early_alignment(*early_args, resampled)
+            _tau_bounds_beside(vehicle)
             if while_identifying is not None:
                 while_identifying()
             return early, resampled
@@ -292,6 +293,19 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
         veh, notes, ident, substituted = _identify(flight, vehicle)
         early = resampled = None
     return veh, notes, ident, substituted, early, resampled
+
+
+def _tau_bounds_beside(vehicle) -> None:
+    """The part of the τ range that depends on the Q-filter alone (its small-gain ratio,
+    :func:`hexaid.analysis.tau.tau_min_small_gain`, kept for the process), made while the
+    identification runs; the report's τ step then finds it.  An error here is left to that
+    step, which says what is wrong."""
+    from hexaid.analysis.tau import tau_min_small_gain
+
+    try:
+        tau_min_small_gain(1.0, a=vehicle.q_a)
+    except InputError:
+        pass
 
 
 def _replays(flight, veh, dob_replay, resampled=None) -> tuple[Any, Any, Any]:
