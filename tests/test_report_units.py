@@ -335,6 +335,27 @@ def test_compare_recovers_gain_bias_lag():
     assert same.convergence_s == pytest.approx(0.0) and same.rmse_mps2 == 0.0
 
 
+def test_rise_time_is_measured_on_the_estimate_as_given_and_inputs_are_left_alone():
+    """rise_s: the time from a pull's onset until the estimate reaches 90 % of the raw
+    pull's level above its base, with the estimate as given (the lag search once centred
+    the compare's copy of it in place, and the rise was then read off the centred record:
+    inf here, where the estimate's mean is 1.5 m/s²); compare changes none of its inputs,
+    which may be views of the report's series."""
+    fs = 100.0
+    t = np.arange(0.0, 60.0, 1 / fs)
+    onsets = [10.0, 35.0]
+    # raw: a ramp of 2 s to 5 m/s², held 8 s, then down: 90 % at 1.8 s after the onset
+    raw = sum(np.clip((t - s0) / 2.0, 0, 1) * 5.0 * (t < s0 + 10.0) for s0 in onsets)
+    est = raw.copy()
+    ref = raw.copy()
+    ref[:50] = np.nan                     # NaN before the covered span: views inside
+    before = (est.copy(), ref.copy(), raw.copy())
+    m = compare(t, est, ref, 2.0, [(s0, s0 + 10.0) for s0 in onsets], raw=raw)
+    assert m.rise_per_pull_s == pytest.approx([1.8, 1.8], abs=0.011)
+    for a, b in zip((est, ref, raw), before):
+        assert np.array_equal(a, b, equal_nan=True)
+
+
 def test_lag_of_vectors_pools_components():
     fs = 100.0
     t = np.arange(0.0, 20.0, 1 / fs)
