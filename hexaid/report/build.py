@@ -36,7 +36,13 @@ import numpy as np
 from hexaid.errors import InputError, notice_records, prefixed
 from hexaid.report.align import Alignment
 from hexaid.report.criteria import Criteria, CriterionResult, load_criteria
-from hexaid.report.inputs import _alignment_step, _early_alignment, early_loadcell, tether_units
+from hexaid.report.inputs import (
+    _alignment_step,
+    _early_alignment,
+    early_band,
+    early_loadcell,
+    tether_units,
+)
 from hexaid.report.loadcell_disturbance import TetherGeometry, tether_geometry
 from hexaid.report.metrics import Metrics
 from hexaid.report.pulls import Pull
@@ -554,7 +560,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         values[name] = mets[name].to_dict()
 
     # 6. tau range
-    band, band_warnings = _load_band(series, ld.accel_ned_mps2, ld.covered)
+    band, band_warnings = early_band(early, t, inp, m, veh) or _load_band(
+        t, series.direction_ned, ld.accel_ned_mps2, ld.covered)
     warnings += band_warnings
     tau_d = _tau_section(_tau_step(
         vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)), ident_d, doubts,
