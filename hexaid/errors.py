@@ -118,6 +118,9 @@ CODES: dict[str, str] = {
     "implausible-values": "sample values no sensor or controller can produce were dropped",
     "parameter-missing": "a controller parameter is not in the log: a default was assumed",
     "fit-at-bound": "a fitted parameter is at a bound of its search",
+    "thrust-structure": "the open-loop thrust model leaves a response to the setpoint in its "
+                        "residual: the thrust PID was fitted from the data (eq. 15), or the "
+                        "thrust model and its delays are not reliable",
     "thrust-scale-from-hover": "the thrust scale comes from g / hover thrust, not from the fit",
     "external-force-used": "an external force acts and could not be left out of the fit",
     "data-subset-used": "a long flight: only its most excited windows are used",

@@ -204,6 +204,9 @@ def test_px4_profile_read_from_the_log(fmt, tmp_path):
     assert res.thrust.K_n is None
     assert res.thrust.K_mps2 == pytest.approx(tv["K"] / tv["mass_kg"], rel=0.01)
     assert res.thrust.T_th_s == pytest.approx(tv["T_th_s"], rel=0.05) and res.thrust.reliable
+    # the open-loop path is in the model's class: the residual test does not fire (no PID fit)
+    assert res.thrust.residual_setpoint_r2 < 0.1 and not res.thrust.pid_fitted
+    assert res.thrust.structure == "p2du"
     for k, ax in enumerate(("roll", "pitch")):
         assert res.attitude_model.sources[ax].startswith("log parameters (PX4")
         b = res.attitude_model.details[ax]["effectiveness_radps2"]
@@ -238,6 +241,9 @@ def test_px4_cascade_through_the_motors_rotor_lag(tmp_path):
     d = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", 5)
     truth = json.loads((d / "truth.json").read_text())
     res = identify(read_flight(d / "flight.ulg"), None)
+    # first-order motors fitted by the second-order rotor lag: out of its class, but the
+    # residual is no response to the setpoint (no PID fit, the structure test does not fire)
+    assert res.thrust.residual_setpoint_r2 < 0.1 and res.thrust.structure == "p2du"
     for k, ax in enumerate(("roll", "pitch")):
         det = res.attitude_model.details[ax]
         assert det["rotor_lag"] and "rotor lag" in res.attitude_model.sources[ax]

@@ -171,7 +171,7 @@ def test_align_fits_drift_and_honours_given_values():
 
 @pytest.mark.parametrize("uniform", [True, False])
 def test_spline_derivatives_are_scipys_cubic_spline_value_for_value(uniform):
-    """align_newton.SplineDerivatives (one gather for b, b', b'') against
+    """align_newton.SplineDerivatives (b, b', b'' by Horner's rule) against
     scipy.interpolate.CubicSpline and its first and second derivatives, 2 columns, on
     uniform breaks (the interval by arithmetic) and uneven ones (by search)."""
     from scipy.interpolate import CubicSpline
@@ -333,6 +333,27 @@ def test_compare_recovers_gain_bias_lag():
     assert never.convergence_s == np.inf
     same = compare(t, ref, ref, 2.0, [(5.0, 11.0)])
     assert same.convergence_s == pytest.approx(0.0) and same.rmse_mps2 == 0.0
+
+
+def test_rise_time_is_measured_on_the_estimate_as_given_and_inputs_are_left_alone():
+    """rise_s: the time from a pull's onset until the estimate reaches 90 % of the raw
+    pull's level above its base, with the estimate as given (the lag search once centred
+    the compare's copy of it in place, and the rise was then read off the centred record:
+    inf here, where the estimate's mean is 1.5 m/s²); compare changes none of its inputs,
+    which may be views of the report's series."""
+    fs = 100.0
+    t = np.arange(0.0, 60.0, 1 / fs)
+    onsets = [10.0, 35.0]
+    # raw: a ramp of 2 s to 5 m/s², held 8 s, then down: 90 % at 1.8 s after the onset
+    raw = sum(np.clip((t - s0) / 2.0, 0, 1) * 5.0 * (t < s0 + 10.0) for s0 in onsets)
+    est = raw.copy()
+    ref = raw.copy()
+    ref[:50] = np.nan                     # NaN before the covered span: views inside
+    before = (est.copy(), ref.copy(), raw.copy())
+    m = compare(t, est, ref, 2.0, [(s0, s0 + 10.0) for s0 in onsets], raw=raw)
+    assert m.rise_per_pull_s == pytest.approx([1.8, 1.8], abs=0.011)
+    for a, b in zip((est, ref, raw), before):
+        assert np.array_equal(a, b, equal_nan=True)
 
 
 def test_lag_of_vectors_pools_components():
@@ -501,3 +522,75 @@ def test_align_is_not_moved_by_a_slow_disturbance_in_one_record(seed):
     assert abs(al.clock_offset_s - offset_s) < 0.025
     lo, hi = al.offset_ci95_s
     assert lo < offset_s < hi
+
+
+def _gusty_records(seed: int):
+    """A log record of pulls with slow 'gust' noise (log clock, 250 Hz) and the cell's (100
+    Hz, offset 10 s, 300 ppm): ``(plain, whitened, pull starts [s])``, the whitened records
+    by :func:`~hexaid.report.align_whiten.whitened_search`'s 16-lag noise model (100 Hz grid:
+    the ripply correlation the alignment's grid searches are for)."""
+    from hexaid.report.align_whiten import whitened_search
+
+    rng = np.random.default_rng(seed)
+    t_log = np.arange(0.0, 200.0, 1 / 250)
+    starts = [5.0, 40.0, 75.0, 110.0, 145.0, 170.0]
+    peaks = [5, 8, 6, 7, 9, 4]
+    gust = np.convolve(rng.standard_normal(t_log.size), np.ones(300) / 30, "same")
+    x = _pulses(t_log, starts, peaks) + gust + 0.05 * rng.standard_normal(t_log.size)
+    t_cell = np.arange(0.0, 215.0, 1 / 100)
+    y = _pulses((t_cell - 10.0) / (1 + 300e-6), starts, peaks) + 0.02 * rng.standard_normal(t_cell.size)
+    w = whitened_search(t_log, x, t_cell, y, 100.0, 10.0 + 300e-6 * 100.0, 0.5, order=16,
+                        drift=300e-6)
+    return (t_log, x, t_cell, y), (w.t_log_s, w.x, w.t_cell_s, w.y), starts
+
+
+@pytest.mark.parametrize("whitened", [False, True])
+def test_coarse_then_fine_grid_search_is_the_full_grid_search(whitened, monkeypatch):
+    """align_refine._best_on_grid (the grid ranked on every 4th log sample, its 4 best and
+    their neighbours correlated on all) picks the offset the full grid does, on 48 windows
+    and starts, on plain records and on whitened ones (ripples every few ms); and the
+    refined offsets of _refine_offset are the full grid's bit for bit."""
+    from hexaid.report import align_refine as ar
+
+    plain, white, starts = _gusty_records(7)
+    obj = ar._Objective(*[np.asarray(v, float) for v in (white if whitened else plain)])
+    rng = np.random.default_rng(8)
+    thinned = 0
+    picks = []
+    for s in starts:
+        for _ in range(8):
+            w = (s - rng.uniform(0.0, 2.0), s + rng.uniform(8.0, 20.0))
+            o0 = 10.0 + rng.uniform(-0.03, 0.03)         # the truth at drift 300 ppm: 10 s
+            grid = np.linspace(o0 - 0.05, o0 + 0.05, 41)
+            i0, i1 = obj._window(w)
+            thinned += (i1 - i0) // ar._THIN >= ar._THIN_MIN
+            k = ar._best_on_grid(obj, grid, 300e-6, w)
+            assert k == int(np.argmax(obj.r_many(grid, 300e-6, w)))
+            picks.append((o0, w, ar._refine_offset(obj, o0, 300e-6, 0.05, w)))
+    # the thinned ranking was what was tested on the records; the whitened ones (near white)
+    # are correlated on every sample
+    assert obj.smooth is not whitened and (thinned >= 40 or whitened)
+    monkeypatch.setattr(ar, "_THIN", 1)
+    errs = []
+    for o0, w, (o, r) in picks:
+        assert ar._refine_offset(obj, o0, 300e-6, 0.05, w) == (o, r)
+        errs.append(o - 10.0)           # the cell's clock: 10 s + (1 + 300 ppm) t_log
+    # the gusts bias the records' correlation; the whitened records' much less
+    # each window's own offset near the truth (the gusts bias the records' correlation by
+    # about 12 ms; the whitened windows correlate at 0.3-0.6 here: no offset to check)
+    assert whitened or np.median(np.abs(errs)) < 0.02
+
+
+@pytest.mark.parametrize("columns", [1, 3])
+def test_regression_residual_is_lstsq_with_an_intercept(columns):
+    """align_refine._regression_residual (normal equations of the centred records) against
+    numpy's lstsq of [1, x] for each column of y."""
+    from hexaid.report.align_refine import _regression_residual
+
+    rng = np.random.default_rng(columns)
+    x = 15.0 + rng.standard_normal((5000, columns)) @ rng.standard_normal((columns, columns))
+    y = 3.0 + x @ rng.standard_normal((columns, 2)) + 0.1 * rng.standard_normal((5000, 2))
+    X = np.column_stack([np.ones(5000), x])
+    want = y - X @ np.linalg.lstsq(X, y, rcond=None)[0]
+    np.testing.assert_allclose(_regression_residual(y, x), want, rtol=0, atol=1e-11)
+    assert np.std(want) == pytest.approx(0.1, rel=0.05)

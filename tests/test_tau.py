@@ -74,6 +74,20 @@ def test_small_gain_matches_dense_grid_and_scales_with_T_d(T):
     assert dense_hinf(got * 1.01, T, 2) < 1.0 < dense_hinf(got * 0.99, T, 2)
 
 
+def test_small_gain_ratio_is_computed_once_per_q_filter(monkeypatch):
+    """The small-gain ratio τ/T_d depends on the Q-filter alone: computed once per filter
+    (the report makes it while the identification runs), the same number after."""
+    from hexaid.analysis import tau as tm
+
+    monkeypatch.setattr(tm, "_SMALL_GAIN_RATIOS", {})
+    calls, of = [], tm._small_gain_ratio_of
+    monkeypatch.setattr(tm, "_small_gain_ratio_of", lambda q: calls.append(q) or of(q))
+    first, again = tau_min_small_gain(0.1), tau_min_small_gain(0.3)
+    third = tau_min_small_gain(0.1, a=[1, 3, 3])
+    assert len(calls) == 2 and again == pytest.approx(3.0 * first, rel=1e-15) and third != first
+    assert first == of(calls[0]) * 0.1 and first == pytest.approx(dense_small_gain(0.1, 2), rel=1e-3)
+
+
 def test_small_gain_third_order_dense_grid():
     T = 0.1
     ref = dense_small_gain(T, 3)

@@ -65,12 +65,27 @@ DEFAULT_EPSILON = 0.5
 DEFAULT_BAND_HZ = 1.0
 
 
+#: :func:`_small_gain_ratio` of each normalised Q-filter met in this process, by its
+#: coefficients (the ratio depends on them alone: the report computes it while the
+#: identification runs, and its τ step then finds it here)
+_SMALL_GAIN_RATIOS: dict[tuple, float] = {}
+
+
 def _small_gain_ratio(q: NormQ) -> float:
     """``c = τ / T_d`` above which ``‖Q Δ‖∞ < 1``: the largest root of ``‖QΔ‖∞(c) = 1``.
 
     ``‖QΔ‖∞ -> 2‖Q‖∞ >= 2`` as ``c -> 0`` and ``-> 0`` as ``c -> ∞``; the scan walks down
     from large c in steps of 10^0.1 and the first sign change is refined by Brent's method.
+    Computed once per Q-filter (:data:`_SMALL_GAIN_RATIOS`).
     """
+    key = (tuple(q.num.tolist()), tuple(q.den.tolist()))
+    if key not in _SMALL_GAIN_RATIOS:
+        _SMALL_GAIN_RATIOS[key] = _small_gain_ratio_of(q)
+    return _SMALL_GAIN_RATIOS[key]
+
+
+def _small_gain_ratio_of(q: NormQ) -> float:
+    """:func:`_small_gain_ratio`, computed."""
 
     def g(c: float) -> float:
         return hinf_norm(q, 1.0 / c)[0] - 1.0

@@ -111,6 +111,7 @@ def complete_vehicle(flight: Flight, vehicle: Vehicle | None, mode: str = "dob",
     sources = dict(full.model_sources)
     if "T_th_s" in keep:
         sources["thrust"] = vehicle.model_sources.get("thrust", "vehicle file")
+        keep["thrust_pid"] = vehicle.thrust_pid      # the file's thrust model whole, its loop too
     if "thrust.scale_N" in missing or "thrust.scale_mps2" in missing:
         sources["thrust_scale"] = identified_scale_source(ident)
     full = full.replace(delays_s={**full.delays_s, **vehicle.delays_s}, model_sources=sources,

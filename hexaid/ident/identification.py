@@ -25,7 +25,7 @@ from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.model_error import torque_gain_term, with_components
-from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust
+from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust, structure_misses
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
@@ -207,6 +207,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     warnings += _delay_warnings(channels, segs, opts)
     channels = {name: _judged(c, opts, details.get(name, {})) for name, c in channels.items()}
     other_loops = {k: _judged(c, opts, {}) for k, c in other_loops.items()}
+    channels["thrust"] = _with_thrust_structure(channels["thrust"], thrust)
     return Identification(
         thrust=thrust, channels={k: channels[k] for k in ("roll", "pitch", "thrust")},
         segments=list(segs.intervals_s), selection=segs, attitude_model=att_model,
@@ -253,6 +254,12 @@ def _thrust_model(sig: IdentSignals, segs: Segments, vehicle: Vehicle, scale: fl
     if np.isfinite(thrust.fit_percent) and thrust.fit_percent < 50:
         warnings.append(notice("thrust-fit-poor", f"thrust model fits the measured thrust poorly "
                                f"({thrust.fit_percent:.0f} %)", channel="thrust"))
+    if thrust.pid_fitted or structure_misses(thrust):
+        text = (f"thrust: no thrust PID in the vehicle file, and the open-loop rotor lag left "
+                f"{100 * thrust.open_loop_r2:.0f} % of its residual a response to the setpoint: "
+                f"eq. 15 fitted with the PID free (P {thrust.pid.P:.3g}, I {thrust.pid.I:.3g} 1/s)"
+                if thrust.pid_fitted else "thrust: " + structure_misses(thrust))
+        warnings.append(notice("thrust-structure", text, channel="thrust"))
     if thrust.excluded_s:
         span = sum(b - a for a, b in thrust.excluded_s)
         where = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in thrust.excluded_s[:4])
@@ -300,6 +307,17 @@ def _judged(c: ChannelDelays, opts: SegmentOptions, details: dict) -> ChannelDel
                   "the response)")
         ok, why = False, reason + ("" if ok else "; " + why)
     return dataclasses.replace(c, reliable=ok, why=why)
+
+
+def _with_thrust_structure(c: ChannelDelays, thrust) -> ChannelDelays:
+    """The thrust channel ``c``, never reliable when the thrust model, its nominal model,
+    misses part of the thrust path (:func:`~hexaid.ident.reliability.structure_misses`: the
+    delay of eq. 25 and of the direct fit then stand in for the missing dynamics)."""
+    miss = structure_misses(thrust)
+    if not miss:
+        return c
+    why = "its nominal model, the thrust model: " + miss + ("" if c.reliable else "; " + c.why)
+    return dataclasses.replace(c, reliable=False, why=why)
 
 
 class _AxisContext(NamedTuple):

@@ -8,7 +8,10 @@ Thrust model (:func:`judge_thrust`)
     (physically plausible) and neither at a bound of its search; 95 % half-widths of T_th
     and ζ within half their value; the thrust setpoint logged faster than the rotor lag
     (one sample period below T_th); command excitation; ``K_mps2`` within 25 % of
-    ``g / hover thrust`` where the log has a hover estimate.
+    ``g / hover thrust`` where the log has a hover estimate; the residual not a response to
+    the setpoint (under :data:`MAX_RESIDUAL_SETPOINT_R2` of it explained by a causal linear
+    filter of the setpoint, :mod:`hexaid.ident.residual_test`: above, the structure misses
+    part of the thrust path and no parameter of it is a property of the vehicle).
 Delays (:func:`judge_channel`)
     T_d of eq. 25 within 0-300 ms (a negative delay means the nominal model lags the
     measured response: it is never reliable); the direct fit not at a bound of its
@@ -22,9 +25,11 @@ from __future__ import annotations
 import math
 
 from hexaid.ident.delays import ChannelDelays
+from hexaid.ident.residual_test import MAX_RESIDUAL_SETPOINT_R2
 
 __all__ = ["judge_thrust", "judge_channel", "PLAUSIBLE", "MIN_FIT_PERCENT",
-           "MIN_HOLDOUT_PERCENT", "MAX_K_HOVER_RATIO", "WIDE_DELAY_S"]
+           "MIN_HOLDOUT_PERCENT", "MAX_K_HOVER_RATIO", "WIDE_DELAY_S",
+           "MAX_RESIDUAL_SETPOINT_R2", "structure_misses"]
 
 #: physically plausible ranges of reliable estimates (issue 15)
 PLAUSIBLE = {"T_th": (0.005, 0.300), "zeta": (0.2, 2.0), "T_d": (0.0, 0.300)}
@@ -95,6 +100,9 @@ def judge_thrust(th, rate_hz: float, excitation: float, min_excitation: float
     if _finite(k, kh) and kh > 0 and abs(k / kh - 1.0) > MAX_K_HOVER_RATIO:
         bad.append(f"K_mps2 = {k:.2f} differs by {100 * (k / kh - 1):+.0f} % from g / hover "
                    f"thrust = {kh:.2f} m/s²")
+    miss = structure_misses(th)
+    if miss:
+        bad.append(miss)
     if bad:
         return False, "; ".join(bad)
     parts = [f"fit {th.fit_percent:.0f} %"]
@@ -104,7 +112,29 @@ def judge_thrust(th, rate_hz: float, excitation: float, min_excitation: float
                  f"{rate_hz:.0f} Hz")
     if _finite(k, kh):
         parts.append(f"K_mps2 within {100 * abs(k / kh - 1):.0f} % of g / hover thrust")
+    if getattr(th, "pid_fitted", False):
+        parts.append(f"thrust PID fitted from the data (P {th.pid.P:.3g}, I {th.pid.I:.3g}: the "
+                     f"open-loop model's residual was {100 * th.open_loop_r2:.0f} % a response "
+                     f"to the setpoint, this one's {100 * th.residual_setpoint_r2:.0f} %)")
     return True, ", ".join(parts)
+
+
+def structure_misses(th) -> str:
+    """The reason the thrust model's structure misses part of the thrust path (its residual
+    is largely a response to the setpoint), or "" when it does not."""
+    r2 = getattr(th, "residual_setpoint_r2", float("nan"))
+    if not (_finite(r2) and r2 > MAX_RESIDUAL_SETPOINT_R2):
+        return ""
+    what = ("the open-loop rotor lag (no thrust PID in the vehicle file)" if th.pid is None
+            else "eq. 15 with the vehicle file's thrust PID")
+    hint = ("; a thrust controller closing the loop around the rotors (the paper's eq. 15) "
+            "leaves this: give its PID in the vehicle file" if th.pid is None else "")
+    tried = getattr(th, "pi_tried", None)
+    if tried:
+        hint += (f" (eq. 15 with the PID fitted did not explain it: fit {tried[0]:.0f} %, "
+                 f"{100 * tried[1]:.0f} % of its residual explained)")
+    return (f"the residual is a response to the setpoint ({100 * r2:.0f} % of it explained by a "
+            f"causal filter of the setpoint): {what} misses part of the thrust path{hint}")
 
 
 def judge_channel(c: ChannelDelays, min_excitation: float, unit: str = "rad") -> tuple[bool, str]:

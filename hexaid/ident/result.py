@@ -138,9 +138,10 @@ class Identification:
         """``vehicle`` with everything identified filled in, for replay, tau and report.
 
         ``thrust.T_th``, ``thrust.zeta``, ``thrust.scale_N`` (with a mass) and
-        ``thrust.scale_mps2``, ``[delays]`` (T_d of eq. 25 per channel, clamped at 0), the
-        attitude models where the vehicle file gives none (fitted gains, or the cascade
-        built from the log's parameters) and where each model came from; provenance
+        ``thrust.scale_mps2``, the thrust PID where it was fitted (the vehicle gives none),
+        ``[delays]`` (T_d of eq. 25 per channel, clamped at 0), the attitude models where
+        the vehicle file gives none (fitted gains, or the cascade built from the log's
+        parameters) and where each model came from; provenance
         comments (source log, date, 95 % intervals, reliability).  Channels the log
         could not identify keep the vehicle's value.
         """
@@ -172,6 +173,11 @@ class Identification:
             sources[ax] = src
         sources["thrust"] = ("fitted (T_th, zeta); scale from g / hover thrust"
                              if scale != float(self.thrust.K) else "fitted")
+        if self.thrust.pid_fitted and vehicle.thrust_pid is None:
+            # T_th and ζ are then the rotor's inside the fitted loop (eq. 15): the model
+            # needs that loop
+            changes["thrust_pid"] = self.thrust.pid
+            sources["thrust"] += "; thrust PID fitted from the log (eq. 15)"
         return vehicle.replace(
             T_th_s=float(self.thrust.T_th_s), zeta=float(self.thrust.zeta),
             thrust_scale_n=scale if m is not None else vehicle.thrust_scale_n,

@@ -239,6 +239,19 @@ class ThrustModel:
         docstring): ``(1, 20)``, the upper edge lowered to the thrust setpoint's Nyquist
         frequency when it is logged under 40 Hz; ``(0, top)`` (low-pass only) when the fit
         in the band was not run, ``(0, fs/2)`` on logs too slow to filter.
+    residual_setpoint_r2 : float
+        Share of the fit's residual (in its band) that a causal linear filter of the
+        setpoint explains (:func:`hexaid.ident.residual_test.setpoint_explained`): near 0
+        when the structure holds the thrust path; NaN when not measured.
+    pid_fitted : bool
+        True when ``pid`` was fitted from the data (eq. 15 with P and I free: without a
+        thrust PID the open-loop model's residual was a response to the setpoint,
+        ``open_loop_r2`` of it; docs/method.md, "No vehicle file").
+    open_loop_r2 : float
+        That open-loop model's ``residual_setpoint_r2`` (NaN when no PID was fitted).
+    pi_tried : (float, float) or None
+        ``(fit %, residual_setpoint_r2)`` of the fit with the PID free when it was tried
+        and not taken (it did not explain the residual or fitted no better).
     """
 
     K: float
@@ -270,6 +283,10 @@ class ThrustModel:
     converged: bool = True
     accel_filter_hz: float = 0.0
     band_hz: tuple[float, float] = (HIGHPASS_HZ, LOWPASS_HZ)
+    residual_setpoint_r2: float = float("nan")
+    pid_fitted: bool = False
+    open_loop_r2: float = float("nan")
+    pi_tried: tuple[float, float] | None = None
 
     @property
     def K_n(self) -> float | None:
@@ -361,5 +378,6 @@ class ThrustModel:
             "excluded_s": [list(x) for x in self.excluded_s],
             "reliable": bool(self.reliable), "why": self.why,
             "K_trend": self.K_trend, "accel_filter_hz": self.accel_filter_hz,
-            "band_hz": list(self.band_hz),
+            "band_hz": list(self.band_hz), "residual_setpoint_r2": self.residual_setpoint_r2,
+            "pid_fitted": bool(self.pid_fitted),
         }

@@ -34,6 +34,8 @@ from hexaid.ident.ranges import (
     split_holdout,
     subtract_ranges,
 )
+from hexaid.ident.reliability import MIN_FIT_PERCENT
+from hexaid.ident.residual_test import MAX_RESIDUAL_SETPOINT_R2, setpoint_explained
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 from hexaid.ident.thrust import (
@@ -131,15 +133,14 @@ def _thrust_starts(sig: IdentSignals, segs: Segments, pid: PID | None, f_acc: fl
 
 
 def _thrust_result(sig: IdentSignals, segs: Segments, fr: FitResult, values: tuple, fixed_K: bool,
-                   pid: PID | None, K_vehicle_n: float | None, fit_pct: float, fit_pct_hold: float,
-                   n_samples: int, excluded: list, ranges: list, f_acc: float,
-                   band_hz: tuple[float, float]) -> ThrustModel:
+                   names: tuple[str, ...], pid: PID | None, K_vehicle_n: float | None,
+                   fit_pct: float, fit_pct_hold: float, n_samples: int, excluded: list,
+                   ranges: list, f_acc: float, band_hz: tuple[float, float]) -> ThrustModel:
     """The :class:`ThrustModel` of the final fit ``fr`` (``values``: K, T_th, ζ, T_d,
-    offset in the units of the measured thrust), with its 95 % intervals and the hover
-    thrust's gain."""
+    offset in the units of the measured thrust; ``names``: the parameters of ``fr.x``), with
+    its 95 % intervals and the hover thrust's gain."""
     K, T, z, Td, b = values
     fs = sig.fs_hz
-    names = ("T_th", "zeta", "T_d", "offset") if fixed_K else ("K", "T_th", "zeta", "T_d", "offset")
     ci = {n: (float(v - Z95 * s), float(v + Z95 * s)) for n, v, s in zip(names, fr.x, fr.std)}
     if fixed_K:
         ci["K"] = (1.0, 1.0)
@@ -221,6 +222,8 @@ class _ThrustFit:
         self.budget = EvalBudget(FIT_BUDGET)
         self.starts, self.lo, self.hi, self.scale = _thrust_starts(sig, segs, pid, self.f_acc,
                                                                    self.fixed_K, start)
+        self.names = ("T_th", "zeta", "T_d", "offset") if self.fixed_K else \
+            ("K", "T_th", "zeta", "T_d", "offset")
         q = _coarse_factor(fs, self.top, segs.n_samples) if self.filtered else 1
         self.coarse = coarse_grid(self.u_sp, self.y, fs, q) if q > 1 else None
 
@@ -322,6 +325,41 @@ class _ThrustFit:
         return ranges, excluded, fr, fit_pct_hold
 
 
+#: starting thrust PID (P, I) of the fit with the PID free (:class:`_PIThrustFit`)
+PI_START = (1.0, 10.0)
+#: search bounds of that fit's P [1] and I [1/s]
+PI_BOUNDS = ((0.0, 50.0), (0.0, 500.0))
+
+
+class _PIThrustFit(_ThrustFit):
+    """The thrust fit of eq. 15 with the thrust PID's P and I free (no D): for a log whose
+    open-loop model leaves a residual that is a response to the setpoint
+    (:func:`fit_thrust`).  The parameters are ``[K,] T_th, ζ, T_d, P, I, offset``; T_th and ζ
+    are then the rotor's, inside the loop."""
+
+    def __init__(self, sig: IdentSignals, segs: Segments, holdout_fraction: float):
+        super().__init__(sig, segs, PID(*PI_START, 0.0), holdout_fraction, None)
+        self.starts = [x[:-1] + list(PI_START) + x[-1:] for x in self.starts]
+        (p_lo, p_hi), (i_lo, i_hi) = PI_BOUNDS
+        self.lo = self.lo[:-1] + [p_lo, i_lo] + self.lo[-1:]
+        self.hi = self.hi[:-1] + [p_hi, i_hi] + self.hi[-1:]
+        self.scale = self.scale[:-1] + [0.5, 5.0] + self.scale[-1:]
+        self.names = self.names[:-1] + ("P", "I") + self.names[-1:]
+
+    def unpack(self, x):
+        """``(K, T_th, ζ, T_d, offset)`` of the parameter vector ``x``."""
+        return super().unpack(list(x[:-3]) + [x[-1]])
+
+    def pid_of(self, x) -> PID:
+        """The thrust PID of the parameter vector ``x``."""
+        return PID(float(x[-3]), float(x[-2]), 0.0)
+
+    def prediction(self, x):
+        K, T, z, Td, b = self.unpack(x)
+        num, den = thrust_tf(T, z, self.pid_of(x), self.f_acc)
+        return num, den, Td, K, b
+
+
 def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
                K_vehicle_n: float | None = None, holdout_fraction: float = 0.2,
                path: str | None = None, start: dict | None = None
@@ -353,6 +391,29 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     if segs.n_samples < 3 * fs:
         raise InputError("cannot identify the thrust model: under 3 s of chosen data", path=path)
     f = _ThrustFit(sig, segs, pid, holdout_fraction, start)
+    model, fr = _run_fit(f, sig, segs, K_vehicle_n)
+    if pid is None and not start and model.residual_setpoint_r2 > MAX_RESIDUAL_SETPOINT_R2 \
+            and model.fit_percent >= MIN_FIT_PERCENT:
+        # the open-loop rotor lag fits, yet leaves a response to the setpoint in the residual:
+        # eq. 15 with the thrust PID free (docs/method.md, "No vehicle file"); taken when it
+        # explains what the open-loop model left and fits better.  Not tried on a poor fit
+        # (an external force, as a tether's pull, also makes the residual follow the
+        # command: the position loop answers it), which is not reliable anyway
+        # (hexaid.ident.reliability.MIN_FIT_PERCENT)
+        pi_model, pi_fr = _run_fit(_PIThrustFit(sig, segs, holdout_fraction), sig, segs, K_vehicle_n)
+        if pi_model.residual_setpoint_r2 <= MAX_RESIDUAL_SETPOINT_R2 and \
+                pi_model.fit_percent > model.fit_percent:
+            return dataclasses.replace(pi_model, open_loop_r2=model.residual_setpoint_r2), pi_fr
+        model = dataclasses.replace(model, pi_tried=(pi_model.fit_percent,
+                                                     pi_model.residual_setpoint_r2))
+    return model, fr
+
+
+def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: float | None
+             ) -> tuple[ThrustModel, FitResult]:
+    """:func:`fit_thrust`'s sequence on the problem ``f``: the fit below 20 Hz, the outlier
+    windows left out, the fit in the band, its intervals, the residual's test."""
+    fs = sig.fs_hz
     fr, fit_pct_hold = f.run(segs.ranges, f.starts, True)
     ranges, excluded, fr, fit_pct_hold = f.without_outliers(segs.ranges, fr, fit_pct_hold)
     if f.filtered and f.top >= 3.0 * HIGHPASS_HZ and not f.budget.spent:
@@ -363,6 +424,9 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     idx = np.concatenate([np.arange(a, b) for a, b in ranges])
     y_f = f.measured(ranges)
     fit_pct = fit_percent(y_f, y_f - fr.residuals)
+    lens_f = [b - a for a, b in ranges]
+    r2 = setpoint_explained(fr.residuals, f.band(np.concatenate([f.u_sp[a:b] for a, b in ranges]),
+                                                 lens_f, f.hp), lens_f, fs)
     if f.filtered:
         # the intervals of the filtered fit (module docstring): its estimating equations
         # on the unfiltered residual, not Newey-West on the filtered one
@@ -375,6 +439,8 @@ def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
-    model = _thrust_result(sig, segs, fr, f.unpack(fr.x), f.fixed_K, pid, K_vehicle_n, fit_pct,
-                           fit_pct_hold, idx.size, excluded, ranges, f.f_acc, band_hz)
-    return model, fr
+    pid = f.pid_of(fr.x) if isinstance(f, _PIThrustFit) else f.pid
+    model = _thrust_result(sig, segs, fr, f.unpack(fr.x), f.fixed_K, f.names, pid, K_vehicle_n,
+                           fit_pct, fit_pct_hold, idx.size, excluded, ranges, f.f_acc, band_hz)
+    return dataclasses.replace(model, residual_setpoint_r2=r2,
+                               pid_fitted=isinstance(f, _PIThrustFit)), fr

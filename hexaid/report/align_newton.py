@@ -41,9 +41,11 @@ class SplineDerivatives:
 
     def __init__(self, breaks: np.ndarray, coefs: np.ndarray):
         self.x = np.asarray(breaks, float)
-        k, c = coefs.shape[1], coefs.shape[2]
-        # one row per interval (its 4 c coefficients together): a gather of rows
-        self.rows = np.ascontiguousarray(np.transpose(coefs, (1, 0, 2)).reshape(k, 4 * c))
+        c = coefs.shape[2]
+        # each coefficient of each column as its own contiguous array: gathering 1-D arrays
+        # (np.take) is about 5 times faster than gathering rows of a 2-D one
+        self.coefs = [[np.ascontiguousarray(coefs[j, :, col], dtype=float) for j in range(4)]
+                      for col in range(c)]
         self.c = c
         h = np.diff(self.x)
         self.h = float(np.median(h))
@@ -62,17 +64,40 @@ class SplineDerivatives:
             return i
         return np.clip(np.searchsorted(self.x, tc, side="right") - 1, 0, k)
 
-    def __call__(self, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(b, b', b'')`` at the times ``tc`` (n,) [s], each (n, c)."""
+    def __call__(self, tc: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
+        """``(b, b', b'')`` at the times ``tc`` (n,) [s], each (n, c); ``(b, b')`` with
+        ``order`` 1."""
         i = self.interval(tc)
-        dx = (tc - self.x[i])[:, None]
-        co = self.rows[i]
-        c = self.c
-        c0, c1, c2, c3 = co[:, :c], co[:, c:2 * c], co[:, 2 * c:3 * c], co[:, 3 * c:]
-        b = ((c0 * dx + c1) * dx + c2) * dx + c3
-        b1 = (3.0 * c0 * dx + 2.0 * c1) * dx + c2
-        b2 = 6.0 * c0 * dx + 2.0 * c1
-        return b, b1, b2
+        dx = tc - self.x[i]
+        cols = [self._column(co, i, dx, order) for co in self.coefs]
+        if self.c == 1:
+            return tuple(v[:, None] for v in cols[0])
+        return tuple(np.column_stack([col[j] for col in cols]) for j in range(order + 1))
+
+    @staticmethod
+    def _column(co: list[np.ndarray], i: np.ndarray, dx: np.ndarray, order: int
+                ) -> tuple[np.ndarray, ...]:
+        """One column's value and ``order`` derivatives from its coefficients ``co`` at the
+        intervals ``i`` and offsets ``dx`` [s] into them (Horner's rule, in place)."""
+        c0, c1, c2, c3 = (np.take(cj, i) for cj in co)
+        b = c0 * dx
+        b += c1
+        b *= dx
+        b += c2
+        b *= dx
+        b += c3                                  # ((c0 dx + c1) dx + c2) dx + c3
+        c1 *= 2.0
+        b1 = 3.0 * c0
+        b1 *= dx
+        b1 += c1
+        b1 *= dx
+        b1 += c2                                 # (3 c0 dx + 2 c1) dx + c2
+        if order < 2:
+            return b, b1
+        c0 *= 6.0
+        c0 *= dx
+        c0 += c1                                 # 6 c0 dx + 2 c1
+        return b, b1, c0
 
 
 def correlation_derivatives(xc: np.ndarray, saa: float, b: np.ndarray, d1: list[np.ndarray],

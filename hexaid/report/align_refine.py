@@ -27,6 +27,16 @@ _GRID_STEP_S = 0.0025
 #: Newton's steps stop when the offset (and the drift times the record's time scale) move
 #: by less than this [s]
 _NEWTON_TOL_S = 1e-9
+#: :func:`_best_on_grid` ranks a grid of offsets on every ``_THIN``-th log sample of a
+#: smooth record, then correlates the ``_CANDIDATES`` best (and their neighbours) on every
+#: sample; windows of fewer than ``_THIN_MIN`` thinned samples are correlated on every
+#: sample throughout
+_THIN = 4
+_CANDIDATES = 4
+_THIN_MIN = 256
+#: least autocorrelation of the log record at a lag of ``_THIN`` samples for the thinned
+#: ranking (:attr:`_Objective.smooth`)
+_THIN_RHO = 0.95
 #: spline points evaluated at once by :meth:`_Objective.r_many` (about 8 bytes each per
 #: temporary array)
 _BATCH_POINTS = 2_000_000
@@ -49,6 +59,23 @@ class _Objective:
         self.spline_d = SplineDerivatives(self.spline.x, self.spline.c)
         #: time scale of the drift in :meth:`derivatives` [s]
         self.t_scale = max(float(np.max(np.abs(t_log))), 1.0)
+        self._dt: float | None = None       # the log record's median step [s], once needed
+        self._smooth: bool | None = None    # :attr:`smooth`, once needed
+
+    @property
+    def smooth(self) -> bool:
+        """Whether the log record changes little over :data:`_THIN` samples (their lag's
+        autocorrelation at least :data:`_THIN_RHO`): a correlation over every
+        ``_THIN``-th sample then ranks offsets as the full one does (the records through
+        the low-pass Q; a whitened record, near white, does not qualify)."""
+        if self._smooth is None:
+            x = self.x
+            n = x.shape[0]
+            sxx = float(np.sum(x * x))
+            d = x[_THIN:] - x[:n - _THIN] if n > 4 * _THIN else None
+            self._smooth = bool(d is not None and sxx > 0
+                                and 1.0 - 0.5 * float(np.sum(d * d)) / sxx >= _THIN_RHO)
+        return self._smooth
 
     def _window(self, window: tuple[float, float] | None) -> tuple[int, int]:
         """Indices ``[i0, i1)`` of the log samples in ``window`` [s, log clock] (all without)."""
@@ -88,22 +115,31 @@ class _Objective:
         return sab / den if den > 0 else -1.0
 
     def r_many(self, offsets_s: np.ndarray, drift: float,
-               window: tuple[float, float] | None = None) -> np.ndarray:
+               window: tuple[float, float] | None = None, every: int = 1) -> np.ndarray:
         """:meth:`r` at each of the offsets [s] (increasing): one spline evaluation for all
         of them when every offset maps the whole window into the cell record and the
-        points are few enough (:data:`_BATCH_POINTS`), else one offset at a time."""
+        points are few enough (:data:`_BATCH_POINTS`), else one offset at a time.
+
+        ``every`` > 1 correlates over every ``every``-th log sample of the window only (a
+        cheaper estimate of the same correlation, to rank offsets by: :func:`_best_on_grid`);
+        it is ignored (every sample used) when the offsets are taken one at a time."""
         offsets_s = np.asarray(offsets_s, float)
         i0, i1 = self._window(window)
-        ts = (1.0 + drift) * self.t[i0:i1]
-        n = i1 - i0
+        ts = (1.0 + drift) * self.t[i0:i1:every]
+        n = ts.size
         if (n < 16 or n * offsets_s.size > _BATCH_POINTS or offsets_s[0] + ts[0] < self.cell_lo
                 or offsets_s[-1] + ts[-1] > self.cell_hi):
             return np.array([self.r(float(o), drift, window) for o in offsets_s])
         tc = offsets_s[:, None] + ts[None, :]                 # the times r maps, each row
         b = self.spline(tc.ravel()).reshape(offsets_s.size, n, -1)
         b -= b.mean(axis=1, keepdims=True)
-        saa = self._saa(i0, i1)[1]
-        sab = np.einsum("gkc,kc->g", b, self.x[i0:i1])
+        if every == 1:
+            x, saa = self.x[i0:i1], self._saa(i0, i1)[1]
+        else:
+            x = self.x[i0:i1:every]
+            x = x - x.mean(axis=0)
+            saa = float(np.sum(x * x))
+        sab = np.einsum("gkc,kc->g", b, x)
         den = np.sqrt(max(saa, 0.0) * np.einsum("gkc,gkc->g", b, b))
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(den > 0, sab / den, -1.0)
@@ -144,14 +180,9 @@ class _Objective:
         j1 = int(np.searchsorted(tc, self.cell_hi, side="right"))
         if j1 - j0 < 64:
             return float("nan")
-        x = self.x[j0:j1]
-        y, dy, _ = self.spline_d(tc[j0:j1])     # the spline and its slope at once
-        dy = dy * (1.0 + drift)
-        X = np.column_stack([np.ones(x.shape[0]), x.reshape(x.shape[0], -1)])
-        e = np.empty_like(y)
-        for c in range(y.shape[1]):
-            coef, *_ = np.linalg.lstsq(X, y[:, c], rcond=None)
-            e[:, c] = y[:, c] - X @ coef
+        y, dy = self.spline_d(tc[j0:j1], order=1)     # the spline and its slope at once
+        dy *= 1.0 + drift
+        e = _regression_residual(y, self.x[j0:j1])
         var = _coloured_var(e, dy, self._lags(max_lag_s, j1 - j0))
         s2 = float(np.sum(dy * dy))
         return math.sqrt(max(var, 0.0)) / s2 if s2 > 0 else float("nan")
@@ -159,8 +190,9 @@ class _Objective:
     def _lags(self, max_lag_s: float, n: int) -> int:
         """Lags [samples] of a coloured variance: ``max_lag_s`` [s], at most a quarter of
         the ``n`` samples."""
-        dt = float(np.median(np.diff(self.t)))
-        return int(min(max_lag_s / dt, n // 4))
+        if self._dt is None:
+            self._dt = float(np.median(np.diff(self.t)))
+        return int(min(max_lag_s / self._dt, n // 4))
 
     def separation(self, o_best: float, o_other: float, drift: float = 0.0,
                    max_lag_s: float = 3.0) -> float:
@@ -205,6 +237,19 @@ class _Objective:
         return (ssr[1] - ssr[0]) / (2.0 * math.sqrt(var))
 
 
+def _regression_residual(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The residual (n, c) of each column of ``y`` (n, c) against ``α + β·x`` with ``x`` (n,
+    p): least squares with an intercept, by the normal equations of the centred records
+    (a p × p system: the records are centred, so it is as well conditioned as ``x``'s
+    columns are among themselves; ``lstsq`` of the (n, p + 1) design matrix gave the same
+    residual to rounding at 6 times the cost for an hour's flight)."""
+    xc = x - x.mean(axis=0)
+    yc = y - y.mean(axis=0)
+    coef = np.linalg.lstsq(xc.T @ xc, xc.T @ yc, rcond=None)[0]
+    yc -= xc @ coef
+    return yc
+
+
 def _coloured_var(e: np.ndarray, d: np.ndarray, L: int) -> float:
     """``Σ_k w_k γ_e(k) R_d(k)`` over lags ``|k| <= L`` (Bartlett weights ``w_k``): the
     variance of ``Σ e d`` for a residual ``e`` (n, c) of autocovariance ``γ_e`` and a
@@ -228,7 +273,7 @@ def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float
     start = o0
     if half_width_s > _GRID_STEP_S:
         grid = np.linspace(lo, hi, int(np.ceil(2 * half_width_s / _GRID_STEP_S)) + 1)
-        k = int(np.argmax(obj.r_many(grid, drift, window)))
+        k = _best_on_grid(obj, grid, drift, window)
         step = grid[1] - grid[0]
         lo, hi = max(lo, grid[k] - step), min(hi, grid[k] + step)
         start = float(grid[k])
@@ -242,6 +287,41 @@ def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float
     res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
                           bounds=(lo, hi), options={"xatol": 1e-6})
     return float(res.x), float(-res.fun)
+
+
+def _best_on_grid(obj: _Objective, grid: np.ndarray, drift: float,
+                  window: tuple[float, float] | None) -> int:
+    """Index of the offset of ``grid`` [s] (increasing) where ``obj`` correlates best (drift
+    ``drift`` [-], over ``window`` [s, log clock]), as ``argmax`` of
+    :meth:`_Objective.r_many` over the whole grid (the first of equals).
+
+    Coarse, then fine: the grid is ranked by the correlation over every
+    :data:`_THIN`-th log sample (a quarter of the spline evaluations); its
+    :data:`_CANDIDATES` best offsets, with their neighbours, are correlated over every
+    sample, and from the best of those the full correlation is climbed to its local
+    maximum on the grid.  That is the grid's best unless the thinned ranking missed a
+    separate, higher peak (on a flat top it moved the pick by a step or two, which the
+    climb takes back).  A record that is not :attr:`_Objective.smooth` (whitened: the
+    thinned ranking missed the full grid's best on 9-19 of 48 windows of simulated gusty
+    flights, against none of the records through Q), or a window of fewer than
+    :data:`_THIN_MIN` thinned samples, is correlated over every sample at every offset."""
+    i0, i1 = obj._window(window)
+    if (i1 - i0) // _THIN < _THIN_MIN or grid.size <= 3 * _CANDIDATES or not obj.smooth:
+        return int(np.argmax(obj.r_many(grid, drift, window)))
+    rough = obj.r_many(grid, drift, window, every=_THIN)
+    top = np.argsort(-rough, kind="stable")[:_CANDIDATES]
+    cand = np.unique(np.clip(np.concatenate([top - 1, top, top + 1]), 0, grid.size - 1))
+    full = dict(zip(cand.tolist(), obj.r_many(grid[cand], drift, window).tolist()))
+    k = max(full, key=lambda j: (full[j], -j))
+    while True:             # up the full correlation to the grid's local maximum
+        for j in (k - 1, k + 1):
+            if 0 <= j < grid.size and j not in full:
+                full[j] = float(obj.r_many(grid[j:j + 1], drift, window)[0])
+        up = max((j for j in (k - 1, k + 1) if 0 <= j < grid.size), key=lambda j: (full[j], -j))
+        if full[up] > full[k] or (full[up] == full[k] and up < k):
+            k = up
+        else:
+            return k
 
 
 def _pull_windows(pulls_cell_s: Sequence[tuple[float, float]], o_par: float,

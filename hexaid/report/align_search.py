@@ -250,11 +250,12 @@ def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarra
         raise InputError("ncc_near_lags needs complete records (use masked_ncc)")
     n = x.shape[0]
     K = int(min(max_lag, n - 1))
-    # columns as contiguous rows (sums and transforms along a strided axis are slower)
+    # columns as contiguous rows (sums and transforms along a strided axis are slower),
+    # centred into new arrays (one column's x.T is x's own memory: never changed here)
     xr = np.ascontiguousarray(x.T)
     yr = np.ascontiguousarray(y.T)
-    xr -= xr.mean(axis=1, keepdims=True)
-    yr -= yr.mean(axis=1, keepdims=True)
+    xr = xr - xr.mean(axis=1, keepdims=True)
+    yr = yr - yr.mean(axis=1, keepdims=True)
     xx, yy = xr * xr, yr * yr
     k = np.arange(-K, K + 1)
     # x over [max(0,-k), min(n, n-k)), y over [max(0,k), min(n, n+k)): every bound is

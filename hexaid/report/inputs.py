@@ -17,6 +17,7 @@ from hexaid.errors import notice
 from hexaid.report.align import MIN_TETHER_ANGLE_SIN, align_clocks, implied_tension_n
 from hexaid.report.loadcell_disturbance import cell_force, unit_vectors
 from hexaid.report.pulls import detect_pulls
+from hexaid.report.steps import _load_band, _loadcell_q_d
 
 
 def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -99,10 +100,12 @@ def _alignment_key(t: np.ndarray, fs: float, m: float, veh) -> tuple:
 def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm,
                      resampled=None):
     """The clock alignment from the vehicle file alone, while the identification runs:
-    ``(key, (Alignment, pulls), (t, u))`` with the replay grid ``t`` [s] and the tether's
-    unit vectors ``u`` on it (:func:`tether_units` reuses them), or None when it would need
-    a model (then it is made after the replays, as without identification) or anything
-    fails here.
+    ``(key, (Alignment, pulls), (t, u), load cell, band)`` with the replay grid ``t`` [s],
+    the tether's unit vectors ``u`` on it (:func:`tether_units` reuses them), the load cell
+    on it through Q at that alignment (:func:`early_loadcell`; None when the alignment is
+    ambiguous or the load cell does not cover the flight there) and the band of its
+    disturbance (:func:`early_band`), or None when it would need a model (then it is made
+    after the replays, as without identification) or anything fails here.
 
     ``resampled`` is :func:`hexaid.dob.replay.resample_inputs` of ``flight`` (made here
     when None): the alignment's record uses no thrust command, so it needs no thrust scale.
@@ -121,8 +124,46 @@ def _early_alignment(flight, vehicle, loadcell, geom, crit, clock_offset_s, drif
         raise
     except Exception:           # noqa: BLE001 - the report's own path then says what is wrong
         return None
-    return None if res is None else (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res,
-                                     (t, u))
+    if res is None:
+        return None
+    cell = _loadcell_beside(loadcell, t, inp.fs_hz, vehicle.mass_kg, geom, res[0], flight, Q, u)
+    return (_alignment_key(t, inp.fs_hz, vehicle.mass_kg, vehicle), res, (t, u), cell,
+            None if cell is None else _load_band(t, u, cell[0].accel_ned_mps2, cell[0].covered))
+
+
+def _loadcell_beside(loadcell, t, fs, m, geom, al, flight, Q, u):
+    """:func:`hexaid.report.steps._loadcell_q_d` at the early alignment ``al`` (it needs
+    neither the identification nor the replays, so it is made while the identification
+    runs), or None when the alignment is ambiguous or it fails (the report's own step then
+    says why)."""
+    from hexaid.errors import InputError
+
+    if al.ambiguous:
+        return None
+    try:
+        return _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q, u)
+    except InputError:
+        return None
+
+
+def early_band(early: tuple | None, t: np.ndarray, inp, m: float, veh):
+    """The band of the load-cell disturbance and its warnings
+    (:func:`hexaid.report.steps._load_band`) that the ``early`` alignment made with its load
+    cell (:func:`early_loadcell`), when that is the one the report uses; else None."""
+    if early_loadcell(early, t, inp, m, veh) is None:
+        return None
+    return early[4]
+
+
+def early_loadcell(early: tuple | None, t: np.ndarray, inp, m: float, veh):
+    """The load cell on the replay grid ``t`` [s] through Q that the ``early`` alignment
+    (:func:`_early_alignment`) made, ``(disturbance, Q·d, warnings)``, when it was made for
+    the same grid, mass ``m`` [kg] and Q-filter (so at the alignment
+    :func:`_alignment_step` takes from it); else None."""
+    if (early is None or early[3] is None or early[0] != _alignment_key(t, inp.fs_hz, m, veh)
+            or not np.array_equal(early[2][0], t)):
+        return None
+    return early[3]
 
 
 def tether_units(early: tuple | None, geom, t: np.ndarray, flight) -> np.ndarray | None:

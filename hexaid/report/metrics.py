@@ -199,6 +199,17 @@ def _rise(t: np.ndarray, x: np.ndarray, raw: np.ndarray,
     return out
 
 
+def _where_ok(ok: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+    """The rows of each array where ``ok``: views when the ``ok`` rows are one unbroken run
+    (a record NaN only before and after the span the load cell covers), copies otherwise
+    (the same values)."""
+    idx = np.flatnonzero(ok)
+    if idx.size and idx[-1] - idx[0] + 1 == idx.size:
+        span = slice(int(idx[0]), int(idx[-1]) + 1)
+        return [a[span] for a in arrays]
+    return [a[ok] for a in arrays]
+
+
 def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
             pulls_s: Sequence[tuple[float, float]] = (),
             convergence: ConvergenceSettings = ConvergenceSettings(),
@@ -236,7 +247,7 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     if ok.sum() < 16:
         return Metrics(nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, None, [], None, [],
                        nan, int(ok.sum()))
-    xs, ys, ts = x2[ok], y2[ok], t[ok]
+    xs, ys, ts = _where_ok(ok, x2, y2, t)
     e = xs - ys
     en = norm_last(e)
     rmse = float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
@@ -256,9 +267,9 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     conv = _convergence(ts, en, ref_scalar, pulls_s, convergence)
     rise: list[float] = []
     if raw is not None and not vec:
-        rw = np.asarray(raw, float)[ok]
-        good = np.isfinite(rw)
-        rise = _rise(ts[good], xs[good, 0], rw[good], pulls_s, convergence.rise_fraction)
+        (rw,) = _where_ok(ok, np.asarray(raw, float))
+        rise = _rise(*_where_ok(np.isfinite(rw), ts, xs[:, 0], rw), pulls_s,
+                     convergence.rise_fraction)
     return Metrics(
         rmse_mps2=rmse, rmse_n=rmse * mass_kg, nrmse=rmse / std_y if std_y > 0 else nan,
         correlation=corr, bias_mps2=bias, bias_n=bias * mass_kg, gain=gain, lag_s=lag,

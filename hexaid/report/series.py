@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ReportSeries"]
+__all__ = ["ReportSeries", "along"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,12 @@ class ReportSeries:
 
     def along(self, x: np.ndarray) -> np.ndarray:
         """``x`` (N, 3) along the tether (N,), or ``x`` itself for a 3-axis cell."""
-        if self.direction_ned is None:
-            return x
-        return np.einsum("ni,ni->n", x, self.direction_ned)
+        return along(x, self.direction_ned)
+
+
+def along(x: np.ndarray, direction_ned: np.ndarray | None) -> np.ndarray:
+    """``x`` (N, 3) along the unit vectors ``direction_ned`` (N, 3): (N,); ``x`` itself
+    without them (a 3-axis cell)."""
+    if direction_ned is None:
+        return x
+    return np.einsum("ni,ni->n", x, direction_ned)

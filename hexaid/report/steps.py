@@ -93,12 +93,15 @@ def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: fl
     raw_along = None if series.direction_ned is None else np.where(valid, series.along(d_raw),
                                                                    np.nan)
 
+    q_along = series.along(q_v)         # each record along the tether once
+
     def metrics_of(est, with_raw: bool):
         """Along the tether, per axis (and the dob d̂ against the raw d)."""
-        along = compare(t, series.along(est), series.along(q_v), m, windows, cs, raw=raw_along)
+        est_along = series.along(est)
+        along = compare(t, est_along, q_along, m, windows, cs, raw=raw_along)
         per_axis = {ax: compare(t, est[:, k], q_v[:, k], m, windows, cs)
                     for k, ax in enumerate(AXIS_NAMES)}
-        raw_m = compare(t, series.along(est), series.along(
+        raw_m = compare(t, est_along, series.along(
             np.where(valid[:, None], d_raw, np.nan)), m, windows, cs) \
             if with_raw else None
         return along, per_axis, raw_m
@@ -108,16 +111,19 @@ def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: fl
     return {"dob": mets_d, "force": mets_f}, {"dob": axes_d, "force": axes_f}, vs_raw
 
 
-def _load_band(series: ReportSeries, d_raw: np.ndarray, cov: np.ndarray
-               ) -> tuple[float | None, list[str]]:
-    """The band [Hz] of the load-cell disturbance ``d_raw`` [m/s², NED] along the tether over
-    the covered samples ``cov`` (:func:`hexaid.analysis.disturbance_band_hz`), or None with
-    the warning why."""
+def _load_band(t: np.ndarray, direction_ned: np.ndarray | None, d_raw: np.ndarray,
+               cov: np.ndarray) -> tuple[float | None, list[str]]:
+    """The band [Hz] of the load-cell disturbance ``d_raw`` [m/s², NED] on the grid ``t``
+    [s] along the tether (``direction_ned``, None for a 3-axis cell) over the covered
+    samples ``cov`` (:func:`hexaid.analysis.disturbance_band_hz`), or None with the warning
+    why."""
+    from hexaid.report.series import along
+
     try:
         from hexaid.analysis import disturbance_band_hz
 
-        along_d = series.along(d_raw)
-        return disturbance_band_hz(series.t_s[cov], along_d[cov]), []
+        along_d = along(d_raw, direction_ned)
+        return disturbance_band_hz(t[cov], along_d[cov]), []
     except InputError as exc:
         return None, [notice("disturbance-band-unknown", f"disturbance band: {exc.one_line()}")]
 
