@@ -72,3 +72,33 @@ def test_joint_fit_is_rejected_on_the_lumped_plant(tmp_path, monkeypatch):
         c = idn.channels[ax]
         assert c.T_d_s == choice["T_d"]["without"]
         assert c.T_d_s == pytest.approx(truth["delays_s"][ax], abs=0.002), ax
+        # the rejected lag's model error (hexaid.ident.model_error.rotor_lag_term): the joint
+        # fit's delay is the filed model's here, so the intervals grow by under 2 ms
+        term = c.components["rotor_lag"]
+        assert term["shift_s"] == pytest.approx(choice["joint"]["T_d_direct"] - c.T_d_direct_s)
+        assert abs(term["shift_s"]) < 0.002
+        assert c.ci95["T_d"][0] <= truth["delays_s"][ax] <= c.ci95["T_d"][1]
+
+
+def test_a_rejected_lag_widens_the_delays_intervals_to_the_truth(tmp_path, monkeypatch):
+    """The motors' 40 ms lag in the torque path, but the joint fit's lag not kept (its rule
+    made unreachable here; on the per-motor tether flights of benchmarks/no_vehicle.py it
+    gained 1.4 points, under 2): the delays of the model without a lag are 10-20 ms off, and
+    their intervals, extended by the joint fit's shift on its side, hold the injected delay."""
+    import hexaid.ident.rotor_joint as rotor_joint
+
+    monkeypatch.setattr(rotor_joint, "MIN_GAIN_PERCENT", 1e3)
+    v = with_factors("motors", base=dataclasses.replace(paper(), T_d_attitude_s=0.0937))
+    v = dataclasses.replace(v, realism=dataclasses.replace(v.realism, motor_spread=0.0))
+    idn, truth = _identified_without_thrust_lag(v, tmp_path, 3, monkeypatch)
+    for ax in ("roll", "pitch"):
+        choice = idn.attitude_model.details[ax]["rotor_lag_choice"]
+        assert not choice["used"] and choice["source"] == "attitude response"
+        c, true = idn.channels[ax], truth["delays_s"][ax]
+        assert abs(c.T_d_direct_s - true) > 0.008, ax           # the model without the lag
+        shift = c.components["rotor_lag"]["shift_s"]
+        assert shift == pytest.approx(true - c.T_d_direct_s, abs=0.003), ax
+        for k in ("T_d", "T_d_direct"):
+            lo, hi = c.ci95[k]
+            assert lo <= true <= hi, (ax, k, lo, hi)
+            assert c.components[k]["rotor_lag_s"] == ([0.0, shift] if shift > 0 else [-shift, 0.0])

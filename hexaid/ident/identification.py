@@ -24,7 +24,7 @@ from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
-from hexaid.ident.model_error import torque_gain_term, with_components
+from hexaid.ident.model_error import rotor_lag_term, torque_gain_term, with_components
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust, structure_misses
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
@@ -192,7 +192,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                              (details, res.details), (other_loops, res.other_loop)):
             if value is not None:
                 store[ax] = value
-        channels[ax] = res.delays
+        channels[ax] = rotor_lag_term(res.delays, res.details or {})
         if res.trace is not None:
             traces[ax] = res.trace
         warnings += res.warnings

@@ -40,7 +40,8 @@ from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
-__all__ = ["torque_gain_term", "with_components", "GAIN_BOUNDS", "MAX_FIT_S", "RULE", "NO_TERM"]
+__all__ = ["torque_gain_term", "with_components", "rotor_lag_term", "GAIN_BOUNDS", "MAX_FIT_S", "RULE",
+           "NO_TERM", "ROTOR_RULE"]
 
 #: search bounds of the torque gain (relative to the filed one)
 GAIN_BOUNDS = (0.5, 2.0)
@@ -155,4 +156,39 @@ def torque_gain_term(sig: IdentSignals, segs: Segments, cd: ChannelDelays,
                            "statistical": [float(v) for v in cd.ci95["T_d_direct"]],
                            "model_error_s": [ddown, dup]},
             "torque_gain": term}
+    return dataclasses.replace(cd, ci95=ci, components=comp)
+
+
+ROTOR_RULE = ("model error of the torque path's rotor lag: the thrust fit does not determine it and "
+              "the lag fitted from the attitude response was not kept (hexaid.ident.rotor_joint), so "
+              "the delay is the model's without a lag; the direct fit with that lag gave a delay "
+              "shifted by the stated amount, and the T_d and T_d_direct intervals are extended by "
+              "that shift on its side (the data cannot tell the two structures apart)")
+
+
+def rotor_lag_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
+    """``cd`` with its T_d and T_d_direct intervals extended by the rotor lag the data could
+    not settle (:data:`ROTOR_RULE`): where ``details["rotor_lag_choice"]`` says the lag came
+    from the attitude response (:mod:`hexaid.ident.rotor_joint`) and was not used, by the
+    joint fit's direct delay minus ``cd``'s, on its side.  ``cd`` unchanged otherwise.
+
+    On the simulator's per-motor flights without thrust excitation (tether flights; quad and
+    hexa, 40 ms motors) the model without a lag gave the pitch delay 6-9 ms short, reliable,
+    while the joint fit (1.4 points better, under its 2-point rule) gave it 4-6 ms longer
+    (benchmarks/no_vehicle.py)."""
+    choice = (details or {}).get("rotor_lag_choice") or {}
+    joint = choice.get("joint") or {}
+    if choice.get("source") != "attitude response" or choice.get("used") or not cd.available:
+        return cd
+    shift = float(joint.get("T_d_direct", float("nan"))) - float(cd.T_d_direct_s)
+    if not np.isfinite(shift) or shift == 0.0:
+        return cd
+    down, up = (0.0, shift) if shift > 0 else (-shift, 0.0)
+    cd = with_components(cd)
+    ci = dict(cd.ci95)
+    comp = dict(cd.components)
+    for k in ("T_d", "T_d_direct"):
+        ci[k] = _widen(cd.ci95[k], down, up)
+        comp[k] = {**comp.get(k, {}), "rotor_lag_s": [down, up]}
+    comp["rotor_lag"] = {"shift_s": shift, "T_m": joint.get("T_m"), "rule": ROTOR_RULE}
     return dataclasses.replace(cd, ci95=ci, components=comp)
