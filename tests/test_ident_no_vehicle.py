@@ -73,6 +73,12 @@ def test_paper_flight_without_vehicle_file_fits_the_thrust_loop(truth):
     # the vehicle file written from it carries the fitted loop (T_th, ζ are the rotor's in it)
     veh = res.to_vehicle()
     assert veh.thrust_pid == th.pid and veh.T_th_s == th.T_th_s
+    # and hexaid ident's text names the fitted loop with its intervals
+    from hexaid.cli.ident import format_text
+
+    d = res.to_dict()
+    assert d["thrust"]["pid_fitted"] is True and d["thrust"]["pid"]["I"] == th.pid.I
+    assert "thrust PID fitted from the log (eq. 15): P = " in format_text({**d, "vehicle": None})
 
 
 def test_a_wrong_thrust_pid_is_flagged_not_trusted(truth):

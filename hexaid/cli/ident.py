@@ -98,10 +98,14 @@ def _ms(v) -> str:
     return "n/a" if v is None or not math.isfinite(v) else f"{v * 1e3:7.1f}"
 
 
-def _ci_ms(ci) -> str:
+def _ci_ms(ci, scale: float = 1e3, spec: str = ".1f") -> str:
     if not ci or ci[0] is None or not all(math.isfinite(x) for x in ci):
         return "(no interval)"
-    return f"[{ci[0] * 1e3:.1f} .. {ci[1] * 1e3:.1f}]"
+    return f"[{ci[0] * scale:{spec}} .. {ci[1] * scale:{spec}}]"
+
+
+def _ci_plain(ci) -> str:
+    return _ci_ms(ci, 1.0, ".3g")
 
 
 def _trust(x: dict) -> str:
@@ -130,6 +134,11 @@ def format_text(d: dict) -> str:
         f"   zeta = {t['zeta']:.3f} [{ci['zeta'][0]:.3f} .. {ci['zeta'][1]:.3f}]"
         f"   offset = {t['offset_mps2']:.3f} m/s²",
         f"  fit {t['fit_percent']:.1f} %   held out {t['fit_percent_holdout']:.1f} %",
+    ]
+    if t.get("pid_fitted"):
+        lines.append(f"  thrust PID fitted from the log (eq. 15): P = {t['pid']['P']:.3g} "
+                     f"{_ci_plain(ci.get('P'))}   I = {t['pid']['I']:.3g} {_ci_plain(ci.get('I'))} 1/s")
+    lines += [
         f"  {_trust(t)}",
         "delays [ms]      T_n      T_p      T_d  (95 %)              T_d_direct  (95 %)         loop",
     ]
