@@ -26,8 +26,8 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["by_rows", "default_jobs", "in_child", "in_thread", "reuse_freed_memory", "run_tasks",
-           "single_threaded_blas"]
+__all__ = ["Worker", "beside", "by_rows", "default_jobs", "in_child", "in_thread", "reuse_freed_memory",
+           "run_tasks", "single_threaded_blas"]
 
 
 #: the variables that set the BLAS libraries' threads (one set by the user is left alone)
@@ -295,6 +295,261 @@ def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None,
             _issue(mine)
             mine = None
     return results
+
+
+class Worker:
+    """One forked process beside this one that runs tasks in the order they are given.
+
+    Unlike :func:`in_child`, which forks when a task is ready, a worker is forked early
+    (before the inputs are read) and kept: it can spend this process's slow start (the log's
+    read) on what its tasks will need (reading the load cell, importing scipy and
+    matplotlib), and its imports are paid once for all its tasks (issue 18).
+
+    Parameters
+    ----------
+    first : sequence of callables without arguments
+        Run in the worker at once, in order, from the memory it was forked with (closures
+        are fine: nothing is pickled).
+    jobs : int, optional
+        With 1 (default :func:`default_jobs`), or without ``fork``, there is no worker: each
+        task runs here when it is given, and its result (or exception, and its warnings) is
+        given by its wait.
+
+    Notes
+    -----
+    :meth:`submit` sends a task and its arguments to the worker pickled, by a thread here
+    (this process does not wait for the worker to read them); the results come back
+    pickled and are read by another thread here as they arrive.  A task runs on the same
+    data in the worker as here (the arrays' copies hold the same values), so its result is
+    the one this process would compute.  As in :func:`run_tasks`, a task the worker did not
+    complete in any way (an exception, a result or argument that cannot be pickled, a
+    crash) is not trusted: it is run again here when waited for, so the caller sees the
+    serial behaviour.  The task's warnings are issued here when it is waited for, and the
+    worker shows no progress bar.  Use it as a context manager: on leaving, the worker is
+    told to end (stopped at once after an exception) and the threads are joined.
+    """
+
+    def __init__(self, first: Sequence[Callable[[], Any]] = (), jobs: int | None = None):
+        jobs = default_jobs() if jobs is None else max(1, int(jobs))
+        self._serial = jobs <= 1 or not _can_fork()
+        self._tasks: list[Callable[[], Any]] = []          # by number, to run here on failure
+        #: the tasks run again here because the worker did not complete them
+        self.reruns = 0
+        self.first: list[Callable[[], Any]] = []
+        if self._serial:
+            self.first = [self._run_here(t) for t in first]
+            return
+        import queue
+        import threading
+
+        self._results: dict[int, tuple] = {}
+        self._done = threading.Condition()
+        self._ended = False                   # the worker will deliver nothing more
+        self._outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._pid = self._fork(list(first))
+        self._tasks = list(first)
+        self.first = [self._waiter(i) for i in range(len(first))]
+        if self._pid is None:
+            self._ended = True
+            return
+        self._reader = threading.Thread(target=self._read, name="hexaid-worker-read", daemon=True)
+        self._writer = threading.Thread(target=self._write, name="hexaid-worker-send", daemon=True)
+        self._reader.start()
+        self._writer.start()
+
+    # ------------------------------------------------------------------ this process
+    @property
+    def elsewhere(self) -> bool:
+        """Whether the tasks run in another process (False: each runs here when given)."""
+        return not self._serial and self._pid is not None
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
+        """Run ``fn(*args)`` in the worker (after the tasks given before); returns a
+        callable that waits for its result and returns it (or raises its exception).
+
+        ``fn`` must be picklable (a module's function, not a closure), as must ``args``
+        and the result; otherwise the task runs here when waited for (a function that
+        cannot be pickled is not sent; arguments that cannot be pickled end the worker,
+        and its tasks not done run here).
+        """
+        if self._serial:
+            return self._run_here(lambda: fn(*args))
+        i = len(self._tasks)
+        self._tasks.append(lambda: fn(*args))
+        try:
+            pickle.dumps(fn)        # a closure: not sent (the worker goes on with the others)
+        except Exception:           # noqa: BLE001 - run here when waited for
+            with self._done:
+                self._results[i] = (False, None, [])
+            return self._waiter(i)
+        if self._pid is not None:
+            self._outbox.put((i, fn, args))
+        return self._waiter(i)
+
+    def _run_here(self, task: Callable[[], Any]) -> Callable[[], Any]:
+        box: list = [None]
+        recorded = _run_recorded(task, box, 0)
+
+        def done() -> Any:
+            _issue(recorded)
+            return box[0]
+
+        return done
+
+    def _waiter(self, i: int) -> Callable[[], Any]:
+        box: list = []                    # (True, result) once known; a second wait reuses it
+
+        def wait() -> Any:
+            if box:
+                return box[0][1]
+            with self._done:
+                while i not in self._results and not self._ended:
+                    self._done.wait()
+                got = self._results.pop(i, None)
+            if got is None or not got[0]:
+                self.reruns += 1
+                value = self._tasks[i]()       # not delivered, or failed there: run here
+            else:
+                for message, category, filename, lineno in got[2]:
+                    warnings.warn_explicit(message, category, filename, lineno)
+                value = got[1]
+            box.append((True, value))
+            return value
+
+        return wait
+
+    def _read(self) -> None:
+        """The reader thread: each ``(number, ok, result, warnings)`` as it arrives."""
+        try:
+            with os.fdopen(self._from_worker, "rb") as fh:
+                while True:
+                    i, ok, value, found = pickle.load(fh)
+                    with self._done:
+                        self._results[i] = (ok, value, found)
+                        self._done.notify_all()
+        except Exception:                 # noqa: BLE001 - the end of the pipe, or a broken worker
+            pass
+        finally:
+            with self._done:
+                self._ended = True
+                self._done.notify_all()
+
+    def _write(self) -> None:
+        """The sender thread: each submitted task pickled to the worker, then the end."""
+        try:
+            with os.fdopen(self._to_worker, "wb") as fh:
+                while True:
+                    item = self._outbox.get()
+                    pickle.dump(item, fh, protocol=pickle.HIGHEST_PROTOCOL)
+                    fh.flush()
+                    if item is None:
+                        return
+        except Exception:                 # noqa: BLE001 - a task that cannot be pickled, a dead worker
+            self._kill()                  # half-sent: the worker ends, its tasks run here
+
+    def close(self, stop: bool = False) -> None:
+        """Tell the worker to end after its tasks (at once with ``stop``), and reap it."""
+        if self._serial or getattr(self, "_closed", False):
+            return
+        self._closed = True
+        if self._pid is None:
+            return
+        if stop:
+            self._kill()
+        self._outbox.put(None)
+        self._writer.join()
+        if stop:
+            self._kill()
+        self._reader.join()
+        os.waitpid(self._pid, 0)
+
+    def _kill(self) -> None:
+        import signal
+
+        try:
+            os.kill(self._pid, signal.SIGKILL)
+        except OSError:
+            pass
+
+    def __enter__(self) -> "Worker":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close(stop=exc_type is not None)
+
+    # ------------------------------------------------------------------ the worker
+    def _fork(self, first: list[Callable[[], Any]]) -> int | None:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        tasks_r, tasks_w = os.pipe()
+        res_r, res_w = os.pipe()
+        try:
+            pid = os.fork()
+        except OSError:
+            for fd in (tasks_r, tasks_w, res_r, res_w):
+                os.close(fd)
+            return None
+        if pid == 0:                      # the worker: never returns
+            code = 1
+            try:
+                os.close(tasks_w)
+                os.close(res_r)
+                _serve(first, tasks_r, res_w)
+                code = 0
+            except BaseException:         # noqa: BLE001 - this process re-runs the tasks
+                pass
+            finally:
+                os._exit(code)
+        os.close(tasks_r)
+        os.close(res_w)
+        self._to_worker, self._from_worker = tasks_w, res_r
+        return pid
+
+
+def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int) -> None:
+    """The worker's loop: run ``first``, then each task read from ``tasks_fd`` until the end
+    (None); each result written to ``results_fd`` as ``(number, ok, result, warnings)``."""
+    import functools
+
+    from hexaid.progress import disabled
+
+    def run(i: int, task: Callable[[], Any], out) -> None:
+        ok, value = False, None
+        with disabled(), warnings.catch_warnings(record=True) as caught:
+            try:
+                value, ok = task(), True
+            except BaseException:         # noqa: BLE001 - re-run where it is waited for
+                pass
+        found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+        try:
+            pickle.dump((i, ok, value, found), out, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:                 # noqa: BLE001 - a result that cannot be pickled
+            raise SystemExit(1) from None  # half-written: the pipe cannot be trusted
+        out.flush()
+
+    with os.fdopen(results_fd, "wb") as out:
+        for i, task in enumerate(first):
+            run(i, task, out)
+        with os.fdopen(tasks_fd, "rb") as inbox:
+            while True:
+                item = pickle.load(inbox)
+                if item is None:
+                    return
+                i, fn, args = item
+                run(i, functools.partial(fn, *args), out)
+
+
+def beside(task: Callable[[], Any], elsewhere: Callable[[], Any]) -> tuple[Any, Any]:
+    """``(elsewhere(), task())`` as the serial loop gives them: ``task`` runs here first
+    while the work ``elsewhere`` waits for (a :class:`Worker`'s task) runs in another
+    process; then ``elsewhere()`` is waited for.  Warnings and an exception come in the
+    serial order: ``elsewhere``'s first, then ``task``'s (none of ``task``'s when
+    ``elsewhere`` raises: the serial loop would have stopped there)."""
+    box: list = [None]
+    recorded = _run_recorded(task, box, 0)
+    first = elsewhere()      # when it raises, the serial loop would not have run ``task``
+    _issue(recorded)
+    return first, box[0]
 
 
 def _run_recorded(task: Callable[[], Any], results: list, i: int) -> tuple:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["envelope", "decade_label", "decade_labels", "fixed_margins"]
+__all__ = ["envelope", "pair_envelopes", "decade_label", "decade_labels", "fixed_margins"]
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
@@ -52,6 +52,17 @@ def envelope(t_s: np.ndarray, y: np.ndarray, max_points: int = 4000
     start = np.arange(buckets) * per
     keep = np.unique(np.minimum(np.concatenate([start + lo, start + hi]), n - 1))
     return t_s[keep], y[keep]
+
+
+def pair_envelopes(t_s: np.ndarray, before: np.ndarray | None, after: np.ndarray | None
+                   ) -> tuple | None:
+    """Per column ``k`` of two (N, m) records on ``t_s`` [s] (a command before and after a
+    compensation), ``(envelope(t_s, before[:, k]), envelope(t_s, after[:, k]))``; None when
+    either is None (:func:`hexaid.dob.plots.draw_command_pair` draws them)."""
+    if before is None or after is None:
+        return None
+    return tuple((envelope(t_s, before[:, k]), envelope(t_s, after[:, k]))
+                 for k in range(before.shape[1]))
 
 
 def decade_label(x: float) -> str:

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hexaid.errors import InputError
-from hexaid.parallel import by_rows, in_child, in_thread, in_two_halves, run_tasks
+from hexaid.parallel import Worker, beside, by_rows, in_child, in_thread, in_two_halves, run_tasks
 
 SAMPLE = Path(__file__).resolve().parents[1] / "data" / "samples" / "tether"
 
@@ -149,6 +149,64 @@ def test_large_results_come_back_whole():
     np.testing.assert_array_equal(b, x * 2.0)
 
 
+def _pid() -> int:
+    return os.getpid()
+
+
+def _scaled(x: np.ndarray, k: float) -> np.ndarray:
+    return x * k
+
+
+def _fails(message: str):
+    import warnings
+
+    warnings.warn(f"about to fail: {message}", UserWarning, stacklevel=2)
+    raise InputError(message)
+
+
+def test_a_worker_runs_its_tasks_elsewhere_in_order_with_the_serial_results():
+    """The worker's first tasks (closures, from its fork's memory) and the tasks sent to it
+    (a 7 MB array there and back) give the serial results; a task that fails there is run
+    again here (the same exception, its warning once); an unpicklable task runs here."""
+    x = np.random.default_rng(1).normal(size=(300_000, 3))
+    for jobs in (1, 2):
+        with Worker([_pid, lambda: float(x.sum())], jobs=jobs) as w:
+            doubled = w.submit(_scaled, x, 2.0)
+            failing = w.submit(_fails, "bad cell")
+            local = w.submit(lambda: 5)            # a closure cannot be sent: run here
+            assert (w.first[0]() != os.getpid()) == (jobs == 2)
+            assert w.first[1]() == float(x.sum()) and w.first[1]() == float(x.sum())
+            np.testing.assert_array_equal(doubled(), x * 2.0)
+            with pytest.warns(UserWarning, match="about to fail") as caught:
+                with pytest.raises(InputError, match="bad cell"):
+                    failing()
+            assert len([c for c in caught if "about to fail" in str(c.message)]) == 1
+            assert local() == 5
+            assert w.reruns == (2 if jobs == 2 else 0)      # the failed and the unsent task
+
+
+def test_beside_gives_the_serial_order_of_results_and_warnings():
+    import warnings
+
+    def here():
+        warnings.warn("here", UserWarning, stacklevel=2)
+        return "mine"
+
+    def elsewhere():
+        warnings.warn("elsewhere", UserWarning, stacklevel=2)
+        return "theirs"
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert beside(here, elsewhere) == ("theirs", "mine")
+    assert [str(c.message) for c in caught] == ["elsewhere", "here"]
+    with warnings.catch_warnings(record=True) as caught:    # the serial loop stops there
+        warnings.simplefilter("always")
+        with pytest.raises(InputError):
+            beside(here, lambda: _fails("first"))
+    assert [str(c.message) for c in caught] == ["about to fail: first"]
+
+
 @pytest.fixture(scope="module")
 def sample_inputs():
     from hexaid.io import Vehicle, read_flight
@@ -177,20 +235,27 @@ def test_report_on_two_processes_equals_the_serial_report(sample_inputs, tmp_pat
     import hexaid.parallel as hp
     from hexaid.report.write import early_figures
 
-    drawn, delivered, collect0 = [], [], hp._collect
-    with pytest.MonkeyPatch.context() as m:     # the child delivers (no serial re-run)
+    drawn, sent, delivered, collect0 = [], [], [], hp._collect
+
+    def early_and_sent(draft, keys):
+        drawn.append(early_figures(draft, keys, jobs=2))             # a child forked now
+        sent.append(early_figures(draft, keys, worker=worker))       # the worker's, as the CLI
+
+    with pytest.MonkeyPatch.context() as m, Worker([], jobs=2) as worker:
         m.setattr(hp, "_collect", lambda child: delivered.append(collect0(child)) or delivered[-1])
-        early = build_report(fl, veh, lc, jobs=2,
-                             on_series=lambda d: drawn.append(early_figures(d, jobs=2)))
-        write_report(early, tmp_path / "early", jobs=2, drawn=drawn[0])
-    assert len(drawn) == 1 and delivered and all(ok for ok, _ in delivered)
+        early = build_report(fl, veh, lc, jobs=2, on_figures=early_and_sent)
+        for name, got in (("early", drawn), ("sent", sent)):
+            write_report(early, tmp_path / name, jobs=2,
+                         drawn=lambda got=got: {k: v for d in got for k, v in d().items()})
+    assert len(drawn) == len(sent) == 2 and delivered and all(ok for ok, _ in delivered)
+    assert worker.elsewhere and worker.reruns == 0
     write_report(serial, tmp_path / "serial", jobs=1)
     write_report(par, tmp_path / "par", jobs=2)
     for name in REPORT_FILES:     # the same bytes, figures included (not the JUnit time stamp)
-        a, b, c = ((tmp_path / d / name).read_bytes() for d in ("par", "serial", "early"))
+        a, b, c, e = ((tmp_path / d / name).read_bytes() for d in ("par", "serial", "early", "sent"))
         if name == "junit.xml":
-            a, b, c = (re.sub(rb'timestamp="[^"]*"', b"", x) for x in (a, b, c))
-        assert a == b == c, name
+            a, b, c, e = (re.sub(rb'timestamp="[^"]*"', b"", x) for x in (a, b, c, e))
+        assert a == b == c == e, name
     assert serial.passed
 
 
@@ -219,20 +284,32 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
     early = rb._early_alignment(fl, bare, lc, rb.tether_geometry(bare, lc.is_3axis),
                                 rb.load_criteria(), None, None)
     assert early is not None and early[1][0].clock_offset_s is not None
-    import hexaid.parallel as hp
-
-    delivered, collect0 = [], hp._collect
-    with monkeypatch.context() as m:     # every child delivers (no serial re-run here)
-        m.setattr(hp, "_collect", lambda child: delivered.append(collect0(child)) or delivered[-1])
-        idle = []
-        par = build_report(fl, bare, lc, jobs=2, while_identifying=lambda: idle.append(os.getpid()))
-    assert delivered and all(ok for ok, _ in delivered) and idle == [os.getpid()]
-    # the identification came back in plain types: reading it imports none of hexaid.ident
     import pickle
 
-    back = [v for _, v in delivered if isinstance(v, tuple) and len(v) == 4]
-    assert len(back) == 1 and back[0][2].channels["roll"].T_d_s > 0
-    assert b"hexaid.ident" not in pickle.dumps(back[0])
+    parent, identify0 = os.getpid(), rb._identify
+
+    def only_in_the_child(flight, vehicle):
+        assert os.getpid() != parent, "the identification was run again here"
+        got = identify0(flight, vehicle)
+        # it comes back in plain types: reading it imports none of hexaid.ident
+        assert b"hexaid.ident" not in pickle.dumps(got) and got[2].channels["roll"].T_d_s > 0
+        return got
+
+    with monkeypatch.context() as m:     # the worker delivers (no serial re-run here)
+        m.setattr(rb, "_identify", only_in_the_child)
+        idle = []
+        par = build_report(fl, bare, lc, jobs=2, while_identifying=lambda: idle.append(os.getpid()))
+    assert idle == [os.getpid()]
+    # as the command line does: a worker forked before, the log sent to it (pickled)
+    with Worker([], jobs=2) as w, monkeypatch.context() as m:   # w has the real _identify
+
+        def not_here(*_args):
+            raise AssertionError("the identification was run again here")
+
+        not_here.__module__, not_here.__qualname__ = rb.__name__, "_identify"  # sent by name
+        m.setattr(rb, "_identify", not_here)
+        sent = build_report(fl, bare, lc, worker=w)
+    assert report_json_text(sent) == report_json_text(par) and w.reruns == 0
     with monkeypatch.context() as m:
         m.setattr(rb, "_early_alignment", lambda *a: None)
         after = build_report(fl, bare, lc, jobs=1)

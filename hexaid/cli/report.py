@@ -67,13 +67,33 @@ def _read_inputs(paths, read_flight, read_loadcell, first=None):
     return before, flight, loadcell
 
 
+def _import_identification_modules() -> None:
+    """Import what the identification needs (scipy.signal and scipy.stats, about 0.6 CPU-s),
+    in its own process (:class:`hexaid.parallel.Worker`) while this one reads the log."""
+    import hexaid.dob.setup  # noqa: F401
+    import hexaid.ident.identification  # noqa: F401
+    import hexaid.ident.result  # noqa: F401
+
+
 def _import_figure_modules() -> None:
-    """Import what the report's figures and page need (matplotlib, about 1 s), in the
-    process that waits for the identification (:func:`hexaid.report.build_report`)."""
+    """Import what the report's figures and page need (matplotlib, about 0.4 CPU-s), in the
+    process that draws them, while the identification runs or after it
+    (:func:`_while_identifying`)."""
     import matplotlib.backends.backend_agg  # noqa: F401 - the PNG writer savefig loads
 
     import hexaid.report.figures  # noqa: F401
     import hexaid.report.html  # noqa: F401
+
+
+def _while_identifying(worker) -> None:
+    """What this process does while ``worker`` identifies: nothing when ``worker`` is a
+    process, which imports the figures' modules after the identification and draws the
+    figures (:func:`hexaid.report.write.early_figures`: this process then never imports
+    matplotlib, about 0.4 CPU-s, issue 18); here the figures' imports otherwise."""
+    if worker is not None and worker.elsewhere:
+        worker.submit(_import_figure_modules)
+    else:
+        _import_figure_modules()
 
 
 def _with_numeric_warnings(report):
@@ -115,27 +135,42 @@ def run(args) -> int:
     else:
         vehicle = load_vehicle(paths.vehicle, required=True)
 
-    def criteria_first():
-        # hexaid.report (scipy) imported while the other process reads the load cell
-        from hexaid.report import load_criteria
+    import contextlib
 
-        return load_criteria(args.criteria)
+    from hexaid.parallel import Worker
 
-    criteria, flight, loadcell = _read_inputs(paths, read_flight, read_loadcell, criteria_first)
-    from hexaid.report import build_report
-    from hexaid.report.write import early_figures, report_json_text, write_report
+    with contextlib.ExitStack() as stack:
+        def criteria_first():
+            # hexaid.report (scipy) imported while the other process reads the load cell;
+            # then the identification's process is forked with it, and imports its own
+            # modules (scipy.signal, scipy.stats) while this one reads the log (issue 18)
+            from hexaid.report import load_criteria
+            from hexaid.report.build import needs_identification
 
-    require_multirotor(flight)
-    drawn = []      # the figures that need no metrics, drawn beside them (issue 18)
-    with working("hexaid report") as w:
-        report = build_report(flight, vehicle, loadcell, criteria,
-                              clock_offset_s=args.clock_offset, drift_ppm=args.drift_ppm,
-                              vehicle_path=paths.vehicle, on_stage=w.set_stage,
-                              while_identifying=_import_figure_modules,
-                              on_series=lambda draft: drawn.append(early_figures(draft)))
-        report = _with_numeric_warnings(report)
-        w.set_stage("writing the figures and files")
-        out = write_report(report, args.out, drawn=drawn[0] if drawn else None)
+            criteria = load_criteria(args.criteria)
+            worker = (stack.enter_context(Worker([_import_identification_modules]))
+                      if needs_identification(vehicle) else None)
+            return criteria, worker
+
+        (criteria, worker), flight, loadcell = _read_inputs(paths, read_flight, read_loadcell,
+                                                            criteria_first)
+        from hexaid.report import build_report
+        from hexaid.report.write import early_figures, report_json_text, write_report
+
+        require_multirotor(flight)
+        drawn = []      # the figures, drawn as their data is known (issue 18)
+        with working("hexaid report") as w:
+            report = build_report(flight, vehicle, loadcell, criteria,
+                                  clock_offset_s=args.clock_offset, drift_ppm=args.drift_ppm,
+                                  vehicle_path=paths.vehicle, on_stage=w.set_stage,
+                                  while_identifying=lambda: _while_identifying(worker),
+                                  worker=worker, on_figures=lambda draft, keys: drawn.append(
+                                      early_figures(draft, keys, worker=worker)))
+            report = _with_numeric_warnings(report)
+            w.set_stage("writing the figures and files")
+            out = write_report(report, args.out,
+                               drawn=(lambda: {k: v for d in drawn for k, v in d().items()})
+                               if drawn else None)
     if args.json is not None:
         if args.json == "-":
             sys.stdout.write(report_json_text(report))

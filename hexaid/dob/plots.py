@@ -7,9 +7,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hexaid.dob.replay import Replay
-from hexaid.plotting import envelope, fixed_margins
+from hexaid.plotting import envelope, fixed_margins, pair_envelopes
 
-__all__ = ["plot_d_hat", "plot_commands", "plot_command_pair"]
+__all__ = ["plot_d_hat", "plot_commands", "plot_command_pair", "draw_command_pair"]
 
 AXES = ("north", "east", "down")
 
@@ -51,18 +51,27 @@ def plot_command_pair(t_s: np.ndarray, before: np.ndarray | None, after: np.ndar
     """Acceleration command before (dashed) and after (solid) compensation, per NED axis.
 
     ``before`` and ``after`` are (N, 3) [m/s²]; None draws a note that the log has no
-    acceleration setpoint.  Shared by the replay and report figures.
+    acceleration setpoint.  Shared by the replay and report figures
+    (:func:`draw_command_pair` of their envelopes).
     """
+    return draw_command_pair(pair_envelopes(t_s, before, after), tau_s, title, xlabel,
+                             axis_names)
+
+
+def draw_command_pair(curves: tuple | None, tau_s: float, title: str, xlabel: str = "t [s]",
+                      axis_names: tuple[str, ...] = AXES) -> Figure:
+    """:func:`plot_command_pair` of the curves :func:`hexaid.plotting.pair_envelopes` gives:
+    per axis ``((t_s, before), (t_s, after))`` [s, m/s²]; None draws the note that the log
+    has no acceleration setpoint."""
     fig = Figure(figsize=(9.5, 6.0), layout=fixed_margins(top_in=0.62, gap_in=0.12))
     axs = fig.subplots(3, 1, sharex=True)
-    if before is None or after is None:
+    if curves is None:
         axs[0].text(0.5, 0.5, "the log has no acceleration setpoint", ha="center",
                     transform=axs[0].transAxes)
         return fig
-    for k, ax in enumerate(axs):
-        ax.plot(*envelope(t_s, before[:, k]), ls="--", lw=1.0, label="ẍ_d (before DOB)")
-        ax.plot(*envelope(t_s, after[:, k]), lw=1.0,
-                label=f"ẍ_d − d̂ (after, τ = {tau_s:g} s)")
+    for k, (ax, (b, a)) in enumerate(zip(axs, curves)):
+        ax.plot(*b, ls="--", lw=1.0, label="ẍ_d (before DOB)")
+        ax.plot(*a, lw=1.0, label=f"ẍ_d − d̂ (after, τ = {tau_s:g} s)")
         ax.set_ylabel(f"{axis_names[k]} [m/s²]")
         ax.grid(True, alpha=0.3)
     axs[0].legend(loc="lower left", bbox_to_anchor=(0.0, 1.02), fontsize=8, ncol=2,

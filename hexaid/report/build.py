@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -229,14 +230,29 @@ class _IdentView:
 
     @classmethod
     def of(cls, ident) -> "_IdentView":
-        from types import SimpleNamespace
-
         return cls(ident.to_dict(), {
             k: SimpleNamespace(**{f.name: getattr(c, f.name) for f in dataclasses.fields(c)})
             for k, c in ident.channels.items()})
 
     def to_dict(self) -> dict:
         return self.summary
+
+
+class _NoChannels:
+    """A flight without channels, for :func:`needs_identification`."""
+
+    @staticmethod
+    def has(_name: str) -> bool:
+        return False
+
+
+def needs_identification(vehicle) -> bool:
+    """Whether the report will identify values that ``vehicle`` lacks whatever the log holds
+    (:func:`hexaid.dob.missing_for_replay`: the models and the thrust delay; the thrust
+    scale also depends on the log's setpoint units), known before the log is read."""
+    from hexaid.dob import missing_for_replay
+
+    return bool(missing_for_replay(_NoChannels(), vehicle, "force"))
 
 
 def _check_reusable(rep, vehicle) -> None:
@@ -271,33 +287,41 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
 
 
 def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: tuple,
-             while_identifying=None) -> tuple[Any, list[str], Any, list[str], tuple | None, Any]:
+             while_identifying=None, worker=None
+             ) -> tuple[Any, list[str], Any, list[str], tuple | None, Any]:
     """Step 1: the vehicle completed by :func:`_identify`, with the log on the replay grid
     (:func:`_resampled`) and the model-free clock alignment (:func:`_early_alignment` of
     ``early_args`` and the resampled log) beside the identification on two processes when
     something is ``missing``: ``(vehicle, notes, identification or None, substitution
     warnings, early alignment or None, resampled log or None)``.  The identification runs
-    in the second process, which imports its modules itself (its result comes back as an
-    :class:`_IdentView`, which needs none of them here); this one resamples and aligns,
-    then calls ``while_identifying`` (no arguments, its result unused) while it waits."""
-    if missing:     # the model-free clock alignment beside the identification (2 processes)
-        from hexaid.parallel import run_tasks
-
-        def beside():
-            # the log on the replay grid, made once: for the clock alignment here (it needs
-            # no vehicle) and for the replays after the identification
-            resampled = _resampled(flight)
-            early = _early_alignment(*early_args, resampled)
-            _tau_bounds_beside(vehicle)
-            if while_identifying is not None:
-                while_identifying()
-            return early, resampled
-
-        (veh, notes, ident, substituted), (early, resampled) = run_tasks(
-            [lambda: _identify(flight, vehicle), beside], jobs, here=1)
-    else:
+    in ``worker`` (a :class:`hexaid.parallel.Worker`; default one forked here with ``jobs``),
+    which imports its modules itself (its result comes back as an :class:`_IdentView`,
+    which needs none of them here); this one calls ``while_identifying`` (no arguments,
+    its result unused), then resamples and aligns."""
+    if not missing:
         veh, notes, ident, substituted = _identify(flight, vehicle)
-        early = resampled = None
+        return veh, notes, ident, substituted, None, None
+    import contextlib
+
+    from hexaid.parallel import Worker, beside
+
+    def here():
+        if while_identifying is not None:
+            while_identifying()
+        # the log on the replay grid, made once: for the clock alignment here (it needs
+        # no vehicle) and for the replays after the identification
+        resampled = _resampled(flight)
+        early = _early_alignment(*early_args, resampled)
+        _tau_bounds_beside(vehicle)
+        return early, resampled
+
+    with contextlib.ExitStack() as stack:
+        if worker is None:      # forked now: the flight is in its memory, not pickled
+            own = stack.enter_context(Worker([lambda: _identify(flight, vehicle)], jobs))
+            identified = own.first[0]
+        else:
+            identified = worker.submit(_identify, flight, vehicle)
+        (veh, notes, ident, substituted), (early, resampled) = beside(here, identified)
     return veh, notes, ident, substituted, early, resampled
 
 
@@ -413,37 +437,28 @@ def _unaligned_report(common: dict, t: np.ndarray, est: tuple, crit: Criteria, v
                   notes=notes, series=series, **common)
 
 
-def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls_cell: list[Pull],
+def _compare_step(loadcell, flight, geom: TetherGeometry, al: Alignment, pulls: list[Pull],
                   t: np.ndarray, est: tuple, m: float, Q, fs: float, st: dict,
-                  stage, on_series=None, tau_s: float = 0.0, loadcell_q_d=None) -> tuple:
-    """Steps 4-5 of :func:`build_report`: the load cell on the replay grid ``t`` [s] through
-    Q (:func:`_loadcell_q_d`, or ``loadcell_q_d``, its result made beside the
-    identification: :func:`~hexaid.report.inputs.early_loadcell`), its pulls on the log
-    clock, the series and the metrics of the estimates ``est`` = ``(d_dob, d_force, u, cmd,
-    cmd_dob)`` (:func:`_all_metrics`).  ``on_series`` (optional) is called with the draft of
-    :func:`build_report` (``tau_s`` [s] the replay's τ) before the metrics.
+                  stage, loadcell_q_d=None) -> tuple:
+    """Step 4 of :func:`build_report`: the load cell on the replay grid ``t`` [s] through Q
+    (:func:`_loadcell_q_d`, or ``loadcell_q_d``, its result made beside the
+    identification: :func:`~hexaid.report.inputs.early_loadcell`) and the series of the
+    estimates ``est`` = ``(d_dob, d_force, u, cmd, cmd_dob)``; ``pulls`` on the log clock.
 
-    Returns ``(series, load-cell disturbance, pulls, metrics, per-axis metrics, dob_vs_raw,
-    warnings)``.
+    Returns ``(series, load-cell disturbance, Q·d where valid [m/s², NaN elsewhere], pull
+    windows [s], warnings)``.
     """
     d_dob, d_force, u, cmd, cmd_dob = est
     ld, q_d, warns = loadcell_q_d or _loadcell_q_d(loadcell, t, fs, m, geom, al, flight, Q, u)
     warns = list(warns)
     valid = ld.covered & (t >= t[0] + float(st.get("skip_start_s", 2.0)))
     q_v = np.where(valid[:, None], q_d, np.nan)
-    pulls = _pulls_on_log_clock(pulls_cell, al, t)
     windows = [(p.onset_s, p.end_s) for p in pulls]
 
     stage("comparing d̂ with the load cell")
     series = ReportSeries(t, d_dob, d_force, q_d, ld.accel_ned_mps2, u, cmd, cmd_dob, valid,
                           al.curve_offsets_s, al.curve_r)
-    if on_series is not None:
-        from types import SimpleNamespace
-
-        on_series(SimpleNamespace(series=series, pulls=pulls, alignment=al, tau_s=tau_s,
-                                  tau_range=None))
-    mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st)
-    return series, ld, pulls, mets, axes, vs_raw, warns
+    return series, ld, q_v, windows, warns
 
 
 # --------------------------------------------------------------------------- the report
@@ -451,7 +466,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
                  vehicle_path: Path | None = None, dob_replay=None,
                  jobs: int | None = None, on_stage=None, while_identifying=None,
-                 on_series=None) -> Report:
+                 on_figures=None, worker=None) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -482,17 +497,24 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     on_stage : callable, optional
         Called with the name of each stage as it starts (a progress indicator).
     while_identifying : callable, optional
-        Called without arguments in this process while the identification runs in another
-        (after it with ``jobs=1``; not at all when the vehicle has every identified value):
-        work for the waiting process that is not part of the report, such as importing the
-        modules that draw its figures.
-    on_series : callable, optional
-        Called once, when the series and the pulls are known and before the metrics, with a
-        draft of the report: an object with the :class:`Report`'s ``series``, ``pulls``,
-        ``alignment`` and ``tau_s`` (and ``tau_range`` None), for work that needs only
-        those, such as starting to draw the figures
+        Called without arguments in this process when the identification has started in
+        another (after it with ``jobs=1``; not at all when the vehicle has every identified
+        value), before the clock alignment: work that is not part of the report, such as
+        importing the modules that draw its figures (or sending that to ``worker``).
+    on_figures : callable, optional
+        Called as the data of the report's figures becomes known, with a draft of the report
+        and the figures' keys (:data:`hexaid.report.figdata.FIGURE_KEYS`) it can draw: an
+        object with the :class:`Report`'s ``series``, ``pulls``, ``alignment``, ``tau_s``
+        and ``tau_range``, of which those figures read (``series`` has the commands'
+        ``t_s``, ``accel_cmd_mps2`` and ``accel_cmd_dob_mps2`` in the first call).  First
+        ``("alignment", "commands")`` after the clock alignment, then ``("disturbance",
+        "tau")`` (``tau`` with a τ range) before the metrics: for starting to draw them
         (:func:`hexaid.report.write.early_figures`).  Not called when the clock alignment
         failed.
+    worker : hexaid.parallel.Worker, optional
+        The process that identifies (default one forked for it, with ``jobs``): the
+        command line forks it before the log is read, so that it imports the
+        identification's modules (scipy.signal, scipy.stats) while the log is read.
 
     Returns
     -------
@@ -519,7 +541,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         stage("identifying " + ", ".join(missing))
     veh, notes, ident, substituted, early, resampled = _vehicle(
         flight, vehicle, missing, jobs,
-        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm), while_identifying)
+        (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm), while_identifying,
+        worker)
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]
@@ -550,24 +573,35 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                   vehicle_used=_vehicle_used(veh, inp, missing), criteria=crit)
     if al.ambiguous:
         return _unaligned_report(common, t, est, crit, values, skipped, doubts, warnings, notes)
+    pulls = _pulls_on_log_clock(pulls_cell, al, t)
+    if on_figures is not None:
+        commands = SimpleNamespace(t_s=t, accel_cmd_mps2=rd.accel_cmd_mps2,
+                                   accel_cmd_dob_mps2=cmd_dob)
+        on_figures(SimpleNamespace(series=commands, pulls=pulls, alignment=al, tau_s=veh.tau_s,
+                                   tau_range=None), ("alignment", "commands"))
 
-    # 4-5. the load cell on the replay grid, through Q; the metrics
-    series, ld, pulls, mets, axes, vs_raw, cover_warnings = _compare_step(
-        loadcell, flight, geom, al, pulls_cell, t, est, m, Q, fs, st, stage, on_series,
-        veh.tau_s, early_loadcell(early, t, inp, m, veh))
+    # 4. the load cell on the replay grid, through Q
+    series, ld, q_v, windows, cover_warnings = _compare_step(
+        loadcell, flight, geom, al, pulls, t, est, m, Q, fs, st, stage,
+        early_loadcell(early, t, inp, m, veh))
     warnings += cover_warnings
-    for name in ("dob", "force"):
-        values[name] = mets[name].to_dict()
 
-    # 6. tau range
+    # 6. the τ range, before the metrics (it needs none): the figures start before them
     band, band_warnings = early_band(early, t, inp, m, veh) or _load_band(
         t, series.direction_ned, ld.accel_ned_mps2, ld.covered)
+    tau = _tau_step(vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)), ident_d, doubts,
+                    vehicle_path=vehicle_path or vehicle.source,
+                    log_name="" if flight.path is None else Path(flight.path).name)
+    if on_figures is not None:
+        on_figures(SimpleNamespace(series=series, pulls=pulls, alignment=al, tau_s=veh.tau_s,
+                                   tau_range=tau[0]), ("disturbance", "tau"))
+
+    # 5. the metrics; the lists and values in the order of steps 5 and 6
+    mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st)
+    for name in ("dob", "force"):
+        values[name] = mets[name].to_dict()
     warnings += band_warnings
-    tau_d = _tau_section(_tau_step(
-        vehicle, ident, veh, band, float(st.get("tau_epsilon", 0.5)), ident_d, doubts,
-        vehicle_path=vehicle_path or vehicle.source,
-        log_name="" if flight.path is None else Path(flight.path).name),
-        values, skipped, notes, warnings, doubts)
+    tau_d = _tau_section(tau, values, skipped, notes, warnings, doubts)
 
     # 7. criteria and verdict
     values["alignment"]["offset_ci95_s"] = al.offset_ci95_half_s

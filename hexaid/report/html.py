@@ -14,9 +14,10 @@ import base64
 import html
 import io
 import math
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping
 
-from matplotlib.figure import Figure
+if TYPE_CHECKING:      # a page of PNG bytes drawn elsewhere needs no matplotlib (issue 18)
+    from matplotlib.figure import Figure
 
 from hexaid.report.build import DEPARTURES, Report
 from hexaid.report.metrics import Metrics
@@ -211,7 +212,7 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
     figures : mapping key -> Figure or PNG bytes
         ``disturbance``, ``alignment``, ``commands``, ``tau`` (those present are shown).
     """
-    figs = {k: (figure_png(v) if isinstance(v, Figure) else v) for k, v in figures.items()}
+    figs = {k: (v if isinstance(v, bytes) else figure_png(v)) for k, v in figures.items()}
     al = report.alignment
     label = report.verdict.upper()
     verdict = f'<span class="verdict {_e(report.verdict)}" id="verdict">{_e(label)}</span>'

@@ -8,8 +8,8 @@ from pathlib import Path
 from hexaid.io.atomic import atomic_dir
 from hexaid.report.build import Report
 
-__all__ = ["REPORT_FILES", "FIGURE_GROUPS", "EARLY_FIGURES", "early_figures", "figure_pngs",
-           "report_json_text", "write_report"]
+__all__ = ["REPORT_FILES", "FIGURE_GROUPS", "early_figures", "figure_pngs", "report_json_text",
+           "write_report"]
 
 #: the files of a report folder
 REPORT_FILES = ("report.html", "report.json", "junit.xml")
@@ -28,57 +28,71 @@ def report_json_text(report: Report) -> str:
 FIGURE_GROUPS = (("disturbance", "commands"), ("alignment", "tau"))
 
 
-#: the figures that need only the report's series, pulls, alignment and τ (not its metrics
-#: or τ range): :func:`early_figures` draws them in a second process while the metrics and
-#: the τ range are computed.  On the 60-minute benchmark flight 1.14 CPU-s, against the τ
-#: figure's 0.58 and the metrics' and τ range's 0.76 here
-EARLY_FIGURES = ("disturbance", "alignment", "commands")
+def _draw_data(data) -> dict[str, bytes]:
+    """PNG bytes of the figures of ``data`` (:func:`hexaid.report.figdata.figure_data`)."""
+    from hexaid.report.figures import figures_from_data
+    from hexaid.report.html import figure_png
+
+    return {k: figure_png(f) for k, f in figures_from_data(data).items()}
 
 
 def _draw(report, keys: tuple[str, ...]) -> dict[str, bytes]:
     """PNG bytes of the figures ``keys`` of ``report`` (:func:`report_figures`)."""
-    from hexaid.report.figures import report_figures
-    from hexaid.report.html import figure_png
+    from hexaid.report.figdata import figure_data
 
-    return {k: figure_png(f) for k, f in report_figures(report, keys).items()}
+    return _draw_data(figure_data(report, keys))
 
 
-def early_figures(draft, jobs: int | None = None):
-    """Start drawing :data:`EARLY_FIGURES` of ``draft`` in a second process
-    (:func:`hexaid.parallel.in_child`); returns a callable that waits for their PNG bytes
-    (``{key: bytes}``), to pass to :func:`write_report` as ``drawn``.
+def early_figures(draft, keys: tuple[str, ...] | None = None, jobs: int | None = None,
+                  worker=None):
+    """Start drawing the figures ``keys`` (default all) of ``draft`` in another process;
+    returns a callable that waits for their PNG bytes (``{key: bytes}``), to pass to
+    :func:`write_report` as ``drawn``.
 
-    ``draft`` is what :func:`~hexaid.report.build.build_report` gives its ``on_series``:
-    an object with the report's ``series``, ``pulls``, ``alignment``, ``tau_s`` and
-    ``tau_range`` (None).  The bytes are those :func:`figure_pngs` draws from the report.
-    With ``jobs`` 1 they are drawn here at once.
+    ``draft`` and ``keys`` are what :func:`~hexaid.report.build.build_report` gives its
+    ``on_figures``: an object with the report's ``series``, ``pulls``, ``alignment``,
+    ``tau_s`` and ``tau_range``, what the figures need.  Their data is thinned here
+    (:func:`hexaid.report.figdata.figure_data`, about 100 kB) and drawn by ``worker`` (a
+    :class:`hexaid.parallel.Worker`, which imports matplotlib itself: this process then
+    never does, issue 18), else in a child forked now (:func:`hexaid.parallel.in_child`;
+    with ``jobs`` 1 here at once).  The bytes are those :func:`figure_pngs` draws from the
+    report.
     """
+    from hexaid.report.figdata import figure_data
+
+    data = figure_data(draft, keys)
+    if worker is not None:
+        return worker.submit(_draw_data, data)
     import matplotlib.figure  # noqa: F401 - imported once, before the child forks
 
     import hexaid.report.figures  # noqa: F401
     import hexaid.report.html  # noqa: F401
     from hexaid.parallel import in_child
 
-    return in_child(lambda: _draw(draft, EARLY_FIGURES), jobs)
+    return in_child(lambda: _draw_data(data), jobs)
 
 
 def figure_pngs(report: Report, jobs: int | None = None, drawn=None) -> dict[str, bytes]:
     """The report's figures as PNG bytes, in display order, drawn in :data:`FIGURE_GROUPS`
     on up to ``jobs`` processes (:func:`hexaid.parallel.run_tasks`: the same bytes as one
-    process draws).  With ``drawn`` (the callable :func:`early_figures` returns) only the
-    figures not in :data:`EARLY_FIGURES` are drawn here, and ``drawn()`` gives the rest."""
-    import matplotlib.figure  # noqa: F401 - imported once, before the children fork
+    process draws).  With ``drawn`` (the callable :func:`early_figures` returns) those it
+    gives are not drawn again."""
+    from hexaid.report.figdata import figure_keys
 
-    from hexaid.parallel import run_tasks
-    from hexaid.report.figures import FIGURE_KEYS
+    keys = figure_keys(report)
+    got = {} if drawn is None else dict(drawn())
+    rest = tuple(k for k in keys if k not in got)
+    if rest and drawn is not None:
+        got.update(_draw(report, rest))
+    elif rest:
+        import matplotlib.figure  # noqa: F401 - imported once, before the children fork
 
-    if drawn is not None:
-        mine = _draw(report, tuple(k for k in FIGURE_KEYS if k not in EARLY_FIGURES))
-        got = {**drawn(), **mine}
-    else:
-        parts = run_tasks([lambda g=g: _draw(report, g) for g in FIGURE_GROUPS], jobs)
-        got = {k: v for part in parts for k, v in part.items()}
-    return {k: got[k] for k in FIGURE_KEYS if k in got}
+        from hexaid.parallel import run_tasks
+
+        groups = [g for g in (tuple(k for k in grp if k in rest) for grp in FIGURE_GROUPS) if g]
+        for part in run_tasks([lambda g=g: _draw(report, g) for g in groups], jobs):
+            got.update(part)
+    return {k: got[k] for k in keys if k in got}
 
 
 def write_report(report: Report, out_dir: str | Path, jobs: int | None = None,
