@@ -197,14 +197,7 @@ def in_child(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], A
     """
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     if jobs <= 1 or not _can_fork():
-        box: list = [None]
-        recorded = _run_recorded(task, box, 0)
-
-        def done() -> Any:
-            _issue(recorded)
-            return box[0]
-
-        return done
+        return _run_now(task)
     child = _spawn(task)
 
     def wait() -> Any:
@@ -337,7 +330,7 @@ class Worker:
         self.reruns = 0
         self.first: list[Callable[[], Any]] = []
         if self._serial:
-            self.first = [self._run_here(t) for t in first]
+            self.first = [_run_now(t) for t in first]
             return
         import queue
         import threading
@@ -373,7 +366,7 @@ class Worker:
         and its tasks not done run here).
         """
         if self._serial:
-            return self._run_here(lambda: fn(*args))
+            return _run_now(lambda: fn(*args))
         i = len(self._tasks)
         self._tasks.append(lambda: fn(*args))
         try:
@@ -385,16 +378,6 @@ class Worker:
         if self._pid is not None:
             self._outbox.put((i, fn, args))
         return self._waiter(i)
-
-    def _run_here(self, task: Callable[[], Any]) -> Callable[[], Any]:
-        box: list = [None]
-        recorded = _run_recorded(task, box, 0)
-
-        def done() -> Any:
-            _issue(recorded)
-            return box[0]
-
-        return done
 
     def _waiter(self, i: int) -> Callable[[], Any]:
         box: list = []                    # (True, result) once known; a second wait reuses it
@@ -479,27 +462,17 @@ class Worker:
 
     # ------------------------------------------------------------------ the worker
     def _fork(self, first: list[Callable[[], Any]]) -> int | None:
-        sys.stdout.flush()
-        sys.stderr.flush()
         tasks_r, tasks_w = os.pipe()
         res_r, res_w = os.pipe()
-        try:
-            pid = os.fork()
-        except OSError:
-            for fd in (tasks_r, tasks_w, res_r, res_w):
-                os.close(fd)
+
+        def body() -> None:
+            os.close(tasks_w)
+            os.close(res_r)
+            _serve(first, tasks_r, res_w)
+
+        pid = _fork_running(body, (tasks_r, tasks_w, res_r, res_w))
+        if pid is None:
             return None
-        if pid == 0:                      # the worker: never returns
-            code = 1
-            try:
-                os.close(tasks_w)
-                os.close(res_r)
-                _serve(first, tasks_r, res_w)
-                code = 0
-            except BaseException:         # noqa: BLE001 - this process re-runs the tasks
-                pass
-            finally:
-                os._exit(code)
         os.close(tasks_r)
         os.close(res_w)
         self._to_worker, self._from_worker = tasks_w, res_r
@@ -552,6 +525,19 @@ def beside(task: Callable[[], Any], elsewhere: Callable[[], Any]) -> tuple[Any, 
     return first, box[0]
 
 
+def _run_now(task: Callable[[], Any]) -> Callable[[], Any]:
+    """Run ``task`` here at once; returns a callable that issues its warnings and returns its
+    result (or raises its exception), as a wait for a child's task does."""
+    box: list = [None]
+    recorded = _run_recorded(task, box, 0)
+
+    def done() -> Any:
+        _issue(recorded)
+        return box[0]
+
+    return done
+
+
 def _run_recorded(task: Callable[[], Any], results: list, i: int) -> tuple:
     """Run ``task`` here into ``results[i]`` with its warnings recorded (issued later, in
     the serial order, by :func:`_issue`): ``(warnings, exception or None)``."""
@@ -573,38 +559,52 @@ def _issue(recorded: tuple) -> None:
         raise exc
 
 
-def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
-    """Fork a child that runs ``task`` and writes ``pickle((True, result, warnings))`` to a
-    pipe (``warnings``: the task's ``(message, category, filename, lineno)``)."""
+def _fork_running(body: Callable[[], None], fds: tuple[int, ...]) -> int | None:
+    """Fork a child that runs ``body()`` and ends (exit status 0, or 1 when it raised);
+    returns its pid, or None when ``fork`` failed (``fds``, the pipes made for it, are then
+    closed)."""
     sys.stdout.flush()
     sys.stderr.flush()
-    r, w = os.pipe()
     try:
         pid = os.fork()
     except OSError:
-        os.close(r)
-        os.close(w)
+        for fd in fds:
+            os.close(fd)
         return None
     if pid == 0:                          # the child: never returns
         code = 1
         try:
-            os.close(r)
-            from hexaid.progress import disabled
-
-            with disabled(), warnings.catch_warnings(record=True) as caught:
-                # one progress bar (the parent's); the task's warnings go back to the
-                # parent, which re-issues them: the same warnings as the serial run
-                result = task()
-            found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
-            # pickled straight into the pipe: the arrays' bytes are written from their own
-            # memory (protocol 5), not first copied into one bytes object (issue 18)
-            with os.fdopen(w, "wb") as fh:
-                pickle.dump((True, result, found), fh, protocol=pickle.HIGHEST_PROTOCOL)
+            body()
             code = 0
         except BaseException:             # noqa: BLE001 - the parent re-runs the task
             pass
         finally:
             os._exit(code)
+    return pid
+
+
+def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
+    """Fork a child that runs ``task`` and writes ``pickle((True, result, warnings))`` to a
+    pipe (``warnings``: the task's ``(message, category, filename, lineno)``)."""
+    r, w = os.pipe()
+
+    def body() -> None:
+        os.close(r)
+        from hexaid.progress import disabled
+
+        with disabled(), warnings.catch_warnings(record=True) as caught:
+            # one progress bar (the parent's); the task's warnings go back to the
+            # parent, which re-issues them: the same warnings as the serial run
+            result = task()
+        found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+        # pickled straight into the pipe: the arrays' bytes are written from their own
+        # memory (protocol 5), not first copied into one bytes object (issue 18)
+        with os.fdopen(w, "wb") as fh:
+            pickle.dump((True, result, found), fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+    pid = _fork_running(body, (r, w))
+    if pid is None:
+        return None
     os.close(w)
     return pid, r
 
