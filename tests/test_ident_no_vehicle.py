@@ -93,3 +93,21 @@ def test_a_wrong_thrust_pid_is_flagged_not_trusted(truth):
     assert "eq. 15 with the vehicle file's thrust PID" in th.why
     c = res.channels["thrust"]
     assert not c.reliable and c.why.startswith("its nominal model, the thrust model")
+
+
+def test_the_structure_reason_names_what_it_most_likely_is():
+    """The reason's hint follows the evidence: with a good fit and no PID, a thrust loop to
+    give in the vehicle file; with a poor fit (tether flights: 31-49 %, 36-89 % of the
+    residual explained), an external force the position loop answers; under the limit, none."""
+    from types import SimpleNamespace
+
+    from hexaid.ident.reliability import structure_misses
+
+    good = SimpleNamespace(residual_setpoint_r2=0.52, pid=None, fit_percent=94.0, pi_tried=(93.0, 0.4))
+    poor = SimpleNamespace(residual_setpoint_r2=0.36, pid=None, fit_percent=31.0, pi_tried=None)
+    assert "give its PID in the vehicle file" in structure_misses(good)
+    assert "eq. 15 with the PID fitted did not explain it: fit 93 %, 40 %" in structure_misses(good)
+    assert "external force" in structure_misses(poor) and "give its PID" not in structure_misses(poor)
+    assert structure_misses(SimpleNamespace(residual_setpoint_r2=0.25, pid=None, fit_percent=90.0)) == ""
+    assert structure_misses(SimpleNamespace(residual_setpoint_r2=float("nan"), pid=None,
+                                            fit_percent=90.0)) == ""

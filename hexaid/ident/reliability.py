@@ -129,6 +129,11 @@ def structure_misses(th) -> str:
             else "eq. 15 with the vehicle file's thrust PID")
     hint = ("; a thrust controller closing the loop around the rotors (the paper's eq. 15) "
             "leaves this: give its PID in the vehicle file" if th.pid is None else "")
+    if not (_finite(th.fit_percent) and th.fit_percent >= MIN_FIT_PERCENT):
+        # a poor fit: the residual is mostly what the model does not hold, most often an
+        # external force the position loop answers (the command then follows the force)
+        hint = ("; with a fit this poor, most likely an external force the position loop "
+                "answers (a tether's pull, contact), else a thrust path the model does not hold")
     tried = getattr(th, "pi_tried", None)
     if tried:
         hint += (f" (eq. 15 with the PID fitted did not explain it: fit {tried[0]:.0f} %, "
