@@ -504,6 +504,68 @@ def test_lowpass_packed_is_scipys_sosfiltfilt_bit_for_bit(fs, highpass):
     assert lowpass_packed(x, lengths, 50.0, 20.0) is x          # too slow to filter
 
 
+def test_lowpass_packed_adjoint_is_the_transpose_of_the_band_filter():
+    """``(H x)·u = x·(Hᵀ u)`` for random ``x`` and ``u``, ``H`` lowpass_packed and ``Hᵀ``
+    lowpass_packed_adjoint: short ranges left as they are, ranges shorter than the pad, and
+    a grid too slow to filter; and ``Hᵀ u`` is not ``H u`` (the odd extension at the ends
+    of a range makes the filter's matrix unsymmetric)."""
+    from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
+
+    rng = np.random.default_rng(5)
+    for lengths, fs, hp in (([400, 9, 1300], 250.0, 1.0), ([700], 250.0, None), ([60, 300], 100.0, 1.0),
+                            ([200], 50.0, 1.0)):
+        n = sum(lengths)
+        for _ in range(3):
+            x, u = rng.standard_normal(n), rng.standard_normal(n)
+            Hx = lowpass_packed(x, lengths, fs, 20.0, hp)
+            Htu = lowpass_packed_adjoint(u, lengths, fs, 20.0, hp)
+            assert float(Hx @ u) == pytest.approx(float(x @ Htu), rel=1e-12, abs=1e-12 * n)
+        Hu = lowpass_packed(u, lengths, fs, 20.0, hp)
+        if fs >= 60.0:
+            assert np.linalg.norm(Htu - Hu) > 0.1 * np.linalg.norm(Hu), (lengths, fs, hp)
+        else:
+            assert Htu is u
+
+
+def test_filtered_covariance_with_the_filters_transpose_is_the_closed_form():
+    """A linear fit of the band-passed residual on three ranges (1-20 Hz at 250 Hz, as the
+    thrust fit): the estimate is ``M y`` with ``M = (XᵀHᵀHX)⁻¹ XᵀHᵀH``, so its covariance is
+    ``σ² M Mᵀ`` exactly.  filtered_covariance with the filter's transpose gives its σ
+    within 10 % (root of the mean reported variance over 40 noise draws: 5 % above, the
+    Newey-West terms' noise and their floor at the white-noise covariance); with the filter
+    in place of its transpose (before session 8) the first parameter's σ was 40 % short."""
+    from hexaid.ident.fit import filtered_covariance
+    from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
+
+    fs, lengths, sd = 250.0, [1000, 2500, 1200], 0.1
+    n = sum(lengths)
+    t = np.arange(n) / fs
+    X = np.stack([np.sin(2 * np.pi * 2.0 * t) * np.exp(-0.1 * t),
+                  np.sign(np.sin(2 * np.pi * 0.7 * t + 0.3))], axis=1)
+
+    def filt(v):
+        return lowpass_packed(v, lengths, fs, 20.0, 1.0)
+
+    def adj(v):
+        return lowpass_packed_adjoint(v, lengths, fs, 20.0, 1.0)
+    HX = np.stack([filt(X[:, i]) for i in range(2)], axis=1)
+    M = np.linalg.solve(HX.T @ HX, np.stack([adj(HX[:, i]) for i in range(2)]))
+    exact = sd * sd * np.diag(M @ M.T)
+    rng = np.random.default_rng(7)
+    got, old = [], []
+    for _ in range(40):
+        y = X @ np.array([1.0, 0.5]) + rng.normal(0.0, sd, n)
+        th = M @ y
+
+        def raw(x, y=y):
+            return y - X @ x
+        args = (raw, th, filt, lengths, [1.0, 1.0], [-9.0, -9.0], [9.0, 9.0], [0, 1])
+        got.append(np.diag(filtered_covariance(*args, adj)[0]))
+        old.append(np.diag(filtered_covariance(*args)[0]))
+    assert np.sqrt(np.mean(got, axis=0)) == pytest.approx(np.sqrt(exact), rel=0.10)
+    assert np.sqrt(np.mean(old, axis=0)[0] / exact[0]) < 0.7
+
+
 def test_few_blocks_factor_is_students_t_over_the_normal_quantile():
     """The bootstrap's widening for n blocks: t_{0.975, n-1} / z_{0.975} * sqrt(n / (n-1)),
     against scipy.stats' quantiles."""

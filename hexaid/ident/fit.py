@@ -339,17 +339,22 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
 
 def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
                         filt: Callable[[np.ndarray], np.ndarray], lengths: Sequence[int],
-                        x_scale, lower, upper, free: Sequence[int]
+                        x_scale, lower, upper, free: Sequence[int],
+                        adjoint: Callable[[np.ndarray], np.ndarray] | None = None
                         ) -> tuple[np.ndarray, int, np.ndarray]:
     """HAC covariance of the parameters ``free`` of a fit that minimised ``‖filt(raw(x))‖²``.
 
-    ``filt`` is a linear, zero-phase (symmetric) filter of the packed residual, such as
-    :func:`hexaid.ident.thrust.lowpass_packed`.  The optimum solves ``Σ_t W_t r_t = 0``
-    with ``r = raw(x)`` the unfiltered residual and ``W = filt(filt(J))``; the covariance
-    is :func:`hac_covariance` of those equations, its Bartlett window taken from the
+    ``filt`` is a linear filter ``H`` of the packed residual, such as
+    :func:`hexaid.ident.thrust.lowpass_packed`, and ``adjoint`` its transpose ``Hᵀ``
+    (:func:`hexaid.ident.thrust.lowpass_packed_adjoint`; default ``filt`` itself, right only
+    for a filter whose matrix is symmetric).  The optimum solves ``Σ_t W_t r_t = 0`` with
+    ``r = raw(x)`` the unfiltered residual and ``W = Hᵀ H J``; the covariance is
+    :func:`hac_covariance` of those equations, its Bartlett window taken from the
     unfiltered residual.  The plain Newey-West estimate on the filtered residual is too
     narrow: the filter's memory (a 1 Hz high-pass: about a second) is longer than the
-    window that residual's autocorrelation gives.
+    window that residual's autocorrelation gives.  A zero-phase filter padded at the ends
+    (scipy's ``filtfilt``) is not symmetric near them: ``H`` in place of ``Hᵀ`` left out
+    the end samples' weight and gave the thrust model's intervals 10-30 % too narrow.
 
     Parameters
     ----------
@@ -359,6 +364,8 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
         The optimum.
     filt : callable
         The filter of a packed residual vector.
+    adjoint : callable, optional
+        Its transpose (default ``filt``).
     lengths : sequence of int
         Segment lengths of the residual.
     x_scale, lower, upper : sequence of float
@@ -380,7 +387,8 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
     sc = np.asarray(x_scale, dtype=np.float64)
     J = _jacobian(raw, x, 1e-4 * sc, np.asarray(lower, dtype=np.float64),
                   np.asarray(upper, dtype=np.float64))[:, list(free)]
-    W = np.stack([filt(filt(J[:, i])) for i in range(J.shape[1])], axis=1)
+    back = filt if adjoint is None else adjoint
+    W = np.stack([back(filt(J[:, i])) for i in range(J.shape[1])], axis=1)
     cov, lag = hac_covariance(J, raw(x), lengths, W=W)
     return cov, lag, J
 

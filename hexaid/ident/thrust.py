@@ -58,8 +58,8 @@ import numpy as np
 
 from hexaid.core.pid import PID
 
-__all__ = ["ThrustModel", "thrust_tf", "lowpass_packed", "CI_METHOD", "LOWPASS_HZ", "HIGHPASS_HZ",
-           "FIT_BUDGET"]
+__all__ = ["ThrustModel", "thrust_tf", "lowpass_packed", "lowpass_packed_adjoint", "CI_METHOD", "LOWPASS_HZ",
+           "HIGHPASS_HZ", "FIT_BUDGET"]
 
 #: [Hz] the thrust fit compares the measured and the model's thrust below this (module
 #: docstring): above the bandwidth of any rotor lag the fit accepts as plausible
@@ -160,6 +160,73 @@ def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWP
                 out[pos:pos + n] = sosfiltfilt(sos, seg, padlen=min(pad, n - 1))
             else:
                 out[pos:pos + n] = _filtfilt(sos, zi, seg, min(pad, n - 1), kernel)
+        pos += n
+    return out
+
+
+def _causal(sos: np.ndarray, x: np.ndarray, zi: np.ndarray | None, kernel) -> np.ndarray:
+    """The sections ``sos`` run forward over the 1-D ``x`` from the state ``zi`` (zero when
+    None): :func:`scipy.signal.sosfilt`, on scipy's kernel when there is one."""
+    z0 = np.zeros((sos.shape[0], 2)) if zi is None else zi
+    if kernel is None:          # pragma: no cover
+        from scipy.signal import sosfilt
+
+        return sosfilt(sos, x, zi=z0)[0]
+    y = np.array(x, dtype=np.float64, order="C").reshape(1, -1)
+    kernel(sos, y, np.array(z0, dtype=np.float64).reshape(1, -1, 2))
+    return y[0]
+
+
+def _filtfilt_adjoint(sos: np.ndarray, zi: np.ndarray, u: np.ndarray, padlen: int, kernel) -> np.ndarray:
+    """``Hᵀ u`` for the linear map ``H`` of :func:`_filtfilt` on a range of ``u.size`` samples.
+
+    ``H = S R (F + g e₀ᵀ) R (F + g e₀ᵀ) E``: ``E`` the odd extension by ``padlen`` samples at
+    each end, ``F`` the causal filter from rest, ``g`` its response to the initial state
+    ``zi`` (which each pass scales by its first input sample, the ``e₀ᵀ``), ``R`` the time
+    reversal and ``S`` the cut back to the range.  The transpose of the causal ``F`` is the
+    filter run backward in time, ``R F R``; so ``Hᵀ = Eᵀ (Fᵀ + e₀ gᵀ) R (Fᵀ + e₀ gᵀ) R Sᵀ``.
+    The odd extension is not symmetric (each end sample enters the pad ``2 padlen`` times),
+    so ``Hᵀ`` differs from ``H`` within about ``padlen`` samples of the ends."""
+    p, n = padlen, u.size
+    N = n + 2 * p
+    g = _causal(sos, np.zeros(N), zi, kernel)
+
+    def pass_t(v):             # (F + g e0^T)^T v = R F R v + e0 (g . v)
+        w = _causal(sos, v[::-1], None, kernel)[::-1]
+        w[0] += float(g @ v)
+        return w
+
+    v = np.zeros(N)
+    v[p:p + n] = u[::-1]                        # R S^T u
+    q = pass_t(pass_t(v)[::-1])                 # (F + g e0^T)^T R (F + g e0^T)^T R S^T u
+    out = q[p:p + n].copy()                     # E^T: the range itself,
+    out[0] += 2.0 * q[:p].sum()                 # the left pad 2 x0 - x[p - i],
+    out[1:p + 1] -= q[:p][::-1]
+    out[n - 1] += 2.0 * q[p + n:].sum()         # the right pad 2 x[n-1] - x[n-2-j]
+    out[n - 1 - p:n - 1] -= q[p + n:][::-1]
+    return out
+
+
+def lowpass_packed_adjoint(u: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
+                           highpass_hz: float | None = None) -> np.ndarray:
+    """The transpose of :func:`lowpass_packed` (the same arguments) applied to ``u``.
+
+    ``lowpass_packed`` is linear, ``y = H x``, but ``H`` is not symmetric: the odd extension
+    at each range's ends gives the end samples a large weight in the filtered signal near
+    the ends.  A least-squares fit of ``H r`` solves ``Jᵀ Hᵀ H r = 0``, so the covariance of
+    its estimates needs ``Hᵀ`` (:func:`hexaid.ident.fit.filtered_covariance`); using ``H`` in
+    its place made the thrust model's intervals about 10-30 % too narrow
+    (docs/method.md, "Interval coverage").  Ranges ``lowpass_packed`` leaves as they are
+    (too short to pad) and a ``u`` too slow to filter are passed through alike."""
+    if not fs_hz >= 3.0 * cutoff_hz:
+        return u
+    sos, pad, zi = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)
+    kernel = _sosfiltfilt_kernel()
+    out = np.array(u, dtype=np.float64, copy=True)
+    pos = 0
+    for n in lengths:
+        if n > 3 * (2 * sos.shape[0] + 1):
+            out[pos:pos + n] = _filtfilt_adjoint(sos, zi, out[pos:pos + n], min(pad, n - 1), kernel)
         pos += n
     return out
 

@@ -45,6 +45,7 @@ from hexaid.ident.thrust import (
     LOWPASS_HZ,
     ThrustModel,
     lowpass_packed,
+    lowpass_packed_adjoint,
     thrust_tf,
 )
 
@@ -63,9 +64,10 @@ def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
 
 
 def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
-                     banded: bool) -> FitResult:
+                     banded: bool, adjoint=None) -> FitResult:
     """``fr`` of a fit of the filtered residual ``filt(raw(x))`` with the covariance of
-    :func:`hexaid.ident.fit.filtered_covariance`.  ``banded`` (a band without the mean):
+    :func:`hexaid.ident.fit.filtered_covariance` (``adjoint``: the filter's transpose).
+    ``banded`` (a band without the mean):
     the offset (last parameter) is set to the mean unfiltered residual of the fitted
     model; its variance is that of a mean of samples correlated over the covariance's
     Bartlett window plus the band parameters' errors through it (the offset then carries
@@ -76,7 +78,7 @@ def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
     if banded:
         x[-1] = 0.0
         x[-1] = float(np.mean(raw(x)))
-    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free)
+    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint)
     cov = np.zeros((p, p))
     cov[np.ix_(free, free)] = cov_f
     if banded:
@@ -270,6 +272,12 @@ class _ThrustFit:
                                            shift=True)
         return fun, lengths
 
+    def band_adjoint(self, u, lengths, edge):
+        """The transpose of :meth:`band` on the grid (:func:`~hexaid.ident.thrust.lowpass_packed_adjoint`)."""
+        if not self.filtered:
+            return u
+        return lowpass_packed_adjoint(u, lengths, self.fs, self.top, highpass_hz=edge)
+
     def measured(self, rr):
         """The measured thrust on ``rr``, filtered as the residual is."""
         return self.band(np.concatenate([self.y[a:b] for a, b in rr]), [b - a for a, b in rr],
@@ -435,7 +443,11 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
 
         def filt(v):
             return f.band(v, lens, edge)
-        fr = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None)
+
+        def adjoint(v):
+            return f.band_adjoint(v, lens, edge)
+        fr = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None,
+                              adjoint=adjoint)
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
