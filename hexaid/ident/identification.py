@@ -31,7 +31,7 @@ from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, join
 from hexaid.ident.segments import SegmentOptions, Segments, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
 from hexaid.ident.thrust import thrust_tf
-from hexaid.ident.thrust_fit import fit_thrust
+from hexaid.ident.thrust_fit import THRUST_LAG_BOUNDS, fit_thrust
 from hexaid.io.flight import Flight
 from hexaid.io.rates import MIN_RATE_HZ, rate_warnings
 from hexaid.io.vehicle import Vehicle
@@ -44,17 +44,46 @@ WIDE_CI_S = 0.02
 
 
 def _tn_sigma_factory(names: Sequence[str], values: Sequence[float], cov: np.ndarray,
-                      tf_of, rel_step: float = 0.05):
-    """``tn -> σ(T_n)`` by central differences of T_n over the named parameters."""
+                      tf_of, rel_step: float = 0.05, bounds: Sequence[tuple[float, float]] | None = None):
+    """``tn -> σ(T_n)`` [s] from the parameters' covariance ``cov``.
+
+    Without ``bounds``: ``gᵀ cov g``, ``g`` T_n's gradient by central differences of
+    ``rel_step`` of each value.  With ``bounds`` (each parameter's ``(lo, hi)``, those of
+    its fit): T_n is evaluated at the ends of the covariance's principal axes,
+    ``x ± √λᵢ vᵢ`` (clipped to the bounds), and ``σ² = Σᵢ ((T_n(x + √λᵢ vᵢ) - T_n(x -
+    √λᵢ vᵢ)) / 2)²``: the same as the gradient when T_n is linear over the parameters'
+    uncertainty, and T_n's actual change over it when that uncertainty is of the order of
+    the values (the thrust model's T_th and ζ out of its class, where one trades for the
+    other along a ridge of the fit, or a fit at a bound, where the local gradient says
+    little about T_n one σ away).  An axis whose end gives no T_n falls back to the
+    gradient."""
+    def gradient(tn, i) -> float:
+        v = values[i]
+        h = rel_step * abs(v) if v else rel_step
+        vp, vm = list(values), list(values)
+        vp[i], vm[i] = v + h, max(v - h, 1e-9)
+        return (tn(*tf_of(vp)) - tn(*tf_of(vm))) / (vp[i] - vm[i])
+
     def sigma(tn) -> float:
-        g = []
-        for i, v in enumerate(values):
-            h = rel_step * abs(v) if v else rel_step
-            vp, vm = list(values), list(values)
-            vp[i], vm[i] = v + h, max(v - h, 1e-9)
-            g.append((tn(*tf_of(vp)) - tn(*tf_of(vm))) / (vp[i] - vm[i]))
-        g = np.asarray(g)
-        var = float(g @ cov @ g)
+        c = np.asarray(cov, dtype=np.float64)
+        if bounds is not None and np.all(np.isfinite(c)):
+            lam, vec = np.linalg.eigh(0.5 * (c + c.T))
+            x = np.asarray(values, dtype=np.float64)
+            lo = np.array([b[0] for b in bounds])
+            hi = np.array([b[1] for b in bounds])
+            var = 0.0
+            for k in range(lam.size):
+                if not lam[k] > 0:
+                    continue
+                step = np.sqrt(lam[k]) * vec[:, k]
+                ends = [tn(*tf_of(list(np.clip(x + sgn * step, lo, hi)))) for sgn in (1.0, -1.0)]
+                d = 0.5 * (ends[0] - ends[1])
+                if not np.isfinite(d):
+                    d = float(np.asarray([gradient(tn, i) for i in range(x.size)]) @ step)
+                var += d * d
+        else:
+            g = np.asarray([gradient(tn, i) for i in range(len(values))])
+            var = float(g @ c @ g)
         return float(np.sqrt(var)) if np.isfinite(var) and var > 0 else 0.0
     return sigma
 
@@ -562,7 +591,8 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float, 
     iT, iz = names.index("T_th"), names.index("zeta")
     cov2 = thrust.cov[np.ix_([iT, iz], [iT, iz])]
     sig_fn = _tn_sigma_factory(("T_th", "zeta"), [thrust.T_th_s, thrust.zeta], cov2,
-                               lambda v: thrust_tf(v[0], v[1], thrust.pid, thrust.accel_filter_hz))
+                               lambda v: thrust_tf(v[0], v[1], thrust.pid, thrust.accel_filter_hz),
+                               bounds=THRUST_LAG_BOUNDS)
     sd_td = float(np.sqrt(thrust.cov[names.index("T_d"), names.index("T_d")]))
     rate_t = min(sig.rates_hz.get("thrust_sp", sig.fs_hz), sig.rates_hz.get("accel", sig.fs_hz))
     segs_t = _restricted(segs, thrust.ranges) if thrust.excluded_s else segs

@@ -49,7 +49,10 @@ from hexaid.ident.thrust import (
     thrust_tf,
 )
 
-__all__ = ["fit_thrust"]
+__all__ = ["fit_thrust", "THRUST_LAG_BOUNDS"]
+
+#: the bounds of the rotor lag's T_th [s] and ζ in the thrust fit, ``((lo, hi), (lo, hi))``
+THRUST_LAG_BOUNDS = ((1e-3, 1.0), (0.05, 5.0))
 
 
 def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
@@ -125,8 +128,9 @@ def _thrust_starts(sig: IdentSignals, segs: Segments, pid: PID | None, f_acc: fl
     for T0, z0 in pairs:
         x = [T0, z0, Td0, 0.0]
         starts.append(x if fixed_K else [K0] + x)
-    lo = [1e-3, 0.05, 0.0, -np.inf]
-    hi = [1.0, 5.0, 0.5, np.inf]
+    (T_lo, T_hi), (z_lo, z_hi) = THRUST_LAG_BOUNDS
+    lo = [T_lo, z_lo, 0.0, -np.inf]
+    hi = [T_hi, z_hi, 0.5, np.inf]
     offset_scale = max(0.01 * (sig.mass_kg if fixed_K else 1.0) * G_MPS2, 1e-3)
     scale = [0.05, 0.5, 0.05, offset_scale]
     if not fixed_K:
