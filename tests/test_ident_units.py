@@ -616,3 +616,22 @@ def test_loop_choice_prefers_the_attitude_loop_and_flags_an_impossible_rate_loop
     assert best is att and choice["consistent"] is False and "exceeds" in choice["disagreement"]
     judged = _judged(best.delays, opts, {"loop_choice": choice})
     assert not judged.reliable and judged.why.startswith("the rate loop's T_d 75.0 ms")
+
+
+def test_tn_sigma_at_the_principal_axes_ends_is_the_gradients_when_linear_and_clipped_at_a_bound():
+    """The thrust channel's T_n uncertainty (identification._tn_sigma_factory with bounds):
+    for a T_n linear in the parameters it is the gradient's ``√(gᵀ C g)`` (closed form); for
+    ``T_n = a²`` at ``a = 0.01 ± 0.02`` with ``a ≥ 0`` it is half of T_n's change between the
+    clipped ends, ``(0.03² - 0²) / 2 = 4.5e-4``, where the gradient gives ``2 a σ = 4e-4``."""
+    from hexaid.ident.identification import _tn_sigma_factory
+
+    C = np.array([[4e-4, -3e-5], [-3e-5, 9e-6]])
+    g = np.array([2.0, -3.0])
+    linear = _tn_sigma_factory(("a", "b"), [0.05, 0.8], C, lambda v: (v[0], v[1]),
+                               bounds=((1e-3, 1.0), (0.05, 5.0)))
+    assert linear(lambda a, b: g[0] * a + g[1] * b) == pytest.approx(np.sqrt(g @ C @ g), rel=1e-9)
+    square = _tn_sigma_factory(("a",), [0.01], np.array([[0.02 ** 2]]), lambda v: (v[0], 0.0),
+                               bounds=((0.0, 1.0),))
+    assert square(lambda a, b: a * a) == pytest.approx(4.5e-4, rel=1e-9)
+    plain = _tn_sigma_factory(("a",), [0.01], np.array([[0.02 ** 2]]), lambda v: (v[0], 0.0))
+    assert plain(lambda a, b: a * a) == pytest.approx(4e-4, rel=1e-6)
