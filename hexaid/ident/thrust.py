@@ -139,12 +139,11 @@ def _filtfilt(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, padlen: int, kerne
     return r[0, ::-1][p:p + x.size]
 
 
-def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
-                   highpass_hz: float | None = None) -> np.ndarray:
-    """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
-    backward: :func:`scipy.signal.sosfiltfilt`) of each range of the packed ``x`` on its
-    own, or band-pass from ``highpass_hz``; ranges too short to pad are left as they are.
-    ``x`` unchanged when ``fs_hz < 3 cutoff_hz``."""
+def _each_range(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float,
+                highpass_hz: float | None, apply) -> np.ndarray:
+    """``apply(sos, zi, seg, padlen, kernel)`` on each range of the packed ``x`` long enough
+    to pad, with :func:`_band_filter`'s sections; the other ranges, and an ``x`` too slow
+    to filter (``fs_hz < 3 cutoff_hz``), are passed through as they are."""
     if not fs_hz >= 3.0 * cutoff_hz:
         return x
     sos, pad, zi = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)
@@ -153,15 +152,27 @@ def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWP
     pos = 0
     for n in lengths:
         if n > 3 * (2 * sos.shape[0] + 1):
-            seg = out[pos:pos + n]
-            if kernel is None:      # pragma: no cover
-                from scipy.signal import sosfiltfilt
-
-                out[pos:pos + n] = sosfiltfilt(sos, seg, padlen=min(pad, n - 1))
-            else:
-                out[pos:pos + n] = _filtfilt(sos, zi, seg, min(pad, n - 1), kernel)
+            out[pos:pos + n] = apply(sos, zi, out[pos:pos + n], min(pad, n - 1), kernel)
         pos += n
     return out
+
+
+def _filtfilt_or_scipy(sos: np.ndarray, zi: np.ndarray, seg: np.ndarray, padlen: int, kernel):
+    """:func:`_filtfilt`, or scipy's :func:`~scipy.signal.sosfiltfilt` without its kernel."""
+    if kernel is None:      # pragma: no cover
+        from scipy.signal import sosfiltfilt
+
+        return sosfiltfilt(sos, seg, padlen=padlen)
+    return _filtfilt(sos, zi, seg, padlen, kernel)
+
+
+def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
+                   highpass_hz: float | None = None) -> np.ndarray:
+    """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
+    backward: :func:`scipy.signal.sosfiltfilt`) of each range of the packed ``x`` on its
+    own, or band-pass from ``highpass_hz``; ranges too short to pad are left as they are.
+    ``x`` unchanged when ``fs_hz < 3 cutoff_hz``."""
+    return _each_range(x, lengths, fs_hz, cutoff_hz, highpass_hz, _filtfilt_or_scipy)
 
 
 def _causal(sos: np.ndarray, x: np.ndarray, zi: np.ndarray | None, kernel) -> np.ndarray:
@@ -218,17 +229,7 @@ def lowpass_packed_adjoint(u: np.ndarray, lengths, fs_hz: float, cutoff_hz: floa
     its place made the thrust model's intervals about 10-30 % too narrow
     (docs/method.md, "Interval coverage").  Ranges ``lowpass_packed`` leaves as they are
     (too short to pad) and a ``u`` too slow to filter are passed through alike."""
-    if not fs_hz >= 3.0 * cutoff_hz:
-        return u
-    sos, pad, zi = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)
-    kernel = _sosfiltfilt_kernel()
-    out = np.array(u, dtype=np.float64, copy=True)
-    pos = 0
-    for n in lengths:
-        if n > 3 * (2 * sos.shape[0] + 1):
-            out[pos:pos + n] = _filtfilt_adjoint(sos, zi, out[pos:pos + n], min(pad, n - 1), kernel)
-        pos += n
-    return out
+    return _each_range(u, lengths, fs_hz, cutoff_hz, highpass_hz, _filtfilt_adjoint)
 
 
 #: model simulations the whole thrust fit may spend (every start, the holdout fit and the
