@@ -1,7 +1,7 @@
 """What the report's figures draw, thinned to the figures' resolution (numpy only).
 
 :func:`figure_data` reduces a report (or the draft :func:`~hexaid.report.build.build_report`
-gives its ``on_series``) to the curves its figures draw, each thinned by
+gives its ``on_figures``) to the curves its figures draw, each thinned by
 :func:`hexaid.plotting.envelope` (every peak kept; a few thousand points instead of an
 hour's 900 000 samples), and the few numbers they print: some 100 kB, against the
 series' 150 MB.  :func:`hexaid.report.figures.figures_from_data` draws them.  The
