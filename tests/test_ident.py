@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+from json_keys import undocumented
 
 from hexaid.cli import main
 from hexaid.ident import identify
@@ -243,6 +244,7 @@ def test_cli_json_plots_and_saved_vehicle(folders, tmp_path, capsys):
     for ch in CHANNELS:
         for k in ("T_n", "T_p", "T_d", "T_d_direct", "ci95"):
             assert k in j["channels"][ch]
+    assert undocumented(j) == []                  # docs/json.md lists every key written
     veh = Vehicle.load(saved)
     assert veh.T_th_s == pytest.approx(j["thrust"]["T_th"], rel=1e-12)
     assert veh.zeta == pytest.approx(j["thrust"]["zeta"], rel=1e-12)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from json_keys import undocumented
 
 from hexaid.core.pid import PID
 from hexaid.ident import identify
@@ -77,6 +78,7 @@ def test_paper_flight_without_vehicle_file_fits_the_thrust_loop(truth):
     from hexaid.cli.ident import format_text
 
     d = res.to_dict()
+    assert undocumented(d) == []            # docs/json.md lists every key (the fitted PID's)
     assert d["thrust"]["pid_fitted"] is True and d["thrust"]["pid"]["I"] == th.pid.I
     assert "thrust PID fitted from the log (eq. 15): P = " in format_text({**d, "vehicle": None})
 

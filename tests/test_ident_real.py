@@ -12,6 +12,7 @@ import json
 import numpy as np
 import pytest
 from conftest import real_file
+from json_keys import undocumented
 
 from hexaid.cli import main
 from hexaid.ident import identify
@@ -59,6 +60,7 @@ def test_px4_events_cli(generic_vehicle, tmp_path, capsys):
                "--save-vehicle", str(tmp_path / "out.toml")])
     assert rc == 0
     j = json.loads(capsys.readouterr().out)
+    assert undocumented(j) == []         # docs/json.md lists every key (PX4's cascade here)
     assert j["thrust"]["K_hover"] == pytest.approx(1.5 * 9.80665 / j["thrust"]["hover_thrust"])
     v = Vehicle.load(tmp_path / "out.toml")
     assert set(v.delays_s) == {"roll", "pitch", "thrust"}
