@@ -257,8 +257,9 @@ def _simulate_spans(num, den, fs_hz: float, delay_s: float, u: np.ndarray, spans
     ``k`` later, after ``k`` samples of the steady output.  The same values as the filter
     with its zeros to rounding (not bit for bit), whose ``k`` extra states lfilter would
     otherwise carry through every sample (a 60 ms delay at 250 Hz: 15 more than the
-    model's 3-5)."""
-    b, a = zoh_delay_filter(num, den, fs_hz, delay_s)
+    model's 3-5).  The filter is then :func:`zoh_delay_filter`'s ``fast`` one (the same
+    values to rounding too)."""
+    b, a = zoh_delay_filter(num, den, fs_hz, delay_s, fast=shift)
     k = int(np.flatnonzero(b)[0]) if shift and np.any(b) else 0
     if k:
         b, a = b[k:], np.trim_zeros(a, "b")
