@@ -310,9 +310,10 @@ class Worker:
 
     Notes
     -----
-    :meth:`submit` sends a task and its arguments to the worker pickled, by a thread here
-    (this process does not wait for the worker to read them); the results come back
-    pickled and are read by another thread here as they arrive.  A task runs on the same
+    :meth:`submit` sends a task and its arguments to the worker pickled (their large arrays
+    through shared memory), by a thread here (this process does not wait for the worker to
+    read them); the results come back pickled and are read by another thread here as they
+    arrive.  A task runs on the same
     data in the worker as here (the arrays' copies hold the same values), so its result is
     the one this process would compute.  As in :func:`run_tasks`, a task the worker did not
     complete in any way (an exception, a result or argument that cannot be pickled, a
@@ -336,6 +337,7 @@ class Worker:
         import threading
 
         self._results: dict[int, tuple] = {}
+        self._shared: dict[int, tuple] = {}     # task -> (fd, layout) of its arrays
         self._done = threading.Condition()
         self._ended = False                   # the worker will deliver nothing more
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -361,22 +363,28 @@ class Worker:
         callable that waits for its result and returns it (or raises its exception).
 
         ``fn`` must be picklable (a module's function, not a closure), as must ``args``
-        and the result; otherwise the task runs here when waited for (a function that
-        cannot be pickled is not sent; arguments that cannot be pickled end the worker,
-        and its tasks not done run here).
+        and the result; otherwise the task runs here when waited for (a function or
+        arguments that cannot be pickled are not sent: the worker goes on with the others).
+        The large arrays of ``args`` are written here into shared memory at once
+        (:func:`_to_shared`; 0.1 s for an hour's flight, without the GIL), which the worker
+        maps as soon as it reads the task.
         """
         if self._serial:
             return _run_now(lambda: fn(*args))
         i = len(self._tasks)
         self._tasks.append(lambda: fn(*args))
-        try:
-            pickle.dumps(fn)        # a closure: not sent (the worker goes on with the others)
-        except Exception:           # noqa: BLE001 - run here when waited for
-            with self._done:
-                self._results[i] = (False, None, [])
-            return self._waiter(i)
         if self._pid is not None:
-            self._outbox.put((i, fn, args))
+            try:
+                shared, blob = _to_shared((fn, args))
+            except Exception:       # noqa: BLE001 - a closure, an open file: run here when waited for
+                with self._done:
+                    self._results[i] = (False, None, [])
+                return self._waiter(i)
+            fd, layout = shared or (None, None)
+            if shared is not None:
+                with self._done:
+                    self._shared[i] = shared
+            self._outbox.put((i, os.getpid(), fd, layout, blob))
         return self._waiter(i)
 
     def _waiter(self, i: int) -> Callable[[], Any]:
@@ -407,6 +415,7 @@ class Worker:
             with os.fdopen(self._from_worker, "rb") as fh:
                 while True:
                     i, ok, value, found = pickle.load(fh)
+                    self._release(i)
                     with self._done:
                         self._results[i] = (ok, value, found)
                         self._done.notify_all()
@@ -418,7 +427,7 @@ class Worker:
                 self._done.notify_all()
 
     def _write(self) -> None:
-        """The sender thread: each submitted task pickled to the worker, then the end."""
+        """The sender thread: each submitted task's pickle to the worker, then the end."""
         try:
             with os.fdopen(self._to_worker, "wb") as fh:
                 while True:
@@ -429,6 +438,15 @@ class Worker:
                         return
         except Exception:                 # noqa: BLE001 - a task that cannot be pickled, a dead worker
             self._kill()                  # half-sent: the worker ends, its tasks run here
+
+    def _release(self, i: int | None = None) -> None:
+        """Close the shared memory of task ``i`` (of every task when None): the worker has
+        mapped it (its result came) or will not (it ended)."""
+        with self._done:
+            keys = list(self._shared) if i is None else [i] if i in self._shared else []
+            gone = [self._shared.pop(k) for k in keys]
+        for fd, _layout in gone:
+            os.close(fd)
 
     def close(self, stop: bool = False) -> None:
         """Tell the worker to end after its tasks (at once with ``stop``), and reap it."""
@@ -445,6 +463,7 @@ class Worker:
             self._kill()
         self._reader.join()
         os.waitpid(self._pid, 0)
+        self._release()
 
     def _kill(self) -> None:
         import signal
@@ -508,8 +527,86 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int) -> No
                 item = pickle.load(inbox)
                 if item is None:
                     return
-                i, fn, args = item
+                i, parent, fd, layout, blob = item
+                try:
+                    fn, args = _from_shared(parent, fd, layout, blob)
+                except Exception:         # noqa: BLE001 - not received: run where it is waited for
+                    run(i, _unreceived, out)
+                    continue
                 run(i, functools.partial(fn, *args), out)
+                del fn, args              # the shared memory unmapped with the last array
+
+
+#: arrays of at least this many bytes are handed to a :class:`Worker` through shared memory
+SHARED_MIN_BYTES = 1 << 20
+#: the offsets of the arrays in the shared memory are multiples of this [bytes]
+_SHARED_ALIGN = 64
+
+
+def _to_shared(obj: Any) -> tuple[tuple | None, bytes]:
+    """``obj`` pickled (protocol 5) with its large contiguous buffers (numpy arrays of at
+    least :data:`SHARED_MIN_BYTES`) written into one shared memory file (``memfd``) instead
+    of the pickle: ``((fd, layout), pickle bytes)``, with ``layout`` the ``(offset, size)``
+    of each buffer in it, or ``(None, pickle bytes)`` when there is none (or no
+    ``memfd_create``).
+
+    The worker maps the file (:func:`_from_shared`) and unpickles the arrays onto it: one
+    copy here (by the kernel, without the GIL) instead of the pipe's two and the worker's
+    allocation of every array (the 60-minute flight's 173 MB: about 0.3 s of the worker's
+    CPU before it could start identifying, issue 18).  The arrays hold the same bytes.
+    """
+    big: list[memoryview] = []
+
+    def out_of_band(buf: pickle.PickleBuffer) -> bool:
+        try:
+            raw = buf.raw()
+        except BufferError:               # not contiguous: pickled in-band
+            return True
+        if raw.nbytes < SHARED_MIN_BYTES:
+            return True
+        big.append(raw)
+        return False
+
+    blob = pickle.dumps(obj, protocol=5, buffer_callback=out_of_band)
+    if not big or not hasattr(os, "memfd_create"):
+        return None, blob if not big else pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    layout, end = [], 0
+    for raw in big:
+        layout.append((end, raw.nbytes))
+        end += -(-raw.nbytes // _SHARED_ALIGN) * _SHARED_ALIGN
+    fd = os.memfd_create("hexaid-task", os.MFD_CLOEXEC)
+    try:
+        os.ftruncate(fd, end)
+        for (off, n), raw in zip(layout, big):
+            # written by the kernel straight into the file's pages (no page faults here,
+            # the GIL released): 0.08 CPU-s for 173 MB against 0.18 s through a mapping
+            done = 0
+            while done < n:
+                done += os.pwrite(fd, raw[done:], off + done)
+    except OSError:
+        os.close(fd)
+        return None, pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    return (fd, tuple(layout)), blob
+
+
+def _from_shared(parent: int, fd: int | None, layout: tuple | None, blob: bytes) -> Any:
+    """The object :func:`_to_shared` pickled in process ``parent``, its arrays on a private
+    (copy-on-write) mapping of the shared memory file ``fd`` there (what the worker writes
+    stays its own)."""
+    if fd is None:
+        return pickle.loads(blob)
+    import mmap
+
+    with open(f"/proc/{parent}/fd/{fd}", "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        mm = mmap.mmap(fh.fileno(), size, flags=mmap.MAP_PRIVATE,
+                       prot=mmap.PROT_READ | mmap.PROT_WRITE)
+    view = memoryview(mm)
+    return pickle.loads(blob, buffers=[view[off:off + n] for off, n in layout])
+
+
+def _unreceived() -> Any:
+    raise RuntimeError("the task did not reach the worker")
 
 
 def beside(task: Callable[[], Any], elsewhere: Callable[[], Any]) -> tuple[Any, Any]:
