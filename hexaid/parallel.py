@@ -26,8 +26,8 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["Worker", "beside", "by_rows", "default_jobs", "in_child", "in_thread", "reuse_freed_memory",
-           "run_tasks", "single_threaded_blas"]
+__all__ = ["Worker", "beside", "by_rows", "default_jobs", "deferred", "in_child", "in_thread",
+           "reuse_freed_memory", "run_tasks", "single_threaded_blas"]
 
 
 #: the variables that set the BLAS libraries' threads (one set by the user is left alone)
@@ -620,6 +620,17 @@ def beside(task: Callable[[], Any], elsewhere: Callable[[], Any]) -> tuple[Any, 
     first = elsewhere()      # when it raises, the serial loop would not have run ``task``
     _issue(recorded)
     return first, box[0]
+
+
+def deferred(task: Callable[[], Any]) -> Callable[[], Any]:
+    """Run ``task()`` here at once, its warnings (and exception) held back: returns a
+    callable that issues them and returns its result (or raises its exception).
+
+    For a task moved earlier than the serial code runs it (to balance the shares of
+    :func:`run_tasks`): calling the result where the task stood gives the serial order of
+    warnings and exceptions.
+    """
+    return _run_now(task)
 
 
 def _run_now(task: Callable[[], Any]) -> Callable[[], Any]:

@@ -35,7 +35,7 @@ from hexaid.ident.thrust_fit import THRUST_LAG_BOUNDS, fit_thrust
 from hexaid.io.flight import Flight
 from hexaid.io.rates import MIN_RATE_HZ, rate_warnings
 from hexaid.io.vehicle import Vehicle
-from hexaid.parallel import run_tasks
+from hexaid.parallel import deferred, run_tasks
 
 __all__ = ["identify"]
 
@@ -202,8 +202,12 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     ctx = _AxisContext(sig, segs, vehicle, loops, inertia, _attitude_rotor_lag(thrust, rate_sp),
                        rate_att, rate_rate, max_lag_s, opts, td0, thrust, with_traces)
     axes = list(ATTITUDE_AXES)
-    first, (others, thrust_cd) = run_tasks([
-        lambda: _attitude_axis(axes[0], ctx),
+    # the attitude estimate's lag (it needs no model) with the first axis, which is the
+    # shorter share (on the 60-minute benchmark flight 1.5 + 0.3 CPU-s against 1.7 + 0.2 for
+    # the second axis and the thrust delays); its warnings (and an exception) come after
+    # the others', where the serial order has them (hexaid.parallel.deferred)
+    (first, lag), (others, thrust_cd) = run_tasks([
+        lambda: (_attitude_axis(axes[0], ctx), deferred(lambda: _estimator_lag(flight, sig, segs))),
         lambda: ([_attitude_axis(ax, ctx) for ax in axes[1:]],
                  _thrust_delays(sig, segs, thrust, max_lag_s, with_traces))])
     pids: dict = {}
@@ -232,7 +236,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     channels["thrust"], thrust_trace = thrust_cd
     if thrust_trace is not None:
         traces["thrust"] = thrust_trace
-    channels, other_loops = _less_estimator_lag(flight, sig, segs, channels, other_loops)
+    channels, other_loops = _less_estimator_lag(lag(), channels, other_loops)
     warnings += _delay_warnings(channels, segs, opts)
     channels = {name: _judged(c, opts, details.get(name, {})) for name, c in channels.items()}
     other_loops = {k: _judged(c, opts, {}) for k, c in other_loops.items()}
@@ -245,16 +249,21 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
         log=flight.path, traces=traces, other_loops=other_loops)
 
 
-def _less_estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, channels: dict,
-                        other_loops: dict) -> tuple[dict, dict]:
+def _estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments):
+    """The logged attitude estimate's lag behind the vehicle
+    (:func:`hexaid.ident.estimator_lag.estimator_lag`), or None without an attitude."""
+    return estimator_lag(flight, sig, segs) if sig.has_attitude else None
+
+
+def _less_estimator_lag(lag, channels: dict, other_loops: dict) -> tuple[dict, dict]:
     """The attitude loops' delays against the vehicle's attitude rather than the logged
-    estimate, where the log measures the estimate's lag behind the gyro
-    (:mod:`hexaid.ident.estimator_lag`; docs/method.md, "The attitude estimate's lag")."""
+    estimate, where the log measures the estimate's lag behind the gyro (``lag``, from
+    :func:`_estimator_lag`; :mod:`hexaid.ident.estimator_lag`; docs/method.md, "The
+    attitude estimate's lag")."""
     channels = {k: with_components(c) for k, c in channels.items()}
     other_loops = {k: with_components(c) for k, c in other_loops.items()}
-    if not sig.has_attitude:
+    if lag is None:
         return channels, other_loops
-    lag = estimator_lag(flight, sig, segs)
     return ({k: less_estimator_lag(c, lag) for k, c in channels.items()},
             {k: less_estimator_lag(c, lag) for k, c in other_loops.items()})
 
