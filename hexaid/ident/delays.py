@@ -31,7 +31,15 @@ from typing import Callable
 
 import numpy as np
 
-from hexaid.ident.fit import COARSE_S, Z95, FitResult, coarse_starts, fit_percent, output_error_fit
+from hexaid.ident.fit import (
+    COARSE_S,
+    Z95,
+    FitResult,
+    coarse_ranges,
+    coarse_starts,
+    fit_percent,
+    output_error_fit,
+)
 from hexaid.ident.lag import correlation_blocks, peak_lag_s
 from hexaid.ident.lti import packed_residuals, simulate_runs
 from hexaid.ident.ranges import padded_ranges
@@ -161,8 +169,12 @@ def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
     def model(x):
         return num, den, x[0], 1.0, x[1]
 
+    # a long log: the delay's whole samples as a shift (lti.simulate_packed; the same values
+    # to rounding); a short log keeps its exact arithmetic
+    long_log = coarse_ranges(segs.ranges, int(COARSE_S * fs)) is not None
+
     def make_fun(ranges=None):
-        fun, _, lengths = packed_residuals(u, y, fs, segs.runs, ranges, model)
+        fun, _, lengths = packed_residuals(u, y, fs, segs.runs, ranges, model, shift=long_log)
         return fun, lengths
 
     d0 = float(np.clip(delay0_s if np.isfinite(delay0_s) else 0.05, 0.0, 0.45))
@@ -170,7 +182,7 @@ def fit_delay(sig: IdentSignals, segs: Segments, u: np.ndarray, y: np.ndarray,
     bounds = ([0.0, -np.inf], [0.5, np.inf], [0.02, offset_scale])
     if len(starts) > 1:         # a long log: the starts on a spread subset, then polish
         starts = coarse_starts(make_fun, starts, *bounds, segs.ranges, int(COARSE_S * fs))
-    fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, model)
+    fun, yr, lengths = packed_residuals(u, y, fs, segs.runs, None, model, shift=long_log)
     fr = output_error_fit(fun, starts, *bounds, lengths)
     return float(fr.x[0]), float(fr.x[1]), fit_percent(yr, yr - fr.residuals), fr
 

@@ -81,7 +81,9 @@ def _fit_gain(sig: IdentSignals, segs: Segments, channel: str, build: Callable[[
     # a long log: the gain's range from a spread subset of MAX_FIT_S of whole segments (a wider,
     # so conservative, range; the cost stays that of a short flight)
     subset = coarse_ranges(segs.ranges, int(MAX_FIT_S * fs))
-    fun, _, lengths = packed_residuals(u, y, fs, segs.runs, subset, model)
+    # a long log's subset: the delay's whole samples as a shift (lti.simulate_packed; the
+    # same values to rounding); a short log keeps its exact arithmetic
+    fun, _, lengths = packed_residuals(u, y, fs, segs.runs, subset, model, shift=subset is not None)
     idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
     yscale = float(np.std(y[idx])) or 1.0
     lo = [GAIN_BOUNDS[0], 0.0, -np.inf]
