@@ -40,7 +40,7 @@ from hexaid.ident.fit import (
     fit_percent,
     output_error_fit,
 )
-from hexaid.ident.lag import correlation_blocks, peak_lag_s
+from hexaid.ident.lag import command_spectra, correlation_blocks, peak_lag_s
 from hexaid.ident.lti import packed_residuals, simulate_runs
 from hexaid.ident.ranges import padded_ranges
 from hexaid.ident.segments import Segments
@@ -133,8 +133,9 @@ def xcorr_delays(u: np.ndarray, y: np.ndarray, y_nom: np.ndarray, fs_hz: float,
     if not blocks:
         e = np.array([])
         return XcorrDelays(nan, nan, nan, e, e, e, 0, block / fs_hz)
-    Cp = correlation_blocks(u, y, blocks, kmax)
-    Cn = correlation_blocks(u, y_nom, blocks, kmax)
+    spectra = command_spectra(u, blocks, kmax)
+    Cp = correlation_blocks(u, y, blocks, kmax, spectra)
+    Cn = correlation_blocks(u, y_nom, blocks, kmax, spectra)
     T_p = float(peak_lag_s(Cp.sum(axis=0), kmax, fs_hz)[0])
     T_n = float(peak_lag_s(Cn.sum(axis=0), kmax, fs_hz)[0])
     nb = len(blocks)
@@ -484,10 +485,13 @@ def nominal_lag(sig: IdentSignals, segs: Segments, channel: str, K: float = 1.0,
     kmax = int(round(max_lag_s * fs))
     blocks_all, _ = bootstrap_blocks(segs.ranges, u.size, fs, kmax)
     u_b = _banded(u, fs, band_hz, _read_spans(blocks_all, kmax, u.size, fs, band_hz, None))
+    spectra: list = []         # the command's, on the first call (command_spectra)
 
     def tn(n_, d_):
         yn = _nominal(n_, d_, u, fs, band_hz, blocks_all, kmax)
-        c = correlation_blocks(u_b, yn, blocks_all, kmax).sum(axis=0)
+        if not spectra:
+            spectra[:] = command_spectra(u_b, blocks_all, kmax)
+        c = correlation_blocks(u_b, yn, blocks_all, kmax, spectra).sum(axis=0)
         return float(peak_lag_s(c, kmax, fs)[0])
     return tn
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["xcorr_lag_s", "xcorr_lag_ranges_s", "correlation_blocks", "peak_lag_s"]
+__all__ = ["xcorr_lag_s", "xcorr_lag_ranges_s", "correlation_blocks", "command_spectra", "peak_lag_s"]
 
 
 def xcorr_lag_s(command: np.ndarray, response: np.ndarray, fs_hz: float,
@@ -69,8 +69,24 @@ def xcorr_lag_s(command: np.ndarray, response: np.ndarray, fs_hz: float,
 # otherwise.
 
 
+def command_spectra(command: np.ndarray, ranges: list[tuple[int, int]], max_lag: int) -> list:
+    """The conjugate spectra of the mean-removed command over each block that
+    :func:`correlation_blocks` correlates with a response: computed once for several
+    responses of the same command and blocks (the measured and the nominal one, a nominal
+    model's variants), the same values."""
+    u = np.asarray(command, dtype=np.float64)
+    out = []
+    for a, b in ranges:
+        m = b - a
+        nfft = 1 << int(np.ceil(np.log2(m + 2 * max_lag + m)))
+        uc = u[a:b] - u[a:b].mean()
+        out.append(np.conj(np.fft.rfft(uc, nfft)))
+    return out
+
+
 def correlation_blocks(command: np.ndarray, response: np.ndarray,
-                       ranges: list[tuple[int, int]], max_lag: int) -> np.ndarray:
+                       ranges: list[tuple[int, int]], max_lag: int,
+                       spectra: list | None = None) -> np.ndarray:
     """Cross-correlations ``c_b(k) = Σ_{t∈block b} (u(t) - ū_b) y(t + k)``, ``|k| <= max_lag``.
 
     Parameters
@@ -81,23 +97,26 @@ def correlation_blocks(command: np.ndarray, response: np.ndarray,
         Blocks ``[a, b)`` of command samples; the response is read over
         ``[a - max_lag, b + max_lag)``, which must lie in ``[0, N)``.
     max_lag : int [samples]
+    spectra : list, optional
+        :func:`command_spectra` of ``command``, ``ranges`` and ``max_lag`` (default
+        computed here).
 
     Returns
     -------
     ndarray (len(ranges), 2 max_lag + 1)
         Row b holds ``c_b(k)`` for ``k = -max_lag .. max_lag``.
     """
-    u = np.asarray(command, dtype=np.float64)
     y = np.asarray(response, dtype=np.float64)
-    out = np.empty((len(ranges), 2 * max_lag + 1))
-    for j, (a, b) in enumerate(ranges):
+    for a, b in ranges:
         if a - max_lag < 0 or b + max_lag > y.size:
             raise ValueError(f"block [{a}, {b}) with max_lag {max_lag} leaves the record")
-        uc = u[a:b] - u[a:b].mean()
+    if spectra is None:
+        spectra = command_spectra(command, ranges, max_lag)
+    out = np.empty((len(ranges), 2 * max_lag + 1))
+    for j, ((a, b), U) in enumerate(zip(ranges, spectra)):
         seg = y[a - max_lag:b + max_lag]
-        m = b - a
-        nfft = 1 << int(np.ceil(np.log2(seg.size + m)))
-        cc = np.fft.irfft(np.fft.rfft(seg, nfft) * np.conj(np.fft.rfft(uc, nfft)), nfft)
+        nfft = 2 * (U.size - 1)
+        cc = np.fft.irfft(np.fft.rfft(seg, nfft) * U, nfft)
         out[j] = cc[: 2 * max_lag + 1]
     return out
 
