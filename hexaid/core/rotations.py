@@ -95,8 +95,18 @@ def quat_to_roll_pitch(q: np.ndarray) -> np.ndarray:
     return _euler(q, 2)
 
 
+#: rows of quaternions converted at a time by :func:`_euler` (its chain of elementwise
+#: operations stays in the cache; the same values as on the whole array)
+_EULER_BLOCK = 65_536
+
+
 def _euler(q: np.ndarray, k: int) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
+    if q.ndim == 2 and q.shape[0] > _EULER_BLOCK:
+        out = np.empty((q.shape[0], k))
+        for a in range(0, q.shape[0], _EULER_BLOCK):
+            out[a:a + _EULER_BLOCK] = _euler(q[a:a + _EULER_BLOCK], k)
+        return out
     q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty(q.shape[:-1] + (k,))

@@ -151,10 +151,16 @@ def _runs_of(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _dilate(bad: np.ndarray, n: int) -> np.ndarray:
+    """``bad`` widened by ``n`` samples on each side: the samples with a ``bad`` one within
+    ``±n`` (the window counts from a cumulative sum, the same as a convolution with
+    ``2n + 1`` ones, in O(N) instead of O(N n))."""
     if n <= 0 or not bad.any():
         return bad
-    k = np.ones(2 * n + 1)
-    return np.convolve(bad.astype(float), k, mode="same") > 0
+    if bad.size < 2 * n + 1:
+        return np.convolve(bad.astype(float), np.ones(2 * n + 1), mode="same") > 0
+    c = np.concatenate(([0], np.cumsum(bad, dtype=np.int64)))
+    i = np.arange(bad.size)
+    return c[np.minimum(i + n + 1, bad.size)] - c[np.maximum(i - n, 0)] > 0
 
 
 def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,
