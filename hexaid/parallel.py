@@ -307,6 +307,11 @@ class Worker:
         With 1 (default :func:`default_jobs`), or without ``fork``, there is no worker: each
         task runs here when it is given, and its result (or exception, and its warnings) is
         given by its wait.
+    idle : sequence of callables without arguments
+        Work for the worker's idle time, after ``first`` (imports its later tasks would
+        otherwise make): the pieces run in order, each only when no task is waiting, so a
+        task waits at most for the piece under way; their results and exceptions are
+        dropped.  Not run without a worker.
 
     Notes
     -----
@@ -323,7 +328,8 @@ class Worker:
     told to end (stopped at once after an exception) and the threads are joined.
     """
 
-    def __init__(self, first: Sequence[Callable[[], Any]] = (), jobs: int | None = None):
+    def __init__(self, first: Sequence[Callable[[], Any]] = (), jobs: int | None = None,
+                 idle: Sequence[Callable[[], Any]] = ()):
         jobs = default_jobs() if jobs is None else max(1, int(jobs))
         self._serial = jobs <= 1 or not _can_fork()
         self._tasks: list[Callable[[], Any]] = []          # by number, to run here on failure
@@ -341,7 +347,7 @@ class Worker:
         self._done = threading.Condition()
         self._ended = False                   # the worker will deliver nothing more
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()
-        self._pid = self._fork(list(first))
+        self._pid = self._fork(list(first), list(idle))
         self._tasks = list(first)
         self.first = [self._waiter(i) for i in range(len(first))]
         if self._pid is None:
@@ -427,13 +433,13 @@ class Worker:
                 self._done.notify_all()
 
     def _write(self) -> None:
-        """The sender thread: each submitted task's pickle to the worker, then the end."""
+        """The sender thread: each submitted task's pickle to the worker (its length first,
+        :func:`_send`), then the end."""
         try:
-            with os.fdopen(self._to_worker, "wb") as fh:
+            with os.fdopen(self._to_worker, "wb", buffering=0) as fh:
                 while True:
                     item = self._outbox.get()
-                    pickle.dump(item, fh, protocol=pickle.HIGHEST_PROTOCOL)
-                    fh.flush()
+                    _send(fh.fileno(), pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL))
                     if item is None:
                         return
         except Exception:                 # noqa: BLE001 - a task that cannot be pickled, a dead worker
@@ -480,14 +486,14 @@ class Worker:
         self.close(stop=exc_type is not None)
 
     # ------------------------------------------------------------------ the worker
-    def _fork(self, first: list[Callable[[], Any]]) -> int | None:
+    def _fork(self, first: list[Callable[[], Any]], idle: list[Callable[[], Any]]) -> int | None:
         tasks_r, tasks_w = os.pipe()
         res_r, res_w = os.pipe()
 
         def body() -> None:
             os.close(tasks_w)
             os.close(res_r)
-            _serve(first, tasks_r, res_w)
+            _serve(first, tasks_r, res_w, idle)
 
         pid = _fork_running(body, (tasks_r, tasks_w, res_r, res_w))
         if pid is None:
@@ -498,10 +504,40 @@ class Worker:
         return pid
 
 
-def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int) -> None:
+def _send(fd: int, data: bytes) -> None:
+    """Write ``data`` to ``fd`` after its length (8 bytes), for :func:`_receive`."""
+    for part in (len(data).to_bytes(8, "little"), memoryview(data)):
+        done = 0
+        while done < len(part):
+            done += os.write(fd, part[done:])
+
+
+def _receive(fd: int) -> bytes | None:
+    """The next ``data`` :func:`_send` wrote to ``fd``, or None at its end: read to its last
+    byte and no further, so that whether another is waiting is what ``select`` says."""
+    def exactly(n: int) -> bytes | None:
+        parts, got = [], 0
+        while got < n:
+            part = os.read(fd, min(n - got, 1 << 24))
+            if not part:
+                return None
+            parts.append(part)
+            got += len(part)
+        return b"".join(parts)
+
+    head = exactly(8)
+    return None if head is None else exactly(int.from_bytes(head, "little"))
+
+
+def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int,
+           idle: list[Callable[[], Any]] = ()) -> None:
     """The worker's loop: run ``first``, then each task read from ``tasks_fd`` until the end
-    (None); each result written to ``results_fd`` as ``(number, ok, result, warnings)``."""
+    (None); each result written to ``results_fd`` as ``(number, ok, result, warnings)``.
+    The ``idle`` work runs, one piece at a time, while no task is waiting."""
     import functools
+    import select
+
+    idle = list(idle)
 
     from hexaid.progress import disabled
 
@@ -522,9 +558,15 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int) -> No
     with os.fdopen(results_fd, "wb") as out:
         for i, task in enumerate(first):
             run(i, task, out)
-        with os.fdopen(tasks_fd, "rb") as inbox:
+        try:
             while True:
-                item = pickle.load(inbox)
+                while idle and not select.select([tasks_fd], [], [], 0)[0]:
+                    try:
+                        idle.pop(0)()
+                    except Exception:     # noqa: BLE001 - the tasks that need it say what is wrong
+                        pass
+                data = _receive(tasks_fd)
+                item = None if data is None else pickle.loads(data)
                 if item is None:
                     return
                 i, parent, fd, layout, blob = item
@@ -535,6 +577,8 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int) -> No
                     continue
                 run(i, functools.partial(fn, *args), out)
                 del fn, args              # the shared memory unmapped with the last array
+        finally:
+            os.close(tasks_fd)
 
 
 #: arrays of at least this many bytes are handed to a :class:`Worker` through shared memory

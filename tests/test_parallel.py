@@ -185,6 +185,46 @@ def test_a_worker_runs_its_tasks_elsewhere_in_order_with_the_serial_results():
             assert w.reruns == (2 if jobs == 2 else 0)      # the failed and the unsent task
 
 
+def _doubled_in_place(x: np.ndarray, ro: np.ndarray, strided: np.ndarray) -> tuple:
+    x *= 2.0                    # the worker's copy: a private mapping of the shared memory
+    return float(x.sum()), ro.flags.writeable, bool(np.array_equal(strided, np.arange(0, 600_000, 2.0)))
+
+
+#: the idle work the worker has done (in the worker's memory)
+_IDLE_DONE: list[int] = []
+
+
+def _idle_done() -> int:
+    return len(_IDLE_DONE)
+
+
+def test_a_worker_gets_large_arrays_through_shared_memory_and_idles_between_tasks():
+    """Arrays of over 1 MB reach the worker through shared memory with their values (a
+    write there stays there; a read-only and a strided array as they were), every shared
+    file is closed once its result is in, and the idle work runs only while no task is
+    waiting: a task sent at once does not wait for 20 pieces of 0.1 s."""
+    import time
+
+    x = np.random.default_rng(2).normal(size=(200_000, 3))          # 4.8 MB
+    ro = np.arange(300_000.0)
+    ro.flags.writeable = False
+    strided = np.arange(600_000.0)[::2]                              # not contiguous: in-band
+    before = x.copy()
+
+    def piece():
+        time.sleep(0.1)
+        _IDLE_DONE.append(1)
+
+    with Worker([], jobs=2, idle=[piece] * 20) as w:
+        got = w.submit(_doubled_in_place, x, ro, strided)
+        done = w.submit(_idle_done)
+        assert got() == (float((before * 2.0).sum()), False, True)   # read-only, as pickled
+        assert done() < 20 and w.reruns == 0
+        assert not w._shared                    # the shared file closed with its result
+    np.testing.assert_array_equal(x, before)    # this process's array untouched
+    assert _IDLE_DONE == []
+
+
 def test_beside_gives_the_serial_order_of_results_and_warnings():
     import warnings
 

@@ -77,22 +77,40 @@ def _import_identification_modules() -> None:
 
 def _import_figure_modules() -> None:
     """Import what the report's figures and page need (matplotlib, about 0.4 CPU-s), in the
-    process that draws them, while the identification runs or after it
-    (:func:`_while_identifying`)."""
+    process that draws them: this one while the identification runs, when no worker does
+    (:func:`_while_identifying`; the worker imports them piece by piece,
+    :data:`FIGURE_IMPORTS`)."""
     import matplotlib.backends.backend_agg  # noqa: F401 - the PNG writer savefig loads
 
     import hexaid.report.figures  # noqa: F401
     import hexaid.report.html  # noqa: F401
 
 
+#: the figures' modules (:func:`_import_figure_modules`) in pieces of at most about 0.15 s,
+#: which the worker imports while it waits (:class:`hexaid.parallel.Worker`'s ``idle``): for
+#: the log, after the identification's modules, and for the figures' data while this
+#: process replays.  Imported after the identification instead, matplotlib (0.45 CPU-s)
+#: took a core from the replays, on the report's critical path; imported before the log
+#: has come, it could keep the identification waiting (issue 18)
+FIGURE_IMPORTS = ("matplotlib", "matplotlib.text", "matplotlib.backend_bases",
+                  "matplotlib.backends.backend_agg", "matplotlib.axes", "matplotlib.figure",
+                  "hexaid.report.figures", "hexaid.report.html")
+
+
+def _figure_imports() -> list:
+    """:data:`FIGURE_IMPORTS`, each an import without arguments."""
+    import functools
+    import importlib
+
+    return [functools.partial(importlib.import_module, name) for name in FIGURE_IMPORTS]
+
+
 def _while_identifying(worker) -> None:
     """What this process does while ``worker`` identifies: nothing when ``worker`` is a
-    process, which imports the figures' modules after the identification and draws the
-    figures (:func:`hexaid.report.write.early_figures`: this process then never imports
+    process, which imports the figures' modules while it waits (:data:`FIGURE_IMPORTS`) and draws
+    the figures (:func:`hexaid.report.write.early_figures`: this process then never imports
     matplotlib, about 0.4 CPU-s, issue 18); here the figures' imports otherwise."""
-    if worker is not None and worker.elsewhere:
-        worker.submit(_import_figure_modules)
-    else:
+    if worker is None or not worker.elsewhere:
         _import_figure_modules()
 
 
@@ -148,7 +166,8 @@ def run(args) -> int:
             from hexaid.report.build import needs_identification
 
             criteria = load_criteria(args.criteria)
-            worker = (stack.enter_context(Worker([_import_identification_modules]))
+            worker = (stack.enter_context(Worker([_import_identification_modules],
+                                                 idle=_figure_imports()))
                       if needs_identification(vehicle) else None)
             return criteria, worker
 

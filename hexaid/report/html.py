@@ -63,15 +63,23 @@ _SCRIPT = """
 def figure_png(fig: Figure, dpi: int = 100) -> bytes:
     """The figure as PNG bytes.
 
-    A figure with a layout engine (constrained layout) is laid out once here and then
-    drawn once: ``savefig`` would draw it twice, the first time only to run the layout
-    (matplotlib's ``print_figure``); the same PNG bytes, about 13 % less CPU (issue 18).
-    The layout engine is taken off ``fig`` afterwards (its positions stay)."""
+    A figure with a layout engine (constrained layout, :func:`hexaid.plotting.fixed_margins`)
+    is laid out once here and then drawn once: ``savefig`` would draw it twice, the first
+    time only to run the layout (matplotlib's ``print_figure`` does so whenever the figure
+    has a layout engine, even the placeholder ``set_layout_engine("none")`` leaves); the
+    same PNG bytes, 10-15 % less CPU (issue 18).  The layout engine is taken off ``fig``
+    afterwards (its positions stay)."""
     buf = io.BytesIO()
     engine = fig.get_layout_engine()
     if engine is not None and fig.dpi == dpi:
         engine.execute(fig)
-        fig.set_layout_engine("none")
+        import matplotlib
+
+        # no engine at all (None; "none" leaves a placeholder), whatever the user's rc
+        # would otherwise install in its place
+        with matplotlib.rc_context({"figure.autolayout": False,
+                                    "figure.constrained_layout.use": False}):
+            fig.set_layout_engine(None)
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
 
