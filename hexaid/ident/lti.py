@@ -145,6 +145,16 @@ def steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
     return np.linalg.solve(IminusA, b[1:] - a[1:] * b[0])
 
 
+def _trimmed(x, side: str = "f") -> np.ndarray:
+    """``np.trim_zeros`` of the 1-D float64 ``x`` (leading zeros ``"f"``, trailing ``"b"``):
+    the same array, without its per-call overhead (a fit asks for three per evaluation)."""
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    nz = np.flatnonzero(x)
+    if nz.size == 0:
+        return x[:0]
+    return x[nz[0]:] if side == "f" else x[:nz[-1] + 1]
+
+
 def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
                      delay_s: float = 0.0, fast: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of ``e^{-s delay} num(s)/den(s)`` at ``fs_hz``.
@@ -178,8 +188,7 @@ def zoh_delay_filter(num: Sequence[float], den: Sequence[float], fs_hz: float,
         raise ValueError(f"fs_hz={fs_hz} must be positive")
     if not delay_s >= 0:
         raise ValueError(f"delay_s={delay_s} must be non-negative")
-    num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=np.float64)), "f")
-    den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=np.float64)), "f")
+    num, den = _trimmed(num), _trimmed(den)
     if num.size >= den.size:
         raise ValueError("zoh_delay_filter needs a strictly proper transfer function")
     h = 1.0 / fs_hz
@@ -262,7 +271,7 @@ def _simulate_spans(num, den, fs_hz: float, delay_s: float, u: np.ndarray, spans
     b, a = zoh_delay_filter(num, den, fs_hz, delay_s, fast=shift)
     k = int(np.flatnonzero(b)[0]) if shift and np.any(b) else 0
     if k:
-        b, a = b[k:], np.trim_zeros(a, "b")
+        b, a = b[k:], _trimmed(a, "b")
     zi0 = steady_state(b, a)
     for s, e in spans:
         seg = u[s:e]
@@ -392,8 +401,7 @@ class DelayBasis:
 
     def __init__(self, num: Sequence[float], den: Sequence[float], u_packed: np.ndarray,
                  fs_hz: float, packed: PackedRuns, max_delay_s: float = BASIS_MAX_DELAY_S):
-        num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=np.float64)), "f")
-        den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=np.float64)), "f")
+        num, den = _trimmed(num), _trimmed(den)
         if num.size >= den.size:
             raise ValueError("DelayBasis needs a strictly proper transfer function")
         self.h = h = 1.0 / fs_hz
