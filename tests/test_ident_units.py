@@ -13,13 +13,14 @@ from hexaid.core.frames import G_MPS2
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.ident import identify
 from hexaid.ident.fit import _weighted_lag_sum, coarse_ranges, fit_percent, hac_covariance
-from hexaid.ident.lag import correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
+from hexaid.ident.lag import command_spectra, correlation_blocks, peak_lag_s, xcorr_lag_ranges_s
 from hexaid.ident.lti import (
     DelayBasis,
     PackedRuns,
     packed_residuals,
     simulate_packed,
     simulate_runs,
+    steady_state,
     zoh_delay_filter,
     zoh_response,
 )
@@ -52,6 +53,67 @@ def test_fractional_delay_zoh_is_exact(delay_s):
     y = zoh_response(*ROLL, u, 50.0, delay_s)
     ref = _reference(*ROLL, u, 50.0, delay_s)
     assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.02, 0.0337, 0.1])
+def test_the_fast_zoh_filter_is_exact_and_the_exact_one_to_rounding(delay_s):
+    """zoh_delay_filter(fast=True) (one matrix exponential, the numerator by the adjugate):
+    the oversampled exact ZOH simulation as the exact filter is, and that filter's
+    coefficients to rounding, eq. 14 through a rotor lag (fifth order) too: the polynomial
+    form rounds to about 1e-8 of the DC gain at 250 Hz either way."""
+    u = np.random.default_rng(0).normal(size=150)
+    b, a = zoh_delay_filter(*ROLL, 50.0, delay_s, fast=True)
+    y, _ = signal.lfilter(b, a, u, zi=steady_state(b, a) * u[0])
+    ref = _reference(*ROLL, u, 50.0, delay_s)
+    assert np.max(np.abs(y - ref)) < 1e-9 * np.max(np.abs(ref))
+    lagged = (np.polymul(ROLL[0], [1.0]), np.polymul(ROLL[1], [0.02 ** 2, 2 * 0.8 * 0.02, 1.0]))
+    for num, den in (ROLL, lagged):
+        for fs in (50.0, 250.0):
+            be, ae = zoh_delay_filter(num, den, fs, delay_s)
+            bf, af = zoh_delay_filter(num, den, fs, delay_s, fast=True)
+            assert np.array_equal(ae, af)
+            np.testing.assert_allclose(bf, be, rtol=0, atol=1e-10 * np.max(np.abs(be)))
+            dc = np.polyval(num, 0.0) / np.polyval(den, 0.0)
+            assert np.sum(bf) / np.sum(af) == pytest.approx(dc, rel=1e-7)
+
+
+def test_steady_state_is_lfilter_zi_bit_for_bit():
+    """lti.steady_state equals scipy's lfilter_zi bit for bit (a[0] = 1, b longer or
+    shorter than a, a delay's leading zeros), and falls back to it otherwise."""
+    rng = np.random.default_rng(5)
+    for delay in (0.0, 0.013, 0.06, 0.3):
+        for num, den in (ROLL, ([1.0], [0.0025, 0.07, 1.0]), ([2.0, 1.0], [0.01, 0.3, 1.2, 1.0])):
+            b, a = zoh_delay_filter(num, den, 250.0, delay)
+            for bb, aa in ((b, a), (b, np.trim_zeros(a, "b")), (b[:2], a)):
+                assert np.array_equal(steady_state(bb, aa), signal.lfilter_zi(bb, aa))
+    b, a = rng.normal(size=4), np.array([2.0, 0.5, 0.1])
+    assert np.array_equal(steady_state(b, a), signal.lfilter_zi(b, a))
+
+
+def test_correlation_blocks_with_the_commands_spectra_are_the_same():
+    """command_spectra once for two responses: correlation_blocks' values bit for bit."""
+    rng = np.random.default_rng(2)
+    u, y1, y2 = rng.normal(size=(3, 3000))
+    blocks = [(200, 900), (1000, 1013), (1500, 2700)]
+    spectra = command_spectra(u, blocks, 150)
+    for y in (y1, y2):
+        assert np.array_equal(correlation_blocks(u, y, blocks, 150, spectra),
+                              correlation_blocks(u, y, blocks, 150))
+
+
+def test_dilate_is_the_convolution_with_ones():
+    """segments._dilate (a cumulative sum) gives the booleans of the convolution of the
+    mask with 2n + 1 ones, at the record's ends too and on records shorter than the window."""
+    from hexaid.ident.segments import _dilate
+
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        m, n = int(rng.integers(1, 300)), int(rng.integers(0, 40))
+        bad = rng.random(m) < rng.choice([0.005, 0.05, 0.3])
+        ref = bad if n <= 0 or not bad.any() else \
+            np.convolve(bad.astype(float), np.ones(2 * n + 1), mode="same") > 0
+        got = _dilate(bad, n)
+        assert got.shape == ref.shape and np.array_equal(got, ref)
 
 
 def test_zoh_delay_filter_dc_gain_and_pure_delay():
