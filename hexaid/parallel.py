@@ -592,7 +592,7 @@ def _to_shared(obj: Any) -> tuple[tuple | None, bytes]:
     least :data:`SHARED_MIN_BYTES`) written into one shared memory file (``memfd``) instead
     of the pickle: ``((fd, layout), pickle bytes)``, with ``layout`` the ``(offset, size)``
     of each buffer in it, or ``(None, pickle bytes)`` when there is none (or no
-    ``memfd_create``).
+    ``memfd_create`` or ``/proc``).
 
     The worker maps the file (:func:`_from_shared`) and unpickles the arrays onto it: one
     copy here (by the kernel, without the GIL) instead of the pipe's two and the worker's
@@ -612,7 +612,8 @@ def _to_shared(obj: Any) -> tuple[tuple | None, bytes]:
         return False
 
     blob = pickle.dumps(obj, protocol=5, buffer_callback=out_of_band)
-    if not big or not hasattr(os, "memfd_create"):
+    # the worker opens the file by this process's /proc entry (no /proc: all through the pipe)
+    if not big or not hasattr(os, "memfd_create") or not os.path.isdir(f"/proc/{os.getpid()}/fd"):
         return None, blob if not big else pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     layout, end = [], 0
     for raw in big:
