@@ -332,6 +332,7 @@ class Worker:
                  idle: Sequence[Callable[[], Any]] = ()):
         jobs = default_jobs() if jobs is None else max(1, int(jobs))
         self._serial = jobs <= 1 or not _can_fork()
+        self._closed = False
         self._tasks: list[Callable[[], Any]] = []          # by number, to run here on failure
         #: the tasks run again here because the worker did not complete them
         self.reruns = 0
@@ -456,7 +457,7 @@ class Worker:
 
     def close(self, stop: bool = False) -> None:
         """Tell the worker to end after its tasks (at once with ``stop``), and reap it."""
-        if self._serial or getattr(self, "_closed", False):
+        if self._serial or self._closed:
             return
         self._closed = True
         if self._pid is None:
