@@ -65,8 +65,10 @@ def _bartlett_lag(r: np.ndarray, lengths: Sequence[int]) -> int:
     lim = 2.0 / np.sqrt(n)
     maxlag = int(min(max(lengths) // 4, 2000))
     corr_len = maxlag
-    # autocorrelation by FFT over the concatenated residual (segments short relative to n)
-    nfft = 1 << int(np.ceil(np.log2(2 * r.size)))
+    # autocorrelation by FFT over the concatenated residual (segments short relative to n);
+    # lags up to maxlag only: a transform of r.size + maxlag samples holds them without
+    # wrapping around (half the 2 r.size of the whole autocorrelation on a long log)
+    nfft = 1 << int(np.ceil(np.log2(r.size + maxlag + 1)))
     spec = np.fft.rfft(r, nfft)
     acf = np.fft.irfft(spec * np.conj(spec), nfft)[: maxlag + 1] / var
     below = np.flatnonzero(np.abs(acf[1:]) < lim)
