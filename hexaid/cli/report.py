@@ -160,16 +160,16 @@ def run(args) -> int:
     with contextlib.ExitStack() as stack:
         def criteria_first():
             # hexaid.report (scipy) imported while the other process reads the load cell;
-            # then the identification's process is forked with it, and imports its own
-            # modules (scipy.signal, scipy.stats) while this one reads the log (issue 18)
+            # then the worker is forked with it: it imports the identification's modules
+            # (scipy.signal, scipy.stats) while this one reads the log, when the vehicle
+            # file lacks what the report identifies, and the figures' (matplotlib) while
+            # it waits, which this process then never imports (issue 18)
             from hexaid.report import load_criteria
             from hexaid.report.build import needs_identification
 
             criteria = load_criteria(args.criteria)
-            worker = (stack.enter_context(Worker([_import_identification_modules],
-                                                 idle=_figure_imports()))
-                      if needs_identification(vehicle) else None)
-            return criteria, worker
+            first = [_import_identification_modules] if needs_identification(vehicle) else []
+            return criteria, stack.enter_context(Worker(first, idle=_figure_imports()))
 
         (criteria, worker), flight, loadcell = _read_inputs(paths, read_flight, read_loadcell,
                                                             criteria_first)
