@@ -78,6 +78,27 @@ def test_torque_scale_weighs_the_hover_estimate_by_the_axis_excitation():
     assert torque_scale(np.full(n, 0.45), [(0, n)], y) is None
 
 
+def test_torque_scale_is_relative_to_the_start_of_the_flight_not_of_the_first_segment():
+    """Closed form: the same sag, but the chosen samples start at 40 s (as when the first
+    segments after take-off are left out): relative to the in-air start the scale is the mean
+    of 1 - 0.1 t / T over the chosen samples (0.93), whatever the selection keeps; taken
+    from the first chosen samples it would be 0.96 / 0.93 of that, 3 % high."""
+    import numpy as np
+
+    from hexaid.ident.drift import torque_scale
+
+    n, T = 10_000, 100.0
+    t = np.linspace(0.0, T, n, endpoint=False)
+    sag = 1.0 - 0.1 * t / T
+    y = 0.05 * np.sin(2 * np.pi * 1.3 * t)
+    late = [(4000, n)]
+    true = float(np.average(sag[4000:], weights=np.diff(y[4000:], prepend=y[4000]) ** 2))
+    ts = torque_scale(0.45 / sag, late, y, ref_fraction=0.001, reference_ranges=[(0, n)])
+    assert ts["scale"] == pytest.approx(true, abs=5e-4)
+    first = torque_scale(0.45 / sag, late, y, ref_fraction=0.001)
+    assert first["scale"] == pytest.approx(true / 0.96, abs=5e-4)
+
+
 def test_battery_sag_scales_the_eq14_torque_for_the_attitude_delays(tmp_path):
     """Per-motor dynamics and a 10 % battery sag, paper loops (eq. 14 torques through the
     mixer, eq. 15's thrust PID hiding the sag from the thrust): the hover estimate's rise

@@ -102,3 +102,31 @@ def test_a_rejected_lag_widens_the_delays_intervals_to_the_truth(tmp_path, monke
             lo, hi = c.ci95[k]
             assert lo <= true <= hi, (ax, k, lo, hi)
             assert c.components[k]["rotor_lag_s"] == ([0.0, shift] if shift > 0 else [-shift, 0.0])
+
+
+def test_the_attitude_responses_own_lag_is_weighed_against_the_thrust_models(tmp_path):
+    """First-order motors (no spread, so that the torque per unit demand is the file's),
+    eq. 14 with the file's gains, the thrust fit good enough to give its rotor lag (a
+    second-order model of first-order motors): the response holds a lag, so the joint fit
+    is tried beside it, and the lag that fits the response better is the torque path's.
+    The choice records both fits, and T_d is within 3 ms of the injected delay."""
+    v = with_factors("motors", base=dataclasses.replace(paper(), T_d_attitude_s=0.0937))
+    v = dataclasses.replace(v, realism=dataclasses.replace(v.realism, motor_spread=0.0))
+    scen = ident(seed=3, duration_s=8.0, vehicle=v)
+    folder = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", 3)
+    truth = json.loads((folder / "truth.json").read_text())
+    idn = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml"))
+    for ax in ("roll", "pitch"):
+        choice = idn.attitude_model.details[ax]["rotor_lag_choice"]
+        assert choice["used"], choice
+        if choice["source"] == "attitude response":      # it beat the thrust model's lag
+            assert choice["joint"]["accepted"]
+            assert choice["joint"]["fit_percent"] > choice["thrust_model"]["fit_percent"]
+            assert "fits the response better" in idn.attitude_model.sources[ax]
+        else:                                           # the thrust model's lag fits better
+            assert choice["source"] == "thrust model"
+            tried = choice["attitude_response"]
+            assert not tried["accepted"] or tried["fit_percent"] <= choice["fit_percent"]["with"]
+        c = idn.channels[ax]
+        assert c.T_d_s == pytest.approx(truth["delays_s"][ax], abs=0.003), ax
+        assert c.ci95["T_d"][0] <= truth["delays_s"][ax] <= c.ci95["T_d"][1], ax

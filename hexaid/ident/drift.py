@@ -125,7 +125,7 @@ def gain_trend(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float, runs
 
 
 def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
-                 ref_fraction: float = 0.05) -> dict | None:
+                 ref_fraction: float = 0.05, reference_ranges=None) -> dict | None:
     """The motors' thrust (and torque) per unit command while an attitude axis is
     excited, relative to the start of the flight, from the log's hover thrust estimate;
     None when the log has none or when it moves by no more than :data:`DRIFT_LIMIT`.
@@ -134,9 +134,11 @@ def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
     vehicle up: the thrust per unit command is ``g / h(t)``.  The torques come from the
     same motors and battery, so a sagging battery lowers the torque per unit demand as
     it lowers the thrust, while a thrust PID (eq. 15) hides the sag from the thrust
-    setpoint.  Eq. 14's fixed inertia and gains describe the vehicle at the start (the
-    reference is the median estimate over the first ``ref_fraction`` of the chosen
-    samples); the attitude model's torque is then ``s τ``, ``s`` the mean of
+    setpoint.  Eq. 14's fixed inertia and gains describe the vehicle at the start of the
+    flight (the reference is the median estimate over the first ``ref_fraction`` of the
+    flight from take-off, ``reference_ranges``: not of the chosen samples, whose first
+    segment may come long after take-off, and which segments the selection keeps must not
+    move the reference); the attitude model's torque is then ``s τ``, ``s`` the mean of
     ``h_ref / h(t)`` weighted as the delay fit weighs the samples: by the squared rate of
     the axis's response (the output error's sensitivity to the delay is ``-ẏ``), so an
     axis excited late in the flight gets the late, lower torque.  The model stays
@@ -151,7 +153,9 @@ def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
     response : ndarray (N,) [rad]
         The axis's measured attitude on the grid.
     ref_fraction : float
-        Share of the chosen samples, from the first, that gives the reference.
+        Share of the reference samples, from the first, that gives the reference.
+    reference_ranges : list of (int, int), optional
+        The samples the reference is taken from: take-off to landing (default ``ranges``).
 
     Returns
     -------
@@ -167,10 +171,24 @@ def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
     ok = np.isfinite(h) & (h > 0.02) & np.isfinite(w)
     if ok.sum() < 0.5 * idx.size:
         return None
-    h_ref = float(np.median(h[ok][: max(int(ref_fraction * ok.sum()), 1)]))
+    href = _reference_hover(np.asarray(hover, dtype=np.float64),
+                            ranges if reference_ranges is None else reference_ranges, ref_fraction)
+    h_ref = href if href is not None else float(np.median(h[ok][: max(int(ref_fraction * ok.sum()), 1)]))
     ratio = h_ref / h[ok]
     w = w[ok]
     s = float(np.average(ratio, weights=w)) if w.sum() > 0 else float(np.mean(ratio))
     if abs(s - 1.0) <= DRIFT_LIMIT:
         return None
     return {"scale": s, "min": float(np.min(ratio)), "max": float(np.max(ratio)), "h_ref": h_ref}
+
+
+def _reference_hover(hover: np.ndarray, ranges, fraction: float) -> float | None:
+    """The median hover estimate over the first ``fraction`` of the valid samples of
+    ``ranges`` (None when they hold none)."""
+    if not ranges:
+        return None
+    h = np.concatenate([hover[max(a, 0):b] for a, b in ranges])
+    h = h[np.isfinite(h) & (h > 0.02)]
+    if h.size == 0:
+        return None
+    return float(np.median(h[: max(int(fraction * h.size), 1)]))

@@ -28,7 +28,7 @@ from hexaid.ident.model_error import rotor_lag_term, torque_gain_term, with_comp
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust, structure_misses
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
-from hexaid.ident.segments import SegmentOptions, Segments, select_segments
+from hexaid.ident.segments import SegmentOptions, Segments, in_air_mask, select_segments
 from hexaid.ident.signals import IdentSignals, prepare_signals
 from hexaid.ident.thrust import thrust_tf
 from hexaid.ident.thrust_fit import THRUST_LAG_BOUNDS, fit_thrust
@@ -521,7 +521,8 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             res.source = "vehicle file (eq. 14 angle PID)"
             # the torques come from the same battery as the thrust: the hover thrust
             # estimate's drift scales eq. 14's torque (hexaid.ident.drift.torque_scale)
-            tscale = torque_scale(sig.hover_thrust, segs.ranges, sig.response(ax))
+            tscale = torque_scale(sig.hover_thrust, segs.ranges, sig.response(ax),
+                                  reference_ranges=_flight_span(sig, segs, c.opts))
             if tscale is not None:
                 J = J / tscale["scale"]
                 res.source += TORQUE_NOTE
@@ -539,31 +540,46 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
         cd = channel_delays(ax, sig, segs, num, den, rate_hz=c.rate_att, max_lag_s=c.max_lag_s,
                             delay0_s=c.td0.get(ax))
+        lagged = False
         if pid is not None and rotor is not None:
             num_r, den_r = attitude_tf(pid, J, rotor)
             cd_r = channel_delays(ax, sig, segs, num_r, den_r, rate_hz=c.rate_att,
                                   max_lag_s=c.max_lag_s, delay0_s=c.td0.get(ax))
             lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
-            res.details = {**(res.details or {}), **_rotor_details(lagged, cd, cd_r, thrust)}
-            if lagged:
-                cd, num, den, used_rotor = cd_r, num_r, den_r, rotor
-                res.source += ROTOR_NOTE
-        elif pid is not None:
-            # the thrust fit does not determine the lag: the attitude data may (rotor_joint)
+            if not lagged:
+                res.details = {**(res.details or {}), **_rotor_details(False, cd, cd_r, thrust)}
+        if pid is not None and (rotor is None or lagged):
+            # the thrust fit does not determine the lag, or the response holds the thrust
+            # model's: the attitude data may locate it themselves (rotor_joint), and the lag
+            # the response fits better is the torque path's (docs/method.md, point 7)
             jl = joint_rotor_lag(sig, segs, ax, lambda r, J=J: attitude_tf(pid, J, r),
                                  cd.T_d_direct_s)
-            cd_r = cd
+            cd_j = cd
             if jl.accepted:
-                num_r, den_r = attitude_tf(pid, J, jl.rotor)
+                num_j, den_j = attitude_tf(pid, J, jl.rotor)
                 sig_fn = _tn_sigma_factory(("T_m",), [jl.T_m_s], jl.cov[1:, 1:],
                                            lambda v, J=J: attitude_tf(pid, J, first_order_lag(v[0])))
-                cd_r = channel_delays(ax, sig, segs, num_r, den_r,
+                cd_j = channel_delays(ax, sig, segs, num_j, den_j,
                                       direct=(jl.T_d_s, jl.T_d_sigma_s, jl.fit_percent, jl.offset),
                                       T_n_sigma=sig_fn, rate_hz=c.rate_att, max_lag_s=c.max_lag_s)
-            res.details = {**(res.details or {}), **_rotor_details(jl.accepted, cd, cd_r, thrust, jl)}
-            if jl.accepted:
-                cd, num, den, used_rotor = cd_r, num_r, den_r, jl.rotor
-                res.source += JOINT_NOTE.format(1e3 * jl.T_m_s)
+            if lagged and not (jl.accepted and jl.fit_percent > _fit_or_nan(cd_r)):
+                # the thrust model's lag: the joint fit's evidence beside it
+                det = _rotor_details(True, cd, cd_r, thrust)
+                det["rotor_lag_choice"]["attitude_response"] = jl.to_dict()
+                res.details = {**(res.details or {}), **det}
+                cd, num, den, used_rotor = cd_r, num_r, den_r, rotor
+                res.source += ROTOR_NOTE
+            else:
+                det = _rotor_details(jl.accepted, cd, cd_j, thrust, jl)
+                if lagged:      # the attitude response's lag fits better than the thrust model's
+                    det["rotor_lag_choice"]["thrust_model"] = {
+                        "fit_percent": float(cd_r.fit_percent), "T_d": float(cd_r.T_d_s),
+                        "why": "not used: the lag fitted from the attitude response fits the "
+                               "response better"}
+                res.details = {**(res.details or {}), **det}
+                if jl.accepted:
+                    cd, num, den, used_rotor = cd_j, num_j, den_j, jl.rotor
+                    res.source += JOINT_NOTE.format(1e3 * jl.T_m_s, JOINT_WHY[lagged])
         if pid is not None:
             # the filed torque gain's error (hexaid.ident.model_error)
             cd = torque_gain_term(sig, segs, cd, lambda g, J=J, r=used_rotor: attitude_tf(pid, J / g, r),
@@ -634,11 +650,22 @@ def _attitude_rotor_lag(thrust, rate_sp_hz: float):
 
 ROTOR_NOTE = "; torque through the thrust model's rotor lag (T_th, zeta) for the delays"
 JOINT_NOTE = ("; torque through a first-order rotor lag of {:.0f} ms fitted with the delay from the "
-              "attitude response (the thrust fit does not determine it)")
+              "attitude response ({})")
+JOINT_WHY = {False: "the thrust fit does not determine it",
+             True: "it fits the response better than the thrust model's lag"}
 TORQUE_NOTE = "; torque scaled by the hover thrust estimate's drift for the delays"
 TORQUE_RULE = ("eq. 14's torque times the mean over the segments of h_ref / h(t), h the log's hover "
-               "thrust estimate and h_ref its value at the start, when that mean departs from 1 "
-               "by more than the thrust-gain drift limit (2 %)")
+               "thrust estimate and h_ref its value at the start of the flight (the first 5 % of the "
+               "time from take-off), when that mean departs from 1 by more than the thrust-gain drift "
+               "limit (2 %)")
+
+
+def _flight_span(sig: IdentSignals, segs: Segments, opts: SegmentOptions) -> list[tuple[int, int]]:
+    """The grid index range from take-off to landing (the first to the last in-air sample,
+    :func:`~hexaid.ident.segments.in_air_mask`, external forces and all), empty when the
+    vehicle never flies."""
+    air = np.flatnonzero(in_air_mask(sig, segs.hover_thrust, opts)[0])
+    return [(int(air[0]), int(air[-1]) + 1)] if air.size else []
 
 
 def _fit_or_nan(c: ChannelDelays) -> float:

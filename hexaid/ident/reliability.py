@@ -17,7 +17,9 @@ Delays (:func:`judge_channel`)
     measured response: it is never reliable); the direct fit not at a bound of its
     search; 95 % half-width of T_d within ``max(20 ms, T_d / 2)``; the direct fit (eq. 17)
     and eq. 25 agreeing within their intervals; fit % of the direct fit >= 50 %; command
-    excitation; the timing term of a slow log named when it dominates the interval.
+    excitation; the timing term of a slow log named when it dominates the interval.  The
+    model errors the interval holds beyond its statistics (the filed torque gain's, an
+    unsettled rotor lag's: :func:`model_error_note`) are named in ``why`` either way.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import math
 from hexaid.ident.delays import ChannelDelays
 from hexaid.ident.residual_test import MAX_RESIDUAL_SETPOINT_R2
 
-__all__ = ["judge_thrust", "judge_channel", "PLAUSIBLE", "MIN_FIT_PERCENT",
+__all__ = ["judge_thrust", "judge_channel", "model_error_note", "PLAUSIBLE", "MIN_FIT_PERCENT",
            "MIN_HOLDOUT_PERCENT", "MAX_K_HOVER_RATIO", "WIDE_DELAY_S",
            "MAX_RESIDUAL_SETPOINT_R2", "structure_misses"]
 
@@ -187,8 +189,34 @@ def judge_channel(c: ChannelDelays, min_excitation: float, unit: str = "rad") ->
         bad.append(f"the delayed nominal model fits the response poorly ({c.fit_percent:.0f} %)")
     if _finite(c.excitation) and c.excitation < min_excitation:
         bad.append(f"low excitation (command std {c.excitation:.3g} {unit})")
+    held = model_error_note(c)
     if bad:
-        return False, "; ".join(bad)
-    return True, (f"T_d = {_ms(td)} [{ci[0] * 1e3:.1f} .. {ci[1] * 1e3:.1f}] agrees with the "
-                  f"direct fit ({_ms(tdd)}), fit {c.fit_percent:.0f} %, logged at "
-                  f"{c.rate_hz:.0f} Hz")
+        return False, "; ".join(bad + held)
+    return True, "; ".join([f"T_d = {_ms(td)} [{ci[0] * 1e3:.1f} .. {ci[1] * 1e3:.1f}] agrees with the "
+                            f"direct fit ({_ms(tdd)}), fit {c.fit_percent:.0f} %, logged at "
+                            f"{c.rate_hz:.0f} Hz", *held])
+
+
+def model_error_note(c: ChannelDelays) -> list[str]:
+    """What a channel's T_d interval holds beyond its statistics, in words: the model errors
+    the data cannot settle (``c.components``: the filed torque gain's,
+    :func:`hexaid.ident.model_error.torque_gain_term`; an unsettled rotor lag's,
+    :func:`~hexaid.ident.model_error.rotor_lag_term`), each named where it moves T_d by more
+    than the log's timing term (below that the log could not resolve it anyway)."""
+    comp = c.components or {}
+    t_d = comp.get("T_d") or {}
+    floor = c.timing_s if _finite(c.timing_s) else 0.0
+    out = []
+    me = t_d.get("model_error_s") or (0.0, 0.0)
+    gain = comp.get("torque_gain") or {}
+    if gain.get("range") and _finite(*me) and max(me) > floor:
+        lo, hi = gain["range"]
+        out.append(f"T_d depends on the torque per unit demand, which the response fixes only to "
+                   f"{lo:.3f}..{hi:.3f} of the filed (a few % of torque trade for ms of delay): over "
+                   f"that range T_d moves by -{me[0] * 1e3:.1f} / +{me[1] * 1e3:.1f} ms, which the "
+                   "interval holds")
+    rl = t_d.get("rotor_lag_s") or (0.0, 0.0)
+    if _finite(*rl) and max(rl) > floor:
+        out.append(f"the rotor lag in the torque path is not settled by the data: the interval holds "
+                   f"the delay with it (-{rl[0] * 1e3:.1f} / +{rl[1] * 1e3:.1f} ms)")
+    return out

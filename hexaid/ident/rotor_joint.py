@@ -3,7 +3,10 @@
 The torques come from the same motors as the thrust, so the attitude channel's torque path
 holds the motors' lag (docs/method.md, "The rotor lag in the attitude model").  When the
 thrust fit does not determine that lag (it explains under half the thrust,
-:func:`hexaid.ident.identification._attitude_rotor_lag`), the attitude response itself can:
+:func:`hexaid.ident.identification._attitude_rotor_lag`), or when it does and the response
+holds it (the thrust model's second-order lag fitted to first-order motors is off by
++20 % on the realism table's "all" flights, which moves T_d by -3 to -5 ms), the attitude
+response itself can:
 the direct fit of eq. 14 through a first-order lag ``L = 1 / (T_m s + 1)``,
 
     ``φ(t) = e^{-s T_d} Λ_n(T_m) φ_d(t) + c``,
@@ -44,12 +47,13 @@ MIN_GAIN_PERCENT = 2.0
 #: the smallest lag [s] of the joint fit (its model's order drops at 0)
 _T_MIN_S = 1e-3
 
-JOINT_RULE = ("when the thrust fit does not determine the rotor lag, a first-order lag 1/(T_m s + 1) "
+JOINT_RULE = ("when the thrust fit does not determine the rotor lag, or the response holds the thrust "
+              "model's lag, a first-order lag 1/(T_m s + 1) "
               "in the torque path is fitted with T_d and the offset from the attitude response "
               "(the direct fit profiled over T_m = 0-120 ms, then the three fitted together); it is "
               f"kept when the profile's optimum is interior, the lag's 95 % interval excludes 0 "
               f"and the direct fit is better than without a lag by at least {MIN_GAIN_PERCENT:g} "
-              "points")
+              "points (and, beside the thrust model's lag, when it fits the response better)")
 
 
 def first_order_lag(T_m_s: float) -> tuple[np.ndarray, np.ndarray] | None:
