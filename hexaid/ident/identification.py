@@ -433,7 +433,7 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
     return _AxisResult(
         pid, False, cd, warns, source=model.source + (
             "" if not best.rotor_lag else ROTOR_NOTE if cd.loop not in joints
-            else JOINT_NOTE.format(1e3 * joints[cd.loop].T_m_s)),
+            else JOINT_NOTE.format(1e3 * joints[cd.loop].T_m_s, JOINT_WHY[False])),
         model=model, other_loop=other,
         details={**loop.to_dict(), **best.to_dict(), "loops_tried": list(cands),
                  "loop_choice": choice,
