@@ -551,7 +551,7 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
         if pid is not None and (rotor is None or lagged):
             # the thrust fit does not determine the lag, or the response holds the thrust
             # model's: the attitude data may locate it themselves (rotor_joint), and the lag
-            # the response fits better is the torque path's (docs/method.md, point 7)
+            # the response fits better is the torque path's (docs/method.md, "Where the lag is used", point 7)
             jl = joint_rotor_lag(sig, segs, ax, lambda r, J=J: attitude_tf(pid, J, r),
                                  cd.T_d_direct_s)
             cd_j = cd

@@ -212,9 +212,8 @@ def model_error_note(c: ChannelDelays) -> list[str]:
     if gain.get("range") and _finite(*me) and max(me) > floor:
         lo, hi = gain["range"]
         out.append(f"T_d depends on the torque per unit demand, which the response fixes only to "
-                   f"{lo:.3f}..{hi:.3f} of the filed (a few % of torque trade for ms of delay): over "
-                   f"that range T_d moves by -{me[0] * 1e3:.1f} / +{me[1] * 1e3:.1f} ms, which the "
-                   "interval holds")
+                   f"{lo:.3f}..{hi:.3f} of the filed: over that range T_d moves by "
+                   f"-{me[0] * 1e3:.1f} / +{me[1] * 1e3:.1f} ms, which the interval holds")
     rl = t_d.get("rotor_lag_s") or (0.0, 0.0)
     if _finite(*rl) and max(rl) > floor:
         out.append(f"the rotor lag in the torque path is not settled by the data: the interval holds "
