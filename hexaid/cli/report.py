@@ -86,13 +86,15 @@ def _import_figure_modules() -> None:
     import hexaid.report.html  # noqa: F401
 
 
-#: the figures' modules (:func:`_import_figure_modules`) in pieces of at most about 0.15 s,
-#: which the worker imports while it waits (:class:`hexaid.parallel.Worker`'s ``idle``): for
-#: the log, after the identification's modules, and for the figures' data while this
-#: process replays.  Imported after the identification instead, matplotlib (0.45 CPU-s)
-#: took a core from the replays, on the report's critical path; imported before the log
-#: has come, it could keep the identification waiting (issue 18)
-FIGURE_IMPORTS = ("matplotlib", "matplotlib.text", "matplotlib.backend_bases",
+#: the figures' modules (:func:`_import_figure_modules`) in pieces of at most about 0.1 s
+#: (matplotlib's own dependencies first), which the worker imports while it waits
+#: (:class:`hexaid.parallel.Worker`'s ``idle``): for the log, after the identification's
+#: modules, and for the figures' data while this process replays.  Imported after the
+#: identification instead, matplotlib (0.45 CPU-s) took a core from the replays, on the
+#: report's critical path; imported whole before the log has come, it could keep the
+#: identification waiting (issue 18)
+FIGURE_IMPORTS = ("pyparsing", "PIL.PngImagePlugin", "matplotlib", "matplotlib.patches",
+                  "matplotlib.dviread", "matplotlib.text", "matplotlib.backend_bases",
                   "matplotlib.backends.backend_agg", "matplotlib.axes", "matplotlib.figure",
                   "hexaid.report.figures", "hexaid.report.html")
 
