@@ -197,7 +197,7 @@ def in_child(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], A
     """
     jobs = default_jobs() if jobs is None else max(1, int(jobs))
     if jobs <= 1 or not _can_fork():
-        return _run_now(task)
+        return deferred(task)
     child = _spawn(task)
 
     def wait() -> Any:
@@ -338,7 +338,7 @@ class Worker:
         self.reruns = 0
         self.first: list[Callable[[], Any]] = []
         if self._serial:
-            self.first = [_run_now(t) for t in first]
+            self.first = [deferred(t) for t in first]
             return
         import queue
         import threading
@@ -377,7 +377,7 @@ class Worker:
         maps as soon as it reads the task.
         """
         if self._serial:
-            return _run_now(lambda: fn(*args))
+            return deferred(lambda: fn(*args))
         i = len(self._tasks)
         self._tasks.append(lambda: fn(*args))
         if self._pid is not None:
@@ -540,16 +540,11 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int,
 
     idle = list(idle)
 
-    from hexaid.progress import disabled
-
     def run(i: int, task: Callable[[], Any], out) -> None:
-        ok, value = False, None
-        with disabled(), warnings.catch_warnings(record=True) as caught:
-            try:
-                value, ok = task(), True
-            except BaseException:         # noqa: BLE001 - re-run where it is waited for
-                pass
-        found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+        try:
+            (value, found), ok = _captured(task), True
+        except BaseException:             # noqa: BLE001 - re-run where it is waited for
+            ok, value, found = False, None, []
         try:
             pickle.dump((i, ok, value, found), out, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:                 # noqa: BLE001 - a result that cannot be pickled
@@ -661,11 +656,9 @@ def beside(task: Callable[[], Any], elsewhere: Callable[[], Any]) -> tuple[Any, 
     process; then ``elsewhere()`` is waited for.  Warnings and an exception come in the
     serial order: ``elsewhere``'s first, then ``task``'s (none of ``task``'s when
     ``elsewhere`` raises: the serial loop would have stopped there)."""
-    box: list = [None]
-    recorded = _run_recorded(task, box, 0)
+    here = deferred(task)
     first = elsewhere()      # when it raises, the serial loop would not have run ``task``
-    _issue(recorded)
-    return first, box[0]
+    return first, here()
 
 
 def deferred(task: Callable[[], Any]) -> Callable[[], Any]:
@@ -674,14 +667,9 @@ def deferred(task: Callable[[], Any]) -> Callable[[], Any]:
 
     For a task moved earlier than the serial code runs it (to balance the shares of
     :func:`run_tasks`): calling the result where the task stood gives the serial order of
-    warnings and exceptions.
+    warnings and exceptions.  It is also what a wait for a child's task gives where no
+    child is forked (:func:`in_child`, :class:`Worker` with one job).
     """
-    return _run_now(task)
-
-
-def _run_now(task: Callable[[], Any]) -> Callable[[], Any]:
-    """Run ``task`` here at once; returns a callable that issues its warnings and returns its
-    result (or raises its exception), as a wait for a child's task does."""
     box: list = [None]
     recorded = _run_recorded(task, box, 0)
 
@@ -711,6 +699,18 @@ def _issue(recorded: tuple) -> None:
         warnings.warn_explicit(message, category, filename, lineno)
     if exc is not None:
         raise exc
+
+
+def _captured(task: Callable[[], Any]) -> tuple[Any, list[tuple]]:
+    """``(task(), its warnings)`` in a forked process: without a progress bar (one is
+    shown, the parent's), the warnings recorded as ``(message, category, filename,
+    lineno)`` for the parent, which re-issues them: the same warnings as the serial run.
+    The task's exception propagates."""
+    from hexaid.progress import disabled
+
+    with disabled(), warnings.catch_warnings(record=True) as caught:
+        result = task()
+    return result, [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
 
 
 def _fork_running(body: Callable[[], None], fds: tuple[int, ...]) -> int | None:
@@ -744,13 +744,7 @@ def _spawn(task: Callable[[], Any]) -> tuple[int, int] | None:
 
     def body() -> None:
         os.close(r)
-        from hexaid.progress import disabled
-
-        with disabled(), warnings.catch_warnings(record=True) as caught:
-            # one progress bar (the parent's); the task's warnings go back to the
-            # parent, which re-issues them: the same warnings as the serial run
-            result = task()
-        found = [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+        result, found = _captured(task)
         # pickled straight into the pipe: the arrays' bytes are written from their own
         # memory (protocol 5), not first copied into one bytes object (issue 18)
         with os.fdopen(w, "wb") as fh:
