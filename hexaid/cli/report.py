@@ -75,18 +75,7 @@ def _import_identification_modules() -> None:
     import hexaid.ident.result  # noqa: F401
 
 
-def _import_figure_modules() -> None:
-    """Import what the report's figures and page need (matplotlib, about 0.4 CPU-s), in the
-    process that draws them: this one while the identification runs, when no worker does
-    (:func:`_while_identifying`; the worker imports them piece by piece,
-    :data:`FIGURE_IMPORTS`)."""
-    import matplotlib.backends.backend_agg  # noqa: F401 - the PNG writer savefig loads
-
-    import hexaid.report.figures  # noqa: F401
-    import hexaid.report.html  # noqa: F401
-
-
-#: the figures' modules (:func:`_import_figure_modules`) in pieces of at most about 0.1 s
+#: the figures' modules (:func:`hexaid.report.write.import_figure_modules`) in pieces of at most about 0.1 s
 #: (matplotlib's own dependencies first), which the worker imports while it waits
 #: (:class:`hexaid.parallel.Worker`'s ``idle``): for the log, after the identification's
 #: modules, and for the figures' data while this process replays.  Imported after the
@@ -113,7 +102,9 @@ def _while_identifying(worker) -> None:
     the figures (:func:`hexaid.report.write.early_figures`: this process then never imports
     matplotlib, about 0.4 CPU-s, issue 18); here the figures' imports otherwise."""
     if worker is None or not worker.elsewhere:
-        _import_figure_modules()
+        from hexaid.report.write import import_figure_modules
+
+        import_figure_modules()
 
 
 def _with_numeric_warnings(report):

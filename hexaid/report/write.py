@@ -8,8 +8,8 @@ from pathlib import Path
 from hexaid.io.atomic import atomic_dir
 from hexaid.report.build import Report
 
-__all__ = ["REPORT_FILES", "FIGURE_GROUPS", "early_figures", "figure_pngs", "report_json_text",
-           "write_report"]
+__all__ = ["REPORT_FILES", "FIGURE_GROUPS", "early_figures", "figure_pngs", "import_figure_modules",
+           "report_json_text", "write_report"]
 
 #: the files of a report folder
 REPORT_FILES = ("report.html", "report.json", "junit.xml")
@@ -26,6 +26,16 @@ def report_json_text(report: Report) -> str:
 #: the 60-minute benchmark flight (CPU s, sixth session): disturbance 0.58, commands 0.36,
 #: alignment 0.20, tau 0.58 (its log axes' minor ticks): 0.94 and 0.77, the best split
 FIGURE_GROUPS = (("disturbance", "commands"), ("alignment", "tau"))
+
+
+def import_figure_modules() -> None:
+    """Import what the report's figures and page need (matplotlib, about 0.4 CPU-s) in the
+    process that draws them or forks the children that do (a :class:`hexaid.parallel.Worker`
+    imports them itself, piece by piece: ``hexaid.cli.report.FIGURE_IMPORTS``)."""
+    import matplotlib.backends.backend_agg  # noqa: F401 - the PNG writer savefig loads
+
+    import hexaid.report.figures  # noqa: F401
+    import hexaid.report.html  # noqa: F401
 
 
 def _draw_data(data) -> dict[str, bytes]:
@@ -63,10 +73,7 @@ def early_figures(draft, keys: tuple[str, ...] | None = None, jobs: int | None =
     data = figure_data(draft, keys)
     if worker is not None:
         return worker.submit(_draw_data, data)
-    import matplotlib.figure  # noqa: F401 - imported once, before the child forks
-
-    import hexaid.report.figures  # noqa: F401
-    import hexaid.report.html  # noqa: F401
+    import_figure_modules()   # imported once, before the child forks
     from hexaid.parallel import in_child
 
     return in_child(lambda: _draw_data(data), jobs)
@@ -85,8 +92,7 @@ def figure_pngs(report: Report, jobs: int | None = None, drawn=None) -> dict[str
     if rest and drawn is not None:
         got.update(_draw(report, rest))
     elif rest:
-        import matplotlib.figure  # noqa: F401 - imported once, before the children fork
-
+        import_figure_modules()   # imported once, before the children fork
         from hexaid.parallel import run_tasks
 
         groups = [g for g in (tuple(k for k in grp if k in rest) for grp in FIGURE_GROUPS) if g]
