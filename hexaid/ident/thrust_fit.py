@@ -233,15 +233,22 @@ class _ThrustFit:
         q = _coarse_factor(fs, self.top, segs.n_samples) if self.filtered else 1
         self.coarse = coarse_grid(self.u_sp, self.y, fs, q) if q > 1 else None
 
+    #: whether the thrust PID is a parameter of the fit (:class:`_PIThrustFit`)
+    pid_free = False
+
     def unpack(self, x):
         """``(K, T_th, ζ, T_d, offset)`` of the parameter vector ``x``."""
         if self.fixed_K:
             return 1.0, x[0], x[1], x[2], x[3]
         return x[0], x[1], x[2], x[3], x[4]
 
+    def pid_of(self, x) -> PID | None:
+        """The thrust PID of the parameter vector ``x``: the vehicle file's (None for P2DU)."""
+        return self.pid
+
     def prediction(self, x):
         K, T, z, Td, b = self.unpack(x)
-        num, den = thrust_tf(T, z, self.pid, self.f_acc)
+        num, den = thrust_tf(T, z, self.pid_of(x), self.f_acc)
         return num, den, Td, K, b
 
     def band(self, x, lengths, edge, fs=None):
@@ -349,6 +356,8 @@ class _PIThrustFit(_ThrustFit):
     (:func:`fit_thrust`).  The parameters are ``[K,] T_th, ζ, T_d, P, I, offset``; T_th and ζ
     are then the rotor's, inside the loop."""
 
+    pid_free = True
+
     def __init__(self, sig: IdentSignals, segs: Segments, holdout_fraction: float):
         super().__init__(sig, segs, PID(*PI_START, 0.0), holdout_fraction, None)
         self.starts = [x[:-1] + list(PI_START) + x[-1:] for x in self.starts]
@@ -363,13 +372,8 @@ class _PIThrustFit(_ThrustFit):
         return super().unpack(list(x[:-3]) + [x[-1]])
 
     def pid_of(self, x) -> PID:
-        """The thrust PID of the parameter vector ``x``."""
+        """The thrust PID of the parameter vector ``x``: its fitted P and I."""
         return PID(float(x[-3]), float(x[-2]), 0.0)
-
-    def prediction(self, x):
-        K, T, z, Td, b = self.unpack(x)
-        num, den = thrust_tf(T, z, self.pid_of(x), self.f_acc)
-        return num, den, Td, K, b
 
 
 def fit_thrust(sig: IdentSignals, segs: Segments, pid: PID | None,
@@ -455,8 +459,7 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
-    pid = f.pid_of(fr.x) if isinstance(f, _PIThrustFit) else f.pid
-    model = _thrust_result(sig, segs, fr, f.unpack(fr.x), f.fixed_K, f.names, pid, K_vehicle_n,
+    model = _thrust_result(sig, segs, fr, f.unpack(fr.x), f.fixed_K, f.names, f.pid_of(fr.x), K_vehicle_n,
                            fit_pct, fit_pct_hold, idx.size, excluded, ranges, f.f_acc, band_hz)
     return dataclasses.replace(model, residual_setpoint_r2=r2,
-                               pid_fitted=isinstance(f, _PIThrustFit)), fr
+                               pid_fitted=f.pid_free), fr
