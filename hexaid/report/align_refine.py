@@ -8,6 +8,7 @@ log time 0 [s], drifts are fractions (1e-6 per ppm) unless named ``_ppm``.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Sequence
 
@@ -59,23 +60,23 @@ class _Objective:
         self.spline_d = SplineDerivatives(self.spline.x, self.spline.c)
         #: time scale of the drift in :meth:`derivatives` [s]
         self.t_scale = max(float(np.max(np.abs(t_log))), 1.0)
-        self._dt: float | None = None       # the log record's median step [s], once needed
-        self._smooth: bool | None = None    # :attr:`smooth`, once needed
 
-    @property
+    @functools.cached_property
     def smooth(self) -> bool:
         """Whether the log record changes little over :data:`_THIN` samples (their lag's
         autocorrelation at least :data:`_THIN_RHO`): a correlation over every
         ``_THIN``-th sample then ranks offsets as the full one does (the records through
         the low-pass Q; a whitened record, near white, does not qualify)."""
-        if self._smooth is None:
-            x = self.x
-            n = x.shape[0]
-            sxx = float(np.sum(x * x))
-            d = x[_THIN:] - x[:n - _THIN] if n > 4 * _THIN else None
-            self._smooth = bool(d is not None and sxx > 0
-                                and 1.0 - 0.5 * float(np.sum(d * d)) / sxx >= _THIN_RHO)
-        return self._smooth
+        x = self.x
+        n = x.shape[0]
+        sxx = float(np.sum(x * x))
+        d = x[_THIN:] - x[:n - _THIN] if n > 4 * _THIN else None
+        return bool(d is not None and sxx > 0 and 1.0 - 0.5 * float(np.sum(d * d)) / sxx >= _THIN_RHO)
+
+    @functools.cached_property
+    def step_s(self) -> float:
+        """The log record's median time step [s]."""
+        return float(np.median(np.diff(self.t)))
 
     def _window(self, window: tuple[float, float] | None) -> tuple[int, int]:
         """Indices ``[i0, i1)`` of the log samples in ``window`` [s, log clock] (all without)."""
@@ -190,9 +191,7 @@ class _Objective:
     def _lags(self, max_lag_s: float, n: int) -> int:
         """Lags [samples] of a coloured variance: ``max_lag_s`` [s], at most a quarter of
         the ``n`` samples."""
-        if self._dt is None:
-            self._dt = float(np.median(np.diff(self.t)))
-        return int(min(max_lag_s / self._dt, n // 4))
+        return int(min(max_lag_s / self.step_s, n // 4))
 
     def separation(self, o_best: float, o_other: float, drift: float = 0.0,
                    max_lag_s: float = 3.0) -> float:
