@@ -485,12 +485,10 @@ def nominal_lag(sig: IdentSignals, segs: Segments, channel: str, K: float = 1.0,
     kmax = int(round(max_lag_s * fs))
     blocks_all, _ = bootstrap_blocks(segs.ranges, u.size, fs, kmax)
     u_b = _banded(u, fs, band_hz, _read_spans(blocks_all, kmax, u.size, fs, band_hz, None))
-    spectra: list = []         # the command's, on the first call (command_spectra)
+    spectra = command_spectra(u_b, blocks_all, kmax)     # the command's, for every variant
 
     def tn(n_, d_):
         yn = _nominal(n_, d_, u, fs, band_hz, blocks_all, kmax)
-        if not spectra:
-            spectra[:] = command_spectra(u_b, blocks_all, kmax)
         c = correlation_blocks(u_b, yn, blocks_all, kmax, spectra).sum(axis=0)
         return float(peak_lag_s(c, kmax, fs)[0])
     return tn
