@@ -86,6 +86,11 @@ def test_small_gain_ratio_is_computed_once_per_q_filter(monkeypatch):
     third = tau_min_small_gain(0.1, a=[1, 3, 3])
     assert len(calls) == 2 and again == pytest.approx(3.0 * first, rel=1e-15) and third != first
     assert first == of(calls[0]) * 0.1 and first == pytest.approx(dense_small_gain(0.1, 2), rel=1e-3)
+    # the memo is bounded: with room for one filter, the first is dropped and computed again
+    monkeypatch.setattr(tm, "_SMALL_GAIN_RATIOS_KEPT", 1)
+    tau_min_small_gain(0.1, a=[1, 2.5])
+    assert len(calls) == 3 and len(tm._SMALL_GAIN_RATIOS) == 1
+    assert tau_min_small_gain(0.1) == first and len(calls) == 4 and len(tm._SMALL_GAIN_RATIOS) == 1
 
 
 def test_small_gain_third_order_dense_grid():

@@ -65,10 +65,12 @@ DEFAULT_EPSILON = 0.5
 DEFAULT_BAND_HZ = 1.0
 
 
-#: :func:`_small_gain_ratio` of each normalised Q-filter met in this process, by its
+#: :func:`_small_gain_ratio` of the normalised Q-filters met last in this process, by their
 #: coefficients (the ratio depends on them alone: the report computes it while the
-#: identification runs, and its τ step then finds it here)
+#: identification runs, and its τ step then finds it here); at most
+#: :data:`_SMALL_GAIN_RATIOS_KEPT`, the oldest dropped first
 _SMALL_GAIN_RATIOS: dict[tuple, float] = {}
+_SMALL_GAIN_RATIOS_KEPT = 64
 
 
 def _small_gain_ratio(q: NormQ) -> float:
@@ -80,6 +82,8 @@ def _small_gain_ratio(q: NormQ) -> float:
     """
     key = (tuple(q.num.tolist()), tuple(q.den.tolist()))
     if key not in _SMALL_GAIN_RATIOS:
+        while len(_SMALL_GAIN_RATIOS) >= _SMALL_GAIN_RATIOS_KEPT:
+            del _SMALL_GAIN_RATIOS[next(iter(_SMALL_GAIN_RATIOS))]
         _SMALL_GAIN_RATIOS[key] = _small_gain_ratio_of(q)
     return _SMALL_GAIN_RATIOS[key]
 
