@@ -63,9 +63,10 @@ Steps
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -460,15 +461,18 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
     curve = (s.offsets_s, s.r)
     if why is not None:
         return _ambiguous(why, rules.fs, rules.drift_ppm, r_pk, second, ratio, cands, curve, side)
-    al = _fine(s, rules, second, ratio, cands, side, d_window)
+    # the search made again needs only this one's offset and drift: the interval (each
+    # pull's offset at the final drift and the residual's standard error, about a third
+    # of the cost) is made only for the alignment returned
+    al, with_interval = _fine(s, rules, second, ratio, cands, side, d_window)
     if not (again and s.order and al.drift_ppm):
-        return al
+        return with_interval()
     t_log, x, t_cell, y = rules.records
     d = al.drift_ppm * 1e-6
     w = whitened_search(t_log, x, t_cell, y, rules.fs, al.clock_offset_s + d * t_mid,
                         rules.min_overlap_fraction, order=s.order, drift=d)
     if w is None:
-        return al
+        return with_interval()
     return _aligned(_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), s.judge, w.offsets_s,
                             w.r, w.i, w.offset_s, s.order), plain, rules, again=False, d_window=d)
 
@@ -489,12 +493,15 @@ def _ambiguity(r_pk: float, second: float, ratio: float | None, cands: list, min
 
 
 def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: list,
-          side: list, d_window: float = 0.0) -> Alignment:
+          side: list, d_window: float = 0.0) -> tuple[Alignment, Callable[[], Alignment]]:
     """The alignment from the search ``s`` (its offset [s] at drift 0, its objective and
     judge): per-pull offsets (drift 0 within a pull), the final offset and drift (fitted
     when the pulls span ``drift_min_span_s`` [s] and no drift is given) and the offset's
     95 % interval.  The judge's correlation, when there is one, is the one the thresholds
-    and the report use.  The other arguments are carried into the :class:`Alignment`."""
+    and the report use.  The other arguments are carried into the :class:`Alignment`.
+
+    Returns the alignment without its interval (``offset_ci95_s`` None) and a function
+    (no arguments) that returns it with the interval."""
     t_log, fs, drift_ppm = rules.t_log, rules.fs, rules.drift_ppm
     obj_a, judge, min_peak = s.objective, s.judge, rules.min_peak
     d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
@@ -509,16 +516,22 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
                                                       fit_drift, fs, span, rules.drift_min_span_s)
     if judge is not None:
         r_fin = judge.r(o_fin, d_fin)
-    ci = _offset_interval(_offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge),
-                          o_fin, with_drift=fit_drift, sigma_s=obj_a.shift_sigma(o_fin, d_fin))
-    return Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
-                     drift_method=drift_method, peak_correlation=r_fin,
-                     second_peak_correlation=second if np.isfinite(second) else None,
-                     peak_ratio=ratio, drift_stderr_ppm=_drift_stderr_ppm(per), pull_offsets_s=per,
-                     candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=s.offsets_s,
-                     curve_r=s.r, offset_ci95_s=ci, pulls_not_aligned=len(windows) - len(per),
-                     refined_on="records" if judge is None else "whitened records",
-                     whitening_order=s.order, side_lobes_s=side)
+    al = Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
+                   drift_method=drift_method, peak_correlation=r_fin,
+                   second_peak_correlation=second if np.isfinite(second) else None,
+                   peak_ratio=ratio, drift_stderr_ppm=_drift_stderr_ppm(per), pull_offsets_s=per,
+                   candidates_s=cands, span_s=span, rate_hz=fs, curve_offsets_s=s.offsets_s,
+                   curve_r=s.r, pulls_not_aligned=len(windows) - len(per),
+                   refined_on="records" if judge is None else "whitened records",
+                   whitening_order=s.order, side_lobes_s=side)
+
+    def with_interval() -> Alignment:
+        ci = _offset_interval(_offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge),
+                              o_fin, with_drift=fit_drift,
+                              sigma_s=obj_a.shift_sigma(o_fin, d_fin))
+        return dataclasses.replace(al, offset_ci95_s=ci)
+
+    return al, with_interval
 
 
 def _check_records(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
