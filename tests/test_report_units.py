@@ -335,6 +335,38 @@ def test_compare_recovers_gain_bias_lag():
     assert same.convergence_s == pytest.approx(0.0) and same.rmse_mps2 == 0.0
 
 
+@pytest.mark.parametrize("block", [16, 10 ** 9])
+def test_comparisons_sharing_records_keep_their_parts_with_the_same_results(block, monkeypatch):
+    """compare with ``steps`` and ``sides`` shared (the report's metrics: two estimates
+    against one reference, one estimate against two): each record's part of the lag
+    search is made once and every metric is the one of a comparison on its own, bit for
+    bit; the lags are the known shifts.  Blocked (long records) and one transform."""
+    import hexaid.report.align_search as search
+
+    monkeypatch.setattr(search, "_BLOCK", block)
+    fs = 200.0
+    t = np.arange(0.0, 40.0, 1 / fs)
+    ref = _pulses(t, [5.0, 20.0], [2.0, 3.0])
+    ref[:30] = np.nan                        # the covered span: views, one median step
+    raw = _pulses(t, [5.0, 20.0], [2.1, 3.1])
+    raw[:30] = np.nan
+    ests = [1.1 * _pulses(t - d, [5.0, 20.0], [2.0, 3.0]) for d in (0.05, 0.02)]
+    pulls = [(5.0, 11.0), (20.0, 26.0)]
+    steps, sides = {}, {}
+    made = []
+    monkeypatch.setattr(search, "_near_side",
+                        lambda *a, _f=search._near_side: made.append(1) or _f(*a))
+    shared = [compare(t, e, r, 2.0, pulls, raw=raw, steps=steps, sides=sides)
+              for e, r in ((ests[0], ref), (ests[1], ref), (ests[0], raw))]
+    assert len(made) == 4                    # x: ests[0], ests[1]; y: ref, raw
+    alone = [compare(t, e, r, 2.0, pulls, raw=raw) for e, r in ((ests[0], ref), (ests[1], ref),
+                                                                 (ests[0], raw))]
+    for a, b in zip(shared, alone):
+        assert repr(a.to_dict()) == repr(b.to_dict())
+    assert [m.lag_s for m in shared[:2]] == pytest.approx([0.05, 0.02], abs=2e-3)
+    assert len(steps) == 2                   # of the grid and of the covered span
+
+
 def test_rise_time_is_measured_on_the_estimate_as_given_and_inputs_are_left_alone():
     """rise_s: the time from a pull's onset until the estimate reaches 90 % of the raw
     pull's level above its base, with the estimate as given (the lag search once centred

@@ -7,6 +7,8 @@ clock); the records are forces [N] (one column, or three in NED).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy import fft as sfft
 
@@ -222,7 +224,8 @@ def _ncc_of_spans(x: np.ndarray, y: np.ndarray, span_x: tuple[int, int],
     return lags, np.clip(r, -1.0, 1.0), cover
 
 
-def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int, sides: dict | None = None
+                  ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`masked_ncc` of two complete records of equal length at lags ``|k| <= max_lag``.
 
     With no missing sample the overlap of lag ``k`` is ``n - |k|`` samples, so its sums of
@@ -235,6 +238,11 @@ def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarra
     x, y : ndarray (n,) or (n, c)
         The records, finite, same grid; columns are pooled.
     max_lag : int [samples]
+    sides : dict, optional
+        Each record's own part of the search (its sums over every lag's overlap and its
+        transform: about half the cost), kept here for later calls with the same record
+        as ``x`` or as ``y`` (the same memory: a record must not change while it is
+        kept; the dict keeps it alive).
 
     Returns
     -------
@@ -250,25 +258,11 @@ def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarra
         raise InputError("ncc_near_lags needs complete records (use masked_ncc)")
     n = x.shape[0]
     K = int(min(max_lag, n - 1))
-    # columns as contiguous rows (sums and transforms along a strided axis are slower),
-    # centred into new arrays (one column's x.T is x's own memory: never changed here)
-    xr = np.ascontiguousarray(x.T)
-    yr = np.ascontiguousarray(y.T)
-    xr = xr - xr.mean(axis=1, keepdims=True)
-    yr = yr - yr.mean(axis=1, keepdims=True)
-    xx, yy = xr * xr, yr * yr
     k = np.arange(-K, K + 1)
-    # x over [max(0,-k), min(n, n-k)), y over [max(0,k), min(n, n+k)): every bound is
-    # within K of an end, so the prefix sums are needed there only
-    xa, xb = np.maximum(0, -k), np.minimum(n, n - k)
-    ya, yb = np.maximum(0, k), np.minimum(n, n + k)
-    sx = _prefix(xr, K, xb) - _prefix(xr, K, xa)                 # (c, 2K+1)
-    sy = _prefix(yr, K, yb) - _prefix(yr, K, ya)
-    sxx = (_prefix(xx, K, xb) - _prefix(xx, K, xa)).sum(axis=0)
-    syy = (_prefix(yy, K, yb) - _prefix(yy, K, ya)).sum(axis=0)
-    sxy = _near_products(xr, yr, K)                  # Σ x[i] y[i+k]
+    sx, sxx, Pxx_total, X = _kept_side(x, K, False, sides)
+    sy, syy, Pyy_total, Y = _kept_side(y, K, True, sides)
+    sxy = _near_sum(X, Y, K)                          # Σ x[i] y[i+k]
     cnt = (n - np.abs(k)).astype(float)
-    Pxx_total, Pyy_total = float(np.sum(xx)), float(np.sum(yy))
     with np.errstate(invalid="ignore", divide="ignore"):
         cov = sxy - np.sum(sx * sy, axis=0) / cnt
         vx = sxx - np.sum(sx * sx, axis=0) / cnt
@@ -277,6 +271,38 @@ def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int) -> tuple[np.ndarra
     tol = 1e-9 * max(Pxx_total, Pyy_total, 1e-300)
     r[(vx <= tol) | (vy <= tol)] = np.nan
     return k, np.clip(r, -1.0, 1.0)
+
+
+def _kept_side(a: np.ndarray, K: int, later: bool, sides: dict | None) -> tuple:
+    """:func:`_near_side` of the record ``a`` (n, c), from ``sides`` when it holds it
+    (keyed by ``a``'s memory, shape and strides, with ``a`` kept alive so that its memory
+    is not reused while it is there), else made (and kept there)."""
+    if sides is None:
+        return _near_side(a, K, later)
+    key = (a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str, K, later)
+    if key not in sides:
+        sides[key] = (a, _near_side(a, K, later))
+    return sides[key][1]
+
+
+def _near_side(a: np.ndarray, K: int, later: bool) -> tuple:
+    """One record's part of :func:`ncc_near_lags`: ``(Σ over each lag's overlap (c, 2K+1),
+    Σ of the squares there (2K+1,) over the columns, Σ of every square, transform)`` of the
+    record (n, c) about its mean, as the first record (``later`` False: samples
+    ``[max(0,-k), min(n, n-k))`` of lag ``k``) or the second (``[max(0,k), min(n, n+k))``)."""
+    n = a.shape[0]
+    # columns as contiguous rows (sums and transforms along a strided axis are slower),
+    # centred into new arrays (one column's a.T is a's own memory: never changed here)
+    ar = np.ascontiguousarray(a.T)
+    ar = ar - ar.mean(axis=1, keepdims=True)
+    aa = ar * ar
+    k = np.arange(-K, K + 1)
+    # every bound is within K of an end, so the prefix sums are needed there only
+    lo, hi = (np.maximum(0, k), np.minimum(n, n + k)) if later else \
+        (np.maximum(0, -k), np.minimum(n, n - k))
+    s = _prefix(ar, K, hi) - _prefix(ar, K, lo)                 # (c, 2K+1)
+    ss = (_prefix(aa, K, hi) - _prefix(aa, K, lo)).sum(axis=0)
+    return s, ss, float(np.sum(aa)), _near_spectra(ar, K, later)
 
 
 #: block length of :func:`_near_products` (samples of ``x`` per block)
@@ -290,29 +316,49 @@ def _near_products(xr: np.ndarray, yr: np.ndarray, K: int) -> np.ndarray:
     ``x`` (each with ``y`` ``K`` samples further on both sides): one batch of short
     transforms, their products summed before one inverse transform, which gives the same
     sums (to rounding) as one transform of the whole record at about half its cost (0.04
-    against 0.08 s at 900 000 samples); a shorter one takes that transform.
+    against 0.08 s at 900 000 samples); a shorter one takes that transform
+    (:func:`_near_spectra`, :func:`_near_sum`).
     """
-    c, n = xr.shape
+    X = _near_spectra(xr, K, False)
+    # a short record with itself: one transform (both sides' are the same then)
+    Y = X if yr is xr and not X[1] else _near_spectra(yr, K, True)
+    return _near_sum(X, Y, K)
+
+
+def _near_spectra(ar: np.ndarray, K: int, later: bool) -> tuple[int, bool, Any]:
+    """The transform of the rows ``ar`` (c, n) for :func:`_near_sum`, as its first record
+    (``later`` False) or its second: ``(length, blocked, transform)``, the transform one
+    (c, length/2 + 1) array for a short record, for a long one the list of each row's
+    blocks' transforms (:func:`_near_products`)."""
+    c, n = ar.shape
     B = max(_BLOCK, 8 * K)
     if n < 64 * B:
         L = sfft.next_fast_len(n + K, real=True)
-        X = sfft.rfft(xr, L, axis=-1)
-        Y = sfft.rfft(yr, L, axis=-1)
-        out = sfft.irfft((np.conj(X) * Y).sum(axis=0), L)
-        return out[np.arange(-K, K + 1) % L]
+        return L, False, sfft.rfft(ar, L, axis=-1)
     nb = -(-n // B)
     L = sfft.next_fast_len(B + 2 * K, real=True)
-    xp = np.zeros((c, nb * B))
-    xp[:, :n] = xr
+    if not later:
+        xp = np.zeros((c, nb * B))
+        xp[:, :n] = ar
+        return L, True, [sfft.rfft(xp[r].reshape(nb, B), L, axis=1) for r in range(c)]
     yp = np.zeros((c, nb * B + 2 * K))
-    yp[:, K:K + n] = yr
+    yp[:, K:K + n] = ar
     # block j: x[jB, (j+1)B) against y[jB - K, (j+1)B + K)
     idx = np.arange(nb)[:, None] * B + np.arange(B + 2 * K)[None, :]
+    return L, True, [sfft.rfft(yp[r][idx], L, axis=1) for r in range(c)]
+
+
+def _near_sum(X: tuple, Y: tuple, K: int) -> np.ndarray:
+    """``Σ_c Σ_i x[c, i] y[c, i + k]`` for ``k = -K .. K`` from the transforms
+    (:func:`_near_spectra`) of ``x`` and ``y``."""
+    L, blocked, Xs = X
+    Ys = Y[2]
+    if not blocked:
+        out = sfft.irfft((np.conj(Xs) * Ys).sum(axis=0), L)
+        return out[np.arange(-K, K + 1) % L]
     spec = 0.0
-    for r in range(c):
-        X = sfft.rfft(xp[r].reshape(nb, B), L, axis=1)
-        Y = sfft.rfft(yp[r][idx], L, axis=1)
-        spec = spec + (np.conj(X) * Y).sum(axis=0)
+    for Xr, Yr in zip(Xs, Ys):
+        spec = spec + (np.conj(Xr) * Yr).sum(axis=0)
     return sfft.irfft(spec, L)[:2 * K + 1]           # index j is the lag j - K
 
 

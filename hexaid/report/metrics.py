@@ -109,7 +109,8 @@ class Metrics:
         return asdict(self)
 
 
-def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0) -> float:
+def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0,
+          sides: dict | None = None) -> float:
     """Lag [s] of ``x`` behind ``y`` (positive: x later) at the cross-correlation peak.
 
     Parameters
@@ -119,6 +120,8 @@ def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0) ->
     fs_hz : float [Hz]
     max_lag_s : float [s]
         Largest lag searched, both signs.
+    sides : dict, optional
+        Kept parts of complete records for later calls (``ncc_near_lags``' ``sides``).
     """
     from hexaid.report.align import masked_ncc, ncc_near_lags
 
@@ -128,7 +131,7 @@ def lag_s(x: np.ndarray, y: np.ndarray, fs_hz: float, max_lag_s: float = 2.0) ->
     kmax = int(min(max_lag_s * fs_hz, n // 2))
     # the Pearson correlation over each lag's overlap: no triangular bias towards lag 0
     if x.shape == y.shape and np.all(np.isfinite(x)) and np.all(np.isfinite(y)):
-        lags, r = ncc_near_lags(x, y, kmax)
+        lags, r = ncc_near_lags(x, y, kmax, sides=sides)
     else:
         lags, r, _ = masked_ncc(x, y, min_overlap=max(n - kmax, 2))
     sel = np.abs(lags) <= kmax
@@ -163,10 +166,12 @@ def _first_settled(inside: np.ndarray, need: int) -> int | None:
 
 
 def _convergence(t: np.ndarray, err: np.ndarray, ref: np.ndarray,
-                 pulls: Sequence[tuple[float, float]], cs: ConvergenceSettings) -> list[float]:
-    """Per pull (onset_s, end_s): time until ``err`` stays within the band for hold_s."""
+                 pulls: Sequence[tuple[float, float]], cs: ConvergenceSettings,
+                 dt: float | None = None) -> list[float]:
+    """Per pull (onset_s, end_s): time until ``err`` stays within the band for hold_s
+    (``dt`` the median step of ``t`` [s] when known)."""
     out = []
-    dt = float(np.median(np.diff(t)))
+    dt = float(np.median(np.diff(t))) if dt is None else dt
     base = float(np.percentile(ref, 10))
     need = max(int(round(cs.hold_s / dt)), 1)
     for onset, end in pulls:
@@ -199,21 +204,39 @@ def _rise(t: np.ndarray, x: np.ndarray, raw: np.ndarray,
     return out
 
 
-def _where_ok(ok: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
-    """The rows of each array where ``ok``: views when the ``ok`` rows are one unbroken run
-    (a record NaN only before and after the span the load cell covers), copies otherwise
-    (the same values)."""
+def _ok_span(ok: np.ndarray) -> slice | None:
+    """The ``ok`` rows as a slice when they are one unbroken run, else None."""
     idx = np.flatnonzero(ok)
     if idx.size and idx[-1] - idx[0] + 1 == idx.size:
-        span = slice(int(idx[0]), int(idx[-1]) + 1)
+        return slice(int(idx[0]), int(idx[-1]) + 1)
+    return None
+
+
+def _where_ok(ok: np.ndarray, *arrays: np.ndarray, span: slice | None = None) -> list[np.ndarray]:
+    """The rows of each array where ``ok``: views when the ``ok`` rows are one unbroken run
+    (a record NaN only before and after the span the load cell covers; ``span``, that run
+    when known: :func:`_ok_span`), copies otherwise (the same values)."""
+    span = _ok_span(ok) if span is None else span
+    if span is not None:
         return [a[span] for a in arrays]
     return [a[ok] for a in arrays]
+
+
+def _median_step(t: np.ndarray, steps: dict | None, key) -> float:
+    """``median(diff(t))`` [s], kept in ``steps`` under ``key`` when ``steps`` is given (and
+    ``key`` is not None)."""
+    if steps is None or key is None:
+        return float(np.median(np.diff(t)))
+    if key not in steps:
+        steps[key] = float(np.median(np.diff(t)))
+    return steps[key]
 
 
 def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
             pulls_s: Sequence[tuple[float, float]] = (),
             convergence: ConvergenceSettings = ConvergenceSettings(),
-            max_lag_s: float = 2.0, raw: np.ndarray | None = None) -> Metrics:
+            max_lag_s: float = 2.0, raw: np.ndarray | None = None,
+            steps: dict | None = None, sides: dict | None = None) -> Metrics:
     """Compare ``est`` with ``ref`` over the samples where both are finite.
 
     Parameters
@@ -231,6 +254,13 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     raw : ndarray (N,), optional [m/s²]
         The raw reference (d, before Q) along the same direction, for ``rise_s`` (scalar
         comparisons only).
+    steps : dict, optional
+        Shared by calls on the same ``t_s``: the median steps of ``t_s`` and of its spans
+        are computed once (the same values; ``np.median`` of a long grid's steps costs
+        about 8 ms).
+    sides : dict, optional
+        Shared by calls with the same ``est`` or ``ref`` (unchanged meanwhile): each
+        record's part of the lag search is made once (:func:`lag_s`; the same values).
 
     Returns
     -------
@@ -247,7 +277,8 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     if ok.sum() < 16:
         return Metrics(nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, None, [], None, [],
                        nan, int(ok.sum()))
-    xs, ys, ts = _where_ok(ok, x2, y2, t)
+    span = _ok_span(ok)
+    xs, ys, ts = _where_ok(ok, x2, y2, t, span=span)
     e = xs - ys
     en = norm_last(e)
     rmse = float(np.sqrt(np.mean(np.sum(e ** 2, axis=1))))
@@ -261,10 +292,11 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     gain = sxy / syy if syy > 0 else nan
     mean_e = e.mean(axis=0)
     bias = float(np.linalg.norm(mean_e)) if vec else float(mean_e[0])
-    fs = 1.0 / float(np.median(np.diff(t)))
-    lag = lag_s(xs, ys, fs, max_lag_s) if syy > 0 else nan
+    fs = 1.0 / _median_step(t, steps, (0, t.size))
+    lag = lag_s(xs, ys, fs, max_lag_s, sides) if syy > 0 else nan
     ref_scalar = norm_last(ys) if vec else ys[:, 0]
-    conv = _convergence(ts, en, ref_scalar, pulls_s, convergence)
+    conv = _convergence(ts, en, ref_scalar, pulls_s, convergence,
+                        _median_step(ts, steps, None if span is None else (span.start, span.stop)))
     rise: list[float] = []
     if raw is not None and not vec:
         (rw,) = _where_ok(ok, np.asarray(raw, float))

@@ -94,20 +94,25 @@ def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: fl
                                                                    np.nan)
 
     q_along = series.along(q_v)         # each record along the tether once
-
-    def metrics_of(est, with_raw: bool):
-        """Along the tether, per axis (and the dob d̂ against the raw d)."""
-        est_along = series.along(est)
-        along = compare(t, est_along, q_along, m, windows, cs, raw=raw_along)
-        per_axis = {ax: compare(t, est[:, k], q_v[:, k], m, windows, cs)
-                    for k, ax in enumerate(AXIS_NAMES)}
-        raw_m = compare(t, est_along, series.along(
-            np.where(valid[:, None], d_raw, np.nan)), m, windows, cs) \
-            if with_raw else None
-        return along, per_axis, raw_m
-
-    mets_d, axes_d, vs_raw = metrics_of(series.d_dob_mps2, True)
-    mets_f, axes_f, _ = metrics_of(series.d_force_mps2, False)
+    steps: dict = {}                    # the median steps of t, shared by every comparison
+    # the raw d along the tether where valid: raw_along (along is row by row, so the same
+    # values as along the rows made NaN), or d itself for a 3-axis cell
+    raw_ref = np.where(valid[:, None], d_raw, np.nan) if raw_along is None else raw_along
+    dob, force = series.d_dob_mps2, series.d_force_mps2
+    # the comparisons that share a record one after the other, each group's records' parts
+    # of the lag search kept for the group (``sides``): the same values as one by one
+    sides: dict = {}
+    dob_along, force_along = series.along(dob), series.along(force)
+    mets_d = compare(t, dob_along, q_along, m, windows, cs, raw=raw_along, steps=steps,
+                     sides=sides)
+    vs_raw = compare(t, dob_along, raw_ref, m, windows, cs, steps=steps, sides=sides)
+    mets_f = compare(t, force_along, q_along, m, windows, cs, raw=raw_along, steps=steps,
+                     sides=sides)
+    axes_d, axes_f = {}, {}
+    for k, ax in enumerate(AXIS_NAMES):
+        sides = {}
+        axes_d[ax] = compare(t, dob[:, k], q_v[:, k], m, windows, cs, steps=steps, sides=sides)
+        axes_f[ax] = compare(t, force[:, k], q_v[:, k], m, windows, cs, steps=steps, sides=sides)
     return {"dob": mets_d, "force": mets_f}, {"dob": axes_d, "force": axes_f}, vs_raw
 
 
