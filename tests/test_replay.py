@@ -328,3 +328,45 @@ def test_frequency_response_by_blocks_is_the_whole_one():
     sys = ([0.3, 2.0, 5.0], [0.01, 0.2, 1.5, 5.0])
     num, den = coefficients(sys)
     assert np.array_equal(tf_response(sys, w), np.polyval(num, 1j * w) / np.polyval(den, 1j * w))
+
+
+def test_replays_of_one_inputs_share_their_filters_with_the_same_results(circle_flight,
+                                                                         monkeypatch):
+    """The dob and force replays of the same inputs (the report's) share the grid, the
+    filters' responses, the thrust command's spectrum and the setpoints' consistency: each
+    is made once, and both d̂ equal those of replays on inputs of their own, bit for bit
+    (each replay keeps its own consistency dict)."""
+    import importlib
+
+    from hexaid.dob.replay import prepare_inputs
+
+    rp = importlib.import_module("hexaid.dob.replay")
+    _, fl, veh = circle_flight
+    calls = {"forward": 0, "consistency": 0}
+    forward = rp.FrequencyGrid.forward
+
+    def counted(self, x):
+        calls["forward"] += 1
+        return forward(self, x)
+
+    monkeypatch.setattr(rp.FrequencyGrid, "forward", counted)
+    consistency = rp._consistency
+    monkeypatch.setattr(rp, "_consistency",
+                        lambda *a: calls.__setitem__("consistency", calls["consistency"] + 1)
+                        or consistency(*a))
+    inp = prepare_inputs(fl, veh)
+    d, f = replay(fl, veh, mode="dob", inputs=inp), replay(fl, veh, mode="force", inputs=inp)
+    key = id(inp)
+    assert key in rp._SHARED
+    # dob: the three commands and three r̂ columns; force: the residual (the thrust shared)
+    assert calls == {"forward": 7, "consistency": 1}
+    assert d.consistency == f.consistency and d.consistency is not f.consistency
+    alone = [replay(fl, veh, mode=m, inputs=prepare_inputs(fl, veh)) for m in ("dob", "force")]
+    assert np.array_equal(d.d_hat_mps2, alone[0].d_hat_mps2)
+    assert np.array_equal(f.d_hat_mps2, alone[1].d_hat_mps2)
+    assert calls == {"forward": 15, "consistency": 3}
+    del inp, d, f, alone
+    import gc
+
+    gc.collect()
+    assert key not in rp._SHARED        # dropped with the inputs (the replays hold them)

@@ -27,7 +27,9 @@ Discretisation (``discretisation=``):
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import weakref
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -36,6 +38,7 @@ import numpy as np
 from hexaid.core.frames import G_MPS2, accel_from_attitude_thrust, g_terms, g_times
 from hexaid.core.models import (
     check_q_lambda_proper,
+    coefficients,
     nominal_thrust_coeffs,
     qfilter_coeffs,
     vehicle_attitude_coeffs,
@@ -324,6 +327,31 @@ def prepare_inputs(flight: Flight, vehicle: Vehicle, rate_hz: float | None = Non
     return dataclasses.replace(base, r_d=r_d, thrust_scale_n=scale, thrust_scale_source=src)
 
 
+#: what the replays of one :class:`ReplayInputs` share (the report's ``dob`` and ``force``
+#: replays: their frequency grid, the filters' responses on it, the thrust command's
+#: spectrum and the setpoints' consistency), by the inputs' id, dropped with the inputs
+_SHARED: dict[int, dict] = {}
+
+
+def _shared(inp: ReplayInputs) -> dict:
+    """The memo of the replays of ``inp`` (:data:`_SHARED`): each value is computed once
+    for these inputs and the same key, with the same values as computed again (the
+    inputs are frozen and their arrays never changed in place)."""
+    key = id(inp)
+    memo = _SHARED.get(key)
+    if memo is None:
+        memo = _SHARED[key] = {}
+        weakref.finalize(inp, _SHARED.pop, key, None)
+    return memo
+
+
+def _once(memo: dict, key, make):
+    """``memo[key]``, made by ``make()`` (no arguments) the first time."""
+    if key not in memo:
+        memo[key] = make()
+    return memo[key]
+
+
 def _vehicle_models(vehicle: Vehicle):
     att = {ax: vehicle_attitude_coeffs(vehicle, ax) for ax in ("roll", "pitch")}
     missing = [k for k, v in (("attitude.roll", att["roll"]), ("attitude.pitch", att["pitch"]),
@@ -375,23 +403,26 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
                          path=vehicle.source)
     d_hat = np.empty((len(taus), inp.t_s.size, 3))
     grid = None
+    memo = _shared(inp)
     if discretisation == "exact":
         pad = settling_time_s([*lam, *((den, num) for num, den in lam),
                                *(qfilter_coeffs(tau, vehicle.q_a) for tau in taus)])
-        grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, pad)
-    consistency = in_thread(lambda: _consistency(inp, m))      # beside the filters
+        grid = _once(memo, ("grid", pad),
+                     lambda: FrequencyGrid(inp.t_s.size, inp.fs_hz, pad))
+    # beside the filters
+    consistency = in_thread(lambda: _once(memo, ("consistency", m), lambda: _consistency(inp, m)))
     for i, tau in enumerate(taus):
         Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
             check_q_lambda_proper(Q, lam_i, name)
         if mode == "dob":
-            d_hat[i] = (_dob_exact(inp, Q, lam, m, grid) if grid is not None
+            d_hat[i] = (_dob_exact(inp, Q, lam, m, grid, memo) if grid is not None
                         else _dob_online(inp, Q, lam, m))
         else:
-            d_hat[i] = _force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid)
+            d_hat[i] = _force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid, memo)
     if mode == "force" and discretisation == "online":
         notes.append("force mode is always filtered exactly in the frequency domain")
-    consistency = consistency()
+    consistency = copy.deepcopy(consistency())     # each replay its own
     if consistency and consistency["rms_mps2"] > 0.5:
         warnings.append(notice(
             "setpoints-inconsistent",
@@ -410,12 +441,28 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
                   inputs=inp, consistency=consistency, notes=notes, warnings=warnings)
 
 
-def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.ndarray:
-    Hq = tf_response(Q, grid.omega)
+def _response(memo: dict, grid: FrequencyGrid, sys) -> np.ndarray:
+    """:func:`~hexaid.dob.freqfilter.tf_response` of ``sys`` on ``grid``, once per
+    coefficients (the ``dob`` and ``force`` replays both filter by Q and Λ_n,t)."""
+    num, den = coefficients(sys)
+    key = ("response", id(grid), tuple(np.ravel(num).tolist()), tuple(np.ravel(den).tolist()))
+    return _once(memo, key, lambda: tf_response(sys, grid.omega))
+
+
+def _thrust_spectrum(memo: dict, grid: FrequencyGrid, inp: ReplayInputs) -> np.ndarray:
+    """``grid.forward`` of the thrust command ``r_d[:, 2]``, once (both replays filter it)."""
+    return _once(memo, ("thrust spectrum", id(grid)), lambda: grid.forward(inp.r_d[:, 2]))
+
+
+def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid,
+               memo: dict | None = None) -> np.ndarray:
+    memo = {} if memo is None else memo
+    Hq = _response(memo, grid, Q)
     # G's attitude terms and the filters Q Λ_n⁻¹ beside the filtering of the commands
     later = in_thread(lambda: (g_terms(inp.euler_rad),
-                               [Hq / tf_response(lam[k], grid.omega) for k in range(3)]))
-    q_rd = _by_columns(grid, inp.r_d, [Hq] * 3)         # Q r_d, (N, 3)
+                               [Hq / _response(memo, grid, lam[k]) for k in range(3)]))
+    q_rd = _by_columns(grid, inp.r_d, [Hq] * 3,         # Q r_d, (N, 3)
+                       {2: lambda: _thrust_spectrum(memo, grid, inp)})
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
     terms, H = later()
@@ -426,14 +473,18 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid) -> np.n
                    *terms, u_gain, y1 - q_rd)
 
 
-def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray]) -> np.ndarray:
+def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray],
+                spectra: dict | None = None) -> np.ndarray:
     """``grid.apply(grid.forward(x), np.stack(H, axis=1))`` of a (N, 3) record, column by
     column (the last one in a thread: numpy's FFT releases the GIL); the same values (each
-    column is transformed on its own there too)."""
+    column is transformed on its own there too).  ``spectra`` gives the forward transform
+    of some columns (column: function without arguments), made elsewhere."""
     out = np.empty((grid.n, x.shape[1]))
+    spectra = spectra or {}
 
     def column(k: int) -> None:
-        out[:, k] = grid.apply(grid.forward(x[:, k]), H[k])
+        spectrum = spectra[k]() if k in spectra else grid.forward(x[:, k])
+        out[:, k] = grid.apply(spectrum, H[k])
 
     last = in_thread(lambda: column(x.shape[1] - 1))
     for k in range(x.shape[1] - 1):
@@ -468,15 +519,18 @@ def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
     return g_times(terms, u_gain, m, y1 - q_rd)
 
 
-def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGrid | None
-           ) -> np.ndarray:
-    if grid is None:
+def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGrid | None,
+           memo: dict | None = None) -> np.ndarray:
+    if grid is None:        # a grid of its own: nothing shared (the memo's keys are its grid's)
         grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, settling_time_s([lam_t, Q]))
+        memo = None
+    memo = {} if memo is None else memo
     w = grid.omega
-    u4_hat = grid.apply(grid.forward(inp.r_d[:, 2]), np.exp(-1j * w * T_d) * tf_response(lam_t, w))
+    u4_hat = grid.apply(_thrust_spectrum(memo, grid, inp),
+                        np.exp(-1j * w * T_d) * _response(memo, grid, lam_t))
     thrust_acc = -quat_to_body_z(inp.quat) * (u4_hat / m)[:, None]     # R [0, 0, -û4]^T / m
     resid = inp.accel_minus_g - thrust_acc
-    return grid.apply(grid.forward(resid), tf_response(Q, w))
+    return grid.apply(grid.forward(resid), _response(memo, grid, Q))
 
 
 def _check_gain(u_gain: np.ndarray) -> None:
