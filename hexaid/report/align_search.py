@@ -274,15 +274,22 @@ def ncc_near_lags(x: np.ndarray, y: np.ndarray, max_lag: int, sides: dict | None
 
 
 def _kept_side(a: np.ndarray, K: int, later: bool, sides: dict | None) -> tuple:
-    """:func:`_near_side` of the record ``a`` (n, c), from ``sides`` when it holds it
-    (keyed by ``a``'s memory, shape and strides, with ``a`` kept alive so that its memory
-    is not reused while it is there), else made (and kept there)."""
-    if sides is None:
-        return _near_side(a, K, later)
-    key = (a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str, K, later)
-    if key not in sides:
-        sides[key] = (a, _near_side(a, K, later))
-    return sides[key][1]
+    """:func:`_near_side` of the record ``a`` (n, c), from ``sides`` when it holds it, else
+    made (and kept there: :func:`kept_of`)."""
+    return kept_of(sides, a, ("near", K, later), lambda: _near_side(a, K, later))
+
+
+def kept_of(memo: dict | None, a: np.ndarray, what: tuple, make):
+    """``make()`` (no arguments: something of the array ``a`` named by ``what``), kept in
+    ``memo`` (when given) for ``a``'s memory, shape, strides and type: a later call for an
+    array over the same memory takes it from there.  ``a`` is kept alive with it, so that
+    its memory is not reused while it is there; it must not change meanwhile."""
+    if memo is None:
+        return make()
+    key = (a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str, *what)
+    if key not in memo:
+        memo[key] = (a, make())
+    return memo[key][1]
 
 
 def _near_side(a: np.ndarray, K: int, later: bool) -> tuple:

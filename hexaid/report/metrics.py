@@ -167,12 +167,15 @@ def _first_settled(inside: np.ndarray, need: int) -> int | None:
 
 def _convergence(t: np.ndarray, err: np.ndarray, ref: np.ndarray,
                  pulls: Sequence[tuple[float, float]], cs: ConvergenceSettings,
-                 dt: float | None = None) -> list[float]:
+                 dt: float | None = None, sides: dict | None = None) -> list[float]:
     """Per pull (onset_s, end_s): time until ``err`` stays within the band for hold_s
-    (``dt`` the median step of ``t`` [s] when known)."""
+    (``dt`` the median step of ``t`` [s] when known; ``ref``'s base level kept in
+    ``sides``, :func:`~hexaid.report.align_search.kept_of`)."""
+    from hexaid.report.align_search import kept_of
+
     out = []
     dt = float(np.median(np.diff(t))) if dt is None else dt
-    base = float(np.percentile(ref, 10))
+    base = kept_of(sides, ref, ("p10",), lambda: float(np.percentile(ref, 10)))
     need = max(int(round(cs.hold_s / dt)), 1)
     for onset, end in pulls:
         sel = _span(t, onset, end)
@@ -260,7 +263,8 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
         about 8 ms).
     sides : dict, optional
         Shared by calls with the same ``est`` or ``ref`` (unchanged meanwhile): each
-        record's part of the lag search is made once (:func:`lag_s`; the same values).
+        record's part of the lag search (:func:`lag_s`) and the reference's base level are
+        made once (the same values).
 
     Returns
     -------
@@ -296,7 +300,8 @@ def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
     lag = lag_s(xs, ys, fs, max_lag_s, sides) if syy > 0 else nan
     ref_scalar = norm_last(ys) if vec else ys[:, 0]
     conv = _convergence(ts, en, ref_scalar, pulls_s, convergence,
-                        _median_step(ts, steps, None if span is None else (span.start, span.stop)))
+                        _median_step(ts, steps, None if span is None else (span.start, span.stop)),
+                        sides)
     rise: list[float] = []
     if raw is not None and not vec:
         (rw,) = _where_ok(ok, np.asarray(raw, float))
