@@ -26,8 +26,8 @@ import sys
 import warnings
 from typing import Any, Callable, Sequence
 
-__all__ = ["Worker", "beside", "by_rows", "default_jobs", "deferred", "in_child", "in_thread",
-           "reuse_freed_memory", "run_tasks", "single_threaded_blas"]
+__all__ = ["Earlier", "Pending", "Worker", "beside", "by_rows", "default_jobs", "deferred", "in_child",
+           "in_thread", "reuse_freed_memory", "run_tasks", "single_threaded_blas"]
 
 
 #: the variables that set the BLAS libraries' threads (one set by the user is left alone)
@@ -290,6 +290,41 @@ def run_tasks(tasks: Sequence[Callable[[], Any]], jobs: int | None = None,
     return results
 
 
+class Earlier:
+    """The result of a :class:`Worker`'s earlier task (submitted with ``keep``), or an object
+    given to :meth:`Worker.keep`, as an argument of a later task: in the worker that task
+    gets the worker's own copy (nothing is sent again), here (without a worker, or when the
+    task is run again here) the value here.
+
+    Parameters
+    ----------
+    task : int
+        The number of the earlier task in its worker.
+    """
+
+    __slots__ = ("task",)
+
+    def __init__(self, task: int):
+        self.task = task
+
+    def __reduce__(self):
+        return Earlier, (self.task,)
+
+
+class Pending:
+    """A task given to a :class:`Worker`: calling it waits for the task's result and returns
+    it (or raises its exception); :attr:`earlier` is that result as an argument of later
+    tasks (an :class:`Earlier`; None unless the task was submitted with ``keep``)."""
+
+    __slots__ = ("_wait", "earlier")
+
+    def __init__(self, wait: Callable[[], Any], earlier: Earlier | None = None):
+        self._wait, self.earlier = wait, earlier
+
+    def __call__(self) -> Any:
+        return self._wait()
+
+
 class Worker:
     """One forked process beside this one that runs tasks in the order they are given.
 
@@ -324,8 +359,11 @@ class Worker:
     complete in any way (an exception, a result or argument that cannot be pickled, a
     crash) is not trusted: it is run again here when waited for, so the caller sees the
     serial behaviour.  The task's warnings are issued here when it is waited for, and the
-    worker shows no progress bar.  Use it as a context manager: on leaving, the worker is
-    told to end (stopped at once after an exception) and the threads are joined.
+    worker shows no progress bar.  A task may take the result of an earlier one
+    (:class:`Earlier`) without that result coming back and going out again: the worker
+    keeps it (the identification's vehicle for the replays after it, issue 18).  Use it as
+    a context manager: on leaving, the worker is told to end (stopped at once after an
+    exception) and the threads are joined.
     """
 
     def __init__(self, first: Sequence[Callable[[], Any]] = (), jobs: int | None = None,
@@ -333,7 +371,10 @@ class Worker:
         jobs = default_jobs() if jobs is None else max(1, int(jobs))
         self._serial = jobs <= 1 or not _can_fork()
         self._closed = False
-        self._tasks: list[Callable[[], Any]] = []          # by number, to run here on failure
+        self._tasks: list[Callable[[], Any]] = list(first)  # by number, to run here on failure
+        self._local: set[int] = set()       # tasks whose value here is an object kept (keep)
+        self._got: dict[int, Any] = {}      # the results waited for, by task
+        self._ran: dict[int, tuple] = {}    # without a worker: (result box, recorded) by task
         #: the tasks run again here because the worker did not complete them
         self.reruns = 0
         self.first: list[Callable[[], Any]] = []
@@ -349,7 +390,6 @@ class Worker:
         self._ended = False                   # the worker will deliver nothing more
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()
         self._pid = self._fork(list(first), list(idle))
-        self._tasks = list(first)
         self.first = [self._waiter(i) for i in range(len(first))]
         if self._pid is None:
             self._ended = True
@@ -365,56 +405,106 @@ class Worker:
         """Whether the tasks run in another process (False: each runs here when given)."""
         return not self._serial and self._pid is not None
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
+    def submit(self, fn: Callable[..., Any], *args: Any, keep: bool = False) -> Pending:
         """Run ``fn(*args)`` in the worker (after the tasks given before); returns a
-        callable that waits for its result and returns it (or raises its exception).
+        :class:`Pending` that waits for its result and returns it (or raises its exception).
 
         ``fn`` must be picklable (a module's function, not a closure), as must ``args``
         and the result; otherwise the task runs here when waited for (a function or
         arguments that cannot be pickled are not sent: the worker goes on with the others).
         The large arrays of ``args`` are written here into shared memory at once
         (:func:`_to_shared`; 0.1 s for an hour's flight, without the GIL), which the worker
-        maps as soon as it reads the task.
+        maps as soon as it reads the task.  An :class:`Earlier` among ``args`` is the
+        result of that earlier task (or the object kept, :meth:`keep`): the worker's copy
+        there, the value here (the earlier task's wait, which issues its warnings if it was
+        not waited for yet) when the task runs here.  With ``keep`` the worker keeps the
+        result (until it ends) for later tasks: the Pending's ``earlier``.
         """
-        if self._serial:
-            return deferred(lambda: fn(*args))
         i = len(self._tasks)
-        self._tasks.append(lambda: fn(*args))
-        if self._pid is not None:
-            try:
-                shared, blob = _to_shared((fn, args))
-            except Exception:       # noqa: BLE001 - a closure, an open file: run here when waited for
-                with self._done:
-                    self._results[i] = (False, None, [])
-                return self._waiter(i)
-            fd, layout = shared or (None, None)
-            if shared is not None:
-                with self._done:
-                    self._shared[i] = shared
-            self._outbox.put((i, os.getpid(), fd, layout, blob))
-        return self._waiter(i)
+        self._tasks.append(lambda: fn(*self._here(args)))
+        if self._serial:
+            box: list = [None]
+            self._ran[i] = (box, _run_recorded(self._tasks[i], box, 0))
+        else:
+            self._send(i, fn, args, keep, True)
+        return Pending(self._waiter(i), Earlier(i) if keep else None)
+
+    def keep(self, obj: Any) -> Earlier:
+        """Send ``obj`` to the worker, which keeps it (until it ends) for later tasks: returns
+        it as their argument (:class:`Earlier`).  Its large arrays go through shared memory
+        once (:meth:`submit`), however many tasks take it."""
+        i = len(self._tasks)
+        self._tasks.append(lambda: obj)
+        self._local.add(i)
+        if not self._serial:
+            self._send(i, _same, (obj,), True, False)
+        return Earlier(i)
+
+    def _send(self, i: int, fn: Callable[..., Any], args: tuple, keep: bool, reply: bool) -> None:
+        """Task ``i`` to the worker (by the sender thread), its large arrays in shared memory;
+        one that cannot be pickled is marked as failed (it runs here when waited for)."""
+        if self._pid is None:
+            return
+        try:
+            shared, blob = _to_shared((fn, args))
+        except Exception:       # noqa: BLE001 - a closure, an open file: run here when waited for
+            with self._done:
+                self._results[i] = (False, None, [])
+            return
+        fd, layout = shared or (None, None)
+        if shared is not None:
+            with self._done:
+                self._shared[i] = shared
+        self._outbox.put((i, os.getpid(), fd, layout, blob, keep, reply))
+
+    def _here(self, args: tuple) -> tuple:
+        """``args`` with each :class:`Earlier` replaced by its value here."""
+        return tuple(self._value(a.task) if isinstance(a, Earlier) else a for a in args)
+
+    def _value(self, i: int) -> Any:
+        """The value here of task ``i`` as a later task's argument: the object kept, the
+        result of the task run here without a worker (its warnings left to its own wait),
+        else its wait."""
+        if i in self._local:
+            return self._tasks[i]()
+        if self._serial:
+            box, (_found, exc) = self._ran[i]
+            if exc is not None:
+                raise exc
+            return box[0]
+        return self._waiter(i)()
 
     def _waiter(self, i: int) -> Callable[[], Any]:
-        box: list = []                    # (True, result) once known; a second wait reuses it
-
+        """The wait for task ``i``: its result (a second wait gives the same), its warnings
+        issued at the first."""
         def wait() -> Any:
-            if box:
-                return box[0][1]
-            with self._done:
-                while i not in self._results and not self._ended:
-                    self._done.wait()
-                got = self._results.pop(i, None)
-            if got is None or not got[0]:
-                self.reruns += 1
-                value = self._tasks[i]()       # not delivered, or failed there: run here
+            if i in self._got:
+                return self._got[i]
+            if self._serial:
+                box, recorded = self._ran[i]
+                self._ran[i] = (box, ([], recorded[1]))     # the warnings issued once
+                _issue(recorded)
+                value = box[0]
             else:
-                for message, category, filename, lineno in got[2]:
-                    warnings.warn_explicit(message, category, filename, lineno)
-                value = got[1]
-            box.append((True, value))
+                value = self._delivered(i)
+            self._got[i] = value
             return value
 
         return wait
+
+    def _delivered(self, i: int) -> Any:
+        """Task ``i``'s result from the worker (its warnings issued here), or the task run
+        here when the worker did not deliver it."""
+        with self._done:
+            while i not in self._results and not self._ended:
+                self._done.wait()
+            got = self._results.pop(i, None)
+        if got is None or not got[0]:
+            self.reruns += 1
+            return self._tasks[i]()        # not delivered, or failed there: run here
+        for message, category, filename, lineno in got[2]:
+            warnings.warn_explicit(message, category, filename, lineno)
+        return got[1]
 
     def _read(self) -> None:
         """The reader thread: each ``(number, ok, result, warnings)`` as it arrives."""
@@ -533,20 +623,27 @@ def _receive(fd: int) -> bytes | None:
 def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int,
            idle: list[Callable[[], Any]] = ()) -> None:
     """The worker's loop: run ``first``, then each task read from ``tasks_fd`` until the end
-    (None); each result written to ``results_fd`` as ``(number, ok, result, warnings)``.
+    (None); each result written to ``results_fd`` as ``(number, ok, result, warnings)``
+    (the result None when the task does not reply), kept for later tasks when the task
+    says so (:class:`Earlier`).
     The ``idle`` work runs, one piece at a time, while no task is waiting."""
     import functools
     import select
 
     idle = list(idle)
 
-    def run(i: int, task: Callable[[], Any], out) -> None:
+    kept: dict[int, Any] = {}             # results and objects kept for later tasks
+
+    def run(i: int, task: Callable[[], Any], out, keep: bool = False, reply: bool = True) -> None:
         try:
             (value, found), ok = _captured(task), True
         except BaseException:             # noqa: BLE001 - re-run where it is waited for
             ok, value, found = False, None, []
+        if ok and keep:
+            kept[i] = value
         try:
-            pickle.dump((i, ok, value, found), out, protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((i, ok, value if reply else None, found), out,
+                        protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:                 # noqa: BLE001 - a result that cannot be pickled
             raise SystemExit(1) from None  # half-written: the pipe cannot be trusted
         out.flush()
@@ -565,13 +662,13 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int,
                 item = None if data is None else pickle.loads(data)
                 if item is None:
                     return
-                i, parent, fd, layout, blob = item
+                i, parent, fd, layout, blob, keep, reply = item
                 try:
                     fn, args = _from_shared(parent, fd, layout, blob)
                 except Exception:         # noqa: BLE001 - not received: run where it is waited for
                     run(i, _unreceived, out)
                     continue
-                run(i, functools.partial(fn, *args), out)
+                run(i, functools.partial(_with_kept, fn, args, kept), out, keep, reply)
                 del fn, args              # the shared memory unmapped with the last array
         finally:
             os.close(tasks_fd)
@@ -644,6 +741,17 @@ def _from_shared(parent: int, fd: int | None, layout: tuple | None, blob: bytes)
                        prot=mmap.PROT_READ | mmap.PROT_WRITE)
     view = memoryview(mm)
     return pickle.loads(blob, buffers=[view[off:off + n] for off, n in layout])
+
+
+def _with_kept(fn: Callable[..., Any], args: tuple, kept: dict[int, Any]) -> Any:
+    """``fn(*args)`` with each :class:`Earlier` the worker's value ``kept`` (a KeyError when
+    that task failed there: this one then runs where it is waited for)."""
+    return fn(*(kept[a.task] if isinstance(a, Earlier) else a for a in args))
+
+
+def _same(obj: Any) -> Any:
+    """``obj`` (the task :meth:`Worker.keep` sends)."""
+    return obj
 
 
 def _unreceived() -> Any:

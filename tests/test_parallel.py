@@ -185,6 +185,49 @@ def test_a_worker_runs_its_tasks_elsewhere_in_order_with_the_serial_results():
             assert w.reruns == (2 if jobs == 2 else 0)      # the failed and the unsent task
 
 
+def _summed(x: np.ndarray, k: float) -> float:
+    import warnings
+
+    warnings.warn("summed", UserWarning, stacklevel=2)
+    return float(x.sum()) * k
+
+
+def _pid_and(x: np.ndarray, earlier: float) -> tuple:
+    return os.getpid(), earlier + float(x[0, 0])
+
+
+def _only_in(pid: int, value: float) -> float:
+    if os.getpid() != pid:
+        raise RuntimeError("not in this process")
+    return value
+
+
+def test_a_worker_keeps_results_and_objects_for_later_tasks():
+    """An object kept in the worker (sent once) and an earlier task's result kept there are
+    a later task's arguments there, with the serial result; the earlier task's warning comes
+    with its own wait, not the later one's.  When the earlier task fails there, the later
+    one is run again here on the earlier one's result here (the earlier run here too)."""
+    import warnings
+
+    x = np.random.default_rng(3).normal(size=(300_000, 3))           # 7 MB: shared memory
+    want = float(x.sum()) * 2.0 + float(x[0, 0])
+    for jobs in (1, 2):
+        with warnings.catch_warnings(record=True) as caught, Worker([], jobs=jobs) as w:
+            warnings.simplefilter("always")
+            there = w.keep(x)
+            total = w.submit(_summed, there, 2.0, keep=True)
+            later = w.submit(_pid_and, there, total.earlier)
+            pid, value = later()
+            assert value == want and (pid != os.getpid()) == (jobs == 2)
+            assert [str(c.message) for c in caught] == []
+            assert total() == float(x.sum()) * 2.0 and total() == total()
+            assert [str(c.message) for c in caught] == ["summed"] and w.reruns == 0
+            failed = w.submit(_only_in, os.getpid(), 1.5, keep=True)     # fails there
+            after = w.submit(_pid_and, there, failed.earlier)
+            assert after() == (os.getpid(), 1.5 + float(x[0, 0]))
+            assert failed() == 1.5 and w.reruns == (2 if jobs == 2 else 0)
+
+
 def _doubled_in_place(x: np.ndarray, ro: np.ndarray, strided: np.ndarray) -> tuple:
     x *= 2.0                    # the worker's copy: a private mapping of the shared memory
     return float(x.sum()), ro.flags.writeable, bool(np.array_equal(strided, np.arange(0, 600_000, 2.0)))
@@ -335,21 +378,34 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
         assert b"hexaid.ident" not in pickle.dumps(got) and got[2].channels["roll"].T_d_s > 0
         return got
 
+    # sent to the worker by name (the worker forked with it in place of the real one)
+    only_in_the_child.__module__, only_in_the_child.__qualname__ = rb.__name__, "_identify"
     with monkeypatch.context() as m:     # the worker delivers (no serial re-run here)
         m.setattr(rb, "_identify", only_in_the_child)
         idle = []
         par = build_report(fl, bare, lc, jobs=2, while_identifying=lambda: idle.append(os.getpid()))
     assert idle == [os.getpid()]
-    # as the command line does: a worker forked before, the log sent to it (pickled)
-    with Worker([], jobs=2) as w, monkeypatch.context() as m:   # w has the real _identify
+    # as the command line does: a worker forked before, the log sent to it (pickled); the
+    # replays after the identification there, which fail there: run again here
+    replayed0 = rb._replayed
 
-        def not_here(*_args):
-            raise AssertionError("the identification was run again here")
+    def fails_there(*args):
+        if os.getpid() != parent:
+            raise RuntimeError("the worker failed")
+        return replayed0(*args)
 
-        not_here.__module__, not_here.__qualname__ = rb.__name__, "_identify"  # sent by name
-        m.setattr(rb, "_identify", not_here)
-        sent = build_report(fl, bare, lc, worker=w)
-    assert report_json_text(sent) == report_json_text(par) and w.reruns == 0
+    fails_there.__module__, fails_there.__qualname__ = rb.__name__, "_replayed"
+    with monkeypatch.context() as m:
+        m.setattr(rb, "_replayed", fails_there)
+        with Worker([], jobs=2) as w:     # w has the real _identify and the failing _replayed
+
+            def not_here(*_args):
+                raise AssertionError("the identification was run again here")
+
+            not_here.__module__, not_here.__qualname__ = rb.__name__, "_identify"  # sent by name
+            m.setattr(rb, "_identify", not_here)
+            sent = build_report(fl, bare, lc, worker=w)
+    assert report_json_text(sent) == report_json_text(par) and w.reruns == 1
     with monkeypatch.context() as m:
         m.setattr(rb, "_early_alignment", lambda *a: None)
         after = build_report(fl, bare, lc, jobs=1)

@@ -288,41 +288,85 @@ def _ident_summary(ident, missing_before: list[str]) -> dict | None:
 
 def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: tuple,
              while_identifying=None, worker=None
-             ) -> tuple[Any, list[str], Any, list[str], tuple | None, Any]:
-    """Step 1: the vehicle completed by :func:`_identify`, with the log on the replay grid
-    (:func:`_resampled`) and the model-free clock alignment (:func:`_early_alignment` of
-    ``early_args`` and the resampled log) beside the identification on two processes when
-    something is ``missing``: ``(vehicle, notes, identification or None, substitution
-    warnings, early alignment or None, resampled log or None)``.  The identification runs
-    in ``worker`` (a :class:`hexaid.parallel.Worker`; default one forked here with ``jobs``),
-    which imports its modules itself (its result comes back as an :class:`_IdentView`,
-    which needs none of them here); this one calls ``while_identifying`` (no arguments,
-    its result unused), then resamples and aligns."""
+             ) -> tuple[Any, list[str], Any, list[str], tuple | None, Any, tuple | None]:
+    """Steps 1-2 when something is ``missing``: the vehicle completed by :func:`_identify`
+    and the replays with it, in ``worker`` (a :class:`hexaid.parallel.Worker`; default one
+    forked here with ``jobs``), beside the log on the replay grid (:func:`_resampled`) and
+    the model-free clock alignment (:func:`_early_alignment` of ``early_args`` and the
+    resampled log) here: ``(vehicle, notes, identification or None, substitution warnings,
+    early alignment or None, resampled log or None, (inputs, dob replay, force replay) or
+    None)``; without anything missing, the first four only (the rest None).
+
+    The worker identifies (it imports the identification's modules itself; the result comes
+    back as an :class:`_IdentView`, which needs none of them here), then replays with the
+    vehicle it identified and the log resampled here (:func:`_replayed`): the replays'
+    0.8 CPU-s leave the report's critical path (issue 18).  This process calls
+    ``while_identifying`` (no arguments, its result unused), then resamples and aligns."""
     if not missing:
         veh, notes, ident, substituted = _identify(flight, vehicle)
-        return veh, notes, ident, substituted, None, None
+        return veh, notes, ident, substituted, None, None, None
     import contextlib
 
     from hexaid.parallel import Worker, beside
 
-    def here():
-        if while_identifying is not None:
-            while_identifying()
-        # the log on the replay grid, made once: for the clock alignment here (it needs
-        # no vehicle) and for the replays after the identification
-        resampled = _resampled(flight)
-        early = _early_alignment(*early_args, resampled)
-        _tau_bounds_beside(vehicle)
-        return early, resampled
-
     with contextlib.ExitStack() as stack:
-        if worker is None:      # forked now: the flight is in its memory, not pickled
-            own = stack.enter_context(Worker([lambda: _identify(flight, vehicle)], jobs))
-            identified = own.first[0]
-        else:
-            identified = worker.submit(_identify, flight, vehicle)
-        (veh, notes, ident, substituted), (early, resampled) = beside(here, identified)
-    return veh, notes, ident, substituted, early, resampled
+        if worker is None:
+            worker = stack.enter_context(Worker([], jobs))
+        there = worker.keep(flight)     # sent once, for both tasks
+        identified = worker.submit(_identify, there, vehicle, keep=True)
+
+        def here():
+            if while_identifying is not None:
+                while_identifying()
+            # the log on the replay grid, made once: for the clock alignment here (it needs
+            # no vehicle) and for the replays after the identification
+            resampled = _resampled(flight)
+            replayed = None if resampled is None else worker.submit(
+                _replayed, there, identified.earlier, resampled)
+            early = _early_alignment(*early_args, resampled)
+            _tau_bounds_beside(vehicle)
+            return early, resampled, replayed
+
+        (veh, notes, ident, substituted), (early, resampled, replayed) = beside(here, identified)
+        # the inputs made here while the worker replays (the same as its own)
+        replays = None if replayed is None else _with_inputs(_prepared(flight, veh, resampled),
+                                                             replayed())
+    return veh, notes, ident, substituted, early, resampled, replays
+
+
+def _replayed(flight, identified: tuple, resampled) -> tuple:
+    """:func:`_replays` of ``flight`` with the vehicle of ``identified`` (:func:`_identify`'s
+    result) and the ``resampled`` log, in the worker: the ``dob`` and ``force`` replays
+    without what this process has already (:func:`_without_inputs`)."""
+    _inp, rd, rf = _replays(flight, identified[0], None, resampled)
+    return _without_inputs(rd), _without_inputs(rf)
+
+
+def _without_inputs(rep):
+    """The replay ``rep`` without its inputs, and without its grid and acceleration command
+    when they are its inputs' (None): what :func:`_with_inputs` gives back."""
+    inp = rep.inputs
+    return dataclasses.replace(
+        rep, inputs=None, t_s=None if rep.t_s is inp.t_s else rep.t_s,
+        accel_cmd_mps2=None if rep.accel_cmd_mps2 is inp.accel_sp else rep.accel_cmd_mps2)
+
+
+def _with_inputs(inp, replays: tuple) -> tuple:
+    """``(inp, dob replay, force replay)`` from the replays :func:`_replayed` gives, with their
+    inputs ``inp`` (:func:`_prepared` of the same data: those the worker made)."""
+    def whole(rep):
+        return dataclasses.replace(
+            rep, inputs=inp, t_s=inp.t_s if rep.t_s is None else rep.t_s,
+            accel_cmd_mps2=inp.accel_sp if rep.accel_cmd_mps2 is None else rep.accel_cmd_mps2)
+
+    return (inp, *(whole(r) for r in replays))
+
+
+def _prepared(flight, veh, resampled):
+    """:func:`hexaid.dob.prepare_inputs` of ``flight`` for ``veh`` from its ``resampled`` log."""
+    from hexaid.dob import prepare_inputs
+
+    return prepare_inputs(flight, veh, resampled=resampled)
 
 
 def _tau_bounds_beside(vehicle) -> None:
@@ -539,7 +583,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     missing = missing_for_replay(flight, vehicle, "force")
     if missing:
         stage("identifying " + ", ".join(missing))
-    veh, notes, ident, substituted, early, resampled = _vehicle(
+    veh, notes, ident, substituted, early, resampled, replays = _vehicle(
         flight, vehicle, missing, jobs,
         (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm), while_identifying,
         worker)
@@ -547,7 +591,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     if ident_d is not None:
         warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]
     stage("replaying the DOB")
-    inp, rd, rf = _replays(flight, veh, None if missing else dob_replay, resampled)
+    inp, rd, rf = replays or _replays(flight, veh, None if missing else dob_replay, resampled)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
