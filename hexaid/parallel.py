@@ -389,6 +389,8 @@ class Worker:
         self._done = threading.Condition()
         self._ended = False                   # the worker will deliver nothing more
         self._outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self._sent = len(first)                 # the tasks the worker will answer ...
+        self._received = 0                      # ... and the answers read
         self._pid = self._fork(list(first), list(idle))
         self.first = [self._waiter(i) for i in range(len(first))]
         if self._pid is None:
@@ -426,7 +428,7 @@ class Worker:
             box: list = [None]
             self._ran[i] = (box, _run_recorded(self._tasks[i], box, 0))
         else:
-            self._send(i, fn, args, keep, True)
+            self._post(i, fn, args, keep, True)
         return Pending(self._waiter(i), Earlier(i) if keep else None)
 
     def keep(self, obj: Any) -> Earlier:
@@ -437,10 +439,10 @@ class Worker:
         self._tasks.append(lambda: obj)
         self._local.add(i)
         if not self._serial:
-            self._send(i, _same, (obj,), True, False)
+            self._post(i, _same, (obj,), True, False)
         return Earlier(i)
 
-    def _send(self, i: int, fn: Callable[..., Any], args: tuple, keep: bool, reply: bool) -> None:
+    def _post(self, i: int, fn: Callable[..., Any], args: tuple, keep: bool, reply: bool) -> None:
         """Task ``i`` to the worker (by the sender thread), its large arrays in shared memory;
         one that cannot be pickled is marked as failed (it runs here when waited for)."""
         if self._pid is None:
@@ -452,9 +454,10 @@ class Worker:
                 self._results[i] = (False, None, [])
             return
         fd, layout = shared or (None, None)
-        if shared is not None:
-            with self._done:
+        with self._done:
+            if shared is not None:
                 self._shared[i] = shared
+            self._sent += 1
         self._outbox.put((i, os.getpid(), fd, layout, blob, keep, reply))
 
     def _here(self, args: tuple) -> tuple:
@@ -507,14 +510,23 @@ class Worker:
         return got[1]
 
     def _read(self) -> None:
-        """The reader thread: each ``(number, ok, result, warnings)`` as it arrives."""
+        """The reader thread: each ``(number, ok, result, warnings)`` as it arrives, the
+        result's large arrays on the worker's shared memory (:func:`_from_shared`; a result
+        that cannot be read is not trusted: its task runs here when waited for)."""
         try:
             with os.fdopen(self._from_worker, "rb") as fh:
                 while True:
-                    i, ok, value, found = pickle.load(fh)
+                    i, ok, payload, found = pickle.load(fh)
                     self._release(i)
+                    value = None
+                    if ok and payload is not None:
+                        try:
+                            value = _from_shared(*payload)
+                        except Exception:     # noqa: BLE001 - the task runs here
+                            ok = False
                     with self._done:
                         self._results[i] = (ok, value, found)
+                        self._received += 1
                         self._done.notify_all()
         except Exception:                 # noqa: BLE001 - the end of the pipe, or a broken worker
             pass
@@ -554,6 +566,10 @@ class Worker:
             return
         if stop:
             self._kill()
+        else:   # every answer read before the worker ends (its shared memory goes with it)
+            with self._done:
+                while self._received < self._sent and not self._ended:
+                    self._done.wait()
         self._outbox.put(None)
         self._writer.join()
         if stop:
@@ -641,9 +657,14 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int,
             ok, value, found = False, None, []
         if ok and keep:
             kept[i] = value
+        payload = None
+        if ok and reply:
+            try:
+                payload = _shared_here(value)
+            except Exception:             # noqa: BLE001 - a result that cannot be pickled
+                ok, found = False, []
         try:
-            pickle.dump((i, ok, value if reply else None, found), out,
-                        protocol=pickle.HIGHEST_PROTOCOL)
+            pickle.dump((i, ok, payload, found), out, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:                 # noqa: BLE001 - a result that cannot be pickled
             raise SystemExit(1) from None  # half-written: the pipe cannot be trusted
         out.flush()
@@ -741,6 +762,17 @@ def _from_shared(parent: int, fd: int | None, layout: tuple | None, blob: bytes)
                        prot=mmap.PROT_READ | mmap.PROT_WRITE)
     view = memoryview(mm)
     return pickle.loads(blob, buffers=[view[off:off + n] for off, n in layout])
+
+
+def _shared_here(obj: Any) -> tuple:
+    """``obj`` for :func:`_from_shared` in another process: ``(this process, fd, layout,
+    pickle bytes)`` (:func:`_to_shared`).  The shared memory file stays open until this
+    process ends: the other one maps it when it reads the result (a worker's result of an
+    hour's replays, 65 MB, which through the pipe cost the report's process one switch of
+    the GIL per 64 kB while it computed the clock alignment, issue 18)."""
+    shared, blob = _to_shared(obj)
+    fd, layout = shared or (None, None)
+    return os.getpid(), fd, layout, blob
 
 
 def _with_kept(fn: Callable[..., Any], args: tuple, kept: dict[int, Any]) -> Any:

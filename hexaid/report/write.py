@@ -38,12 +38,32 @@ def import_figure_modules() -> None:
     import hexaid.report.html  # noqa: F401
 
 
-def _draw_data(data) -> dict[str, bytes]:
-    """PNG bytes of the figures of ``data`` (:func:`hexaid.report.figdata.figure_data`)."""
+def _draw_data(data, jobs: int | None = 1) -> dict[str, bytes]:
+    """PNG bytes of the figures of ``data`` (:func:`hexaid.report.figdata.figure_data`), in
+    display order, each figure on one of up to ``jobs`` processes
+    (:func:`hexaid.parallel.run_tasks`; the default 1: all here; the same bytes).
+
+    The report's worker draws two figures at a time, the second in a child: the core of
+    the report's process, which computes the metrics meanwhile, then draws it when the
+    metrics are done instead of waiting for the worker (issue 18)."""
+    import functools
+
+    from hexaid.parallel import run_tasks
+    from hexaid.report.figdata import FIGURE_KEYS
+
+    keys = [k for k in FIGURE_KEYS if k in data]
+    parts = run_tasks([functools.partial(_draw_one, data, k) for k in keys], jobs)
+    return dict(zip(keys, parts))
+
+
+def _draw_one(data, key: str) -> bytes:
+    """PNG bytes of the figure ``key`` of ``data`` (:func:`hexaid.report.figdata.figure_data`)."""
+    from hexaid.report.figdata import FIGURE_KEYS
     from hexaid.report.figures import figures_from_data
     from hexaid.report.html import figure_png
 
-    return {k: figure_png(f) for k, f in figures_from_data(data).items()}
+    only = {k: v for k, v in data.items() if k not in FIGURE_KEYS or k == key}
+    return figure_png(figures_from_data(only)[key])
 
 
 def _draw(report, keys: tuple[str, ...]) -> dict[str, bytes]:
@@ -64,15 +84,15 @@ def early_figures(draft, keys: tuple[str, ...] | None = None, jobs: int | None =
     ``tau_s`` and ``tau_range``, what the figures need.  Their data is thinned here
     (:func:`hexaid.report.figdata.figure_data`, about 100 kB) and drawn by ``worker`` (a
     :class:`hexaid.parallel.Worker`, which imports matplotlib itself: this process then
-    never does, issue 18), else in a child forked now (:func:`hexaid.parallel.in_child`;
-    with ``jobs`` 1 here at once).  The bytes are those :func:`figure_pngs` draws from the
-    report.
+    never does, issue 18; two figures at a time, :func:`_draw_data`), else in a child
+    forked now (:func:`hexaid.parallel.in_child`; with ``jobs`` 1 here at once).  The bytes
+    are those :func:`figure_pngs` draws from the report.
     """
     from hexaid.report.figdata import figure_data
 
     data = figure_data(draft, keys)
     if worker is not None:
-        return worker.submit(_draw_data, data)
+        return worker.submit(_draw_data, data, None)
     import_figure_modules()   # imported once, before the child forks
     from hexaid.parallel import in_child
 
