@@ -52,6 +52,7 @@ def _draw_data(data, jobs: int | None = 1) -> dict[str, bytes]:
     from hexaid.report.figdata import FIGURE_KEYS
 
     keys = [k for k in FIGURE_KEYS if k in data]
+    import_figure_modules()   # once, before the child forks (else each imports matplotlib)
     parts = run_tasks([functools.partial(_draw_one, data, k) for k in keys], jobs)
     return dict(zip(keys, parts))
 
