@@ -370,3 +370,29 @@ def test_replays_of_one_inputs_share_their_filters_with_the_same_results(circle_
 
     gc.collect()
     assert key not in rp._SHARED        # dropped with the inputs (the replays hold them)
+
+
+@pytest.mark.parametrize("n, c, fs, pad", [(997, 2, 250.0, 0.3), (12345, 4, 50.0, 1.0)])
+def test_records_of_several_columns_are_filtered_column_by_column_bit_for_bit(n, c, fs, pad):
+    """FrequencyGrid transforms a record of several columns one column at a time (about
+    half the cost of one transform along the first axis for a long record): the same
+    spectrum and the same filtered record as that transform, bit for bit, and the filter
+    the continuous one (a first-order lag on a sine at its corner frequency: gain 1/√2,
+    phase -45°, away from the ends)."""
+    from hexaid.dob.freqfilter import FrequencyGrid, tf_response
+
+    rng = np.random.default_rng(n)
+    x = rng.standard_normal((n, c))
+    grid = FrequencyGrid(n, fs, pad)
+    spectrum = grid.forward(x)
+    assert np.array_equal(spectrum, np.fft.rfft(grid.extend(x), axis=0))
+    H = tf_response(([1.0], [0.1, 1.0]), grid.omega)
+    whole = np.fft.irfft(np.fft.rfft(grid.extend(x), axis=0) * H[:, None], n=grid.length,
+                         axis=0)[grid.pad:grid.pad + n]
+    assert np.array_equal(grid.apply(spectrum, H), whole)
+    t = np.arange(n) / fs
+    sine = np.column_stack([np.sin(10.0 * t + k) for k in range(c)])
+    y = grid.apply(grid.forward(sine), H)
+    mid = slice(n // 4, 3 * n // 4)
+    want = np.column_stack([2 ** -0.5 * np.sin(10.0 * t + k - np.pi / 4) for k in range(c)])
+    np.testing.assert_allclose(y[mid], want[mid], rtol=0, atol=1e-3)
