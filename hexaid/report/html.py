@@ -211,7 +211,8 @@ def _tau_section(report: Report, figs: Mapping[str, bytes]) -> str:
     return "".join(out)
 
 
-def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
+def render_html(report: Report, figures: Mapping[str, Figure | bytes],
+                interactive: str | None = None) -> str:
     """The report page as a string.
 
     Parameters
@@ -219,6 +220,10 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
     report : Report
     figures : mapping key -> Figure or PNG bytes
         ``disturbance``, ``alignment``, ``commands``, ``tau`` (those present are shown).
+    interactive : str, optional
+        The interactive figure (:func:`hexaid.report.interactive.interactive_disturbance` of
+        ``report``) when made already: the command line makes it while the figures are
+        drawn (issue 18).
     """
     figs = {k: (v if isinstance(v, bytes) else figure_png(v)) for k, v in figures.items()}
     al = report.alignment
@@ -240,7 +245,7 @@ def render_html(report: Report, figures: Mapping[str, Figure | bytes]) -> str:
             "<h2>Criteria</h2>", _criteria_table(report),
             "<h2>Clock alignment</h2>"]
     body += _alignment_html(report, figs, off, ci)
-    body += _disturbance_html(report, figs)
+    body += _disturbance_html(report, figs, interactive)
     body.append("<h2>Command before and after compensation</h2>")
     if "commands" in figs:
         body.append(_img(figs["commands"], "acceleration command",
@@ -309,9 +314,10 @@ def _alignment_html(report: Report, figs: Mapping[str, bytes], off: str, ci: str
     return body
 
 
-def _disturbance_html(report: Report, figs: Mapping[str, bytes]) -> list[str]:
+def _disturbance_html(report: Report, figs: Mapping[str, bytes],
+                      interactive: str | None = None) -> list[str]:
     """The section comparing d̂ with the load cell: the metrics tables, the interactive
-    plot and the figure."""
+    plot (``interactive`` when made already) and the figure."""
     from hexaid.report.interactive import interactive_disturbance
 
     body = ["<h2>Estimated disturbance against the load cell</h2>"]
@@ -330,7 +336,7 @@ def _disturbance_html(report: Report, figs: Mapping[str, bytes]) -> list[str]:
         for ax in report.force_axes:
             cols[f"force {ax}"] = report.force_axes[ax]
         body.append(_metrics_table(cols))
-    body.append(interactive_disturbance(report))
+    body.append(interactive_disturbance(report) if interactive is None else interactive)
     if "disturbance" in figs:
         body.append(_img(figs["disturbance"], "disturbance against the load cell",
                          "d̂ of the dob and force estimates, Q·d and raw d of the load cell "

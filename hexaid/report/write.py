@@ -132,6 +132,7 @@ def write_report(report: Report, out_dir: str | Path, jobs: int | None = None,
     those :func:`early_figures` started drawing).
     """
     from hexaid.report.html import render_html
+    from hexaid.report.interactive import interactive_disturbance
     from hexaid.report.junit import to_junit_xml
 
     out = Path(out_dir)
@@ -139,10 +140,11 @@ def write_report(report: Report, out_dir: str | Path, jobs: int | None = None,
         from hexaid.errors import InputError
 
         raise InputError("exists and is not a folder (the report writes a folder)", path=out)
-    figs = figure_pngs(report, jobs, drawn)
-    page = render_html(report, figs)
+    # what needs no figure first, while ``drawn``'s figures are drawn elsewhere (issue 18)
+    texts = {"report.json": report_json_text(report), "junit.xml": to_junit_xml(report)}
+    interactive = interactive_disturbance(report)
+    texts["report.html"] = render_html(report, figure_pngs(report, jobs, drawn), interactive)
     with atomic_dir(out) as tmp:
-        (tmp / "report.html").write_text(page, encoding="utf-8")
-        (tmp / "report.json").write_text(report_json_text(report), encoding="utf-8")
-        (tmp / "junit.xml").write_text(to_junit_xml(report), encoding="utf-8")
+        for name in REPORT_FILES:
+            (tmp / name).write_text(texts[name], encoding="utf-8")
     return out
