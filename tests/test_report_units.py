@@ -341,6 +341,22 @@ def test_pull_runs_follow_the_hysteresis_sample_by_sample():
         assert _hysteresis_runs(fs, level, release) == one_by_one(fs, level, release)
 
 
+def test_pull_onset_search_by_bisection_is_the_masked_search():
+    """On times that do not decrease (repeated stamps included) the onset search finds the
+    same samples by bisection as by masking every sample: the same pulls."""
+    from hexaid.report.pulls import _pull
+
+    rng = np.random.default_rng(4)
+    for _ in range(100):
+        t = np.cumsum(rng.integers(0, 3, 400)) * 0.01
+        fl = np.abs(np.cumsum(rng.standard_normal(400)))
+        a = int(rng.integers(0, 390))
+        b = int(rng.integers(a + 1, 400))
+        prev = float(rng.choice([-np.inf, t[max(a - 50, 0)], t[a] + 1.0]))
+        args = (t, fl, a, b, prev, 0.05, float(rng.uniform(0.0, 3.0)), 0.1)
+        assert _pull(*args, ordered=True) == _pull(*args, ordered=False)
+
+
 # --------------------------------------------------------------------------- metrics
 def test_compare_recovers_gain_bias_lag():
     fs = 200.0
