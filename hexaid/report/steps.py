@@ -110,9 +110,14 @@ def _all_metrics(series: ReportSeries, q_v: np.ndarray, d_raw: np.ndarray, m: fl
                      sides=sides)
     axes_d, axes_f = {}, {}
     for k, ax in enumerate(AXIS_NAMES):
+        # each axis as its own contiguous record (a column of an (N, 3) record is strided:
+        # every pass of the comparison over it costs about 15 % more; the same values)
         sides = {}
-        axes_d[ax] = compare(t, dob[:, k], q_v[:, k], m, windows, cs, steps=steps, sides=sides)
-        axes_f[ax] = compare(t, force[:, k], q_v[:, k], m, windows, cs, steps=steps, sides=sides)
+        q_k = np.ascontiguousarray(q_v[:, k])
+        axes_d[ax] = compare(t, np.ascontiguousarray(dob[:, k]), q_k, m, windows, cs,
+                             steps=steps, sides=sides)
+        axes_f[ax] = compare(t, np.ascontiguousarray(force[:, k]), q_k, m, windows, cs,
+                             steps=steps, sides=sides)
     return {"dob": mets_d, "force": mets_f}, {"dob": axes_d, "force": axes_f}, vs_raw
 
 
