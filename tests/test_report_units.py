@@ -314,31 +314,18 @@ def test_pull_runs_follow_the_hysteresis_sample_by_sample():
     ``release`` (not included), an oscillation between the two keeping the pull; NaN keeps
     the state.  A hand-made record, then random walks against the sample-by-sample rule
     (release at, below and above the level)."""
-    from hexaid.report.pulls import _hysteresis_runs
+    from hexaid.report.pulls import _hysteresis_runs, _runs_one_by_one
 
     f = np.array([0, 3, 5, 2, 4, 0.5, 0, 6, np.nan, 1, 0, 0, 7, 7])
-    assert _hysteresis_runs(f, 4.5, 1.0) == [[2, 5], [7, 10], [12, 14]]
-
-    def one_by_one(fs, level, release):
-        runs, inside = [], False
-        for i, v in enumerate(fs):
-            if not inside and v > level:
-                runs.append([i, i + 1])
-                inside = True
-            elif inside:
-                if v < release:
-                    inside = False
-                else:
-                    runs[-1][1] = i + 1
-        return runs
-
+    assert _hysteresis_runs(f, 4.5, 1.0) == _runs_one_by_one(f, 4.5, 1.0) == \
+        [[2, 5], [7, 10], [12, 14]]
     rng = np.random.default_rng(3)
     for _ in range(200):
         fs = np.round(np.cumsum(rng.standard_normal(int(rng.integers(1, 200)))))
         fs[rng.integers(0, fs.size, 2)] = np.nan
         level = float(rng.integers(-3, 4))
         release = level + float(rng.integers(-3, 2))
-        assert _hysteresis_runs(fs, level, release) == one_by_one(fs, level, release)
+        assert _hysteresis_runs(fs, level, release) == _runs_one_by_one(fs, level, release)
 
 
 def test_pull_onset_search_by_bisection_is_the_masked_search():

@@ -156,18 +156,7 @@ def _hysteresis_runs(fs: np.ndarray, level: float, release: float) -> list[list[
     0.04 s for an hour at 100 Hz); otherwise the samples are taken one by one."""
     fs = np.asarray(fs)
     if not release <= level:
-        merged: list[list[int]] = []
-        inside = False
-        for i, v in enumerate(fs):
-            if not inside and v > level:
-                merged.append([i, i + 1])
-                inside = True
-            elif inside:
-                if v < release:
-                    inside = False
-                else:
-                    merged[-1][1] = i + 1
-        return merged
+        return _runs_one_by_one(fs, level, release)
     on = fs > level
     decided = on | (fs < release)
     last = np.maximum.accumulate(np.where(decided, np.arange(fs.size), -1))
@@ -175,6 +164,23 @@ def _hysteresis_runs(fs: np.ndarray, level: float, release: float) -> list[list[
     inside[1:-1] = (last >= 0) & on[np.maximum(last, 0)]
     edges = np.flatnonzero(np.diff(inside))       # starts and ends of the runs, in turn
     return [[int(a), int(b)] for a, b in zip(edges[::2], edges[1::2])]
+
+
+def _runs_one_by_one(fs: np.ndarray, level: float, release: float) -> list[list[int]]:
+    """:func:`_hysteresis_runs` taking the samples one by one (any ``level`` and
+    ``release``: a sample both above and below is a start outside a pull, an end inside)."""
+    runs: list[list[int]] = []
+    inside = False
+    for i, v in enumerate(fs):
+        if not inside and v > level:
+            runs.append([i, i + 1])
+            inside = True
+        elif inside:
+            if v < release:
+                inside = False
+            else:
+                runs[-1][1] = i + 1
+    return runs
 
 
 def _pull(t: np.ndarray, fl: np.ndarray, a: int, b: int, prev_end: float, onset_fraction: float,
