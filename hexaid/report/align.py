@@ -445,8 +445,9 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
         # each offset at its own best fit (the coarse lags are 1/fs apart)
         if not best_fit:
             best_fit.append(_refine_offset(s.objective, s.offset_s - d_fixed * t_mid, d_fixed,
-                                           1.5 / rules.fs)[0])
-        o2 = _refine_offset(s.objective, o2 - d_fixed * t_mid, d_fixed, 1.5 / rules.fs)[0]
+                                           1.5 / rules.fs, correlate=False)[0])
+        o2 = _refine_offset(s.objective, o2 - d_fixed * t_mid, d_fixed, 1.5 / rules.fs,
+                            correlate=False)[0]
         z = s.objective.separation(best_fit[0], o2, d_fixed)
         return z if z >= SIDE_LOBE_Z else None
 

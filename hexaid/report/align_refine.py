@@ -263,11 +263,14 @@ def _coloured_var(e: np.ndarray, d: np.ndarray, L: int) -> float:
 
 
 def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
-                   window: tuple[float, float] | None = None) -> tuple[float, float]:
+                   window: tuple[float, float] | None = None, correlate: bool = True
+                   ) -> tuple[float, float]:
     """The offset [s] within ``o0 ± half_width_s`` where ``obj`` correlates best (drift
-    ``drift`` [-], over ``window`` [s, log clock]), with that correlation.  A search wider
-    than ``_GRID_STEP_S`` first takes the best of a grid of that step (the whitened records'
-    correlation has ripples a bounded scalar search can stop on), then refines around it."""
+    ``drift`` [-], over ``window`` [s, log clock]), with that correlation (NaN without
+    ``correlate``, for a caller that takes another's: a whitened search's judge).  A search
+    wider than ``_GRID_STEP_S`` first takes the best of a grid of that step (the whitened
+    records' correlation has ripples a bounded scalar search can stop on), then refines
+    around it."""
     lo, hi = o0 - half_width_s, o0 + half_width_s
     start = o0
     if half_width_s > _GRID_STEP_S:
@@ -282,7 +285,7 @@ def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float
                            [start], [lo], [hi], [_NEWTON_TOL_S])
     if found is not None:
         o = float(found[0])
-        return o, obj.r(o, drift, window)
+        return o, obj.r(o, drift, window) if correlate else float("nan")
     res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
                           bounds=(lo, hi), options={"xatol": 1e-6})
     return float(res.x), float(-res.fun)
@@ -346,7 +349,8 @@ def _pull_offsets(obj: _Objective, windows: list[tuple[float, float]], o0: float
     for w0, w1 in windows:
         tm = 0.5 * (w0 + w1)
         start = o0 + d_fixed * tm
-        o_k, r_k = _refine_offset(obj, start - d_window * tm, d_window, _PULL_SEARCH_S, (w0, w1))
+        o_k, r_k = _refine_offset(obj, start - d_window * tm, d_window, _PULL_SEARCH_S, (w0, w1),
+                                  correlate=judge is None)
         if judge is not None:
             r_k = judge.r(o_k, d_window, (w0, w1))
         o_k += d_window * tm
@@ -424,7 +428,8 @@ def _offsets_at0(obj: _Objective, windows: list[tuple[float, float]], o_fin: flo
     correlation of ``judge`` at that offset when given, else of ``obj``)."""
     at0 = []
     for w0, w1 in windows:
-        o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1))
+        o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1),
+                                  correlate=judge is None)
         if judge is not None:
             r_k = judge.r(o_k, d_fin, (w0, w1))
         if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
