@@ -329,7 +329,8 @@ def align_clocks(
         return _given(t_log, x, t_cell, y, clock_offset_s, drift_ppm)
 
     # ---- coarse: masked NCC on a common grid
-    fs, gl, gc, lags, r = _coarse_ncc(t_log, x, t_cell, y, rate_hz, min_overlap_fraction)
+    fs, grids, lags, r = _coarse_ncc(t_log, x, t_cell, y, rate_hz, min_overlap_fraction)
+    gl, gc = grids[0], grids[2]
 
     def off_of(k):
         return gc[0] - gl[0] + np.asarray(k, float) / fs
@@ -350,7 +351,7 @@ def align_clocks(
     obj = _Objective(t_log, x, t_cell, y)
     plain = _Search(obj, None, off_of(lags), r, i, o_par, 0)
     rules = _Rules(pulls_cell_s, drift_ppm, min_peak, max_peak_ratio, drift_min_span_s, fs,
-                   t_log, (t_log, x, t_cell, y), min_overlap_fraction)
+                   t_log, (t_log, x, t_cell, y), min_overlap_fraction, grids)
     # the simplest noise model first: the records, and one lag (about the time derivatives)
     results = [_aligned(s, plain, rules) for s in [plain] + _whitened(obj, rules, o_par, 1)]
     best = _narrowest(results)
@@ -383,8 +384,9 @@ class _Search:
 @dataclass(frozen=True)
 class _Rules:
     """What :func:`_aligned` takes from :func:`align_clocks`' arguments (same names), its
-    grid (rate ``fs`` [Hz], log times ``t_log`` [s]) and the records ``(t_log, x, t_cell,
-    y)``."""
+    grid (rate ``fs`` [Hz], log times ``t_log`` [s]), the records ``(t_log, x, t_cell,
+    y)`` and the records on the coarse search's grids (``grids``:
+    :func:`~hexaid.report.align_search._on_grids`)."""
 
     pulls_cell_s: Sequence[tuple[float, float]]
     drift_ppm: float | None
@@ -395,6 +397,7 @@ class _Rules:
     t_log: np.ndarray
     records: tuple
     min_overlap_fraction: float
+    grids: tuple | None = None
 
 
 def _whitened(obj: _Objective, rules: _Rules, o_par: float, order: int) -> list[_Search]:
@@ -404,7 +407,7 @@ def _whitened(obj: _Objective, rules: _Rules, o_par: float, order: int) -> list[
     correlate."""
     t_log, x, t_cell, y = rules.records
     w = whitened_search(t_log, x, t_cell, y, rules.fs, o_par, rules.min_overlap_fraction,
-                        order=order)
+                        order=order, grids=rules.grids)
     if w is None:
         return []
     return [_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), obj, w.offsets_s, w.r, w.i,
@@ -471,7 +474,7 @@ def _aligned(s: _Search, plain: _Search, rules: _Rules, again: bool = True,
     t_log, x, t_cell, y = rules.records
     d = al.drift_ppm * 1e-6
     w = whitened_search(t_log, x, t_cell, y, rules.fs, al.clock_offset_s + d * t_mid,
-                        rules.min_overlap_fraction, order=s.order, drift=d)
+                        rules.min_overlap_fraction, order=s.order, drift=d, grids=rules.grids)
     if w is None:
         return with_interval()
     return _aligned(_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), s.judge, w.offsets_s,

@@ -398,19 +398,27 @@ def _resample(t: np.ndarray, x: np.ndarray, grid: np.ndarray) -> np.ndarray:
     return out
 
 
-def _coarse_ncc(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
-                rate_hz: float, min_overlap_fraction: float
-                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Both records on grids of rate ``fs`` [Hz] (``rate_hz``, at most the cell's rate) and
-    their masked NCC weighted by the overlap: ``(fs, log grid [s], cell grid [s], lags
-    [samples], r)``."""
-    fs = float(min(rate_hz, 1.0 / np.median(np.diff(t_cell))))
+def _on_grids(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray, fs: float
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Both records on grids of rate ``fs`` [Hz] from their first times: ``(log grid [s],
+    log record, cell grid [s], cell record)``, each record (k, c) with NaN beyond its ends."""
     gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
     gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
-    xs, ys = _resample(t_log, x, gl), _resample(t_cell, y, gc)
+    return gl, _resample(t_log, x, gl), gc, _resample(t_cell, y, gc)
+
+
+def _coarse_ncc(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
+                rate_hz: float, min_overlap_fraction: float
+                ) -> tuple[float, tuple, np.ndarray, np.ndarray]:
+    """Both records on grids of rate ``fs`` [Hz] (``rate_hz``, at most the cell's rate) and
+    their masked NCC weighted by the overlap: ``(fs, grids, lags [samples], r)`` with
+    ``grids`` :func:`_on_grids`' ``(log grid [s], log record, cell grid [s], cell record)``."""
+    fs = float(min(rate_hz, 1.0 / np.median(np.diff(t_cell))))
+    grids = _on_grids(t_log, x, t_cell, y, fs)
+    gl, xs, gc, ys = grids
     min_ov = int(min_overlap_fraction * min(gl.size, gc.size))
     lags, r_ov, cover = masked_ncc(xs, ys, min_overlap=max(min_ov, 16))
-    return fs, gl, gc, lags, r_ov * cover
+    return fs, grids, lags, r_ov * cover
 
 
 def _peaks(r: np.ndarray, i: int, offsets_s: np.ndarray) -> tuple[float, list[tuple[float, float]]]:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexaid.report.align_search import _parabola_frac, _resample, masked_ncc
+from hexaid.report.align_search import _on_grids, _parabola_frac, masked_ncc
 
 __all__ = ["WHITEN_SPAN_S", "ar_order", "prediction_error_filter", "whiten", "grid_residual",
            "WhitenedSearch", "whitened_search"]
@@ -153,7 +153,8 @@ class WhitenedSearch:
 
 def whitened_search(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.ndarray,
                     fs: float, offset_s: float, min_overlap_fraction: float, iters: int = 2,
-                    order: int | None = None, drift: float = 0.0) -> WhitenedSearch | None:
+                    order: int | None = None, drift: float = 0.0, grids: tuple | None = None
+                    ) -> WhitenedSearch | None:
     """The masked NCC of the two records whitened by the colour of their residual.
 
     Both records go on grids of rate ``fs`` [Hz] (log clock, cell clock).  The residual of
@@ -162,11 +163,11 @@ def whitened_search(t_log: np.ndarray, x: np.ndarray, t_cell: np.ndarray, y: np.
     gives the prediction-error filter (:func:`prediction_error_filter`, of ``order`` lags,
     default :func:`ar_order`); both records through it are correlated at every lag (the coverage
     weighting of the plain search) and the best lag gives the next offset; ``iters``
-    rounds.  None when the whitened records do not correlate at any lag.
+    rounds.  None when the whitened records do not correlate at any lag.  ``grids``: the
+    records on those grids when made already (:func:`~hexaid.report.align_search._on_grids`
+    of the same records and ``fs``; never changed here).
     """
-    gl = np.arange(t_log[0], t_log[-1], 1.0 / fs)
-    gc = np.arange(t_cell[0], t_cell[-1], 1.0 / fs)
-    xs, ys = _resample(t_log, x, gl), _resample(t_cell, y, gc)
+    gl, xs, gc, ys = _on_grids(t_log, x, t_cell, y, fs) if grids is None else grids
     order = ar_order(fs) if order is None else int(order)
     min_ov = max(int(min_overlap_fraction * min(gl.size, gc.size)), 16)
     o = float(offset_s)
