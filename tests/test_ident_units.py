@@ -697,3 +697,75 @@ def test_tn_sigma_at_the_principal_axes_ends_is_the_gradients_when_linear_and_cl
     assert square(lambda a, b: a * a) == pytest.approx(4.5e-4, rel=1e-9)
     plain = _tn_sigma_factory(("a",), [0.01], np.array([[0.02 ** 2]]), lambda v: (v[0], 0.0))
     assert plain(lambda a, b: a * a) == pytest.approx(4e-4, rel=1e-6)
+
+
+
+def test_band_power_share_is_white_noises_power_through_the_band():
+    """The share of white noise's power the thrust fit's band (1-20 Hz at 250 Hz) and its
+    low-pass (below 20 Hz) pass: against 20 s of white noise through lowpass_packed (its
+    interior, away from the ends' odd extension), within 3 %."""
+    from hexaid.ident.thrust import band_power_share, lowpass_packed
+
+    w = np.random.default_rng(3).normal(size=60000)
+    for hp in (1.0, None):
+        y = lowpass_packed(w, [w.size], 250.0, 20.0, hp)[5000:-5000]
+        assert band_power_share(250.0, 20.0, hp) == pytest.approx(np.mean(y ** 2), rel=0.03)
+    assert band_power_share(250.0, 20.0, 1.0) == pytest.approx(0.1267, abs=5e-4)
+    assert band_power_share(50.0, 20.0, 1.0) == 1.0       # too slow to filter: not filtered
+
+
+def test_filtered_covariance_sees_only_the_band_of_the_residual():
+    """The linear band-passed fit of the test above on two ranges, its residual white noise
+    in the band plus a vibration the band leaves out (noise in 90-120 Hz, ten times the
+    white noise's σ).  The estimate ``M y`` hardly sees the vibration (only through the
+    ranges' ends), so its covariance is ``σ² M Mᵀ`` plus the spread of ``M v`` over the
+    draws.  With the band's edge (a Bartlett window of at least 250 samples) and the
+    floor at the band's level (session 10), filtered_covariance gives that σ within 15 %
+    for the first parameter and 1.3-1.5x for the square wave (a broadband regressor, whose
+    weights near the ends see the vibration); before, with the floor at the whole
+    residual's variance, 1.5-1.6x and 2.7-2.8x (four noise seeds).  Without the vibration
+    both give the white-noise σ."""
+    from scipy.signal import butter, sosfilt
+
+    from hexaid.ident.fit import filtered_covariance
+    from hexaid.ident.thrust import band_power_share, lowpass_packed, lowpass_packed_adjoint
+
+    fs, lengths, sd = 250.0, [4000, 3000], 0.1
+    n = sum(lengths)
+    t = np.arange(n) / fs
+    X = np.stack([np.sin(2 * np.pi * 2.0 * t) * np.exp(-0.1 * t),
+                  np.sign(np.sin(2 * np.pi * 0.7 * t + 0.3))], axis=1)
+
+    def filt(v):
+        return lowpass_packed(v, lengths, fs, 20.0, 1.0)
+
+    def adj(v):
+        return lowpass_packed_adjoint(v, lengths, fs, 20.0, 1.0)
+    HX = np.stack([filt(X[:, i]) for i in range(2)], axis=1)
+    M = np.linalg.solve(HX.T @ HX, np.stack([adj(HX[:, i]) for i in range(2)]))
+    rng = np.random.default_rng(11)
+    vib_sos = butter(2, [90.0, 120.0], btype="band", fs=fs, output="sos")
+
+    def vibration(scale):
+        v = sosfilt(vib_sos, rng.normal(size=n + 2000))[2000:]
+        return scale * v / v.std()
+    band = {"band_edge_hz": 1.0, "fs_hz": fs, "white_share": band_power_share(fs, 20.0, 1.0)}
+    for scale, want_new, want_old in ((1.0, ((0.75, 1.15), (1.1, 1.7)), ((1.35, 1.9), (2.3, 3.1))),
+                                      (0.0, ((0.85, 1.3), (0.85, 1.3)), ((0.85, 1.3), (0.85, 1.3)))):
+        exact = sd * sd * np.diag(M @ M.T) + np.var([M @ vibration(scale) for _ in range(300)], axis=0)
+        got, old = [], []
+        for _ in range(30):
+            y = X @ np.array([1.0, 0.5]) + rng.normal(0.0, sd, n) + vibration(scale)
+            th = M @ y
+
+            def raw(x, y=y):
+                return y - X @ x
+            args = (raw, th, filt, lengths, [1.0, 1.0], [-9.0, -9.0], [9.0, 9.0], [0, 1], adj)
+            cov, lag, _ = filtered_covariance(*args, **band)
+            assert lag >= 250
+            got.append(np.diag(cov))
+            old.append(np.diag(filtered_covariance(*args)[0]))
+        for ratio, want in ((np.sqrt(np.mean(got, axis=0) / exact), want_new),
+                            (np.sqrt(np.mean(old, axis=0) / exact), want_old)):
+            for value, (lo, hi) in zip(ratio, want):
+                assert lo < value < hi, (scale, ratio, want)

@@ -107,7 +107,8 @@ def _weighted_lag_sum(g: np.ndarray, lengths: Sequence[int], L: int) -> np.ndarr
 
 
 def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
-                   lag: int | None = None, W: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+                   lag: int | None = None, W: np.ndarray | None = None, min_lag: int = 0,
+                   white_var: float | None = None) -> tuple[np.ndarray, int]:
     """Newey-West sandwich covariance of least-squares parameters.
 
     Parameters
@@ -126,6 +127,11 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
         solves them with ``W = Hᵀ H J`` (:func:`filtered_covariance`): the sandwich is
         then ``(WᵀJ)⁻¹ S (JᵀW)⁻¹`` with ``S`` the long-run covariance of ``W_t r_t``,
         whose correlation is that of the unfiltered residual, not of the filter's memory.
+    min_lag : int
+        The least Bartlett window of the default rule (capped, as it, at a quarter of the
+        longest segment): :func:`filtered_covariance`'s band edge.
+    white_var : float, optional
+        The residual's variance in the white-noise floor (default ``rᵀr / (n - p)``).
 
     Returns
     -------
@@ -135,7 +141,11 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
     J = np.asarray(J, dtype=np.float64)
     r = np.asarray(r, dtype=np.float64)
     W = J if W is None else np.asarray(W, dtype=np.float64)
-    L = _bartlett_lag(r, lengths) if lag is None else int(lag)
+    if lag is None:
+        cap = int(min(max(int(n) for n in lengths) // 4, 2000))
+        L = max(_bartlett_lag(r, lengths), min(int(min_lag), cap))
+    else:
+        L = int(lag)
     g = W * r[:, None]
     S = g.T @ g + _weighted_lag_sum(g, lengths, L)
     A = W.T @ J
@@ -144,7 +154,8 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
     cov = Ainv @ S @ Ainv
     # never narrower than the white-noise covariance
     dof = max(r.size - J.shape[1], 1)
-    cov_white = Ainv @ (W.T @ W) @ Ainv * float(r @ r) / dof
+    var = float(r @ r) / dof if white_var is None else float(white_var)
+    cov_white = Ainv @ (W.T @ W) @ Ainv * var
     if np.all(np.diag(cov) < np.diag(cov_white)):
         cov = cov_white
     return cov, L
@@ -342,7 +353,9 @@ def output_error_fit(fun: Callable[[np.ndarray], np.ndarray], x0s: Sequence[Sequ
 def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
                         filt: Callable[[np.ndarray], np.ndarray], lengths: Sequence[int],
                         x_scale, lower, upper, free: Sequence[int],
-                        adjoint: Callable[[np.ndarray], np.ndarray] | None = None
+                        adjoint: Callable[[np.ndarray], np.ndarray] | None = None,
+                        band_edge_hz: float | None = None, fs_hz: float | None = None,
+                        white_share: float | None = None
                         ) -> tuple[np.ndarray, int, np.ndarray]:
     """HAC covariance of the parameters ``free`` of a fit that minimised ``‖filt(raw(x))‖²``.
 
@@ -357,6 +370,24 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
     window that residual's autocorrelation gives.  A zero-phase filter padded at the ends
     (scipy's ``filtfilt``) is not symmetric near them: ``H`` in place of ``Hᵀ`` left out
     the end samples' weight and gave the thrust model's intervals 10-30 % too narrow.
+
+    Only the residual in the filter's band enters the estimating equations (``Wᵀr =
+    (HJ)ᵀ(Hr)``), so two parts of the covariance look at the band alone
+    (docs/method.md, "Interval coverage", session 10):
+
+    - the Bartlett window is at least the period of the band's lower edge
+      (``band_edge_hz``, at ``fs_hz``): the window's estimate of the equations' long-run
+      variance is their spectrum near zero smoothed over about ``±fs/L``, and a shorter
+      window reaches below the band, where the residual's slow part (the wind's and a
+      sagging battery's drift, the position loop's slow motion) counts as if the fit had
+      seen it;
+    - the white-noise floor takes the residual's level in the band, ``‖Hr‖² / ((n - k) ·
+      white_share)`` (``white_share``: the share of white noise's power the filter passes,
+      :func:`hexaid.ident.thrust.band_power_share`), not ``rᵀr / (n - k)``, which holds what
+      the band leaves out (a rotor-frequency vibration above it, a drift below it).
+
+    For a white residual both give what they gave before: the floor the same in
+    expectation, the window only longer.
 
     Parameters
     ----------
@@ -375,6 +406,12 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
     free : sequence of int
         The parameters the filtered residual determines (a band without the mean leaves
         out an additive offset).
+    band_edge_hz, fs_hz : float, optional [Hz]
+        The band's lower edge and the grid's rate (the least Bartlett window
+        ``ceil(fs_hz / band_edge_hz)``; none without them).
+    white_share : float, optional
+        The share of white noise's power ``filt`` passes (the floor's level in the band;
+        default the whole residual's variance).
 
     Returns
     -------
@@ -391,7 +428,13 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
                   np.asarray(upper, dtype=np.float64))[:, list(free)]
     back = filt if adjoint is None else adjoint
     W = np.stack([back(filt(J[:, i])) for i in range(J.shape[1])], axis=1)
-    cov, lag = hac_covariance(J, raw(x), lengths, W=W)
+    r = raw(x)
+    min_lag = int(np.ceil(fs_hz / band_edge_hz)) if band_edge_hz and fs_hz else 0
+    white_var = None
+    if white_share:
+        e = filt(r)
+        white_var = float(e @ e) / (max(r.size - len(free), 1) * float(white_share))
+    cov, lag = hac_covariance(J, r, lengths, W=W, min_lag=min_lag, white_var=white_var)
     return cov, lag, J
 
 

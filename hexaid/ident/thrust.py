@@ -166,6 +166,22 @@ def _filtfilt_or_scipy(sos: np.ndarray, zi: np.ndarray, seg: np.ndarray, padlen:
     return _filtfilt(sos, zi, seg, padlen, kernel)
 
 
+@functools.lru_cache(maxsize=16)
+def band_power_share(fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
+                     highpass_hz: float | None = None) -> float:
+    """The share of white noise's power that :func:`lowpass_packed` passes (the same
+    arguments), ``E‖Hw‖² / E‖w‖²`` away from a range's ends: the mean of ``|H(f)|⁴`` over
+    0 to the Nyquist frequency, ``H`` the Butterworth sections' response (run forward and
+    backward, so ``|H|²`` in amplitude).  1 when the filter is not applied."""
+    if not fs_hz >= 3.0 * cutoff_hz:
+        return 1.0
+    from scipy.signal import sosfreqz
+
+    sos = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)[0]
+    _, h = sosfreqz(sos, worN=8192)
+    return float(np.mean(np.abs(h) ** 4))
+
+
 def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
                    highpass_hz: float | None = None) -> np.ndarray:
     """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and

@@ -44,6 +44,7 @@ from hexaid.ident.thrust import (
     HIGHPASS_HZ,
     LOWPASS_HZ,
     ThrustModel,
+    band_power_share,
     lowpass_packed,
     lowpass_packed_adjoint,
     thrust_tf,
@@ -67,9 +68,10 @@ def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
 
 
 def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
-                     banded: bool, adjoint=None) -> FitResult:
+                     banded: bool, adjoint=None, band: dict | None = None) -> FitResult:
     """``fr`` of a fit of the filtered residual ``filt(raw(x))`` with the covariance of
-    :func:`hexaid.ident.fit.filtered_covariance` (``adjoint``: the filter's transpose).
+    :func:`hexaid.ident.fit.filtered_covariance` (``adjoint``: the filter's transpose;
+    ``band``: its ``band_edge_hz``, ``fs_hz`` and ``white_share``).
     ``banded`` (a band without the mean):
     the offset (last parameter) is set to the mean unfiltered residual of the fitted
     model; its variance is that of a mean of samples correlated over the covariance's
@@ -81,7 +83,8 @@ def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
     if banded:
         x[-1] = 0.0
         x[-1] = float(np.mean(raw(x)))
-    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint)
+    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint,
+                                        **(band or {}))
     cov = np.zeros((p, p))
     cov[np.ix_(free, free)] = cov_f
     if banded:
@@ -454,8 +457,12 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
 
         def adjoint(v):
             return f.band_adjoint(v, lens, edge)
+        # only the residual in the band enters the fit: the covariance's window reaches no
+        # lower than the band's edge, and its white-noise floor is the band's level
+        band = {"band_edge_hz": edge, "fs_hz": fs,
+                "white_share": band_power_share(float(fs), float(f.top), edge)}
         fr = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None,
-                              adjoint=adjoint)
+                              adjoint=adjoint, band=band)
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
