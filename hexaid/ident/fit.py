@@ -131,7 +131,9 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
         The least Bartlett window of the default rule (capped, as it, at a quarter of the
         longest segment): :func:`filtered_covariance`'s band edge.
     white_var : float, optional
-        The residual's variance in the white-noise floor (default ``rᵀr / (n - p)``).
+        The residual's variance in the white-noise floor (default ``rᵀr / (n - p)``, and
+        the floor then applies when every variance is below it); given, the floor holds
+        for each parameter's σ (its row and column scaled).
 
     Returns
     -------
@@ -156,7 +158,12 @@ def hac_covariance(J: np.ndarray, r: np.ndarray, lengths: Sequence[int],
     dof = max(r.size - J.shape[1], 1)
     var = float(r @ r) / dof if white_var is None else float(white_var)
     cov_white = Ainv @ (W.T @ W) @ Ainv * var
-    if np.all(np.diag(cov) < np.diag(cov_white)):
+    if white_var is not None:
+        # the band's level given (filtered_covariance): each parameter's σ at least its
+        # white-noise σ, its row and column scaled (the correlations kept)
+        d = np.sqrt(np.maximum(1.0, np.diag(cov_white) / np.maximum(np.diag(cov), 1e-300)))
+        cov = cov * np.outer(d, d)
+    elif np.all(np.diag(cov) < np.diag(cov_white)):
         cov = cov_white
     return cov, L
 
@@ -384,10 +391,12 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
     - the white-noise floor takes the residual's level in the band, ``‖Hr‖² / ((n - k) ·
       white_share)`` (``white_share``: the share of white noise's power the filter passes,
       :func:`hexaid.ident.thrust.band_power_share`), not ``rᵀr / (n - k)``, which holds what
-      the band leaves out (a rotor-frequency vibration above it, a drift below it).
+      the band leaves out (a rotor-frequency vibration above it, a drift below it); and it
+      holds for each parameter's σ, since over the longer window the lag products' noise
+      can take one variance below the white level while others stay above it.
 
-    For a white residual both give what they gave before: the floor the same in
-    expectation, the window only longer.
+    For a white residual the floor is the same in expectation, and the window only
+    longer.
 
     Parameters
     ----------
