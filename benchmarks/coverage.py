@@ -11,9 +11,10 @@ T_d_direct) holds the truth of ``truth.json``.  It prints the coverage per param
 (target 90-98 %) and the spread of the errors over the stated σ (1 for honest intervals).
 With per-motor dynamics (``--factors motors``, and the ``realistic`` profile) the thrust
 model is out of its class: T_th and ζ then have no truth and are left out, and the
-second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval) is compared
-with the motors' T_m; K is the static thrust per unit command (with battery sag the
-flight's mean K, ``K_mean``).
+second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval, extended to
+hold the mean lag of the fit at ζ's upper bound when the data do not reject it:
+``thrust.lag_profile``) is compared with the motors' T_m; K is the static thrust per unit
+command (with battery sag the flight's mean K, ``K_mean``).
 
 Each attitude channel is compared with the truth of the loop it reports: the injected
 delay on the attitude loop, ``truth.json``'s ``rate_loop_delays_s`` (0: the simulator's
@@ -72,7 +73,14 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
         grad = np.array([2 * th.zeta, 2 * th.T_th_s])
         sd = float(np.sqrt(grad @ np.asarray(th.cov)[np.ix_([i, j], [i, j])] @ grad))
         lag = 2 * th.zeta * th.T_th_s
-        want["mean_lag_2zT"] = (lag, v.realism.motor_T_s, (lag - 1.959964 * sd, lag + 1.959964 * sd))
+        lo, hi = lag - 1.959964 * sd, lag + 1.959964 * sd
+        lp = th.lag_profile or {}
+        if lp.get("used"):
+            # the fit at ζ's bound, which the data do not reject (thrust.lag_profile): the
+            # interval holds its mean lag too, as the reported T_th and ζ intervals hold its values
+            there = 2 * lp["zeta"] * lp["T_th"]
+            lo, hi = min(lo, there), max(hi, there)
+        want["mean_lag_2zT"] = (lag, v.realism.motor_T_s, (lo, hi))
     loops = {}
     for ch, c in idn.channels.items():
         # the truth of the loop the channel reports (the rate loop's setpoint is after the delay)

@@ -769,3 +769,45 @@ def test_filtered_covariance_sees_only_the_band_of_the_residual():
                             (np.sqrt(np.mean(old, axis=0) / exact), want_old)):
             for value, (lo, hi) in zip(ratio, want):
                 assert lo < value < hi, (scale, ratio, want)
+
+
+def test_lag_profile_threshold_is_the_covariances_interval_for_a_quadratic_cost():
+    """The thrust fit's ζ profile (thrust_fit._lag_profile) on a linear least-squares
+    problem, whose cost is quadratic: with ζ held at a bound ``d`` from the estimate, the
+    cost rises by ``½ d² / (JᵀJ)⁻¹_ζζ`` and the threshold is ``½ 1.96² σ_ζ²/(JᵀJ)⁻¹_ζζ``, so
+    ``cost_over_threshold = (d / (1.96 σ_ζ))²`` exactly: 0.81 at 0.9 of the covariance's
+    half-width (used), 1.21 at 1.1 (not used); the other parameters are refitted there."""
+    from types import SimpleNamespace
+
+    from hexaid.ident.fit import Z95
+    from hexaid.ident.thrust_fit import _lag_profile
+
+    rng = np.random.default_rng(5)
+    n = 400
+    J = np.stack([np.ones(n), np.linspace(-1, 1, n), np.sin(np.linspace(0, 9, n))], axis=1)
+    y = J @ np.array([2.0, 0.7, -0.3]) + rng.normal(0.0, 0.1, n)
+    x_hat = np.linalg.lstsq(J, y, rcond=None)[0]
+    r = y - J @ x_hat
+    naive = np.linalg.inv(J.T @ J)
+    cov = naive * float(r @ r) / (n - 3)
+    sd = np.sqrt(np.diag(cov))
+    # parameters (K, zeta, offset) as the banded thrust fit orders its last: ζ second
+    names = ("K", "zeta", "offset")
+    for share, want_used in ((0.9, True), (1.1, False)):
+        z_hi = x_hat[1] + share * Z95 * sd[1]
+        f = SimpleNamespace(names=names, lo=[-10.0, -10.0, -10.0], hi=[10.0, z_hi, 10.0],
+                            scale=[1.0, 1.0, 1.0],
+                            make_fun=lambda rr: ((lambda x: y - J @ np.asarray(x)), [n]))
+        fr = SimpleNamespace(x=x_hat, std=sd, cov=cov)
+        out = _lag_profile(f, fr, naive, [(0, n)])
+        assert out["cost_over_threshold"] == pytest.approx(share ** 2, rel=1e-6)
+        assert out["used"] is want_used
+        assert out["x"][1] == z_hi
+        # the others refitted with ζ held: the conditional least squares
+        A = J[:, [0, 2]]
+        want = np.linalg.lstsq(A, y - J[:, 1] * z_hi, rcond=None)[0]
+        assert out["x"][[0, 2]] == pytest.approx(want, abs=1e-6)
+    # a bound far beyond the covariance (in class), or an estimate at the bound, is not profiled
+    for z_hi in (x_hat[1] + 101 * sd[1], x_hat[1] + 1e-5):
+        f.hi = [10.0, z_hi, 10.0]
+        assert _lag_profile(f, fr, naive, [(0, n)]) is None

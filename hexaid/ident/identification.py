@@ -20,11 +20,11 @@ from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
-from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
+from hexaid.ident.delays import ChannelDelays, channel_delays, nominal_lag, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
-from hexaid.ident.model_error import rotor_lag_term, torque_gain_term, with_components
+from hexaid.ident.model_error import lag_shape_term, rotor_lag_term, torque_gain_term, with_components
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust, structure_misses
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
@@ -625,6 +625,12 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float, 
                         direct=(thrust.T_d_s, sd_td, thrust.fit_percent, thrust.offset_n),
                         T_n_sigma=sig_fn, rate_hz=rate_t, max_lag_s=max_lag_s,
                         band_hz=thrust.band_hz)
+    lp = thrust.lag_profile
+    if lp and lp.get("used"):
+        # the lag shape the data do not settle (hexaid.ident.model_error.lag_shape_term)
+        tn = nominal_lag(sig, segs_t, "thrust", thrust.K, max_lag_s, thrust.band_hz)
+        there = tn(*thrust_tf(lp["T_th"], lp["zeta"], thrust.pid, thrust.accel_filter_hz))
+        cd = lag_shape_term(cd, lp, there)
     if not trace:
         return cd, None
     return cd, _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,

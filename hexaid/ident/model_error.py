@@ -40,8 +40,8 @@ from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
-__all__ = ["torque_gain_term", "with_components", "rotor_lag_term", "GAIN_BOUNDS", "MAX_FIT_S", "RULE",
-           "NO_TERM", "ROTOR_RULE"]
+__all__ = ["torque_gain_term", "with_components", "rotor_lag_term", "lag_shape_term", "GAIN_BOUNDS",
+           "MAX_FIT_S", "RULE", "NO_TERM", "ROTOR_RULE", "LAG_SHAPE_RULE"]
 
 #: search bounds of the torque gain (relative to the filed one)
 GAIN_BOUNDS = (0.5, 2.0)
@@ -193,4 +193,37 @@ def rotor_lag_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
         ci[k] = _widen(cd.ci95[k], down, up)
         comp[k] = {**comp.get(k, {}), "rotor_lag_s": [down, up]}
     comp["rotor_lag"] = {"shift_s": shift, "T_m": joint.get("T_m"), "rule": ROTOR_RULE}
+    return dataclasses.replace(cd, ci95=ci, components=comp)
+
+
+LAG_SHAPE_RULE = ("model error of the thrust lag's shape: the thrust fit with zeta at its upper bound "
+                  "(the first-order limit) is not rejected by the data (thrust.lag_profile), so T_d "
+                  "(eq. 25: T_p - T_n of that model) and the direct delay (that fit's) there are as "
+                  "plausible as the estimates; the T_d and T_d_direct intervals are extended to hold them")
+
+
+def lag_shape_term(cd: ChannelDelays, profile: dict | None, T_n_there: float) -> ChannelDelays:
+    """The thrust channel ``cd`` with its T_d and T_d_direct intervals extended to hold the
+    delays of the thrust model at ζ's upper bound when the data do not reject it
+    (:data:`LAG_SHAPE_RULE`; ``profile``: ``ThrustModel.lag_profile``, ``T_n_there`` [s]:
+    eq. 25's T_n of that model on ``cd``'s blocks).  ``cd`` unchanged otherwise.
+
+    On the realistic profile's first-order motors the fit's cost is flat along its
+    (T_th, ζ) ridge up to that bound, and the delay there is the injected one within a few
+    ms where the estimate's is 10-20 ms short (docs/method.md, "Interval coverage",
+    session 10)."""
+    if not profile or not profile.get("used") or not cd.available:
+        return cd
+    td_there = float(cd.T_p_s - T_n_there)
+    dd_there = float(profile["T_d"])
+    cd = with_components(cd)
+    ci = dict(cd.ci95)
+    comp = dict(cd.components)
+    for k, est, there in (("T_d", cd.T_d_s, td_there), ("T_d_direct", cd.T_d_direct_s, dd_there)):
+        down, up = _spread(est, [there])
+        ci[k] = _widen(cd.ci95[k], down, up)
+        comp[k] = {**comp.get(k, {}), "lag_shape_s": [down, up]}
+    comp["lag_shape"] = {"zeta": float(profile["zeta"]), "T_th": float(profile["T_th"]),
+                         "T_d_at_bound": td_there if np.isfinite(td_there) else None,
+                         "T_d_direct_at_bound": dd_there, "rule": LAG_SHAPE_RULE}
     return dataclasses.replace(cd, ci95=ci, components=comp)

@@ -75,7 +75,9 @@ HIGHPASS_HZ = 1.0
 
 CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covariance of "
              "the output-error fit's estimating equations on the unfiltered residual (the "
-             "band-passed fit's weights H'H J); 95 % = +-1.96 sigma")
+             "band-passed fit's weights H'H J; its window at least the period of the band's "
+             "lower edge, its white-noise floor, per parameter, at the residual's level in "
+             "the band); 95 % = +-1.96 sigma")
 
 
 def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: float = 0.0
@@ -336,6 +338,12 @@ class ThrustModel:
     pi_tried : (float, float) or None
         ``(fit %, residual_setpoint_r2)`` of the fit with the PID free when it was tried
         and not taken (it did not explain the residual or fitted no better).
+    lag_profile : dict or None
+        The fit in the band with ζ held at its upper bound
+        (:func:`hexaid.ident.thrust_fit._lag_profile`): ``K`` (unit of ``K``), ``T_th`` [s],
+        ``zeta``, ``T_d`` [s] there, ``cost_over_threshold`` (its cost's rise over the 95 %
+        profile threshold), ``used`` (True: at most 1, the intervals hold those values),
+        ``rule``; None when not computed.
     """
 
     K: float
@@ -371,6 +379,7 @@ class ThrustModel:
     pid_fitted: bool = False
     open_loop_r2: float = float("nan")
     pi_tried: tuple[float, float] | None = None
+    lag_profile: dict | None = field(default=None, repr=False)
 
     @property
     def K_n(self) -> float | None:
@@ -463,5 +472,15 @@ class ThrustModel:
             "reliable": bool(self.reliable), "why": self.why,
             "K_trend": self.K_trend, "accel_filter_hz": self.accel_filter_hz,
             "band_hz": list(self.band_hz), "residual_setpoint_r2": self.residual_setpoint_r2,
-            "pid_fitted": bool(self.pid_fitted),
+            "pid_fitted": bool(self.pid_fitted), "lag_profile": self._lag_profile_dict(),
         }
+
+    def _lag_profile_dict(self) -> dict | None:
+        """:attr:`lag_profile` for the JSON: ``K`` [N] only with a mass, ``K_mps2`` always."""
+        if self.lag_profile is None:
+            return None
+        out = dict(self.lag_profile)
+        out["K_mps2"] = float(out["K"]) / (self.mass_kg or 1.0)
+        if self.mass_kg is None:
+            out["K"] = None
+        return out

@@ -68,10 +68,13 @@ def _initial_K_per_kg(sig: IdentSignals, segs: Segments) -> float:
 
 
 def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
-                     banded: bool, adjoint=None, band: dict | None = None) -> FitResult:
+                     banded: bool, adjoint=None, band: dict | None = None
+                     ) -> tuple[FitResult, np.ndarray]:
     """``fr`` of a fit of the filtered residual ``filt(raw(x))`` with the covariance of
     :func:`hexaid.ident.fit.filtered_covariance` (``adjoint``: the filter's transpose;
-    ``band``: its ``band_edge_hz``, ``fs_hz`` and ``white_share``).
+    ``band``: its ``band_edge_hz``, ``fs_hz`` and ``white_share``), and ``(JᵀHᵀHJ)⁻¹`` of the
+    parameters it determines (all but a band's offset): the curvature of the fit's cost
+    ``½‖H r‖²``, which :func:`_lag_profile` sets against the covariance.
     ``banded`` (a band without the mean):
     the offset (last parameter) is set to the mean unfiltered residual of the fitted
     model; its variance is that of a mean of samples correlated over the covariance's
@@ -85,6 +88,8 @@ def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
         x[-1] = float(np.mean(raw(x)))
     cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint,
                                         **(band or {}))
+    HJ = np.stack([filt(J[:, i]) for i in range(J.shape[1])], axis=1)
+    naive = np.linalg.pinv(HJ.T @ HJ)
     cov = np.zeros((p, p))
     cov[np.ix_(free, free)] = cov_f
     if banded:
@@ -96,7 +101,62 @@ def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
         cov[-1, free] = cov[free, -1] = cov_f @ g
         cov[-1, -1] = float(np.var(r0)) * max(lag, 1) / r0.size + float(g @ cov_f @ g)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    return dataclasses.replace(fr, x=x, cov=cov, std=std, lag=int(lag))
+    return dataclasses.replace(fr, x=x, cov=cov, std=std, lag=int(lag)), naive
+
+
+#: ζ's upper bound is profiled (:func:`_lag_profile`) when it lies within this many of ζ's σ:
+#: farther, the linearised cost there is over 2600 times the threshold (in class, with ζ's σ
+#: 0.003 on a 20 s flight, the bound is 1400 σ away and its profile costs 4000 thresholds)
+LAG_PROFILE_SIGMAS = 100.0
+#: how the lag profile is judged (``ThrustModel.lag_profile["rule"]``)
+LAG_PROFILE_RULE = (
+    "the fit in the band refitted with zeta held at its upper bound (the second-order lag's "
+    "first-order limit); when its cost rises by no more than the 95 % profile threshold "
+    "(1/2 x 1.96^2 x the covariance's variance of zeta over the cost's curvature in it, so that "
+    "a quadratic cost gives the covariance's interval) the data cannot reject that lag shape: "
+    "K, T_th, zeta and T_d there are as plausible as the estimates, and their intervals hold them")
+
+
+def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges) -> dict | None:
+    """The thrust fit in the band with ζ held at its upper bound, judged by the profile
+    likelihood (:data:`LAG_PROFILE_RULE`): ``{"x", "cost_over_threshold", "used"}`` (``x``
+    the parameters there, in the fit's units), or None when not computed (no band, ζ's σ
+    not finite, ζ at the bound already, or the bound over :data:`LAG_PROFILE_SIGMAS` σ
+    away).
+
+    Out of the model's class (first-order motors) the fit's cost is flat along the ridge
+    ``2 ζ T_th ≈ T_m`` from ζ ≈ 1 to the bound, where the linearised σ of ζ (0.2-0.3) says
+    the bound is 15-20 σ away: the ridge is not the covariance's ellipse, and the delay,
+    which trades for the lag's shape, moves by 10-20 ms along it (docs/method.md,
+    "Interval coverage", session 10)."""
+    names = list(f.names)
+    iz = names.index("zeta")
+    z_hi = float(f.hi[iz])
+    x = np.asarray(fr.x, dtype=np.float64)
+    sd = float(fr.std[iz])
+    gap = z_hi - float(x[iz])
+    # nothing to profile when the fit is at the bound already (within its step's scale)
+    if not (np.isfinite(sd) and sd > 0 and 1e-3 * float(f.scale[iz]) < gap <= LAG_PROFILE_SIGMAS * sd):
+        return None
+    fun, lens = f.make_fun(ranges)
+    r0 = fun(x)
+    cost0 = 0.5 * float(r0 @ r0)
+    lo, hi, sc = (np.delete(np.asarray(v, dtype=np.float64), iz) for v in (f.lo, f.hi, f.scale))
+
+    def held(y):
+        return fun(np.insert(y, iz, z_hi))
+    start = np.clip(np.delete(x, iz), lo + 1e-12 * sc, hi - 1e-12 * sc)
+    try:
+        res = output_error_fit(held, [start], lo, hi, sc, lens, covariance=False, max_nfev=60)
+    except ValueError:
+        return None
+    curv = float(naive[iz, iz]) if naive.shape[0] > iz else float("nan")
+    if not (curv > 0):
+        return None
+    threshold = 0.5 * Z95 ** 2 * float(fr.cov[iz, iz]) / curv
+    ratio = (float(res.cost) - cost0) / threshold
+    return {"x": np.insert(res.x, iz, z_hi), "cost_over_threshold": ratio,
+            "used": bool(np.isfinite(ratio) and ratio <= 1.0)}
 
 
 def _per_unit_mass_undone(fr: FitResult, m: float, fixed_K: bool) -> FitResult:
@@ -446,6 +506,7 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
     lens_f = [b - a for a, b in ranges]
     r2 = setpoint_explained(fr.residuals, f.band(np.concatenate([f.u_sp[a:b] for a, b in ranges]),
                                                  lens_f, f.hp), lens_f, fs)
+    profile = None
     if f.filtered:
         # the intervals of the filtered fit (module docstring): its estimating equations
         # on the unfiltered residual, not Newey-West on the filtered one
@@ -461,12 +522,33 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
         # lower than the band's edge, and its white-noise floor is the band's level
         band = {"band_edge_hz": edge, "fs_hz": fs,
                 "white_share": band_power_share(float(fs), float(f.top), edge)}
-        fr = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None,
-                              adjoint=adjoint, band=band)
+        fr, naive = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None,
+                                     adjoint=adjoint, band=band)
+        if f.hp is not None:
+            profile = _lag_profile(f, fr, naive, ranges)
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
     model = _thrust_result(sig, segs, fr, f.unpack(fr.x), f.fixed_K, f.names, f.pid_of(fr.x), K_vehicle_n,
                            fit_pct, fit_pct_hold, idx.size, excluded, ranges, f.f_acc, band_hz)
+    if profile is not None:
+        model = _with_lag_profile(model, f, profile)
     return dataclasses.replace(model, residual_setpoint_r2=r2,
                                pid_fitted=f.pid_free), fr
+
+
+def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> ThrustModel:
+    """``model`` with :func:`_lag_profile`'s result recorded (``lag_profile``) and, when the
+    data do not reject it, the intervals of K, T_th, ζ and T_d extended to hold its values."""
+    K, T, z, Td, _ = f.unpack(profile["x"])
+    K = float(K) * f.m_fit if not f.fixed_K else float(K)
+    at = {"K": K, "T_th": float(T), "zeta": float(z), "T_d": float(Td)}
+    ci = dict(model.ci95)
+    if profile["used"]:
+        for k, v in at.items():
+            if k in ci and not (k == "K" and f.fixed_K):
+                lo, hi = ci[k]
+                ci[k] = (float(min(lo, v)), float(max(hi, v)))
+    record = {**at, "cost_over_threshold": float(profile["cost_over_threshold"]),
+              "used": bool(profile["used"]), "rule": LAG_PROFILE_RULE}
+    return dataclasses.replace(model, ci95=ci, lag_profile=record)
