@@ -589,19 +589,15 @@ def test_lowpass_packed_adjoint_is_the_transpose_of_the_band_filter():
             assert Htu is u
 
 
-def test_filtered_covariance_with_the_filters_transpose_is_the_closed_form():
-    """A linear fit of the band-passed residual on three ranges (1-20 Hz at 250 Hz, as the
-    thrust fit): the estimate is ``M y`` with ``M = (XᵀHᵀHX)⁻¹ XᵀHᵀH``, so its covariance is
-    ``σ² M Mᵀ`` exactly.  filtered_covariance with the filter's transpose gives its σ
-    within 10 % (root of the mean reported variance over 40 noise draws: 5 % above, the
-    Newey-West terms' noise and their floor at the white-noise covariance); with the filter
-    in place of its transpose (before session 8) the first parameter's σ was 40 % short."""
-    from hexaid.ident.fit import filtered_covariance
+def _band_linear_fit(lengths):
+    """A linear fit of the band-passed residual (1-20 Hz at 250 Hz, as the thrust fit) on
+    the ranges ``lengths``: the regressors ``X`` (a decaying 2 Hz sine, a 0.7 Hz square
+    wave), the band filter, its transpose, and ``M = (XᵀHᵀHX)⁻¹ XᵀHᵀH`` (the estimate is
+    ``M y``)."""
     from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
 
-    fs, lengths, sd = 250.0, [1000, 2500, 1200], 0.1
-    n = sum(lengths)
-    t = np.arange(n) / fs
+    fs = 250.0
+    t = np.arange(sum(lengths)) / fs
     X = np.stack([np.sin(2 * np.pi * 2.0 * t) * np.exp(-0.1 * t),
                   np.sign(np.sin(2 * np.pi * 0.7 * t + 0.3))], axis=1)
 
@@ -612,6 +608,21 @@ def test_filtered_covariance_with_the_filters_transpose_is_the_closed_form():
         return lowpass_packed_adjoint(v, lengths, fs, 20.0, 1.0)
     HX = np.stack([filt(X[:, i]) for i in range(2)], axis=1)
     M = np.linalg.solve(HX.T @ HX, np.stack([adj(HX[:, i]) for i in range(2)]))
+    return X, filt, adj, M
+
+
+def test_filtered_covariance_with_the_filters_transpose_is_the_closed_form():
+    """A linear fit of the band-passed residual on three ranges (1-20 Hz at 250 Hz, as the
+    thrust fit): the estimate is ``M y`` with ``M = (XᵀHᵀHX)⁻¹ XᵀHᵀH``, so its covariance is
+    ``σ² M Mᵀ`` exactly.  filtered_covariance with the filter's transpose gives its σ
+    within 10 % (root of the mean reported variance over 40 noise draws: 5 % above, the
+    Newey-West terms' noise and their floor at the white-noise covariance); with the filter
+    in place of its transpose (before session 8) the first parameter's σ was 40 % short."""
+    from hexaid.ident.fit import filtered_covariance
+
+    lengths, sd = [1000, 2500, 1200], 0.1
+    X, filt, adj, M = _band_linear_fit(lengths)
+    n = sum(lengths)
     exact = sd * sd * np.diag(M @ M.T)
     rng = np.random.default_rng(7)
     got, old = [], []
@@ -728,21 +739,11 @@ def test_filtered_covariance_sees_only_the_band_of_the_residual():
     from scipy.signal import butter, sosfilt
 
     from hexaid.ident.fit import filtered_covariance
-    from hexaid.ident.thrust import band_power_share, lowpass_packed, lowpass_packed_adjoint
+    from hexaid.ident.thrust import band_power_share
 
     fs, lengths, sd = 250.0, [4000, 3000], 0.1
+    X, filt, adj, M = _band_linear_fit(lengths)
     n = sum(lengths)
-    t = np.arange(n) / fs
-    X = np.stack([np.sin(2 * np.pi * 2.0 * t) * np.exp(-0.1 * t),
-                  np.sign(np.sin(2 * np.pi * 0.7 * t + 0.3))], axis=1)
-
-    def filt(v):
-        return lowpass_packed(v, lengths, fs, 20.0, 1.0)
-
-    def adj(v):
-        return lowpass_packed_adjoint(v, lengths, fs, 20.0, 1.0)
-    HX = np.stack([filt(X[:, i]) for i in range(2)], axis=1)
-    M = np.linalg.solve(HX.T @ HX, np.stack([adj(HX[:, i]) for i in range(2)]))
     rng = np.random.default_rng(11)
     vib_sos = butter(2, [90.0, 120.0], btype="band", fs=fs, output="sos")
 
