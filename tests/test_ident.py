@@ -168,9 +168,10 @@ def test_ci_coverage_over_20_seeds(tmp_path):
 
     A guard, not the measurement: with exact 95 % intervals fewer than 16 hits of 20
     happens with probability 0.003 per quantity, while intervals that hold the truth half
-    the time fail it almost surely.  Seeds 0-19 give K 18, T_th 19, ζ 18 of 20 and every
-    T_d 20 of 20 (session 8, the band filter's transpose in the thrust covariance; K was 16
-    before), largest errors K 0.69 %, T_th 0.48 %, ζ 1.2 %.  The coverage itself (90-98 %) is measured over
+    the time fail it almost surely.  Seeds 0-19 give K 19, T_th 20, ζ 19 of 20 and every
+    T_d 20 of 20 (session 10, the covariance's white-noise floor per parameter; 18, 19, 18
+    in session 8, with the band filter's transpose; K was 16 before), largest errors K
+    0.69 %, T_th 0.48 %, ζ 1.2 %.  The coverage itself (90-98 %) is measured over
     many more seeds by ``benchmarks/coverage.py --profile paper`` (benchmarks/README.md).
     """
     names = ("K", "T_th", "zeta") + tuple(f"{c}.{k}" for c in CHANNELS for k in ("T_d", "T_d_direct"))
