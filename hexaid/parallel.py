@@ -414,12 +414,10 @@ class Worker:
         ``fn`` must be picklable (a module's function, not a closure), as must ``args``
         and the result; otherwise the task runs here when waited for (a function or
         arguments that cannot be pickled are not sent: the worker goes on with the others).
-        The large arrays of ``args`` are written into shared memory by the sender thread
-        (:func:`_to_shared`; 0.1 s for an hour's flight, without the GIL) while this one
-        goes on (``args`` must not change meanwhile: the report's process resamples the log
-        while the log is written for the identification); the worker maps them as soon as
-        it reads the task.  An :class:`Earlier` among ``args`` is the result of that earlier
-        task (or the object kept, :meth:`keep`): the worker's copy
+        The large arrays of ``args`` are written here into shared memory at once
+        (:func:`_to_shared`; 0.1 s for an hour's flight, without the GIL), which the worker
+        maps as soon as it reads the task.  An :class:`Earlier` among ``args`` is the
+        result of that earlier task (or the object kept, :meth:`keep`): the worker's copy
         there, the value here (the earlier task's wait, which issues its warnings if it was
         not waited for yet) when the task runs here.  With ``keep`` the worker keeps the
         result (until it ends) for later tasks: the Pending's ``earlier``.
@@ -445,32 +443,22 @@ class Worker:
         return Earlier(i)
 
     def _post(self, i: int, fn: Callable[..., Any], args: tuple, keep: bool, reply: bool) -> None:
-        """Task ``i`` to the worker: pickled here (:func:`_pickled`, no array copied), its
-        large arrays written into shared memory and sent by the sender thread
-        (:meth:`_message`) while this one goes on; one that cannot be pickled is marked as
-        failed (it runs here when waited for)."""
+        """Task ``i`` to the worker (by the sender thread), its large arrays in shared memory;
+        one that cannot be pickled is marked as failed (it runs here when waited for)."""
         if self._pid is None:
             return
         try:
-            blob, big = _pickled((fn, args))
+            shared, blob = _to_shared((fn, args))
         except Exception:       # noqa: BLE001 - a closure, an open file: run here when waited for
             with self._done:
                 self._results[i] = (False, None, [])
             return
-        with self._done:
-            self._sent += 1
-        self._outbox.put((i, blob, big, keep, reply))
-
-    def _message(self, i: int, blob: bytes, big: list, keep: bool, reply: bool) -> bytes:
-        """The sender thread's message of task ``i``: its pickle ``blob``, its large
-        buffers ``big`` in shared memory (:func:`_placed`)."""
-        shared, blob, inband = _placed(blob, big)
         fd, layout = shared or (None, None)
-        if shared is not None:
-            with self._done:
+        with self._done:
+            if shared is not None:
                 self._shared[i] = shared
-        return pickle.dumps((i, os.getpid(), fd, layout, blob, inband, keep, reply),
-                            protocol=pickle.HIGHEST_PROTOCOL)
+            self._sent += 1
+        self._outbox.put((i, os.getpid(), fd, layout, blob, keep, reply))
 
     def _here(self, args: tuple) -> tuple:
         """``args`` with each :class:`Earlier` replaced by its value here."""
@@ -548,14 +536,13 @@ class Worker:
                 self._done.notify_all()
 
     def _write(self) -> None:
-        """The sender thread: each submitted task's message (:meth:`_message`) to the
-        worker (its length first, :func:`_send`), then the end (None)."""
+        """The sender thread: each submitted task's pickle to the worker (its length first,
+        :func:`_send`), then the end."""
         try:
             with os.fdopen(self._to_worker, "wb", buffering=0) as fh:
                 while True:
                     item = self._outbox.get()
-                    _send(fh.fileno(), pickle.dumps(None, protocol=pickle.HIGHEST_PROTOCOL)
-                          if item is None else self._message(*item))
+                    _send(fh.fileno(), pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL))
                     if item is None:
                         return
         except Exception:                 # noqa: BLE001 - a task that cannot be pickled, a dead worker
@@ -696,9 +683,9 @@ def _serve(first: list[Callable[[], Any]], tasks_fd: int, results_fd: int,
                 item = None if data is None else pickle.loads(data)
                 if item is None:
                     return
-                i, parent, fd, layout, blob, inband, keep, reply = item
+                i, parent, fd, layout, blob, keep, reply = item
                 try:
-                    fn, args = _from_shared(parent, fd, layout, blob, inband)
+                    fn, args = _from_shared(parent, fd, layout, blob)
                 except Exception:         # noqa: BLE001 - not received: run where it is waited for
                     run(i, _unreceived, out)
                     continue
@@ -714,25 +701,18 @@ SHARED_MIN_BYTES = 1 << 20
 _SHARED_ALIGN = 64
 
 
-def _to_shared(obj: Any) -> tuple[tuple | None, bytes, list | None]:
+def _to_shared(obj: Any) -> tuple[tuple | None, bytes]:
     """``obj`` pickled (protocol 5) with its large contiguous buffers (numpy arrays of at
     least :data:`SHARED_MIN_BYTES`) written into one shared memory file (``memfd``) instead
-    of the pickle: ``((fd, layout), pickle bytes, None)``, with ``layout`` the ``(offset,
-    size)`` of each buffer in it (:func:`_pickled`, then :func:`_placed`).
+    of the pickle: ``((fd, layout), pickle bytes)``, with ``layout`` the ``(offset, size)``
+    of each buffer in it, or ``(None, pickle bytes)`` when there is none (or no
+    ``memfd_create`` or ``/proc``).
 
-    The other process maps the file (:func:`_from_shared`) and unpickles the arrays onto it:
-    one copy here (by the kernel, without the GIL) instead of the pipe's two and the
-    other's allocation of every array (the 60-minute flight's 173 MB: about 0.3 s of the
-    worker's CPU before it could start identifying, issue 18).  The arrays hold the same
-    bytes.
+    The worker maps the file (:func:`_from_shared`) and unpickles the arrays onto it: one
+    copy here (by the kernel, without the GIL) instead of the pipe's two and the worker's
+    allocation of every array (the 60-minute flight's 173 MB: about 0.3 s of the worker's
+    CPU before it could start identifying, issue 18).  The arrays hold the same bytes.
     """
-    return _placed(*_pickled(obj))
-
-
-def _pickled(obj: Any) -> tuple[bytes, list[memoryview]]:
-    """``obj`` pickled (protocol 5) without its large contiguous buffers: ``(pickle bytes,
-    those buffers)``, for :func:`_placed` (which may run in another thread: the buffers must
-    not change meanwhile)."""
     big: list[memoryview] = []
 
     def out_of_band(buf: pickle.PickleBuffer) -> bool:
@@ -745,17 +725,10 @@ def _pickled(obj: Any) -> tuple[bytes, list[memoryview]]:
         big.append(raw)
         return False
 
-    return pickle.dumps(obj, protocol=5, buffer_callback=out_of_band), big
-
-
-def _placed(blob: bytes, big: list[memoryview]) -> tuple[tuple | None, bytes, list | None]:
-    """``((fd, layout), blob, None)`` with the buffers ``big`` of :func:`_pickled` written
-    into one shared memory file, or ``(None, blob, buffers)`` with them to go through the
-    pipe (none, no ``memfd_create`` or ``/proc``, or it failed)."""
-    inband = [pickle.PickleBuffer(raw) for raw in big] or None
-    # the other process opens the file by this one's /proc entry (no /proc: all through the pipe)
+    blob = pickle.dumps(obj, protocol=5, buffer_callback=out_of_band)
+    # the worker opens the file by this process's /proc entry (no /proc: all through the pipe)
     if not big or not hasattr(os, "memfd_create") or not os.path.isdir(f"/proc/{os.getpid()}/fd"):
-        return None, blob, inband
+        return None, blob if not big else pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
     layout, end = [], 0
     for raw in big:
         layout.append((end, raw.nbytes))
@@ -771,17 +744,16 @@ def _placed(blob: bytes, big: list[memoryview]) -> tuple[tuple | None, bytes, li
                 done += os.pwrite(fd, raw[done:], off + done)
     except OSError:
         os.close(fd)
-        return None, blob, inband
-    return (fd, tuple(layout)), blob, None
+        return None, pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    return (fd, tuple(layout)), blob
 
 
-def _from_shared(parent: int, fd: int | None, layout: tuple | None, blob: bytes,
-                 inband: list | None = None) -> Any:
+def _from_shared(parent: int, fd: int | None, layout: tuple | None, blob: bytes) -> Any:
     """The object :func:`_to_shared` pickled in process ``parent``, its arrays on a private
-    (copy-on-write) mapping of the shared memory file ``fd`` there (what this process
-    writes stays its own), or on the buffers ``inband`` that came with it."""
+    (copy-on-write) mapping of the shared memory file ``fd`` there (what the worker writes
+    stays its own)."""
     if fd is None:
-        return pickle.loads(blob, buffers=inband)
+        return pickle.loads(blob)
     import mmap
 
     with open(f"/proc/{parent}/fd/{fd}", "rb") as fh:
@@ -798,9 +770,9 @@ def _shared_here(obj: Any) -> tuple:
     process ends: the other one maps it when it reads the result (a worker's result of an
     hour's replays, 65 MB, which through the pipe cost the report's process one switch of
     the GIL per 64 kB while it computed the clock alignment, issue 18)."""
-    shared, blob, inband = _to_shared(obj)
+    shared, blob = _to_shared(obj)
     fd, layout = shared or (None, None)
-    return os.getpid(), fd, layout, blob, inband
+    return os.getpid(), fd, layout, blob
 
 
 def _with_kept(fn: Callable[..., Any], args: tuple, kept: dict[int, Any]) -> Any:
