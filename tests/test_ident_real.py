@@ -86,7 +86,8 @@ def test_rate_commanded_log_without_attitude_uses_the_rate_loop():
     ("pyulog/sample.ulg", "no in-air interval"),                 # disarmed on the ground
     ("robologs-px4-actions/test.ulg", "no in-air interval"),     # armed, not airborne
     ("mavlink-logs/2021-12-08-14-59-44.tlog", "no 'thrust_sp'"),  # telemetry: no setpoints
-    ("dronekit-python/flight.tlog", "no 'thrust_sp'"),
+    # a tlog's error says where its thrust setpoint would have come from
+    ("dronekit-python/flight.tlog", "only in ATTITUDE_TARGET messages that use their thrust"),
     ("methodic-configurator/backend_log_80k.bin", "only 5 samples"),
     ("rosbag2/talker.mcap", "no 'thrust_sp'"),
 ])

@@ -211,6 +211,15 @@ class IdentSignals:
         return {"roll": self.phi, "pitch": self.theta, "thrust": self.u4_n}[channel]
 
 
+#: what the one-line error adds when a format's log lacks a channel that its importer reads
+#: from one message only (:mod:`hexaid.io.tlog`: ``thrust_sp`` is ``ATTITUDE_TARGET.thrust``)
+_MISSING_HINTS = {
+    ("tlog", "thrust_sp"): ("; a tlog has the thrust setpoint only in ATTITUDE_TARGET messages that use "
+                            "their thrust, and this one has none (ground-station telemetry often lacks "
+                            "them): use the vehicle's on-board log (ULog or DataFlash .bin)"),
+}
+
+
 def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = MAX_GRID_RATE_HZ,
                     attitude: bool = True) -> IdentSignals:
     """Build :class:`IdentSignals` from a :class:`Flight`.
@@ -229,9 +238,10 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     for name in ("thrust_sp", "accel"):
         if not flight.has(name):
             have = ", ".join(sorted(n for n in flight.channels if flight.has(n))) or "none"
+            hint = _MISSING_HINTS.get((flight.format, name), "")
             raise MissingSignalError(
                 f"cannot identify: no '{name}' channel in this {flight.format} log "
-                f"(needs thrust_sp and accel; channels found: {have})", path=flight.path)
+                f"(needs thrust_sp and accel; channels found: {have}){hint}", path=flight.path)
     thr, acc = flight.channel("thrust_sp"), flight.channel("accel")
     att = flight.channels.get("attitude") if flight.has("attitude") else None
     asp = flight.channels.get("attitude_sp") if flight.has("attitude_sp") else None
