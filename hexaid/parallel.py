@@ -24,6 +24,7 @@ import os
 import pickle
 import sys
 import warnings
+import weakref
 from typing import Any, Callable, Sequence
 
 __all__ = ["Earlier", "Pending", "Worker", "beside", "by_rows", "default_jobs", "deferred", "in_child",
@@ -201,10 +202,21 @@ def in_child(task: Callable[[], Any], jobs: int | None = None) -> Callable[[], A
     child = _spawn(task)
 
     def wait() -> Any:
+        unwaited.detach()
         ok, value = _collect(child)
         return value if ok else task()
 
+    # never waited for (the caller raised first, or dropped it): stopped and reaped when
+    # ``wait`` goes, not left blocked on its pipe for the life of a notebook's process
+    unwaited = weakref.finalize(wait, _kill_own, child, os.getpid())
     return wait
+
+
+def _kill_own(child: tuple[int, int] | None, parent: int) -> None:
+    """:func:`_kill` of ``child`` when called in the ``parent`` that forked it (a process
+    forked from that one since holds the same finalizer, but the child is not its own)."""
+    if os.getpid() == parent:
+        _kill(child)
 
 
 def by_rows(fn: Callable[..., Any], *rows: Any, jobs: int | None = None,

@@ -52,6 +52,30 @@ def test_a_task_in_a_child_returns_its_result_or_raises_its_error():
             wait()
 
 
+def test_a_child_never_waited_for_is_stopped_and_reaped(monkeypatch):
+    """A caller that raises before waiting (the report's figures in a child, then an error)
+    leaves no child behind: it is killed and reaped when the waiting callable goes."""
+    import gc
+    import time
+
+    from hexaid import parallel
+
+    stopped = []
+    kill = parallel._kill
+    monkeypatch.setattr(parallel, "_kill", lambda child: stopped.append(child[0]) or kill(child))
+    wait = in_child(lambda: time.sleep(60), jobs=2)
+    del wait
+    gc.collect()
+    assert len(stopped) == 1
+    with pytest.raises(ProcessLookupError):    # killed and reaped: the pid is gone
+        os.kill(stopped[0], 0)
+    wait = in_child(lambda: 7, jobs=2)
+    assert wait() == 7
+    del wait
+    gc.collect()
+    assert len(stopped) == 1                   # a child that delivered is not killed
+
+
 def test_row_wise_work_by_rows_is_the_whole_call_bit_for_bit():
     from hexaid.core.rotations import quat_to_euler, rotate_body_to_earth
 
