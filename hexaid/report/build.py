@@ -581,8 +581,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
 
     # 1-2. vehicle and replays
     missing = missing_for_replay(flight, vehicle, "force")
-    if missing:
-        stage("identifying " + ", ".join(missing))
+    if missing:     # the worker replays right after it identifies (:func:`_vehicle`)
+        stage("identifying " + ", ".join(missing) + ", then replaying the DOB")
     veh, notes, ident, substituted, early, resampled, replays = _vehicle(
         flight, vehicle, missing, jobs,
         (flight, vehicle, loadcell, geom, crit, clock_offset_s, drift_ppm), while_identifying,
@@ -590,7 +590,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     ident_d = _ident_summary(ident, missing)
     if ident_d is not None:
         warnings += [prefixed("identification: ", w) for w in ident_d["warnings"]]
-    stage("replaying the DOB")
+    if replays is None:
+        stage("replaying the DOB")
     inp, rd, rf = replays or _replays(flight, veh, None if missing else dob_replay, resampled)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
