@@ -517,8 +517,7 @@ class Worker:
         if got is None or not got[0]:
             self.reruns += 1
             return self._tasks[i]()        # not delivered, or failed there: run here
-        for message, category, filename, lineno in got[2]:
-            warnings.warn_explicit(message, category, filename, lineno)
+        _reissue(got[2])
         return got[1]
 
     def _read(self) -> None:
@@ -841,16 +840,27 @@ def _run_recorded(task: Callable[[], Any], results: list, i: int) -> tuple:
             results[i] = task()
         except BaseException as e:          # noqa: BLE001 - raised in the serial order
             exc = e
-    return [(str(w.message), w.category, w.filename, w.lineno) for w in caught], exc
+    return _records(caught), exc
 
 
 def _issue(recorded: tuple) -> None:
     """Issue the warnings :func:`_run_recorded` recorded, then raise its exception."""
     found, exc = recorded
-    for message, category, filename, lineno in found:
-        warnings.warn_explicit(message, category, filename, lineno)
+    _reissue(found)
     if exc is not None:
         raise exc
+
+
+def _records(caught: list) -> list[tuple]:
+    """The caught warnings as ``(message, category, filename, lineno)``: what a process
+    sends back, and :func:`_reissue` issues again."""
+    return [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+
+
+def _reissue(found: list[tuple]) -> None:
+    """Issue again, in their order, the warnings :func:`_records` made."""
+    for message, category, filename, lineno in found:
+        warnings.warn_explicit(message, category, filename, lineno)
 
 
 def _captured(task: Callable[[], Any]) -> tuple[Any, list[tuple]]:
@@ -862,7 +872,7 @@ def _captured(task: Callable[[], Any]) -> tuple[Any, list[tuple]]:
 
     with disabled(), warnings.catch_warnings(record=True) as caught:
         result = task()
-    return result, [(str(w.message), w.category, w.filename, w.lineno) for w in caught]
+    return result, _records(caught)
 
 
 def _fork_running(body: Callable[[], None], fds: tuple[int, ...]) -> int | None:
@@ -942,6 +952,5 @@ def _collect(child: tuple[int, int] | None) -> tuple[bool, Any]:
     _, status = os.waitpid(pid, 0)
     if not (loaded and os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0):
         return False, None
-    for message, category, filename, lineno in found:
-        warnings.warn_explicit(message, category, filename, lineno)
+    _reissue(found)
     return bool(ok), value
