@@ -36,6 +36,7 @@ from typing import Sequence
 import numpy as np
 
 from hexaid.core.frames import G_MPS2, accel_from_attitude_thrust, g_terms, g_times
+from hexaid.core.memo import kept
 from hexaid.core.models import (
     check_q_lambda_proper,
     coefficients,
@@ -345,13 +346,6 @@ def _shared(inp: ReplayInputs) -> dict:
     return memo
 
 
-def _once(memo: dict, key, make):
-    """``memo[key]``, made by ``make()`` (no arguments) the first time."""
-    if key not in memo:
-        memo[key] = make()
-    return memo[key]
-
-
 def _vehicle_models(vehicle: Vehicle):
     att = {ax: vehicle_attitude_coeffs(vehicle, ax) for ax in ("roll", "pitch")}
     missing = [k for k, v in (("attitude.roll", att["roll"]), ("attitude.pitch", att["pitch"]),
@@ -407,10 +401,10 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     if discretisation == "exact":
         pad = settling_time_s([*lam, *((den, num) for num, den in lam),
                                *(qfilter_coeffs(tau, vehicle.q_a) for tau in taus)])
-        grid = _once(memo, ("grid", pad),
+        grid = kept(memo, ("grid", pad),
                      lambda: FrequencyGrid(inp.t_s.size, inp.fs_hz, pad))
     # beside the filters
-    consistency = in_thread(lambda: _once(memo, ("consistency", m), lambda: _consistency(inp, m)))
+    consistency = in_thread(lambda: kept(memo, ("consistency", m), lambda: _consistency(inp, m)))
     for i, tau in enumerate(taus):
         Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
@@ -446,12 +440,12 @@ def _response(memo: dict, grid: FrequencyGrid, sys) -> np.ndarray:
     coefficients (the ``dob`` and ``force`` replays both filter by Q and Λ_n,t)."""
     num, den = coefficients(sys)
     key = ("response", id(grid), tuple(np.ravel(num).tolist()), tuple(np.ravel(den).tolist()))
-    return _once(memo, key, lambda: tf_response(sys, grid.omega))
+    return kept(memo, key, lambda: tf_response(sys, grid.omega))
 
 
 def _thrust_spectrum(memo: dict, grid: FrequencyGrid, inp: ReplayInputs) -> np.ndarray:
     """``grid.forward`` of the thrust command ``r_d[:, 2]``, once (both replays filter it)."""
-    return _once(memo, ("thrust spectrum", id(grid)), lambda: grid.forward(inp.r_d[:, 2]))
+    return kept(memo, ("thrust spectrum", id(grid)), lambda: grid.forward(inp.r_d[:, 2]))
 
 
 def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid,

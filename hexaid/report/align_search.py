@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from scipy import fft as sfft
 
+from hexaid.core.memo import kept
 from hexaid.errors import InputError
 
 __all__ = ["masked_ncc", "ncc_near_lags"]
@@ -284,12 +285,8 @@ def kept_of(memo: dict | None, a: np.ndarray, what: tuple, make):
     ``memo`` (when given) for ``a``'s memory, shape, strides and type: a later call for an
     array over the same memory takes it from there.  ``a`` is kept alive with it, so that
     its memory is not reused while it is there; it must not change meanwhile."""
-    if memo is None:
-        return make()
     key = (a.__array_interface__["data"][0], a.shape, a.strides, a.dtype.str, *what)
-    if key not in memo:
-        memo[key] = (a, make())
-    return memo[key][1]
+    return kept(memo, key, lambda: (a, make()))[1]
 
 
 def _near_side(a: np.ndarray, K: int, later: bool) -> tuple:

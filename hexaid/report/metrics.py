@@ -39,6 +39,7 @@ from typing import Sequence
 
 import numpy as np
 
+from hexaid.core.memo import kept
 from hexaid.core.rotations import norm_last
 
 __all__ = ["ConvergenceSettings", "Metrics", "compare", "lag_s", "AXIS_NAMES"]
@@ -228,11 +229,7 @@ def _where_ok(ok: np.ndarray, *arrays: np.ndarray, span: slice | None = None) ->
 def _median_step(t: np.ndarray, steps: dict | None, key) -> float:
     """``median(diff(t))`` [s], kept in ``steps`` under ``key`` when ``steps`` is given (and
     ``key`` is not None)."""
-    if steps is None or key is None:
-        return float(np.median(np.diff(t)))
-    if key not in steps:
-        steps[key] = float(np.median(np.diff(t)))
-    return steps[key]
+    return kept(None if key is None else steps, key, lambda: float(np.median(np.diff(t))))
 
 
 def compare(t_s: np.ndarray, est: np.ndarray, ref: np.ndarray, mass_kg: float,
