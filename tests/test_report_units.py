@@ -188,6 +188,40 @@ def test_spline_derivatives_are_scipys_cubic_spline_value_for_value(uniform):
         assert np.allclose(got, want, rtol=1e-12, atol=1e-9 * np.max(np.abs(want))), nu
 
 
+@pytest.mark.parametrize("uniform", [True, False])
+def test_spline_values_are_scipys_cubic_spline_bit_for_bit(uniform):
+    """align_newton.SplineDerivatives.values against scipy.interpolate.CubicSpline without
+    extrapolation (what the alignment's correlations evaluated before, issue 18): the same
+    float64 values bit for bit at random times of many offsets (the pattern of
+    _Objective.r_many), at every break and the ends, on uniform breaks (the interval by
+    arithmetic, corrected where a time lies within rounding of a break) and uneven ones;
+    NaN outside the breaks and for NaN times, as scipy."""
+    from scipy.interpolate import CubicSpline
+
+    from hexaid.report.align_newton import SplineDerivatives
+
+    rng = np.random.default_rng(5)
+    x = (3.0 + np.arange(4000) * 0.01 if uniform
+         else 3.0 + np.cumsum(rng.uniform(0.005, 0.015, 4000)))
+    cs = CubicSpline(x, np.column_stack([np.cumsum(rng.standard_normal(x.size)),
+                                         np.sin(7 * x)]), axis=0, extrapolate=False)
+    ts = np.arange(0.0, 12.0, 0.016) + 10.0
+    offsets = 7.3 + np.linspace(-0.05, 0.05, 41)
+    t = np.concatenate([(offsets[:, None] + ts[None, :]).ravel(), x,
+                        x[:-1] + np.diff(x) * 1e-16, np.nextafter(x, -np.inf),
+                        rng.uniform(x[0], x[-1], 20000)])
+    spline = SplineDerivatives(cs.x, cs.c)
+    got, want = spline.values(t), cs(t)
+    assert got.shape == want.shape == (t.size, 2)
+    ok = ~np.isnan(want[:, 0])
+    assert (~ok).sum() == 1              # the time just before the first break
+    assert np.array_equal(got[ok], want[ok]) and np.isnan(got[~ok]).all()
+    one = SplineDerivatives(cs.x, cs.c[:, :, :1])
+    assert np.array_equal(one.values(t[ok]), want[ok][:, :1])
+    outside = np.array([x[0] - 1e-3, np.nan, x[-1] + 1e-3, x[-1]])
+    assert np.array_equal(spline.values(outside), cs(outside), equal_nan=True)
+
+
 def test_correlation_derivatives_against_finite_differences():
     """align_newton.correlation_derivatives' gradient and Hessian of r(offset, drift)
     against central differences of r itself."""

@@ -56,13 +56,52 @@ class SplineDerivatives:
         """Index of the interval holding each of the times ``tc`` [s] (within the breaks)."""
         k = self.x.size - 2
         if self.uniform:
-            i = np.floor((tc - self.x[0]) * (1.0 / self.h)).astype(np.intp)
-            np.clip(i, 0, k, out=i)
+            i = _clip_index(np.floor((tc - self.x[0]) * (1.0 / self.h)).astype(np.intp), k)
             # a time within rounding of a break may land in the neighbouring interval; the
             # cubic pieces meet there with equal value and two derivatives, so it is exact
             # to rounding either way
             return i
-        return np.clip(np.searchsorted(self.x, tc, side="right") - 1, 0, k)
+        return _clip_index(np.searchsorted(self.x, tc, side="right") - 1, k)
+
+    def values(self, tc: np.ndarray) -> np.ndarray:
+        """The spline at the times ``tc`` (n,) [s], (n, c): ``CubicSpline(tc)`` (without
+        extrapolation) bit for bit, by scipy's own arithmetic (:class:`scipy.interpolate.PPoly`:
+        the interval ``x[i] <= t < x[i + 1]``, the last one at the end, and the powers of
+        ``t - x[i]`` summed from the constant term up), NaN outside the breaks.
+
+        PPoly searches each time's interval from the last one's; for the times of many
+        offsets at once, each a step away from the last (:meth:`_Objective.r_many`), most
+        searches ran the whole bisection (about 90 ns a point against 35 here, issue 18).
+        On uniform breaks the interval comes by arithmetic, corrected by one where the
+        time is within rounding of a break; on uneven ones by a search."""
+        tc = np.asarray(tc, dtype=float)
+        x, k = self.x, self.x.size - 2
+        if self.uniform:
+            with np.errstate(invalid="ignore"):     # a NaN time: any interval (NaN below)
+                i = np.floor((tc - x[0]) * (1.0 / self.h)).astype(np.intp)
+            _clip_index(i, k)
+            i -= tc < x[i]                      # within rounding of a break: PPoly's side
+            i += (tc >= x[i + 1]) & (i < k)
+            _clip_index(i, k)
+        else:
+            i = _clip_index(np.searchsorted(x, tc, side="right") - 1, k)
+        s = tc - x[i]
+        s2 = s * s
+        s3 = s2 * s
+        cols = []
+        for co in self.coefs:
+            v = np.take(co[3], i)
+            v += 0.0                                # PPoly's sum starts at 0.0 (no -0.0)
+            for cj, p in ((co[2], s), (co[1], s2), (co[0], s3)):
+                term = np.take(cj, i)
+                term *= p
+                v += term                           # (((0 + c3) + c2 s) + c1 s²) + c0 s³
+            cols.append(v)
+        out = cols[0][:, None] if self.c == 1 else np.column_stack(cols)
+        outside = ~((tc >= x[0]) & (tc <= x[-1]))    # NaN times too
+        if outside.any():
+            out[outside] = np.nan
+        return out
 
     def __call__(self, tc: np.ndarray, order: int = 2) -> tuple[np.ndarray, ...]:
         """``(b, b', b'')`` at the times ``tc`` (n,) [s], each (n, c); ``(b, b')`` with
@@ -98,6 +137,14 @@ class SplineDerivatives:
         c0 *= dx
         c0 += c1                                 # 6 c0 dx + 2 c1
         return b, b1, c0
+
+
+def _clip_index(i: np.ndarray, k: int) -> np.ndarray:
+    """``i`` (integers) clipped to ``0 .. k`` in place (``np.clip``'s checks cost more than
+    the work on short arrays)."""
+    np.minimum(i, k, out=i)
+    np.maximum(i, 0, out=i)
+    return i
 
 
 def correlation_derivatives(xc: np.ndarray, saa: float, b: np.ndarray, d1: list[np.ndarray],

@@ -108,7 +108,7 @@ class _Objective:
         cnt = a1 - a0
         if cnt < 16:
             return -1.0
-        b = self.spline(tc)
+        b = self.spline_d.values(tc)
         b = b - b.mean(axis=0)
         saa = self._saa(a0, a1)[1]
         sab = float(np.sum(self.x[a0:a1] * b))                # Σ (x - x̄) b with Σ b = 0
@@ -132,7 +132,7 @@ class _Objective:
                 or offsets_s[-1] + ts[-1] > self.cell_hi):
             return np.array([self.r(float(o), drift, window) for o in offsets_s])
         tc = offsets_s[:, None] + ts[None, :]                 # the times r maps, each row
-        b = self.spline(tc.ravel()).reshape(offsets_s.size, n, -1)
+        b = self.spline_d.values(tc.ravel()).reshape(offsets_s.size, n, -1)
         b -= b.mean(axis=1, keepdims=True)
         if every == 1:
             x, saa = self.x[i0:i1], self._saa(i0, i1)[1]
@@ -218,7 +218,7 @@ class _Objective:
         x = self.x[ok]
         fits, ssr = [], []
         for tc in (t1[ok], t2[ok]):
-            y = self.spline(tc)
+            y = self.spline_d.values(tc)
             f = np.empty_like(x)
             for c in range(x.shape[1]):
                 A = np.column_stack([np.ones(ok.size), y[:, c]])
