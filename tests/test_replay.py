@@ -204,6 +204,22 @@ def test_several_tau_in_one_pass_equal_separate_passes(circle_flight):
     assert both.d_hat_mps2.shape == (2, fl.channel("accel").t_s.size, 3)
 
 
+def test_compensated_command_is_optional_and_leaves_d_hat_alone(circle_flight):
+    _, fl, veh = circle_flight
+    full = replay(fl, veh, TAU, mode="force")
+    bare = replay(fl, veh, TAU, mode="force", compensated_command=False)
+    # ẍ_d - d̂ of the setpoint (the flight's circle: up to several m/s²) ...
+    assert np.abs(full.accel_cmd_mps2).max() > 1.0
+    np.testing.assert_array_equal(full.accel_cmd_dob_mps2[0],
+                                  full.accel_cmd_mps2 - full.d_hat_mps2[0])
+    # ... not made when not asked for; d̂ and the setpoint the same bit for bit
+    assert bare.accel_cmd_dob_mps2 is None
+    np.testing.assert_array_equal(bare.d_hat_mps2, full.d_hat_mps2)
+    np.testing.assert_array_equal(bare.accel_cmd_mps2, full.accel_cmd_mps2)
+    assert "cmd_dob_n" in full.table() and "cmd_dob_n" not in bare.table()
+    assert "cmd_n" in bare.table()
+
+
 def test_improper_q_lambda_is_refused(circle_flight):
     _, fl, veh = circle_flight
     first_order_q = veh.replace(q_a=(1.0,), thrust_pid=None)    # l=1 against r=2

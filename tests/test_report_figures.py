@@ -70,3 +70,44 @@ def test_replay_figure_overlays_the_logged_online_d_hat(figs):
     assert np.nanmax(online.get_ydata()) == pytest.approx(np.nanmax(ch.values[:, 0]))
     assert _outside(fig, fig.axes[0].get_legend(), fig.axes[0])
     assert "d̂ logged online" not in {ln.get_label() for ln in plot_d_hat(r).axes[0].lines}
+
+
+@pytest.mark.parametrize("fig_dpi, face", [(100, "white"), (72, "white"), (100, "none")])
+def test_figure_png_has_the_pixels_savefig_writes_without_their_alpha(fig_dpi, face):
+    """The report's PNG (RGB, zlib level 3) against matplotlib's own ``savefig`` (RGBA, level
+    6) of the same figure: the same pixels, every alpha 255, the size of 100 dpi; a
+    transparent figure keeps its alpha."""
+    import io
+
+    from matplotlib.figure import Figure
+    from PIL import Image
+
+    from hexaid.plotting import fixed_margins
+    from hexaid.report.html import figure_png
+
+    def fig():
+        f = Figure(figsize=(4.0, 2.5), dpi=fig_dpi, facecolor=face,
+                   layout=fixed_margins(top_in=0.35))
+        ax = f.subplots()
+        t = np.linspace(0.0, 10.0, 500)
+        ax.plot(t, np.sin(t), lw=1.1, label="sin")
+        ax.plot(t, np.cos(t), ls="--", alpha=0.8, label="cos")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+        ax.set_title("d̂ [m/s²]", y=1.0)
+        return f
+
+    ref = io.BytesIO()
+    fig().savefig(ref, format="png", dpi=100)
+    ref_im, png = Image.open(io.BytesIO(ref.getvalue())), figure_png(fig())
+    ours = Image.open(io.BytesIO(png))
+    assert (ref_im.mode, ours.mode) == ("RGBA", "RGB" if face == "white" else "RGBA")
+    assert ours.size == ref_im.size == (400, 250)
+    rgba = np.asarray(ref_im)
+    if face == "white":
+        assert rgba[..., 3].min() == 255
+        rgba = rgba[..., :3]
+    else:
+        assert rgba[..., 3].min() == 0
+    np.testing.assert_array_equal(np.asarray(ours), rgba)
+    assert round(ours.info["dpi"][0]) == 100

@@ -83,7 +83,9 @@ def plot_fig7(T_d_s: float, taus_s: Sequence[float] = (0.05, 0.1, 0.25, 0.5),
     ax.set_ylabel("magnitude [dB]")
     ax2.set_ylabel("|QΔ| [dB]")
     ax2.set_xlabel("ω [rad/s]")
-    ax.set_title(f"Fig. 7 recomputed: T_d = {result.T_d_s:g} s, a = {list(a_c)}")
+    # y given: at the axes' top, where matplotlib's placement puts it (nothing above the
+    # axes), without measuring both axes' tick labels for it at each draw (issue 18)
+    ax.set_title(f"Fig. 7 recomputed: T_d = {result.T_d_s:g} s, a = {list(a_c)}", y=1.0)
     ax.legend(fontsize=7, loc="lower left")
     for axis in (ax, ax2):
         axis.grid(True, which="both", alpha=0.3)

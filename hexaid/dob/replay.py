@@ -135,7 +135,8 @@ class Replay:
     mass_kg : float or None [kg]
         None when unknown (d̂ is per unit mass anyway; forces need it).
     accel_cmd_mps2 : (N, 3) or None  command before compensation ẍ_d [m/s², NED]
-    accel_cmd_dob_mps2 : (n_tau, N, 3) or None  compensated command ẍ_d - d̂
+    accel_cmd_dob_mps2 : (n_tau, N, 3) or None  compensated command ẍ_d - d̂ (None without
+        a setpoint, or when not asked for: :func:`replay`'s ``compensated_command``)
     inputs : ReplayInputs
     consistency : dict  the acceleration setpoint against the attitude/thrust setpoints
     notes : list of str  what was assumed or identified on the way
@@ -193,6 +194,7 @@ class Replay:
             if self.accel_cmd_mps2 is not None:
                 for k, ax in enumerate("ned"):
                     cols[f"cmd_{ax}"] = self.accel_cmd_mps2[:, k]
+            if self.accel_cmd_dob_mps2 is not None:
                 for k, ax in enumerate("ned"):
                     cols[f"cmd_dob_{ax}"] = self.accel_cmd_dob_mps2[0, :, k]
         for i, tau in enumerate(self.tau_s[1:], start=1):
@@ -360,7 +362,7 @@ def _vehicle_models(vehicle: Vehicle):
 
 def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | None = None,
            mode: str = "dob", discretisation: str = "exact",
-           inputs: ReplayInputs | None = None) -> Replay:
+           inputs: ReplayInputs | None = None, compensated_command: bool = True) -> Replay:
     """Run the DOB open-loop over a recorded flight.
 
     Parameters
@@ -377,6 +379,9 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     discretisation : ``"exact"`` or ``"online"`` (module docstring)
     inputs : ReplayInputs, optional
         Pre-resampled inputs (to share them between modes).
+    compensated_command : bool
+        Whether to make ``accel_cmd_dob_mps2`` (ẍ_d - d̂, as large as d̂: 21.6 MB on an
+        hour's flight); False leaves it None (the report draws only the ``dob`` replay's).
     """
     if mode not in MODES:
         raise InputError(f"mode={mode!r} must be one of {', '.join(MODES)}")
@@ -425,9 +430,8 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
             "(excitation injected after the position controller, or another frame/convention)"))
     cmd = inp.accel_sp
     cmd_dob = None
-    if cmd is not None:
-        base = inp.accel_sp
-        cmd_dob = base[None, :, :] - d_hat
+    if cmd is not None and compensated_command:
+        cmd_dob = cmd[None, :, :] - d_hat
     unit = "N/unit" if vehicle.mass_kg is not None else "m/s² per unit (mass unknown)"
     notes.append(f"thrust scale {inp.thrust_scale_n:.3f} {unit} ({inp.thrust_scale_source})")
     return Replay(t_s=inp.t_s, tau_s=taus, mode=mode, discretisation=discretisation,

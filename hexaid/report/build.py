@@ -390,17 +390,19 @@ def _replays(flight, veh, dob_replay, resampled=None) -> tuple[Any, Any, Any]:
     the log again.  The replays run one after the other in this process (each on two
     threads, :func:`hexaid.parallel.by_rows`): the ``force`` replay in a forked child took
     twice its CPU there (page faults on the memory it shared with this process, the result
-    through a pipe) and ended later than here (issue 18).
+    through a pipe) and ended later than here (issue 18).  The ``force`` replay is made
+    without its compensated command (the report draws the ``dob`` replay's).
     """
     from hexaid.dob import prepare_inputs, replay
 
     if dob_replay is not None:
         _check_reusable(dob_replay, veh)
         inp = dob_replay.inputs
-        return inp, dob_replay, replay(flight, veh, mode="force", inputs=inp)
+        return inp, dob_replay, replay(flight, veh, mode="force", inputs=inp,
+                                       compensated_command=False)
     inp = prepare_inputs(flight, veh, resampled=resampled)
     return (inp, replay(flight, veh, mode="dob", inputs=inp),
-            replay(flight, veh, mode="force", inputs=inp))
+            replay(flight, veh, mode="force", inputs=inp, compensated_command=False))
 
 
 def _resampled(flight):

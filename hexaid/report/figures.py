@@ -83,7 +83,7 @@ def _alignment_figure(data: dict) -> Figure:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     ax.set_title("Clock alignment: the load cell against "
                  + ("the tension the acceleration implies" if "implies" in data["signal"]
-                    else "the force estimate"))
+                    else "the force estimate"), y=1.0)   # as fig. 7's (analysis.bode)
     return fig
 
 

@@ -16,6 +16,8 @@ import io
 import math
 from typing import TYPE_CHECKING, Any, Mapping
 
+import numpy as np
+
 if TYPE_CHECKING:      # a page of PNG bytes drawn elsewhere needs no matplotlib (issue 18)
     from matplotlib.figure import Figure
 
@@ -61,26 +63,46 @@ _SCRIPT = """
 
 
 def figure_png(fig: Figure, dpi: int = 100) -> bytes:
-    """The figure as PNG bytes.
+    """The figure as PNG bytes (RGB, zlib level 3) of ``dpi`` [dots per inch].
 
     A figure with a layout engine (constrained layout, :func:`hexaid.plotting.fixed_margins`)
     is laid out once here and then drawn once: ``savefig`` would draw it twice, the first
     time only to run the layout (matplotlib's ``print_figure`` does so whenever the figure
-    has a layout engine, even the placeholder ``set_layout_engine("none")`` leaves); the
-    same PNG bytes, 10-15 % less CPU (issue 18).  The layout engine is taken off ``fig``
-    afterwards (its positions stay)."""
-    buf = io.BytesIO()
-    engine = fig.get_layout_engine()
-    if engine is not None and fig.dpi == dpi:
-        engine.execute(fig)
-        import matplotlib
+    has a layout engine, even the placeholder ``set_layout_engine("none")`` leaves): 10-15 %
+    less CPU (issue 18).  The layout engine is taken off ``fig`` afterwards (its positions
+    stay).
 
+    The pixels are those ``savefig`` writes.  The file leaves out their alpha channel when
+    every alpha is 255 (the report's figures, unless a matplotlib rc makes them
+    transparent) and is compressed at zlib level 3 instead of matplotlib's 6: the four
+    figures of the 60-minute benchmark flight's report encode in 0.08 instead of 0.15
+    CPU-s, their files 7 % smaller to 2 % larger."""
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image, PngImagePlugin
+
+    dpi0 = fig.dpi
+    fig.set_dpi(dpi)
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
         # no engine at all (None; "none" leaves a placeholder), whatever the user's rc
         # would otherwise install in its place
         with matplotlib.rc_context({"figure.autolayout": False,
                                     "figure.constrained_layout.use": False}):
             fig.set_layout_engine(None)
-    fig.savefig(buf, format="png", dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    rgba = np.asarray(canvas.buffer_rgba())      # (height, width, 4) uint8
+    image = Image.fromarray(rgba, "RGBA")
+    if rgba[..., 3].min() == 255:                # opaque (not with a transparent rc)
+        image = image.convert("RGB")
+    fig.set_dpi(dpi0)
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, "
+                  "https://matplotlib.org/")
+    buf = io.BytesIO()
+    image.save(buf, format="png", compress_level=3, pnginfo=info, dpi=(dpi, dpi))
     return buf.getvalue()
 
 
