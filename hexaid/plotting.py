@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["envelope", "pair_envelopes", "decade_label", "decade_labels", "fixed_margins"]
+__all__ = ["envelope", "pair_envelopes", "decade_label", "decade_labels", "fixed_margins",
+           "ticks_in_view"]
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
@@ -82,6 +83,117 @@ def decade_labels(axis) -> None:
     from matplotlib.ticker import FuncFormatter
 
     axis.set_major_formatter(FuncFormatter(lambda x, _pos: decade_label(x)))
+
+
+_IN_VIEW = None         # the locator and formatter classes, made on first use (matplotlib)
+
+
+def ticks_in_view(fig) -> None:
+    """Give every axis of ``fig`` (a matplotlib Figure, fully drawn on: scales set) only
+    the ticks inside its view limits: the same ticks, labels and offset text drawn, without
+    making the ones matplotlib's locators give beyond the limits, which it creates, places
+    and labels and then does not draw.
+
+    On the report's four figures of the 60-minute benchmark flight 269 ticks were made and
+    189 drawn (a log axis' locators extend a decade past each end: Fig. 7's gave 55 ticks
+    of which 40 are drawn, on each of its two axes); a tick costs 1-2 ms of CPU to make
+    and update (issue 18).  The labels are made of all the locations and those in view kept
+    (a linear axis' ``ScalarFormatter`` chooses its number of digits from all the
+    locations it is given).  Axes that share an axis share its locator: it is wrapped once.
+    """
+    global _IN_VIEW
+    if _IN_VIEW is None:
+        _IN_VIEW = _in_view_classes()
+    locator_cls, formatter_cls = _IN_VIEW
+    from matplotlib.ticker import NullLocator
+
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            for ticker in (axis.major, axis.minor):
+                if isinstance(ticker.locator, (locator_cls, NullLocator)):
+                    continue
+                locator = locator_cls(ticker.locator)
+                formatter = formatter_cls(ticker.formatter, locator)
+                # as Axis.set_major_locator/formatter do (set_axis; not the
+                # isDefault flags, which would let a later set_scale reset them)
+                locator.set_axis(axis)
+                formatter.set_axis(axis)
+                ticker.locator, ticker.formatter = locator, formatter
+    fig.stale = True
+
+
+def _in_view_classes():
+    """The locator and formatter :func:`ticks_in_view` installs (matplotlib subclasses)."""
+    from matplotlib.ticker import Formatter, Locator
+
+    class InView(Locator):
+        """The locations of ``inner`` inside the view limits, as ``Axis`` draws them (with
+        a tolerance of 1e-10 of the interval, in the axis' scale); ``last``: ``inner``'s
+        locations at the last call, ``kept`` which of them were given."""
+
+        def __init__(self, inner):
+            self.inner = inner
+            self.last = self.kept = None
+
+        def set_axis(self, axis):
+            super().set_axis(axis)
+            self.inner.set_axis(axis)
+
+        def __call__(self):
+            locs = np.asarray(self.inner(), dtype=float)
+            transform = self.axis.get_transform()
+            lo, hi = sorted(transform.transform(np.asarray(self.axis.get_view_interval(),
+                                                           dtype=float)))
+            tol = 1e-10 * (hi - lo)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                at = transform.transform(locs) if locs.size else locs
+            self.last, self.kept = locs, (at >= lo - tol) & (at <= hi + tol)
+            return locs[self.kept]
+
+        def tick_values(self, vmin, vmax):
+            return self.inner.tick_values(vmin, vmax)
+
+        def nonsingular(self, v0, v1):
+            return self.inner.nonsingular(v0, v1)
+
+        def view_limits(self, vmin, vmax):
+            return self.inner.view_limits(vmin, vmax)
+
+    class LabelsOfAll(Formatter):
+        """``inner``'s labels of all the locations the locator's ``inner`` gave (its state,
+        such as ``ScalarFormatter``'s digits and offset, made from them), of those kept."""
+
+        def __init__(self, inner, locator):
+            self.inner, self.locator = inner, locator
+
+        def set_axis(self, axis):
+            super().set_axis(axis)
+            self.inner.set_axis(axis)
+
+        def format_ticks(self, values):
+            loc = self.locator
+            if loc.last is not None and np.array_equal(np.asarray(values, dtype=float),
+                                                       loc.last[loc.kept]):
+                labels = self.inner.format_ticks(loc.last)
+                return [lab for lab, k in zip(labels, loc.kept) if k]
+            return self.inner.format_ticks(values)
+
+        def __call__(self, x, pos=None):
+            return self.inner(x, pos)
+
+        def get_offset(self):
+            return self.inner.get_offset()
+
+        def format_data(self, value):
+            return self.inner.format_data(value)
+
+        def format_data_short(self, value):
+            return self.inner.format_data_short(value)
+
+        def set_locs(self, locs):
+            self.inner.set_locs(locs)
+
+    return InView, LabelsOfAll
 
 
 _FIXED_MARGINS_ENGINE = None        # the layout-engine class, made on first use (matplotlib)

@@ -106,3 +106,77 @@ def test_fixed_margins_place_the_axes_and_make_room_for_an_outside_legend():
             assert (1.0 - top.x1) * 8.0 > 0.2 + box.width / 100
         else:
             assert np.isclose((1.0 - top.x1) * 8.0, 0.2)
+
+
+def test_ticks_in_view_draw_the_same_ticks_labels_and_pixels_making_fewer():
+    """Two figures drawn alike, one with :func:`hexaid.plotting.ticks_in_view`: the same
+    tick locations, labels and offset text drawn on every axis (linear with an offset, log
+    with minor ticks, shared x), the same pixels, and no tick made out of view."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from hexaid.plotting import decade_labels, ticks_in_view
+
+    def fig(in_view):
+        f = Figure(figsize=(5.0, 6.0), dpi=60)
+        lin, shared, log = f.subplots(3, 1)
+        shared.sharex(lin)
+        t = np.linspace(0.0, 37.3, 300)
+        lin.plot(t, 1.0e5 + 0.37 * np.sin(t))            # y labels with an offset (+1e5)
+        shared.plot(t, np.cos(t) * 2.6)
+        w = np.geomspace(0.1, 1000.0, 200)
+        log.semilogx(w, -20 * np.log10(1 + w))
+        log.grid(True, which="both")
+        decade_labels(log.xaxis)
+        if in_view:
+            ticks_in_view(f)
+        canvas = FigureCanvasAgg(f)
+        canvas.draw()
+        return f, np.asarray(canvas.buffer_rgba())
+
+    (old, old_px), (new, new_px) = fig(False), fig(True)
+    made_old = made_new = 0
+    for a_old, a_new in zip(old.axes, new.axes):
+        for name in ("xaxis", "yaxis"):
+            x_old, x_new = getattr(a_old, name), getattr(a_new, name)
+            drawn_old, drawn_new = x_old._update_ticks(), x_new._update_ticks()
+            assert [t.get_loc() for t in drawn_new] == [t.get_loc() for t in drawn_old]
+            assert [t.label1.get_text() for t in drawn_new] == [
+                t.label1.get_text() for t in drawn_old]
+            assert x_new.offsetText.get_text() == x_old.offsetText.get_text()
+            assert len(x_new.majorTicks) == sum(t in x_new.majorTicks for t in drawn_new)
+            made_old += len(x_old.majorTicks) + len(x_old.minorTicks)
+            made_new += len(x_new.majorTicks) + len(x_new.minorTicks)
+    assert old.axes[0].yaxis.offsetText.get_text() == "+1e5"
+    assert {"10⁻¹", "10³"} <= {t.label1.get_text() for t in old.axes[2].xaxis._update_ticks()}
+    np.testing.assert_array_equal(new_px, old_px)
+    assert made_new < made_old - 20
+
+
+def test_ticks_in_view_label_with_every_location_the_locator_gave():
+    """A formatter whose labels depend on all the locations (as ``ScalarFormatter``'s digits
+    may) labels the ticks in view as it would have without :func:`ticks_in_view`."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import FixedLocator, Formatter
+
+    from hexaid.plotting import ticks_in_view
+
+    class OfAll(Formatter):
+        def set_locs(self, locs):
+            self.n = len(locs)
+
+        def __call__(self, x, pos=None):
+            return f"{x:g} of {self.n}"
+
+    f = Figure(figsize=(3.0, 2.0), dpi=50)
+    ax = f.subplots()
+    ax.plot([0.5, 3.5], [0.0, 1.0])
+    ax.set_xlim(0.5, 3.5)
+    ax.xaxis.set_major_locator(FixedLocator([0.0, 1.0, 2.0, 3.0, 4.0]))
+    ax.xaxis.set_major_formatter(OfAll())
+    ticks_in_view(f)
+    FigureCanvasAgg(f).draw()
+    drawn = ax.xaxis._update_ticks()
+    assert [t.label1.get_text() for t in drawn] == ["1 of 5", "2 of 5", "3 of 5"]
+    assert len(ax.xaxis.majorTicks) == 3

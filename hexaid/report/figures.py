@@ -17,7 +17,7 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from hexaid.plotting import fixed_margins
+from hexaid.plotting import fixed_margins, ticks_in_view
 from hexaid.report.build import Report
 from hexaid.report.figdata import FIGURE_KEYS, figure_data
 from hexaid.report.metrics import AXIS_NAMES
@@ -123,7 +123,10 @@ def figures_from_data(data: dict[str, Any]) -> dict[str, Figure]:
             "alignment": _alignment_figure,
             "commands": lambda d: _commands_figure(d, tau_s, pulls_s),
             "tau": lambda d: _tau_figure(d, tau_s)}
-    return {k: draw[k](data[k]) for k in FIGURE_KEYS if k in data}
+    figs = {k: draw[k](data[k]) for k in FIGURE_KEYS if k in data}
+    for fig in figs.values():
+        ticks_in_view(fig)      # the same figures, without ticks out of view (issue 18)
+    return figs
 
 
 def plot_disturbance(report: Report) -> Figure:
