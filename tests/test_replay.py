@@ -334,6 +334,28 @@ def test_threads_give_the_serial_replay_bit_for_bit(circle_flight, monkeypatch):
     assert np.array_equal(_by_columns(grid, x, H), whole)
 
 
+def test_filtering_in_the_spectrum_itself_gives_the_same_values():
+    """``FrequencyGrid.apply(..., overwrite=True)`` (the replays' spectra not needed again):
+    bit for bit the values of the product in a new array, which is left in the spectrum;
+    a first-order low-pass of a 2 Hz sine keeps 1/sqrt(1 + (2π 2 τ)²) of it."""
+    from hexaid.dob.freqfilter import FrequencyGrid, tf_response
+
+    fs, tau = 250.0, 0.05
+    t = np.arange(5000) / fs
+    x = np.sin(2 * np.pi * 2.0 * t)
+    grid = FrequencyGrid(t.size, fs, 3.0)
+    H = tf_response(([1.0], [tau, 1.0]), grid.omega)
+    spectrum = grid.forward(x)
+    kept = grid.apply(spectrum, H)
+    assert np.array_equal(spectrum, grid.forward(x))          # untouched without overwrite
+    inplace = grid.apply(spectrum, H, overwrite=True)
+    assert np.array_equal(inplace, kept)
+    assert np.array_equal(spectrum, grid.forward(x) * H)
+    gain = 1.0 / np.sqrt(1.0 + (2 * np.pi * 2.0 * tau) ** 2)
+    mid = slice(1000, 4000)
+    assert abs(np.std(inplace[mid]) / np.std(x[mid]) - gain) < 2e-3
+
+
 def test_frequency_response_by_blocks_is_the_whole_one():
     """tf_response evaluates long frequency grids in cache-sized blocks: the same values as
     numpy's polyval over the whole grid."""

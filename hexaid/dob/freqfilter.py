@@ -131,9 +131,14 @@ class FrequencyGrid:
             out[:, k] = np.fft.irfft(spectrum[:, k], n=self.length)[self.pad:self.pad + self.n]
         return out
 
-    def apply(self, spectrum: np.ndarray, H: np.ndarray) -> np.ndarray:
-        """``inverse(spectrum * H)`` with ``H`` on :attr:`omega` (broadcast over columns)."""
+    def apply(self, spectrum: np.ndarray, H: np.ndarray, overwrite: bool = False) -> np.ndarray:
+        """``inverse(spectrum * H)`` with ``H`` on :attr:`omega` (broadcast over columns);
+        with ``overwrite`` the product is made in ``spectrum`` itself (a spectrum not needed
+        again: the same values without a second array of its size)."""
         H = np.asarray(H).reshape((-1,) + (1,) * (spectrum.ndim - 1))
+        if overwrite:
+            spectrum *= H
+            return self.inverse(spectrum)
         return self.inverse(spectrum * H)
 
 
@@ -157,6 +162,6 @@ def filter_exact(x: np.ndarray, fs_hz: float,
         sys = H
         pad = settling_time_s([sys]) if pad_s is None else pad_s
         grid = FrequencyGrid(len(x), fs_hz, pad)
-        return grid.apply(grid.forward(x), tf_response(sys, grid.omega))
+        return grid.apply(grid.forward(x), tf_response(sys, grid.omega), overwrite=True)
     grid = FrequencyGrid(len(x), fs_hz, 30.0 if pad_s is None else pad_s)
-    return grid.apply(grid.forward(x), H(grid.omega))
+    return grid.apply(grid.forward(x), H(grid.omega), overwrite=True)

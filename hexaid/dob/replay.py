@@ -467,8 +467,9 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid,
     r_hat = by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
                     *terms, u_gain, inp.accel_minus_g)
     y1 = _by_columns(grid, r_hat, H)                    # Q Λ_n⁻¹ r̂ per axis
+    y1 -= q_rd                                          # (in place: y1 is not used again)
     return by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
-                   *terms, u_gain, y1 - q_rd)
+                   *terms, u_gain, y1)
 
 
 def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray],
@@ -481,8 +482,10 @@ def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray],
     spectra = spectra or {}
 
     def column(k: int) -> None:
-        spectrum = spectra[k]() if k in spectra else grid.forward(x[:, k])
-        out[:, k] = grid.apply(spectrum, H[k])
+        if k in spectra:                    # kept for others: not overwritten
+            out[:, k] = grid.apply(spectra[k](), H[k])
+        else:
+            out[:, k] = grid.apply(grid.forward(x[:, k]), H[k], overwrite=True)
 
     last = in_thread(lambda: column(x.shape[1] - 1))
     for k in range(x.shape[1] - 1):
@@ -526,9 +529,10 @@ def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGri
     w = grid.omega
     u4_hat = grid.apply(_thrust_spectrum(memo, grid, inp),
                         np.exp(-1j * w * T_d) * _response(memo, grid, lam_t))
-    thrust_acc = -quat_to_body_z(inp.quat) * (u4_hat / m)[:, None]     # R [0, 0, -û4]^T / m
-    resid = inp.accel_minus_g - thrust_acc
-    return grid.apply(grid.forward(resid), _response(memo, grid, Q))
+    thrust_acc = np.negative(z := quat_to_body_z(inp.quat), out=z)
+    thrust_acc *= (u4_hat / m)[:, None]                 # R [0, 0, -û4]^T / m (in place)
+    resid = np.subtract(inp.accel_minus_g, thrust_acc, out=thrust_acc)
+    return grid.apply(grid.forward(resid), _response(memo, grid, Q), overwrite=True)
 
 
 def _check_gain(u_gain: np.ndarray) -> None:
