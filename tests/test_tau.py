@@ -93,6 +93,33 @@ def test_small_gain_ratio_is_computed_once_per_q_filter(monkeypatch):
     assert tau_min_small_gain(0.1) == first and len(calls) == 4 and len(tm._SMALL_GAIN_RATIOS) == 1
 
 
+@pytest.mark.parametrize("a,order", [((1, 2), 2), ((1, 3, 3), 3)])
+def test_below_for_certain_is_sound_and_spares_the_scan(monkeypatch, a, order):
+    """hinf.below_for_certain (the small-gain scan's shortcut, issue 18) never claims a
+    level that the closed-form dense grid of |Q Δ| reaches, does claim one well above it
+    (for small T_d/τ), and the small-gain ratio with it is the ratio without it bit for bit,
+    with a fifth of the exact ‖QΔ‖∞ evaluations."""
+    from hexaid.analysis import hinf
+    from hexaid.analysis import tau as tm
+
+    q = hinf.norm_q(a, None)
+    claimed = 0
+    for r in np.geomspace(1e-3, 30.0, 40):
+        peak = dense_hinf(1.0, r, order)            # τ = 1: x = ω, T_d = r
+        for level in (0.5 * peak, 0.999 * peak, peak, 1.001 * peak, 2.0 * peak):
+            if hinf.below_for_certain(q, r, level):
+                assert level > peak
+                claimed += level > 1.001 * peak
+    assert claimed >= 30                             # certain at 2x the peak for most r
+    calls, norm = [], tm.hinf_norm
+    monkeypatch.setattr(tm, "hinf_norm", lambda *args: calls.append(args) or norm(*args))
+    fast = tm._small_gain_ratio_of(q)
+    n_fast, calls[:] = len(calls), []
+    monkeypatch.setattr(tm, "below_for_certain", lambda *args: False)
+    assert tm._small_gain_ratio_of(q) == fast and len(calls) >= 4 * n_fast
+    assert fast * 0.1 == pytest.approx(dense_small_gain(0.1, order), rel=1e-3)
+
+
 def test_small_gain_third_order_dense_grid():
     T = 0.1
     ref = dense_small_gain(T, 3)

@@ -20,7 +20,7 @@ from scipy.optimize import minimize_scalar
 from hexaid.errors import InputError
 
 __all__ = ["HinfPeak", "hinf_q_delta", "NormQ", "norm_q", "abs2_poly", "positive_roots",
-           "hinf_norm", "positive"]
+           "hinf_norm", "below_for_certain", "positive"]
 
 
 # --------------------------------------------------------------------------- Q in x = ωτ
@@ -184,6 +184,31 @@ def _interval_bounds(q: NormQ, r: float, xa: np.ndarray, xb: np.ndarray,
     lip = 0.5 * (fa + fb) + 0.5 * g1 * h
     curv = np.sqrt(np.maximum(fa, fb) ** 2 + (2 * g2 * g0 + 2 * g1**2) * h * h / 8.0)
     return np.minimum(np.minimum(lip, curv), g0)
+
+
+def below_for_certain(q: NormQ, r: float, level: float, margin: float = 1e-6) -> bool:
+    """Whether ``sup_x |Q̃(jx)| 2|sin(r x/2)| < level`` (:func:`hinf_norm`'s function) is
+    certain from a coarse grid: the rigorous bounds of its branch and bound
+    (:func:`_interval_bounds`) on 513 nodes up to an ``X`` above which the tail bound
+    ``2 |Q̃(jx)|`` is below the level as well, all below ``level - margin``.
+
+    About a tenth of :func:`hinf_norm`'s cost, for a caller that needs only the side of the
+    level (:func:`hexaid.analysis.tau.tau_min_small_gain`'s scan, issue 18): True is then
+    certain (so :func:`hinf_norm`'s peak, an attained value, is below the level too);
+    False says nothing.  Only for a strictly proper Q (else the tail never falls)."""
+    if len(q.num) >= len(q.den):
+        return False
+    pmax = float(np.max(np.abs(q.poles))) if q.poles.size else 1.0
+    x_tail = 2.0 * pmax
+    while 2.0 * q.tail_q(x_tail) >= level - margin:
+        x_tail *= 2.0
+        if x_tail > 1e6 * pmax:
+            return False
+    x = np.unique(np.concatenate([[0.0], np.geomspace(1e-6 * x_tail, x_tail, 256),
+                                  np.linspace(0.0, x_tail, 257)]))
+    fx = np.abs(q.q(x)) * 2.0 * np.abs(np.sin(0.5 * r * x))
+    ub = _interval_bounds(q, r, x[:-1], x[1:], fx[:-1], fx[1:])
+    return bool(np.max(ub) < level - margin)
 
 
 def hinf_norm(q: NormQ, r: float, tol: float = 1e-9) -> tuple[float, float, float]:

@@ -36,6 +36,7 @@ from hexaid.analysis.hinf import (
     HinfPeak,
     NormQ,
     abs2_poly,
+    below_for_certain,
     hinf_norm,
     hinf_q_delta,
     norm_q,
@@ -94,10 +95,17 @@ def _small_gain_ratio_of(q: NormQ) -> float:
     def g(c: float) -> float:
         return hinf_norm(q, 1.0 / c)[0] - 1.0
 
+    def below(c: float) -> bool:
+        # g(c) < 0 for certain: the scan needs no more (brentq evaluates its ends itself)
+        return below_for_certain(q, 1.0 / c, 1.0)
+
     c_hi = 1e3
-    if g(c_hi) >= 0:
+    if not below(c_hi) and g(c_hi) >= 0:
         raise InputError("‖QΔ‖∞ >= 1 even for τ = 1000 T_d: the Q-filter has too much gain")
     for c in np.logspace(3, -4, 71)[1:]:
+        if below(float(c)):
+            c_hi = float(c)
+            continue
         gc = g(float(c))
         if gc >= 0:
             return float(brentq(g, float(c), c_hi, xtol=1e-14, rtol=1e-12))
