@@ -695,3 +695,32 @@ def test_regression_residual_is_lstsq_with_an_intercept(columns):
     want = y - X @ np.linalg.lstsq(X, y, rcond=None)[0]
     np.testing.assert_allclose(_regression_residual(y, x), want, rtol=0, atol=1e-11)
     assert np.std(want) == pytest.approx(0.1, rel=0.05)
+
+
+def test_series_takes_its_own_records_along_the_tether_once():
+    """ReportSeries.along: each of the series' own records along the tether once (the
+    figures' data, the metrics and the interactive figure read them, issue 18), equal to
+    the row-by-row dot product with the tether's unit vectors; another array is computed
+    each time; the kept records go with the series."""
+    import gc
+
+    from hexaid.report import series as series_mod
+
+    rng = np.random.default_rng(8)
+    n = 500
+    u = rng.standard_normal((n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    recs = [rng.standard_normal((n, 3)) for _ in range(4)]
+    s = series_mod.ReportSeries(np.arange(n) * 0.004, *recs, u, None, None, np.ones(n, bool))
+    for rec in recs:
+        first = s.along(rec)
+        want = np.array([rec[i] @ u[i] for i in range(n)])
+        assert first is s.along(rec) and np.allclose(first, want, rtol=1e-14, atol=1e-14)
+    other = recs[0].copy()
+    assert s.along(other) is not s.along(other)
+    assert np.array_equal(s.along(other), s.along(recs[0]))
+    key = id(s)
+    assert len(series_mod._ALONG[key]) == 4
+    del s, first
+    gc.collect()
+    assert key not in series_mod._ALONG

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
+
+from hexaid.core.memo import kept
 
 __all__ = ["ReportSeries", "along"]
 
@@ -39,8 +42,25 @@ class ReportSeries:
     align_corr: np.ndarray | None = None
 
     def along(self, x: np.ndarray) -> np.ndarray:
-        """``x`` (N, 3) along the tether (N,), or ``x`` itself for a 3-axis cell."""
-        return along(x, self.direction_ned)
+        """``x`` (N, 3) along the tether (N,), or ``x`` itself for a 3-axis cell.
+
+        The series' own records (``d_dob_mps2``, ``d_force_mps2``, ``q_d_mps2``,
+        ``d_mps2``) are taken along the tether once for the series (kept until it goes:
+        :data:`_ALONG`; the figures' data, the metrics and the page's interactive figure
+        each read them, issue 18); the result must not be changed."""
+        if self.direction_ned is None or not any(
+                x is a for a in (self.d_dob_mps2, self.d_force_mps2, self.q_d_mps2, self.d_mps2)):
+            return along(x, self.direction_ned)
+        memo = _ALONG.get(id(self))
+        if memo is None:
+            memo = _ALONG[id(self)] = {}
+            weakref.finalize(self, _ALONG.pop, id(self), None)
+        return kept(memo, id(x), lambda: along(x, self.direction_ned))
+
+
+#: :meth:`ReportSeries.along` of each series' own records, by the series' id (its records,
+#: frozen in it, by theirs), dropped with the series
+_ALONG: dict[int, dict[int, np.ndarray]] = {}
 
 
 def along(x: np.ndarray, direction_ned: np.ndarray | None) -> np.ndarray:
