@@ -724,3 +724,26 @@ def test_series_takes_its_own_records_along_the_tether_once():
     del s, first
     gc.collect()
     assert key not in series_mod._ALONG
+
+
+def test_drift_fit_without_its_correlation_is_the_same_fit():
+    """align_refine._fit_offset_drift and _final_offset with correlate=False (a whitened
+    search, whose judge gives the correlation: one pass over the record less, issue 18)
+    give the same offset and drift bit for bit and no correlation; with it, the
+    correlation at that offset and drift, near 1 for records 12.345 s and 80 ppm apart."""
+    from hexaid.report.align_refine import _final_offset, _fit_offset_drift, _Objective
+
+    rng = np.random.default_rng(9)
+    t_cell = np.arange(0.0, 330.0, 0.01)
+    y = np.convolve(rng.standard_normal(t_cell.size), np.ones(40) / 40, "same")
+    t_log = np.arange(0.0, 300.0, 0.004)
+    x = np.interp(12.345 + (1 + 80e-6) * t_log, t_cell, y) + 0.01 * rng.standard_normal(t_log.size)
+    obj = _Objective(t_log, x, t_cell, y)
+    per = [(tm, 12.345 + 80e-6 * tm + 2e-4 * rng.standard_normal()) for tm in (20.0, 150.0, 280.0)]
+    o, d, r = _fit_offset_drift(obj, per)
+    assert o == pytest.approx(12.345, abs=2e-3) and d == pytest.approx(80e-6, abs=5e-6)
+    assert r == obj.r(o, d) and r > 0.99
+    o2, d2, r2 = _fit_offset_drift(obj, per, correlate=False)
+    assert (o2, d2) == (o, d) and np.isnan(r2)
+    fin = _final_offset(obj, per, per[0][1], 0.0, None, True, 100.0, 260.0, 60.0, correlate=False)
+    assert fin[:2] == (o, d) and np.isnan(fin[2]) and fin[3] == "fitted"

@@ -517,7 +517,8 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
     span = (per[-1][0] - per[0][0]) if len(per) >= 2 else 0.0
     fit_drift = drift_ppm is None and span >= rules.drift_min_span_s
     o_fin, d_fin, r_fin, drift_method = _final_offset(obj_a, per, o0, d_fixed, drift_ppm,
-                                                      fit_drift, fs, span, rules.drift_min_span_s)
+                                                      fit_drift, fs, span, rules.drift_min_span_s,
+                                                      correlate=judge is None)
     if judge is not None:
         r_fin = judge.r(o_fin, d_fin)
     al = Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",

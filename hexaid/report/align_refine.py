@@ -374,10 +374,11 @@ def _drift_stderr_ppm(per: list[tuple[float, float]]) -> float | None:
     return float(math.sqrt(max(cov[1, 1], 0.0)) * 1e6)
 
 
-def _fit_offset_drift(obj: _Objective, per: list[tuple[float, float]]
+def _fit_offset_drift(obj: _Objective, per: list[tuple[float, float]], correlate: bool = True
                       ) -> tuple[float, float, float]:
     """Offset [s] and drift [-] that maximise the correlation, with the correlation:
-    ``(offset, drift, r)``.
+    ``(offset, drift, r)`` (r NaN without ``correlate``, for a caller that takes another's:
+    a whitened search's judge; the fit is the same).
 
     From the line through the per-pull offsets, by Newton's steps on the closed-form
     derivatives (:meth:`_Objective.derivatives`: about 4 evaluations of the spline over the
@@ -392,7 +393,7 @@ def _fit_offset_drift(obj: _Objective, per: list[tuple[float, float]]
                            [_NEWTON_TOL_S, _NEWTON_TOL_S], max_move=_PULL_SEARCH_S)
     if found is not None:
         o, d = float(found[0]), float(found[1]) / ts
-        return o, d, obj.r(o, d)
+        return o, d, obj.r(o, d) if correlate else float("nan")
 
     def neg(p: np.ndarray) -> float:
         return -obj.r(p[0] * 1e-3, p[1] * 1e-6)
@@ -408,15 +409,18 @@ def _fit_offset_drift(obj: _Objective, per: list[tuple[float, float]]
 
 def _final_offset(obj: _Objective, per: list[tuple[float, float]], o0: float, d_fixed: float,
                   drift_ppm: float | None, fit_drift: bool, fs: float, span: float,
-                  drift_min_span_s: float) -> tuple[float, float, float, str]:
+                  drift_min_span_s: float, correlate: bool = True
+                  ) -> tuple[float, float, float, str]:
     """The final ``(offset [s], drift [-], r, drift_method)``: the drift given, fitted
-    (:func:`_fit_offset_drift`) or fixed at 0 when the pulls span too little."""
+    (:func:`_fit_offset_drift`) or fixed at 0 when the pulls span too little; r NaN without
+    ``correlate`` (a caller that takes its judge's: one correlation over the whole record
+    less for each whitened search, issue 18)."""
     if not fit_drift:       # the offset alone, continuous (the fit below starts from o0)
-        o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs)
+        o_ref, r_ref = _refine_offset(obj, o0, d_fixed, 1.5 / fs, correlate=correlate)
     if drift_ppm is not None:
         return o_ref, d_fixed, r_ref, "given"
     if fit_drift:
-        return (*_fit_offset_drift(obj, per), "fitted")
+        return (*_fit_offset_drift(obj, per, correlate), "fitted")
     return o_ref, 0.0, r_ref, (f"fixed at 0 (the pulls span {span:.0f} s < {drift_min_span_s:g} s: "
                                "too short to resolve a drift)")
 
