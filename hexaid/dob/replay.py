@@ -400,7 +400,7 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     if mode == "force" and "thrust" not in vehicle.delays_s:
         raise InputError("mode 'force' needs the thrust delay ([delays] thrust) of the vehicle",
                          path=vehicle.source)
-    d_hat = np.empty((len(taus), inp.t_s.size, 3))
+    per_tau: list[np.ndarray] = []     # d̂ (N, 3) of each τ
     grid = None
     memo = _shared(inp)
     if discretisation == "exact":
@@ -410,15 +410,17 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
                      lambda: FrequencyGrid(inp.t_s.size, inp.fs_hz, pad))
     # beside the filters
     consistency = in_thread(lambda: kept(memo, ("consistency", m), lambda: _consistency(inp, m)))
-    for i, tau in enumerate(taus):
+    for tau in taus:
         Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
             check_q_lambda_proper(Q, lam_i, name)
         if mode == "dob":
-            d_hat[i] = (_dob_exact(inp, Q, lam, m, grid, memo) if grid is not None
-                        else _dob_online(inp, Q, lam, m))
+            per_tau.append(_dob_exact(inp, Q, lam, m, grid, memo) if grid is not None
+                           else _dob_online(inp, Q, lam, m))
         else:
-            d_hat[i] = _force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid, memo)
+            per_tau.append(_force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid, memo))
+    # one τ: its array itself (a view), not a copy of 21.6 MB on an hour's flight
+    d_hat = per_tau[0][None] if len(per_tau) == 1 else np.stack(per_tau)
     if mode == "force" and discretisation == "online":
         notes.append("force mode is always filtered exactly in the frequency domain")
     consistency = copy.deepcopy(consistency())     # each replay its own
