@@ -140,8 +140,13 @@ def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
     segment may come long after take-off, and which segments the selection keeps must not
     move the reference); the attitude model's torque is then ``s τ``, ``s`` the mean of
     ``h_ref / h(t)`` weighted as the delay fit weighs the samples: by the squared rate of
-    the axis's response (the output error's sensitivity to the delay is ``-ẏ``), so an
-    axis excited late in the flight gets the late, lower torque.  The model stays
+    the axis's response (the output error's sensitivity to the delay is ``-ẏ`` of the
+    model's response), so an axis excited late in the flight gets the late, lower torque.
+    That response is the nominal model's to the command, not the measured angle: the
+    measured angle's rate at the log rate holds its noise (0.001 rad of attitude noise
+    gives a squared difference of 2e-6 rad² per sample at 250 Hz, as much as a 0.06 rad
+    multisine at 1-3 Hz), which spreads the weights evenly over every chosen second and
+    took the excitation's torque 3 % too low on the realism flights (session 11).  The model stays
     linear time-invariant: a drift within the flight is averaged, and its range reported.
 
     Parameters
@@ -151,7 +156,8 @@ def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
     ranges : list of (int, int)
         The chosen samples.
     response : ndarray (N,) [rad]
-        The axis's measured attitude on the grid.
+        The axis's nominal model's response to its command on the grid (NaN outside the
+        simulated runs is allowed).
     ref_fraction : float
         Share of the reference samples, from the first, that gives the reference.
     reference_ranges : list of (int, int), optional

@@ -20,6 +20,7 @@ from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
+from hexaid.ident.coupling import COUPLING_RULE, coupling_response, decoupled
 from hexaid.ident.delays import ChannelDelays, channel_delays, nominal_lag, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
@@ -521,7 +522,9 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             res.source = "vehicle file (eq. 14 angle PID)"
             # the torques come from the same battery as the thrust: the hover thrust
             # estimate's drift scales eq. 14's torque (hexaid.ident.drift.torque_scale)
-            tscale = torque_scale(sig.hover_thrust, segs.ranges, sig.response(ax),
+            # weighted by the delay's sensitivity: the rate of the model's response
+            tscale = torque_scale(sig.hover_thrust, segs.ranges,
+                                  simulate_runs(*attitude_tf(pid, J), sig.command(ax), sig.fs_hz, segs.runs),
                                   reference_ranges=_flight_span(sig, segs, c.opts))
             if tscale is not None:
                 J = J / tscale["scale"]
@@ -534,16 +537,30 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
                     "delays", channel=ax))
             num, den = attitude_tf(pid, J)
             used_rotor = None
+            sigma = tscale["scale"] if tscale is not None else 1.0
+
+            def sig_of(rotor_lag, J=J, sigma=sigma):
+                """The signals with the axes' coupling taken out of the angle for the model
+                with this torque path (hexaid.ident.coupling)."""
+                return decoupled(sig, ax, coupling_response(
+                    sig, ax, pid, J, vehicle.inertia_kg_m2, rotor_lag, segs.runs, sigma))
+            sig0 = sig_of(None)
+            if sig0 is not sig:
+                res.source += COUPLING_NOTE
+                res.details = {**(res.details or {}), "coupling": {"rule": COUPLING_RULE}}
         else:
             res.source = "vehicle file" + (f" ({vehicle.model_sources[ax]})"
                                            if vehicle.model_sources.get(ax) else "")
             num, den = np.asarray(vmodel.num), np.asarray(vmodel.den)
-        cd = channel_delays(ax, sig, segs, num, den, rate_hz=c.rate_att, max_lag_s=c.max_lag_s,
+            sig0 = sig
+        cd = channel_delays(ax, sig0, segs, num, den, rate_hz=c.rate_att, max_lag_s=c.max_lag_s,
                             delay0_s=c.td0.get(ax))
         lagged = False
+        sig_r = sig0
         if pid is not None and rotor is not None:
             num_r, den_r = attitude_tf(pid, J, rotor)
-            cd_r = channel_delays(ax, sig, segs, num_r, den_r, rate_hz=c.rate_att,
+            sig_r = sig_of(rotor)
+            cd_r = channel_delays(ax, sig_r, segs, num_r, den_r, rate_hz=c.rate_att,
                                   max_lag_s=c.max_lag_s, delay0_s=c.td0.get(ax))
             lagged = _fit_or_nan(cd_r) > _fit_or_nan(cd)
             if not lagged:
@@ -552,14 +569,15 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             # the thrust fit does not determine the lag, or the response holds the thrust
             # model's: the attitude data may locate it themselves (rotor_joint), and the lag
             # the response fits better is the torque path's (docs/method.md, "Where the lag is used", point 7)
-            jl = joint_rotor_lag(sig, segs, ax, lambda r, J=J: attitude_tf(pid, J, r),
+            jl = joint_rotor_lag(sig_r, segs, ax, lambda r, J=J: attitude_tf(pid, J, r),
                                  cd.T_d_direct_s)
-            cd_j = cd
+            cd_j, sig_j = cd, sig0
             if jl.accepted:
                 num_j, den_j = attitude_tf(pid, J, jl.rotor)
+                sig_j = sig_of(jl.rotor)
                 sig_fn = _tn_sigma_factory(("T_m",), [jl.T_m_s], jl.cov[1:, 1:],
                                            lambda v, J=J: attitude_tf(pid, J, first_order_lag(v[0])))
-                cd_j = channel_delays(ax, sig, segs, num_j, den_j,
+                cd_j = channel_delays(ax, sig_j, segs, num_j, den_j,
                                       direct=(jl.T_d_s, jl.T_d_sigma_s, jl.fit_percent, jl.offset),
                                       T_n_sigma=sig_fn, rate_hz=c.rate_att, max_lag_s=c.max_lag_s)
             if lagged and not (jl.accepted and jl.fit_percent > _fit_or_nan(cd_r)):
@@ -567,7 +585,7 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
                 det = _rotor_details(True, cd, cd_r, thrust)
                 det["rotor_lag_choice"]["attitude_response"] = jl.to_dict()
                 res.details = {**(res.details or {}), **det}
-                cd, num, den, used_rotor = cd_r, num_r, den_r, rotor
+                cd, num, den, used_rotor, sig0 = cd_r, num_r, den_r, rotor, sig_r
                 res.source += ROTOR_NOTE
             else:
                 det = _rotor_details(jl.accepted, cd, cd_j, thrust, jl)
@@ -578,11 +596,11 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
                                "response better"}
                 res.details = {**(res.details or {}), **det}
                 if jl.accepted:
-                    cd, num, den, used_rotor = cd_j, num_j, den_j, jl.rotor
+                    cd, num, den, used_rotor, sig0 = cd_j, num_j, den_j, jl.rotor, sig_j
                     res.source += JOINT_NOTE.format(1e3 * jl.T_m_s, JOINT_WHY[lagged])
         if pid is not None:
             # the filed torque gain's error (hexaid.ident.model_error)
-            cd = torque_gain_term(sig, segs, cd, lambda g, J=J, r=used_rotor: attitude_tf(pid, J / g, r),
+            cd = torque_gain_term(sig0, segs, cd, lambda g, J=J, r=used_rotor: attitude_tf(pid, J / g, r),
                                   c.max_lag_s)
     else:
         pid_f, Td, off, fr = fit_attitude_gains(sig, segs, ax, J)
@@ -660,6 +678,7 @@ JOINT_NOTE = ("; torque through a first-order rotor lag of {:.0f} ms fitted with
 JOINT_WHY = {False: "the thrust fit does not determine it",
              True: "it fits the response better than the thrust model's lag"}
 TORQUE_NOTE = "; torque scaled by the hover thrust estimate's drift for the delays"
+COUPLING_NOTE = "; the rigid body's coupling of the axes (gyro, attitude, inertia) taken out of the angle"
 TORQUE_RULE = ("eq. 14's torque times the mean over the segments of h_ref / h(t), h the log's hover "
                "thrust estimate and h_ref its value at the start of the flight (the first 5 % of the "
                "time from take-off), when that mean departs from 1 by more than the thrust-gain drift "

@@ -154,6 +154,10 @@ class IdentSignals:
     accel_filter_hz : float [Hz]
         Cut-off of the second-order low-pass the logged specific force went through
         (ArduCopter logs the accelerometer after ``INS_ACCEL_FILTER``); 0: unfiltered.
+    gyro : ndarray (N, 3) or None [rad/s, body FRD]
+        The measured body rates ``[p, q, r]`` (linearly interpolated), where the log has a
+        gyro and the attitude: what couples the axes of the rigid body
+        (:mod:`hexaid.ident.coupling`).
     """
 
     t_s: np.ndarray
@@ -178,6 +182,7 @@ class IdentSignals:
     rates_sp: np.ndarray | None = None
     rates: np.ndarray | None = None
     accel_filter_hz: float = 0.0
+    gyro: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def has_attitude(self) -> bool:
@@ -297,6 +302,10 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
             rates_hz["rates_sp"], rates_hz["gyro"] = rs.rate_hz, gy.rate_hz
             if not (np.all(np.isfinite(rates_sp)) and np.all(np.isfinite(rates))):
                 rates_sp = rates = None
+    gyro = None
+    if phi is not None and flight.has("gyro") and len(flight.channel("gyro")) >= 10:
+        gyro = flight.channel("gyro").interp(t)
+        gyro = gyro if np.all(np.isfinite(gyro)) else None
     if not np.all(np.isfinite(u4)) or not np.all(np.isfinite(thrust_sp)):
         raise InputError("cannot identify: non-finite thrust setpoint or acceleration samples",
                          path=flight.path)
@@ -308,7 +317,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
         position_z_m=pos_z, hover_thrust=hover,
         param_hover_thrust=_param_hover(flight.params),
         rates_hz=rates_hz, sources=sources, mass_known=mass_known,
-        rates_sp=rates_sp, rates=rates, accel_filter_hz=_accel_filter_hz(flight),
+        rates_sp=rates_sp, rates=rates, accel_filter_hz=_accel_filter_hz(flight), gyro=gyro,
     )
 
 

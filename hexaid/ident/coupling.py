@@ -1,0 +1,129 @@
+"""The rigid body's coupling of the attitude axes, taken out of the measured roll and pitch.
+
+Eq. 14 treats each Euler angle as a single axis, ``J φ̈ = τ``.  The rigid body
+(eq. 2, body FRD) is ``J_x ṗ = τ_x + (J_y - J_z) q r`` in body rates ``(p, q, r)``, and the
+angle is its ZYX Euler angle, ``φ̇ = p + (q sin φ + r cos φ) tan θ``, ``θ̇ = q cos φ - r sin φ``.
+So besides the torque of its own loop each angle feels two terms that the other axes
+drive (docs/method.md, "Session 11: roll's early T_d is the rigid body's coupling"):
+
+- the Euler rates' excess over the body rate, ``k_φ = (q sin φ + r cos φ) tan θ``,
+  ``k_θ = q (cos φ - 1) - r sin φ`` [rad/s];
+- the gyroscopic torque, ``g_x = (J_y - J_z) q r``, ``g_y = (J_z - J_x) r p`` [N m].
+
+Both are products of the other axes' angles and rates: negligible in a gentle hover, but a
+vehicle that swings in pitch (a tether's pull, gusts, a lightly damped outer loop) while
+its roll is excited has roll responses that eq. 14 explains only with a few % more torque
+(the fit's delay a few ms short).  With eq. 14's angle PID (derivative on the Euler rate)
+and the rotor lag ``L = n_L / d_L`` in the torque path, the loop is linear in them:
+
+    ``φ = Λ_n e^{-s T_d} φ_d + H_k k + H_g g``,
+    ``H_k = J s² d_L / D(s)``,  ``H_g = s d_L / (σ D(s))``,
+    ``D(s) = J s³ d_L + n_L (D s² + P s + I)``
+
+(``J`` the model's inertia, the filed one over the torque scale ``σ``; ``D(s)`` is eq. 14's
+denominator).  Both are measured: the log's gyro gives ``p, q, r`` and its attitude
+``φ, θ``, the vehicle file the inertia.  Their response is subtracted from the measured
+angle before the delays are found; no delay is applied to it (the terms act on the body
+when they are measured).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from hexaid.core.pid import PID
+from hexaid.ident.lti import simulate_runs
+from hexaid.ident.signals import IdentSignals
+
+__all__ = ["euler_rate_excess", "gyroscopic_torque", "coupling_response", "decoupled",
+           "COUPLING_RULE"]
+
+COUPLING_RULE = ("the rigid body's coupling of the axes (the ZYX Euler rate's excess over the body "
+                 "rate, (q sin φ + r cos φ) tan θ for roll and q (cos φ - 1) - r sin φ for pitch, and "
+                 "the gyroscopic torque (J_y - J_z) q r, (J_z - J_x) r p), from the log's gyro, "
+                 "attitude and the vehicle file's inertia, is passed through eq. 14's loop and "
+                 "subtracted from the measured angle before the delays are found")
+
+_AXIS = {"roll": 0, "pitch": 1}
+
+
+def euler_rate_excess(phi: np.ndarray, theta: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+    """The ZYX Euler angles' rates minus the body rates about the same axes.
+
+    Parameters
+    ----------
+    phi, theta : ndarray (N,) [rad]  roll and pitch (ZYX Euler)
+    gyro : ndarray (N, 3) [rad/s, body FRD]  ``p, q, r``
+
+    Returns
+    -------
+    ndarray (N, 2) [rad/s]
+        ``φ̇ - p = (q sin φ + r cos φ) tan θ`` and ``θ̇ - q = q (cos φ - 1) - r sin φ``.
+    """
+    q, r = gyro[:, 1], gyro[:, 2]
+    sphi, cphi = np.sin(phi), np.cos(phi)
+    return np.column_stack([(q * sphi + r * cphi) * np.tan(theta), q * (cphi - 1.0) - r * sphi])
+
+
+def gyroscopic_torque(gyro: np.ndarray, inertia_kg_m2) -> np.ndarray:
+    """The gyroscopic torques about the body's x and y axes.
+
+    Parameters
+    ----------
+    gyro : ndarray (N, 3) [rad/s, body FRD]  ``p, q, r``
+    inertia_kg_m2 : sequence of 3 floats [kg m²]  ``J_x, J_y, J_z``
+
+    Returns
+    -------
+    ndarray (N, 2) [N m]
+        ``(J_y - J_z) q r`` and ``(J_z - J_x) r p``.
+    """
+    Jx, Jy, Jz = (float(v) for v in inertia_kg_m2)
+    p, q, r = gyro[:, 0], gyro[:, 1], gyro[:, 2]
+    return np.column_stack([(Jy - Jz) * q * r, (Jz - Jx) * r * p])
+
+
+def coupling_response(sig: IdentSignals, axis: str, pid: PID, J_model_kg_m2: float,
+                      inertia_kg_m2, rotor, runs, torque_scale: float = 1.0) -> np.ndarray | None:
+    """The part of the measured angle of ``axis`` that the coupling terms drive through
+    eq. 14's loop (``H_k k + H_g g``, module docstring).
+
+    Parameters
+    ----------
+    sig : IdentSignals  (with ``gyro``)
+    axis : {"roll", "pitch"}
+    pid : PID  the axis's angle PID -> torque [N m/rad, N m/(rad s), N m s/rad]
+    J_model_kg_m2 : float [kg m²]  the model's inertia (the filed one over ``torque_scale``)
+    inertia_kg_m2 : sequence of 3 floats [kg m²]  the vehicle's ``J_x, J_y, J_z``
+    rotor : (num, den) or None  the rotor lag in the torque path
+    runs : the grid's simulation runs (:attr:`hexaid.ident.segments.Segments.runs`)
+    torque_scale : float  the motors' torque per unit demand relative to eq. 14's
+
+    Returns
+    -------
+    ndarray (N,) [rad] or None
+        0 outside the runs; None when the log has no gyro or attitude.
+    """
+    if sig.gyro is None or sig.phi is None or len(inertia_kg_m2) < 3:
+        return None
+    col = _AXIS[axis]
+    k = euler_rate_excess(sig.phi, sig.theta, sig.gyro)[:, col]
+    g = gyroscopic_torque(sig.gyro, inertia_kg_m2)[:, col]
+    nl, dl = (np.array([1.0]), np.array([1.0])) if rotor is None else (np.asarray(rotor[0], float),
+                                                                       np.asarray(rotor[1], float))
+    J = float(J_model_kg_m2)
+    den = np.polyadd(np.polymul([J, 0.0, 0.0, 0.0], dl), np.polymul([pid.D, pid.P, pid.I], nl))
+    y = (simulate_runs(np.polymul([J, 0.0, 0.0], dl), den, k, sig.fs_hz, runs)
+         + simulate_runs(np.polymul([1.0 / torque_scale, 0.0], dl), den, g, sig.fs_hz, runs))
+    return np.nan_to_num(y, nan=0.0)
+
+
+def decoupled(sig: IdentSignals, axis: str, response: np.ndarray | None) -> IdentSignals:
+    """``sig`` with the measured angle of ``axis`` less ``response`` (the coupling's part,
+    :func:`coupling_response`); ``sig`` itself when that is None."""
+    if response is None:
+        return sig
+    name = "phi" if axis == "roll" else "theta"
+    return dataclasses.replace(sig, **{name: getattr(sig, name) - response})
