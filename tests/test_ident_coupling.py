@@ -9,7 +9,12 @@ from scipy.integrate import solve_ivp
 
 from hexaid.core.pid import PID
 from hexaid.core.rotations import euler_of_quat
-from hexaid.ident.coupling import coupling_response, euler_rate_excess, gyroscopic_torque
+from hexaid.ident.coupling import (
+    coupling_response,
+    coupling_terms,
+    euler_rate_excess,
+    gyroscopic_torque,
+)
 from hexaid.ident.signals import IdentSignals
 
 FS = 250.0
@@ -88,3 +93,33 @@ def test_coupling_response_is_the_loop_driven_by_the_coupling(T_m):
     ref = sol.y[0]
     assert np.abs(ref).max() > 2e-3
     assert np.abs(y - ref).max() < 0.02 * np.abs(ref).max()
+
+
+@pytest.mark.parametrize("axis, col", [("roll", 0), ("pitch", 1)])
+def test_coupling_terms_are_the_whole_records_inside_the_runs_and_zero_outside(axis, col):
+    """:func:`coupling_terms` (made only on the runs' samples, issue 18) equals the functions
+    of the whole records inside two separate runs, bit for bit, and is 0 outside them; and
+    :func:`coupling_response` makes with them the response of the whole records' terms, bit
+    for bit."""
+    t = np.arange(0.0, 6.0, 1.0 / FS)
+    n = t.size
+    gyro = _body_rates(t)
+    phi, theta = 0.09 * np.sin(2 * np.pi * 1.1 * t), 0.28 * np.sin(2 * np.pi * 0.8 * t)
+    inertia = (0.03, 0.031, 0.05)
+    zeros = np.zeros(n)
+    sig = IdentSignals(t_s=t, fs_hz=FS, mass_kg=2.0, phi_d=zeros, theta_d=zeros, phi=phi,
+                       theta=theta, thrust_sp=zeros, thrust_units="N", u4_n=zeros,
+                       accel_norm_mps2=zeros, position_z_m=None, hover_thrust=None, gyro=gyro)
+    runs = [(100, 400, [(150, 400)]), (700, 1300, [(750, 1300)])]
+    k, g = coupling_terms(sig, axis, inertia, runs)
+    inside = np.zeros(n, dtype=bool)
+    inside[100:400] = inside[700:1300] = True
+    assert np.array_equal(k[inside], euler_rate_excess(phi, theta, gyro)[inside, col])
+    assert np.array_equal(g[inside], gyroscopic_torque(gyro, inertia)[inside, col])
+    assert not k[~inside].any() and not g[~inside].any()
+    assert np.abs(k[inside]).max() > 1e-2 and np.abs(g[inside]).max() > 1e-3
+    pid, rotor = PID(0.6, 0.2, 0.15), (np.array([1.0]), np.array([0.04, 1.0]))
+    whole = (euler_rate_excess(phi, theta, gyro)[:, col], gyroscopic_torque(gyro, inertia)[:, col])
+    y = coupling_response(sig, axis, pid, 0.03, inertia, rotor, runs, 0.97)
+    y_whole = coupling_response(sig, axis, pid, 0.03, inertia, rotor, runs, 0.97, whole)
+    assert np.array_equal(y, y_whole) and np.abs(y).max() > 1e-4

@@ -37,8 +37,8 @@ from hexaid.core.pid import PID
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.signals import IdentSignals
 
-__all__ = ["euler_rate_excess", "gyroscopic_torque", "coupling_response", "decoupled",
-           "COUPLING_RULE"]
+__all__ = ["euler_rate_excess", "gyroscopic_torque", "coupling_terms", "coupling_response",
+           "decoupled", "COUPLING_RULE"]
 
 COUPLING_RULE = ("the rigid body's coupling of the axes (the ZYX Euler rate's excess over the body "
                  "rate, (q sin φ + r cos φ) tan θ for roll and q (cos φ - 1) - r sin φ for pitch, and "
@@ -85,8 +85,43 @@ def gyroscopic_torque(gyro: np.ndarray, inertia_kg_m2) -> np.ndarray:
     return np.column_stack([(Jy - Jz) * q * r, (Jz - Jx) * r * p])
 
 
+def coupling_terms(sig: IdentSignals, axis: str, inertia_kg_m2,
+                   runs) -> tuple[np.ndarray, np.ndarray] | None:
+    """The coupling terms of ``axis`` on the samples of the grid's runs.
+
+    Parameters
+    ----------
+    sig : IdentSignals  (with ``gyro``)
+    axis : {"roll", "pitch"}
+    inertia_kg_m2 : sequence of 3 floats [kg m²]  the vehicle's ``J_x, J_y, J_z``
+    runs : the grid's simulation runs (:attr:`hexaid.ident.segments.Segments.runs`)
+
+    Returns
+    -------
+    (k, g) : two ndarrays (N,) [rad/s], [N m], or None
+        :func:`euler_rate_excess`'s and :func:`gyroscopic_torque`'s column of ``axis`` in
+        every run and 0 outside them (where :func:`coupling_response` does not read them: on
+        an hour's flight the runs hold a tenth of the samples); None when the log has no
+        gyro or attitude.
+    """
+    if sig.gyro is None or sig.phi is None or len(inertia_kg_m2) < 3:
+        return None
+    col = _AXIS[axis]
+    n = sig.gyro.shape[0]
+    inside = np.zeros(n, dtype=bool)
+    for i0, i1, _ in runs:
+        inside[i0:i1] = True
+    idx = np.flatnonzero(inside)
+    k, g = np.zeros(n), np.zeros(n)
+    gyro = sig.gyro[idx]
+    k[idx] = euler_rate_excess(sig.phi[idx], sig.theta[idx], gyro)[:, col]
+    g[idx] = gyroscopic_torque(gyro, inertia_kg_m2)[:, col]
+    return k, g
+
+
 def coupling_response(sig: IdentSignals, axis: str, pid: PID, J_model_kg_m2: float,
-                      inertia_kg_m2, rotor, runs, torque_scale: float = 1.0) -> np.ndarray | None:
+                      inertia_kg_m2, rotor, runs, torque_scale: float = 1.0,
+                      terms: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray | None:
     """The part of the measured angle of ``axis`` that the coupling terms drive through
     eq. 14's loop (``H_k k + H_g g``, module docstring).
 
@@ -100,17 +135,19 @@ def coupling_response(sig: IdentSignals, axis: str, pid: PID, J_model_kg_m2: flo
     rotor : (num, den) or None  the rotor lag in the torque path
     runs : the grid's simulation runs (:attr:`hexaid.ident.segments.Segments.runs`)
     torque_scale : float  the motors' torque per unit demand relative to eq. 14's
+    terms : (k, g), optional  :func:`coupling_terms` of the same ``sig``, ``axis``, inertia
+        and runs, when the caller has them (the response for several torque paths)
 
     Returns
     -------
     ndarray (N,) [rad] or None
         0 outside the runs; None when the log has no gyro or attitude.
     """
-    if sig.gyro is None or sig.phi is None or len(inertia_kg_m2) < 3:
+    if terms is None:
+        terms = coupling_terms(sig, axis, inertia_kg_m2, runs)
+    if terms is None:
         return None
-    col = _AXIS[axis]
-    k = euler_rate_excess(sig.phi, sig.theta, sig.gyro)[:, col]
-    g = gyroscopic_torque(sig.gyro, inertia_kg_m2)[:, col]
+    k, g = terms
     nl, dl = (np.array([1.0]), np.array([1.0])) if rotor is None else (np.asarray(rotor[0], float),
                                                                        np.asarray(rotor[1], float))
     J = float(J_model_kg_m2)

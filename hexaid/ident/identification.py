@@ -20,7 +20,7 @@ from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
-from hexaid.ident.coupling import COUPLING_RULE, coupling_response, decoupled
+from hexaid.ident.coupling import COUPLING_RULE, coupling_response, coupling_terms, decoupled
 from hexaid.ident.delays import ChannelDelays, channel_delays, nominal_lag, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
@@ -539,11 +539,13 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             used_rotor = None
             sigma = tscale["scale"] if tscale is not None else 1.0
 
-            def sig_of(rotor_lag, J=J, sigma=sigma):
+            terms = coupling_terms(sig, ax, vehicle.inertia_kg_m2, segs.runs)
+
+            def sig_of(rotor_lag, J=J, sigma=sigma, terms=terms):
                 """The signals with the axes' coupling taken out of the angle for the model
                 with this torque path (hexaid.ident.coupling)."""
-                return decoupled(sig, ax, coupling_response(
-                    sig, ax, pid, J, vehicle.inertia_kg_m2, rotor_lag, segs.runs, sigma))
+                return decoupled(sig, ax, None if terms is None else coupling_response(
+                    sig, ax, pid, J, vehicle.inertia_kg_m2, rotor_lag, segs.runs, sigma, terms))
             sig0 = sig_of(None)
             if sig0 is not sig:
                 res.source += COUPLING_NOTE
