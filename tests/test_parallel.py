@@ -442,6 +442,58 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
     assert 0.9 < np.mean(ld.covered) <= 1.0
 
 
+def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(sample_inputs,
+                                                                           monkeypatch, tmp_path):
+    """With a vehicle lacking its models the worker identifies and replays ``dob``; this
+    process sends it the first figures, then replays ``force`` itself while the worker draws
+    them.  The worker dies in its first figure: both figure tasks are drawn here and every
+    file is the serial run's (junit but its time stamp)."""
+    import hexaid.report.build as rb
+    import hexaid.report.write as rw
+    from hexaid.report import build_report
+    from hexaid.report.write import REPORT_FILES, early_figures, write_report
+
+    fl, veh, lc = sample_inputs
+    bare = dataclasses.replace(veh, T_th_s=None, zeta=None, delays_s={})
+    parent, force0, draw0 = os.getpid(), rb._force_replay, rw._draw_data
+    order = []
+
+    def force_here(*args):
+        order.append(("force", os.getpid()))
+        return force0(*args)
+
+    def dies_there(data, jobs=1):
+        if os.getpid() != parent:
+            os._exit(1)
+        return draw0(data, jobs)
+
+    dies_there.__module__, dies_there.__qualname__ = rw.__name__, "_draw_data"  # sent by name
+    serial = build_report(fl, bare, lc, jobs=1)
+    write_report(serial, tmp_path / "serial", jobs=1)
+    with monkeypatch.context() as m:
+        m.setattr(rb, "_force_replay", force_here)
+        m.setattr(rw, "_draw_data", dies_there)
+        drawn = []
+
+        def send(draft, keys):
+            order.append(("figures", keys))
+            drawn.append(early_figures(draft, keys, worker=w))
+
+        with Worker([], jobs=2) as w:
+            got = build_report(fl, bare, lc, worker=w, on_figures=send)
+            write_report(got, tmp_path / "worker died", jobs=2,
+                         drawn=lambda: {k: v for d in drawn for k, v in d().items()})
+    assert order == [("figures", ("alignment", "commands")), ("force", parent),
+                     ("figures", ("disturbance", "tau"))]
+    assert w.reruns == 2          # the figures; the identification and dob replay came back
+    assert got.identification is not None and got.alignment.clock_offset_s is not None
+    for name in REPORT_FILES:
+        a, b = ((tmp_path / d / name).read_bytes() for d in ("serial", "worker died"))
+        if name == "junit.xml":
+            a, b = (re.sub(rb'timestamp="[^"]*"', b"", x) for x in (a, b))
+        assert a == b, name
+
+
 def test_identification_on_two_processes_equals_the_serial_one(sample_inputs, monkeypatch):
     """The roll axis here, the pitch axis and the thrust delays in a child: the same
     identification (every value, trace and warning) as one after the other, and the child

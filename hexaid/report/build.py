@@ -40,6 +40,7 @@ from hexaid.report.criteria import Criteria, CriterionResult, load_criteria
 from hexaid.report.inputs import (
     _alignment_step,
     _early_alignment,
+    early_alignment_fits,
     early_band,
     early_loadcell,
     tether_units,
@@ -294,14 +295,17 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
     forked here with ``jobs``), beside the log on the replay grid (:func:`_resampled`) and
     the model-free clock alignment (:func:`_early_alignment` of ``early_args`` and the
     resampled log) here: ``(vehicle, notes, identification or None, substitution warnings,
-    early alignment or None, resampled log or None, (inputs, dob replay, force replay) or
-    None)``; without anything missing, the first four only (the rest None).
+    early alignment or None, resampled log or None, (inputs, dob replay, None) or None)``;
+    without anything missing, the first four only (the rest None).
 
     The worker identifies (it imports the identification's modules itself; the result comes
-    back as an :class:`_IdentView`, which needs none of them here), then replays with the
-    vehicle it identified and the log resampled here (:func:`_replayed`): the replays'
-    0.8 CPU-s leave the report's critical path (issue 18).  This process calls
-    ``while_identifying`` (no arguments, its result unused), then resamples and aligns."""
+    back as an :class:`_IdentView`, which needs none of them here), then replays ``dob``
+    with the vehicle it identified and the log resampled here (:func:`_replayed`).  This
+    process calls ``while_identifying`` (no arguments, its result unused), then resamples
+    and aligns; the ``force`` replay (None in the result) is left to :func:`build_report`,
+    which makes it here after sending the first figures to the worker: the worker, the
+    report's longer branch, then draws them right after its ``dob`` replay, while this
+    process, which would wait for it, replays ``force`` (issue 18)."""
     if not missing:
         veh, notes, ident, substituted = _identify(flight, vehicle)
         return veh, notes, ident, substituted, None, None, None
@@ -328,18 +332,21 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
             return early, resampled, replayed
 
         (veh, notes, ident, substituted), (early, resampled, replayed) = beside(here, identified)
-        # the inputs made here while the worker replays (the same as its own)
-        replays = None if replayed is None else _with_inputs(_prepared(flight, veh, resampled),
-                                                             replayed())
+        # the inputs made here while the worker replays (the same as its own); the force
+        # replay is left to the caller (None), which makes it here (:func:`build_report`)
+        replays = None if replayed is None else (
+            *_with_inputs(_prepared(flight, veh, resampled), (replayed(),)), None)
     return veh, notes, ident, substituted, early, resampled, replays
 
 
-def _replayed(flight, identified: tuple, resampled) -> tuple:
-    """:func:`_replays` of ``flight`` with the vehicle of ``identified`` (:func:`_identify`'s
-    result) and the ``resampled`` log, in the worker: the ``dob`` and ``force`` replays
-    without what this process has already (:func:`_without_inputs`)."""
-    _inp, rd, rf = _replays(flight, identified[0], None, resampled)
-    return _without_inputs(rd), _without_inputs(rf)
+def _replayed(flight, identified: tuple, resampled) -> Any:
+    """The ``dob`` replay of ``flight`` with the vehicle of ``identified`` (:func:`_identify`'s
+    result) and the ``resampled`` log, in the worker, without what this process has already
+    (:func:`_without_inputs`)."""
+    from hexaid.dob import replay
+
+    veh = identified[0]
+    return _without_inputs(replay(flight, veh, mode="dob", inputs=_prepared(flight, veh, resampled)))
 
 
 def _without_inputs(rep):
@@ -398,11 +405,17 @@ def _replays(flight, veh, dob_replay, resampled=None) -> tuple[Any, Any, Any]:
     if dob_replay is not None:
         _check_reusable(dob_replay, veh)
         inp = dob_replay.inputs
-        return inp, dob_replay, replay(flight, veh, mode="force", inputs=inp,
-                                       compensated_command=False)
+        return inp, dob_replay, _force_replay(flight, veh, inp)
     inp = prepare_inputs(flight, veh, resampled=resampled)
-    return (inp, replay(flight, veh, mode="dob", inputs=inp),
-            replay(flight, veh, mode="force", inputs=inp, compensated_command=False))
+    return inp, replay(flight, veh, mode="dob", inputs=inp), _force_replay(flight, veh, inp)
+
+
+def _force_replay(flight, veh, inp):
+    """The ``force`` replay of ``flight`` with ``veh`` on the resampled inputs ``inp``,
+    without its compensated command (the report draws the ``dob`` replay's)."""
+    from hexaid.dob import replay
+
+    return replay(flight, veh, mode="force", inputs=inp, compensated_command=False)
 
 
 def _resampled(flight):
@@ -600,15 +613,18 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
     Q = qfilter_coeffs(veh.tau_s, veh.q_a)    # (num, den): no python-control import
     u = tether_units(early, geom, t, flight)
-    d_dob, d_force = rd.d_hat_mps2[0], rf.d_hat_mps2[0]
+    # the worker replayed ``dob`` only (:func:`_vehicle`): the force replay is made here,
+    # before the alignment when that needs it, else after the first figures are sent
+    if rf is None and not early_alignment_fits(early, t, inp, m, veh):
+        rf = _force_replay(flight, veh, inp)
 
     # 3. clock alignment (done beside the identification when it needs no model)
     stage("aligning the clocks")
-    al, pulls_cell, align_warnings = _alignment_step(early, t, inp, d_force, u, m, Q, veh, loadcell,
-                                                     crit, clock_offset_s, drift_ppm)
+    al, pulls_cell, align_warnings = _alignment_step(
+        early, t, inp, None if rf is None else rf.d_hat_mps2[0], u, m, Q, veh, loadcell, crit,
+        clock_offset_s, drift_ppm)
     warnings += align_warnings
     cmd_dob = None if rd.accel_cmd_dob_mps2 is None else rd.accel_cmd_dob_mps2[0]
-    est = (d_dob, d_force, u, rd.accel_cmd_mps2, cmd_dob)
     doubts = model_doubts(ident_d, missing)
     warnings += substituted
     values: dict[str, dict[str, Any]] = {"alignment": {
@@ -618,14 +634,17 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                   vehicle_path=vehicle_path or vehicle.source, mass_kg=m, tau_s=veh.tau_s,
                   alignment=al, geometry=geom, identification=ident_d,
                   vehicle_used=_vehicle_used(veh, inp, missing), criteria=crit)
-    if al.ambiguous:
-        return _unaligned_report(common, t, est, crit, values, skipped, doubts, warnings, notes)
-    pulls = _pulls_on_log_clock(pulls_cell, al, t)
-    if on_figures is not None:
+    pulls = [] if al.ambiguous else _pulls_on_log_clock(pulls_cell, al, t)
+    if on_figures is not None and not al.ambiguous:
         commands = SimpleNamespace(t_s=t, accel_cmd_mps2=rd.accel_cmd_mps2,
                                    accel_cmd_dob_mps2=cmd_dob)
         on_figures(SimpleNamespace(series=commands, pulls=pulls, alignment=al, tau_s=veh.tau_s,
                                    tau_range=None), ("alignment", "commands"))
+    if rf is None:     # here while the worker draws those figures (issue 18)
+        rf = _force_replay(flight, veh, inp)
+    est = (rd.d_hat_mps2[0], rf.d_hat_mps2[0], u, rd.accel_cmd_mps2, cmd_dob)
+    if al.ambiguous:
+        return _unaligned_report(common, t, est, crit, values, skipped, doubts, warnings, notes)
 
     # 4. the load cell on the replay grid, through Q
     series, ld, q_v, windows, cover_warnings = _compare_step(

@@ -178,14 +178,21 @@ def tether_units(early: tuple | None, geom, t: np.ndarray, flight) -> np.ndarray
     return unit_vectors(geom, t, flight)
 
 
-def _alignment_step(early: tuple | None, t: np.ndarray, inp, d_force: np.ndarray,
+def early_alignment_fits(early: tuple | None, t: np.ndarray, inp, m: float, veh) -> bool:
+    """Whether the ``early`` alignment (:func:`_early_alignment`) was made for the replay
+    grid ``t`` [s] (of the inputs ``inp``), the mass ``m`` [kg] and ``veh``'s Q-filter: then
+    it is the report's (:func:`_alignment_step`), which needs no ``force`` estimate."""
+    return early is not None and early[0] == _alignment_key(t, inp.fs_hz, m, veh)
+
+
+def _alignment_step(early: tuple | None, t: np.ndarray, inp, d_force: np.ndarray | None,
                     u: np.ndarray | None, m: float, Q, veh, loadcell, crit, clock_offset_s,
                     drift_ppm) -> tuple[Any, list, list[str]]:
     """Step 3 of :func:`hexaid.report.build.build_report`: ``(Alignment, pulls on the cell's
-    clock, warnings)``; the ``early`` alignment (:func:`_early_alignment`) when it was made
-    for the same grid ``t`` [s], mass ``m`` [kg] and Q-filter, else :func:`_clock_alignment`
-    on the ``force`` estimate ``d_force`` [m/s², NED]."""
-    if early is not None and early[0] == _alignment_key(t, inp.fs_hz, m, veh):
+    clock, warnings)``; the ``early`` alignment (:func:`_early_alignment`) when it fits
+    (:func:`early_alignment_fits`; ``d_force`` may then be None), else
+    :func:`_clock_alignment` on the ``force`` estimate ``d_force`` [m/s², NED]."""
+    if early_alignment_fits(early, t, inp, m, veh):
         al, pulls_cell = early[1]
     else:
         al, pulls_cell = _clock_alignment(t, inp, d_force, u, m, Q, loadcell, crit,
