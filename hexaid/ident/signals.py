@@ -293,18 +293,21 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     if flight.has("hover_thrust"):
         h = flight.channel("hover_thrust")
         hover = hold(h.t_s, h.values, t)
+    gy = flight.channel("gyro") if flight.has("gyro") else None
+    gyro_on_grid = None          # the gyro on the grid, made once for the rates and the coupling
     rates_sp = rates = None
-    if attitude and flight.has("rates_sp") and flight.has("gyro"):
-        rs, gy = flight.channel("rates_sp"), flight.channel("gyro")
+    if attitude and flight.has("rates_sp") and gy is not None:
+        rs = flight.channel("rates_sp")
         if len(rs) >= 10 and rs.rate_hz > 0 and rs.t_s[0] < t[-1] and rs.t_s[-1] > t[0]:
             rates_sp = _on_grid(flight, rs, rs.values[:, :2], t, sources)
-            rates = gy.interp(t)[:, :2]
+            gyro_on_grid = gy.interp(t)
+            rates = gyro_on_grid[:, :2]
             rates_hz["rates_sp"], rates_hz["gyro"] = rs.rate_hz, gy.rate_hz
             if not (np.all(np.isfinite(rates_sp)) and np.all(np.isfinite(rates))):
                 rates_sp = rates = None
     gyro = None
-    if phi is not None and flight.has("gyro") and len(flight.channel("gyro")) >= 10:
-        gyro = flight.channel("gyro").interp(t)
+    if phi is not None and gy is not None and len(gy) >= 10:
+        gyro = gy.interp(t) if gyro_on_grid is None else gyro_on_grid
         gyro = gyro if np.all(np.isfinite(gyro)) else None
     if not np.all(np.isfinite(u4)) or not np.all(np.isfinite(thrust_sp)):
         raise InputError("cannot identify: non-finite thrust setpoint or acceleration samples",
