@@ -111,3 +111,18 @@ def test_figure_png_has_the_pixels_savefig_writes_without_their_alpha(fig_dpi, f
         assert rgba[..., 3].min() == 0
     np.testing.assert_array_equal(np.asarray(ours), rgba)
     assert round(ours.info["dpi"][0]) == 100
+
+
+def test_figure_png_gives_the_figure_back_at_its_own_dpi_when_drawing_fails():
+    """A figure whose drawing raises (a malformed mathtext label) keeps the caller's dpi:
+    :func:`figure_png` draws at 100 dpi and must restore the figure's own 72 even then."""
+    from matplotlib.figure import Figure
+
+    from hexaid.report.html import figure_png
+
+    f = Figure(figsize=(3.0, 2.0), dpi=72)
+    f.subplots().set_title(r"$\frac{1}$")            # mathtext's parser refuses it at draw time
+    with pytest.raises(ValueError):
+        figure_png(f)
+    assert f.dpi == 72
+    assert figure_png(Figure(figsize=(3.0, 2.0), dpi=72)).startswith(b"\x89PNG")

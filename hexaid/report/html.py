@@ -83,21 +83,23 @@ def figure_png(fig: Figure, dpi: int = 100) -> bytes:
 
     dpi0 = fig.dpi
     fig.set_dpi(dpi)
-    engine = fig.get_layout_engine()
-    if engine is not None:
-        engine.execute(fig)
-        # no engine at all (None; "none" leaves a placeholder), whatever the user's rc
-        # would otherwise install in its place
-        with matplotlib.rc_context({"figure.autolayout": False,
-                                    "figure.constrained_layout.use": False}):
-            fig.set_layout_engine(None)
-    canvas = FigureCanvasAgg(fig)
-    canvas.draw()
-    rgba = np.asarray(canvas.buffer_rgba())      # (height, width, 4) uint8
-    image = Image.fromarray(rgba, "RGBA")
-    if rgba[..., 3].min() == 255:                # opaque (not with a transparent rc)
-        image = image.convert("RGB")
-    fig.set_dpi(dpi0)
+    try:
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            engine.execute(fig)
+            # no engine at all (None; "none" leaves a placeholder), whatever the user's rc
+            # would otherwise install in its place
+            with matplotlib.rc_context({"figure.autolayout": False,
+                                        "figure.constrained_layout.use": False}):
+                fig.set_layout_engine(None)
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        rgba = np.asarray(canvas.buffer_rgba())      # (height, width, 4) uint8
+        image = Image.fromarray(rgba, "RGBA")
+        if rgba[..., 3].min() == 255:                # opaque (not with a transparent rc)
+            image = image.convert("RGB")
+    finally:
+        fig.set_dpi(dpi0)                            # the caller's figure as it was, even on an error
     info = PngImagePlugin.PngInfo()
     info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, "
                   "https://matplotlib.org/")
