@@ -682,6 +682,35 @@ def test_coarse_then_fine_grid_search_is_the_full_grid_search(whitened, monkeypa
     assert whitened or np.median(np.abs(errs)) < 0.02
 
 
+@pytest.mark.parametrize("whitened", [False, True])
+def test_refined_offset_against_a_threshold_is_the_exact_ones(whitened):
+    """_refine_offset with ``threshold`` (a pull's correlation only compared with min_peak:
+    Newton's last value stands in for a correlation over the window) returns the offset of
+    the call without it bit for bit and a correlation on the same side of every threshold
+    tried, within 1e-12 of the exact one; at a threshold within the screen's margin of the
+    correlation it is the exact correlation itself."""
+    from hexaid.report import align_refine as ar
+
+    plain, white, starts = _gusty_records(3)
+    obj = ar._Objective(*[np.asarray(v, float) for v in (white if whitened else plain)])
+    rng = np.random.default_rng(4)
+    screened = 0
+    for s in starts:
+        for _ in range(4):
+            w = (s - rng.uniform(0.0, 2.0), s + rng.uniform(8.0, 20.0))
+            o0 = 10.0 + rng.uniform(-0.03, 0.03)
+            o, r = ar._refine_offset(obj, o0, 300e-6, 0.05, w)
+            assert r == obj.r(o, 300e-6, w)
+            for thr in (0.0, 0.3, 0.8, r - 1e-3, r + 1e-3, r, r - 1e-10, r + 1e-10):
+                o_t, r_t = ar._refine_offset(obj, o0, 300e-6, 0.05, w, threshold=thr)
+                assert o_t == o and (r_t > thr) == (r > thr)
+                assert abs(r_t - r) <= 1e-12
+                screened += r_t != r
+                if abs(r - thr) < 1e-9:
+                    assert r_t == r         # too close to tell: correlated exactly
+    assert screened > 0                     # the shortcut was taken
+
+
 @pytest.mark.parametrize("columns", [1, 3])
 def test_regression_residual_is_lstsq_with_an_intercept(columns):
     """align_refine._regression_residual (normal equations of the centred records) against

@@ -504,8 +504,10 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
     95 % interval.  The judge's correlation, when there is one, is the one the thresholds
     and the report use.  The other arguments are carried into the :class:`Alignment`.
 
-    Returns the alignment without its interval (``offset_ci95_s`` None) and a function
-    (no arguments) that returns it with the interval."""
+    Returns the alignment without its interval (``offset_ci95_s`` None) and, with a judge,
+    without its correlation (``peak_correlation`` NaN: a search made again needs neither,
+    and the judge's correlation is one over the whole record), and a function (no
+    arguments) that returns it with both."""
     t_log, fs, drift_ppm = rules.t_log, rules.fs, rules.drift_ppm
     obj_a, judge, min_peak = s.objective, s.judge, rules.min_peak
     d_fixed = 0.0 if drift_ppm is None else float(drift_ppm) * 1e-6
@@ -519,8 +521,6 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
     o_fin, d_fin, r_fin, drift_method = _final_offset(obj_a, per, o0, d_fixed, drift_ppm,
                                                       fit_drift, fs, span, rules.drift_min_span_s,
                                                       correlate=judge is None)
-    if judge is not None:
-        r_fin = judge.r(o_fin, d_fin)
     al = Alignment(clock_offset_s=o_fin, drift_ppm=d_fin * 1e6, method="cross-correlation",
                    drift_method=drift_method, peak_correlation=r_fin,
                    second_peak_correlation=second if np.isfinite(second) else None,
@@ -534,7 +534,8 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
         ci = _offset_interval(_offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge),
                               o_fin, with_drift=fit_drift,
                               sigma_s=obj_a.shift_sigma(o_fin, d_fin))
-        return dataclasses.replace(al, offset_ci95_s=ci)
+        r = r_fin if judge is None else judge.r(o_fin, d_fin)
+        return dataclasses.replace(al, offset_ci95_s=ci, peak_correlation=r)
 
     return al, with_interval
 

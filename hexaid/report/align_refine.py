@@ -100,6 +100,11 @@ class _Objective:
         sx = self.px[a1] - self.px[a0]
         return sx, float(self.pxx[a1] - self.pxx[a0] - np.sum(sx * sx) / (a1 - a0))
 
+    def same_samples(self, offset_s: float, other_s: float, drift: float,
+                     window: tuple[float, float] | None = None) -> bool:
+        """Whether the offsets [s] correlate the same log samples (:meth:`_overlap`)."""
+        return self._overlap(offset_s, drift, window)[:2] == self._overlap(other_s, drift, window)[:2]
+
     def r(self, offset_s: float, drift: float, window: tuple[float, float] | None = None
           ) -> float:
         """Pearson correlation over the log samples (in ``window`` [s, log clock]) whose
@@ -263,14 +268,20 @@ def _coloured_var(e: np.ndarray, d: np.ndarray, L: int) -> float:
 
 
 def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float,
-                   window: tuple[float, float] | None = None, correlate: bool = True
-                   ) -> tuple[float, float]:
+                   window: tuple[float, float] | None = None, correlate: bool = True,
+                   threshold: float | None = None) -> tuple[float, float]:
     """The offset [s] within ``o0 ± half_width_s`` where ``obj`` correlates best (drift
     ``drift`` [-], over ``window`` [s, log clock]), with that correlation (NaN without
     ``correlate``, for a caller that takes another's: a whitened search's judge).  A search
     wider than ``_GRID_STEP_S`` first takes the best of a grid of that step (the whitened
     records' correlation has ripples a bounded scalar search can stop on), then refines
-    around it."""
+    around it.
+
+    ``threshold``: the caller only compares the correlation with it (a pull's against
+    ``min_peak``).  The correlation returned is then Newton's at its last point, a step of
+    under :data:`_NEWTON_TOL_S` before the offset returned, when that lies farther from the
+    threshold than the step can change it (:func:`_on_the_same_side`): on the same side as
+    the correlation at the offset, without a correlation over the window more (issue 18)."""
     lo, hi = o0 - half_width_s, o0 + half_width_s
     start = o0
     if half_width_s > _GRID_STEP_S:
@@ -281,14 +292,35 @@ def _refine_offset(obj: _Objective, o0: float, drift: float, half_width_s: float
         start = float(grid[k])
     # Newton's steps from the best of the grid (the same maximum as the bounded search,
     # to rounding instead of to its xatol of 1 µs), the bounded search when they fail
-    found = newton_maximum(lambda p: obj.derivatives(float(p[0]), drift, window),
-                           [start], [lo], [hi], [_NEWTON_TOL_S])
+    last: list = []             # the point and derivatives of Newton's last evaluation
+
+    def derivs(p: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        last[:] = [float(p[0]), obj.derivatives(float(p[0]), drift, window)]
+        return last[1]
+
+    found = newton_maximum(derivs, [start], [lo], [hi], [_NEWTON_TOL_S])
     if found is not None:
         o = float(found[0])
-        return o, obj.r(o, drift, window) if correlate else float("nan")
+        if not correlate:
+            return o, float("nan")
+        if (threshold is not None and _on_the_same_side(last[1], o - last[0], threshold)
+                and obj.same_samples(o, last[0], drift, window)):
+            return o, float(last[1][0])
+        return o, obj.r(o, drift, window)
     res = minimize_scalar(lambda o: -obj.r(o, drift, window), method="bounded",
                           bounds=(lo, hi), options={"xatol": 1e-6})
     return float(res.x), float(-res.fun)
+
+
+def _on_the_same_side(derivs: tuple[float, np.ndarray, np.ndarray], step_s: float,
+                      threshold: float) -> bool:
+    """Whether the correlation a step of ``step_s`` [s] from a point lies on the same side of
+    ``threshold`` as its value there (``derivs``: ``(r, gradient, Hessian)`` there, from
+    :meth:`_Objective.derivatives`): their distance exceeds the step's first- and
+    second-order change (the latter doubled) and 1e-9 for the two formulas' rounding."""
+    r, g, h = derivs
+    change = abs(float(g[0]) * step_s) + abs(float(h[0, 0])) * step_s * step_s + 1e-9
+    return abs(r - threshold) > change
 
 
 def _best_on_grid(obj: _Objective, grid: np.ndarray, drift: float,
@@ -350,7 +382,7 @@ def _pull_offsets(obj: _Objective, windows: list[tuple[float, float]], o0: float
         tm = 0.5 * (w0 + w1)
         start = o0 + d_fixed * tm
         o_k, r_k = _refine_offset(obj, start - d_window * tm, d_window, _PULL_SEARCH_S, (w0, w1),
-                                  correlate=judge is None)
+                                  correlate=judge is None, threshold=min_peak)
         if judge is not None:
             r_k = judge.r(o_k, d_window, (w0, w1))
         o_k += d_window * tm
@@ -433,7 +465,7 @@ def _offsets_at0(obj: _Objective, windows: list[tuple[float, float]], o_fin: flo
     at0 = []
     for w0, w1 in windows:
         o_k, r_k = _refine_offset(obj, o_fin, d_fin, _PULL_SEARCH_S, (w0, w1),
-                                  correlate=judge is None)
+                                  correlate=judge is None, threshold=min_peak)
         if judge is not None:
             r_k = judge.r(o_k, d_fin, (w0, w1))
         if r_k > min_peak and abs(o_k - o_fin) < 0.95 * _PULL_SEARCH_S:
