@@ -96,12 +96,26 @@ def test_the_lag_is_subtracted_from_the_attitude_loop_only():
 
 def test_a_long_record_is_worked_on_windows_around_its_blocks():
     """The whole record unless the padded blocks cover under half of it; then the merged
-    padded blocks (clipped to the record)."""
+    padded blocks (clipped to the record), each lengthened to a 5-smooth number of samples
+    into the record beside it (its end first, then its start; a window without room
+    stays), never overlapping another."""
+    from scipy.fft import next_fast_len
+
     from hexaid.ident.estimator_lag import _windows
 
     assert _windows([(100, 600), (600, 1100)], 1200, 50) == [(0, 1200)]
     blocks = [(100, 200), (230, 330), (5000, 5100), (9950, 10000)]
-    assert _windows(blocks, 10_000, 50) == [(50, 380), (4950, 5150), (9900, 10000)]
+    # 330 -> 360 samples, 200 stays (5-smooth), the last one's 100 too (at the record's end)
+    assert _windows(blocks, 10_000, 50) == [(50, 410), (4950, 5150), (9900, 10000)]
+    # 8042 samples (2 x 4021) -> 8100: the end has room
+    assert _windows([(2000, 8042)], 100_000, 1000) == [(1000, 9100)]
+    # at the record's end the start moves back
+    assert _windows([(92_958, 99_000)], 100_000, 1000) == [(91_900, 100_000)]
+    # 8 samples to the next window: the first stays, the second grows (2950 -> 3000), the
+    # third too (2101 -> 2160)
+    w = _windows([(1000, 7042), (9050, 10_000), (30_000, 30_101)], 100_000, 1000)
+    assert w == [(0, 8042), (8050, 11_050), (29_000, 31_160)]
+    assert [b - a for a, b in w][1:] == [next_fast_len(2950, True), next_fast_len(2101, True)]
 
 
 def test_an_implausible_integration_interval_is_not_used():

@@ -132,11 +132,24 @@ def body_rate_of_quat(t_s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.nd
 
 def _windows(blocks, n: int, pad: int) -> list[tuple[int, int]]:
     """``[(0, n)]``, or on a long record (the blocks, each padded by ``pad`` samples, cover
-    less than half of it) the merged padded blocks."""
+    less than half of it) the merged padded blocks, each lengthened to the next 5-smooth
+    number of samples (``2^a 3^b 5^c``: :func:`scipy.fft.next_fast_len`) into the record
+    beside it where that has room (its end first, then its start; never into the next
+    window, so that no block is in two): the windows' transforms at a length with a large
+    prime factor took 15-20 times as long (8042 = 2 x 4021 samples: about 1 ms against
+    0.06 for 8100; 9 of the 16 windows of the 60-minute benchmark flight, issue 18)."""
+    from scipy.fft import next_fast_len
+
     out = padded_ranges(blocks, n, pad, pad)
     if sum(w1 - w0 for w0, w1 in out) >= 0.5 * n:
         return [(0, n)]
-    return out
+    grown: list[tuple[int, int]] = []
+    for j, (w0, w1) in enumerate(out):
+        m = next_fast_len(w1 - w0, real=True)
+        end = min(w0 + m, out[j + 1][0] if j + 1 < len(out) else n)
+        start = max(end - m, grown[-1][1] if grown else 0)
+        grown.append((start, end) if end - start == m else (w0, w1))
+    return grown
 
 
 def _none(why: str, gyro_lag: float = float("nan")) -> EstimatorLag:
