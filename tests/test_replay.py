@@ -271,6 +271,32 @@ def test_inputs_resampled_once_equal_each_vehicles_own_resampling(circle_flight)
             prepare_inputs(fl, veh, resampled=own)     # scaled already: never scaled twice
 
 
+def test_inputs_without_the_arrays_the_replays_never_read_give_the_same_replays(circle_flight):
+    """The report resamples without the specific force (resample_inputs(specific_force=
+    False)) and sends its worker the inputs without the attitude (build._for_dob_replay):
+    every other array is the full resampling's bit for bit, and the dob replay from the
+    slimmed inputs (the force replay from those without the specific force) gives the same
+    d̂, commands and consistency check bit for bit."""
+    from hexaid.dob.replay import prepare_inputs, resample_inputs
+    from hexaid.report.build import _for_dob_replay
+
+    _, fl, veh = circle_flight
+    full = resample_inputs(fl)
+    lean = resample_inputs(fl, specific_force=False)
+    assert lean.specific_force is None and full.specific_force.shape == full.quat.shape[:1] + (3,)
+    _inputs_equal(prepare_inputs(fl, veh, resampled=dataclasses.replace(
+        lean, specific_force=full.specific_force)), prepare_inputs(fl, veh, resampled=full))
+    sent = _for_dob_replay(lean)
+    assert sent.quat is None and lean.quat is not None      # the caller's inputs are kept
+    for mode, base in (("dob", sent), ("force", lean)):
+        a = replay(fl, veh, mode=mode, inputs=prepare_inputs(fl, veh, resampled=full))
+        b = replay(fl, veh, mode=mode, inputs=prepare_inputs(fl, veh, resampled=base))
+        for name in ("d_hat_mps2", "accel_cmd_mps2", "accel_cmd_dob_mps2", "t_s"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), (mode, name)
+        assert a.consistency == b.consistency and a.warnings == b.warnings
+        assert np.abs(a.d_hat_mps2).max() > 0.1
+
+
 def _airborne_with_every_signal(flight, vehicle):
     """airborne_intervals' in-air test on the full identification signals (with the
     attitude), as it was made before it left the angles out."""

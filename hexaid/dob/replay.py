@@ -95,7 +95,8 @@ class ReplayInputs:
     ----------
     t_s : (N,) [s]
     fs_hz : float [Hz]
-    specific_force : (N, 3) [m/s², body FRD]
+    specific_force : (N, 3) or None [m/s², body FRD]
+        None when :func:`resample_inputs` was asked not to keep it (no replay reads it).
     quat : (N, 4) measured attitude [w, x, y, z]
     euler_rad : (N, 3) its ZYX Euler angles [φ, θ, ψ]
     accel_minus_g : (N, 3) ``a - g Z_e = R(q) f`` [m/s², NED]
@@ -109,7 +110,7 @@ class ReplayInputs:
 
     t_s: np.ndarray
     fs_hz: float
-    specific_force: np.ndarray
+    specific_force: np.ndarray | None
     quat: np.ndarray
     euler_rad: np.ndarray
     accel_minus_g: np.ndarray
@@ -258,10 +259,15 @@ def thrust_scale(flight: Flight, vehicle: Vehicle) -> tuple[float, str]:
 
 
 def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | None = None,
-                    t1_s: float | None = None) -> ReplayInputs:
+                    t1_s: float | None = None, specific_force: bool = True) -> ReplayInputs:
     """The part of :func:`prepare_inputs` that needs no vehicle: the recorded signals on the
     uniform grid at the IMU rate, with the thrust command ``r_d[:, 2]`` the unscaled
     setpoint (``thrust_scale_n`` NaN).
+
+    With ``specific_force`` False the inputs' ``specific_force`` is None: neither the
+    replays nor the report's clock alignment read it (they read ``accel_minus_g``, made
+    from it), and an hour's flight then holds 21.6 MB less, which is neither kept nor
+    sent to the report's worker (issue 18).  The other arrays are the same.
 
     :func:`prepare_inputs` with ``resampled=`` this scales it by the vehicle's thrust scale:
     the result equals ``prepare_inputs(flight, vehicle, rate_hz, t0_s, t1_s)`` bit for bit,
@@ -306,7 +312,8 @@ def resample_inputs(flight: Flight, rate_hz: float | None = None, t0_s: float | 
     a_minus_g = by_rows(rotate_body_to_earth, q, f)
     euler = by_rows(quat_to_euler, q)
     q_sp, r_d, accel_sp, acc_src = wait()
-    return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f, quat=q, euler_rad=euler,
+    return ReplayInputs(t_s=t, fs_hz=fs, specific_force=f if specific_force else None,
+                        quat=q, euler_rad=euler,
                         accel_minus_g=a_minus_g, r_d=r_d, quat_sp=q_sp, accel_sp=accel_sp,
                         accel_sp_source=acc_src, thrust_scale_n=float("nan"),
                         thrust_scale_source="unscaled (resample_inputs)")

@@ -326,7 +326,7 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
             # no vehicle) and for the replays after the identification
             resampled = _resampled(flight)
             replayed = None if resampled is None else worker.submit(
-                _replayed, there, identified.earlier, resampled)
+                _replayed, there, identified.earlier, _for_dob_replay(resampled))
             early = _early_alignment(*early_args, resampled)
             _tau_bounds_beside(vehicle)
             return early, resampled, replayed
@@ -337,6 +337,14 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
         replays = None if replayed is None else (
             *_with_inputs(_prepared(flight, veh, resampled), (replayed(),)), None)
     return veh, notes, ident, substituted, early, resampled, replays
+
+
+def _for_dob_replay(resampled):
+    """``resampled`` without the measured attitude ``quat``, which the ``dob`` replay never
+    reads (the ``force`` replay and the clock alignment, here, do): what the worker is sent
+    for :func:`_replayed`, 28.8 MB less on an hour's flight to write into shared memory
+    (issue 18).  The replay is the same (:func:`hexaid.dob.replay.replay`)."""
+    return dataclasses.replace(resampled, quat=None)
 
 
 def _replayed(flight, identified: tuple, resampled) -> Any:
@@ -425,7 +433,8 @@ def _resampled(flight):
     from hexaid.errors import HexaidError
 
     try:
-        return resample_inputs(flight)
+        # without the specific force, which neither the replays nor the alignment read
+        return resample_inputs(flight, specific_force=False)
     except HexaidError:
         return None
 
