@@ -366,6 +366,31 @@ def test_report_on_two_processes_equals_the_serial_report(sample_inputs, tmp_pat
     assert serial.passed
 
 
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_report_that_releases_the_log_equals_one_that_does_not(sample_inputs, jobs):
+    """build_report(release_log=True), as the command line calls it, removes from the
+    flight the channels it no longer reads after its replays (all but the position): the
+    report is the one that keeps the flight whole, bit for bit, with the vehicle's models and
+    with the models identified in the worker (or here with one job)."""
+    from hexaid.report import build_report
+    from hexaid.report.build import KEPT_AFTER_REPLAYS
+    from hexaid.report.write import report_json_text
+
+    fl, veh, lc = sample_inputs
+    bare = veh.replace(T_th_s=None, zeta=None, thrust_scale_n=None, delays_s={})
+    for v in (veh, bare):
+        whole = build_report(fl, v, lc, jobs=jobs)
+        mine = dataclasses.replace(fl, channels=dict(fl.channels))     # the module's flight kept
+        released = build_report(mine, v, lc, jobs=jobs, release_log=True)
+        assert sorted(mine.channels) == sorted(KEPT_AFTER_REPLAYS) and len(fl.channels) > 5
+        assert report_json_text(released) == report_json_text(whole)
+        for f in dataclasses.fields(whole.series):
+            a, b = getattr(whole.series, f.name), getattr(released.series, f.name)
+            if isinstance(a, np.ndarray):
+                assert a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True), f.name
+        assert whole.identification is None or whole.identification["identified"]
+
+
 def test_report_cli_reads_the_load_cell_error_first(tmp_path):
     """Log and load cell are read on two processes; a broken load cell is still reported as
     when they are read one after the other."""

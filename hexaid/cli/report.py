@@ -177,7 +177,8 @@ def run(args) -> int:
                                   vehicle_path=paths.vehicle, on_stage=w.set_stage,
                                   while_identifying=lambda: _while_identifying(worker),
                                   worker=worker, on_figures=lambda draft, keys: drawn.append(
-                                      early_figures(draft, keys, worker=worker)))
+                                      early_figures(draft, keys, worker=worker)),
+                                  release_log=True)   # read for this report alone
             report = _with_numeric_warnings(report)
             w.set_stage("writing the figures and files")
             out = write_report(report, args.out,

@@ -439,6 +439,19 @@ def _resampled(flight):
         return None
 
 
+#: the log's channels the report reads after its replays (the tether's direction for an
+#: anchor geometry, :func:`~hexaid.report.loadcell_disturbance.unit_vectors`)
+KEPT_AFTER_REPLAYS = ("position",)
+
+
+def _release_channels(flight) -> None:
+    """Remove from ``flight.channels`` every channel but :data:`KEPT_AFTER_REPLAYS`
+    (``build_report(release_log=True)``): their arrays are freed here once nothing else
+    holds them (the worker has its own copy)."""
+    for name in [n for n in flight.channels if n not in KEPT_AFTER_REPLAYS]:
+        del flight.channels[name]
+
+
 def _vehicle_used(veh, inp, missing: list[str]) -> dict:
     """The thrust model, scale [N], delays [s], Q-filter and mass [kg] the replays used."""
     return {
@@ -534,7 +547,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                  clock_offset_s: float | None = None, drift_ppm: float | None = None,
                  vehicle_path: Path | None = None, dob_replay=None,
                  jobs: int | None = None, on_stage=None, while_identifying=None,
-                 on_figures=None, worker=None) -> Report:
+                 on_figures=None, worker=None, release_log: bool = False) -> Report:
     """The acceptance report of one flight against its load cell.
 
     Parameters
@@ -583,6 +596,13 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
         The process that identifies (default one forked for it, with ``jobs``): the
         command line forks it before the log is read, so that it imports the
         identification's modules (scipy.signal, scipy.stats) while the log is read.
+    release_log : bool
+        Remove from ``flight.channels`` the channels the report no longer reads once its
+        replays are made (all but :data:`KEPT_AFTER_REPLAYS`: the IMU, the attitude and the
+        setpoints, about 170 MB on an hour's flight), so that this process makes its metrics
+        and figures' data in their memory instead of growing (issue 18: on this machine a
+        fresh page costs about 1 ms/MB of system time).  For a caller that reads the log for
+        this report alone (the command line); default False (``flight`` left whole).
 
     Returns
     -------
@@ -617,6 +637,8 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     if replays is None:
         stage("replaying the DOB")
     inp, rd, rf = replays or _replays(flight, veh, None if missing else dob_replay, resampled)
+    if release_log:     # the replays are made (the force replay needs only ``inp``)
+        _release_channels(flight)
     warnings += rd.warnings
     notes += [n for n in rd.notes if n not in notes]
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
