@@ -446,6 +446,37 @@ def test_delay_basis_equals_simulate_packed_on_packed_runs():
         np.testing.assert_allclose(fun([delay, 0.1]), ref, rtol=0, atol=2e-9 * np.max(np.abs(ref)))
 
 
+def test_packed_residuals_of_a_high_order_model_are_its_simulation_after_three_delays():
+    """The PX4 cascade (default gains) through a second-order rotor lag is of order 9, where
+    a DelayBasis's per-state responses differ from the simulation by about 0.5 % of the
+    response: packed_residuals checks the basis's first answer and keeps simulating, so a
+    fit of the delay alone (three delays or more, the model fixed) gets the simulation's
+    residual (on main it got the basis's, and a fit % of the session-12 cascade flight's
+    roll fell from 96 to -38 % at the same parameters)."""
+    from hexaid.core.cascade import cascade_coeffs
+    from hexaid.ident.autopilot import read_autopilot
+
+    loop = read_autopilot({"MC_ROLL_P": 6.5, "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_I": 0.2,
+                           "MC_ROLLRATE_D": 0.003, "MC_ROLLRATE_K": 1.0, "IMU_GYRO_CUTOFF": 40.0,
+                           "IMU_DGYRO_CUTOFF": 30.0})["roll"]
+    num, den = cascade_coeffs(loop, 106.0, (np.array([1.0]), np.array([1.37e-05, 3.7e-02, 1.0])))
+    assert den.size - 1 == 9
+    rng = np.random.default_rng(3)
+    fs = 250.0
+    u = np.repeat(rng.normal(0.0, 0.06, 400), 25)            # steps held 0.1 s
+    runs = [(0, 4000, [(500, 4000)]), (5000, 10000, [(5500, 10000)])]
+    pk = PackedRuns.from_runs(runs)
+    up = pk.pack(u)
+    ref = simulate_packed(num, den, up, fs, pk, delay_s=0.045)
+    basis_err = np.abs(DelayBasis(num, den, up, fs, pk).response(0.045) - ref).max()
+    assert basis_err > 1e-4 * np.abs(ref).max()              # the basis does not hold here
+    y = rng.standard_normal(u.size)
+    fun, yr, _ = packed_residuals(u, y, fs, runs, None, lambda x: (num, den, x[0], 1.0, 0.0))
+    for delay in (0.04, 0.041, 0.045, 0.05):
+        exact = yr - simulate_packed(num, den, up, fs, pk, delay_s=delay)[pk.pick]
+        np.testing.assert_allclose(fun([delay]), exact, rtol=0, atol=1e-12)
+
+
 def test_coarse_ranges_spread_whole_ranges():
     ranges = [(k * 2000, k * 2000 + 1250) for k in range(60)]       # 60 windows of 5 s
     assert coarse_ranges(ranges, 75000) is None                      # all fit: no coarse stage

@@ -369,6 +369,10 @@ def simulate_packed(num: Sequence[float], den: Sequence[float], u_packed: np.nda
 
 #: [s] the longest input delay a :class:`DelayBasis` holds (the fits search up to 0.5 s)
 BASIS_MAX_DELAY_S = 0.6
+#: largest difference of a :class:`DelayBasis` response from the simulation's, relative to
+#: the response's peak, for :func:`packed_residuals` to use the basis (rounding: 1e-8 on
+#: the order-7 cascade; the order-9 cascade through a rotor lag: 6e-3)
+BASIS_RTOL = 1e-6
 
 
 class DelayBasis:
@@ -498,17 +502,29 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
     y_f, one_f = (yr, 1.0) if filt is None else (filt(yr, lengths), filt(np.ones(yr.size), lengths))
     # the delays seen with the current (num, den): from the third a DelayBasis answers
     # (a fit of the delay alone, the model fixed)
-    same: dict = {"model": None, "delays": set(), "basis": None}
+    same: dict = {"model": None, "delays": set(), "basis": None, "checked": False}
 
     def response(num, den, model_key, delay):
         if same["model"] != model_key:
-            same.update(model=model_key, delays=set(), basis=None)
+            same.update(model=model_key, delays=set(), basis=None, checked=False)
         same["delays"].add(delay)
         if same["basis"] is None and len(same["delays"]) >= 3:
             same["basis"] = DelayBasis(num, den, u_p, fs_hz, pk)
         basis = same["basis"]
-        if basis is not None and basis.holds(delay):
-            return basis.response(delay, at=pk.pick)
+        if isinstance(basis, DelayBasis) and basis.holds(delay):
+            fast = basis.response(delay, at=pk.pick)
+            if same["checked"]:
+                return fast
+            # the basis's per-state responses lose precision on high-order models (the
+            # cascade through a second-order rotor lag, order 9: 0.5 % of the response):
+            # its first answer is checked against the simulation, and the model simulated
+            # from then on when they differ beyond rounding
+            exact = simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work, shift=shift)[pk.pick]
+            if np.abs(fast - exact).max() <= BASIS_RTOL * max(float(np.abs(exact).max()), 1e-300):
+                same["checked"] = True
+                return fast
+            same["basis"] = False
+            return exact
         return simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work, shift=shift)[pk.pick]
 
     def fun(x):
