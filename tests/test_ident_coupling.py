@@ -123,3 +123,53 @@ def test_coupling_terms_are_the_whole_records_inside_the_runs_and_zero_outside(a
     y = coupling_response(sig, axis, pid, 0.03, inertia, rotor, runs, 0.97)
     y_whole = coupling_response(sig, axis, pid, 0.03, inertia, rotor, runs, 0.97, whole)
     assert np.array_equal(y, y_whole) and np.abs(y).max() > 1e-4
+
+
+def test_px4_cascade_roll_delay_under_a_pitch_swing_is_the_injected_one(tmp_path):
+    """The coupling is not taken out on the autopilot's cascade, and need not be: PX4's
+    attitude P acts on the body-frame rotation error ``2 q_e`` and its rate loop on the body
+    rates, so the Euler-rate excess ``k`` never enters the loop's error (the body-frame
+    error obeys ``ė = ω_d - ω``); the Euler angle departs from the body-frame tracking only
+    by ``∫ (k - k_d)``, about ``-sin θ · δψ`` (yaw error times pitch), and the gyroscopic
+    acceleration is about 1 % of the loop's stiffness (docs/method.md, "Session 12: the
+    coupling on the autopilot's cascade").  A 30 s PX4-profile ident flight with a pilot's
+    pitch swing of 0.25 rad at 0.8 Hz on top of the excitation (θ 0.24 rad rms, q 1.2 rad/s
+    rms over the chosen segments, as large as the paper loops' after a tether pull): roll's
+    T_d and T_d_direct within 1.5 ms of truth.json's injected delay, and its interval holds
+    it.  (Taking ``k`` out through the cascade as eq. 14 needs moves them by +5 / +6 ms.)"""
+    import dataclasses
+    import json
+    import math
+
+    from hexaid.ident import identify
+    from hexaid.io import Vehicle, read_flight
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import write_flight_folder
+    from hexaid.sim.profiles import px4
+    from hexaid.sim.scenarios import ident
+
+    scen = ident(seed=0, duration_s=30.0, vehicle=px4())
+    shaped = scen.config.excitation
+
+    def excitation(t):
+        roll, pitch, thrust = shaped(t)
+        if t >= 3.0:            # the swing fades in over 2 s
+            pitch += 0.25 * math.sin(2 * math.pi * 0.8 * t) * min(1.0, (t - 3.0) / 2.0)
+        return roll, pitch, thrust
+
+    scen = dataclasses.replace(scen, config=dataclasses.replace(scen.config, excitation=excitation))
+    d = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", 0)
+    truth = json.loads((d / "truth.json").read_text())
+    flight = read_flight(d / "flight.ulg")
+    res = identify(flight, Vehicle.load(d / "vehicle.toml"))
+    idx = np.concatenate([np.arange(a, b) for a, b in res.selection.ranges])
+    from hexaid.ident.signals import prepare_signals
+
+    sig = prepare_signals(flight, 2.1)
+    assert np.std(sig.theta[idx]) > 0.2 and np.std(sig.gyro[idx, 1]) > 1.0      # the swing
+    roll = res.channels["roll"]
+    assert roll.loop == "attitude" and "log parameters (PX4" in res.attitude_model.sources["roll"]
+    want = truth["delays_s"]["roll"]
+    assert abs(roll.T_d_s - want) < 0.0015 and abs(roll.T_d_direct_s - want) < 0.0015
+    lo, hi = roll.ci95["T_d"]
+    assert lo <= want <= hi
