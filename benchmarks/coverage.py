@@ -11,9 +11,9 @@ T_d_direct) holds the truth of ``truth.json``.  It prints the coverage per param
 (target 90-98 %) and the spread of the errors over the stated σ (1 for honest intervals).
 With per-motor dynamics (``--factors motors``, and the ``realistic`` profile) the thrust
 model is out of its class: T_th and ζ then have no truth and are left out, and the
-second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval, extended to
-hold the mean lag of the fit at ζ's upper bound when the data do not reject it:
-``thrust.lag_profile``) is compared with the motors' T_m; K is the static thrust per unit
+second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval, its union
+with the interval of the mean lag of the fit at ζ's upper bound, ζ held, when the data do not
+reject that fit: ``thrust.lag_profile``) is compared with the motors' T_m; K is the static thrust per unit
 command (with battery sag the flight's mean K, ``K_mean``).
 
 Each attitude channel is compared with the truth of the loop it reports: the injected
@@ -77,9 +77,10 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
         lp = th.lag_profile or {}
         if lp.get("used"):
             # the fit at ζ's bound, which the data do not reject (thrust.lag_profile): the
-            # interval holds its mean lag too, as the reported T_th and ζ intervals hold its values
-            there = 2 * lp["zeta"] * lp["T_th"]
-            lo, hi = min(lo, there), max(hi, there)
+            # union with that fit's own interval of its mean lag (ζ held: 2ζ times T_th's), as
+            # the reported T_th and ζ intervals are the unions of the two fits' intervals
+            t_lo, t_hi = lp.get("ci95", {}).get("T_th", (lp["T_th"], lp["T_th"]))
+            lo, hi = min(lo, 2 * lp["zeta"] * t_lo), max(hi, 2 * lp["zeta"] * t_hi)
         want["mean_lag_2zT"] = (lag, v.realism.motor_T_s, (lo, hi))
     loops = {}
     for ch, c in idn.channels.items():

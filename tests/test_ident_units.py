@@ -843,3 +843,97 @@ def test_lag_profile_threshold_is_the_covariances_interval_for_a_quadratic_cost(
     for z_hi in (x_hat[1] + 101 * sd[1], x_hat[1] + 1e-5):
         f.hi = [10.0, z_hi, 10.0]
         assert _lag_profile(f, fr, naive, [(0, n)]) is None
+
+
+def test_lag_profile_held_interval_is_the_conditional_least_squares_one():
+    """The fit at ζ's bound reports its own interval, ζ held (thrust_fit._held_covariance),
+    on a linear least-squares problem whose answer is closed form: with ζ fixed, K's
+    variance is ``σ² / (x_Kᵀ x_K)``, which is also the Schur complement
+    ``Σ_KK - Σ_Kζ² / Σ_ζζ`` of the free fit's covariance, smaller than ``Σ_KK`` by
+    ``1 - ρ²`` when K and ζ trade along a ridge (here ρ = 0.92: the free fit's σ is 2.5
+    times the held one's).  The data are simulated with ζ at the bound, and of the 240
+    draws the profile is used on those whose ζ estimate lies below the bound within the
+    threshold (about half; under Gaussian noise K's held estimate is independent of ζ's
+    free one, so that choice does not bias it): the held interval ``K_b ± 1.96 σ_K|ζ``
+    covers the true K in 0.91-0.99 of them (96 % of 109 measured), so the union with the
+    free fit's interval covers at least that, while the free fit's interval moved to
+    ``K_b`` (the rule before session 12) would be 2.5 times as wide."""
+    from functools import partial
+    from types import SimpleNamespace
+
+    from hexaid.ident.fit import Z95
+    from hexaid.ident.thrust_fit import _held_covariance, _lag_profile
+
+    n, sigma = 400, 0.1
+    t = np.linspace(0.0, 1.0, n)
+    rng0 = np.random.default_rng(11)
+    a = np.sin(2 * np.pi * 3 * t) + 0.3 * rng0.normal(size=n)
+    b = -(a + 0.33 * rng0.normal(size=n))          # K and ζ trade: correlated regressors
+    X = np.stack([a - a.mean(), b - b.mean(), np.ones(n)], axis=1)   # (K, zeta, offset)
+    names = ("K", "zeta", "offset")
+    theta = np.array([1.5, 0.8, 0.2])               # the truth: ζ at the bound 0.8
+    exact_sd = sigma / np.sqrt(X[:, 0] @ X[:, 0])
+    P = np.linalg.inv(X[:, :2].T @ X[:, :2])
+    ridge = 1.0 / np.sqrt(1.0 - P[0, 1] ** 2 / (P[0, 0] * P[1, 1]))
+    covered, ratios = 0, []
+    for k in range(240):
+        rng = np.random.default_rng(100 + k)
+        y = X @ theta + rng.normal(0.0, sigma, n)
+
+        def raw(x, y=y):
+            return y - X @ np.asarray(x)
+        x_hat = np.linalg.lstsq(X, y, rcond=None)[0]
+        r = raw(x_hat)
+        naive = np.linalg.inv(X[:, :2].T @ X[:, :2])
+        cov = np.zeros((3, 3))
+        cov[:2, :2] = naive * float(r @ r) / (n - 3)
+        fr = SimpleNamespace(x=x_hat, std=np.sqrt(np.diag(cov)), cov=cov)
+        # the bound at 0.8; the profile is computed when it is within its threshold
+        f = SimpleNamespace(names=names, lo=[-10.0, -10.0, -10.0], hi=[10.0, 0.8, 10.0],
+                            scale=[1.0, 1.0, 1.0], make_fun=lambda rr, raw=raw: (raw, [n]))
+        out = _lag_profile(f, fr, naive, [(0, n)],
+                           partial(_held_covariance, f, raw, np.asarray, np.asarray, [n], {}))
+        if out is None or not out["used"]:
+            continue                 # ζ's estimate past the bound or beyond its threshold
+        sd_b = np.sqrt(out["cov"][0, 0])
+        assert out["cov"][1, 1] == 0.0 and out["cov"][0, 1] == 0.0
+        # the Schur complement of the free fit's covariance: the same conditional variance
+        schur = cov[0, 0] - cov[0, 1] ** 2 / cov[1, 1]
+        ratios.append((sd_b / exact_sd, sd_b ** 2 / schur))
+        covered += abs(out["x"][0] - theta[0]) <= Z95 * sd_b
+        # the free fit's width holds the ridge: 1 / sqrt(1 - ρ²) times the conditional one
+        assert np.sqrt(cov[0, 0]) / sd_b == pytest.approx(ridge, rel=0.2)
+    assert len(ratios) >= 100
+    # the held σ against the closed form, and against the Schur complement (each draw's own
+    # Newey-West window makes single draws differ by up to 20 %)
+    assert np.median(ratios, axis=0) == pytest.approx([1.0, 1.0], abs=0.04)
+    assert 0.91 <= covered / len(ratios) <= 0.99
+
+
+def test_lag_shape_term_is_the_union_of_the_two_fits_intervals():
+    """The thrust delays' lag-shape term (model_error.lag_shape_term): each interval is the
+    union of the estimate's and the fit at ζ's bound's own, never the estimate's moved
+    there, and the components say how far each end moved."""
+    from hexaid.ident.delays import unavailable
+    from hexaid.ident.model_error import lag_shape_term
+
+    base = unavailable("thrust")
+
+    def cd(td, tdd, ci_td, ci_tdd):
+        return dataclasses.replace(base, T_d_s=td, T_d_direct_s=tdd, T_p_s=0.06,
+                                   ci95={**base.ci95, "T_d": ci_td, "T_d_direct": ci_tdd})
+    est = cd(0.018, 0.019, (0.001, 0.034), (0.005, 0.032))
+    prof = {"used": True, "zeta": 5.0, "T_th": 0.004}
+    # the bound's delay inside the estimate's interval, its own reaching past it on one side
+    at = dataclasses.replace(cd(0.0296, 0.0297, (0.0255, 0.0338), (0.0252, 0.0341)),
+                             T_n_sigma_s=0.0018)
+    out = lag_shape_term(est, prof, at)
+    assert out.ci95["T_d"] == (0.001, 0.034)
+    assert out.ci95["T_d_direct"] == pytest.approx((0.005, 0.0341))
+    assert out.components["T_d_direct"]["lag_shape_s"] == pytest.approx([0.0, 0.0021])
+    assert out.components["T_d"]["lag_shape_s"] == [0.0, 0.0]
+    assert out.components["T_d"]["statistical"] == [0.001, 0.034]
+    assert out.components["lag_shape"]["T_d_at_bound"] == 0.0296
+    # not used, or no fit at the bound: unchanged
+    assert lag_shape_term(est, {**prof, "used": False}, at) is est
+    assert lag_shape_term(est, prof, None) is est

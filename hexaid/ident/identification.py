@@ -21,7 +21,7 @@ from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
 from hexaid.ident.coupling import COUPLING_RULE, coupling_response, coupling_terms, decoupled
-from hexaid.ident.delays import ChannelDelays, channel_delays, nominal_lag, unavailable
+from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
@@ -647,10 +647,22 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float, 
                         band_hz=thrust.band_hz)
     lp = thrust.lag_profile
     if lp and lp.get("used"):
-        # the lag shape the data do not settle (hexaid.ident.model_error.lag_shape_term)
-        tn = nominal_lag(sig, segs_t, "thrust", thrust.K, max_lag_s, thrust.band_hz)
-        there = tn(*thrust_tf(lp["T_th"], lp["zeta"], thrust.pid, thrust.accel_filter_hz))
-        cd = lag_shape_term(cd, lp, there)
+        # the lag shape the data do not settle: the delays of the fit at ζ's bound, with
+        # their own intervals (ζ held; hexaid.ident.model_error.lag_shape_term)
+        sd = lp.get("sigma") or {}
+        z_b = float(lp["zeta"])
+
+        def tf_b(v):
+            return thrust_tf(v[0], z_b, thrust.pid, thrust.accel_filter_hz)
+        sig_b = _tn_sigma_factory(("T_th",), [float(lp["T_th"])], np.array([[sd.get("T_th", 0.0) ** 2]]),
+                                  tf_b, bounds=THRUST_LAG_BOUNDS[:1])
+        num_b, den_b = tf_b([float(lp["T_th"])])
+        at_bound = channel_delays("thrust", sig, segs_t, num_b, den_b, K=float(lp["K"]),
+                                  direct=(float(lp["T_d"]), float(sd.get("T_d", 0.0)),
+                                          thrust.fit_percent, thrust.offset_n),
+                                  T_n_sigma=sig_b, rate_hz=rate_t, max_lag_s=max_lag_s,
+                                  band_hz=thrust.band_hz)
+        cd = lag_shape_term(cd, lp, at_bound)
     if not trace:
         return cd, None
     return cd, _trace("thrust", sig, segs_t, num_t, den_t, thrust.K, thrust.T_d_s,

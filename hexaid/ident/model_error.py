@@ -197,33 +197,50 @@ def rotor_lag_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
 
 
 LAG_SHAPE_RULE = ("model error of the thrust lag's shape: the thrust fit with zeta at its upper bound "
-                  "(the first-order limit) is not rejected by the data (thrust.lag_profile), so T_d "
-                  "(eq. 25: T_p - T_n of that model) and the direct delay (that fit's) there are as "
-                  "plausible as the estimates; the T_d and T_d_direct intervals are extended to hold them")
+                  "(the first-order limit) is not rejected by the data (thrust.lag_profile), so its "
+                  "delays (eq. 25: T_p - T_n of that model; the direct delay, that fit's) are as "
+                  "plausible as the estimates; the T_d and T_d_direct intervals are the union of the "
+                  "estimate's and that model's own, found by the same rule with its covariance with "
+                  "zeta held (not the estimate's interval moved there: its width holds zeta's "
+                  "uncertainty along the ridge, which the profile has answered)")
 
 
-def lag_shape_term(cd: ChannelDelays, profile: dict | None, T_n_there: float) -> ChannelDelays:
-    """The thrust channel ``cd`` with its T_d and T_d_direct intervals extended to hold the
-    delays of the thrust model at ζ's upper bound when the data do not reject it
-    (:data:`LAG_SHAPE_RULE`; ``profile``: ``ThrustModel.lag_profile``, ``T_n_there`` [s]:
-    eq. 25's T_n of that model on ``cd``'s blocks).  ``cd`` unchanged otherwise.
+def lag_shape_term(cd: ChannelDelays, profile: dict | None, at_bound: ChannelDelays | None
+                   ) -> ChannelDelays:
+    """The thrust channel ``cd`` with its T_d and T_d_direct intervals the union of its own
+    and those of ``at_bound``, the channel's delays with the thrust model at ζ's upper bound
+    (found by :func:`hexaid.ident.delays.channel_delays` with that fit's covariance, ζ
+    held), when the data do not reject that model (:data:`LAG_SHAPE_RULE`; ``profile``:
+    ``ThrustModel.lag_profile``).  ``cd`` unchanged otherwise.
 
     On the realistic profile's first-order motors the fit's cost is flat along its
     (T_th, ζ) ridge up to that bound, and the delay there is the injected one within a few
     ms where the estimate's is 10-20 ms short (docs/method.md, "Interval coverage",
-    session 10)."""
-    if not profile or not profile.get("used") or not cd.available:
+    sessions 10 and 12).
+
+    Why the union.  Under either lag shape the truth lies in that shape's own 95 % interval
+    with probability 0.95, so the union covers it with at least 0.95 under both.  The
+    estimate's interval is not conditional on the shape: its width (the T_n term, the direct
+    fit's covariance) holds ζ's uncertainty along the ridge toward the bound.  Moving it to
+    the bound's delay (sessions 10-11) counted that uncertainty twice, once as the
+    covariance's 1.96 σ and once as the profile's step to the bound."""
+    if not profile or not profile.get("used") or not cd.available or at_bound is None:
         return cd
-    td_there = float(cd.T_p_s - T_n_there)
-    dd_there = float(profile["T_d"])
     cd = with_components(cd)
     ci = dict(cd.ci95)
     comp = dict(cd.components)
-    for k, est, there in (("T_d", cd.T_d_s, td_there), ("T_d_direct", cd.T_d_direct_s, dd_there)):
-        down, up = _spread(est, [there])
-        ci[k] = _widen(cd.ci95[k], down, up)
-        comp[k] = {**comp.get(k, {}), "lag_shape_s": [down, up]}
+    for k in ("T_d", "T_d_direct"):
+        lo, hi = cd.ci95[k]
+        b_lo, b_hi = at_bound.ci95[k]
+        new_lo = float(np.fmin(lo, b_lo))
+        new_hi = float(np.fmax(hi, b_hi))
+        ci[k] = (new_lo, new_hi)
+        comp[k] = {**comp.get(k, {}), "lag_shape_s": [float(np.nan_to_num(lo - new_lo)),
+                                                      float(np.nan_to_num(new_hi - hi))],
+                   "at_bound": [float(b_lo), float(b_hi)]}
+    finite = np.isfinite(at_bound.T_d_s)
     comp["lag_shape"] = {"zeta": float(profile["zeta"]), "T_th": float(profile["T_th"]),
-                         "T_d_at_bound": td_there if np.isfinite(td_there) else None,
-                         "T_d_direct_at_bound": dd_there, "rule": LAG_SHAPE_RULE}
+                         "T_d_at_bound": float(at_bound.T_d_s) if finite else None,
+                         "T_d_direct_at_bound": float(at_bound.T_d_direct_s),
+                         "T_n_sigma_at_bound": float(at_bound.T_n_sigma_s), "rule": LAG_SHAPE_RULE}
     return dataclasses.replace(cd, ci95=ci, components=comp)

@@ -342,7 +342,9 @@ class ThrustModel:
         The fit in the band with ζ held at its upper bound
         (:func:`hexaid.ident.thrust_fit._lag_profile`): ``K`` (unit of ``K``), ``T_th`` [s],
         ``zeta``, ``T_d`` [s] there, ``cost_over_threshold`` (its cost's rise over the 95 %
-        profile threshold), ``used`` (True: at most 1, the intervals hold those values),
+        profile threshold), ``used`` (True: at most 1, the intervals are the union of the
+        estimate's and that fit's), ``sigma`` (``T_th``, ``T_d`` [s]: that fit's σ with ζ
+        held) and ``ci95`` (``T_th``, ``zeta``, ``T_d``: its own 95 % intervals) when used,
         ``rule``; None when not computed.
     """
 

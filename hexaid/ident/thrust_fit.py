@@ -6,6 +6,7 @@ the model, :class:`~hexaid.ident.thrust.ThrustModel`, and the method's descripti
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -114,15 +115,19 @@ LAG_PROFILE_RULE = (
     "first-order limit); when its cost rises by no more than the 95 % profile threshold "
     "(1/2 x 1.96^2 x the covariance's variance of zeta over the cost's curvature in it, so that "
     "a quadratic cost gives the covariance's interval) the data cannot reject that lag shape: "
-    "K, T_th, zeta and T_d there are as plausible as the estimates, and their intervals hold them")
+    "K, T_th, zeta and T_d there are as plausible as the estimates, and each interval is the union "
+    "of the estimate's and that fit's own (+-1.96 sigma of its covariance with zeta held)")
 
 
-def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges) -> dict | None:
+def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges,
+                 held_covariance=None) -> dict | None:
     """The thrust fit in the band with ζ held at its upper bound, judged by the profile
-    likelihood (:data:`LAG_PROFILE_RULE`): ``{"x", "cost_over_threshold", "used"}`` (``x``
-    the parameters there, in the fit's units), or None when not computed (no band, ζ's σ
-    not finite, ζ at the bound already, or the bound over :data:`LAG_PROFILE_SIGMAS` σ
-    away).
+    likelihood (:data:`LAG_PROFILE_RULE`): ``{"x", "cost_over_threshold", "used", "cov"}``
+    (``x`` the parameters there, in the fit's units; ``cov`` their covariance with ζ held,
+    ζ's row and column 0, from ``held_covariance(fit, iz, z_hi)`` (:func:`_held_covariance`)
+    when the profile is used and that is given, else None), or None when not computed (no
+    band, ζ's σ not finite, ζ at the bound already, or the bound over
+    :data:`LAG_PROFILE_SIGMAS` σ away).
 
     Out of the model's class (first-order motors) the fit's cost is flat along the ridge
     ``2 ζ T_th ≈ T_m`` from ζ ≈ 1 to the bound, where the linearised σ of ζ (0.2-0.3) says
@@ -155,8 +160,35 @@ def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges) -> d
         return None
     threshold = 0.5 * Z95 ** 2 * float(fr.cov[iz, iz]) / curv
     ratio = (float(res.cost) - cost0) / threshold
-    return {"x": np.insert(res.x, iz, z_hi), "cost_over_threshold": ratio,
-            "used": bool(np.isfinite(ratio) and ratio <= 1.0)}
+    used = bool(np.isfinite(ratio) and ratio <= 1.0)
+    cov = held_covariance(res, iz, z_hi) if used and held_covariance is not None else None
+    return {"x": np.insert(res.x, iz, z_hi), "cost_over_threshold": ratio, "used": used, "cov": cov}
+
+
+def _held_covariance(f: "_ThrustFit", raw, filt, adjoint, lengths, band: dict, held: FitResult,
+                     iz: int, z_held: float) -> np.ndarray | None:
+    """The covariance of the band fit ``held`` (the parameters of ``f`` but ζ, ζ held at
+    ``z_held``; ``iz`` its index): :func:`_filtered_result`'s, as of the free fit, on the
+    unfiltered residual ``raw`` (of the whole parameter vector) with ζ inserted.  Returned
+    over the whole vector (fit units) with ζ's row and column 0; None when it is not finite.
+
+    This is the interval of the fit *at* the bound, conditional on the lag's shape there:
+    the free fit's covariance also holds ζ's uncertainty (along the ridge toward the
+    bound), which the profile has already answered (docs/method.md, "Interval coverage",
+    session 12)."""
+    p = len(f.names)
+    keep = [i for i in range(p) if i != iz]
+
+    def raw_held(y):
+        return raw(np.insert(np.asarray(y, dtype=np.float64), iz, z_held))
+    sel = [[float(v[i]) for i in keep] for v in (f.scale, f.lo, f.hi)]
+    fr_h, _ = _filtered_result(held, raw_held, filt, lengths, *sel, banded=True, adjoint=adjoint,
+                               band=band)
+    if not np.all(np.isfinite(fr_h.cov)):
+        return None
+    cov = np.zeros((p, p))
+    cov[np.ix_(keep, keep)] = fr_h.cov
+    return cov
 
 
 def _per_unit_mass_undone(fr: FitResult, m: float, fixed_K: bool) -> FitResult:
@@ -525,7 +557,8 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
         fr, naive = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None,
                                      adjoint=adjoint, band=band)
         if f.hp is not None:
-            profile = _lag_profile(f, fr, naive, ranges)
+            profile = _lag_profile(f, fr, naive, ranges, functools.partial(
+                _held_covariance, f, raw, filt, adjoint, lens, band))
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
@@ -539,16 +572,36 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
 
 def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> ThrustModel:
     """``model`` with :func:`_lag_profile`'s result recorded (``lag_profile``) and, when the
-    data do not reject it, the intervals of K, T_th, ζ and T_d extended to hold its values."""
+    data do not reject it, the intervals of K, T_th, ζ and T_d the union of the estimate's
+    and the held fit's own 95 % intervals (``±1.96 σ`` of its covariance with ζ held:
+    ``lag_profile["ci95"]``; its values alone when that covariance is not available).
+
+    The union, not the estimate's interval moved to the held fit's values: the estimate's
+    covariance holds ζ's uncertainty along the ridge toward the bound, the very one the
+    profile answers, and at the bound ζ is fixed (docs/method.md, "Interval coverage",
+    session 12)."""
     K, T, z, Td, _ = f.unpack(profile["x"])
-    K = float(K) * f.m_fit if not f.fixed_K else float(K)
+    m = 1.0 if f.fixed_K else f.m_fit
+    K = float(K) * m if not f.fixed_K else float(K)
     at = {"K": K, "T_th": float(T), "zeta": float(z), "T_d": float(Td)}
+    sd = {k: 0.0 for k in at}
+    cov = profile.get("cov")
+    if cov is not None:
+        names = list(f.names)
+        for k in at:
+            if k in names:
+                i = names.index(k)
+                sd[k] = float(np.sqrt(max(cov[i, i], 0.0))) * (m if k == "K" else 1.0)
+    there = {k: (v - Z95 * sd[k], v + Z95 * sd[k]) for k, v in at.items()}
     ci = dict(model.ci95)
     if profile["used"]:
-        for k, v in at.items():
+        for k, (t_lo, t_hi) in there.items():
             if k in ci and not (k == "K" and f.fixed_K):
                 lo, hi = ci[k]
-                ci[k] = (float(min(lo, v)), float(max(hi, v)))
+                ci[k] = (float(min(lo, t_lo)), float(max(hi, t_hi)))
     record = {**at, "cost_over_threshold": float(profile["cost_over_threshold"]),
               "used": bool(profile["used"]), "rule": LAG_PROFILE_RULE}
+    if cov is not None:
+        record["sigma"] = {k: sd[k] for k in ("T_th", "T_d")}
+        record["ci95"] = {k: [float(a), float(b)] for k, (a, b) in there.items() if k != "K"}
     return dataclasses.replace(model, ci95=ci, lag_profile=record)
