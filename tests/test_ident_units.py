@@ -857,7 +857,10 @@ def test_lag_profile_held_interval_is_the_conditional_least_squares_one():
     free one, so that choice does not bias it): the held interval ``K_b ± 1.96 σ_K|ζ``
     covers the true K in 0.91-0.99 of them (96 % of 109 measured), so the union with the
     free fit's interval covers at least that, while the free fit's interval moved to
-    ``K_b`` (the rule before session 12) would be 2.5 times as wide."""
+    ``K_b`` (the rule before session 12) would be 2.5 times as wide.  The interval the fit
+    at the bound adds is ``±1.96 σ_K|ζ sqrt(1 - r)`` (``r`` the threshold's share its cost
+    used): for a linear fit it then never reaches beyond the free fit's interval, the exact
+    one, which ``±1.96 σ_K|ζ`` alone does on some draws."""
     from functools import partial
     from types import SimpleNamespace
 
@@ -875,7 +878,7 @@ def test_lag_profile_held_interval_is_the_conditional_least_squares_one():
     exact_sd = sigma / np.sqrt(X[:, 0] @ X[:, 0])
     P = np.linalg.inv(X[:, :2].T @ X[:, :2])
     ridge = 1.0 / np.sqrt(1.0 - P[0, 1] ** 2 / (P[0, 0] * P[1, 1]))
-    covered, ratios = 0, []
+    covered, beyond, ratios = 0, 0, []
     for k in range(240):
         rng = np.random.default_rng(100 + k)
         y = X @ theta + rng.normal(0.0, sigma, n)
@@ -901,6 +904,13 @@ def test_lag_profile_held_interval_is_the_conditional_least_squares_one():
         schur = cov[0, 0] - cov[0, 1] ** 2 / cov[1, 1]
         ratios.append((sd_b / exact_sd, sd_b ** 2 / schur))
         covered += abs(out["x"][0] - theta[0]) <= Z95 * sd_b
+        # with the threshold's share left at the bound, sqrt(1 - r) (thrust_fit._with_lag_profile),
+        # the bound's interval lies inside the free fit's, which is exact for a linear fit
+        # (Cauchy-Schwarz: |ρ| sqrt(r) + sqrt(1 - ρ²) sqrt(1 - r) <= 1); without it, it need not
+        r = out["cost_over_threshold"]
+        reach = abs(out["x"][0] - x_hat[0]) + Z95 * np.sqrt(schur)
+        assert reach - Z95 * np.sqrt(schur) * (1 - np.sqrt(1 - r)) <= Z95 * np.sqrt(cov[0, 0]) * (1 + 1e-9)
+        beyond += reach > Z95 * np.sqrt(cov[0, 0])
         # the free fit's width holds the ridge: 1 / sqrt(1 - ρ²) times the conditional one
         assert np.sqrt(cov[0, 0]) / sd_b == pytest.approx(ridge, rel=0.2)
     assert len(ratios) >= 100
@@ -908,6 +918,7 @@ def test_lag_profile_held_interval_is_the_conditional_least_squares_one():
     # Newey-West window makes single draws differ by up to 20 %)
     assert np.median(ratios, axis=0) == pytest.approx([1.0, 1.0], abs=0.04)
     assert 0.91 <= covered / len(ratios) <= 0.99
+    assert beyond >= 5
 
 
 def test_lag_shape_term_is_the_union_of_the_two_fits_intervals():

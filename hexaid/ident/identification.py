@@ -649,7 +649,8 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float, 
     if lp and lp.get("used"):
         # the lag shape the data do not settle: the delays of the fit at ζ's bound, with
         # their own intervals (ζ held; hexaid.ident.model_error.lag_shape_term)
-        sd = lp.get("sigma") or {}
+        # its own σ, times the threshold's share its cost has not used (thrust_fit._with_lag_profile)
+        sd = {k: float(v) * float(lp.get("budget", 1.0)) for k, v in (lp.get("sigma") or {}).items()}
         z_b = float(lp["zeta"])
 
         def tf_b(v):

@@ -201,8 +201,9 @@ LAG_SHAPE_RULE = ("model error of the thrust lag's shape: the thrust fit with ze
                   "delays (eq. 25: T_p - T_n of that model; the direct delay, that fit's) are as "
                   "plausible as the estimates; the T_d and T_d_direct intervals are the union of the "
                   "estimate's and that model's own, found by the same rule with its covariance with "
-                  "zeta held (not the estimate's interval moved there: its width holds zeta's "
-                  "uncertainty along the ridge, which the profile has answered)")
+                  "zeta held times sqrt(1 - r), r its cost's rise over the profile threshold (not the "
+                  "estimate's interval moved there: its width holds zeta's uncertainty along the "
+                  "ridge, which the profile has answered)")
 
 
 def lag_shape_term(cd: ChannelDelays, profile: dict | None, at_bound: ChannelDelays | None

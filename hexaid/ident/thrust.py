@@ -344,7 +344,8 @@ class ThrustModel:
         ``zeta``, ``T_d`` [s] there, ``cost_over_threshold`` (its cost's rise over the 95 %
         profile threshold), ``used`` (True: at most 1, the intervals are the union of the
         estimate's and that fit's), ``sigma`` (``T_th``, ``T_d`` [s]: that fit's σ with ζ
-        held) and ``ci95`` (``T_th``, ``zeta``, ``T_d``: its own 95 % intervals) when used,
+        held), ``budget`` (``sqrt(1 - cost_over_threshold)``) and ``ci95`` (``T_th``, ``zeta``,
+        ``T_d``: its own 95 % intervals, ``±1.96 σ budget``) when used,
         ``rule``; None when not computed.
     """
 

@@ -116,7 +116,8 @@ LAG_PROFILE_RULE = (
     "(1/2 x 1.96^2 x the covariance's variance of zeta over the cost's curvature in it, so that "
     "a quadratic cost gives the covariance's interval) the data cannot reject that lag shape: "
     "K, T_th, zeta and T_d there are as plausible as the estimates, and each interval is the union "
-    "of the estimate's and that fit's own (+-1.96 sigma of its covariance with zeta held)")
+    "of the estimate's and that fit's own (+-1.96 sigma sqrt(1 - r) of its covariance with zeta held, "
+    "r its cost's rise over the threshold: what is left of the threshold there)")
 
 
 def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges,
@@ -573,7 +574,8 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
 def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> ThrustModel:
     """``model`` with :func:`_lag_profile`'s result recorded (``lag_profile``) and, when the
     data do not reject it, the intervals of K, T_th, ζ and T_d the union of the estimate's
-    and the held fit's own 95 % intervals (``±1.96 σ`` of its covariance with ζ held:
+    and the held fit's own 95 % intervals (``±1.96 σ sqrt(1 - r)``, σ of its covariance with
+    ζ held, ``r`` its cost's rise over the threshold, ``lag_profile["budget"]`` the root:
     ``lag_profile["ci95"]``; its values alone when that covariance is not available).
 
     The union, not the estimate's interval moved to the held fit's values: the estimate's
@@ -592,7 +594,11 @@ def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> Thr
             if k in names:
                 i = names.index(k)
                 sd[k] = float(np.sqrt(max(cov[i, i], 0.0))) * (m if k == "K" else 1.0)
-    there = {k: (v - Z95 * sd[k], v + Z95 * sd[k]) for k, v in at.items()}
+    # the held fit's cost has used the share r of the threshold: its own interval is what
+    # is left of it, sqrt(1 - r) of its 1.96 σ (exact for a quadratic cost: the union is
+    # then the covariance's interval; docs/method.md, "Interval coverage", session 12)
+    budget = float(np.sqrt(np.clip(1.0 - float(profile["cost_over_threshold"]), 0.0, 1.0)))
+    there = {k: (v - Z95 * budget * sd[k], v + Z95 * budget * sd[k]) for k, v in at.items()}
     ci = dict(model.ci95)
     if profile["used"]:
         for k, (t_lo, t_hi) in there.items():
@@ -603,5 +609,6 @@ def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> Thr
               "used": bool(profile["used"]), "rule": LAG_PROFILE_RULE}
     if cov is not None:
         record["sigma"] = {k: sd[k] for k in ("T_th", "T_d")}
+        record["budget"] = budget
         record["ci95"] = {k: [float(a), float(b)] for k, (a, b) in there.items() if k != "K"}
     return dataclasses.replace(model, ci95=ci, lag_profile=record)
