@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from oracle import QUIET, step_excitation
 
-from hexaid.sim.ardu_loop import ArduParams, InputShaper, sqrt_controller
+from hexaid.sim.ardu_loop import ArduParams, ArduPlant, InputShaper, sqrt_controller
 from hexaid.sim.core import SensorNoise, SimConfig, simulate
 from hexaid.sim.profiles import ardupilot
 
@@ -109,6 +109,37 @@ def test_input_shaping_is_first_order_with_the_acceleration_limit():
     assert sqrt_controller(0.01, 4.5, 9.6) == pytest.approx(0.045)
     lin = 9.6 / 4.5 ** 2
     assert sqrt_controller(2 * lin, 4.5, 9.6) == pytest.approx(math.sqrt(2 * 9.6 * 1.5 * lin))
+
+
+def test_rate_feed_forward_is_the_target_angular_velocity_in_the_body_frame():
+    """ArduCopter's rate feed-forward (AC_AttitudeControl): the target's Euler rates
+    converted to its angular velocity (``euler_rate_to_ang_vel`` at the target's angles,
+    ``ψ̇_t = 0``), then rotated from the target frame into the body frame
+    (``attitude_body⁻¹ attitude_target``).  Closed form: the explicit ZYX Euler-rate matrix
+    and scipy's Rotation, the body attitude given to the plant as scipy's quaternion.  With
+    the body off the target by 0.1-0.15 rad the rotation moves the feed-forward by > 0.05
+    rad/s (the unrotated one fails this test); on the target it is the conversion alone."""
+    from scipy.spatial.transform import Rotation
+
+    plant = ArduPlant(ardupilot(), (0.0, 0.0, -10.0), 15.0)
+    target = (0.25, 0.35, 0.15)                       # φ_t, θ_t, ψ_t [rad]
+    rates = (0.8, -1.1)                               # φ̇_t, θ̇_t [rad/s]
+    phi_t, the_t = target[0], target[1]
+    to_ang_vel = np.array([[1.0, 0.0, -math.sin(the_t)],
+                           [0.0, math.cos(phi_t), math.sin(phi_t) * math.cos(the_t)],
+                           [0.0, -math.sin(phi_t), math.cos(phi_t) * math.cos(the_t)]])
+    v_target = to_ang_vel @ np.array([rates[0], rates[1], 0.0])
+    r_target = Rotation.from_euler("ZYX", target[::-1])
+    for body in ((0.1, 0.45, 0.3), target):
+        r_body = Rotation.from_euler("ZYX", body[::-1])
+        qx, qy, qz, qw = r_body.as_quat()
+        plant.x[6:10] = [qw, qx, qy, qz]
+        with_ff = np.array(plant.rate_setpoint(plant.x, (*target, 15.0, *rates)))
+        without = np.array(plant.rate_setpoint(plant.x, (*target, 15.0, 0.0, 0.0)))
+        want = (r_body.inv() * r_target).apply(v_target)
+        np.testing.assert_allclose(with_ff - without, want, atol=1e-12)
+        if body != target:
+            assert np.abs(want - v_target).max() > 0.05
 
 
 def test_ardupilot_delay_is_exact_off_the_physics_grid():

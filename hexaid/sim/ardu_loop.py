@@ -11,10 +11,15 @@ What ArduCopter 4.x runs per axis (``AC_AttitudeControl`` + ``AC_PID``), as simu
 2. angle P (``attitude_controller_run_quat``, ``update_ang_vel_target_from_att_error``): the
    rate target ``ω_t = sqrt_controller(e, ATC_ANG_RLL_P, ATC_ACCEL_R_MAX / 2) + ω_ff``, with
    ``e`` the body-frame attitude error (``2 sign(q_e,w) q_e,xyz``, ``q_e = q⁻¹ q_t``) and
-   ``ω_ff`` the target's own angular velocity (the rate feed-forward, from ``φ̇_t``,
-   ``θ̇_t``; its rotation from the target frame into the body frame, second order in the
-   error, is left out).  The sqrt controller is linear, ``P e``, for errors below
-   ``(ATC_ACCEL_R_MAX / 2) / P²`` (0.47 rad with the defaults) and is simulated in full;
+   ``ω_ff = q_e v_t q_e⁻¹`` the target's own angular velocity (the rate feed-forward):
+   ``v_t = euler_rate_to_ang_vel(φ_t, θ_t; φ̇_t, θ̇_t, 0)`` in the target frame, rotated
+   into the body frame by ``q_e`` (``rotation_target_to_body``).  ArduCopter splits ``e``
+   into the thrust vector's correction and the heading's (``thrust_heading_rotation_angles``,
+   axis-angle); the error here is the same body-frame rotation, its split and the
+   axis-angle's ``2 sin(|e|/2)`` against ``|e|`` left out (differences third order in
+   the error, or second in the error times the heading error).  The sqrt controller is
+   linear, ``P e``, for errors below ``(ATC_ACCEL_R_MAX / 2) / P²`` (0.47 rad with the
+   defaults) and is simulated in full;
    ``ω_t`` is what ``RATE.RDes`` logs;
 3. rate PID (``rate_controller_run`` -> ``AC_PID::update_all``): the target through the
    first-order ``FLTT`` low-pass, ``x_T``; the error ``x_T - ω_g`` (``ω_g`` the gyro through
@@ -246,18 +251,25 @@ class ArduPlant(Px4Plant):
         """The rate target ``ω_t`` [rad/s, body FRD] (``RATE.RDes``) at state ``x``."""
         qw, qx, qy, qz = x[6], x[7], x[8], x[9]
         dw, dx, dy, dz = self._q_setpoint(sp)
-        s = 2.0 if qw * dw + qx * dx + qy * dy + qz * dz >= 0 else -2.0
-        e = (s * (qw * dx - qx * dw - qy * dz + qz * dy), s * (qw * dy + qx * dz - qy * dw - qz * dx),
-             s * (qw * dz - qx * dy + qy * dx - qz * dw))
+        # q_e = q⁻¹ q_t: the rotation from the target frame to the body frame
+        ew = qw * dw + qx * dx + qy * dy + qz * dz
+        ex = qw * dx - qx * dw - qy * dz + qz * dy
+        ey = qw * dy + qx * dz - qy * dw - qz * dx
+        ez = qw * dz - qx * dy + qy * dx - qz * dw
+        s = 2.0 if ew >= 0 else -2.0
         p = self.c.ang_p
-        r = [sqrt_controller(e[i], p[i], self._acc_ctrl[i]) for i in range(3)]
+        r = [sqrt_controller(s * e, p[i], self._acc_ctrl[i]) for i, e in enumerate((ex, ey, ez))]
         if len(sp) > 4:
-            # the target's angular velocity in the body frame (Euler rates, ψ̇_t = 0)
+            # the target's angular velocity in the target frame (euler_rate_to_ang_vel at
+            # the target's angles, ψ̇_t = 0) ...
             phid, thed = sp[4], sp[5]
-            cphi, sphi = math.cos(sp[0]), math.sin(sp[0])
-            r[0] += phid
-            r[1] += cphi * thed
-            r[2] -= sphi * thed
+            vx, vy, vz = phid, math.cos(sp[0]) * thed, -math.sin(sp[0]) * thed
+            # ... rotated into the body frame by q_e (v_b = q_e v q_e⁻¹, as
+            # attitude_controller_run_quat's rotation_target_to_body * _ang_vel_target)
+            tx, ty, tz = 2.0 * (ey * vz - ez * vy), 2.0 * (ez * vx - ex * vz), 2.0 * (ex * vy - ey * vx)
+            r[0] += vx + ew * tx + ey * tz - ez * ty
+            r[1] += vy + ew * ty + ez * tx - ex * tz
+            r[2] += vz + ew * tz + ex * ty - ey * tx
         return r[0], r[1], r[2]
 
     def _control(self, x, sp):
