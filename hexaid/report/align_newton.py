@@ -76,15 +76,12 @@ class SplineDerivatives:
         time is within rounding of a break; on uneven ones by a search."""
         tc = np.asarray(tc, dtype=float)
         x, k = self.x, self.x.size - 2
+        with np.errstate(invalid="ignore"):         # a NaN time: any interval (NaN below)
+            i = self.interval(tc)
         if self.uniform:
-            with np.errstate(invalid="ignore"):     # a NaN time: any interval (NaN below)
-                i = np.floor((tc - x[0]) * (1.0 / self.h)).astype(np.intp)
-            _clip_index(i, k)
             i -= tc < x[i]                      # within rounding of a break: PPoly's side
             i += (tc >= x[i + 1]) & (i < k)
             _clip_index(i, k)
-        else:
-            i = _clip_index(np.searchsorted(x, tc, side="right") - 1, k)
         s = tc - x[i]
         s2 = s * s
         s3 = s2 * s
