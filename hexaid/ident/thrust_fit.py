@@ -584,7 +584,7 @@ def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> Thr
     session 12)."""
     K, T, z, Td, _ = f.unpack(profile["x"])
     m = 1.0 if f.fixed_K else f.m_fit
-    K = float(K) * m if not f.fixed_K else float(K)
+    K = float(K) * m
     at = {"K": K, "T_th": float(T), "zeta": float(z), "T_d": float(Td)}
     sd = {k: 0.0 for k in at}
     cov = profile.get("cov")
