@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["envelope", "pair_envelopes", "decade_label", "decade_labels", "fixed_margins",
@@ -85,9 +87,6 @@ def decade_labels(axis) -> None:
     axis.set_major_formatter(FuncFormatter(lambda x, _pos: decade_label(x)))
 
 
-_IN_VIEW = None         # the locator and formatter classes, made on first use (matplotlib)
-
-
 def ticks_in_view(fig) -> None:
     """Give every axis of ``fig`` (a matplotlib Figure, fully drawn on: scales set) only
     the ticks inside its view limits: the same ticks, labels and offset text drawn, without
@@ -101,10 +100,7 @@ def ticks_in_view(fig) -> None:
     (a linear axis' ``ScalarFormatter`` chooses its number of digits from all the
     locations it is given).  Axes that share an axis share its locator: it is wrapped once.
     """
-    global _IN_VIEW
-    if _IN_VIEW is None:
-        _IN_VIEW = _in_view_classes()
-    locator_cls, formatter_cls = _IN_VIEW
+    locator_cls, formatter_cls = _in_view_classes()
     from matplotlib.ticker import NullLocator
 
     for ax in fig.axes:
@@ -122,8 +118,10 @@ def ticks_in_view(fig) -> None:
     fig.stale = True
 
 
+@functools.cache
 def _in_view_classes():
-    """The locator and formatter :func:`ticks_in_view` installs (matplotlib subclasses)."""
+    """The locator and formatter :func:`ticks_in_view` installs (matplotlib subclasses, made
+    on first use: matplotlib is imported then)."""
     from matplotlib.ticker import Formatter, Locator
 
     class InView(Locator):
