@@ -103,6 +103,11 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
             # integrator's mean, so its 0 is only nearly what the h/2 rule assumes)
             want["estimator_lag"] = (el["lag_s"], ekf, tuple(el["ci95"]))
     out = {k: {"est": e, "true": t, "lo": lo, "hi": hi} for k, (e, t, (lo, hi)) in want.items()}
+    for ch, c in idn.channels.items():
+        # the statistical T_d interval's terms (ci95_components.T_d.parts), for parts_summary
+        parts = (c.components.get("T_d") or {}).get("parts")
+        if parts and f"{ch}.T_d" in out:
+            out[f"{ch}.T_d"]["parts"] = parts
     return {**out, "loops": loops}
 
 
@@ -131,6 +136,7 @@ def main(argv=None) -> int:
                 args.json.write_text(json.dumps(rows, indent=1) + "\n")
     print(f"{len(rows)} seeds, profile {args.profile} {'+'.join(factors)}")
     print(summary(rows))
+    print(parts_summary(rows))
     return 0
 
 
@@ -155,6 +161,32 @@ def summary(rows: list[dict]) -> str:
             n[loop][0] += 1
             n[loop][1] += x[f"{ch}.T_d"]["lo"] <= x[f"{ch}.T_d"]["true"] <= x[f"{ch}.T_d"]["hi"]
         lines.append(f"{ch} loops: " + ", ".join(f"{k} {v[0]} (covered {v[1]})" for k, v in n.items()))
+    return "\n".join(lines)
+
+
+def parts_summary(rows: list[dict]) -> str:
+    """Per channel, the medians over the seeds of the statistical T_d interval's terms (95 %
+    distances, ``ci95_components.T_d.parts``: the block bootstrap's below / above with the
+    few-blocks factor, the T_n term, the timing term) and of their shares of the squared
+    half-width, and the error's spread against the bootstrap part alone (docs/method.md,
+    "Interval coverage", session 13)."""
+    lines = []
+    for key in [k for k in dict.fromkeys(k for x in rows for k in x) if k.endswith(".T_d")]:
+        r = [x[key] for x in rows if "parts" in x.get(key, {})]
+        if not r:
+            continue
+        b = np.array([np.mean(np.asarray(x["parts"]["bootstrap_s"], dtype=float)) for x in r])
+        tn = np.array([x["parts"]["T_n_s"] for x in r], dtype=float)
+        tm = np.array([x["parts"]["timing_s"] for x in r], dtype=float)
+        tot = b ** 2 + tn ** 2 + tm ** 2
+        ok = np.isfinite(tot) & (tot > 0)
+        err = np.array([x["est"] - x["true"] for x in r], dtype=float)
+        zb = err[ok & (b > 0)] / (b[ok & (b > 0)] / 1.959964)
+        share = [np.median(v[ok] ** 2 / tot[ok]) for v in (b, tn, tm)]
+        lines.append(f"{key:18s} median 95 % terms [ms]: bootstrap {1e3 * np.median(b[ok]):.2f}, "
+                     f"T_n {1e3 * np.median(tn[ok]):.2f}, timing {1e3 * np.median(tm[ok]):.2f}; share of "
+                     f"half-width^2 {share[0]:.2f} / {share[1]:.2f} / {share[2]:.2f}; "
+                     f"spread of error / bootstrap sigma {np.std(zb):.2f}")
     return "\n".join(lines)
 
 

@@ -93,6 +93,33 @@ def test_delays_match_truth(fmt, results, truths):
     assert t0 <= 1.0 and t1 >= DURATION_S - 1.0
 
 
+def test_delay_interval_parts_rebuild_the_statistical_interval(results):
+    """``ci95_components`` states what each statistical delay interval is made of: eq. 25's
+    block-bootstrap distances (with the few-blocks factor), the T_n term (1.96 σ of the
+    nominal model's parameters) and the timing term; the direct fit's 1.96 σ and the timing
+    term.  In quadrature around the estimate they give back the statistical interval (the
+    decomposition of docs/method.md, "Interval coverage", session 13)."""
+    from hexaid.ident.delays import few_blocks_factor
+
+    for fmt, res in results.items():
+        for ch in CHANNELS:
+            c = res.channels[ch]
+            comp = res.to_dict()["channels"][ch]["ci95_components"]
+            p, (lo, hi) = comp["T_d"]["parts"], comp["T_d"]["statistical"]
+            assert p["timing_s"] == pytest.approx(c.timing_s, rel=1e-9) and p["timing_s"] > 0
+            assert p["T_n_s"] == pytest.approx(1.959964 * c.T_n_sigma_s, rel=1e-6, abs=1e-12)
+            assert p["few_blocks_factor"] == pytest.approx(few_blocks_factor(c.n_blocks), rel=1e-9)
+            ex2 = p["T_n_s"] ** 2 + p["timing_s"] ** 2
+            b_lo, b_hi = p["bootstrap_s"]
+            assert b_lo > 0 and b_hi > 0, (fmt, ch)
+            assert lo == pytest.approx(c.T_d_s - np.sqrt(b_lo ** 2 + ex2), abs=1e-9), (fmt, ch)
+            assert hi == pytest.approx(c.T_d_s + np.sqrt(b_hi ** 2 + ex2), abs=1e-9), (fmt, ch)
+            p, (lo, hi) = comp["T_d_direct"]["parts"], comp["T_d_direct"]["statistical"]
+            half = np.hypot(p["fit_s"], p["timing_s"])
+            assert p["fit_s"] > 0
+            assert (lo, hi) == pytest.approx((c.T_d_direct_s - half, c.T_d_direct_s + half), abs=1e-9)
+
+
 def test_identification_result_api(results, folders):
     res = results["ulog"]
     d = res.to_dict()

@@ -48,7 +48,7 @@ from hexaid.ident.signals import IdentSignals
 
 __all__ = ["ChannelDelays", "XcorrDelays", "xcorr_delays", "fit_delay", "channel_delays",
            "timing_halfwidth_s", "CI_METHODS", "unavailable", "bootstrap_blocks", "few_blocks_factor",
-           "nominal_lag"]
+           "nominal_lag", "statistical_parts"]
 
 CI_METHODS = {
     "T_d": "block bootstrap over segments of T_p - T_n (percentile, widened by "
@@ -235,9 +235,10 @@ class ChannelDelays:
         Standard deviation of T_n from the nominal model's parameter uncertainty (0 when
         the model has none: a vehicle file's PIDs), in the T_n and T_d intervals.
     components : dict
-        What the intervals are made of beyond the statistical one, and corrections made to
-        the delays (JSON ``ci95_components``; empty when none): ``"T_d"`` ->
-        ``{"statistical": [lo, hi], ...}`` (:mod:`hexaid.ident.model_error`,
+        What the intervals are made of, and corrections made to the delays (JSON
+        ``ci95_components``; empty when none): ``"T_d"`` -> ``{"parts": {...}, "statistical":
+        [lo, hi], ...}``, ``parts`` the statistical interval's terms
+        (:func:`statistical_parts`), the rest beyond it (:mod:`hexaid.ident.model_error`,
         :mod:`hexaid.ident.estimator_lag`).
     """
 
@@ -322,20 +323,44 @@ def few_blocks_factor(n_blocks: int) -> float:
     return float(student_t.ppf(0.975, df) / Z95 * np.sqrt(n / df))
 
 
-def _interval(est: float, boot: np.ndarray, extra: list[float], n_blocks: int = 0
-              ) -> tuple[float, float]:
-    """Percentile distances of ``boot`` around ``est`` (times :func:`few_blocks_factor` of
-    ``n_blocks`` when given), widened in quadrature by ``extra``."""
+def _bootstrap_distances(est: float, boot: np.ndarray, n_blocks: int = 0) -> tuple[float, float]:
+    """[s] Percentile distances of ``boot`` below and above ``est`` (times
+    :func:`few_blocks_factor` of ``n_blocks`` when given); infinite with under 10 replicates,
+    NaN without an estimate."""
     if boot.size >= 10:
         f = few_blocks_factor(n_blocks) if n_blocks else 1.0
-        lo_d = f * max(est - float(np.percentile(boot, 2.5)), 0.0)
-        hi_d = f * max(float(np.percentile(boot, 97.5)) - est, 0.0)
-    elif np.isfinite(est):
-        lo_d = hi_d = float("inf")
-    else:
+        return (f * max(est - float(np.percentile(boot, 2.5)), 0.0),
+                f * max(float(np.percentile(boot, 97.5)) - est, 0.0))
+    if np.isfinite(est):
+        return (float("inf"), float("inf"))
+    return (float("nan"), float("nan"))
+
+
+def _interval(est: float, boot: np.ndarray, extra: list[float], n_blocks: int = 0
+              ) -> tuple[float, float]:
+    """Percentile distances of ``boot`` around ``est`` (:func:`_bootstrap_distances`),
+    widened in quadrature by ``extra``."""
+    lo_d, hi_d = _bootstrap_distances(est, boot, n_blocks)
+    if not np.isfinite(est):
         return (float("nan"), float("nan"))
     ex2 = sum(e * e for e in extra if np.isfinite(e))
     return (float(est - np.sqrt(lo_d ** 2 + ex2)), float(est + np.sqrt(hi_d ** 2 + ex2)))
+
+
+def statistical_parts(xd: XcorrDelays, T_n_sigma_s: float, timing_s: float,
+                      direct_sigma_s: float) -> dict:
+    """What the statistical T_d and T_d_direct intervals are made of, each a 95 % distance [s]
+    combined in quadrature (JSON ``ci95_components.<T_d|T_d_direct>.parts``): eq. 25's block
+    bootstrap below / above the estimate (with the few-blocks factor, stated), the nominal
+    model's parameter uncertainty on T_n (``1.96 σ``), the direct fit's ``1.96 σ``, and the
+    timing term."""
+    boot = [float(v) for v in _bootstrap_distances(xd.T_d_s, xd.boot_T_d, xd.n_blocks)]
+    return {"T_d": {"bootstrap_s": boot,
+                    "few_blocks_factor": few_blocks_factor(xd.n_blocks) if xd.n_blocks else float("nan"),
+                    "T_n_s": float(Z95 * T_n_sigma_s), "timing_s": float(timing_s),
+                    "combined": "in quadrature"},
+            "T_d_direct": {"fit_s": float(Z95 * direct_sigma_s), "timing_s": float(timing_s),
+                           "combined": "in quadrature"}}
 
 
 def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndarray,
@@ -409,6 +434,8 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
         fit_percent=float(fpct), offset=float(off), rate_hz=rate, timing_s=timing,
         excitation=float(segs.excitation.get(channel, float("nan"))), n_blocks=xd.n_blocks,
         offset_unit=response_unit(sig, channel), T_n_sigma_s=sig_tn,
+        components=({k: {"parts": v} for k, v in statistical_parts(xd, sig_tn, timing, sd_dir).items()}
+                    if np.isfinite(xd.T_d_s) or np.isfinite(Td_dir) else {}),
     )
 
 

@@ -61,11 +61,12 @@ NO_TERM = ("no model-error term: the model's gain is fitted (the cascade's effec
 def with_components(cd: ChannelDelays) -> ChannelDelays:
     """``cd`` with ``components`` stating its T_d and T_d_direct intervals' statistical part
     (the whole interval, model error 0, :data:`NO_TERM`) unless a term is there already."""
-    if not cd.available or "T_d" in cd.components:
+    if not cd.available or "statistical" in cd.components.get("T_d", {}):
         return cd
     comp = {**cd.components, "model_error": NO_TERM}
     for k in ("T_d", "T_d_direct"):
-        comp[k] = {"statistical": [float(v) for v in cd.ci95[k]], "model_error_s": [0.0, 0.0]}
+        comp[k] = {**comp.get(k, {}), "statistical": [float(v) for v in cd.ci95[k]],
+                   "model_error_s": [0.0, 0.0]}
     return dataclasses.replace(cd, components=comp)
 
 
