@@ -8,7 +8,10 @@ niced, in the background; not run for the figures yet).
 Each seed simulates a short ``ident`` flight (ULog), identifies it from its vehicle file
 and counts whether each 95 % interval (K, T_th, ζ, and each channel's T_d and
 T_d_direct) holds the truth of ``truth.json``.  It prints the coverage per parameter
-(target 90-98 %) and the spread of the errors over the stated σ (1 for honest intervals).
+(target 90-98 %) and the spread of the errors over the stated σ (1 for honest intervals),
+then per channel the medians of the statistical T_d interval's terms (``ci95_components.T_d.parts``:
+the block bootstrap with the few-blocks factor, the T_n term, the timing term) and their shares of
+the squared half-width (:func:`parts_summary`).
 With per-motor dynamics (``--factors motors``, and the ``realistic`` profile) the thrust
 model is out of its class: T_th and ζ then have no truth and are left out, and the
 second-order model's mean lag 2ζT_th (``mean_lag_2zT``, delta-method interval, its union
