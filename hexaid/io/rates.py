@@ -50,9 +50,43 @@ def grid_rate_hz(rate_hz: float) -> float:
 
 def held_index(sample_t_s: np.ndarray, t_s: np.ndarray, tolerance_s: float) -> np.ndarray:
     """Zero-order hold: the index of the last sample at or before each of ``t_s`` [s] (a
-    sample up to ``tolerance_s`` after it counts as at it), the first before the first."""
-    idx = np.searchsorted(sample_t_s, np.asarray(t_s) + tolerance_s, side="right") - 1
+    sample up to ``tolerance_s`` after it counts as at it), the first before the first.
+
+    ``sample_t_s`` is sorted (a :class:`~hexaid.io.flight.Channel`'s times are strictly
+    increasing).  A channel sampled on the grid ``t_s`` itself (a setpoint logged at the
+    grid's rate: every setpoint of the benchmark flights) holds sample ``k0 + i`` at
+    ``t_s[i]``: that is checked elementwise (:func:`_on_grid_index`, about a fifth of
+    the binary searches' cost on an hour's 900 000 samples) and the searches are made
+    only when it does not hold; the same indices either way."""
+    x = np.asarray(t_s) + tolerance_s
+    k0 = _on_grid_index(sample_t_s, x)
+    if k0 is not None:
+        return np.arange(k0, k0 + x.size)
+    idx = np.searchsorted(sample_t_s, x, side="right") - 1
     return np.clip(idx, 0, len(sample_t_s) - 1)
+
+
+def _on_grid_index(sample_t_s: np.ndarray, x: np.ndarray) -> int | None:
+    """``k0`` when the last sample at or before each ``x[i]`` is ``k0 + i`` (the sorted
+    ``sample_t_s`` has one sample in each ``(x[i-1], x[i]]`` and none between the last
+    one and ``x[-1]``), which ``searchsorted(sample_t_s, x, "right") - 1`` then gives;
+    None otherwise (also when an ``x`` lies before the first sample, which the hold
+    clips to it).  The comparisons are searchsorted's: ``k0 + i`` is the count of
+    samples ``<= x[i]``, less one, exactly when ``sample_t_s[k0 + i] <= x[i] <
+    sample_t_s[k0 + i + 1]``."""
+    ts = np.asarray(sample_t_s)
+    n, m = x.size, ts.size
+    if n < 2 or x.ndim != 1 or ts.ndim != 1 or ts.dtype != x.dtype:
+        return None
+    k0 = int(np.searchsorted(ts, x[0], side="right")) - 1
+    if k0 < 0 or k0 + n > m:
+        return None
+    if not np.all(ts[k0:k0 + n] <= x):
+        return None
+    after = ts[k0 + 1:k0 + n + 1]       # the next samples (none after the last one)
+    if not np.all(after > x[:after.size]):
+        return None
+    return k0
 
 
 def faster_logging_hint(fmt: str, params: dict | None = None) -> str:
