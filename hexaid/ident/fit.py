@@ -64,6 +64,8 @@ def _bartlett_lag(r: np.ndarray, lengths: Sequence[int]) -> int:
         return nw
     lim = 2.0 / np.sqrt(n)
     maxlag = int(min(max(lengths) // 4, 2000))
+    if _short_correlation(r, var, lim, nw // 2):
+        return int(min(nw, maxlag))
     corr_len = maxlag
     # autocorrelation by FFT over the concatenated residual (segments short relative to n);
     # lags up to maxlag only: a transform of r.size + maxlag samples holds them without
@@ -75,6 +77,29 @@ def _bartlett_lag(r: np.ndarray, lengths: Sequence[int]) -> int:
     if below.size:
         corr_len = int(below[0]) + 1
     return int(min(max(nw, 2 * corr_len), maxlag))
+
+
+#: an autocorrelation this close to the limit (absolute, of 1 at lag 0) is left to the
+#: transform: far beyond both sums' rounding (about 1e-15 each)
+_ACF_MARGIN = 1e-9
+
+
+def _short_correlation(r: np.ndarray, var: float, lim: float, k_max: int) -> bool:
+    """Whether the autocorrelation of the centred ``r`` (``var = r @ r``) falls below
+    ``lim`` within lags ``1..k_max``: :func:`_bartlett_lag`'s window is then Newey-West's
+    rule whatever the lag (twice it is at most the rule's ``2 k_max``), known from at
+    most ``k_max`` dot products instead of a transform of the whole residual (about 7 ms
+    on 76 000 samples; ``k_max`` is 9 there).  A lag within :data:`_ACF_MARGIN` of the
+    limit says False (the transform decides, as before), so the answer is the
+    transform's."""
+    m = r.size
+    for k in range(1, min(int(k_max), m - 1) + 1):
+        a = abs(float(r[:m - k] @ r[k:]) / var)
+        if abs(a - lim) <= _ACF_MARGIN:
+            return False
+        if a < lim:
+            return True
+    return False
 
 
 def _weighted_lag_sum(g: np.ndarray, lengths: Sequence[int], L: int) -> np.ndarray:
