@@ -18,7 +18,7 @@ import numpy as np
 from scipy import optimize
 
 __all__ = ["FitResult", "EvalBudget", "output_error_fit", "hac_covariance", "filtered_covariance",
-           "fit_percent", "Z95", "coarse_ranges", "coarse_starts", "COARSE_S"]
+           "filtered_parts", "fit_percent", "Z95", "coarse_ranges", "coarse_starts", "COARSE_S"]
 
 #: two-sided 95 % normal quantile
 Z95 = 1.959963984540054
@@ -456,12 +456,29 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
     J : ndarray (n, k)
         The unfiltered residual's Jacobian in the parameters ``free``.
     """
+    cov, lag, J, _ = filtered_parts(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint,
+                                    band_edge_hz, fs_hz, white_share)
+    return cov, lag, J
+
+
+def filtered_parts(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
+                   filt: Callable[[np.ndarray], np.ndarray], lengths: Sequence[int],
+                   x_scale, lower, upper, free: Sequence[int],
+                   adjoint: Callable[[np.ndarray], np.ndarray] | None = None,
+                   band_edge_hz: float | None = None, fs_hz: float | None = None,
+                   white_share: float | None = None
+                   ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """:func:`filtered_covariance` (the same arguments and values) and the filtered
+    Jacobian ``H J`` (n, k) it forms on the way, for a caller that needs it too (the
+    thrust fit's curvature, :func:`hexaid.ident.thrust_fit._filtered_result`), which
+    would otherwise filter the columns again."""
     x = np.asarray(x, dtype=np.float64)
     sc = np.asarray(x_scale, dtype=np.float64)
     J = _jacobian(raw, x, 1e-4 * sc, np.asarray(lower, dtype=np.float64),
                   np.asarray(upper, dtype=np.float64))[:, list(free)]
     back = filt if adjoint is None else adjoint
-    W = np.stack([back(filt(J[:, i])) for i in range(J.shape[1])], axis=1)
+    HJ = np.stack([filt(J[:, i]) for i in range(J.shape[1])], axis=1)
+    W = np.stack([back(HJ[:, i]) for i in range(J.shape[1])], axis=1)
     r = raw(x)
     min_lag = int(np.ceil(fs_hz / band_edge_hz)) if band_edge_hz and fs_hz else 0
     white_var = None
@@ -469,7 +486,7 @@ def filtered_covariance(raw: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
         e = filt(r)
         white_var = float(e @ e) / (max(r.size - len(free), 1) * float(white_share))
     cov, lag = hac_covariance(J, r, lengths, W=W, min_lag=min_lag, white_var=white_var)
-    return cov, lag, J
+    return cov, lag, J, HJ
 
 
 def coarse_starts(make_fun: Callable, x0s: Sequence[Sequence[float]], lower, upper, x_scale,

@@ -21,7 +21,7 @@ from hexaid.ident.fit import (
     FitResult,
     coarse_ranges,
     coarse_starts,
-    filtered_covariance,
+    filtered_parts,
     fit_percent,
     output_error_fit,
 )
@@ -87,9 +87,8 @@ def _filtered_result(fr: FitResult, raw, filt, lengths, x_scale, lower, upper,
     if banded:
         x[-1] = 0.0
         x[-1] = float(np.mean(raw(x)))
-    cov_f, lag, J = filtered_covariance(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint,
-                                        **(band or {}))
-    HJ = np.stack([filt(J[:, i]) for i in range(J.shape[1])], axis=1)
+    cov_f, lag, J, HJ = filtered_parts(raw, x, filt, lengths, x_scale, lower, upper, free, adjoint,
+                                       **(band or {}))
     naive = np.linalg.pinv(HJ.T @ HJ)
     cov = np.zeros((p, p))
     cov[np.ix_(free, free)] = cov_f
