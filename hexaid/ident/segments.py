@@ -336,13 +336,13 @@ def _excited_windows(sig: IdentSignals, windows: list[tuple[int, int, int]], hov
     (``opts.min_std``), at most ``opts.max_total_s`` of them, the most excited first chosen;
     all windows (with a note) when none is excited."""
     fs = sig.fs_hz
+    stds = _window_stds(sig, windows)
 
-    def excited(a: int, b: int) -> bool:
+    def excited(j: int, a: int, b: int) -> bool:
         for ch in CHANNELS:
-            u = sig.command(ch)
-            if u is None:
+            if ch not in stds:
                 continue
-            s = float(np.std(u[a:b]))
+            s = float(stds[ch][j])
             lim = opts.min_std[ch] * (hover if ch == "thrust" and hover else 1.0)
             if ch == "thrust" and not hover:
                 lim = opts.min_std[ch] * float(np.median(sig.thrust_sp[a:b]))
@@ -350,15 +350,17 @@ def _excited_windows(sig: IdentSignals, windows: list[tuple[int, int, int]], hov
                 return True
         return False
 
-    keep = [(k, a, b) for k, a, b in windows if excited(a, b)]
+    picked_j = [j for j, (_k, a, b) in enumerate(windows) if excited(j, a, b)]
+    keep = [windows[j] for j in picked_j]
     if not keep:
         notes.append(notice("low-excitation",
                             "no window of the in-air time has a command varying enough "
                             "(low excitation): all in-air time is used"))
-        keep = windows
+        keep, picked_j = windows, list(range(len(windows)))
     total = sum(b - a for _k, a, b in keep) / fs
     if total > opts.max_total_s:
-        score = [_window_score(sig, a, b, hover) for _k, a, b in keep]
+        score = [_window_score(sig, a, b, hover, {ch: float(v[j]) for ch, v in stds.items()})
+                 for j, (_k, a, b) in zip(picked_j, keep)]
         order = np.argsort(score)[::-1]
         budget, picked = int(opts.max_total_s * fs), []
         for i in order:
@@ -410,14 +412,38 @@ def _air_windows(mask: np.ndarray, n: int, fs: float, trim: int, edge: int,
     return air, windows
 
 
-def _window_score(sig: IdentSignals, a: int, b: int, hover: float | None) -> float:
+def _window_stds(sig: IdentSignals, windows: list[tuple[int, int, int]]) -> dict[str, np.ndarray]:
+    """``np.std`` of each command (:data:`CHANNELS` the log has) over each window ``(k, a,
+    b)``: the windows of one length as the rows of one array, whose ``std(axis=1)`` reduces
+    each row as ``np.std`` does the row alone (the same values bit for bit), in one call
+    instead of one per window (an hour's flight has some 600 windows)."""
+    out: dict[str, np.ndarray] = {}
+    by_length: dict[int, list[int]] = {}
+    for j, (_k, a, b) in enumerate(windows):
+        by_length.setdefault(b - a, []).append(j)
+    for ch in CHANNELS:
+        u = sig.command(ch)
+        if u is None:
+            continue
+        s = np.empty(len(windows))
+        for n, js in by_length.items():
+            starts = np.array([windows[j][1] for j in js])
+            s[js] = np.std(u[starts[:, None] + np.arange(n)], axis=1)
+        out[ch] = s
+    return out
+
+
+def _window_score(sig: IdentSignals, a: int, b: int, hover: float | None,
+                  stds: dict[str, float] | None = None) -> float:
     """Excitation of a window: the commands' standard deviations, each relative to its
-    channel's threshold scale (roll, pitch [rad]; thrust as a fraction of the hover)."""
+    channel's threshold scale (roll, pitch [rad]; thrust as a fraction of the hover).
+    ``stds``: those deviations already known (:func:`_window_stds`), by channel."""
     score = 0.0
     for ch in CHANNELS:
         u = sig.command(ch)
         if u is None:
             continue
         scale = 0.005 if ch != "thrust" else 0.01 * (hover or float(np.median(u[a:b])) or 1.0)
-        score += float(np.std(u[a:b])) / scale
+        sd = float(np.std(u[a:b])) if stds is None else stds[ch]
+        score += sd / scale
     return score
