@@ -1,0 +1,155 @@
+"""The identification's fast paths (session 13, issue 18) against the computations they
+stand for, value for value: the hold's indices on a channel sampled on the grid, the
+Bartlett window from the first lags, the filtered Jacobian of the band fit's covariance,
+and the excitation windows' standard deviations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexaid.ident.fit import _bartlett_lag, filtered_covariance, filtered_parts
+from hexaid.ident.segments import CHANNELS, _window_stds
+from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
+from hexaid.io.rates import _on_grid_index, held_index
+
+
+def _searched(sample_t_s, t_s, tolerance_s):
+    """The hold's indices by binary search (what held_index computed before)."""
+    idx = np.searchsorted(sample_t_s, np.asarray(t_s) + tolerance_s, side="right") - 1
+    return np.clip(idx, 0, len(sample_t_s) - 1)
+
+
+def test_held_index_on_the_grid_is_the_binary_searches():
+    """Stamps of a 250 Hz log in whole microseconds, some 1e-13 s off the grid (as the
+    benchmark flights' are), a grid inside the log: the fast path answers, with the
+    searches' indices; off the grid (a sample missing, a stamp 2 ms late, a grid starting
+    before the log) it does not, and the searches answer.  Then random sample times and
+    grids, on and off their grids, all equal to the searches."""
+    h = 0.004
+    ts = np.round(np.arange(2000) * h * 1e6) * 1e-6
+    ts[::3] += 1e-13
+    t = 0.4 + np.arange(1500) * h
+    tol = 1e-3 * h
+    assert _on_grid_index(ts, t + tol) == 100
+    np.testing.assert_array_equal(held_index(ts, t, tol), _searched(ts, t, tol))
+    late = ts.copy()
+    late[700] += 0.002
+    for sample_t, grid in ((np.delete(ts, 700), t), (late, t), (ts, t - 1.0)):
+        assert _on_grid_index(sample_t, grid + tol) is None
+        np.testing.assert_array_equal(held_index(sample_t, grid, tol), _searched(sample_t, grid, tol))
+    rng = np.random.default_rng(7)
+    taken = 0
+    for _ in range(2000):
+        n = int(rng.integers(2, 40))
+        base = np.arange(n + int(rng.integers(0, 4))) * h
+        jitter = rng.choice([0.0, 1e-13, -1e-13, 2e-6, -5e-6, 1e-3], size=base.size)
+        sample_t = np.unique(base + jitter * rng.integers(0, 2, base.size))
+        grid = float(rng.choice([0.0, h, -h, 2e-6])) + np.arange(int(rng.integers(1, n + 3))) * h
+        tol_i = 4e-6 * float(rng.choice([0.0, 1.0, 10.0, 300.0]))
+        got = held_index(sample_t, grid, tol_i)
+        assert got.dtype == np.intp
+        np.testing.assert_array_equal(got, _searched(sample_t, grid, tol_i))
+        taken += _on_grid_index(sample_t, grid + tol_i) is not None
+    assert 200 < taken < 1800          # both paths were taken
+
+
+def _direct_window(r, lengths):
+    """The Bartlett window of fit._bartlett_lag from the autocorrelation summed lag by lag
+    (no transform, no early exit)."""
+    n = int(sum(lengths))
+    nw = int(np.ceil(4.0 * (n / 100.0) ** (2.0 / 9.0)))
+    r = r - r.mean()
+    var = float(r @ r)
+    maxlag = int(min(max(lengths) // 4, 2000))
+    acf = np.array([float(r[:r.size - k] @ r[k:]) / var for k in range(1, maxlag + 1)])
+    below = np.flatnonzero(np.abs(acf) < 2.0 / np.sqrt(n))
+    corr_len = int(below[0]) + 1 if below.size else maxlag
+    return int(min(max(nw, 2 * corr_len), maxlag))
+
+
+@pytest.mark.parametrize("a", [0.0, 0.3, 0.9, 0.99, -0.5])
+def test_bartlett_window_from_the_first_lags_is_the_whole_autocorrelations(a):
+    """AR(1) residuals in segments (autocorrelation ``a^k``): those whose autocorrelation
+    falls below the limit (2 / sqrt(76 229)) within 9 lags end in the first lags with
+    Newey-West's rule (18 samples: twice the correlation length is below it), strongly
+    correlated ones (a = 0.9: 47 lags) need the transform; the window is the direct
+    autocorrelation's either way."""
+    rng = np.random.default_rng(int(100 * (a + 1)))
+    lengths = [1250, 6219, 6042, 5381, 1250, 6219, 6042, 5381, 6042, 5381, 6042, 1250, 6219, 1250,
+               6219, 6042]
+    e = rng.standard_normal(sum(lengths))
+    x = np.empty_like(e)
+    x[0] = e[0]
+    for k in range(1, e.size):
+        x[k] = a * x[k - 1] + e[k]
+    L = _bartlett_lag(x, lengths)
+    assert L == _direct_window(x, lengths)
+    if a < 0.9:
+        assert L == 18                 # ceil(4 (76229 / 100)^(2/9)): the rule
+    else:
+        assert L > 18
+
+
+def test_filtered_parts_is_filtered_covariance_with_its_filtered_jacobian():
+    """A linear model y = X b + noise fitted through the thrust fit's band filter: the
+    covariance, window and Jacobian are filtered_covariance's, and the filtered Jacobian is
+    the filter of each Jacobian column, bit for bit (the thrust fit's curvature read it
+    from there instead of filtering again)."""
+    rng = np.random.default_rng(3)
+    lengths = [1250, 2000, 1250, 3001]
+    n = sum(lengths)
+    X = np.stack([np.sin(np.arange(n) / 17.0), rng.standard_normal(n).cumsum() / 30.0,
+                  np.ones(n)], axis=1)
+    y = X @ np.array([1.5, -0.7, 0.2]) + 0.05 * rng.standard_normal(n)
+
+    def raw(b):
+        return y - X @ b
+
+    def filt(v):
+        return lowpass_packed(v, lengths, 250.0, 20.0, 1.0)
+
+    def adjoint(v):
+        return lowpass_packed_adjoint(v, lengths, 250.0, 20.0, 1.0)
+
+    args = (raw, np.array([1.5, -0.7, 0.2]), filt, lengths, [0.1, 0.1, 0.1],
+            [-np.inf] * 3, [np.inf] * 3, [0, 1], adjoint, 1.0, 250.0, 0.4)
+    cov, lag, J, HJ = filtered_parts(*args)
+    cov0, lag0, J0 = filtered_covariance(*args)
+    assert lag == lag0 >= 250
+    np.testing.assert_array_equal(cov, cov0)
+    np.testing.assert_array_equal(J, J0)
+    np.testing.assert_allclose(J, -X[:, :2], rtol=0, atol=1e-9)  # differences of a linear residual
+    for i in range(2):
+        assert HJ[:, i].tobytes() == filt(J[:, i]).tobytes()
+
+
+class _Commands:
+    """The commands of :class:`~hexaid.ident.signals.IdentSignals` the window statistics
+    read (``command(channel)``)."""
+
+    def __init__(self, u: dict):
+        self.u = u
+
+    def command(self, channel):
+        return self.u.get(channel)
+
+
+def test_window_stds_are_numpys_per_window():
+    """Windows of 5 s and shorter last ones (the segment selection's layout) on random
+    commands, one channel missing: each value is np.std of its window, bit for bit."""
+    rng = np.random.default_rng(11)
+    N = 200_000
+    sig = _Commands({"roll": 0.05 * rng.standard_normal(N).cumsum() / 100.0,
+                     "thrust": 0.5 + 0.01 * rng.standard_normal(N)})
+    windows = []
+    a = 37
+    while a + 2000 < N:
+        b = a + int(rng.choice([1250, 1250, 1250, 700, 1874]))
+        windows.append((len(windows) // 7, a, b))
+        a = b + int(rng.integers(0, 300))
+    stds = _window_stds(sig, windows)
+    assert set(stds) == {"roll", "thrust"} and "pitch" in CHANNELS
+    for ch, s in stds.items():
+        ref = np.array([np.std(sig.command(ch)[a:b]) for _k, a, b in windows])
+        assert s.tobytes() == ref.tobytes()
