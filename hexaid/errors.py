@@ -118,6 +118,10 @@ CODES: dict[str, str] = {
     "implausible-values": "sample values no sensor or controller can produce were dropped",
     "parameter-missing": "a controller parameter is not in the log: a default was assumed",
     "fit-at-bound": "a fitted parameter is at a bound of its search",
+    "other-axes-motion": "the other axes' motion (a yaw error under a pitch or roll swing) moved an "
+                         "axis's delay, through the autopilot's body-frame attitude loop, by more "
+                         "than its interval's half-width: what is not modelled of it may bias "
+                         "the delay as much (its interval is widened by it)",
     "thrust-structure": "the open-loop thrust model leaves a response to the setpoint in its "
                         "residual: the thrust PID was fitted from the data (eq. 15), or the "
                         "thrust model and its delays are not reliable",

@@ -173,3 +173,50 @@ def test_without_rate_feedforward(tmp_path):
         assert "(rate FF 0)" in res.attitude_model.details[ax]["structure"]
         c = res.channels[ax]
         assert abs(c.T_d_s - truth["delays_s"][ax]) < 0.002, (ax, c.T_d_s)
+
+
+@pytest.mark.slow
+def test_roll_delay_under_a_pitch_swing_with_the_body_frame_terms_out(tmp_path):
+    """ArduCopter's angle P acts on the body-frame rotation error, its feed-forward is the
+    target's angular velocity rotated into the body frame; the identification compares Euler
+    angles.  Under a pilot's pitch swing (0.25 rad at 0.8 Hz on the excitation of a 30 s
+    ``ident`` flight, seed 0: θ 0.22 rad rms) the yaw tracking error times the pitch
+    (``δ - e ≈ sin θ δψ``) and the feed-forward's rotation (``≈ -θ̇ cos θ δψ``) are in the
+    measured roll, not in the Euler model: roll's T_d came out 2.6 ms early with a fit of
+    94.2 % (the flight without the swing: -0.6 ms, 96.8 %).  With both taken out
+    (hexaid.ident.coupling.body_frame_response; docs/method.md, "Session 13") roll's T_d is
+    within 2 ms of the injected delay and its fit above 96 %, as without the swing."""
+    import dataclasses
+    import math
+
+    from hexaid.ident import identify
+    from hexaid.io import Vehicle, read_flight
+    from hexaid.sim.core import simulate
+    from hexaid.sim.folder import write_flight_folder
+    from hexaid.sim.profiles import PROFILE_RATES_HZ, ardupilot
+    from hexaid.sim.scenarios import ident
+
+    fs_c, fs_p = PROFILE_RATES_HZ["ardupilot"]
+    scen = ident(seed=0, duration_s=30.0, vehicle=ardupilot(), control_rate_hz=fs_c,
+                 physics_rate_hz=fs_p)
+    shaped = scen.config.excitation
+
+    def excitation(t):
+        roll, pitch, thrust = shaped(t)
+        if t >= 3.0:            # the swing fades in over 2 s
+            pitch += 0.25 * math.sin(2 * math.pi * 0.8 * t) * min(1.0, (t - 3.0) / 2.0)
+        return roll, pitch, thrust
+
+    scen = dataclasses.replace(scen, config=dataclasses.replace(scen.config, excitation=excitation))
+    d = write_flight_folder(scen, simulate(scen.config), "bin", tmp_path / "f", 0)
+    truth = json.loads((d / "truth.json").read_text())
+    res = identify(read_flight(d / "flight.bin"), Vehicle.load(d / "vehicle.toml"))
+    roll = res.channels["roll"]
+    assert roll.loop == "attitude"
+    det = res.attitude_model.details["roll"]["body_frame"]
+    assert det["fraction_of_response"] > 0.02          # the swing's terms are there
+    want = truth["delays_s"]["roll"]
+    assert abs(roll.T_d_s - want) < 0.002 and abs(roll.T_d_direct_s - want) < 0.002
+    assert roll.fit_percent > 96.0
+    lo, hi = roll.ci95["T_d"]
+    assert lo <= want <= hi

@@ -173,3 +173,65 @@ def test_px4_cascade_roll_delay_under_a_pitch_swing_is_the_injected_one(tmp_path
     assert abs(roll.T_d_s - want) < 0.0015 and abs(roll.T_d_direct_s - want) < 0.0015
     lo, hi = roll.ci95["T_d"]
     assert lo <= want <= hi
+
+
+def _swinging_setpoint_and_attitude(t):
+    """ZYX Euler setpoint and attitude [rad] of a vehicle swinging in pitch while roll is
+    excited, tracking each with an error and its yaw off the (slowly moving) setpoint."""
+    sp = np.column_stack([0.1 * np.sin(2 * np.pi * 1.1 * t), 0.3 * np.sin(2 * np.pi * 0.8 * t),
+                          0.05 * np.sin(2 * np.pi * 0.3 * t)])
+    att = sp + np.column_stack([0.02 * np.sin(2 * np.pi * 1.7 * t), 0.03 * np.cos(2 * np.pi * 0.8 * t),
+                                -0.04 * np.sin(2 * np.pi * 0.9 * t + 0.4)])
+    return sp, att
+
+
+@pytest.mark.parametrize("axis,col", [("roll", 0), ("pitch", 1)])
+@pytest.mark.parametrize("delay_s", [0.0, 0.03])
+def test_body_frame_terms_against_scipy_rotations(axis, col, delay_s):
+    """:func:`body_frame_terms` against ``scipy.spatial.transform.Rotation``: the body-frame
+    error ``e = 2 sign(w) q_e,xyz`` of ``R(q)⁻¹ R(q_d)`` (the setpoint ``delay_s`` earlier) and
+    the setpoint's angular velocity from differences of its rotations (``R_d(t-h)⁻¹ R_d(t+h)``
+    as a rotation vector over 2h), rotated into the body frame by ``R_e``, less the setpoint
+    angle's central difference over the same 2h (no Euler-rate matrix).
+    For roll the small-signal form ``δ - e ≈ sin θ (ψ_d - ψ)`` (the yaw error times the pitch)
+    holds to 20 % of the term's peak (second-order terms of the errors make the rest)."""
+    from scipy.spatial.transform import Rotation
+
+    from hexaid.ident.coupling import body_frame_terms
+
+    t = np.arange(0.0, 4.0, 1.0 / FS)
+    sp_true, att = _swinging_setpoint_and_attitude(t)
+    sig = IdentSignals(t_s=t, fs_hz=FS, mass_kg=2.0, phi_d=sp_true[:, 0], theta_d=sp_true[:, 1],
+                       phi=att[:, 0], theta=att[:, 1], thrust_sp=np.zeros_like(t),
+                       thrust_units="normalized", u4_n=np.zeros_like(t),
+                       accel_norm_mps2=np.zeros_like(t), position_z_m=None, hover_thrust=None,
+                       psi_d=sp_true[:, 2], psi=att[:, 2])
+    n = t.size
+    runs = [(50, n - 50, [(50, n - 50)])]
+    kin, w = body_frame_terms(sig, axis, delay_s, runs)
+    assert np.all(kin[:50] == 0) and np.all(w[n - 50:] == 0)
+
+    i = np.arange(60, n - 60)            # inside the run, away from its ends (differences)
+    ts = t[i] - delay_s
+
+    def rot(e):
+        return Rotation.from_euler("ZYX", e[:, ::-1])
+
+    h = 1.0 / FS
+
+    def sp_at(tt):
+        return np.column_stack([a * np.sin(2 * np.pi * f * tt) for a, f in ((0.1, 1.1), (0.3, 0.8),
+                                                                            (0.05, 0.3))])
+    sp, sp_rate = sp_at(ts), (sp_at(ts + h) - sp_at(ts - h)) / (2 * h)
+    Re = rot(att[i]).inv() * rot(sp)
+    q = Re.as_quat()                     # x, y, z, w
+    e = np.where(q[:, 3:] >= 0, 2.0, -2.0) * q[:, :3]
+    v = (rot(sp_at(ts - h)).inv() * rot(sp_at(ts + h))).as_rotvec() / (2 * h)
+    want_kin = sp[:, col] - att[i, col] - e[:, col]
+    want_w = Re.apply(v)[:, col] - sp_rate[:, col]
+    assert np.abs(want_kin).max() > 1e-3 and np.abs(want_w).max() > 1e-2
+    np.testing.assert_allclose(kin[i], want_kin, atol=2e-3 * np.abs(want_kin).max())
+    np.testing.assert_allclose(w[i], want_w, atol=2e-3 * np.abs(want_w).max())
+    if axis == "roll":
+        small = np.sin(sp[:, 1]) * (sp[:, 2] - att[i, 2])
+        assert np.abs(kin[i] - small).max() < 0.2 * np.abs(small).max()

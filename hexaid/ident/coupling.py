@@ -25,6 +25,20 @@ denominator).  Both are measured: the log's gyro gives ``p, q, r`` and its attit
 ``φ, θ``, the vehicle file the inertia.  Their response is subtracted from the measured
 angle before the delays are found; no delay is applied to it (the terms act on the body
 when they are measured).
+
+An autopilot's cascade (PX4's ``AttitudeControl``, ArduCopter's ``attitude_controller_run_quat``)
+acts on the *body-frame* rotation error ``e = 2 sign(q_e,w) q_e,xyz``, ``q_e = q⁻¹ ⊗ q_d``,
+not on the Euler errors: ``k`` does not enter its loop (docs/method.md, "Session 12").  Its
+angle P and rate loop ``T_r`` are linear in ``e``, which obeys ``ė = ω_d,b - ω`` to first order
+(``ω_d,b = q_e v_d q_e⁻¹``, the setpoint's angular velocity ``v_d`` in its own frame, rotated
+into the body frame: ArduCopter's rate feed-forward), so that ``e = S ω_d,b`` with
+``S = (1 - f T_r) / (s + P_a T_r) = (1 - M) / s`` (``M`` the cascade's angle loop, ``f``
+the rate feed-forward's 1 or 0).  The identification compares the Euler angles
+(``φ = φ_d - δ``, ``δ`` the Euler difference, ``M`` driven by ``φ_d``), so the measured angle
+holds, beyond ``M φ_d``, ``c = -(δ - e) - S (ω_d,b - φ̇_d)`` (:func:`body_frame_terms`,
+:func:`body_frame_response`): for roll ``δ - e ≈ sin θ (ψ_d - ψ)`` and ``ω_d,b - φ̇_d ≈
+-θ̇ cos θ (ψ_d - ψ)`` (a yaw tracking error under a pitch swing).  Both come from the logged
+attitude and its setpoint alone, taken ``T_d`` apart as the loop sees them.
 """
 
 from __future__ import annotations
@@ -34,17 +48,26 @@ import dataclasses
 import numpy as np
 
 from hexaid.core.pid import PID
+from hexaid.core.rotations import euler_to_quat, quat_conjugate, quat_multiply, rotate_body_to_earth
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.signals import IdentSignals
 
 __all__ = ["euler_rate_excess", "gyroscopic_torque", "coupling_terms", "coupling_response",
-           "decoupled", "COUPLING_RULE"]
+           "decoupled", "body_frame_terms", "body_frame_response", "COUPLING_RULE",
+           "BODY_FRAME_RULE"]
 
 COUPLING_RULE = ("the rigid body's coupling of the axes (the ZYX Euler rate's excess over the body "
                  "rate, (q sin φ + r cos φ) tan θ for roll and q (cos φ - 1) - r sin φ for pitch, and "
                  "the gyroscopic torque (J_y - J_z) q r, (J_z - J_x) r p), from the log's gyro, "
                  "attitude and the vehicle file's inertia, is passed through eq. 14's loop and "
                  "subtracted from the measured angle before the delays are found")
+
+BODY_FRAME_RULE = (
+    "the autopilot's angle P acts on the body-frame rotation error e from the attitude to the setpoint "
+    "(T_d earlier), not on the Euler difference δ, and e follows the setpoint's angular velocity rotated "
+    "into the body frame, not its Euler rate: -(δ - e) - S (ω_d,b - Euler rate), S = (1 - M) / s through "
+    "the cascade M fitted without it, from the log's attitude and setpoint (yaw included), is "
+    "subtracted from the measured angle before the effectiveness and the delays are fitted again")
 
 _AXIS = {"roll": 0, "pitch": 1}
 
@@ -164,3 +187,83 @@ def decoupled(sig: IdentSignals, axis: str, response: np.ndarray | None) -> Iden
         return sig
     name = "phi" if axis == "roll" else "theta"
     return dataclasses.replace(sig, **{name: getattr(sig, name) - response})
+
+
+def _wrapped(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def body_frame_terms(sig: IdentSignals, axis: str, delay_s: float,
+                     runs) -> tuple[np.ndarray, np.ndarray] | None:
+    """What separates an autopilot's body-frame attitude loop from the Euler angle of
+    ``axis`` (module docstring), on the samples of the grid's runs (0 outside).
+
+    Parameters
+    ----------
+    sig : IdentSignals  (with ``psi`` and ``psi_d``)
+    axis : {"roll", "pitch"}
+    delay_s : float [s]
+        The channel's delay: the setpoint the loop acts on at ``t`` is the logged one at
+        ``t - delay_s`` (interpolated on the grid).
+    runs : the grid's simulation runs (:attr:`hexaid.ident.segments.Segments.runs`)
+
+    Returns
+    -------
+    (kin, w) : two ndarrays (N,) [rad], [rad/s], or None
+        ``kin = δ - e``, the Euler difference (setpoint minus attitude, ``axis``'s angle)
+        less the body-frame rotation error's component (``e = 2 sign(q_e,w) q_e,xyz``,
+        ``q_e = q⁻¹ ⊗ q_d``); ``w = ω_d,b - ṙ``, the setpoint's angular velocity (from its
+        ZYX Euler rates, by differences on the grid) rotated into the body frame by ``q_e``,
+        less the setpoint angle's own rate.  None when the log has no yaw of the attitude
+        or its setpoint.
+    """
+    if sig.psi is None or sig.psi_d is None or sig.phi is None:
+        return None
+    col = _AXIS[axis]
+    t, h = sig.t_s, 1.0 / sig.fs_hz
+    n = t.size
+    kin, w = np.zeros(n), np.zeros(n)
+    for i0, i1, _ in runs:
+        if i1 - i0 < 3:
+            continue
+        tt = t[i0:i1] - delay_s
+        sp = np.column_stack([np.interp(tt, t, a) for a in (sig.phi_d, sig.theta_d, sig.psi_d)])
+        att = np.column_stack([sig.phi[i0:i1], sig.theta[i0:i1], sig.psi[i0:i1]])
+        qe = quat_multiply(quat_conjugate(euler_to_quat(att)), euler_to_quat(sp))
+        e = np.where(qe[:, :1] >= 0.0, 2.0, -2.0) * qe[:, 1:]
+        kin[i0:i1] = _wrapped(sp[:, col] - att[:, col]) - e[:, col]
+        rate = np.gradient(sp, h, axis=0)
+        sphi, cphi = np.sin(sp[:, 0]), np.cos(sp[:, 0])
+        sth, cth = np.sin(sp[:, 1]), np.cos(sp[:, 1])
+        # the ZYX Euler rates' angular velocity in the setpoint's frame
+        v = np.column_stack([rate[:, 0] - sth * rate[:, 2],
+                             cphi * rate[:, 1] + sphi * cth * rate[:, 2],
+                             -sphi * rate[:, 1] + cphi * cth * rate[:, 2]])
+        w[i0:i1] = rotate_body_to_earth(qe, v)[:, col] - rate[:, col]
+    return kin, w
+
+
+def body_frame_response(sig: IdentSignals, coeffs, terms: tuple[np.ndarray, np.ndarray],
+                        runs) -> np.ndarray | None:
+    """The part of the measured angle that the cascade's body-frame loop adds to its Euler
+    angle model ``M`` (module docstring): ``-(δ - e) - S w``, ``S = (1 - M) / s``.
+
+    Parameters
+    ----------
+    sig : IdentSignals
+    coeffs : (num, den)  the cascade's angle loop ``M`` (unit gain at 0)
+    terms : (kin, w)  :func:`body_frame_terms`
+    runs : the grid's simulation runs
+
+    Returns
+    -------
+    ndarray (N,) [rad] or None
+        0 outside the runs; None when ``M``'s gain at 0 is not 1 (``S`` would have a pole at 0).
+    """
+    num, den = (np.asarray(c, dtype=np.float64) for c in coeffs)
+    one_less = np.polysub(den, num)
+    if not abs(one_less[-1]) <= 1e-9 * float(np.max(np.abs(den))):
+        return None
+    kin, w = terms
+    y = simulate_runs(one_less[:-1], den, w, sig.fs_hz, runs)
+    return -kin - np.nan_to_num(y, nan=0.0)

@@ -20,12 +20,26 @@ from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
 from hexaid.ident.cascade_fit import fit_cascade_axis, fit_cascade_joint_lag
-from hexaid.ident.coupling import COUPLING_RULE, coupling_response, coupling_terms, decoupled
+from hexaid.ident.coupling import (
+    BODY_FRAME_RULE,
+    COUPLING_RULE,
+    body_frame_response,
+    body_frame_terms,
+    coupling_response,
+    coupling_terms,
+    decoupled,
+)
 from hexaid.ident.delays import ChannelDelays, channel_delays, unavailable
 from hexaid.ident.drift import gain_trend, torque_scale
 from hexaid.ident.estimator_lag import estimator_lag, less_estimator_lag
 from hexaid.ident.lti import simulate_runs
-from hexaid.ident.model_error import lag_shape_term, rotor_lag_term, torque_gain_term, with_components
+from hexaid.ident.model_error import (
+    body_frame_term,
+    lag_shape_term,
+    rotor_lag_term,
+    torque_gain_term,
+    with_components,
+)
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust, structure_misses
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
@@ -226,7 +240,7 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
                              (details, res.details), (other_loops, res.other_loop)):
             if value is not None:
                 store[ax] = value
-        channels[ax] = rotor_lag_term(res.delays, res.details or {})
+        channels[ax] = body_frame_term(rotor_lag_term(res.delays, res.details or {}), res.details or {})
         if res.trace is not None:
             traces[ax] = res.trace
         warnings += res.warnings
@@ -402,20 +416,26 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
     :func:`_choose_loop`."""
     sig, segs, thrust, rotor = c.sig, c.segs, c.thrust, c.rotor
     cands, plain, fits, joints = {}, {}, {}, {}
+    frame = None
     for kind, ok, rate in (("attitude", sig.has_attitude, c.rate_att),
                            ("rate", sig.has_rates, c.rate_rate)):
         if ok:
-            fits[kind] = [fit_cascade_axis(sig, segs, ax, loop, kind, rate, c.max_lag_s,
+            sig_k = sig
+            if kind == "attitude":
+                sig_k, frame = _in_body_frame(sig, segs, ax, loop, rate, c.max_lag_s)
+            fits[kind] = [fit_cascade_axis(sig_k, segs, ax, loop, kind, rate, c.max_lag_s,
                                            _tn_sigma_factory, rotor=r)
                           for r in ((None, rotor) if rotor is not None else (None,))]
             plain[kind] = fits[kind][0]
             if rotor is None and kind == "attitude":
                 # the thrust fit does not determine the lag: the attitude response may
-                fit_j, joints[kind] = fit_cascade_joint_lag(sig, segs, ax, loop, kind, rate, plain[kind],
+                fit_j, joints[kind] = fit_cascade_joint_lag(sig_k, segs, ax, loop, kind, rate, plain[kind],
                                                             c.max_lag_s, _tn_sigma_factory)
                 if fit_j is not None:
                     fits[kind].append(fit_j)
             cands[kind] = max(fits[kind], key=lambda f: _fit_or_nan(f.delays))
+    if frame is not None:
+        frame["T_d_shift_s"] = float(plain["attitude"].delays.T_d_direct_s - frame["first_fit"]["T_d"])
     best, choice = _choose_loop(cands, fits, c.opts)
     other = next((f.delays for f in cands.values() if f is not best), None)
     cd = best.delays
@@ -429,19 +449,52 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
                             "search", channel=ax))
     if choice.get("consistent") is False:
         warns.append(notice("loops-disagree", f"{ax}: {choice['disagreement']}", channel=ax))
+    if frame is not None and cd.loop == "attitude":
+        lo, hi = cd.ci95["T_d"]
+        shift = frame["T_d_shift_s"]
+        if abs(shift) > 0.5 * (hi - lo):
+            warns.append(notice("other-axes-motion", (
+                f"{ax}: the other axes' motion moved T_d by {1e3 * shift:+.1f} ms through the "
+                f"autopilot's body-frame loop (more than its interval's half-width, "
+                f"{0.5e3 * (hi - lo):.1f} ms): what is not modelled of it may bias T_d as much; "
+                "the interval is widened by it"), channel=ax))
     ch = ax if cd.loop == "attitude" else f"{ax}_rate"
     num, den = best.nominal
     return _AxisResult(
         pid, False, cd, warns, source=model.source + (
             "" if not best.rotor_lag else ROTOR_NOTE if cd.loop not in joints
-            else JOINT_NOTE.format(1e3 * joints[cd.loop].T_m_s, JOINT_WHY[False])),
+            else JOINT_NOTE.format(1e3 * joints[cd.loop].T_m_s, JOINT_WHY[False]))
+        + (BODY_FRAME_NOTE if cd.loop == "attitude" and frame is not None else ""),
         model=model, other_loop=other,
         details={**loop.to_dict(), **best.to_dict(), "loops_tried": list(cands),
                  "loop_choice": choice,
+                 **({"body_frame": frame} if frame is not None else {}),
                  **_rotor_details(best.rotor_lag, plain[cd.loop].delays, cd, thrust,
                                   joints.get(cd.loop), rotor is not None)},
         trace=_trace(ch, sig, segs, np.asarray(num), np.asarray(den), 1.0, cd.T_d_direct_s,
                      cd.offset, cd.offset_unit) if c.traces else None)
+
+
+def _in_body_frame(sig: IdentSignals, segs: Segments, ax: str, loop, rate_hz: float,
+                   max_lag_s: float) -> tuple[IdentSignals, dict | None]:
+    """``sig`` with the measured angle of ``ax`` less what the cascade's body-frame attitude
+    loop adds to its Euler model (:func:`hexaid.ident.coupling.body_frame_response`, made
+    with the effectiveness and delay of a first fit of the attitude loop without it), and
+    what was taken out (None, and ``sig`` itself, when the log has no yaw)."""
+    if sig.psi is None or sig.psi_d is None:
+        return sig, None
+    first = fit_cascade_axis(sig, segs, ax, loop, "attitude", rate_hz, max_lag_s)
+    terms = body_frame_terms(sig, ax, max(first.delays.T_d_direct_s, 0.0), segs.runs)
+    resp = None if terms is None else body_frame_response(sig, first.nominal, terms, segs.runs)
+    if resp is None:
+        return sig, None
+    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    y = sig.response(ax)[idx]
+    return decoupled(sig, ax, resp), {
+        "rule": BODY_FRAME_RULE, "rms_rad": float(np.sqrt(np.mean(resp[idx] ** 2))),
+        "fraction_of_response": float(np.sqrt(np.mean(resp[idx] ** 2)) / (np.std(y) or 1.0)),
+        "first_fit": {"T_d": float(first.delays.T_d_direct_s),
+                      "effectiveness_radps2": float(first.effectiveness_radps2)}}
 
 
 LOOP_RULE = ("the attitude loop (attitude setpoint -> attitude, the channel's Λ_p, which the DOB "
@@ -693,6 +746,8 @@ JOINT_NOTE = ("; torque through a first-order rotor lag of {:.0f} ms fitted with
 JOINT_WHY = {False: "the thrust fit does not determine it",
              True: "it fits the response better than the thrust model's lag"}
 TORQUE_NOTE = "; torque scaled by the hover thrust estimate's drift for the delays"
+BODY_FRAME_NOTE = ("; the body-frame attitude error's departure from the Euler angles (yaw included) "
+                   "taken out of the angle")
 COUPLING_NOTE = "; the rigid body's coupling of the axes (gyro, attitude, inertia) taken out of the angle"
 TORQUE_RULE = ("eq. 14's torque times the mean over the segments of h_ref / h(t), h the log's hover "
                "thrust estimate and h_ref its value at the start of the flight (the first 5 % of the "

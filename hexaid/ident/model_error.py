@@ -40,8 +40,9 @@ from hexaid.ident.lti import packed_residuals
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
-__all__ = ["torque_gain_term", "with_components", "rotor_lag_term", "lag_shape_term", "GAIN_BOUNDS",
-           "MAX_FIT_S", "RULE", "NO_TERM", "ROTOR_RULE", "LAG_SHAPE_RULE"]
+__all__ = ["torque_gain_term", "with_components", "rotor_lag_term", "lag_shape_term", "body_frame_term",
+           "GAIN_BOUNDS", "MAX_FIT_S", "RULE", "NO_TERM", "ROTOR_RULE", "LAG_SHAPE_RULE",
+           "BODY_FRAME_TERM_RULE"]
 
 #: search bounds of the torque gain (relative to the filed one)
 GAIN_BOUNDS = (0.5, 2.0)
@@ -194,6 +195,39 @@ def rotor_lag_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
         ci[k] = _widen(cd.ci95[k], down, up)
         comp[k] = {**comp.get(k, {}), "rotor_lag_s": [down, up]}
     comp["rotor_lag"] = {"shift_s": shift, "T_m": joint.get("T_m"), "rule": ROTOR_RULE}
+    return dataclasses.replace(cd, ci95=ci, components=comp)
+
+
+BODY_FRAME_TERM_RULE = (
+    "model error of the other axes' motion on an autopilot's cascade: the body-frame terms taken out "
+    "of the angle (hexaid.ident.coupling.body_frame_response) moved the direct delay by a shift; what "
+    "is not modelled of that motion (the gyroscopic acceleration, whose inertia ratios the log does "
+    "not hold, and the second-order terms) is taken as large again and in the same direction: the "
+    "T_d and T_d_direct intervals' end on that side moved by the shift")
+
+
+def body_frame_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
+    """``cd`` with its T_d and T_d_direct intervals extended on one side by the shift the
+    body-frame terms made (:data:`BODY_FRAME_TERM_RULE`; ``details["body_frame"]["T_d_shift_s"]``,
+    the attitude loop's direct delay without the rotor lag after minus before they were taken
+    out), where the axis reports the attitude loop; ``cd`` unchanged otherwise.
+
+    On the simulator's ArduCopter flights with a 0.25 rad, 0.8 Hz pitch swing (8 seeds) taking
+    the terms out moved roll's direct delay by +1.2 ms (sd 0.5) and left it 1.2 ms earlier than
+    on the same flights without the swing; the gyroscopic acceleration, taken out with the true
+    inertia, moved it by +0.6 ms more (docs/method.md, "Session 13")."""
+    frame = (details or {}).get("body_frame") or {}
+    shift = float(frame.get("T_d_shift_s", float("nan")))
+    if not cd.available or cd.loop != "attitude" or not np.isfinite(shift) or shift == 0.0:
+        return cd
+    down, up = (0.0, shift) if shift > 0 else (-shift, 0.0)
+    cd = with_components(cd)
+    ci = dict(cd.ci95)
+    comp = dict(cd.components)
+    for k in ("T_d", "T_d_direct"):
+        ci[k] = _widen(cd.ci95[k], down, up)
+        comp[k] = {**comp.get(k, {}), "other_axes_s": [down, up]}
+    comp["other_axes"] = {"shift_s": shift, "rule": BODY_FRAME_TERM_RULE}
     return dataclasses.replace(cd, ci95=ci, components=comp)
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hexaid.core.frames import G_MPS2
-from hexaid.core.rotations import norm_last, quat_to_roll_pitch
+from hexaid.core.rotations import norm_last, quat_to_euler, quat_to_roll_pitch
 from hexaid.errors import InputError, MissingSignalError
 from hexaid.io.flight import Channel, Flight
 from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
@@ -158,6 +158,11 @@ class IdentSignals:
         The measured body rates ``[p, q, r]`` (linearly interpolated), where the log has a
         gyro and the attitude: what couples the axes of the rigid body
         (:mod:`hexaid.ident.coupling`).
+    psi_d, psi : ndarray (N,) or None [rad]
+        The yaw (ZYX Euler) of the attitude setpoint (on the grid as ``phi_d``) and of the
+        attitude estimate (interpolated), each unwrapped (continuous through ±π), where
+        ``phi`` is: with roll and pitch they give the attitudes whose body-frame rotation
+        error an autopilot's angle P acts on (:func:`hexaid.ident.coupling.body_frame_terms`).
     """
 
     t_s: np.ndarray
@@ -183,6 +188,8 @@ class IdentSignals:
     rates: np.ndarray | None = None
     accel_filter_hz: float = 0.0
     gyro: np.ndarray | None = field(default=None, repr=False)
+    psi_d: np.ndarray | None = field(default=None, repr=False)
+    psi: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def has_attitude(self) -> bool:
@@ -277,14 +284,18 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     sources = {c.name: c.source for c in used}
     thrust_sp = _on_grid(flight, thr, thr.values, t, sources)
     units = "N" if thr.units == "N" else "normalized"
-    phi_d = theta_d = phi = theta = None
+    phi_d = theta_d = phi = theta = psi_d = psi = None
     if att is not None and asp is not None and attitude:
-        # roll and pitch only (the yaw is not identified): quat_to_euler's values
+        # roll and pitch (quat_to_euler's values) ...
         held = _on_grid(flight, asp, quat_to_roll_pitch(asp.values), t, sources)
         phi_d, theta_d = held[:, 0].copy(), held[:, 1].copy()
         e = quat_to_roll_pitch(att.values)
         phi = np.interp(t, att.t_s, e[:, 0])
         theta = np.interp(t, att.t_s, e[:, 1])
+        # ... and the yaw, not identified but part of the attitude error (unwrapped before
+        # it is held or interpolated)
+        psi_d = _on_grid(flight, asp, np.unwrap(quat_to_euler(asp.values)[:, 2]), t, sources)
+        psi = np.interp(t, att.t_s, np.unwrap(quat_to_euler(att.values)[:, 2]))
     pos_z = None
     if flight.has("position"):
         p = flight.channel("position")
@@ -321,6 +332,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
         param_hover_thrust=_param_hover(flight.params),
         rates_hz=rates_hz, sources=sources, mass_known=mass_known,
         rates_sp=rates_sp, rates=rates, accel_filter_hz=_accel_filter_hz(flight), gyro=gyro,
+        psi_d=psi_d, psi=psi,
     )
 
 
