@@ -186,28 +186,16 @@ def test_roll_delay_under_a_pitch_swing_with_the_body_frame_terms_out(tmp_path):
     94.2 % (the flight without the swing: -0.6 ms, 96.8 %).  With both taken out
     (hexaid.ident.coupling.body_frame_response; docs/method.md, "Session 13") roll's T_d is
     within 2 ms of the injected delay and its fit above 96 %, as without the swing."""
-    import dataclasses
-    import math
-
     from hexaid.ident import identify
     from hexaid.io import Vehicle, read_flight
     from hexaid.sim.core import simulate
     from hexaid.sim.folder import write_flight_folder
     from hexaid.sim.profiles import PROFILE_RATES_HZ, ardupilot
-    from hexaid.sim.scenarios import ident
+    from hexaid.sim.scenarios import ident, with_pitch_swing
 
     fs_c, fs_p = PROFILE_RATES_HZ["ardupilot"]
-    scen = ident(seed=0, duration_s=30.0, vehicle=ardupilot(), control_rate_hz=fs_c,
-                 physics_rate_hz=fs_p)
-    shaped = scen.config.excitation
-
-    def excitation(t):
-        roll, pitch, thrust = shaped(t)
-        if t >= 3.0:            # the swing fades in over 2 s
-            pitch += 0.25 * math.sin(2 * math.pi * 0.8 * t) * min(1.0, (t - 3.0) / 2.0)
-        return roll, pitch, thrust
-
-    scen = dataclasses.replace(scen, config=dataclasses.replace(scen.config, excitation=excitation))
+    scen = with_pitch_swing(ident(seed=0, duration_s=30.0, vehicle=ardupilot(), control_rate_hz=fs_c,
+                                  physics_rate_hz=fs_p), 0.25, 0.8)
     d = write_flight_folder(scen, simulate(scen.config), "bin", tmp_path / "f", 0)
     truth = json.loads((d / "truth.json").read_text())
     res = identify(read_flight(d / "flight.bin"), Vehicle.load(d / "vehicle.toml"))

@@ -137,27 +137,16 @@ def test_px4_cascade_roll_delay_under_a_pitch_swing_is_the_injected_one(tmp_path
     rms over the chosen segments, as large as the paper loops' after a tether pull): roll's
     T_d and T_d_direct within 1.5 ms of truth.json's injected delay, and its interval holds
     it.  (Taking ``k`` out through the cascade as eq. 14 needs moves them by +5 / +6 ms.)"""
-    import dataclasses
     import json
-    import math
 
     from hexaid.ident import identify
     from hexaid.io import Vehicle, read_flight
     from hexaid.sim.core import simulate
     from hexaid.sim.folder import write_flight_folder
     from hexaid.sim.profiles import px4
-    from hexaid.sim.scenarios import ident
+    from hexaid.sim.scenarios import ident, with_pitch_swing
 
-    scen = ident(seed=0, duration_s=30.0, vehicle=px4())
-    shaped = scen.config.excitation
-
-    def excitation(t):
-        roll, pitch, thrust = shaped(t)
-        if t >= 3.0:            # the swing fades in over 2 s
-            pitch += 0.25 * math.sin(2 * math.pi * 0.8 * t) * min(1.0, (t - 3.0) / 2.0)
-        return roll, pitch, thrust
-
-    scen = dataclasses.replace(scen, config=dataclasses.replace(scen.config, excitation=excitation))
+    scen = with_pitch_swing(ident(seed=0, duration_s=30.0, vehicle=px4()), 0.25, 0.8)
     d = write_flight_folder(scen, simulate(scen.config), "ulog", tmp_path / "f", 0)
     truth = json.loads((d / "truth.json").read_text())
     flight = read_flight(d / "flight.ulg")

@@ -185,6 +185,13 @@ def rotor_lag_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
     if choice.get("source") != "attitude response" or choice.get("used") or not cd.available:
         return cd
     shift = float(joint.get("T_d_direct", float("nan"))) - float(cd.T_d_direct_s)
+    return _widened_by_shift(cd, shift, "rotor_lag", {"T_m": joint.get("T_m"), "rule": ROTOR_RULE})
+
+
+def _widened_by_shift(cd: ChannelDelays, shift: float, name: str, info: dict) -> ChannelDelays:
+    """``cd`` with its T_d and T_d_direct intervals' end on the side of ``shift`` [s] moved by
+    it (components ``<k>.<name>_s`` = ``[down, up]`` and ``<name>`` = ``{"shift_s": shift,
+    **info}``); ``cd`` unchanged for a shift of 0 or NaN."""
     if not np.isfinite(shift) or shift == 0.0:
         return cd
     down, up = (0.0, shift) if shift > 0 else (-shift, 0.0)
@@ -193,8 +200,8 @@ def rotor_lag_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
     comp = dict(cd.components)
     for k in ("T_d", "T_d_direct"):
         ci[k] = _widen(cd.ci95[k], down, up)
-        comp[k] = {**comp.get(k, {}), "rotor_lag_s": [down, up]}
-    comp["rotor_lag"] = {"shift_s": shift, "T_m": joint.get("T_m"), "rule": ROTOR_RULE}
+        comp[k] = {**comp.get(k, {}), f"{name}_s": [down, up]}
+    comp[name] = {"shift_s": shift, **info}
     return dataclasses.replace(cd, ci95=ci, components=comp)
 
 
@@ -218,17 +225,9 @@ def body_frame_term(cd: ChannelDelays, details: dict) -> ChannelDelays:
     inertia, moved it by +0.6 ms more (docs/method.md, "Session 13")."""
     frame = (details or {}).get("body_frame") or {}
     shift = float(frame.get("T_d_shift_s", float("nan")))
-    if not cd.available or cd.loop != "attitude" or not np.isfinite(shift) or shift == 0.0:
+    if not cd.available or cd.loop != "attitude":
         return cd
-    down, up = (0.0, shift) if shift > 0 else (-shift, 0.0)
-    cd = with_components(cd)
-    ci = dict(cd.ci95)
-    comp = dict(cd.components)
-    for k in ("T_d", "T_d_direct"):
-        ci[k] = _widen(cd.ci95[k], down, up)
-        comp[k] = {**comp.get(k, {}), "other_axes_s": [down, up]}
-    comp["other_axes"] = {"shift_s": shift, "rule": BODY_FRAME_TERM_RULE}
-    return dataclasses.replace(cd, ci95=ci, components=comp)
+    return _widened_by_shift(cd, shift, "other_axes", {"rule": BODY_FRAME_TERM_RULE})
 
 
 LAG_SHAPE_RULE = ("model error of the thrust lag's shape: the thrust fit with zeta at its upper bound "

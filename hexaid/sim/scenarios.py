@@ -15,7 +15,8 @@ import numpy as np
 
 from hexaid.sim.core import SimConfig, SimVehicle, hover_reference
 
-__all__ = ["Scenario", "LoadCellSpec", "ident", "tether", "circle", "tether_ident", "SCENARIOS"]
+__all__ = ["Scenario", "LoadCellSpec", "ident", "tether", "circle", "tether_ident", "with_pitch_swing",
+           "SCENARIOS"]
 
 
 @dataclass(frozen=True)
@@ -244,6 +245,22 @@ def tether_ident(seed: int = 0, duration_s: float = 120.0, vehicle: SimVehicle |
         description=f"{scen.description}; identification excitation (doublets + multisines "
                     f"on roll, pitch, thrust) from {t_on:.1f} to {t_off:.1f} s",
         extra={**scen.extra, "excitation_s": [t_on, t_off]})
+
+
+def with_pitch_swing(scen: Scenario, amplitude_rad: float = 0.25, freq_hz: float = 0.8,
+                     start_s: float = 3.0, fade_s: float = 2.0) -> Scenario:
+    """``scen`` with a pilot's pitch swing added to its excitation's pitch setpoint: a sine of
+    ``amplitude_rad`` [rad] at ``freq_hz`` [Hz] from ``start_s`` [s], faded in over
+    ``fade_s`` [s] (the multi-axis motion under which the delays of the other axis are
+    checked; docs/method.md, sessions 12 and 13).  The description and truth are ``scen``'s."""
+    shaped = scen.config.excitation
+
+    def excitation(t):
+        roll, pitch, thrust = shaped(t)
+        if t >= start_s:
+            pitch += amplitude_rad * math.sin(2 * math.pi * freq_hz * t) * min(1.0, (t - start_s) / fade_s)
+        return roll, pitch, thrust
+    return dataclasses.replace(scen, config=dataclasses.replace(scen.config, excitation=excitation))
 
 
 #: scenario name -> function(seed=..., duration_s=..., ...)
