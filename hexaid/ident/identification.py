@@ -484,11 +484,12 @@ def _in_body_frame(sig: IdentSignals, segs: Segments, ax: str, loop, rate_hz: fl
     if sig.psi is None or sig.psi_d is None:
         return sig, None
     first = fit_cascade_axis(sig, segs, ax, loop, "attitude", rate_hz, max_lag_s)
-    terms = body_frame_terms(sig, ax, max(first.delays.T_d_direct_s, 0.0), segs.runs)
+    delay = float(first.delays.T_d_direct_s)
+    terms = body_frame_terms(sig, ax, max(delay, 0.0), segs.runs) if np.isfinite(delay) else None
     resp = None if terms is None else body_frame_response(sig, first.nominal, terms, segs.runs)
-    if resp is None:
-        return sig, None
     idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    if resp is None or not np.all(np.isfinite(resp[idx])):
+        return sig, None
     y = sig.response(ax)[idx]
     return decoupled(sig, ax, resp), {
         "rule": BODY_FRAME_RULE, "rms_rad": float(np.sqrt(np.mean(resp[idx] ** 2))),
