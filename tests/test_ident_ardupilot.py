@@ -185,7 +185,8 @@ def test_roll_delay_under_a_pitch_swing_with_the_body_frame_terms_out(tmp_path):
     measured roll, not in the Euler model: roll's T_d came out 2.6 ms early with a fit of
     94.2 % (the flight without the swing: -0.6 ms, 96.8 %).  With both taken out
     (hexaid.ident.coupling.body_frame_response; docs/method.md, "Session 13") roll's T_d is
-    within 2 ms of the injected delay and its fit above 96 %, as without the swing."""
+    within 2 ms of the injected delay and its fit above 96 %, as without the swing; its
+    interval, widened by the shift the terms made, holds the delay."""
     from hexaid.ident import identify
     from hexaid.io import Vehicle, read_flight
     from hexaid.sim.core import simulate
@@ -206,5 +207,11 @@ def test_roll_delay_under_a_pitch_swing_with_the_body_frame_terms_out(tmp_path):
     want = truth["delays_s"]["roll"]
     assert abs(roll.T_d_s - want) < 0.002 and abs(roll.T_d_direct_s - want) < 0.002
     assert roll.fit_percent > 96.0
+    # what is not modelled (the gyroscopic acceleration, second order) is as large as the shift
+    # the terms made, on its side: the intervals' upper ends moved by it (model_error.body_frame_term)
+    shift = det["T_d_shift_s"]
+    assert 0.0005 < shift < 0.002
+    assert roll.components["other_axes"]["shift_s"] == shift
+    assert roll.components["T_d"]["other_axes_s"] == [0.0, shift]
     lo, hi = roll.ci95["T_d"]
     assert lo <= want <= hi
