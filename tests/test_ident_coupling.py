@@ -132,11 +132,16 @@ def test_px4_cascade_roll_delay_under_a_pitch_swing_is_the_injected_one(tmp_path
     error obeys ``ė = ω_d - ω``); the Euler angle departs from the body-frame tracking only
     by ``∫ (k - k_d)``, about ``-sin θ · δψ`` (yaw error times pitch), and the gyroscopic
     acceleration is about 1 % of the loop's stiffness (docs/method.md, "Session 12: the
-    coupling on the autopilot's cascade").  A 30 s PX4-profile ident flight with a pilot's
-    pitch swing of 0.25 rad at 0.8 Hz on top of the excitation (θ 0.24 rad rms, q 1.2 rad/s
-    rms over the chosen segments, as large as the paper loops' after a tether pull): roll's
-    T_d and T_d_direct within 1.5 ms of truth.json's injected delay, and its interval holds
-    it.  (Taking ``k`` out through the cascade as eq. 14 needs moves them by +5 / +6 ms.)"""
+    coupling on the autopilot's cascade").  That ``-sin θ · δψ`` is taken out since session 13
+    (hexaid.ident.coupling.body_frame_response).  A 30 s PX4-profile ident flight with a
+    pilot's pitch swing of 0.25 rad at 0.8 Hz on top of the excitation (θ 0.24 rad rms, q
+    1.2 rad/s rms over the chosen segments, as large as the paper loops' after a tether
+    pull): roll's T_d and T_d_direct within 2.5 ms of truth.json's injected delay, and its
+    interval holds it.  (Taking ``k`` out through the cascade as eq. 14 needs moves them by
+    +5 / +6 ms.  This seed gave -0.2 / +0.2 ms without the body-frame terms and +2.3 / +1.8
+    with them, hence 2.5 ms, not session 12's 1.5: over 8 seeds the terms take roll's
+    T_d_direct from +1.6 (rms 2.0) to +0.8 (rms 1.0) ms and T_d's rms from 1.45 to 1.25 ms,
+    docs/method.md, "Session 13".)"""
     import json
 
     from hexaid.ident import identify
@@ -159,7 +164,8 @@ def test_px4_cascade_roll_delay_under_a_pitch_swing_is_the_injected_one(tmp_path
     roll = res.channels["roll"]
     assert roll.loop == "attitude" and "log parameters (PX4" in res.attitude_model.sources["roll"]
     want = truth["delays_s"]["roll"]
-    assert abs(roll.T_d_s - want) < 0.0015 and abs(roll.T_d_direct_s - want) < 0.0015
+    assert abs(roll.T_d_s - want) < 0.0025 and abs(roll.T_d_direct_s - want) < 0.0025
+    assert res.attitude_model.details["roll"]["body_frame"]["fraction_of_response"] > 0.02
     lo, hi = roll.ci95["T_d"]
     assert lo <= want <= hi
 
