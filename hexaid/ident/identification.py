@@ -434,7 +434,7 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
                 if fit_j is not None:
                     fits[kind].append(fit_j)
             cands[kind] = max(fits[kind], key=lambda f: _fit_or_nan(f.delays))
-    if frame is not None:
+    if frame is not None and frame["taken_out"]:
         frame["T_d_shift_s"] = float(plain["attitude"].delays.T_d_direct_s - frame["first_fit"]["T_d"])
     best, choice = _choose_loop(cands, fits, c.opts)
     other = next((f.delays for f in cands.values() if f is not best), None)
@@ -449,7 +449,13 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
                             "search", channel=ax))
     if choice.get("consistent") is False:
         warns.append(notice("loops-disagree", f"{ax}: {choice['disagreement']}", channel=ax))
-    if frame is not None and cd.loop == "attitude":
+    if frame is not None and not frame["taken_out"] and cd.loop == "attitude":
+        warns.append(notice("other-axes-motion", (
+            f"{ax}: the yaw tracks its setpoint to {frame['yaw_error_rms_rad']:.2f} rad rms, beyond the "
+            f"{MAX_YAW_ERROR_RAD:g} rad within which the autopilot's body-frame attitude error is taken "
+            "out of the Euler angle to first order: not taken out, and T_d may be biased by the other "
+            "axes' motion"), channel=ax))
+    elif frame is not None and cd.loop == "attitude":
         lo, hi = cd.ci95["T_d"]
         shift = frame["T_d_shift_s"]
         if abs(shift) > 0.5 * (hi - lo):
@@ -464,7 +470,7 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
         pid, False, cd, warns, source=model.source + (
             "" if not best.rotor_lag else ROTOR_NOTE if cd.loop not in joints
             else JOINT_NOTE.format(1e3 * joints[cd.loop].T_m_s, JOINT_WHY[False]))
-        + (BODY_FRAME_NOTE if cd.loop == "attitude" and frame is not None else ""),
+        + (BODY_FRAME_NOTE if cd.loop == "attitude" and frame is not None and frame["taken_out"] else ""),
         model=model, other_loop=other,
         details={**loop.to_dict(), **best.to_dict(), "loops_tried": list(cands),
                  "loop_choice": choice,
@@ -475,24 +481,38 @@ def _cascade_axis(ax: str, c: _AxisContext, loop, pid: PID | None) -> _AxisResul
                      cd.offset, cd.offset_unit) if c.traces else None)
 
 
+#: [rad] rms yaw tracking error over the segments above which the body-frame terms (first
+#: order in the attitude error) are not taken out
+MAX_YAW_ERROR_RAD = 0.1
+
+
 def _in_body_frame(sig: IdentSignals, segs: Segments, ax: str, loop, rate_hz: float,
                    max_lag_s: float) -> tuple[IdentSignals, dict | None]:
     """``sig`` with the measured angle of ``ax`` less what the cascade's body-frame attitude
     loop adds to its Euler model (:func:`hexaid.ident.coupling.body_frame_response`, made
     with the effectiveness and delay of a first fit of the attitude loop without it), and
-    what was taken out (None, and ``sig`` itself, when the log has no yaw)."""
+    what was taken out (None, and ``sig`` itself, when the log has no yaw).  Nothing is taken
+    out (``taken_out`` False) when the yaw tracking error over the segments exceeds
+    :data:`MAX_YAW_ERROR_RAD` rms."""
     if sig.psi is None or sig.psi_d is None:
         return sig, None
+    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    yaw_error = float(np.sqrt(np.mean(((sig.psi_d[idx] - sig.psi[idx] + np.pi) % (2 * np.pi) - np.pi) ** 2)))
+    if not yaw_error <= MAX_YAW_ERROR_RAD:
+        # the terms are first order in the error, and a real autopilot's tilt-first error
+        # (PX4's reduced attitude and yaw weight, ArduCopter's thrust-vector correction)
+        # departs from 2 q_e,xyz at second order: with a large yaw error neither holds
+        return sig, {"rule": BODY_FRAME_RULE, "taken_out": False, "yaw_error_rms_rad": yaw_error}
     first = fit_cascade_axis(sig, segs, ax, loop, "attitude", rate_hz, max_lag_s)
     delay = float(first.delays.T_d_direct_s)
     terms = body_frame_terms(sig, ax, max(delay, 0.0), segs.runs) if np.isfinite(delay) else None
     resp = None if terms is None else body_frame_response(sig, first.nominal, terms, segs.runs)
-    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
     if resp is None or not np.all(np.isfinite(resp[idx])):
         return sig, None
     y = sig.response(ax)[idx]
     return decoupled(sig, ax, resp), {
-        "rule": BODY_FRAME_RULE, "rms_rad": float(np.sqrt(np.mean(resp[idx] ** 2))),
+        "rule": BODY_FRAME_RULE, "taken_out": True, "yaw_error_rms_rad": yaw_error,
+        "rms_rad": float(np.sqrt(np.mean(resp[idx] ** 2))),
         "fraction_of_response": float(np.sqrt(np.mean(resp[idx] ** 2)) / (np.std(y) or 1.0)),
         "first_fit": {"T_d": float(first.delays.T_d_direct_s),
                       "effectiveness_radps2": float(first.effectiveness_radps2)}}
