@@ -625,6 +625,64 @@ def test_align_is_not_moved_by_a_slow_disturbance_in_one_record(seed):
     assert lo < offset_s < hi
 
 
+def _irregular_pulls(seed: int, gust: float, duration_s: float = 300.0):
+    """Pulls at irregular times (seed's), a slow 'gust' disturbance of std ``gust`` [N] (2 s
+    correlation) on the log side only, both through a 0.1 s lag, 100 Hz; the cell 12.345 s
+    ahead: ``(t_log, x, t_cell, y, pulls on the cell clock, offset)``."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    fs = 100.0
+    t_log = np.arange(0.0, duration_s, 1 / fs)
+    starts = np.sort(rng.uniform(5.0, duration_s - 15.0, 10))
+    starts = starts[np.concatenate([[True], np.diff(starts) > 8.0])]
+    peaks = 5.0 + 4.0 * rng.random(starts.size)
+    a = np.exp(-1 / (2.0 * fs))
+    gusts = lfilter([np.sqrt(1 - a * a)], [1, -a], rng.standard_normal(t_log.size + 2000))[2000:]
+    a_q = np.exp(-1 / (0.1 * fs))
+    x = lfilter([1 - a_q], [1, -a_q], _pulses(t_log, starts, peaks) + gust * gusts
+                + 0.02 * rng.standard_normal(t_log.size))
+    offset_s = 12.345
+    t_cell = np.arange(0.0, offset_s + duration_s + 5.0, 1 / fs)
+    y = (lfilter([1 - a_q], [1, -a_q], _pulses(t_cell - offset_s, starts, peaks))
+         + 0.02 * rng.standard_normal(t_cell.size))
+    return t_log, x, t_cell, y, [(offset_s + s - 2.0, offset_s + s + 8.0) for s in starts], offset_s
+
+
+@pytest.mark.parametrize("seed, gust", [(0, 0.0), (1, 0.0), (0, 1.0), (1, 1.0), (4, 0.3)])
+def test_align_keeps_the_records_alone_only_when_their_interval_is_narrow(seed, gust,
+                                                                          monkeypatch):
+    """align._records_suffice: the whitened searches are skipped only when the records'
+    own interval is within a tenth of max_ci95_half_s and holds the scatter of three pulls
+    or more.  Calm flights of 6-10 pulls (records ±0.2-0.5 ms, the one-lag model ±0.06 ms):
+    skipped, the offset within both intervals of the one the full comparison gives, and
+    the truth within the records' interval.  The same flights with gusts (std 0.3-1 N
+    against pulls of 5-9 N): the records' offsets are 8-120 ms off with intervals of
+    13-51 ms, so the comparison runs and picks the whitened records, as before."""
+    from hexaid.report import align
+
+    t_log, x, t_cell, y, pulls, offset_s = _irregular_pulls(seed, gust)
+    new = align_clocks(t_log, x, t_cell, y, pulls)
+    monkeypatch.setattr(align, "RECORDS_SUFFICE_FRACTION", 0.0)     # always compared
+    full = align_clocks(t_log, x, t_cell, y, pulls)
+    monkeypatch.setattr(align, "RECORDS_SUFFICE_FRACTION", 1e9)     # the records' own
+    records = align_clocks(t_log, x, t_cell, y, pulls)
+    assert not (new.ambiguous or full.ambiguous or records.ambiguous)
+    assert records.refined_on == "records" and records.interval_pulls >= 3
+    if gust == 0.0:
+        assert full.refined_on == "whitened records"            # narrower, so chosen
+        assert new.to_dict() == records.to_dict()               # but skipped
+        assert new.offset_ci95_half_s <= 0.1 * 0.01
+        lo, hi = new.offset_ci95_s
+        assert lo < offset_s < hi
+        assert abs(new.clock_offset_s - full.clock_offset_s) <= (new.offset_ci95_half_s
+                                                                 + full.offset_ci95_half_s)
+    else:
+        assert records.offset_ci95_half_s > 0.1 * 0.01           # too wide to skip
+        assert new.to_dict() == full.to_dict() and new.refined_on == "whitened records"
+        assert abs(records.clock_offset_s - offset_s) > 0.005
+
+
 def _gusty_records(seed: int):
     """A log record of pulls with slow 'gust' noise (log clock, 250 Hz) and the cell's (100
     Hz, offset 10 s, 300 ppm): ``(plain, whitened, pull starts [s])``, the whitened records

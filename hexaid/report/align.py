@@ -41,9 +41,12 @@ Steps
    (:mod:`hexaid.report.align_whiten`: an autoregressive noise model, i.e. generalised least
    squares), whichever gives the narrower 95 % interval (5): the records and a one-lag model
    first, a model of :func:`~hexaid.report.align_whiten.ar_order` lags only when neither
-   meets ``max_ci95_half_s``.  Gusts of wind put a slow drag into the implied tension that
-   the load cell does not see: it moved the plain peak by -105 to +80 ms on simulated
-   flights with 3 m/s wind and 1 m/s gusts, where the 16-lag model gives -4.4 to +0.6 ms.
+   meets ``max_ci95_half_s``.  The records alone, with no whitened search, when their
+   interval is within :data:`RECORDS_SUFFICE_FRACTION` of ``max_ci95_half_s`` and holds
+   the scatter of :data:`RECORDS_SUFFICE_PULLS` pulls (:func:`_records_suffice`).  Gusts
+   of wind put a slow drag into the implied tension that the load cell does not see: it
+   moved the plain peak by -105 to +80 ms on simulated flights with 3 m/s wind and 1 m/s
+   gusts, where the 16-lag model gives -4.4 to +0.6 ms.
    The acceptance thresholds and the reported peak correlation stay those of the plain
    correlation (at the offset found); the ratio is that of the curve searched.
 4. Drift: when the pulls of the record span at least ``drift_min_span_s``, offset and drift
@@ -103,6 +106,12 @@ DEFAULT_ALIGN_RATE_HZ = 100.0
 #: pull's shape about 1.1 s later, and periodic pulls whose shapes differ in nothing but
 #: noise give z near 0
 SIDE_LOBE_Z = 5.0
+#: the alignment on the records is kept without trying the whitened records
+#: (:func:`_records_suffice`) when its 95 % interval is at most this fraction of the one the
+#: report asks for (``max_ci95_half_s``) ...
+RECORDS_SUFFICE_FRACTION = 0.1
+#: ... and holds the scatter of at least this many pulls' own offsets
+RECORDS_SUFFICE_PULLS = 3
 #: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
 MIN_TETHER_ANGLE_SIN = 0.3
 
@@ -205,6 +214,10 @@ class Alignment:
     side_lobes_s : list of (offset_s, r, z)
         Peaks within ``max_peak_ratio`` of the best that the fit test ruled out by ``z``
         standard errors (:meth:`_Objective.separation`): side lobes, not competing offsets.
+    interval_pulls : int
+        Pulls whose own offsets at the final drift gave the scatter part of
+        :attr:`offset_ci95_s` (0 when no more pulls aligned than the parameters fitted, 1,
+        or 2 with a drift: the interval is then the residual's alone).
     """
 
     clock_offset_s: float | None
@@ -229,6 +242,7 @@ class Alignment:
     refined_on: str = "records"
     whitening_order: int = 0
     side_lobes_s: list[tuple[float, float, float]] = field(default_factory=list)
+    interval_pulls: int = 0
 
     @property
     def offset_ci95_half_s(self) -> float | None:
@@ -353,7 +367,10 @@ def align_clocks(
     rules = _Rules(pulls_cell_s, drift_ppm, min_peak, max_peak_ratio, drift_min_span_s, fs,
                    t_log, (t_log, x, t_cell, y), min_overlap_fraction, grids)
     # the simplest noise model first: the records, and one lag (about the time derivatives)
-    results = [_aligned(s, plain, rules) for s in [plain] + _whitened(obj, rules, o_par, 1)]
+    on_records = _aligned(plain, plain, rules)
+    if _records_suffice(on_records, max_ci95_half_s):
+        return on_records
+    results = [on_records] + [_aligned(s, plain, rules) for s in _whitened(obj, rules, o_par, 1)]
     best = _narrowest(results)
     half = best.offset_ci95_half_s
     if best.ambiguous or half is None or not half <= max_ci95_half_s:
@@ -412,6 +429,23 @@ def _whitened(obj: _Objective, rules: _Rules, o_par: float, order: int) -> list[
         return []
     return [_Search(_Objective(w.t_log_s, w.x, w.t_cell_s, w.y), obj, w.offsets_s, w.r, w.i,
                     w.offset_s, order)]
+
+
+def _records_suffice(al: Alignment, max_ci95_half_s: float) -> bool:
+    """Whether the alignment on the records themselves ``al`` is kept without the whitened
+    searches: unambiguous, its interval no wider than :data:`RECORDS_SUFFICE_FRACTION` of
+    ``max_ci95_half_s`` [s], and that interval holding the scatter of at least
+    :data:`RECORDS_SUFFICE_PULLS` pulls' own offsets (``interval_pulls``).
+
+    A slow disturbance in one record (gusts) biases each pull's offset by its own amount, so
+    it widens that scatter; an interval this narrow leaves a whitened alignment, chosen only
+    when its interval is narrower still, at most the sum of the two half-widths (under
+    ``2 RECORDS_SUFFICE_FRACTION max_ci95_half_s``) from this offset, if both hold the
+    truth.  The whitened searches are about 60 % of the alignment's CPU on an hour's flight."""
+    half = al.offset_ci95_half_s
+    return (not al.ambiguous and half is not None
+            and half <= RECORDS_SUFFICE_FRACTION * max_ci95_half_s
+            and al.interval_pulls >= RECORDS_SUFFICE_PULLS)
 
 
 def _narrowest(results: list[Alignment]) -> Alignment:
@@ -531,11 +565,12 @@ def _fine(s: _Search, rules: _Rules, second: float, ratio: float | None, cands: 
                    whitening_order=s.order, side_lobes_s=side)
 
     def with_interval() -> Alignment:
-        ci = _offset_interval(_offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge),
-                              o_fin, with_drift=fit_drift,
+        at0 = _offsets_at0(obj_a, windows, o_fin, d_fin, min_peak, judge=judge)
+        ci = _offset_interval(at0, o_fin, with_drift=fit_drift,
                               sigma_s=obj_a.shift_sigma(o_fin, d_fin))
         r = r_fin if judge is None else judge.r(o_fin, d_fin)
-        return dataclasses.replace(al, offset_ci95_s=ci, peak_correlation=r)
+        n = len(at0) if len(at0) > (2 if fit_drift else 1) else 0
+        return dataclasses.replace(al, offset_ci95_s=ci, peak_correlation=r, interval_pulls=n)
 
     return al, with_interval
 
