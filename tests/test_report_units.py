@@ -653,8 +653,8 @@ def _irregular_pulls(seed: int, gust: float, duration_s: float = 300.0):
 def test_align_keeps_the_records_alone_only_when_their_interval_is_narrow(seed, gust,
                                                                           monkeypatch):
     """align._records_suffice: the whitened searches are skipped only when the records'
-    own interval is within a tenth of max_ci95_half_s and holds the scatter of three pulls
-    or more.  Calm flights of 6-10 pulls (records ±0.2-0.5 ms, the one-lag model ±0.06 ms):
+    own interval is within a twentieth of max_ci95_half_s and holds the scatter of three
+    pulls or more.  Calm flights of 6-10 pulls (records ±0.2-0.5 ms, the one-lag model ±0.06 ms):
     skipped, the offset within both intervals of the one the full comparison gives, and
     the truth within the records' interval.  The same flights with gusts (std 0.3-1 N
     against pulls of 5-9 N): the records' offsets are 8-120 ms off with intervals of
@@ -662,6 +662,7 @@ def test_align_keeps_the_records_alone_only_when_their_interval_is_narrow(seed, 
     from hexaid.report import align
 
     t_log, x, t_cell, y, pulls, offset_s = _irregular_pulls(seed, gust)
+    narrow_s = align.RECORDS_SUFFICE_FRACTION * 0.01      # of the default max_ci95_half_s
     new = align_clocks(t_log, x, t_cell, y, pulls)
     monkeypatch.setattr(align, "RECORDS_SUFFICE_FRACTION", 0.0)     # always compared
     full = align_clocks(t_log, x, t_cell, y, pulls)
@@ -672,13 +673,13 @@ def test_align_keeps_the_records_alone_only_when_their_interval_is_narrow(seed, 
     if gust == 0.0:
         assert full.refined_on == "whitened records"            # narrower, so chosen
         assert new.to_dict() == records.to_dict()               # but skipped
-        assert new.offset_ci95_half_s <= 0.1 * 0.01
+        assert new.offset_ci95_half_s <= narrow_s
         lo, hi = new.offset_ci95_s
         assert lo < offset_s < hi
         assert abs(new.clock_offset_s - full.clock_offset_s) <= (new.offset_ci95_half_s
                                                                  + full.offset_ci95_half_s)
     else:
-        assert records.offset_ci95_half_s > 0.1 * 0.01           # too wide to skip
+        assert records.offset_ci95_half_s > narrow_s      # too wide
         assert new.to_dict() == full.to_dict() and new.refined_on == "whitened records"
         assert abs(records.clock_offset_s - offset_s) > 0.005
 

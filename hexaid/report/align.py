@@ -108,8 +108,10 @@ DEFAULT_ALIGN_RATE_HZ = 100.0
 SIDE_LOBE_Z = 5.0
 #: the alignment on the records is kept without trying the whitened records
 #: (:func:`_records_suffice`) when its 95 % interval is at most this fraction of the one the
-#: report asks for (``max_ci95_half_s``) ...
-RECORDS_SUFFICE_FRACTION = 0.1
+#: report asks for (``max_ci95_half_s``; 0.5 ms of the default 10 ms: a whitened alignment
+#: would then lie within 1 ms, half the 2 ms by which the implied tension lags the force
+#: through the IMU's 4 ms integration, docs/method.md) ...
+RECORDS_SUFFICE_FRACTION = 0.05
 #: ... and holds the scatter of at least this many pulls' own offsets
 RECORDS_SUFFICE_PULLS = 3
 #: least sine of the angle between the tether and the thrust axis for :func:`implied_tension_n`
