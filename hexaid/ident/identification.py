@@ -187,7 +187,11 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
               path: str | None, start: dict, with_traces: bool = True) -> Identification:
     vehicle = vehicle if vehicle is not None else Vehicle()
     warnings: list[str] = list(rate_warnings(flight))
-    sig = prepare_signals(flight, vehicle.mass_kg)
+    loops = read_autopilot(flight.params)
+    # the yaw only where an axis goes through the autopilot's cascade (no gains or model filed)
+    cascade = any(vehicle.attitude_pid.get(ax) is None and ax not in vehicle.attitude_models
+                  for ax in loops)
+    sig = prepare_signals(flight, vehicle.mass_kg, yaw=cascade)
     # the vehicle's thrust scale in the units of the measured thrust (N, or m/s² per unit mass)
     scale = vehicle.thrust_scale_n if sig.mass_known else vehicle.thrust_scale_mps2
     segs = select_segments(sig, intervals, segment_options, scale, path)
@@ -205,7 +209,6 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     # are independent: the first axis here, the rest beside it (hexaid.parallel: the same
     # values and warnings, in the same order, as one after the other)
     inertia = {"roll": vehicle.inertia_kg_m2[0], "pitch": vehicle.inertia_kg_m2[1]}
-    loops = read_autopilot(flight.params)
     if not sig.has_attitude:
         warnings.append(notice("no-attitude", "no attitude or attitude setpoint in the log: roll "
                                "and pitch attitude delays are not identified"

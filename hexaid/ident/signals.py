@@ -161,8 +161,9 @@ class IdentSignals:
     psi_d, psi : ndarray (N,) or None [rad]
         The yaw (ZYX Euler) of the attitude setpoint (on the grid as ``phi_d``) and of the
         attitude estimate (interpolated), each unwrapped (continuous through ±π), where
-        ``phi`` is: with roll and pitch they give the attitudes whose body-frame rotation
-        error an autopilot's angle P acts on (:func:`hexaid.ident.coupling.body_frame_terms`).
+        ``phi`` is, with :func:`prepare_signals`'s ``yaw``: with roll and pitch they give the
+        attitudes whose body-frame rotation error an autopilot's angle P acts on
+        (:func:`hexaid.ident.coupling.body_frame_terms`).
     """
 
     t_s: np.ndarray
@@ -233,13 +234,15 @@ _MISSING_HINTS = {
 
 
 def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = MAX_GRID_RATE_HZ,
-                    attitude: bool = True) -> IdentSignals:
+                    attitude: bool = True, yaw: bool = False) -> IdentSignals:
     """Build :class:`IdentSignals` from a :class:`Flight`.
 
     ``mass_kg`` None (unknown): the thrust is per unit mass, ``u4 = -f_z`` [m/s²].
     ``attitude`` False leaves the attitude, its setpoint and the rates out (None; the
     attitude channels still set the grid): the same grid and thrust signals, for the in-air
     test alone (:func:`hexaid.dob.setup.airborne_intervals`), without the Euler angles.
+    ``yaw`` True adds the yaw of the attitude and its setpoint (``psi``, ``psi_d``), which
+    only the autopilot's cascade needs (0.2 CPU-s on a 60-minute 250 Hz log).
 
     Raises
     ------
@@ -294,8 +297,9 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
         theta = np.interp(t, att.t_s, e[:, 1])
         # ... and the yaw, not identified but part of the attitude error (unwrapped before
         # it is held or interpolated)
-        psi_d = _on_grid(flight, asp, np.unwrap(quat_to_euler(asp.values)[:, 2]), t, sources)
-        psi = np.interp(t, att.t_s, np.unwrap(quat_to_euler(att.values)[:, 2]))
+        if yaw:
+            psi_d = _on_grid(flight, asp, np.unwrap(quat_to_euler(asp.values)[:, 2]), t, sources)
+            psi = np.interp(t, att.t_s, np.unwrap(quat_to_euler(att.values)[:, 2]))
     pos_z = None
     if flight.has("position"):
         p = flight.channel("position")
