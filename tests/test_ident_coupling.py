@@ -140,7 +140,7 @@ def test_px4_cascade_roll_delay_under_a_pitch_swing_is_the_injected_one(tmp_path
     interval holds it.  (Taking ``k`` out through the cascade as eq. 14 needs moves them by
     +5 / +6 ms.  This seed gave -0.2 / +0.2 ms without the body-frame terms and +2.3 / +1.8
     with them, hence 2.5 ms, not session 12's 1.5: over 8 seeds the terms take roll's
-    T_d_direct from +1.6 (rms 2.0) to +0.8 (rms 1.0) ms and T_d's rms from 1.45 to 1.25 ms,
+    T_d_direct from +1.5 (rms 2.0) to +0.8 (rms 1.0) ms and T_d's rms from 1.46 to 1.23 ms,
     docs/method.md, "Session 13".)"""
     import json
 
