@@ -326,15 +326,22 @@ class Earlier:
 class Pending:
     """A task given to a :class:`Worker`: calling it waits for the task's result and returns
     it (or raises its exception); :attr:`earlier` is that result as an argument of later
-    tasks (an :class:`Earlier`; None unless the task was submitted with ``keep``)."""
+    tasks (an :class:`Earlier`; None unless the task was submitted with ``keep``);
+    :meth:`ready` says whether calling it would wait."""
 
-    __slots__ = ("_wait", "earlier")
+    __slots__ = ("_wait", "earlier", "_ready")
 
-    def __init__(self, wait: Callable[[], Any], earlier: Earlier | None = None):
-        self._wait, self.earlier = wait, earlier
+    def __init__(self, wait: Callable[[], Any], earlier: Earlier | None = None,
+                 ready: Callable[[], bool] | None = None):
+        self._wait, self.earlier, self._ready = wait, earlier, ready
 
     def __call__(self) -> Any:
         return self._wait()
+
+    def ready(self) -> bool:
+        """Whether calling it now would not wait for the worker: its result (or the news
+        that it will not come, and the task runs here) has arrived, or there is no worker."""
+        return self._ready is None or self._ready()
 
 
 class Worker:
@@ -441,7 +448,13 @@ class Worker:
             self._ran[i] = (box, _run_recorded(self._tasks[i], box, 0))
         else:
             self._post(i, fn, args, keep, True)
-        return Pending(self._waiter(i), Earlier(i) if keep else None)
+        return Pending(self._waiter(i), Earlier(i) if keep else None,
+                       None if self._serial else lambda: self._arrived(i))
+
+    def _arrived(self, i: int) -> bool:
+        """Whether task ``i``'s wait would return without waiting for the worker."""
+        with self._done:
+            return i in self._got or i in self._results or self._ended
 
     def keep(self, obj: Any) -> Earlier:
         """Send ``obj`` to the worker, which keeps it (until it ends) for later tasks: returns

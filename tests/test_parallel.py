@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import hexaid.parallel
 from hexaid.errors import InputError
 from hexaid.parallel import Worker, beside, by_rows, in_child, in_thread, in_two_halves, run_tasks
 
@@ -292,6 +293,29 @@ def test_a_worker_gets_large_arrays_through_shared_memory_and_idles_between_task
     assert _IDLE_DONE == []
 
 
+def _sleeps(seconds: float) -> float:
+    import time
+
+    time.sleep(seconds)
+    return seconds
+
+
+def test_a_pending_task_says_whether_its_wait_would_wait():
+    """``Pending.ready``: False while the worker still runs the task, True once its result
+    has come (before and after the wait); always True without a worker (it ran when given)."""
+    import time
+
+    with Worker([], jobs=2) as w:
+        slow = w.submit(_sleeps, 0.5)
+        assert w.elsewhere and not slow.ready()
+        deadline = time.monotonic() + 30
+        while not slow.ready() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert slow.ready() and slow() == 0.5 and slow.ready()
+    with Worker([], jobs=1) as w:
+        assert w.submit(_sleeps, 0.0).ready()
+
+
 def test_beside_gives_the_serial_order_of_results_and_warnings():
     import warnings
 
@@ -467,12 +491,15 @@ def test_alignment_beside_the_identification_equals_the_one_after_it(sample_inpu
     assert 0.9 < np.mean(ld.covered) <= 1.0
 
 
-def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(sample_inputs,
-                                                                           monkeypatch, tmp_path):
-    """With a vehicle lacking its models the worker identifies and replays ``dob``; this
-    process sends it the first figures, then replays ``force`` itself while the worker draws
-    them.  The worker dies in its first figure: both figure tasks are drawn here and every
-    file is the serial run's (junit but its time stamp)."""
+@pytest.mark.parametrize("dob_replay_come", [True, False])
+def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(
+        sample_inputs, monkeypatch, tmp_path, dob_replay_come):
+    """With a vehicle lacking its models the worker identifies and replays ``dob``.  When
+    the ``dob`` replay has come by the time the identification has, this process sends the
+    worker the first figures, then replays ``force`` itself while the worker draws them;
+    when it has not (forced here by ``Pending.ready``), this process replays ``force`` while
+    it would wait, then sends the figures.  The worker dies in its first figure: both figure
+    tasks are drawn here and every file is the serial run's (junit but its time stamp)."""
     import hexaid.report.build as rb
     import hexaid.report.write as rw
     from hexaid.report import build_report
@@ -498,6 +525,7 @@ def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(sa
     with monkeypatch.context() as m:
         m.setattr(rb, "_force_replay", force_here)
         m.setattr(rw, "_draw_data", dies_there)
+        m.setattr(hexaid.parallel.Pending, "ready", lambda self: dob_replay_come)
         drawn = []
 
         def send(draft, keys):
@@ -508,8 +536,9 @@ def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(sa
             got = build_report(fl, bare, lc, worker=w, on_figures=send)
             write_report(got, tmp_path / "worker died", jobs=2,
                          drawn=lambda: {k: v for d in drawn for k, v in d().items()})
-    assert order == [("figures", ("alignment", "commands")), ("force", parent),
-                     ("figures", ("disturbance", "tau"))]
+    figures = [("figures", ("alignment", "commands")), ("figures", ("disturbance", "tau"))]
+    assert order == ([figures[0], ("force", parent), figures[1]] if dob_replay_come
+                     else [("force", parent), *figures])
     assert w.reruns == 2          # the figures; the identification and dob replay came back
     assert got.identification is not None and got.alignment.clock_offset_s is not None
     for name in REPORT_FILES:

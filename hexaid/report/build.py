@@ -302,10 +302,12 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
     back as an :class:`_IdentView`, which needs none of them here), then replays ``dob``
     with the vehicle it identified and the log resampled here (:func:`_replayed`).  This
     process calls ``while_identifying`` (no arguments, its result unused), then resamples
-    and aligns; the ``force`` replay (None in the result) is left to :func:`build_report`,
-    which makes it here after sending the first figures to the worker: the worker, the
-    report's longer branch, then draws them right after its ``dob`` replay, while this
-    process, which would wait for it, replays ``force`` (issue 18)."""
+    and aligns.  The ``force`` replay is made here while the worker still makes its ``dob``
+    replay, which this process would otherwise wait for (the clock alignment done before
+    the identification: issue 18, session 13); when the ``dob`` replay has come already, the
+    ``force`` replay (None in the result) is left to :func:`build_report`, which makes it
+    here after sending the first figures to the worker: the worker then draws them right
+    after its ``dob`` replay, while this process replays ``force``."""
     if not missing:
         veh, notes, ident, substituted = _identify(flight, vehicle)
         return veh, notes, ident, substituted, None, None, None
@@ -332,10 +334,15 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
             return early, resampled, replayed
 
         (veh, notes, ident, substituted), (early, resampled, replayed) = beside(here, identified)
-        # the inputs made here while the worker replays (the same as its own); the force
-        # replay is left to the caller (None), which makes it here (:func:`build_report`)
-        replays = None if replayed is None else (
-            *_with_inputs(_prepared(flight, veh, resampled), (replayed(),)), None)
+        replays = None
+        if replayed is not None:
+            # the inputs made here while the worker replays (the same as its own), and the
+            # force replay when the worker's dob replay has not come yet (this process would
+            # wait for it); else the force replay is left to the caller (None), which makes it
+            # after sending the first figures (:func:`build_report`)
+            inp = _prepared(flight, veh, resampled)
+            rf = None if replayed.ready() else _force_replay(flight, veh, inp)
+            replays = (*_with_inputs(inp, (replayed(),)), rf)
     return veh, notes, ident, substituted, early, resampled, replays
 
 
