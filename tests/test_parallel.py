@@ -366,9 +366,10 @@ def test_report_on_two_processes_equals_the_serial_report(sample_inputs, tmp_pat
     import hexaid.parallel as hp
     from hexaid.report.write import early_figures
 
-    drawn, sent, delivered, collect0 = [], [], [], hp._collect
+    drawn, sent, delivered, collect0, batches = [], [], [], hp._collect, []
 
     def early_and_sent(draft, keys):
+        batches.append(keys)
         drawn.append(early_figures(draft, keys, jobs=2))             # a child forked now
         sent.append(early_figures(draft, keys, worker=worker))       # the worker's, as the CLI
 
@@ -378,7 +379,10 @@ def test_report_on_two_processes_equals_the_serial_report(sample_inputs, tmp_pat
         for name, got in (("early", drawn), ("sent", sent)):
             write_report(early, tmp_path / name, jobs=2,
                          drawn=lambda got=got: {k: v for d in got for k, v in d().items()})
-    assert len(drawn) == len(sent) == 2 and delivered and all(ok for ok, _ in delivered)
+    # the replays made before the alignment (a vehicle with its models): no force replay
+    # after it, so every figure goes in one batch, drawn on two processes
+    assert batches == [("alignment", "commands", "disturbance", "tau")]
+    assert len(drawn) == len(sent) == 1 and delivered and all(ok for ok, _ in delivered)
     assert worker.elsewhere and worker.reruns == 0
     write_report(serial, tmp_path / "serial", jobs=1)
     write_report(par, tmp_path / "par", jobs=2)
@@ -498,8 +502,9 @@ def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(
     the ``dob`` replay has come by the time the identification has, this process sends the
     worker the first figures, then replays ``force`` itself while the worker draws them;
     when it has not (forced here by ``Pending.ready``), this process replays ``force`` while
-    it would wait, then sends the figures.  The worker dies in its first figure: both figure
-    tasks are drawn here and every file is the serial run's (junit but its time stamp)."""
+    it would wait, then sends all four figures at once.  The worker dies in its first figure:
+    the figure tasks are drawn here and every file is the serial run's (junit but its time
+    stamp)."""
     import hexaid.report.build as rb
     import hexaid.report.write as rw
     from hexaid.report import build_report
@@ -536,10 +541,11 @@ def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(
             got = build_report(fl, bare, lc, worker=w, on_figures=send)
             write_report(got, tmp_path / "worker died", jobs=2,
                          drawn=lambda: {k: v for d in drawn for k, v in d().items()})
-    figures = [("figures", ("alignment", "commands")), ("figures", ("disturbance", "tau"))]
-    assert order == ([figures[0], ("force", parent), figures[1]] if dob_replay_come
-                     else [("force", parent), *figures])
-    assert w.reruns == 2          # the figures; the identification and dob replay came back
+    assert order == ([("figures", ("alignment", "commands")), ("force", parent),
+                      ("figures", ("disturbance", "tau"))] if dob_replay_come
+                     else [("force", parent), ("figures", ("alignment", "commands", "disturbance", "tau"))])
+    assert w.reruns == (2 if dob_replay_come else 1)   # the figures; the identification and
+    # the dob replay came back
     assert got.identification is not None and got.alignment.clock_offset_s is not None
     for name in REPORT_FILES:
         a, b = ((tmp_path / d / name).read_bytes() for d in ("serial", "worker died"))

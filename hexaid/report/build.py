@@ -673,11 +673,16 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                   alignment=al, geometry=geom, identification=ident_d,
                   vehicle_used=_vehicle_used(veh, inp, missing), criteria=crit)
     pulls = [] if al.ambiguous else _pulls_on_log_clock(pulls_cell, al, t)
-    if on_figures is not None and not al.ambiguous:
+    # the figures that need no metrics: sent now when this process has the force replay to
+    # make (the worker draws them meanwhile), else with the others after the τ step (steps 4
+    # and 6 are short then, and the worker draws all four on two processes at once)
+    first_keys = () if on_figures is None or al.ambiguous else ("alignment", "commands")
+    if first_keys and rf is None:
         commands = SimpleNamespace(t_s=t, accel_cmd_mps2=rd.accel_cmd_mps2,
                                    accel_cmd_dob_mps2=cmd_dob)
         on_figures(SimpleNamespace(series=commands, pulls=pulls, alignment=al, tau_s=veh.tau_s,
-                                   tau_range=None), ("alignment", "commands"))
+                                   tau_range=None), first_keys)
+        first_keys = ()
     if rf is None:     # here while the worker draws those figures (issue 18)
         rf = _force_replay(flight, veh, inp)
     est = (rd.d_hat_mps2[0], rf.d_hat_mps2[0], u, rd.accel_cmd_mps2, cmd_dob)
@@ -698,7 +703,7 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
                     log_name="" if flight.path is None else Path(flight.path).name)
     if on_figures is not None:
         on_figures(SimpleNamespace(series=series, pulls=pulls, alignment=al, tau_s=veh.tau_s,
-                                   tau_range=tau[0]), ("disturbance", "tau"))
+                                   tau_range=tau[0]), (*first_keys, "disturbance", "tau"))
 
     # 5. the metrics; the lists and values in the order of steps 5 and 6
     mets, axes, vs_raw = _all_metrics(series, q_v, ld.accel_ned_mps2, m, windows, st)

@@ -43,9 +43,11 @@ def _draw_data(data, jobs: int | None = 1) -> dict[str, bytes]:
     display order, each figure on one of up to ``jobs`` processes
     (:func:`hexaid.parallel.run_tasks`; the default 1: all here; the same bytes).
 
-    The report's worker draws two figures at a time, the second in a child: the core of
-    the report's process, which computes the metrics meanwhile, then draws it when the
-    metrics are done instead of waiting for the worker (issue 18)."""
+    The report's worker draws on two processes at a time, the second a child: one figure each
+    for two figures, :data:`FIGURE_GROUPS` (:func:`_draw_groups`) for all four (sent at once
+    when the report's process has no force replay left to make after its clock alignment,
+    session 13).  The core of the report's process, which computes the metrics meanwhile,
+    then draws them when the metrics are done instead of waiting for the worker (issue 18)."""
     import functools
 
     from hexaid.parallel import run_tasks
@@ -53,8 +55,24 @@ def _draw_data(data, jobs: int | None = 1) -> dict[str, bytes]:
 
     keys = [k for k in FIGURE_KEYS if k in data]
     import_figure_modules()   # once, before the child forks (else each imports matplotlib)
-    parts = run_tasks([functools.partial(_draw_one, data, k) for k in keys], jobs)
-    return dict(zip(keys, parts))
+    parts = run_tasks([functools.partial(_draw_some, data, g) for g in _draw_groups(keys)], jobs)
+    got = {k: png for part in parts for k, png in part.items()}
+    return {k: got[k] for k in keys}
+
+
+def _draw_groups(keys: list[str]) -> list[tuple[str, ...]]:
+    """``keys`` in the groups :func:`_draw_data` gives its processes: one figure each for up
+    to two figures, :data:`FIGURE_GROUPS` for more (about equal drawing times)."""
+    if len(keys) <= 2:
+        return [(k,) for k in keys]
+    groups = [tuple(k for k in grp if k in keys) for grp in FIGURE_GROUPS]
+    grouped = {k for grp in groups for k in grp}
+    return [g for g in groups if g] + [(k,) for k in keys if k not in grouped]
+
+
+def _draw_some(data, keys: tuple[str, ...]) -> dict[str, bytes]:
+    """``{key: PNG bytes}`` of the figures ``keys`` of ``data``, one after the other."""
+    return {k: _draw_one(data, k) for k in keys}
 
 
 def _draw_one(data, key: str) -> bytes:
