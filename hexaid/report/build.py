@@ -651,8 +651,9 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     t, fs, m = rd.t_s, inp.fs_hz, veh.mass_kg
     Q = qfilter_coeffs(veh.tau_s, veh.q_a)    # (num, den): no python-control import
     u = tether_units(early, geom, t, flight)
-    # the worker replayed ``dob`` only (:func:`_vehicle`): the force replay is made here,
-    # before the alignment when that needs it, else after the first figures are sent
+    # the worker replayed ``dob`` only (:func:`_vehicle`): the force replay, unless
+    # :func:`_vehicle` made it while waiting for that, is made here, before the alignment
+    # when that needs it, else after the first figures are sent
     if rf is None and not early_alignment_fits(early, t, inp, m, veh):
         rf = _force_replay(flight, veh, inp)
 

@@ -103,7 +103,7 @@ def early_figures(draft, keys: tuple[str, ...] | None = None, jobs: int | None =
     ``tau_s`` and ``tau_range``, what the figures need.  Their data is thinned here
     (:func:`hexaid.report.figdata.figure_data`, about 100 kB) and drawn by ``worker`` (a
     :class:`hexaid.parallel.Worker`, which imports matplotlib itself: this process then
-    never does, issue 18; two figures at a time, :func:`_draw_data`), else in a child
+    never does, issue 18; on two processes, :func:`_draw_data`), else in a child
     forked now (:func:`hexaid.parallel.in_child`; with ``jobs`` 1 here at once).  The bytes
     are those :func:`figure_pngs` draws from the report.
     """
