@@ -645,3 +645,18 @@ def test_in_two_halves_is_the_serial_list_in_order(jobs, n):
     got = in_two_halves(range(n), lambda x: x * x, jobs, each=done_here.append)
     assert got == [x * x for x in range(n)]
     assert done_here == list(range((n + 1) // 2))       # the first half, done here
+
+
+def test_figures_are_drawn_in_balanced_groups_each_once():
+    """``write._draw_groups``: one figure a process for two figures (either batch of two), the
+    drawing-time groups of ``FIGURE_GROUPS`` for all four, every key exactly once."""
+    from hexaid.report.figdata import FIGURE_KEYS
+    from hexaid.report.write import FIGURE_GROUPS, _draw_groups
+
+    assert _draw_groups(["alignment", "commands"]) == [("alignment",), ("commands",)]
+    assert _draw_groups(["disturbance"]) == [("disturbance",)]
+    four = _draw_groups(list(FIGURE_KEYS))
+    assert four == [tuple(g) for g in FIGURE_GROUPS]
+    assert sorted(k for g in four for k in g) == sorted(FIGURE_KEYS)
+    three = _draw_groups(["disturbance", "alignment", "tau"])
+    assert three == [("disturbance",), ("alignment", "tau")]
