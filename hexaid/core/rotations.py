@@ -254,6 +254,6 @@ def quat_of_rotvec(rv) -> tuple[float, float, float, float]:
     return (math.cos(a / 2), rv[0] * s, rv[1] * s, rv[2] * s)
 
 
-def wrap_angle(a: float) -> float:
-    """An angle [rad] wrapped into ``[-π, π)``."""
+def wrap_angle(a):
+    """An angle [rad] wrapped into ``[-π, π)``: a float, or an ndarray elementwise."""
     return (a + math.pi) % (2 * math.pi) - math.pi

@@ -48,7 +48,13 @@ import dataclasses
 import numpy as np
 
 from hexaid.core.pid import PID
-from hexaid.core.rotations import euler_to_quat, quat_conjugate, quat_multiply, rotate_body_to_earth
+from hexaid.core.rotations import (
+    euler_to_quat,
+    quat_conjugate,
+    quat_multiply,
+    rotate_body_to_earth,
+    wrap_angle,
+)
 from hexaid.ident.lti import simulate_runs
 from hexaid.ident.signals import IdentSignals
 
@@ -189,10 +195,6 @@ def decoupled(sig: IdentSignals, axis: str, response: np.ndarray | None) -> Iden
     return dataclasses.replace(sig, **{name: getattr(sig, name) - response})
 
 
-def _wrapped(a: np.ndarray) -> np.ndarray:
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def body_frame_terms(sig: IdentSignals, axis: str, delay_s: float,
                      runs) -> tuple[np.ndarray, np.ndarray] | None:
     """What separates an autopilot's body-frame attitude loop from the Euler angle of
@@ -231,7 +233,7 @@ def body_frame_terms(sig: IdentSignals, axis: str, delay_s: float,
         att = np.column_stack([sig.phi[i0:i1], sig.theta[i0:i1], sig.psi[i0:i1]])
         qe = quat_multiply(quat_conjugate(euler_to_quat(att)), euler_to_quat(sp))
         e = np.where(qe[:, :1] >= 0.0, 2.0, -2.0) * qe[:, 1:]
-        kin[i0:i1] = _wrapped(sp[:, col] - att[:, col]) - e[:, col]
+        kin[i0:i1] = wrap_angle(sp[:, col] - att[:, col]) - e[:, col]
         rate = np.gradient(sp, h, axis=0)
         sphi, cphi = np.sin(sp[:, 0]), np.cos(sp[:, 0])
         sth, cth = np.sin(sp[:, 1]), np.cos(sp[:, 1])

@@ -16,6 +16,7 @@ import numpy as np
 
 from hexaid.core.models import rotor_lag_coeffs
 from hexaid.core.pid import PID
+from hexaid.core.rotations import wrap_angle
 from hexaid.errors import HexaidError, InputError, notice, prefixed
 from hexaid.ident.attitude import ATTITUDE_AXES, AttitudeModel, attitude_tf, fit_attitude_gains, gains_ci
 from hexaid.ident.autopilot import read_autopilot
@@ -500,7 +501,7 @@ def _in_body_frame(sig: IdentSignals, segs: Segments, ax: str, loop, rate_hz: fl
     if sig.psi is None or sig.psi_d is None:
         return sig, None
     idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
-    yaw_error = float(np.sqrt(np.mean(((sig.psi_d[idx] - sig.psi[idx] + np.pi) % (2 * np.pi) - np.pi) ** 2)))
+    yaw_error = float(np.sqrt(np.mean(wrap_angle(sig.psi_d[idx] - sig.psi[idx]) ** 2)))
     if not yaw_error <= MAX_YAW_ERROR_RAD:
         # the terms are first order in the error, and a real autopilot's tilt-first error
         # (PX4's reduced attitude and yaw weight, ArduCopter's thrust-vector correction)
@@ -512,13 +513,11 @@ def _in_body_frame(sig: IdentSignals, segs: Segments, ax: str, loop, rate_hz: fl
     resp = None if terms is None else body_frame_response(sig, first.nominal, terms, segs.runs)
     if resp is None or not np.all(np.isfinite(resp[idx])):
         return sig, None
-    y = sig.response(ax)[idx]
+    rms = float(np.sqrt(np.mean(resp[idx] ** 2)))
     return decoupled(sig, ax, resp), {
-        "rule": BODY_FRAME_RULE, "taken_out": True, "yaw_error_rms_rad": yaw_error,
-        "rms_rad": float(np.sqrt(np.mean(resp[idx] ** 2))),
-        "fraction_of_response": float(np.sqrt(np.mean(resp[idx] ** 2)) / (np.std(y) or 1.0)),
-        "first_fit": {"T_d": float(first.delays.T_d_direct_s),
-                      "effectiveness_radps2": float(first.effectiveness_radps2)}}
+        "rule": BODY_FRAME_RULE, "taken_out": True, "yaw_error_rms_rad": yaw_error, "rms_rad": rms,
+        "fraction_of_response": float(rms / (np.std(sig.response(ax)[idx]) or 1.0)),
+        "first_fit": {"T_d": delay, "effectiveness_radps2": float(first.effectiveness_radps2)}}
 
 
 LOOP_RULE = ("the attitude loop (attitude setpoint -> attitude, the channel's Λ_p, which the DOB "
