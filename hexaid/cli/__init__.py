@@ -67,10 +67,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 1 failed acceptance check, 2 bad input,
     3 internal error)."""
+    from hexaid.cli.startup import skip_scipy_array_api_notes
     from hexaid.parallel import reuse_freed_memory, single_threaded_blas
 
     single_threaded_blas()      # before numpy loads (hexaid.parallel: BLAS threads cost more)
     reuse_freed_memory()        # freed arrays reused, not returned (hexaid.parallel: page faults)
+    skip_scipy_array_api_notes()  # before scipy loads (hexaid.cli.startup: docstrings' CPU)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
