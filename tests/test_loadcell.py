@@ -181,6 +181,7 @@ def _text_path_only(monkeypatch):
     """Make read_loadcell take its text (str + to_numeric) path for every file."""
     import hexaid.io.loadcell as lcmod
 
+    monkeypatch.setattr(lcmod, "_plain_table", lambda *a, **k: None)
     monkeypatch.setattr(lcmod, "_float_columns", lambda *a, **k: None)
 
 

@@ -222,6 +222,86 @@ def _float_columns(text: str, read_kw: dict, positions: list[int], names: list[s
     return out
 
 
+#: the longest field the plain reader (:func:`_plain_table`) takes [characters]: at most 15
+#: digits, an integer below 2**53 that pandas' converter holds exactly before it divides by
+#: the exact power of ten, so its double is the correctly rounded one, as numpy's
+_PLAIN_MAX_FIELD = 15
+
+
+def _plain_table(text: str, sep: str | None, headerless: bool
+                 ) -> tuple[list[str], np.ndarray] | None:
+    """The column names and values of a plain CSV, read by numpy's C reader without pandas
+    (whose import alone is about 0.35 CPU-s, issue 18), or None when it is not plain.
+
+    Plain: the first line is the header (names without quotes, ``#``, surrounding spaces or
+    repeats) or, ``headerless``, the first data row; then rows of exactly as many fields,
+    each a number ``-?d+(.d+)?`` of 1 to :data:`_PLAIN_MAX_FIELD` characters, separated by
+    ``sep`` (``,``, ``;`` or a tab) and ended by newlines (``\\r\\n`` too), at least one row.
+    pandas reads such a file (:func:`_text_frame`, :func:`_float_columns`) without an
+    error, a comment, a blank row or a missing cell, under the same names, and each of its
+    fields to the double numpy's ``loadtxt`` reads, the correctly rounded one, bit for bit
+    (tests/test_loadcell.py, against pandas).  Anything else is pandas' to read.
+
+    Returns
+    -------
+    columns : list of str
+        The names as :func:`read_loadcell` takes them from pandas (``"0"``, ``"1"`` ... when
+        ``headerless``).
+    table : ndarray (rows, columns) float64
+        The values in file order.
+    """
+    if sep is None:
+        return None
+    nl = text.find("\n")
+    line0 = (text if nl < 0 else text[:nl]).removesuffix("\r")
+    names = line0.split(sep)
+    if headerless:
+        names, data = [str(i) for i in range(len(names))], text
+    elif (any(c in line0 for c in '"#\r') or len(set(names)) < len(names)
+          or any(not n or n != n.strip() for n in names)):
+        return None
+    else:
+        data = "" if nl < 0 else text[nl + 1:]
+    if "\r" in data:
+        if data.count("\r") != data.count("\r\n"):
+            return None
+        data = data.replace("\r\n", "\n")
+    if not data:
+        return None
+    if not data.endswith("\n"):
+        data += "\n"
+    try:
+        b = np.frombuffer(data.encode("ascii"), np.uint8)
+    except UnicodeEncodeError:
+        return None
+    kind = np.zeros(256, np.uint8)      # 1 digit, 2 '.', 3 '-', 4 separator, 5 newline
+    kind[list(b"0123456789")], kind[ord(".")], kind[ord("-")] = 1, 2, 3
+    kind[ord(sep)], kind[10] = 4, 5
+    k = kind[b]
+    if not k.all():
+        return None
+    ends = np.flatnonzero(k >= 4)
+    width = np.diff(ends, prepend=-1) - 1
+    if ends.size % len(names) or width.min() < 1 or width.max() > _PLAIN_MAX_FIELD:
+        return None
+    ender = k[ends].reshape(-1, len(names))
+    if not ((ender[:, :-1] == 4).all() and (ender[:, -1] == 5).all()):
+        return None
+    dots, minus = np.flatnonzero(k == 2), np.flatnonzero(k == 3)
+    # a dot between digits; a minus first in its field, before a digit
+    if dots.size and (dots[0] == 0 or (k[dots - 1] != 1).any() or (k[dots + 1] != 1).any()):
+        return None
+    if minus.size and ((k[minus + 1] != 1).any()
+                       or (k[minus[minus > 0] - 1] < 4).any()):
+        return None
+    try:
+        table = np.loadtxt(io.StringIO(data), dtype=np.float64, delimiter=sep, comments=None,
+                           ndmin=2)
+    except ValueError:
+        return None
+    return (names, table) if table.shape == ender.shape else None
+
+
 def _delimiter(line: str) -> str | None:
     for sep in (",", ";", "\t"):
         if sep in line:
@@ -530,13 +610,16 @@ def read_loadcell(
     text = _read_text(path)
     first, headerless, read_kw = _header(text, path)
     warnings: list[str] = []
-    # the header and a few rows first (columns and units); the numbers below
-    df = _text_frame(text, read_kw, first, path, nrows=64)
-    if headerless:
-        df.columns = [str(i) for i in range(df.shape[1])]
-    columns = [str(c).strip() for c in df.columns]
-    if df.shape[0] == 0:
-        raise LogFormatError(f"no data rows (columns: {_seen(columns)})", path=path)
+    plain = _plain_table(text, read_kw["sep"] if read_kw["engine"] == "c" else None, headerless)
+    if plain is not None:
+        columns = plain[0]
+    else:   # the header and a few rows first (columns and units); the numbers below
+        df = _text_frame(text, read_kw, first, path, nrows=64)
+        if headerless:
+            df.columns = [str(i) for i in range(df.shape[1])]
+        columns = [str(c).strip() for c in df.columns]
+        if df.shape[0] == 0:
+            raise LogFormatError(f"no data rows (columns: {_seen(columns)})", path=path)
     parsed = {c: _split_header(c) for c in columns}
     tcol = _time_column(columns, parsed, time_col, headerless, path)
     fcols = _force_columns(columns, parsed, tcol, force_cols, headerless, path)
@@ -545,7 +628,10 @@ def read_loadcell(
     t_scale = _scale(t_unit, TIME_UNITS_S, "time", path)
     f_scale = _scale(f_unit, FORCE_UNITS_N, "force", path)
 
-    num = _numbers(text, read_kw, first, columns, [tcol] + fcols, headerless, path)
+    if plain is not None:
+        num = {c: plain[1][:, columns.index(c)] for c in [tcol] + fcols}
+    else:
+        num = _numbers(text, read_kw, first, columns, [tcol] + fcols, headerless, path)
     ok = _numeric_rows(num, tcol, fcols, path, warnings)
     t = num[tcol][ok] * t_scale
     f = np.stack([num[c][ok] for c in fcols], axis=1) * f_scale
