@@ -235,12 +235,14 @@ def _plain_table(text: str, sep: str | None, headerless: bool
 
     Plain: the first line is the header (names without quotes, ``#``, surrounding spaces or
     repeats) or, ``headerless``, the first data row; then rows of exactly as many fields,
-    each a number ``-?d+(.d+)?`` of 1 to :data:`_PLAIN_MAX_FIELD` characters, separated by
-    ``sep`` (``,``, ``;`` or a tab) and ended by newlines (``\\r\\n`` too), at least one row.
-    pandas reads such a file (:func:`_text_frame`, :func:`_float_columns`) without an
-    error, a comment, a blank row or a missing cell, under the same names, and each of its
-    fields to the double numpy's ``loadtxt`` reads, the correctly rounded one, bit for bit
-    (tests/test_loadcell.py, against pandas).  Anything else is pandas' to read.
+    each of 1 to :data:`_PLAIN_MAX_FIELD` digits, ``.`` and ``-``, separated by ``sep``
+    (``,``, ``;`` or a tab) and ended by newlines (``\\r\\n`` too), at least one row, every
+    field a number to numpy's ``loadtxt`` (``1-2``, ``1.2.3``, ``-`` are not, to pandas
+    either; ``.5``, ``5.`` are, to both).  pandas reads such a file (:func:`_text_frame`,
+    :func:`_float_columns`) without an error, a comment, a blank row or a missing cell,
+    under the same names, and each of its fields to the double ``loadtxt`` reads, the
+    correctly rounded one, bit for bit (tests/test_loadcell_plain.py, against pandas).
+    Anything else is pandas' to read.
 
     Returns
     -------
@@ -271,28 +273,18 @@ def _plain_table(text: str, sep: str | None, headerless: bool
     if not data.endswith("\n"):
         data += "\n"
     try:
-        b = np.frombuffer(data.encode("ascii"), np.uint8)
+        raw = data.encode("ascii")
     except UnicodeEncodeError:
         return None
-    kind = np.zeros(256, np.uint8)      # 1 digit, 2 '.', 3 '-', 4 separator, 5 newline
-    kind[list(b"0123456789")], kind[ord(".")], kind[ord("-")] = 1, 2, 3
-    kind[ord(sep)], kind[10] = 4, 5
-    k = kind[b]
-    if not k.all():
+    if raw.translate(None, b"0123456789.-\n" + sep.encode()):    # another character
         return None
-    ends = np.flatnonzero(k >= 4)
+    b = np.frombuffer(raw, np.uint8)
+    ends = np.flatnonzero((b == ord(sep)) | (b == 10))
     width = np.diff(ends, prepend=-1) - 1
     if ends.size % len(names) or width.min() < 1 or width.max() > _PLAIN_MAX_FIELD:
         return None
-    ender = k[ends].reshape(-1, len(names))
-    if not ((ender[:, :-1] == 4).all() and (ender[:, -1] == 5).all()):
-        return None
-    dots, minus = np.flatnonzero(k == 2), np.flatnonzero(k == 3)
-    # a dot between digits; a minus first in its field, before a digit
-    if dots.size and (dots[0] == 0 or (k[dots - 1] != 1).any() or (k[dots + 1] != 1).any()):
-        return None
-    if minus.size and ((k[minus + 1] != 1).any()
-                       or (k[minus[minus > 0] - 1] < 4).any()):
+    ender = b[ends].reshape(-1, len(names))
+    if not ((ender[:, :-1] == ord(sep)).all() and (ender[:, -1] == 10).all()):
         return None
     try:
         table = np.loadtxt(io.StringIO(data), dtype=np.float64, delimiter=sep, comments=None,
