@@ -167,17 +167,21 @@ def test_norm_last_is_numpys_norm_bit_for_bit():
 
 
 def test_euler_angles_in_blocks_are_the_whole_arrays_bit_for_bit():
-    """quat_to_euler / quat_to_roll_pitch convert a long record in blocks (cache-sized):
-    the values of the unblocked formula on each part, bit for bit, across the block edge."""
+    """quat_to_euler / quat_to_roll_pitch / quat_to_body_z convert a long record in blocks
+    (cache-sized): the values of the unblocked formula on each part, bit for bit, across
+    the block edge."""
     from hexaid.core import rotations
 
     q = np.random.default_rng(3).normal(size=(rotations._EULER_BLOCK + 1001, 4))
     cut = rotations._EULER_BLOCK - 7
-    for fn in (rotations.quat_to_euler, rotations.quat_to_roll_pitch):
+    for fn in (rotations.quat_to_euler, rotations.quat_to_roll_pitch, rotations.quat_to_body_z):
         whole = fn(q)
         parts = np.concatenate([fn(q[:cut]), fn(q[cut:])])      # each part below one block
         assert np.array_equal(whole.view(np.int64), parts.view(np.int64))
     assert np.array_equal(rotations.quat_to_euler(q[5]), rotations.quat_to_euler(q[5:6])[0])
+    # the body z axis is the rotation matrix's third column (unblocked), bit for bit
+    assert np.array_equal(rotations.quat_to_body_z(q).view(np.int64),
+                          np.ascontiguousarray(rotations.quat_to_rotmat(q)[:, :, 2]).view(np.int64))
 
 
 def test_g_times_is_the_matrix_product_bit_for_bit():

@@ -77,8 +77,11 @@ def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
 
 def quat_to_body_z(q: np.ndarray) -> np.ndarray:
     """The body z axis in earth axes (third column of :func:`quat_to_rotmat`), shape
-    (..., 3), without the other eight entries."""
+    (..., 3), without the other eight entries; a long record in blocks of
+    :data:`_EULER_BLOCK` rows (the same values, 0.047 -> 0.027 CPU-s for 900 000 rows)."""
     q = np.asarray(q, dtype=np.float64)
+    if q.ndim == 2 and q.shape[0] > _EULER_BLOCK:
+        return _in_blocks(quat_to_body_z, q, 3)
     q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)],
@@ -95,18 +98,25 @@ def quat_to_roll_pitch(q: np.ndarray) -> np.ndarray:
     return _euler(q, 2)
 
 
-#: rows of quaternions converted at a time by :func:`_euler` (its chain of elementwise
-#: operations stays in the cache; the same values as on the whole array)
+#: rows of quaternions converted at a time by :func:`_euler` and :func:`quat_to_body_z`
+#: (their chains of elementwise operations stay in the cache; the same values as on the
+#: whole array)
 _EULER_BLOCK = 65_536
+
+
+def _in_blocks(fn, q: np.ndarray, k: int) -> np.ndarray:
+    """``fn(q)`` (rows of ``k`` from rows of ``q``, each from its own row alone) in blocks of
+    :data:`_EULER_BLOCK` rows: its chain of elementwise operations stays in the cache."""
+    out = np.empty((q.shape[0], k))
+    for a in range(0, q.shape[0], _EULER_BLOCK):
+        out[a:a + _EULER_BLOCK] = fn(q[a:a + _EULER_BLOCK])
+    return out
 
 
 def _euler(q: np.ndarray, k: int) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     if q.ndim == 2 and q.shape[0] > _EULER_BLOCK:
-        out = np.empty((q.shape[0], k))
-        for a in range(0, q.shape[0], _EULER_BLOCK):
-            out[a:a + _EULER_BLOCK] = _euler(q[a:a + _EULER_BLOCK], k)
-        return out
+        return _in_blocks(lambda b: _euler(b, k), q, k)
     q = q / norm_last(q, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty(q.shape[:-1] + (k,))
