@@ -169,9 +169,10 @@ def test_other_csv_forms_go_to_pandas(tmp_path, monkeypatch, name):
     _check(tmp_path, monkeypatch, name, NOT_PLAIN[name], False)
 
 
-def test_plain_table_equals_pandas_read_csv_on_random_numbers():
+def test_plain_table_equals_pandas_read_csv_on_random_numbers(monkeypatch):
     """``_plain_table`` against ``pandas.read_csv(dtype=float64)`` on 200 000 random
-    fields of every length up to 15 characters: the same doubles, bit for bit."""
+    fields of every length up to 15 characters, their decimals changing from row to row
+    (``np.loadtxt`` reads them): the same doubles, bit for bit."""
     import io
 
     import pandas as pd
@@ -184,11 +185,74 @@ def test_plain_table_equals_pandas_read_csv_on_random_numbers():
     cells = [[f"{v:.{d}f}" for v, d in zip(r, e)] for r, e in zip(x, dec)]
     cells = [[c if len(c) <= 15 else c[:15].rstrip(".") for c in r] for r in cells]
     text = "a,b\n" + "\n".join(",".join(r) for r in cells) + "\n"
-    names, table = lcmod._plain_table(text, ",", False)
+    (names, table), loadtxt = _by_loadtxt(monkeypatch, text)
     ref = pd.read_csv(io.StringIO(text), dtype=np.float64).to_numpy()
-    assert names == ["a", "b"] and table.shape == (n, 2)
+    assert loadtxt and names == ["a", "b"] and table.shape == (n, 2)
     assert table.tobytes() == ref.tobytes()
     assert max(len(c) for r in cells for c in r) == 15
+
+
+def _by_loadtxt(monkeypatch, text, sep=",", headerless=False):
+    """``_plain_table`` of ``text`` and whether it called ``np.loadtxt`` (else its fixed-point
+    reader read the numbers)."""
+    calls = []
+    real = np.loadtxt
+    monkeypatch.setattr(lcmod.np, "loadtxt", lambda *a, **k: calls.append(1) or real(*a, **k))
+    out = lcmod._plain_table(text, sep, headerless)
+    monkeypatch.undo()
+    return out, bool(calls)
+
+
+def test_fixed_point_fields_equal_pandas_read_csv(monkeypatch):
+    """Columns of fixed decimals (``%.{d}f``, d = 0 .. 12 a column, 1 to 15 characters, signs,
+    leading zeros, ``.5``, ``-.5``, ``-0``) by the fixed-point reader: pandas' doubles bit
+    for bit."""
+    import io
+
+    import pandas as pd
+
+    rng = np.random.default_rng(11)
+    n, decs = 60_000, [0, 1, 3, 4, 6, 9, 12, 2]
+    cols = []
+    for d in decs:
+        x = rng.uniform(-1.0, 1.0, n) * 10.0 ** rng.integers(-3, 15 - d - 2, n)
+        c = [f"{v:.{d}f}" for v in x]
+        cols.append([v if len(v) <= 15 else f"{v[:1]}{v[-14:]}".replace("-", "") for v in c])
+    cols[2][:4] = ["0.500", "-0.000", "007.250", "-12.000"]
+    cols[1][:3] = [".5", "-.5", "-0.0"]
+    cols[0][:2] = ["-0", "000000000000001"]
+    text = "a,b,c,d,e,f,g,h\n" + "\n".join(",".join(r) for r in zip(*cols))
+    (names, table), loadtxt = _by_loadtxt(monkeypatch, text)
+    assert not loadtxt and table.shape == (n, len(decs))
+    ref = pd.read_csv(io.StringIO(text), dtype=np.float64).to_numpy()
+    assert table.tobytes() == ref.tobytes()
+    assert table[0, 2] == 0.5 and np.signbit(table[1, 2]) and table[1, 1] == -0.5
+    assert np.signbit(table[0, 0]) and table[1, 0] == 1.0
+
+
+@pytest.mark.parametrize("rows, loadtxt", [
+    ([["1.5", "2"], ["1.25", "3"]], True),         # decimals change down a column
+    ([["1.5", "2"], ["1.5", "3."]], True),          # a dot in a column of integers
+    ([["1.5", "2"], ["15", "3"]], True),            # a field without its dot
+    ([["1.25", "2"], [".5", "3"]], True),           # a field shorter than its decimals
+    ([["1.5", "-2"], ["1.5", "3"]], False),
+    ([["1.5", "2"], ["1.5", "--3"]], None),         # no number: pandas' to read
+    ([["1.5", "2"], ["1.5", "3-"]], None),
+    ([["1.5", "2"], ["1.5", "-"]], None),
+    ([["-1.5", "2"], ["1.5", "3"]], False),
+])
+def test_fixed_point_reader_leaves_the_others_to_loadtxt(monkeypatch, rows, loadtxt):
+    text = _text(["a", "b"], rows)
+    out, called = _by_loadtxt(monkeypatch, text)
+    if loadtxt is None:
+        assert out is None
+        return
+    import io
+
+    import pandas as pd
+
+    assert called == loadtxt
+    assert out[1].tobytes() == pd.read_csv(io.StringIO(text), dtype=np.float64).to_numpy().tobytes()
 
 
 def test_sample_load_cell_reads_as_pandas_reads_it(monkeypatch):

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import io
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -241,8 +242,10 @@ def _plain_table(text: str, sep: str | None, headerless: bool
     either; ``.5``, ``5.`` are, to both).  pandas reads such a file (:func:`_text_frame`,
     :func:`_float_columns`) without an error, a comment, a blank row or a missing cell,
     under the same names, and each of its fields to the double ``loadtxt`` reads, the
-    correctly rounded one, bit for bit (tests/test_loadcell_plain.py, against pandas).
-    Anything else is pandas' to read.
+    correctly rounded one, bit for bit (tests/test_loadcell_plain.py, against pandas);
+    columns of fixed decimals by :func:`_fixed_point_table` instead (the same doubles: 0.08
+    against loadtxt's 0.18 CPU-s for the benchmark's 361 000 rows).  Anything else is
+    pandas' to read.
 
     Returns
     -------
@@ -286,12 +289,85 @@ def _plain_table(text: str, sep: str | None, headerless: bool
     ender = b[ends].reshape(-1, len(names))
     if not ((ender[:, :-1] == ord(sep)).all() and (ender[:, -1] == 10).all()):
         return None
+    table = _fixed_point_table(b, ends, width, len(names))
+    if table is not None:
+        return names, table
     try:
         table = np.loadtxt(io.StringIO(data), dtype=np.float64, delimiter=sep, comments=None,
                            ndmin=2)
     except ValueError:
         return None
     return (names, table) if table.shape == ender.shape else None
+
+
+#: ``_ZEROS``: eight ASCII '0'; ``_KEEP[k, z]``: the bits of word ``k`` of a 16-byte window
+#: (two little-endian words, ``0`` its first 8 bytes) past the window's first ``z`` bytes,
+#: ``_FILL[k, z]`` ASCII '0' in the others
+_ZEROS = np.uint64(0x3030303030303030)
+_KEEP = np.array([[((1 << 64) - 1) ^ ((1 << 8 * min(max(z - 8 * k, 0), 8)) - 1) for z in range(17)]
+                  for k in range(2)], dtype=np.uint64)
+_FILL = _ZEROS & ~_KEEP
+_POW10 = np.array([10.0 ** k for k in range(_PLAIN_MAX_FIELD + 1)])     # exact doubles
+_POW10_INT = np.array([10 ** k for k in range(_PLAIN_MAX_FIELD + 1)], dtype=np.uint64)
+
+
+def _digits8(x: np.ndarray) -> np.ndarray:
+    """The integers that words of eight ASCII digits (the first digit in the low byte) spell
+    (SWAR: pairs, then fours, then eights)."""
+    x = x - _ZEROS
+    x = (x * np.uint64(10) + (x >> np.uint64(8))) & np.uint64(0x00FF00FF00FF00FF)
+    x = (x * np.uint64(100) + (x >> np.uint64(16))) & np.uint64(0x0000FFFF0000FFFF)
+    return (x * np.uint64(10000) + (x >> np.uint64(32))) & np.uint64(0xFFFFFFFF)
+
+
+def _fixed_point_table(b: np.ndarray, ends: np.ndarray, width: np.ndarray, ncols: int
+                       ) -> np.ndarray | None:
+    """The values of :func:`_plain_table`'s fields (bytes ``b``, terminators at ``ends``,
+    ``width`` characters each, ``ncols`` to a row) when each column has the same number of
+    decimals throughout (the first row's: ``%.4f`` and the like), or None.
+
+    Each field is read as pandas' converter reads it: its digits as one integer ``M``
+    (exact: at most 15 digits), divided by ``10**decimals`` (exact), the correctly rounded
+    quotient, negated after a leading ``-``; the integers by eight digits at a time from the
+    16 bytes before the field's end.  A dot anywhere else, a minus not first in its field or
+    a field without a digit (``-``) leaves the file to ``np.loadtxt``, as does a big-endian
+    machine."""
+    if sys.byteorder != "little":
+        return None
+    dec = np.zeros(ncols, np.int64)              # the first row's decimals, column by column
+    for c in range(ncols):
+        field = b[ends[c] - width[c]:ends[c]].tobytes()
+        dec[c] = width[c] - 1 - field.index(b".") if b"." in field else 0
+    by_col = ends.reshape(-1, ncols)
+    wid = width.reshape(-1, ncols)
+    n_dots = 0
+    for c in np.flatnonzero(dec):               # each field's dot where the first row's is
+        if wid[:, c].min() <= dec[c] or not (b[by_col[:, c] - dec[c] - 1] == ord(".")).all():
+            return None
+        n_dots += by_col.shape[0]
+    neg = b[ends - width] == ord("-")
+    d = np.tile(dec, by_col.shape[0])
+    if (int(np.count_nonzero(b == ord("."))) != n_dots
+            or int(np.count_nonzero(b == ord("-"))) != int(np.count_nonzero(neg))
+            or (width - neg - (d > 0) < 1).any()):
+        return None
+    # the 16 bytes before each field's end, the ones before its first digit and its dot '0'
+    win = np.lib.stride_tricks.sliding_window_view(np.concatenate([np.full(16, 48, np.uint8), b]),
+                                                   16)[ends]
+    for c in np.flatnonzero(dec):
+        win.reshape(-1, ncols, 16)[:, c, 15 - dec[c]] = ord("0")
+    words = win.view(np.uint64)
+    lead = 16 - width
+    lead += neg                                 # the bytes before the first digit
+    for k in range(2):
+        words[:, k] &= _KEEP[k][lead]
+        words[:, k] |= _FILL[k][lead]
+    v = _digits8(words[:, 0]) * np.uint64(10 ** 8) + _digits8(words[:, 1])
+    r = v % _POW10_INT[d]                       # the dot's '0' sits above the decimals
+    m = np.where(d > 0, (v - r) // np.uint64(10) + r, v)
+    out = m.astype(np.float64) / _POW10[d]
+    np.negative(out, out=out, where=neg)
+    return out.reshape(-1, ncols)
 
 
 def _delimiter(line: str) -> str | None:
