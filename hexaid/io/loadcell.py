@@ -243,8 +243,8 @@ def _plain_table(text: str, sep: str | None, headerless: bool
     :func:`_float_columns`) without an error, a comment, a blank row or a missing cell,
     under the same names, and each of its fields to the double ``loadtxt`` reads, the
     correctly rounded one, bit for bit (tests/test_loadcell_plain.py, against pandas);
-    columns of fixed decimals by :func:`_fixed_point_table` instead (the same doubles: 0.08
-    against loadtxt's 0.18 CPU-s for the benchmark's 361 000 rows).  Anything else is
+    columns of fixed decimals by :func:`_fixed_point_table` instead (the same doubles: 0.06
+    against loadtxt's 0.17-0.19 CPU-s for the benchmark's 361 000 rows).  Anything else is
     pandas' to read.
 
     Returns
