@@ -409,9 +409,9 @@ def test_replays_of_one_inputs_share_their_filters_with_the_same_results(circle_
     calls = {"forward": 0, "consistency": 0}
     forward = rp.FrequencyGrid.forward
 
-    def counted(self, x):
+    def counted(self, x, **kw):
         calls["forward"] += 1
-        return forward(self, x)
+        return forward(self, x, **kw)
 
     monkeypatch.setattr(rp.FrequencyGrid, "forward", counted)
     consistency = rp._consistency
@@ -422,13 +422,14 @@ def test_replays_of_one_inputs_share_their_filters_with_the_same_results(circle_
     d, f = replay(fl, veh, mode="dob", inputs=inp), replay(fl, veh, mode="force", inputs=inp)
     key = id(inp)
     assert key in rp._SHARED
-    # dob: the three commands and three r̂ columns; force: the residual (the thrust shared)
-    assert calls == {"forward": 7, "consistency": 1}
+    # dob: the three commands and three r̂ columns; force: the residual's three columns
+    # (the thrust's spectrum shared)
+    assert calls == {"forward": 9, "consistency": 1}
     assert d.consistency == f.consistency and d.consistency is not f.consistency
     alone = [replay(fl, veh, mode=m, inputs=prepare_inputs(fl, veh)) for m in ("dob", "force")]
     assert np.array_equal(d.d_hat_mps2, alone[0].d_hat_mps2)
     assert np.array_equal(f.d_hat_mps2, alone[1].d_hat_mps2)
-    assert calls == {"forward": 15, "consistency": 3}
+    assert calls == {"forward": 19, "consistency": 3}
     del inp, d, f, alone
     import gc
 

@@ -89,11 +89,25 @@ def _g_filled(entries: tuple[np.ndarray, ...]) -> np.ndarray:
     return G
 
 
+#: rows of Euler angles at a time in :func:`g_terms` (its temporaries stay in the cache and
+#: are not fresh memory for each long record; the same values as on the whole array)
+_TERMS_BLOCK = 65_536
+
+
 def g_terms(euler: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The attitude terms of :func:`g_matrix` and :func:`g_inverse`: ``(sin ψ, cos ψ,
     cos φ cos θ)``, each (N,), for :func:`g_times` (computed once for both)."""
     e = np.atleast_2d(np.asarray(euler, dtype=np.float64))
-    return np.sin(e[:, 2]), np.cos(e[:, 2]), np.cos(e[:, 0]) * np.cos(e[:, 1])
+    n = e.shape[0]
+    if n <= _TERMS_BLOCK:
+        return np.sin(e[:, 2]), np.cos(e[:, 2]), np.cos(e[:, 0]) * np.cos(e[:, 1])
+    sp, cp, cc = np.empty(n), np.empty(n), np.empty(n)
+    for a in range(0, n, _TERMS_BLOCK):     # elementwise: each block's values are the whole's
+        b = e[a:a + _TERMS_BLOCK]
+        np.sin(b[:, 2], out=sp[a:a + _TERMS_BLOCK])
+        np.cos(b[:, 2], out=cp[a:a + _TERMS_BLOCK])
+        np.multiply(np.cos(b[:, 0]), np.cos(b[:, 1]), out=cc[a:a + _TERMS_BLOCK])
+    return sp, cp, cc
 
 
 def g_times(terms: tuple[np.ndarray, np.ndarray, np.ndarray], u4_n: np.ndarray,

@@ -55,13 +55,14 @@ def next_fast_len(target: int) -> int:
 def tf_response(sys: TFLike, omega_rad_s: np.ndarray) -> np.ndarray:
     """``sys(jω)`` for a SISO transfer function or ``(num, den)``, vectorised (Horner)."""
     num, den = coefficients(sys)
-    s = 1j * np.asarray(omega_rad_s, dtype=float)
-    if s.ndim != 1 or s.size <= _BLOCK:
+    w = np.asarray(omega_rad_s, dtype=float)
+    if w.ndim != 1 or w.size <= _BLOCK:
+        s = 1j * w
         return np.polyval(num, s) / np.polyval(den, s)
-    out = np.empty(s.shape, dtype=complex)
-    for a in range(0, s.size, _BLOCK):     # in blocks that stay in the cache: the same values
-        b = s[a:a + _BLOCK]
-        out[a:a + _BLOCK] = np.polyval(num, b) / np.polyval(den, b)
+    out = np.empty(w.shape, dtype=complex)
+    for a in range(0, w.size, _BLOCK):     # in blocks that stay in the cache: the same values
+        b = 1j * w[a:a + _BLOCK]
+        np.divide(np.polyval(num, b), np.polyval(den, b), out=out[a:a + _BLOCK])
     return out
 
 
@@ -108,11 +109,19 @@ class FrequencyGrid:
         return np.concatenate([np.repeat(first, self.pad, axis=0), x,
                                np.repeat(last, self.pad, axis=0), ramp], axis=0)
 
-    def forward(self, x: np.ndarray) -> np.ndarray:
+    def forward(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Spectrum of the extended record (time on the first axis; the columns of a 2-D
         record are transformed one after the other: the same values as one transform
-        along the first axis, at about half its cost for a long record)."""
+        along the first axis, at about half its cost for a long record).
+
+        ``out``, for a 1-D record: a complex array of ``length // 2 + 1`` to write the
+        spectrum into, returned (one reused for several records is not fresh memory for
+        each: the same values as a new one)."""
         ext = self.extend(x)
+        if out is not None:
+            if ext.ndim != 1:
+                raise ValueError("FrequencyGrid.forward: out= is for a 1-D record")
+            return np.fft.rfft(ext, out=out)
         if ext.ndim != 2 or ext.shape[1] < 2:
             return np.fft.rfft(ext, axis=0)
         out = np.empty((ext.shape[1], self.length // 2 + 1), dtype=complex).T

@@ -59,8 +59,9 @@ from hexaid.io.rates import HOLD_TOLERANCE, grid_rate_hz, held_index
 from hexaid.io.vehicle import Vehicle
 from hexaid.parallel import by_rows, in_thread
 
-__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "resample_inputs", "replay", "MODES",
-           "DISCRETISATIONS", "TABLE_COLUMNS", "COLUMN_UNITS", "column_unit"]
+__all__ = ["ReplayInputs", "Replay", "prepare_inputs", "resample_inputs", "replay",
+           "with_setpoint_check", "MODES", "DISCRETISATIONS", "TABLE_COLUMNS", "COLUMN_UNITS",
+           "column_unit"]
 
 MODES = ("dob", "force")
 DISCRETISATIONS = ("exact", "online")
@@ -369,7 +370,8 @@ def _vehicle_models(vehicle: Vehicle):
 
 def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | None = None,
            mode: str = "dob", discretisation: str = "exact",
-           inputs: ReplayInputs | None = None, compensated_command: bool = True) -> Replay:
+           inputs: ReplayInputs | None = None, compensated_command: bool = True,
+           setpoint_check: bool = True) -> Replay:
     """Run the DOB open-loop over a recorded flight.
 
     Parameters
@@ -389,6 +391,12 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     compensated_command : bool
         Whether to make ``accel_cmd_dob_mps2`` (ẍ_d - d̂, as large as d̂: 21.6 MB on an
         hour's flight); False leaves it None (the report draws only the ``dob`` replay's).
+    setpoint_check : bool
+        Whether to compare the acceleration setpoint with the attitude and thrust setpoints
+        (``consistency`` and its warning; some 0.1 CPU-s on an hour's flight); False leaves
+        ``consistency`` empty and the warning out, and :func:`with_setpoint_check` adds both
+        later (the report's worker replays ``dob`` without it: its process checks the
+        setpoints once for both replays, issue 18).
     """
     if mode not in MODES:
         raise InputError(f"mode={mode!r} must be one of {', '.join(MODES)}")
@@ -416,7 +424,8 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
         grid = kept(memo, ("grid", pad),
                      lambda: FrequencyGrid(inp.t_s.size, inp.fs_hz, pad))
     # beside the filters
-    consistency = in_thread(lambda: kept(memo, ("consistency", m), lambda: _consistency(inp, m)))
+    consistency = (in_thread(lambda: _kept_consistency(memo, inp, m)) if setpoint_check
+                   else dict)
     for tau in taus:
         Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
@@ -431,12 +440,7 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     if mode == "force" and discretisation == "online":
         notes.append("force mode is always filtered exactly in the frequency domain")
     consistency = copy.deepcopy(consistency())     # each replay its own
-    if consistency and consistency["rms_mps2"] > 0.5:
-        warnings.append(notice(
-            "setpoints-inconsistent",
-            f"the acceleration setpoint ({inp.accel_sp_source}) differs from the one implied by "
-            f"the attitude and thrust setpoints by {consistency['rms_mps2']:.2f} m/s² RMS "
-            "(excitation injected after the position controller, or another frame/convention)"))
+    warnings += _setpoint_warnings(inp, consistency)
     cmd = inp.accel_sp
     cmd_dob = None
     if cmd is not None and compensated_command:
@@ -446,6 +450,38 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
     return Replay(t_s=inp.t_s, tau_s=taus, mode=mode, discretisation=discretisation,
                   d_hat_mps2=d_hat, mass_kg=vehicle.mass_kg, accel_cmd_mps2=cmd, accel_cmd_dob_mps2=cmd_dob,
                   inputs=inp, consistency=consistency, notes=notes, warnings=warnings)
+
+
+def with_setpoint_check(rep: Replay) -> Replay:
+    """``rep``, made with ``replay(..., setpoint_check=False)``, with the setpoints'
+    ``consistency`` and its warning (first in ``warnings``) as :func:`replay` gives them by
+    default: the same values, computed once for its inputs and mass (a replay of the same
+    inputs, before or after, checks them no more)."""
+    inp = rep.inputs
+    if inp is None:
+        raise ValueError("with_setpoint_check: the replay has no inputs")
+    m = rep.mass_kg if rep.mass_kg is not None else 1.0
+    consistency = copy.deepcopy(_kept_consistency(_shared(inp), inp, m))
+    return dataclasses.replace(rep, consistency=consistency,
+                               warnings=_setpoint_warnings(inp, consistency) + rep.warnings)
+
+
+def _kept_consistency(memo: dict, inp: ReplayInputs, m: float) -> dict:
+    """:func:`_consistency` of ``inp`` for the mass ``m`` [kg], once per inputs (``memo``)."""
+    return kept(memo, ("consistency", m), lambda: _consistency(inp, m))
+
+
+def _setpoint_warnings(inp: ReplayInputs, consistency: dict) -> list[str]:
+    """The warning of an inconsistent acceleration setpoint (``consistency`` of
+    :func:`_consistency`), or none."""
+    if not consistency or consistency["rms_mps2"] <= 0.5:
+        return []
+    return [notice(
+        "setpoints-inconsistent",
+        f"the acceleration setpoint ({inp.accel_sp_source}) differs from the one implied by "
+        f"the attitude and thrust setpoints by {consistency['rms_mps2']:.2f} m/s² RMS "
+        "(excitation injected after the position controller, or another frame/convention)",
+        stacklevel=4)]
 
 
 def _response(memo: dict, grid: FrequencyGrid, sys) -> np.ndarray:
@@ -466,35 +502,58 @@ def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid,
     memo = {} if memo is None else memo
     Hq = _response(memo, grid, Q)
     # G's attitude terms and the filters Q Λ_n⁻¹ beside the filtering of the commands
-    later = in_thread(lambda: (g_terms(inp.euler_rad),
-                               [Hq / _response(memo, grid, lam[k]) for k in range(3)]))
+    later = in_thread(lambda: (g_terms(inp.euler_rad), _q_over_lambda(memo, grid, Hq, lam)))
+    spare: list[np.ndarray] = []                        # spectra reused by both filterings
     q_rd = _by_columns(grid, inp.r_d, [Hq] * 3,         # Q r_d, (N, 3)
-                       {2: lambda: _thrust_spectrum(memo, grid, inp)})
+                       {2: lambda: _thrust_spectrum(memo, grid, inp)}, spare)
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
     terms, H = later()
     r_hat = by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
                     *terms, u_gain, inp.accel_minus_g)
-    y1 = _by_columns(grid, r_hat, H)                    # Q Λ_n⁻¹ r̂ per axis
+    y1 = _by_columns(grid, r_hat, H, spare=spare)       # Q Λ_n⁻¹ r̂ per axis
+    del r_hat, spare                                    # (not fresh memory for d̂)
     y1 -= q_rd                                          # (in place: y1 is not used again)
     return by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
                    *terms, u_gain, y1)
 
 
+def _q_over_lambda(memo: dict, grid: FrequencyGrid, Hq: np.ndarray, lam) -> list[np.ndarray]:
+    """``Q Λ_n⁻¹(jω)`` of each axis on ``grid`` (``Hq`` is Q's response), the array of an
+    earlier axis with the same Λ_n (roll and pitch, usually) given again instead of
+    divided again: the same values."""
+    out: list[np.ndarray] = []
+    for k, lam_k in enumerate(lam):
+        H_lam = _response(memo, grid, lam_k)       # the same array for the same coefficients
+        same = [j for j in range(k) if _response(memo, grid, lam[j]) is H_lam]
+        out.append(out[same[0]] if same else Hq / H_lam)
+    return out
+
+
 def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray],
-                spectra: dict | None = None) -> np.ndarray:
+                spectra: dict | None = None, spare: list[np.ndarray] | None = None
+                ) -> np.ndarray:
     """``grid.apply(grid.forward(x), np.stack(H, axis=1))`` of a (N, 3) record, column by
     column (the last one in a thread: numpy's FFT releases the GIL); the same values (each
     column is transformed on its own there too).  ``spectra`` gives the forward transform
-    of some columns (column: function without arguments), made elsewhere."""
+    of some columns (column: function without arguments), made elsewhere.  ``spare``
+    holds spectrum arrays free for reuse (taken and given back by each column: one per
+    thread at a time), for the calls that share it: the same values as new arrays, without
+    a fresh 7.5 MB array for each column of an hour's flight (issue 18)."""
     out = np.empty((grid.n, x.shape[1]))
     spectra = spectra or {}
+    spare = [] if spare is None else spare
 
     def column(k: int) -> None:
         if k in spectra:                    # kept for others: not overwritten
             out[:, k] = grid.apply(spectra[k](), H[k])
-        else:
-            out[:, k] = grid.apply(grid.forward(x[:, k]), H[k], overwrite=True)
+            return
+        try:
+            buf = spare.pop()               # atomic: each thread its own array
+        except IndexError:
+            buf = np.empty(grid.length // 2 + 1, dtype=complex)
+        out[:, k] = grid.apply(grid.forward(x[:, k], out=buf), H[k], overwrite=True)
+        spare.append(buf)
 
     last = in_thread(lambda: column(x.shape[1] - 1))
     for k in range(x.shape[1] - 1):
@@ -538,10 +597,15 @@ def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGri
     w = grid.omega
     u4_hat = grid.apply(_thrust_spectrum(memo, grid, inp),
                         np.exp(-1j * w * T_d) * _response(memo, grid, lam_t))
-    thrust_acc = np.negative(z := quat_to_body_z(inp.quat), out=z)
-    thrust_acc *= (u4_hat / m)[:, None]                 # R [0, 0, -û4]^T / m (in place)
-    resid = np.subtract(inp.accel_minus_g, thrust_acc, out=thrust_acc)
-    return grid.apply(grid.forward(resid), _response(memo, grid, Q), overwrite=True)
+
+    def residual(q, u4, a_minus_g):         # a - g Z_e - R(q) [0, 0, -û4]^T / m, row by row
+        thrust_acc = np.negative(z := quat_to_body_z(q), out=z)
+        thrust_acc *= (u4 / m)[:, None]                 # R [0, 0, -û4]^T / m (in place)
+        return np.subtract(a_minus_g, thrust_acc, out=thrust_acc)
+
+    # in cache-sized blocks, and Q column by column: the values of the whole arrays
+    resid = by_rows(residual, inp.quat, u4_hat, inp.accel_minus_g)
+    return _by_columns(grid, resid, [_response(memo, grid, Q)] * 3)
 
 
 def _check_gain(u_gain: np.ndarray) -> None:

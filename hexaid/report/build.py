@@ -357,11 +357,15 @@ def _for_dob_replay(resampled):
 def _replayed(flight, identified: tuple, resampled) -> Any:
     """The ``dob`` replay of ``flight`` with the vehicle of ``identified`` (:func:`_identify`'s
     result) and the ``resampled`` log, in the worker, without what this process has already
-    (:func:`_without_inputs`)."""
+    (:func:`_without_inputs`) and without the setpoints' check, which :func:`_with_inputs`
+    adds in the report's process: that process checks them once for both replays (its
+    ``force`` replay finds the check made, or makes the one it finds), instead of each
+    process once (some 0.1 CPU-s on an hour's flight, issue 18)."""
     from hexaid.dob import replay
 
     veh = identified[0]
-    return _without_inputs(replay(flight, veh, mode="dob", inputs=_prepared(flight, veh, resampled)))
+    return _without_inputs(replay(flight, veh, mode="dob", inputs=_prepared(flight, veh, resampled),
+                                  setpoint_check=False))
 
 
 def _without_inputs(rep):
@@ -375,11 +379,15 @@ def _without_inputs(rep):
 
 def _with_inputs(inp, replays: tuple) -> tuple:
     """``(inp, dob replay, force replay)`` from the replays :func:`_replayed` gives, with their
-    inputs ``inp`` (:func:`_prepared` of the same data: those the worker made)."""
+    inputs ``inp`` (:func:`_prepared` of the same data: those the worker made) and the
+    setpoints' check (:func:`hexaid.dob.replay.with_setpoint_check`): each the replay
+    :func:`hexaid.dob.replay.replay` gives on ``inp``."""
+    from hexaid.dob.replay import with_setpoint_check
+
     def whole(rep):
-        return dataclasses.replace(
+        return with_setpoint_check(dataclasses.replace(
             rep, inputs=inp, t_s=inp.t_s if rep.t_s is None else rep.t_s,
-            accel_cmd_mps2=inp.accel_sp if rep.accel_cmd_mps2 is None else rep.accel_cmd_mps2)
+            accel_cmd_mps2=inp.accel_sp if rep.accel_cmd_mps2 is None else rep.accel_cmd_mps2))
 
     return (inp, *(whole(r) for r in replays))
 
