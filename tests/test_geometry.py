@@ -210,3 +210,23 @@ def test_roll_pitch_are_the_euler_angles():
     q = euler_to_quat(np.random.default_rng(6).normal(0.0, 1.0, (500, 3))) * 1.3
     e = quat_to_euler(q)
     assert np.array_equal(quat_to_roll_pitch(q), e[:, :2])
+
+
+def test_g_terms_in_blocks_are_the_whole_arrays_bit_for_bit():
+    """g_terms works through a long record in blocks (its temporaries cache-sized): the
+    values of the unblocked formula, bit for bit, across the block edges, signed zeros,
+    large angles and NaN included."""
+    from hexaid.core import frames
+
+    rng = np.random.default_rng(11)
+    n = 2 * frames._TERMS_BLOCK + 1234
+    eul = rng.normal(0.0, 2.0, (n, 3))
+    eul[frames._TERMS_BLOCK - 3:frames._TERMS_BLOCK + 3] = -0.0
+    eul[100:110] *= 1e6
+    eul[200, 1] = np.nan
+    got = g_terms(eul)
+    want = (np.sin(eul[:, 2]), np.cos(eul[:, 2]), np.cos(eul[:, 0]) * np.cos(eul[:, 1]))
+    for g, w in zip(got, want):
+        assert g.shape == (n,) and np.array_equal(g.view(np.uint64), w.view(np.uint64))
+    small = g_terms(eul[:5])       # below one block: the formula itself
+    assert all(np.array_equal(s, w[:5]) for s, w in zip(small, want))

@@ -515,9 +515,9 @@ def test_force_replayed_here_while_the_worker_draws_survives_the_worker_dying(
     parent, force0, draw0 = os.getpid(), rb._force_replay, rw._draw_data
     order = []
 
-    def force_here(*args):
+    def force_here(*args, **kw):
         order.append(("force", os.getpid()))
-        return force0(*args)
+        return force0(*args, **kw)
 
     def dies_there(data, jobs=1):
         if os.getpid() != parent:

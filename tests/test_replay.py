@@ -461,3 +461,143 @@ def test_records_of_several_columns_are_filtered_column_by_column_bit_for_bit(n,
     mid = slice(n // 4, 3 * n // 4)
     want = np.column_stack([2 ** -0.5 * np.sin(10.0 * t + k - np.pi / 4) for k in range(c)])
     np.testing.assert_allclose(y[mid], want[mid], rtol=0, atol=1e-3)
+
+
+def test_setpoints_checked_later_give_the_replays_own_check(circle_flight, monkeypatch):
+    """replay(setpoint_check=False) leaves the setpoints' check out (the report's worker);
+    with_setpoint_check adds it: the consistency and warnings of the default replay, on
+    consistent setpoints and on an acceleration setpoint 1 m/s² off (the warning), made
+    once for the inputs (a force replay of them before finds it).  The report's replay
+    from its worker (build._replayed, _with_inputs) is the default replay bit for bit."""
+    import importlib
+
+    from hexaid.dob.replay import prepare_inputs, resample_inputs, with_setpoint_check
+    from hexaid.report.build import _for_dob_replay, _replayed, _with_inputs
+
+    rp = importlib.import_module("hexaid.dob.replay")
+    _, fl, veh = circle_flight
+    base = prepare_inputs(fl, veh)
+    off = dataclasses.replace(base, accel_sp=base.accel_sp + np.array([1.0, 0.0, 0.0]))
+    wanted = {}
+    for inp, warned in ((base, False), (off, True)):
+        want = wanted[warned] = replay(fl, veh, inputs=inp)
+        lean = replay(fl, veh, inputs=dataclasses.replace(inp), setpoint_check=False)
+        assert lean.consistency == {} and lean.warnings == []
+        got = with_setpoint_check(lean)
+        assert got.consistency == want.consistency and got.consistency["rms_mps2"] > 0
+        assert [str(w) for w in got.warnings] == [str(w) for w in want.warnings]
+        assert [getattr(w, "code", None) for w in got.warnings] == (
+            ["setpoints-inconsistent"] if warned else [])
+        assert np.array_equal(got.d_hat_mps2, want.d_hat_mps2)
+    calls = []
+    consistency = rp._consistency
+    monkeypatch.setattr(rp, "_consistency", lambda *a: calls.append(1) or consistency(*a))
+    inp = prepare_inputs(fl, veh)
+    replay(fl, veh, mode="force", inputs=inp)
+    checked = with_setpoint_check(replay(fl, veh, inputs=inp, setpoint_check=False))
+    assert len(calls) == 1 and checked.consistency == wanted[False].consistency
+    with pytest.raises(ValueError):
+        with_setpoint_check(dataclasses.replace(checked, inputs=None))
+    resampled = resample_inputs(fl, specific_force=False)
+    mine = prepare_inputs(fl, veh, resampled=resampled)
+    _, whole = _with_inputs(mine, (_replayed(fl, (veh,), _for_dob_replay(resampled)),))
+    alone = replay(fl, veh, mode="dob", inputs=prepare_inputs(fl, veh, resampled=resampled))
+    for name in ("d_hat_mps2", "accel_cmd_mps2", "accel_cmd_dob_mps2", "t_s"):
+        assert np.array_equal(getattr(whole, name), getattr(alone, name)), name
+    assert whole.consistency == alone.consistency and whole.warnings == alone.warnings
+    assert whole.notes == alone.notes and whole.inputs is mine
+
+
+def test_force_residual_by_rows_and_columns_is_the_whole_arrays(circle_flight, monkeypatch):
+    """The force replay makes its residual a - g Z_e - R(q) [0, 0, -û4]^T / m in row blocks
+    and filters it by Q column by column: d̂ equals that of the whole arrays and the (N, 3)
+    spectrum (the path it replaced), bit for bit, with blocks much shorter than the record."""
+    import importlib
+
+    from hexaid.core.models import qfilter_coeffs
+    from hexaid.core.rotations import quat_to_body_z
+    from hexaid.dob.freqfilter import FrequencyGrid, settling_time_s, tf_response
+    from hexaid.dob.replay import _vehicle_models, prepare_inputs
+    from hexaid.parallel import by_rows
+
+    rp = importlib.import_module("hexaid.dob.replay")
+    _, fl, veh = circle_flight
+    inp = prepare_inputs(fl, veh)
+    monkeypatch.setattr(rp, "by_rows", lambda fn, *rows, **kw: by_rows(fn, *rows, block=997))
+    got = replay(fl, veh, mode="force", inputs=inp).d_hat_mps2[0]
+    lam = _vehicle_models(veh)
+    Q = qfilter_coeffs(veh.tau_s, veh.q_a)
+    grid = FrequencyGrid(inp.t_s.size, inp.fs_hz,
+                         settling_time_s([*lam, *((d, n) for n, d in lam), Q]))
+    w = grid.omega
+    u4_hat = grid.apply(grid.forward(inp.r_d[:, 2]),
+                        np.exp(-1j * w * veh.delays_s["thrust"]) * tf_response(lam[2], w))
+    m = veh.mass_kg
+    thrust_acc = np.negative(z := quat_to_body_z(inp.quat), out=z)
+    thrust_acc *= (u4_hat / m)[:, None]
+    resid = np.subtract(inp.accel_minus_g, thrust_acc, out=thrust_acc)
+    want = grid.apply(grid.forward(resid), tf_response(Q, w), overwrite=True)
+    assert inp.t_s.size > 5 * 997
+    assert np.array_equal(got.view(np.uint64), want.view(np.uint64))
+
+
+def test_spectra_written_into_reused_arrays_are_new_ones_bit_for_bit():
+    """FrequencyGrid.forward(x, out=) writes the spectrum of a 1-D record into ``out`` (the
+    replays reuse a few such arrays across columns): the values of a new spectrum; a 2-D
+    record with ``out`` is refused.  _by_columns with ``spare`` arrays gives the values it
+    gives without, and takes its arrays from ``spare``, leaving them there for later calls."""
+    from hexaid.dob.freqfilter import FrequencyGrid, tf_response
+    from hexaid.dob.replay import _by_columns
+
+    rng = np.random.default_rng(8)
+    x = rng.standard_normal((4099, 3))
+    grid = FrequencyGrid(x.shape[0], 250.0, 0.7)
+    buf = np.full(grid.length // 2 + 1, np.nan, dtype=complex)
+    for k in range(3):
+        assert grid.forward(x[:, k], out=buf) is buf
+        assert np.array_equal(buf, grid.forward(x[:, k]))
+    with pytest.raises(ValueError):
+        grid.forward(x, out=buf)
+    H = [tf_response(([1.0], [0.02 * (k + 1), 1.0]), grid.omega) for k in range(3)]
+    spare = [buf]
+    a = _by_columns(grid, x, H, spare=spare)
+    assert 1 <= len(spare) <= 2 and any(s is buf for s in spare)
+    kept = list(spare)
+    b = _by_columns(grid, 2.0 * x, H, spare=spare)
+    assert len(spare) == len(kept) and all(any(s is k for k in kept) for s in spare)
+    assert np.array_equal(a, _by_columns(grid, x, H))
+    assert np.array_equal(b, _by_columns(grid, 2.0 * x, H))
+    assert np.array_equal(a, grid.inverse(grid.forward(x) * np.stack(H, axis=1)))
+
+
+def test_q_over_lambda_of_equal_axes_is_divided_once():
+    """Q Λ_n⁻¹(jω) of each axis: Q's response divided by each Λ_n's, the array of an earlier
+    axis with the same coefficients given again (roll and pitch alike), the values of the
+    division either way."""
+    from hexaid.dob.freqfilter import FrequencyGrid, tf_response
+    from hexaid.dob.replay import _q_over_lambda
+
+    grid = FrequencyGrid(5000, 250.0, 2.0)
+    Hq = tf_response(([1.0], [0.01, 0.2, 1.0]), grid.omega)
+    att = (np.array([0.15, 0.6, 0.2]), np.array([0.03, 0.15, 0.6, 0.2]))
+    other = (np.array([0.1, 0.5, 0.2]), np.array([0.03, 0.1, 0.5, 0.2]))
+    thrust = (np.array([1.0, 20.0]), np.array([0.0025, 0.07, 2.0, 20.0]))
+    for lam, shared in (((att, att, thrust), True), ((att, other, thrust), False)):
+        memo: dict = {}
+        H = _q_over_lambda(memo, grid, Hq, lam)
+        assert (H[0] is H[1]) is shared and H[2] is not H[0]
+        for h, lam_k in zip(H, lam):
+            assert np.array_equal(h, Hq / tf_response(lam_k, grid.omega))
+
+
+def test_one_job_replays_are_the_threaded_ones_bit_for_bit(circle_flight):
+    """replay(jobs=1) (the report's force replay while its worker is busy) makes everything
+    in the calling thread: d̂, commands, consistency and warnings of the threaded replay,
+    in both modes and with two τ."""
+    _, fl, veh = circle_flight
+    for mode in ("dob", "force"):
+        two = replay(fl, veh, mode=mode, tau_s=[TAU, 0.1], jobs=2)
+        one = replay(fl, veh, mode=mode, tau_s=[TAU, 0.1], jobs=1)
+        for name in ("d_hat_mps2", "accel_cmd_dob_mps2"):
+            assert np.array_equal(getattr(one, name), getattr(two, name)), (mode, name)
+        assert one.consistency == two.consistency and one.warnings == two.warnings

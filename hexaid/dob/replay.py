@@ -371,7 +371,7 @@ def _vehicle_models(vehicle: Vehicle):
 def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | None = None,
            mode: str = "dob", discretisation: str = "exact",
            inputs: ReplayInputs | None = None, compensated_command: bool = True,
-           setpoint_check: bool = True) -> Replay:
+           setpoint_check: bool = True, jobs: int | None = None) -> Replay:
     """Run the DOB open-loop over a recorded flight.
 
     Parameters
@@ -397,6 +397,12 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
         ``consistency`` empty and the warning out, and :func:`with_setpoint_check` adds both
         later (the report's worker replays ``dob`` without it: its process checks the
         setpoints once for both replays, issue 18).
+    jobs : int, optional
+        Threads for the work made beside each other (the setpoints' check beside the
+        filters, the columns' filters, the halves of the row-wise work; default
+        :func:`hexaid.parallel.default_jobs`); 1 makes all of it in this thread, the same
+        values (the report does so where its other process is busy meanwhile: a thread
+        then saves no time and costs CPU, its fresh memory above all).
     """
     if mode not in MODES:
         raise InputError(f"mode={mode!r} must be one of {', '.join(MODES)}")
@@ -424,17 +430,18 @@ def replay(flight: Flight, vehicle: Vehicle, tau_s: float | Sequence[float] | No
         grid = kept(memo, ("grid", pad),
                      lambda: FrequencyGrid(inp.t_s.size, inp.fs_hz, pad))
     # beside the filters
-    consistency = (in_thread(lambda: _kept_consistency(memo, inp, m)) if setpoint_check
+    consistency = (in_thread(lambda: _kept_consistency(memo, inp, m), jobs) if setpoint_check
                    else dict)
     for tau in taus:
         Q = qfilter_coeffs(tau, vehicle.q_a)
         for name, lam_i in zip(("roll", "pitch", "thrust"), lam):
             check_q_lambda_proper(Q, lam_i, name)
         if mode == "dob":
-            per_tau.append(_dob_exact(inp, Q, lam, m, grid, memo) if grid is not None
+            per_tau.append(_dob_exact(inp, Q, lam, m, grid, memo, jobs) if grid is not None
                            else _dob_online(inp, Q, lam, m))
         else:
-            per_tau.append(_force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid, memo))
+            per_tau.append(_force(inp, Q, lam[2], vehicle.delays_s["thrust"], m, grid, memo,
+                                  jobs))
     # one τ: its array itself (a view), not a copy of 21.6 MB on an hour's flight
     d_hat = per_tau[0][None] if len(per_tau) == 1 else np.stack(per_tau)
     if mode == "force" and discretisation == "online":
@@ -498,24 +505,25 @@ def _thrust_spectrum(memo: dict, grid: FrequencyGrid, inp: ReplayInputs) -> np.n
 
 
 def _dob_exact(inp: ReplayInputs, Q, lam, m: float, grid: FrequencyGrid,
-               memo: dict | None = None) -> np.ndarray:
+               memo: dict | None = None, jobs: int | None = None) -> np.ndarray:
     memo = {} if memo is None else memo
     Hq = _response(memo, grid, Q)
     # G's attitude terms and the filters Q Λ_n⁻¹ beside the filtering of the commands
-    later = in_thread(lambda: (g_terms(inp.euler_rad), _q_over_lambda(memo, grid, Hq, lam)))
+    later = in_thread(lambda: (g_terms(inp.euler_rad), _q_over_lambda(memo, grid, Hq, lam)),
+                      jobs)
     spare: list[np.ndarray] = []                        # spectra reused by both filterings
     q_rd = _by_columns(grid, inp.r_d, [Hq] * 3,         # Q r_d, (N, 3)
-                       {2: lambda: _thrust_spectrum(memo, grid, inp)}, spare)
+                       {2: lambda: _thrust_spectrum(memo, grid, inp)}, spare, jobs)
     u_gain = q_rd[:, 2]                                 # Q u4_d [N]
     _check_gain(u_gain)
     terms, H = later()
     r_hat = by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v, inverse=True),
-                    *terms, u_gain, inp.accel_minus_g)
-    y1 = _by_columns(grid, r_hat, H, spare=spare)       # Q Λ_n⁻¹ r̂ per axis
+                    *terms, u_gain, inp.accel_minus_g, jobs=jobs)
+    y1 = _by_columns(grid, r_hat, H, spare=spare, jobs=jobs)    # Q Λ_n⁻¹ r̂ per axis
     del r_hat, spare                                    # (not fresh memory for d̂)
     y1 -= q_rd                                          # (in place: y1 is not used again)
     return by_rows(lambda sp, cp, cc, u, v: g_times((sp, cp, cc), u, m, v),
-                   *terms, u_gain, y1)
+                   *terms, u_gain, y1, jobs=jobs)
 
 
 def _q_over_lambda(memo: dict, grid: FrequencyGrid, Hq: np.ndarray, lam) -> list[np.ndarray]:
@@ -531,15 +539,16 @@ def _q_over_lambda(memo: dict, grid: FrequencyGrid, Hq: np.ndarray, lam) -> list
 
 
 def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray],
-                spectra: dict | None = None, spare: list[np.ndarray] | None = None
-                ) -> np.ndarray:
+                spectra: dict | None = None, spare: list[np.ndarray] | None = None,
+                jobs: int | None = None) -> np.ndarray:
     """``grid.apply(grid.forward(x), np.stack(H, axis=1))`` of a (N, 3) record, column by
     column (the last one in a thread: numpy's FFT releases the GIL); the same values (each
     column is transformed on its own there too).  ``spectra`` gives the forward transform
     of some columns (column: function without arguments), made elsewhere.  ``spare``
     holds spectrum arrays free for reuse (taken and given back by each column: one per
     thread at a time), for the calls that share it: the same values as new arrays, without
-    a fresh 7.5 MB array for each column of an hour's flight (issue 18)."""
+    a fresh 7.5 MB array for each column of an hour's flight (issue 18).  ``jobs`` as for
+    :func:`hexaid.parallel.in_thread` (1: every column in this thread)."""
     out = np.empty((grid.n, x.shape[1]))
     spectra = spectra or {}
     spare = [] if spare is None else spare
@@ -555,7 +564,7 @@ def _by_columns(grid: FrequencyGrid, x: np.ndarray, H: list[np.ndarray],
         out[:, k] = grid.apply(grid.forward(x[:, k], out=buf), H[k], overwrite=True)
         spare.append(buf)
 
-    last = in_thread(lambda: column(x.shape[1] - 1))
+    last = in_thread(lambda: column(x.shape[1] - 1), jobs)
     for k in range(x.shape[1] - 1):
         column(k)
     last()
@@ -589,7 +598,7 @@ def _dob_online(inp: ReplayInputs, Q, lam, m: float) -> np.ndarray:
 
 
 def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGrid | None,
-           memo: dict | None = None) -> np.ndarray:
+           memo: dict | None = None, jobs: int | None = None) -> np.ndarray:
     if grid is None:        # a grid of its own: nothing shared (the memo's keys are its grid's)
         grid = FrequencyGrid(inp.t_s.size, inp.fs_hz, settling_time_s([lam_t, Q]))
         memo = None
@@ -604,8 +613,8 @@ def _force(inp: ReplayInputs, Q, lam_t, T_d: float, m: float, grid: FrequencyGri
         return np.subtract(a_minus_g, thrust_acc, out=thrust_acc)
 
     # in cache-sized blocks, and Q column by column: the values of the whole arrays
-    resid = by_rows(residual, inp.quat, u4_hat, inp.accel_minus_g)
-    return _by_columns(grid, resid, [_response(memo, grid, Q)] * 3)
+    resid = by_rows(residual, inp.quat, u4_hat, inp.accel_minus_g, jobs=jobs)
+    return _by_columns(grid, resid, [_response(memo, grid, Q)] * 3, jobs=jobs)
 
 
 def _check_gain(u_gain: np.ndarray) -> None:

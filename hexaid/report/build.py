@@ -341,7 +341,7 @@ def _vehicle(flight, vehicle, missing: list[str], jobs: int | None, early_args: 
             # wait for it); else the force replay is left to the caller (None), which makes it
             # after sending the first figures (:func:`build_report`)
             inp = _prepared(flight, veh, resampled)
-            rf = None if replayed.ready() else _force_replay(flight, veh, inp)
+            rf = None if replayed.ready() else _force_replay(flight, veh, inp, jobs=1)
             replays = (*_with_inputs(inp, (replayed(),)), rf)
     return veh, notes, ident, substituted, early, resampled, replays
 
@@ -433,12 +433,15 @@ def _replays(flight, veh, dob_replay, resampled=None) -> tuple[Any, Any, Any]:
     return inp, replay(flight, veh, mode="dob", inputs=inp), _force_replay(flight, veh, inp)
 
 
-def _force_replay(flight, veh, inp):
+def _force_replay(flight, veh, inp, jobs: int | None = None):
     """The ``force`` replay of ``flight`` with ``veh`` on the resampled inputs ``inp``,
-    without its compensated command (the report draws the ``dob`` replay's)."""
+    without its compensated command (the report draws the ``dob`` replay's).  ``jobs`` 1
+    (where the worker is busy meanwhile: with its ``dob`` replay or the figures) makes it
+    in this thread alone: the same replay, some 0.05-0.1 CPU-s less on an hour's flight
+    than in two threads on cores the worker uses too (issue 18)."""
     from hexaid.dob import replay
 
-    return replay(flight, veh, mode="force", inputs=inp, compensated_command=False)
+    return replay(flight, veh, mode="force", inputs=inp, compensated_command=False, jobs=jobs)
 
 
 def _resampled(flight):
@@ -686,14 +689,15 @@ def build_report(flight, vehicle, loadcell, criteria: Criteria | None = None,
     # make (the worker draws them meanwhile), else with the others after the τ step (steps 4
     # and 6 are short then, and the worker draws all four on two processes at once)
     first_keys = () if on_figures is None or al.ambiguous else ("alignment", "commands")
-    if first_keys and rf is None:
+    drawing = bool(first_keys) and rf is None
+    if drawing:
         commands = SimpleNamespace(t_s=t, accel_cmd_mps2=rd.accel_cmd_mps2,
                                    accel_cmd_dob_mps2=cmd_dob)
         on_figures(SimpleNamespace(series=commands, pulls=pulls, alignment=al, tau_s=veh.tau_s,
                                    tau_range=None), first_keys)
         first_keys = ()
     if rf is None:     # here while the worker draws those figures (issue 18)
-        rf = _force_replay(flight, veh, inp)
+        rf = _force_replay(flight, veh, inp, jobs=1 if drawing else None)
     est = (rd.d_hat_mps2[0], rf.d_hat_mps2[0], u, rd.accel_cmd_mps2, cmd_dob)
     if al.ambiguous:
         return _unaligned_report(common, t, est, crit, values, skipped, doubts, warnings, notes)
