@@ -360,12 +360,14 @@ def _replayed(flight, identified: tuple, resampled) -> Any:
     (:func:`_without_inputs`) and without the setpoints' check, which :func:`_with_inputs`
     adds in the report's process: that process checks them once for both replays (its
     ``force`` replay finds the check made, or makes the one it finds), instead of each
-    process once (some 0.1 CPU-s on an hour's flight, issue 18)."""
+    process once (some 0.1 CPU-s on an hour's flight, issue 18).  In one thread: the
+    report's process replays ``force`` or aligns the clocks meanwhile, and threads on the
+    cores it uses too would cost CPU (their fresh memory) for little time."""
     from hexaid.dob import replay
 
     veh = identified[0]
     return _without_inputs(replay(flight, veh, mode="dob", inputs=_prepared(flight, veh, resampled),
-                                  setpoint_check=False))
+                                  setpoint_check=False, jobs=1))
 
 
 def _without_inputs(rep):
