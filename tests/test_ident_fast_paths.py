@@ -1,13 +1,15 @@
 """The identification's fast paths (session 13, issue 18) against the computations they
 stand for, value for value: the hold's indices on a channel sampled on the grid, the
 Bartlett window from the first lags, the filtered Jacobian of the band fit's covariance,
-and the excitation windows' standard deviations."""
+and the excitation windows' standard deviations; session 14: the simulations a fit's
+residual keeps."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from hexaid.ident import lti
 from hexaid.ident.fit import _bartlett_lag, filtered_covariance, filtered_parts
 from hexaid.ident.segments import CHANNELS, _window_stds
 from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
@@ -153,3 +155,51 @@ def test_window_stds_are_numpys_per_window():
     for ch, s in stds.items():
         ref = np.array([np.std(sig.command(ch)[a:b]) for _k, a, b in windows])
         assert s.tobytes() == ref.tobytes()
+
+
+def _evaluations(monkeypatch, kept: int, filt, points) -> tuple[list, int]:
+    """packed_residuals' residuals at ``points`` (in that order, one closure) with ``kept``
+    simulations kept (0: none, each simulated when asked), and the simulations made."""
+    monkeypatch.setattr(lti, "SIMULATIONS_KEPT", kept)
+    calls = []
+    simulate = lti.simulate_packed
+
+    def counted(*a, **k):
+        calls.append(1)
+        return simulate(*a, **k)
+    monkeypatch.setattr(lti, "simulate_packed", counted)
+    rng = np.random.default_rng(21)
+    fs = 250.0
+    u = np.cumsum(rng.standard_normal(20000)) * 0.01
+    y = rng.standard_normal(u.size)
+    runs = [(100, 6000, [(1350, 3000), (3100, 5000)]), (8000, 9000, [(8500, 9000)]),
+            (12000, 19990, [(13250, 19000)])]
+
+    def model(x):       # a rotor lag T (x[0]) and a delay (x[1]), gain, offset
+        return [1.0], [x[0] ** 2, 1.6 * x[0], 1.0], x[1], x[2], x[3]
+    fun, _, _ = lti.packed_residuals(u, y, fs, runs, None, model, filt, shift=True)
+    return [fun(np.array(x, dtype=np.float64)) for x in points], len(calls)
+
+
+@pytest.mark.parametrize("band", [False, True])
+def test_kept_simulations_give_the_residuals_of_simulating_each_time(monkeypatch, band):
+    """An optimiser's pattern of evaluations (models and delays coming back two to nine
+    evaluations later, a gain or offset step, a model fitted for its delay alone, where a
+    DelayBasis answers from the third delay): the residuals, unfiltered and band-passed
+    (the thrust fit's filter), are those of simulating at every evaluation, bit for bit,
+    with fewer simulations."""
+    filt = (lambda v, lens: lowpass_packed(v, lens, 250.0, 20.0, highpass_hz=1.0)) if band else None
+    T = [0.02, 0.021, 0.03, 0.025, 0.04, 0.05, 0.06, 0.07, 0.08, 0.09]
+    points = [[T[0], 0.03, 1.0, 0.0], [T[1], 0.03, 1.0, 0.0], [T[0], 0.031, 1.0, 0.0],
+              [T[0], 0.03, 1.1, 0.2], [T[2], 0.03, 1.0, 0.0], [T[1], 0.03, 1.0, 0.0],
+              [T[3], 0.03, 0.9, 0.0], [T[0], 0.03, 1.0, 0.1], [T[4], 0.02, 1.0, 0.0],
+              [T[5], 0.02, 1.0, 0.0], [T[6], 0.02, 1.0, 0.0], [T[7], 0.02, 1.0, 0.0],
+              [T[8], 0.02, 1.0, 0.0], [T[9], 0.02, 1.0, 0.0], [T[0], 0.03, 1.0, 0.0],
+              [T[4], 0.02, 1.0, 0.0], [T[2], 0.044, 1.0, 0.0], [T[2], 0.05, 1.0, 0.0],
+              [T[2], 0.03, 1.0, 0.0], [T[2], 0.044, 1.0, 0.0], [T[2], 0.061, 1.0, 0.0]]
+    ref, n_ref = _evaluations(monkeypatch, 0, filt, points)
+    got, n_got = _evaluations(monkeypatch, 8, filt, points)
+    assert len(got) == len(ref)
+    for g, r in zip(got, ref):
+        assert g.tobytes() == r.tobytes()
+    assert n_got < n_ref - 3

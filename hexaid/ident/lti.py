@@ -373,6 +373,10 @@ BASIS_MAX_DELAY_S = 0.6
 #: the response's peak, for :func:`packed_residuals` to use the basis (rounding: 1e-8 on
 #: the order-7 cascade; the order-9 cascade through a rotor lag: 6e-3)
 BASIS_RTOL = 1e-6
+#: simulations :func:`packed_residuals` keeps (the most recently used), with their filtered
+#: values: an optimiser's finite differences, a rejected step and a covariance's Jacobian come
+#: back to a model and delay simulated two to six evaluations before (issue 18)
+SIMULATIONS_KEPT = 8
 
 
 class DelayBasis:
@@ -503,6 +507,28 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
     # the delays seen with the current (num, den): from the third a DelayBasis answers
     # (a fit of the delay alone, the model fixed)
     same: dict = {"model": None, "delays": set(), "basis": None, "checked": False}
+    # the last SIMULATIONS_KEPT simulations by (num, den, delay): [response, filtered or None]
+    simulated: dict = {}
+
+    def simulation(num, den, key, delay):
+        """simulate_packed's response at the residual's samples, simulated again only when
+        not among the kept ones (the same arguments give the same values bit for bit)."""
+        entry = simulated.pop(key, None)
+        if entry is None:
+            entry = [simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work, shift=shift)[pk.pick], None]
+        simulated[key] = entry          # the most recent last
+        while len(simulated) > SIMULATIONS_KEPT:
+            del simulated[next(iter(simulated))]
+        return entry[0]
+
+    def filtered(key, pred):
+        """``filt`` of ``pred``, kept with its simulation when ``pred`` is one."""
+        entry = simulated.get(key)
+        if entry is None or entry[0] is not pred:
+            return filt(pred, lengths)
+        if entry[1] is None:
+            entry[1] = filt(pred, lengths)
+        return entry[1]
 
     def response(num, den, model_key, delay):
         if same["model"] != model_key:
@@ -519,13 +545,13 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
             # cascade through a second-order rotor lag, order 9: 0.5 % of the response):
             # its first answer is checked against the simulation, and the model simulated
             # from then on when they differ beyond rounding
-            exact = simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work, shift=shift)[pk.pick]
+            exact = simulation(num, den, (model_key, delay), delay)
             if np.abs(fast - exact).max() <= BASIS_RTOL * max(float(np.abs(exact).max()), 1e-300):
                 same["checked"] = True
                 return fast
             same["basis"] = False
             return exact
-        return simulate_packed(num, den, u_p, fs_hz, pk, delay, out=work, shift=shift)[pk.pick]
+        return simulation(num, den, (model_key, delay), delay)
 
     def fun(x):
         num, den, delay, gain, offset = model(x)
@@ -535,7 +561,7 @@ def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,
         if pred is None:
             pred = response(num, den, model_key, float(delay))
             if filt is not None:
-                pred = filt(pred, lengths)
+                pred = filtered(key, pred)
             if len(recent) >= 2:
                 del recent[next(iter(recent))]
             recent[key] = pred
