@@ -2,14 +2,16 @@
 stand for, value for value: the hold's indices on a channel sampled on the grid, the
 Bartlett window from the first lags, the filtered Jacobian of the band fit's covariance,
 and the excitation windows' standard deviations; session 14: the simulations a fit's
-residual keeps."""
+residual keeps, the IIR filter without lfilter's checks, the band filter's ranges in
+buckets."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import signal
 
-from hexaid.ident import lti
+from hexaid.ident import lti, thrust
 from hexaid.ident.fit import _bartlett_lag, filtered_covariance, filtered_parts
 from hexaid.ident.segments import CHANNELS, _window_stds
 from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
@@ -203,3 +205,53 @@ def test_kept_simulations_give_the_residuals_of_simulating_each_time(monkeypatch
     for g, r in zip(got, ref):
         assert g.tobytes() == r.tobytes()
     assert n_got < n_ref - 3
+
+
+def test_lfilter_iir_is_scipys_lfilter_bit_for_bit():
+    """Random stable and unstable IIR filters of orders 1-9, numerators shorter, as long
+    and longer than the denominators (a delay's leading zeros), random initial states and
+    inputs of 1 to 3000 samples, contiguous or not: the same output and final state as
+    scipy.signal.lfilter, bit for bit; a FIR filter (``a`` of one coefficient) goes to
+    lfilter itself."""
+    rng = np.random.default_rng(17)
+    for _ in range(600):
+        na = int(rng.integers(2, 11))
+        nb = int(rng.integers(1, 14))
+        a = np.concatenate([[1.0], rng.normal(0.0, 0.4, na - 1)])
+        b = rng.normal(0.0, 1.0, nb)
+        b[:int(rng.integers(0, nb))] = 0.0
+        zi = rng.normal(0.0, 1.0, max(na, nb) - 1)
+        x = rng.normal(0.0, 1.0, int(rng.integers(1, 3000)) * 2)
+        x = x[::2] if rng.integers(0, 2) else x[: x.size // 2]
+        got, zf = lti._lfilter_iir(b, a, x, zi)
+        ref, zf_ref = signal.lfilter(b, a, x, zi=zi)
+        assert got.tobytes() == ref.tobytes() and zf.tobytes() == zf_ref.tobytes()
+    b = np.array([0.5, 0.25])
+    got, zf = lti._lfilter_iir(b, np.array([1.0]), x, np.array([0.3]))
+    ref, zf_ref = signal.lfilter(b, np.array([1.0]), x, zi=np.array([0.3]))
+    assert got.tobytes() == ref.tobytes() and zf.tobytes() == zf_ref.tobytes()
+
+
+@pytest.mark.parametrize("fs, top, edge", [(250.0, 20.0, 1.0), (250.0, 20.0, None), (62.5, 20.0, None),
+                                           (100.0, 20.0, 1.0), (400.0, 20.0, 0.5)])
+def test_lowpass_packed_in_buckets_is_each_range_filtered_on_its_own(fs, top, edge):
+    """The thrust fit's shapes (4-16 ranges of 313-6219 samples, 5 s windows merged), ranges
+    too short to pad, ranges shorter than the padding, ranges longer than a bucket takes,
+    random lengths: lowpass_packed (the ranges in buckets, thrust._batch_plan) gives the
+    values of filtering each range on its own (thrust._each_range of thrust._filtfilt,
+    what it replaces), bit for bit."""
+    rng = np.random.default_rng(23)
+    shapes = [[1250] * 10 + [2500, 3750, 6219, 1555, 1300, 1400], [313, 1511, 1200, 1266],
+              [17, 3000, 12, 200, 9000, 751, 752, 1500, 16, 15, 14, 10, 9], [30_000, 1250, 25_000],
+              [1250, 1250, 1250], [5]]
+    shapes += [list(rng.integers(1, 8000, int(rng.integers(1, 30)))) for _ in range(40)]
+    planned = 0
+    for lengths in shapes:
+        x = rng.standard_normal(int(sum(lengths))) * 3 + 7
+        want = thrust._each_range(x, lengths, fs, top, edge, thrust._filtfilt_or_scipy)
+        got = lowpass_packed(x, lengths, fs, top, highpass_hz=edge)
+        assert got.tobytes() == want.tobytes()
+        sos, pad, _ = thrust._band_filter(fs, top, edge)
+        planned += any(len(b) > 3 for b in thrust._batch_plan(tuple(int(n) for n in lengths), pad,
+                                                               sos.shape[0]))
+    assert planned > 10                 # buckets of several ranges were filtered

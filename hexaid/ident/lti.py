@@ -145,6 +145,30 @@ def steady_state(b: np.ndarray, a: np.ndarray) -> np.ndarray:
     return np.linalg.solve(IminusA, b[1:] - a[1:] * b[0])
 
 
+def _linear_filter_kernel():
+    """scipy's direct-form filter (what :func:`scipy.signal.lfilter` calls for an IIR
+    filter after its checks), or None when this scipy has none by that name."""
+    try:
+        from scipy.signal._sigtools import _linear_filter
+    except ImportError:         # pragma: no cover - a scipy without the private kernel
+        return None
+    return _linear_filter
+
+
+_LINEAR_FILTER = _linear_filter_kernel()
+
+
+def _lfilter_iir(b: np.ndarray, a: np.ndarray, x: np.ndarray,
+                 zi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`scipy.signal.lfilter` ``(b, a, x, zi=zi)`` of float64 1-D arrays (``zi`` of
+    ``max(len(a), len(b)) - 1``): for ``len(a) > 1`` the call lfilter itself makes after its
+    checks, without them (the same values bit for bit, tests/test_ident_fast_paths.py; a
+    fit's simulation makes one per run, about 3300 on an hour's flight)."""
+    if _LINEAR_FILTER is None or a.size < 2:
+        return signal.lfilter(b, a, x, zi=zi)
+    return _LINEAR_FILTER(b, a, x, -1, zi)
+
+
 def _trimmed(x, side: str = "f") -> np.ndarray:
     """``np.trim_zeros`` of the 1-D float64 ``x`` (leading zeros ``"f"``, trailing ``"b"``):
     the same array, without its per-call overhead (a fit asks for three per evaluation)."""
@@ -277,7 +301,7 @@ def _simulate_spans(num, den, fs_hz: float, delay_s: float, u: np.ndarray, spans
         seg = u[s:e]
         if seg.size == 0:
             continue
-        y0, _ = signal.lfilter(b, a, seg[:max(seg.size - k, 1)], zi=zi0 * seg[0])
+        y0, _ = _lfilter_iir(b, a, seg[:max(seg.size - k, 1)], zi0 * seg[0])
         m = min(k, seg.size)
         out[s:s + m] = y0[0]                # the steady output, before the delayed input
         out[s + m:e] = y0[:seg.size - m]
@@ -427,7 +451,7 @@ class DelayBasis:
             zi = steady_state(b, a)
             for p0, (s, e_) in zip(starts, packed.bounds):
                 seg = u_packed[s:e_]
-                S[i, p0:p0 + seg.size], _ = signal.lfilter(b, a, seg, zi=zi * seg[0])
+                S[i, p0:p0 + seg.size], _ = _lfilter_iir(b, a, seg, zi * seg[0])
                 S[i, p0 - pad:p0] = S[i, p0]            # the steady output before the run
         self._real = np.concatenate([np.arange(p0, p0 + e_ - s)
                                      for p0, (s, e_) in zip(starts, packed.bounds)])

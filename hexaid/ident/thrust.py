@@ -184,13 +184,127 @@ def band_power_share(fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
     return float(np.mean(np.abs(h) ** 4))
 
 
+#: [ns] the cost of one more pair of kernel calls in :func:`_batch_plan` (its Python steps),
+#: of one sample of a bucket through one section (each way), and through its gathers
+_BUCKET_NS, _SECTION_NS, _GATHER_NS = 25_000.0, 8.5, 7.0
+#: [samples] an extended range longer than this is filtered on its own (its Python steps
+#: are a small share of its kernel's time, and a plan's index arrays would be large)
+_BATCH_MAX = 20_000
+
+
+@functools.lru_cache(maxsize=16)
+def _batch_plan(lengths: tuple, pad: int, n_sections: int) -> tuple:
+    """How :func:`lowpass_packed` filters the ranges of a packed vector of ``lengths`` in a
+    few kernel calls (read-only index arrays; a fit asks for the same lengths hundreds of
+    times): the ranges long enough to pad (as :func:`_each_range`), sorted by their
+    extended length ``E = n + 2 p`` (``p = min(pad, n - 1)``) and cut into buckets, each
+    filtered as one ``(rows, max E)`` array (a row's samples past its own ``E`` are filtered
+    too and never read: the filter is causal).  The cut minimises the buckets' cost
+    (:data:`_BUCKET_NS` each, :data:`_SECTION_NS` and :data:`_GATHER_NS` per sample, the
+    padding of the shorter rows included).
+
+    A bucket of one range is ``(a, n, p)`` (its start in the packed vector, its length and
+    padding: filtered by :func:`_filtfilt` itself, as is any range extended beyond
+    :data:`_BATCH_MAX`); a bucket of several is ``(rows, width, src, left, left_end,
+    right, right_end, rev, dest, out)`` over the bucket's flat array: ``src`` the packed
+    index each extended sample reads,
+    ``left``/``right`` the positions of the odd extension's samples, which are
+    ``2 x[end] - x[src]`` with ``end`` the range's first (``left_end``) or last sample
+    (``right_end``), ``rev`` the flat index of each sample of the rows reversed (the
+    backward pass; past ``E`` a row reads itself), ``dest`` the packed positions of the
+    ranges' samples and ``out`` the flat index of each in the backward pass's output."""
+    short = 3 * (2 * n_sections + 1)
+    ranges, pos = [], 0
+    for n in lengths:
+        n = int(n)
+        if n > short:
+            p = min(pad, n - 1)
+            ranges.append((n + 2 * p, pos, n, p))
+        pos += n
+    ranges.sort()
+    alone = [(a, n, p) for E, a, n, p in ranges if E > _BATCH_MAX]
+    ranges = [r for r in ranges if r[0] <= _BATCH_MAX]
+    per_sample = 2.0 * n_sections * _SECTION_NS + _GATHER_NS
+    m = len(ranges)
+    best = [0.0] + [np.inf] * m          # best[j]: the least cost of the first j ranges
+    cut = [0] * (m + 1)
+    for j in range(1, m + 1):
+        for i in range(j):
+            c = best[i] + _BUCKET_NS + (j - i) * ranges[j - 1][0] * per_sample
+            if c < best[j]:
+                best[j], cut[j] = c, i
+    bounds, j = [], m
+    while j > 0:
+        bounds.append((cut[j], j))
+        j = cut[j]
+    buckets: list[tuple] = []
+    for i, j in reversed(bounds):
+        rows = ranges[i:j]
+        if len(rows) == 1:
+            buckets.append(rows[0][1:])
+            continue
+        width = rows[-1][0]
+        src, left, left_end, right, right_end, rev, dest, out = ([] for _ in range(8))
+        for r, (E, a, n, p) in enumerate(rows):
+            base = r * width
+            # the odd extension: 2 x0 - x[p..1], x, 2 x[n-1] - x[n-2..n-1-p]; then the
+            # row's last sample repeated to the width (read by nothing)
+            src.append(np.concatenate((a + np.arange(p, 0, -1), a + np.arange(n),
+                                       a + np.arange(n - 2, n - 2 - p, -1),
+                                       np.full(width - E, a + n - 1))))
+            left.append(base + np.arange(p))
+            left_end.append(np.full(p, a))
+            right.append(base + p + n + np.arange(p))
+            right_end.append(np.full(p, a + n - 1))
+            rev.append(np.concatenate((base + np.arange(E - 1, -1, -1), base + np.arange(E, width))))
+            dest.append(a + np.arange(n))
+            out.append(base + E - 1 - p - np.arange(n))
+        parts = tuple(np.concatenate(v).astype(np.intp) for v in
+                      (src, left, left_end, right, right_end, rev, dest, out))
+        for v in parts:
+            v.flags.writeable = False
+        buckets.append((len(rows), width) + parts)
+    return tuple(buckets) + tuple(alone)
+
+
+def _filtfilt_packed(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, lengths, padlen: int,
+                     kernel) -> np.ndarray:
+    """:func:`_each_range` of :func:`_filtfilt` (each range of the packed ``x`` long enough
+    to pad filtered forward and backward, the others as they are) in the buckets of
+    :func:`_batch_plan`: the kernel filters each row of an array on its own with the
+    arithmetic of a single range, so the values are the same bit for bit
+    (tests/test_ident_fast_paths.py), with two kernel calls per bucket instead of two per
+    range (the thrust fit filters 4-16 ranges some 300 times)."""
+    x = np.asarray(x, dtype=np.float64)
+    out = np.array(x, dtype=np.float64, copy=True)
+    for bucket in _batch_plan(tuple(int(n) for n in lengths), int(padlen), int(sos.shape[0])):
+        if len(bucket) == 3:
+            a, n, p = bucket
+            out[a:a + n] = _filtfilt(sos, zi, x[a:a + n], p, kernel)
+            continue
+        rows, width, src, left, left_end, right, right_end, rev, dest, at = bucket
+        ext = x[src]
+        ext[left] = 2 * x[left_end] - ext[left]
+        ext[right] = 2 * x[right_end] - ext[right]
+        y = ext.reshape(rows, width)
+        kernel(sos, y, np.ascontiguousarray(zi[None, :, :] * y[:, :1, None]))
+        r = ext[rev].reshape(rows, width)
+        kernel(sos, r, np.ascontiguousarray(zi[None, :, :] * r[:, :1, None]))
+        out[dest] = r.reshape(-1)[at]
+    return out
+
+
 def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
                    highpass_hz: float | None = None) -> np.ndarray:
     """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
     backward: :func:`scipy.signal.sosfiltfilt`) of each range of the packed ``x`` on its
     own, or band-pass from ``highpass_hz``; ranges too short to pad are left as they are.
     ``x`` unchanged when ``fs_hz < 3 cutoff_hz``."""
-    return _each_range(x, lengths, fs_hz, cutoff_hz, highpass_hz, _filtfilt_or_scipy)
+    kernel = _sosfiltfilt_kernel()
+    if kernel is None or not fs_hz >= 3.0 * cutoff_hz:      # no kernel, or too slow to filter
+        return _each_range(x, lengths, fs_hz, cutoff_hz, highpass_hz, _filtfilt_or_scipy)
+    sos, pad, zi = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)
+    return _filtfilt_packed(sos, zi, x, lengths, pad, kernel)
 
 
 def _causal(sos: np.ndarray, x: np.ndarray, zi: np.ndarray | None, kernel) -> np.ndarray:
