@@ -3,7 +3,8 @@ stand for, value for value: the hold's indices on a channel sampled on the grid,
 Bartlett window from the first lags, the filtered Jacobian of the band fit's covariance,
 and the excitation windows' standard deviations; session 14: the simulations a fit's
 residual keeps, the IIR filter without lfilter's checks, the band filter's ranges in
-buckets."""
+buckets, the dilation by slices, tf2ss's state space without its checks, the thrust PID's
+numerator without np.trim_zeros."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from scipy import signal
 
 from hexaid.ident import lti, thrust
 from hexaid.ident.fit import _bartlett_lag, filtered_covariance, filtered_parts
-from hexaid.ident.segments import CHANNELS, _window_stds
+from hexaid.ident.segments import CHANNELS, _dilate, _window_stds
 from hexaid.ident.thrust import lowpass_packed, lowpass_packed_adjoint
 from hexaid.io.rates import _on_grid_index, held_index
 
@@ -255,3 +256,55 @@ def test_lowpass_packed_in_buckets_is_each_range_filtered_on_its_own(fs, top, ed
         planned += any(len(b) > 3 for b in thrust._batch_plan(tuple(int(n) for n in lengths), pad,
                                                                sos.shape[0]))
     assert planned > 10                 # buckets of several ranges were filtered
+
+
+def test_dilate_by_slices_is_the_cumulative_sums_at_index_arrays():
+    """segments._dilate's slices give the booleans of its cumulative sum read at
+    ``min(i + n + 1, N)`` and ``max(i - n, 0)`` (what it computed before), on records from
+    one window long to an hour at 250 Hz, masks sparse to dense."""
+    rng = np.random.default_rng(29)
+    cases = [(int(rng.integers(1, 400)), int(rng.integers(0, 60))) for _ in range(3000)]
+    for m, n in cases + [(900_000, 125), (251, 125), (252, 125)]:
+        bad = rng.random(m) < rng.choice([0.0005, 0.05, 0.3, 0.9])
+        got = _dilate(bad, n)
+        if n <= 0 or not bad.any() or m < 2 * n + 1:
+            continue
+        c = np.concatenate(([0], np.cumsum(bad, dtype=np.int64)))
+        i = np.arange(m)
+        assert np.array_equal(got, c[np.minimum(i + n + 1, m)] - c[np.maximum(i - n, 0)] > 0)
+
+
+def test_state_space_is_tf2ss_bit_for_bit():
+    """Strictly proper models of orders 1-9 with coefficients over 24 decades, zeros and
+    negative zeros among them, leading numerator coefficients scipy trims (``|b0 / a0| <=
+    1e-14``, its own path then): lti._state_space gives tf2ss's A, B, C, shapes, dtypes and
+    bits."""
+    import warnings
+
+    rng = np.random.default_rng(31)
+    for _ in range(5000):
+        K = int(rng.integers(2, 11))
+        M = int(rng.integers(1, K))
+        den = rng.normal(0.0, 1.0, K) * 10.0 ** rng.integers(-6, 4, K)
+        den[0] = den[0] or 1.0
+        num = rng.normal(0.0, 1.0, M) * 10.0 ** rng.integers(-18, 3, M)
+        num[rng.random(M) < 0.2] = rng.choice([0.0, -0.0])
+        num[0] = num[0] or rng.choice([1e-15, 3.0, -2e-16])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ref = signal.tf2ss(num, den)[:3]
+            got = lti._state_space(num, den)
+        for g, r in zip(got, ref):
+            assert g.shape == r.shape and g.dtype == r.dtype and g.tobytes() == r.tobytes()
+
+
+def test_thrust_pid_numerator_is_numpys_trim_zeros():
+    """thrust._leading_zeros_trimmed on PID gains with zeros, negative zeros and NaN in any
+    place: np.trim_zeros's values (``[0.0]`` when all are zero), float64."""
+    from itertools import product
+
+    for d, p, i in product([0.0, -0.0, 0.15, float("nan")], [0.0, -0.0, 1.0], [0.0, 20.0, -0.0]):
+        ref = np.trim_zeros(np.array([d, p, i], dtype=np.float64), "f")
+        ref = ref if ref.size else np.array([0.0])
+        got = thrust._leading_zeros_trimmed((d, p, i))
+        assert got.dtype == np.float64 and got.tobytes() == ref.tobytes()

@@ -61,6 +61,24 @@ def _int_expm(A: np.ndarray, B: np.ndarray, t: float) -> tuple[np.ndarray, np.nd
     return E[:n, :n], E[:n, n:]
 
 
+def _state_space(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C)`` of :func:`scipy.signal.tf2ss` ``(num, den)`` for a strictly proper model
+    with leading zeros trimmed (as :func:`zoh_delay_filter` passes it): its steps
+    (normalisation by ``den[0]``, the controllable canonical form) without its checks, the
+    same arrays bit for bit (tests/test_ident_fast_paths.py); tf2ss itself for anything
+    else, such as a leading numerator coefficient it would trim (``|b0 / a0| <= 1e-14``)."""
+    if not (0 < num.size < den.size) or num.ndim != 1 or den.ndim != 1 or den[0] == 0:
+        return signal.tf2ss(num, den)[:3]
+    b, a = num / den[0], den / den[0]
+    if not abs(b[0]) > 1e-14:
+        return signal.tf2ss(num, den)[:3]
+    n = a.size - 1
+    b = np.concatenate((np.zeros(a.size - b.size), b))
+    A = np.concatenate((-a[None, 1:], np.eye(n - 1, n)))
+    C = b[None, 1:] - b[0] * a[None, 1:]
+    return A, np.eye(n, 1), C
+
+
 @functools.lru_cache(maxsize=64)
 def _zoh_parts(num: tuple, den: tuple, h: float) -> tuple:
     """The delay-independent part of :func:`zoh_delay_filter`: ``(A, B, C, Φ, Γ, a, R)``
@@ -73,7 +91,7 @@ def _zoh_parts(num: tuple, den: tuple, h: float) -> tuple:
     ``det(zI - Φ + Γ C) = det(zI - Φ) + C adj(zI - Φ) Γ``, makes ``R Γ`` the ss2tf
     numerator ``poly(Φ - Γ C) - poly(Φ)`` without its eigenvalues, and without the
     cancellation of that difference."""
-    A, B, C, _ = signal.tf2ss(np.asarray(num), np.asarray(den))
+    A, B, C = _state_space(np.asarray(num, dtype=np.float64), np.asarray(den, dtype=np.float64))
     Phi, G_full = _int_expm(A, B, h)
     a = np.real(np.poly(Phi))
     n = Phi.shape[0]

@@ -159,8 +159,14 @@ def _dilate(bad: np.ndarray, n: int) -> np.ndarray:
     if bad.size < 2 * n + 1:
         return np.convolve(bad.astype(float), np.ones(2 * n + 1), mode="same") > 0
     c = np.concatenate(([0], np.cumsum(bad, dtype=np.int64)))
-    i = np.arange(bad.size)
-    return c[np.minimum(i + n + 1, bad.size)] - c[np.maximum(i - n, 0)] > 0
+    # c[min(i + n + 1, N)] - c[max(i - n, 0)] > 0 for each i, by slices: the first n + 1
+    # samples' windows start at 0, the last n's end at N (no index arrays over the record)
+    N, w = bad.size, 2 * n + 1
+    out = np.empty(N, dtype=bool)
+    np.greater(c[n + 1:w], 0, out=out[:n])
+    np.greater(c[w:], c[:N + 1 - w], out=out[n:N - n])
+    np.greater(c[N], c[N - 2 * n:N - n], out=out[N - n:])
+    return out
 
 
 def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,

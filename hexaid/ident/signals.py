@@ -52,7 +52,8 @@ MAX_GRID_RATE_HZ = 500.0
 def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     """Zero-order hold of samples ``(channel_t_s, values)`` onto ``t_s`` (first value
     before the first sample)."""
-    dt = np.median(np.diff(channel_t_s)) if channel_t_s.size > 1 else 1.0
+    # the median partitions the fresh differences in place (the same value, no copy)
+    dt = np.median(np.diff(channel_t_s), overwrite_input=True) if channel_t_s.size > 1 else 1.0
     return values[held_index(channel_t_s, t_s, HOLD_TOLERANCE * dt)]
 
 
