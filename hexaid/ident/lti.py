@@ -478,7 +478,8 @@ class DelayBasis:
         self._S2[:n] = S
         self._S2[n:, 1:] = S[:, :-1]
         self._S2[n:, 0] = S[:, 0]
-        self._at: tuple = (None, None)      # the last positions asked for, in the layout
+        # the last positions asked for, in the layout, and those less a delay's samples
+        self._at: tuple = (None, None, {})
 
     def holds(self, delay_s: float) -> bool:
         """Whether ``delay_s`` [s] is within the basis's reach (``0 <= delay <= max_delay_s``)."""
@@ -491,13 +492,18 @@ class DelayBasis:
         G0, G1 = _delay_gammas(self._A, self._B, self._G, self.h, eps)
         z = np.concatenate([G0[:, 0], G1[:, 0]]) @ self._S2
         if at is None:
-            where = self._real
-        elif self._at[0] is at:
-            where = self._at[1]
-        else:
-            where = self._real[at]
-            self._at = (at, where)
-        return z[where - d]
+            return z[self._real - d]
+        if self._at[0] is not at:
+            self._at = (at, self._real[at], {})
+        # the positions less the delay's whole samples, kept for the last few of them (a fit
+        # of the delay steps within a sample or two)
+        shifted = self._at[2]
+        where = shifted.get(d)
+        if where is None:
+            if len(shifted) >= 4:
+                del shifted[next(iter(shifted))]
+            where = shifted[d] = self._at[1] - d
+        return z[where]
 
 
 def packed_residuals(u: np.ndarray, y: np.ndarray, fs_hz: float, runs,

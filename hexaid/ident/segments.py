@@ -179,7 +179,7 @@ def in_air_mask(sig: IdentSignals, hover: float | None, opts: SegmentOptions,
     air = thr > max(0.5 * ref, floor)
     gated = False
     if sig.position_z_m is not None and (~air).sum() > sig.fs_hz:   # some ground samples
-        ground = float(np.median(sig.position_z_m[~air]))
+        ground = float(np.median(sig.position_z_m[~air], overwrite_input=True))
         air &= sig.position_z_m < ground - opts.min_height_m
         gated = True
     if not impacts:
@@ -215,8 +215,11 @@ def external_force_mask(sig: IdentSignals, opts: SegmentOptions,
     size = max(int(round(0.25 * sig.fs_hz)), 1) | 1
     m = uniform_filter1d(sig.accel_xy_mps2, size=size, axis=0)
     ref = air if air is not None and np.count_nonzero(air) >= size else np.ones(m.shape[0], bool)
-    departure = np.hypot(*(m - np.median(m[ref], axis=0)).T)
-    lim = max(opts.max_external_mps2, 4.0 * float(np.median(departure[ref])))
+    # the medians of fresh copies, partitioned in place, a column at a time (the values of
+    # np.median(m[ref], axis=0), at half its cost on an hour's flight)
+    centre = np.array([np.median(m[:, k][ref], overwrite_input=True) for k in range(m.shape[1])])
+    departure = np.hypot(*(m - centre).T)
+    lim = max(opts.max_external_mps2, 4.0 * float(np.median(departure[ref], overwrite_input=True)))
     return _dilate(departure > lim, int(round(0.5 * sig.fs_hz)))
 
 

@@ -115,7 +115,7 @@ class Channel:
             return 0.0
         dt = np.diff(self.t_s)
         dt = dt[dt > 0]
-        return float(1.0 / np.median(dt)) if dt.size else 0.0
+        return float(1.0 / np.median(dt, overwrite_input=True)) if dt.size else 0.0
 
     def between(self, t0_s: float, t1_s: float) -> "Channel":
         """The samples with ``t0_s <= t < t1_s``."""
