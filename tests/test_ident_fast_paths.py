@@ -4,7 +4,7 @@ Bartlett window from the first lags, the filtered Jacobian of the band fit's cov
 and the excitation windows' standard deviations; session 14: the simulations a fit's
 residual keeps, the IIR filter without lfilter's checks, the band filter's ranges in
 buckets, the dilation by slices, tf2ss's state space without its checks, the thrust PID's
-numerator without np.trim_zeros."""
+numerator without np.trim_zeros, the flight's span for the torque scale made once."""
 
 from __future__ import annotations
 
@@ -308,3 +308,36 @@ def test_thrust_pid_numerator_is_numpys_trim_zeros():
         ref = ref if ref.size else np.array([0.0])
         got = thrust._leading_zeros_trimmed((d, p, i))
         assert got.dtype == np.float64 and got.tobytes() == ref.tobytes()
+
+
+def test_the_torque_scales_flight_span_is_made_once_and_is_each_axis_own(monkeypatch):
+    """The ident sample (a hover estimate, eq. 14 gains for both axes), serial: the
+    flight's span that torque_scale reads is made once for both axes and is the one each
+    axis made before (identification._flight_span of the same signals); without a hover
+    estimate torque_scale answers None whatever the response, so nothing is made for it."""
+    from pathlib import Path
+
+    from hexaid.ident import identification, identify
+    from hexaid.ident.drift import torque_scale
+    from hexaid.io import Vehicle, read_flight
+
+    monkeypatch.setenv("HEXAID_JOBS", "1")
+    folder = Path(__file__).resolve().parents[1] / "data" / "samples" / "ident"
+    flight, vehicle = read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml")
+    spans, read = [], []
+    made = identification._flight_span
+
+    def span(*args):
+        spans.append((made(*args), args))
+        return spans[-1][0]
+
+    def scale(hover, ranges, response, **kw):
+        read.append(kw["reference_ranges"])
+        return torque_scale(hover, ranges, response, **kw)
+    monkeypatch.setattr(identification, "_flight_span", span)
+    monkeypatch.setattr(identification, "torque_scale", scale)
+    identify(flight, vehicle, traces=False)
+    assert len(spans) == 1 and len(read) == 2
+    sig, segs, opts = spans[0][1]
+    assert read == [made(sig, segs, opts)] * 2 and read[0]
+    assert torque_scale(None, segs.ranges, np.full(sig.t_s.size, 0.1)) is None

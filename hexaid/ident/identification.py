@@ -218,8 +218,10 @@ def _identify(flight: Flight, vehicle: Vehicle | None, intervals, holdout_fracti
     rate_rate = min(sig.rates_hz.get("rates_sp", sig.fs_hz), sig.rates_hz.get("gyro", sig.fs_hz))
     # the torques come from the same motors as the thrust: the identified rotor lag is in
     # the torque path too (docs/method.md, "The rotor lag in the attitude model")
+    span = (_flight_span(sig, segs, opts) if sig.hover_thrust is not None and sig.has_attitude
+            and any(vehicle.attitude_pid.get(ax) is not None for ax in ATTITUDE_AXES) else None)
     ctx = _AxisContext(sig, segs, vehicle, loops, inertia, _attitude_rotor_lag(thrust, rate_sp),
-                       rate_att, rate_rate, max_lag_s, opts, td0, thrust, with_traces)
+                       rate_att, rate_rate, max_lag_s, opts, td0, thrust, with_traces, span)
     axes = list(ATTITUDE_AXES)
     # the attitude estimate's lag (it needs no model) with the first axis, which is the
     # shorter share (on the 60-minute benchmark flight 1.5 + 0.3 CPU-s against 1.7 + 0.2 for
@@ -393,6 +395,9 @@ class _AxisContext(NamedTuple):
     td0: dict
     thrust: object
     traces: bool = True
+    #: :func:`_flight_span` when an axis needs it (a hover estimate and an angle PID), made
+    #: once for both axes; None: made by the axis if needed
+    flight_span: list | None = None
 
 
 @dataclasses.dataclass
@@ -599,9 +604,13 @@ def _attitude_axis(ax: str, c: _AxisContext) -> _AxisResult:
             # the torques come from the same battery as the thrust: the hover thrust
             # estimate's drift scales eq. 14's torque (hexaid.ident.drift.torque_scale)
             # weighted by the delay's sensitivity: the rate of the model's response
-            tscale = torque_scale(sig.hover_thrust, segs.ranges,
-                                  simulate_runs(*attitude_tf(pid, J), sig.command(ax), sig.fs_hz, segs.runs),
-                                  reference_ranges=_flight_span(sig, segs, c.opts))
+            # (without a hover estimate torque_scale answers None at once: the response and
+            # the flight's span are not made for it; the span is the context's, made once)
+            tscale = None if sig.hover_thrust is None else torque_scale(
+                sig.hover_thrust, segs.ranges,
+                simulate_runs(*attitude_tf(pid, J), sig.command(ax), sig.fs_hz, segs.runs),
+                reference_ranges=(c.flight_span if c.flight_span is not None
+                                  else _flight_span(sig, segs, c.opts)))
             if tscale is not None:
                 J = J / tscale["scale"]
                 res.source += TORQUE_NOTE
