@@ -4,7 +4,8 @@ Bartlett window from the first lags, the filtered Jacobian of the band fit's cov
 and the excitation windows' standard deviations; session 14: the simulations a fit's
 residual keeps, the IIR filter without lfilter's checks, the band filter's ranges in
 buckets, the dilation by slices, tf2ss's state space without its checks, the thrust PID's
-numerator without np.trim_zeros, the flight's span for the torque scale made once."""
+numerator without np.trim_zeros, the flight's span for the torque scale made once, the
+setpoint's angles on the grid a column at a time."""
 
 from __future__ import annotations
 
@@ -341,3 +342,30 @@ def test_the_torque_scales_flight_span_is_made_once_and_is_each_axis_own(monkeyp
     sig, segs, opts = spans[0][1]
     assert read == [made(sig, segs, opts)] * 2 and read[0]
     assert torque_scale(None, segs.ranges, np.full(sig.t_s.size, 0.1)) is None
+
+
+@pytest.mark.parametrize("rate_hz, jitter_s", [(250.0, 0.0), (250.0, 0.002), (20.0, 0.0), (100.0, 1e-13)])
+def test_setpoint_columns_on_the_grid_are_the_held_or_interpolated_arrays(rate_hz, jitter_s):
+    """A setpoint's roll and pitch, held (an even 250 Hz log, stamps 1e-13 s off) or
+    interpolated (20 Hz, or stamps jittered by a faster publisher): signals._columns_on_grid
+    gives the columns of signals._on_grid (the (N, 2) array it replaces), bit for bit, and
+    notes the same sources."""
+    from pathlib import Path
+
+    from hexaid.ident.signals import _columns_on_grid, _on_grid
+    from hexaid.io.flight import Channel, Flight
+
+    rng = np.random.default_rng(37)
+    n = int(60 * rate_hz)
+    t = np.arange(n) / rate_hz + 0.3 + jitter_s * rng.integers(0, 2, n)
+    values = rng.normal(0.0, 0.1, (n, 2))
+    ch = Channel("attitude_sp", t, rng.normal(0.0, 1.0, (n, 4)), "test.q_d", "1")
+    flight = Flight(path=Path("synthetic.ulg"), format="ulog", channels={"attitude_sp": ch},
+                    duration_s=60.0)
+    grid = 0.25 + np.arange(int(55 * 250)) / 250.0
+    src_ref, src_got = {}, {}
+    ref = _on_grid(flight, ch, values, grid, src_ref)
+    got = _columns_on_grid(flight, ch, values, grid, src_got)
+    assert len(got) == 2 and src_got == src_ref
+    for k in range(2):
+        assert got[k].flags.c_contiguous and got[k].tobytes() == ref[:, k].copy().tobytes()

@@ -52,9 +52,14 @@ MAX_GRID_RATE_HZ = 500.0
 def hold(channel_t_s: np.ndarray, values: np.ndarray, t_s: np.ndarray) -> np.ndarray:
     """Zero-order hold of samples ``(channel_t_s, values)`` onto ``t_s`` (first value
     before the first sample)."""
+    return values[_held_at(channel_t_s, t_s)]
+
+
+def _held_at(channel_t_s: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """The sample :func:`hold` takes at each instant of ``t_s``."""
     # the median partitions the fresh differences in place (the same value, no copy)
     dt = np.median(np.diff(channel_t_s), overwrite_input=True) if channel_t_s.size > 1 else 1.0
-    return values[held_index(channel_t_s, t_s, HOLD_TOLERANCE * dt)]
+    return held_index(channel_t_s, t_s, HOLD_TOLERANCE * dt)
 
 
 def sampled_setpoint(flight: Flight, channel: Channel) -> bool:
@@ -103,13 +108,31 @@ def _on_grid(flight: Flight, channel: Channel, values: np.ndarray, t_s: np.ndarr
     :func:`sampled_setpoint` (noted in ``sources``)."""
     if not sampled_setpoint(flight, channel):
         return hold(channel.t_s, values, t_s)
-    sources[channel.name] = (f"{channel.source} (logged at {channel.rate_hz:.3g} Hz from a faster "
-                             "loop: interpolated linearly at mid-interval, not held)")
-    v = np.asarray(values, dtype=np.float64)
-    tm = t_s + 0.5 * (t_s[1] - t_s[0]) if t_s.size > 1 else t_s
+    v, tm = _interpolated(channel, values, t_s, sources)
     if v.ndim == 1:
         return np.interp(tm, channel.t_s, v)
     return np.column_stack([np.interp(tm, channel.t_s, v[:, i]) for i in range(v.shape[1])])
+
+
+def _interpolated(channel: Channel, values: np.ndarray, t_s: np.ndarray, sources: dict
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``(values as float64, the mid-interval instants)`` of a sampled setpoint, noted in
+    ``sources`` (:func:`_on_grid`)."""
+    sources[channel.name] = (f"{channel.source} (logged at {channel.rate_hz:.3g} Hz from a faster "
+                             "loop: interpolated linearly at mid-interval, not held)")
+    tm = t_s + 0.5 * (t_s[1] - t_s[0]) if t_s.size > 1 else t_s
+    return np.asarray(values, dtype=np.float64), tm
+
+
+def _columns_on_grid(flight: Flight, channel: Channel, values: np.ndarray, t_s: np.ndarray,
+                     sources: dict) -> list[np.ndarray]:
+    """The columns of :func:`_on_grid` of the 2-D ``values``, each made on its own (the same
+    values, without the ``(N, k)`` array and its column copies)."""
+    if not sampled_setpoint(flight, channel):
+        idx = _held_at(channel.t_s, t_s)
+        return [values[:, i][idx] for i in range(values.shape[1])]
+    v, tm = _interpolated(channel, values, t_s, sources)
+    return [np.interp(tm, channel.t_s, v[:, i]) for i in range(v.shape[1])]
 
 
 @dataclass(frozen=True)
@@ -291,8 +314,7 @@ def prepare_signals(flight: Flight, mass_kg: float | None, max_rate_hz: float = 
     phi_d = theta_d = phi = theta = psi_d = psi = None
     if att is not None and asp is not None and attitude:
         # roll and pitch (quat_to_euler's values) ...
-        held = _on_grid(flight, asp, quat_to_roll_pitch(asp.values), t, sources)
-        phi_d, theta_d = held[:, 0].copy(), held[:, 1].copy()
+        phi_d, theta_d = _columns_on_grid(flight, asp, quat_to_roll_pitch(asp.values), t, sources)
         e = quat_to_roll_pitch(att.values)
         phi = np.interp(t, att.t_s, e[:, 0])
         theta = np.interp(t, att.t_s, e[:, 1])
