@@ -253,6 +253,7 @@ def test_lowpass_packed_in_buckets_is_each_range_filtered_on_its_own(fs, top, ed
         want = thrust._each_range(x, lengths, fs, top, edge, thrust._filtfilt_or_scipy)
         got = lowpass_packed(x, lengths, fs, top, highpass_hz=edge)
         assert got.tobytes() == want.tobytes()
+        assert lowpass_packed(x, lengths, fs, top, edge, batched=False).tobytes() == want.tobytes()
         sos, pad, _ = thrust._band_filter(fs, top, edge)
         planned += any(len(b) > 3 for b in thrust._batch_plan(tuple(int(n) for n in lengths), pad,
                                                                sos.shape[0]))

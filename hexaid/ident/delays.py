@@ -449,9 +449,11 @@ def _banded(x: np.ndarray, fs: float, band_hz: tuple[float, float] | None,
     from hexaid.ident.thrust import lowpass_packed
 
     if where is None or where == [(0, x.size)]:
-        return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0])
+        return lowpass_packed(x, [x.size], fs, band_hz[1], band_hz[0], batched=False)
+    # spans filtered once or twice: a range at a time (lowpass_packed's batched plan would
+    # cost more than it saves)
     part = lowpass_packed(np.concatenate([x[a:b] for a, b in where]), [b - a for a, b in where],
-                          fs, band_hz[1], band_hz[0])
+                          fs, band_hz[1], band_hz[0], batched=False)
     out = np.full(x.size, np.nan)
     pos = 0
     for a, b in where:

@@ -230,13 +230,14 @@ def estimator_lag(flight: Flight, sig: IdentSignals, segs: Segments, seed: int =
         k1 = min(int(np.searchsorted(att.t_s, tw[-1])) + 2, len(att))
         tm, wq = body_rate_of_quat(att.t_s[k0:k1], att.values[k0:k1])
         f = np.fft.rfftfreq(tw.size, 1.0 / fs)
-        A = [lowpass_packed(np.interp(tw, tm, wq[:, i]), [tw.size], fs, hi, lo) for i in range(2)]
+        A = [lowpass_packed(np.interp(tw, tm, wq[:, i]), [tw.size], fs, hi, lo, batched=False)
+             for i in range(2)]
         # the gyro around the window only (np.interp reads the two samples around each
         # point: the same values as on the whole record, without copying its columns)
         g0 = max(int(np.searchsorted(gy.t_s, tw[0])) - 2, 0)
         g1 = min(int(np.searchsorted(gy.t_s, tw[-1])) + 2, len(gy))
         G = [np.fft.rfft(lowpass_packed(np.interp(tw, gy.t_s[g0:g1], gy.values[g0:g1, i]), [tw.size],
-                                        fs, hi, lo)) for i in range(2)]
+                                        fs, hi, lo, batched=False)) for i in range(2)]
         parts.append((f, A, G, [(a - w0, b - w0) for a, b in blocks if w0 <= a and b <= w1]))
     tau = 0.0
     for _ in range(_ITER):

@@ -305,13 +305,16 @@ def _filtfilt_packed(sos: np.ndarray, zi: np.ndarray, x: np.ndarray, lengths, pa
 
 
 def lowpass_packed(x: np.ndarray, lengths, fs_hz: float, cutoff_hz: float = LOWPASS_HZ,
-                   highpass_hz: float | None = None) -> np.ndarray:
+                   highpass_hz: float | None = None, batched: bool = True) -> np.ndarray:
     """Zero-phase Butterworth low-pass (order :data:`LOWPASS_ORDER`, run forward and
     backward: :func:`scipy.signal.sosfiltfilt`) of each range of the packed ``x`` on its
     own, or band-pass from ``highpass_hz``; ranges too short to pad are left as they are.
-    ``x`` unchanged when ``fs_hz < 3 cutoff_hz``."""
+    ``x`` unchanged when ``fs_hz < 3 cutoff_hz``.  ``batched`` (the same values either
+    way): the ranges in buckets (:func:`_batch_plan`), for lengths filtered many times (a
+    fit's residual); False: a range at a time, for lengths filtered once or twice, where
+    making the buckets' plan would cost more than it saves."""
     kernel = _sosfiltfilt_kernel()
-    if kernel is None or not fs_hz >= 3.0 * cutoff_hz:      # no kernel, or too slow to filter
+    if kernel is None or not batched or not fs_hz >= 3.0 * cutoff_hz:
         return _each_range(x, lengths, fs_hz, cutoff_hz, highpass_hz, _filtfilt_or_scipy)
     sos, pad, zi = _band_filter(float(fs_hz), float(cutoff_hz), highpass_hz or None)
     return _filtfilt_packed(sos, zi, x, lengths, pad, kernel)
