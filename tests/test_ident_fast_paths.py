@@ -5,7 +5,7 @@ and the excitation windows' standard deviations; session 14: the simulations a f
 residual keeps, the IIR filter without lfilter's checks, the band filter's ranges in
 buckets, the dilation by slices, tf2ss's state space without its checks, the thrust PID's
 numerator without np.trim_zeros, the flight's span for the torque scale made once, the
-setpoint's angles on the grid a column at a time."""
+setpoint's angles on the grid a column at a time, the coupling's response in the runs only."""
 
 from __future__ import annotations
 
@@ -370,3 +370,29 @@ def test_setpoint_columns_on_the_grid_are_the_held_or_interpolated_arrays(rate_h
     assert len(got) == 2 and src_got == src_ref
     for k in range(2):
         assert got[k].flags.c_contiguous and got[k].tobytes() == ref[:, k].copy().tobytes()
+
+
+def test_coupling_response_in_the_runs_is_the_whole_grids():
+    """coupling.coupling_response (the two responses summed and cleaned in the runs only)
+    against what it computed before: nan_to_num of the sum of the two simulate_runs over the
+    whole grid (NaN outside the runs), bit for bit, with a rotor lag and without, runs
+    overlapping, empty and at the record's ends."""
+    from types import SimpleNamespace
+
+    from hexaid.core.pid import PID
+    from hexaid.ident.coupling import coupling_response
+    from hexaid.ident.lti import simulate_runs
+
+    rng = np.random.default_rng(43)
+    n = 30_000
+    k, g = rng.normal(0.0, 0.2, n), rng.normal(0.0, 0.01, n)
+    sig = SimpleNamespace(fs_hz=250.0)
+    pid = PID(0.6, 0.2, 0.15)
+    runs = [(0, 4000, []), (3500, 9000, []), (9000, 9000, []), (12000, 20000, []), (26000, n, [])]
+    for rotor in (None, (np.array([1.0]), np.array([0.02 ** 2, 2 * 0.8 * 0.02, 1.0]))):
+        got = coupling_response(sig, "roll", pid, 0.03, [0.03, 0.03, 0.05], rotor, runs, 1.07, (k, g))
+        nl, dl = (np.array([1.0]), np.array([1.0])) if rotor is None else rotor
+        den = np.polyadd(np.polymul([0.03, 0.0, 0.0, 0.0], dl), np.polymul([pid.D, pid.P, pid.I], nl))
+        ref = np.nan_to_num(simulate_runs(np.polymul([0.03, 0.0, 0.0], dl), den, k, 250.0, runs)
+                            + simulate_runs(np.polymul([1.0 / 1.07, 0.0], dl), den, g, 250.0, runs), nan=0.0)
+        assert got.tobytes() == ref.tobytes()

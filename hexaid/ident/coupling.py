@@ -181,9 +181,16 @@ def coupling_response(sig: IdentSignals, axis: str, pid: PID, J_model_kg_m2: flo
                                                                        np.asarray(rotor[1], float))
     J = float(J_model_kg_m2)
     den = np.polyadd(np.polymul([J, 0.0, 0.0, 0.0], dl), np.polymul([pid.D, pid.P, pid.I], nl))
-    y = (simulate_runs(np.polymul([J, 0.0, 0.0], dl), den, k, sig.fs_hz, runs)
-         + simulate_runs(np.polymul([1.0 / torque_scale, 0.0], dl), den, g, sig.fs_hz, runs))
-    return np.nan_to_num(y, nan=0.0)
+    # the two responses in the runs only (the rest of each array is never read: simulate_runs
+    # writes its runs into a given array), summed and cleaned there: the values of
+    # nan_to_num(sum of both, NaN outside the runs) without four passes over the whole grid
+    n = k.size
+    yk = simulate_runs(np.polymul([J, 0.0, 0.0], dl), den, k, sig.fs_hz, runs, out=np.empty(n))
+    yg = simulate_runs(np.polymul([1.0 / torque_scale, 0.0], dl), den, g, sig.fs_hz, runs, out=np.empty(n))
+    y = np.zeros(n)
+    for i0, i1, _ in runs:
+        y[i0:i1] = np.nan_to_num(yk[i0:i1] + yg[i0:i1], nan=0.0)
+    return y
 
 
 def decoupled(sig: IdentSignals, axis: str, response: np.ndarray | None) -> IdentSignals:
