@@ -737,12 +737,22 @@ def _thrust_delays(sig: IdentSignals, segs: Segments, thrust, max_lag_s: float, 
         # its own σ, times the threshold's share its cost has not used (thrust_fit._with_lag_profile)
         sd = {k: float(v) * float(lp.get("budget", 1.0)) for k, v in (lp.get("sigma") or {}).items()}
         z_b = float(lp["zeta"])
-
-        def tf_b(v):
-            return thrust_tf(v[0], z_b, thrust.pid, thrust.accel_filter_hz)
-        sig_b = _tn_sigma_factory(("T_th",), [float(lp["T_th"])], np.array([[sd.get("T_th", 0.0) ** 2]]),
-                                  tf_b, bounds=THRUST_LAG_BOUNDS[:1])
-        num_b, den_b = tf_b([float(lp["T_th"])])
+        if "cov_lag" in lp:
+            # the other shape is the free fit on the ridge (the estimate is at ζ's bound,
+            # thrust_fit._least_on_ridge): its T_th and ζ both uncertain
+            def tf_b(v):
+                return thrust_tf(v[0], v[1], thrust.pid, thrust.accel_filter_hz)
+            vals_b = [float(lp["T_th"]), z_b]
+            sig_b = _tn_sigma_factory(("T_th", "zeta"), vals_b,
+                                      np.asarray(lp["cov_lag"]) * float(lp.get("budget", 1.0)) ** 2,
+                                      tf_b, bounds=THRUST_LAG_BOUNDS)
+        else:
+            def tf_b(v):
+                return thrust_tf(v[0], z_b, thrust.pid, thrust.accel_filter_hz)
+            vals_b = [float(lp["T_th"])]
+            sig_b = _tn_sigma_factory(("T_th",), vals_b, np.array([[sd.get("T_th", 0.0) ** 2]]),
+                                      tf_b, bounds=THRUST_LAG_BOUNDS[:1])
+        num_b, den_b = tf_b(vals_b)
         at_bound = channel_delays("thrust", sig, segs_t, num_b, den_b, K=float(lp["K"]),
                                   direct=(float(lp["T_d"]), float(sd.get("T_d", 0.0)),
                                           thrust.fit_percent, thrust.offset_n),

@@ -119,6 +119,13 @@ LAG_PROFILE_RULE = (
     "r its cost's rise over the threshold: what is left of the threshold there)")
 
 
+#: :data:`LAG_PROFILE_RULE`'s addition when the fit at the bound has the lower cost (:func:`_least_on_ridge`)
+LAG_PROFILE_AT_BOUND = (
+    "; here the fit at the bound had the lower cost, so it is the estimate (zeta at its bound, "
+    "the covariance with zeta held) and this record is the free fit where it stopped on the ridge, "
+    "with its own covariance and r its cost's rise over the estimate's")
+
+
 def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges,
                  held_covariance=None) -> dict | None:
     """The thrust fit in the band with ζ held at its upper bound, judged by the profile
@@ -162,20 +169,71 @@ def _lag_profile(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, ranges,
     ratio = (float(res.cost) - cost0) / threshold
     used = bool(np.isfinite(ratio) and ratio <= 1.0)
     cov = held_covariance(res, iz, z_hi) if used and held_covariance is not None else None
-    return {"x": np.insert(res.x, iz, z_hi), "cost_over_threshold": ratio, "used": used, "cov": cov}
+    return {"x": np.insert(res.x, iz, z_hi), "cost_over_threshold": ratio, "used": used, "cov": cov,
+            "cost": float(res.cost), "cost_free": cost0, "threshold": threshold, "held": res}
 
 
-def _held_covariance(f: "_ThrustFit", raw, filt, adjoint, lengths, band: dict, held: FitResult,
-                     iz: int, z_held: float) -> np.ndarray | None:
-    """The covariance of the band fit ``held`` (the parameters of ``f`` but ζ, ζ held at
-    ``z_held``; ``iz`` its index): :func:`_filtered_result`'s, as of the free fit, on the
-    unfiltered residual ``raw`` (of the whole parameter vector) with ζ inserted.  Returned
-    over the whole vector (fit units) with ζ's row and column 0; None when it is not finite.
+def _least_on_ridge(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, profile: dict, ranges,
+                    held_parts: tuple) -> tuple[FitResult, np.ndarray, dict | None]:
+    """The least-squares estimate when :func:`_lag_profile`'s fit at ζ's bound has a lower
+    cost than the free fit ``fr`` (which then stopped on the ridge toward the bound: at a
+    shallow local minimum of the profile, or crawling along a curved valley): ``(fit,
+    naive, profile)`` as :func:`_run_fit` reports them.
 
-    This is the interval of the fit *at* the bound, conditional on the lag's shape there:
-    the free fit's covariance also holds ζ's uncertainty (along the ridge toward the
-    bound), which the profile has already answered (docs/method.md, "Interval coverage",
-    session 12)."""
+    The free fit is restarted from the bound's fit with ζ free.  When it finds an interior
+    minimum below the bound's cost, that is the free fit (its covariance and profile
+    recomputed there).  Otherwise the estimate is the fit at the bound: ζ at its bound (an
+    active constraint), the covariance that of the other parameters with ζ held
+    (:func:`_held_result`; the free covariance there is degenerate, ζ's σ in the hundreds),
+    and the profile's record is the other lag shape the data do not reject, the free fit
+    where it stopped, with its own covariance and the share ``r`` of the threshold its cost
+    rises above the estimate's (``"interior": True``), so that the intervals are the same
+    two-point union, each fit's interval times the root of what is left of the threshold at
+    it (docs/method.md, "Interval coverage", session 14)."""
+    f_, raw, filt, adjoint, lens, band = held_parts
+    names = list(f.names)
+    iz = names.index("zeta")
+    z_hi = float(f.hi[iz])
+    fun, lens_f = f.make_fun(ranges)
+    held = profile["held"]
+    re = output_error_fit(fun, [list(profile["x"])], f.lo, f.hi, f.scale, lens_f, covariance=False,
+                          budget=f.budget)
+    interior = z_hi - float(re.x[iz]) > 1e-3 * float(f.scale[iz])
+    if re.cost < profile["cost"] and interior:
+        fr_i, naive_i = _filtered_result(re, raw, filt, lens, f.scale, f.lo, f.hi, banded=True,
+                                         adjoint=adjoint, band=band)
+        prof_i = _lag_profile(f, fr_i, naive_i, ranges, functools.partial(_held_covariance, *held_parts))
+        if prof_i is None or prof_i["cost_over_threshold"] >= 0:
+            return fr_i, naive_i, prof_i
+        if prof_i["cost_free"] < profile["cost_free"]:
+            fr, naive, profile = fr_i, naive_i, prof_i
+        held = profile["held"]
+    elif not interior:
+        # the restart stays at the bound (its stop there says the held fit has converged);
+        # where it improved the held parameters, its point, ζ exactly at the bound
+        if re.cost < profile["cost"]:
+            x_b = np.array(re.x, dtype=np.float64)
+            x_b[iz] = z_hi
+            r_b = fun(x_b)
+            held = dataclasses.replace(re, x=np.delete(x_b, iz), residuals=r_b, cost=0.5 * float(r_b @ r_b))
+        held = dataclasses.replace(held, success=bool(re.success))
+    est = _held_result(*held_parts, held, iz, z_hi)
+    if est is None:
+        return fr, naive, profile
+    cost_b = 0.5 * float(est.residuals @ est.residuals)
+    ratio = (profile["cost_free"] - cost_b) / profile["threshold"]
+    other = {"x": np.asarray(fr.x, dtype=np.float64), "cost_over_threshold": float(ratio),
+             "used": bool(np.isfinite(ratio) and ratio <= 1.0), "cov": fr.cov, "interior": True}
+    return est, naive, other
+
+
+def _held_result(f: "_ThrustFit", raw, filt, adjoint, lengths, band: dict, held: FitResult,
+                 iz: int, z_held: float) -> FitResult | None:
+    """The band fit ``held`` (the parameters of ``f`` but ζ, ζ held at ``z_held``; ``iz``
+    its index) with :func:`_filtered_result`'s covariance and offset, as of the free fit, on
+    the unfiltered residual ``raw`` (of the whole parameter vector) with ζ inserted.
+    Returned over the whole vector (fit units; ``x`` with ζ, the covariance and σ with ζ's
+    row and column 0); None when the covariance is not finite."""
     p = len(f.names)
     keep = [i for i in range(p) if i != iz]
 
@@ -188,7 +246,21 @@ def _held_covariance(f: "_ThrustFit", raw, filt, adjoint, lengths, band: dict, h
         return None
     cov = np.zeros((p, p))
     cov[np.ix_(keep, keep)] = fr_h.cov
-    return cov
+    return dataclasses.replace(fr_h, x=np.insert(fr_h.x, iz, z_held), cov=cov,
+                               std=np.sqrt(np.clip(np.diag(cov), 0.0, None)))
+
+
+def _held_covariance(f: "_ThrustFit", raw, filt, adjoint, lengths, band: dict, held: FitResult,
+                     iz: int, z_held: float) -> np.ndarray | None:
+    """The covariance of the band fit ``held`` (:func:`_held_result`'s): over the whole
+    vector (fit units) with ζ's row and column 0; None when it is not finite.
+
+    This is the interval of the fit *at* the bound, conditional on the lag's shape there:
+    the free fit's covariance also holds ζ's uncertainty (along the ridge toward the
+    bound), which the profile has already answered (docs/method.md, "Interval coverage",
+    session 12)."""
+    fr_h = _held_result(f, raw, filt, adjoint, lengths, band, held, iz, z_held)
+    return None if fr_h is None else fr_h.cov
 
 
 def _per_unit_mass_undone(fr: FitResult, m: float, fixed_K: bool) -> FitResult:
@@ -533,11 +605,6 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
         f.hp = HIGHPASS_HZ
         fr, fit_pct_hold = f.run(ranges, [list(fr.x)], False)
     idx = np.concatenate([np.arange(a, b) for a, b in ranges])
-    y_f = f.measured(ranges)
-    fit_pct = fit_percent(y_f, y_f - fr.residuals)
-    lens_f = [b - a for a, b in ranges]
-    r2 = setpoint_explained(fr.residuals, f.band(np.concatenate([f.u_sp[a:b] for a, b in ranges]),
-                                                 lens_f, f.hp), lens_f, fs)
     profile = None
     if f.filtered:
         # the intervals of the filtered fit (module docstring): its estimating equations
@@ -557,8 +624,18 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
         fr, naive = _filtered_result(fr, raw, filt, lens, f.scale, f.lo, f.hi, banded=f.hp is not None,
                                      adjoint=adjoint, band=band)
         if f.hp is not None:
-            profile = _lag_profile(f, fr, naive, ranges, functools.partial(
-                _held_covariance, f, raw, filt, adjoint, lens, band))
+            held_parts = (f, raw, filt, adjoint, lens, band)
+            profile = _lag_profile(f, fr, naive, ranges, functools.partial(_held_covariance, *held_parts))
+            if profile is not None and profile["cost_over_threshold"] < 0:
+                # the fit at ζ's bound is below the free fit: the least-squares estimate is
+                # not where the free fit stopped (docs/method.md, "Interval coverage", session 14)
+                fr, naive, profile = _least_on_ridge(f, fr, naive, profile, ranges, held_parts)
+    # the fit's own residual (the least-squares estimate's, after _least_on_ridge)
+    y_f = f.measured(ranges)
+    fit_pct = fit_percent(y_f, y_f - fr.residuals)
+    lens_f = [b - a for a, b in ranges]
+    r2 = setpoint_explained(fr.residuals, f.band(np.concatenate([f.u_sp[a:b] for a, b in ranges]),
+                                                 lens_f, f.hp), lens_f, fs)
     fr = _per_unit_mass_undone(fr, f.m_fit, f.fixed_K)
     band_hz = ((f.hp, f.top) if f.hp is not None
                else ((0.0, f.top) if f.filtered else (0.0, fs / 2.0)))
@@ -604,10 +681,18 @@ def _with_lag_profile(model: ThrustModel, f: "_ThrustFit", profile: dict) -> Thr
             if k in ci and not (k == "K" and f.fixed_K):
                 lo, hi = ci[k]
                 ci[k] = (float(min(lo, t_lo)), float(max(hi, t_hi)))
+    interior = bool(profile.get("interior", False))
     record = {**at, "cost_over_threshold": float(profile["cost_over_threshold"]),
-              "used": bool(profile["used"]), "rule": LAG_PROFILE_RULE}
+              "used": bool(profile["used"]), "estimate_at_bound": interior,
+              "rule": LAG_PROFILE_RULE + (LAG_PROFILE_AT_BOUND if interior else "")}
     if cov is not None:
         record["sigma"] = {k: sd[k] for k in ("T_th", "T_d")}
         record["budget"] = budget
         record["ci95"] = {k: [float(a), float(b)] for k, (a, b) in there.items() if k != "K"}
+        if interior:
+            # the free fit's lag has both T_th and ζ uncertain: its (T_th, ζ) covariance, for
+            # that shape's delays (hexaid.ident.identification._thrust_delays)
+            names = list(f.names)
+            j = [names.index("T_th"), names.index("zeta")]
+            record["cov_lag"] = np.asarray(cov, dtype=np.float64)[np.ix_(j, j)].tolist()
     return dataclasses.replace(model, ci95=ci, lag_profile=record)
