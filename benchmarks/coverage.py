@@ -82,8 +82,16 @@ def one_seed(seed: int, duration_s: float, profile: str, factors: list[str], wor
             # the fit at ζ's bound, which the data do not reject (thrust.lag_profile): the
             # union with that fit's own interval of its mean lag (ζ held: 2ζ times T_th's), as
             # the reported T_th and ζ intervals are the unions of the two fits' intervals
-            t_lo, t_hi = lp.get("ci95", {}).get("T_th", (lp["T_th"], lp["T_th"]))
-            lo, hi = min(lo, 2 * lp["zeta"] * t_lo), max(hi, 2 * lp["zeta"] * t_hi)
+            if "cov_lag" in lp:
+                # the estimate is at the bound and the other fit is the free one on the ridge
+                # (thrust_fit._least_on_ridge): its delta-method interval, times its budget
+                g = np.array([2 * lp["zeta"], 2 * lp["T_th"]])
+                s_o = float(np.sqrt(g @ np.asarray(lp["cov_lag"]) @ g)) * float(lp.get("budget", 1.0))
+                lag_o = 2 * lp["zeta"] * lp["T_th"]
+                lo, hi = min(lo, lag_o - 1.959964 * s_o), max(hi, lag_o + 1.959964 * s_o)
+            else:
+                t_lo, t_hi = lp.get("ci95", {}).get("T_th", (lp["T_th"], lp["T_th"]))
+                lo, hi = min(lo, 2 * lp["zeta"] * t_lo), max(hi, 2 * lp["zeta"] * t_hi)
         want["mean_lag_2zT"] = (lag, v.realism.motor_T_s, (lo, hi))
     loops = {}
     for ch, c in idn.channels.items():
