@@ -473,7 +473,12 @@ class ThrustModel:
         estimate's and that fit's), ``sigma`` (``T_th``, ``T_d`` [s]: that fit's σ with ζ
         held), ``budget`` (``sqrt(1 - cost_over_threshold)``) and ``ci95`` (``T_th``, ``zeta``,
         ``T_d``: its own 95 % intervals, ``±1.96 σ budget``) when used,
-        ``rule``; None when not computed.
+        ``rule``; None when not computed.  ``estimate_at_bound`` True: the fit at the bound
+        had the lower cost and is the estimate (ζ at its bound, :attr:`cov` with ζ held:
+        :func:`hexaid.ident.thrust_fit._least_on_ridge`), and this record is the other lag
+        shape, the free fit where it stopped on the ridge (its ζ inside the bounds; σ from
+        its own covariance, ``cov_lag`` its (T_th, ζ) covariance; ``cost_over_threshold``
+        its cost's rise over the estimate's).
     """
 
     K: float

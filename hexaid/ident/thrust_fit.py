@@ -190,7 +190,7 @@ def _least_on_ridge(f: "_ThrustFit", fr: FitResult, naive: np.ndarray, profile: 
     rises above the estimate's (``"interior": True``), so that the intervals are the same
     two-point union, each fit's interval times the root of what is left of the threshold at
     it (docs/method.md, "Interval coverage", session 14)."""
-    f_, raw, filt, adjoint, lens, band = held_parts
+    _, raw, filt, adjoint, lens, band = held_parts
     names = list(f.names)
     iz = names.index("zeta")
     z_hi = float(f.hi[iz])
