@@ -137,9 +137,9 @@ def test_realistic_flight_reports_the_least_squares_thrust_fit(tmp_path):
     with pytest.warns(Warning):
         th = identify(read_flight(folder / "flight.ulg"), Vehicle.load(folder / "vehicle.toml")).thrust
     lp = th.lag_profile
-    assert lp is not None and lp["used"] and lp["estimate_at_bound"]
-    assert th.zeta == 5.0
+    assert lp is not None and lp["used"]
     assert lp["cost_over_threshold"] >= 0.0
+    assert lp.get("estimate_at_bound") and th.zeta == 5.0
     assert lp["zeta"] < 2.0
     true = truth["delays_s"]["thrust"]
     assert abs(th.T_d_s - true) < abs(lp["T_d"] - true)
