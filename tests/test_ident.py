@@ -397,7 +397,7 @@ def test_external_force_mask_holds_a_pull_on_top_of_a_steady_wind():
 
 
 def test_thrust_outlier_windows_and_range_arithmetic():
-    from hexaid.ident.ranges import merge_ranges, outlier_windows, subtract_ranges
+    from hexaid.ident.ranges import merge_ranges, outlier_windows, range_indices, subtract_ranges
 
     ranges = [(0, 5000), (8000, 10000)]
     r = np.full(7000, 0.2)
@@ -408,6 +408,9 @@ def test_thrust_outlier_windows_and_range_arithmetic():
     assert subtract_ranges(ranges, bad) == [(0, 2500), (3750, 5000), (8000, 10000)]
     assert subtract_ranges(ranges, [(8000, 10000)]) == [(0, 5000)]
     assert merge_ranges([(5, 9), (0, 3), (3, 4), (8, 12)]) == [(0, 4), (5, 12)]
+    idx = range_indices([(3, 6), (10, 12), (7, 7)])
+    assert idx.dtype == np.int64 and idx.tolist() == [3, 4, 5, 10, 11]
+    assert range_indices([]).dtype == np.int64 and range_indices([]).size == 0
 
 
 def test_external_force_throughout_is_used_with_a_warning():

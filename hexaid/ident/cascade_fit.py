@@ -24,6 +24,7 @@ from hexaid.core.cascade import cascade_coeffs, rate_loop_coeffs
 from hexaid.ident.delays import ChannelDelays, channel_delays
 from hexaid.ident.fit import COARSE_S, Z95, coarse_starts, fit_percent, output_error_fit
 from hexaid.ident.lti import packed_residuals
+from hexaid.ident.ranges import range_indices
 from hexaid.ident.rotor_joint import JointLag, first_order_lag, joint_rotor_lag
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
@@ -108,7 +109,7 @@ def fit_cascade_axis(sig: IdentSignals, segs: Segments, axis: str, loop, kind: s
         fun, _, lengths = packed_residuals(u, y, fs, segs.runs, ranges, model)
         return fun, lengths
 
-    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    idx = range_indices(segs.ranges)
     yscale = float(np.std(y[idx])) or 1.0
     lo = [B_BOUNDS[0], 0.0, -np.inf]
     hi = [B_BOUNDS[1], 0.5, np.inf]

@@ -42,7 +42,7 @@ from hexaid.ident.fit import (
 )
 from hexaid.ident.lag import command_spectra, correlation_blocks, peak_lag_s
 from hexaid.ident.lti import packed_residuals, simulate_runs
-from hexaid.ident.ranges import padded_ranges
+from hexaid.ident.ranges import padded_ranges, range_indices
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
@@ -414,7 +414,7 @@ def channel_delays(channel: str, sig: IdentSignals, segs: Segments, num: np.ndar
     if T_n_sigma is not None:
         sig_tn = float(T_n_sigma(nominal_lag(sig, segs, channel, K, max_lag_s, band_hz)))
     if direct is None:
-        scale = float(np.std(y[np.concatenate([np.arange(a, b) for a, b in ranges])])) or 1.0
+        scale = float(np.std(y[range_indices(ranges)])) or 1.0
         d0 = xd.T_d_s if delay0_s is None else delay0_s
         Td_dir, off, fpct, fr = fit_delay(sig, segs, u, y, num, den, d0, 0.1 * scale,
                                           only_start=delay0_s is not None)

@@ -21,6 +21,7 @@ import numpy as np
 
 from hexaid.ident.fit import Z95
 from hexaid.ident.lti import simulate_runs
+from hexaid.ident.ranges import range_indices
 
 __all__ = ["GainTrend", "gain_trend", "torque_scale", "DRIFT_LIMIT"]
 
@@ -86,7 +87,7 @@ def gain_trend(t_s: np.ndarray, u: np.ndarray, y: np.ndarray, fs_hz: float, runs
     GainTrend or None
         None when the chosen data are too short for ``n_windows`` windows of 3 s.
     """
-    idx = np.concatenate([np.arange(a, b) for a, b in ranges]) if ranges else np.zeros(0, int)
+    idx = range_indices(ranges)
     if idx.size < n_windows * 3 * fs_hz:
         return None
     s = simulate_runs(num, den, u, fs_hz, runs, max(delay_s, 0.0))[idx]
@@ -170,7 +171,7 @@ def torque_scale(hover: np.ndarray | None, ranges, response: np.ndarray,
     """
     if hover is None or not ranges:
         return None
-    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    idx = range_indices(ranges)
     h = np.asarray(hover, dtype=np.float64)[idx]
     y = np.asarray(response, dtype=np.float64)
     w = np.concatenate([np.diff(y[a:b], prepend=y[a]) ** 2 for a, b in ranges])

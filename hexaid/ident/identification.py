@@ -41,6 +41,7 @@ from hexaid.ident.model_error import (
     torque_gain_term,
     with_components,
 )
+from hexaid.ident.ranges import range_indices
 from hexaid.ident.reliability import MIN_FIT_PERCENT, judge_channel, judge_thrust, structure_misses
 from hexaid.ident.result import Identification, Trace, vehicle_thrust_scale_n
 from hexaid.ident.rotor_joint import JOINT_RULE, JointLag, first_order_lag, joint_rotor_lag
@@ -505,7 +506,7 @@ def _in_body_frame(sig: IdentSignals, segs: Segments, ax: str, loop, rate_hz: fl
     :data:`MAX_YAW_ERROR_RAD` rms."""
     if sig.psi is None or sig.psi_d is None:
         return sig, None
-    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    idx = range_indices(segs.ranges)
     yaw_error = float(np.sqrt(np.mean(wrap_angle(sig.psi_d[idx] - sig.psi[idx]) ** 2)))
     if not yaw_error <= MAX_YAW_ERROR_RAD:
         # the terms are first order in the error, and a real autopilot's tilt-first error
@@ -858,7 +859,7 @@ def _fit_pct(sig, segs, ch, num, den, K, delay, offset) -> float:
 
     u = sig.command(ch, K)
     pred = simulate_runs(num, den, u, sig.fs_hz, segs.runs, delay) + offset
-    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    idx = range_indices(segs.ranges)
     y = sig.response(ch)
     return fit_percent(y[idx], pred[idx])
 

@@ -37,6 +37,7 @@ import numpy as np
 from hexaid.ident.delays import ChannelDelays, nominal_lag
 from hexaid.ident.fit import Z95, coarse_ranges, output_error_fit
 from hexaid.ident.lti import packed_residuals
+from hexaid.ident.ranges import range_indices
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
@@ -86,7 +87,7 @@ def _fit_gain(sig: IdentSignals, segs: Segments, channel: str, build: Callable[[
     # a long log's subset: the delay's whole samples as a shift (lti.simulate_packed; the
     # same values to rounding); a short log keeps its exact arithmetic
     fun, _, lengths = packed_residuals(u, y, fs, segs.runs, subset, model, shift=subset is not None)
-    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    idx = range_indices(segs.ranges)
     yscale = float(np.std(y[idx])) or 1.0
     lo = [GAIN_BOUNDS[0], 0.0, -np.inf]
     hi = [GAIN_BOUNDS[1], 0.5, np.inf]

@@ -6,7 +6,16 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["split_holdout", "outlier_windows", "subtract_ranges", "merge_ranges", "padded_ranges",
+           "range_indices",
            "OUTLIER_WINDOW_S", "OUTLIER_FACTOR", "OUTLIER_ROUNDS"]
+
+
+def range_indices(ranges) -> np.ndarray:
+    """The grid indices of ``ranges`` (``(start, end)`` pairs, ``end`` exclusive), one
+    range after the other, as one int64 array (empty for no ranges)."""
+    if not ranges:
+        return np.zeros(0, np.int64)
+    return np.concatenate([np.arange(a, b) for a, b in ranges])
 
 
 def split_holdout(ranges: list[tuple[int, int]], fraction: float, min_samples: int

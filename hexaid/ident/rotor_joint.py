@@ -34,6 +34,7 @@ import numpy as np
 
 from hexaid.ident.fit import Z95, fit_percent, output_error_fit
 from hexaid.ident.lti import packed_residuals
+from hexaid.ident.ranges import range_indices
 from hexaid.ident.segments import Segments
 from hexaid.ident.signals import IdentSignals
 
@@ -149,7 +150,7 @@ def joint_rotor_lag(sig: IdentSignals, segs: Segments, channel: str,
     """
     u, y = sig.command(channel), sig.response(channel)
     fs = sig.fs_hz
-    idx = np.concatenate([np.arange(a, b) for a, b in segs.ranges])
+    idx = range_indices(segs.ranges)
     yscale = float(np.std(y[idx])) or 1.0
     c0 = float(np.median(y[idx] - u[idx]))
     e0, elo, ehi, esc = ([list(map(float, v)) for v in extra] if extra is not None

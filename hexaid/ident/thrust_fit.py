@@ -32,6 +32,7 @@ from hexaid.ident.ranges import (
     OUTLIER_WINDOW_S,
     merge_ranges,
     outlier_windows,
+    range_indices,
     split_holdout,
     subtract_ranges,
 )
@@ -604,7 +605,7 @@ def _run_fit(f: _ThrustFit, sig: IdentSignals, segs: Segments, K_vehicle_n: floa
         # from the answer, e.g. a large delay with a small K); from it, the fit in the band
         f.hp = HIGHPASS_HZ
         fr, fit_pct_hold = f.run(ranges, [list(fr.x)], False)
-    idx = np.concatenate([np.arange(a, b) for a, b in ranges])
+    idx = range_indices(ranges)
     profile = None
     if f.filtered:
         # the intervals of the filtered fit (module docstring): its estimating equations
