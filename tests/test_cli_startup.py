@@ -64,7 +64,7 @@ def _run(mode: str) -> dict:
 def test_scipy_computes_the_same_and_keeps_its_docstrings_without_the_notes():
     plain, hooked = _run("plain"), _run("hook")
     if not plain["has_decorator"] or not any(plain["notes"].values()):
-        pytest.skip("this SciPy writes no array-API notes (before 1.15): nothing to skip")
+        pytest.skip("this SciPy writes no array-API notes (no xp_capabilities): nothing to skip")
     # the hook imports nothing itself, goes in once, and replaces the scraper
     assert hooked["first"] is True and hooked["again"] is False
     assert hooked["scipy_before"] is False

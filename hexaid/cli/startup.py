@@ -1,15 +1,16 @@
 """Start-up settings of the command-line process that do not change any result.
 
-:func:`skip_scipy_array_api_notes`: SciPy (1.15 on) writes an "Array API Standard Support"
-note into the docstring of every function it decorates with ``xp_capabilities``, while its
-modules are imported: it parses the docstring with its numpydoc scraper, appends a table and
-renders it again.  On the 2-core benchmark machine that is about 0.45 CPU-s of the 1.9 CPU-s
-that importing ``scipy.signal``, ``scipy.stats``, ``scipy.interpolate``, ``scipy.optimize``
-and ``scipy.special`` takes, in every process that imports them (the report's main process
-and its worker import different halves).  A command-line run never reads those docstrings,
-so the command line skips the note: the functions keep their own docstrings (leading blank
-space stripped, the note missing) and compute exactly what they computed.  A notebook or any other
-``import hexaid`` is not affected: only :func:`hexaid.cli.main` calls it.
+:func:`skip_scipy_array_api_notes`: SciPy (the releases with ``xp_capabilities``; 1.17 here)
+writes an "Array API Standard Support" note into the docstring of every function it
+decorates with ``xp_capabilities``, while its modules are imported: it parses the docstring
+with its numpydoc scraper, appends a table and renders it again.  On the 2-core benchmark
+machine that is about 0.45 CPU-s of the 1.9 CPU-s that importing ``scipy.signal``,
+``scipy.stats``, ``scipy.interpolate``, ``scipy.optimize`` and ``scipy.special`` takes, in
+every process that imports them (the report's main process and its worker import different
+halves).  A command-line run never reads those docstrings, so the command line skips the
+note: the functions keep their own docstrings (leading blank space stripped, the note
+missing) and compute exactly what they computed.  A notebook or any other ``import hexaid``
+is not affected: only :func:`hexaid.cli.main` calls it.
 """
 
 from __future__ import annotations
