@@ -301,14 +301,17 @@ def test_state_space_is_tf2ss_bit_for_bit():
 
 
 def test_thrust_pid_numerator_is_numpys_trim_zeros():
-    """thrust._leading_zeros_trimmed on PID gains with zeros, negative zeros and NaN in any
-    place: np.trim_zeros's values (``[0.0]`` when all are zero), float64."""
+    """thrust_tf's numerator (lti._trimmed, np.trim_zeros without its overhead) on PID gains
+    with zeros, negative zeros and NaN in any place: np.trim_zeros's values (``[0.0]`` when
+    all are zero), float64."""
     from itertools import product
+
+    from hexaid.core.pid import PID
 
     for d, p, i in product([0.0, -0.0, 0.15, float("nan")], [0.0, -0.0, 1.0], [0.0, 20.0, -0.0]):
         ref = np.trim_zeros(np.array([d, p, i], dtype=np.float64), "f")
         ref = ref if ref.size else np.array([0.0])
-        got = thrust._leading_zeros_trimmed((d, p, i))
+        got = thrust.thrust_tf(0.05, 0.8, PID(P=p, I=i, D=d))[0]
         assert got.dtype == np.float64 and got.tobytes() == ref.tobytes()
 
 

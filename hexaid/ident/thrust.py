@@ -80,17 +80,6 @@ CI_METHOD = ("Newey-West (Bartlett, residual-whiteness corrected) sandwich covar
              "the band); 95 % = +-1.96 sigma")
 
 
-def _leading_zeros_trimmed(coeffs) -> np.ndarray:
-    """``np.trim_zeros(np.array(coeffs, dtype=np.float64), "f")`` of a few coefficients, or
-    ``[0.0]`` when all are zero: the same values, without numpy's per-call overhead (about
-    25 µs; the thrust fit builds its model some 300 times)."""
-    values = [float(c) for c in coeffs]
-    k = 0
-    while k < len(values) and values[k] == 0:
-        k += 1
-    return np.array(values[k:] if k < len(values) else [0.0], dtype=np.float64)
-
-
 def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: float = 0.0
               ) -> tuple[np.ndarray, np.ndarray]:
     """``(num, den)`` of Λ_n,t (eq. 15) with ``pid``, or the P2DU rotor lag without; with
@@ -100,7 +89,10 @@ def thrust_tf(T_th_s: float, zeta: float, pid: PID | None, accel_filter_hz: floa
     if pid is None:
         num, den = np.array([1.0]), np.array([T * T, 2.0 * zeta * T, 1.0])
     else:
-        num = _leading_zeros_trimmed((pid.D, pid.P, pid.I))
+        from hexaid.ident.lti import _trimmed  # np.trim_zeros without its overhead
+
+        num = _trimmed(np.array([pid.D, pid.P, pid.I], dtype=np.float64))
+        num = num if num.size else np.array([0.0])
         den = np.array([T * T, 2.0 * zeta * T + pid.D, pid.P + 1.0, pid.I])
     if accel_filter_hz > 0:
         from hexaid.core.cascade import lowpass
